@@ -1,0 +1,815 @@
+"""ISO 2631-1 ride comfort: the W_k weighting, weighted RMS, VDV, comfort boundaries, PSDs.
+
+The thesis (chapter 4) rates ride comfort by the vertical sprung-mass acceleration
+(SMA) after the ISO 2631-1 W_k frequency weighting (Eq 4.1-4.5, Table 4.1), its RMS
+(Eq 4.6) against the ISO 2631-1 Annex C comfort scale (Figure 4.2), and its PSD against
+the ISO 2631-1:1985 comfort boundaries (Tables 4.2, 4.3). This module implements those
+pieces, all in SI units: accelerations in m/s², frequencies in Hz, PSDs in (m/s²)²/Hz.
+
+Sampled signals carry time along their **last** axis, so a ``(n_channels, n_samples)``
+array is filtered channel by channel.
+
+The W_k weighting
+-----------------
+``H(s) = H_h(s) H_l(s) H_t(s) H_s(s)`` with ``ω_i = 2π f_i`` (Table 4.1, W_k row):
+
+* ``H_h = s² / (s² + √2 ω1 s + ω1²)``            high pass, f1 = 0.4 Hz (Eq 4.2)
+* ``H_l = ω2² / (s² + √2 ω2 s + ω2²)``           low pass, f2 = 100 Hz (Eq 4.3)
+* ``H_t = (1 + s/ω3) / (1 + s/(Q4 ω4) + (s/ω4)²)``  a–v transition (Eq 4.4)
+* ``H_s = (1 + s/(Q5 ω5) + (s/ω5)²) / (1 + s/(Q6 ω6) + (s/ω6)²) · (ω5/ω6)²``  (Eq 4.5)
+
+Eq 4.5 as printed, with the normalised quadratics and the factor (ω5/ω6)² outside, is
+the same function as ``(s² + ω5 s/Q5 + ω5²) / (s² + ω6 s/Q6 + ω6²)``: gain (f5/f6)² ≈ 0.50
+at low frequency, 1 at high frequency. That is the form that reproduces ISO 2631-1
+Table 3 (to 0.3 %, see :data:`ISO2631_WK_TABLE`); the variant multiplied by (ω6/ω5)²
+instead, i.e. with unit low-frequency gain, came out exactly 2.0 times every tabulated
+factor when checked, so it is not the standard's weighting.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from types import MappingProxyType
+from typing import Any, Literal
+
+import control
+import numpy as np
+import scipy.integrate
+import scipy.signal
+from numpy.typing import ArrayLike, NDArray
+
+from halfcar_mj.errors import InputError, check_range
+
+__all__ = [
+    "WeightingParams",
+    "WK_PARAMS",
+    "ISO2631_WK_TABLE",
+    "ComfortBoundaryTable",
+    "ISO2631_1985_RMS_BOUNDARY",
+    "ISO2631_1985_PSD_BOUNDARY",
+    "COMFORT_SCALE",
+    "wk_coefficients",
+    "wk_transfer_function",
+    "wk_magnitude",
+    "wk_sos",
+    "wk_filter",
+    "weighted_rms",
+    "vdv",
+    "crest_factor",
+    "comfort_rms_boundary",
+    "comfort_psd_boundary",
+    "psd_meets_boundary",
+    "best_boundary_met",
+    "comfort_scale",
+    "welch_psd",
+    "rms_from_psd",
+]
+
+Method = Literal["bilinear", "fft"]
+_METHODS = ("bilinear", "fft")
+
+
+# ---------------------------------------------------------------------------------------
+# W_k parameters and the continuous weighting
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WeightingParams:
+    """Parameters of an ISO 2631-1 frequency weighting (thesis Table 4.1).
+
+    Attributes
+    ----------
+    f1, f2 : float
+        Band-limiting high-pass and low-pass corner frequencies, Hz.
+    f3, f4 : float
+        Acceleration–velocity transition zero and pole frequencies, Hz.
+    q4 : float
+        Quality factor of the transition pole pair (dimensionless).
+    f5, f6 : float
+        Upward-step zero and pole frequencies, Hz.
+    q5, q6 : float
+        Quality factors of the upward-step zero and pole pairs (dimensionless).
+    """
+
+    f1: float
+    f2: float
+    f3: float
+    f4: float
+    q4: float
+    f5: float
+    q5: float
+    f6: float
+    q6: float
+
+
+#: W_k (vertical, seated) row of thesis Table 4.1 = ISO 2631-1:1997 Table A.1.
+WK_PARAMS = WeightingParams(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
+
+_TWO_PI = 2.0 * math.pi
+
+# ISO 2631-1:1997 Table 3, W_k column, as the standard prints it (factor x 1000), keyed
+# by the *nominal* one-third-octave band centre frequency in Hz. Source: ISO 2631-1:1997
+# Table 3; the 0.1-125 Hz entries were given from memory in the brief, and all 37 entries
+# (0.1-400 Hz) agree with an independent public transcription of Table 3 found by code
+# search (a Python "overall_aw_value" snippet listing the wk factors), several other
+# transcriptions agree on 0.5-80 Hz. The 200-400 Hz entries recalled in the brief
+# (11.5, 4.07, 1.29, 0.40) were wrong: the transcription's 15.2, 7.90, 3.98, 1.95 match
+# Eq 4.1-4.5 to 0.2 % and fall at the -18 dB/octave the weighting has above 100 Hz.
+# Nominal vs exact centre frequencies: the tabulated factors are |W_k| at the nominal
+# frequencies (worst deviation 0.28 %, at 80 Hz); evaluated at the exact centres
+# 10^(n/10) Hz they deviate by up to 1.4 % (80 Hz), 1.8 % (0.16 Hz). So compare at the
+# nominal frequencies, which is what the keys are.
+_WK_TABLE_X1000 = (
+    (0.1, 31.2), (0.125, 48.6), (0.16, 79.0), (0.2, 121.0), (0.25, 182.0), (0.315, 263.0),
+    (0.4, 352.0), (0.5, 418.0), (0.63, 459.0), (0.8, 477.0), (1.0, 482.0), (1.25, 484.0),
+    (1.6, 494.0), (2.0, 531.0), (2.5, 631.0), (3.15, 804.0), (4.0, 967.0), (5.0, 1039.0),
+    (6.3, 1054.0), (8.0, 1036.0), (10.0, 988.0), (12.5, 902.0), (16.0, 768.0), (20.0, 636.0),
+    (25.0, 513.0), (31.5, 405.0), (40.0, 314.0), (50.0, 246.0), (63.0, 186.0), (80.0, 132.0),
+    (100.0, 88.7), (125.0, 54.0), (160.0, 28.5), (200.0, 15.2), (250.0, 7.90), (315.0, 3.98),
+    (400.0, 1.95),
+)
+
+#: ISO 2631-1:1997 Table 3 W_k weighting factors (dimensionless, the printed value / 1000),
+#: keyed by nominal one-third-octave band centre frequency in Hz (0.1-400 Hz). Read-only.
+ISO2631_WK_TABLE: Mapping[float, float] = MappingProxyType({f: v / 1000.0 for f, v in _WK_TABLE_X1000})
+
+
+def _analog_sections(
+    omegas: tuple[float, float, float, float, float, float],
+    p: WeightingParams,
+    *,
+    include_low_pass: bool,
+) -> list[tuple[list[float], list[float]]]:
+    """Return the weighting as (num, den) polynomials in s, one per factor of Eq 4.1.
+
+    ``omegas`` are (ω1, ω2, ω3, ω4, ω5, ω6) in rad/s; the digital design passes
+    prewarped values here, the continuous functions the true ones.
+    """
+    w1, w2, w3, w4, w5, w6 = omegas
+    sections = [([1.0, 0.0, 0.0], [1.0, math.sqrt(2.0) * w1, w1 * w1])]  # H_h, Eq 4.2
+    if include_low_pass:
+        sections.append(([w2 * w2], [1.0, math.sqrt(2.0) * w2, w2 * w2]))  # H_l, Eq 4.3
+    # H_t (Eq 4.4) multiplied through by ω4²: (ω4²/ω3 s + ω4²) / (s² + ω4/Q4 s + ω4²).
+    sections.append(([w4 * w4 / w3, w4 * w4], [1.0, w4 / p.q4, w4 * w4]))
+    # H_s (Eq 4.5): the (ω5/ω6)² factor cancels the ω6²/ω5² of the monic quadratics.
+    sections.append(([1.0, w5 / p.q5, w5 * w5], [1.0, w6 / p.q6, w6 * w6]))
+    return sections
+
+
+def _true_omegas(p: WeightingParams) -> tuple[float, float, float, float, float, float]:
+    return tuple(_TWO_PI * f for f in (p.f1, p.f2, p.f3, p.f4, p.f5, p.f6))  # type: ignore[return-value]
+
+
+def wk_coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Numerator and denominator of the continuous W_k weighting H(s), Eq 4.1.
+
+    Returns
+    -------
+    num : ndarray, shape (6,)
+        Numerator coefficients in s (s in rad/s), highest power first (degree 5).
+    den : ndarray, shape (9,)
+        Denominator coefficients, highest power first (degree 8, monic).
+
+    Notes
+    -----
+    The expanded polynomials span many decades (ω2² ≈ 3.9e5); for magnitudes use
+    :func:`wk_magnitude`, which evaluates the factors separately.
+    """
+    num = np.array([1.0])
+    den = np.array([1.0])
+    for b, a in _analog_sections(_true_omegas(WK_PARAMS), WK_PARAMS, include_low_pass=True):
+        num = np.polymul(num, b)
+        den = np.polymul(den, a)
+    return num, den
+
+
+def wk_transfer_function() -> control.TransferFunction:
+    """The continuous W_k weighting H(s) = H_h H_l H_t H_s (Eq 4.1-4.5) as a transfer function.
+
+    Returns
+    -------
+    control.TransferFunction
+        Continuous-time, input and output in m/s² (the weighting is dimensionless),
+        s in rad/s; same polynomials as :func:`wk_coefficients`.
+    """
+    num, den = wk_coefficients()
+    return control.TransferFunction(num, den)
+
+
+def wk_magnitude(freq_hz: ArrayLike) -> NDArray[np.float64]:
+    """|W_k(j 2π f)|, the ISO 2631-1 W_k weighting factor at each frequency.
+
+    Parameters
+    ----------
+    freq_hz : array_like, any shape
+        Frequencies in Hz (finite; the sign is irrelevant, |H(-jω)| = |H(jω)|).
+
+    Returns
+    -------
+    ndarray, same shape as ``freq_hz``
+        Dimensionless weighting factors; 0 at 0 Hz, about 1.05 at its 6.3 Hz peak.
+
+    Raises
+    ------
+    InputError
+        If any frequency is not a finite number.
+    """
+    f = _as_float_array(freq_hz, "freq_hz")
+    s = 1j * _TWO_PI * f
+    h = np.ones_like(s)
+    # Factor by factor, so no polynomial of degree 8 is evaluated at s ~ 1e3 rad/s.
+    for b, a in _analog_sections(_true_omegas(WK_PARAMS), WK_PARAMS, include_low_pass=True):
+        h = h * np.polyval(b, s) / np.polyval(a, s)
+    return np.abs(h)
+
+
+# ---------------------------------------------------------------------------------------
+# The digital weighting filter and the weighted measures
+# ---------------------------------------------------------------------------------------
+
+
+def _drops_low_pass(fs_hz: float) -> bool:
+    # A digital filter only represents 0..fs/2. The 100 Hz band limit H_l can only be
+    # mapped when it lies well below Nyquist: with per-section prewarping its corner is
+    # undefined at fs/2 <= f2, and for f2 < fs/2 <= 2 f2 the bilinear frequency
+    # compression makes the mapped low pass cut far too early. Measured max error on
+    # 0.5-80 Hz with H_l dropped / kept: fs = 400 Hz 2.9 % / 9.0 %, 500 Hz 8.7 % / 5.7 %,
+    # 1 kHz 16 % / 1.4 %; so drop it for fs/2 <= 2 f2 (fs <= 400 Hz).
+    return fs_hz / 2.0 <= 2.0 * WK_PARAMS.f2
+
+
+@lru_cache(maxsize=32)
+def _wk_sos_cached(fs_hz: float) -> NDArray[np.float64]:
+    p = WK_PARAMS
+    include_low_pass = not _drops_low_pass(fs_hz)
+    # Prewarp every corner frequency to itself (ω -> 2 fs tan(ω / 2 fs)) rather than the
+    # whole filter at one frequency: each factor then keeps its corner where Table 4.1
+    # puts it. At fs = 100 Hz this gave max error 0.46 % on 0.5-10 Hz and 8.2 % on
+    # 0.5-20 Hz, against 0.78 % and 12.1 % for one prewarp at 5 Hz and 1.0 % and 12.8 %
+    # for none.
+    omegas = tuple(
+        2.0 * fs_hz * math.tan(w / (2.0 * fs_hz)) if w < math.pi * fs_hz else w
+        for w in _true_omegas(p)
+    )
+    rows = []
+    for b, a in _analog_sections(omegas, p, include_low_pass=include_low_pass):  # type: ignore[arg-type]
+        bz, az = scipy.signal.bilinear(b, a, fs=fs_hz)
+        bz = np.concatenate([bz, np.zeros(3 - bz.size)])
+        az = np.concatenate([az, np.zeros(3 - az.size)])
+        rows.append(np.concatenate([bz / az[0], az / az[0]]))
+    sos = np.array(rows)
+    sos.setflags(write=False)
+    return sos
+
+
+def wk_sos(fs_hz: float) -> NDArray[np.float64]:
+    """Second-order sections of the digital W_k filter used by ``wk_filter(method="bilinear")``.
+
+    Parameters
+    ----------
+    fs_hz : float
+        Sampling rate in Hz, > 2·f4 = 25 Hz (the a–v transition must lie below Nyquist).
+
+    Returns
+    -------
+    ndarray, shape (n_sections, 6)
+        ``scipy.signal`` SOS rows ``[b0, b1, b2, 1, a1, a2]``: 3 sections for
+        fs <= 400 Hz (H_l dropped), 4 above. A fresh writable copy.
+
+    Notes
+    -----
+    See :func:`wk_filter` for the design and its measured error.
+    """
+    fs = _check_fs(fs_hz)
+    _check_bilinear_fs(fs)
+    return np.array(_wk_sos_cached(fs))
+
+
+def wk_filter(accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear") -> NDArray[np.float64]:
+    """Apply the ISO 2631-1 W_k weighting to a sampled acceleration, giving a_w(t).
+
+    Parameters
+    ----------
+    accel : array_like, shape (..., n_samples)
+        Acceleration in m/s², time along the last axis, uniformly sampled, n_samples >= 2.
+    fs_hz : float
+        Sampling rate in Hz, > 0 (> 25 Hz for ``"bilinear"``).
+    method : {"bilinear", "fft"}, keyword-only
+        ``"bilinear"``: causal digital IIR filter, as a measuring instrument would run
+        it; zero initial state. ``"fft"``: zero-phase weighting by |W_k| in the frequency
+        domain (rfft · :func:`wk_magnitude` · irfft), exact in magnitude at every bin.
+
+    Returns
+    -------
+    ndarray, same shape as ``accel``
+        Weighted acceleration a_w(t) in m/s².
+
+    Raises
+    ------
+    InputError
+        For ``fs_hz <= 0`` or non-finite, ``fs_hz <= 25`` with ``"bilinear"``, empty,
+        scalar or non-finite data, or an unknown ``method``.
+
+    Notes
+    -----
+    **Bilinear design.** Each factor of Eq 4.1 is mapped by the bilinear transform with
+    its own corner frequency prewarped, and run as second-order sections
+    (``scipy.signal.sosfilt``), which stays accurate where an expanded degree-8
+    polynomial would not.
+
+    **Band limit.** A digital filter represents only 0..fs/2. At the 100 Hz controller
+    rate Nyquist is 50 Hz, below the 100 Hz corner of H_l, so H_l is dropped whenever
+    fs/2 <= 2·f2 (fs <= 400 Hz), and kept (prewarped) above. Dropping it costs at most
+    1.3 % (|H_l| = 0.987 at 40 Hz), far less than mapping it would.
+
+    **Measured error at fs = 100 Hz**, max over a log-spaced grid of the relative error
+    |H_d(e^{j2πf/fs})| / |W_k(j2πf)| - 1: 0.46 % on 0.5-10 Hz (between -0.46 % and
+    +0.44 %), 8.2 % on 0.5-20 Hz (low, at 20 Hz), 57 % on 0.5-40 Hz (low, at 40 Hz); at
+    1, 2, 4, 8, 16 Hz: -0.39, -0.46, -0.03, +0.27, -2.8 %. The error above ~10 Hz is the
+    bilinear map squeezing the whole response above 12.5 Hz into 12.5-50 Hz; it is not
+    a defect that a better prewarp can fix. On 0.5-80 Hz the error falls to 2.9 % at
+    fs = 400 Hz and 1.4 % at 1 kHz. Use ``"fft"`` at 100 Hz when content above ~10 Hz
+    matters and causality does not.
+
+    **FFT method.** The record is treated as one period of a periodic signal: a jump
+    between its first and last sample leaks a little broadband energy. The mean is
+    removed implicitly, since |W_k(0)| = 0.
+    """
+    x = _as_signal(accel, "accel")
+    fs = _check_fs(fs_hz)
+    m = _check_method(method)
+    if m == "bilinear":
+        _check_bilinear_fs(fs)
+        # sosfilt wants a writable buffer; the cached design is read-only, copy 18 numbers.
+        return scipy.signal.sosfilt(np.array(_wk_sos_cached(fs)), x, axis=-1)
+    n = x.shape[-1]
+    spectrum = np.fft.rfft(x, axis=-1)
+    weights = wk_magnitude(np.fft.rfftfreq(n, d=1.0 / fs))
+    return np.fft.irfft(spectrum * weights, n=n, axis=-1)
+
+
+def _weighted(accel: ArrayLike, fs_hz: float, method: Method, weighted: bool) -> tuple[NDArray[np.float64], float]:
+    fs = _check_fs(fs_hz)
+    if weighted:
+        _check_method(method)  # still reject a typo, even when it would not be used
+        return _as_signal(accel, "accel"), fs
+    return wk_filter(accel, fs, method=method), fs
+
+
+def _scalar_or_array(v: NDArray[np.float64]) -> float | NDArray[np.float64]:
+    return float(v) if v.ndim == 0 else v
+
+
+def weighted_rms(
+    accel: ArrayLike, fs_hz: float, *, method: Method = "fft", weighted: bool = False
+) -> float | NDArray[np.float64]:
+    """Frequency-weighted RMS acceleration a_w, Eq 4.6 (ISO 2631-1 §6.1).
+
+    Parameters
+    ----------
+    accel : array_like, shape (..., n_samples)
+        Acceleration in m/s², time along the last axis.
+    fs_hz : float
+        Sampling rate in Hz, > 0.
+    method : {"fft", "bilinear"}, keyword-only
+        Weighting method, see :func:`wk_filter`. Default ``"fft"``: the RMS ignores
+        phase, and the frequency-domain weighting is exact in magnitude where the
+        100 Hz bilinear filter is 3-57 % low on 16-40 Hz.
+    weighted : bool, keyword-only
+        True if ``accel`` is already a_w(t): skip the weighting.
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        a_w = sqrt(mean(a_w(t)²)) in m/s² over the whole record (float for 1-D input).
+    """
+    aw, _ = _weighted(accel, fs_hz, method, weighted)
+    return _scalar_or_array(np.sqrt(np.mean(aw * aw, axis=-1)))
+
+
+def vdv(
+    accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear", weighted: bool = False
+) -> float | NDArray[np.float64]:
+    """Fourth-power vibration dose value, ISO 2631-1 §6.3.2: (∫ a_w⁴ dt)^(1/4).
+
+    Parameters
+    ----------
+    accel : array_like, shape (..., n_samples)
+        Acceleration in m/s², time along the last axis.
+    fs_hz : float
+        Sampling rate in Hz, > 0; the integral is the sum times 1/fs.
+    method : {"bilinear", "fft"}, keyword-only
+        Weighting method. Default ``"bilinear"``: the VDV is dominated by peaks, which
+        depend on phase, and ISO defines it on the causally weighted time history.
+    weighted : bool, keyword-only
+        True if ``accel`` is already a_w(t).
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        VDV in m/s^1.75 (float for 1-D input).
+    """
+    aw, fs = _weighted(accel, fs_hz, method, weighted)
+    return _scalar_or_array((np.sum(aw**4, axis=-1) / fs) ** 0.25)
+
+
+def crest_factor(
+    accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear", weighted: bool = False
+) -> float | NDArray[np.float64]:
+    """Crest factor, ISO 2631-1 §6.2.1: max |a_w(t)| / a_w (RMS) of the weighted signal.
+
+    Parameters
+    ----------
+    accel : array_like, shape (..., n_samples)
+        Acceleration in m/s², time along the last axis.
+    fs_hz : float
+        Sampling rate in Hz, > 0.
+    method : {"bilinear", "fft"}, keyword-only
+        Weighting method; default ``"bilinear"`` for the same reason as :func:`vdv`.
+    weighted : bool, keyword-only
+        True if ``accel`` is already a_w(t).
+
+    Returns
+    -------
+    float or ndarray of shape (...)
+        Dimensionless crest factor (√2 for a sine; ISO 2631-1 says the basic RMS method
+        suffices up to 9).
+
+    Raises
+    ------
+    InputError
+        If a weighted signal is identically zero (the ratio is undefined).
+    """
+    aw, _ = _weighted(accel, fs_hz, method, weighted)
+    rms = np.sqrt(np.mean(aw * aw, axis=-1))
+    if np.any(rms == 0.0):
+        raise InputError("accel", "a signal whose weighted RMS is 0", "a signal with non-zero weighted RMS")
+    return _scalar_or_array(np.max(np.abs(aw), axis=-1) / rms)
+
+
+# ---------------------------------------------------------------------------------------
+# ISO 2631-1:1985 comfort boundaries (thesis Tables 4.2, 4.3)
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ComfortBoundaryTable:
+    """A tabulated comfort boundary: values at frequency nodes, one column per exposure.
+
+    Attributes
+    ----------
+    freq_hz : tuple of float, shape (n_nodes,)
+        Frequency nodes in Hz, strictly increasing.
+    values : Mapping[str, tuple of float]
+        Exposure name ("1h", ...) -> boundary value at each node, in ``unit``.
+    unit : str
+        Unit of the values.
+    source : str
+        Where the numbers come from.
+    """
+
+    freq_hz: tuple[float, ...]
+    values: Mapping[str, tuple[float, ...]]
+    unit: str
+    source: str
+
+    def __post_init__(self) -> None:
+        # Frozen and read-only all the way down: a module constant must not be editable.
+        object.__setattr__(self, "values", MappingProxyType(dict(self.values)))
+        if any(b <= a for a, b in zip(self.freq_hz, self.freq_hz[1:])):
+            raise ValueError("freq_hz nodes must be strictly increasing")
+        for name, col in self.values.items():
+            if len(col) != len(self.freq_hz) or any(v <= 0 for v in col):
+                raise ValueError(f"column {name!r} must have one positive value per node")
+
+
+#: Thesis Table 4.2 (ISO 2631-1:1985): limiting RMS vertical acceleration in m/s².
+ISO2631_1985_RMS_BOUNDARY = ComfortBoundaryTable(
+    freq_hz=(1.0, 4.0, 8.0, 80.0),
+    values={
+        "1min": (1.778, 0.889, 0.889, 8.89),
+        "16min": (1.349, 0.673, 0.673, 6.73),
+        "25min": (1.127, 0.571, 0.571, 5.71),
+        "1h": (0.749, 0.375, 0.375, 3.75),
+        "2.5h": (0.444, 0.225, 0.225, 2.25),
+        "4h": (0.337, 0.168, 0.168, 1.68),
+        "8h": (0.2, 0.1, 0.1, 1.0),
+    },
+    unit="m/s^2",
+    source="thesis Table 4.2 (ISO 2631-1:1985 comfort boundaries, vertical vibration)",
+)
+
+#: Thesis Table 4.3 (ISO 2631-1:1985): limiting acceleration PSD. The thesis header says
+#: (m/s²)²; a PSD is per Hz, so the unit is (m/s²)²/Hz.
+ISO2631_1985_PSD_BOUNDARY = ComfortBoundaryTable(
+    freq_hz=(1.0, 4.0, 8.0, 80.0),
+    values={
+        "1h": (2.42, 0.152, 0.076, 0.757),
+        "4h": (0.489, 0.031, 0.015, 0.153),
+        "8h": (0.173, 0.011, 0.005, 0.054),
+    },
+    unit="(m/s^2)^2/Hz",
+    source="thesis Table 4.3 (ISO 2631-1:1985 comfort boundaries, vertical vibration, PSD)",
+)
+
+
+def _boundary(table: ComfortBoundaryTable, freq_hz: ArrayLike, exposure: str) -> NDArray[np.float64]:
+    if not isinstance(exposure, str) or exposure not in table.values:
+        raise InputError("exposure", exposure, "one of " + ", ".join(repr(k) for k in table.values))
+    f = _as_float_array(freq_hz, "freq_hz")
+    nodes = np.asarray(table.freq_hz)
+    vals = np.asarray(table.values[exposure])
+    out = np.full(f.shape, np.nan)
+    inside = (f >= nodes[0]) & (f <= nodes[-1])
+    fi = f[inside]
+    # Segment i holds nodes[i] <= f < nodes[i+1]; the last node gets its own index with
+    # slope 0, so every node returns its table value exactly (v_i · 1^k = v_i).
+    i = np.searchsorted(nodes, fi, side="right") - 1
+    slopes = np.append(np.diff(np.log(vals)) / np.diff(np.log(nodes)), 0.0)
+    # The 1985 boundaries are straight lines on log-log axes between the nodes, i.e.
+    # power laws v = v_i (f / f_i)^k_i.
+    out[inside] = vals[i] * (fi / nodes[i]) ** slopes[i]
+    return out
+
+
+def comfort_rms_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float64]:
+    """ISO 2631-1:1985 comfort boundary for RMS vertical acceleration (thesis Table 4.2).
+
+    Parameters
+    ----------
+    freq_hz : array_like, any shape
+        Frequencies in Hz.
+    exposure : str
+        One of "1min", "16min", "25min", "1h", "2.5h", "4h", "8h".
+
+    Returns
+    -------
+    ndarray, same shape as ``freq_hz``
+        Limiting RMS acceleration in m/s²; NaN outside 1-80 Hz, where the boundaries are
+        not defined. Between the 1, 4, 8, 80 Hz nodes the boundary is linear on log-log
+        axes (the 1985 boundaries are straight lines there); at the nodes it is the table
+        value exactly.
+
+    Raises
+    ------
+    InputError
+        For an unknown exposure (the message lists the allowed ones) or non-finite
+        frequencies.
+    """
+    return _boundary(ISO2631_1985_RMS_BOUNDARY, freq_hz, exposure)
+
+
+def comfort_psd_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float64]:
+    """ISO 2631-1:1985 comfort boundary for the acceleration PSD (thesis Table 4.3).
+
+    Parameters
+    ----------
+    freq_hz : array_like, any shape
+        Frequencies in Hz.
+    exposure : str
+        One of "1h", "4h", "8h".
+
+    Returns
+    -------
+    ndarray, same shape as ``freq_hz``
+        Limiting PSD in (m/s²)²/Hz; NaN outside 1-80 Hz, log-log linear between the
+        nodes, exact at the nodes (as :func:`comfort_rms_boundary`).
+
+    Raises
+    ------
+    InputError
+        For an unknown exposure or non-finite frequencies.
+    """
+    return _boundary(ISO2631_1985_PSD_BOUNDARY, freq_hz, exposure)
+
+
+def _check_psd_pair(freq_hz: ArrayLike, psd: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    f = _as_float_array(freq_hz, "freq_hz")
+    p = _as_float_array(psd, "psd")
+    if f.ndim != 1 or p.shape != f.shape:
+        raise InputError("psd", f"shape {p.shape} with freq_hz shape {f.shape}", "1-D arrays of equal shape")
+    if np.any(p < 0):
+        raise InputError("psd", float(p.min()), "values >= 0 (a PSD is non-negative)")
+    return f, p
+
+
+def psd_meets_boundary(freq_hz: ArrayLike, psd: ArrayLike, exposure: str) -> bool:
+    """Whether an acceleration PSD is at or under a 1985 comfort boundary over 1-80 Hz.
+
+    Parameters
+    ----------
+    freq_hz : array_like, shape (n,)
+        Frequencies in Hz at which the PSD is sampled.
+    psd : array_like, shape (n,)
+        Acceleration PSD in (m/s²)²/Hz, >= 0.
+    exposure : str
+        "1h", "4h" or "8h".
+
+    Returns
+    -------
+    bool
+        True if ``psd <= comfort_psd_boundary(f, exposure)`` at every sampled f in
+        [1, 80] Hz. Samples outside 1-80 Hz are ignored (no boundary is defined there);
+        only the sampled frequencies are checked, no interpolation between them.
+
+    Raises
+    ------
+    InputError
+        For an unknown exposure, mismatched shapes, negative or non-finite values, or no
+        sample in 1-80 Hz (a check over nothing would pass vacuously).
+    """
+    f, p = _check_psd_pair(freq_hz, psd)
+    limit = comfort_psd_boundary(f, exposure)
+    inside = ~np.isnan(limit)
+    if not np.any(inside):
+        raise InputError("freq_hz", f"range [{f.min():g}, {f.max():g}] Hz", "at least one frequency in [1, 80] Hz")
+    return bool(np.all(p[inside] <= limit[inside]))
+
+
+def best_boundary_met(freq_hz: ArrayLike, psd: ArrayLike) -> str | None:
+    """The strictest 1985 PSD comfort boundary ("8h", then "4h", then "1h") the PSD meets.
+
+    Parameters
+    ----------
+    freq_hz : array_like, shape (n,)
+        Frequencies in Hz.
+    psd : array_like, shape (n,)
+        Acceleration PSD in (m/s²)²/Hz.
+
+    Returns
+    -------
+    str or None
+        "8h", "4h" or "1h" (longer exposure = lower boundary = stricter), or None if the
+        PSD exceeds even the 1 h boundary somewhere in 1-80 Hz.
+    """
+    for exposure in ("8h", "4h", "1h"):
+        if psd_meets_boundary(freq_hz, psd, exposure):
+            return exposure
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# ISO 2631-1:1997 Annex C comfort scale (thesis Figure 4.2)
+# ---------------------------------------------------------------------------------------
+
+#: ISO 2631-1:1997 Annex C (C.2.3) reactions to a_w in public transport, as
+#: (label, lower, upper) in m/s², bounds inclusive except the open ends "less than 0.315"
+#: and "greater than 2". The ranges overlap as in the standard. Thesis Figure 4.2 shows
+#: this scale (its text rounds the first limit to 0.25 m/s²; the standard says 0.315).
+COMFORT_SCALE: tuple[tuple[str, float, float], ...] = (
+    ("not uncomfortable", 0.0, 0.315),
+    ("a little uncomfortable", 0.315, 0.63),
+    ("fairly uncomfortable", 0.5, 1.0),
+    ("uncomfortable", 0.8, 1.6),
+    ("very uncomfortable", 1.25, 2.5),
+    ("extremely uncomfortable", 2.0, math.inf),
+)
+
+
+def comfort_scale(a_w_rms: float) -> list[str]:
+    """Labels of the ISO 2631-1 Annex C comfort scale that apply to a weighted RMS.
+
+    Parameters
+    ----------
+    a_w_rms : float
+        Frequency-weighted RMS acceleration in m/s², finite and >= 0.
+
+    Returns
+    -------
+    list of str
+        Every label whose range holds the value, mildest first; one or two labels, since
+        the ranges overlap (0.6 m/s² is both "a little" and "fairly uncomfortable").
+        "not uncomfortable" is a_w < 0.315, "extremely uncomfortable" a_w > 2; the other
+        ranges include their ends.
+
+    Raises
+    ------
+    InputError
+        If ``a_w_rms`` is not a finite number >= 0.
+    """
+    a = check_range("a_w_rms", _plain_number(a_w_rms), 0.0, math.inf, high_inclusive=False, unit="m/s^2")
+    labels = []
+    for label, low, high in COMFORT_SCALE:
+        if label == "not uncomfortable":
+            hit = a < high
+        elif label == "extremely uncomfortable":
+            hit = a > low
+        else:
+            hit = low <= a <= high
+        if hit:
+            labels.append(label)
+    return labels
+
+
+# ---------------------------------------------------------------------------------------
+# PSD helpers
+# ---------------------------------------------------------------------------------------
+
+
+def welch_psd(
+    signal: ArrayLike, fs_hz: float, *, nperseg: int | None = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """One-sided PSD by Welch's method with a Hann window (``scipy.signal.welch``).
+
+    Parameters
+    ----------
+    signal : array_like, shape (..., n_samples)
+        Sampled signal, time along the last axis, in any unit U (m/s² for SMA).
+    fs_hz : float
+        Sampling rate in Hz, > 0.
+    nperseg : int, optional, keyword-only
+        Segment length in samples, 2 <= nperseg <= n_samples; default min(256, n_samples)
+        (scipy's default, shortened for short records). Segments overlap by half.
+
+    Returns
+    -------
+    freq_hz : ndarray, shape (nperseg // 2 + 1,)
+        Frequencies in Hz, 0 to fs/2, spacing fs/nperseg.
+    psd : ndarray, shape (..., nperseg // 2 + 1)
+        One-sided PSD in U²/Hz ((m/s²)²/Hz for SMA). Each segment's mean is removed, so
+        ``rms_from_psd(freq_hz, psd)`` is the RMS about the mean.
+    """
+    x = _as_signal(signal, "signal")
+    fs = _check_fs(fs_hz)
+    n = x.shape[-1]
+    if nperseg is None:
+        seg = min(256, n)
+    else:
+        if isinstance(nperseg, bool) or not isinstance(nperseg, (int, np.integer)) or not 2 <= nperseg <= n:
+            raise InputError("nperseg", nperseg, f"an integer in [2, {n}] (the record length)")
+        seg = int(nperseg)
+    f, p = scipy.signal.welch(
+        x, fs=fs, window="hann", nperseg=seg, detrend="constant", return_onesided=True, scaling="density", axis=-1
+    )
+    return f, p
+
+
+def rms_from_psd(freq_hz: ArrayLike, psd: ArrayLike) -> float:
+    """RMS from a one-sided PSD by trapezoidal integration: sqrt(∫ S(f) df).
+
+    Parameters
+    ----------
+    freq_hz : array_like, shape (n,)
+        Frequencies in Hz, strictly increasing, n >= 2.
+    psd : array_like, shape (n,)
+        One-sided PSD in U²/Hz, >= 0.
+
+    Returns
+    -------
+    float
+        RMS in U over the band spanned by ``freq_hz``.
+    """
+    f, p = _check_psd_pair(freq_hz, psd)
+    if f.size < 2 or np.any(np.diff(f) <= 0):
+        raise InputError("freq_hz", f"{f.size} values", "at least 2 strictly increasing frequencies")
+    return float(np.sqrt(scipy.integrate.trapezoid(p, f)))
+
+
+# ---------------------------------------------------------------------------------------
+# Input checks
+# ---------------------------------------------------------------------------------------
+
+
+def _plain_number(value: Any) -> Any:
+    # check_range accepts Python int/float only; numpy scalars are the same numbers.
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _check_fs(fs_hz: Any) -> float:
+    return check_range(
+        "fs_hz", _plain_number(fs_hz), 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="Hz"
+    )
+
+
+def _check_bilinear_fs(fs: float) -> None:
+    # Prewarping needs every mapped corner below Nyquist; the highest one kept at any
+    # rate that drops H_l is the 12.5 Hz a-v transition.
+    if fs <= 2.0 * WK_PARAMS.f4:
+        raise InputError("fs_hz", fs, f"> {2.0 * WK_PARAMS.f4:g} Hz for method 'bilinear' (use 'fft' below)")
+
+
+def _check_method(method: Any) -> str:
+    if method not in _METHODS:
+        raise InputError("method", method, " or ".join(repr(m) for m in _METHODS))
+    return method
+
+
+def _as_float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(name, value, "an array of finite real numbers") from None
+    if not np.all(np.isfinite(arr)):
+        raise InputError(name, "non-finite values (NaN or inf)", "finite real numbers")
+    return arr
+
+
+def _as_signal(value: ArrayLike, name: str) -> NDArray[np.float64]:
+    arr = _as_float_array(value, name)
+    if arr.ndim == 0 or arr.shape[-1] < 2:
+        raise InputError(name, f"shape {arr.shape}", "an array with at least 2 samples along its last (time) axis")
+    return arr

@@ -1,0 +1,956 @@
+"""Road profiles h(x) and the inputs both wheels of the half car see.
+
+Road specs are strings as on the command line (``DESIGN.md``)::
+
+    iso:C                       ISO 8608 class C, all defaults
+    iso:C:seed=3                options after the class, separated by ':' or ','
+    iso:D:gen=shape:alpha=0.1   first-order shape filter (Eq 2.12-2.13) instead
+    bump:height=0.05,length=0.5[,start=10]
+    sine:amplitude=0.01,wavelength=5[,start=10]
+    flat
+    file:PATH.csv               two columns x,h [m], optional header row
+
+Options of ``iso:`` specs
+
+``seed=N``
+    Non-negative integer; overrides the ``seed`` argument of :func:`profile`.
+``gen=spectral|shape``
+    Generator, default ``spectral`` (sum of cosines with random phases, band-limited
+    to ``[nmin, nmax]``); ``shape`` is the exact discretisation of the first-order
+    shape filter (an Ornstein-Uhlenbeck process in x).
+``level=mean|lower|upper``
+    Which column of Table 2.2 gives G_d(n0): the geometric mean (default) or the
+    class' lower or upper limit. Sources in this field disagree on which one a "class
+    C road" means, so :meth:`RoadSpec.canonical` always names it.
+``nmin=, nmax=``
+    Band of the spectral generator [cycles/m], default 0.011-2.83 (the spatial
+    frequency range over which ISO 8608 classifies roads: wavelengths 90 m to 0.35 m).
+``alpha=``
+    Breakaway spatial frequency of the shape generator [rad/m], default
+    ``2π·0.011`` (see :class:`ShapeFilterSpectrum`).
+
+``nmin``/``nmax`` belong to the spectral generator and ``alpha`` to the shape
+generator; giving one to the other generator is an error rather than silently ignored.
+
+Conventions: x [m] along the road from the rear wheel's starting point, h [m] up.
+Spatial PSDs are one-sided in n [cycles/m] with unit m³ = m²/(cycles/m); temporal
+PSDs are one-sided in f [Hz] with unit m²/Hz. Bad input raises
+:class:`~halfcar_mj.errors.InputError` naming the parameter, the value and what is
+allowed.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import re
+from dataclasses import dataclass
+from numbers import Integral
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_mj.errors import InputError, check_range
+
+__all__ = [
+    "ISO8608_CLASSES",
+    "ISO8608_N0",
+    "ISO8608_W",
+    "DEFAULT_N_MIN",
+    "DEFAULT_N_MAX",
+    "DEFAULT_ALPHA",
+    "DEFAULT_START_M",
+    "LEVELS",
+    "GENERATORS",
+    "ISO8608Spectrum",
+    "ShapeFilterSpectrum",
+    "RoadSpec",
+    "parse_spec",
+    "profile",
+    "road_height_at",
+    "road_slope_at",
+    "wheel_inputs",
+    "wheel_velocities",
+    "required_length",
+]
+
+#: Table 2.2 (from ISO 8608): geometric mean of G_d(n0) per class [m³].
+#: The lower and upper limits of each class are this value /2 and ×2 (the neighbouring
+#: classes' boundaries); class A has no lower limit, class H no upper limit.
+ISO8608_CLASSES: dict[str, float] = {
+    "A": 16e-6,
+    "B": 64e-6,
+    "C": 256e-6,
+    "D": 1024e-6,
+    "E": 4096e-6,
+    "F": 16384e-6,
+    "G": 65536e-6,
+    "H": 262144e-6,
+}
+#: Reference spatial frequency n0 of Eq 2.10 / ISO 8608 [cycles/m].
+ISO8608_N0 = 0.1
+#: Waviness w of Eq 2.10 (ISO 8608 classification uses w = 2) [-].
+ISO8608_W = 2.0
+#: Default band of the spectral generator [cycles/m] (ISO 8608 classification range).
+DEFAULT_N_MIN = 0.011
+DEFAULT_N_MAX = 2.83
+#: Default breakaway frequency of the shape filter [rad/m]: 2π·DEFAULT_N_MIN, so the
+#: shape filter's corner sits at the spectral generator's lower band edge.
+DEFAULT_ALPHA = 2.0 * math.pi * DEFAULT_N_MIN
+#: Default start of bump and sine roads [m]: 10 m of flat road first so the car is
+#: settled (and the front wheel, one wheelbase ahead, still on flat) when it begins.
+DEFAULT_START_M = 10.0
+#: Table 2.2 columns.
+LEVELS = ("mean", "lower", "upper")
+#: Random road generators.
+GENERATORS = ("spectral", "shape")
+
+_LEVEL_FACTOR = {"lower": 0.5, "mean": 1.0, "upper": 2.0}
+# Guard against accidental huge grids (memory): 5e7 points is 400 MB of float64.
+_MAX_POINTS = 50_000_000
+
+
+def _check_speed(speed_mps: Any) -> float:
+    return check_range("speed_mps", speed_mps, 0.0, math.inf, low_inclusive=False,
+                       high_inclusive=False, unit="m/s")
+
+
+def _iso_gd0(road_class: str, level: str) -> float:
+    """G_d(n0) [m³] of a class at a level of Table 2.2; raises for a missing limit."""
+    if road_class not in ISO8608_CLASSES:
+        raise InputError("road class", road_class, "one of A, B, C, D, E, F, G, H (ISO 8608, Table 2.2)")
+    if level not in LEVELS:
+        raise InputError("road option 'level'", level, "one of mean, lower, upper (Table 2.2 columns)")
+    if road_class == "A" and level == "lower":
+        raise InputError("road option 'level'", level,
+                         "mean or upper for class A (Table 2.2 gives class A no lower limit)")
+    if road_class == "H" and level == "upper":
+        raise InputError("road option 'level'", level,
+                         "mean or lower for class H (Table 2.2 gives class H no upper limit)")
+    return ISO8608_CLASSES[road_class] * _LEVEL_FACTOR[level]
+
+
+# --------------------------------------------------------------------------------------
+# Spectra
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ISO8608Spectrum:
+    """ISO 8608 displacement PSD of one road class (Eq 2.10 with w = 2, n0 = 0.1).
+
+    G_d(n) = G_d(n0)·(n/n0)^(-2) for n_min <= n <= n_max, 0 outside.
+
+    Parameters
+    ----------
+    road_class : str
+        "A" .. "H" (Table 2.2).
+    level : str
+        "mean" (geometric mean, default), "lower" or "upper" limit of the class.
+    n_min, n_max : float
+        Band [cycles/m]; the default (0, inf) is the unbounded power law, whose
+        variance is infinite. 0 <= n_min < n_max <= inf.
+    """
+
+    road_class: str
+    level: str = "mean"
+    n_min: float = 0.0
+    n_max: float = math.inf
+
+    def __post_init__(self) -> None:
+        _iso_gd0(self.road_class, self.level)
+        n_min = check_range("n_min", self.n_min, 0.0, math.inf, high_inclusive=False, unit="cycles/m")
+        if isinstance(self.n_max, (int, float)) and not isinstance(self.n_max, bool) and self.n_max == math.inf:
+            n_max = math.inf
+        else:
+            n_max = check_range("n_max", self.n_max, 0.0, math.inf, low_inclusive=False,
+                                high_inclusive=False, unit="cycles/m")
+        if not n_min < n_max:
+            raise InputError("n_max", self.n_max, f"> n_min = {n_min:g} cycles/m")
+        object.__setattr__(self, "n_min", n_min)
+        object.__setattr__(self, "n_max", n_max)
+
+    @property
+    def gd0(self) -> float:
+        """G_d(n0) [m³] for this class and level (Table 2.2)."""
+        return _iso_gd0(self.road_class, self.level)
+
+    @property
+    def band_limited(self) -> bool:
+        """True when the band is narrower than (0, inf)."""
+        return self.n_min > 0.0 or self.n_max < math.inf
+
+    def psd(self, n: Any) -> np.ndarray:
+        """One-sided spatial displacement PSD G_d(n).
+
+        Parameters
+        ----------
+        n : array_like
+            Spatial frequency [cycles/m], any shape.
+
+        Returns
+        -------
+        ndarray, same shape as ``n``
+            [m³ = m²/(cycles/m)]; 0 outside [n_min, n_max] and for n < 0; inf at n = 0
+            when n_min = 0.
+        """
+        n = np.asarray(n, dtype=float)
+        inside = (n >= self.n_min) & (n <= self.n_max) & (n >= 0.0)
+        with np.errstate(divide="ignore"):
+            g = self.gd0 * (n / ISO8608_N0) ** (-ISO8608_W)
+        return np.where(inside, g, 0.0)
+
+    def integral(self, n_lo: Any, n_hi: Any) -> np.ndarray:
+        """∫ G_d(n) dn over [n_lo, n_hi] ∩ [n_min, n_max] [m²] (elementwise).
+
+        With w = 2 the antiderivative is −G_d(n0)·n0²/n.
+        """
+        lo = np.maximum(np.asarray(n_lo, dtype=float), self.n_min)
+        hi = np.minimum(np.asarray(n_hi, dtype=float), self.n_max)
+        c = self.gd0 * ISO8608_N0**2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            val = c * (1.0 / lo - 1.0 / hi)
+        return np.where(hi > lo, val, 0.0)
+
+    def variance(self) -> float:
+        """Variance of the road height over the band, ∫ G_d dn [m²] (inf if n_min = 0)."""
+        if self.n_min == 0.0:
+            return math.inf
+        return float(self.integral(self.n_min, self.n_max))
+
+    def temporal_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
+        """One-sided PSD of the road height under a wheel at speed V: G_d(f/V)/V.
+
+        Parameters
+        ----------
+        f_hz : array_like
+            Temporal frequency [Hz], any shape.
+        speed_mps : float
+            Forward speed V > 0 [m/s].
+
+        Returns
+        -------
+        ndarray, same shape as ``f_hz``
+            [m²/Hz]
+        """
+        v = _check_speed(speed_mps)
+        return self.psd(np.asarray(f_hz, dtype=float) / v) / v
+
+    def velocity_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
+        """One-sided PSD of the road velocity ż0 under a wheel, (2πf)²·G_d(f/V)/V.
+
+        Returns
+        -------
+        ndarray, same shape as ``f_hz``
+            [(m/s)²/Hz]
+        """
+        f = np.asarray(f_hz, dtype=float)
+        with np.errstate(invalid="ignore"):
+            out = (2.0 * math.pi * f) ** 2 * self.temporal_psd(f, speed_mps)
+        # With w = 2 the velocity PSD is white, (2π)²·G_d(n0)·n0²·V; at f = 0 in an
+        # unbounded band the product above is 0·inf, so use that limit there.
+        if self.n_min == 0.0:
+            white = (2.0 * math.pi) ** 2 * self.gd0 * ISO8608_N0**2 * float(speed_mps)
+            out = np.where(f == 0.0, white, out)
+        return out
+
+
+@dataclass(frozen=True)
+class ShapeFilterSpectrum:
+    r"""First-order shape filter road spectrum (Eq 2.12-2.13).
+
+    S(Ω) = (2ασ²/π) / (α² + Ω²), one-sided in the spatial angular frequency
+    Ω [rad/m], so ∫₀^∞ S dΩ = σ². Per cycles/m (n = Ω/2π, S dΩ = G dn):
+    G(n) = 2π·S(2πn) [m³]. In time at speed V (Eq 2.13) it is the output of
+    ż0 = −αV z0 + w with white noise of intensity 2αVσ²: an Ornstein-Uhlenbeck
+    process with variance σ² and correlation length 1/α.
+
+    **Mapping from an ISO class** (:meth:`from_iso`). ISO 8608 per rad/m: with
+    Ω = 2πn, Φ(Ω) = G_d(n)/(2π) = G_d(n0)·n0²/(2π n²) = G_d(n0)·n0²·2π/Ω².
+    The shape filter for Ω >> α is S(Ω) ≈ (2ασ²/π)/Ω². Matching the two
+    high-frequency asymptotes, 2ασ²/π = 2π·G_d(n0)·n0², gives
+
+        α·σ² = π²·G_d(n0)·n0²,   i.e.   σ² = π²·G_d(n0)·n0² / α.
+
+    α is free; the default α = 2π·0.011 rad/m puts the breakaway n_b = α/2π at the
+    spectral generator's lower band edge 0.011 cycles/m. Then
+    G(n)/G_d(n) = n²/(n² + n_b²): −50 % at n = 0.011, −4.6 % at n = 0.05 cycles/m
+    (1/(1 + 0.22²) = 0.954), −1.2 % at 0.1; below n_b the shape filter stays finite
+    (variance σ², e.g. 3.66e-4 m² for class C mean) where Eq 2.10 diverges.
+
+    Parameters
+    ----------
+    alpha : float
+        Breakaway spatial frequency α > 0 [rad/m].
+    sigma2 : float
+        Variance σ² > 0 of the road height [m²].
+    """
+
+    alpha: float
+    sigma2: float
+
+    def __post_init__(self) -> None:
+        a = check_range("alpha", self.alpha, 0.0, math.inf, low_inclusive=False,
+                        high_inclusive=False, unit="rad/m")
+        s = check_range("sigma2", self.sigma2, 0.0, math.inf, low_inclusive=False,
+                        high_inclusive=False, unit="m^2")
+        object.__setattr__(self, "alpha", a)
+        object.__setattr__(self, "sigma2", s)
+
+    @classmethod
+    def from_iso(cls, road_class: str, level: str = "mean", *, alpha: float = DEFAULT_ALPHA) -> ShapeFilterSpectrum:
+        """Shape filter with the high-frequency asymptote of an ISO 8608 class.
+
+        σ² = π²·G_d(n0)·n0²/α (derivation in the class docstring).
+
+        Parameters
+        ----------
+        road_class : str
+            "A" .. "H".
+        level : str
+            "mean", "lower" or "upper" (Table 2.2).
+        alpha : float
+            Breakaway frequency [rad/m], default :data:`DEFAULT_ALPHA`.
+        """
+        a = check_range("alpha", alpha, 0.0, math.inf, low_inclusive=False,
+                        high_inclusive=False, unit="rad/m")
+        gd0 = _iso_gd0(road_class, level)
+        return cls(alpha=a, sigma2=math.pi**2 * gd0 * ISO8608_N0**2 / a)
+
+    @property
+    def breakaway_n(self) -> float:
+        """Breakaway frequency α/2π [cycles/m]."""
+        return self.alpha / (2.0 * math.pi)
+
+    def psd_angular(self, omega: Any) -> np.ndarray:
+        """S(Ω) of Eq 2.12, one-sided in Ω [rad/m]; returns [m²/(rad/m)], shape of ``omega``."""
+        om = np.asarray(omega, dtype=float)
+        s = (2.0 * self.alpha * self.sigma2 / math.pi) / (self.alpha**2 + om**2)
+        return np.where(om >= 0.0, s, 0.0)
+
+    def psd(self, n: Any) -> np.ndarray:
+        """One-sided spatial PSD G(n) = 2π·S(2πn).
+
+        Parameters
+        ----------
+        n : array_like
+            [cycles/m], any shape.
+
+        Returns
+        -------
+        ndarray, same shape as ``n``
+            [m³]
+        """
+        n = np.asarray(n, dtype=float)
+        return 2.0 * math.pi * self.psd_angular(2.0 * math.pi * n)
+
+    def integral(self, n_lo: Any, n_hi: Any) -> np.ndarray:
+        """∫ G(n) dn over [n_lo, n_hi] ∩ [0, inf) [m²]: (2σ²/π)·[atan(2πn/α)]."""
+        lo = np.maximum(np.asarray(n_lo, dtype=float), 0.0)
+        hi = np.asarray(n_hi, dtype=float)
+        k = 2.0 * math.pi / self.alpha
+        val = (2.0 * self.sigma2 / math.pi) * (np.arctan(k * hi) - np.arctan(k * lo))
+        return np.where(hi > lo, val, 0.0)
+
+    def variance(self) -> float:
+        """σ² [m²]."""
+        return self.sigma2
+
+    def temporal_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
+        """One-sided PSD under a wheel at speed V, G(f/V)/V [m²/Hz], shape of ``f_hz``."""
+        v = _check_speed(speed_mps)
+        return self.psd(np.asarray(f_hz, dtype=float) / v) / v
+
+    def velocity_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
+        """One-sided PSD of the road velocity, (2πf)²·G(f/V)/V [(m/s)²/Hz], shape of ``f_hz``."""
+        f = np.asarray(f_hz, dtype=float)
+        return (2.0 * math.pi * f) ** 2 * self.temporal_psd(f, speed_mps)
+
+
+# --------------------------------------------------------------------------------------
+# Spec parsing
+# --------------------------------------------------------------------------------------
+
+_ROAD_ALLOWED = (
+    "iso:A..H[:seed=N][:gen=spectral|shape][:level=mean|lower|upper][:nmin=F][:nmax=F][:alpha=F], "
+    "bump:height=H,length=L[,start=X0], sine:amplitude=A,wavelength=W[,start=X0], flat, file:PATH.csv"
+)
+_ISO_KEYS = ("seed", "gen", "level", "nmin", "nmax", "alpha")
+_DET_KEYS = {
+    "bump": ("height", "length", "start"),
+    "sine": ("amplitude", "wavelength", "start"),
+}
+_REQUIRED = {"bump": ("height", "length"), "sine": ("amplitude", "wavelength")}
+_SEP = re.compile(r"[:,]")
+
+
+def _fmt(v: Any) -> str:
+    """Shortest round-trip text of a number (10.0 → '10', 0.011 → '0.011')."""
+    if isinstance(v, float):
+        s = repr(v)
+        return s[:-2] if s.endswith(".0") else s
+    return str(v)
+
+
+def _opt_float(key: str, text: str, *, unit: str, positive: bool, nonneg: bool = False) -> float:
+    what = "> 0" if positive else (">= 0" if nonneg else "")
+    allowed = f"a finite number {what} [{unit}]".replace("  ", " ")
+    try:
+        v = float(text)
+    except ValueError:
+        raise InputError(f"road option '{key}'", text, allowed) from None
+    if not math.isfinite(v) or (positive and v <= 0.0) or (nonneg and v < 0.0):
+        raise InputError(f"road option '{key}'", text, allowed)
+    return v
+
+
+def _opt_seed(text: str) -> int:
+    allowed = "a non-negative integer"
+    try:
+        v = int(text)
+    except ValueError:
+        raise InputError("road option 'seed'", text, allowed) from None
+    if v < 0:
+        raise InputError("road option 'seed'", text, allowed)
+    return v
+
+
+def _split_options(kind: str, tokens: list[str], keys: tuple[str, ...], spec: str) -> dict[str, str]:
+    raw: dict[str, str] = {}
+    for tok in tokens:
+        tok = tok.strip()
+        if not tok:
+            raise InputError("road", spec, f"no empty option between separators; {_ROAD_ALLOWED}")
+        if "=" not in tok:
+            raise InputError("road", spec, f"options as key=value after '{kind}:'; {_ROAD_ALLOWED}")
+        key, _, val = tok.partition("=")
+        key, val = key.strip().lower(), val.strip()
+        if key not in keys:
+            raise InputError(f"road option '{key}'", tok, f"for {kind} roads one of {', '.join(keys)}")
+        if key in raw:
+            raise InputError(f"road option '{key}'", tok, "each option at most once")
+        raw[key] = val
+    return raw
+
+
+@dataclass(frozen=True)
+class RoadSpec:
+    """A parsed road spec, with every default resolved.
+
+    Build it with :func:`parse_spec`; ``parse_spec(s.canonical()) == s``.
+
+    Attributes
+    ----------
+    kind : str
+        "iso", "bump", "sine", "flat" or "file".
+    options : tuple of (str, value)
+        Resolved options in canonical order. iso: ``road_class``, ``gen``, ``level``,
+        then ``nmin``, ``nmax`` [cycles/m] (spectral) or ``alpha`` [rad/m] (shape), then
+        ``seed`` only if the spec gave one. bump: ``height``, ``length``, ``start`` [m].
+        sine: ``amplitude``, ``wavelength``, ``start`` [m]. file: ``path``. flat: none.
+    """
+
+    kind: str
+    options: tuple[tuple[str, Any], ...] = ()
+
+    def option(self, key: str, default: Any = None) -> Any:
+        """Value of one option, or ``default`` when absent."""
+        for k, v in self.options:
+            if k == key:
+                return v
+        return default
+
+    @property
+    def seed(self) -> int | None:
+        """Seed given inside the spec (overrides :func:`profile`'s argument), or None."""
+        return self.option("seed")
+
+    def canonical(self) -> str:
+        """Normalised spec naming the road exactly, defaults included.
+
+        Examples: ``iso:C:gen=spectral:level=mean:nmin=0.011:nmax=2.83``,
+        ``iso:D:gen=shape:level=mean:alpha=0.06911503837897544:seed=3``,
+        ``bump:height=0.05,length=0.5,start=10``, ``flat``, ``file:road.csv``.
+        """
+        if self.kind == "flat":
+            return "flat"
+        if self.kind == "file":
+            return f"file:{self.option('path')}"
+        if self.kind == "iso":
+            parts = [f"iso:{self.option('road_class')}"]
+            parts += [f"{k}={_fmt(v)}" for k, v in self.options if k != "road_class"]
+            return ":".join(parts)
+        body = ",".join(f"{k}={_fmt(v)}" for k, v in self.options)
+        return f"{self.kind}:{body}"
+
+    def spectrum(self) -> ISO8608Spectrum | ShapeFilterSpectrum | None:
+        """Spectrum the generated road follows (iso specs), else None.
+
+        ``gen=spectral``: the band-limited :class:`ISO8608Spectrum`;
+        ``gen=shape``: :meth:`ShapeFilterSpectrum.from_iso` with the spec's α.
+        """
+        if self.kind != "iso":
+            return None
+        cls, level = self.option("road_class"), self.option("level")
+        if self.option("gen") == "shape":
+            return ShapeFilterSpectrum.from_iso(cls, level, alpha=self.option("alpha"))
+        return ISO8608Spectrum(cls, level, self.option("nmin"), self.option("nmax"))
+
+    def iso_spectrum(self) -> ISO8608Spectrum | None:
+        """The ISO 8608 target spectrum of an iso spec over its band (both generators), else None.
+
+        For ``gen=shape`` the band is the default 0.011-2.83 cycles/m.
+        """
+        if self.kind != "iso":
+            return None
+        return ISO8608Spectrum(self.option("road_class"), self.option("level"),
+                               self.option("nmin", DEFAULT_N_MIN), self.option("nmax", DEFAULT_N_MAX))
+
+
+def parse_spec(spec: str) -> RoadSpec:
+    """Parse a road spec string (grammar in the module docstring).
+
+    Parameters
+    ----------
+    spec : str
+        E.g. ``"iso:C:seed=3"``, ``"bump:height=0.05,length=0.5"``, ``"flat"``.
+
+    Returns
+    -------
+    RoadSpec
+        With every default resolved.
+
+    Raises
+    ------
+    InputError
+        Unknown kind or class, unknown/duplicated/missing option, non-numeric or
+        non-finite value, non-positive size, a Table 2.2 limit that does not exist,
+        an option that belongs to the other generator.
+    """
+    if not isinstance(spec, str):
+        raise InputError("road", spec, _ROAD_ALLOWED)
+    s = spec.strip()
+    kind, sep, rest = s.partition(":")
+    kind = kind.strip().lower()
+    if kind == "flat":
+        if sep and rest.strip():
+            raise InputError("road", spec, "'flat' takes no options")
+        return RoadSpec("flat")
+    if kind == "file":
+        path = rest.strip()
+        if not path:
+            raise InputError("road", spec, "file:PATH.csv with a non-empty path")
+        return RoadSpec("file", (("path", path),))
+    if kind == "iso":
+        return _parse_iso(spec, rest)
+    if kind in _DET_KEYS:
+        return _parse_deterministic(spec, kind, rest)
+    raise InputError("road", spec, _ROAD_ALLOWED)
+
+
+def _parse_iso(spec: str, rest: str) -> RoadSpec:
+    tokens = _SEP.split(rest) if rest else [""]
+    road_class = tokens[0].strip().upper()
+    if road_class not in ISO8608_CLASSES:
+        raise InputError("road", spec, "iso:CLASS with CLASS one of A, B, C, D, E, F, G, H (ISO 8608, Table 2.2)")
+    raw = _split_options("iso", tokens[1:], _ISO_KEYS, spec)
+    gen = raw.get("gen", "spectral").lower()
+    if gen not in GENERATORS:
+        raise InputError("road option 'gen'", raw["gen"], "spectral or shape")
+    level = raw.get("level", "mean").lower()
+    if level not in LEVELS:
+        raise InputError("road option 'level'", raw["level"], "mean, lower or upper (Table 2.2 columns)")
+    _iso_gd0(road_class, level)  # raises for A/lower and H/upper
+    opts: list[tuple[str, Any]] = [("road_class", road_class), ("gen", gen), ("level", level)]
+    if gen == "spectral":
+        if "alpha" in raw:
+            raise InputError("road option 'alpha'", raw["alpha"], "only with gen=shape")
+        nmin = _opt_float("nmin", raw["nmin"], unit="cycles/m", positive=True) if "nmin" in raw else DEFAULT_N_MIN
+        nmax = _opt_float("nmax", raw["nmax"], unit="cycles/m", positive=True) if "nmax" in raw else DEFAULT_N_MAX
+        if not nmin < nmax:
+            raise InputError("road option 'nmax'", _fmt(nmax), f"> nmin = {_fmt(nmin)} cycles/m")
+        opts += [("nmin", nmin), ("nmax", nmax)]
+    else:
+        for k in ("nmin", "nmax"):
+            if k in raw:
+                raise InputError(f"road option '{k}'", raw[k],
+                                 "only with gen=spectral (the shape filter is not band-limited; set alpha)")
+        alpha = _opt_float("alpha", raw["alpha"], unit="rad/m", positive=True) if "alpha" in raw else DEFAULT_ALPHA
+        opts.append(("alpha", alpha))
+    if "seed" in raw:
+        opts.append(("seed", _opt_seed(raw["seed"])))
+    return RoadSpec("iso", tuple(opts))
+
+
+def _parse_deterministic(spec: str, kind: str, rest: str) -> RoadSpec:
+    keys = _DET_KEYS[kind]
+    tokens = _SEP.split(rest) if rest.strip() else []
+    raw = _split_options(kind, tokens, keys, spec)
+    # Check the values given before reporting a missing key, so "bump:height=abc"
+    # names the bad height rather than the absent length.
+    vals: dict[str, float] = {}
+    for k in keys:
+        if k in raw:
+            vals[k] = _opt_float(k, raw[k], unit="m", positive=(k != "start"), nonneg=(k == "start"))
+    for k in _REQUIRED[kind]:
+        if k not in vals:
+            raise InputError(f"road option '{k}'", "missing", f"{kind} needs {' and '.join(_REQUIRED[kind])} [m]")
+    vals.setdefault("start", DEFAULT_START_M)
+    return RoadSpec(kind, tuple((k, vals[k]) for k in keys))
+
+
+# --------------------------------------------------------------------------------------
+# Generators
+# --------------------------------------------------------------------------------------
+
+
+def _grid(length_m: Any, dx_m: Any) -> np.ndarray:
+    """Uniform grid 0, dx, ..., covering [0, length_m] (last point >= length_m)."""
+    length = check_range("length_m", length_m, 0.0, math.inf, low_inclusive=False,
+                         high_inclusive=False, unit="m")
+    dx = check_range("dx_m", dx_m, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="m")
+    ratio = length / dx
+    # length/dx = 4000.0000000001 should give 4000 intervals, not 4001.
+    n_int = round(ratio)
+    if abs(n_int - ratio) > 1e-9 * max(1.0, ratio):
+        n_int = math.ceil(ratio)
+    n_int = max(n_int, 1)
+    if n_int + 1 > _MAX_POINTS:
+        raise InputError("dx_m", dx_m, f">= length_m/{_MAX_POINTS - 1} = {length / (_MAX_POINTS - 1):g} m "
+                         f"(at most {_MAX_POINTS} grid points)")
+    return np.arange(n_int + 1, dtype=float) * dx
+
+
+def _spectral(spectrum: ISO8608Spectrum, n_points: int, dx: float, rng: np.random.Generator) -> np.ndarray:
+    """Sum of cosines h(x) = Σ A_k cos(2π n_k x + φ_k) on x_j = j·dx, by inverse FFT.
+
+    The frequencies are n_k = k/L_total with L_total = N_fft·dx: the inverse real FFT of
+    c_k = (N_fft/2)·A_k·e^{iφ_k} is exactly Σ_k A_k cos(2π k j/N_fft + φ_k), i.e. the
+    sum of cosines evaluated on the grid. N_fft = n_points unless that makes the
+    resolution Δn = 1/L_total coarser than n_min/2; then the record is padded (and
+    the profile is a window of one period of the padded sum).
+
+    Amplitudes are deterministic: A_k = sqrt(2·P_k), P_k = ∫ G_d over the bin
+    [n_k − Δn/2, n_k + Δn/2] ∩ [n_min, n_max], i.e. sqrt(2·Ḡ_k·Δn) with Ḡ_k the bin
+    average of G_d. Using the bin average instead of G_d(n_k) makes Σ A_k²/2 equal
+    ∫_{n_min}^{n_max} G_d exactly; with G_d ∝ n^-2 and a few bins near n_min the point
+    value would overstate or understate the low-frequency power by tens of percent.
+    Over one full period (no padding) the spatial variance of the profile is then
+    exactly ∫ G_d for every seed. The Nyquist bin (even N_fft) is left empty: a cosine
+    at Nyquist keeps only cos φ of its amplitude. Phases φ_k ~ U[0, 2π), one draw per
+    bin in increasing k.
+    """
+    n_fft = n_points
+    need = math.ceil(2.0 / (spectrum.n_min * dx))  # Δn <= n_min/2
+    if n_fft < need:
+        from scipy.fft import next_fast_len
+
+        n_fft = next_fast_len(need, real=True)
+    dn = 1.0 / (n_fft * dx)
+    k = np.arange(1, (n_fft - 1) // 2 + 1)  # strictly below Nyquist
+    power = spectrum.integral((k - 0.5) * dn, (k + 0.5) * dn)
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=k.size)
+    c = np.zeros(n_fft // 2 + 1, dtype=complex)
+    c[k] = (n_fft / 2.0) * np.sqrt(2.0 * power) * np.exp(1j * phases)
+    return np.fft.irfft(c, n=n_fft)[:n_points]
+
+
+def _shape(spectrum: ShapeFilterSpectrum, n_points: int, dx: float, rng: np.random.Generator) -> np.ndarray:
+    """Exact discretisation of dz/dx = −α z + white noise (variance σ²) on the grid.
+
+    z[k+1] = ρ z[k] + sqrt(σ²(1 − ρ²))·ξ_k with ρ = e^{−α dx}, ξ_k ~ N(0, 1);
+    z[0] ~ N(0, σ²), the stationary law, so the profile has no start-up transient.
+    """
+    from scipy.signal import lfilter
+
+    rho = math.exp(-spectrum.alpha * dx)
+    xi = rng.standard_normal(n_points)
+    z = np.empty(n_points)
+    z[0] = math.sqrt(spectrum.sigma2) * xi[0]
+    if n_points > 1:
+        gain = math.sqrt(spectrum.sigma2 * -math.expm1(-2.0 * spectrum.alpha * dx))
+        # y[j] = gain·ξ[j] + ρ·y[j−1], started from y[−1] = z[0]
+        z[1:], _ = lfilter([gain], [1.0, -rho], xi[1:], zi=[rho * z[0]])
+    return z
+
+
+def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
+    """Read two columns x,h [m]; an optional non-numeric header row; blank lines skipped."""
+    path = Path(path_text)
+    try:
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("road file", path_text, f"a readable CSV file ({type(exc).__name__}: {exc})") from None
+    xs: list[float] = []
+    hs: list[float] = []
+    allowed = "rows of two finite numbers x,h [m], optionally one header row first"
+    data_rows = [(i + 1, r) for i, r in enumerate(rows) if any(c.strip() for c in r)]
+    for j, (line, row) in enumerate(data_rows):
+        try:
+            if len(row) != 2:
+                raise ValueError
+            x, h = float(row[0]), float(row[1])
+        except ValueError:
+            if j == 0 and len(row) == 2:
+                continue  # header row
+            raise InputError(f"road file {path_text} line {line}", ",".join(row), allowed) from None
+        if not (math.isfinite(x) and math.isfinite(h)):
+            raise InputError(f"road file {path_text} line {line}", ",".join(row), allowed)
+        xs.append(x)
+        hs.append(h)
+    if len(xs) < 2:
+        raise InputError("road file", path_text, "at least two data rows x,h [m]")
+    xa, ha = np.array(xs), np.array(hs)
+    bad = np.flatnonzero(np.diff(xa) <= 0.0)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(f"road file {path_text}", f"x = {xa[i]:g} then {xa[i + 1]:g}",
+                         "strictly increasing x")
+    return xa, ha
+
+
+def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Road profile h(x) of a spec on a uniform grid.
+
+    Parameters
+    ----------
+    spec : str or RoadSpec
+        Road spec as on the command line (see module docstring).
+    length_m : float
+        Length to cover, > 0 [m].
+    dx_m : float
+        Grid step, > 0 [m]. The spectral generator needs dx <= 1/(2·nmax) (Nyquist);
+        bump length and sine wavelength must be at least 2·dx.
+    seed : int
+        Non-negative seed of the ``numpy.random.Generator`` for random roads. A
+        ``seed=N`` inside the spec overrides it. Ignored by deterministic roads
+        (still validated). Same seed and arguments → bitwise identical arrays.
+
+    Returns
+    -------
+    x : ndarray, shape (N,)
+        0, dx, ..., (N−1)·dx with (N−1)·dx >= length_m (the first grid point at or past
+        length_m) [m].
+    h : ndarray, shape (N,)
+        Road height [m].
+
+    Raises
+    ------
+    InputError
+        For any malformed spec, bad length/step/seed, or unreadable/short road file.
+
+    Notes
+    -----
+    A bump or sine that starts beyond the profile end is cut off there, not an error.
+    """
+    # A RoadSpec goes through its canonical text so a hand-built one is validated too.
+    rs = parse_spec(spec.canonical() if isinstance(spec, RoadSpec) else spec)
+    if isinstance(seed, bool) or not isinstance(seed, Integral) or seed < 0:
+        raise InputError("seed", seed, "a non-negative integer")
+    x = _grid(length_m, dx_m)
+    dx = float(dx_m)
+    n = x.size
+
+    if rs.kind == "flat":
+        return x, np.zeros(n)
+    if rs.kind == "bump":
+        height, length, start = rs.option("height"), rs.option("length"), rs.option("start")
+        if length < 2.0 * dx:
+            raise InputError("road option 'length'", _fmt(length), f">= 2·dx = {_fmt(2 * dx)} m (grid resolves it)")
+        u = (x - start) / length
+        inside = (u >= 0.0) & (u <= 1.0)
+        return x, np.where(inside, 0.5 * height * (1.0 - np.cos(2.0 * math.pi * u)), 0.0)
+    if rs.kind == "sine":
+        amp, wl, start = rs.option("amplitude"), rs.option("wavelength"), rs.option("start")
+        if wl < 2.0 * dx:
+            raise InputError("road option 'wavelength'", _fmt(wl), f">= 2·dx = {_fmt(2 * dx)} m (Nyquist)")
+        # sin from the start point: continuous height (0 at start), flat before it.
+        return x, np.where(x >= start, amp * np.sin(2.0 * math.pi * (x - start) / wl), 0.0)
+    if rs.kind == "file":
+        path = rs.option("path")
+        xf, hf = _read_csv(path)
+        if xf[0] > 0.0 or xf[-1] < x[-1]:
+            raise InputError(f"road file {path}", f"x from {xf[0]:g} to {xf[-1]:g} m",
+                             f"x covering [0, {x[-1]:g}] m (length {_fmt(float(length_m))} m on a {_fmt(dx)} m grid)")
+        return x, np.interp(x, xf, hf)
+
+    # iso
+    rng = np.random.default_rng(rs.seed if rs.seed is not None else int(seed))
+    spectrum = rs.spectrum()
+    if isinstance(spectrum, ShapeFilterSpectrum):
+        return x, _shape(spectrum, n, dx, rng)
+    assert isinstance(spectrum, ISO8608Spectrum)
+    dx_max = 1.0 / (2.0 * spectrum.n_max)
+    if dx > dx_max:
+        raise InputError("dx_m", dx_m, f"<= 1/(2·nmax) = {dx_max:g} m for nmax = {_fmt(spectrum.n_max)} cycles/m (Nyquist)")
+    return x, _spectral(spectrum, n, dx, rng)
+
+
+# --------------------------------------------------------------------------------------
+# Wheel inputs
+# --------------------------------------------------------------------------------------
+
+
+def _check_profile(x: Any, h: Any) -> tuple[np.ndarray, np.ndarray]:
+    xa = np.asarray(x, dtype=float)
+    ha = np.asarray(h, dtype=float)
+    if xa.ndim != 1 or ha.shape != xa.shape or xa.size < 2:
+        raise InputError("road profile", f"x shape {xa.shape}, h shape {ha.shape}",
+                         "1-D x and h of the same length >= 2")
+    if not (np.all(np.isfinite(xa)) and np.all(np.isfinite(ha))):
+        raise InputError("road profile", "non-finite values", "finite x and h")
+    if np.any(np.diff(xa) <= 0.0):
+        raise InputError("road profile", "non-increasing x", "strictly increasing x")
+    return xa, ha
+
+
+def _check_position(xa: np.ndarray, pos: np.ndarray, what: str) -> None:
+    if not np.all(np.isfinite(pos)):
+        raise InputError(what, "non-finite position", "finite positions (finite t, speed, wheelbase)")
+    lo, hi = float(np.min(pos)), float(np.max(pos))
+    # Positions are formed with a few roundings (x0 + (wb + V·(t − wb/V)) at t = 0 can
+    # be −4e-16): accept a rounding-sized overshoot; interpolation clamps it to the end.
+    tol = 1e-12 * (1.0 + max(abs(float(xa[0])), abs(float(xa[-1]))))
+    if lo < xa[0] - tol or hi > xa[-1] + tol:
+        raise InputError(
+            "road length", f"profile x in [{xa[0]:g}, {xa[-1]:g}] m",
+            f"a profile covering the {what} positions [{lo:g}, {hi:g}] m: at least {hi:g} m long "
+            f"from x = {min(lo, 0.0):g} (see required_length)")
+
+
+def road_height_at(x: Any, h: Any, position: Any) -> np.ndarray:
+    """Height of the piecewise-linear profile (x, h) at positions.
+
+    Parameters
+    ----------
+    x, h : array_like, shape (N,)
+        Profile: strictly increasing x [m], height h [m].
+    position : array_like
+        Positions [m], any shape, inside [x[0], x[-1]].
+
+    Returns
+    -------
+    ndarray, shape of ``position``
+        [m]
+    """
+    xa, ha = _check_profile(x, h)
+    pos = np.asarray(position, dtype=float)
+    _check_position(xa, pos, "wheel")
+    return np.interp(pos, xa, ha)
+
+
+def road_slope_at(x: Any, h: Any, position: Any) -> np.ndarray:
+    """Slope dh/dx of the piecewise-linear profile at positions [m/m], shape of ``position``.
+
+    At a grid node the slope of the segment to its right is used (the last segment at
+    the end point).
+    """
+    xa, ha = _check_profile(x, h)
+    pos = np.asarray(position, dtype=float)
+    _check_position(xa, pos, "wheel")
+    seg = np.clip(np.searchsorted(xa, pos, side="right") - 1, 0, xa.size - 2)
+    return (ha[seg + 1] - ha[seg]) / (xa[seg + 1] - xa[seg])
+
+
+def _positions(t: Any, speed_mps: Any, wheelbase_m: Any, x_rear0: Any) -> tuple[np.ndarray, np.ndarray, float]:
+    v = _check_speed(speed_mps)
+    wb = check_range("wheelbase_m", wheelbase_m, 0.0, math.inf, low_inclusive=False,
+                     high_inclusive=False, unit="m")
+    x0 = check_range("x_rear0", x_rear0, -math.inf, math.inf, low_inclusive=False,
+                     high_inclusive=False, unit="m")
+    ta = np.asarray(t, dtype=float)
+    tau = wb / v
+    # Front = x0 + (wb + V·t). The rear is computed as the front's position at t − τ,
+    # x0 + (wb + V·(t − τ)), not as x0 + V·t: the two differ by one rounding, and a
+    # rounding is enough to land on the other side of a grid node (a different slope)
+    # or to shift the interpolated height by slope·1e-14 m. This way z0r(t) is bitwise
+    # z0f(t − τ) whenever t − τ is formed as t − wheelbase/V.
+    return x0 + (wb + v * ta), x0 + (wb + v * (ta - tau)), v
+
+
+def wheel_inputs(
+    x: Any, h: Any, t: Any, *, speed_mps: float, wheelbase_m: float, x_rear0: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Road heights under the front and rear wheels at times t.
+
+    The rear wheel is at x_rear0 + V·t, the front wheel one wheelbase ahead at
+    x_rear0 + wheelbase + V·t, so the rear sees the front's road τ = wheelbase/V later:
+    z0r(t) = z0f(t − τ). The rear position is evaluated as the front's formula at
+    t − τ, so the equality is bitwise when the caller forms t − τ as
+    ``t - wheelbase_m / speed_mps``, and within one rounding of the position otherwise.
+
+    Parameters
+    ----------
+    x, h : array_like, shape (N,)
+        Road profile [m] (e.g. from :func:`profile`).
+    t : array_like
+        Times [s], any shape.
+    speed_mps : float
+        Forward speed V > 0 [m/s].
+    wheelbase_m : float
+        a + b > 0 [m] (``VehicleParams.wheelbase``).
+    x_rear0 : float
+        Rear wheel position at t = 0 [m].
+
+    Returns
+    -------
+    z0f, z0r : ndarray, shape of ``t``
+        Road heights under the front and rear wheels [m].
+
+    Raises
+    ------
+    InputError
+        If a wheel runs off the profile ("road length", naming the needed length).
+    """
+    xa, ha = _check_profile(x, h)
+    front, rear, _ = _positions(t, speed_mps, wheelbase_m, x_rear0)
+    return road_height_at(xa, ha, front), road_height_at(xa, ha, rear)
+
+
+def wheel_velocities(
+    x: Any, h: Any, t: Any, *, speed_mps: float, wheelbase_m: float, x_rear0: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Road vertical velocities under the wheels, ż0 = V·dh/dx at the wheel positions.
+
+    Same positions as :func:`wheel_inputs`; dh/dx is the slope of the piecewise-linear
+    profile (:func:`road_slope_at`), so ż0 is the exact derivative of z0 between grid
+    nodes.
+
+    Returns
+    -------
+    dz0f, dz0r : ndarray, shape of ``t``
+        [m/s]
+    """
+    xa, ha = _check_profile(x, h)
+    front, rear, v = _positions(t, speed_mps, wheelbase_m, x_rear0)
+    return v * road_slope_at(xa, ha, front), v * road_slope_at(xa, ha, rear)
+
+
+def required_length(
+    duration_s: float, speed_mps: float, wheelbase_m: float, *, x_rear0: float = 0.0, margin_m: float = 1.0
+) -> float:
+    """Profile length a run needs: x_rear0 + wheelbase + V·duration + margin [m].
+
+    Parameters
+    ----------
+    duration_s : float
+        Run duration >= 0 [s].
+    speed_mps : float
+        V > 0 [m/s].
+    wheelbase_m : float
+        a + b > 0 [m].
+    x_rear0 : float
+        Rear wheel start position >= 0 [m].
+    margin_m : float
+        Extra length >= 0 [m] (default 1 m: covers a last controller tick and the grid
+        rounding of the profile end).
+    """
+    d = check_range("duration_s", duration_s, 0.0, math.inf, high_inclusive=False, unit="s")
+    v = _check_speed(speed_mps)
+    wb = check_range("wheelbase_m", wheelbase_m, 0.0, math.inf, low_inclusive=False,
+                     high_inclusive=False, unit="m")
+    x0 = check_range("x_rear0", x_rear0, 0.0, math.inf, high_inclusive=False, unit="m")
+    m = check_range("margin_m", margin_m, 0.0, math.inf, high_inclusive=False, unit="m")
+    return x0 + wb + v * d + m

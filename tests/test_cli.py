@@ -1,0 +1,128 @@
+"""Command line: contracts, one-line errors with exit 2 and no output, determinism."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from halfcar_mj.cli import main
+from halfcar_mj.runio import TIMESERIES_COLUMNS
+
+
+def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
+    try:
+        rc = main(args)
+    except SystemExit as e:  # argparse usage errors
+        rc = e.code
+    cap = capsys.readouterr()
+    return rc, cap.out, cap.err
+
+
+def test_poles_json_passive_matches_table_7_3(capsys):
+    rc, out, _ = run_cli(["poles", "--params", "thesis_code", "--coupling", "thesis", "--controller", "passive", "--json"], capsys)
+    assert rc == 0
+    data = json.loads(out)
+    assert data["stable"] is True and len(data["poles"]) == 8
+    assert data["max_abs_deviation_from_table_7_3"] < 5e-5  # Table 7.3, 4 decimals
+
+
+def test_poles_json_k1(capsys):
+    rc, out, _ = run_cli(["poles", "--coupling", "thesis", "--controller", "thesis-hinf-k1", "--json"], capsys)
+    data = json.loads(out)
+    assert rc == 0 and data["stable"] is True
+    assert data["max_abs_deviation_from_table_7_3"] < 5e-4  # Table 7.3, 3 decimals
+
+
+def test_simulate_linear_passive_writes_contract_files(tmp_path, capsys):
+    out = tmp_path / "run"
+    rc, _, err = run_cli(["simulate", "--engine", "linear", "--controller", "passive", "--road", "iso:C",
+                          "--duration", "5", "--out", str(out)], capsys)
+    assert rc == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    for key in ["rms_sma", "rms_sma_wk", "rms_pitch_rate", "max_pitch_rate", "max_susp_defl_front",
+                "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear", "rms_force",
+                "max_force", "saturated_fraction", "liftoff_fraction_front", "liftoff_fraction_rear",
+                "engine", "params", "controller", "road", "speed_kmh", "duration_s", "seed", "tire",
+                "coupling", "versions"]:
+        assert key in s, key
+    assert s["engine"] == "linear" and s["rms_force"] == 0.0 and s["rms_sma"] > 0
+    header = (out / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert header[: len(TIMESERIES_COLUMNS)] == list(TIMESERIES_COLUMNS)
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
+    assert data.shape == (501, len(header))  # 5 s at 10 ms, both ends
+    assert np.allclose(np.diff(data[:, 0]), 0.01)
+    # summary is computed from the same series
+    assert s["rms_sma"] == pytest.approx(np.sqrt(np.mean(data[:, header.index("sma")] ** 2)), rel=1e-12)
+    assert s["max_susp_defl_rear"] == pytest.approx(np.max(np.abs(data[:, header.index("x4")])), rel=1e-12)
+
+
+def test_same_seed_same_bytes_other_seed_differs(tmp_path, capsys):
+    outs = []
+    for i, seed in enumerate([3, 3, 4]):
+        out = tmp_path / f"r{i}"
+        rc, _, err = run_cli(["simulate", "--engine", "linear", "--duration", "2", "--seed", str(seed),
+                              "--out", str(out)], capsys)
+        assert rc == 0, err
+        outs.append((out / "timeseries.csv").read_bytes())
+    assert outs[0] == outs[1]
+    assert outs[0] != outs[2]
+
+
+def _toml(tmp_path: Path, text: str) -> str:
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    return str(p)
+
+
+BAD = [
+    (["--road", "iso:Z"], "road"),
+    (["--road", "bump:height=abc,length=0.3"], "height"),
+    (["--road", "sine:amplitude=0.01"], "wavelength"),
+    (["--road", "file:/nonexistent/road.csv"], "road"),
+    (["--speed", "0"], "speed"),
+    (["--speed", "-10"], "speed"),
+    (["--duration", "0"], "duration"),
+    (["--duration", "nan"], "duration"),
+    (["--controller", "pid-magic"], "controller"),
+    (["--coupling", "sideways"], "coupling"),
+    (["--engine", "warp"], "engine"),
+    (["--tire", "square"], "tire"),
+    (["--seed", "-1"], "seed"),
+    (["--params", "thesis_paper"], "params"),
+    (["--params", "TOML:negative"], "sprung_mass"),
+    (["--params", "TOML:nan"], "k_t"),
+    (["--params", "TOML:unknown"], "wheel_count"),
+    (["--speed", "fast"], "speed"),
+]
+
+
+@pytest.mark.parametrize("extra,needle", BAD, ids=[" ".join(b[0]) for b in BAD])
+def test_bad_input_one_line_exit_2_no_output(tmp_path, capsys, extra, needle):
+    tomls = {
+        "TOML:negative": 'base = "thesis_code"\nsprung_mass = -1316.0\n',
+        "TOML:nan": 'base = "thesis_code"\nk_t = nan\n',
+        "TOML:unknown": 'base = "thesis_code"\nwheel_count = 4\n',
+    }
+    extra = [_toml(tmp_path, tomls[a]) if a in tomls else a for a in extra]
+    out = tmp_path / "out"
+    rc, stdout, err = run_cli(["simulate", "--engine", "linear", "--duration", "1", "--out", str(out), *extra], capsys)
+    assert rc == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert needle in lines[0]
+    assert not out.exists()
+    assert not any(p.name.startswith(".out.partial") for p in tmp_path.iterdir())
+
+
+def test_console_entry_point_runs_as_module(tmp_path):
+    # The same main() is behind the `halfcar-mj` script; check it works out of process.
+    r = subprocess.run([sys.executable, "-m", "halfcar_mj.cli", "poles", "--json"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["stable"] is True
+    r = subprocess.run([sys.executable, "-m", "halfcar_mj.cli", "poles", "--speed", "0"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
