@@ -2,7 +2,8 @@
 
 The only module that wires the packages together. Every user mistake surfaces as one
 line ``halfcar-mj: error: <parameter>: got <value>; allowed: <...>`` on stderr and exit
-status 2, and no output is left behind.
+status 2, and no output is left behind. A run whose physics fails (a MuJoCo warning or
+a non-finite state) stops with one line naming the step and time and exit status 3.
 """
 
 from __future__ import annotations
@@ -124,9 +125,8 @@ def cmd_poles(args: argparse.Namespace) -> int:
 
 # --------------------------------------------------------------------- simulate
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from halfcar_mj.runio import RunSeries, summarize, write_run
-    from linear_design.engine import simulate_open_loop
-    from linear_design.plant import check_coupling, plant
+    from halfcar_mj.runio import summarize, write_run
+    from linear_design.plant import check_coupling
 
     # Validate every input before any work or output.
     prm = _params(args.params)
@@ -141,34 +141,22 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError("seed", args.seed, "an integer >= 0")
     ctrl = _controller(args.controller)
     road = road_mod.parse_spec(args.road)
-    if args.engine == "mujoco":
-        raise InputError("engine", "mujoco", "'linear' (the MuJoCo engine arrives with the MuJoCo half car)")
     if ctrl.active:
         raise InputError(
             "controller", ctrl.name,
-            "'passive' on --engine linear for now (the sampled controller path, with sensors "
-            "and the Kalman filter, arrives with the controllers)",
+            "'passive' for now (the sampled controller path, with sensors and the Kalman "
+            "filter, arrives with the controllers)",
         )
 
     length = road_mod.required_length(duration, speed, prm.wheelbase)
     x, h = road_mod.profile(args.road, length, ROAD_DX, args.seed)
-    t = np.arange(int(round(duration / PHYSICS_DT)) + 1) * PHYSICS_DT
-    z0f, z0r = road_mod.wheel_inputs(x, h, t, speed_mps=speed, wheelbase_m=prm.wheelbase)
-    P = plant(prm, speed_mps=speed, coupling=args.coupling, active=ctrl.active)
-    run = simulate_open_loop(P, t, z0f, z0r)
-
-    every = int(round(CONTROL_DT / PHYSICS_DT))
-    sl = slice(None, None, every)
-    xs = run.x[sl]
-    c_sma, d_sma = P.output("sma")
-    us = run.u[sl]
-    static_f, static_r = prm.static_axle_load()
-    series = RunSeries(
-        t=t[sl], z0f=z0f[sl], z0r=z0r[sl], x=xs, sma=xs @ c_sma + d_sma * us,
-        u_cmd=us, u=us,
-        tire_force_front=static_f + P.output("tire_load_front")[0] @ xs.T,
-        tire_force_rear=static_r + P.output("tire_load_rear")[0] @ xs.T,
-    )
+    if args.engine == "linear":
+        series = _run_linear(prm, x, h, speed=speed, duration=duration, coupling=args.coupling, active=ctrl.active)
+        tire = "linear"  # the linear engine's tire is the bilateral spring 2·k_t by construction
+    else:
+        series = _run_mujoco(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
+                             tire=args.tire, seed=args.seed)
+        tire = args.tire
     summary: dict[str, Any] = summarize(series, prm)
     summary.update(
         engine=args.engine,
@@ -179,7 +167,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         speed_kmh=args.speed,
         duration_s=duration,
         seed=args.seed,
-        tire="linear",  # the linear engine's tire is the bilateral spring 2·k_t by construction
+        tire=tire,
         coupling=args.coupling,
         physics_dt_s=PHYSICS_DT,
         control_dt_s=CONTROL_DT,
@@ -189,6 +177,38 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     write_run(args.out, summary, series)
     print(f"wrote {args.out}/summary.json and timeseries.csv (rms_sma {summary['rms_sma']:.4f} m/s^2)")
     return 0
+
+
+def _run_linear(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: float, duration: float,
+                coupling: str, active: bool) -> "RunSeries":
+    from halfcar_mj.runio import RunSeries
+    from linear_design.engine import simulate_open_loop
+    from linear_design.plant import plant
+
+    t = np.arange(int(round(duration / PHYSICS_DT)) + 1) * PHYSICS_DT
+    z0f, z0r = road_mod.wheel_inputs(x, h, t, speed_mps=speed, wheelbase_m=prm.wheelbase)
+    P = plant(prm, speed_mps=speed, coupling=coupling, active=active)
+    run = simulate_open_loop(P, t, z0f, z0r)
+    sl = slice(None, None, int(round(CONTROL_DT / PHYSICS_DT)))
+    xs, us = run.x[sl], run.u[sl]
+    c_sma, d_sma = P.output("sma")
+    static_f, static_r = prm.static_axle_load()
+    return RunSeries(
+        t=t[sl], z0f=z0f[sl], z0r=z0r[sl], x=xs, sma=xs @ c_sma + d_sma * us, u_cmd=us, u=us,
+        tire_force_front=static_f + xs @ P.output("tire_load_front")[0],
+        tire_force_rear=static_r + xs @ P.output("tire_load_rear")[0],
+        bilateral_tire=True,
+    )
+
+
+def _run_mujoco(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: float, duration: float,
+                coupling: str, tire: str, seed: int) -> "RunSeries":
+    from halfcar_mj import model, sim
+
+    car = model.build(prm, x, h, speed_mps=speed, active=False, options=model.ModelOptions(tire=tire))
+    result = sim.run(car, sim.Passive(), duration_s=duration, coupling=coupling,
+                     rng=np.random.default_rng(seed), control_dt=CONTROL_DT)
+    return result.series
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -219,11 +239,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from halfcar_mj.sim import SimulationError
+
     try:
         return int(args.func(args))
     except InputError as exc:
         print(f"halfcar-mj: error: {exc}", file=sys.stderr)
         return 2
+    except SimulationError as exc:
+        # Not the user's input but the physics: a distinct status, same one-line form.
+        print(f"halfcar-mj: simulation stopped: {exc}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

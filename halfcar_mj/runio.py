@@ -51,8 +51,10 @@ class RunSeries:
         Total rear force applied after the per-motor limit [N].
     tire_force_front, tire_force_rear : ndarray, shape (n,)
         Total vertical tire force of each axle (both tires), compression > 0 [N].
-        A value <= 0 means the axle's wheels are off the road (or, in the linear
-        engine, would be: the bilateral linear tire pulls).
+    bilateral_tire : bool
+        True for a tire that can pull (the linear model's, MuJoCo ``--tire linear``):
+        its wheels never leave the road, and a negative force marks where a real wheel
+        would have. False for the unilateral contact tire: force 0 means off the road.
     extra : dict[str, ndarray]
         Further columns appended to timeseries.csv after the contract's columns.
     """
@@ -66,6 +68,7 @@ class RunSeries:
     u: np.ndarray
     tire_force_front: np.ndarray
     tire_force_rear: np.ndarray
+    bilateral_tire: bool
     extra: dict[str, np.ndarray] = field(default_factory=dict)
 
     @property
@@ -80,10 +83,13 @@ def summarize(series: RunSeries, params: VehicleParams) -> dict[str, float]:
     (``lsim`` on a 10 ms grid). ``rms_sma_wk`` is the ISO 2631-1 W_k weighted RMS
     (:func:`halfcar_mj.comfort.weighted_rms`). ``saturated_fraction`` is the fraction of
     ticks whose command exceeded a motor's limit; ``liftoff_fraction_*`` the fraction of
-    samples whose axle tire force was not compressive.
+    samples with the axle's wheels off the road (always 0 for a bilateral tire), and
+    ``tension_fraction_*`` the fraction in which a bilateral tire pulled (where a real
+    wheel would have left the road; 0 for the contact tire).
     """
     x = series.x
     u_limit = WHEELS_PER_AXLE * params.motor_force_max
+    bil = series.bilateral_tire
 
     def rms(v: np.ndarray) -> float:
         return float(np.sqrt(np.mean(np.square(v))))
@@ -100,8 +106,10 @@ def summarize(series: RunSeries, params: VehicleParams) -> dict[str, float]:
         "rms_force": rms(series.u),
         "max_force": float(np.max(np.abs(series.u))),
         "saturated_fraction": float(np.mean(np.abs(series.u_cmd) > u_limit)),
-        "liftoff_fraction_front": float(np.mean(series.tire_force_front <= 0.0)),
-        "liftoff_fraction_rear": float(np.mean(series.tire_force_rear <= 0.0)),
+        "liftoff_fraction_front": 0.0 if bil else float(np.mean(series.tire_force_front <= 0.0)),
+        "liftoff_fraction_rear": 0.0 if bil else float(np.mean(series.tire_force_rear <= 0.0)),
+        "tension_fraction_front": float(np.mean(series.tire_force_front < 0.0)) if bil else 0.0,
+        "tension_fraction_rear": float(np.mean(series.tire_force_rear < 0.0)) if bil else 0.0,
     }
 
 

@@ -126,3 +126,47 @@ def test_console_entry_point_runs_as_module(tmp_path):
     assert json.loads(r.stdout)["stable"] is True
     r = subprocess.run([sys.executable, "-m", "halfcar_mj.cli", "poles", "--speed", "0"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
+
+
+def test_simulate_mujoco_is_deterministic_and_like_the_linear_engine(tmp_path, capsys):
+    out = {}
+    for name, extra in (("a", []), ("b", []), ("lin", ["--engine", "linear"])):
+        d = tmp_path / name
+        rc, _, err = run_cli(["simulate", "--road", "iso:B", "--duration", "4", "--seed", "2", "--out", str(d), *extra], capsys)
+        assert rc == 0, err
+        out[name] = d
+    assert (out["a"] / "timeseries.csv").read_bytes() == (out["b"] / "timeseries.csv").read_bytes()
+    assert (out["a"] / "summary.json").read_bytes() == (out["b"] / "summary.json").read_bytes()
+    s_mj = json.loads((out["a"] / "summary.json").read_text())
+    s_lin = json.loads((out["lin"] / "summary.json").read_text())
+    assert s_mj["engine"] == "mujoco" and s_mj["tire"] == "contact"
+    assert s_mj["rms_sma"] == pytest.approx(s_lin["rms_sma"], rel=0.03)
+
+
+def test_bump_lifts_a_wheel_on_the_command_line(tmp_path, capsys):
+    d = tmp_path / "bump"
+    rc, _, err = run_cli(["simulate", "--road", "bump:height=0.15,length=0.3", "--speed", "60", "--duration", "3",
+                          "--out", str(d)], capsys)
+    assert rc == 0, err
+    s = json.loads((d / "summary.json").read_text())
+    assert s["liftoff_fraction_front"] > 0 and s["liftoff_fraction_rear"] > 0
+
+
+@pytest.mark.parametrize("extra,needle", [(["--road", "iso:Q"], "road"), (["--tire", "soft"], "tire"),
+                                          (["--duration", "-1"], "duration")])
+def test_bad_input_on_mujoco_engine(tmp_path, capsys, extra, needle):
+    out = tmp_path / "out"
+    rc, _, err = run_cli(["simulate", "--out", str(out), *extra], capsys)
+    assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_diverging_physics_stops_with_one_line_and_no_output(tmp_path, capsys):
+    p = tmp_path / "stiff.toml"
+    p.write_text('base = "thesis_code"\nk_t = 5e8\n')  # 1 ms step unstable for this tire
+    out = tmp_path / "out"
+    rc, _, err = run_cli(["simulate", "--params", str(p), "--tire", "linear", "--duration", "1", "--out", str(out)], capsys)
+    assert rc == 3
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "step" in lines[0] and "t = " in lines[0]
+    assert not out.exists()

@@ -1,0 +1,324 @@
+"""The MuJoCo half car: ``mjcf/`` compiled with the numbers of a VehicleParams.
+
+``mjcf/halfcar.xml`` and ``mjcf/scene.xml`` give the structure (bodies, joints,
+tendons, motors, sensors, the road heightfield); every physical number is set here
+through :class:`mujoco.MjSpec` from :class:`~halfcar_mj.params.VehicleParams`, so no
+number is copied by hand, and :func:`compiled_values` reads them back from the compiled
+model for the test that checks they are exactly the parameters.
+
+Static equilibrium. Spring preloads are computed from the static loads so that on a
+flat road at height 0 the keyframe ``static`` (every joint at 0) is an equilibrium: the
+strut spring lengths carry the sprung weight shares M_s·g·b/l and M_s·g·a/l, the tires
+carry the axle loads; a test checks |qacc| there.
+
+Tires. Each axle's tire is an affine actuator on the hub's vertical slide with force
+``F0 + 2·k_t·(z_road − z_hub)`` (F0 the static axle load), ``z_road`` being the height
+of the road heightfield under the wheel, fed as the actuator's control every physics
+step. ``contact`` (default) clamps the force to [0, ∞) (MuJoCo ``forcerange``): the
+road can only push, the wheel leaves it when the tire would pull, and the vertical
+stiffness is exactly 2·k_t. ``linear`` leaves it unclamped: the linear model's
+bilateral tire. :func:`road_surface_height` evaluates the heightfield's own surface
+(its float32 samples, linearly interpolated as MuJoCo's triangles are), and a test
+checks it against ``mj_ray`` on the compiled heightfield.
+
+Why not MuJoCo's geom–heightfield contact. A tread body on a slide joint of stiffness
+2·k_t touching the heightfield through a stiff frictionless contact was built and
+measured first (see the issue note): it holds the static load exactly, but driving at
+40 km/h it is erratic, as google-deepmind/mujoco issues 236, 689 and 2883 describe. On
+``iso:A`` the tread force swung between 0 and 23–28 kN (static 8.1 kN) for every tread
+shape tried (spheres of 2, 5 and 30 cm, capsules, cylinder, box; native CCD and
+libccd), and the SMA differed from the linear tire's by NRMSE 0.38–0.85; a
+0.15 m bump at 60 km/h drove spheres through the field. A unilateral tire on the
+heightfield's own surface gives the exact stiffness and lift-off without that noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import mujoco
+import numpy as np
+
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+
+__all__ = [
+    "MJCF_DIR",
+    "ModelOptions",
+    "HalfCar",
+    "build",
+    "compiled_values",
+    "TIRES",
+]
+
+MJCF_DIR = Path(__file__).resolve().parent.parent / "mjcf"
+TIRES: tuple[str, ...] = ("contact", "linear")
+
+# Design geometry of the MJCF (heights above the road at static equilibrium). These
+# place the bodies; with the struts attached at CG height (Eq 2.2) they do not enter the
+# vertical dynamics, which is why they are not vehicle parameters.
+_CG_HEIGHT = 0.55  # m, chassis frame origin = CG
+_HUB_HEIGHT = 0.30  # m, hub centre (wheel radius, visual)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ModelOptions:
+    """Modelling choices of the MuJoCo car that are not vehicle parameters.
+
+    Attributes
+    ----------
+    tire : {"contact", "linear"}
+    timestep : float
+        Physics step [s].
+    integrator : str
+        MuJoCo integrator name. ``implicitfast`` integrates the velocity-dependent
+        forces (the strut dampers) implicitly; the springs are semi-implicit Euler,
+        and the fastest mode, wheel hop at ≈ 64 rad/s, has ω·dt ≈ 0.064 at 1 ms, far
+        inside its stability limit of 2. A test shows 0.5 ms agrees within 1%.
+    """
+
+    tire: str = "contact"
+    timestep: float = 0.001
+    integrator: str = "implicitfast"
+
+    def __post_init__(self) -> None:
+        if self.tire not in TIRES:
+            raise InputError("tire", self.tire, f"one of {list(TIRES)}")
+        check_range("timestep", self.timestep, 0.0, 0.01, low_inclusive=False, unit="s")
+        if self.integrator not in ("implicitfast", "implicit", "Euler", "RK4"):
+            raise InputError("integrator", self.integrator, "one of ['implicitfast', 'implicit', 'Euler', 'RK4']")
+
+
+@dataclass(frozen=True, eq=False)
+class HalfCar:
+    """A compiled half car with the indices the simulator needs.
+
+    Attributes
+    ----------
+    model : mujoco.MjModel
+    params : VehicleParams
+    options : ModelOptions
+    speed_mps : float
+        Forward speed the carrier servo holds [m/s].
+    active : bool
+        Whether the rear damper is the active car's.
+    road_x, road_h : ndarray, shape (n,)
+        The road profile the heightfield was built from [m].
+    x_cg0 : float
+        World x of the CG at t = 0 [m] (rear wheel at x = 0).
+    qpos0 : ndarray, shape (nq,)
+        Static equilibrium on a flat road at height 0 (the ``static`` keyframe).
+    xml : str
+        The compiled model as MJCF text (for logs and reproduction).
+    """
+
+    model: mujoco.MjModel
+    params: VehicleParams
+    options: ModelOptions
+    speed_mps: float
+    active: bool
+    road_x: np.ndarray
+    road_h: np.ndarray
+    x_cg0: float
+    qpos0: np.ndarray
+    xml: str
+    idx: dict[str, int] = field(default_factory=dict)
+
+    # Index helpers (qpos and dof addresses coincide for slide/hinge joints here).
+    def qadr(self, joint: str) -> int:
+        return int(self.model.jnt_qposadr[self.model.joint(joint).id])
+
+    def dadr(self, joint: str) -> int:
+        return int(self.model.jnt_dofadr[self.model.joint(joint).id])
+
+
+def _static_loads(p: VehicleParams) -> dict[str, float]:
+    """Static forces [N] on a flat road: strut (sprung share) and tire (axle) loads."""
+    g, l = p.gravity, p.wheelbase
+    strut_f = p.sprung_mass * g * p.b / l
+    strut_r = p.sprung_mass * g * p.a / l
+    mu_axle = WHEELS_PER_AXLE * p.unsprung_mass
+    return {
+        "strut_front": strut_f,
+        "strut_rear": strut_r,
+        "tire_front": strut_f + mu_axle * g,
+        "tire_rear": strut_r + mu_axle * g,
+    }
+
+
+def _hfield(spec: mujoco.MjSpec, x: np.ndarray, h: np.ndarray) -> None:
+    """Resize and fill the road heightfield so that vertex i sits at world (x_i, h_i).
+
+    MuJoCo spreads ``ncol`` vertices evenly over [−size0, size0] about the geom's
+    position and scales the normalised data [0, 1] by size2; two identical rows span
+    the road's width.
+    """
+    dx = float(x[1] - x[0])
+    if not np.allclose(np.diff(x), dx, rtol=1e-9, atol=1e-12):
+        raise InputError("road", "non-uniform grid", "a uniform profile grid")
+    h_min, h_max = float(np.min(h)), float(np.max(h))
+    span = max(h_max - h_min, 1e-6)  # a flat road still needs a positive elevation scale
+    half = 0.5 * (x[-1] - x[0])
+    hf = spec.hfield("road")
+    hf.nrow, hf.ncol = 2, int(x.size)
+    hf.size = [half, 1.0, span, 0.1]
+    data = ((h - h_min) / span).astype(np.float32)
+    hf.userdata = np.concatenate([data, data]).tolist()
+    geom = spec.geom("road")
+    geom.pos = [float(x[0]) + half, 0.0, h_min]
+
+
+def build(
+    params: VehicleParams,
+    road_x: np.ndarray,
+    road_h: np.ndarray,
+    *,
+    speed_mps: float,
+    active: bool,
+    options: ModelOptions | None = None,
+) -> HalfCar:
+    """Compile the half car over a road profile.
+
+    Parameters
+    ----------
+    params : VehicleParams
+    road_x, road_h : ndarray, shape (n,)
+        Uniform road profile [m] (``halfcar_mj.road.profile``); the rear wheel starts
+        at world x = 0, the front wheel at x = a + b.
+    speed_mps : float, keyword-only
+        Forward speed [m/s].
+    active : bool, keyword-only
+        Rear damper of the active car (``c_r_active``, motors fitted) or the passive
+        one (``c_r_passive``).
+    options : ModelOptions, keyword-only
+    """
+    opt = options or ModelOptions()
+    V = check_range("speed", speed_mps, 0.0, 200.0, low_inclusive=False, unit="m/s")
+    p = params
+    loads = _static_loads(p)
+    spec = mujoco.MjSpec.from_file(str(MJCF_DIR / "scene.xml"))
+    spec.option.timestep = opt.timestep
+    spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{opt.integrator.upper()}")
+    spec.option.gravity = [0.0, 0.0, -p.gravity]
+
+    # Chassis: sprung mass and pitch inertia at the CG. Roll and yaw inertias do not
+    # enter the planar motion; they are set equal to I_yy only to keep the body valid.
+    ch = spec.body("chassis")
+    ch.mass = p.sprung_mass
+    ch.inertia = [p.pitch_inertia] * 3
+    spec.site("strut_top_front").pos = [p.a, 0.0, 0.0]
+    spec.site("strut_top_rear").pos = [-p.b, 0.0, 0.0]
+    mu_axle = WHEELS_PER_AXLE * p.unsprung_mass
+    k_tire = WHEELS_PER_AXLE * p.k_t
+    for end, x_axle in (("front", p.a), ("rear", -p.b)):
+        hub = spec.body(f"hub_{end}")
+        hub.pos = [x_axle, 0.0, _HUB_HEIGHT]
+        hub.mass = mu_axle
+        hub.inertia = [1e-2] * 3  # slide joint only: rotational inertia never used
+        k_s = WHEELS_PER_AXLE * (p.k_sf if end == "front" else p.k_sr)
+        c_s = WHEELS_PER_AXLE * (p.c_f if end == "front" else p.c_r(active=active))
+        ten = spec.tendon(f"susp_{end}")
+        ten.stiffness = [k_s, 0.0, 0.0]
+        ten.damping = [c_s, 0.0, 0.0]
+        # Compressed by its static load at the design length.
+        free_len = (_CG_HEIGHT - _HUB_HEIGHT) + loads[f"strut_{end}"] / k_s
+        ten.springlength = [free_len, free_len]
+        tire = spec.actuator(f"tire_{end}")
+        tire.gainprm[0] = k_tire
+        tire.biasprm[0] = loads[f"tire_{end}"]
+        tire.biasprm[1] = -k_tire
+        if opt.tire == "contact":
+            tire.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            tire.forcerange = [0.0, 1e9]  # the road can push, never pull
+        else:
+            tire.forcelimited = mujoco.mjtLimited.mjLIMITED_FALSE
+
+    for name in ("motor_rear_left", "motor_rear_right"):
+        act = spec.actuator(name)
+        act.ctrlrange = [-p.motor_force_max, p.motor_force_max]
+        act.forcerange = [-p.motor_force_max, p.motor_force_max]
+
+    x_cg0 = p.b  # rear wheel at world x = 0
+    spec.body("carrier").pos = [x_cg0, 0.0, 0.0]
+    x = np.asarray(road_x, dtype=float)
+    h = np.asarray(road_h, dtype=float)
+    _hfield(spec, x, h)
+    model = spec.compile()
+    qpos0 = np.zeros(model.nq)
+    key = spec.add_key()
+    key.name = "static"
+    key.qpos = qpos0.tolist()
+    key.qvel = [0.0] * model.nv
+    key.qvel[int(model.jnt_dofadr[model.joint("carrier_x").id])] = V
+    key.ctrl = [0.0] * model.nu
+    model = spec.compile()
+    xml = spec.to_xml()
+    return HalfCar(
+        model=model, params=p, options=opt, speed_mps=V, active=active, road_x=x, road_h=h,
+        x_cg0=x_cg0, qpos0=qpos0, xml=xml,
+    )
+
+
+def compiled_values(car: HalfCar) -> dict[str, float]:
+    """Physical numbers read back from the compiled model (for the parameter test)."""
+    m = car.model
+    out = {
+        "sprung_mass": float(m.body_mass[m.body("chassis").id]),
+        "pitch_inertia": float(m.body_inertia[m.body("chassis").id][1]),
+        "a": float(m.site_pos[m.site("strut_top_front").id][0]),
+        "b": float(-m.site_pos[m.site("strut_top_rear").id][0]),
+        "hub_front_x": float(m.body_pos[m.body("hub_front").id][0]),
+        "hub_rear_x": float(-m.body_pos[m.body("hub_rear").id][0]),
+        "k_s_front_axle": float(m.tendon_stiffness[m.tendon("susp_front").id]),
+        "k_s_rear_axle": float(m.tendon_stiffness[m.tendon("susp_rear").id]),
+        "c_front_axle": float(m.tendon_damping[m.tendon("susp_front").id]),
+        "c_rear_axle": float(m.tendon_damping[m.tendon("susp_rear").id]),
+        "motor_force_max": float(m.actuator_forcerange[m.actuator("motor_rear_left").id][1]),
+        "motor_ctrl_max": float(m.actuator_ctrlrange[m.actuator("motor_rear_right").id][1]),
+        "gravity": float(-m.opt.gravity[2]),
+    }
+    for end in ("front", "rear"):
+        aid = m.actuator(f"tire_{end}").id
+        out[f"unsprung_{end}_axle"] = float(m.body_mass[m.body(f"hub_{end}").id])
+        out[f"k_t_{end}_axle"] = float(m.actuator_gainprm[aid][0])
+        out[f"k_t_{end}_axle_bias"] = float(-m.actuator_biasprm[aid][1])
+        out[f"tire_{end}_static_load"] = float(m.actuator_biasprm[aid][0])
+    return out
+
+
+def road_surface_height(car: HalfCar, x_world: np.ndarray) -> np.ndarray:
+    """Height of the compiled road heightfield along its centre line [m].
+
+    Reads the heightfield's own float32 samples back from the compiled model and
+    interpolates linearly between them, which is the surface of MuJoCo's triangles on
+    a field that is constant across y. This, not the float64 profile, is the road the
+    MuJoCo tires are fed, so the heightfield is the single road surface of the
+    nonlinear model.
+
+    Parameters
+    ----------
+    car : HalfCar
+    x_world : ndarray
+        World x positions [m].
+
+    Raises
+    ------
+    InputError
+        If a position lies off the heightfield.
+    """
+    m = car.model
+    hid = m.hfield("road").id
+    gid = m.geom("road").id
+    nrow, ncol = int(m.hfield_nrow[hid]), int(m.hfield_ncol[hid])
+    size = m.hfield_size[hid]
+    data = np.asarray(m.hfield_data[m.hfield_adr[hid] : m.hfield_adr[hid] + nrow * ncol], dtype=np.float64)
+    row = data[:ncol]  # all rows are equal
+    x0 = float(m.geom_pos[gid][0]) - float(size[0])
+    xs = x0 + 2.0 * float(size[0]) * np.arange(ncol) / (ncol - 1)
+    xq = np.asarray(x_world, dtype=float)
+    if np.any(xq < xs[0] - 1e-9) or np.any(xq > xs[-1] + 1e-9):
+        bad = xq[(xq < xs[0] - 1e-9) | (xq > xs[-1] + 1e-9)].flat[0]
+        raise InputError("road position", float(bad), f"a position on the heightfield, [{xs[0]:g}, {xs[-1]:g}] m")
+    return float(m.geom_pos[gid][2]) + float(size[2]) * np.interp(xq, xs, row)
