@@ -30,7 +30,6 @@ CONTROL_DT = 0.01
 #: Road profile grid [m]; the MuJoCo heightfield uses the same grid (<= 5 cm).
 ROAD_DX = 0.05
 
-THESIS_CONTROLLERS = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -40,27 +39,10 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-@dataclass(frozen=True)
-class Controller:
-    """A resolved ``--controller``: name, gain for u = −K x (None: passive), activeness."""
+def _controller(spec: str):
+    from linear_design.controllers import resolve
 
-    name: str
-    K: np.ndarray | None
-
-    @property
-    def active(self) -> bool:
-        return self.K is not None
-
-
-def _controller(spec: str) -> Controller:
-    from linear_design import thesis
-
-    if spec == "passive":
-        return Controller(spec, None)
-    if spec in THESIS_CONTROLLERS:
-        return Controller(spec, thesis.gain(spec.removeprefix("thesis-")))
-    allowed = ["passive", *THESIS_CONTROLLERS]
-    raise InputError("controller", spec, f"one of {allowed}")
+    return resolve(spec)
 
 
 def _params(spec: str) -> VehicleParams:
@@ -96,6 +78,8 @@ def cmd_poles(args: argparse.Namespace) -> int:
     prm = _params(args.params)
     check_coupling(args.coupling)
     ctrl = _controller(args.controller)
+    if ctrl.oracle:
+        raise InputError("controller", args.controller, "a controller without 'oracle:' (poles are of u = -K x)")
     P = plant(prm, speed_mps=_speed_mps(args.speed), coupling=args.coupling, active=ctrl.active)
     ev = analysis.poles(P, ctrl.K)
     out: dict[str, Any] = {
@@ -106,8 +90,12 @@ def cmd_poles(args: argparse.Namespace) -> int:
         "controller": ctrl.name,
         "speed_kmh": args.speed,
         "rear_damping": P.c_r,
+        "controller_source": ctrl.source,
+        "controller_design_coupling": ctrl.coupling,
     }
     key = ctrl.name.removeprefix("thesis-")
+    if ctrl.design is not None:
+        key = str(ctrl.design.get("controller", key))
     if key in thesis.TABLE_7_3_POLES:
         ref = np.array(thesis.TABLE_7_3_POLES[key])
         matched = analysis.match_poles(ev, ref)
@@ -141,21 +129,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError("seed", args.seed, "an integer >= 0")
     ctrl = _controller(args.controller)
     road = road_mod.parse_spec(args.road)
-    if ctrl.active:
-        raise InputError(
-            "controller", ctrl.name,
-            "'passive' for now (the sampled controller path, with sensors and the Kalman "
-            "filter, arrives with the controllers)",
-        )
 
     length = road_mod.required_length(duration, speed, prm.wheelbase)
     x, h = road_mod.profile(args.road, length, ROAD_DX, args.seed)
+    runtime = ctrl.build(prm, speed_mps=speed, dt=CONTROL_DT)
+    rng = np.random.default_rng(args.seed)
     if args.engine == "linear":
-        series = _run_linear(prm, x, h, speed=speed, duration=duration, coupling=args.coupling, active=ctrl.active)
+        series, y_meas, events = _run_linear(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
+                                             controller=runtime, rng=rng)
         tire = "linear"  # the linear engine's tire is the bilateral spring 2·k_t by construction
     else:
-        series = _run_mujoco(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
-                             tire=args.tire, seed=args.seed)
+        series, y_meas, events = _run_mujoco(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
+                                             tire=args.tire, controller=runtime, rng=rng)
         tire = args.tire
     summary: dict[str, Any] = summarize(series, prm)
     summary.update(
@@ -163,6 +148,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         params=args.params,
         params_values=prm.to_dict(),
         controller=ctrl.name,
+        controller_source=ctrl.source,
+        controller_design_coupling=ctrl.coupling,
+        oracle=ctrl.oracle,
+        events=events,
         road=road.canonical(),
         speed_kmh=args.speed,
         duration_s=duration,
@@ -180,35 +169,91 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _run_linear(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: float, duration: float,
-                coupling: str, active: bool) -> "RunSeries":
-    from halfcar_mj.runio import RunSeries
-    from linear_design.engine import simulate_open_loop
+                coupling: str, controller, rng: np.random.Generator):
+    from halfcar_mj.sensors import TABLE_3_1
+    from linear_design.engine import run_sampled
     from linear_design.plant import plant
 
     t = np.arange(int(round(duration / PHYSICS_DT)) + 1) * PHYSICS_DT
     z0f, z0r = road_mod.wheel_inputs(x, h, t, speed_mps=speed, wheelbase_m=prm.wheelbase)
-    P = plant(prm, speed_mps=speed, coupling=coupling, active=active)
-    run = simulate_open_loop(P, t, z0f, z0r)
-    sl = slice(None, None, int(round(CONTROL_DT / PHYSICS_DT)))
-    xs, us = run.x[sl], run.u[sl]
-    c_sma, d_sma = P.output("sma")
-    static_f, static_r = prm.static_axle_load()
-    return RunSeries(
-        t=t[sl], z0f=z0f[sl], z0r=z0r[sl], x=xs, sma=xs @ c_sma + d_sma * us, u_cmd=us, u=us,
-        tire_force_front=static_f + xs @ P.output("tire_load_front")[0],
-        tire_force_rear=static_r + xs @ P.output("tire_load_rear")[0],
-        bilateral_tire=True,
+    P = plant(prm, speed_mps=speed, coupling=coupling, active=controller.active)
+    series, y_meas = run_sampled(
+        P, t, z0f, z0r, controller, rng=rng, noise=TABLE_3_1, control_dt=CONTROL_DT,
+        force_limit_per_motor=prm.motor_force_max, tire_static=prm.static_axle_load(),
     )
+    return series, y_meas, list(getattr(controller, "events", []))
 
 
 def _run_mujoco(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: float, duration: float,
-                coupling: str, tire: str, seed: int) -> "RunSeries":
+                coupling: str, tire: str, controller, rng: np.random.Generator):
     from halfcar_mj import model, sim
 
-    car = model.build(prm, x, h, speed_mps=speed, active=False, options=model.ModelOptions(tire=tire))
-    result = sim.run(car, sim.Passive(), duration_s=duration, coupling=coupling,
-                     rng=np.random.default_rng(seed), control_dt=CONTROL_DT)
-    return result.series
+    car = model.build(prm, x, h, speed_mps=speed, active=controller.active, options=model.ModelOptions(tire=tire))
+    result = sim.run(car, controller, duration_s=duration, coupling=coupling, rng=rng, control_dt=CONTROL_DT)
+    return result.series, result.y_meas, result.events
+
+
+# ----------------------------------------------------------------------- design
+DESIGN_METHODS = {"lqr-ga": "ga", "lqr-gd": "trust-constr"}
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    import shlex
+
+    from linear_design.plant import check_coupling
+    from linear_design.tuning import design_lqr
+
+    if args.kind not in DESIGN_METHODS:
+        raise InputError("design", args.kind, f"one of {list(DESIGN_METHODS)} (hinf-k1, hinf-k2, smc arrive with Controllers II)")
+    prm = _params(args.params)
+    check_coupling(args.coupling)
+    speed = _speed_mps(args.speed)
+    if not args.out.endswith(".json"):
+        raise InputError("out", args.out, "a path ending in .json")
+    options: dict[str, Any] = {}
+    if args.kind == "lqr-ga":
+        for name in ("population", "generations"):
+            v = getattr(args, name)
+            if v < 2:
+                raise InputError(name, v, "an integer >= 2")
+            options[name] = v
+        if args.seed < 0:
+            raise InputError("seed", args.seed, "an integer >= 0")
+        options["seed"] = args.seed
+    else:
+        if args.max_iter < 1:
+            raise InputError("max-iter", args.max_iter, "an integer >= 1")
+        options["max_iter"] = args.max_iter
+    road_mod.parse_spec(args.road)
+    argv = ["halfcar-mj", "design", args.kind, "--out", args.out, "--params", args.params, "--coupling",
+            args.coupling, "--speed", f"{args.speed:g}", "--road", args.road]
+    if args.kind == "lqr-ga":
+        argv += ["--population", str(args.population), "--generations", str(args.generations), "--seed", str(args.seed)]
+    else:
+        argv += ["--max-iter", str(args.max_iter)]
+    record = design_lqr(prm, params_name=args.params, method=DESIGN_METHODS[args.kind], speed_mps=speed,
+                        coupling=args.coupling, road_spec=args.road, command=shlex.join(argv),
+                        progress=not args.quiet, **options)
+    _write_json_atomic(args.out, record)
+    print(f"wrote {args.out}: rms_sma {record['rms_sma']:.4f} m/s^2, comfort line {record['constraints']['comfort_line']}")
+    return 0
+
+
+def _write_json_atomic(path: str, data: dict) -> None:
+    import os
+    import tempfile
+    from pathlib import Path
+
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, p)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -220,16 +265,29 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", required=True, help="output directory")
     sp.add_argument("--engine", default="mujoco", help="mujoco (default) | linear")
     _add_common(sp)
-    sp.add_argument("--controller", default="passive", help="passive | thesis-<name> | ...")
+    sp.add_argument("--controller", default="passive",
+                    help="passive | thesis-lqr-ga|thesis-lqr-gd|thesis-hinf-k1|thesis-hinf-k2 | lqr-ga|lqr-gd (designs/) | FILE.json; prefix oracle: for true states")
     sp.add_argument("--road", default="iso:C", help="iso:C[:seed=N] | bump:height=H,length=L | sine:amplitude=A,wavelength=W | file:PATH.csv | flat")
     sp.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
     sp.add_argument("--tire", default="contact", help="contact (default) | linear")
     sp.set_defaults(func=cmd_simulate)
 
+    dp = sub.add_parser("design", help="synthesise a controller on the linear model; writes a design JSON")
+    dp.add_argument("kind", help="lqr-ga | lqr-gd")
+    dp.add_argument("--out", required=True, help="design file (.json)")
+    _add_common(dp)
+    dp.add_argument("--road", default="iso:B", help="design road, an iso:<class> spec (default iso:B)")
+    dp.add_argument("--population", type=int, default=200, help="GA population (thesis: 200)")
+    dp.add_argument("--generations", type=int, default=500, help="GA generations (thesis: 500)")
+    dp.add_argument("--seed", type=int, default=0, help="GA seed")
+    dp.add_argument("--max-iter", type=int, default=2000, help="trust-constr iterations (thesis: 2000)")
+    dp.add_argument("--quiet", action="store_true", help="no progress bar")
+    dp.set_defaults(func=cmd_design)
+
     pp = sub.add_parser("poles", help="closed-loop poles of the linear plant")
     _add_common(pp)
-    pp.add_argument("--controller", default="passive", help="passive | thesis-<name>")
+    pp.add_argument("--controller", default="passive", help="passive | thesis-<name> | <design> | FILE.json")
     pp.add_argument("--json", action="store_true", help="print JSON")
     pp.set_defaults(func=cmd_poles)
     return parser

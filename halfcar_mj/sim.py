@@ -26,13 +26,14 @@ reset.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import mujoco
 import numpy as np
 
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.model import HalfCar, road_surface_height
+from halfcar_mj.protocol import Controller, Passive
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.sensors import TABLE_3_1, NoisySensors, SensorNoise, vertical_accel_from_specific_force
 
@@ -51,46 +52,6 @@ COUPLINGS: tuple[str, ...] = ("physical", "thesis")
 
 class SimulationError(RuntimeError):
     """The physics went wrong: a MuJoCo warning or a non-finite value."""
-
-
-@runtime_checkable
-class Controller(Protocol):
-    """What a simulator drives: a sampled controller ticked every period.
-
-    ``active`` tells whether the car has motors (and the active rear damper).
-    """
-
-    active: bool
-
-    def reset(self) -> None:
-        """Return to the initial state (estimates, integrators, switching logic)."""
-
-    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
-        """Total rear force command [N] from the noisy measurements.
-
-        Parameters
-        ----------
-        t : float
-            Time [s].
-        y : ndarray, shape (3,)
-            Noisy [z̈_r, θ̇, z̈_s] (Eq 2.6) sampled now.
-        x_true : ndarray, shape (8,)
-            True states x1..x8, for oracle controllers only (a real controller must
-            not use it).
-        """
-
-
-@dataclass
-class Passive:
-    """No motors; the passive rear damper is fitted."""
-
-    active: bool = False
-
-    def reset(self) -> None:  # noqa: D102
-        pass
-
-    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:  # noqa: D102
-        return 0.0
 
 
 @dataclass(frozen=True)

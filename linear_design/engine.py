@@ -129,3 +129,107 @@ def simulate_open_loop(
     if K is not None:
         uu = -(x @ np.asarray(K, dtype=float).reshape(-1))
     return LinearSeries(t=t, x=x, u=uu)
+
+
+def run_sampled(
+    plant: Plant,
+    t: np.ndarray,
+    z0f: np.ndarray,
+    z0r: np.ndarray,
+    controller,
+    *,
+    rng: np.random.Generator,
+    noise,
+    control_dt: float,
+    force_limit_per_motor: float,
+    tire_static: tuple[float, float],
+):
+    """The sampled closed loop on the continuous plant, like for like with MuJoCo.
+
+    Every ``control_dt`` the measurements y = C x + D u (the force still held from the
+    previous tick) get Table 3.1 noise, the controller returns a total command, which is
+    split between the two motors, clipped per motor and held (zero-order hold) for the
+    next period; the plant is propagated exactly in between (road velocity piecewise
+    constant per physics step, force constant over the period).
+
+    Parameters
+    ----------
+    plant : Plant
+        The simulated plant (its coupling and rear damping are the run's).
+    t : ndarray, shape (n,)
+        Physics time grid [s], a whole number of control periods.
+    z0f, z0r : ndarray, shape (n,)
+        Road heights under the wheels at ``t`` [m].
+    controller : halfcar_mj.protocol.Controller
+    rng : numpy.random.Generator
+        Sensor noise.
+    noise : halfcar_mj.sensors.SensorNoise
+    control_dt : float
+        [s]
+    force_limit_per_motor : float
+        [N]
+    tire_static : (float, float)
+        Static axle loads [N], for the tire forces.
+
+    Returns
+    -------
+    series : halfcar_mj.runio.RunSeries
+    y_meas : ndarray, shape (n_ticks + 1, 3)
+    """
+    from halfcar_mj.params import WHEELS_PER_AXLE
+    from halfcar_mj.runio import RunSeries
+    from halfcar_mj.sensors import NoisySensors
+
+    t = np.asarray(t, dtype=float)
+    dt = float(t[1] - t[0])
+    n_sub = int(round(control_dt / dt))
+    if n_sub < 1 or abs(n_sub * dt - control_dt) > 1e-12 or (t.size - 1) % n_sub:
+        raise InputError("control_dt", control_dt, f"a whole multiple of dt = {dt} s dividing the run")
+    n_ticks = (t.size - 1) // n_sub
+    disc = discretize(plant, dt)
+    w = np.stack([np.diff(z0f), np.diff(z0r)], axis=1) / dt  # (n-1, 2)
+    # Over one period: x_{k+1} = Φ x_k + Γ u_k + r_k, with the road term r_k summed exactly.
+    Phi = np.linalg.matrix_power(disc.Ad, n_sub)
+    powers = [np.eye(plant.n_states)]
+    for _ in range(n_sub - 1):
+        powers.append(disc.Ad @ powers[-1])
+    Gam = sum(powers) @ disc.Bd  # (8, 1)
+    Mj = np.stack([powers[n_sub - 1 - j] @ disc.Gd for j in range(n_sub)])  # (n_sub, 8, 2)
+    W = w[: n_ticks * n_sub].reshape(n_ticks, n_sub, 2)
+    r = np.einsum("kjw,jiw->ki", W, Mj)  # (n_ticks, 8)
+
+    sensors = NoisySensors(rng, noise)
+    controller.reset()
+    C, D = plant.C, plant.D[:, 0]
+    c_sma, d_sma = plant.output("sma")
+    f_lim = force_limit_per_motor
+    x = np.zeros(plant.n_states)
+    u_held = 0.0
+    n = n_ticks + 1
+    X = np.empty((n, plant.n_states))
+    y_log = np.empty((n, 3))
+    u_cmd_log = np.zeros(n)
+    u_log = np.zeros(n)
+    gam = Gam[:, 0]
+    for k in range(n):
+        y = sensors.measure(C @ x + D * u_held)
+        if controller.active:
+            u_cmd = float(controller.tick(k * control_dt, y, x))
+            if not np.isfinite(u_cmd):
+                raise InputError("controller", u_cmd, f"a finite force command (tick {k}, t = {k * control_dt:.4f} s)")
+            u_held = WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f_lim), f_lim)
+            u_cmd_log[k] = u_cmd
+        X[k] = x
+        y_log[k] = y
+        u_log[k] = u_held
+        if k < n_ticks:
+            x = Phi @ x + gam * u_held + r[k]
+    sl = slice(0, n_ticks * n_sub + 1, n_sub)
+    series = RunSeries(
+        t=t[sl], z0f=np.asarray(z0f)[sl], z0r=np.asarray(z0r)[sl], x=X, sma=X @ c_sma + d_sma * u_log,
+        u_cmd=u_cmd_log, u=u_log,
+        tire_force_front=tire_static[0] + X @ plant.output("tire_load_front")[0],
+        tire_force_rear=tire_static[1] + X @ plant.output("tire_load_rear")[0],
+        bilateral_tire=True,
+    )
+    return series, y_log

@@ -1,0 +1,173 @@
+"""Runtime controllers that both simulators drive (``halfcar_mj.protocol.Controller``).
+
+A :class:`StateFeedback` controller applies u = −K x̂ every 10 ms, x̂ from the Kalman
+filter of :mod:`linear_design.kalman` on the measurements y = [z̈_r, θ̇, z̈_s], or from
+the true states with ``oracle=True`` (to separate estimation error from model error).
+The filter must know the force that was really applied, so the controller reproduces
+the simulators' actuator model: the command is split equally between the two rear
+motors and each is clipped to ``motor_force_max``.
+
+Controller names (``--controller``): ``passive``; ``thesis-lqr-ga``, ``thesis-lqr-gd``,
+``thesis-hinf-k1``, ``thesis-hinf-k2`` with the printed gains (Tables 5.1, 5.2)
+converted to u = −K x (:mod:`linear_design.thesis`), designed on the thesis' plant
+(coupling "thesis"); ``lqr-ga``, ``lqr-gd``, ... for ``designs/<name>.json``; or a
+path to any design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_mj.errors import InputError
+from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+from halfcar_mj.protocol import Passive
+from linear_design import kalman, thesis
+from linear_design.plant import plant
+
+__all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec"]
+
+DESIGNS_DIR = Path(__file__).resolve().parent.parent / "designs"
+THESIS_NAMES: tuple[str, ...] = tuple(f"thesis-{k}" for k in thesis.PRINTED_GAINS)
+
+
+@dataclass
+class StateFeedback:
+    """u = −K x̂ with a Kalman estimate (or the true state).
+
+    Parameters
+    ----------
+    K : ndarray, shape (8,)
+        Gain for u = −K x [N per SI state unit].
+    estimator : kalman.KalmanEstimator or None
+        None means oracle (true states).
+    force_limit_per_motor : float
+        Each motor's limit [N], to know what was applied.
+    name : str
+    """
+
+    K: np.ndarray
+    estimator: Any
+    force_limit_per_motor: float
+    name: str = "state-feedback"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        self.K = np.asarray(self.K, dtype=float).reshape(8)
+        if not np.all(np.isfinite(self.K)):
+            raise InputError("K", self.K.tolist(), "8 finite gains")
+        self._u_applied = 0.0
+
+    @property
+    def oracle(self) -> bool:
+        return self.estimator is None
+
+    def reset(self) -> None:
+        """Zero the estimate and the remembered force."""
+        self._u_applied = 0.0
+        self.events.clear()
+        self.x_hat_log.clear()
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def applied(self, u_cmd: float) -> float:
+        """The force the two motors deliver for a total command [N]."""
+        f = self.force_limit_per_motor
+        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
+        """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
+        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
+        self.x_hat_log.append(np.array(x_hat, dtype=float))
+        u = -float(self.K @ x_hat)
+        self._u_applied = self.applied(u)
+        return u
+
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A resolved ``--controller``: what to build and where it came from.
+
+    Attributes
+    ----------
+    name : str
+    K : ndarray or None
+        None for passive.
+    coupling : str
+        The coupling of the plant the gain was designed on (the Kalman model uses it).
+    oracle : bool
+    source : str
+        "Table 5.1", a design file path, ...
+    design : dict or None
+        The design file's content.
+    """
+
+    name: str
+    K: np.ndarray | None
+    coupling: str
+    oracle: bool
+    source: str
+    design: dict | None = None
+
+    @property
+    def active(self) -> bool:
+        return self.K is not None
+
+    def build(self, params: VehicleParams, *, speed_mps: float, dt: float = 0.01) -> Any:
+        """Instantiate the runtime controller for a parameter set and speed."""
+        if self.K is None:
+            return Passive()
+        est = None
+        if not self.oracle:
+            design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
+            est = kalman.KalmanEstimator(kalman.design(design_plant, dt=dt))
+        return StateFeedback(K=self.K, estimator=est, force_limit_per_motor=params.motor_force_max, name=self.name)
+
+
+def load_design(path: str | Path) -> dict:
+    """Read and validate a design JSON (``DESIGN.md`` contract)."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except OSError as exc:
+        raise InputError("controller", str(path), f"a readable design JSON file ({exc.strerror})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError("controller", str(path), f"valid JSON ({exc.msg} at line {exc.lineno})") from None
+    K = data.get("K") if isinstance(data, dict) else None
+    if not (isinstance(K, list) and len(K) == 8 and all(isinstance(k, (int, float)) for k in K)):
+        raise InputError("controller", str(path), "a design JSON with 'K': 8 numbers for u = -K x")
+    if not np.all(np.isfinite(K)):
+        raise InputError("controller", str(path), "finite gains K")
+    if data.get("coupling", "physical") not in ("physical", "thesis"):
+        raise InputError("controller", str(path), "a design whose 'coupling' is 'physical' or 'thesis'")
+    return data
+
+
+def resolve(spec: str) -> ControllerSpec:
+    """Resolve a ``--controller`` value (see the module docstring)."""
+    oracle = spec.startswith("oracle:")
+    name = spec.removeprefix("oracle:")
+    if name == "passive":
+        if oracle:
+            raise InputError("controller", spec, "oracle: only with a state-feedback controller")
+        return ControllerSpec("passive", None, "physical", False, "passive")
+    if name in THESIS_NAMES:
+        key = name.removeprefix("thesis-")
+        table = "Table 5.1" if key.startswith("lqr") else "Table 5.2"
+        return ControllerSpec(spec, thesis.gain(key), "thesis", oracle, f"{table} (printed gains)")
+    path = Path(name) if name.endswith(".json") else DESIGNS_DIR / f"{name}.json"
+    if not path.exists():
+        known = sorted(p.stem for p in DESIGNS_DIR.glob("*.json")) if DESIGNS_DIR.exists() else []
+        raise InputError(
+            "controller", spec,
+            f"passive, {', '.join(THESIS_NAMES)}, a design in designs/ ({', '.join(known) or 'none yet'}) "
+            "or a path to a design .json, optionally prefixed 'oracle:'",
+        )
+    data = load_design(path)
+    return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, str(path), data)

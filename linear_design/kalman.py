@@ -1,0 +1,715 @@
+"""Discrete Kalman filter at the sensor rate (thesis Chapter 3, Eq 3.1–3.8, Table 3.1).
+
+The filter estimates the eight states x1..x8 (Eq 2.5) from the three measurements
+y = [z̈_r, θ̇, z̈_s] (Eq 2.6), sampled every 10 ms, with the previous force command
+still applied when each sample is taken.
+
+Model
+-----
+Continuous plant (Eq 3.1) ẋ = A x + B u + G w, y = C x + D u + v, with w = [ż0f, ż0r]
+the road velocities under the wheels taken as independent white noises of intensity
+``q`` each (Table 5.3: q = 0.076), and v white measurement noise with the Table 3.1
+variances R = diag(0.4, 1e-4, 1e-3) for [z̈_r, θ̇, z̈_s].
+
+Discretisation at the sensor period ``dt`` (ZOH for u, which the controller holds):
+
+* Ad, Bd from :func:`linear_design.engine.discretize` (exact zero-order hold).
+* Qd by Van Loan's method, the exact covariance of the noise integrated over one step,
+
+      Qd = ∫₀^dt e^{Aτ} G (q I₂) Gᵀ e^{Aᵀτ} dτ
+         = G q Gᵀ dt + (A G q Gᵀ + G q Gᵀ Aᵀ) dt²/2 + O(dt³).
+
+  The crude ``G q Gᵀ dt`` keeps only the first term: it puts noise on x1, x2 only and
+  none on the unsprung velocities x5, x6. At 10 ms it is badly wrong for this plant,
+  because the wheel hop modes (≈ 64–66 rad/s, |A|·dt ≈ 0.65) are not slow against dt
+  and the tire stiffness term k_t/m_u ≈ 4500 s⁻² turns wheel-travel noise into
+  unsprung velocity within the step: Van Loan gives Var(x5) ≈ 0.30 (m/s)² per step
+  where the crude form gives 0, and 6.7e-4 m² on x1 instead of 7.6e-4 m².
+
+Units of q: with w white, E[w(t) w(s)ᵀ] = q I δ(t − s), so q is a spectral intensity
+[m²/s²·s = m²/s]. The thesis calls 0.076 a "covariance [m²/s²]"; reading it as the
+continuous intensity is our choice (it is what a continuous-time Eq 3.5 with G Q Gᵀ
+needs). For comparison, the ISO 8608 class C road at 40 km/h has a white road-velocity
+spectrum of two-sided intensity ≈ 5.6e-4 m²/s, so q = 0.076 makes the filter trust
+the measurements more than that road alone would justify.
+
+Initialisation (Section 3.2.1)
+------------------------------
+x̂(0|0) = 0 (car at rest at equilibrium) and P(0|0) = Cᵀ R C (Eq 3.7). Cᵀ R C has
+rank 3 (C is 3×8): it assigns zero prior variance to the 5-dimensional null space of C,
+i.e. the filter starts *certain* of every state combination the sensors cannot see
+instantaneously, and only the process noise Qd (from the first prediction on) lets the
+filter learn them. That is harmless for runs that really start at x = 0 (all of ours),
+and would make the filter slow to correct a true nonzero initial state. Its scale is
+not a state covariance either (units [y]²·[y/x]², eigenvalues from ~1e-4 up to 6e6,
+the latter along the k_t/m_u-weighted wheel-travel direction of the z̈_r row), so the
+first update essentially projects the first reading onto range(Cᵀ). A dimensionally
+consistent prior would be C⁺ R C⁺ᵀ; we keep the thesis' choice.
+
+Timing convention (exact)
+-------------------------
+At tick k (t = k·dt) the reading y_k = C x_k + D u_{k−1} + v_k is taken with the
+previous command u_{k−1} still applied (u_{−1} = 0 normally). ``step(y_k, u_{k−1})``
+
+* k = 0 (first call after construction or ``reset()``): no prediction. The thesis'
+  initialisation is the prior of the first reading: x̂(0|−1) := 0, P(0|−1) := Cᵀ R C.
+* k ≥ 1: predict x̂(k|k−1) = Ad x̂(k−1|k−1) + Bd u_{k−1},
+  P(k|k−1) = Ad P(k−1|k−1) Adᵀ + Qd.
+* then update with the innovation r_k = y_k − D u_{k−1} − C x̂(k|k−1):
+  K_k = P(k|k−1) Cᵀ (C P(k|k−1) Cᵀ + R)⁻¹, x̂(k|k) = x̂(k|k−1) + K_k r_k,
+  P(k|k) = (I − K_k C) P(k|k−1) (I − K_k C)ᵀ + K_k R K_kᵀ (Joseph form, as filterpy),
+
+and returns x̂(k|k). So ``step(zeros(3), 0.0)`` on the first call returns exactly 0,
+and the first estimate after a nonzero reading is K_0 (y_0 − D u_{−1}), which lies in
+range(Cᵀ).
+
+The gain K_k is time varying. It converges slowly: one estimator pole sits at
+|z| ≈ 0.9996 (the road-velocity → acceleration path has a zero at s = 0), so K_k is
+within 1e-6 of the steady-state gain only after ≈ 10 000 steps (100 s) and within 1e-12
+after ≈ 28 000. Within 10 steps it is within ≈ 1 % though.
+
+Two implementations of the same equations
+-----------------------------------------
+``KalmanEstimator(design, backend="filterpy")`` calls ``filterpy.kalman.KalmanFilter``'s
+``predict``/``update``: ≈ 25 µs per step here, most of it per-call overhead (argument
+handling, reshapes, a ``deepcopy`` of z and copies of priors and posteriors in every
+call). The default ``backend="numpy"`` uses that the gains and covariances do not
+depend on the data: the sequence K_k, P(k|k) is computed once per design (lazily, in
+chunks, with filterpy's exact formulas and operation order) and shared by every
+estimator of that design and across ``reset()``; each step then costs a handful of
+8×8 / 8×3 products (≈ 3–4 µs). The sequence is stored until K_k is within 1e-12
+(relative) of the steady-state gain, after which the last gain is kept (≤ ≈ 20 MB for
+the full 28 000 steps; 1.4 MB for a 20 s run). ``tests/test_kalman.py`` checks that
+both back ends give the same estimates to 1e-12.
+
+Gain conventions
+----------------
+:attr:`KalmanDesign.L` is the *filtered* (measurement-update) gain:
+x̂(k|k) = x̂(k|k−1) + L (y_k − D u − C x̂(k|k−1)), L = P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹ with P⁻ the
+steady prior covariance. python-control's ``dlqe`` returns the *predictor* gain
+L_p = Ad P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹ = Ad L of x̂[k+1|k] = Ad x̂[k|k−1] + Bd u + L_p (y − C
+x̂[k|k−1] − D u) (its own docstring, and its code: ``dare(A.T, C.T, ...)`` returns
+the gain (C P Cᵀ + R)⁻¹ C P Aᵀ, transposed), and P⁻ as its P. :func:`dlqe_gain`
+returns both.
+
+RMSE table (Table 7.1)
+----------------------
+The thesis' "Error Percentage" column is numerically RMSE × 100 with the RMSE in SI
+units (m, m/s, rad/s): every printed row satisfies |% − RMSE(×10⁻³)/10| ≤ 0.001, one
+unit of its last printed digit (e.g. 0.1001e-3 m ↔ 0.010 %). That number has no
+meaning as a percentage (it mixes m, m/s and rad/s and does not scale with the signal);
+:func:`rmse_table` gives it for comparison and also RMSE / RMS(x_true) × 100, which is
+dimensionless.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from linear_design import thesis
+from linear_design.engine import discretize
+from linear_design.plant import STATE_NAMES, Plant
+
+__all__ = [
+    "KalmanDesign",
+    "design",
+    "van_loan",
+    "KalmanEstimator",
+    "DlqeGain",
+    "dlqe_gain",
+    "iterate_gain_filterpy",
+    "RmseRow",
+    "rmse_table",
+    "format_table_7_1",
+    "STATE_UNITS",
+    "SCHEDULE_TOL",
+    "SCHEDULE_MAX_STEPS",
+]
+
+#: SI unit of each of x1..x8.
+STATE_UNITS: tuple[str, ...] = ("m", "m", "m", "m", "m/s", "m/s", "rad/s", "m/s")
+
+#: Relative distance ‖K_k − L‖_F / ‖L‖_F below which the stored gain sequence stops.
+SCHEDULE_TOL = 1e-12
+#: Hard cap on the stored gain sequence [steps] (the gain is frozen afterwards).
+SCHEDULE_MAX_STEPS = 40_000
+
+_CHUNK = 512
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.flags.writeable = False
+    return a
+
+
+class _GainSchedule:
+    """K_k and P(k|k) of the time-varying filter, computed on demand and shared.
+
+    Uses filterpy's formulas in filterpy's operation order (``KalmanFilter.predict`` /
+    ``update``), so the gains equal filterpy's up to BLAS rounding. Not part of the
+    design's value; not thread-safe (an extension is idempotent, though).
+    """
+
+    def __init__(self, Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray,
+                 P0: np.ndarray, L_ss: np.ndarray, tol: float, max_steps: int) -> None:
+        self._F, self._H, self._Q, self._R = Ad, C, Qd, R
+        self._P0 = np.array(P0)
+        self._I = np.eye(Ad.shape[0])
+        self._L_ss = L_ss
+        self._L_norm = float(np.linalg.norm(L_ss))
+        self._tol = tol
+        self._max = max_steps
+        self.K: list[np.ndarray] = []
+        self.P: list[np.ndarray] = []
+        self.final = False
+
+    @property
+    def n(self) -> int:
+        return len(self.K)
+
+    def extend(self, n_needed: int) -> None:
+        """Compute the sequence up to index ``n_needed − 1`` (or until final)."""
+        F, H, Q, R, I = self._F, self._H, self._Q, self._R, self._I
+        dot, inv = np.dot, np.linalg.inv
+        target = min(max(n_needed, self.n + _CHUNK), self._max)
+        scale = self._L_norm if self._L_norm > 0.0 else 1.0
+        k = self.n
+        while k < target and not self.final:
+            if k == 0:
+                P = self._P0.copy()
+            else:
+                P = 1.0 * dot(dot(F, self.P[-1]), F.T) + Q
+            PHT = dot(P, H.T)
+            S = dot(H, PHT) + R
+            K = dot(PHT, inv(S))
+            I_KH = I - dot(K, H)
+            P = dot(dot(I_KH, P), I_KH.T) + dot(dot(K, R), K.T)
+            K.flags.writeable = False
+            P.flags.writeable = False
+            self.K.append(K)
+            self.P.append(P)
+            k += 1
+            if np.linalg.norm(K - self._L_ss) <= self._tol * scale or k >= self._max:
+                self.final = True
+
+
+@dataclass(frozen=True, eq=False)
+class KalmanDesign:
+    """A discrete Kalman filter for the half car at the sensor period.
+
+    Attributes
+    ----------
+    Ad : ndarray, shape (8, 8)
+        ZOH state transition over ``dt``.
+    Bd : ndarray, shape (8, 1)
+        ZOH input matrix [state unit / N].
+    C : ndarray, shape (3, 8)
+        Output map of y = [z̈_r, θ̇, z̈_s] (Eq 2.6).
+    D : ndarray, shape (3, 1)
+        Feedthrough of the force u [(m/s², rad/s, m/s²) / N].
+    G : ndarray, shape (8, 2)
+        Continuous road-velocity input [ż0f, ż0r] (into x1, x2).
+    Qd : ndarray, shape (8, 8)
+        Discrete process-noise covariance (Van Loan), symmetric PSD [SI²].
+    R : ndarray, shape (3, 3)
+        Measurement covariance [m²/s⁴, rad²/s², m²/s⁴] (Table 3.1).
+    dt : float
+        Sensor / filter period [s].
+    q : float
+        Intensity of each road-velocity white noise [m²/s] (see module doc).
+    P0 : ndarray, shape (8, 8)
+        Cᵀ R C (Eq 3.7), rank 3: the prior of the first reading.
+    x0 : ndarray, shape (8,)
+        Zeros (Section 3.2.1).
+    L : ndarray, shape (8, 3)
+        Steady-state *filtered* gain (measurement update), from the DARE.
+    P : ndarray, shape (8, 8)
+        Steady-state posterior covariance P(k|k).
+    P_prior : ndarray, shape (8, 8)
+        Steady-state prior covariance P(k|k−1) (what ``control.dlqe`` returns as P).
+    plant : Plant
+        The continuous plant the filter was designed on.
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    G: np.ndarray
+    Qd: np.ndarray
+    R: np.ndarray
+    dt: float
+    q: float
+    P0: np.ndarray
+    x0: np.ndarray
+    L: np.ndarray
+    P: np.ndarray
+    P_prior: np.ndarray
+    plant: Plant = field(repr=False)
+    _schedule: _GainSchedule = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        # Built from the fields, so dataclasses.replace() gets a fresh, matching cache.
+        sched = _GainSchedule(self.Ad, self.C, self.Qd, self.R, self.P0, self.L, SCHEDULE_TOL, SCHEDULE_MAX_STEPS)
+        object.__setattr__(self, "_schedule", sched)
+
+    @property
+    def poles(self) -> np.ndarray:
+        """Steady-state estimator poles, eig((I − L C) Ad) = eig(Ad − Ad L C), shape (8,)."""
+        n = self.Ad.shape[0]
+        return np.linalg.eigvals((np.eye(n) - self.L @ self.C) @ self.Ad)
+
+    def gain_sequence(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Time-varying gains and posterior covariances of the first ``n`` steps.
+
+        Parameters
+        ----------
+        n : int
+            Number of steps, ≥ 1.
+
+        Returns
+        -------
+        K : ndarray, shape (n, 8, 3)
+            K_k, k = 0..n−1 (K_k stays at its last value once the sequence is final).
+        P : ndarray, shape (n, 8, 8)
+            P(k|k).
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise InputError("n", n, "an integer >= 1")
+        s = self._schedule
+        if s.n < n and not s.final:
+            s.extend(int(n))
+        m = min(int(n), s.n)
+        K = np.array(s.K[:m])
+        P = np.array(s.P[:m])
+        if m < n:
+            K = np.concatenate([K, np.repeat(K[-1:], n - m, axis=0)])
+            P = np.concatenate([P, np.repeat(P[-1:], n - m, axis=0)])
+        return K, P
+
+
+def van_loan(A: np.ndarray, G: np.ndarray, q: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of ẋ = A x + G w, w white with intensity q·I (Van Loan, 1978).
+
+    Parameters
+    ----------
+    A : ndarray, shape (n, n)
+    G : ndarray, shape (n, m)
+    q : float
+        Intensity of each component of w, ≥ 0 [w unit² · s].
+    dt : float
+        Step, > 0 [s].
+
+    Returns
+    -------
+    Ad : ndarray, shape (n, n)
+        e^{A dt}.
+    Qd : ndarray, shape (n, n)
+        ∫₀^dt e^{Aτ} G q Gᵀ e^{Aᵀτ} dτ, symmetrised.
+
+    Notes
+    -----
+    With M = [[−A, G q Gᵀ], [0, Aᵀ]]·dt and e^M = [[·, M12], [0, M22]], Ad = M22ᵀ and
+    Qd = Ad · M12.
+    """
+    dt = check_range("dt", dt, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="s")
+    q = check_range("q", q, 0.0, math.inf, high_inclusive=False, unit="m^2/s")
+    A = np.asarray(A, dtype=float)
+    G = np.asarray(G, dtype=float)
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A * dt
+    M[:n, n:] = (G @ G.T) * (q * dt)
+    M[n:, n:] = A.T * dt
+    E = scipy.linalg.expm(M)
+    Ad = E[n:, n:].T
+    Qd = Ad @ E[:n, n:]
+    return Ad, 0.5 * (Qd + Qd.T)
+
+
+def design(
+    plant: Plant,
+    *,
+    dt: float = 0.01,
+    q: float = thesis.ROAD_PROCESS_NOISE_Q,
+    noise: SensorNoise = TABLE_3_1,
+) -> KalmanDesign:
+    """Design the discrete Kalman filter of Chapter 3 for a plant.
+
+    Parameters
+    ----------
+    plant : Plant
+        Continuous half car (:func:`linear_design.plant.plant`); the filter uses its
+        A, B, G, C, D.
+    dt : float, keyword-only
+        Filter period = sensor sampling period, > 0 [s] (Table 3.1: 10 ms).
+    q : float, keyword-only
+        Intensity of each of the two road-velocity white noises, ≥ 0 [m²/s]
+        (Table 5.3: 0.076; see the module doc for the units).
+    noise : SensorNoise, keyword-only
+        Measurement variances; R = ``noise.R`` = diag(0.4, 1e-4, 1e-3) for Table 3.1.
+        Its ``period_s`` is not used: ``dt`` is the period.
+
+    Returns
+    -------
+    KalmanDesign
+
+    Raises
+    ------
+    InputError
+        dt ≤ 0, q < 0 or not finite, a non-plant, a non-SensorNoise, or an R that is
+        not positive definite; or if the steady-state Riccati equation has no
+        stabilising solution.
+    """
+    if not isinstance(plant, Plant):
+        raise InputError("plant", type(plant).__name__, "a linear_design.plant.Plant")
+    if not isinstance(noise, SensorNoise):
+        raise InputError("noise", type(noise).__name__, "a halfcar_mj.sensors.SensorNoise")
+    dt = check_range("dt", dt, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="s")
+    q = check_range("q", q, 0.0, math.inf, high_inclusive=False, unit="m^2/s")
+    R = np.array(noise.R, dtype=float)
+    if not np.all(np.diag(R) > 0.0):
+        raise InputError("noise", noise.variances.tolist(), "measurement variances > 0 (R positive definite)")
+
+    disc = discretize(plant, dt)
+    _, Qd = van_loan(plant.A, plant.G, q, dt)  # its Ad equals disc.Ad to rounding (tested)
+    Ad, Bd = disc.Ad, disc.Bd
+    C = np.array(plant.C, dtype=float)
+    D = np.array(plant.D, dtype=float)
+    n = Ad.shape[0]
+
+    try:
+        P_prior = scipy.linalg.solve_discrete_are(Ad.T, C.T, Qd, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise InputError("q", q, f"a process noise for which the filter Riccati equation is solvable ({exc})") from None
+    P_prior = 0.5 * (P_prior + P_prior.T)
+    S = C @ P_prior @ C.T + R
+    L = np.linalg.solve(S, C @ P_prior).T  # = P⁻ Cᵀ S⁻¹ (S symmetric)
+    I_LC = np.eye(n) - L @ C
+    P_post = I_LC @ P_prior @ I_LC.T + L @ R @ L.T
+    P_post = 0.5 * (P_post + P_post.T)
+    if not (np.all(np.isfinite(L)) and np.max(np.abs(np.linalg.eigvals(I_LC @ Ad))) < 1.0):
+        raise InputError("q", q, "a process noise giving a stable steady-state filter")
+
+    P0 = C.T @ R @ C
+    return KalmanDesign(
+        Ad=_frozen(Ad), Bd=_frozen(Bd), C=_frozen(C), D=_frozen(D), G=_frozen(plant.G), Qd=_frozen(Qd),
+        R=_frozen(R), dt=dt, q=q, P0=_frozen(P0), x0=_frozen(np.zeros(n)), L=_frozen(L),
+        P=_frozen(P_post), P_prior=_frozen(P_prior), plant=plant,
+    )
+
+
+Backend = Literal["numpy", "filterpy"]
+
+
+class KalmanEstimator:
+    """Runtime time-varying Kalman filter: one ``step`` per sensor sample.
+
+    Parameters
+    ----------
+    design : KalmanDesign
+    backend : {"numpy", "filterpy"}, keyword-only
+        ``"numpy"`` (default): precomputed, shared gain sequence, ≈ 3–4 µs per step.
+        ``"filterpy"``: ``filterpy.kalman.KalmanFilter.predict``/``update`` every step,
+        ≈ 25 µs per step. Same equations and estimates (to 1e-12); see the module doc.
+
+    Notes
+    -----
+    The timing convention (no prediction on the first call) is in the module doc.
+    """
+
+    def __init__(self, design: KalmanDesign, *, backend: Backend = "numpy") -> None:
+        if not isinstance(design, KalmanDesign):
+            raise InputError("design", type(design).__name__, "a KalmanDesign (kalman.design(plant))")
+        if backend not in ("numpy", "filterpy"):
+            raise InputError("backend", backend, "one of ['numpy', 'filterpy']")
+        self.design = design
+        self.backend = backend
+        n = design.Ad.shape[0]
+        self._n = n
+        self._Ad = design.Ad
+        self._Bd1 = np.ascontiguousarray(design.Bd[:, 0])
+        self._C = design.C
+        self._D1 = np.ascontiguousarray(design.D[:, 0])
+        self._sched = design._schedule
+        self._kf = None
+        if backend == "filterpy":
+            from filterpy.kalman import KalmanFilter
+
+            kf = KalmanFilter(dim_x=n, dim_z=design.C.shape[0], dim_u=1)
+            kf.F = np.array(design.Ad)
+            kf.B = np.array(design.Bd)
+            kf.H = np.array(design.C)
+            kf.Q = np.array(design.Qd)
+            kf.R = np.array(design.R)
+            self._kf = kf
+            self._u11 = np.zeros((1, 1))
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to x̂ = 0, P = Cᵀ R C, before the first reading (k = 0)."""
+        self._k = 0
+        x = np.zeros(self._n)
+        x.flags.writeable = False
+        self._x = x
+        if self._kf is not None:
+            self._kf.x = np.zeros((self._n, 1))
+            self._kf.P = np.array(self.design.P0)
+
+    @property
+    def k(self) -> int:
+        """Number of readings processed since the last reset."""
+        return self._k
+
+    @property
+    def x_hat(self) -> np.ndarray:
+        """Current estimate x̂(k−1|k−1) after the last step (0 before any), shape (8,), read-only."""
+        return self._x
+
+    @property
+    def P(self) -> np.ndarray:
+        """Covariance of the current estimate, shape (8, 8) (P0 before any step)."""
+        if self._kf is not None:
+            return np.array(self._kf.P)
+        if self._k == 0:
+            return np.array(self.design.P0)
+        s = self._sched
+        return np.array(s.P[min(self._k - 1, s.n - 1)])
+
+    @property
+    def K(self) -> np.ndarray:
+        """Gain used in the last step, shape (8, 3) (zeros before any step)."""
+        if self._k == 0:
+            return np.zeros((self._n, self._C.shape[0]))
+        if self._kf is not None:
+            return np.array(self._kf.K)
+        s = self._sched
+        return np.array(s.K[min(self._k - 1, s.n - 1)])
+
+    def step(self, y: np.ndarray, u_prev: float = 0.0) -> np.ndarray:
+        """Process one reading and return the filtered estimate x̂(k|k).
+
+        Parameters
+        ----------
+        y : array_like, shape (3,)
+            Reading [z̈_r m/s², θ̇ rad/s, z̈_s m/s²] taken at this tick.
+        u_prev : float
+            Total rear force [N] applied since the previous tick and still applied when
+            ``y`` was taken (u_{k−1}); it drives the prediction and the D·u feedthrough.
+
+        Returns
+        -------
+        ndarray, shape (8,)
+            x̂(k|k) [SI], read-only (the estimator's own array).
+
+        Raises
+        ------
+        InputError
+            ``y`` not of shape (3,) or not finite, ``u_prev`` not a finite number.
+        """
+        y = np.asarray(y, dtype=float)
+        if y.shape != (3,):
+            raise InputError("y", y.shape, "shape (3,): [z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2]")
+        if not math.isfinite(y[0] + y[1] + y[2]):
+            raise InputError("y", y.tolist(), "finite readings")
+        try:
+            u = float(u_prev)
+        except (TypeError, ValueError):
+            raise InputError("u_prev", u_prev, "a finite force [N]") from None
+        if not math.isfinite(u):
+            raise InputError("u_prev", u_prev, "a finite force [N]")
+        k = self._k
+        kf = self._kf
+        if kf is not None:
+            if k:
+                self._u11[0, 0] = u
+                kf.predict(u=self._u11)
+            kf.update(y - self._D1 * u)
+            x = kf.x[:, 0].copy()
+        else:
+            s = self._sched
+            if k >= s.n and not s.final:
+                s.extend(k + 1)
+            K = s.K[k] if k < s.n else s.K[-1]
+            # ndarray.dot, not @: the matmul ufunc costs ~1 µs more per call at this size.
+            xp = self._Ad.dot(self._x) + self._Bd1 * u if k else self._x
+            x = xp + K.dot((y - self._D1 * u) - self._C.dot(xp))
+        x.flags.writeable = False
+        self._x = x
+        self._k = k + 1
+        return x
+
+
+@dataclass(frozen=True, eq=False)
+class DlqeGain:
+    """python-control's ``dlqe`` solution for a design's discrete problem.
+
+    Attributes
+    ----------
+    L_predictor : ndarray, shape (8, 3)
+        The gain ``dlqe`` returns: predictor form, x̂[k+1|k] = Ad x̂[k|k−1] + Bd u +
+        L_p (y − C x̂[k|k−1] − D u); L_p = Ad · K_filtered.
+    P_prior : ndarray, shape (8, 8)
+        The P ``dlqe`` returns: steady prior covariance P(k|k−1).
+    poles : ndarray, shape (8,)
+        eig(Ad − L_p C).
+    K_filtered : ndarray, shape (8, 3)
+        Filtered (measurement-update) gain P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹, comparable to
+        :attr:`KalmanDesign.L` and to filterpy's ``K``.
+    """
+
+    L_predictor: np.ndarray
+    P_prior: np.ndarray
+    poles: np.ndarray
+    K_filtered: np.ndarray
+
+
+def dlqe_gain(design: KalmanDesign) -> DlqeGain:
+    """``control.dlqe(Ad, I, C, Qd, R)`` for the design's discrete problem.
+
+    dlqe's model is x[k+1] = A x[k] + B u + G w[k], E[w wᵀ] = QN; with the Van Loan Qd
+    already the covariance of the whole per-step noise, G = I and QN = Qd.
+    """
+    import control
+
+    n = design.Ad.shape[0]
+    L, P, E = control.dlqe(np.array(design.Ad), np.eye(n), np.array(design.C), np.array(design.Qd),
+                           np.array(design.R))
+    L = np.asarray(L, dtype=float)
+    P = np.asarray(P, dtype=float)
+    C, R = design.C, design.R
+    K = np.linalg.solve(C @ P @ C.T + R, C @ P).T
+    return DlqeGain(L_predictor=L, P_prior=P, poles=np.asarray(E), K_filtered=K)
+
+
+def iterate_gain_filterpy(
+    design: KalmanDesign, *, tol: float = 1e-12, max_steps: int = 100_000
+) -> tuple[np.ndarray, int]:
+    """Run filterpy's predict/update covariance recursion from P0 until the gain settles.
+
+    Parameters
+    ----------
+    design : KalmanDesign
+    tol : float, keyword-only
+        Stop when ‖K_k − K_{k−1}‖_F ≤ tol·‖K_k‖_F. The remaining error is about
+        tol/(1 − ρ) with ρ the per-step contraction (≈ 0.9993 here, so ≈ 1400·tol).
+    max_steps : int, keyword-only
+
+    Returns
+    -------
+    K : ndarray, shape (8, 3)
+        Last filtered gain (filterpy's ``K``).
+    steps : int
+        Number of updates run.
+
+    Raises
+    ------
+    InputError
+        If the gain has not settled after ``max_steps`` updates.
+    """
+    from filterpy.kalman import KalmanFilter
+
+    check_range("tol", tol, 0.0, 1.0, low_inclusive=False)
+    kf = KalmanFilter(dim_x=design.Ad.shape[0], dim_z=design.C.shape[0])
+    kf.F = np.array(design.Ad)
+    kf.H = np.array(design.C)
+    kf.Q = np.array(design.Qd)
+    kf.R = np.array(design.R)
+    kf.P = np.array(design.P0)
+    z = np.zeros(design.C.shape[0])
+    kf.update(z)
+    K_old = np.array(kf.K)
+    for k in range(1, max_steps):
+        kf.predict()
+        kf.update(z)
+        if np.linalg.norm(kf.K - K_old) <= tol * np.linalg.norm(kf.K):
+            return np.array(kf.K), k + 1
+        K_old = np.array(kf.K)
+    raise InputError("max_steps", max_steps, f"enough steps for the gain to settle to {tol:g}")
+
+
+@dataclass(frozen=True)
+class RmseRow:
+    """One row of a Table 7.1-like RMSE table.
+
+    Attributes
+    ----------
+    state : str
+        Name from :data:`linear_design.plant.STATE_NAMES`.
+    unit : str
+    rmse : float
+        RMSE (Eq 3.9) [SI unit of the state].
+    rmse_e3 : float
+        RMSE × 10³ (Table 7.1's "RMSE (×10⁻³)" column).
+    thesis_percent : float
+        RMSE × 100 in SI units: what Table 7.1 prints as "Error Percentage (%)".
+    rms_true : float
+        RMS of the true state [SI].
+    percent_of_rms : float
+        RMSE / RMS(x_true) × 100 (dimensionless; NaN when the state is identically 0).
+    """
+
+    state: str
+    unit: str
+    rmse: float
+    rmse_e3: float
+    thesis_percent: float
+    rms_true: float
+    percent_of_rms: float
+
+
+def rmse_table(x_true: np.ndarray, x_hat: np.ndarray) -> list[RmseRow]:
+    """Per-state RMSE of an estimate (Eq 3.9), with Table 7.1's columns and a real percentage.
+
+    Parameters
+    ----------
+    x_true, x_hat : array_like, shape (n, 8)
+        True and estimated states at the same n ≥ 1 samples [SI].
+
+    Returns
+    -------
+    list of RmseRow
+        Eight rows, in the order x1..x8.
+    """
+    xt = np.asarray(x_true, dtype=float)
+    xh = np.asarray(x_hat, dtype=float)
+    n_states = len(STATE_NAMES)
+    if xt.ndim != 2 or xt.shape[1] != n_states or xt.shape[0] < 1:
+        raise InputError("x_true", xt.shape, f"shape (n >= 1, {n_states})")
+    if xh.shape != xt.shape:
+        raise InputError("x_hat", xh.shape, f"the shape of x_true {xt.shape}")
+    if not (np.all(np.isfinite(xt)) and np.all(np.isfinite(xh))):
+        raise InputError("x_hat", "non-finite values", "finite states")
+    rmse = np.sqrt(np.mean((xt - xh) ** 2, axis=0))
+    rms = np.sqrt(np.mean(xt**2, axis=0))
+    rows = []
+    for i, name in enumerate(STATE_NAMES):
+        pct = float(rmse[i] / rms[i] * 100.0) if rms[i] > 0.0 else float("nan")
+        rows.append(RmseRow(state=name, unit=STATE_UNITS[i], rmse=float(rmse[i]), rmse_e3=float(rmse[i] * 1e3),
+                            thesis_percent=float(rmse[i] * 100.0), rms_true=float(rms[i]), percent_of_rms=pct))
+    return rows
+
+
+def format_table_7_1(rows: list[RmseRow]) -> str:
+    """Our RMSE table beside Table 7.1's printed values, as fixed-width text.
+
+    Columns: state, unit, our RMSE ×10⁻³, Table 7.1 RMSE ×10⁻³, our "error %" in the
+    thesis' sense (RMSE × 100), Table 7.1's, and our RMSE / RMS(x_true) × 100.
+    """
+    ref = thesis.TABLE_7_1_KALMAN_RMSE
+    head = (f"{'state':<20} {'unit':<6} {'RMSE e-3':>10} {'T7.1 e-3':>10} "
+            f"{'RMSEx100':>9} {'T7.1 %':>7} {'RMSE/RMS %':>10}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        t_rmse, t_pct = ref.get(r.state, (float("nan"), float("nan")))
+        lines.append(f"{r.state:<20} {r.unit:<6} {r.rmse_e3:>10.4f} {t_rmse:>10.4f} "
+                     f"{r.thesis_percent:>9.3f} {t_pct:>7.3f} {r.percent_of_rms:>10.2f}")
+    return "\n".join(lines)
