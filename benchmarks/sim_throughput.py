@@ -8,8 +8,8 @@
   (``halfcar_mj.sim.run``, contact tires, iso:C at 40 km/h), model build excluded.
 * passive_vs_bare_step_ratio: that run's physics steps per second over a bare Python
   ``mj_step`` loop on the same compiled model in the same process (best of 3 each).
-* lqr_kf_realtime_factor: the same with the LQR controller and its Kalman filter;
-  null until the controllers exist.
+* lqr_kf_realtime_factor: the same 20 s run with the committed ``designs/lqr-ga.json``
+  controller and its Kalman filter (active car, contact tires).
 """
 
 from __future__ import annotations
@@ -55,13 +55,23 @@ def measure() -> dict[str, float | None]:
     def passive() -> None:
         result.append(sim.run(car, sim.Passive(), duration_s=DURATION, rng=np.random.default_rng(0)))
 
+    from linear_design.controllers import resolve
+
+    spec = resolve("lqr-ga")
+    car_active = model.build(p, x, h, speed_mps=SPEED, active=True, options=model.ModelOptions(tire="contact"))
+
+    def lqr_kf() -> None:
+        ctrl = spec.build(p, speed_mps=SPEED)
+        sim.run(car_active, ctrl, duration_s=DURATION, rng=np.random.default_rng(0))
+
     t_bare = _best(bare)
     t_passive = _best(passive)
+    t_lqr = _best(lqr_kf)
     steps = result[-1].steps
     return {
         "passive_realtime_factor": DURATION / t_passive,
         "passive_vs_bare_step_ratio": (steps / t_passive) / (n_steps / t_bare),
-        "lqr_kf_realtime_factor": None,
+        "lqr_kf_realtime_factor": DURATION / t_lqr,
         "bare_steps_per_s": n_steps / t_bare,
         "passive_steps_per_s": steps / t_passive,
     }

@@ -193,6 +193,49 @@ def _run_mujoco(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: floa
     return result.series, result.y_meas, result.events
 
 
+# ----------------------------------------------------------------------- kalman
+def cmd_kalman(args: argparse.Namespace) -> int:
+    """Kalman filter RMSE in the format of Table 7.1 for one run."""
+    from halfcar_mj.sensors import TABLE_3_1
+    from linear_design import kalman
+    from linear_design.controllers import StateFeedback
+    from linear_design.plant import check_coupling, plant
+
+    prm = _params(args.params)
+    check_coupling(args.coupling)
+    if args.engine not in ("linear", "mujoco"):
+        raise InputError("engine", args.engine, "one of ['linear', 'mujoco']")
+    speed = _speed_mps(args.speed)
+    duration = check_range("duration", args.duration, 0.0, 3600.0, low_inclusive=False, unit="s")
+    if args.seed < 0:
+        raise InputError("seed", args.seed, "an integer >= 0")
+    ctrl = _controller(args.controller)
+    if ctrl.oracle:
+        raise InputError("controller", args.controller, "a controller without 'oracle:' (the filter is what is measured)")
+    road_mod.parse_spec(args.road)
+    x, h = road_mod.profile(args.road, road_mod.required_length(duration, speed, prm.wheelbase), ROAD_DX, args.seed)
+    runtime = ctrl.build(prm, speed_mps=speed, dt=CONTROL_DT)
+    rng = np.random.default_rng(args.seed)
+    run = _run_linear if args.engine == "linear" else _run_mujoco
+    extra = {} if args.engine == "linear" else {"tire": args.tire}
+    series, y_meas, _ = run(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
+                            controller=runtime, rng=rng, **extra)
+    if isinstance(runtime, StateFeedback):
+        x_hat = np.array(runtime.x_hat_log)
+        model_note = f"in the loop of {ctrl.name} (filter model: coupling {ctrl.coupling})"
+    else:
+        # Passive: run the filter on the recorded readings with the passive plant as its model.
+        est = kalman.KalmanEstimator(kalman.design(plant(prm, speed_mps=speed, coupling=args.coupling, active=False),
+                                                   dt=CONTROL_DT, noise=TABLE_3_1))
+        x_hat = np.array([est.step(y, 0.0) for y in y_meas])
+        model_note = f"offline on the passive run (filter model: passive plant, coupling {args.coupling})"
+    rows = kalman.rmse_table(series.x, x_hat)
+    print(f"Kalman filter RMSE, {args.engine} engine, road {road_mod.parse_spec(args.road).canonical()}, "
+          f"{args.speed:g} km/h, {duration:g} s, seed {args.seed}; {model_note}")
+    print(kalman.format_table_7_1(rows))
+    return 0
+
+
 # ----------------------------------------------------------------------- design
 DESIGN_METHODS = {"lqr-ga": "ga", "lqr-gd": "trust-constr"}
 
@@ -250,6 +293,7 @@ def _write_json_atomic(path: str, data: dict) -> None:
     try:
         with os.fdopen(fd, "w") as fh:
             fh.write(json.dumps(data, indent=2) + "\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a design file is for everyone to read
         os.replace(tmp, p)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -272,6 +316,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
     sp.add_argument("--tire", default="contact", help="contact (default) | linear")
     sp.set_defaults(func=cmd_simulate)
+
+    kp = sub.add_parser("kalman", help="Kalman filter RMSE of one run beside Table 7.1")
+    kp.add_argument("--engine", default="linear", help="linear (default) | mujoco")
+    _add_common(kp)
+    kp.add_argument("--controller", default="passive", help="passive (filter run offline) | a state-feedback controller")
+    kp.add_argument("--road", default="iso:C", help="road spec (default iso:C)")
+    kp.add_argument("--duration", type=float, default=20.0)
+    kp.add_argument("--seed", type=int, default=0)
+    kp.add_argument("--tire", default="contact")
+    kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller on the linear model; writes a design JSON")
     dp.add_argument("kind", help="lqr-ga | lqr-gd")

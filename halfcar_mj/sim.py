@@ -25,6 +25,7 @@ reset.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -134,6 +135,19 @@ class _Logged:
     y_true: np.ndarray  # (n, 3)
 
 
+def _now(ix: _Idx, d: mujoco.MjData, z0: np.ndarray, strut0: np.ndarray, gravity: float) -> tuple[np.ndarray, np.ndarray]:
+    """x_true (8,) and y_true (3,) of the current state: :func:`_from_rows` for one row,
+    written out per element because it runs every tick (a test checks they agree)."""
+    q, v, s = d.qpos, d.qvel, d.sensordata
+    x = np.array([
+        z0[0] - q[ix.hub_f], z0[1] - q[ix.hub_r],
+        strut0[0] - s[ix.strut_f], strut0[1] - s[ix.strut_r],
+        v[ix.hub_f], v[ix.hub_r], v[ix.pitch], v[ix.heave],
+    ])
+    y = np.array([s[ix.acc_hub_r_z] - gravity, s[ix.gyro_y], s[ix.acc_cg_z] - gravity])
+    return x, y
+
+
 def _from_rows(ix: _Idx, qpos: np.ndarray, qvel: np.ndarray, sens: np.ndarray, z0: np.ndarray,
                strut0: np.ndarray, gravity: float) -> _Logged:
     """Convert rows of MuJoCo state and sensor data into the logged quantities.
@@ -209,11 +223,13 @@ class _WarningTrap:
         mujoco.set_mju_user_warning(None)
 
 
-def _check(m: mujoco.MjModel, d: mujoco.MjData, step: int, trap: _WarningTrap) -> None:
+def _check(m: mujoco.MjModel, d: mujoco.MjData, step: int, trap: _WarningTrap, *, finite: bool = True) -> None:
     """Raise if MuJoCo warned (the trap saw its message) or the state is not finite.
 
     MuJoCo reports every warning through its warning callback, so the trap's list is
-    the cheap test; the warning counters are read only to name the warning.
+    the cheap test; the warning counters are read only to name the warning. Every
+    ``mj_step`` runs MuJoCo's own NaN/huge-value checks, which warn, so inside the loop
+    the explicit finiteness test (``finite``) is needed only at the end.
     """
     if trap.messages:
         names = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number > 0]
@@ -221,7 +237,8 @@ def _check(m: mujoco.MjModel, d: mujoco.MjData, step: int, trap: _WarningTrap) -
             f"MuJoCo warning {', '.join(names) or '?'} ({trap.messages[0]}), "
             f"detected at step {step}, t = {d.time:.4f} s"
         )
-    if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+    # One sum per array: NaN and ±inf propagate, so this is the finiteness test.
+    if finite and not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
         raise SimulationError(f"non-finite state at step {step}, t = {d.time:.4f} s")
 
 
@@ -334,23 +351,23 @@ def run(
                 if thesis_coupling:
                     qfrc_applied[i_heave] = heave_force * qvel[i_pitch]
                 mujoco.mj_forward(m, d)  # state at t_k with the force held since t_{k-1}
-                _check(m, d, steps, trap)
+                _check(m, d, steps, trap, finite=False)
                 if controller.active:
-                    now = _from_rows(ix, d.qpos[None], d.qvel[None], d.sensordata[None], z0_ticks[k : k + 1], strut0, g)
-                    y = sensors.measure(now.y_true[0])
-                    u_cmd = float(controller.tick(k * control_dt, y, now.x[0]))
+                    x_now, y_now = _now(ix, d, z0_ticks[k], strut0, g)
+                    y = sensors.measure(y_now)
+                    u_cmd = float(controller.tick(k * control_dt, y, x_now))
                     if not np.isfinite(u_cmd):
                         raise SimulationError(f"controller returned {u_cmd} at step {steps}, t = {d.time:.4f} s")
                     # Split equally between the two motors, each clipped to its own limit.
                     f_half = min(max(0.5 * u_cmd, -u_max), u_max)
                     if f_half != ctrl[i_l] or f_half != ctrl[i_r]:
                         ctrl[i_l] = ctrl[i_r] = f_half
-                        mujoco.mj_forward(m, d)  # same state, new force: logged at t_k
+                        # Same positions and velocities, new force: redo only the acceleration
+                        # stage (and the sensors); these are the values logged at t_k.
+                        mujoco.mj_forwardSkip(m, d, int(mujoco.mjtStage.mjSTAGE_VEL), 0)
                     ucmd_log[k] = u_cmd
                 else:
-                    y = sensors.measure(
-                        _from_rows(ix, d.qpos[None], d.qvel[None], d.sensordata[None], z0_ticks[k : k + 1], strut0, g).y_true[0]
-                    )
+                    y = sensors.measure(_now(ix, d, z0_ticks[k], strut0, g)[1])
                 qpos_t[k], qvel_t[k], sens_t[k], y_meas[k] = d.qpos, d.qvel, d.sensordata, y
                 if k == n - 1:
                     break

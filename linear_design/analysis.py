@@ -264,3 +264,44 @@ def pade_road_model(plant: Plant, order: int) -> tuple[np.ndarray, np.ndarray]:
     G_aug[:n, 0] = plant.G[:, 0] + plant.G[:, 1] * Dd[0, 0]
     G_aug[n:, 0] = Bd[:, 0]
     return A_aug, G_aug
+
+
+def sensor_noise_rms(plant: Plant, K: np.ndarray, kf, outputs: list[str] | tuple[str, ...]) -> dict[str, float]:
+    """RMS of outputs driven by the sensor noise alone, in the sampled LQG loop.
+
+    The loop of the simulators: force u_k = −K x̂_k held over each period, the Kalman
+    filter ``kf`` (a :class:`linear_design.kalman.KalmanDesign`, steady-state filtered
+    gain L) updated with y_k = C x_k + D u_{k−1} + v_k, v ~ N(0, R). With the estimation
+    error e = x − x̂ the sensor-noise part evolves as
+
+        x_{k+1} = (A_d − B_d K) x_k + B_d K e_k,   e_{k+1} = (I − L C) A_d e_k − L v_{k+1},
+
+    and output z = c x + d u = (c − dK) x + dK e. Its stationary covariance solves a
+    discrete Lyapunov equation (SciPy). Road-driven and noise-driven parts are
+    independent, so their variances add.
+
+    Returns
+    -------
+    dict[str, float]
+        RMS per output (SI); inf if the loop is unstable.
+    """
+    import scipy.linalg
+
+    K = np.asarray(K, float).reshape(1, -1)
+    n = plant.n_states
+    Ad, Bd, L, C, R = kf.Ad, kf.Bd, kf.L, kf.C, kf.R
+    F = np.zeros((2 * n, 2 * n))
+    F[:n, :n] = Ad - Bd @ K
+    F[:n, n:] = Bd @ K
+    F[n:, n:] = (np.eye(n) - L @ C) @ Ad
+    W = np.zeros((2 * n, 2 * n))
+    W[n:, n:] = L @ R @ L.T
+    if np.max(np.abs(np.linalg.eigvals(F))) >= 1.0:
+        return {o: float("inf") for o in outputs}
+    Z = scipy.linalg.solve_discrete_lyapunov(F, W)
+    out = {}
+    for o in outputs:
+        c, d = plant.output(o)
+        row = np.concatenate([c - d * K[0], d * K[0]])
+        out[o] = float(np.sqrt(max(row @ Z @ row, 0.0)))
+    return out

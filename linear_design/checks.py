@@ -4,8 +4,10 @@ The tuners evaluate constraints on a fixed quadrature grid in modal form
 (:mod:`linear_design.tuning`). This module recomputes them from the design file alone:
 the plant rebuilt from the recorded parameters, RMS values by
 :func:`linear_design.analysis.exact_rms` (adaptive Gauss–Legendre with its own error
-estimate, direct solves), the comfort line on an independent dense logarithmic grid,
-and stability from the closed-loop eigenvalues.
+estimate, direct solves) plus, when the design included it, the sensor-noise part by
+SciPy's discrete Lyapunov solver (:func:`linear_design.analysis.sensor_noise_rms`), the
+comfort line on an independent dense logarithmic grid, and stability from the
+closed-loop eigenvalues, continuous and sampled.
 """
 
 from __future__ import annotations
@@ -75,9 +77,17 @@ def check_design(design: dict) -> ConstraintCheck:
     P = plant(params, speed_mps=speed, coupling=coupling, active=True)
     stable = analysis.is_stable(P, K)
     f_lo, f_hi = float(band[0]), float(band[1])
+    names = ("sma", "force", "susp_defl_front", "susp_defl_rear", "wheel_travel_front", "wheel_travel_rear", "pitch_rate")
     rms = {}
-    for name in ("sma", "force", "susp_defl_front", "susp_defl_rear", "wheel_travel_front", "wheel_travel_rear", "pitch_rate"):
+    for name in names:
         rms[name] = analysis.exact_rms(P, name, spec, f_min_hz=f_lo, f_max_hz=f_hi, K=K).rms if stable else float("inf")
+    sampled_stable = stable
+    if design.get("sensor_noise_included"):
+        from linear_design import kalman
+
+        noise = analysis.sensor_noise_rms(P, K, kalman.design(P, dt=0.01), names)
+        sampled_stable = stable and np.isfinite(noise["force"])
+        rms = {n: float(np.hypot(rms[n], noise[n])) for n in names}
     pf = float(cons["peak_factor"])
     peaks = {
         "force": pf * rms["force"],
@@ -97,5 +107,6 @@ def check_design(design: dict) -> ConstraintCheck:
         "pitch_rate": peaks["pitch_rate"] <= lim["pitch_rate"],
         "comfort_line": exposure is not None and ratio[exposure] <= 1.0,
         "stability": stable,
+        "sampled_stability": sampled_stable,
     }
     return ConstraintCheck(rms=rms, peaks=peaks, comfort_ratio=ratio, stable=stable, holds=holds)

@@ -66,21 +66,24 @@ range(Cᵀ).
 The gain K_k is time varying. It converges slowly: one estimator pole sits at
 |z| ≈ 0.9996 (the road-velocity → acceleration path has a zero at s = 0), so K_k is
 within 1e-6 of the steady-state gain only after ≈ 10 000 steps (100 s) and within 1e-12
-after ≈ 28 000. Within 10 steps it is within ≈ 1 % though.
+after ≈ 29 000 (active car; ≈ 19 000 passive). Within 10 steps it is within ≈ 1 %
+though.
 
 Two implementations of the same equations
 -----------------------------------------
 ``KalmanEstimator(design, backend="filterpy")`` calls ``filterpy.kalman.KalmanFilter``'s
-``predict``/``update``: ≈ 25 µs per step here, most of it per-call overhead (argument
+``predict``/``update``: ≈ 23 µs per step here, most of it per-call overhead (argument
 handling, reshapes, a ``deepcopy`` of z and copies of priors and posteriors in every
 call). The default ``backend="numpy"`` uses that the gains and covariances do not
 depend on the data: the sequence K_k, P(k|k) is computed once per design (lazily, in
 chunks, with filterpy's exact formulas and operation order) and shared by every
-estimator of that design and across ``reset()``; each step then costs a handful of
-8×8 / 8×3 products (≈ 3–4 µs). The sequence is stored until K_k is within 1e-12
-(relative) of the steady-state gain, after which the last gain is kept (≤ ≈ 20 MB for
-the full 28 000 steps; 1.4 MB for a 20 s run). ``tests/test_kalman.py`` checks that
-both back ends give the same estimates to 1e-12.
+estimator of that design and across ``reset()``; each step then costs three small
+matrix-vector products (≈ 5 µs; ≈ 21 µs the first time a step index is reached, which
+computes that entry of the shared sequence). The sequence is stored until K_k is
+within 1e-12 (relative) of the steady-state gain, after which the last gain is kept
+(≈ 30 MB for the full ≈ 29 000 steps; ≈ 2 MB for a 20 s run). Measured on this
+project's 2-core CPU box, one process, 2000-step runs. ``tests/test_kalman.py`` checks
+that both back ends give the same estimates to 1e-12.
 
 Gain conventions
 ----------------
@@ -417,9 +420,9 @@ class KalmanEstimator:
     ----------
     design : KalmanDesign
     backend : {"numpy", "filterpy"}, keyword-only
-        ``"numpy"`` (default): precomputed, shared gain sequence, ≈ 3–4 µs per step.
+        ``"numpy"`` (default): precomputed, shared gain sequence, ≈ 5 µs per step.
         ``"filterpy"``: ``filterpy.kalman.KalmanFilter.predict``/``update`` every step,
-        ≈ 25 µs per step. Same equations and estimates (to 1e-12); see the module doc.
+        ≈ 23 µs per step. Same equations and estimates (to 1e-12); see the module doc.
 
     Notes
     -----

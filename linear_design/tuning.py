@@ -70,6 +70,9 @@ class Limits:
     wheel_travel: float = 0.05  # m
     pitch_rate: float = 0.2  # rad/s
     peak_factor: float = 3.0
+    # The comfort check compares PSDs at the quadrature nodes only; a peak between
+    # nodes was seen 1.3e-4 above them, so the tuner keeps 1% below the line.
+    comfort_margin: float = 0.01
 
 
 @dataclass(frozen=True, eq=False)
@@ -112,6 +115,7 @@ class SpectralProblem:
     edges: np.ndarray | None = None
     order: int = 6
     zeta_resolved: float = 0.0
+    kalman: object | None = None
 
     @classmethod
     def build(
@@ -126,6 +130,7 @@ class SpectralProblem:
         order: int = 6,
         limits: Limits | None = None,
         rho: float = RHO,
+        kalman: object | None = None,
     ) -> "SpectralProblem":
         """Quadrature over [f_min, f_max] with ``n_segments`` log-spaced segments.
 
@@ -153,7 +158,7 @@ class SpectralProblem:
             plant=plant, spectrum=spectrum, road=road, f_hz=f, weights=w,
             road_psd=spectrum.temporal_psd(f, plant.speed_mps), g_delay=g,
             wk2=np.abs(comfort.wk_magnitude(f)) ** 2, boundary=boundary,
-            limits=limits or Limits(), rho=rho, edges=edges, order=order, zeta_resolved=r,
+            limits=limits or Limits(), rho=rho, edges=edges, order=order, zeta_resolved=r, kalman=kalman,
         )
 
     def refined(self, poles: np.ndarray) -> "SpectralProblem":
@@ -217,7 +222,7 @@ class Evaluation:
             pf * np.maximum(r["susp_defl_front"], r["susp_defl_rear"]) / limits.susp_defl - 1.0,
             pf * np.maximum(r["wheel_travel_front"], r["wheel_travel_rear"]) / limits.wheel_travel - 1.0,
             pf * r["pitch_rate"] / limits.pitch_rate - 1.0,
-            self.comfort_ratio[exposure] - 1.0,
+            self.comfort_ratio[exposure] / (1.0 - limits.comfort_margin) - 1.0,
             np.where(self.stable, -1.0, 1.0),
         ])
         return np.where(np.isfinite(g), g, 1e6)
@@ -270,6 +275,8 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
         H[i] = X @ R[i]
     psd = (H.real**2 + H.imag**2) * problem.road_psd[None, :, None]
     rms_all = np.sqrt(np.einsum("nfo,f->no", psd, problem.weights))
+    if problem.kalman is not None:
+        rms_all = np.sqrt(rms_all**2 + _sensor_noise_var(problem, K))
     rms = {name: rms_all[:, j] for j, name in enumerate(_OUTPUTS)}
     psd_sma = psd[:, :, 0]
     assert psd_sma is not None
@@ -291,6 +298,44 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
         for name in ratio:
             ratio[name][i] = sub.comfort_ratio[name][0]
     return Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio)
+
+
+def _sensor_noise_var(problem: SpectralProblem, K: np.ndarray, iterations: int = 30) -> np.ndarray:
+    """Variance of each output driven by sensor noise in the sampled LQG loop, batched.
+
+    The same model as :func:`linear_design.analysis.sensor_noise_rms` (which a test
+    compares against), solved for the whole population at once by the doubling
+    (Smith) iteration Z ← Z + F Z Fᵀ, F ← F²: 30 doublings sum 2³⁰ terms of the series.
+    Loops unstable when sampled get inf (and so fail the stability constraint).
+
+    Returns
+    -------
+    ndarray, shape (n, n_out)
+    """
+    kf = problem.kalman
+    P = problem.plant
+    n = P.n_states
+    N = K.shape[0]
+    F = np.zeros((N, 2 * n, 2 * n))
+    F[:, :n, :n] = kf.Ad[None] - kf.Bd[None] @ K[:, None, :]
+    F[:, :n, n:] = kf.Bd[None] @ K[:, None, :]
+    F[:, n:, n:] = (np.eye(n) - kf.L @ kf.C) @ kf.Ad
+    Z = np.zeros((N, 2 * n, 2 * n))
+    Z[:, n:, n:] = kf.L @ kf.R @ kf.L.T
+    with np.errstate(all="ignore"):
+        for _ in range(iterations):
+            Z = Z + F @ Z @ np.transpose(F, (0, 2, 1))
+            F = F @ F
+    # F is now F^(2^iterations): it has vanished for a stable loop, blown up otherwise.
+    unstable = ~(np.abs(F).max(axis=(1, 2)) < 1e-3)
+    rows = []
+    for name in _OUTPUTS:
+        c, d = P.output(name)
+        rows.append(np.concatenate([c[None, :] - d * K, d * K], axis=1))
+    Rw = np.stack(rows, axis=1)  # (N, n_out, 2n)
+    var = np.einsum("noi,nij,noj->no", Rw, Z, Rw)
+    var[unstable | ~np.isfinite(var).all(axis=1)] = np.inf
+    return var
 
 
 @dataclass(frozen=True)
@@ -499,9 +544,15 @@ def design_lqr(
     road_spec: str,
     command: str,
     progress: bool = True,
+    sensor_noise: bool = True,
     **options,
 ) -> dict:
     """Tune an LQR on the design road and return the design record (``DESIGN.md``).
+
+    With ``sensor_noise`` (default) every RMS also carries the part driven by Table 3.1
+    sensor noise through the Kalman filter of the sampled loop: without it the tuner
+    is free to pick gains of 1e7 N/(m/s) that the spectral road response tolerates but
+    that turn the measurement noise into a saturated force.
 
     Raises
     ------
@@ -519,9 +570,12 @@ def design_lqr(
     spectrum = spec_obj.iso_spectrum()
     if spectrum is None:
         raise InputError("road", road_spec, "an iso:<class> road (the design needs its spectrum)")
+    from linear_design import kalman
+
     P = plant(params, speed_mps=speed_mps, coupling=coupling, active=True)
     f_lo, f_hi = spectrum.n_min * speed_mps, spectrum.n_max * speed_mps
-    problem = SpectralProblem.build(P, spectrum, road=spec_obj.canonical(), f_min_hz=f_lo, f_max_hz=f_hi)
+    kf = kalman.design(P, dt=0.01) if sensor_noise else None
+    problem = SpectralProblem.build(P, spectrum, road=spec_obj.canonical(), f_min_hz=f_lo, f_max_hz=f_hi, kalman=kf)
     res = tune(problem, method, progress=progress, **options)
     if not res.feasible:
         worst = max(res.constraints, key=res.constraints.get)
@@ -548,7 +602,10 @@ def design_lqr(
         "road": spec_obj.canonical(),
         "band_hz": [f_lo, f_hi],
         "objective": "RMS of sprung mass acceleration (unweighted), exact from the closed-loop "
-                     "frequency response under the design road spectrum",
+                     "frequency response under the design road spectrum"
+                     + (", plus the sensor-noise part of the sampled loop with the Kalman filter "
+                        "(Table 3.1 noise, 10 ms; discrete Lyapunov)" if sensor_noise else ""),
+        "sensor_noise_included": sensor_noise,
         "rms_sma": res.rms_sma,
         "rms_sma_exact": exact.rms,
         "constraints": {
@@ -556,6 +613,7 @@ def design_lqr(
             "comfort_lines_tried": list(EXPOSURES[: EXPOSURES.index(res.exposure) + 1]),
             "peak_factor": lim.peak_factor,
             "peak_rule": "peak = peak_factor x RMS from the spectrum (Gaussian: exceeded 0.27% of the time)",
+            "comfort_margin": lim.comfort_margin,
             "limits": {"force_total": lim.force_total, "susp_defl": lim.susp_defl,
                        "wheel_travel": lim.wheel_travel, "pitch_rate": lim.pitch_rate},
             "values": res.constraints,
