@@ -1,0 +1,637 @@
+"""Offscreen video of a run: the half car driving over its road, seen from the side.
+
+Rendering is headless through MuJoCo's OpenGL offscreen buffer: run with
+``MUJOCO_GL=egl`` (Mesa's EGL works without a display or GPU; ``osmesa`` is the
+slower fallback). ``MUJOCO_GL`` must be set before mujoco is first imported, so it is
+the caller's environment, not this module, that chooses.
+
+Replay. A run is rendered from its configurations (``qpos``) at the frame times. They
+are not recomputed by a second simulation: the logged states determine the
+configuration exactly, so :func:`qpos_from_series` rebuilds it from a
+:class:`~halfcar_mj.runio.RunSeries` (carrier at V·t, hubs at z0 − x1, z0 − x2, heave
+and pitch by Newton's method on the two strut lengths, strut0 − x3 and strut0 − x4,
+computed by MuJoCo's own kinematics). :func:`record_qpos` runs ``sim.run`` and
+interpolates those configurations to the frame times (linear interpolation is exact
+enough at 10 ms ticks and valid because every joint is a slide or hinge: no
+quaternions). If ``sim.SimResult`` carries ``qpos`` at the ticks, it is used instead.
+
+Camera. A free camera looks along +y at the chassis and follows the carrier's x (the
+MJCF's ``side`` camera tracks the centre of mass with MuJoCo's smoothing, which the
+video does not need), so the car stays in frame and the road's checker texture
+scrolls past. A second car (``compare_car``, e.g. the passive one on the same road)
+is drawn in the lane behind it, its geoms added to the same scene with
+``mjv_addGeoms`` and shifted by one road width, its body recoloured orange.
+
+Output. An H.264 (libx264, yuv420p) MP4 through imageio-ffmpeg and/or one PNG per
+frame (Pillow), each written under a temporary name and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import mujoco
+import numpy as np
+
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.model import HalfCar
+from halfcar_mj.runio import RunSeries
+
+__all__ = [
+    "RenderError",
+    "Recording",
+    "frame_times",
+    "qpos_from_series",
+    "qpos_at",
+    "record_qpos",
+    "render_run",
+    "cli_render",
+]
+
+#: Camera: distance [m], elevation [deg] and look-at height [m]: one car in the frame,
+#: one car per half of the frame (split), two lanes in one view (lane).
+_CAM_SINGLE = (6.5, -10.0, 0.65)
+_CAM_SPLIT = (4.5, -8.0, 0.65)
+_CAM_LANE = (9.0, -22.0, 0.55)
+_LAYOUTS = ("split", "lane")
+#: The compare car's lane: +y (behind the active car as seen from the camera). The road
+#: heightfield is 2 m wide (|y| <= 1), so one road width puts the lanes edge to edge.
+_LANE_DY = 2.0
+_COMPARE_RGBA = (0.90, 0.50, 0.15, 1.0)
+_BODY_GEOMS = ("body_shell", "cabin")
+_MAX_FPS = 240
+
+
+class RenderError(RuntimeError):
+    """Offscreen rendering or video encoding failed (no OpenGL, ffmpeg error, ...)."""
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A run and its configurations at the video's frame times.
+
+    Attributes
+    ----------
+    t : ndarray, shape (n_frames,)
+        Frame times [s], k / fps.
+    qpos : ndarray, shape (n_frames, nq)
+        Configurations at ``t``.
+    result : sim.SimResult
+        The run (series, measurements, events).
+    """
+
+    t: np.ndarray
+    qpos: np.ndarray
+    result: Any
+
+
+def frame_times(duration_s: float, fps: int) -> np.ndarray:
+    """Frame times k / fps for k = 0 .. round(duration·fps) − 1 [s].
+
+    The clip lasts exactly ``duration_s`` (to the nearest frame).
+    """
+    T = check_range("duration", duration_s, 0.0, 3600.0, low_inclusive=False, unit="s")
+    f = _check_fps(fps)
+    n = max(1, int(round(T * f)))
+    return np.arange(n) / f
+
+
+def _check_fps(fps: Any) -> int:
+    if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not 1 <= int(fps) <= _MAX_FPS:
+        raise InputError("fps", fps, f"an integer in [1, {_MAX_FPS}]")
+    return int(fps)
+
+
+def _static_strut_lengths(m: mujoco.MjModel) -> np.ndarray:
+    """Strut lengths at the ``static`` keyframe [m] (front, rear): x3 = x4 = 0 there."""
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("static").id)
+    mujoco.mj_kinematics(m, d)
+    mujoco.mj_tendon(m, d)
+    return np.array([d.ten_length[m.tendon("susp_front").id], d.ten_length[m.tendon("susp_rear").id]])
+
+
+def qpos_from_series(car: HalfCar, series: RunSeries, *, tol_m: float = 1e-12) -> np.ndarray:
+    """Configurations of the car at the series' ticks, rebuilt from its states.
+
+    carrier_x = V·t (no force acts along x); hub_*_z = z0 − x1 (x2); heave and pitch
+    solve the two strut lengths strut0 − x3, strut0 − x4 by Newton's method with
+    MuJoCo's tendon Jacobian, warm-started from the previous tick.
+
+    Parameters
+    ----------
+    car : HalfCar
+        The model the run was made with.
+    series : RunSeries
+        n ticks.
+    tol_m : float, keyword-only
+        Strut length residual to reach [m].
+
+    Returns
+    -------
+    ndarray, shape (n, nq)
+
+    Raises
+    ------
+    RenderError
+        If Newton's method does not converge (states that no configuration produces).
+    """
+    m = car.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key("static").id)
+    ia = {j: car.qadr(j) for j in ("carrier_x", "heave", "pitch", "hub_front_z", "hub_rear_z")}
+    dof = [car.dadr("heave"), car.dadr("pitch")]
+    tf, tr = m.tendon("susp_front").id, m.tendon("susp_rear").id
+    strut0 = _static_strut_lengths(m)
+    x = np.asarray(series.x, dtype=float)
+    n = x.shape[0]
+    target = np.column_stack([strut0[0] - x[:, 2], strut0[1] - x[:, 3]])
+    q = np.empty((n, m.nq))
+    hs = np.zeros(2)  # heave, pitch: the static configuration is the first guess
+    J_full = np.zeros((m.ntendon, m.nv))
+    for k in range(n):
+        d.qpos[:] = 0.0
+        d.qpos[ia["carrier_x"]] = car.speed_mps * float(series.t[k])
+        d.qpos[ia["hub_front_z"]] = series.z0f[k] - x[k, 0]
+        d.qpos[ia["hub_rear_z"]] = series.z0r[k] - x[k, 1]
+        for _ in range(20):
+            d.qpos[ia["heave"]], d.qpos[ia["pitch"]] = hs
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_tendon(m, d)
+            r = np.array([d.ten_length[tf], d.ten_length[tr]]) - target[k]
+            if np.max(np.abs(r)) <= tol_m:
+                break
+            # d.ten_J is stored sparse (its rows' nonzeros in the model's ten_J_* layout).
+            mujoco.mju_sparse2dense(J_full, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
+            J = J_full[np.ix_([tf, tr], dof)]
+            hs = hs - np.linalg.solve(J, r)
+        else:
+            raise RenderError(f"configuration at t = {series.t[k]:.3f} s not found: strut residual {np.max(np.abs(r)):.2e} m")
+        q[k] = d.qpos
+    return q
+
+
+def qpos_at(t_ticks: np.ndarray, qpos_ticks: np.ndarray, t_frames: np.ndarray) -> np.ndarray:
+    """Configurations at ``t_frames`` by linear interpolation between ticks.
+
+    Valid for this car's slide and hinge joints (no quaternions).
+
+    Parameters
+    ----------
+    t_ticks : ndarray, shape (n,)
+        [s], increasing.
+    qpos_ticks : ndarray, shape (n, nq)
+    t_frames : ndarray, shape (f,)
+        [s], inside [t_ticks[0], t_ticks[-1]].
+
+    Returns
+    -------
+    ndarray, shape (f, nq)
+    """
+    tt = np.asarray(t_ticks, float)
+    qt = np.asarray(qpos_ticks, float)
+    tf = np.asarray(t_frames, float)
+    return np.column_stack([np.interp(tf, tt, qt[:, j]) for j in range(qt.shape[1])])
+
+
+def record_qpos(
+    car: HalfCar,
+    controller: Any,
+    *,
+    duration_s: float,
+    coupling: str = "physical",
+    rng: np.random.Generator,
+    fps: int = 30,
+    control_dt: float = 0.01,
+) -> Recording:
+    """Run the closed loop (``sim.run``) and the configurations at the frame times.
+
+    Parameters
+    ----------
+    car : HalfCar
+    controller : halfcar_mj.protocol.Controller
+    duration_s : float, keyword-only
+        [s]
+    coupling : {"physical", "thesis"}, keyword-only
+    rng : numpy.random.Generator, keyword-only
+        Sensor noise source, as for ``sim.run`` (same seed, same run).
+    fps : int, keyword-only
+        Frames per second.
+    control_dt : float, keyword-only
+        Controller period [s].
+
+    Returns
+    -------
+    Recording
+    """
+    from halfcar_mj import sim
+
+    t_frames = frame_times(duration_s, fps)
+    result = sim.run(car, controller, duration_s=duration_s, coupling=coupling, rng=rng, control_dt=control_dt)
+    q_ticks = getattr(result, "qpos", None)  # exact configurations, if sim.run provides them
+    if q_ticks is None:
+        q_ticks = qpos_from_series(car, result.series)
+    return Recording(t=t_frames, qpos=qpos_at(result.series.t, q_ticks, t_frames), result=result)
+
+
+# ------------------------------------------------------------------ rendering
+def _check_size(car: HalfCar, width: Any, height: Any) -> tuple[int, int]:
+    vis = car.model.vis.global_
+    for name, v, cap in (("width", width, int(vis.offwidth)), ("height", height, int(vis.offheight))):
+        # Even: yuv420p stores chroma at half resolution. Capped by the model's offscreen
+        # framebuffer (mjcf/scene.xml <visual><global offwidth/offheight>).
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not (16 <= int(v) <= cap) or int(v) % 2:
+            raise InputError(name, v, f"an even number of pixels in [16, {cap}]")
+    return int(width), int(height)
+
+
+def _gl_context(width: int, height: int) -> Any:
+    gl = getattr(mujoco, "GLContext", None)
+    backend = os.environ.get("MUJOCO_GL", "")
+    if gl is None:
+        raise RenderError(f"no OpenGL context class in mujoco (MUJOCO_GL={backend!r}); "
+                          "run with MUJOCO_GL=egl (or osmesa)")
+    try:
+        ctx = gl(width, height)
+        ctx.make_current()
+    except Exception as exc:  # noqa: BLE001 - EGL/GLFW/OSMesa each raise their own types
+        hint = "" if backend else "; MUJOCO_GL is not set: run headless with MUJOCO_GL=egl (or osmesa)"
+        raise RenderError(f"cannot create an OpenGL context (MUJOCO_GL={backend!r}): "
+                          f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'}{hint}") from None
+    return ctx
+
+
+class _Scene:
+    """One offscreen GL context and MuJoCo scene(s) for a video.
+
+    ``layout="split"``: the car in the top half of the frame, the compare car in the
+    bottom half, each in its own scene with the same camera (a side view shows either
+    car whole, which no single viewpoint of two cars side by side does: the near car
+    hides the far one's wheels and struts). ``layout="lane"``: one scene, the compare
+    car's geoms added with ``mjv_addGeoms`` in the lane behind. Both draw with the
+    first car's render context: the models come from the same MJCF over the same road,
+    so heightfield, materials and textures have the same ids and contents.
+    """
+
+    def __init__(self, car: HalfCar, width: int, height: int, compare: HalfCar | None, layout: str) -> None:
+        self.car, self.compare, self.layout = car, compare, layout
+        self.width, self.height = width, height
+        self.ctx = _gl_context(width, height)
+        self.con = None
+        try:
+            self.con = mujoco.MjrContext(car.model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
+        except Exception:
+            self.close()
+            raise
+        split = compare is not None and layout == "split"
+        lane = compare is not None and layout == "lane"
+        half = height // 2
+        # MjrRect origins are bottom-left (OpenGL): the top strip starts at height − half.
+        self.rects = ([mujoco.MjrRect(0, height - half, width, half), mujoco.MjrRect(0, 0, width, height - half)]
+                      if split else [mujoco.MjrRect(0, 0, width, height)])
+        self.full = mujoco.MjrRect(0, 0, width, height)
+        extra = compare.model.ngeom + 4 * compare.model.ntendon if lane else 0
+        self.scn = [self._new_scene(car.model, extra)]
+        if split:
+            self.scn.append(self._new_scene(compare.model, 0))
+        self.opt = mujoco.MjvOption()
+        self.pert = mujoco.MjvPerturb()
+        dist, elev, z = _CAM_SPLIT if split else _CAM_LANE if lane else _CAM_SINGLE
+        self.cam = mujoco.MjvCamera()
+        self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        self.cam.distance, self.cam.elevation, self.cam.azimuth = dist, elev, 90.0  # azimuth 90: looking along +y
+        self.look_y = 0.5 * _LANE_DY if lane else 0.0
+        self.look_z = z
+        self.d = mujoco.MjData(car.model)
+        self.d2 = mujoco.MjData(compare.model) if compare is not None else None
+        self.carrier = car.qadr("carrier_x")
+        self.body_ids = {compare.model.geom(g).id for g in _BODY_GEOMS} if compare is not None else set()
+        self.rgb = np.empty((height, width, 3), dtype=np.uint8)
+
+    @staticmethod
+    def _new_scene(m: mujoco.MjModel, extra: int) -> mujoco.MjvScene:
+        scn = mujoco.MjvScene(m, maxgeom=m.ngeom + 4 * m.ntendon + 50 + extra)
+        # The only light shines straight down, so the car's shadow falls under it, out of
+        # view; the shadow pass was two thirds of the frame time on Mesa's llvmpipe.
+        scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
+        return scn
+
+    def _recolor(self, scn: mujoco.MjvScene, first: int, dy: float) -> None:
+        """Shift geoms [first, ngeom) by dy along y and paint the compare car's body."""
+        geom_obj = int(mujoco.mjtObj.mjOBJ_GEOM)
+        for i in range(first, scn.ngeom):
+            g = scn.geoms[i]
+            if dy:
+                g.pos[1] += dy
+            if g.objtype == geom_obj and g.objid in self.body_ids:
+                g.rgba[:] = _COMPARE_RGBA
+
+    def frame(self, q: np.ndarray, q2: np.ndarray | None, text: tuple[str, str]) -> np.ndarray:
+        """The image (height, width, 3) uint8 of one frame; ``text``: overlay per car."""
+        m, d = self.car.model, self.d
+        cat = mujoco.mjtCatBit.mjCAT_ALL.value
+        d.qpos[:] = q
+        mujoco.mj_fwdPosition(m, d)  # kinematics and tendon paths: all the scene needs
+        self.cam.lookat[:] = (self.car.x_cg0 + q[self.carrier], self.look_y, self.look_z)
+        mujoco.mjv_updateScene(m, d, self.opt, self.pert, self.cam, cat, self.scn[0])
+        if self.compare is not None and q2 is not None:
+            m2, d2 = self.compare.model, self.d2
+            d2.qpos[:] = q2
+            mujoco.mj_fwdPosition(m2, d2)
+            if self.layout == "lane":
+                n0 = self.scn[0].ngeom
+                mujoco.mjv_addGeoms(m2, d2, self.opt, self.pert, cat, self.scn[0])
+                self._recolor(self.scn[0], n0, _LANE_DY)  # its car and its copy of the road
+            else:
+                mujoco.mjv_updateScene(m2, d2, self.opt, self.pert, self.cam, cat, self.scn[1])
+                self._recolor(self.scn[1], 0, 0.0)
+        font = mujoco.mjtFont.mjFONT_NORMAL.value
+        topleft = mujoco.mjtGridPos.mjGRID_TOPLEFT.value
+        if len(self.scn) == 2:
+            for scn, rect, txt in zip(self.scn, self.rects, text):
+                mujoco.mjr_render(rect, scn, self.con)
+                mujoco.mjr_overlay(font, topleft, rect, txt, "", self.con)
+            mujoco.mjr_rectangle(mujoco.MjrRect(0, self.rects[1].height - 1, self.width, 2), 1.0, 1.0, 1.0, 1.0)
+        else:
+            mujoco.mjr_render(self.rects[0], self.scn[0], self.con)
+            mujoco.mjr_overlay(font, topleft, self.rects[0], "\n".join(t for t in text if t), "", self.con)
+        mujoco.mjr_readPixels(self.rgb, None, self.full, self.con)
+        return np.ascontiguousarray(self.rgb[::-1])  # OpenGL rows run bottom-up
+
+    def close(self) -> None:
+        if self.con is not None:
+            self.con.free()
+            self.con = None
+        if self.ctx is not None:
+            self.ctx.free()
+            self.ctx = None
+
+
+def _check_frames(name: str, q: Any, nq: int) -> np.ndarray:
+    a = np.asarray(q, dtype=float)
+    if a.ndim != 2 or a.shape[1] != nq or a.shape[0] < 1 or not np.all(np.isfinite(a)):
+        raise InputError(name, f"array of shape {a.shape}", f"finite configurations of shape (n_frames, {nq})")
+    return a
+
+
+def render_run(
+    car: HalfCar,
+    *,
+    qpos_frames: np.ndarray,
+    out_path: str | Path | None,
+    fps: int = 30,
+    width: int = 640,
+    height: int = 480,
+    compare_car: HalfCar | None = None,
+    compare_qpos_frames: np.ndarray | None = None,
+    labels: tuple[str, str] = ("active", "compare"),
+    frames_dir: str | Path | None = None,
+    progress: bool = True,
+) -> Path | None:
+    """Render a run as an MP4 clip and/or PNG frames.
+
+    Parameters
+    ----------
+    car : HalfCar
+    qpos_frames : ndarray, shape (n_frames, nq), keyword-only
+        Configurations at t = k / fps (:func:`record_qpos`).
+    out_path : str or Path or None, keyword-only
+        MP4 file (``.mp4``); None writes only ``frames_dir``.
+    fps : int, keyword-only
+        Frames per second of the clip.
+    width, height : int, keyword-only
+        Pixels, even, at most the model's offscreen buffer (1280 × 720).
+    compare_car : HalfCar or None, keyword-only
+        A second car over the same road profile, drawn in the lane behind (orange).
+    compare_qpos_frames : ndarray, shape (n_frames, nq), keyword-only
+        Its configurations; required with ``compare_car``.
+    labels : (str, str), keyword-only
+        Names of the car and the compare car for the overlay.
+    frames_dir : str or Path or None, keyword-only
+        Directory (must not exist, or be empty) for ``frame_00000.png``, ...
+    progress : bool, keyword-only
+        tqdm progress bar on stderr.
+
+    Returns
+    -------
+    Path or None
+        ``out_path``.
+
+    Raises
+    ------
+    InputError
+        Bad options (before anything is rendered or written).
+    RenderError
+        No OpenGL context, or ffmpeg failed; nothing is left under the output names.
+    """
+    f = _check_fps(fps)
+    w, h = _check_size(car, width, height)
+    q = _check_frames("qpos_frames", qpos_frames, car.model.nq)
+    q2 = None
+    if compare_car is not None:
+        if compare_qpos_frames is None:
+            raise InputError("compare_qpos_frames", None, "the compare car's configurations, shape (n_frames, nq)")
+        q2 = _check_frames("compare_qpos_frames", compare_qpos_frames, compare_car.model.nq)
+        if q2.shape[0] != q.shape[0]:
+            raise InputError("compare_qpos_frames", f"{q2.shape[0]} frames", f"{q.shape[0]} frames, as qpos_frames")
+        same_road = (np.array_equal(compare_car.road_x, car.road_x) and np.array_equal(compare_car.road_h, car.road_h))
+        if not same_road or compare_car.model.ngeom != car.model.ngeom:
+            raise InputError("compare_car", "a car over another road", "a car built from the same MJCF over the same road profile")
+    out = Path(out_path) if out_path is not None else None
+    if out is None and frames_dir is None:
+        raise InputError("out_path", None, "an .mp4 path, or a frames_dir, or both")
+    if out is not None and out.suffix.lower() != ".mp4":
+        raise InputError("out", str(out), "a path ending in .mp4")
+    fdir = Path(frames_dir) if frames_dir is not None else None
+    if fdir is not None and fdir.exists() and (not fdir.is_dir() or any(fdir.iterdir())):
+        raise InputError("frames", str(fdir), "a directory that does not exist yet or is empty")
+
+    from tqdm import tqdm
+
+    tmp_video: Path | None = None
+    tmp_frames: Path | None = None
+    writer = None
+    scene: _Scene | None = None
+    try:
+        if out is not None:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            fd, name = tempfile.mkstemp(prefix=f".{out.stem}.partial-", suffix=".mp4", dir=out.parent)
+            os.close(fd)
+            tmp_video = Path(name)
+            writer = _video_writer(tmp_video, w, h, f)
+        if fdir is not None:
+            parent = fdir.parent if str(fdir.parent) else Path(".")
+            parent.mkdir(parents=True, exist_ok=True)
+            tmp_frames = Path(tempfile.mkdtemp(prefix=f".{fdir.name}.partial-", dir=parent))
+        scene = _Scene(car, w, h, compare_car)
+        png = _png_writer() if tmp_frames is not None else None
+        label = f"{labels[0]} (blue)" + (f"\n{labels[1]} (orange)" if compare_car is not None else "")
+        bar = tqdm(total=q.shape[0], unit="frame", desc=(out or fdir).name, disable=not progress, leave=False)
+        try:
+            for k in range(q.shape[0]):
+                img = scene.frame(q[k], None if q2 is None else q2[k], (f"t = {k / f:6.2f} s\n{label}", ""))
+                if writer is not None:
+                    writer.send(img)
+                if png is not None:
+                    png(img, tmp_frames / f"frame_{k:05d}.png")
+                bar.update(1)
+        finally:
+            bar.close()
+        if writer is not None:
+            _close_writer(writer)
+            writer = None
+            os.chmod(tmp_video, 0o644)
+            os.replace(tmp_video, out)
+            tmp_video = None
+        if tmp_frames is not None:
+            if fdir.exists():
+                fdir.rmdir()  # empty (checked above): replaced by the finished directory
+            os.replace(tmp_frames, fdir)
+            tmp_frames = None
+    finally:
+        if scene is not None:
+            scene.close()
+        if writer is not None:
+            try:
+                writer.close()
+            except Exception:  # noqa: BLE001 - already failing; the temporary file is removed below
+                pass
+        if tmp_video is not None:
+            tmp_video.unlink(missing_ok=True)
+        if tmp_frames is not None:
+            shutil.rmtree(tmp_frames, ignore_errors=True)
+    return out
+
+
+def _video_writer(path: Path, width: int, height: int, fps: int) -> Any:
+    import imageio_ffmpeg
+
+    gen = imageio_ffmpeg.write_frames(
+        str(path), (width, height), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
+        quality=None, macro_block_size=2, ffmpeg_log_level="error",
+        # Constant quality; +bitexact keeps ffmpeg's version string out of the file.
+        output_params=["-crf", "20", "-preset", "fast", "-fflags", "+bitexact"],
+    )
+    try:
+        gen.send(None)  # start ffmpeg
+    except Exception as exc:  # noqa: BLE001
+        raise RenderError(f"cannot start ffmpeg for {path.name}: {exc}") from None
+    return gen
+
+
+def _close_writer(gen: Any) -> None:
+    try:
+        gen.close()
+    except Exception as exc:  # noqa: BLE001
+        raise RenderError(f"ffmpeg failed: {' '.join(str(exc).split())[:300]}") from None
+
+
+def _png_writer() -> Callable[[np.ndarray, Path], None]:
+    from PIL import Image  # a matplotlib dependency
+
+    def write(img: np.ndarray, path: Path) -> None:
+        Image.fromarray(img).save(path, format="PNG", compress_level=4)
+
+    return write
+
+
+# ------------------------------------------------------------------ CLI entry
+def cli_render(
+    *,
+    out: str | Path | None,
+    build_controller: Callable[[str, Any, float], Any],
+    params: str = "thesis_code",
+    controller: str = "passive",
+    road: str = "iso:C",
+    speed_kmh: float = 40.0,
+    duration_s: float = 20.0,
+    seed: int = 0,
+    tire: str = "contact",
+    coupling: str = "physical",
+    compare: str | None = None,
+    fps: int = 30,
+    frames: str | Path | None = None,
+    width: int = 640,
+    height: int = 480,
+    progress: bool = True,
+    control_dt: float = 0.01,
+    road_dx_m: float = 0.05,
+) -> int:
+    """``halfcar-mj render``: simulate like ``simulate`` and write a clip.
+
+    Parameters
+    ----------
+    out : str or Path or None, keyword-only
+        MP4 file; None with ``frames`` writes only PNG frames.
+    build_controller : callable (name, VehicleParams, speed [m/s]) -> Controller, keyword-only
+        Builds a runtime controller from a ``--controller`` name; the CLI passes
+        ``lambda n, p, v: linear_design.controllers.resolve(n).build(p, speed_mps=v, dt=CONTROL_DT)``
+        (``halfcar_mj`` modules never import ``linear_design``). It must raise
+        ``InputError`` for an unknown name.
+    params, controller, road, speed_kmh, duration_s, seed, tire, coupling : keyword-only
+        As for ``simulate`` (speed in km/h only here, at the command line).
+    compare : str or None, keyword-only
+        A second controller (e.g. ``"passive"``) driven over the same road, drawn in
+        the lane behind.
+    fps, frames, width, height, progress : keyword-only
+        See :func:`render_run`.
+    control_dt, road_dx_m : float, keyword-only
+        Controller period [s] and road grid [m], as ``simulate`` uses.
+
+    Returns
+    -------
+    int
+        Exit status 0. Bad input raises ``InputError`` before anything is written.
+    """
+    from halfcar_mj import model as model_mod
+    from halfcar_mj import params as params_mod
+    from halfcar_mj import road as road_mod
+    from halfcar_mj import sim
+
+    # Validate every input before any work or output.
+    prm = params_mod.load(params)
+    if coupling not in sim.COUPLINGS:
+        raise InputError("coupling", coupling, f"one of {list(sim.COUPLINGS)}")
+    if tire not in model_mod.TIRES:
+        raise InputError("tire", tire, f"one of {list(model_mod.TIRES)}")
+    speed = check_range("speed", speed_kmh, 0.0, 400.0, low_inclusive=False, unit="km/h") / 3.6
+    duration = check_range("duration", duration_s, 0.0, 3600.0, low_inclusive=False, unit="s")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("seed", seed, "an integer >= 0")
+    _check_fps(fps)
+    road_spec = road_mod.parse_spec(road)
+    if out is None and frames is None:
+        raise InputError("out", None, "an .mp4 path, or --frames DIR, or both")
+    if out is not None and Path(out).suffix.lower() != ".mp4":
+        raise InputError("out", str(out), "a path ending in .mp4")
+    ctrl = build_controller(controller, prm, speed)
+    ctrl2 = build_controller(compare, prm, speed) if compare is not None else None
+
+    x, h = road_mod.profile(road, road_mod.required_length(duration, speed, prm.wheelbase), road_dx_m, int(seed))
+    opts = model_mod.ModelOptions(tire=tire)
+    car = model_mod.build(prm, x, h, speed_mps=speed, active=bool(ctrl.active), options=opts)
+    _check_size(car, width, height)
+    rec = record_qpos(car, ctrl, duration_s=duration, coupling=coupling, rng=np.random.default_rng(int(seed)),
+                      fps=fps, control_dt=control_dt)
+    car2 = rec2 = None
+    if ctrl2 is not None:
+        car2 = model_mod.build(prm, x, h, speed_mps=speed, active=bool(ctrl2.active), options=opts)
+        rec2 = record_qpos(car2, ctrl2, duration_s=duration, coupling=coupling,
+                           rng=np.random.default_rng(int(seed)), fps=fps, control_dt=control_dt)
+    path = render_run(
+        car, qpos_frames=rec.qpos, out_path=out, fps=fps, width=width, height=height,
+        compare_car=car2, compare_qpos_frames=None if rec2 is None else rec2.qpos,
+        labels=(controller, compare or ""), frames_dir=frames, progress=progress,
+    )
+    where = " and ".join(str(p) for p in (path, frames) if p is not None)
+    print(f"wrote {where}: {rec.t.size} frames, {width}x{height}, {fps} fps, road {road_spec.canonical()}, "
+          f"{speed_kmh:g} km/h, {controller}" + (f" vs {compare}" if compare else ""))
+    return 0

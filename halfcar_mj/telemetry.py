@@ -1,0 +1,710 @@
+"""Telemetry logs of a run as MCAP files that Foxglove opens.
+
+One run becomes one ``run.mcap``: every channel carries JSON messages described by a
+JSON Schema (message encoding ``json``, schema encoding ``jsonschema``), one message
+per controller tick per channel, with ``log_time = publish_time = t`` in nanoseconds
+from the start of the run (t = 0 is the first tick, never a wall-clock time).
+
+Channels (topics)
+
+``/state``
+    ``t``, the true states ``x1..x8`` (Eq 2.5; each property's JSON Schema title and
+    description give its name and unit), ``sma``, ``z0f``, ``z0r``, the axle tire
+    forces, and per axle ``contact_*`` (the tire touches the road) and ``liftoff_*``
+    (the wheel is off the road, or for a bilateral tire, the tire pulls where a real
+    wheel would have left the road: the same rule as ``runio.summarize``). Extra series
+    columns (``RunSeries.extra``) follow.
+``/sensors``
+    The noisy measurements the controller saw: ``acc_unsprung_rear`` (z̈_r),
+    ``pitch_rate`` (θ̇), ``acc_sprung`` (z̈_s, the SMA).
+``/estimate``
+    The controller's state estimate x̂ ``x1..x8`` (only when given).
+``/control``
+    ``u_cmd``, the applied total ``u``, each motor's force ``motor_left`` and
+    ``motor_right`` (the total is split equally, so each is u/2), ``saturated``
+    (|u_cmd| above the two motors' limit, as in ``saturated_fraction``), and the active
+    gain (``gain`` name or ``gain_index``) when given.
+``/road``
+    ``z0f``, ``z0r``: road heights under the wheels.
+``/events``
+    One message per event: the run's events (lift-off, touchdown, gain switches, ...),
+    in time order, plus ``saturation_start`` / ``saturation_end`` warnings derived from
+    the command. Every event has ``t`` and ``event``; other keys are kept as they are.
+
+The file also holds a metadata record ``run`` (the run's inputs as a string map:
+strings as they are, everything else as JSON) and, when given, the compiled model as
+the attachment ``model.xml`` (``application/xml``), so a run can be rebuilt from its
+log. Chunk CRCs and the data-section CRC are written and checked on reading.
+
+Same inputs give the same bytes: no clock is read, records are written in a fixed
+order, the library string names this package and the mcap version (not the host), and
+zstd is deterministic for a given level. Files are written under a temporary name
+and renamed when complete.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import struct
+import tempfile
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from halfcar_mj import __version__
+from halfcar_mj.errors import InputError
+from halfcar_mj.params import WHEELS_PER_AXLE
+from halfcar_mj.runio import RunSeries
+
+__all__ = [
+    "TOPICS",
+    "STATE_NAMES",
+    "McapLog",
+    "LogFileError",
+    "encode_mcap",
+    "write_mcap",
+    "read_mcap",
+    "inspect_text",
+    "cli_inspect",
+]
+
+#: Topics in the order they are registered (channel ids 1..).
+TOPICS: tuple[str, ...] = ("/state", "/sensors", "/estimate", "/control", "/road", "/events")
+
+#: Names, units and meaning of x1..x8 (Eq 2.5 in the thesis; definitions as in ``sim``).
+STATE_NAMES: tuple[tuple[str, str, str], ...] = (
+    ("tire_defl_front", "m", "front tire deflection z0f - z_uf"),
+    ("tire_defl_rear", "m", "rear tire deflection z0r - z_ur"),
+    ("susp_defl_front", "m", "front strut compression from its static length"),
+    ("susp_defl_rear", "m", "rear strut compression from its static length"),
+    ("vel_unsprung_front", "m/s", "front unsprung vertical velocity"),
+    ("vel_unsprung_rear", "m/s", "rear unsprung vertical velocity"),
+    ("pitch_rate", "rad/s", "pitch rate, > 0 nose-down"),
+    ("heave_rate", "m/s", "sprung mass (CG) vertical velocity"),
+)
+
+_SENSOR_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ("acc_unsprung_rear", "m/s^2", "rear unsprung vertical acceleration z''_r, noisy reading"),
+    ("pitch_rate", "rad/s", "pitch rate, noisy gyro reading"),
+    ("acc_sprung", "m/s^2", "sprung mass (CG) vertical acceleration z''_s (SMA), noisy reading"),
+)
+
+_COMPRESSIONS = ("zstd", "lz4", "none")
+_NS = 1_000_000_000
+_MAGIC = bytes([137, 77, 67, 65, 80, 48, 13, 10])
+_FOOTER_LEN = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary start, summary offset start, crc
+
+
+class LogFileError(InputError):
+    """A telemetry file that cannot be read: missing, truncated or corrupt.
+
+    A subclass of :class:`~halfcar_mj.errors.InputError` (the file is the user's
+    input), so the CLI prints it on one line and exits 2; its message starts with what
+    is wrong and names the file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+    problem : str
+        What is wrong, e.g. ``"truncated MCAP file"``.
+    detail : str
+        One line of detail.
+    """
+
+    def __init__(self, path: str | Path, problem: str, detail: str) -> None:
+        self.parameter = "mcap file"
+        self.value = str(path)
+        self.allowed = "a complete MCAP file written by halfcar-mj"
+        self.problem = problem
+        ValueError.__init__(self, f"{problem} {str(path)!r}: {' '.join(detail.split())}")
+
+
+# ------------------------------------------------------------------ schemas
+def _num(title: str, unit: str, text: str) -> dict[str, Any]:
+    return {"type": "number", "title": title, "description": f"{text} [{unit}]"}
+
+
+def _bool(text: str) -> dict[str, Any]:
+    return {"type": "boolean", "description": text}
+
+
+def _schema(name: str, description: str, props: dict[str, dict[str, Any]], *, extra: bool = False) -> bytes:
+    doc = {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "title": name,
+        "description": description,
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+        "additionalProperties": extra,
+    }
+    return json.dumps(doc, indent=None, separators=(",", ":")).encode()
+
+
+def _t_prop() -> dict[str, Any]:
+    return _num("t", "s", "time from the start of the run")
+
+
+def _state_props(prefix: str = "") -> dict[str, dict[str, Any]]:
+    return {f"x{i + 1}": _num(f"x{i + 1} {prefix}{n}", u, d) for i, (n, u, d) in enumerate(STATE_NAMES)}
+
+
+# ------------------------------------------------------------------ writing
+def _ns(t: float) -> int:
+    """Seconds → integer nanoseconds (ticks are exact multiples of 10 ms)."""
+    return max(0, int(round(float(t) * _NS)))
+
+
+def _jsonable(v: Any) -> Any:
+    """Plain JSON value of an event field (numpy scalars and arrays converted)."""
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v)
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _jsonable(x) for k, x in v.items()}
+    return v if v is None or isinstance(v, str) else str(v)
+
+
+def _dumps(obj: Any) -> bytes:
+    # allow_nan=False: NaN and inf are not JSON, and Foxglove would reject the message;
+    # a finished run has finite values, so this only fires on a bug upstream.
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+
+
+def _metadata_map(inputs: Mapping[str, Any]) -> dict[str, str]:
+    """Inputs as MCAP's string map: strings as they are, everything else as JSON."""
+    out: dict[str, str] = {}
+    for k in sorted(inputs):
+        v = inputs[k]
+        out[str(k)] = v if isinstance(v, str) else json.dumps(_jsonable(v), sort_keys=True, separators=(",", ":"))
+    return out
+
+
+def _saturation_events(t: np.ndarray, u_cmd: np.ndarray, limit: float) -> list[dict[str, Any]]:
+    """Warnings where the command starts and stops exceeding what the motors deliver."""
+    sat = np.abs(u_cmd) > limit
+    out: list[dict[str, Any]] = []
+    if sat.size and sat[0]:
+        out.append({"t": float(t[0]), "event": "saturation_start", "level": "warning"})
+    for e in np.flatnonzero(np.diff(sat.astype(np.int8))):
+        name = "saturation_start" if sat[e + 1] else "saturation_end"
+        out.append({"t": float(t[e + 1]), "event": name, "level": "warning"})
+    return out
+
+
+def _check_rows(name: str, a: Any, n: int, width: int | None) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    shape_ok = arr.ndim == (1 if width is None else 2) and arr.shape[0] == n and (width is None or arr.shape[1] == width)
+    if not shape_ok:
+        want = f"({n},)" if width is None else f"({n}, {width})"
+        raise InputError(name, f"array of shape {arr.shape}", f"shape {want}: one row per controller tick")
+    return arr
+
+
+def encode_mcap(
+    *,
+    series: RunSeries,
+    y_meas: np.ndarray,
+    x_hat: np.ndarray | Sequence[np.ndarray] | None = None,
+    events: Iterable[Mapping[str, Any]] = (),
+    inputs: Mapping[str, Any],
+    model_xml: str | None,
+    motor_force_max: float,
+    active_gain: Sequence[str | int] | None = None,
+    compression: str = "zstd",
+    chunk_size: int = 1024 * 1024,
+) -> bytes:
+    """The MCAP log of a run, as bytes (see :func:`write_mcap`)."""
+    from mcap.writer import CompressionType, Writer
+    from mcap.writer import __version__ as mcap_version
+
+    if compression not in _COMPRESSIONS:
+        raise InputError("compression", compression, f"one of {list(_COMPRESSIONS)}")
+    if not (isinstance(motor_force_max, (int, float)) and math.isfinite(motor_force_max) and motor_force_max > 0):
+        raise InputError("motor_force_max", motor_force_max, "a finite force > 0 [N]")
+    t = np.asarray(series.t, dtype=float)
+    n = int(t.size)
+    if n < 1:
+        raise InputError("series", "0 samples", "a run with at least one tick")
+    x = _check_rows("series.x", series.x, n, 8)
+    y = _check_rows("y_meas", y_meas, n, 3)
+    xh = None if x_hat is None else _check_rows("x_hat", np.asarray(list(x_hat), dtype=float), n, 8)
+    if active_gain is not None and len(active_gain) != n:
+        raise InputError("active_gain", f"{len(active_gain)} entries", f"{n} entries: one per controller tick")
+    cols = {name: _check_rows(f"series.{name}", getattr(series, name), n, None)
+            for name in ("z0f", "z0r", "sma", "u_cmd", "u", "tire_force_front", "tire_force_rear")}
+    extra = {k: _check_rows(f"series.extra[{k!r}]", v, n, None) for k, v in series.extra.items()}
+
+    u_limit = WHEELS_PER_AXLE * float(motor_force_max)
+    bil = bool(series.bilateral_tire)
+    f_f, f_r = cols["tire_force_front"], cols["tire_force_rear"]
+    # Same rule as runio.summarize: a contact tire at force 0 is off the road; a
+    # bilateral tire always touches, and a pulling one marks where a real wheel would lift.
+    contact_f = np.ones(n, bool) if bil else f_f > 0.0
+    contact_r = np.ones(n, bool) if bil else f_r > 0.0
+    lift_f = f_f < 0.0 if bil else ~contact_f
+    lift_r = f_r < 0.0 if bil else ~contact_r
+    saturated = np.abs(cols["u_cmd"]) > u_limit
+
+    all_events = [{k: _jsonable(v) for k, v in ev.items()} for ev in events]
+    for ev in all_events:
+        if "t" not in ev or "event" not in ev or not isinstance(ev["t"], (int, float)):
+            raise InputError("events", ev, "dicts with a time 't' [s] and a name 'event'")
+    all_events.extend(_saturation_events(t, cols["u_cmd"], u_limit))
+    all_events.sort(key=lambda ev: float(ev["t"]))  # stable: same-time events keep their order
+
+    state_props: dict[str, dict[str, Any]] = {"t": _t_prop(), **_state_props()}
+    state_props.update(
+        sma=_num("sma", "m/s^2", "sprung mass (CG) vertical acceleration, true"),
+        z0f=_num("z0f", "m", "road height under the front wheel"),
+        z0r=_num("z0r", "m", "road height under the rear wheel"),
+        tire_force_front=_num("tire_force_front", "N", "front axle vertical tire force, compression > 0"),
+        tire_force_rear=_num("tire_force_rear", "N", "rear axle vertical tire force, compression > 0"),
+        contact_front=_bool("front tire touches the road"),
+        contact_rear=_bool("rear tire touches the road"),
+        liftoff_front=_bool("front wheel off the road (bilateral tire: pulling, where a real wheel would lift)"),
+        liftoff_rear=_bool("rear wheel off the road (bilateral tire: pulling, where a real wheel would lift)"),
+    )
+    for k in extra:
+        if k in state_props:
+            raise InputError("series.extra", k, f"column names other than {list(state_props)}")
+        state_props[k] = {"type": "number", "description": f"extra series column {k}"}
+    control_props: dict[str, dict[str, Any]] = {
+        "t": _t_prop(),
+        "u_cmd": _num("u_cmd", "N", "total rear force commanded"),
+        "u": _num("u", "N", "total rear force applied after the per-motor limit"),
+        "motor_left": _num("motor_left", "N", "left rear motor force (u/2)"),
+        "motor_right": _num("motor_right", "N", "right rear motor force (u/2)"),
+        "saturated": _bool(f"|u_cmd| > {u_limit:g} N (both motors at their limit)"),
+    }
+    gain_key: list[str] = []
+    if active_gain is not None:
+        kinds = {type(g) for g in active_gain}
+        if kinds <= {str}:
+            gain_key = ["gain"]
+            control_props["gain"] = {"type": "string", "description": "name of the active gain"}
+        elif all(isinstance(g, (int, np.integer)) and not isinstance(g, bool) for g in active_gain):
+            gain_key = ["gain_index"]
+            control_props["gain_index"] = {"type": "integer", "description": "index of the active gain"}
+        else:
+            raise InputError("active_gain", sorted(k.__name__ for k in kinds), "all gain names (str) or all indices (int)")
+
+    schemas: dict[str, tuple[str, bytes]] = {
+        "/state": ("halfcar_mj.State", _schema("halfcar_mj.State", "True state of the half car at a controller tick", state_props)),
+        "/sensors": ("halfcar_mj.Sensors", _schema(
+            "halfcar_mj.Sensors", "Noisy measurements y = [z''_r, theta', z''_s] (Eq 2.6, Table 3.1)",
+            {"t": _t_prop(), **{k: _num(k, u, d) for k, u, d in _SENSOR_FIELDS}})),
+        "/estimate": ("halfcar_mj.Estimate", _schema(
+            "halfcar_mj.Estimate", "Controller's state estimate x_hat", {"t": _t_prop(), **_state_props("estimated ")})),
+        "/control": ("halfcar_mj.Control", _schema("halfcar_mj.Control", "Rear motor command and applied force", control_props)),
+        "/road": ("halfcar_mj.Road", _schema("halfcar_mj.Road", "Road heights under the wheels", {
+            "t": _t_prop(), "z0f": state_props["z0f"], "z0r": state_props["z0r"]})),
+        "/events": ("halfcar_mj.Event", _schema("halfcar_mj.Event", "A notable moment of the run", {
+            "t": _t_prop(), "event": {"type": "string", "description": "what happened"}}, extra=True)),
+    }
+
+    buf = io.BytesIO()
+    writer = Writer(
+        buf,
+        chunk_size=chunk_size,
+        compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression],
+        enable_crcs=True,  # chunk CRCs (over the uncompressed records) and the summary CRC
+        enable_data_crcs=True,  # the data-section CRC in DataEnd: covers attachments and metadata too
+    )
+    # The library string goes into the file: name this package, never the host or a time.
+    writer.start(profile="", library=f"halfcar-mj {__version__} (mcap-python/{mcap_version})")
+    try:
+        chan: dict[str, int] = {}
+        for topic in TOPICS:
+            if topic == "/estimate" and xh is None:
+                continue
+            name, data = schemas[topic]
+            sid = writer.register_schema(name=name, encoding="jsonschema", data=data)
+            chan[topic] = writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+
+        # Python floats once (tolist) rather than numpy scalars per field: json.dumps of a
+        # float is its shortest round-trip repr, so the log holds the exact float64 values.
+        tl = t.tolist()
+        xl, yl = x.tolist(), y.tolist()
+        xhl = xh.tolist() if xh is not None else None
+        c = {k: v.tolist() for k, v in cols.items()}
+        ex = {k: v.tolist() for k, v in extra.items()}
+        cf, cr, lf, lr, sat = (a.tolist() for a in (contact_f, contact_r, lift_f, lift_r, saturated))
+        gains = None if active_gain is None else [g if isinstance(g, str) else int(g) for g in active_gain]
+        xkeys = [f"x{i + 1}" for i in range(8)]
+        ev_i = 0
+        seq = dict.fromkeys(chan, 0)
+
+        def emit(topic: str, log_time: int, msg: dict[str, Any]) -> None:
+            writer.add_message(channel_id=chan[topic], log_time=log_time, publish_time=log_time,
+                               data=_dumps(msg), sequence=seq[topic])
+            seq[topic] += 1
+
+        for k in range(n):
+            tk = tl[k]
+            ns = _ns(tk)
+            st = {"t": tk, **dict(zip(xkeys, xl[k]))}
+            st.update(sma=c["sma"][k], z0f=c["z0f"][k], z0r=c["z0r"][k], tire_force_front=c["tire_force_front"][k],
+                      tire_force_rear=c["tire_force_rear"][k], contact_front=cf[k], contact_rear=cr[k],
+                      liftoff_front=lf[k], liftoff_rear=lr[k])
+            for name, col in ex.items():
+                st[name] = col[k]
+            emit("/state", ns, st)
+            emit("/sensors", ns, {"t": tk, "acc_unsprung_rear": yl[k][0], "pitch_rate": yl[k][1], "acc_sprung": yl[k][2]})
+            if xhl is not None:
+                emit("/estimate", ns, {"t": tk, **dict(zip(xkeys, xhl[k]))})
+            u = c["u"][k]
+            ctl = {"t": tk, "u_cmd": c["u_cmd"][k], "u": u, "motor_left": 0.5 * u, "motor_right": 0.5 * u, "saturated": sat[k]}
+            if gains is not None:
+                ctl[gain_key[0]] = gains[k]
+            emit("/control", ns, ctl)
+            emit("/road", ns, {"t": tk, "z0f": c["z0f"][k], "z0r": c["z0r"][k]})
+            # Events up to this tick follow its messages, so the file stays in time order.
+            while ev_i < len(all_events) and (k == n - 1 or float(all_events[ev_i]["t"]) <= tk):
+                ev = all_events[ev_i]
+                emit("/events", _ns(ev["t"]), ev)
+                ev_i += 1
+
+        writer.add_metadata("run", _metadata_map(inputs))
+        if model_xml is not None:
+            writer.add_attachment(create_time=0, log_time=0, name="model.xml", media_type="application/xml",
+                                  data=model_xml.encode("utf-8"))
+    finally:
+        # Always close the file's structure (summary, footer), even when a message failed,
+        # so that whatever the buffer holds is a readable MCAP; write_mcap then discards it.
+        writer.finish()
+    return buf.getvalue()
+
+
+def write_mcap(
+    path: str | Path,
+    *,
+    series: RunSeries,
+    y_meas: np.ndarray,
+    x_hat: np.ndarray | Sequence[np.ndarray] | None = None,
+    events: Iterable[Mapping[str, Any]] = (),
+    inputs: Mapping[str, Any],
+    model_xml: str | None,
+    motor_force_max: float,
+    active_gain: Sequence[str | int] | None = None,
+    compression: str = "zstd",
+) -> Path:
+    """Write the MCAP log of a run.
+
+    Parameters
+    ----------
+    path : str or Path
+        Output file (parent directories are created). Written to a temporary name in
+        the same directory and renamed when complete: on error no file is left.
+    series : RunSeries, keyword-only
+        True values at the controller rate, n ticks.
+    y_meas : ndarray, shape (n, 3), keyword-only
+        Noisy [z̈_r, θ̇, z̈_s] the controller saw [m/s², rad/s, m/s²].
+    x_hat : ndarray, shape (n, 8), or a sequence of n arrays (8,), keyword-only
+        The controller's estimates (``StateFeedback.x_hat_log``); None: no ``/estimate``.
+    events : iterable of dict, keyword-only
+        Each with ``t`` [s] and ``event`` (str); other keys are logged as they are.
+    inputs : mapping, keyword-only
+        The run's inputs (the summary's input fields and versions), stored as the
+        metadata record ``run``.
+    model_xml : str or None, keyword-only
+        Compiled model (``HalfCar.xml``), stored as the attachment ``model.xml``.
+    motor_force_max : float, keyword-only
+        One motor's limit [N] (``VehicleParams.motor_force_max``), for ``saturated``.
+    active_gain : sequence of str or of int, length n, keyword-only
+        The gain active at each tick (switching controllers), logged on ``/control``.
+    compression : {"zstd", "lz4", "none"}, keyword-only
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    data = encode_mcap(series=series, y_meas=y_meas, x_hat=x_hat, events=events, inputs=inputs,
+                       model_xml=model_xml, motor_force_max=motor_force_max, active_gain=active_gain,
+                       compression=compression)
+    return _write_atomic(Path(path), data)
+
+
+def _write_atomic(path: Path, data: bytes) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.partial-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a log is for everyone to read
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# ------------------------------------------------------------------ reading
+@dataclass(frozen=True)
+class McapLog:
+    """A telemetry log read back.
+
+    Attributes
+    ----------
+    path : str
+    channels : dict[str, dict[str, ndarray]]
+        Topic → field → values in message order, shape (count,): float64 for numbers,
+        int64 for integers, bool for flags, str for strings; object arrays (None where
+        a message lacks the field) for fields not in every message (``/events``).
+    log_time_ns : dict[str, ndarray]
+        Topic → message log times [ns], int64.
+    counts : dict[str, int]
+        Messages read per topic.
+    statistics_counts : dict[str, int]
+        Messages per topic as the file's Statistics record states them.
+    message_count : int
+        Total messages (Statistics record).
+    duration_s : float
+        Last minus first message time [s] (Statistics record).
+    start_s : float
+        First message time [s].
+    metadata : dict[str, dict[str, str]]
+        Metadata records by name (``"run"``: the run's inputs).
+    attachments : dict[str, bytes]
+    attachment_media_types : dict[str, str]
+    channel_info : dict[str, dict[str, str]]
+        Topic → ``message_encoding``, ``schema_name``, ``schema_encoding``.
+    library, profile : str
+        From the file's Header record.
+    events : list of dict
+        The ``/events`` messages as dicts.
+    size_bytes : int
+    """
+
+    path: str
+    channels: dict[str, dict[str, np.ndarray]]
+    log_time_ns: dict[str, np.ndarray]
+    counts: dict[str, int]
+    statistics_counts: dict[str, int]
+    message_count: int
+    duration_s: float
+    start_s: float
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    attachment_media_types: dict[str, str]
+    channel_info: dict[str, dict[str, str]]
+    library: str
+    profile: str
+    events: list[dict[str, Any]] = field(default_factory=list)
+    size_bytes: int = 0
+
+    @property
+    def inputs(self) -> dict[str, str]:
+        """The run's inputs (metadata record ``run``), values as stored (strings)."""
+        return dict(self.metadata.get("run", {}))
+
+
+def _column(values: list[Any]) -> np.ndarray:
+    if any(v is None for v in values):
+        return np.array(values, dtype=object)
+    if all(isinstance(v, bool) for v in values):
+        return np.array(values, dtype=bool)
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=np.int64)
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return np.array(values, dtype=float)
+    if all(isinstance(v, str) for v in values):
+        return np.array(values, dtype=str)
+    return np.array(values, dtype=object)
+
+
+def read_mcap(path: str | Path) -> McapLog:
+    """Read and verify a telemetry log.
+
+    Every CRC in the file is checked (each chunk's, the data section's, the summary's),
+    so a flipped byte anywhere is detected.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    McapLog
+
+    Raises
+    ------
+    LogFileError
+        (an :class:`~halfcar_mj.errors.InputError`) with a one-line message naming the
+        file: missing, not MCAP, truncated, or corrupt (CRC mismatch, undecodable chunk
+        or message).
+    """
+    from mcap.exceptions import EndOfFile
+    from mcap.records import (Attachment, Channel, Chunk, DataEnd, Footer, Header, Message, Metadata, Schema,
+                              Statistics)
+    from mcap.stream_reader import CRCValidationError, StreamReader
+
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise LogFileError(p, "cannot read MCAP file", exc.strerror or str(exc)) from None
+    if len(data) < len(_MAGIC) or data[: len(_MAGIC)] != _MAGIC:
+        raise LogFileError(p, "not an MCAP file", "it does not start with the MCAP magic bytes")
+    if len(data) < 2 * len(_MAGIC) + _FOOTER_LEN or data[-len(_MAGIC):] != _MAGIC:
+        raise LogFileError(p, "truncated MCAP file", f"{len(data)} bytes and no footer: the writer did not finish "
+                           "or the file was cut short")
+
+    header: Header | None = None
+    footer: Footer | None = None
+    stats: Statistics | None = None
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    msgs: dict[int, list[Message]] = {}
+    metadata: dict[str, dict[str, str]] = {}
+    attachments: dict[str, bytes] = {}
+    media: dict[str, str] = {}
+    reader = StreamReader(io.BytesIO(data), validate_crcs=True)
+    last: str = "the header"
+    try:
+        for rec in reader.records:
+            if isinstance(rec, Message):
+                msgs.setdefault(rec.channel_id, []).append(rec)
+                continue
+            last = f"a {type(rec).__name__} record"
+            if isinstance(rec, Header):
+                header = rec
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+            elif isinstance(rec, Metadata):
+                metadata[rec.name] = dict(rec.metadata)
+            elif isinstance(rec, Attachment):
+                attachments[rec.name] = bytes(rec.data)
+                media[rec.name] = rec.media_type
+            elif isinstance(rec, Statistics):
+                stats = rec
+            elif isinstance(rec, Footer):
+                footer = rec
+    except CRCValidationError as exc:
+        what = "a chunk" if isinstance(exc.record, Chunk) else "the data section" if isinstance(exc.record, DataEnd) else type(exc.record).__name__
+        where = ""
+        if isinstance(exc.record, Chunk):
+            where = f" (messages {exc.record.message_start_time / _NS:.3f}-{exc.record.message_end_time / _NS:.3f} s)"
+        raise LogFileError(p, "corrupt MCAP file", f"CRC error in {what}{where}: stored 0x{exc.expected:08x}, "
+                           f"computed 0x{exc.actual:08x}") from None
+    except EndOfFile:
+        raise LogFileError(p, "truncated MCAP file", f"the file ({len(data)} bytes) ends inside {last} or after it; "
+                           "a record length may be corrupt") from None
+    except Exception as exc:  # noqa: BLE001
+        # McapError, struct.error, and zstandard's/lz4's own error types for damaged
+        # compressed data: every failure here means the bytes are not what was written.
+        raise LogFileError(p, "corrupt MCAP file", f"cannot decode {last} or the chunk after it "
+                           f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'})") from None
+    if footer is None or header is None:
+        raise LogFileError(p, "truncated MCAP file", "no header or footer record was found")
+    if footer.summary_crc != 0 and footer.summary_start != 0:
+        # The stream reader does not check the summary CRC: summary records + footer prefix.
+        footer_at = len(data) - len(_MAGIC) - _FOOTER_LEN
+        crc = zlib.crc32(data[footer.summary_start : footer_at])
+        crc = zlib.crc32(data[footer_at : footer_at + 1 + 8 + 8 + 8], crc)
+        if crc != footer.summary_crc:
+            raise LogFileError(p, "corrupt MCAP file", f"CRC error in the summary section: stored "
+                               f"0x{footer.summary_crc:08x}, computed 0x{crc:08x}")
+
+    out: dict[str, dict[str, np.ndarray]] = {}
+    times: dict[str, np.ndarray] = {}
+    counts: dict[str, int] = {}
+    info: dict[str, dict[str, str]] = {}
+    events: list[dict[str, Any]] = []
+    for cid, ch in channels.items():
+        sch = schemas.get(ch.schema_id)
+        info[ch.topic] = {"message_encoding": ch.message_encoding, "schema_name": sch.name if sch else "",
+                          "schema_encoding": sch.encoding if sch else ""}
+        rows: list[dict[str, Any]] = []
+        for m in msgs.get(cid, []):
+            try:
+                rows.append(json.loads(m.data))
+            except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+                raise LogFileError(p, "corrupt MCAP file", f"a {ch.topic} message at {m.log_time / _NS:.3f} s is not "
+                                   f"JSON ({exc})") from None
+        keys: dict[str, None] = {}
+        for r in rows:
+            keys.update(dict.fromkeys(r))
+        out[ch.topic] = {k: _column([r.get(k) for r in rows]) for k in keys}
+        times[ch.topic] = np.array([m.log_time for m in msgs.get(cid, [])], dtype=np.int64)
+        counts[ch.topic] = len(rows)
+        if ch.topic == "/events":
+            events = rows
+    stat_counts: dict[str, int] = {}
+    if stats is not None:
+        for cid, cnt in stats.channel_message_counts.items():
+            if cid in channels:
+                stat_counts[channels[cid].topic] = int(cnt)
+    n_msgs = int(stats.message_count) if stats is not None else sum(counts.values())
+    if stats is not None and stats.message_count:
+        start, end = stats.message_start_time, stats.message_end_time
+    else:
+        all_t = np.concatenate(list(times.values())) if times else np.zeros(1, np.int64)
+        start, end = int(all_t.min(initial=0)), int(all_t.max(initial=0))
+    return McapLog(
+        path=str(p), channels=out, log_time_ns=times, counts=counts, statistics_counts=stat_counts,
+        message_count=n_msgs, duration_s=(end - start) / _NS, start_s=start / _NS, metadata=metadata,
+        attachments=attachments, attachment_media_types=media, channel_info=info,
+        library=header.library, profile=header.profile, events=events, size_bytes=len(data),
+    )
+
+
+# ------------------------------------------------------------------ inspecting
+def inspect_text(path: str | Path) -> str:
+    """What ``halfcar-mj inspect run.mcap`` prints: channels, counts, duration, inputs.
+
+    The whole file is read and verified first (:func:`read_mcap`), so a corrupt file
+    fails here with its one-line error.
+    """
+    log = read_mcap(path)
+    lines = [
+        f"{log.path}: MCAP, {log.size_bytes} bytes, written by {log.library or '?'}",
+        f"duration: {log.duration_s:.3f} s ({log.start_s:.3f} to {log.start_s + log.duration_s:.3f} s), "
+        f"{log.message_count} messages",
+        "channels:",
+    ]
+    width = max((len(t) for t in log.channel_info), default=0)
+    for topic, ci in log.channel_info.items():
+        fields = ", ".join(log.channels.get(topic, {}))
+        lines.append(f"  {topic:<{width}}  {log.counts.get(topic, 0):>7} messages  {ci['message_encoding']} "
+                     f"({ci['schema_encoding']} {ci['schema_name']})  fields: {fields or '-'}")
+    if log.events:
+        kinds: dict[str, int] = {}
+        for ev in log.events:
+            kinds[str(ev.get("event"))] = kinds.get(str(ev.get("event")), 0) + 1
+        lines.append("events: " + ", ".join(f"{k} x{v}" for k, v in kinds.items()))
+    if log.attachments:
+        lines.append("attachments: " + ", ".join(
+            f"{name} ({log.attachment_media_types.get(name, '?')}, {len(b)} bytes)" for name, b in log.attachments.items()))
+    for name, md in log.metadata.items():
+        lines.append(f"{'run inputs' if name == 'run' else 'metadata ' + repr(name)}:")
+        kw = max((len(k) for k in md), default=0)
+        lines.extend(f"  {k:<{kw}} = {v}" for k, v in md.items())
+    return "\n".join(lines)
+
+
+def cli_inspect(path: str | Path) -> int:
+    """Print :func:`inspect_text` and return the exit status 0.
+
+    A bad file raises :class:`LogFileError` (an ``InputError``), which the CLI prints
+    on one line with exit status 2.
+    """
+    print(inspect_text(path))
+    return 0

@@ -1,0 +1,644 @@
+"""Optimal sliding mode control of the half car (thesis Section 5.4, Eq 5.29–5.43).
+
+Sliding surface (Eq 5.30–5.34)
+------------------------------
+The surface S = K_a x = 0 is designed as an LQ problem (Utkin & Young's "optimal
+sliding surface"). With the state weight Q = diag(δ1, δ1, δ2, δ2, 0, 0, δ3, δ4)
+(Eq 5.31; Table 5.3: δ = 30, 30, 100, 5) and the partition of Eq 5.32,
+
+    x = [x_r; x8],  x_r = x_{1:7},  A11 = A[0:7, 0:7],  A12 = A[0:7, 7],
+    Q11 = Q[0:7, 0:7],  Q12 = Q[0:7, 7],  Q22 = Q[7, 7],
+
+the cost ∫ xᵀ Q x dt is the LQR cost of the reduced system ẋ_r = A11 x_r + A12 x8 in
+which the sprung velocity x8 plays the input. Its Riccati equation (Eq 5.33)
+
+    A11ᵀ P + P A11 + Q11 − (P A12 + Q12) Q22⁻¹ (P A12 + Q12)ᵀ = 0
+
+is what the thesis prints as (P A11)ᵀ + P A11 + …: the same equation, because the
+stabilising solution P is symmetric, so (P A11)ᵀ = A11ᵀ Pᵀ = A11ᵀ P. It is solved with
+``scipy.linalg.solve_continuous_are(A11, A12, Q11, Q22, s=Q12)``. The optimal "input"
+is x8 = −K_r x_r with K_r = Q22⁻¹ (A12ᵀ P + Q12ᵀ) (Eq 5.34), so the optimal manifold is
+x8 + K_r x_r = 0 and
+
+    S = K_a x,   K_a = [K_r, 1]   (K_a[7] = 1; S in m/s).
+
+Convention: Eq 5.34 prints only the seven coefficients K_r, while Eq 5.36 and 5.38 use
+an eighth, K_a(8). The derivation fixes it: the surface is the graph x8 = −K_r x_r,
+whose normal is [K_r, 1] up to a scale, and any scale c defines the same surface (it
+only rescales S and the meaning of η). We take K_a(8) = 1, which makes S a velocity
+[m/s] and is what the thesis' own input coefficient in Eq 5.39 implies (its 1/M_s is
+K_a(8)·B[8] with K_a(8) = 1). Units of K_a: [1/s]×4, [1]×2, [m/rad], [1].
+
+Reduced vs true sliding dynamics
+--------------------------------
+The thesis takes the "transformation matrix" as I₈ (text after Eq 5.31), i.e. treats
+A11, A12 as if the system were in regular form. It is not: B = [0 0 0 0 0 −1/(2m_u)
+b/I_yy 1/M_s]ᵀ also drives ẋ6 and ẋ7. So A11 − A12 K_r (:attr:`SlidingSurface.reduced_poles`,
+stable by the LQR construction) is the design model's closed loop, but the motion
+*on* S = 0 under the equivalent control u_eq = −(K_a B)⁻¹ K_a (A x + G w) is
+ẋ = (I − B (K_a B)⁻¹ K_a) A x, whose seven eigenvalues on the manifold
+(:attr:`SlidingSurface.sliding_poles`) are the invariant zeros of (A, B, K_a). Both sets
+are computed and reported; the controller's behaviour is governed by the second.
+
+Reaching law, matrix form
+-------------------------
+Ṡ = K_a ẋ = K_a A x + (K_a B) u + K_a G w. Choosing
+
+    u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(S)),  ψ = sign (pure SMC) or sat(S/φ) (boundary layer)
+
+gives Ṡ = −η ψ(S) + K_a G w (exactly, on the model, with x̂ = x). With w = [ż0f, ż0r]
+(G = [e1, e2]), |K_a G w| ≤ (|K_a(1)| + |K_a(2)|) max|ż0|, so η above that bound makes
+S·Ṡ ≤ −ε|S| outside the layer: Eq 5.42 with absolute values (the thesis writes
+K_a(1) + K_a(2), which is a bound only when both are positive; here K_a(2) < 0).
+Inside the layer the S-loop is linear with pole −η/φ; sampled at 10 ms with the
+estimate held, it stays stable only for η/φ up to roughly 2/dt (see
+:func:`sampled_layer_radius`).
+
+The printed derivation (Eq 5.38–5.40)
+-------------------------------------
+:func:`printed_state_rows` and :func:`printed_reaching_coefficients` transcribe the
+printed equations literally, and :func:`compare_with_thesis` sets them against the
+matrix form, entry by entry. The differences, and why, are documented there. The
+project's controller uses the matrix form.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import KW_ONLY, dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+from linear_design.engine import discretize
+from linear_design.plant import Plant
+
+__all__ = [
+    "TABLE_5_3_DELTAS",
+    "SlidingSurface",
+    "sliding_surface",
+    "weight_matrix",
+    "reaching_gain",
+    "reaching_law",
+    "sampled_layer_radius",
+    "SlidingMode",
+    "total_variation",
+    "total_variation_rate",
+    "PrintedRows",
+    "printed_state_rows",
+    "PrintedReaching",
+    "printed_reaching_coefficients",
+    "printed_control_eq_5_40",
+    "EntryComparison",
+    "ThesisComparison",
+    "compare_with_thesis",
+]
+
+#: Table 5.3 weights (δ1 wheel travel, δ2 suspension deflection, δ3 pitch rate,
+#: δ4 sprung velocity). **Paper**.
+TABLE_5_3_DELTAS: tuple[float, float, float, float] = (30.0, 30.0, 100.0, 5.0)
+
+_STATE_LABELS = tuple(f"x{i}" for i in range(1, 9))
+
+
+def weight_matrix(deltas: tuple[float, float, float, float] = TABLE_5_3_DELTAS) -> np.ndarray:
+    """Q of Eq 5.31: diag(δ1, δ1, δ2, δ2, 0, 0, δ3, δ4), shape (8, 8).
+
+    Parameters
+    ----------
+    deltas : tuple of 4 float
+        δ1 [1/m²-ish weight on wheel travel], δ2 (suspension deflection), δ3 (pitch
+        rate), δ4 (sprung velocity); each ≥ 0 and δ4 > 0 (it is the "R" of the
+        reduced LQR problem, inverted in Eq 5.34).
+    """
+    d = tuple(deltas)
+    if len(d) != 4 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in d):
+        raise InputError("deltas", deltas, "four finite numbers (δ1, δ2, δ3, δ4)")
+    if min(d) < 0.0 or d[3] <= 0.0:
+        raise InputError("deltas", deltas, "δ1, δ2, δ3 >= 0 and δ4 > 0")
+    d1, d2, d3, d4 = (float(v) for v in d)
+    return np.diag([d1, d1, d2, d2, 0.0, 0.0, d3, d4])
+
+
+@dataclass(frozen=True, eq=False)
+class SlidingSurface:
+    """The optimal sliding surface S = K_a x of Eq 5.30–5.34 on a plant.
+
+    Attributes
+    ----------
+    Ka : ndarray, shape (8,)
+        Surface coefficients, K_a[7] = 1 (see module doc) [1/s ×4, 1 ×2, m/rad, 1];
+        S = Ka @ x [m/s].
+    P : ndarray, shape (7, 7)
+        Stabilising solution of Eq 5.33 (symmetric).
+    Q : ndarray, shape (8, 8)
+        Eq 5.31 weight.
+    deltas : tuple of 4 float
+        Table 5.3 weights used.
+    plant : Plant
+        The plant the surface and the reaching law are computed on.
+    """
+
+    Ka: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+    deltas: tuple[float, float, float, float]
+    plant: Plant
+
+    @property
+    def A11(self) -> np.ndarray:
+        """A[0:7, 0:7] (Eq 5.32), shape (7, 7)."""
+        return self.plant.A[:7, :7]
+
+    @property
+    def A12(self) -> np.ndarray:
+        """A[0:7, 7] as a column (Eq 5.32), shape (7, 1)."""
+        return self.plant.A[:7, 7:8]
+
+    @property
+    def KaA(self) -> np.ndarray:
+        """K_a A, shape (8,): Ṡ's state coefficients."""
+        return self.Ka @ self.plant.A
+
+    @property
+    def KaB(self) -> float:
+        """K_a B [m/s² per N]: Ṡ's input coefficient (must be nonzero)."""
+        return float(self.Ka @ self.plant.B[:, 0])
+
+    @property
+    def KaG(self) -> np.ndarray:
+        """K_a G, shape (2,): Ṡ per road velocity [ż0f, ż0r] [1/s]."""
+        return self.Ka @ self.plant.G
+
+    def riccati_residual(self) -> float:
+        """max |LHS of Eq 5.33| at :attr:`P` (its own units, m²/s²-scaled weights)."""
+        Q11, Q12, Q22 = self.Q[:7, :7], self.Q[:7, 7:8], self.Q[7, 7]
+        PA = self.P @ self.A11
+        M = self.P @ self.A12 + Q12
+        R = PA.T + PA + Q11 - (M @ M.T) / Q22  # printed form (P A11)ᵀ + P A11
+        return float(np.max(np.abs(R)))
+
+    @property
+    def reduced_poles(self) -> np.ndarray:
+        """Eigenvalues of A11 − A12 K_a[0:7] (the thesis' reduced design loop), shape (7,) [1/s]."""
+        ev = np.linalg.eigvals(self.A11 - self.A12 @ self.Ka[None, :7])
+        return ev[np.lexsort((ev.imag, ev.real))]
+
+    @property
+    def equivalent_control_A(self) -> np.ndarray:
+        """(I − B (K_a B)⁻¹ K_a) A: the dynamics under the equivalent control, shape (8, 8)."""
+        B = self.plant.B[:, 0]
+        return (np.eye(8) - np.outer(B, self.Ka) / self.KaB) @ self.plant.A
+
+    @property
+    def sliding_poles(self) -> np.ndarray:
+        """The seven poles of the motion on S = 0 under the equivalent control [1/s].
+
+        The equivalent-control dynamics map every state into null(K_a) (K_a times the
+        matrix is 0), so they are the restriction to an orthonormal basis N of the
+        manifold: eig(Nᵀ A_eq N). These are the invariant zeros of (A, B, K_a, 0).
+        """
+        N = scipy.linalg.null_space(self.Ka[None, :])  # (8, 7)
+        ev = np.linalg.eigvals(N.T @ self.equivalent_control_A @ N)
+        return ev[np.lexsort((ev.imag, ev.real))]
+
+    def S(self, x: np.ndarray) -> np.ndarray | float:
+        """Sliding variable K_a x [m/s] for x of shape (8,) or (n, 8)."""
+        return np.asarray(x, float) @ self.Ka
+
+
+def sliding_surface(plant: Plant, *, deltas: tuple[float, float, float, float] = TABLE_5_3_DELTAS) -> SlidingSurface:
+    """Design the optimal sliding surface of Eq 5.31–5.34 on a plant.
+
+    Parameters
+    ----------
+    plant : Plant
+        Usually the active plant (c_r_active). Rows 1–7 of A do not contain the
+        thesis' V_x coupling, so K_a does not depend on ``coupling``; K_a A does.
+    deltas : tuple of 4 float, keyword-only
+        (δ1, δ2, δ3, δ4), Table 5.3 by default.
+
+    Returns
+    -------
+    SlidingSurface
+
+    Raises
+    ------
+    InputError
+        If the Riccati equation has no stabilising solution for these weights, or
+        K_a B = 0 (u could not move S).
+    """
+    Q = weight_matrix(deltas)
+    A = plant.A
+    A11, A12 = A[:7, :7], A[:7, 7:8]
+    Q11, Q12, Q22 = Q[:7, :7], Q[:7, 7:8], Q[7:, 7:]
+    try:
+        P = scipy.linalg.solve_continuous_are(A11, A12, Q11, Q22, s=Q12)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise InputError("deltas", deltas, f"weights for which Eq 5.33 has a stabilising solution ({exc})") from None
+    P = 0.5 * (P + P.T)  # symmetric by construction; remove rounding asymmetry
+    Kr = np.linalg.solve(Q22, A12.T @ P + Q12.T)[0]  # Eq 5.34
+    Ka = np.concatenate([Kr, [1.0]])
+    d = tuple(float(v) for v in deltas)
+    surf = SlidingSurface(Ka=Ka, P=P, Q=Q, deltas=d, plant=plant)  # type: ignore[arg-type]
+    if not np.all(surf.reduced_poles.real < 0):
+        raise InputError("deltas", deltas, "weights giving a stable reduced loop A11 − A12 K_a")
+    if not abs(surf.KaB) > 0.0:
+        raise InputError("plant", "K_a B = 0", "a plant whose input moves the sliding variable")
+    return surf
+
+
+def reaching_gain(surface: SlidingSurface, *, road_velocity_max: float, margin: float = 1.1) -> float:
+    """Switching gain η [m/s²] from the disturbance bound of Eq 5.42.
+
+    η = margin · (|K_a G₁| + |K_a G₂|) · ż0_max, with K_a G = [K_a(1), K_a(2)] for this
+    G; ``margin`` > 1 makes the inequality of Eq 5.42 strict. The bound ignores the
+    estimation error x − x̂ (as the thesis does after Eq 5.41).
+
+    Parameters
+    ----------
+    surface : SlidingSurface
+    road_velocity_max : float, keyword-only
+        Bound on |ż0| under either wheel [m/s], > 0.
+    margin : float, keyword-only
+        Factor > 1.
+    """
+    v = check_range("road_velocity_max", road_velocity_max, 0.0, 1e3, low_inclusive=False, unit="m/s")
+    k = check_range("margin", margin, 1.0, 1e6, low_inclusive=False)
+    return float(k * np.sum(np.abs(surface.KaG)) * v)
+
+
+def _psi(S: float, boundary_layer: float | None) -> float:
+    if boundary_layer is None:
+        return float(np.sign(S))
+    return float(np.clip(S / boundary_layer, -1.0, 1.0))
+
+
+def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary_layer: float | None = None) -> float:
+    """u = −(K_a B)⁻¹ (K_a A x + η ψ(S)) [N], ψ = sign or sat(S/φ).
+
+    Parameters
+    ----------
+    surface : SlidingSurface
+    x : ndarray, shape (8,)
+        State (or estimate) [SI].
+    eta : float, keyword-only
+        Reaching gain η ≥ 0 [m/s²].
+    boundary_layer : float or None, keyword-only
+        φ > 0 [m/s], or None for sign(S).
+
+    Returns
+    -------
+    float
+        Total rear force command [N], before any motor limit.
+    """
+    xv = np.asarray(x, float)
+    S = float(surface.Ka @ xv)
+    return -(float(surface.KaA @ xv) + eta * _psi(S, boundary_layer)) / surface.KaB
+
+
+def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer: float, dt: float = 0.01) -> float:
+    """Spectral radius of the sampled loop inside the boundary layer (true states).
+
+    Inside |S| < φ the law is linear, u = −K_lin x with K_lin = (K_a A + (η/φ) K_a)/(K_a B);
+    held over ``dt`` (zero-order hold, as both engines do) the loop is x_{k+1} =
+    (Φ − Γ K_lin) x_k. A radius < 1 means the layer's linear loop is stable when
+    sampled; continuous-time, it would be stable for any η/φ > 0.
+    """
+    check_range("boundary_layer", boundary_layer, 0.0, 1e6, low_inclusive=False, unit="m/s")
+    d = discretize(surface.plant, dt)
+    K_lin = (surface.KaA + (eta / boundary_layer) * surface.Ka) / surface.KaB
+    return float(np.max(np.abs(np.linalg.eigvals(d.Ad - d.Bd @ K_lin[None, :]))))
+
+
+@dataclass
+class SlidingMode:
+    """Runtime optimal SMC: u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(K_a x̂)).
+
+    Satisfies :class:`halfcar_mj.protocol.Controller`. x̂ comes from a Kalman estimator
+    (``estimator.step(y, u_applied_prev)``) or, with ``estimator=None``, is the true
+    state (oracle). Like :class:`linear_design.controllers.StateFeedback` it remembers
+    the force the two motors really delivered (command split in two, each clipped to
+    ``force_limit_per_motor``) and feeds that to the estimator.
+
+    Parameters
+    ----------
+    surface : SlidingSurface
+    estimator : kalman.KalmanEstimator or None
+    eta : float, keyword-only
+        Reaching gain η ≥ 0 [m/s²] (:func:`reaching_gain`).
+    boundary_layer : float or None, keyword-only
+        φ > 0 [m/s] (ψ = sat(S/φ)); None for pure sign(S).
+    force_limit_per_motor : float, keyword-only
+        Each motor's limit [N].
+    name : str, keyword-only
+
+    Attributes
+    ----------
+    x_hat_log : list of ndarray, shape (8,)
+        The state used at each tick.
+    s_log : list of float
+        S = K_a x̂ at each tick [m/s].
+    """
+
+    surface: SlidingSurface
+    estimator: Any
+    _: KW_ONLY
+    eta: float
+    force_limit_per_motor: float
+    boundary_layer: float | None = None
+    name: str = "smc"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+    s_log: list[float] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        check_range("eta", self.eta, 0.0, 1e9, unit="m/s^2")
+        check_range("force_limit_per_motor", self.force_limit_per_motor, 0.0, math.inf, unit="N")
+        if self.boundary_layer is not None:
+            check_range("boundary_layer", self.boundary_layer, 0.0, 1e6, low_inclusive=False, unit="m/s")
+        self._u_applied = 0.0
+
+    @property
+    def oracle(self) -> bool:
+        return self.estimator is None
+
+    def reset(self) -> None:
+        """Zero the estimate, the remembered force and the logs."""
+        self._u_applied = 0.0
+        self.events.clear()
+        self.x_hat_log.clear()
+        self.s_log.clear()
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def applied(self, u_cmd: float) -> float:
+        """The force the two motors deliver for a total command [N] (as StateFeedback)."""
+        f = self.force_limit_per_motor
+        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
+        """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
+        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
+        x_hat = np.array(x_hat, dtype=float)
+        self.x_hat_log.append(x_hat)
+        self.s_log.append(float(self.surface.Ka @ x_hat))
+        u = reaching_law(self.surface, x_hat, eta=self.eta, boundary_layer=self.boundary_layer)
+        self._u_applied = self.applied(u)
+        return u
+
+
+def total_variation(u: np.ndarray) -> float:
+    """Chattering metric Σ_k |u_{k+1} − u_k| of a force sequence [N].
+
+    Parameters
+    ----------
+    u : array_like, shape (n,)
+        Applied force at each controller tick [N].
+    """
+    uu = np.asarray(u, float).reshape(-1)
+    if uu.size < 1 or not np.all(np.isfinite(uu)):
+        raise InputError("u", "empty or non-finite", "a non-empty finite force sequence")
+    return float(np.sum(np.abs(np.diff(uu))))
+
+
+def total_variation_rate(u: np.ndarray, dt: float) -> float:
+    """Total variation per second [N/s]: :func:`total_variation` / ((n − 1)·dt)."""
+    uu = np.asarray(u, float).reshape(-1)
+    check_range("dt", dt, 0.0, math.inf, low_inclusive=False, unit="s")
+    if uu.size < 2:
+        raise InputError("u", uu.size, "at least two samples")
+    return total_variation(uu) / ((uu.size - 1) * dt)
+
+
+# --------------------------------------------------------------------------------------
+# The printed derivation, transcribed literally (symbols as in the thesis: m = m_u of
+# one wheel, M_s, I_yy, k_sf, k_sr, c_f, c_r, k_t, a, b, V_x).
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PrintedRows:
+    """The state equations as substituted in Eq 5.38 (the bracket of each K_a(i)).
+
+    ẋ_i = A[i] x + B[i] u + G[i] [ż0f, ż0r], rows as printed.
+
+    Attributes
+    ----------
+    A : ndarray, shape (8, 8)
+    B : ndarray, shape (8,)
+    G : ndarray, shape (8, 2)
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+
+
+def _syms(params: VehicleParams, active: bool) -> dict[str, float]:
+    p = params
+    return dict(m=p.unsprung_mass, Ms=p.sprung_mass, I=p.pitch_inertia, ksf=p.k_sf, ksr=p.k_sr, cf=p.c_f,
+                cr=p.c_r(active=active), kt=p.k_t, a=p.a, b=p.b)
+
+
+def printed_state_rows(params: VehicleParams, *, speed_mps: float, active: bool = True) -> PrintedRows:
+    """Eq 5.38 transcribed: the rows of ẋ as the thesis substitutes them.
+
+    Literal, including what looks wrong (see :func:`compare_with_thesis`): the
+    K_a(1) term reads (−x5 + ż0r); the K_a(6) row carries front quantities
+    (+k_sf/m x3, +c_f/m x5, −c_f/m x8) and (a c_f/m + M_s V_x/(2m)) x7; the K_a(7) row
+    has (a+b) factors and b M_s V_x/I_yy; the K_a(8) row has 2 c_f (a − b)/M_s + V_x.
+    """
+    V = check_range("speed", speed_mps, 0.0, 1e3, low_inclusive=False, unit="m/s")
+    s = _syms(params, active)
+    m, Ms, I, ksf, ksr, cf, cr, kt, a, b = (s[k] for k in ("m", "Ms", "I", "ksf", "ksr", "cf", "cr", "kt", "a", "b"))
+    A = np.zeros((8, 8))
+    B = np.zeros(8)
+    G = np.zeros((8, 2))
+    # K_a(1)(−x5 + ż0r), K_a(2)(−x6 + ż0r)
+    A[0, 4] = -1.0
+    G[0, 1] = 1.0
+    A[1, 5] = -1.0
+    G[1, 1] = 1.0
+    # K_a(3)(x5 + a x7 − x8), K_a(4)(x6 − b x7 − x8)
+    A[2, [4, 6, 7]] = [1.0, a, -1.0]
+    A[3, [5, 6, 7]] = [1.0, -b, -1.0]
+    # K_a(5)(k_t/m x1 − k_sf/m x3 − c_f/m x5 − a c_f/m x7 + c_f/m x8)
+    A[4, [0, 2, 4, 6, 7]] = [kt / m, -ksf / m, -cf / m, -a * cf / m, cf / m]
+    # K_a(6)(k_t/m x2 + k_sf/m x3 + c_f/m x5 + (a c_f/m + M_s V_x/(2m)) x7 − c_f/m x8 − u/(2m))
+    A[5, [1, 2, 4, 6, 7]] = [kt / m, ksf / m, cf / m, a * cf / m + Ms * V / (2 * m), -cf / m]
+    B[5] = -1.0 / (2 * m)
+    # K_a(7)(−2k_sf(a+b)/I x3 − 2c_f(a+b)/I x5 − (2a c_f(a+b)/I + b M_s V_x/I) x7 + 2c_f(a+b)/I x8 + b/I u)
+    A[6, [2, 4, 6, 7]] = [-2 * ksf * (a + b) / I, -2 * cf * (a + b) / I,
+                          -(2 * a * cf * (a + b) / I + b * Ms * V / I), 2 * cf * (a + b) / I]
+    B[6] = b / I
+    # K_a(8)(2k_sf/M_s x3 + 2k_sr/M_s x4 + 2c_f/M_s x5 + 2c_r/M_s x6 + (2c_f(a−b)/M_s + V_x) x7
+    #        − 2(c_f+c_r)/M_s x8 + u/M_s)
+    A[7, [2, 3, 4, 5, 6, 7]] = [2 * ksf / Ms, 2 * ksr / Ms, 2 * cf / Ms, 2 * cr / Ms,
+                                2 * cf * (a - b) / Ms + V, -2 * (cf + cr) / Ms]
+    B[7] = 1.0 / Ms
+    return PrintedRows(A=A, B=B, G=G)
+
+
+@dataclass(frozen=True)
+class PrintedReaching:
+    """Eq 5.39 transcribed: V̇ = S (alpha · x + beta · u), road terms omitted.
+
+    Attributes
+    ----------
+    alpha : ndarray, shape (8,)
+        Printed coefficient of x1..x8 (x5 has none in the print).
+    beta : float
+        Printed coefficient of u: 1/M_s + b/I_yy − 1/(2m) [1/kg-ish].
+    """
+
+    alpha: np.ndarray
+    beta: float
+
+
+def printed_reaching_coefficients(params: VehicleParams, Ka: np.ndarray, *, speed_mps: float,
+                                  active: bool = True) -> PrintedReaching:
+    """Eq 5.39 (and the bracket of Eq 5.40) transcribed literally.
+
+    Coefficients, as printed:
+
+    * x1: −K_a(5) k_t/m;  x2: −K_a(6) k_t/m
+    * x3: −(−K_a(5) k_sf/m + K_a(6) k_sf/m − 2K_a(7) k_sf (a+b)/I_yy)
+    * x4: −(−K_a(1) + K_a(3) − K_a(5) c_f/m + K_a(6) c_f/m − 2K_a(7) c_f (a+b)/I_yy)
+      (Eq 5.40 and 5.41 put this same bracket on x̂5 / x5)
+    * x5: none;  x6: −(−K_a(2) + K_a(4))
+    * x7: −(a K_a(3) − b K_a(4) − a K_a(5) c_f/m + a K_a(6) c_f/m + K_a(6) M_s V_x/(2m)
+      − 2a K_a(7) c_f (a+b)/I_yy − K_a(7) b M_s V_x/I_yy)
+    * x8: −(−K_a(3) − K_a(4) + K_a(5) c_f/m − K_a(6) c_f/m + 2K_a(7) c_f (a+b)/I_yy)
+    * u: 1/M_s + b/I_yy − 1/(2m)
+
+    Parameters
+    ----------
+    params : VehicleParams
+    Ka : ndarray, shape (8,)
+        K_a(1..8) (K_a(8) does not appear in the printed x coefficients).
+    speed_mps : float, keyword-only
+    active : bool, keyword-only
+        Unused by the print (c_r does not appear) but kept for symmetry.
+    """
+    V = check_range("speed", speed_mps, 0.0, 1e3, low_inclusive=False, unit="m/s")
+    k = np.asarray(Ka, float).reshape(8)
+    K1, K2, K3, K4, K5, K6, K7, _K8 = k
+    s = _syms(params, active)
+    m, Ms, I, ksf, cf, kt, a, b = (s[n] for n in ("m", "Ms", "I", "ksf", "cf", "kt", "a", "b"))
+    al = np.zeros(8)
+    al[0] = -K5 * kt / m
+    al[1] = -K6 * kt / m
+    al[2] = -(-K5 * ksf / m + K6 * ksf / m - 2 * K7 * ksf * (a + b) / I)
+    al[3] = -(-K1 + K3 - K5 * cf / m + K6 * cf / m - 2 * K7 * cf * (a + b) / I)
+    al[4] = 0.0
+    al[5] = -(-K2 + K4)
+    al[6] = -(a * K3 - b * K4 - a * K5 * cf / m + a * K6 * cf / m + K6 * Ms * V / (2 * m)
+              - 2 * a * K7 * cf * (a + b) / I - K7 * b * Ms * V / I)
+    al[7] = -(-K3 - K4 + K5 * cf / m - K6 * cf / m + 2 * K7 * cf * (a + b) / I)
+    beta = 1.0 / Ms + b / I - 1.0 / (2 * m)
+    return PrintedReaching(alpha=al, beta=float(beta))
+
+
+def printed_control_eq_5_40(pr: PrintedReaching, x_hat: np.ndarray, S: float, gain: float) -> float:
+    """Eq 5.40 as printed: u = −K/β · (sign(S) + alpha · x̂) [N].
+
+    As printed, K multiplies the state terms too (the correct law has K only on sign(S)).
+    """
+    return float(-gain / pr.beta * (np.sign(S) + pr.alpha @ np.asarray(x_hat, float)))
+
+
+@dataclass(frozen=True)
+class EntryComparison:
+    """One printed coefficient against the matrix form.
+
+    Attributes
+    ----------
+    name : str
+        "Eq5.38 A[6,x3]", "Eq5.39 x1", "Eq5.39 u", ...
+    printed : float
+    matrix : float
+    agrees : bool
+        |printed − matrix| ≤ 1e-9·max(1, |matrix|, |printed|) (rounding only).
+    """
+
+    name: str
+    printed: float
+    matrix: float
+    agrees: bool
+
+
+@dataclass(frozen=True)
+class ThesisComparison:
+    """Printed Eq 5.38/5.39 against A, B, G and K_a A, K_a B.
+
+    Attributes
+    ----------
+    rows : tuple of EntryComparison
+        Eq 5.38, every entry of A (8×8), B (8) and G (8×2).
+    reaching : tuple of EntryComparison
+        Eq 5.39: the 8 x coefficients and the u coefficient.
+    """
+
+    rows: tuple[EntryComparison, ...]
+    reaching: tuple[EntryComparison, ...]
+
+    def disagreeing(self, which: str = "all") -> list[str]:
+        """Names of the entries that differ ("rows", "reaching" or "all")."""
+        src = {"rows": self.rows, "reaching": self.reaching, "all": self.rows + self.reaching}[which]
+        return [e.name for e in src if not e.agrees]
+
+
+def _cmp(name: str, printed: float, matrix: float) -> EntryComparison:
+    tol = 1e-9 * max(1.0, abs(matrix), abs(printed))
+    return EntryComparison(name=name, printed=float(printed), matrix=float(matrix), agrees=bool(abs(printed - matrix) <= tol))
+
+
+def compare_with_thesis(surface: SlidingSurface) -> ThesisComparison:
+    """Set the printed Eq 5.38 and 5.39 against the matrix form on the surface's plant.
+
+    Use a plant with ``coupling="thesis"`` (Eq 5.38's row 8 carries V_x) and
+    ``active=True`` to compare like for like. Findings on the ``thesis_code`` active
+    plant (pinned in ``tests/test_smc.py``):
+
+    Eq 5.38 (the substituted state equations):
+
+    * the K_a(1) term reads ż0r where ẋ1 = −x5 + ż0f (G[1, ż0f] and G[1, ż0r] differ);
+    * the K_a(6) and K_a(7) rows are the rear-axle and pitch equations with the rear
+      suspension force eliminated through the heave equation Eq 2.1
+      (F_sr = M_s(z̈_s − V_x θ̇) − F_sf − u), which brings in the front terms, the
+      (a + b) factors and the M_s V_x terms, *and then the M_s z̈_s term dropped*:
+      printed row 6 = A[6] + M_s/(2m)·A[8], printed row 7 = A[7] − b M_s/I_yy·A[8]
+      (1-based rows; x parts; u parts equal), exactly;
+    * the K_a(8) row has 2c_f(a − b)/M_s for 2(a c_f − b c_r)/M_s (equal only for the
+      passive car, c_r = c_f);
+    * everything else agrees (rows 3, 4 use −b in ẋ4, the code's sign, not Eq 2.9's).
+
+    Eq 5.39 against K_a A, K_a B: no entry agrees. Eq 5.39 collects the x terms of
+    Eq 5.38 with (i) the whole K_a(8) row left out, (ii) every x coefficient negated
+    (Eq 5.41 has them un-negated), (iii) x5's coefficient printed on x4 (Eq 5.40, 5.41
+    use x̂5), and (iv) the input coefficient 1/M_s + b/I_yy − 1/(2m) missing its
+    factors K_a(6), K_a(7) (K_a(8) = 1): it should be −K_a(6)/(2m) + K_a(7) b/I_yy + 1/M_s.
+    With Table 5.3's surface the printed β is negative while K_a B is positive, so the
+    printed Eq 5.40 would push S away from 0.
+    """
+    P = surface.plant
+    pr = printed_state_rows(P.params, speed_mps=P.speed_mps, active=P.active)
+    rows: list[EntryComparison] = []
+    for i in range(8):
+        for j in range(8):
+            rows.append(_cmp(f"Eq5.38 A[{i + 1},x{j + 1}]", pr.A[i, j], P.A[i, j]))
+    for i in range(8):
+        rows.append(_cmp(f"Eq5.38 B[{i + 1}]", pr.B[i], P.B[i, 0]))
+    for i in range(8):
+        for j, w in enumerate(("z0f_dot", "z0r_dot")):
+            rows.append(_cmp(f"Eq5.38 G[{i + 1},{w}]", pr.G[i, j], P.G[i, j]))
+    rc = printed_reaching_coefficients(P.params, surface.Ka, speed_mps=P.speed_mps, active=P.active)
+    KaA = surface.KaA
+    reaching = [_cmp(f"Eq5.39 {_STATE_LABELS[j]}", rc.alpha[j], KaA[j]) for j in range(8)]
+    reaching.append(_cmp("Eq5.39 u", rc.beta, surface.KaB))
+    return ThesisComparison(rows=tuple(rows), reaching=tuple(reaching))

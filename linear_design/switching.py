@@ -1,0 +1,472 @@
+"""H∞ gain switching by the real-time spectrum of the sprung mass acceleration.
+
+Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 gives a
+lower SMA PSD at low frequency, the finite-frequency (4–8 Hz) gain K2 above a
+crossover (printed as 4 Hz in Section 5.3, 4.5 Hz and 3 Hz in Section 7.2.2); a
+time-dependent Fourier transform with a Hamming window (Section 6.3.2) finds the
+dominant SMA frequency, and "if it is smaller than 3 Hz, the gain K1 comes into play,
+but if it is more than 3 Hz, K2 is used" (Section 7.2.2).
+
+Spectrum analyser (our choices; the thesis gives no window length, hop or cut)
+---------------------------------------------------------------------------------
+* Input: the measured SMA y[2] (Eq 2.6) at the sensor rate, 100 Hz.
+* Window: Hamming (Section 6.3.2), N = 128 samples = 1.28 s, periodic (DFT-even,
+  ``scipy.signal.get_window("hamming", N)``). Frequency resolution fs/N = 0.78 Hz;
+  the Hamming main lobe is ±2 bins = ±1.56 Hz wide, so 2 Hz and 6 Hz content (either
+  side of the 3 Hz rule) are far apart, while body bounce (≈ 1.3 Hz, Table 7.3's
+  ≈ 8–9 rad/s modes) completes 1.7 periods per window. A longer window would resolve
+  finer but react later to a change of road: 1.28 s is the compromise.
+* Hop: 10 samples = 0.1 s: the dominant frequency is refreshed 10× per second, far
+  faster than the 0.5 s minimum dwell, at the cost of one 512-point rfft per 0.1 s.
+* FFT length 512 (zero padding ×4): interpolates the spectrum on a 0.195 Hz grid so the
+  peak is located to ±0.1 Hz next to the 3 Hz threshold (zero padding does not improve
+  the 0.78 Hz resolution, only the peak's location).
+* Each window's mean is removed before windowing: an accelerometer offset (or the
+  gravity residue of a tilted sensor) would otherwise leak through the main lobe into
+  the bins below ≈ 1.6 Hz and pose as body bounce.
+* Dominant frequency: the bin of largest magnitude at f ≥ 0.5 Hz. The cut excludes DC
+  and the first zero-padded bins (≤ 0.4 Hz), which carry what remains of slow trends
+  after the mean removal and which a 1.28 s window cannot resolve anyway (< 0.64
+  periods); 1 Hz body bounce (Section 7.3: "dominant frequency content at 1 Hz") stays in.
+
+:func:`spectrum_magnitude` equals ``scipy.signal.ShortTimeFFT(..).stft_detrend(x,
+"constant")`` on the same segments (``tests/test_switching.py`` checks it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import KW_ONLY, dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.optimize
+import scipy.signal
+
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.params import WHEELS_PER_AXLE
+from linear_design import analysis
+from linear_design.plant import Plant
+
+__all__ = [
+    "StftConfig",
+    "spectrum_magnitude",
+    "dominant_frequency",
+    "dominant_frequency_track",
+    "StreamingSpectrum",
+    "GainSwitching",
+    "Crossover",
+    "crossover_frequency",
+    "THRESHOLD_HZ",
+]
+
+#: Section 7.2.2: dominant SMA frequency below 3 Hz → K1, else K2. **Paper**.
+THRESHOLD_HZ = 3.0
+
+
+@dataclass(frozen=True)
+class StftConfig:
+    """Time-dependent Fourier transform settings (see the module doc for the reasons).
+
+    Attributes
+    ----------
+    fs_hz : float
+        Sample rate [Hz] (the controller rate).
+    window_len : int
+        Window length N [samples].
+    hop : int
+        Samples between consecutive windows.
+    nfft : int
+        FFT length ≥ N (zero padding).
+    f_min_hz : float
+        Lower cut of the peak search [Hz].
+    f_max_hz : float or None
+        Upper limit of the peak search [Hz]; None = Nyquist.
+    window : str
+        ``scipy.signal.get_window`` name.
+    """
+
+    fs_hz: float = 100.0
+    window_len: int = 128
+    hop: int = 10
+    nfft: int = 512
+    f_min_hz: float = 0.5
+    f_max_hz: float | None = None
+    window: str = "hamming"
+
+    def __post_init__(self) -> None:
+        check_range("fs_hz", self.fs_hz, 0.0, 1e6, low_inclusive=False, unit="Hz")
+        for name in ("window_len", "hop", "nfft"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError(name, v, "a positive integer number of samples")
+        if self.window_len < 4:
+            raise InputError("window_len", self.window_len, "at least 4 samples")
+        if self.nfft < self.window_len:
+            raise InputError("nfft", self.nfft, f"an FFT length >= window_len ({self.window_len})")
+        nyq = self.fs_hz / 2
+        check_range("f_min_hz", self.f_min_hz, 0.0, nyq, high_inclusive=False, unit="Hz")
+        if self.f_max_hz is not None:
+            check_range("f_max_hz", self.f_max_hz, self.f_min_hz, nyq, low_inclusive=False, unit="Hz")
+        try:
+            scipy.signal.get_window(self.window, 8)
+        except ValueError:
+            raise InputError("window", self.window, "a scipy.signal.get_window name (e.g. 'hamming')") from None
+
+    @property
+    def resolution_hz(self) -> float:
+        """fs / N [Hz]: the DFT resolution of one window."""
+        return self.fs_hz / self.window_len
+
+    @property
+    def bin_hz(self) -> float:
+        """fs / nfft [Hz]: spacing of the (zero-padded) frequency grid."""
+        return self.fs_hz / self.nfft
+
+    @property
+    def window_s(self) -> float:
+        """Window duration [s]."""
+        return self.window_len / self.fs_hz
+
+    def freqs_hz(self) -> np.ndarray:
+        """Frequencies of the one-sided spectrum, shape (nfft//2 + 1,) [Hz]."""
+        return np.fft.rfftfreq(self.nfft, d=1.0 / self.fs_hz)
+
+    def window_array(self) -> np.ndarray:
+        """The periodic window, shape (N,)."""
+        return scipy.signal.get_window(self.window, self.window_len, fftbins=True)
+
+    def search_mask(self) -> np.ndarray:
+        """Bins considered by the peak search, shape (nfft//2 + 1,) bool."""
+        f = self.freqs_hz()
+        hi = self.fs_hz / 2 if self.f_max_hz is None else self.f_max_hz
+        return (f >= self.f_min_hz) & (f <= hi)
+
+
+def spectrum_magnitude(segment: np.ndarray, config: StftConfig = StftConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """|DFT| of one mean-removed, windowed segment.
+
+    Parameters
+    ----------
+    segment : array_like, shape (N,)
+        The last N samples [signal unit], N = ``config.window_len``.
+    config : StftConfig
+
+    Returns
+    -------
+    freqs_hz : ndarray, shape (nfft//2 + 1,)
+    magnitude : ndarray, shape (nfft//2 + 1,)
+        |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
+    """
+    x = np.asarray(segment, float)
+    if x.shape != (config.window_len,):
+        raise InputError("segment", x.shape, f"shape ({config.window_len},)")
+    X = np.fft.rfft((x - x.mean()) * config.window_array(), n=config.nfft)
+    return config.freqs_hz(), np.abs(X)
+
+
+def _peak(freqs: np.ndarray, mag: np.ndarray, mask: np.ndarray) -> float:
+    idx = np.flatnonzero(mask)
+    return float(freqs[idx[np.argmax(mag[idx])]])
+
+
+def dominant_frequency(segment: np.ndarray, config: StftConfig = StftConfig()) -> float:
+    """Frequency [Hz] of the largest spectral magnitude above ``config.f_min_hz``."""
+    f, mag = spectrum_magnitude(segment, config)
+    return _peak(f, mag, config.search_mask())
+
+
+def dominant_frequency_track(signal: np.ndarray, config: StftConfig = StftConfig()) -> tuple[np.ndarray, np.ndarray]:
+    """Dominant frequency of every full window of a recorded signal, as the stream sees it.
+
+    Windows end at samples N − 1, N − 1 + hop, ... (what :class:`StreamingSpectrum`
+    reports after each hop).
+
+    Returns
+    -------
+    t_end_s : ndarray, shape (n_windows,)
+        Time of each window's last sample [s] (sample 0 at t = 0).
+    dominant_hz : ndarray, shape (n_windows,)
+    """
+    x = np.asarray(signal, float).reshape(-1)
+    N, hop = config.window_len, config.hop
+    if x.size < N:
+        return np.zeros(0), np.zeros(0)
+    frames = np.lib.stride_tricks.sliding_window_view(x, N)[::hop]
+    frames = frames - frames.mean(axis=1, keepdims=True)
+    mag = np.abs(np.fft.rfft(frames * config.window_array()[None, :], n=config.nfft, axis=1))
+    idx = np.flatnonzero(config.search_mask())
+    f = config.freqs_hz()
+    dom = f[idx[np.argmax(mag[:, idx], axis=1)]]
+    ends = N - 1 + hop * np.arange(frames.shape[0])
+    return ends / config.fs_hz, dom
+
+
+class StreamingSpectrum:
+    """Causal sliding-window spectrum: push one sample at a time.
+
+    After the N-th sample and then every ``hop`` samples, :meth:`push` returns the new
+    dominant frequency (and :attr:`dominant_hz` keeps it); otherwise it returns None.
+    """
+
+    def __init__(self, config: StftConfig = StftConfig()) -> None:
+        self.config = config
+        self._win = config.window_array()
+        self._freqs = config.freqs_hz()
+        self._mask = config.search_mask()
+        self._buf = np.zeros(config.window_len)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every sample."""
+        self._buf[:] = 0.0
+        self._n = 0
+        self.dominant_hz: float | None = None
+        self.magnitude: np.ndarray | None = None
+
+    @property
+    def n_samples(self) -> int:
+        """Samples pushed since the last reset."""
+        return self._n
+
+    def push(self, sample: float) -> float | None:
+        """Add one sample; the new dominant frequency [Hz] when a window completes."""
+        N, hop = self.config.window_len, self.config.hop
+        self._buf[self._n % N] = float(sample)  # ring buffer, oldest at index n % N
+        self._n += 1
+        if self._n < N or (self._n - N) % hop:
+            return None
+        seg = np.roll(self._buf, -(self._n % N))
+        seg = seg - seg.mean()
+        self.magnitude = np.abs(np.fft.rfft(seg * self._win, n=self.config.nfft))
+        self.dominant_hz = _peak(self._freqs, self.magnitude, self._mask)
+        return self.dominant_hz
+
+
+@dataclass
+class GainSwitching:
+    """Runtime H∞ gain switching: u = −K x̂ with K ∈ {K1, K2} chosen by the SMA spectrum.
+
+    Satisfies :class:`halfcar_mj.protocol.Controller`. One Kalman estimator (or the true
+    state with ``estimator=None``) serves both gains; it is fed the force the two
+    motors really delivered (command split in two, each clipped to
+    ``force_limit_per_motor``), exactly like
+    :class:`linear_design.controllers.StateFeedback`.
+
+    Rule (Section 7.2.2): the measured SMA y[2] feeds a :class:`StreamingSpectrum`; while
+    its dominant frequency is below ``threshold_hz`` the gain is K1, otherwise K2. With
+    ``hysteresis_hz`` h > 0 the switch to K2 needs f ≥ threshold + h/2 and back to K1
+    f < threshold − h/2. A switch is made only if at least ``dwell_s`` has passed since
+    the previous one (it is retried at every tick, so a blocked switch happens as soon
+    as the dwell has elapsed if the condition still holds). Before the first full
+    window (1.28 s by default) the gain is K1: it is the entire-frequency design, and
+    body bounce (< 3 Hz) is where road-induced SMA usually sits.
+
+    Each switch appends ``{"t", "event": "gain_switch", "from", "to", "dominant_hz"}``
+    to :attr:`events`.
+
+    Parameters
+    ----------
+    K1, K2 : ndarray, shape (8,)
+        Gains for u = −K x [N per SI state unit].
+    estimator : kalman.KalmanEstimator or None
+    force_limit_per_motor : float, keyword-only
+        [N]
+    threshold_hz : float, keyword-only
+    dwell_s : float, keyword-only
+        Minimum time between switches [s].
+    hysteresis_hz : float, keyword-only
+    stft : StftConfig, keyword-only
+        Its ``fs_hz`` must be the tick rate.
+    gain_names : (str, str), keyword-only
+    name : str, keyword-only
+
+    Attributes
+    ----------
+    active_gain : str
+        Name of the gain in use (telemetry).
+    dominant_log : list of float
+        Latest dominant frequency at each tick [Hz] (NaN before the first window).
+    gain_log : list of str
+        Gain used at each tick.
+    """
+
+    K1: np.ndarray
+    K2: np.ndarray
+    estimator: Any
+    _: KW_ONLY
+    force_limit_per_motor: float
+    threshold_hz: float = THRESHOLD_HZ
+    dwell_s: float = 0.5
+    hysteresis_hz: float = 0.0
+    stft: StftConfig = field(default_factory=StftConfig)
+    gain_names: tuple[str, str] = ("K1", "K2")
+    name: str = "hinf-switch"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+    dominant_log: list[float] = field(default_factory=list, repr=False)
+    gain_log: list[str] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        self.K1 = self._gain("K1", self.K1)
+        self.K2 = self._gain("K2", self.K2)
+        check_range("force_limit_per_motor", self.force_limit_per_motor, 0.0, math.inf, unit="N")
+        check_range("threshold_hz", self.threshold_hz, 0.0, self.stft.fs_hz / 2, low_inclusive=False, unit="Hz")
+        check_range("dwell_s", self.dwell_s, 0.0, 1e6, unit="s")
+        check_range("hysteresis_hz", self.hysteresis_hz, 0.0, 2 * self.threshold_hz, high_inclusive=False, unit="Hz")
+        if len(self.gain_names) != 2 or self.gain_names[0] == self.gain_names[1]:
+            raise InputError("gain_names", self.gain_names, "two distinct names")
+        self._spec = StreamingSpectrum(self.stft)
+        self._reset_state()
+
+    @staticmethod
+    def _gain(name: str, K: Any) -> np.ndarray:
+        k = np.asarray(K, dtype=float).reshape(-1)
+        if k.shape != (8,) or not np.all(np.isfinite(k)):
+            raise InputError(name, np.asarray(K).tolist(), "8 finite gains for u = -K x")
+        return k
+
+    def _reset_state(self) -> None:
+        self._u_applied = 0.0
+        self._which = 0
+        self._t_switch = -math.inf
+        self._t_prev: float | None = None
+        self.active_gain = self.gain_names[0]
+
+    @property
+    def oracle(self) -> bool:
+        return self.estimator is None
+
+    @property
+    def K(self) -> np.ndarray:
+        """The gain in use, shape (8,)."""
+        return self.K2 if self._which else self.K1
+
+    def reset(self) -> None:
+        """Back to K1, empty spectrum, zero estimate and remembered force, logs cleared."""
+        self._reset_state()
+        self._spec.reset()
+        self.events.clear()
+        self.x_hat_log.clear()
+        self.dominant_log.clear()
+        self.gain_log.clear()
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def applied(self, u_cmd: float) -> float:
+        """The force the two motors deliver for a total command [N] (as StateFeedback)."""
+        f = self.force_limit_per_motor
+        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+
+    def _check_rate(self, t: float) -> None:
+        # The analyser counts samples, so ticks must come at its fs; a mismatch would
+        # silently scale every frequency.
+        if self._t_prev is not None:
+            dt = t - self._t_prev
+            if abs(dt * self.stft.fs_hz - 1.0) > 1e-3:
+                raise InputError("control_dt", dt, f"ticks every 1/fs = {1 / self.stft.fs_hz:g} s (StftConfig.fs_hz)")
+        self._t_prev = t
+
+    def _decide(self, t: float) -> None:
+        f = self._spec.dominant_hz
+        if f is None:
+            return
+        h = 0.5 * self.hysteresis_hz
+        want = (1 if f >= self.threshold_hz + h else 0) if self._which == 0 else (0 if f < self.threshold_hz - h else 1)
+        if want != self._which and t - self._t_switch >= self.dwell_s - 1e-9:
+            self.events.append({"t": float(t), "event": "gain_switch", "from": self.gain_names[self._which],
+                                "to": self.gain_names[want], "dominant_hz": float(f)})
+            self._which = want
+            self._t_switch = t
+            self.active_gain = self.gain_names[want]
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
+        """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
+        self._check_rate(float(t))
+        self._spec.push(float(np.asarray(y, float)[2]))
+        self._decide(float(t))
+        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
+        x_hat = np.array(x_hat, dtype=float)
+        self.x_hat_log.append(x_hat)
+        d = self._spec.dominant_hz
+        self.dominant_log.append(math.nan if d is None else d)
+        self.gain_log.append(self.active_gain)
+        u = -float(self.K @ x_hat)
+        self._u_applied = self.applied(u)
+        return u
+
+
+@dataclass(frozen=True)
+class Crossover:
+    """One crossing of the closed-loop SMA PSDs of two gains.
+
+    Attributes
+    ----------
+    freq_hz : float
+    k2_better_above : bool
+        True where K2's PSD drops below K1's with increasing frequency.
+    """
+
+    freq_hz: float
+    k2_better_above: bool
+
+
+def crossover_frequency(
+    plant: Plant,
+    K1: np.ndarray,
+    K2: np.ndarray,
+    spectrum: analysis.RoadSpectrum,
+    *,
+    f_range: tuple[float, float] = (0.5, 20.0),
+    n_grid: int = 4000,
+) -> tuple[Crossover, ...]:
+    """Frequencies where the SMA PSDs of u = −K1 x and u = −K2 x cross (Figure 5.5).
+
+    d(f) = ln PSD₂(f) − ln PSD₁(f) is sampled on a log grid of ``n_grid`` points over
+    ``f_range`` and every sign change is refined with Brent's method to 1e-10 Hz (the
+    PSDs are analytic in f). The road spectrum multiplies both PSDs, so it cancels in d:
+    the crossings depend on it only through where it is zero. The delayed rear input
+    (e^{−jωτ}) puts notches into both PSDs, so several crossings are normal.
+
+    Parameters
+    ----------
+    plant : Plant
+    K1, K2 : ndarray, shape (8,)
+        u = −K x, true states; both loops must be stable.
+    spectrum : RoadSpectrum
+    f_range : (float, float), keyword-only
+        [Hz], 0 < low < high.
+    n_grid : int, keyword-only
+
+    Returns
+    -------
+    tuple of Crossover
+        Sorted by frequency; empty if the curves do not cross in the range.
+    """
+    lo, hi = (float(v) for v in f_range)
+    if not (0.0 < lo < hi and math.isfinite(hi)):
+        raise InputError("f_range", f_range, "0 < low < high, finite [Hz]")
+    if n_grid < 10:
+        raise InputError("n_grid", n_grid, "at least 10 points")
+    for name, K in (("K1", K1), ("K2", K2)):
+        if not analysis.is_stable(plant, K):
+            raise InputError(name, "unstable closed loop", "a gain that stabilises the plant (a PSD needs a stable loop)")
+
+    def d(f: np.ndarray | float) -> np.ndarray:
+        fa = np.atleast_1d(np.asarray(f, float))
+        p1 = analysis.output_psd(plant, "sma", fa, spectrum, K=K1)
+        p2 = analysis.output_psd(plant, "sma", fa, spectrum, K=K2)
+        tiny = np.finfo(float).tiny
+        return np.log(np.maximum(p2, tiny)) - np.log(np.maximum(p1, tiny))
+
+    f = np.geomspace(lo, hi, n_grid)
+    v = d(f)
+    out: list[Crossover] = []
+    for i in np.flatnonzero(np.sign(v[:-1]) * np.sign(v[1:]) < 0):
+        r = scipy.optimize.brentq(lambda z: float(d(z)[0]), f[i], f[i + 1], xtol=1e-10)
+        out.append(Crossover(freq_hz=float(r), k2_better_above=bool(v[i] > 0 > v[i + 1])))
+    for i in np.flatnonzero(v == 0.0):  # exact grid hits (rare)
+        if 0 < i < n_grid - 1 and np.sign(v[i - 1]) * np.sign(v[i + 1]) < 0:
+            out.append(Crossover(freq_hz=float(f[i]), k2_better_above=bool(v[i - 1] > 0)))
+    return tuple(sorted(out, key=lambda c: c.freq_hz))

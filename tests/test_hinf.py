@@ -1,0 +1,63 @@
+"""H∞ LMIs: certified γ verified independently; infeasible requests refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from linear_design import hinf, thesis
+from linear_design.plant import plant
+
+V = 40 / 3.6
+
+
+@pytest.fixture(scope="module", params=["physical", "thesis"])
+def problem(request, code_params):
+    P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
+    return hinf.problem_from_plant(P, w_max=0.35)
+
+
+@pytest.fixture(scope="module")
+def entire(problem):
+    return hinf.design_entire(problem)
+
+
+def test_entire_frequency_certificate_holds(entire):
+    r = entire
+    v = r.verification
+    assert r.status == "optimal" and v["passed"] and v["stable"]
+    # The sweep peak never exceeds γ (1e-3) and, for the entire-frequency design, the
+    # bound is tight (the LMI minimises exactly the H∞ norm when ρ costs little): ≥ 0.9 γ.
+    assert v["sweep_peak"] <= r.gamma * (1 + 1e-3)
+    assert v["sweep_peak"] >= 0.9 * r.gamma
+    assert max(v["lmi_max_eigenvalues"].values()) < 0
+    assert r.solve_s < 1.0  # issue target for one entire-frequency solve
+
+
+def test_finite_frequency_certificate_holds_in_band(problem, entire):
+    r = hinf.design_finite(problem, rho=entire.rho)
+    v = r.verification
+    assert v["passed"] and v["stable"]
+    assert r.band_hz == (4.0, 8.0)
+    assert v["sweep_peak"] <= r.gamma * (1 + 1e-3)
+    assert 4.0 <= v["sweep_peak_hz"] <= 8.0
+    assert max(v["lmi_max_eigenvalues"].values()) < 0
+    assert r.solve_s < 10.0
+
+
+def test_infeasible_request_is_an_error_not_a_gain(code_params):
+    P = plant(code_params, speed_mps=V, coupling="physical", active=True)
+    # A 1 micrometre deflection limit with a tiny force cannot be met.
+    pb = hinf.problem_from_plant(P, w_max=0.35, susp_defl_max=1e-6)
+    with pytest.raises(hinf.HinfError):
+        hinf.design_entire(pb, rho=1e4)
+
+
+def test_thesis_gains_norms_are_computed(problem):
+    # For the record (and the validation report): the printed K1/K2 close stable loops
+    # on the active plant, with finite norms.
+    for name in ("hinf-k1", "hinf-k2"):
+        K = thesis.gain(name)
+        ev = np.linalg.eigvals(problem.A - problem.B @ K.reshape(1, -1))
+        peak, _ = hinf.hinf_norm(problem, K, np.geomspace(1e-2, 1e3, 4001))
+        assert np.all(ev.real < 0) and np.isfinite(peak) and peak > 0
