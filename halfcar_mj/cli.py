@@ -81,6 +81,8 @@ def cmd_poles(args: argparse.Namespace) -> int:
     if ctrl.oracle:
         raise InputError("controller", args.controller, "a controller without 'oracle:' (poles are of u = -K x)")
     P = plant(prm, speed_mps=_speed_mps(args.speed), coupling=args.coupling, active=ctrl.active)
+    if ctrl.kind != "state-feedback" and ctrl.kind != "passive":
+        raise InputError("controller", args.controller, "passive or a state-feedback gain (u = -K x) for poles")
     ev = analysis.poles(P, ctrl.K)
     out: dict[str, Any] = {
         "poles": [[float(z.real), float(z.imag)] for z in ev],
@@ -238,6 +240,7 @@ def cmd_kalman(args: argparse.Namespace) -> int:
 
 # ----------------------------------------------------------------------- design
 DESIGN_METHODS = {"lqr-ga": "ga", "lqr-gd": "trust-constr"}
+HINF_KINDS = ("hinf-k1", "hinf-k2")
 
 
 def cmd_design(args: argparse.Namespace) -> int:
@@ -246,15 +249,17 @@ def cmd_design(args: argparse.Namespace) -> int:
     from linear_design.plant import check_coupling
     from linear_design.tuning import design_lqr
 
-    if args.kind not in DESIGN_METHODS:
-        raise InputError("design", args.kind, f"one of {list(DESIGN_METHODS)} (hinf-k1, hinf-k2, smc arrive with Controllers II)")
+    if args.kind not in (*DESIGN_METHODS, *HINF_KINDS, "smc"):
+        raise InputError("design", args.kind, f"one of {[*DESIGN_METHODS, *HINF_KINDS, 'smc']}")
     prm = _params(args.params)
     check_coupling(args.coupling)
     speed = _speed_mps(args.speed)
     if not args.out.endswith(".json"):
         raise InputError("out", args.out, "a path ending in .json")
     options: dict[str, Any] = {}
-    if args.kind == "lqr-ga":
+    if args.kind in (*HINF_KINDS, "smc"):
+        pass
+    elif args.kind == "lqr-ga":
         for name in ("population", "generations"):
             v = getattr(args, name)
             if v < 2:
@@ -268,6 +273,24 @@ def cmd_design(args: argparse.Namespace) -> int:
             raise InputError("max-iter", args.max_iter, "an integer >= 1")
         options["max_iter"] = args.max_iter
     road_mod.parse_spec(args.road)
+    if args.kind in (*HINF_KINDS, "smc"):
+        argv = ["halfcar-mj", "design", args.kind, "--out", args.out, "--params", args.params, "--coupling",
+                args.coupling, "--speed", f"{args.speed:g}", "--road", args.road]
+        if args.kind == "smc":
+            from linear_design.smc import design_record as smc_record
+
+            record = smc_record(prm, params_name=args.params, speed_mps=speed, coupling=args.coupling,
+                                road_spec=args.road, command=shlex.join(argv))
+            _write_json_atomic(args.out, record)
+            print(f"wrote {args.out}: eta {record['eta']:.4g} m/s^2, boundary layer {record['boundary_layer']:.4g} m/s")
+            return 0
+        from linear_design.hinf import design_record
+
+        record = design_record(prm, params_name=args.params, kind=args.kind, speed_mps=speed, coupling=args.coupling,
+                               road_spec=args.road, command=shlex.join(argv))
+        _write_json_atomic(args.out, record)
+        print(f"wrote {args.out}: gamma {record['gamma']:.4g}, verified sweep peak {record['verification']['sweep_peak']:.4g}")
+        return 0
     argv = ["halfcar-mj", "design", args.kind, "--out", args.out, "--params", args.params, "--coupling",
             args.coupling, "--speed", f"{args.speed:g}", "--road", args.road]
     if args.kind == "lqr-ga":
@@ -328,7 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller on the linear model; writes a design JSON")
-    dp.add_argument("kind", help="lqr-ga | lqr-gd")
+    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)
     dp.add_argument("--road", default="iso:B", help="design road, an iso:<class> spec (default iso:B)")

@@ -13,7 +13,21 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Controller", "Passive"]
+__all__ = ["Controller", "Passive", "applied_force", "MOTORS"]
+
+#: Two linear motors at the rear (DESIGN.md: the rear "wheel" stands for two wheels).
+MOTORS = 2
+
+
+def applied_force(u_cmd: float, force_limit_per_motor: float) -> float:
+    """Total force two motors deliver for a total command [N].
+
+    The command is split equally and each motor clipped to ±``force_limit_per_motor``:
+    the one actuator model of both simulators and of every controller that has to
+    know what was applied (its Kalman filter does).
+    """
+    f = force_limit_per_motor
+    return MOTORS * min(max(u_cmd / MOTORS, -f), f)
 
 
 @runtime_checkable

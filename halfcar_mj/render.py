@@ -28,6 +28,7 @@ frame (Pillow), each written under a temporary name and renamed when complete.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import shutil
@@ -280,13 +281,14 @@ class _Scene:
     so heightfield, materials and textures have the same ids and contents.
     """
 
-    def __init__(self, car: HalfCar, width: int, height: int, compare: HalfCar | None, layout: str) -> None:
+    def __init__(self, car: HalfCar, width: int, height: int, compare: HalfCar | None, layout: str, fps: int) -> None:
         self.car, self.compare, self.layout = car, compare, layout
         self.width, self.height = width, height
         self.ctx = _gl_context(width, height)
         self.con = None
         try:
-            self.con = mujoco.MjrContext(car.model, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            self.m = self._render_model(car, fps)
+            self.con = mujoco.MjrContext(self.m, mujoco.mjtFontScale.mjFONTSCALE_150.value)
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
         except Exception:
             self.close()
@@ -298,10 +300,12 @@ class _Scene:
         self.rects = ([mujoco.MjrRect(0, height - half, width, half), mujoco.MjrRect(0, 0, width, height - half)]
                       if split else [mujoco.MjrRect(0, 0, width, height)])
         self.full = mujoco.MjrRect(0, 0, width, height)
+        # The scenes keep their model's material data, so they are made from the copies too.
+        self.m2 = self._render_model(compare, fps) if compare is not None else None
         extra = compare.model.ngeom + 4 * compare.model.ntendon if lane else 0
-        self.scn = [self._new_scene(car.model, extra)]
+        self.scn = [self._new_scene(self.m, extra)]
         if split:
-            self.scn.append(self._new_scene(compare.model, 0))
+            self.scn.append(self._new_scene(self.m2, 0))
         self.opt = mujoco.MjvOption()
         self.pert = mujoco.MjvPerturb()
         dist, elev, z = _CAM_SPLIT if split else _CAM_LANE if lane else _CAM_SINGLE
@@ -310,11 +314,33 @@ class _Scene:
         self.cam.distance, self.cam.elevation, self.cam.azimuth = dist, elev, 90.0  # azimuth 90: looking along +y
         self.look_y = 0.5 * _LANE_DY if lane else 0.0
         self.look_z = z
-        self.d = mujoco.MjData(car.model)
-        self.d2 = mujoco.MjData(compare.model) if compare is not None else None
+        self.d = mujoco.MjData(self.m)
+        self.d2 = mujoco.MjData(self.m2) if self.m2 is not None else None
         self.carrier = car.qadr("carrier_x")
         self.body_ids = {compare.model.geom(g).id for g in _BODY_GEOMS} if compare is not None else set()
         self.rgb = np.empty((height, width, 3), dtype=np.uint8)
+
+    @staticmethod
+    def _render_model(car: HalfCar, fps: int) -> mujoco.MjModel:
+        """A copy of the model whose road checker visibly scrolls at the frame rate.
+
+        The MJCF repeats the texture a fixed number of times over the heightfield,
+        whatever its length, so on a short road the checks are centimetres long and the
+        car moves several periods per frame (the road seems to stand still or run
+        backwards). The copy's repeat makes one period at least 2 m and at least three
+        frames of travel. MuJoCo bakes the heightfield's texture coordinates into the
+        render context when it is created, so the copy is what the context is made
+        from; the car's own model is not changed.
+        """
+        m = copy.copy(car.model)  # MjModel's copy is a deep copy
+        try:
+            mat = m.material("asphalt").id
+        except KeyError:
+            return m
+        size = m.hfield_size[m.hfield("road").id]
+        period = max(2.0, 3.0 * car.speed_mps / fps)  # [m]
+        m.mat_texrepeat[mat] = (2.0 * size[0] / period, 2.0 * size[1] / period)
+        return m
 
     @staticmethod
     def _new_scene(m: mujoco.MjModel, extra: int) -> mujoco.MjvScene:
@@ -336,14 +362,14 @@ class _Scene:
 
     def frame(self, q: np.ndarray, q2: np.ndarray | None, text: tuple[str, str]) -> np.ndarray:
         """The image (height, width, 3) uint8 of one frame; ``text``: overlay per car."""
-        m, d = self.car.model, self.d
+        m, d = self.m, self.d
         cat = mujoco.mjtCatBit.mjCAT_ALL.value
         d.qpos[:] = q
         mujoco.mj_fwdPosition(m, d)  # kinematics and tendon paths: all the scene needs
         self.cam.lookat[:] = (self.car.x_cg0 + q[self.carrier], self.look_y, self.look_z)
         mujoco.mjv_updateScene(m, d, self.opt, self.pert, self.cam, cat, self.scn[0])
         if self.compare is not None and q2 is not None:
-            m2, d2 = self.compare.model, self.d2
+            m2, d2 = self.m2, self.d2
             d2.qpos[:] = q2
             mujoco.mj_fwdPosition(m2, d2)
             if self.layout == "lane":
@@ -392,7 +418,8 @@ def render_run(
     height: int = 480,
     compare_car: HalfCar | None = None,
     compare_qpos_frames: np.ndarray | None = None,
-    labels: tuple[str, str] = ("active", "compare"),
+    labels: tuple[str, str] = ("car", "compare"),
+    layout: str = "split",
     frames_dir: str | Path | None = None,
     progress: bool = True,
 ) -> Path | None:
@@ -410,11 +437,15 @@ def render_run(
     width, height : int, keyword-only
         Pixels, even, at most the model's offscreen buffer (1280 × 720).
     compare_car : HalfCar or None, keyword-only
-        A second car over the same road profile, drawn in the lane behind (orange).
+        A second car over the same road profile (drawn orange).
     compare_qpos_frames : ndarray, shape (n_frames, nq), keyword-only
         Its configurations; required with ``compare_car``.
     labels : (str, str), keyword-only
         Names of the car and the compare car for the overlay.
+    layout : {"split", "lane"}, keyword-only
+        With a compare car: ``split`` shows the car in the top half of the frame and
+        the compare car in the bottom half, same camera; ``lane`` draws both in one
+        scene, the compare car in the lane behind (partly hidden by the first).
     frames_dir : str or Path or None, keyword-only
         Directory (must not exist, or be empty) for ``frame_00000.png``, ...
     progress : bool, keyword-only
@@ -434,6 +465,8 @@ def render_run(
     """
     f = _check_fps(fps)
     w, h = _check_size(car, width, height)
+    if layout not in _LAYOUTS:
+        raise InputError("layout", layout, f"one of {list(_LAYOUTS)}")
     q = _check_frames("qpos_frames", qpos_frames, car.model.nq)
     q2 = None
     if compare_car is not None:
@@ -461,6 +494,7 @@ def render_run(
     writer = None
     scene: _Scene | None = None
     try:
+        scene = _Scene(car, w, h, compare_car, layout, f)
         if out is not None:
             out.parent.mkdir(parents=True, exist_ok=True)
             fd, name = tempfile.mkstemp(prefix=f".{out.stem}.partial-", suffix=".mp4", dir=out.parent)
@@ -471,13 +505,19 @@ def render_run(
             parent = fdir.parent if str(fdir.parent) else Path(".")
             parent.mkdir(parents=True, exist_ok=True)
             tmp_frames = Path(tempfile.mkdtemp(prefix=f".{fdir.name}.partial-", dir=parent))
-        scene = _Scene(car, w, h, compare_car)
         png = _png_writer() if tmp_frames is not None else None
-        label = f"{labels[0]} (blue)" + (f"\n{labels[1]} (orange)" if compare_car is not None else "")
+        split = compare_car is not None and layout == "split"
         bar = tqdm(total=q.shape[0], unit="frame", desc=(out or fdir).name, disable=not progress, leave=False)
         try:
             for k in range(q.shape[0]):
-                img = scene.frame(q[k], None if q2 is None else q2[k], (f"t = {k / f:6.2f} s\n{label}", ""))
+                stamp = f"t = {k / f:6.2f} s"
+                if compare_car is None:
+                    text = (f"{stamp}\n{labels[0]}", "")
+                elif split:
+                    text = (f"{stamp}\n{labels[0]}", labels[1])
+                else:
+                    text = (f"{stamp}\n{labels[0]} (blue)\n{labels[1]} (orange)", "")
+                img = scene.frame(q[k], None if q2 is None else q2[k], text)
                 if writer is not None:
                     writer.send(img)
                 if png is not None:
@@ -557,6 +597,7 @@ def cli_render(
     tire: str = "contact",
     coupling: str = "physical",
     compare: str | None = None,
+    layout: str = "split",
     fps: int = 30,
     frames: str | Path | None = None,
     width: int = 640,
@@ -579,8 +620,9 @@ def cli_render(
     params, controller, road, speed_kmh, duration_s, seed, tire, coupling : keyword-only
         As for ``simulate`` (speed in km/h only here, at the command line).
     compare : str or None, keyword-only
-        A second controller (e.g. ``"passive"``) driven over the same road, drawn in
-        the lane behind.
+        A second controller (e.g. ``"passive"``) driven over the same road and seed.
+    layout : {"split", "lane"}, keyword-only
+        How the compare car is shown (:func:`render_run`).
     fps, frames, width, height, progress : keyword-only
         See :func:`render_run`.
     control_dt, road_dx_m : float, keyword-only
@@ -607,6 +649,8 @@ def cli_render(
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise InputError("seed", seed, "an integer >= 0")
     _check_fps(fps)
+    if layout not in _LAYOUTS:
+        raise InputError("layout", layout, f"one of {list(_LAYOUTS)}")
     road_spec = road_mod.parse_spec(road)
     if out is None and frames is None:
         raise InputError("out", None, "an .mp4 path, or --frames DIR, or both")
@@ -629,7 +673,7 @@ def cli_render(
     path = render_run(
         car, qpos_frames=rec.qpos, out_path=out, fps=fps, width=width, height=height,
         compare_car=car2, compare_qpos_frames=None if rec2 is None else rec2.qpos,
-        labels=(controller, compare or ""), frames_dir=frames, progress=progress,
+        labels=(controller, compare or ""), layout=layout, frames_dir=frames, progress=progress,
     )
     where = " and ".join(str(p) for p in (path, frames) if p is not None)
     print(f"wrote {where}: {rec.t.size} frames, {width}x{height}, {fps} fps, road {road_spec.canonical()}, "

@@ -34,7 +34,7 @@ import numpy as np
 
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.model import HalfCar, road_surface_height
-from halfcar_mj.protocol import Controller, Passive
+from halfcar_mj.protocol import Controller, Passive, applied_force
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.sensors import TABLE_3_1, NoisySensors, SensorNoise, vertical_accel_from_specific_force
 
@@ -359,7 +359,7 @@ def run(
                     if not np.isfinite(u_cmd):
                         raise SimulationError(f"controller returned {u_cmd} at step {steps}, t = {d.time:.4f} s")
                     # Split equally between the two motors, each clipped to its own limit.
-                    f_half = min(max(0.5 * u_cmd, -u_max), u_max)
+                    f_half = 0.5 * applied_force(u_cmd, u_max)  # the two motors share it equally
                     if f_half != ctrl[i_l] or f_half != ctrl[i_r]:
                         ctrl[i_l] = ctrl[i_r] = f_half
                         # Same positions and velocities, new force: redo only the acceleration

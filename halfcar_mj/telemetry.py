@@ -649,6 +649,8 @@ def read_mcap(path: str | Path) -> McapLog:
             events = rows
     stat_counts: dict[str, int] = {}
     if stats is not None:
+        # The Statistics record lists only channels that have messages.
+        stat_counts = {ch.topic: 0 for ch in channels.values()}
         for cid, cnt in stats.channel_message_counts.items():
             if cid in channels:
                 stat_counts[channels[cid].topic] = int(cnt)

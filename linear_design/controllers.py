@@ -10,7 +10,9 @@ motors and each is clipped to ``motor_force_max``.
 Controller names (``--controller``): ``passive``; ``thesis-lqr-ga``, ``thesis-lqr-gd``,
 ``thesis-hinf-k1``, ``thesis-hinf-k2`` with the printed gains (Tables 5.1, 5.2)
 converted to u = −K x (:mod:`linear_design.thesis`), designed on the thesis' plant
-(coupling "thesis"); ``lqr-ga``, ``lqr-gd``, ... for ``designs/<name>.json``; or a
+(coupling "thesis"); ``thesis-hinf-switch`` switches the printed K1/K2 on the dominant
+SMA frequency (Section 7.2.2); ``lqr-ga``, ``lqr-gd``, ``hinf-k1``, ``hinf-k2``, ``smc``
+for ``designs/<name>.json``; ``hinf-switch`` switches the hinf-k1/hinf-k2 designs; or a
 path to any design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
 """
 
@@ -24,15 +26,15 @@ from typing import Any
 import numpy as np
 
 from halfcar_mj.errors import InputError
-from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
-from halfcar_mj.protocol import Passive
+from halfcar_mj.params import VehicleParams
+from halfcar_mj.protocol import Passive, applied_force
 from linear_design import kalman, thesis
 from linear_design.plant import plant
 
 __all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec"]
 
 DESIGNS_DIR = Path(__file__).resolve().parent.parent / "designs"
-THESIS_NAMES: tuple[str, ...] = tuple(f"thesis-{k}" for k in thesis.PRINTED_GAINS)
+THESIS_NAMES: tuple[str, ...] = (*(f"thesis-{k}" for k in thesis.PRINTED_GAINS), "thesis-hinf-switch")
 
 
 @dataclass
@@ -79,7 +81,7 @@ class StateFeedback:
     def applied(self, u_cmd: float) -> float:
         """The force the two motors deliver for a total command [N]."""
         f = self.force_limit_per_motor
-        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+        return applied_force(u_cmd, f)
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
@@ -114,20 +116,32 @@ class ControllerSpec:
     oracle: bool
     source: str
     design: dict | None = None
+    kind: str = "state-feedback"  # | "passive" | "smc" | "switching"
+    K2: np.ndarray | None = None
 
     @property
     def active(self) -> bool:
-        return self.K is not None
+        return self.kind != "passive"
 
     def build(self, params: VehicleParams, *, speed_mps: float, dt: float = 0.01) -> Any:
         """Instantiate the runtime controller for a parameter set and speed."""
-        if self.K is None:
+        if self.kind == "passive":
             return Passive()
-        est = None
-        if not self.oracle:
-            design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
-            est = kalman.KalmanEstimator(kalman.design(design_plant, dt=dt))
-        return StateFeedback(K=self.K, estimator=est, force_limit_per_motor=params.motor_force_max, name=self.name)
+        design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
+        est = None if self.oracle else kalman.KalmanEstimator(kalman.design(design_plant, dt=dt))
+        f = params.motor_force_max
+        if self.kind == "smc":
+            from linear_design import smc
+
+            d = self.design or {}
+            surf = smc.sliding_surface(design_plant, deltas=tuple(d.get("deltas", smc.TABLE_5_3_DELTAS)))
+            return smc.SlidingMode(surf, est, eta=float(d["eta"]), boundary_layer=d.get("boundary_layer"),
+                                   force_limit_per_motor=f, name=self.name)
+        if self.kind == "switching":
+            from linear_design.switching import GainSwitching
+
+            return GainSwitching(self.K, self.K2, est, force_limit_per_motor=f, name=self.name)
+        return StateFeedback(K=self.K, estimator=est, force_limit_per_motor=f, name=self.name)
 
 
 def load_design(path: str | Path) -> dict:
@@ -139,6 +153,10 @@ def load_design(path: str | Path) -> dict:
         raise InputError("controller", str(path), f"a readable design JSON file ({exc.strerror})") from None
     except json.JSONDecodeError as exc:
         raise InputError("controller", str(path), f"valid JSON ({exc.msg} at line {exc.lineno})") from None
+    if isinstance(data, dict) and data.get("controller") == "smc":
+        if not all(k in data for k in ("Ka", "eta")) or len(data["Ka"]) != 8:
+            raise InputError("controller", str(path), "an smc design JSON with 'Ka' (8 numbers) and 'eta'")
+        return data
     K = data.get("K") if isinstance(data, dict) else None
     if not (isinstance(K, list) and len(K) == 8 and all(isinstance(k, (int, float)) for k in K)):
         raise InputError("controller", str(path), "a design JSON with 'K': 8 numbers for u = -K x")
@@ -156,7 +174,17 @@ def resolve(spec: str) -> ControllerSpec:
     if name == "passive":
         if oracle:
             raise InputError("controller", spec, "oracle: only with a state-feedback controller")
-        return ControllerSpec("passive", None, "physical", False, "passive")
+        return ControllerSpec("passive", None, "physical", False, "passive", kind="passive")
+    if name == "thesis-hinf-switch":
+        # Section 7.2.2: the printed K1/K2 switched on the dominant SMA frequency (3 Hz).
+        return ControllerSpec(spec, thesis.gain("hinf-k1"), "thesis", oracle, "Table 5.2 K1/K2, switched (Section 7.2.2)",
+                              kind="switching", K2=thesis.gain("hinf-k2"))
+    if name == "hinf-switch":
+        k1, k2 = (resolve(k) for k in ("hinf-k1", "hinf-k2"))
+        if k1.coupling != k2.coupling:
+            raise InputError("controller", spec, "hinf-k1 and hinf-k2 designs on the same coupling")
+        return ControllerSpec(spec, k1.K, k1.coupling, oracle, f"{k1.source} + {k2.source}, switched",
+                              kind="switching", K2=k2.K)
     if name in THESIS_NAMES:
         key = name.removeprefix("thesis-")
         table = "Table 5.1" if key.startswith("lqr") else "Table 5.2"
@@ -170,4 +198,6 @@ def resolve(spec: str) -> ControllerSpec:
             "or a path to a design .json, optionally prefixed 'oracle:'",
         )
     data = load_design(path)
+    if data.get("controller") == "smc":
+        return ControllerSpec(spec, None, data.get("coupling", "physical"), oracle, str(path), data, kind="smc")
     return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, str(path), data)

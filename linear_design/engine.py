@@ -176,7 +176,7 @@ def run_sampled(
     series : halfcar_mj.runio.RunSeries
     y_meas : ndarray, shape (n_ticks + 1, 3)
     """
-    from halfcar_mj.params import WHEELS_PER_AXLE
+    from halfcar_mj.protocol import applied_force
     from halfcar_mj.runio import RunSeries
     from halfcar_mj.sensors import NoisySensors
 
@@ -217,7 +217,7 @@ def run_sampled(
             u_cmd = float(controller.tick(k * control_dt, y, x))
             if not np.isfinite(u_cmd):
                 raise InputError("controller", u_cmd, f"a finite force command (tick {k}, t = {k * control_dt:.4f} s)")
-            u_held = WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f_lim), f_lim)
+            u_held = applied_force(u_cmd, f_lim)
             u_cmd_log[k] = u_cmd
         X[k] = x
         y_log[k] = y

@@ -556,3 +556,75 @@ def _lmi_eigs(pb: HinfProblem, kind: str, var: dict, rho: float, band) -> dict[s
         out[f"z2_{i}"] = lmax(np.block([[-np.eye(1), sr * row], [sr * row.T, -P1]]))
     out["force"] = lmax(np.block([[-np.eye(1), (sr / fmax) * Kb], [(sr / fmax) * Kb.T, -P1]]))
     return out
+
+
+def road_velocity_energy(spectrum, speed_mps: float, *, duration_s: float, f_min_hz: float, f_max_hz: float) -> float:
+    """Expected energy ‖w‖₂² of both wheels' road velocities over ``duration_s`` [m²/s].
+
+    2 × duration × ∫ S_ż0(f) df over the band: the w_max a design on that road asks
+    the constraint LMIs to cover.
+    """
+    f = np.linspace(f_min_hz, f_max_hz, 20001)
+    return float(2.0 * duration_s * np.trapezoid(spectrum.velocity_psd(f, speed_mps), f))
+
+
+def design_record(
+    params,
+    *,
+    params_name: str,
+    kind: str,
+    speed_mps: float,
+    coupling: str,
+    road_spec: str,
+    command: str,
+    duration_s: float = 20.0,
+) -> dict:
+    """Design ``hinf-k1`` (entire frequency) or ``hinf-k2`` (4–8 Hz) and its record."""
+    from halfcar_mj import __version__, road
+    from linear_design import analysis
+    from linear_design.plant import plant
+
+    spec = road.parse_spec(road_spec)
+    spectrum = spec.iso_spectrum()
+    if spectrum is None:
+        raise InputError("road", road_spec, "an iso:<class> road (the design needs its spectrum)")
+    P = plant(params, speed_mps=speed_mps, coupling=coupling, active=True)
+    f_lo, f_hi = spectrum.n_min * speed_mps, spectrum.n_max * speed_mps
+    w_max = road_velocity_energy(spectrum, speed_mps, duration_s=duration_s, f_min_hz=f_lo, f_max_hz=f_hi)
+    pb = problem_from_plant(P, w_max=w_max)
+    entire = design_entire(pb)
+    res = entire if kind == "hinf-k1" else design_finite(pb, rho=entire.rho)
+    ev = analysis.poles(P, res.K)
+    v = res.verification
+    return {
+        "controller": kind,
+        "K": [float(k) for k in res.K],
+        "K_convention": "u = -K x, x = thesis states x1..x8 (SI), u = total rear force [N]",
+        "gamma": res.gamma,
+        "gamma_meaning": ("certified bound on ||T_z1w||_inf over all frequencies" if res.band_hz is None else
+                          f"certified bound on max sigma(T_z1w(j2pi f)) for f in [{res.band_hz[0]}, {res.band_hz[1]}] Hz"),
+        "band_hz": list(res.band_hz) if res.band_hz else None,
+        "performance_channel": {"w": pb.description["w"], "z1": pb.description["z1"],
+                                "z1_weights": pb.description["z1_weights"],
+                                "C1": pb.C1.tolist(), "D1": pb.D1[:, 0].tolist(), "G": pb.G.tolist()},
+        "params": params_name,
+        "params_values": params.to_dict(),
+        "coupling": coupling,
+        "speed_kmh": speed_mps * 3.6,
+        "road": spec.canonical(),
+        "constraints": {
+            "z2": pb.description["z2"], "force_max_N": pb.force_max,
+            "rho": res.rho, "w_max_requested_m2_per_s": w_max, "w_max_duration_s": duration_s,
+            "certified_energy_m2_per_s": v["certified_energy_m2_per_s"], "rho_consistent": v["rho_consistent"],
+            "meaning": "|z2_i| <= 1 and |u| <= force_max hold for every road-velocity disturbance of energy "
+                       "<= certified_energy (energy-to-peak bound, V(0) = 0)",
+        },
+        "verification": {k: v[k] for k in ("stable", "sweep_peak", "sweep_peak_hz", "sweep_points",
+                                             "sweep_ratio_to_gamma", "passed")}
+                        | {"lmi_max_eigenvalues": v["lmi_max_eigenvalues"]},
+        "poles": [[float(z.real), float(z.imag)] for z in ev],
+        "solver": {"name": res.solver, "status": res.status, "modeling": "cvxpy", "scales": {k: np.atleast_1d(s).tolist() for k, s in SCALES.items()}},
+        "corrections": "see linear_design/hinf.py module docstring (D1, D2, C2, Eq C.11, rho, Eq 5.27 force LMI)",
+        "command": command,
+        "halfcar_mj": __version__,
+    }

@@ -51,8 +51,9 @@ gives Ṡ = −η ψ(S) + K_a G w (exactly, on the model, with x̂ = x). With w 
 S·Ṡ ≤ −ε|S| outside the layer: Eq 5.42 with absolute values (the thesis writes
 K_a(1) + K_a(2), which is a bound only when both are positive; here K_a(2) < 0).
 Inside the layer the S-loop is linear with pole −η/φ; sampled at 10 ms with the
-estimate held, it stays stable only for η/φ up to roughly 2/dt (see
-:func:`sampled_layer_radius`).
+force held, it stays stable only for η/φ below ≈ 171 1/s (physical coupling; 163 1/s
+thesis coupling; measured by bisection on :func:`sampled_layer_radius`, against the
+first-order estimate 2/dt = 200 1/s).
 
 The printed derivation (Eq 5.38–5.40)
 -------------------------------------
@@ -71,8 +72,9 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from halfcar_mj.protocol import applied_force
 from halfcar_mj.errors import InputError, check_range
-from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+from halfcar_mj.params import VehicleParams
 from linear_design.engine import discretize
 from linear_design.plant import Plant
 
@@ -110,9 +112,9 @@ def weight_matrix(deltas: tuple[float, float, float, float] = TABLE_5_3_DELTAS) 
     Parameters
     ----------
     deltas : tuple of 4 float
-        δ1 [1/m²-ish weight on wheel travel], δ2 (suspension deflection), δ3 (pitch
-        rate), δ4 (sprung velocity); each ≥ 0 and δ4 > 0 (it is the "R" of the
-        reduced LQR problem, inverted in Eq 5.34).
+        δ1 (wheel travel), δ2 (suspension deflection), δ3 (pitch rate), δ4 (sprung
+        velocity), plain numbers as in Table 5.3 (applied to SI states); each ≥ 0 and
+        δ4 > 0 (it is the "R" of the reduced LQR problem, inverted in Eq 5.34).
     """
     d = tuple(deltas)
     if len(d) != 4 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in d):
@@ -243,6 +245,8 @@ def sliding_surface(plant: Plant, *, deltas: tuple[float, float, float, float] =
     Kr = np.linalg.solve(Q22, A12.T @ P + Q12.T)[0]  # Eq 5.34
     Ka = np.concatenate([Kr, [1.0]])
     d = tuple(float(v) for v in deltas)
+    for arr in (Ka, P, Q):  # the dataclass is frozen; keep its arrays so too
+        arr.flags.writeable = False
     surf = SlidingSurface(Ka=Ka, P=P, Q=Q, deltas=d, plant=plant)  # type: ignore[arg-type]
     if not np.all(surf.reduced_poles.real < 0):
         raise InputError("deltas", deltas, "weights giving a stable reduced loop A11 − A12 K_a")
@@ -379,7 +383,7 @@ class SlidingMode:
     def applied(self, u_cmd: float) -> float:
         """The force the two motors deliver for a total command [N] (as StateFeedback)."""
         f = self.force_limit_per_motor
-        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+        return applied_force(u_cmd, f)
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
@@ -493,7 +497,8 @@ class PrintedReaching:
     alpha : ndarray, shape (8,)
         Printed coefficient of x1..x8 (x5 has none in the print).
     beta : float
-        Printed coefficient of u: 1/M_s + b/I_yy − 1/(2m) [1/kg-ish].
+        Printed coefficient of u: 1/M_s + b/I_yy − 1/(2m) (mixed units as printed:
+        the K_a factors that would make them consistent are missing).
     """
 
     alpha: np.ndarray
@@ -642,3 +647,47 @@ def compare_with_thesis(surface: SlidingSurface) -> ThesisComparison:
     reaching = [_cmp(f"Eq5.39 {_STATE_LABELS[j]}", rc.alpha[j], KaA[j]) for j in range(8)]
     reaching.append(_cmp("Eq5.39 u", rc.beta, surface.KaB))
     return ThesisComparison(rows=tuple(rows), reaching=tuple(reaching))
+
+
+def design_record(params, *, params_name: str, speed_mps: float, coupling: str, road_spec: str, command: str,
+                  deltas: tuple[float, float, float, float] = TABLE_5_3_DELTAS, peak_factor: float = 3.0,
+                  layer_ratio: float = 10.0) -> dict:
+    """The ``smc`` design record: sliding surface (Table 5.3 weights) and reaching law.
+
+    ż0_max = ``peak_factor`` × the design road's RMS road velocity (the bound Eq 5.42
+    needs; a Gaussian road exceeds 3σ 0.27% of the time); the boundary layer
+    φ = η / ``layer_ratio`` [m/s] (pure sign(S) chatters: see the validation).
+    """
+    from halfcar_mj import __version__, road
+    from linear_design.plant import plant
+
+    spec = road.parse_spec(road_spec)
+    spectrum = spec.iso_spectrum()
+    if spectrum is None:
+        raise InputError("road", road_spec, "an iso:<class> road (the design needs its spectrum)")
+    P = plant(params, speed_mps=speed_mps, coupling=coupling, active=True)
+    f = np.linspace(spectrum.n_min * speed_mps, spectrum.n_max * speed_mps, 20001)
+    v_rms = float(np.sqrt(np.trapezoid(spectrum.velocity_psd(f, speed_mps), f)))
+    surf = sliding_surface(P, deltas=deltas)
+    eta = reaching_gain(surf, road_velocity_max=peak_factor * v_rms)
+    phi = eta / layer_ratio
+    return {
+        "controller": "smc",
+        "Ka": [float(v) for v in surf.Ka],
+        "Ka_convention": "S = Ka x [m/s], x = thesis states x1..x8 (SI), Ka[7] = 1",
+        "eta": eta,
+        "boundary_layer": phi,
+        "reaching_law": "u = -(Ka B)^-1 (Ka A x_hat + eta sat(S/boundary_layer))",
+        "deltas": list(deltas),
+        "road_velocity_max": peak_factor * v_rms,
+        "sliding_poles": [[float(z.real), float(z.imag)] for z in surf.sliding_poles],
+        "params": params_name,
+        "params_values": params.to_dict(),
+        "coupling": coupling,
+        "speed_kmh": speed_mps * 3.6,
+        "road": spec.canonical(),
+        "constraints": {"note": "none imposed by the synthesis (Section 5.4); checked in simulation"},
+        "solver": {"riccati": "scipy.linalg.solve_continuous_are (Eq 5.33)", "residual": surf.riccati_residual()},
+        "command": command,
+        "halfcar_mj": __version__,
+    }

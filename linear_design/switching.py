@@ -43,8 +43,8 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
+from halfcar_mj.protocol import applied_force
 from halfcar_mj.errors import InputError, check_range
-from halfcar_mj.params import WHEELS_PER_AXLE
 from linear_design import analysis
 from linear_design.plant import Plant
 
@@ -357,7 +357,7 @@ class GainSwitching:
     def applied(self, u_cmd: float) -> float:
         """The force the two motors deliver for a total command [N] (as StateFeedback)."""
         f = self.force_limit_per_motor
-        return WHEELS_PER_AXLE * min(max(u_cmd / WHEELS_PER_AXLE, -f), f)
+        return applied_force(u_cmd, f)
 
     def _check_rate(self, t: float) -> None:
         # The analyser counts samples, so ticks must come at its fs; a mismatch would

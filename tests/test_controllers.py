@@ -16,7 +16,8 @@ from linear_design.engine import run_sampled, simulate_open_loop
 from linear_design.plant import plant
 
 V = 40 / 3.6
-CONTROLLERS = ["thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "lqr-ga", "lqr-gd"]
+CONTROLLERS = ["thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "thesis-hinf-switch",
+               "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc"]
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +111,15 @@ def test_committed_designs_satisfy_their_constraints_independently(name):
     assert chk.all_hold, chk.holds
     assert chk.rms["sma"] == pytest.approx(d["rms_sma"], rel=1e-3)
     assert d["command"].startswith("halfcar-mj design " + name)
+
+
+def test_switching_records_gain_switch_events_on_both_engines(code_params, iso_c):
+    x, h = iso_c
+    spec = controllers.resolve("hinf-switch")
+    lin_ctrl = spec.build(code_params, speed_mps=V)
+    _linear(code_params, x, h, lin_ctrl)
+    car = model.build(code_params, x, h, speed_mps=V, active=True)
+    res = sim.run(car, spec.build(code_params, speed_mps=V), duration_s=20.0, rng=np.random.default_rng(0))
+    for events in (lin_ctrl.events, res.events):
+        switches = [e for e in events if e["event"] == "gain_switch"]
+        assert switches and all({"t", "from", "to", "dominant_hz"} <= set(e) for e in switches)

@@ -61,3 +61,24 @@ def test_thesis_gains_norms_are_computed(problem):
         ev = np.linalg.eigvals(problem.A - problem.B @ K.reshape(1, -1))
         peak, _ = hinf.hinf_norm(problem, K, np.geomspace(1e-2, 1e3, 4001))
         assert np.all(ev.real < 0) and np.isfinite(peak) and peak > 0
+
+
+@pytest.mark.parametrize("name", ["hinf-k1", "hinf-k2"])
+def test_committed_hinf_designs_reverify(name):
+    import json
+
+    from halfcar_mj.params import VehicleParams
+    from linear_design.controllers import DESIGNS_DIR
+
+    d = json.loads((DESIGNS_DIR / f"{name}.json").read_text())
+    P = plant(VehicleParams(**d["params_values"]), speed_mps=d["speed_kmh"] / 3.6, coupling=d["coupling"], active=True)
+    pb = hinf.problem_from_plant(P, w_max=d["constraints"]["w_max_requested_m2_per_s"])
+    # The recorded performance channel is the one rebuilt from the parameters.
+    assert np.allclose(pb.C1, d["performance_channel"]["C1"]) and np.allclose(pb.D1[:, 0], d["performance_channel"]["D1"])
+    K = np.asarray(d["K"])
+    band = d["band_hz"]
+    f = np.geomspace(1e-3, 1e3, 40001) if band is None else np.linspace(band[0], band[1], 40001)
+    peak, _ = hinf.hinf_norm(pb, K, f)
+    assert peak <= d["gamma"] * (1 + 1e-3)
+    assert np.all(np.linalg.eigvals(pb.A - pb.B @ K.reshape(1, -1)).real < 0)
+    assert d["command"].startswith(f"halfcar-mj design {name}")

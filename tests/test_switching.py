@@ -48,12 +48,19 @@ def test_spectrum_equals_scipy_short_time_fft():
 
 
 def test_streaming_equals_offline_track():
-    x = np.random.default_rng(2).normal(size=700) + np.sin(2 * np.pi * 4 * np.arange(700) / FS)
+    # An offset of 3 (an accelerometer bias) must be removed on both paths.
+    x = np.random.default_rng(2).normal(size=700) + np.sin(2 * np.pi * 4 * np.arange(700) / FS) + 3.0
     stream = switching.StreamingSpectrum(CFG)
     got = [(i / FS, f) for i, s in enumerate(x) if (f := stream.push(s)) is not None]
     t_end, dom = switching.dominant_frequency_track(x, CFG)
     assert len(got) == len(t_end) == (700 - 128) // 10 + 1
     assert np.allclose([g[0] for g in got], t_end) and np.array_equal([g[1] for g in got], dom)
+    # The last window ends at sample 697; the stream's spectrum is that window's.
+    _, mag = switching.spectrum_magnitude(x[570:698], CFG)
+    assert np.allclose(stream.magnitude, mag, rtol=0, atol=1e-12 * mag.max())
+    # ... and does not see the offset at all (mean removed before windowing).
+    _, mag0 = switching.spectrum_magnitude(x[570:698] - 3.0, CFG)
+    assert np.allclose(mag, mag0, rtol=0, atol=1e-12 * mag.max())
 
 
 def _feed(ctrl, sma):

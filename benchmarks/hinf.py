@@ -1,0 +1,42 @@
+"""LMI solve times of the H∞ designs (one solve each, Clarabel), in one process.
+
+``python benchmarks/hinf.py --json`` prints
+``{"entire_solve_s": .., "finite_solve_s": .., "entire_total_s": .., "finite_total_s": ..}``:
+the final solve of each design and the whole design call (the entire-frequency ρ
+search and the verification sweeps included). Targets: entire solve < 1 s, finite < 10 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+
+from halfcar_mj.params import named
+from linear_design import hinf
+from linear_design.plant import plant
+
+
+def measure() -> dict[str, float]:
+    warnings.simplefilter("ignore")
+    P = plant(named("thesis_code"), speed_mps=40 / 3.6, coupling="physical", active=True)
+    pb = hinf.problem_from_plant(P, w_max=0.35)
+    t0 = time.perf_counter()
+    e = hinf.design_entire(pb)
+    t1 = time.perf_counter()
+    f = hinf.design_finite(pb, rho=e.rho)
+    t2 = time.perf_counter()
+    return {"entire_solve_s": e.solve_s, "finite_solve_s": f.solve_s, "entire_total_s": t1 - t0, "finite_total_s": t2 - t1}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    out = measure()
+    print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+
+
+if __name__ == "__main__":
+    main()
