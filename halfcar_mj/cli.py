@@ -100,15 +100,19 @@ def cmd_poles(args: argparse.Namespace) -> int:
         key = str(ctrl.design.get("controller", key))
     if key in thesis.TABLE_7_3_POLES:
         ref = np.array(thesis.TABLE_7_3_POLES[key])
+        ref = ref[np.lexsort((ref.imag, ref.real))]
         matched = analysis.match_poles(ev, ref)
         out["table_7_3"] = [[z.real, z.imag] for z in ref]
         out["max_abs_deviation_from_table_7_3"] = float(np.max(np.abs(matched - ref)))
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"poles of {ctrl.name} ({args.params}, coupling {args.coupling}):")
-        for z in ev:
-            print(f"  {z.real:+.4f} {z.imag:+.4f}i")
+        print(f"closed-loop poles of {ctrl.name} ({args.params}, coupling {args.coupling}, c_r {P.c_r:g} N s/m)"
+              + ("   beside Table 7.3 (" + key + ")" if "table_7_3" in out else ""))
+        ref = [complex(*r) for r in out.get("table_7_3", [])]
+        for i, z in enumerate(ev):
+            right = f"   {ref[i].real:+10.4f} {ref[i].imag:+10.4f}i" if i < len(ref) else ""
+            print(f"  {z.real:+10.4f} {z.imag:+10.4f}i{right}")
         print("stable" if out["stable"] else "UNSTABLE")
     return 0
 
