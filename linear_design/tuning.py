@@ -134,8 +134,8 @@ class SpectralProblem:
     ) -> "SpectralProblem":
         """Quadrature over [f_min, f_max] with ``n_segments`` log-spaced segments.
 
-        The default (480 nodes over 0.12–31 Hz) integrates the RMS of the closed loops
-        the tuners meet to better than 1e-4 (a test checks it against
+        The default (120 segments × 6 Gauss nodes over 0.12–31 Hz) integrates the RMS of
+        the closed loops the tuners meet to ~1e-11 (a test checks 1e-4 against
         :func:`linear_design.analysis.exact_rms`, which also re-checks every design).
         """
         if not (0 < f_min_hz < f_max_hz):
@@ -291,12 +291,15 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
         # within 10% of feasible, on the loosest comfort line.
         g = Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio).constraints(problem.limits, EXPOSURES[-1])
         coarse &= np.max(g[:, :5], axis=1) < 0.1
-    for i in np.flatnonzero(coarse):
-        sub = evaluate(problem.refined(lam[i]), lq[i : i + 1])
+    idx = np.flatnonzero(coarse)
+    if idx.size:
+        # One refined grid for all of them (the union of the windows around their poles),
+        # so the re-evaluation stays one vectorised call.
+        sub = evaluate(problem.refined(lam[idx].ravel()), lq[idx])
         for name in rms:
-            rms[name][i] = sub.rms[name][0]
+            rms[name][idx] = sub.rms[name]
         for name in ratio:
-            ratio[name][i] = sub.comfort_ratio[name][0]
+            ratio[name][idx] = sub.comfort_ratio[name]
     return Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio)
 
 
