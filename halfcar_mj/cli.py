@@ -140,13 +140,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     x, h = road_mod.profile(args.road, length, ROAD_DX, args.seed)
     runtime = ctrl.build(prm, speed_mps=speed, dt=CONTROL_DT)
     rng = np.random.default_rng(args.seed)
+    model_xml = None
     if args.engine == "linear":
         series, y_meas, events = _run_linear(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
                                              controller=runtime, rng=rng)
         tire = "linear"  # the linear engine's tire is the bilateral spring 2·k_t by construction
     else:
-        series, y_meas, events = _run_mujoco(prm, x, h, speed=speed, duration=duration, coupling=args.coupling,
-                                             tire=args.tire, controller=runtime, rng=rng)
+        series, y_meas, events, model_xml = _run_mujoco(prm, x, h, speed=speed, duration=duration,
+                                                        coupling=args.coupling, tire=args.tire,
+                                                        controller=runtime, rng=rng, with_xml=True)
         tire = args.tire
     summary: dict[str, Any] = summarize(series, prm)
     summary.update(
@@ -169,8 +171,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         road_dx_m=ROAD_DX,
         versions=_versions(),
     )
-    write_run(args.out, summary, series)
-    print(f"wrote {args.out}/summary.json and timeseries.csv (rms_sma {summary['rms_sma']:.4f} m/s^2)")
+    from halfcar_mj.telemetry import encode_mcap
+
+    inputs = {k: summary[k] for k in ("engine", "params", "controller", "controller_source", "road", "speed_kmh",
+                                      "duration_s", "seed", "tire", "coupling", "oracle")}
+    inputs["versions"] = summary["versions"]
+    inputs["params_values"] = summary["params_values"]
+    x_hat = getattr(runtime, "x_hat_log", None) or None
+    gains = getattr(runtime, "gain_log", None) or None
+    mcap_bytes = encode_mcap(series=series, y_meas=y_meas, x_hat=x_hat, events=events, inputs=inputs,
+                             model_xml=model_xml, motor_force_max=prm.motor_force_max, active_gain=gains)
+    write_run(args.out, summary, series, extra_files={"run.mcap": mcap_bytes})
+    print(f"wrote {args.out}/summary.json, timeseries.csv and run.mcap (rms_sma {summary['rms_sma']:.4f} m/s^2)")
     return 0
 
 
@@ -191,12 +203,54 @@ def _run_linear(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: floa
 
 
 def _run_mujoco(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: float, duration: float,
-                coupling: str, tire: str, controller, rng: np.random.Generator):
+                coupling: str, tire: str, controller, rng: np.random.Generator, with_xml: bool = False):
     from halfcar_mj import model, sim
 
     car = model.build(prm, x, h, speed_mps=speed, active=controller.active, options=model.ModelOptions(tire=tire))
     result = sim.run(car, controller, duration_s=duration, coupling=coupling, rng=rng, control_dt=CONTROL_DT)
+    if with_xml:
+        return result.series, result.y_meas, result.events, car.xml
     return result.series, result.y_meas, result.events
+
+
+# ---------------------------------------------------------------- inspect, render
+def cmd_inspect(args: argparse.Namespace) -> int:
+    from halfcar_mj.telemetry import cli_inspect
+
+    return cli_inspect(args.path)
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    from halfcar_mj import render
+
+    _params(args.params)
+    _speed_mps(args.speed)
+    check_range("duration", args.duration, 0.0, 3600.0, low_inclusive=False, unit="s")
+    if args.seed < 0:
+        raise InputError("seed", args.seed, "an integer >= 0")
+    if args.out is None and args.frames is None:
+        raise InputError("out", None, "an .mp4 path (--out) and/or a frames directory (--frames)")
+    if args.out is not None and not args.out.endswith(".mp4"):
+        raise InputError("out", args.out, "a path ending in .mp4")
+    if not (1 <= args.fps <= 240):
+        raise InputError("fps", args.fps, "an integer in [1, 240]")
+    for name in [args.controller] + ([args.compare] if args.compare else []):
+        _controller(name)  # fail early on a bad name
+    road_mod.parse_spec(args.road)
+
+    def build(name: str, prm: VehicleParams, v: float):
+        return _controller(name).build(prm, speed_mps=v, dt=CONTROL_DT)
+
+    try:
+        return render.cli_render(
+            out=args.out, build_controller=build, params=args.params, controller=args.controller, road=args.road,
+            speed_kmh=args.speed, duration_s=args.duration, seed=args.seed, tire=args.tire, coupling=args.coupling,
+            compare=args.compare, fps=args.fps, frames=args.frames, width=args.width, height=args.height,
+            control_dt=CONTROL_DT, road_dx_m=ROAD_DX,
+        )
+    except render.RenderError as exc:
+        print(f"halfcar-mj: render failed: {exc}", file=sys.stderr)
+        return 3
 
 
 # ----------------------------------------------------------------------- kalman
@@ -343,6 +397,25 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
     sp.add_argument("--tire", default="contact", help="contact (default) | linear")
     sp.set_defaults(func=cmd_simulate)
+
+    ip = sub.add_parser("inspect", help="channels, counts, duration and inputs of a run.mcap")
+    ip.add_argument("path", help="an MCAP file written by simulate")
+    ip.set_defaults(func=cmd_inspect)
+
+    rp = sub.add_parser("render", help="offscreen video of a run (MUJOCO_GL=egl)")
+    rp.add_argument("--out", default=None, help="clip (.mp4)")
+    _add_common(rp)
+    rp.add_argument("--controller", default="passive")
+    rp.add_argument("--road", default="iso:C")
+    rp.add_argument("--duration", type=float, default=20.0)
+    rp.add_argument("--seed", type=int, default=0)
+    rp.add_argument("--tire", default="contact")
+    rp.add_argument("--compare", default=None, help="a second controller shown beside (e.g. passive)")
+    rp.add_argument("--fps", type=int, default=30)
+    rp.add_argument("--frames", default=None, help="also write PNG frames into this directory")
+    rp.add_argument("--width", type=int, default=640)
+    rp.add_argument("--height", type=int, default=480)
+    rp.set_defaults(func=cmd_render)
 
     kp = sub.add_parser("kalman", help="Kalman filter RMSE of one run beside Table 7.1")
     kp.add_argument("--engine", default="linear", help="linear (default) | mujoco")

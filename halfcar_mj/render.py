@@ -13,14 +13,18 @@ and pitch by Newton's method on the two strut lengths, strut0 − x3 and strut0 
 computed by MuJoCo's own kinematics). :func:`record_qpos` runs ``sim.run`` and
 interpolates those configurations to the frame times (linear interpolation is exact
 enough at 10 ms ticks and valid because every joint is a slide or hinge: no
-quaternions). If ``sim.SimResult`` carries ``qpos`` at the ticks, it is used instead.
+quaternions). A test checks the rebuilt configurations against an independent
+step-by-step replay of the same model to 1e-9. The same works for a run read back
+from its ``timeseries.csv`` or ``run.mcap``, without simulating again.
 
-Camera. A free camera looks along +y at the chassis and follows the carrier's x (the
-MJCF's ``side`` camera tracks the centre of mass with MuJoCo's smoothing, which the
-video does not need), so the car stays in frame and the road's checker texture
-scrolls past. A second car (``compare_car``, e.g. the passive one on the same road)
-is drawn in the lane behind it, its geoms added to the same scene with
-``mjv_addGeoms`` and shifted by one road width, its body recoloured orange.
+Camera. A free camera looks along +y at the chassis and follows the carrier's x
+exactly (the MJCF's ``side`` camera is left alone), so the car stays in frame and the
+road's checker texture scrolls past. A second car (``compare_car``, e.g. the passive
+one on the same road, body recoloured orange) is shown either in the bottom half of
+the frame with the same camera (``layout="split"``, the default: each car is seen
+whole), or in the lane behind in one scene, its geoms added with ``mjv_addGeoms`` and
+shifted by one road width (``layout="lane"``; the near car then hides much of the far
+one's wheels and struts).
 
 Output. An H.264 (libx264, yuv420p) MP4 through imageio-ffmpeg and/or one PNG per
 frame (Pillow), each written under a temporary name and renamed when complete.
@@ -29,7 +33,6 @@ frame (Pillow), each written under a temporary name and renamed when complete.
 from __future__ import annotations
 
 import copy
-import math
 import os
 import shutil
 import tempfile
@@ -40,6 +43,7 @@ from typing import Any, Callable
 import mujoco
 import numpy as np
 
+from halfcar_mj import sim
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.model import HalfCar
 from halfcar_mj.runio import RunSeries
@@ -89,7 +93,7 @@ class Recording:
 
     t: np.ndarray
     qpos: np.ndarray
-    result: Any
+    result: sim.SimResult
 
 
 def frame_times(duration_s: float, fps: int) -> np.ndarray:
@@ -232,13 +236,9 @@ def record_qpos(
     -------
     Recording
     """
-    from halfcar_mj import sim
-
     t_frames = frame_times(duration_s, fps)
     result = sim.run(car, controller, duration_s=duration_s, coupling=coupling, rng=rng, control_dt=control_dt)
-    q_ticks = getattr(result, "qpos", None)  # exact configurations, if sim.run provides them
-    if q_ticks is None:
-        q_ticks = qpos_from_series(car, result.series)
+    q_ticks = qpos_from_series(car, result.series)
     return Recording(t=t_frames, qpos=qpos_at(result.series.t, q_ticks, t_frames), result=result)
 
 
@@ -253,20 +253,31 @@ def _check_size(car: HalfCar, width: Any, height: Any) -> tuple[int, int]:
     return int(width), int(height)
 
 
+_GL_HINT = "run headless with MUJOCO_GL=egl (Mesa: Debian packages libegl1 libegl-mesa0 libopengl0 libgl1-mesa-dri)"
+
+
 def _gl_context(width: int, height: int) -> Any:
+    """An OpenGL context of the backend mujoco was imported with (``MUJOCO_GL``)."""
     gl = getattr(mujoco, "GLContext", None)
-    backend = os.environ.get("MUJOCO_GL", "")
+    backend = os.environ.get("MUJOCO_GL", "").lower()
     if gl is None:
-        raise RenderError(f"no OpenGL context class in mujoco (MUJOCO_GL={backend!r}); "
-                          "run with MUJOCO_GL=egl (or osmesa)")
+        raise RenderError(f"no OpenGL context class in mujoco (MUJOCO_GL={backend!r}); {_GL_HINT}")
+    if backend in ("", "glfw") and os.name == "posix" and not os.environ.get("DISPLAY") \
+            and not os.environ.get("WAYLAND_DISPLAY") and os.uname().sysname == "Linux":
+        # GLFW needs a display; without one it only warns, and MuJoCo fails later.
+        raise RenderError(f"no display for MuJoCo's default GLFW backend (MUJOCO_GL={backend!r}); {_GL_HINT}")
     try:
         ctx = gl(width, height)
         ctx.make_current()
     except Exception as exc:  # noqa: BLE001 - EGL/GLFW/OSMesa each raise their own types
-        hint = "" if backend else "; MUJOCO_GL is not set: run headless with MUJOCO_GL=egl (or osmesa)"
-        raise RenderError(f"cannot create an OpenGL context (MUJOCO_GL={backend!r}): "
-                          f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'}{hint}") from None
+        raise RenderError(f"cannot create an OpenGL context (MUJOCO_GL={backend!r}): {_first_line(exc)}; "
+                          f"{_GL_HINT}") from None
     return ctx
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text.splitlines()[0] if text else '-'}"
 
 
 class _Scene:
@@ -288,11 +299,14 @@ class _Scene:
         self.con = None
         try:
             self.m = self._render_model(car, fps)
-            self.con = mujoco.MjrContext(self.m, mujoco.mjtFontScale.mjFONTSCALE_150.value)
+            # Overlay text scaled with the image: at 150 % the labels would cover the car
+            # in a 240 px high frame.
+            font = mujoco.mjtFontScale.mjFONTSCALE_150 if height >= 400 else mujoco.mjtFontScale.mjFONTSCALE_100
+            self.con = mujoco.MjrContext(self.m, font.value)
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
-        except Exception:
+        except Exception as exc:
             self.close()
-            raise
+            raise RenderError(f"cannot set up MuJoCo's offscreen rendering: {_first_line(exc)}; {_GL_HINT}") from None
         split = compare is not None and layout == "split"
         lane = compare is not None and layout == "lane"
         half = height // 2
@@ -636,7 +650,6 @@ def cli_render(
     from halfcar_mj import model as model_mod
     from halfcar_mj import params as params_mod
     from halfcar_mj import road as road_mod
-    from halfcar_mj import sim
 
     # Validate every input before any work or output.
     prm = params_mod.load(params)

@@ -179,10 +179,19 @@ def _jsonable(v: Any) -> Any:
     return v if v is None or isinstance(v, str) else str(v)
 
 
-def _dumps(obj: Any) -> bytes:
-    # allow_nan=False: NaN and inf are not JSON, and Foxglove would reject the message;
-    # a finished run has finite values, so this only fires on a bug upstream.
-    return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+def _dumps(obj: dict[str, Any]) -> bytes:
+    """Compact JSON of one message; NaN and ±inf (not JSON) become null.
+
+    Python would write them as bare ``NaN``/``Infinity``, which JSON parsers (Foxglove's
+    among them) reject. Logged values are finite except where a series marks "not yet
+    available" with NaN (e.g. a spectrum before its first window); :func:`read_mcap`
+    reads null in a numeric field back as NaN.
+    """
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError:
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in obj.items()}
+        return json.dumps(clean, separators=(",", ":"), allow_nan=False).encode()
 
 
 def _metadata_map(inputs: Mapping[str, Any]) -> dict[str, str]:
@@ -228,7 +237,19 @@ def encode_mcap(
     compression: str = "zstd",
     chunk_size: int = 1024 * 1024,
 ) -> bytes:
-    """The MCAP log of a run, as bytes (see :func:`write_mcap`)."""
+    """The MCAP log of a run, as bytes.
+
+    For ``runio.write_run(..., extra_files={"run.mcap": encode_mcap(...)})``, which
+    writes it atomically next to summary.json. Parameters as for :func:`write_mcap`,
+    and ``chunk_size`` [bytes]: records per chunk before compression (1 MiB holds
+    about 10 s of a run's messages).
+
+    Raises
+    ------
+    InputError
+        Arrays of the wrong shape, events without ``t``/``event``, a bad compression
+        name; raised before any record is encoded.
+    """
     from mcap.writer import CompressionType, Writer
     from mcap.writer import __version__ as mcap_version
 
@@ -327,6 +348,7 @@ def encode_mcap(
     )
     # The library string goes into the file: name this package, never the host or a time.
     writer.start(profile="", library=f"halfcar-mj {__version__} (mcap-python/{mcap_version})")
+    complete = False
     try:
         chan: dict[str, int] = {}
         for topic in TOPICS:
@@ -383,10 +405,16 @@ def encode_mcap(
         if model_xml is not None:
             writer.add_attachment(create_time=0, log_time=0, name="model.xml", media_type="application/xml",
                                   data=model_xml.encode("utf-8"))
+        complete = True
     finally:
         # Always close the file's structure (summary, footer), even when a message failed,
-        # so that whatever the buffer holds is a readable MCAP; write_mcap then discards it.
-        writer.finish()
+        # so that the buffer holds a readable MCAP (which write_mcap then discards); a
+        # failure to finish after a failure must not hide the first one.
+        try:
+            writer.finish()
+        except Exception:
+            if complete:
+                raise
     return buf.getvalue()
 
 
@@ -463,9 +491,10 @@ class McapLog:
     ----------
     path : str
     channels : dict[str, dict[str, ndarray]]
-        Topic → field → values in message order, shape (count,): float64 for numbers,
-        int64 for integers, bool for flags, str for strings; object arrays (None where
-        a message lacks the field) for fields not in every message (``/events``).
+        Topic → field → values in message order, shape (count,): float64 for numbers
+        (NaN where a message has null or lacks the field), int64 for integers, bool for
+        flags, str for strings; object arrays (None where missing) for other fields not
+        in every message (``/events``).
     log_time_ns : dict[str, ndarray]
         Topic → message log times [ns], int64.
     counts : dict[str, int]
@@ -515,6 +544,11 @@ class McapLog:
 
 
 def _column(values: list[Any]) -> np.ndarray:
+    numbers = [v for v in values if v is not None]
+    if numbers and len(numbers) < len(values) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in numbers):
+        # A numeric field with nulls (non-finite values, or absent in some messages).
+        return np.array([math.nan if v is None else v for v in values], dtype=float)
     if any(v is None for v in values):
         return np.array(values, dtype=object)
     if all(isinstance(v, bool) for v in values):
@@ -575,13 +609,13 @@ def read_mcap(path: str | Path) -> McapLog:
     attachments: dict[str, bytes] = {}
     media: dict[str, str] = {}
     reader = StreamReader(io.BytesIO(data), validate_crcs=True)
-    last: str = "the header"
+    last: str = "the opening magic bytes"  # the last record read, to say where damage starts
     try:
         for rec in reader.records:
             if isinstance(rec, Message):
                 msgs.setdefault(rec.channel_id, []).append(rec)
                 continue
-            last = f"a {type(rec).__name__} record"
+            last = f"the {type(rec).__name__} record"
             if isinstance(rec, Header):
                 header = rec
             elif isinstance(rec, Schema):
@@ -605,12 +639,12 @@ def read_mcap(path: str | Path) -> McapLog:
         raise LogFileError(p, "corrupt MCAP file", f"CRC error in {what}{where}: stored 0x{exc.expected:08x}, "
                            f"computed 0x{exc.actual:08x}") from None
     except EndOfFile:
-        raise LogFileError(p, "truncated MCAP file", f"the file ({len(data)} bytes) ends inside {last} or after it; "
-                           "a record length may be corrupt") from None
+        raise LogFileError(p, "truncated MCAP file", f"the file ({len(data)} bytes) ends inside the record after "
+                           f"{last} (or that record's length is corrupt)") from None
     except Exception as exc:  # noqa: BLE001
         # McapError, struct.error, and zstandard's/lz4's own error types for damaged
         # compressed data: every failure here means the bytes are not what was written.
-        raise LogFileError(p, "corrupt MCAP file", f"cannot decode {last} or the chunk after it "
+        raise LogFileError(p, "corrupt MCAP file", f"cannot decode the record after {last} "
                            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'})") from None
     if footer is None or header is None:
         raise LogFileError(p, "truncated MCAP file", "no header or footer record was found")

@@ -158,6 +158,33 @@ def test_active_gain_and_extra_events_are_logged(active, tmp_path):
     assert idx.channels["/control"]["gain_index"].dtype == np.int64
 
 
+def test_switching_controller_gain_log_and_nan_column(tmp_path):
+    """thesis-hinf-switch (Section 7.2.2): its per-tick gain and switch events are logged;
+    its dominant-frequency log, NaN before the first spectrum window, round-trips as an
+    extra /state column (JSON null → NaN)."""
+    import dataclasses
+
+    from linear_design.controllers import resolve
+
+    p = named("thesis_code")
+    x, h = road.profile("iso:C", road.required_length(T, V, p.wheelbase), 0.05, 0)
+    ctrl = resolve("thesis-hinf-switch").build(p, speed_mps=V)
+    car = model.build(p, x, h, speed_mps=V, active=True)
+    result = sim.run(car, ctrl, duration_s=T, rng=np.random.default_rng(0))
+    dom = np.array(ctrl.dominant_log)
+    assert np.isnan(dom).any() and np.isfinite(dom).any()
+    series = dataclasses.replace(result.series, extra={"dominant_hz": dom})
+    path = telemetry.write_mcap(tmp_path / "sw.mcap", series=series, y_meas=result.y_meas, x_hat=ctrl.x_hat_log,
+                                events=result.events, inputs=_inputs("thesis-hinf-switch", "iso:C"),
+                                model_xml=None, motor_force_max=p.motor_force_max, active_gain=ctrl.gain_log)
+    log = telemetry.read_mcap(path)
+    assert list(log.channels["/control"]["gain"]) == ctrl.gain_log
+    assert np.array_equal(log.channels["/state"]["dominant_hz"], dom, equal_nan=True)
+    switches = [ev for ev in log.events if ev["event"] == "gain_switch"]
+    assert switches == [ev for ev in ctrl.events if ev["event"] == "gain_switch"] and switches
+    assert log.attachments == {}
+
+
 def test_metadata_and_model_attachment(passive, passive_log):
     car, _, kwargs = passive
     log = passive_log[1]

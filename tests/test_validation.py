@@ -1,0 +1,94 @@
+"""The validation study (``validation``): a reduced run end to end, and linear vs MuJoCo
+agreement per controller at small amplitude."""
+
+from __future__ import annotations
+
+import json
+import re
+
+import numpy as np
+import pytest
+
+from linear_design import thesis
+from validation import study, thesis_road
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("validate") / "out"
+    res = study.run_study(out, "tiny")
+    return out, res
+
+
+def test_tiny_study_writes_report_results_and_figures(tiny_study):
+    out, res = tiny_study
+    report = (out / "report.md").read_text()
+    # Table 7.2 with the thesis' five values (Table 7.2, Paper) ...
+    assert "## 2. Table 7.2" in report
+    t72 = report.split("## 2. Table 7.2")[1].split("## 3.")[0]
+    for key, v in thesis.TABLE_7_2_RMS_SMA.items():
+        row = next(line for line in t72.splitlines() if line.startswith(f"| {key} → `{key}`"))
+        assert f"{v:.4f}" in row
+    # ... beside our numbers (mean ± sd, Sim) for the controllers the tiny mode ran.
+    for c in ("passive", "lqr-ga"):
+        row = next(line for line in t72.splitlines() if line.startswith(f"| {c} → `{c}`"))
+        assert re.search(r"\d\.\d{4} ± \d", row), row
+    data = json.loads((out / "results.json").read_text())
+    assert data["mode"] == "tiny"
+    assert len(data["runs"]) == len(res["runs"]) > 0
+    ok = [r for r in data["runs"] if r["ok"]]
+    assert ok and all(np.isfinite(r["rms_sma"]) and r["rms_sma"] > 0 for r in ok)
+    figs = data["figures"]
+    files = list(figs["overlay"].values()) + [figs["sma_psd"], figs["crossover"], figs["root_loci"]]
+    for f in files:
+        p = out / "figures" / f
+        assert p.is_file() and p.stat().st_size > 5000, p
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Every section present and tagged.
+    for sec in ("## 1.", "## 3. Table 7.3", "## 4. Table 7.1", "## 5. Constraint", "## 6. The gap", "## 8. Findings"):
+        assert sec in report
+    assert "**Reconstructed**" in report and "**Paper**" in report and "**Sim**" in report
+
+
+def test_printed_passive_poles_and_k1_reproduce_table_7_3(tiny_study):
+    # Table 7.3 passive and H∞ K1 rows are reproduced to the printed 4 decimals (leads 1, 2).
+    poles = {p["name"]: p for p in tiny_study[1]["poles"]}
+    assert poles["passive"]["max_dev"] < 5e-3
+    assert poles["hinf-k1"]["max_dev"] < 5e-3
+    assert not poles["lqr-ga"]["reproduces"]
+    assert poles["passive"]["printed_eq_2_9_stable"] is False  # Eq 2.9's +b: unstable
+
+
+def test_road_reconstruction_matches_text_value():
+    # Section 7.2.3 text: passive RMS of SMA 0.4066 m/s² (Paper). Lead 6: class B, W_k,
+    # thesis coupling; exact integration, so 1 % is generous against quadrature error
+    # (rtol 1e-6) and tight against the factor 2 between neighbouring classes.
+    v = thesis_road.passive_rms("B", weighting="wk", coupling="thesis")
+    assert v == pytest.approx(thesis.TEXT_7_2_3_PASSIVE_RMS, rel=0.01)
+
+
+def test_run_one_is_deterministic():
+    a = study.run_one("lqr-ga", "mujoco-physical", "iso:B", 3, 1.0)
+    b = study.run_one("lqr-ga", "mujoco-physical", "iso:B", 3, 1.0)
+    assert a.summary == b.summary
+
+
+# Linear vs nonlinear at small amplitude: ISO class A (smallest), physical coupling,
+# MuJoCo with the linear (bilateral) tire, true-state feedback, 3 s, seed 0. Measured
+# NRMSE of SMA (MuJoCo vs linear engine) on this machine: 0.5–3.1 % for every controller
+# except the printed H∞ K1 (9.9 %); what remains at this amplitude is MuJoCo's 1 ms time
+# integration and the exact sin θ pitch geometry. Threshold 5 % (≈ 1.6× the worst
+# measured value). The printed K1 (k3 = 5.5e5 N/m, a real pole at −108.7 1/s) amplifies
+# integration differences: its stated threshold is 15 % (1.5× measured).
+NRMSE_LIMIT = 0.05
+NRMSE_LIMIT_STIFF = {"thesis-hinf-k1": 0.15}
+
+
+@pytest.mark.parametrize("controller", study.CONTROLLERS)
+def test_linear_matches_mujoco_at_small_amplitude(controller):
+    c = controller if controller == "passive" else f"oracle:{controller}"
+    lin = study.run_one(c, "linear-physical", "iso:A", 0, 3.0, keep_series=True)
+    mj = study.run_one(c, "mujoco-physical-lintire", "iso:A", 0, 3.0, keep_series=True)
+    assert lin.summary["ok"] and mj.summary["ok"]
+    e = study.nrmse(mj.series.sma, lin.series.sma)
+    assert e < NRMSE_LIMIT_STIFF.get(controller, NRMSE_LIMIT), f"{controller}: NRMSE {e:.3%}"

@@ -1,0 +1,152 @@
+"""Figures of the validation study (PNG, matplotlib Agg). Every value plotted is **Sim**
+unless the legend says Paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from halfcar_mj import comfort, params as params_mod, road as road_mod
+
+__all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci"]
+
+SPEED_MPS = 40 / 3.6
+
+
+def _fig(nrows=1, ncols=1, size=(10, 6)):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=size, constrained_layout=True)
+    axes = fig.subplots(nrows, ncols, squeeze=False)
+    return fig, axes
+
+
+def _save(fig, path: Path) -> str:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.stem + ".partial.png")
+    fig.savefig(tmp, dpi=90)
+    tmp.replace(path)
+    return str(path.name)
+
+
+def overlay(name: str, lin, mj, path: Path, road: str) -> str:
+    """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23)."""
+    fig, ax = _fig(3, 2, (12, 9))
+    panels = [
+        ("SMA [m/s²]", lambda s: s.sma),
+        ("pitch rate θ̇ [rad/s]", lambda s: s.x[:, 6]),
+        ("front wheel travel x1 [m]", lambda s: s.x[:, 0]),
+        ("rear wheel travel x2 [m]", lambda s: s.x[:, 1]),
+        ("suspension deflection x3, x4 [m]", None),
+        ("actuator force u (total rear) [N]", lambda s: s.u),
+    ]
+    for i, (lab, fn) in enumerate(panels):
+        a = ax[i // 2][i % 2]
+        if fn is None:
+            a.plot(lin.t, lin.x[:, 2], lw=0.8, label="front, linear")
+            a.plot(mj.t, mj.x[:, 2], lw=0.8, ls="--", label="front, MuJoCo")
+            a.plot(lin.t, lin.x[:, 3], lw=0.8, label="rear, linear")
+            a.plot(mj.t, mj.x[:, 3], lw=0.8, ls="--", label="rear, MuJoCo")
+        else:
+            a.plot(lin.t, fn(lin), lw=0.8, label="linear-physical")
+            a.plot(mj.t, fn(mj), lw=0.8, ls="--", label="MuJoCo physical, contact tire")
+        a.set_xlabel("time t [s]")
+        a.set_ylabel(lab)
+        a.grid(alpha=0.3)
+        a.legend(fontsize=7)
+    fig.suptitle(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)")
+    return _save(fig, path)
+
+
+def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
+    """W_k-weighted Welch PSD of SMA with the ISO 2631 (1985) 1 h / 4 h / 8 h comfort lines."""
+    fig, ax = _fig(1, 1, (9, 6))
+    a = ax[0][0]
+    for name, s in series_by_name.items():
+        f, p = comfort.welch_psd(s.sma, s.fs_hz, nperseg=min(256, len(s.sma)))
+        m = f > 0
+        a.loglog(f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2, lw=1, label=name)
+    fb = np.geomspace(1, 50, 200)
+    for e, ls in (("1h", ":"), ("4h", "-."), ("8h", "--")):
+        a.loglog(fb, comfort.comfort_psd_boundary(fb, e), "k" + ls, lw=1.2, label=f"comfort {e} (ISO 2631)")
+    a.set_xlabel("frequency f [Hz]")
+    a.set_ylabel("W_k-weighted SMA PSD [(m/s²)²/Hz]")
+    a.set_title(title)
+    a.grid(alpha=0.3, which="both")
+    a.legend(fontsize=7)
+    return _save(fig, path)
+
+
+def crossover_figure(path: Path, road: str) -> tuple[str, list[float]]:
+    """Figure 5.5 analogue: closed-loop SMA PSD with K1 and K2 (printed, thesis plant, and ours)."""
+    from linear_design import analysis
+    from linear_design.controllers import resolve
+    from linear_design.plant import plant
+    from linear_design.switching import crossover_frequency
+
+    prm = params_mod.named("thesis_code")
+    spec = road_mod.parse_spec(road).iso_spectrum()
+    fig, ax = _fig(1, 2, (13, 5))
+    crossings = {}
+    f = np.geomspace(0.3, 30, 1500)
+    for a, (lab, k1, k2) in zip(ax[0], (("printed (Table 5.2)", "thesis-hinf-k1", "thesis-hinf-k2"),
+                                         ("ours (designs/)", "hinf-k1", "hinf-k2"))):
+        s1, s2 = resolve(k1), resolve(k2)
+        P = plant(prm, speed_mps=SPEED_MPS, coupling=s1.coupling, active=True)
+        for s, nm in ((s1, "K1"), (s2, "K2")):
+            try:
+                a.loglog(f, analysis.output_psd(P, "sma", f, spec, K=s.K), lw=1, label=f"{nm} ({s.name})")
+            except Exception:  # noqa: BLE001
+                pass
+        try:
+            cr = crossover_frequency(P, s1.K, s2.K, spec)
+            fx = [c.freq_hz for c in cr]
+        except Exception as exc:  # noqa: BLE001 - an unstable printed gain has no PSD
+            fx = []
+            a.text(0.05, 0.05, f"no crossover: {exc}"[:80], transform=a.transAxes, fontsize=7)
+        for x in fx:
+            a.axvline(x, color="r", lw=0.8, ls="--")
+        a.axvline(3.0, color="k", lw=0.8, ls=":", label="3 Hz switching threshold (Paper)")
+        crossings[lab] = fx
+        a.set_xlabel("frequency f [Hz]")
+        a.set_ylabel("SMA PSD [(m/s²)²/Hz]")
+        a.set_title(f"{lab}, coupling {s1.coupling}, {road}; crossings (red) {', '.join(f'{x:.2f}' for x in fx[:4])} Hz")
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=7)
+    return _save(fig, path), crossings
+
+
+def root_loci(path: Path) -> str:
+    from linear_design.pid import plot_root_loci
+    from linear_design.plant import plant
+
+    P = plant(params_mod.named("thesis_code"), speed_mps=SPEED_MPS, coupling="thesis", active=True)
+    return Path(plot_root_loci(P, path)).name
+
+
+def make_all(fig_dir: Path, keep: dict, mode, road: str) -> dict:
+    """All figures; returns {what: file name(s)} (and the crossover frequencies)."""
+    fig_dir = Path(fig_dir)
+    out: dict = {"overlay": {}}
+    names = sorted({c for c, _ in keep})
+    for c in names:
+        lin, mj = keep.get((c, "linear-physical")), keep.get((c, "mujoco-physical"))
+        if lin is not None and mj is not None:
+            out["overlay"][c] = overlay(c, lin, mj, fig_dir / f"overlay_{c.replace(':', '_')}.png", road)
+    mj_series = {c: s for (c, e), s in keep.items() if e == "mujoco-physical"}
+    if mj_series:
+        out["sma_psd"] = sma_psd(mj_series, fig_dir / "sma_psd_mujoco.png",
+                                 f"MuJoCo physical, contact tire, {road}, 40 km/h (Sim)")
+    try:
+        out["crossover"], out["crossover_hz"] = crossover_figure(fig_dir / "fig5_5_crossover.png", road)
+    except Exception as exc:  # noqa: BLE001
+        out["crossover_error"] = str(exc)
+    try:
+        out["root_loci"] = root_loci(fig_dir / "root_loci.png")
+    except Exception as exc:  # noqa: BLE001
+        out["root_loci_error"] = str(exc)
+    return out

@@ -1,0 +1,411 @@
+"""The validation study: every controller on four engines, the gap decomposed, an amplitude sweep.
+
+Entry point :func:`cli_validate` (``halfcar-mj validate --out DIR [--quick]``). Writes
+``DIR/results.json`` (every run's summary and the aggregates), ``DIR/report.md`` and
+``DIR/figures/*.png``. Everything is seeded: the road of seed ``s`` is
+``road.profile(spec, L, 0.05, s)`` and the sensor noise ``default_rng(s)``, so the same
+mode gives the same numbers.
+
+Engines (all 40 km/h, ``thesis_code`` parameters):
+
+=================  ========  ========  =========  =========================
+name               engine    coupling  tire       notes
+=================  ========  ========  =========  =========================
+linear-thesis      linear    thesis    bilateral  Eq 2.1 with the V_x·θ̇ term
+linear-physical    linear    physical  bilateral
+mujoco-physical    mujoco    physical  contact    the nonlinear model
+mujoco-thesis      mujoco    thesis    linear     thesis' heave term in MuJoCo
+=================  ========  ========  =========  =========================
+
+plus, for the gap decomposition, ``mujoco-physical-lintire`` (linear tire) and
+``mujoco-physical-nosat`` (motor limit 1e6 N), and ``linear-physical-continuous``
+(u = −K x with true states folded into the continuous dynamics, no sampling).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_mj import comfort, params as params_mod, road as road_mod
+from halfcar_mj.runio import summarize
+
+__all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "cli_validate"]
+
+SPEED_MPS = 40 / 3.6
+PHYSICS_DT = 0.001
+CONTROL_DT = 0.01
+ROAD_DX = 0.05
+
+#: name -> (engine, coupling, tire, motor_force_max override or None)
+ENGINES: dict[str, tuple[str, str, str, float | None]] = {
+    "linear-thesis": ("linear", "thesis", "linear", None),
+    "linear-physical": ("linear", "physical", "linear", None),
+    "mujoco-physical": ("mujoco", "physical", "contact", None),
+    "mujoco-thesis": ("mujoco", "thesis", "linear", None),
+    "mujoco-physical-lintire": ("mujoco", "physical", "linear", None),
+    "mujoco-physical-nosat": ("mujoco", "physical", "contact", 1e6),
+    "linear-physical-continuous": ("continuous", "physical", "linear", None),
+}
+MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis")
+
+OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc")
+PRINTED = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "thesis-hinf-switch")
+CONTROLLERS = OURS + PRINTED
+
+SUMMARY_KEYS = ("rms_sma", "rms_sma_wk", "rms_pitch_rate", "max_pitch_rate", "max_susp_defl_front",
+                "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear", "rms_force", "max_force",
+                "saturated_fraction", "liftoff_fraction_front", "liftoff_fraction_rear", "tension_fraction_front",
+                "tension_fraction_rear")
+
+
+@dataclass(frozen=True)
+class Mode:
+    """Size of one study run."""
+
+    name: str
+    duration_s: float
+    seeds: int
+    controllers: tuple[str, ...]
+    engines: tuple[str, ...]
+    extra_roads: bool  # also the alternative road candidate
+    decomp_controllers: tuple[str, ...]
+    sweep_classes: tuple[str, ...]
+    sweep_controllers: tuple[str, ...]
+    sweep_seeds: int
+    code_road_seeds: int = 20
+    kalman: bool = True
+    figures: bool = True
+
+
+MODES = {
+    "full": Mode("full", 20.0, 5, CONTROLLERS, MAIN_ENGINES, True, tuple(c for c in CONTROLLERS if c != "passive"),
+                 tuple("ABCDEFGH"), CONTROLLERS, 2),
+    "quick": Mode("quick", 10.0, 2, CONTROLLERS, MAIN_ENGINES, False, ("lqr-ga", "hinf-switch", "thesis-lqr-ga"),
+                  tuple("ACEG"), ("passive", "lqr-ga", "hinf-switch"), 1),
+    "tiny": Mode("tiny", 3.0, 1, ("passive", "lqr-ga"), ("linear-physical", "mujoco-physical"), False, ("lqr-ga",),
+                 ("A", "E"), ("lqr-ga",), 1, code_road_seeds=3),
+}
+
+
+# ----------------------------------------------------------------------------- runs
+@dataclass
+class RunResult:
+    summary: dict[str, Any]
+    series: Any = None
+    x_hat: np.ndarray | None = None
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, float):
+        return v if np.isfinite(v) else None
+    if isinstance(v, (np.floating, np.integer)):
+        return _json_safe(v.item())
+    if isinstance(v, dict):
+        return {k: _json_safe(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_safe(x) for x in v]
+    return v
+
+
+def comfort_line(sma: np.ndarray, fs_hz: float) -> str | None:
+    """Strictest ISO 2631 (1985) PSD comfort line ("8h", "4h", "1h") the W_k-weighted
+    Welch PSD of SMA meets on 1–50 Hz, or None (Table 4.3)."""
+    f, p = comfort.welch_psd(sma, fs_hz, nperseg=min(256, len(sma)))
+    band = (f >= 1.0) & (f <= 50.0)
+    pw = p[band] * comfort.wk_magnitude(f[band]) ** 2
+    return comfort.best_boundary_met(f[band], pw)
+
+
+def _continuous(prm, spec, x, h, duration):
+    """u = −K x, true states, folded into the continuous dynamics (no sampling, no limit)."""
+    from halfcar_mj.runio import RunSeries
+    from linear_design.engine import simulate_open_loop
+    from linear_design.plant import plant
+
+    t = np.arange(int(round(duration / PHYSICS_DT)) + 1) * PHYSICS_DT
+    z0f, z0r = road_mod.wheel_inputs(x, h, t, speed_mps=SPEED_MPS, wheelbase_m=prm.wheelbase)
+    P = plant(prm, speed_mps=SPEED_MPS, coupling="physical", active=True)
+    ls = simulate_open_loop(P, t, z0f, z0r, K=spec.K)
+    c, d = P.output("sma")
+    sma = ls.x @ c + d * ls.u
+    k = int(round(CONTROL_DT / PHYSICS_DT))
+    sl = slice(0, None, k)
+    kt2 = 2 * prm.k_t
+    return RunSeries(t=t[sl], z0f=z0f[sl], z0r=z0r[sl], x=ls.x[sl], sma=sma[sl], u_cmd=ls.u[sl], u=ls.u[sl],
+                     tire_force_front=kt2 * ls.x[sl, 0] + prm.static_axle_load()[0],
+                     tire_force_rear=kt2 * ls.x[sl, 1] + prm.static_axle_load()[1], bilateral_tire=True)
+
+
+def run_one(controller: str, engine: str, road: str, seed: int, duration: float, *, keep_series: bool = False,
+            prm=None) -> RunResult:
+    """One closed-loop run; failures (divergence, unstable design) are recorded, not raised."""
+    from halfcar_mj.cli import _run_linear, _run_mujoco
+    from linear_design.controllers import StateFeedback, resolve
+
+    kind, coupling, tire, fmax = ENGINES[engine]
+    prm = prm or params_mod.named("thesis_code")
+    if fmax is not None:
+        prm = prm.replace(motor_force_max=fmax)
+    base = {"controller": controller, "engine": engine, "road": road, "seed": seed, "duration_s": duration,
+            "coupling": coupling, "tire": tire, "motor_force_max": prm.motor_force_max}
+    spec = resolve(controller)
+    x, h = road_mod.profile(road, road_mod.required_length(duration, SPEED_MPS, prm.wheelbase), ROAD_DX, seed)
+    rng = np.random.default_rng(seed)
+    x_hat = None
+    try:
+        if kind == "continuous":
+            if spec.kind != "state-feedback":
+                raise ValueError(f"continuous engine needs a state-feedback gain, got kind {spec.kind}")
+            series = _continuous(prm, spec, x, h, duration)
+        else:
+            rt = spec.build(prm, speed_mps=SPEED_MPS, dt=CONTROL_DT)
+            if kind == "linear":
+                series, _, events = _run_linear(prm, x, h, speed=SPEED_MPS, duration=duration, coupling=coupling,
+                                                controller=rt, rng=rng)
+            else:
+                series, _, events = _run_mujoco(prm, x, h, speed=SPEED_MPS, duration=duration, coupling=coupling,
+                                                tire=tire, controller=rt, rng=rng)
+            if isinstance(rt, StateFeedback) and not rt.oracle and rt.x_hat_log:
+                x_hat = np.array(rt.x_hat_log)
+        s = summarize(series, prm)
+        if not np.all(np.isfinite(series.x)) or s["rms_sma"] > 1e3:
+            raise FloatingPointError(f"diverged (rms_sma {s['rms_sma']:.3g})")
+        s["comfort_line"] = comfort_line(series.sma, series.fs_hz)
+        s["ok"] = True
+        return RunResult({**base, **s}, series if keep_series else None, x_hat if keep_series else None)
+    except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
+        return RunResult({**base, "ok": False, "error": f"{type(exc).__name__}: {exc}"})
+
+
+def aggregate(runs: list[dict]) -> dict[str, dict]:
+    """mean ± sd of every summary metric per (controller, engine, road)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in runs:
+        groups.setdefault((r["controller"], r["engine"], r["road"]), []).append(r)
+    out = {}
+    for (c, e, rd), rs in groups.items():
+        ok = [r for r in rs if r.get("ok")]
+        a: dict[str, Any] = {"controller": c, "engine": e, "road": rd, "n": len(rs), "n_ok": len(ok),
+                             "errors": sorted({r["error"] for r in rs if not r.get("ok")})}
+        for k in SUMMARY_KEYS:
+            v = np.array([r[k] for r in ok], float)
+            a[k] = {"mean": float(v.mean()) if v.size else None,
+                    "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0 if v.size else None}
+        lines = [r["comfort_line"] for r in ok]
+        order = {"8h": 3, "4h": 2, "1h": 1, None: 0}
+        a["comfort_line_worst"] = min(lines, key=lambda z: order[z]) if lines else None
+        out[f"{c}|{e}|{rd}"] = a
+    return out
+
+
+def nrmse(a: np.ndarray, ref: np.ndarray) -> float:
+    """sqrt(mean((a − ref)²)) / rms(ref) (dimensionless)."""
+    return float(np.sqrt(np.mean((a - ref) ** 2)) / max(np.sqrt(np.mean(ref**2)), 1e-300))
+
+
+# ----------------------------------------------------------------------- analyses
+def poles_table(prm=None) -> list[dict]:
+    """Table 7.3: printed gains on the thesis plant, max |computed − printed| pole deviation."""
+    from linear_design import analysis, thesis
+    from linear_design.plant import plant
+
+    prm = prm or params_mod.named("thesis_code")
+    rows = []
+
+    def dev(K, active, coupling, cr=None, variant="code"):
+        p = prm if cr is None else prm.replace(c_r_active=cr)
+        P = plant(p, speed_mps=SPEED_MPS, coupling=coupling, active=active, variant=variant)
+        ev = analysis.poles(P, K)
+        ref = np.array(thesis.TABLE_7_3_POLES[key])
+        m = analysis.match_poles(ev, ref)
+        return float(np.max(np.abs(m - ref))), bool(np.all(ev.real < 0)), float(np.max(ev.real))
+
+    for key in ("passive", *thesis.PRINTED_GAINS):
+        if key == "passive":
+            d, st, mx = dev(None, False, "thesis")
+            dphys, _, _ = dev(None, False, "physical")
+            dprinted, stp, mxp = dev(None, False, "thesis", variant="printed")
+            rows.append({"name": key, "max_dev": d, "stable": st, "reproduces": d < 5e-3,
+                         "max_dev_physical": dphys, "printed_eq_2_9_stable": stp, "printed_eq_2_9_max_re": mxp,
+                         "variants": {}})
+            continue
+        K = thesis.gain(key)
+        d, st, _ = dev(K, True, "thesis")
+        variants = {}
+        for sgn in (+1, -1):
+            for cr in (50.0, 1000.0):
+                for cp in ("thesis", "physical"):
+                    variants[f"u={'-' if sgn * thesis.PRINTED_SIGN[key] > 0 else '+'}K_printed x, c_r={cr:g}, {cp}"] = \
+                        dev(sgn * K, True, cp, cr=cr)[0]
+        best = min(variants, key=variants.get)
+        rows.append({"name": key, "max_dev": d, "stable": st, "reproduces": d < 5e-3, "variants": variants,
+                     "best_variant": best, "best_variant_dev": variants[best]})
+    return rows
+
+
+def linearization_check(prm=None) -> dict:
+    """Lead 3: what the MuJoCo linearisation says about the V_x·θ̇ term."""
+    from halfcar_mj.linearize import linearize
+    from linear_design.plant import plant
+
+    prm = prm or params_mod.named("thesis_code")
+    out = {}
+    for cp in ("physical", "thesis"):
+        lin = linearize(prm, speed_mps=SPEED_MPS, coupling=cp, active=True)
+        P = plant(prm, speed_mps=SPEED_MPS, coupling=cp, active=True)
+        out[cp] = {"max_abs_A_diff": float(np.max(np.abs(lin.A - P.A))),
+                   "A87_mujoco": float(lin.A[7, 6]), "A87_plant": float(P.A[7, 6]),
+                   "max_re_pole_plant": float(np.max(np.linalg.eigvals(P.A).real)),
+                   "max_re_pole_mujoco": float(np.max(np.linalg.eigvals(lin.A).real))}
+    return out
+
+
+def kalman_tables(mode: Mode, road: str) -> list[dict]:
+    """Table 7.1 analogue: Kalman RMSE with a controller in the loop, linear and MuJoCo truth."""
+    from linear_design import kalman
+
+    cases = [("lqr-ga", "linear-physical"), ("lqr-ga", "mujoco-physical")]
+    if mode.name != "tiny":
+        cases += [("thesis-lqr-ga", "linear-thesis"), ("thesis-lqr-ga", "mujoco-thesis")]
+    out = []
+    for c, e in cases:
+        r = run_one(c, e, road, 0, mode.duration_s, keep_series=True)
+        if not r.summary.get("ok") or r.x_hat is None:
+            out.append({"controller": c, "engine": e, "ok": False, "error": r.summary.get("error", "no estimate")})
+            continue
+        n = min(len(r.x_hat), len(r.series.x))
+        rows = kalman.rmse_table(r.series.x[:n], r.x_hat[:n])
+        out.append({"controller": c, "engine": e, "ok": True, "rows": [row.__dict__ for row in rows]})
+    return out
+
+
+# --------------------------------------------------------------------------- study
+def _progress(total: int, desc: str):
+    try:
+        from tqdm import tqdm
+
+        return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5)
+    except ImportError:  # pragma: no cover
+        class _P:
+            def update(self, n=1):
+                pass
+
+            def close(self):
+                pass
+
+        return _P()
+
+
+def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
+    """Run the whole study and write results.json, report.md and figures/ into ``out_dir``."""
+    from validation import thesis_road
+
+    mode = MODES[mode] if isinstance(mode, str) else mode
+    t_start = time.time()
+    out = Path(out_dir)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent))
+    try:
+        recon = thesis_road.reconstruct(code_seeds=mode.code_road_seeds)
+        road = recon["thesis_road"]["spec"]
+        roads = [road]
+        if mode.extra_roads:
+            alt = recon["literal_code_cost_road"]["spec"]
+            if alt == road:
+                alt = recon["text_road"]["spec"]
+            if alt != road:
+                roads.append(alt)
+        seeds = range(mode.seeds)
+        jobs = [(c, e, rd, s) for rd in roads for c in mode.controllers for e in mode.engines for s in seeds]
+        decomp_jobs = []
+        for c in mode.decomp_controllers:
+            for s in seeds:
+                for e in ("mujoco-physical-lintire", "mujoco-physical-nosat"):
+                    decomp_jobs.append((c, e, road, s))
+                if not c.startswith("passive"):
+                    decomp_jobs.append((f"oracle:{c}", "mujoco-physical", road, s))
+                    decomp_jobs.append((f"oracle:{c}", "linear-physical", road, s))
+                if c in ("lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2") or c in PRINTED[:4]:
+                    decomp_jobs.append((c, "linear-physical-continuous", road, s))
+                for e in ("linear-thesis", "linear-physical", "mujoco-physical"):
+                    if c not in mode.controllers or e not in mode.engines:
+                        decomp_jobs.append((c, e, road, s))
+        sweep_jobs = [(c, e, f"iso:{k}", s) for k in mode.sweep_classes for c in mode.sweep_controllers
+                      for e in ("linear-physical", "mujoco-physical-lintire", "mujoco-physical")
+                      for s in range(mode.sweep_seeds)]
+        bar = _progress(len(jobs) + len(decomp_jobs) + len(sweep_jobs), f"validate ({mode.name})")
+        runs, keep = [], {}
+        for c, e, rd, s in jobs + decomp_jobs:
+            want = mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
+            r = run_one(c, e, rd, s, mode.duration_s, keep_series=want)
+            runs.append(r.summary)
+            if want and r.series is not None:
+                keep[(c, e)] = r.series
+            bar.update(1)
+        sweep = []
+        for k in mode.sweep_classes:
+            for c in mode.sweep_controllers:
+                for s in range(mode.sweep_seeds):
+                    res = {}
+                    for e in ("linear-physical", "mujoco-physical-lintire", "mujoco-physical"):
+                        res[e] = run_one(c, e, f"iso:{k}", s, mode.duration_s, keep_series=True)
+                        bar.update(1)
+                    row = {"road_class": k, "controller": c, "seed": s}
+                    ref = res["linear-physical"]
+                    for e in ("mujoco-physical-lintire", "mujoco-physical"):
+                        r = res[e]
+                        if ref.series is not None and r.series is not None:
+                            row[f"nrmse_{e}"] = nrmse(r.series.sma, ref.series.sma)
+                            row[f"rms_ratio_{e}"] = r.summary["rms_sma"] / ref.summary["rms_sma"]
+                            row[f"liftoff_{e}"] = max(r.summary["liftoff_fraction_front"],
+                                                      r.summary["liftoff_fraction_rear"])
+                        else:
+                            row[f"nrmse_{e}"] = None
+                            row[f"error_{e}"] = r.summary.get("error") or ref.summary.get("error")
+                    sweep.append(row)
+        bar.close()
+        agg = aggregate(runs)
+        results = {
+            "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
+            "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
+            "runs": runs, "aggregates": agg, "sweep": sweep,
+            "poles": poles_table(), "linearization": linearization_check(),
+            "kalman": kalman_tables(mode, road) if mode.kalman else [],
+        }
+        from validation import report
+
+        if mode.figures:
+            from validation import figures
+
+            results["figures"] = figures.make_all(tmp / "figures", keep, mode, road)
+        results["runtime_s"] = time.time() - t_start
+        (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
+        (tmp / "report.md").write_text(report.render(results))
+        out.mkdir(exist_ok=True)
+        for p in sorted(tmp.rglob("*")):
+            if p.is_file():
+                dst = out / p.relative_to(tmp)
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                os.replace(p, dst)
+        return results
+    finally:
+        import shutil
+
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def cli_validate(out_dir: str, *, quick: bool) -> int:
+    """``halfcar-mj validate --out DIR [--quick]``: run the study, print where it went."""
+    mode = "quick" if quick else "full"
+    res = run_study(out_dir, mode)
+    print(f"wrote {out_dir}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
+    return 0
