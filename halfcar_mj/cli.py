@@ -118,11 +118,10 @@ def cmd_poles(args: argparse.Namespace) -> int:
 
 
 # --------------------------------------------------------------------- simulate
-def cmd_simulate(args: argparse.Namespace) -> int:
-    from halfcar_mj.runio import summarize, write_run
+def _run_options(args: argparse.Namespace):
+    """Validate the options every run takes (simulate, kalman): all before any work."""
     from linear_design.plant import check_coupling
 
-    # Validate every input before any work or output.
     prm = _params(args.params)
     check_coupling(args.coupling)
     if args.engine not in ("linear", "mujoco"):
@@ -135,6 +134,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise InputError("seed", args.seed, "an integer >= 0")
     ctrl = _controller(args.controller)
     road = road_mod.parse_spec(args.road)
+    return prm, speed, duration, ctrl, road
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from halfcar_mj.runio import summarize, write_run
+    from linear_design.plant import check_coupling
+
+    # Validate every input before any work or output.
+    prm, speed, duration, ctrl, road = _run_options(args)
 
     length = road_mod.required_length(duration, speed, prm.wheelbase)
     x, h = road_mod.profile(args.road, length, ROAD_DX, args.seed)
@@ -261,18 +269,9 @@ def cmd_kalman(args: argparse.Namespace) -> int:
     from linear_design.controllers import StateFeedback
     from linear_design.plant import check_coupling, plant
 
-    prm = _params(args.params)
-    check_coupling(args.coupling)
-    if args.engine not in ("linear", "mujoco"):
-        raise InputError("engine", args.engine, "one of ['linear', 'mujoco']")
-    speed = _speed_mps(args.speed)
-    duration = check_range("duration", args.duration, 0.0, 3600.0, low_inclusive=False, unit="s")
-    if args.seed < 0:
-        raise InputError("seed", args.seed, "an integer >= 0")
-    ctrl = _controller(args.controller)
+    prm, speed, duration, ctrl, _ = _run_options(args)
     if ctrl.oracle:
         raise InputError("controller", args.controller, "a controller without 'oracle:' (the filter is what is measured)")
-    road_mod.parse_spec(args.road)
     x, h = road_mod.profile(args.road, road_mod.required_length(duration, speed, prm.wheelbase), ROAD_DX, args.seed)
     runtime = ctrl.build(prm, speed_mps=speed, dt=CONTROL_DT)
     rng = np.random.default_rng(args.seed)

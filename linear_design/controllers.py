@@ -27,8 +27,9 @@ import numpy as np
 
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import VehicleParams
-from halfcar_mj.protocol import Passive, applied_force
+from halfcar_mj.protocol import Passive
 from linear_design import kalman, thesis
+from linear_design.estimating import EstimatingController
 from linear_design.plant import plant
 
 __all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec"]
@@ -38,7 +39,7 @@ THESIS_NAMES: tuple[str, ...] = (*(f"thesis-{k}" for k in thesis.PRINTED_GAINS),
 
 
 @dataclass
-class StateFeedback:
+class StateFeedback(EstimatingController):
     """u = −K x̂ with a Kalman estimate (or the true state).
 
     Parameters
@@ -66,30 +67,13 @@ class StateFeedback:
             raise InputError("K", self.K.tolist(), "8 finite gains")
         self._u_applied = 0.0
 
-    @property
-    def oracle(self) -> bool:
-        return self.estimator is None
-
     def reset(self) -> None:
         """Zero the estimate and the remembered force."""
-        self._u_applied = 0.0
-        self.events.clear()
-        self.x_hat_log.clear()
-        if self.estimator is not None:
-            self.estimator.reset()
-
-    def applied(self, u_cmd: float) -> float:
-        """The force the two motors deliver for a total command [N]."""
-        f = self.force_limit_per_motor
-        return applied_force(u_cmd, f)
+        self._reset_estimation()
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
-        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
-        self.x_hat_log.append(np.array(x_hat, dtype=float))
-        u = -float(self.K @ x_hat)
-        self._u_applied = self.applied(u)
-        return u
+        return self._remember(-float(self.K @ self._estimate(y, x_true)))
 
 
 @dataclass(frozen=True)

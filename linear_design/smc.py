@@ -72,10 +72,10 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
-from halfcar_mj.protocol import applied_force
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.params import VehicleParams
 from linear_design.engine import discretize
+from linear_design.estimating import EstimatingController
 from linear_design.plant import Plant
 
 __all__ = [
@@ -319,7 +319,7 @@ def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer:
 
 
 @dataclass
-class SlidingMode:
+class SlidingMode(EstimatingController):
     """Runtime optimal SMC: u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(K_a x̂)).
 
     Satisfies :class:`halfcar_mj.protocol.Controller`. x̂ comes from a Kalman estimator
@@ -367,33 +367,16 @@ class SlidingMode:
             check_range("boundary_layer", self.boundary_layer, 0.0, 1e6, low_inclusive=False, unit="m/s")
         self._u_applied = 0.0
 
-    @property
-    def oracle(self) -> bool:
-        return self.estimator is None
-
     def reset(self) -> None:
         """Zero the estimate, the remembered force and the logs."""
-        self._u_applied = 0.0
-        self.events.clear()
-        self.x_hat_log.clear()
+        self._reset_estimation()
         self.s_log.clear()
-        if self.estimator is not None:
-            self.estimator.reset()
-
-    def applied(self, u_cmd: float) -> float:
-        """The force the two motors deliver for a total command [N] (as StateFeedback)."""
-        f = self.force_limit_per_motor
-        return applied_force(u_cmd, f)
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
-        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
-        x_hat = np.array(x_hat, dtype=float)
-        self.x_hat_log.append(x_hat)
+        x_hat = self._estimate(y, x_true)
         self.s_log.append(float(self.surface.Ka @ x_hat))
-        u = reaching_law(self.surface, x_hat, eta=self.eta, boundary_layer=self.boundary_layer)
-        self._u_applied = self.applied(u)
-        return u
+        return self._remember(reaching_law(self.surface, x_hat, eta=self.eta, boundary_layer=self.boundary_layer))
 
 
 def total_variation(u: np.ndarray) -> float:

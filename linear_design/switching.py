@@ -43,9 +43,9 @@ import numpy as np
 import scipy.optimize
 import scipy.signal
 
-from halfcar_mj.protocol import applied_force
 from halfcar_mj.errors import InputError, check_range
 from linear_design import analysis
+from linear_design.estimating import EstimatingController
 from linear_design.plant import Plant
 
 __all__ = [
@@ -244,7 +244,7 @@ class StreamingSpectrum:
 
 
 @dataclass
-class GainSwitching:
+class GainSwitching(EstimatingController):
     """Runtime H∞ gain switching: u = −K x̂ with K ∈ {K1, K2} chosen by the SMA spectrum.
 
     Satisfies :class:`halfcar_mj.protocol.Controller`. One Kalman estimator (or the true
@@ -335,10 +335,6 @@ class GainSwitching:
         self.active_gain = self.gain_names[0]
 
     @property
-    def oracle(self) -> bool:
-        return self.estimator is None
-
-    @property
     def K(self) -> np.ndarray:
         """The gain in use, shape (8,)."""
         return self.K2 if self._which else self.K1
@@ -347,17 +343,9 @@ class GainSwitching:
         """Back to K1, empty spectrum, zero estimate and remembered force, logs cleared."""
         self._reset_state()
         self._spec.reset()
-        self.events.clear()
-        self.x_hat_log.clear()
+        self._reset_estimation()
         self.dominant_log.clear()
         self.gain_log.clear()
-        if self.estimator is not None:
-            self.estimator.reset()
-
-    def applied(self, u_cmd: float) -> float:
-        """The force the two motors deliver for a total command [N] (as StateFeedback)."""
-        f = self.force_limit_per_motor
-        return applied_force(u_cmd, f)
 
     def _check_rate(self, t: float) -> None:
         # The analyser counts samples, so ticks must come at its fs; a mismatch would
@@ -386,15 +374,11 @@ class GainSwitching:
         self._check_rate(float(t))
         self._spec.push(float(np.asarray(y, float)[2]))
         self._decide(float(t))
-        x_hat = np.asarray(x_true, float) if self.estimator is None else self.estimator.step(y, self._u_applied)
-        x_hat = np.array(x_hat, dtype=float)
-        self.x_hat_log.append(x_hat)
+        x_hat = self._estimate(y, x_true)
         d = self._spec.dominant_hz
         self.dominant_log.append(math.nan if d is None else d)
         self.gain_log.append(self.active_gain)
-        u = -float(self.K @ x_hat)
-        self._u_applied = self.applied(u)
-        return u
+        return self._remember(-float(self.K @ x_hat))
 
 
 @dataclass(frozen=True)

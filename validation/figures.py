@@ -114,7 +114,8 @@ def crossover_figure(path: Path, road: str) -> tuple[str, list[float]]:
         crossings[lab] = fx
         a.set_xlabel("frequency f [Hz]")
         a.set_ylabel("SMA PSD [(m/s²)²/Hz]")
-        a.set_title(f"{lab}, coupling {s1.coupling}, {road}; crossings (red) {', '.join(f'{x:.2f}' for x in fx[:4])} Hz")
+        a.set_title(f"{lab}, coupling {s1.coupling}, {road}\nfirst crossings (red) {', '.join(f'{x:.2f}' for x in fx[:3])} Hz",
+                    fontsize=9)
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
     return _save(fig, path), crossings

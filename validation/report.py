@@ -12,6 +12,12 @@ from typing import Any
 
 from linear_design import thesis
 
+
+def road_gd0(c: str) -> float:
+    from halfcar_mj.road import ISO8608Spectrum
+
+    return ISO8608Spectrum(c).gd0
+
 __all__ = ["render"]
 
 T72_ROWS = (("passive", "passive", "passive"), ("lqr-ga", "thesis-lqr-ga", "lqr-ga"),
@@ -293,8 +299,9 @@ def _findings(res) -> str:
     lines.append(
         "4. **Appendix F's G and road (lead 4): confirmed from the code listing.** The code feeds road displacement "
         "into ẋ3, ẋ4 (Eq 2.9: road velocity into ẋ1, ẋ2), zeroes the first τ of the rear input instead of delaying "
-        "it, and uses white noise of variance 0.262144·V_x (0.262144e-6·1e6 = class H's geometric mean G_d(n0) "
-        "in 10⁻⁶ m³ units, while the text says class F) through 1/(s+2). Emulated on the passive car: "
+        f"it, and uses white noise of variance 0.262144·V_x through 1/(s+2); 0.262144 = G_d(n0) of class H "
+        f"({road_gd0('H'):.6g} m³, Table 2.2) while the text says class F ({road_gd0('F'):.6g} m³); its PSD "
+        "constraint uses 0.262144·V_x/(ω² + 0.139²) instead. Emulated on the passive car: "
         f"{_f(code['mean'])} ± {_f(code['sd'])} m/s² (**Sim**).")
     tr, tx = road["thesis_road"], road["text_road"]
     lines.append(
@@ -309,7 +316,33 @@ def _findings(res) -> str:
     for key, pr, ours in T72_ROWS:
         m1, m2 = _mean(res, pr, e), _mean(res, ours, e)
         vals.append(f"{key}: Paper {thesis.TABLE_7_2_RMS_SMA[key]:.4f}, printed {_f(m1)}, ours {_f(m2)}")
-    lines.append(f"6. **Table 7.2 on the nonlinear model ({e}, {res['roads'][0]}, Sim):** " + "; ".join(vals) + ".")
+    lines.append(f"6. **Table 7.2 on the nonlinear model ({e}, {res['roads'][0]}, Sim):** " + "; ".join(vals) + ". "
+                 "Neither the printed gains nor our designs reach the printed ratios to passive on any engine; "
+                 "the passive value itself depends on the road (Section 1), so ratios are the comparable quantity.")
+    kal = [k for k in res.get("kalman", []) if k.get("ok")]
+    if kal:
+        ref = thesis.TABLE_7_1_KALMAN_RMSE
+        k = kal[-1] if len(kal) < 2 else kal[1]
+        ratios = [(r["state"], r["rmse_e3"] / ref[r["state"]][0]) for r in k["rows"] if r["state"] in ref]
+        lines.append(
+            f"7. **Table 7.1 Kalman RMSE: not reproduced.** With {k['controller']} on {k['engine']} our RMSE / "
+            "Table 7.1's (**Sim** / **Paper**): " + ", ".join(f"{s} {q:.3g}×" for s, q in ratios) +
+            ". Table 7.1's 'error percentage' equals RMSE × 100 in SI units (not a percentage of the signal), "
+            "and its road and run length are not stated, so its absolute values are not checkable.")
+    sw = res.get("sweep") or []
+    if sw:
+        firsts = {}
+        for c in sorted({r["controller"] for r in sw}):
+            for kc in sorted({r["road_class"] for r in sw}):
+                v = [r.get("nrmse_mujoco-physical") for r in sw if r["controller"] == c and r["road_class"] == kc]
+                v = [x for x in v if x is not None]
+                if not v or sum(v) / len(v) > 0.10:
+                    firsts[c] = kc
+                    break
+        lines.append("8. **Validity of the linear designs by road amplitude (Sim):** first ISO class where the "
+                     "MuJoCo (contact tire) SMA departs from the linear prediction by NRMSE > 10 %: "
+                     + ", ".join(f"{c} {k}" for c, k in firsts.items()) + " (Section 7); the cause is tire lift-off "
+                     "(linear-tire column) and, for the switched H∞ controller, different switching instants.")
     return "\n".join(lines) + "\n"
 
 
