@@ -81,7 +81,10 @@ class StftConfig:
     f_min_hz : float
         Lower cut of the peak search [Hz].
     f_max_hz : float or None
-        Upper limit of the peak search [Hz]; None = Nyquist.
+        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the body
+        and wheel-hop modes lie below 11 Hz, and above 20 Hz the accelerometer's white
+        noise (Table 3.1) dominates a quiet window — with the Nyquist limit the first
+        window of an iso:C run picked 50 Hz and switched to K2 on noise.
     window : str
         ``scipy.signal.get_window`` name.
     """
@@ -91,7 +94,7 @@ class StftConfig:
     hop: int = 10
     nfft: int = 512
     f_min_hz: float = 0.5
-    f_max_hz: float | None = None
+    f_max_hz: float | None = 20.0
     window: str = "hamming"
 
     def __post_init__(self) -> None:
