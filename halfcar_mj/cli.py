@@ -221,6 +221,13 @@ def _run_mujoco(prm: VehicleParams, x: np.ndarray, h: np.ndarray, *, speed: floa
     return result.series, result.y_meas, result.events
 
 
+# --------------------------------------------------------------------- validate
+def cmd_validate(args: argparse.Namespace) -> int:
+    from validation.study import cli_validate
+
+    return cli_validate(args.out, quick=args.quick)
+
+
 # ---------------------------------------------------------------- inspect, render
 def cmd_inspect(args: argparse.Namespace) -> int:
     from halfcar_mj.telemetry import cli_inspect
@@ -396,6 +403,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
     sp.add_argument("--tire", default="contact", help="contact (default) | linear")
     sp.set_defaults(func=cmd_simulate)
+
+    vp = sub.add_parser("validate", help="the validation study: every controller on four engines, report.md")
+    vp.add_argument("--out", required=True, help="output directory (results.json, report.md, figures/)")
+    vp.add_argument("--quick", action="store_true", help="fewer seeds, shorter runs (< 3 min on 2 cores)")
+    vp.set_defaults(func=cmd_validate)
 
     ip = sub.add_parser("inspect", help="channels, counts, duration and inputs of a run.mcap")
     ip.add_argument("path", help="an MCAP file written by simulate")

@@ -67,9 +67,13 @@ def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
     fig, ax = _fig(1, 1, (9, 6))
     a = ax[0][0]
     for name, s in series_by_name.items():
+        if name.startswith("oracle:"):
+            continue
         f, p = comfort.welch_psd(s.sma, s.fs_hz, nperseg=min(256, len(s.sma)))
         m = f > 0
-        a.loglog(f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2, lw=1, label=name)
+        a.loglog(f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2, lw=1, label=name,
+                 ls="--" if name.startswith("thesis-") else "-")
+    a.set_ylim(1e-7, 10)
     fb = np.geomspace(1, 50, 200)
     for e, ls in (("1h", ":"), ("4h", "-."), ("8h", "--")):
         a.loglog(fb, comfort.comfort_psd_boundary(fb, e), "k" + ls, lw=1.2, label=f"comfort {e} (ISO 2631)")

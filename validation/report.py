@@ -103,7 +103,7 @@ def _t72_section(res) -> str:
     parts = ["## 2. Table 7.2: RMS of sprung mass acceleration [m/s²]\n",
              f"Road {res['roads'][0]} (**Reconstructed**, Section 1), 40 km/h, {res['duration_s']:g} s, "
              f"{res['seeds']} seeds, mean ± sd (**Sim**). Ratio = mean / mean passive on the same engine (**Sim**). "
-             "Thesis values and ratios are **Paper**.\n"]
+             "Thesis values and ratios are **Paper**; `hinf-switch` is Table 7.2's \"H∞ control\" (K1/K2 switched at 3 Hz).\n"]
     pas = thesis.TABLE_7_2_RMS_SMA["passive"]
     for label, pick in (("thesis-printed gains (Tables 5.1, 5.2; passive and SMC have no printed gain: ours)", 1),
                         ("our designs (designs/*.json)", 2)):
@@ -219,17 +219,39 @@ def _decomp_section(res) -> str:
                 ca = f"oracle:{c}"
             if special == "oracle-b":
                 cb = f"oracle:{c}"
-            ma, mb = _mean(res, ca, ea), _mean(res, cb, eb)
-            if ma is None or mb is None:
-                r.append("–" if (_agg(res, ca, ea) is None or _agg(res, cb, eb) is None) else "diverged")
+            rd = res["roads"][0]
+            ra = {x["seed"]: x["rms_sma"] for x in res["runs"]
+                  if x["controller"] == ca and x["engine"] == ea and x["road"] == rd and x.get("ok")}
+            rb = {x["seed"]: x["rms_sma"] for x in res["runs"]
+                  if x["controller"] == cb and x["engine"] == eb and x["road"] == rd and x.get("ok")}
+            na = sum(1 for x in res["runs"] if x["controller"] == ca and x["engine"] == ea and x["road"] == rd)
+            nb = sum(1 for x in res["runs"] if x["controller"] == cb and x["engine"] == eb and x["road"] == rd)
+            common = sorted(set(ra) & set(rb))
+            if not na or not nb:
+                r.append("–")
+            elif not common:
+                r.append("diverged")
             else:
-                r.append(f"{mb - ma:+.4f} ({(mb / ma - 1) * 100:+.1f} %)")
+                ma = sum(ra[k] for k in common) / len(common)
+                mb = sum(rb[k] for k in common) / len(common)
+                n_all = max(na, nb)
+                note = f" [paired on {len(common)}/{n_all} seeds; others diverged]" if len(common) < n_all else ""
+                r.append(f"{mb - ma:+.4f} ({(mb / ma - 1) * 100:+.1f} %){note}")
         rows.append(r)
     return ("## 6. The gap decomposed\n\n"
             f"Change in mean RMS of SMA [m/s²] (and relative), one effect toggled at a time, road {res['roads'][0]}, "
-            "the same seeds on both sides (**Sim**). Estimation: the oracle (true states) → the Kalman filter; "
+            "paired over the seeds that ran on both sides (**Sim**). Estimation: the oracle (true states) → the Kalman filter; "
             "sampling: continuous u = −Kx → sampled oracle (state-feedback gains only).\n\n"
-            + _table(head, rows) + "\n")
+            + _table(head, rows) + "\n" + _diverged_note(res))
+
+
+def _diverged_note(res) -> str:
+    bad = [r for r in res["runs"] if not r.get("ok")]
+    if not bad:
+        return ""
+    lines = [f"- `{r['controller']}` on {r['engine']}, {r['road']}, seed {r['seed']}: {r['error']}" for r in bad]
+    return ("\nRuns that diverged (excluded from the means above; **Sim**):\n\n" + "\n".join(lines[:40])
+            + (f"\n- … and {len(lines) - 40} more" if len(lines) > 40 else "") + "\n")
 
 
 def _sweep_section(res) -> str:
@@ -343,6 +365,14 @@ def _findings(res) -> str:
                      "MuJoCo (contact tire) SMA departs from the linear prediction by NRMSE > 10 %: "
                      + ", ".join(f"{c} {k}" for c, k in firsts.items()) + " (Section 7); the cause is tire lift-off "
                      "(linear-tire column) and, for the switched H∞ controller, different switching instants.")
+    nosat_bad = sorted({r["controller"] for r in res["runs"] if not r.get("ok") and r["engine"] == "mujoco-physical-nosat"})
+    if nosat_bad:
+        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit, MuJoCo runs of "
+                     + ", ".join(f"`{c}`" for c in nosat_bad) + " diverged on some seeds (a deflection or travel "
+                     "beyond 0.5 m, Section 6); with the limit they complete. A one-off check (hinf-k2, seed 1, 20 s, "
+                     "outside this study) found the linear engine without the limit bounded (max |u| ≈ 4.2 kN) "
+                     "and MuJoCo with either tire diverging at t ≈ 13 s. Not yet diagnosed (candidates: a MuJoCo-only state the Kalman filter "
+                     "cannot follow, e.g. a suspension joint range or contact event).")
     return "\n".join(lines) + "\n"
 
 

@@ -29,7 +29,7 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -44,6 +44,9 @@ SPEED_MPS = 40 / 3.6
 PHYSICS_DT = 0.001
 CONTROL_DT = 0.01
 ROAD_DX = 0.05
+#: A tire or suspension deflection beyond this [m] (10× the 0.05 m design limit) is a
+#: diverged run, recorded as such rather than averaged.
+DIVERGED_TRAVEL_M = 0.5
 
 #: name -> (engine, coupling, tire, motor_force_max override or None)
 ENGINES: dict[str, tuple[str, str, str, float | None]] = {
@@ -179,6 +182,10 @@ def run_one(controller: str, engine: str, road: str, seed: int, duration: float,
         s = summarize(series, prm)
         if not np.all(np.isfinite(series.x)) or s["rms_sma"] > 1e3:
             raise FloatingPointError(f"diverged (rms_sma {s['rms_sma']:.3g})")
+        big = np.abs(series.x[:, :4]) > DIVERGED_TRAVEL_M
+        if np.any(big):
+            k = int(np.argmax(np.any(big, axis=1)))
+            raise FloatingPointError(f"diverged: a deflection/travel beyond {DIVERGED_TRAVEL_M} m at t = {series.t[k]:.2f} s")
         s["comfort_line"] = comfort_line(series.sma, series.fs_hz)
         s["ok"] = True
         return RunResult({**base, **s}, series if keep_series else None, x_hat if keep_series else None)
