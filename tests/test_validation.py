@@ -92,3 +92,14 @@ def test_linear_matches_mujoco_at_small_amplitude(controller):
     assert lin.summary["ok"] and mj.summary["ok"]
     e = study.nrmse(mj.series.sma, lin.series.sma)
     assert e < NRMSE_LIMIT_STIFF.get(controller, NRMSE_LIMIT), f"{controller}: NRMSE {e:.3%}"
+
+
+def test_validate_quick_runs_from_the_command_line(tmp_path, capsys):
+    # Issue: `validate --quick` runs in CI (measured ~25 s on 2 idle cores).
+    from halfcar_mj.cli import main
+
+    out = tmp_path / "quick"
+    assert main(["validate", "--quick", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    assert "Mode **quick**" in report and "## 2. Table 7.2" in report
+    assert (out / "figures" / "fig5_5_crossover.png").stat().st_size > 0

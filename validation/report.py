@@ -202,7 +202,7 @@ DECOMP = (
     ("multibody / pitch geometry", "linear-physical", "mujoco-physical-lintire", None),
     ("tire lift-off", "mujoco-physical-lintire", "mujoco-physical", None),
     ("motor saturation", "mujoco-physical-nosat", "mujoco-physical", None),
-    ("estimation (Kalman vs oracle)", "mujoco-physical", "mujoco-physical", "oracle"),
+    ("estimation (true states → Kalman filter)", "mujoco-physical", "mujoco-physical", "oracle"),
     ("sampling (10 ms ZOH vs continuous)", "linear-physical-continuous", "linear-physical", "oracle-b"),
 )
 
@@ -273,7 +273,9 @@ def _sweep_section(res) -> str:
             lt = [v for v in lt if v is not None]
             lo = [v for v in lo if v is not None]
             if not vals:
-                r.append("diverged")
+                # Stopped at 0.5 m of deflection or wheel travel: the road exceeds what a
+                # suspension can absorb, so no linear prediction can hold there.
+                r.append("out of range (> 0.5 m travel)")
                 first = first or k
                 continue
             v = sum(vals) / len(vals)
