@@ -291,15 +291,14 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
         # within 10% of feasible, on the loosest comfort line.
         g = Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio).constraints(problem.limits, EXPOSURES[-1])
         coarse &= np.max(g[:, :5], axis=1) < 0.1
-    idx = np.flatnonzero(coarse)
-    if idx.size:
-        # One refined grid for all of them (the union of the windows around their poles),
-        # so the re-evaluation stays one vectorised call.
-        sub = evaluate(problem.refined(lam[idx].ravel()), lq[idx])
+    # Each on its own refined grid: a shared grid (the union of all their windows) was
+    # measured slower, since every individual then pays for every other's windows.
+    for i in np.flatnonzero(coarse):
+        sub = evaluate(problem.refined(lam[i]), lq[i : i + 1])
         for name in rms:
-            rms[name][idx] = sub.rms[name]
+            rms[name][i] = sub.rms[name][0]
         for name in ratio:
-            ratio[name][idx] = sub.comfort_ratio[name]
+            ratio[name][i] = sub.comfort_ratio[name][0]
     return Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio)
 
 
