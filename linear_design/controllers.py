@@ -140,6 +140,8 @@ def load_design(path: str | Path) -> dict:
     if isinstance(data, dict) and data.get("controller") == "smc":
         if not all(k in data for k in ("Ka", "eta")) or len(data["Ka"]) != 8:
             raise InputError("controller", str(path), "an smc design JSON with 'Ka' (8 numbers) and 'eta'")
+        if not (isinstance(data.get("eta"), (int, float)) and np.isfinite(data["eta"]) and data["eta"] >= 0):
+            raise InputError("controller", str(path), "an smc design with a finite 'eta' >= 0")
         return data
     K = data.get("K") if isinstance(data, dict) else None
     if not (isinstance(K, list) and len(K) == 8 and all(isinstance(k, (int, float)) for k in K)):

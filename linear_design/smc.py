@@ -654,8 +654,14 @@ def design_record(params, *, params_name: str, speed_mps: float, coupling: str, 
     surf = sliding_surface(P, deltas=deltas)
     eta = reaching_gain(surf, road_velocity_max=peak_factor * v_rms)
     phi = eta / layer_ratio
+    # Inside the boundary layer (|S| < φ) the law is linear: u = −K x with
+    # K = (K_a A + (η/φ) K_a) / (K_a B). Recorded as "K" (the design-file contract) for
+    # the poles and for anyone who wants the linear part.
+    K_layer = (surf.KaA + (eta / phi) * surf.Ka) / surf.KaB
     return {
         "controller": "smc",
+        "K": [float(v) for v in K_layer],
+        "K_meaning": "linear law inside the boundary layer, u = -K x (outside: u = -(KaA x + eta sign(S))/(KaB))",
         "Ka": [float(v) for v in surf.Ka],
         "Ka_convention": "S = Ka x [m/s], x = thesis states x1..x8 (SI), Ka[7] = 1",
         "eta": eta,

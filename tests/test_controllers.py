@@ -123,3 +123,17 @@ def test_switching_records_gain_switch_events_on_both_engines(code_params, iso_c
     for events in (lin_ctrl.events, res.events):
         switches = [e for e in events if e["event"] == "gain_switch"]
         assert switches and all({"t", "from", "to", "dominant_hz"} <= set(e) for e in switches)
+
+
+def test_smc_design_K_is_the_law_inside_the_boundary_layer(code_params):
+    from linear_design import smc
+
+    d = controllers.load_design(controllers.DESIGNS_DIR / "smc.json")
+    P = plant(code_params, speed_mps=V, coupling=d["coupling"], active=True)
+    surf = smc.sliding_surface(P, deltas=tuple(d["deltas"]))
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.normal(size=8) * 1e-4
+        assert abs(surf.S(x)) < d["boundary_layer"]  # inside the layer
+        u = smc.reaching_law(surf, x, eta=d["eta"], boundary_layer=d["boundary_layer"])
+        assert u == pytest.approx(-np.dot(d["K"], x), rel=1e-9, abs=1e-9)
