@@ -322,6 +322,7 @@ def run(
     # Plain floats: the per-step Python work is two item assignments and the step.
     feed_f, feed_r = z_feed[:, 0].tolist(), z_feed[:, 1].tolist()
     mj_step = mujoco.mj_step
+    integrate = integrator_of(m)
 
     n = n_ticks + 1
     tick_steps = np.arange(n) * n_sub
@@ -351,12 +352,13 @@ def run(
                 if thesis_coupling:
                     qfrc_applied[i_heave] = heave_force * qvel[i_pitch]
                 mujoco.mj_forward(m, d)  # state at t_k with the force held since t_{k-1}
-                _check(m, d, steps, trap, finite=False)
+                if trap.messages:  # the cheap test inline; _check names the warning
+                    _check(m, d, steps, trap, finite=False)
                 if controller.active:
                     x_now, y_now = _now(ix, d, z0_ticks[k], strut0, g)
                     y = sensors.measure(y_now)
                     u_cmd = float(controller.tick(k * control_dt, y, x_now))
-                    if not np.isfinite(u_cmd):
+                    if not math.isfinite(u_cmd):
                         raise SimulationError(f"controller returned {u_cmd} at step {steps}, t = {d.time:.4f} s")
                     # Split equally between the two motors, each clipped to its own limit.
                     f_half = 0.5 * applied_force(u_cmd, u_max)  # the two motors share it equally
@@ -427,14 +429,16 @@ def _rollout_open_loop(m: mujoco.MjModel, d: mujoco.MjData, n_steps: int, n_sub:
     return qpos, qvel, sensordata[0, ticks], n_steps
 
 
-def integrate(m: mujoco.MjModel, d: mujoco.MjData) -> None:
-    """Advance one step from an up-to-date ``mj_forward`` (mj_step without its forward)."""
+def integrator_of(m: mujoco.MjModel):
+    """The function that advances one step from an up-to-date ``mj_forward``.
+
+    mj_step minus its forward pass; chosen once per run (it is called every tick).
+    """
     if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
-        mujoco.mj_Euler(m, d)
-    elif m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
-        mujoco.mj_implicit(m, d)
-    else:  # RK4 evaluates its own stages; redo the step from scratch
-        mujoco.mj_step(m, d)
+        return mujoco.mj_Euler
+    if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+        return mujoco.mj_implicit
+    return mujoco.mj_step  # RK4 evaluates its own stages: redo the step from scratch
 
 
 def _static_strut_lengths(car: HalfCar) -> np.ndarray:
