@@ -228,6 +228,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return cli_validate(args.out, quick=args.quick)
 
 
+# ------------------------------------------------------------------------ sweep
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from validation.sweep import run_sweep
+
+    table = run_sweep(args.spec, args.out, scheduler=args.scheduler, progress=not args.quiet)
+    print(f"wrote {table} and {table.parent / 'robustness.md'}")
+    return 0
+
+
 # ---------------------------------------------------------------- inspect, render
 def cmd_inspect(args: argparse.Namespace) -> int:
     from halfcar_mj.telemetry import cli_inspect
@@ -408,6 +417,13 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--out", required=True, help="output directory (results.json, report.md, figures/)")
     vp.add_argument("--quick", action="store_true", help="fewer seeds, shorter runs (< 3 min on 2 cores)")
     vp.set_defaults(func=cmd_validate)
+
+    swp = sub.add_parser("sweep", help="grid / Monte Carlo runs, resumable, locally or on Dask")
+    swp.add_argument("--spec", required=True, help="sweep.toml (see validation/sweep.py)")
+    swp.add_argument("--out", required=True, help="output directory (results.csv, robustness.md)")
+    swp.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port); local if omitted")
+    swp.add_argument("--quiet", action="store_true")
+    swp.set_defaults(func=cmd_sweep)
 
     ip = sub.add_parser("inspect", help="channels, counts, duration and inputs of a run.mcap")
     ip.add_argument("path", help="an MCAP file written by simulate")

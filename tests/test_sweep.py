@@ -1,0 +1,92 @@
+"""Sweeps: Dask LocalCluster equals serial; a SIGKILLed sweep resumes with every run once."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from validation import sweep
+
+SPEC = """
+[sweep]
+mode = "grid"
+controllers = ["passive", "lqr-ga"]
+roads = ["iso:B"]
+speeds_kmh = [40]
+seeds = [0, 1]
+engine = "{engine}"
+duration_s = {duration}
+[perturbation]
+sprung_mass = [0.8, 1.2]
+"""
+
+
+def _spec(tmp_path: Path, engine: str = "mujoco", duration: float = 1.0) -> Path:
+    p = tmp_path / "sweep.toml"
+    p.write_text(SPEC.format(engine=engine, duration=duration))
+    return p
+
+
+def _rows(table: Path) -> dict[str, dict]:
+    with table.open(newline="") as fh:
+        return {r["run_id"]: r for r in csv.DictReader(fh)}
+
+
+def test_dask_local_cluster_table_equals_serial(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    spec = _spec(tmp_path)
+    assert len(sweep.expand(sweep.load_spec(spec))) == 8
+    serial = sweep.run_sweep(spec, tmp_path / "serial", progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        dask_table = sweep.run_sweep(spec, tmp_path / "dask", progress=False, client=client)
+    a, b = _rows(serial), _rows(dask_table)
+    assert len(a) == len(b) == 8 and a.keys() == b.keys()
+    for rid in a:  # deterministic runs: identical values, whatever the worker and order
+        assert a[rid] == b[rid]
+    assert all(r["ok"] == "True" for r in a.values())
+
+
+def test_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
+    spec = _spec(tmp_path, duration=3.0)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "halfcar_mj.cli", "sweep", "--spec", str(spec), "--out", str(out), "--quiet"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    table = out / "results.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline:  # wait until a few rows are on disk, then kill midway
+        if table.exists() and len(table.read_text().splitlines()) >= 3:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    n_before = len(_rows(table))
+    assert 1 <= n_before < 8, n_before
+    subprocess.run(cmd, env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=300)
+    with table.open(newline="") as fh:
+        ids = [r["run_id"] for r in csv.DictReader(fh)]
+    assert len(ids) == 8 and len(set(ids)) == 8  # each run exactly once
+    assert (out / "robustness.md").read_text().count("| `") == 2
+
+
+@pytest.mark.parametrize("text,needle", [
+    ('[sweep]\nmode = "zigzag"\n', "mode"),
+    ('[sweep]\ncontrollers = ["pid-magic"]\n', "controller"),
+    ('[sweep]\n[perturbation]\nwheel_count = [1.0]\n', "perturbation.wheel_count"),
+    ('[sweep]\nmode = "monte_carlo"\nn_samples = 4\n[perturbation]\nk_t = [1.2]\n', "perturbation.k_t"),
+    ('[sweep]\nseeds = [-1]\n', "seeds"),
+])
+def test_bad_spec_is_one_line_error(tmp_path, text, needle):
+    p = tmp_path / "bad.toml"
+    p.write_text(text)
+    with pytest.raises(Exception) as e:
+        sweep.load_spec(p)
+    assert needle in str(e.value) and "\n" not in str(e.value)

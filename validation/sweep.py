@@ -1,0 +1,341 @@
+"""Parameter sweeps: grid and Monte Carlo runs, locally or on a Dask cluster, resumable.
+
+``halfcar-mj sweep --spec sweep.toml --out DIR [--scheduler ADDRESS]`` runs every
+combination of controller × road × speed × parameter perturbation × seed (``grid``),
+or ``n_samples`` random perturbations per controller × road × speed × seed
+(``monte_carlo``, uniform factors within the given ranges, drawn from the spec's own
+seed). Every finished run is appended, as one CSV row, to ``DIR/results.csv`` and
+flushed to disk at once, so a sweep that is killed loses only the runs in flight;
+started again with the same spec it skips every run whose ``run_id`` is already in
+the table. ``DIR/robustness.md`` summarises, per controller, the distribution of the
+RMS of SMA and how often each constraint was violated under the perturbations (the
+thesis motivates SMC by robustness to sprung mass).
+
+Spec (TOML)::
+
+    [sweep]
+    mode = "grid"                  # or "monte_carlo"
+    controllers = ["passive", "lqr-ga", "smc"]
+    roads = ["iso:B"]
+    speeds_kmh = [40]
+    seeds = [0, 1]
+    engine = "mujoco"              # or "linear"
+    duration_s = 10
+    tire = "contact"
+    coupling = "physical"
+    n_samples = 16                 # monte_carlo only
+    sample_seed = 0                # monte_carlo only
+    [perturbation]                 # grid: factor lists; monte_carlo: [low, high] ranges
+    sprung_mass = [0.8, 1.0, 1.2]
+    k_sf = [0.9, 1.1]
+
+Runs are independent and deterministic (a run's seed drives its road and sensor
+noise), so serial, threaded and Dask executions give the same table, row order aside.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import os
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from halfcar_mj.errors import InputError
+from halfcar_mj.params import field_names
+
+__all__ = ["SweepSpec", "RunSpec", "load_spec", "expand", "run_one", "run_sweep", "robustness_report", "COLUMNS"]
+
+#: Summary metrics stored per run (with the run's inputs before them).
+METRICS = (
+    "rms_sma", "rms_sma_wk", "max_pitch_rate", "max_susp_defl_front", "max_susp_defl_rear",
+    "max_wheel_travel_front", "max_wheel_travel_rear", "rms_force", "max_force", "saturated_fraction",
+    "liftoff_fraction_front", "liftoff_fraction_rear",
+)
+INPUTS = ("run_id", "controller", "road", "speed_kmh", "seed", "engine", "tire", "coupling", "duration_s", "perturbation")
+COLUMNS = (*INPUTS, *METRICS, "ok", "error")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a sweep (hashable, picklable)."""
+
+    controller: str
+    road: str
+    speed_kmh: float
+    seed: int
+    engine: str
+    tire: str
+    coupling: str
+    duration_s: float
+    perturbation: tuple[tuple[str, float], ...]
+
+    @property
+    def run_id(self) -> str:
+        """Stable identity of the run: a hash of its inputs."""
+        text = json.dumps([self.controller, self.road, self.speed_kmh, self.seed, self.engine, self.tire,
+                           self.coupling, self.duration_s, list(self.perturbation)], sort_keys=True)
+        return hashlib.sha1(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    mode: str
+    controllers: tuple[str, ...]
+    roads: tuple[str, ...]
+    speeds_kmh: tuple[float, ...]
+    seeds: tuple[int, ...]
+    engine: str
+    duration_s: float
+    tire: str
+    coupling: str
+    perturbation: dict[str, tuple[float, ...]]
+    n_samples: int = 0
+    sample_seed: int = 0
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a sweep spec (TOML, see the module doc)."""
+    from halfcar_mj import road as road_mod
+    from linear_design.controllers import resolve
+
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except OSError as exc:
+        raise InputError("spec", str(path), f"a readable TOML file ({exc.strerror})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError("spec", str(path), f"valid TOML ({exc})") from None
+    sw = data.get("sweep")
+    if not isinstance(sw, dict):
+        raise InputError("spec", str(path), "a [sweep] table")
+    known = {"mode", "controllers", "roads", "speeds_kmh", "seeds", "engine", "duration_s", "tire", "coupling",
+             "n_samples", "sample_seed"}
+    for k in sw:
+        if k not in known:
+            raise InputError(f"spec key 'sweep.{k}'", sw[k], f"one of {sorted(known)}")
+    for k in set(data) - {"sweep", "perturbation"}:
+        raise InputError(f"spec table '{k}'", data[k], "[sweep] and [perturbation] only")
+    mode = sw.get("mode", "grid")
+    if mode not in ("grid", "monte_carlo"):
+        raise InputError("spec key 'sweep.mode'", mode, "'grid' or 'monte_carlo'")
+
+    def lst(key: str, default: list) -> list:
+        v = sw.get(key, default)
+        if not isinstance(v, list) or not v:
+            raise InputError(f"spec key 'sweep.{key}'", v, "a non-empty list")
+        return v
+
+    controllers = tuple(str(c) for c in lst("controllers", ["passive"]))
+    for c in controllers:
+        resolve(c)
+    roads = tuple(str(r) for r in lst("roads", ["iso:B"]))
+    for r in roads:
+        road_mod.parse_spec(r)
+    speeds = tuple(float(s) for s in lst("speeds_kmh", [40]))
+    if any(not (0 < s <= 400) for s in speeds):
+        raise InputError("spec key 'sweep.speeds_kmh'", list(speeds), "speeds in (0, 400] km/h")
+    seeds = tuple(lst("seeds", [0]))
+    if any(not isinstance(s, int) or isinstance(s, bool) or s < 0 for s in seeds):
+        raise InputError("spec key 'sweep.seeds'", list(seeds), "integers >= 0")
+    engine = sw.get("engine", "mujoco")
+    if engine not in ("mujoco", "linear"):
+        raise InputError("spec key 'sweep.engine'", engine, "'mujoco' or 'linear'")
+    duration = sw.get("duration_s", 10.0)
+    if not isinstance(duration, (int, float)) or isinstance(duration, bool) or not (0 < duration <= 3600):
+        raise InputError("spec key 'sweep.duration_s'", duration, "a duration in (0, 3600] s")
+    tire = sw.get("tire", "contact")
+    if tire not in ("contact", "linear"):
+        raise InputError("spec key 'sweep.tire'", tire, "'contact' or 'linear'")
+    coupling = sw.get("coupling", "physical")
+    if coupling not in ("physical", "thesis"):
+        raise InputError("spec key 'sweep.coupling'", coupling, "'physical' or 'thesis'")
+    pert_raw = data.get("perturbation", {})
+    pert: dict[str, tuple[float, ...]] = {}
+    for k, v in pert_raw.items():
+        if k not in field_names():
+            raise InputError(f"spec key 'perturbation.{k}'", v, f"a VehicleParams field {field_names()}")
+        if not isinstance(v, list) or not v or not all(isinstance(f, (int, float)) and f > 0 for f in v):
+            raise InputError(f"spec key 'perturbation.{k}'", v, "a list of positive factors")
+        if mode == "monte_carlo" and (len(v) != 2 or v[0] > v[1]):
+            raise InputError(f"spec key 'perturbation.{k}'", v, "[low, high] factors for monte_carlo")
+        pert[k] = tuple(float(f) for f in v)
+    n_samples = sw.get("n_samples", 0)
+    if mode == "monte_carlo" and (not isinstance(n_samples, int) or n_samples < 1):
+        raise InputError("spec key 'sweep.n_samples'", n_samples, "an integer >= 1 for monte_carlo")
+    return SweepSpec(mode, controllers, roads, speeds, seeds, engine, float(duration), tire, coupling, pert,
+                     int(n_samples), int(sw.get("sample_seed", 0)))
+
+
+def expand(spec: SweepSpec) -> list[RunSpec]:
+    """Every run of the sweep, in a deterministic order."""
+    keys = sorted(spec.perturbation)
+    if spec.mode == "grid":
+        perts = [tuple(zip(keys, combo)) for combo in itertools.product(*(spec.perturbation[k] for k in keys))]
+    else:
+        rng = np.random.default_rng(spec.sample_seed)
+        perts = []
+        for _ in range(spec.n_samples):
+            perts.append(tuple((k, float(rng.uniform(*spec.perturbation[k]))) for k in keys))
+    runs = []
+    for c, r, v, p, s in itertools.product(spec.controllers, spec.roads, spec.speeds_kmh, perts, spec.seeds):
+        runs.append(RunSpec(c, r, v, s, spec.engine, spec.tire, spec.coupling, spec.duration_s, p))
+    return runs
+
+
+def run_one(run: RunSpec) -> dict[str, Any]:
+    """Execute one run; returns its table row (never raises for a failed simulation)."""
+    from halfcar_mj import params as params_mod
+    from halfcar_mj import road as road_mod
+    from halfcar_mj.cli import CONTROL_DT, ROAD_DX, _run_linear, _run_mujoco
+    from halfcar_mj.runio import summarize
+    from halfcar_mj.sim import SimulationError
+    from linear_design.controllers import resolve
+
+    base = params_mod.named("thesis_code")
+    prm = base.replace(**{k: getattr(base, k) * f for k, f in run.perturbation})
+    V = run.speed_kmh / 3.6
+    row: dict[str, Any] = {
+        "run_id": run.run_id, "controller": run.controller, "road": run.road, "speed_kmh": run.speed_kmh,
+        "seed": run.seed, "engine": run.engine, "tire": run.tire, "coupling": run.coupling,
+        "duration_s": run.duration_s, "perturbation": json.dumps(dict(run.perturbation), sort_keys=True),
+    }
+    try:
+        x, h = road_mod.profile(run.road, road_mod.required_length(run.duration_s, V, prm.wheelbase), ROAD_DX, run.seed)
+        # The controller (its gains, estimator model) is designed for the nominal car;
+        # only the simulated car is perturbed: that is what robustness means here.
+        ctrl = resolve(run.controller).build(base, speed_mps=V, dt=CONTROL_DT)
+        rng = np.random.default_rng(run.seed)
+        if run.engine == "linear":
+            series, _, _ = _run_linear(prm, x, h, speed=V, duration=run.duration_s, coupling=run.coupling,
+                                       controller=ctrl, rng=rng)
+        else:
+            series, _, _ = _run_mujoco(prm, x, h, speed=V, duration=run.duration_s, coupling=run.coupling,
+                                       tire=run.tire, controller=ctrl, rng=rng)
+        s = summarize(series, prm)
+        row.update({k: s[k] for k in METRICS}, ok=True, error="")
+    except (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError) as exc:
+        row.update({k: float("nan") for k in METRICS}, ok=False, error=str(exc).replace("\n", " ")[:300])
+    return row
+
+
+def _done_ids(table: Path) -> set[str]:
+    if not table.exists():
+        return set()
+    with table.open(newline="") as fh:
+        return {r["run_id"] for r in csv.DictReader(fh) if r.get("run_id")}
+
+
+def _append(table: Path, row: dict[str, Any]) -> None:
+    new = not table.exists() or table.stat().st_size == 0
+    with table.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=COLUMNS)
+        if new:
+            w.writeheader()
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in row.items()})
+        fh.flush()
+        os.fsync(fh.fileno())  # a finished run survives a kill of the sweep
+
+
+def _repair(table: Path) -> None:
+    """Drop a trailing partial line (a kill during a write)."""
+    if not table.exists():
+        return
+    data = table.read_bytes()
+    if data and not data.endswith(b"\n"):
+        table.write_bytes(data[: data.rfind(b"\n") + 1])
+
+
+def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
+              progress: bool = True, client=None) -> Path:
+    """Run (or resume) a sweep; returns the results table path.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a Dask distributed scheduler (``tcp://host:port``); runs are then
+        submitted to its workers and rows appended here as they complete.
+    client : distributed.Client, optional
+        An existing client (tests use a LocalCluster).
+    """
+    from tqdm import tqdm
+
+    spec = load_spec(spec_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    table = out / "results.csv"
+    _repair(table)
+    done = _done_ids(table)
+    todo = [r for r in expand(spec) if r.run_id not in done]
+    bar = tqdm(total=len(todo) + len(done), initial=len(done), desc="sweep", disable=not progress)
+    own_client = None
+    if client is None and scheduler is not None:
+        from distributed import Client
+
+        own_client = client = Client(scheduler)
+    try:
+        if client is None:
+            for r in todo:
+                _append(table, run_one(r))
+                bar.update(1)
+        else:
+            from distributed import as_completed
+
+            futures = client.map(run_one, todo, pure=False)
+            for fut in as_completed(futures):
+                _append(table, fut.result())
+                bar.update(1)
+    finally:
+        bar.close()
+        if own_client is not None:
+            own_client.close()
+    (out / "robustness.md").write_text(robustness_report(table))
+    return table
+
+
+def read_table(table: str | Path) -> list[dict[str, Any]]:
+    """Rows of a results table, numbers parsed."""
+    rows = []
+    with Path(table).open(newline="") as fh:
+        for r in csv.DictReader(fh):
+            for k in METRICS + ("speed_kmh", "duration_s"):
+                r[k] = float(r[k])
+            r["seed"] = int(r["seed"])
+            r["ok"] = r["ok"] == "True"
+            rows.append(r)
+    return rows
+
+
+def robustness_report(table: str | Path) -> str:
+    """Per controller: RMS SMA distribution and constraint-violation rates (Markdown)."""
+    rows = read_table(table)
+    lines = ["# Sweep: robustness under parameter perturbations", "",
+             "Per controller over all perturbations, roads, speeds and seeds of the table (**Sim**). "
+             "Violations per run: pitch rate > 0.2 rad/s, any deflection or wheel travel > 0.05 m, "
+             "saturation (a command beyond 2150 N per motor), wheel lift-off.", "",
+             "| controller | runs (failed) | RMS SMA mean | sd | p5 | p95 | θ̇ > 0.2 | travel > 0.05 m | saturated | lift-off |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for c in sorted({r["controller"] for r in rows}):
+        rs = [r for r in rows if r["controller"] == c]
+        ok = [r for r in rs if r["ok"]]
+        v = np.array([r["rms_sma"] for r in ok])
+        if v.size == 0:
+            lines.append(f"| `{c}` | {len(rs)} ({len(rs)}) | – | – | – | – | – | – | – | – |")
+            continue
+
+        def frac(pred) -> str:
+            return f"{np.mean([pred(r) for r in ok]) * 100:.0f} %"
+
+        lines.append(
+            f"| `{c}` | {len(rs)} ({len(rs) - len(ok)}) | {v.mean():.4f} | {v.std():.4f} | {np.percentile(v, 5):.4f} "
+            f"| {np.percentile(v, 95):.4f} | {frac(lambda r: r['max_pitch_rate'] > 0.2)} "
+            f"| {frac(lambda r: max(r['max_susp_defl_front'], r['max_susp_defl_rear'], r['max_wheel_travel_front'], r['max_wheel_travel_rear']) > 0.05)} "
+            f"| {frac(lambda r: r['saturated_fraction'] > 0)} "
+            f"| {frac(lambda r: max(r['liftoff_fraction_front'], r['liftoff_fraction_rear']) > 0)} |"
+        )
+    return "\n".join(lines) + "\n"
