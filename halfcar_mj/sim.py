@@ -383,11 +383,11 @@ def run(
                         mj_step(m, d)
                         steps += 1
                 else:
-                    for _ in range(n_sub - 1):
-                        ctrl[i_tf] = feed_f[steps]
-                        ctrl[i_tr] = feed_r[steps]
+                    for zf, zr in zip(feed_f[steps : steps + n_sub - 1], feed_r[steps : steps + n_sub - 1]):
+                        ctrl[i_tf] = zf
+                        ctrl[i_tr] = zr
                         mj_step(m, d)
-                        steps += 1
+                    steps += n_sub - 1
             _check(m, d, steps, trap)
             logged = _from_rows(ix, qpos_t, qvel_t, sens_t, z0_ticks, strut0, g)
     t_log = tick_steps * dt
