@@ -234,16 +234,20 @@ class Evaluation:
 CONSTRAINT_NAMES = ("force_peak", "susp_defl_peak", "wheel_travel_peak", "pitch_rate_peak", "comfort_line", "stability")
 
 
-def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
+def evaluate(problem: SpectralProblem, log_q: np.ndarray, *, _K: np.ndarray | None = None,
+             _noise_var: np.ndarray | None = None) -> Evaluation:
     """Evaluate a batch of log10(q) vectors exactly from the closed-loop responses.
 
     Parameters
     ----------
     log_q : ndarray, shape (n, 8) or (8,)
+    _K, _noise_var : internal
+        Gains and sensor-noise variances already computed for these ``log_q`` (the
+        re-evaluation of under-resolved individuals on a refined grid reuses them).
     """
     lq = np.atleast_2d(np.asarray(log_q, dtype=float))
     P = problem.plant
-    K = lqr_gains(P, 10.0**lq, rho=problem.rho)
+    K = lqr_gains(P, 10.0**lq, rho=problem.rho) if _K is None else _K
     Acl = P.A[None] - P.B[None] @ K[:, None, :]  # (n, 8, 8)
     # Modal form: (jωI − Acl)⁻¹ = V diag(1/(jω − λ)) V⁻¹, so every frequency costs
     # O(8) instead of an 8×8 solve. Ill-conditioned eigenbases fall back to solves.
@@ -275,8 +279,10 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
         H[i] = X @ R[i]
     psd = (H.real**2 + H.imag**2) * problem.road_psd[None, :, None]
     rms_all = np.sqrt(np.einsum("nfo,f->no", psd, problem.weights))
+    noise_var = None
     if problem.kalman is not None:
-        rms_all = np.sqrt(rms_all**2 + _sensor_noise_var(problem, K))
+        noise_var = _sensor_noise_var(problem, K) if _noise_var is None else _noise_var
+        rms_all = np.sqrt(rms_all**2 + noise_var)
     rms = {name: rms_all[:, j] for j, name in enumerate(_OUTPUTS)}
     psd_sma = psd[:, :, 0]
     assert psd_sma is not None
@@ -294,7 +300,8 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray) -> Evaluation:
     # Each on its own refined grid: a shared grid (the union of all their windows) was
     # measured slower, since every individual then pays for every other's windows.
     for i in np.flatnonzero(coarse):
-        sub = evaluate(problem.refined(lam[i]), lq[i : i + 1])
+        sub = evaluate(problem.refined(lam[i]), lq[i : i + 1], _K=K[i : i + 1],
+                       _noise_var=None if noise_var is None else noise_var[i : i + 1])
         for name in rms:
             rms[name][i] = sub.rms[name][0]
         for name in ratio:
