@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from dataclasses import dataclass
 from typing import Any, NoReturn, Sequence
 
 import numpy as np
@@ -139,7 +138,6 @@ def _run_options(args: argparse.Namespace):
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     from halfcar_mj.runio import summarize, write_run
-    from linear_design.plant import check_coupling
 
     # Validate every input before any work or output.
     prm, speed, duration, ctrl, road = _run_options(args)
@@ -283,7 +281,7 @@ def cmd_kalman(args: argparse.Namespace) -> int:
     from halfcar_mj.sensors import TABLE_3_1
     from linear_design import kalman
     from linear_design.controllers import StateFeedback
-    from linear_design.plant import check_coupling, plant
+    from linear_design.plant import plant
 
     prm, speed, duration, ctrl, _ = _run_options(args)
     if ctrl.oracle:

@@ -48,7 +48,6 @@ import io
 import json
 import math
 import os
-import struct
 import tempfile
 import zlib
 from dataclasses import dataclass, field
