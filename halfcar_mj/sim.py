@@ -181,17 +181,22 @@ def _from_rows(ix: _Idx, qpos: np.ndarray, qvel: np.ndarray, sens: np.ndarray, z
     )
 
 
-def initial_state(car: HalfCar, data: mujoco.MjData) -> None:
+def initial_state(car: HalfCar, data: mujoco.MjData, road_heights: tuple[float, float] | None = None) -> None:
     """Put the car in static equilibrium on the road heights under its wheels at t = 0.
 
     The static keyframe (flat road at height 0) is shifted rigidly: each hub by the
     road height under it, the chassis by the heave and pitch that keep both strut
-    deflections at their static values (sin θ = (z_r − z_f)/(a + b)).
+    deflections at their static values (sin θ = (z_r − z_f)/(a + b)). The heights are
+    the car's own heightfield's unless ``road_heights`` (front, rear) [m] are given
+    (a batch feeds each run its own road).
     """
     m = car.model
     mujoco.mj_resetDataKeyframe(m, data, m.key("static").id)
     p = car.params
-    zf, zr = road_surface_height(car, car.x_cg0 + np.array([p.a, -p.b]))
+    if road_heights is None:
+        zf, zr = road_surface_height(car, car.x_cg0 + np.array([p.a, -p.b]))
+    else:
+        zf, zr = road_heights
     ix = _indices(car)
     data.qpos[ix.hub_f] += zf
     data.qpos[ix.hub_r] += zr
