@@ -320,8 +320,10 @@ def cmd_design(args: argparse.Namespace) -> int:
     from linear_design.plant import check_coupling
     from linear_design.tuning import design_lqr
 
+    if args.kind == "lqr-ga-mujoco":
+        return _design_lqr_mujoco(args)
     if args.kind not in (*DESIGN_METHODS, *HINF_KINDS, "smc"):
-        raise InputError("design", args.kind, f"one of {[*DESIGN_METHODS, *HINF_KINDS, 'smc']}")
+        raise InputError("design", args.kind, f"one of {[*DESIGN_METHODS, *HINF_KINDS, 'smc', 'lqr-ga-mujoco']}")
     prm = _params(args.params)
     check_coupling(args.coupling)
     speed = _speed_mps(args.speed)
@@ -373,6 +375,58 @@ def cmd_design(args: argparse.Namespace) -> int:
                         progress=not args.quiet, **options)
     _write_json_atomic(args.out, record)
     print(f"wrote {args.out}: rms_sma {record['rms_sma']:.4f} m/s^2, comfort line {record['constraints']['comfort_line']}")
+    return 0
+
+
+def _design_lqr_mujoco(args: argparse.Namespace) -> int:
+    """``design lqr-ga-mujoco``: the GA with fitness from MuJoCo batches (issue: scale and speed)."""
+    import shlex
+
+    from halfcar_mj import __version__
+    from linear_design.controllers import load_design, DESIGNS_DIR
+    from validation.nonlinear_tuning import tune_on_mujoco
+
+    prm = _params(args.params)
+    if args.coupling != "physical":
+        raise InputError("coupling", args.coupling, "'physical' (the MuJoCo car has no V_x term)")
+    if not args.out.endswith(".json"):
+        raise InputError("out", args.out, "a path ending in .json")
+    for name in ("population", "generations"):
+        if getattr(args, name) < 2:
+            raise InputError(name, getattr(args, name), "an integer >= 2")
+    road_mod.parse_spec(args.road)
+    start = load_design(DESIGNS_DIR / "lqr-ga.json")
+    r = tune_on_mujoco(prm, road_spec=args.road, population=args.population, generations=args.generations,
+                       seed=args.seed, initial_log_q=np.asarray(start["log10_Q"]), progress=not args.quiet)
+    if r["fitness"] >= 1e3:
+        raise InputError("design", "lqr-ga-mujoco", "a weighting whose MuJoCo runs meet the limits (none found)")
+    argv = ["halfcar-mj", "design", "lqr-ga-mujoco", "--out", args.out, "--params", args.params, "--road", args.road,
+            "--population", str(args.population), "--generations", str(args.generations), "--seed", str(args.seed)]
+    record = {
+        "controller": "lqr-ga-mujoco",
+        "K": [float(k) for k in r["K"]],
+        "K_convention": "u = -K x, x = thesis states x1..x8 (SI), u = total rear force [N]",
+        "Q": [float(v) for v in 10.0 ** r["log_q"]],
+        "log10_Q": [float(v) for v in r["log_q"]],
+        "R": 1e-7,
+        "params": args.params,
+        "params_values": prm.to_dict(),
+        "coupling": "physical",
+        "speed_kmh": 40.0,
+        "road": road_mod.parse_spec(args.road).canonical(),
+        "objective": "mean RMS of SMA over the fitness seeds' MuJoCo runs (contact tires, motor limits, Kalman filter)",
+        "rms_sma_mujoco": r["figures"]["rms_sma"],
+        "figures_mujoco": r["figures"],
+        "constraints": {"limits": {"susp_defl_and_wheel_travel_peak": 0.05, "pitch_rate_peak": 0.2,
+                                   "force_per_motor": prm.motor_force_max},
+                        "how": "peaks measured in the MuJoCo runs (not 3 sigma); motors clip themselves"},
+        "solver": {"method": "ga on MuJoCo batches", "evaluations_runs": r["evaluations"], **r["settings"],
+                   "initial_population": "random, plus designs/lqr-ga.json's log10_Q"},
+        "command": shlex.join(argv),
+        "halfcar_mj": __version__,
+    }
+    _write_json_atomic(args.out, record)
+    print(f"wrote {args.out}: MuJoCo RMS SMA {r['figures']['rms_sma']:.4f} m/s^2 ({r['wall_s']:.0f} s)")
     return 0
 
 
@@ -453,7 +507,7 @@ def build_parser() -> argparse.ArgumentParser:
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller on the linear model; writes a design JSON")
-    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc")
+    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | lqr-ga-mujoco")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)
     dp.add_argument("--road", default="iso:B", help="design road, an iso:<class> spec (default iso:B)")

@@ -22,8 +22,8 @@ class BatchStateFeedback:
 
     Parameters
     ----------
-    K : ndarray, shape (8,)
-        Gain for u = −K x.
+    K : ndarray, shape (8,) or (B, 8)
+        Gain for u = −K x: one for all runs, or one per run (a population).
     design : KalmanDesign
         The filter (its model, noise, P0); shared by every run.
     batch : int
@@ -33,12 +33,13 @@ class BatchStateFeedback:
     active = True
 
     def __init__(self, K: np.ndarray, design: KalmanDesign, batch: int) -> None:
-        self.K = np.asarray(K, dtype=float).reshape(8)
-        if not np.all(np.isfinite(self.K)):
-            raise InputError("K", self.K.tolist(), "8 finite gains")
         if batch < 1:
             raise InputError("batch", batch, "an integer >= 1")
         self.B = int(batch)
+        K = np.asarray(K, dtype=float)
+        if K.shape not in ((8,), (self.B, 8)) or not np.all(np.isfinite(K)):
+            raise InputError("K", K.shape, f"8 finite gains, or ({self.B}, 8)")
+        self.K = K
         self._Ad = design.Ad
         self._Bd1 = np.ascontiguousarray(design.Bd[:, 0])
         self._C = design.C
@@ -69,4 +70,6 @@ class BatchStateFeedback:
         innov = (y - u[:, None] * self._D1[None, :]) - xp @ self._C.T
         self.x_hat = xp + innov @ Kk.T
         self._k += 1
-        return -(self.x_hat @ self.K)
+        if self.K.ndim == 1:
+            return -(self.x_hat @ self.K)
+        return -np.einsum("bi,bi->b", self.x_hat, self.K)

@@ -292,6 +292,33 @@ def _sweep_section(res) -> str:
             + _table(head, rows) + "\n")
 
 
+def _nonlinear_tuning_section(res) -> str:
+    """The LQR tuned on MuJoCo (designs/lqr-ga-mujoco.json) beside the linear-tuned one."""
+    engines = [e for e in ("linear-physical", "mujoco-physical", "mujoco-thesis")
+               if any(k.split("|")[1] == e for k in res["aggregates"])]
+    if not any(k.startswith("lqr-ga-mujoco|") for k in res["aggregates"]):
+        return ""
+    head = ["design"] + [f"{e}: RMS SMA (Sim)" for e in engines] + ["mujoco-physical: max travel/defl [m]", "limits met"]
+    rows = []
+    for c in ("lqr-ga", "lqr-ga-mujoco"):
+        r = [f"`{c}`"] + [_ms(_agg(res, c, e)) for e in engines]
+        runs = [x for x in res["runs"] if x["controller"] == c and x["engine"] == "mujoco-physical" and x.get("ok")]
+        if runs:
+            travel = max(max(x["max_susp_defl_front"], x["max_susp_defl_rear"], x["max_wheel_travel_front"],
+                             x["max_wheel_travel_rear"]) for x in runs)
+            pitch = max(x["max_pitch_rate"] for x in runs)
+            r += [f"{travel:.4f}", "yes" if travel <= 0.05 and pitch <= 0.2 else "**no**"]
+        else:
+            r += ["–", "–"]
+        rows.append(r)
+    return ("## 9. Tuned on the nonlinear model\n\n"
+            "`lqr-ga-mujoco`: the same GA (PyGAD, log10 q in [−3, 9], R = 1e-7) with fitness from batches of "
+            "MuJoCo runs (contact tires, motor limits, Kalman filter; peaks measured in the runs), started "
+            "from a random population that includes `lqr-ga`'s weights (**Sim**). Road "
+            f"{res['roads'][0]}, {res['duration_s']:g} s, {res['seeds']} seeds per engine here (the tuner used "
+            "other, shorter runs: see the design file).\n\n" + _table(head, rows) + "\n")
+
+
 def _findings(res) -> str:
     poles = {p["name"]: p for p in res["poles"]}
     pas = poles["passive"]
@@ -378,6 +405,10 @@ def _findings(res) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _render_extra(res: dict) -> str:
+    return _nonlinear_tuning_section(res)
+
+
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
     flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
@@ -396,6 +427,6 @@ def render(res: dict) -> str:
         "the linear model with / without Eq 2.1's V_x·θ̇ term; mujoco-physical = MuJoCo with the unilateral contact "
         "tire; mujoco-thesis = MuJoCo with a linear tire and the V_x·θ̇ term injected.\n",
         _road_section(res), _t72_section(res), _poles_section(res), _kalman_section(res), _constraints_section(res),
-        _decomp_section(res), _sweep_section(res), _findings(res),
+        _decomp_section(res), _sweep_section(res), _findings(res), _render_extra(res),
         "## Figures\n\n" + ("\n".join(flist) if flist else "(none)") + "\n",
     ])

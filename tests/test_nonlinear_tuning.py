@@ -1,0 +1,27 @@
+"""LQR tuned on MuJoCo: small-budget run works; the committed design re-checks on MuJoCo."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from halfcar_mj.params import named
+from linear_design.controllers import DESIGNS_DIR, load_design
+from validation.nonlinear_tuning import MujocoFitness, tune_on_mujoco
+
+
+def test_committed_mujoco_tuned_design_meets_its_limits_on_mujoco():
+    d = load_design(DESIGNS_DIR / "lqr-ga-mujoco.json")
+    s = d["solver"]
+    fit = MujocoFitness(named(d["params"]), road_spec=s["road"], seeds=s["seeds"], duration_s=s["duration_s"])
+    f, figs = fit(np.asarray(d["log10_Q"])[None])
+    # Deterministic runs: the recorded figure is reproduced, and the limits hold.
+    assert f[0] < 1e3
+    assert figs[0]["rms_sma"] == pytest.approx(d["rms_sma_mujoco"], rel=1e-9)
+    assert figs[0]["max_travel"] <= 0.05 and figs[0]["max_pitch_rate"] <= 0.2
+
+
+def test_small_budget_mujoco_ga_runs():
+    r = tune_on_mujoco(named("thesis_code"), population=6, generations=2, duration_s=2.0, seeds=(0,), progress=False)
+    assert np.isfinite(r["fitness"]) and r["K"].shape == (8,)
+    assert len(r["history"]) == 2 and r["history"][-1] <= r["history"][0]  # elitism: never worse
