@@ -11,8 +11,6 @@ counted are the runs' own (the batched path computes 10 % more: see halfcar_mj.b
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 
 import mujoco
@@ -25,6 +23,8 @@ from linear_design import kalman
 from linear_design.batch_control import BatchStateFeedback
 from linear_design.controllers import resolve
 from linear_design.plant import plant
+
+import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
 B, DURATION, THREADS = 256, 5.0, 2
 V = 40 / 3.6
@@ -65,11 +65,7 @@ def measure() -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    out = measure()
-    print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+    _cli.main(measure, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

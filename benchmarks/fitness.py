@@ -14,8 +14,6 @@ weighting at a time, as the thesis' Appendix F cost does. Measured in one proces
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 
 import control
@@ -25,6 +23,8 @@ from halfcar_mj import road
 from halfcar_mj.params import named
 from linear_design import lqr, tuning
 from linear_design.plant import plant
+
+import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
 V = 40 / 3.6
 
@@ -64,11 +64,7 @@ def measure(n_pop: int = 200, n_baseline: int = 20) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    out = measure()
-    print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+    _cli.main(measure, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -8,14 +8,14 @@ search and the verification sweeps included). Targets: entire solve < 1 s, finit
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 import warnings
 
 from halfcar_mj.params import named
 from linear_design import hinf
 from linear_design.plant import plant
+
+import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
 
 def measure() -> dict[str, float]:
@@ -31,11 +31,7 @@ def measure() -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true")
-    args = ap.parse_args()
-    out = measure()
-    print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+    _cli.main(measure, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -14,8 +14,6 @@
 
 from __future__ import annotations
 
-import argparse
-import json
 import time
 
 import mujoco
@@ -23,6 +21,8 @@ import numpy as np
 
 from halfcar_mj import model, road, sim
 from halfcar_mj.params import named
+
+import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
 DURATION = 20.0
 SPEED = 40 / 3.6
@@ -78,11 +78,7 @@ def measure() -> dict[str, float | None]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--json", action="store_true", help="print one JSON object")
-    args = ap.parse_args()
-    out = measure()
-    print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
+    _cli.main(measure, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":
