@@ -449,11 +449,11 @@ def _write_json_atomic(path: str, data: dict) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="halfcar-mj", description=__doc__.splitlines()[0])
+    parser = _Parser(prog="halfcar-mj", description="Active suspension designs on a linear half car, validated on MuJoCo (see README.md).")
     parser.add_argument("--version", action="version", version=f"halfcar-mj {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    sp = sub.add_parser("simulate", help="one closed-loop run; writes DIR/summary.json and DIR/timeseries.csv")
+    sp = sub.add_parser("simulate", help="one closed-loop run; writes DIR/summary.json, DIR/timeseries.csv and DIR/run.mcap")
     sp.add_argument("--out", required=True, help="output directory")
     sp.add_argument("--engine", default="mujoco", help="mujoco (default) | linear")
     _add_common(sp)
@@ -506,7 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     kp.add_argument("--tire", default="contact")
     kp.set_defaults(func=cmd_kalman)
 
-    dp = sub.add_parser("design", help="synthesise a controller on the linear model; writes a design JSON")
+    dp = sub.add_parser("design", help="synthesise a controller (on the linear model; lqr-ga-mujoco on MuJoCo); writes a design JSON")
     dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | lqr-ga-mujoco")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)
