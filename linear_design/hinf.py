@@ -250,11 +250,32 @@ def _solve(prob, solvers: tuple[str, ...]) -> tuple[str, str]:
     raise HinfError("H-infinity LMIs", last or "no solver", "a feasible request (status 'optimal')")
 
 
+def _peak_lmis(C2, D2, X, Kx, Pm, rho: float, fmax: float, eps: float) -> list:
+    """The energy-to-peak constraint LMIs shared by both designs (scaled units).
+
+    One per constrained output, [[−1, √ρ (C2_i X + D2_i Kx)], [*, −Pm]] < 0 (|z2_i| ≤ 1),
+    and the force, [[−1, (√ρ/F_max) Kx], [*, −Pm]] < 0. Entire frequency: X = Pm = Q,
+    Kx = Y; finite frequency: X = F̄, Kx = K̄, Pm = P̄1.
+    """
+    import cvxpy as cp
+
+    n = C2.shape[1]
+    sr = np.sqrt(rho)
+    cons = []
+    for i in range(C2.shape[0]):
+        row = C2[i : i + 1] @ X + D2[i : i + 1] @ Kx
+        M = cp.bmat([[-np.eye(1), sr * row], [sr * row.T, -Pm]])
+        cons.append(0.5 * (M + M.T) << -eps * np.eye(n + 1))
+    M = cp.bmat([[-np.eye(1), (sr / fmax) * Kx], [(sr / fmax) * Kx.T, -Pm]])
+    cons.append(0.5 * (M + M.T) << -eps * np.eye(n + 1))
+    return cons
+
+
 def _entire_once(pb: HinfProblem, rho: float, eps: float, solvers: tuple[str, ...]):
     import cvxpy as cp
 
     A, B, G, C1, D1, C2, D2, fmax, _ = _scaled(pb)
-    n, m, p1, p2 = 8, G.shape[1], C1.shape[0], C2.shape[0]
+    n, m, p1 = 8, G.shape[1], C1.shape[0]
     Q = cp.Variable((n, n), symmetric=True)
     Y = cp.Variable((1, n))
     g = cp.Variable(nonneg=True)  # γ̃²
@@ -265,13 +286,7 @@ def _entire_once(pb: HinfProblem, rho: float, eps: float, solvers: tuple[str, ..
         [C1 @ Q + D1 @ Y, np.zeros((p1, m)), -np.eye(p1)],
     ])
     cons = [Q >> eps * np.eye(n), 0.5 * (M1 + M1.T) << -eps * np.eye(n + m + p1)]
-    sr = np.sqrt(rho)
-    for i in range(p2):  # one LMI per constrained output: |z2_i| ≤ 1 each
-        row = C2[i : i + 1] @ Q + D2[i : i + 1] @ Y
-        Mi = cp.bmat([[-np.eye(1), sr * row], [sr * row.T, -Q]])
-        cons.append(0.5 * (Mi + Mi.T) << -eps * np.eye(n + 1))
-    Mu = cp.bmat([[-np.eye(1), (sr / fmax) * Y], [(sr / fmax) * Y.T, -Q]])
-    cons.append(0.5 * (Mu + Mu.T) << -eps * np.eye(n + 1))
+    cons += _peak_lmis(C2, D2, Q, Y, Q, rho, fmax, eps)
     prob = cp.Problem(cp.Minimize(g), cons)
     t0 = time.perf_counter()
     solver, status = _solve(prob, solvers)
@@ -339,7 +354,7 @@ def _finite_once(pb: HinfProblem, band: tuple[float, float], rho: float, eps: fl
     import cvxpy as cp
 
     A, B, G, C1, D1, C2, D2, fmax, wmax_s = _scaled(pb)
-    n, m, p1, p2 = 8, G.shape[1], C1.shape[0], C2.shape[0]
+    n, m, p1 = 8, G.shape[1], C1.shape[0]
     w1, w2 = 2 * np.pi * band[0] * SCALES["t"], 2 * np.pi * band[1] * SCALES["t"]
     wc = 0.5 * (w1 + w2)
     F = cp.Variable((n, n))
@@ -392,13 +407,7 @@ def _finite_once(pb: HinfProblem, band: tuple[float, float], rho: float, eps: fl
         # accuracy. The cap keeps the certified energy ρ/η meaningful (scaled units).
         eta <= 1e3,
     ]
-    sr = np.sqrt(rho)
-    for i in range(p2):
-        row = C2[i : i + 1] @ F + D2[i : i + 1] @ Kb
-        Mi = cp.bmat([[-np.eye(1), sr * row], [sr * row.T, -P1]])
-        cons.append(0.5 * (Mi + Mi.T) << -eps * np.eye(n + 1))
-    Mu = cp.bmat([[-np.eye(1), (sr / fmax) * Kb], [(sr / fmax) * Kb.T, -P1]])  # correction 6
-    cons.append(0.5 * (Mu + Mu.T) << -eps * np.eye(n + 1))
+    cons += _peak_lmis(C2, D2, F, Kb, P1, rho, fmax, eps)  # the force LMI is correction 6
     prob = cp.Problem(cp.Minimize(g), cons)
     t0 = time.perf_counter()
     solver, status = _solve(prob, solvers)
