@@ -362,7 +362,9 @@ def cmd_design(args: argparse.Namespace) -> int:
         record = design_record(prm, params_name=args.params, kind=args.kind, speed_mps=speed, coupling=args.coupling,
                                road_spec=args.road, command=shlex.join(argv))
         _write_json_atomic(args.out, record)
-        print(f"wrote {args.out}: gamma {record['gamma']:.4g}, verified sweep peak {record['verification']['sweep_peak']:.4g}")
+        v = record["verification"]
+        print(f"wrote {args.out}: gamma {record['gamma']:.4g} (solver status {record['solver']['status']}), "
+              f"sweep peak {v['sweep_peak']:.4g}, KYP-certified norm of the gain {v['kyp_norm']:.4g}")
         return 0
     argv = ["halfcar-mj", "design", args.kind, "--out", args.out, "--params", args.params, "--coupling",
             args.coupling, "--speed", f"{args.speed:g}", "--road", args.road]

@@ -34,18 +34,36 @@ or against the plant; the code uses the corrected form):
    u = K x); with D2 = 0 the second omission is immaterial. The energy bound of D.21
    gives ρ = η w_max: with ρ fixed, the certified energy is ρ/η (recorded).
 
-Numerics: the LMIs are solved in scaled coordinates (states, force, disturbance and
-outputs divided by typical magnitudes, :data:`SCALES`): in SI the entries span ~10
-decades and Clarabel fails (``DESIGN.md``). Every result is verified independently
-(:func:`verify`): the LMIs re-evaluated with numpy at the solution must have all
-eigenvalues below −margin, the closed loop must be stable, and the H∞ norm from a dense
-frequency sweep (over 4–8 Hz for the finite-frequency design) must not exceed γ by more
-than 1e-3 relative. A request the LMIs cannot meet raises :class:`HinfError`.
+Numerics: the LMIs are solved in scaled coordinates (states, force, disturbance, outputs
+and time divided by typical magnitudes, :data:`SCALES`): in SI the entries span ~10
+decades and Clarabel fails (``DESIGN.md``). γ is minimised in two phases
+(:func:`_minimise_gamma`): the minimising solve, then — when that one did not end with
+status 'optimal' and verified LMIs, which is the rule for the GKYP LMIs of Eq 5.27,
+degenerate at their optimum — the feasibility problem at γ relaxed by 0.1 %, which
+ends 'optimal'. Only an 'optimal' solve is ever a certificate.
+
+Every result is verified independently (:func:`verify`): the LMIs re-evaluated with
+numpy at the solution must have all eigenvalues below −margin, the closed loop must be
+stable, the H∞ norm from a dense frequency sweep (over 4–8 Hz for the finite-frequency
+design) must not exceed γ by more than 1e-3 relative, and the (generalised) KYP lemma
+applied to the delivered gain alone (:func:`certified_norm`: analysis, lossless) must
+certify a norm between the sweep peak and γ. A request the LMIs cannot meet raises
+:class:`HinfError`.
+
+Measured (thesis_code, physical coupling, 40 km/h): the entire-frequency γ is tight
+(sweep peak = KYP norm = γ = 11.23). The finite-frequency γ of Eq 5.27 is not: 11.85
+certified against a 4–8 Hz peak of 4.47 for the same gain (KYP analysis 4.47) — the
+price of one slack F shared by the stability/energy LMI, the band LMI and the
+constraint LMIs (K = K̄F̄⁻¹ needs it common). Eq 5.27's optimum even exceeds the γ
+that K1 certifies over all frequencies, so K1 is not feasible for Eq 5.27 at its own γ:
+the band bound is only useful through the gain it produces (K2's band peak 4.47 against
+K1's 5.13).
 """
 
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,6 +81,8 @@ __all__ = [
     "design_finite",
     "verify",
     "hinf_norm",
+    "certified_norm",
+    "NormCertificate",
     "SCALES",
 ]
 
@@ -186,9 +206,16 @@ class HinfResult:
     solver : str
     status : str
     solve_s : float
-        Wall time of the final solve [s].
+        Wall time of the certifying solve [s].
     verification : dict
         What :func:`verify` measured.
+    gamma_minimised : float
+        The γ of the minimising solve (phase 1 of :func:`_minimise_gamma`); ``gamma``
+        is at most ``gamma_relaxation`` above it.
+    phase1_status : str
+        The minimising solve's status.
+    gamma_relaxation : float
+        δ of the certifying solve (0: the minimising solve itself certified).
     """
 
     K: np.ndarray
@@ -199,6 +226,9 @@ class HinfResult:
     status: str
     solve_s: float
     verification: dict
+    gamma_minimised: float = float("nan")
+    phase1_status: str = ""
+    gamma_relaxation: float = 0.0
 
 
 def _scaled(pb: HinfProblem):
@@ -229,25 +259,93 @@ def _gamma_si(gamma_scaled: float) -> float:
     return float(gamma_scaled * np.max(SCALES["z1"]) / SCALES["w"])
 
 
-def _solve(prob, solvers: tuple[str, ...]) -> tuple[str, str]:
+def _solve(prob, solvers: tuple[str, ...], *, accept_inaccurate: bool = False) -> tuple[str, str]:
+    """Solve with the first solver that answers; the status must be 'optimal'.
+
+    ``accept_inaccurate`` also takes Clarabel's 'optimal_inaccurate': only for the
+    first phase of :func:`_minimise_gamma`, whose answer is a starting value and never
+    a certificate. SCS reports "optimal" and "optimal_inaccurate" for solutions that
+    violate the LMIs (seen here), so its inaccurate answers are always refused.
+    """
     import cvxpy as cp
 
     last = ""
     for name in solvers:
         try:
-            prob.solve(solver=getattr(cp, name))
+            with warnings.catch_warnings():
+                if accept_inaccurate:  # the inaccurate answer is handled (phase 2), not a user's concern
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                prob.solve(solver=getattr(cp, name))
         except cp.error.SolverError as exc:  # try the next solver
             last = f"{name}: {exc}"
             continue
-        # SCS reports "optimal" and "optimal_inaccurate" for solutions that violate the
-        # LMIs (seen here), so its inaccurate answers are refused. Clarabel's
-        # "optimal_inaccurate" on the finite-frequency LMIs (it stops short of its own
-        # tolerance at the optimum) is passed on with its status recorded; verify()
-        # then re-checks every LMI with numpy and refuses any violation.
-        if prob.status == "optimal" or (prob.status == "optimal_inaccurate" and name == "CLARABEL"):
+        if prob.status == "optimal" or (accept_inaccurate and prob.status == "optimal_inaccurate" and name == "CLARABEL"):
             return name, prob.status
         last = f"{name}: {prob.status}"
     raise HinfError("H-infinity LMIs", last or "no solver", "a feasible request (status 'optimal')")
+
+
+#: Relative relaxations of the minimised γ tried, in order, by the certifying phase of
+#: :func:`_minimise_gamma`.
+GAMMA_RELAXATION = (1e-3, 1e-2)
+
+
+def _minimise_gamma(build, check, solvers: tuple[str, ...]) -> tuple[dict, dict]:
+    """Minimise γ̃² over an LMI set and return a solution solved to status 'optimal'.
+
+    Interior-point solvers approach the optimum of these problems on the boundary of
+    the cone, where the finite-frequency (GKYP) LMIs are degenerate: a complex
+    eigenvalue pair of Q goes to 0 and η is not unique, and Clarabel stops one step
+    short of its tolerance ('optimal_inaccurate', AlmostSolved, at a relative gap of
+    ~3e-5) whatever its settings. So γ is found in two phases, as LMI-Lab-style
+    bisection does: (1) minimise γ̃² (this answer may be inaccurate and is only a
+    starting value); (2) if phase 1 did not end 'optimal' with verified LMIs, solve the
+    *feasibility* problem with γ fixed at γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION`:
+    strictly feasible, it ends 'optimal', and its solution is the certificate. The
+    certified γ is then at most 0.1 % (δ = 1e-3) above the minimised one; both are
+    recorded.
+
+    Parameters
+    ----------
+    build : callable
+        ``build(g_fixed)`` → (cvxpy problem, callable returning the solution's values
+        as a dict with key "g"). With ``g_fixed=None`` the problem minimises g = γ̃²;
+        otherwise g is the constant ``g_fixed`` and the objective is 0.
+    check : callable
+        ``check(values)`` → True when the LMIs re-evaluated with numpy hold strictly.
+
+    Returns
+    -------
+    values : dict
+        The certified solution's values.
+    info : dict
+        solver, status, solve_s (the certifying solve), gamma_minimised_scaled,
+        phase1_status, relaxation (δ, 0 when phase 1 certified).
+    """
+    prob, collect = build(None)
+    t0 = time.perf_counter()
+    name, status = _solve(prob, solvers, accept_inaccurate=True)
+    dt = time.perf_counter() - t0
+    var = collect()
+    g1 = float(var["g"])
+    info = {"gamma_minimised_scaled": float(np.sqrt(g1)), "phase1_status": status}
+    if status == "optimal" and check(var):
+        return var, info | {"solver": name, "status": status, "solve_s": dt, "relaxation": 0.0}
+    last = f"phase 1 ended {status!r}" + ("" if status != "optimal" else " with an LMI violated")
+    for d in GAMMA_RELAXATION:
+        prob, collect = build(g1 * (1.0 + d) ** 2)
+        t0 = time.perf_counter()
+        try:
+            name, status = _solve(prob, solvers)
+        except HinfError as exc:
+            last = f"gamma relaxed by {d:g}: {exc}"
+            continue
+        dt = time.perf_counter() - t0
+        var = collect()
+        if check(var):
+            return var, info | {"solver": name, "status": status, "solve_s": dt, "relaxation": d}
+        last = f"gamma relaxed by {d:g}: the solution violates an LMI"
+    raise HinfError("H-infinity LMIs", last, "a feasible request whose LMIs verify")
 
 
 def _peak_lmis(C2, D2, X, Kx, Pm, rho: float, fmax: float, eps: float) -> list:
@@ -272,27 +370,33 @@ def _peak_lmis(C2, D2, X, Kx, Pm, rho: float, fmax: float, eps: float) -> list:
 
 
 def _entire_once(pb: HinfProblem, rho: float, eps: float, solvers: tuple[str, ...]):
+    """Eq 5.24 (corrected) at fixed ρ → (K̃, γ̃, values, solve info); verified LMIs."""
     import cvxpy as cp
 
     A, B, G, C1, D1, C2, D2, fmax, _ = _scaled(pb)
     n, m, p1 = 8, G.shape[1], C1.shape[0]
-    Q = cp.Variable((n, n), symmetric=True)
-    Y = cp.Variable((1, n))
-    g = cp.Variable(nonneg=True)  # γ̃²
-    AQBY = A @ Q + B @ Y
-    M1 = cp.bmat([
-        [AQBY + AQBY.T, G, (C1 @ Q + D1 @ Y).T],
-        [G.T, -g * np.eye(m), np.zeros((m, p1))],
-        [C1 @ Q + D1 @ Y, np.zeros((p1, m)), -np.eye(p1)],
-    ])
-    cons = [Q >> eps * np.eye(n), 0.5 * (M1 + M1.T) << -eps * np.eye(n + m + p1)]
-    cons += _peak_lmis(C2, D2, Q, Y, Q, rho, fmax, eps)
-    prob = cp.Problem(cp.Minimize(g), cons)
-    t0 = time.perf_counter()
-    solver, status = _solve(prob, solvers)
-    dt = time.perf_counter() - t0
-    Kt = Y.value @ np.linalg.inv(Q.value)
-    return Kt, float(np.sqrt(g.value)), solver, status, dt, {"Q": Q.value, "Y": Y.value, "g": g.value}
+
+    def build(g_fixed):
+        Q = cp.Variable((n, n), symmetric=True)
+        Y = cp.Variable((1, n))
+        g = cp.Variable(nonneg=True) if g_fixed is None else g_fixed  # γ̃²
+        AQBY = A @ Q + B @ Y
+        M1 = cp.bmat([
+            [AQBY + AQBY.T, G, (C1 @ Q + D1 @ Y).T],
+            [G.T, -g * np.eye(m), np.zeros((m, p1))],
+            [C1 @ Q + D1 @ Y, np.zeros((p1, m)), -np.eye(p1)],
+        ])
+        cons = [Q >> eps * np.eye(n), 0.5 * (M1 + M1.T) << -eps * np.eye(n + m + p1)]
+        cons += _peak_lmis(C2, D2, Q, Y, Q, rho, fmax, eps)
+        prob = cp.Problem(cp.Minimize(g if g_fixed is None else 0), cons)
+        return prob, lambda: {"Q": Q.value, "Y": Y.value, "g": g.value if g_fixed is None else g_fixed}
+
+    def check(var) -> bool:
+        return max(_lmi_eigs(pb, "entire", var, rho, None).values()) < 0
+
+    var, info = _minimise_gamma(build, check, solvers)
+    Kt = var["Y"] @ np.linalg.inv(var["Q"])
+    return Kt, float(np.sqrt(var["g"])), var, info
 
 
 def _choose_rho(pb: HinfProblem, eps: float, solvers: tuple[str, ...], wmax_s: float, gamma_slack: float) -> float:
@@ -300,19 +404,32 @@ def _choose_rho(pb: HinfProblem, eps: float, solvers: tuple[str, ...], wmax_s: f
     results = []
     for r in np.geomspace(1e-3, 1e4, 22):
         try:
-            out = _entire_once(pb, float(r), eps, solvers[:1])
+            _, gamma_s, _, _ = _entire_once(pb, float(r), eps, solvers[:1])
         except HinfError:
-            break  # larger ρ only tightens the constraints
-        if max(_lmi_eigs(pb, "entire", out[5], float(r), None).values()) >= 0:
-            break  # the solver's claim does not verify: the feasible edge is reached
-        results.append((float(r), out[1]))
-        if r / out[1] ** 2 >= wmax_s:
+            break  # larger ρ only tightens the constraints: the feasible edge is reached
+        results.append((float(r), gamma_s))
+        if r / gamma_s**2 >= wmax_s:
             return float(r)  # constraints certified for the requested energy
     if not results:
         raise HinfError("H-infinity LMIs", "infeasible for every rho in [1e-3, 1e4]", "a feasible request")
     g0 = results[0][1]
     ok = [r for r, g in results if g <= (1.0 + gamma_slack) * g0]
     return max(ok)
+
+
+def _result(pb: HinfProblem, kind: str, Kt, gamma_s: float, var: dict, info: dict, rho: float, eps: float,
+            band: tuple[float, float] | None, energy_s: float) -> HinfResult:
+    """Verified :class:`HinfResult` from a solution (``energy_s``: certified energy, scaled)."""
+    res = HinfResult(
+        K=_unscale_gain(Kt), gamma=_gamma_si(gamma_s), band_hz=band, rho=float(rho),
+        solver=info["solver"], status=info["status"], solve_s=info["solve_s"], verification={},
+        gamma_minimised=_gamma_si(info["gamma_minimised_scaled"]), phase1_status=info["phase1_status"],
+        gamma_relaxation=info["relaxation"],
+    )
+    ver = verify(pb, res, lmi=(kind, var, rho, eps))
+    ver["certified_energy_m2_per_s"] = float(energy_s * SCALES["w"] ** 2 * SCALES["t"])
+    ver["rho_consistent"] = bool(energy_s >= _scaled(pb)[-1])
+    return HinfResult(**{**res.__dict__, "verification": ver})
 
 
 def design_entire(
@@ -337,85 +454,85 @@ def design_entire(
     _, _, _, _, _, _, _, _, wmax_s = _scaled(pb)
     if rho is None:
         rho = _choose_rho(pb, eps, solvers, wmax_s, gamma_slack)
-    out = _entire_once(pb, float(rho), eps, solvers)
-    Kt, gamma_s, solver, status, dt, var = out
-    res = HinfResult(
-        K=_unscale_gain(Kt), gamma=_gamma_si(gamma_s), band_hz=None, rho=float(rho),
-        solver=solver, status=status, solve_s=dt, verification={},
-    )
-    ver = verify(pb, res, lmi=("entire", var, rho, eps))
-    energy_s = rho / gamma_s**2
-    ver["certified_energy_m2_per_s"] = float(energy_s * SCALES["w"] ** 2 * SCALES["t"])
-    ver["rho_consistent"] = bool(energy_s >= wmax_s)
-    return HinfResult(**{**res.__dict__, "verification": ver})
+    Kt, gamma_s, var, info = _entire_once(pb, float(rho), eps, solvers)
+    return _result(pb, "entire", Kt, gamma_s, var, info, rho, eps, None, rho / gamma_s**2)
 
 
 def _finite_once(pb: HinfProblem, band: tuple[float, float], rho: float, eps: float, solvers: tuple[str, ...]):
+    """Eq 5.27 (corrected) at fixed ρ → (K̃, γ̃, values, solve info); verified LMIs."""
     import cvxpy as cp
 
     A, B, G, C1, D1, C2, D2, fmax, wmax_s = _scaled(pb)
     n, m, p1 = 8, G.shape[1], C1.shape[0]
     w1, w2 = 2 * np.pi * band[0] * SCALES["t"], 2 * np.pi * band[1] * SCALES["t"]
     wc = 0.5 * (w1 + w2)
-    F = cp.Variable((n, n))
-    Kb = cp.Variable((1, n))
-    P1 = cp.Variable((n, n), symmetric=True)
-    # Hermitian P, Q as real symmetric + real skew-symmetric parts; the Hermitian LMI
-    # H = Hr + j·Hi < 0 is imposed through its real embedding [[Hr, −Hi], [Hi, Hr]] < 0
-    # (equivalent, and what the conic solvers take).
-    Pr = cp.Variable((n, n), symmetric=True)
-    Qr = cp.Variable((n, n), symmetric=True)
-    Pi = cp.Variable((n, n))
-    Qi = cp.Variable((n, n))
-    eta = cp.Variable(nonneg=True)
-    g = cp.Variable(nonneg=True)
-    AF = A @ F + B @ Kb
     Z = np.zeros
-    L1 = cp.bmat([
-        [-(F + F.T), AF + P1, F, G],
-        [(AF + P1).T, -P1, Z((n, n)), Z((n, m))],
-        [F.T, Z((n, n)), -P1, Z((n, m))],
-        [G.T, Z((m, n)), Z((m, n)), -eta * np.eye(m)],
-    ])
-    CF = (C1 @ F + D1 @ Kb).T
-    # X12 = P + j wc Q − Fᵀ: real part Pr − wc Qi − Fᵀ, imaginary part Pi + wc Qr.
-    X12r = Pr - wc * Qi - F.T
-    X12i = Pi + wc * Qr
-    Hr = cp.bmat([
-        [-Qr, X12r, Z((n, m)), Z((n, p1))],
-        [X12r.T, -w1 * w2 * Qr + AF + AF.T, G, CF],
-        [Z((m, n)), G.T, -g * np.eye(m), Z((m, p1))],
-        [Z((p1, n)), CF.T, Z((p1, m)), -np.eye(p1)],
-    ])
-    Hi = cp.bmat([
-        [-Qi, X12i, Z((n, m)), Z((n, p1))],
-        [-X12i.T, -w1 * w2 * Qi, Z((n, m)), Z((n, p1))],
-        [Z((m, n)), Z((m, n)), Z((m, m)), Z((m, p1))],
-        [Z((p1, n)), Z((p1, n)), Z((p1, m)), Z((p1, p1))],
-    ])
-    L2 = cp.bmat([[Hr, -Hi], [Hi, Hr]])
-    N2 = 2 * n + m + p1
-    Qe = cp.bmat([[Qr, -Qi], [Qi, Qr]])
-    cons = [
-        0.5 * (L1 + L1.T) << -eps * np.eye(3 * n + m),
-        0.5 * (L2 + L2.T) << -eps * np.eye(2 * N2),
-        0.5 * (Qe + Qe.T) >> eps * np.eye(2 * n),
-        P1 >> eps * np.eye(n),
-        Pi == -Pi.T,
-        Qi == -Qi.T,
-        # η only enters LMI1; left free it runs off to infinity and the solver loses
-        # accuracy. The cap keeps the certified energy ρ/η meaningful (scaled units).
-        eta <= 1e3,
-    ]
-    cons += _peak_lmis(C2, D2, F, Kb, P1, rho, fmax, eps)  # the force LMI is correction 6
-    prob = cp.Problem(cp.Minimize(g), cons)
-    t0 = time.perf_counter()
-    solver, status = _solve(prob, solvers)
-    dt = time.perf_counter() - t0
-    Kt = Kb.value @ np.linalg.inv(F.value)
-    var = {"F": F.value, "Kb": Kb.value, "P1": P1.value, "P": Pr.value + 1j * Pi.value, "Q": Qr.value + 1j * Qi.value,
-           "eta": eta.value, "g": g.value}
-    return Kt, float(np.sqrt(g.value)), solver, status, dt, var
+
+    def build(g_fixed):
+        F = cp.Variable((n, n))
+        Kb = cp.Variable((1, n))
+        P1 = cp.Variable((n, n), symmetric=True)
+        # Hermitian P, Q as real symmetric + real skew-symmetric parts; the Hermitian LMI
+        # H = Hr + j·Hi < 0 is imposed through its real embedding [[Hr, −Hi], [Hi, Hr]] < 0
+        # (equivalent, and what the conic solvers take).
+        Pr = cp.Variable((n, n), symmetric=True)
+        Qr = cp.Variable((n, n), symmetric=True)
+        Pi = cp.Variable((n, n))
+        Qi = cp.Variable((n, n))
+        eta = cp.Variable(nonneg=True)
+        g = cp.Variable(nonneg=True) if g_fixed is None else g_fixed  # γ̃²
+        AF = A @ F + B @ Kb
+        L1 = cp.bmat([
+            [-(F + F.T), AF + P1, F, G],
+            [(AF + P1).T, -P1, Z((n, n)), Z((n, m))],
+            [F.T, Z((n, n)), -P1, Z((n, m))],
+            [G.T, Z((m, n)), Z((m, n)), -eta * np.eye(m)],
+        ])
+        CF = (C1 @ F + D1 @ Kb).T
+        # X12 = P + j wc Q − Fᵀ: real part Pr − wc Qi − Fᵀ, imaginary part Pi + wc Qr.
+        X12r = Pr - wc * Qi - F.T
+        X12i = Pi + wc * Qr
+        Hr = cp.bmat([
+            [-Qr, X12r, Z((n, m)), Z((n, p1))],
+            [X12r.T, -w1 * w2 * Qr + AF + AF.T, G, CF],
+            [Z((m, n)), G.T, -g * np.eye(m), Z((m, p1))],
+            [Z((p1, n)), CF.T, Z((p1, m)), -np.eye(p1)],
+        ])
+        Hi = cp.bmat([
+            [-Qi, X12i, Z((n, m)), Z((n, p1))],
+            [-X12i.T, -w1 * w2 * Qi, Z((n, m)), Z((n, p1))],
+            [Z((m, n)), Z((m, n)), Z((m, m)), Z((m, p1))],
+            [Z((p1, n)), Z((p1, n)), Z((p1, m)), Z((p1, p1))],
+        ])
+        L2 = cp.bmat([[Hr, -Hi], [Hi, Hr]])
+        N2 = 2 * n + m + p1
+        Qe = cp.bmat([[Qr, -Qi], [Qi, Qr]])
+        cons = [
+            0.5 * (L1 + L1.T) << -eps * np.eye(3 * n + m),
+            0.5 * (L2 + L2.T) << -eps * np.eye(2 * N2),
+            0.5 * (Qe + Qe.T) >> eps * np.eye(2 * n),
+            P1 >> eps * np.eye(n),
+            Pi == -Pi.T,
+            Qi == -Qi.T,
+            # η only enters LMI1; left free it runs off to infinity and the solver loses
+            # accuracy. The cap keeps the certified energy ρ/η meaningful (scaled units).
+            eta <= 1e3,
+        ]
+        cons += _peak_lmis(C2, D2, F, Kb, P1, rho, fmax, eps)  # the force LMI is correction 6
+        prob = cp.Problem(cp.Minimize(g if g_fixed is None else 0), cons)
+
+        def collect() -> dict:
+            return {"F": F.value, "Kb": Kb.value, "P1": P1.value, "P": Pr.value + 1j * Pi.value,
+                    "Q": Qr.value + 1j * Qi.value, "eta": eta.value, "g": g.value if g_fixed is None else g_fixed}
+
+        return prob, collect
+
+    def check(var) -> bool:
+        return max(_lmi_eigs(pb, "finite", var, rho, band).values()) < 0
+
+    var, info = _minimise_gamma(build, check, solvers)
+    Kt = var["Kb"] @ np.linalg.inv(var["F"])
+    return Kt, float(np.sqrt(var["g"])), var, info
 
 
 def design_finite(
@@ -428,8 +545,10 @@ def design_finite(
 ) -> HinfResult:
     """Finite-frequency H∞ over ``band_hz`` by the generalised KYP lemma (Eq 5.27, corrected).
 
-    ``rho`` defaults to the entire-frequency design's consistent ρ (both designs then
-    certify their constraints for the same disturbance energy).
+    ``rho`` defaults to the entire-frequency design's ρ, so both designs' constraint
+    LMIs use the same ρ; if the finite-frequency LMIs fail there, ρ is relaxed by
+    decades (recorded). The certified energy is ρ/η (D.21), η being whatever the
+    certifying solve returned: the objective is γ alone, as in the thesis.
     """
     lo, hi = band_hz
     if not (0 < lo < hi):
@@ -439,24 +558,119 @@ def design_finite(
     err: HinfError | None = None
     for _ in range(8):  # if the finite-frequency LMIs fail at ρ, relax ρ by decades
         try:
-            Kt, gamma_s, solver, status, dt, var = _finite_once(pb, (lo, hi), rho, eps, solvers[:1])
-            if max(_lmi_eigs(pb, "finite", var, rho, (lo, hi)).values()) < 0:
-                break
-            err = HinfError("H-infinity LMIs", f"solution violates the LMIs at rho={rho:g}", "a feasible request")
+            Kt, gamma_s, var, info = _finite_once(pb, (lo, hi), rho, eps, solvers)
+            break
         except HinfError as exc:
             err = exc
         rho = rho / 10.0
     else:
         raise err if err is not None else HinfError("H-infinity LMIs", "no solution", "a feasible request")
-    res = HinfResult(
-        K=_unscale_gain(Kt), gamma=_gamma_si(gamma_s), band_hz=(lo, hi), rho=float(rho),
-        solver=solver, status=status, solve_s=dt, verification={},
-    )
-    ver = verify(pb, res, lmi=("finite", var, rho, eps))
     # D.21: the constraints hold for disturbances of energy ≤ ρ/η.
-    ver["certified_energy_m2_per_s"] = float(rho / max(float(var["eta"]), 1e-300) * SCALES["w"] ** 2 * SCALES["t"])
-    ver["rho_consistent"] = bool(rho / max(float(var["eta"]), 1e-300) >= _scaled(pb)[-1])
-    return HinfResult(**{**res.__dict__, "verification": ver})
+    return _result(pb, "finite", Kt, gamma_s, var, info, rho, eps, (lo, hi), rho / max(float(var["eta"]), 1e-300))
+
+
+@dataclass(frozen=True)
+class NormCertificate:
+    """An LMI certificate of a fixed gain's closed-loop norm (:func:`certified_norm`).
+
+    Attributes
+    ----------
+    gamma : float
+        Certified upper bound on ‖T_z1w‖∞ (``band_hz`` None) or on max σ(T_z1w(j2πf))
+        over the band [(m/s²)/(m/s)].
+    gamma_minimised : float
+        The minimising solve's γ (the certified one is at most ``relaxation`` above).
+    band_hz : tuple[float, float] or None
+    status, solver : str
+        Of the certifying solve (status always 'optimal').
+    relaxation : float
+        δ of the certifying solve (0: the minimising solve certified).
+    lmi_max_eigenvalue : float
+        Largest eigenvalue of the analysis LMIs at the certificate, numpy (scaled units).
+    """
+
+    gamma: float
+    gamma_minimised: float
+    band_hz: tuple[float, float] | None
+    status: str
+    solver: str
+    relaxation: float
+    lmi_max_eigenvalue: float
+
+
+def certified_norm(
+    pb: HinfProblem,
+    K: np.ndarray,
+    *,
+    band_hz: tuple[float, float] | None = None,
+    eps: float = 1e-7,
+    solvers: tuple[str, ...] = ("CLARABEL",),
+) -> NormCertificate:
+    """Certify the closed-loop norm of u = −K x by the KYP lemma (analysis, no synthesis).
+
+    ``band_hz`` None: the bounded-real lemma, P = Pᵀ > 0 and
+    [[ĀᵀP + PĀ, PG, C̄ᵀ], [*, −γ²I, 0], [*, *, −I]] < 0 (certifies stability too).
+    Otherwise the generalised KYP lemma of Eq 5.25–5.26 for Ā, G with
+    Θ = diag(C̄ᵀC̄, −γ²I) in its Schur form: Hermitian P, Q, Q > 0,
+    [[Tᴴ Ξ T + diag(0, −γ²I), [C̄ 0]ᵀ], [*, −I]] < 0, T = [[Ā, G], [I, 0]],
+    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]]. Both lemmas are lossless for a fixed
+    gain, so γ equals the true (band) norm up to the solver's relaxation — an
+    independent check of the frequency sweep, which can only miss a peak, never
+    overstate it. Here Ā = A − BK, C̄ = C1 − D1K.
+    """
+    import cvxpy as cp
+
+    A, B, G, C1, D1, _, _, _, _ = _scaled(pb)
+    n, m, p1 = 8, G.shape[1], C1.shape[0]
+    Kt = -np.asarray(K, float).reshape(1, -1) * SCALES["x"] / SCALES["u"]  # ũ = K̃ x̃
+    Acl, Ccl = A + B @ Kt, C1 + D1 @ Kt
+    if band_hz is not None:
+        lo, hi = band_hz
+        if not (0 < lo < hi):
+            raise InputError("band_hz", band_hz, "0 < f_low < f_high")
+        w1, w2 = 2 * np.pi * lo * SCALES["t"], 2 * np.pi * hi * SCALES["t"]
+        wc = 0.5 * (w1 + w2)
+    T = np.hstack([Acl, G])
+    E = np.hstack([np.eye(n), np.zeros((n, m))])
+    Cb = np.hstack([Ccl, np.zeros((p1, m))])
+    Jg = np.zeros((n + m, n + m))
+    Jg[n:, n:] = np.eye(m)
+
+    def lmi(P, Q, g, mod):
+        # mod: cvxpy (expressions) or numpy (re-evaluation at the solution)
+        bmat = mod.bmat if mod is not np else np.block
+        if band_hz is None:
+            PA = P @ Acl
+            L = bmat([[PA + PA.T, P @ G, Ccl.T], [G.T @ P, -g * np.eye(m), np.zeros((m, p1))],
+                          [Ccl, np.zeros((p1, m)), -np.eye(p1)]])
+            return L, [P]
+        X = P + 1j * wc * Q
+        top = -T.T @ Q @ T + T.T @ X @ E + E.T @ (X.conj().T if mod is np else X.H) @ T - w1 * w2 * (E.T @ Q @ E) - g * Jg
+        L = bmat([[top, Cb.T], [Cb, -np.eye(p1)]])
+        return L, [Q]
+
+    def build(g_fixed):
+        herm = band_hz is not None
+        P = cp.Variable((n, n), hermitian=True) if herm else cp.Variable((n, n), symmetric=True)
+        Q = cp.Variable((n, n), hermitian=True) if herm else None
+        g = cp.Variable(nonneg=True) if g_fixed is None else g_fixed
+        L, pos = lmi(P, Q, g, cp)
+        cons = [0.5 * (L + L.H) << -eps * np.eye(L.shape[0])] + [0.5 * (X + X.H) >> eps * np.eye(n) for X in pos]
+        prob = cp.Problem(cp.Minimize(g if g_fixed is None else 0), cons)
+        return prob, lambda: {"P": P.value, "Q": None if Q is None else Q.value,
+                              "g": g.value if g_fixed is None else g_fixed}
+
+    def lmax(var) -> float:
+        L, pos = lmi(var["P"], var["Q"], float(var["g"]), np)
+        e = [np.max(np.linalg.eigvalsh(0.5 * (L + L.conj().T)))] + [np.max(np.linalg.eigvalsh(-0.5 * (X + X.conj().T))) for X in pos]
+        return float(max(e))
+
+    var, info = _minimise_gamma(build, lambda v: lmax(v) < 0, solvers)
+    return NormCertificate(
+        gamma=_gamma_si(float(np.sqrt(var["g"]))), gamma_minimised=_gamma_si(info["gamma_minimised_scaled"]),
+        band_hz=None if band_hz is None else (float(band_hz[0]), float(band_hz[1])),
+        status=info["status"], solver=info["solver"], relaxation=info["relaxation"], lmi_max_eigenvalue=lmax(var),
+    )
 
 
 def hinf_norm(pb: HinfProblem, K: np.ndarray, freq_hz: np.ndarray) -> tuple[float, float]:
@@ -494,11 +708,18 @@ def _dense_grid(band: tuple[float, float] | None, poles: np.ndarray) -> np.ndarr
 
 
 def verify(pb: HinfProblem, res: HinfResult, *, lmi=None, margin: float = 0.0) -> dict:
-    """Independent checks of an H∞ design (numpy only).
+    """Independent checks of an H∞ design.
 
-    Checks: closed-loop stability; the H∞ norm (entire) or band peak (finite) from a
-    dense frequency sweep ≤ γ(1 + 1e-3); the LMIs re-evaluated at the solver's
-    variables have all eigenvalues < −margin. Raises :class:`HinfError` if any fails.
+    Checks, each of which raises :class:`HinfError` when it fails:
+
+    - the closed loop is stable;
+    - the H∞ norm (entire) or band peak (finite) from a dense frequency sweep (numpy) is
+      ≤ γ(1 + 1e-3);
+    - the LMIs re-evaluated with numpy at the solver's variables have all eigenvalues
+      < −margin;
+    - the KYP analysis of the delivered gain (:func:`certified_norm`, a second solve on
+      other LMIs) certifies a norm ≥ the sweep peak (the sweep is a lower bound, the
+      certificate an upper one: they bracket the true norm) and ≤ γ(1 + 1e-3 + δ).
     """
     K = res.K
     ev = np.linalg.eigvals(pb.A - pb.B @ K.reshape(1, -1))
@@ -518,6 +739,16 @@ def verify(pb: HinfProblem, res: HinfResult, *, lmi=None, margin: float = 0.0) -
         problems.append(f"sweep peak {peak:.6g} exceeds gamma {res.gamma:.6g}")
     if lmi is not None and max(out["lmi_max_eigenvalues"].values()) >= -margin:
         problems.append(f"an LMI is not negative definite at the solution ({out['lmi_max_eigenvalues']})")
+    if stable:
+        kyp = certified_norm(pb, K, band_hz=res.band_hz)
+        out["kyp_norm"] = kyp.gamma
+        out["kyp_norm_minimised"] = kyp.gamma_minimised
+        out["kyp_relaxation"] = kyp.relaxation
+        out["kyp_status"] = kyp.status
+        if peak > kyp.gamma:
+            problems.append(f"sweep peak {peak:.6g} above the KYP certificate {kyp.gamma:.6g}")
+        if kyp.gamma > res.gamma * (1 + 1e-3 + kyp.relaxation):
+            problems.append(f"KYP-certified norm {kyp.gamma:.6g} exceeds gamma {res.gamma:.6g}")
     out["passed"] = not problems
     if problems:
         raise HinfError("H-infinity verification", "; ".join(problems), "a certified design")
@@ -629,10 +860,13 @@ def design_record(
                        "<= certified_energy (energy-to-peak bound, V(0) = 0)",
         },
         "verification": {k: v[k] for k in ("stable", "sweep_peak", "sweep_peak_hz", "sweep_points",
-                                             "sweep_ratio_to_gamma", "passed")}
+                                             "sweep_ratio_to_gamma", "kyp_norm", "kyp_norm_minimised",
+                                             "kyp_relaxation", "kyp_status", "passed")}
                         | {"lmi_max_eigenvalues": v["lmi_max_eigenvalues"]},
         "poles": [[float(z.real), float(z.imag)] for z in ev],
-        "solver": {"name": res.solver, "status": res.status, "modeling": "cvxpy", "scales": {k: np.atleast_1d(s).tolist() for k, s in SCALES.items()}},
+        "gamma_minimised": res.gamma_minimised,
+        "solver": {"name": res.solver, "status": res.status, "phase1_status": res.phase1_status,
+                   "gamma_relaxation": res.gamma_relaxation, "modeling": "cvxpy", "scales": {k: np.atleast_1d(s).tolist() for k, s in SCALES.items()}},
         "corrections": "see linear_design/hinf.py module docstring (D1, D2, C2, Eq C.11, rho, Eq 5.27 force LMI)",
         "command": command,
         "halfcar_mj": __version__,
