@@ -1,9 +1,11 @@
 """LMI solve times of the H∞ designs (one solve each, Clarabel), in one process.
 
 ``python benchmarks/hinf.py --json`` prints
-``{"entire_solve_s": .., "finite_solve_s": .., "entire_total_s": .., "finite_total_s": ..}``:
-the final solve of each design and the whole design call (the entire-frequency ρ
-search and the verification sweeps included). Targets: entire solve < 1 s, finite < 10 s.
+``{"entire_solve_s": .., "finite_solve_s": .., "entire_total_s": .., "finite_total_s": ..,
+"finite_over_entire_total": ..}``: the certifying solve of each design (the one that ended
+'optimal') and the whole design call (the entire-frequency ρ search, the minimising and
+the certifying solves, the verification sweeps and KYP analyses included), and the
+ratio of the two totals. Targets: entire < 1 s, finite < 10 s.
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ def measure() -> dict[str, float]:
     t1 = time.perf_counter()
     f = hinf.design_finite(pb, rho=e.rho)
     t2 = time.perf_counter()
-    return {"entire_solve_s": e.solve_s, "finite_solve_s": f.solve_s, "entire_total_s": t1 - t0, "finite_total_s": t2 - t1}
+    return {"entire_solve_s": e.solve_s, "finite_solve_s": f.solve_s, "entire_total_s": t1 - t0,
+            "finite_total_s": t2 - t1, "finite_over_entire_total": (t2 - t1) / (t1 - t0)}
 
 
 def main() -> None:

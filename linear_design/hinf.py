@@ -556,13 +556,16 @@ def design_finite(
     if rho is None:
         rho = design_entire(pb, eps=eps, solvers=solvers).rho
     err: HinfError | None = None
-    for _ in range(8):  # if the finite-frequency LMIs fail at ρ, relax ρ by decades
+    # If the LMIs fail at ρ, relax ρ by decades with the first solver; the fallback
+    # solvers get one try at the requested ρ after that (SCS needs ~100 s here).
+    attempts = [(rho / 10.0**k, solvers[:1]) for k in range(8)] + ([(rho, solvers[1:])] if solvers[1:] else [])
+    for rho_k, solv in attempts:
         try:
-            Kt, gamma_s, var, info = _finite_once(pb, (lo, hi), rho, eps, solvers)
+            Kt, gamma_s, var, info = _finite_once(pb, (lo, hi), rho_k, eps, solv)
+            rho = rho_k
             break
         except HinfError as exc:
             err = exc
-        rho = rho / 10.0
     else:
         raise err if err is not None else HinfError("H-infinity LMIs", "no solution", "a feasible request")
     # D.21: the constraints hold for disturbances of energy ≤ ρ/η.

@@ -68,8 +68,9 @@ def test_finite_frequency_design_beats_entire_in_band(problem, entire, finite):
 def test_finite_frequency_infeasible_request_is_an_error(code_params):
     P = plant(code_params, speed_mps=V, coupling="physical", active=True)
     pb = hinf.problem_from_plant(P, w_max=0.35, susp_defl_max=1e-6)
-    with pytest.raises(hinf.HinfError):
-        hinf._finite_once(pb, (4.0, 8.0), 1e4, 1e-7, ("CLARABEL",))
+    # Every ρ from 1e4 down to 1e-3 is tried (Clarabel only: SCS would take minutes).
+    with pytest.raises(hinf.HinfError, match="H-infinity LMIs"):
+        hinf.design_finite(pb, rho=1e4, solvers=("CLARABEL",))
 
 
 @pytest.mark.parametrize("band", [None, (4.0, 8.0)])

@@ -45,7 +45,8 @@ def test_tiny_study_writes_report_results_and_figures(tiny_study):
         assert p.is_file() and p.stat().st_size > 5000, p
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     # Every section present and tagged.
-    for sec in ("## 1.", "## 3. Table 7.3", "## 4. Table 7.1", "## 5. Constraint", "## 6. The gap", "## 8. Findings"):
+    for sec in ("## 1.", "## 3. Table 7.3", "## 4. Table 7.1", "## 5. Constraint", "## 6. The gap", "## 8. Findings",
+                "## 10. H∞"):
         assert sec in report
     assert "**Reconstructed**" in report and "**Paper**" in report and "**Sim**" in report
 
@@ -57,6 +58,27 @@ def test_printed_passive_poles_and_k1_reproduce_table_7_3(tiny_study):
     assert poles["hinf-k1"]["max_dev"] < 5e-3
     assert not poles["lqr-ga"]["reproduces"]
     assert poles["passive"]["printed_eq_2_9_stable"] is False  # Eq 2.9's +b: unstable
+
+
+def test_hinf_section_brackets_every_norm(tiny_study):
+    # Section 10: for every stable gain the sweep peak (lower bound) is at most the KYP
+    # certificate (upper bound, solved to status optimal), and the two agree within the
+    # solver's relaxation (KYP analysis is lossless for a fixed gain).
+    h = tiny_study[1]["hinf"]
+    assert len(h["rows"]) == 8
+    for r in h["rows"]:
+        assert r["stable"], r["gain"]
+        for k in ("entire", "band"):
+            assert r[f"{k}_kyp_status"] == "optimal"
+            assert r[f"{k}_sweep"] <= r[f"{k}_kyp"] <= r[f"{k}_sweep"] * 1.012
+    # Our designs' γ are certified by 'optimal' solves and bound their own gains' norms.
+    for name, d in h["designs"].items():
+        assert d["status"] == "optimal"
+        own = next(r for r in h["rows"] if r["gain"] == name and r["coupling"] == d["coupling"])
+        assert own["band_kyp" if d["band_hz"] else "entire_kyp"] <= d["gamma"] * 1.011
+    # Figure 5.5: the printed K2 becomes better than K1 somewhere in 0.5–20 Hz.
+    fx = h["crossover"]["printed, thesis plant"]["k2_better_from_hz"]
+    assert fx is not None and 0.5 < fx < 20.0
 
 
 def test_road_reconstruction_matches_text_value():

@@ -394,19 +394,83 @@ def _findings(res) -> str:
                      "MuJoCo (contact tire) SMA departs from the linear prediction by NRMSE > 10 %: "
                      + ", ".join(f"{c} {k}" for c, k in firsts.items()) + " (Section 7); the cause is tire lift-off "
                      "(linear-tire column) and, for the switched H∞ controller, different switching instants.")
-    nosat_bad = sorted({r["controller"] for r in res["runs"] if not r.get("ok") and r["engine"] == "mujoco-physical-nosat"})
+    nosat_bad = sorted({r["controller"] for r in res["runs"] if not r.get("ok") and r["engine"] == "mujoco-physical-nosat"
+                        and not r["controller"].startswith("oracle:")})
     if nosat_bad:
-        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit, MuJoCo runs of "
-                     + ", ".join(f"`{c}`" for c in nosat_bad) + " diverged on some seeds (a deflection or travel "
-                     "beyond 0.5 m, Section 6); with the limit they complete. A one-off check (hinf-k2, seed 1, 20 s, "
-                     "outside this study) found the linear engine without the limit bounded (max |u| ≈ 4.2 kN) "
-                     "and MuJoCo with either tire diverging at t ≈ 13 s. Not yet diagnosed (candidates: a MuJoCo-only state the Kalman filter "
-                     "cannot follow, e.g. a suspension joint range or contact event).")
+        def runs_of(c, e):
+            return [r for r in res["runs"] if r["controller"] == c and r["engine"] == e and r["road"] == res["roads"][0]]
+
+        def defl(rs):
+            ok = [r for r in rs if r.get("ok")]
+            return max((max(r["max_susp_defl_front"], r["max_susp_defl_rear"]) for r in ok), default=float("nan"))
+
+        n_lim_bad = sum(not r.get("ok") for r in res["runs"] if r["engine"] == "mujoco-physical")
+        sm = res.get("estimator_slow_mode", {}).get("thesis") or {"pole": float("nan"), "tau_s": float("nan"), "states": []}
+        parts = []
+        for c in nosat_bad:
+            kf, orc = runs_of(c, "mujoco-physical-nosat"), runs_of(f"oracle:{c}", "mujoco-physical-nosat")
+            lin = runs_of(c, "linear-physical")
+            nbad = sum(not r.get("ok") for r in kf)
+            obad = sum(not r.get("ok") for r in orc)
+            parts.append(f"`{c}`: {nbad}/{len(kf)} seeds diverged with the Kalman filter, {obad}/{len(orc)} with "
+                         f"the true states (max deflection {defl(orc):.3f} m); the linear engine with the filter "
+                         f"and the limit reached {defl(lin):.3f} m")
+        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit (engine "
+                     "mujoco-physical-nosat, a deflection or travel beyond 0.5 m counts as diverged, Section 6) — "
+                     + "; ".join(parts) + ". Where the true-state runs complete, the divergence comes "
+                     "through the estimator, not the gain. Candidate mechanism (**not proven**): the Kalman "
+                     f"filter's slowest pole is {sm['pole']:.5f} per 10 ms tick (τ ≈ {sm['tau_s']:.0f} s, thesis-"
+                     f"coupling filter) with mode {', '.join(sm['states'])} — a common vertical velocity that the "
+                     "accelerometers and pitch gyro hardly observe — so a measurement bias present only in MuJoCo "
+                     "(e.g. the O(θ²) gravity projection of the body-fixed accelerometers) is integrated into a "
+                     "drifting velocity estimate, which the gain turns into force; the deflection then leaves the "
+                     "linear range of the 0.25 m struts. With the limit, "
+                     + (f"{n_lim_bad} MuJoCo (contact tire) runs diverged." if n_lim_bad else
+                        "every MuJoCo (contact tire) run completes.") + "\n")
     return "\n".join(lines) + "\n"
 
 
+def _hinf_section(res) -> str:
+    """Section 5.3: certified γ of our designs; norms, poles, crossover of the printed gains."""
+    h = res.get("hinf")
+    if not h:
+        return ""
+    drows = []
+    for name, d in h["designs"].items():
+        band = "all frequencies" if d["band_hz"] is None else f"{d['band_hz'][0]:g}–{d['band_hz'][1]:g} Hz"
+        drows.append([f"`{name}`", band, d["coupling"], _f(d["gamma"]), _f(d["gamma_minimised"]),
+                      f"{d['phase1_status']} → {d['status']}", _f(d["rho"], 3), _f(d["certified_energy_m2_per_s"], 3)])
+    nrows = []
+    for r in h["rows"]:
+        def pair(k):
+            if r[f"{k}_sweep"] is None:
+                return "unstable"
+            kyp = "–" if r[f"{k}_kyp"] is None else _f(r[f"{k}_kyp"])
+            return f"{_f(r[f'{k}_sweep'])} @ {r[f'{k}_sweep_hz']:.2f} Hz / {kyp}"
+        nrows.append([f"`{r['gain']}`", r["coupling"], pair("entire"), pair("band"),
+                      _f(r["max_re"]), _f(r["min_damping"], 3)])
+    cx = "; ".join(f"{lab}: K2 better from **{_f(c['k2_better_from_hz'], 3)} Hz** (all crossings "
+                   f"{', '.join(f'{x:.2f}' for x in c['all_hz'][:6])} Hz)" for lab, c in h["crossover"].items())
+    return ("## 10. H∞ (Section 5.3): certified γ, the printed gains' norms and poles, Figure 5.5\n\n"
+            "Our designs (`designs/`, **Sim**): γ is the LMI bound of Eq 5.24 / 5.27 (corrected, see "
+            "`linear_design/hinf.py`), certified by a solve that ended with status optimal; *minimised* is the "
+            "minimising solve's γ (the certificate is at most 0.1 % above it when that solve was inaccurate). "
+            "The constraints are certified for road-velocity energies up to the last column [m²/s].\n\n"
+            + _table(["design", "bound over", "plant coupling", "γ (Sim)", "γ minimised (Sim)", "solver status",
+                      "ρ", "certified energy"], drows)
+            + "\n\nClosed-loop ‖T_z1w‖ from road velocity [m/s] to [SMA, pitch acceleration] [m/s², rad/s²] of "
+            "each gain (**Sim**): dense-sweep peak (a lower bound) / KYP-lemma certificate of the fixed gain "
+            "(an upper bound, status optimal); the two bracket the true norm. Printed gains are **Paper** "
+            "(Table 5.2), ours from `designs/`.\n\n"
+            + _table(["gain", "plant coupling", "all frequencies: sweep @ f / KYP", "4–8 Hz: sweep @ f / KYP",
+                      "max Re(pole) [1/s]", "min damping ratio"], nrows)
+            + f"\n\nFigure 5.5 (closed-loop SMA PSD of K1 vs K2, `figures/fig5_5_crossover.png`; the road spectrum "
+            f"cancels in the comparison): {cx}. Thesis: 4–4.5 Hz (Section 5.3; 3 Hz used for switching, "
+            "Section 7.2.2; **Paper**).\n")
+
+
 def _render_extra(res: dict) -> str:
-    return _nonlinear_tuning_section(res)
+    return _nonlinear_tuning_section(res) + _hinf_section(res)
 
 
 def render(res: dict) -> str:

@@ -259,6 +259,83 @@ def poles_table(prm=None) -> list[dict]:
     return rows
 
 
+def hinf_table(prm=None, road: str = "iso:B") -> dict:
+    """Section 5.3 checks: certified norms, poles and the Figure 5.5 crossover of K1/K2.
+
+    For the printed gains (Table 5.2) and ours (designs/), on the thesis and the physical
+    plant: the entire-frequency norm and the 4–8 Hz peak of T_z1w, each from a dense
+    frequency sweep (a lower bound) and from the KYP lemma applied to the fixed gain
+    (an LMI upper bound solved to status 'optimal'); the slowest pole and the least
+    damping; and where K2's SMA PSD first drops below K1's.
+    """
+    from linear_design import analysis, hinf, thesis
+    from linear_design.controllers import DESIGNS_DIR, resolve
+    from linear_design.plant import plant
+    from linear_design.switching import crossover_frequency
+
+    prm = prm or params_mod.named("thesis_code")
+    spec = road_mod.parse_spec(road).iso_spectrum()
+    gains = {"thesis-hinf-k1": thesis.gain("hinf-k1"), "thesis-hinf-k2": thesis.gain("hinf-k2"),
+             "hinf-k1": resolve("hinf-k1").K, "hinf-k2": resolve("hinf-k2").K}
+    designs = {}
+    for name in ("hinf-k1", "hinf-k2"):
+        d = json.loads((DESIGNS_DIR / f"{name}.json").read_text())
+        designs[name] = {"gamma": d["gamma"], "gamma_minimised": d.get("gamma_minimised"), "band_hz": d["band_hz"],
+                         "coupling": d["coupling"], "status": d["solver"]["status"],
+                         "phase1_status": d["solver"].get("phase1_status"), "rho": d["constraints"]["rho"],
+                         "certified_energy_m2_per_s": d["constraints"]["certified_energy_m2_per_s"]}
+    rows = []
+    for coupling in ("thesis", "physical"):
+        P = plant(prm, speed_mps=SPEED_MPS, coupling=coupling, active=True)
+        pb = hinf.problem_from_plant(P, w_max=1.0)  # w_max plays no part in a norm
+        for name, K in gains.items():
+            ev = analysis.poles(P, K)
+            row = {"gain": name, "coupling": coupling, "stable": bool(np.all(ev.real < 0)),
+                   "max_re": float(np.max(ev.real)),
+                   "min_damping": float(np.min(-ev.real / np.maximum(np.abs(ev), 1e-300)))}
+            for key, band in (("entire", None), ("band", (4.0, 8.0))):
+                f = np.geomspace(1e-3, 1e3, 40001) if band is None else np.linspace(*band, 20001)
+                row[f"{key}_sweep"], row[f"{key}_sweep_hz"] = hinf.hinf_norm(pb, K, f) if row["stable"] else (None, None)
+                row[f"{key}_kyp"] = row[f"{key}_kyp_status"] = None
+                if row["stable"]:
+                    try:
+                        c = hinf.certified_norm(pb, K, band_hz=band)
+                        row[f"{key}_kyp"], row[f"{key}_kyp_status"] = c.gamma, c.status
+                    except hinf.HinfError as exc:
+                        row[f"{key}_kyp_status"] = f"failed: {exc}"
+            rows.append(row)
+    crossings = {}
+    for lab, k1, k2, coupling in (("printed, thesis plant", "thesis-hinf-k1", "thesis-hinf-k2", "thesis"),
+                                  ("ours, physical plant", "hinf-k1", "hinf-k2", "physical")):
+        P = plant(prm, speed_mps=SPEED_MPS, coupling=coupling, active=True)
+        cr = crossover_frequency(P, gains[k1], gains[k2], spec)
+        up = [c.freq_hz for c in cr if c.k2_better_above]
+        crossings[lab] = {"k2_better_from_hz": up[0] if up else None, "all_hz": [c.freq_hz for c in cr]}
+    return {"rows": rows, "designs": designs, "crossover": crossings, "road": road}
+
+
+def estimator_slow_mode(prm=None) -> dict:
+    """The slowest pole of the Kalman filter the runtime controllers use, and its mode.
+
+    Steady-state estimator dynamics (I − LC)A_d at 10 ms on each coupling's plant: the
+    pole of largest modulus, its time constant and its (right) eigenvector normalised
+    to a largest entry of 1, with the states that carry it (|entry| > 0.5).
+    """
+    from linear_design import kalman
+    from linear_design.plant import plant
+
+    prm = prm or params_mod.named("thesis_code")
+    out = {}
+    for coupling in ("thesis", "physical"):
+        d = kalman.design(plant(prm, speed_mps=SPEED_MPS, coupling=coupling, active=True), dt=CONTROL_DT)
+        ev, V = np.linalg.eig((np.eye(8) - d.L @ d.C) @ d.Ad)
+        i = int(np.argmax(np.abs(ev)))
+        v = np.real(V[:, i] / V[np.argmax(np.abs(V[:, i])), i])
+        out[coupling] = {"pole": float(np.abs(ev[i])), "tau_s": float(-CONTROL_DT / np.log(np.abs(ev[i]))),
+                         "mode": v.tolist(), "states": [f"x{k + 1}" for k in np.flatnonzero(np.abs(v) > 0.5)]}
+    return out
+
+
 def linearization_check(prm=None) -> dict:
     """Lead 3: what the MuJoCo linearisation says about the V_x·θ̇ term."""
     from halfcar_mj.linearize import linearize
@@ -341,6 +418,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
                 if not c.startswith("passive"):
                     decomp_jobs.append((f"oracle:{c}", "mujoco-physical", road, s))
                     decomp_jobs.append((f"oracle:{c}", "linear-physical", road, s))
+                    # Without the motor limit and with true states: tells a divergence the
+                    # estimator causes from one the controller causes (report finding 9).
+                    decomp_jobs.append((f"oracle:{c}", "mujoco-physical-nosat", road, s))
                 if c in ("lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2") or c in PRINTED[:4]:
                     decomp_jobs.append((c, "linear-physical-continuous", road, s))
                 for e in ("linear-thesis", "linear-physical", "mujoco-physical"):
@@ -385,7 +465,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
             "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
             "runs": runs, "aggregates": agg, "sweep": sweep,
-            "poles": poles_table(), "linearization": linearization_check(),
+            "poles": poles_table(), "linearization": linearization_check(), "hinf": hinf_table(road=road),
+            "estimator_slow_mode": estimator_slow_mode(),
             "kalman": kalman_tables(mode, road) if mode.kalman else [],
         }
         from validation import report
