@@ -409,24 +409,27 @@ def _findings(res) -> str:
         parts = []
         for c in nosat_bad:
             kf, orc = runs_of(c, "mujoco-physical-nosat"), runs_of(f"oracle:{c}", "mujoco-physical-nosat")
-            lin = runs_of(c, "linear-physical")
+            lin = runs_of(c, "linear-physical-nosat")
             nbad = sum(not r.get("ok") for r in kf)
             obad = sum(not r.get("ok") for r in orc)
             parts.append(f"`{c}`: {nbad}/{len(kf)} seeds diverged with the Kalman filter, {obad}/{len(orc)} with "
-                         f"the true states (max deflection {defl(orc):.3f} m); the linear engine with the filter "
-                         f"and the limit reached {defl(lin):.3f} m")
-        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit (engine "
-                     "mujoco-physical-nosat, a deflection or travel beyond 0.5 m counts as diverged, Section 6) — "
-                     + "; ".join(parts) + ". Where the true-state runs complete, the divergence comes "
-                     "through the estimator, not the gain. Candidate mechanism (**not proven**): the Kalman "
-                     f"filter's slowest pole is {sm['pole']:.5f} per 10 ms tick (τ ≈ {sm['tau_s']:.0f} s, thesis-"
-                     f"coupling filter) with mode {', '.join(sm['states'])} — a common vertical velocity that the "
-                     "accelerometers and pitch gyro hardly observe — so a measurement bias present only in MuJoCo "
-                     "(e.g. the O(θ²) gravity projection of the body-fixed accelerometers) is integrated into a "
-                     "drifting velocity estimate, which the gain turns into force; the deflection then leaves the "
-                     "linear range of the 0.25 m struts. With the limit, "
-                     + (f"{n_lim_bad} MuJoCo (contact tire) runs diverged." if n_lim_bad else
-                        "every MuJoCo (contact tire) run completes.") + "\n")
+                         f"the true states (max deflection {defl(orc):.3f} m); the *linear* engine without the limit, "
+                         f"with the filter, reached {defl(lin):.3f} m ({sum(not r.get('ok') for r in lin)} diverged)")
+        slow = {r["gain"]: r["max_re"] for r in (res.get("hinf") or {}).get("rows", []) if r["coupling"] == "physical"}
+        # a switched controller is judged by both of its gains
+        gains = {g for c in nosat_bad for g in ((c[:-6] + "k1", c[:-6] + "k2") if c.endswith("switch") else (c,))}
+        slow_txt = ", ".join(f"`{g}` {v:.3f} 1/s" for g, v in sorted(slow.items()) if g in gains)
+        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit (engines *-nosat; a "
+                     "deflection or travel beyond 0.5 m counts as diverged, Section 6) — " + "; ".join(parts) + ". "
+                     "So the large, slow excursion of the rear deflection is a property of the sampled loop of gain "
+                     "and Kalman filter — it appears in the linear engine too, and not with true states — and "
+                     "MuJoCo diverges where it carries the struts (spatial tendons, `halfcar_mj/model.py`) out of their linear range (the linear "
+                     "model has no such limit). Slow dynamics of that loop (**Sim**): the filter's slowest pole "
+                     f"{sm['pole']:.5f} per 10 ms tick (τ ≈ {sm['tau_s']:.0f} s; mode {', '.join(sm['states'])}, a "
+                     "common vertical velocity the accelerometers and pitch gyro hardly observe) and the gain's "
+                     f"slowest closed-loop pole (max Re, physical plant: {slow_txt or 'see Section 10'}). With the "
+                     "limit, " + (f"{n_lim_bad} MuJoCo (contact tire) runs diverged." if n_lim_bad else
+                                  "every MuJoCo (contact tire) run completes.") + "\n")
     return "\n".join(lines) + "\n"
 
 

@@ -18,7 +18,7 @@ mujoco-thesis      mujoco    thesis    linear     thesis' heave term in MuJoCo
 =================  ========  ========  =========  =========================
 
 plus, for the gap decomposition, ``mujoco-physical-lintire`` (linear tire) and
-``mujoco-physical-nosat`` (motor limit 1e6 N), and ``linear-physical-continuous``
+``mujoco-physical-nosat`` / ``linear-physical-nosat`` (motor limit 1e6 N), and ``linear-physical-continuous``
 (u = −K x with true states folded into the continuous dynamics, no sampling).
 """
 
@@ -56,6 +56,7 @@ ENGINES: dict[str, tuple[str, str, str, float | None]] = {
     "mujoco-thesis": ("mujoco", "thesis", "linear", None),
     "mujoco-physical-lintire": ("mujoco", "physical", "linear", None),
     "mujoco-physical-nosat": ("mujoco", "physical", "contact", 1e6),
+    "linear-physical-nosat": ("linear", "physical", "linear", 1e6),
     "linear-physical-continuous": ("continuous", "physical", "linear", None),
 }
 MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis")
@@ -413,7 +414,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
         decomp_jobs = []
         for c in mode.decomp_controllers:
             for s in seeds:
-                for e in ("mujoco-physical-lintire", "mujoco-physical-nosat"):
+                for e in ("mujoco-physical-lintire", "mujoco-physical-nosat", "linear-physical-nosat"):
                     decomp_jobs.append((c, e, road, s))
                 if not c.startswith("passive"):
                     decomp_jobs.append((f"oracle:{c}", "mujoco-physical", road, s))
