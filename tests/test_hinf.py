@@ -137,3 +137,22 @@ def test_committed_hinf_designs_reverify(name):
     c = hinf.certified_norm(pb, K, band_hz=None if band is None else tuple(band))
     assert peak <= c.gamma <= d["gamma"] * (1 + 1e-3 + c.relaxation)
     assert d["command"].startswith(f"halfcar-mj design {name}")
+
+
+@pytest.mark.parametrize("coupling", ["physical", "thesis"])
+def test_both_designs_certify_on_the_table_parameter_set(coupling):
+    # Table 2.1's parameters (the other set): both designs end with an 'optimal'
+    # certifying solve whose gain's KYP norm is within the certificate. Measured for
+    # the finite-frequency design: γ 10.4 (physical), 4.82–5.99 (thesis, 20–80 km/h),
+    # relaxation 1e-3 in every one of 24 combinations tried (set, coupling,
+    # 20/40/80 km/h, iso:B/iso:D).
+    from halfcar_mj.params import named
+
+    P = plant(named("thesis_table"), speed_mps=V, coupling=coupling, active=True)
+    pb = hinf.problem_from_plant(P, w_max=0.35)
+    e = hinf.design_entire(pb)
+    f = hinf.design_finite(pb, rho=e.rho)
+    for r in (e, f):
+        v = r.verification
+        assert r.status == "optimal" and v["passed"]
+        assert v["sweep_peak"] <= v["kyp_norm"] <= r.gamma * (1 + 1e-3 + v["kyp_relaxation"])
