@@ -460,7 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--engine", default="mujoco", help="mujoco (default) | linear")
     _add_common(sp)
     sp.add_argument("--controller", default="passive",
-                    help="passive | thesis-lqr-ga|thesis-lqr-gd|thesis-hinf-k1|thesis-hinf-k2 | lqr-ga|lqr-gd (designs/) | FILE.json; prefix oracle: for true states")
+                    help="passive | thesis-lqr-ga|thesis-lqr-gd|thesis-hinf-k1|thesis-hinf-k2|thesis-hinf-switch (printed gains) | "
+                         "lqr-ga|lqr-gd|lqr-ga-mujoco|hinf-k1|hinf-k2|hinf-switch|smc (designs/) | FILE.json; "
+                         "prefix oracle: for true states")
     sp.add_argument("--road", default="iso:C", help="iso:C[:seed=N] | bump:height=H,length=L | sine:amplitude=A,wavelength=W | file:PATH.csv | flat")
     sp.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
