@@ -473,7 +473,7 @@ def _hinf_section(res) -> str:
 
 
 def _render_extra(res: dict) -> str:
-    return _nonlinear_tuning_section(res) + _hinf_section(res)
+    return _nonlinear_tuning_section(res) + "\n" + _hinf_section(res)
 
 
 def render(res: dict) -> str:
