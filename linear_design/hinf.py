@@ -39,8 +39,9 @@ and time divided by typical magnitudes, :data:`SCALES`): in SI the entries span 
 decades and Clarabel fails (``DESIGN.md``). γ is minimised in two phases
 (:func:`_minimise_gamma`): the minimising solve, then — when that one did not end with
 status 'optimal' and verified LMIs, which is the rule for the GKYP LMIs of Eq 5.27,
-degenerate at their optimum — the feasibility problem at γ relaxed by 0.1 %, which
-ends 'optimal'. Only an 'optimal' solve is ever a certificate.
+degenerate at their optimum — the feasibility problem at γ relaxed by 0.1 % (1 % as the
+last try), which has ended 'optimal' in every case measured. Only an 'optimal' solve
+whose LMIs verify with numpy is ever a certificate.
 
 Every result is verified independently (:func:`verify`): the LMIs re-evaluated with
 numpy at the solution must have all eigenvalues below −margin, the closed loop must be
@@ -231,10 +232,12 @@ class HinfResult:
     gamma_relaxation: float = 0.0
 
 
-def _scaled(pb: HinfProblem):
+def _scaled(pb: HinfProblem, ts: float | None = None):
+    """The problem in scaled units (:data:`SCALES`; time unit ``ts``, default SCALES["t"])."""
     S = np.diag(SCALES["x"])
     Si = np.diag(1.0 / SCALES["x"])
-    su, sw, ts = SCALES["u"], SCALES["w"], SCALES["t"]
+    su, sw = SCALES["u"], SCALES["w"]
+    ts = SCALES["t"] if ts is None else float(ts)
     sz = np.diag(1.0 / SCALES["z1"])
     # Time in units of ts: d/dt̃ = ts d/dt scales A, B, G; outputs are algebraic. The
     # transfer function is only re-parametrised in frequency (same norm); energies of w
@@ -273,8 +276,8 @@ def _solve(prob, solvers: tuple[str, ...], *, accept_inaccurate: bool = False) -
     for name in solvers:
         try:
             with warnings.catch_warnings():
-                if accept_inaccurate:  # the inaccurate answer is handled (phase 2), not a user's concern
-                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                # the status is handled here (refused, or phase 2 of _minimise_gamma)
+                warnings.filterwarnings("ignore", message="Solution may be inaccurate")
                 prob.solve(solver=getattr(cp, name))
         except cp.error.SolverError as exc:  # try the next solver
             last = f"{name}: {exc}"
@@ -290,7 +293,7 @@ def _solve(prob, solvers: tuple[str, ...], *, accept_inaccurate: bool = False) -
 GAMMA_RELAXATION = (1e-3, 1e-2)
 
 
-def _minimise_gamma(build, check, solvers: tuple[str, ...]) -> tuple[dict, dict]:
+def _minimise_gamma(build, check, solvers: tuple[str, ...], *, g_floor: float | None = None) -> tuple[dict, dict]:
     """Minimise γ̃² over an LMI set and return a solution solved to status 'optimal'.
 
     Interior-point solvers approach the optimum of these problems on the boundary of
@@ -298,12 +301,13 @@ def _minimise_gamma(build, check, solvers: tuple[str, ...]) -> tuple[dict, dict]
     eigenvalue pair of Q goes to 0 and η is not unique, and Clarabel stops one step
     short of its tolerance ('optimal_inaccurate', AlmostSolved, at a relative gap of
     ~3e-5) whatever its settings. So γ is found in two phases, as LMI-Lab-style
-    bisection does: (1) minimise γ̃² (this answer may be inaccurate and is only a
-    starting value); (2) if phase 1 did not end 'optimal' with verified LMIs, solve the
-    *feasibility* problem with γ fixed at γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION`:
-    strictly feasible, it ends 'optimal', and its solution is the certificate. The
-    certified γ is then at most 0.1 % (δ = 1e-3) above the minimised one; both are
-    recorded.
+    bisection does: (1) minimise γ̃² — this answer may be inaccurate (off in either
+    direction) and is only a starting value, never a certificate; (2) if phase 1 did
+    not end 'optimal' with verified LMIs, solve the *feasibility* problem with γ fixed
+    at γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION` in turn, and take the first solve
+    that ends 'optimal' with verified LMIs. That has been every case measured here
+    with δ = 1e-3 (see tests); the certified γ is then 0.1 % (at most 1 %) above γ₁.
+    Both γ and γ₁ are recorded.
 
     Parameters
     ----------
@@ -313,27 +317,39 @@ def _minimise_gamma(build, check, solvers: tuple[str, ...]) -> tuple[dict, dict]
         otherwise g is the constant ``g_fixed`` and the objective is 0.
     check : callable
         ``check(values)`` → True when the LMIs re-evaluated with numpy hold strictly.
+    g_floor : float, optional
+        A known lower bound on g (the squared sweep peak, for an analysis): phase 2
+        starts from max(g₁, g_floor), and from g_floor when phase 1 fails outright.
 
     Returns
     -------
     values : dict
         The certified solution's values.
     info : dict
-        solver, status, solve_s (the certifying solve), gamma_minimised_scaled,
-        phase1_status, relaxation (δ, 0 when phase 1 certified).
+        solver, status, solve_s (the certifying solve), gamma_minimised_scaled (√g₁,
+        NaN when phase 1 failed), phase1_status, relaxation (δ, 0 when phase 1
+        certified).
     """
     prob, collect = build(None)
     t0 = time.perf_counter()
-    name, status = _solve(prob, solvers, accept_inaccurate=True)
-    dt = time.perf_counter() - t0
-    var = collect()
-    g1 = float(var["g"])
+    try:
+        name, status = _solve(prob, solvers, accept_inaccurate=True)
+    except HinfError as exc:
+        if g_floor is None:
+            raise
+        g1, status = float("nan"), f"failed ({exc})"
+    else:
+        dt = time.perf_counter() - t0
+        var = collect()
+        g1 = float(var["g"])
+        if status == "optimal" and check(var):
+            return var, {"gamma_minimised_scaled": float(np.sqrt(g1)), "phase1_status": status, "solver": name,
+                         "status": status, "solve_s": dt, "relaxation": 0.0}
     info = {"gamma_minimised_scaled": float(np.sqrt(g1)), "phase1_status": status}
-    if status == "optimal" and check(var):
-        return var, info | {"solver": name, "status": status, "solve_s": dt, "relaxation": 0.0}
+    g_base = g1 if g_floor is None else float(np.nanmax([g1, g_floor]))
     last = f"phase 1 ended {status!r}" + ("" if status != "optimal" else " with an LMI violated")
     for d in GAMMA_RELAXATION:
-        prob, collect = build(g1 * (1.0 + d) ** 2)
+        prob, collect = build(g_base * (1.0 + d) ** 2)
         t0 = time.perf_counter()
         try:
             name, status = _solve(prob, solvers)
@@ -616,23 +632,43 @@ def certified_norm(
     Otherwise the generalised KYP lemma of Eq 5.25–5.26 for Ā, G with
     Θ = diag(C̄ᵀC̄, −γ²I) in its Schur form: Hermitian P, Q, Q > 0,
     [[Tᴴ Ξ T + diag(0, −γ²I), [C̄ 0]ᵀ], [*, −I]] < 0, T = [[Ā, G], [I, 0]],
-    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]]. Both lemmas are lossless for a fixed
-    gain, so γ equals the true (band) norm up to the solver's relaxation — an
-    independent check of the frequency sweep, which can only miss a peak, never
-    overstate it. Here Ā = A − BK, C̄ = C1 − D1K.
+    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]]. Here Ā = A − BK, C̄ = C1 − D1K. The
+    band lemma says nothing about stability (check it separately, as :func:`verify`
+    does); it holds for an unstable loop too, whose bounded-real LMI is infeasible.
+
+    Both lemmas are lossless for a fixed gain, so the certified γ is the true (band)
+    norm times (1 + δ) for the relaxation δ of :func:`_minimise_gamma`, as far as the
+    minimising solve's γ₁ is accurate; the certifying solve starts from the dense
+    sweep's peak where γ₁ is below it (or the minimising solve fails). A certificate is
+    an upper bound, the sweep a lower one (it can miss a peak, never overstate it):
+    together they bracket the norm. Measured for the printed and our K1, K2 on both
+    plants, all frequencies and the bands 0.3–0.6, 1–1.3, 4–8, 10–20, 20–60 and
+    50–200 Hz: certificate / sweep peak 1.0000–1.0100 (55 cases). A band three decades
+    below the wheel-hop modes (0.01–0.05 Hz) is too ill-conditioned in any time unit
+    and raises :class:`HinfError`, like any request that cannot be certified.
     """
     import cvxpy as cp
 
-    A, B, G, C1, D1, _, _, _, _ = _scaled(pb)
-    n, m, p1 = 8, G.shape[1], C1.shape[0]
-    Kt = -np.asarray(K, float).reshape(1, -1) * SCALES["x"] / SCALES["u"]  # ũ = K̃ x̃
-    Acl, Ccl = A + B @ Kt, C1 + D1 @ Kt
+    ts = SCALES["t"]
     if band_hz is not None:
         lo, hi = band_hz
         if not (0 < lo < hi):
             raise InputError("band_hz", band_hz, "0 < f_low < f_high")
-        w1, w2 = 2 * np.pi * lo * SCALES["t"], 2 * np.pi * hi * SCALES["t"]
+        # Time unit at the band's geometric centre: ω₁ω₂ = 1 and ω_c = O(1) in the LMI,
+        # which a fixed unit cannot give for every band (at 0.01–0.05 Hz with the 5 Hz
+        # unit ω₁ω₂ ≈ 2e-5 and the solves fail).
+        ts = 1.0 / (2 * np.pi * np.sqrt(lo * hi))
+        w1, w2 = 2 * np.pi * lo * ts, 2 * np.pi * hi * ts
         wc = 0.5 * (w1 + w2)
+    A, B, G, C1, D1, _, _, _, _ = _scaled(pb, ts)
+    n, m, p1 = 8, G.shape[1], C1.shape[0]
+    Kt = -np.asarray(K, float).reshape(1, -1) * SCALES["x"] / SCALES["u"]  # ũ = K̃ x̃
+    Acl, Ccl = A + B @ Kt, C1 + D1 @ Kt
+    # The sweep peak is a lower bound on the norm: where the minimising solve is
+    # inaccurate (or fails), the certifying solve starts from it.
+    ev = np.linalg.eigvals(pb.A - pb.B @ np.asarray(K, float).reshape(1, -1))
+    peak, _ = hinf_norm(pb, K, _dense_grid(band_hz, ev))
+    g_floor = (peak * SCALES["w"] / np.max(SCALES["z1"])) ** 2
     T = np.hstack([Acl, G])
     E = np.hstack([np.eye(n), np.zeros((n, m))])
     Cb = np.hstack([Ccl, np.zeros((p1, m))])
@@ -668,7 +704,7 @@ def certified_norm(
         e = [np.max(np.linalg.eigvalsh(0.5 * (L + L.conj().T)))] + [np.max(np.linalg.eigvalsh(-0.5 * (X + X.conj().T))) for X in pos]
         return float(max(e))
 
-    var, info = _minimise_gamma(build, lambda v: lmax(v) < 0, solvers)
+    var, info = _minimise_gamma(build, lambda v: lmax(v) < 0, solvers, g_floor=g_floor)
     return NormCertificate(
         gamma=_gamma_si(float(np.sqrt(var["g"]))), gamma_minimised=_gamma_si(info["gamma_minimised_scaled"]),
         band_hz=None if band_hz is None else (float(band_hz[0]), float(band_hz[1])),
@@ -718,8 +754,8 @@ def verify(pb: HinfProblem, res: HinfResult, *, lmi=None, margin: float = 0.0) -
     - the closed loop is stable;
     - the H∞ norm (entire) or band peak (finite) from a dense frequency sweep (numpy) is
       ≤ γ(1 + 1e-3);
-    - the LMIs re-evaluated with numpy at the solver's variables have all eigenvalues
-      < −margin;
+    - with ``lmi`` given (the designs pass their solution): the LMIs re-evaluated with
+      numpy at the solver's variables have all eigenvalues < −margin;
     - the KYP analysis of the delivered gain (:func:`certified_norm`, a second solve on
       other LMIs) certifies a norm ≥ the sweep peak (the sweep is a lower bound, the
       certificate an upper one: they bracket the true norm) and ≤ γ(1 + 1e-3 + δ).

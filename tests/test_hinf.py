@@ -156,3 +156,18 @@ def test_both_designs_certify_on_the_table_parameter_set(coupling):
         v = r.verification
         assert r.status == "optimal" and v["passed"]
         assert v["sweep_peak"] <= v["kyp_norm"] <= r.gamma * (1 + 1e-3 + v["kyp_relaxation"])
+
+
+def test_kyp_certificate_starts_from_the_sweep_when_the_minimising_solve_falls_short(code_params):
+    # Printed K1 on the physical plant over 1.0–1.3 Hz, the band that holds its global
+    # peak (21.8 at 1.13 Hz): the minimising GKYP solve does not certify there, so the
+    # certifying solve starts from the sweep peak (a lower bound) and must still end
+    # 'optimal' within the largest relaxation of it.
+    P = plant(code_params, speed_mps=V, coupling="physical", active=True)
+    pb = hinf.problem_from_plant(P, w_max=0.35)
+    K = thesis.gain("hinf-k1")
+    peak, _ = hinf.hinf_norm(pb, K, np.geomspace(1.0, 1.3, 100001))
+    c = hinf.certified_norm(pb, K, band_hz=(1.0, 1.3))
+    assert c.status == "optimal" and c.lmi_max_eigenvalue < 0
+    assert peak <= c.gamma <= peak * (1 + max(hinf.GAMMA_RELAXATION)) * (1 + 1e-12)
+
