@@ -624,6 +624,7 @@ def certified_norm(
     band_hz: tuple[float, float] | None = None,
     eps: float = 1e-7,
     solvers: tuple[str, ...] = ("CLARABEL",),
+    sweep_peak: float | None = None,
 ) -> NormCertificate:
     """Certify the closed-loop norm of u = −K x by the KYP lemma (analysis, no synthesis).
 
@@ -641,7 +642,9 @@ def certified_norm(
     minimising solve's γ₁ is accurate; the certifying solve starts from the dense
     sweep's peak where γ₁ is below it (or the minimising solve fails). A certificate is
     an upper bound, the sweep a lower one (it can miss a peak, never overstate it):
-    together they bracket the norm. Measured for the printed and our K1, K2 on both
+    together they bracket the norm. ``sweep_peak``: that peak over :func:`_dense_grid`
+    [(m/s²)/(m/s)] if the caller has it (:func:`verify` does); computed otherwise.
+    Measured for the printed and our K1, K2 on both
     plants, all frequencies and the bands 0.3–0.6, 1–1.3, 4–8, 10–20, 20–60 and
     50–200 Hz: certificate / sweep peak 1.0000–1.0100 (55 cases). A band three decades
     below the wheel-hop modes (0.01–0.05 Hz) is too ill-conditioned in any time unit
@@ -666,8 +669,10 @@ def certified_norm(
     Acl, Ccl = A + B @ Kt, C1 + D1 @ Kt
     # The sweep peak is a lower bound on the norm: where the minimising solve is
     # inaccurate (or fails), the certifying solve starts from it.
-    ev = np.linalg.eigvals(pb.A - pb.B @ np.asarray(K, float).reshape(1, -1))
-    peak, _ = hinf_norm(pb, K, _dense_grid(band_hz, ev))
+    if sweep_peak is None:
+        ev = np.linalg.eigvals(pb.A - pb.B @ np.asarray(K, float).reshape(1, -1))
+        sweep_peak, _ = hinf_norm(pb, K, _dense_grid(band_hz, ev))
+    peak = float(sweep_peak)
     g_floor = (peak * SCALES["w"] / np.max(SCALES["z1"])) ** 2
     T = np.hstack([Acl, G])
     E = np.hstack([np.eye(n), np.zeros((n, m))])
@@ -779,7 +784,7 @@ def verify(pb: HinfProblem, res: HinfResult, *, lmi=None, margin: float = 0.0) -
     if lmi is not None and max(out["lmi_max_eigenvalues"].values()) >= -margin:
         problems.append(f"an LMI is not negative definite at the solution ({out['lmi_max_eigenvalues']})")
     if stable:
-        kyp = certified_norm(pb, K, band_hz=res.band_hz)
+        kyp = certified_norm(pb, K, band_hz=res.band_hz, sweep_peak=peak)
         out["kyp_norm"] = kyp.gamma
         out["kyp_norm_minimised"] = kyp.gamma_minimised
         out["kyp_relaxation"] = kyp.relaxation

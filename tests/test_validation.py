@@ -9,7 +9,7 @@ import re
 import numpy as np
 import pytest
 
-from linear_design import thesis
+from linear_design import hinf, thesis
 from validation import study, thesis_road
 
 
@@ -75,7 +75,7 @@ def test_hinf_section_brackets_every_norm(tiny_study):
     for name, d in h["designs"].items():
         assert d["status"] == "optimal"
         own = next(r for r in h["rows"] if r["gain"] == name and r["coupling"] == d["coupling"])
-        assert own["band_kyp" if d["band_hz"] else "entire_kyp"] <= d["gamma"] * 1.011
+        assert own["band_kyp" if d["band_hz"] else "entire_kyp"] <= d["gamma"] * (1 + 1e-3 + max(hinf.GAMMA_RELAXATION))
     # Figure 5.5: the printed K2 becomes better than K1 somewhere in 0.5–20 Hz.
     fx = h["crossover"]["printed, thesis plant"]["k2_better_from_hz"]
     assert fx is not None and 0.5 < fx < 20.0

@@ -270,7 +270,7 @@ def hinf_table(prm=None, road: str = "iso:B") -> dict:
     damping; and where K2's SMA PSD first drops below K1's.
     """
     from linear_design import analysis, hinf, thesis
-    from linear_design.controllers import DESIGNS_DIR, resolve
+    from linear_design.controllers import DESIGNS_DIR, load_design, resolve
     from linear_design.plant import plant
     from linear_design.switching import crossover_frequency
 
@@ -280,7 +280,7 @@ def hinf_table(prm=None, road: str = "iso:B") -> dict:
              "hinf-k1": resolve("hinf-k1").K, "hinf-k2": resolve("hinf-k2").K}
     designs = {}
     for name in ("hinf-k1", "hinf-k2"):
-        d = json.loads((DESIGNS_DIR / f"{name}.json").read_text())
+        d = load_design(DESIGNS_DIR / f"{name}.json")
         designs[name] = {"gamma": d["gamma"], "gamma_minimised": d.get("gamma_minimised"), "band_hz": d["band_hz"],
                          "coupling": d["coupling"], "status": d["solver"]["status"],
                          "phase1_status": d["solver"].get("phase1_status"), "rho": d["constraints"]["rho"],
