@@ -250,5 +250,6 @@ def run_batch(
         series.append(RunSeries(
             t=t_log, z0f=z0_ticks[b, :, 0], z0r=z0_ticks[b, :, 1], x=lg.x, sma=lg.sma, u_cmd=u_cmd[b], u=lg.u,
             tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1], bilateral_tire=car.options.tire == "linear",
+            extra=lg.body,
         ))
     return BatchResult(series=series, y_meas=y_meas, steps=n_steps)

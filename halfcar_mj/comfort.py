@@ -53,6 +53,12 @@ __all__ = [
     "wk_coefficients",
     "wk_transfer_function",
     "wk_magnitude",
+    "we_magnitude",
+    "wk_section_polynomials",
+    "WE_PARAMS",
+    "SEAT_FACTOR_Z",
+    "SEAT_FACTOR_PITCH",
+    "vibration_total_value",
     "wk_sos",
     "wk_filter",
     "weighted_rms",
@@ -99,14 +105,22 @@ class WeightingParams:
     f3: float
     f4: float
     q4: float
-    f5: float
-    q5: float
-    f6: float
-    q6: float
+    f5: float | None
+    q5: float | None
+    f6: float | None
+    q6: float | None
 
 
 #: W_k (vertical, seated) row of thesis Table 4.1 = ISO 2631-1:1997 Table A.1.
 WK_PARAMS = WeightingParams(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
+#: W_e (rotational, seated: roll, pitch, yaw) row of ISO 2631-1:1997 Table A.2 (the same
+#: as BS 6841:1987's W_e): band limits 0.4-100 Hz, a-v transition f3 = f4 = 1 Hz,
+#: Q4 = 0.63, no upward step.
+WE_PARAMS = WeightingParams(f1=0.4, f2=100.0, f3=1.0, f4=1.0, q4=0.63, f5=None, q5=None, f6=None, q6=None)
+#: ISO 2631-1:1997 §8.2.3 multiplying factors for comfort, seated, seat surface:
+#: vertical z 1.0 (W_k), pitch r_y 0.40 m/rad (W_e).
+SEAT_FACTOR_Z = 1.0
+SEAT_FACTOR_PITCH = 0.40
 
 _TWO_PI = 2.0 * math.pi
 
@@ -155,12 +169,23 @@ def _analog_sections(
     # H_t (Eq 4.4) multiplied through by ω4²: (ω4²/ω3 s + ω4²) / (s² + ω4/Q4 s + ω4²).
     sections.append(([w4 * w4 / w3, w4 * w4], [1.0, w4 / p.q4, w4 * w4]))
     # H_s (Eq 4.5): the (ω5/ω6)² factor cancels the ω6²/ω5² of the monic quadratics.
-    sections.append(([1.0, w5 / p.q5, w5 * w5], [1.0, w6 / p.q6, w6 * w6]))
+    if p.f5 is not None:
+        sections.append(([1.0, w5 / p.q5, w5 * w5], [1.0, w6 / p.q6, w6 * w6]))
     return sections
 
 
+def wk_section_polynomials() -> list[tuple[list[float], list[float]]]:
+    """The factors of the continuous W_k weighting (Eq 4.2-4.5) as (num, den) polynomials in s.
+
+    Their product is :func:`wk_coefficients`; kept apart, a state-space realisation in
+    cascade stays well conditioned (the expanded degree-8 polynomial spans decades).
+    """
+    return _analog_sections(_true_omegas(WK_PARAMS), WK_PARAMS, include_low_pass=True)
+
+
 def _true_omegas(p: WeightingParams) -> tuple[float, float, float, float, float, float]:
-    return tuple(_TWO_PI * f for f in (p.f1, p.f2, p.f3, p.f4, p.f5, p.f6))  # type: ignore[return-value]
+    return tuple(_TWO_PI * f if f is not None else 0.0  # type: ignore[return-value]
+                 for f in (p.f1, p.f2, p.f3, p.f4, p.f5, p.f6))
 
 
 def wk_coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -219,10 +244,23 @@ def wk_magnitude(freq_hz: ArrayLike) -> NDArray[np.float64]:
     InputError
         If any frequency is not a finite number.
     """
+    return _magnitude(freq_hz, WK_PARAMS)
+
+
+def we_magnitude(freq_hz: ArrayLike) -> NDArray[np.float64]:
+    """|W_e(j 2π f)|, the ISO 2631-1 rotational weighting (Table A.2) at each frequency.
+
+    As :func:`wk_magnitude`, for rotational accelerations [rad/s²]: about 0.63·…1 on
+    0.5–1 Hz, falling as 1/f above 1 Hz (the acceleration–velocity transition).
+    """
+    return _magnitude(freq_hz, WE_PARAMS)
+
+
+def _magnitude(freq_hz: ArrayLike, params: WeightingParams) -> NDArray[np.float64]:
     f = _as_float_array(freq_hz, "freq_hz")
     out = np.empty(f.shape)
     flat, res = f.reshape(-1), out.reshape(-1)
-    sections = _analog_sections(_true_omegas(WK_PARAMS), WK_PARAMS, include_low_pass=True)
+    sections = _analog_sections(_true_omegas(params), params, include_low_pass=True)
     # A chunk of frequencies at a time: the complex temporaries of a long record's
     # spectrum stay small (element by element the same numbers).
     for i in range(0, flat.size, 65536):
@@ -382,7 +420,7 @@ def _scalar_or_array(v: NDArray[np.float64]) -> float | NDArray[np.float64]:
 
 
 def weighted_rms(
-    accel: ArrayLike, fs_hz: float, *, method: Method = "fft", weighted: bool = False
+    accel: ArrayLike, fs_hz: float, *, method: Method = "fft", weighted: bool = False, weighting: str = "k"
 ) -> float | NDArray[np.float64]:
     """Frequency-weighted RMS acceleration a_w, Eq 4.6 (ISO 2631-1 §6.1).
 
@@ -398,12 +436,29 @@ def weighted_rms(
         100 Hz bilinear filter is 3-57 % low on 16-40 Hz.
     weighted : bool, keyword-only
         True if ``accel`` is already a_w(t): skip the weighting.
+    weighting : {"k", "e"}, keyword-only
+        W_k (vertical, default) or W_e (rotational, :data:`WE_PARAMS`; ``method="fft"``
+        only, for a rotational acceleration in rad/s²).
 
     Returns
     -------
     float or ndarray of shape (...)
-        a_w = sqrt(mean(a_w(t)²)) in m/s² over the whole record (float for 1-D input).
+        a_w = sqrt(mean(a_w(t)²)) in m/s² (rad/s² for W_e) over the whole record (float
+        for 1-D input).
     """
+    if weighting == "e" and not weighted:
+        if method != "fft":
+            raise InputError("method", method, "'fft' for the W_e weighting")
+        x = _as_signal(accel, "accel")
+        fs = _check_fs(fs_hz)
+        n = x.shape[-1]
+        m = next_fast_len(n, real=True)
+        spectrum = np.fft.rfft(x, n=m, axis=-1)
+        spectrum *= we_magnitude(np.fft.rfftfreq(m, d=1.0 / fs))
+        aw = np.fft.irfft(spectrum, n=m, axis=-1)[..., :n]
+        return _scalar_or_array(np.sqrt(np.mean(aw * aw, axis=-1)))
+    if weighting not in ("k", "e"):
+        raise InputError("weighting", weighting, "'k' (W_k, vertical) or 'e' (W_e, rotational)")
     aw, _ = _weighted(accel, fs_hz, method, weighted)
     return _scalar_or_array(np.sqrt(np.mean(aw * aw, axis=-1)))
 
@@ -832,3 +887,14 @@ def _as_signal(value: ArrayLike, name: str) -> NDArray[np.float64]:
     if arr.ndim == 0 or arr.shape[-1] < 2:
         raise InputError(name, f"shape {arr.shape}", "an array with at least 2 samples along its last (time) axis")
     return arr
+
+
+def vibration_total_value(a_wz: float, a_w_pitch: float) -> float:
+    """Vibration total value at a seat, ISO 2631-1 §6.5: sqrt((k_z a_wz)² + (k_ry a_wry)²) [m/s²].
+
+    ``a_wz``: W_k-weighted RMS vertical acceleration [m/s²]; ``a_w_pitch``: W_e-weighted
+    RMS pitch acceleration [rad/s²]; factors :data:`SEAT_FACTOR_Z`,
+    :data:`SEAT_FACTOR_PITCH` (§8.2.3: comfort, seated). The other axes of the standard
+    (x, y, roll, yaw) are not in a half car.
+    """
+    return math.hypot(SEAT_FACTOR_Z * a_wz, SEAT_FACTOR_PITCH * a_w_pitch)

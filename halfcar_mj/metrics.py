@@ -9,11 +9,14 @@ same way. All values SI, maxima as absolute values.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from halfcar_mj import comfort
+from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.loop import BLOCK_TICKS
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.runio import RunSeries
 
@@ -53,6 +56,31 @@ class Metrics:
     stop_fraction_front, stop_fraction_rear : float
         Fraction of samples with the axle's strut beyond a stop's clearance (on the bump
         or rebound stop; for an engine without stops, where it would have been).
+    rms_pitch_acc, max_pitch_acc : float
+        Pitch acceleration θ̈ [rad/s²].
+    rms_acc_front_body, rms_acc_rear_body : float
+        Vertical acceleration of the body at the front and rear strut tops [m/s²].
+    rms_acc_driver_seat, rms_acc_rear_seat : float
+        Vertical acceleration at the seats (``VehicleParams.driver_seat_x``,
+        ``rear_seat_x``) [m/s²]; ``*_wk``: ISO 2631-1 W_k weighted.
+    rms_pitch_acc_we : float
+        ISO 2631-1 W_e weighted pitch acceleration [rad/s²].
+    vibration_total_value : float
+        At the driver's seat, ISO 2631-1 §6.5 with the seated comfort factors (z 1.0,
+        pitch 0.40 m/rad; :func:`halfcar_mj.comfort.vibration_total_value`) [m/s²].
+    vdv_driver_seat : float
+        Fourth-power vibration dose value of the W_k weighted driver's seat
+        acceleration (ISO 2631-1 §6.3.2, causal weighting) [m/s^1.75].
+    rms_tire_load_ratio_front, rms_tire_load_ratio_rear : float
+        RMS of the axle's dynamic tire load over its static load (road holding; a
+        wheel off the road counts as the whole static load lost).
+    rms_susp_defl_front, rms_susp_defl_rear : float
+        RMS of x3, x4 [m].
+    travel_used : float
+        The largest peak deflection or wheel travel over the thesis' limit (0.05 m).
+    mean_actuator_power, max_actuator_power : float
+        Mean and peak |·| of the motors' power u·(rear strut extension rate) [W];
+        positive mean: the motors put energy into the car.
     """
 
     rms_sma: float
@@ -73,6 +101,24 @@ class Metrics:
     max_sma: float = 0.0
     stop_fraction_front: float = 0.0
     stop_fraction_rear: float = 0.0
+    rms_pitch_acc: float = 0.0
+    max_pitch_acc: float = 0.0
+    rms_acc_front_body: float = 0.0
+    rms_acc_rear_body: float = 0.0
+    rms_acc_driver_seat: float = 0.0
+    rms_acc_driver_seat_wk: float = 0.0
+    rms_acc_rear_seat: float = 0.0
+    rms_acc_rear_seat_wk: float = 0.0
+    rms_pitch_acc_we: float = 0.0
+    vibration_total_value: float = 0.0
+    vdv_driver_seat: float = 0.0
+    rms_tire_load_ratio_front: float = 0.0
+    rms_tire_load_ratio_rear: float = 0.0
+    rms_susp_defl_front: float = 0.0
+    rms_susp_defl_rear: float = 0.0
+    travel_used: float = 0.0
+    mean_actuator_power: float = 0.0
+    max_actuator_power: float = 0.0
 
     def to_dict(self) -> dict[str, float]:
         """Metric key → value, in :data:`METRIC_KEYS` order."""
@@ -87,6 +133,12 @@ class Metrics:
 
 #: The metric keys, in order: the one list of the summary, the study and the sweeps.
 METRIC_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Metrics))
+
+
+#: The chunk of the block-aligned sums (halfcar_mj.loop.BLOCK_TICKS).
+_CHUNK = BLOCK_TICKS
+_SUM_KEYS = ("pitch_acc_sq", "front_body_sq", "rear_body_sq", "seat_d_sq", "seat_r_sq", "tire_f_sq", "tire_r_sq",
+             "defl_f_sq", "defl_r_sq", "power")
 
 
 def _rms(v: np.ndarray) -> float:
@@ -117,9 +169,19 @@ class MetricsAccumulator:
         self.sma = np.empty(self.n)
         self.pitch_rate = np.empty(self.n)
         self.u = np.empty(self.n)
+        # The weighted seat and pitch measures are FFTs over the whole record: their columns.
+        self.seat_d = np.empty(self.n)
+        self.seat_r = np.empty(self.n)
+        self.pitch_acc = np.empty(self.n)
+        self.static = params.static_axle_load()
+        # Plain RMS and means from sums over chunks aligned to the run's blocks, added
+        # exactly (math.fsum), so a run handed on in blocks and the same run whole give
+        # the same numbers without keeping these columns.
+        self.sums: dict[str, list[float]] = {k: [] for k in _SUM_KEYS}
         self.k = 0
         self.peak = dict.fromkeys(("max_pitch_rate", "max_susp_defl_front", "max_susp_defl_rear",
-                                   "max_wheel_travel_front", "max_wheel_travel_rear", "max_force", "max_sma"), 0.0)
+                                   "max_wheel_travel_front", "max_wheel_travel_rear", "max_force", "max_sma",
+                                   "max_pitch_acc", "max_actuator_power"), 0.0)
         self.count = dict.fromkeys(("saturated", "off_front", "off_rear", "pull_front", "pull_rear",
                                     "stop_front", "stop_rear"), 0)
         # Strut travel beyond the stops' clearances: peak and first time, per axle and side.
@@ -136,6 +198,26 @@ class MetricsAccumulator:
         self.sma[k0:k1] = series.sma
         self.pitch_rate[k0:k1] = x[:, 6]
         self.u[k0:k1] = series.u
+        body = series.extra
+        self.seat_d[k0:k1] = body["acc_driver_seat"]
+        self.seat_r[k0:k1] = body["acc_rear_seat"]
+        self.pitch_acc[k0:k1] = body["pitch_acc"]
+        power = series.u * body["strut_vel_rear"]
+        columns = {
+            "pitch_acc_sq": body["pitch_acc"] ** 2, "front_body_sq": body["acc_front_body"] ** 2,
+            "rear_body_sq": body["acc_rear_body"] ** 2, "seat_d_sq": body["acc_driver_seat"] ** 2,
+            "seat_r_sq": body["acc_rear_seat"] ** 2,
+            "tire_f_sq": ((series.tire_force_front - self.static[0]) / self.static[0]) ** 2,
+            "tire_r_sq": ((series.tire_force_rear - self.static[1]) / self.static[1]) ** 2,
+            "defl_f_sq": x[:, 2] ** 2, "defl_r_sq": x[:, 3] ** 2, "power": power,
+        }
+        # Chunks aligned to multiples of _CHUNK ticks of the run.
+        edges = sorted({0, nb, *range(-k0 % _CHUNK, nb, _CHUNK)})
+        for a, b in zip(edges[:-1], edges[1:]):
+            for key, col in columns.items():
+                self.sums[key].append(float(np.sum(col[a:b])))
+        self.peak["max_pitch_acc"] = max(self.peak["max_pitch_acc"], float(np.max(np.abs(body["pitch_acc"]))))
+        self.peak["max_actuator_power"] = max(self.peak["max_actuator_power"], float(np.max(np.abs(power))))
         for key, col in (("max_pitch_rate", x[:, 6]), ("max_susp_defl_front", x[:, 2]),
                          ("max_susp_defl_rear", x[:, 3]), ("max_wheel_travel_front", x[:, 0]),
                          ("max_wheel_travel_rear", x[:, 1]), ("max_force", series.u), ("max_sma", series.sma)):
@@ -184,7 +266,35 @@ class MetricsAccumulator:
         if self.k != self.n:
             raise ValueError(f"{self.k} of {self.n} ticks added")
         n, c, bil = self.n, self.count, self.bil
+
+        def mean(key: str) -> float:
+            return math.fsum(self.sums[key]) / n
+
+        def root(key: str) -> float:
+            return math.sqrt(mean(key))
+
+        seat_wk = float(comfort.weighted_rms(self.seat_d, fs_hz))
+        pitch_we = float(comfort.weighted_rms(self.pitch_acc, fs_hz, weighting="e"))
+        travel = max(self.peak[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
+                                             "max_wheel_travel_rear"))
         return Metrics(
+            rms_pitch_acc=root("pitch_acc_sq"),
+            rms_acc_front_body=root("front_body_sq"),
+            rms_acc_rear_body=root("rear_body_sq"),
+            rms_acc_driver_seat=root("seat_d_sq"),
+            rms_acc_driver_seat_wk=seat_wk,
+            rms_acc_rear_seat=root("seat_r_sq"),
+            rms_acc_rear_seat_wk=float(comfort.weighted_rms(self.seat_r, fs_hz)),
+            rms_pitch_acc_we=pitch_we,
+            vibration_total_value=comfort.vibration_total_value(seat_wk, pitch_we),
+            vdv_driver_seat=float(comfort.vdv(self.seat_d, fs_hz)) if fs_hz > 25.0 else
+            float(comfort.vdv(self.seat_d, fs_hz, method="fft")),
+            rms_tire_load_ratio_front=root("tire_f_sq"),
+            rms_tire_load_ratio_rear=root("tire_r_sq"),
+            rms_susp_defl_front=root("defl_f_sq"),
+            rms_susp_defl_rear=root("defl_r_sq"),
+            travel_used=travel / THESIS_LIMITS.travel_m,
+            mean_actuator_power=mean("power"),
             rms_sma=_rms(self.sma),
             rms_sma_wk=float(comfort.weighted_rms(self.sma, fs_hz)),
             rms_pitch_rate=_rms(self.pitch_rate),

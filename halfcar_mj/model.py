@@ -129,6 +129,13 @@ class CarIndex:
     f_motor_r: int
     f_tire_f: int
     f_tire_r: int
+    acc_body_f: int = -1
+    acc_body_r: int = -1
+    acc_seat_d: int = -1
+    acc_seat_r: int = -1
+    pitch_acc: int = -1
+    strut_vel_f: int = -1
+    strut_vel_r: int = -1
     #: The motor envelope's actuators that take the pair's total command (empty without
     #: an envelope) and the sensor addresses of every envelope actuator's force.
     envelope_cmd: tuple[int, ...] = ()
@@ -154,6 +161,9 @@ class CarIndex:
             strut_f=sens("strut_length_front"), strut_r=sens("strut_length_rear"),
             f_motor_l=sens("force_motor_left"), f_motor_r=sens("force_motor_right"),
             f_tire_f=sens("force_tire_front"), f_tire_r=sens("force_tire_rear"),
+            acc_body_f=sens("acc_body_front", 2), acc_body_r=sens("acc_body_rear", 2),
+            acc_seat_d=sens("acc_seat_driver", 2), acc_seat_r=sens("acc_seat_rear", 2),
+            pitch_acc=sens("angacc_cg", 1), strut_vel_f=sens("strut_vel_front"), strut_vel_r=sens("strut_vel_rear"),
             envelope_cmd=tuple(m.actuator(n).id for n in MOTOR_ACTUATORS[2:4] if _has(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)),
             f_motor_extra=tuple(sens(f"force_{n}") for n in MOTOR_ACTUATORS[2:]
                                 if _has(m, mujoco.mjtObj.mjOBJ_SENSOR, f"force_{n}")),
@@ -314,6 +324,8 @@ def build(
     ch.inertia = [p.pitch_inertia] * 3
     spec.site("strut_top_front").pos = [p.a, 0.0, 0.0]
     spec.site("strut_top_rear").pos = [-p.b, 0.0, 0.0]
+    spec.site("seat_driver").pos = [p.driver_seat_x, 0.0, 0.0]
+    spec.site("seat_rear").pos = [p.rear_seat_x, 0.0, 0.0]
     mu_axle = WHEELS_PER_AXLE * p.unsprung_mass
     k_tire = WHEELS_PER_AXLE * p.k_t
     for end, x_axle in (("front", p.a), ("rear", -p.b)):

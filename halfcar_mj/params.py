@@ -75,6 +75,15 @@ class VehicleParams:
     k_t: float = _f("N/m", 0.0, 1e9, "Vertical tire stiffness, per tire.")
     motor_force_max: float = _f("N", 0.0, 1e6, "Force limit of one rear linear motor (two at the rear).")
     gravity: float = _f("m/s^2", 0.0, 100.0, "Gravitational acceleration.", low_inclusive=True)
+    # ---- Where the occupants sit (for the seat accelerations of the comfort metrics).
+    driver_seat_x: float = _f(
+        "m", -10.0, 10.0,
+        "Driver's seat position forward of the CG (negative: behind it). -0.1 m: the front H-point of a "
+        "mid-size sedan sits about 1.3 m behind the front axle (a = 1.2 m here).", low_inclusive=True, default=-0.1)
+    rear_seat_x: float = _f(
+        "m", -10.0, 10.0,
+        "Rear passenger's seat position forward of the CG. -0.95 m: 0.85 m (a typical couple distance) "
+        "behind the driver's.", low_inclusive=True, default=-0.95)
     # ---- Bump and rebound stops (present in every set). Per corner. The characteristic
     # (halfcar_mj.suspension.stop_force) is fitted to the ADAMS/Car example jounce-bumper
     # table that Project Chrono ships as its default spring stop

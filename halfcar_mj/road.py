@@ -119,6 +119,7 @@ __all__ = [
     "wheel_inputs",
     "wheel_velocities",
     "required_length",
+    "velocity_intensity",
 ]
 
 #: Table 2.2 (from ISO 8608): geometric mean of G_d(n0) per class [m³].
@@ -653,6 +654,18 @@ class RoadSpec:
             return None
         return ISO8608Spectrum(self.option("road_class"), self.option("level"),
                                self.option("nmin", DEFAULT_N_MIN), self.option("nmax", DEFAULT_N_MAX))
+
+
+def velocity_intensity(road_class: str, speed_mps: float, *, level: str = "mean") -> float:
+    """Two-sided white-noise intensity of the road velocity under a wheel [m²/s].
+
+    For the unlimited ISO 8608 spectrum G_d(n) = G_d(n0)(n/n0)⁻² the temporal velocity
+    PSD is (2π n0)² G_d(n0) V at every frequency (one-sided); its two-sided intensity,
+    E[ż0(t) ż0(s)] = W δ(t − s), is half of it. The LQ frontier's road and the
+    road-matched Kalman filter's process noise.
+    """
+    speed = _check_speed(speed_mps)
+    return 0.5 * (2.0 * math.pi * ISO8608_N0) ** 2 * _iso_gd0(road_class, level) * speed
 
 
 def parse_spec(spec: str) -> RoadSpec:

@@ -21,7 +21,7 @@ from halfcar_mj.states import N_STATES
 
 __all__ = ["RunSeries", "RunSink", "MemorySink", "take_logs", "concat_series", "timeseries_csv",
            "timeseries_header", "timeseries_rows", "summary_json", "liftoff_edges", "TIMESERIES_COLUMNS",
-           "RUN_FILES", "LOG_ATTRS"]
+           "RUN_FILES", "LOG_ATTRS", "BODY_COLUMNS"]
 
 #: The files of a run directory.
 RUN_FILES: tuple[str, ...] = ("summary.json", "timeseries.csv", "run.mcap")
@@ -30,6 +30,15 @@ RUN_FILES: tuple[str, ...] = ("summary.json", "timeseries.csv", "run.mcap")
 TIMESERIES_COLUMNS: tuple[str, ...] = (
     "t", "z0f", "z0r", "x1", "x2", "x3", "x4", "x5", "x6", "x7", "x8", "sma", "u_cmd", "u",
 )
+
+#: Columns every engine adds to a run's series (``RunSeries.extra``, appended to
+#: timeseries.csv in this order), all true values, SI: the pitch acceleration θ̈
+#: [rad/s²] (> 0 nose-down), the vertical accelerations [m/s²] of the body at the front
+#: and rear strut tops and at the driver's and rear passenger's seats
+#: (``VehicleParams.driver_seat_x``, ``rear_seat_x``), and the struts' rates of
+#: extension [m/s] (> 0 lengthening).
+BODY_COLUMNS: tuple[str, ...] = ("pitch_acc", "acc_front_body", "acc_rear_body", "acc_driver_seat", "acc_rear_seat",
+                                 "strut_vel_front", "strut_vel_rear")
 
 #: Per-tick logs a runtime controller may keep (one entry per tick): its state estimate,
 #: its active gain, and (switching controllers) the dominant frequency it saw.

@@ -90,6 +90,7 @@ class Logged:
     tire: np.ndarray  # (n, 2)
     y_true: np.ndarray  # (n, 3)
     z0: np.ndarray | None = None  # (n, 2): road heights under the wheels at the ticks
+    body: dict[str, np.ndarray] = field(default_factory=dict)  # BODY_COLUMNS, (n,) each
 
 
 def _now(ix: CarIndex, d: mujoco.MjData, z0: np.ndarray, strut0: np.ndarray, gravity: float) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +134,18 @@ def logged_from_rows(ix: CarIndex, qpos: np.ndarray, qvel: np.ndarray, sens: np.
         qvel[:, ix.heave],
     ])
     y_true = y_true_rows(ix, sens, gravity)
+    # Copies (the rows are the plant's buffers, reused block after block).
+    body = {
+        "pitch_acc": sens[:, ix.pitch_acc].copy(),
+        "acc_front_body": sens[:, ix.acc_body_f] - gravity,
+        "acc_rear_body": sens[:, ix.acc_body_r] - gravity,
+        "acc_driver_seat": sens[:, ix.acc_seat_d] - gravity,
+        "acc_rear_seat": sens[:, ix.acc_seat_r] - gravity,
+        "strut_vel_front": sens[:, ix.strut_vel_f].copy(),
+        "strut_vel_rear": sens[:, ix.strut_vel_r].copy(),
+    }
     return Logged(
+        body=body,
         x=x,
         # MuJoCo's frame accelerations carry the gravity offset (a body at rest reads +g).
         sma=sens[:, ix.true_acc_cg_z] - gravity,
@@ -487,7 +499,7 @@ def run(
         series = RunSeries(
             t=np.arange(k0, k0 + nb) * n_sub * dt, z0f=lg.z0[:, 0], z0r=lg.z0[:, 1], x=lg.x, sma=lg.sma,
             u_cmd=u_cmd, u=lg.u, tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1],
-            bilateral_tire=bilateral,
+            bilateral_tire=bilateral, extra=lg.body,
         )
         liftoff.extend(liftoff_events(series, off[0]))
         if not bilateral:

@@ -19,6 +19,7 @@ design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -32,12 +33,14 @@ from typing import Any
 
 import numpy as np
 
+from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1
 from linear_design import kalman, smc, thesis
 from linear_design.estimating import EstimatingController
+from linear_design.mpc import PreviewMPC
 from linear_design.plant import plant
 from linear_design.switching import GainSwitching
 
@@ -113,17 +116,43 @@ class ControllerSpec:
     design: dict | None = None
     kind: str = "state-feedback"  # | "passive" | "smc" | "switching"
     K2: np.ndarray | None = None
+    #: The Kalman filter's road process noise matched to the run's road class and speed
+    #: (``matched:`` prefix, or a design whose ``kalman_q`` is ``"matched"``) instead of
+    #: the thesis' q = 0.076.
+    matched: bool = False
 
     @property
     def active(self) -> bool:
         return self.kind != "passive"
 
-    def build(self, params: VehicleParams, *, speed_mps: float, dt: float = TABLE_3_1.period_s) -> Any:
-        """Instantiate the runtime controller for a parameter set and speed."""
+    def filter_q(self, road: "road_mod.RoadSpec | str | None", speed_mps: float) -> float:
+        """The Kalman filter's road-velocity intensity q [m²/s] for a run on ``road`` at ``speed_mps``.
+
+        Matched: the two-sided intensity of the road velocity of the run's ISO class
+        (:func:`halfcar_mj.road.velocity_intensity`; a road that is not ``iso:`` takes
+        the design's road). Otherwise the design file's numeric ``kalman_q``, or the
+        thesis' 0.076 (Table 5.3).
+        """
+        want = self.matched or (self.design or {}).get("kalman_q") == "matched"
+        if not want:
+            q = (self.design or {}).get("kalman_q", thesis.ROAD_PROCESS_NOISE_Q)
+            return float(q)
+        rs = road_mod.parse_spec(road.canonical() if isinstance(road, road_mod.RoadSpec) else road) if road else None
+        if rs is None or rs.kind != "iso":
+            own = (self.design or {}).get("road")
+            rs = road_mod.parse_spec(own) if own else None
+        if rs is None or rs.kind != "iso":
+            raise InputError("controller", self.name, "a road-matched filter on an iso: road (or a design with one)")
+        return road_mod.velocity_intensity(rs.option("road_class"), speed_mps, level=rs.option("level"))
+
+    def build(self, params: VehicleParams, *, speed_mps: float, dt: float = TABLE_3_1.period_s,
+              road: "road_mod.RoadSpec | str | None" = None) -> Any:
+        """Instantiate the runtime controller for a parameter set, speed and (matched filters) road."""
         if self.kind == "passive":
             return Passive()
         design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
-        est = None if self.oracle else kalman.KalmanEstimator(kalman.design(design_plant, dt=dt))
+        est = None if self.oracle else kalman.KalmanEstimator(
+            kalman.design(design_plant, dt=dt, q=self.filter_q(road, speed_mps)))
         f = params.motor_force_max
         if self.kind == "smc":
             d = self.design or {}
@@ -132,6 +161,14 @@ class ControllerSpec:
                                    force_limit_per_motor=f, name=self.name)
         if self.kind == "switching":
             return GainSwitching(self.K, self.K2, est, force_limit_per_motor=f, name=self.name)
+        if self.kind == "mpc":
+            d = self.design or {}
+            w = d["weights"]
+            return PreviewMPC(design_plant, est, force_limit_per_motor=f,
+                              weights=(float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])),
+                              rho=float(d["R"]), dt=dt, horizon=int(d.get("horizon", 20)),
+                              travel_limit=float(d.get("travel_limit_m", 0.05)), preview=bool(d.get("preview", True)),
+                              name=self.name)
         return StateFeedback(K=self.K, estimator=est, force_limit_per_motor=f, name=self.name)
 
 
@@ -377,6 +414,12 @@ def load_design(path: str | Path | Traversable) -> dict:
 
 def resolve(spec: str) -> ControllerSpec:
     """Resolve a ``--controller`` value (see the module docstring)."""
+    if isinstance(spec, str) and spec.startswith("matched:"):
+        inner = resolve(spec.removeprefix("matched:"))
+        if inner.kind == "passive" or inner.oracle:
+            raise InputError("controller", spec, "matched: only with a controller that estimates (not passive, "
+                                                 "not oracle:)")
+        return dataclasses.replace(inner, name=spec, matched=True, source=f"{inner.source}, road-matched filter")
     oracle = spec.startswith("oracle:")
     name = spec.removeprefix("oracle:")
     if name == "passive":
@@ -407,9 +450,13 @@ def resolve(spec: str) -> ControllerSpec:
         raise InputError(
             "controller", spec,
             f"passive, {', '.join(THESIS_NAMES)}, a committed design ({', '.join(design_names()) or 'none'}) "
-            "or a path to a design .json, optionally prefixed 'oracle:'",
+            "or a path to a design .json, optionally prefixed 'oracle:' (true states) or 'matched:' (road-matched "
+            "Kalman filter)",
         )
     data = load_design(path)
     if data.get("controller") == "smc":
         return ControllerSpec(spec, None, data.get("coupling", "physical"), oracle, source, data, kind="smc")
+    if data.get("kind") == "mpc":
+        return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, source, data,
+                              kind="mpc")
     return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, source, data)

@@ -23,7 +23,7 @@ from halfcar_mj.runio import MemorySink, RunSeries
 from halfcar_mj.sensors import SensorNoise
 from linear_design.plant import Plant
 
-__all__ = ["Discrete", "discretize", "LinearSeries", "simulate_open_loop", "run_sampled", "run_sampled_blocks",
+__all__ = ["body_columns", "Discrete", "discretize", "LinearSeries", "simulate_open_loop", "run_sampled", "run_sampled_blocks",
            "run_continuous"]
 
 
@@ -301,7 +301,7 @@ def run_sampled_blocks(
             t=np.arange(b.k0, b.k1) * n_sub * dt, z0f=zf[::n_sub], z0r=zr[::n_sub], x=X.copy(),
             sma=X @ c_sma + d_sma * u, u_cmd=b.u_cmd, u=u.copy(),
             tire_force_front=tire_static[0] + X @ c_tf, tire_force_rear=tire_static[1] + X @ c_tr,
-            bilateral_tire=True,
+            bilateral_tire=True, extra=body_columns(plant, X, u),
         )
         sink.add(series, b.y_meas, controller)
 
@@ -339,4 +339,29 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
     return RunSeries(t=ls.t[sl], z0f=np.asarray(z0f)[sl], z0r=np.asarray(z0r)[sl], x=ls.x[sl], sma=sma[sl],
                      u_cmd=ls.u[sl], u=ls.u[sl],
                      tire_force_front=kt2 * ls.x[sl, 0] + tire_static[0],
-                     tire_force_rear=kt2 * ls.x[sl, 1] + tire_static[1], bilateral_tire=True)
+                     tire_force_rear=kt2 * ls.x[sl, 1] + tire_static[1], bilateral_tire=True,
+                     extra=body_columns(plant, ls.x[sl], ls.u[sl]))
+
+
+def body_columns(plant: Plant, X: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
+    """The series' body columns (:data:`halfcar_mj.runio.BODY_COLUMNS`) of the linear plant.
+
+    θ̈ and z̈_s are the plant's outputs; a body point x_p forward of the CG moves by
+    z_s − x_p·θ to first order (θ > 0 nose-down), so its acceleration is z̈_s − x_p·θ̈;
+    the struts' extension rates are −ẋ3, −ẋ4 (x3, x4 are compressions; no input enters
+    those rows). Shapes: X (n, 8), u (n,).
+    """
+    p = plant.params
+    c_s, d_s = plant.output("sma")
+    c_p, d_p = plant.output("pitch_acc")
+    sma = X @ c_s + d_s * u
+    pitch = X @ c_p + d_p * u
+    return {
+        "pitch_acc": pitch,
+        "acc_front_body": sma - p.a * pitch,
+        "acc_rear_body": sma + p.b * pitch,
+        "acc_driver_seat": sma - p.driver_seat_x * pitch,
+        "acc_rear_seat": sma - p.rear_seat_x * pitch,
+        "strut_vel_front": -(X @ plant.A[2]),
+        "strut_vel_rear": -(X @ plant.A[3]),
+    }

@@ -66,6 +66,9 @@
         <site name="cg" pos="0 0 0" size="0.04" rgba="1 0 0 1"/>
         <site name="strut_top_front" pos="1 0 0"/>
         <site name="strut_top_rear" pos="-1 0 0"/>
+        <!-- The occupants' seats, at CG height (placed from VehicleParams). -->
+        <site name="seat_driver" pos="0 0 0"/>
+        <site name="seat_rear" pos="0 0 0"/>
       </body>
 
       <body name="hub_front" pos="1 0 0.30">
@@ -118,5 +121,13 @@
     <actuatorfrc name="force_motor_right" actuator="motor_rear_right"/>
     <actuatorfrc name="force_tire_front" actuator="tire_front"/>
     <actuatorfrc name="force_tire_rear" actuator="tire_rear"/>
+    <!-- Body points and seats (vertical acceleration), pitch acceleration, strut rates. -->
+    <framelinacc name="acc_body_front" objtype="site" objname="strut_top_front"/>
+    <framelinacc name="acc_body_rear" objtype="site" objname="strut_top_rear"/>
+    <framelinacc name="acc_seat_driver" objtype="site" objname="seat_driver"/>
+    <framelinacc name="acc_seat_rear" objtype="site" objname="seat_rear"/>
+    <frameangacc name="angacc_cg" objtype="site" objname="cg"/>
+    <tendonvel name="strut_vel_front" tendon="susp_front"/>
+    <tendonvel name="strut_vel_rear" tendon="susp_rear"/>
   </sensor>
 </mujoco>

@@ -156,3 +156,30 @@ def test_tiny_study_has_the_realistic_car(tiny_study):
     # The stops change nothing on the study's road: the column says exactly 0.
     row = next(line for line in text.splitlines() if line.startswith("| `lqr-ga` | +") and "realistic" not in line)
     assert "+0.0000 (+0.0 %)" in row
+
+
+def test_tiny_study_has_the_frontier_and_worst_run_limits(tiny_study):
+    out, res = tiny_study
+    fr = res["frontier"]
+    assert fr["pade_order"] >= 20 and len(fr["table"]) == 6
+    placed = {(c["controller"], c["engine"]) for c in fr["placed"]}
+    assert ("lqr-ga", "linear-physical") in placed and ("lqr-ga", "mujoco-physical") in placed
+    text = (out / "report.md").read_text()
+    assert "## 12. What comfort costs: the LQ frontier" in text and "figures/lq_frontier.png" in text
+    assert (out / "figures" / "lq_frontier.png").is_file()
+    # Limits judged on the worst run: the aggregates carry it and the table says so.
+    a = res["aggregates"][f"lqr-ga|mujoco-physical|{res['roads'][0]}"]
+    assert a["max_susp_defl_rear"]["max"] >= a["max_susp_defl_rear"]["mean"]
+    assert "the worst run's maximum over the seeds" in text
+
+
+def test_tiny_study_reports_the_comfort_trade_off(tiny_study):
+    out, res = tiny_study
+    text = (out / "report.md").read_text()
+    assert "## 13. The whole comfort trade-off" in text
+    assert "### The target: every limit in every run, pitch no worse than passive" in text
+    run = next(r for r in res["runs"] if r["controller"] == "lqr-ga" and r["engine"] == "mujoco-physical")
+    for key in ("rms_pitch_acc", "rms_acc_driver_seat", "rms_acc_driver_seat_wk", "vibration_total_value",
+                "vdv_driver_seat", "rms_tire_load_ratio_front", "rms_tire_load_ratio_rear", "mean_actuator_power"):
+        assert key in run and np.isfinite(run[key]), key
+    assert any(r["controller"] == "matched:lqr-ga" and r["ok"] for r in res["runs"])

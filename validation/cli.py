@@ -29,7 +29,8 @@ from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.runio import RUN_FILES
 from halfcar_mj.telemetry import cli_inspect
-from linear_design import analysis, hinf, kalman, smc, thesis
+from linear_design import analysis, baselines, hinf, kalman, smc, thesis
+from linear_design.baselines import BASELINES
 from linear_design.controllers import StateFeedback, resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
@@ -225,7 +226,7 @@ def _check_ga(kind: str, population: int, generations: int) -> None:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    kinds = [*DESIGN_METHODS, *HINF_KINDS, "smc", "lqr-ga-mujoco"]
+    kinds = [*DESIGN_METHODS, *HINF_KINDS, "smc", *BASELINES, "lqr-ga-mujoco"]
     if args.kind not in kinds:
         raise InputError("design", args.kind, f"one of {kinds}")
     prm = params_mod.load(args.params)
@@ -260,6 +261,14 @@ def cmd_design(args: argparse.Namespace) -> int:
                                    road_spec=args.road, command=shlex.join(argv))
         atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
         print(f"wrote {args.out}: eta {record['eta']:.4g} m/s^2, boundary layer {record['boundary_layer']:.4g} m/s")
+        return 0
+    if args.kind in BASELINES:
+        record = baselines.design_record(prm, args.kind, params_name=args.params, speed_mps=speed,
+                                         road_spec=args.road, command=shlex.join(argv))
+        atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+        r = record["ratio_to_passive"]
+        print(f"wrote {args.out}: heave {r['heave']:.3f}, pitch {r['pitch']:.3f}, rear travel {r['travel_rear']:.3f} "
+              f"x passive (exact, LQ frontier road)")
         return 0
     if args.kind in HINF_KINDS:
         record = hinf.design_record(prm, params_name=args.params, kind=args.kind, speed_mps=speed,
@@ -345,7 +354,7 @@ def build_parser() -> argparse.ArgumentParser:
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller (on the linear model; lqr-ga-mujoco on MuJoCo); writes a design JSON")
-    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | lqr-ga-mujoco")
+    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | skyhook | groundhook | lqg | lqr-ga-mujoco")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)
     dp.add_argument("--road", default="iso:B", help="design road, an iso:<class> spec (default iso:B)")

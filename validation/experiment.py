@@ -300,7 +300,7 @@ class _UserController:
         self.oracle = False
         self.kind = "user"
 
-    def build(self, params: VehicleParams, *, speed_mps: float, dt: float) -> Any:  # noqa: ARG002
+    def build(self, params: VehicleParams, *, speed_mps: float, dt: float, road: Any = None) -> Any:  # noqa: ARG002
         return _Adapted(self.obj, self.active)
 
 
@@ -507,7 +507,7 @@ class PreparedRun:
         V = c.speed_mps
         self.x, self.h = road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, V, prm.wheelbase),
                                           c.timing.road_dx_m, c.seed)
-        self.runtime = self.spec.build(c.design_vehicle, speed_mps=V, dt=c.control_dt_s)
+        self.runtime = self.spec.build(c.design_vehicle, speed_mps=V, dt=c.control_dt_s, road=c.road_spec)
         self.active = bool(self.runtime.active)
         self.car = None
         dt = c.timing.physics_dt_s
@@ -629,7 +629,7 @@ def _batch_key(config: RunConfig, spec: Any) -> tuple | None:
     if spec.kind == "passive":
         kind: tuple = ("passive",)
     elif spec.kind == "state-feedback" and not spec.oracle:
-        kind = ("state-feedback", spec.coupling)
+        kind = ("state-feedback", spec.coupling, spec.filter_q(config.road_spec, config.speed_mps))
     else:
         return None
     return (kind, config.vehicle, config.design_vehicle, config.tire, config.speed_kmh, config.duration_s,
@@ -700,7 +700,9 @@ def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread
     B = len(configs)
     if active:
         design_plant = make_plant(c0.design_vehicle, speed_mps=V, coupling=s0.coupling, active=True)
-        ctrl: Any = BatchStateFeedback(np.stack([s.K for s in specs]), kalman.design(design_plant, dt=c0.control_dt_s),
+        q = s0.filter_q(c0.road_spec, V)  # the same for the whole batch (its key)
+        ctrl: Any = BatchStateFeedback(np.stack([s.K for s in specs]),
+                                       kalman.design(design_plant, dt=c0.control_dt_s, q=q),
                                        B, force_limit_per_motor=c0.design_vehicle.motor_force_max)
     else:
         ctrl = Passive()

@@ -150,3 +150,48 @@ def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float) ->
     except Exception as exc:  # noqa: BLE001
         out["root_loci_error"] = str(exc)
     return out
+
+
+def frontier_figure(path: Path, front: dict, placed: list[dict]) -> str:
+    """The LQ frontier (heave against pitch, one curve per rear-travel bound, with and without
+    preview) and every controller placed on it from its runs on both engines."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8.0, 6.0))
+    pts = front["points"]
+    for preview, style in ((False, "-"), (True, "--")):
+        for travel, color in ((1.0, "tab:blue"), (2.0, "tab:orange"), (3.0, "tab:green")):
+            ok = [p for p in pts if p["preview"] == preview and p["ratio"][2] <= travel]
+            if not ok:
+                continue
+            # The lower envelope: least heave at each pitch (points sorted by pitch).
+            ok.sort(key=lambda p: p["ratio"][1])
+            xs, ys, best = [], [], float("inf")
+            for p in ok:
+                if p["ratio"][0] < best:
+                    best = p["ratio"][0]
+                    xs.append(p["ratio"][1])
+                    ys.append(best)
+            ax.step(xs, ys, style, where="post", color=color,
+                    label=f"frontier, travel ≤ {travel:g}× passive{' (preview)' if preview else ''}")
+    for c in placed:
+        marker = "o" if c["engine"].startswith("linear") else "s"
+        ax.plot(c["pitch"], c["heave"], marker, color="k" if marker == "o" else "tab:red", ms=5)
+        ax.annotate(c["controller"], (c["pitch"], c["heave"]), fontsize=6, xytext=(3, 2), textcoords="offset points")
+    ax.axvline(1.0, color="0.6", lw=0.8)
+    ax.axhline(1.0, color="0.6", lw=0.8)
+    ax.set_xscale("log")
+    ax.set_xlim(0.3, 5.0)
+    ax.set_ylim(0.0, 1.6)
+    ax.set_xlabel("RMS pitch acceleration / passive")
+    ax.set_ylabel("RMS heave acceleration / passive")
+    ax.set_title(f"LQ frontier (full state, ISO {front['road_class']}, {front['speed_kmh']:g} km/h, 3σ force); "
+                 "controllers: ● linear engine, ■ MuJoCo (Sim)", fontsize=8)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path).name

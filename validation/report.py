@@ -196,7 +196,7 @@ def _constraints_section(res) -> str:
         if not a["n_ok"]:
             rows.append([f"`{c}`", e, "diverged"] + ["–"] * 7)
             continue
-        m = {x: a[x]["mean"] for x in LIMITS}
+        m = {x: a[x].get("max", a[x]["mean"]) for x in LIMITS}  # the worst run
         ok = all(m[x] <= lim for x, lim in LIMITS.items())
         rows.append([f"`{c}`", e, _f(m["max_pitch_rate"], 3),
                      f"{_f(m['max_susp_defl_front'], 3)}/{_f(m['max_susp_defl_rear'], 3)}",
@@ -205,7 +205,8 @@ def _constraints_section(res) -> str:
                      f"{_f(a['liftoff_fraction_front']['mean'], 3)}/{_f(a['liftoff_fraction_rear']['mean'], 3)}",
                      str(a["comfort_line_worst"] or "none met"), "yes" if ok else "**no**"])
     return ("## 5. Constraint checks (Section 7.2)\n\n"
-            f"Road {rd}, mean over seeds of each run's maximum (**Sim**). Limits (**Paper**): pitch rate "
+            f"Road {rd}, the worst run's maximum over the seeds (a limit is met only if every run meets it; "
+            "**Sim**). Limits (**Paper**): pitch rate "
             f"≤ {THESIS_LIMITS.pitch_rate_rad_s:g} rad/s, deflections and wheel travels ≤ {THESIS_LIMITS.travel_m:g} m, "
             f"total force ≤ {_CAR.total_force_max:.0f} N ({_CAR.motor_force_max:.0f} N per motor). Comfort line: strictest "
             "ISO 2631 (1985) PSD boundary (8h < 4h < 1h) that the W_k-weighted Welch PSD of SMA meets on 1–50 Hz.\n\n"
@@ -322,11 +323,10 @@ def _sweep_section(res) -> str:
                 r.append("failed: " + "; ".join(errs) if errs else "–")
                 continue
             nr = [x[f"nrmse_{REALISTIC}"] for x in done if x.get(f"nrmse_{REALISTIC}") is not None]
-            r.append(f"RMS {sum(x[f'rms_sma_{REALISTIC}'] for x in done) / len(done):.3g}, "
-                     f"NRMSE {sum(nr) / len(nr) * 100:.0f} %" * bool(nr)
-                     + ("" if nr else f"RMS {sum(x[f'rms_sma_{REALISTIC}'] for x in done) / len(done):.3g}, linear out of range")
-                     + f", stops {max(x[f'stops_{REALISTIC}'] for x in done) * 100:.1f} %, lift-off "
-                     f"{max(x[f'liftoff_{REALISTIC}'] for x in done) * 100:.1f} %, travel "
+            rms = sum(x[f"rms_sma_{REALISTIC}"] for x in done) / len(done)
+            versus = f"NRMSE {sum(nr) / len(nr) * 100:.0f} %" if nr else "linear model out of range"
+            r.append(f"RMS {rms:.3g}, {versus}, stops {max(x[f'stops_{REALISTIC}'] for x in done) * 100:.1f} %, "
+                     f"lift-off {max(x[f'liftoff_{REALISTIC}'] for x in done) * 100:.1f} %, travel "
                      f"{max(x[f'max_travel_{REALISTIC}'] for x in done):.3f} m")
         real_rows.append(r)
     real_table = ""
@@ -528,6 +528,39 @@ def _hinf_section(res) -> str:
             "Section 7.2.2; **Paper**).\n")
 
 
+def _summary_tradeoff(res) -> list[str]:
+    """Summary lines of the comfort trade-off, the realistic car and the estimator."""
+    out = []
+    fr = res.get("frontier") or {}
+    tgt = {t["preview"]: t for t in fr.get("target", [])}
+    if tgt.get(False):
+        claims = [c for c in fr.get("thesis_claims", []) if not c["preview"] and c["least_pitch"]]
+        claim = "; ".join(f"{c['heave_ratio']:g} costs ≥ {c['least_pitch'][1]:.2f}× pitch and "
+                          f"{c['least_travel'][2]:.1f}× rear travel" for c in claims)
+        out.append(f"- **What comfort costs (LQ frontier, full state):** at pitch ≤ passive and 3σ rear travel at the "
+                   f"0.05 m limit the heave can fall to {tgt[False]['heave_ratio']:.3f} × passive "
+                   f"({(tgt.get(True) or {}).get('heave_ratio', float('nan')):.3f} with preview), the driver seat's W_k "
+                   f"to {tgt[False]['seat_wk_ratio']:.3f}; the thesis' heave ratios: {claim}. Section 12.")
+    e = "mujoco-physical"
+    base = _agg(res, "passive", e)
+    if base and base["n_ok"]:
+        rd = res["roads"][0]
+        good = []
+        for k, a in res["aggregates"].items():
+            c, eng, r = k.split("|")
+            if eng != e or r != rd or c == "passive" or not a["n_ok"]:
+                continue
+            ok, _ = _limits_met_every_run(res, c, e, rd)
+            if ok and a["rms_pitch_acc"]["mean"] <= base["rms_pitch_acc"]["mean"]:
+                good.append((a["rms_sma"]["mean"] / base["rms_sma"]["mean"], c))
+        if good:
+            r, c = min(good)
+            out.append(f"- **The target on MuJoCo:** with every limit met in every run and pitch no worse than passive, "
+                       f"the best design is `{c}` at {r:.3f} × passive RMS heave (target 0.38: "
+                       f"{'met' if r <= 0.38 else 'missed'}). Section 13.")
+    return out
+
+
 def _summary(res) -> str:
     """The findings that matter, conclusions first (each is argued in its section)."""
     poles = {p["name"]: p for p in res["poles"]}
@@ -578,6 +611,7 @@ def _summary(res) -> str:
         if firsts:
             lines.append("- **Where the linear prediction stops holding:** the first ISO class whose MuJoCo SMA "
                          "departs from the linear engine's by NRMSE > 10 %: " + ", ".join(firsts) + ". Section 7.")
+    lines += _summary_tradeoff(res)
     return "\n".join(lines) + "\n"
 
 
@@ -658,7 +692,7 @@ def _real_car_section(res) -> str:
         a = _agg(res, name, REALISTIC)
         if a:
             d_rows.append([f"`{name}`", d.get("source", {}).get(name, ""), _ms(a),
-                           _f(a["max_susp_defl_rear"]["mean"], 4) if a["n_ok"] else "–"])
+                           _f(a["max_susp_defl_rear"]["max"], 4) if a["n_ok"] else "–"])
     design_pair = _paired(res, "lqr-realistic-eq29", REALISTIC, "lqr-realistic-lin", REALISTIC)
     # Conclusions first.
     lines = ["## 11. What a real car changes\n"]
@@ -708,7 +742,7 @@ def _real_car_section(res) -> str:
                  + decomposition + "\n")
     if d_rows:
         lines.append("### Designs on the right plant\n\n" + _table(["design", "plant", "realistic car: RMS SMA (Sim)",
-                                                                    "max rear deflection [m] (Sim)"], d_rows) + "\n")
+                                                                    "worst run's max rear deflection [m] (Sim)"], d_rows) + "\n")
     lines.append(_sensor_table(res))
     lines.append(_events_table(res))
     return "\n".join(lines) + "\n"
@@ -766,14 +800,169 @@ def _events_table(res) -> str:
     return "\n".join(parts)
 
 
+def _frontier_best(points: list[dict], preview: bool, pitch: float, travel: float) -> float | None:
+    ok = [p["ratio"][0] for p in points if p["preview"] == preview and p["ratio"][1] <= pitch and p["ratio"][2] <= travel]
+    return min(ok) if ok else None
+
+
+def _frontier_section(res) -> str:
+    fr = res.get("frontier")
+    if not fr:
+        return ""
+    pas = fr["passive"]
+    lines = ["## 12. What comfort costs: the LQ frontier\n",
+             "A **bound for linear time-invariant full-state feedback** under stated assumptions, not for every "
+             f"controller: the Eq 2.9 plant (physical coupling), full state known, ISO {fr['road_class']} at "
+             f"{fr['speed_kmh']:g} km/h with the displacement PSD G_d(n0)(n/n0)⁻² at every wavenumber (white road "
+             f"velocity), the rear wheel on the same road a wheelbase later (the delay as {fr['pade_order']//2} cascaded "
+             f"second-order Padé sections, order {fr['pade_order']}), the force limit as {fr['sigma_force']:g}σ of the "
+             "force = 2·2150 N. Every value is exact (Riccati and Lyapunov equations; `linear_design/frontier.py`), "
+             "as a ratio over the passive car on the same road (passive RMS: heave "
+             f"{_f(pas['heave'])} m/s², pitch {_f(pas['pitch'])} rad/s², rear travel {_f(pas['travel_rear'], 5)} m, "
+             f"rear tire load {_f(pas['tire_rear'])} of static) (**Sim**). *Preview*: the gain also uses the road "
+             "between the wheels, known from the front wheel's passage.\n"]
+    head = ["rear travel ≤", "heave (no preview)", "pitch", "travel", "tire load", "heave (preview)", "pitch", "travel",
+            "tire load"]
+    rows = []
+    for t in (1.0, 2.0, 3.0):
+        r = [f"{t:g} × passive"]
+        for preview in (False, True):
+            hit = next((x for x in fr["table"] if x["preview"] == preview and x["travel_max"] == t), None)
+            r += [_f(v, 3) for v in hit["ratio"]] if hit and hit["ratio"] else ["infeasible"] + ["–"] * 3
+        rows.append(r)
+    lines.append("### The frontier's heave at pitch ≤ passive\n\n" + _table(head, rows) + "\n")
+    rows = []
+    for c in fr["thesis_claims"]:
+        lp, lt = c["least_pitch"], c["least_travel"]
+        rows.append([f"{c['heave_ratio']:g}", "yes" if c["preview"] else "no",
+                     f"{_f(lp[1], 2)} (travel {_f(lp[2], 2)})" if lp else "unreachable",
+                     f"{_f(lt[2], 2)} (pitch {_f(lt[1], 2)})" if lt else "unreachable"])
+    lines.append("### What the thesis' heave ratios cost\n\nThe thesis' best ratios over passive (0.12, 0.19 and 0.39; "
+                 "**Paper**) on the frontier: the least pitch (× passive) any LQ design with that heave ratio or "
+                 "better has, and the least rear travel (**Sim**).\n\n"
+                 + _table(["heave ratio", "preview", "least pitch (its travel)", "least travel (its pitch)"], rows) + "\n")
+    placed = fr.get("placed") or []
+    if placed:
+        rows = []
+        for c in placed:
+            best = _frontier_best(fr["points"], False, c["pitch"], c["travel"])
+            rows.append([f"`{c['controller']}`", c["engine"], _f(c["heave"], 3), _f(c["pitch"], 3), _f(c["travel"], 3),
+                         _f(c["tire"], 3), _f(best, 3) if best is not None else "–"])
+        lines.append("### Every controller on the frontier\n\nRatios over the passive runs on the same engine and road "
+                     f"({res['roads'][0]}, mean over seeds; **Sim**); last column: the least heave a design on the "
+                     "frontier's grid has with no more pitch and rear travel (no preview), i.e. how far the controller "
+                     "is from what its pitch and travel could buy. Figure `figures/lq_frontier.png`.\n\n"
+                     + _table(["controller", "engine", "heave", "pitch", "rear travel", "rear tire load",
+                               "frontier heave at ≤ its pitch and travel"], rows) + "\n")
+    return "\n".join(lines) + "\n"
+
+
+def _limits_met_every_run(res, c: str, e: str, road: str) -> tuple[bool, float | None]:
+    """Whether every run of (c, e) meets the thesis' limits, and the worst run's largest travel."""
+    runs = [x for x in res["runs"] if x["controller"] == c and x["engine"] == e and x["road"] == road]
+    if not runs or not all(x.get("ok") for x in runs):
+        return False, None
+    worst = max(max(x[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
+                                    "max_wheel_travel_rear")) for x in runs)
+    ok = all(x["max_pitch_rate"] <= THESIS_LIMITS.pitch_rate_rad_s and x["max_force"] <= _CAR.total_force_max + 1e-6
+             for x in runs) and worst <= THESIS_LIMITS.travel_m
+    return ok, worst
+
+
+def _comfort_section(res) -> str:
+    """The whole comfort trade-off of every controller, the filters, and the target table."""
+    rd = res["roads"][0]
+    e = "mujoco-physical"
+    base = _agg(res, "passive", e)
+    if not base or not base["n_ok"]:
+        return ""
+    keys = [("rms_sma", "heave"), ("rms_pitch_acc", "pitch acc."), ("rms_acc_driver_seat_wk", "driver seat W_k"),
+            ("vibration_total_value", "VTV"), ("vdv_driver_seat", "VDV"), ("rms_acc_front_body", "front body"),
+            ("rms_tire_load_ratio_front", "tire load f"), ("rms_tire_load_ratio_rear", "tire load r")]
+    rows = []
+    names = sorted({k.split("|")[0] for k in res["aggregates"] if k.split("|")[1] == e and k.split("|")[2] == rd})
+    for c in names:
+        a = _agg(res, c, e)
+        if not a or not a["n_ok"]:
+            rows.append([f"`{c}`"] + ["diverged"] + ["–"] * (len(keys) + 1))
+            continue
+        r = [f"`{c}`"] + [_f(a[k]["mean"] / base[k]["mean"], 3) if base[k]["mean"] else "–" for k, _ in keys]
+        r += [_f(a["travel_used"]["max"], 3), f"{a['mean_actuator_power']['mean']:.0f}"]
+        rows.append(r)
+    parts = ["## 13. The whole comfort trade-off\n",
+             f"Every controller on {e}, road {rd}, {res['duration_s']:g} s, {res['seeds']} seeds: each metric's mean over "
+             "the passive car's (**Sim**); travel used: the worst run's largest deflection or wheel travel over the "
+             "0.05 m limit; power: mean of force × rear strut rate [W] (negative: the motors absorb energy). Seats at "
+             f"{_CAR.driver_seat_x:+g} m and {_CAR.rear_seat_x:+g} m from the CG; VTV with the seated factors (z 1.0, "
+             "pitch 0.40 m/rad); VDV of the W_k weighted driver's seat.\n\n"
+             + _table(["controller"] + [lab for _, lab in keys] + ["travel used (worst)", "mean power [W]"], rows) + "\n"]
+    # Filters: thesis' q against the road-matched one, and true states.
+    rows = []
+    for c in names:
+        if c.startswith(("matched:", "oracle:")) or c == "passive":
+            continue
+        m, mm, mo = _mean(res, c, e), _mean(res, f"matched:{c}", e), _mean(res, f"oracle:{c}", e)
+        if mm is None and mo is None:
+            continue
+        p0 = base["rms_sma"]["mean"]
+        rows.append([f"`{c}`", _f(m / p0, 3) if m else "diverged", _f(mm / p0, 3) if mm else "–",
+                     _f(mo / p0, 3) if mo else "–",
+                     f"{(m - mm) / (m - mo) * 100:.0f} %" if m and mm and mo and abs(m - mo) > 1e-9 else "–"])
+    if rows:
+        parts.append("### The estimator's share\n\nRMS heave over passive on " + e + " with the thesis' Kalman filter "
+                     "(q = 0.076), with the filter whose process noise matches the road class and speed "
+                     "(`matched:`), and with true states (`oracle:`; state-feedback designs only). Last column: the "
+                     "share of the estimator's cost (thesis filter − true states) the matched filter recovers "
+                     "(**Sim**). `lqg` and `mpc-preview` use the matched filter by design.\n\n"
+                     + _table(["controller", "thesis filter", "matched filter", "true states", "recovered"], rows)
+                     + "\n")
+    # The target.
+    fr = res.get("frontier") or {}
+    p_heave, p_pitch = base["rms_sma"]["mean"], base["rms_pitch_acc"]["mean"]
+    p_seat = base["rms_acc_driver_seat_wk"]["mean"]
+    cands = []
+    for c in names:
+        a = _agg(res, c, e)
+        if c == "passive" or not a or not a["n_ok"]:
+            continue
+        ok, worst = _limits_met_every_run(res, c, e, rd)
+        pitch_ok = a["rms_pitch_acc"]["mean"] <= p_pitch
+        cands.append((c, a["rms_sma"]["mean"] / p_heave, a["rms_acc_driver_seat_wk"]["mean"] / p_seat, ok, pitch_ok,
+                      worst))
+    good = [x for x in cands if x[3] and x[4]]
+    tgt = {t["preview"]: t for t in fr.get("target", [])}
+    rows = []
+    for label, idx, key in (("RMS heave", 1, "heave_ratio"), ("driver seat W_k", 2, "seat_wk_ratio")):
+        best = min(good, key=lambda x: x[idx]) if good else None
+        rows.append([label, f"`{best[0]}` {best[idx]:.3f}" if best else "no design meets every condition",
+                     _f((tgt.get(False) or {}).get(key), 3), _f((tgt.get(True) or {}).get(key), 3),
+                     "0.38" if idx == 1 else "–",
+                     ("**met**" if best[idx] <= 0.38 else "missed") if best and idx == 1 else "–"])
+    near = sorted([x for x in cands if not (x[3] and x[4])], key=lambda x: x[1])[:5]
+    parts.append("### The target: every limit in every run, pitch no worse than passive\n\n"
+                 f"On {e}, road {rd}, {res['seeds']} seeds × {res['duration_s']:g} s, Table 3.1 sensors with the filter "
+                 "each design uses: the best design whose every run meets every limit (travel and deflections ≤ 0.05 m, "
+                 "pitch rate ≤ 0.2 rad/s, ≤ 2150 N per motor) and whose mean RMS pitch acceleration is no worse than "
+                 "passive (**Sim**), beside the LQ frontier's value for the same constraints (pitch ≤ passive, 3σ of "
+                 "the rear travel at 0.05 m, 3σ force at the motors' limit; full state, no noise: what no estimator "
+                 "can beat; the W_k column is the frontier of the W_k weighted seat itself).\n\n"
+                 + _table(["measure", "best design (ratio to passive)", "frontier, no preview", "frontier, preview",
+                           "target", "target met"], rows) + "\n")
+    if near:
+        parts.append("Closest designs that miss a condition: " + "; ".join(
+            f"`{c}` heave {h:.3f} ({'limits met' if ok else f'a limit missed, worst travel {_f(w, 4)} m'}, "
+            f"pitch {'≤' if pk else '>'} passive)" for c, h, _, ok, pk, w in near) + ".\n")
+    return "\n".join(parts) + "\n"
+
+
 def _render_extra(res: dict) -> str:
-    return _nonlinear_tuning_section(res) + "\n" + _hinf_section(res) + "\n" + _real_car_section(res)
+    return _nonlinear_tuning_section(res) + "\n" + _hinf_section(res) + "\n" + _real_car_section(res) + "\n" + _frontier_section(res) + "\n" + _comfort_section(res)
 
 
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
     flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
-    for k in ("sma_psd", "crossover", "root_loci"):
+    for k in ("sma_psd", "crossover", "root_loci", "frontier"):
         if figs.get(k):
             flist.append(f"- `figures/{figs[k]}` ({k})")
     if figs.get("crossover_hz"):

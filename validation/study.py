@@ -38,7 +38,7 @@ from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.sensors import TABLE_3_1
-from linear_design import analysis, hinf, kalman, thesis
+from linear_design import analysis, frontier, hinf, kalman, thesis
 from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
@@ -73,7 +73,10 @@ ENGINES: dict[str, tuple[str, str, str, float | None]] = {
 }
 MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis", realcar.REALISTIC)
 
-OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco")
+OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
+        "skyhook", "groundhook", "lqg", "mpc-preview")
+#: Designs whose own filter is already the road-matched one (their design file says so).
+MATCHED_BY_DESIGN = ("lqg", "mpc-preview")
 PRINTED = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "thesis-hinf-switch")
 CONTROLLERS = OURS + PRINTED
 
@@ -204,7 +207,10 @@ def aggregate(runs: list[dict]) -> dict[str, dict]:
         for k in SUMMARY_KEYS:
             v = np.array([r[k] for r in ok], float)
             a[k] = {"mean": float(v.mean()) if v.size else None,
-                    "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0 if v.size else None}
+                    "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0 if v.size else None,
+                    # The worst run: limits are judged on it (a limit met on average is
+                    # not met).
+                    "max": float(v.max()) if v.size else None}
         lines = [r["comfort_line"] for r in ok]
         order = {"8h": 3, "4h": 2, "1h": 1, None: 0}
         a["comfort_line_worst"] = min(lines, key=lambda z: order[z]) if lines else None
@@ -355,6 +361,38 @@ def kalman_tables(mode: Mode, road: str) -> list[dict]:
 
 
 # --------------------------------------------------------------------------- study
+#: The aggregates' keys of the frontier's outputs (linear_design.frontier.OUTPUTS order).
+FRONTIER_KEYS = ("rms_sma", "rms_pitch_acc", "rms_susp_defl_rear", "rms_tire_load_ratio_rear")
+
+
+def _design_weights(name: str) -> tuple[tuple[float, float], ...]:
+    """A committed output-weighted design's (w_pitch, w_travel), as a start for the frontier's search."""
+    d = load_design(DESIGNS_DIR / f"{name}.json")
+    w = d.get("weights") or {}
+    return ((float(w["pitch"]), float(w["travel_rear"])),) if w else ()
+
+
+def place_on_frontier(agg: dict, road: str, passive_lq: dict) -> list[dict]:
+    """Every controller's (heave, pitch, rear travel, rear tire load) over the passive car's, per engine.
+
+    From the runs (mean over seeds), each over the passive runs on the same engine and
+    road, for the linear engine and MuJoCo: the same ratios the frontier is drawn in.
+    """
+    out = []
+    for engine in ("linear-physical", "mujoco-physical"):
+        base = agg.get(f"passive|{engine}|{road}")
+        if not base or not base["n_ok"]:
+            continue
+        for key, a in sorted(agg.items()):
+            c, e, rd = key.split("|")
+            if e != engine or rd != road or c == "passive" or not a["n_ok"] or c.startswith("oracle:"):
+                continue
+            r = [a[k]["mean"] / base[k]["mean"] for k in FRONTIER_KEYS]
+            out.append({"controller": c, "engine": engine, "heave": r[0], "pitch": r[1], "travel": r[2],
+                        "tire": r[3]})
+    return out
+
+
 def _progress(total: int, desc: str):
     return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5)
 
@@ -401,14 +439,19 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
         prm0 = params_mod.named("thesis_code")
         event_jobs = [(c, e, name, v) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
                       for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
+        # Every estimating controller with the road-matched Kalman filter too.
+        matched_jobs = [(f"matched:{c}", e, road, s) for c in mode.controllers
+                        if c != "passive" and c not in MATCHED_BY_DESIGN
+                        for e in ("linear-physical", "mujoco-physical") if e in mode.engines for s in seeds]
         sensor_jobs = [(c, label, fc, lat, s) for c in mode.element_controllers if c != "passive"
                        for label, fc, lat in realcar.SENSOR_VARIANTS for s in seeds]
         designs = realcar.realistic_designs(SPEED_MPS)
         design_jobs = [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
-        bar = _progress(len(jobs) + len(decomp_jobs) + len(element_jobs) + len(sweep_jobs) + len(event_jobs)
+        bar = _progress(len(jobs) + len(decomp_jobs) + len(element_jobs) + len(matched_jobs) + len(sweep_jobs)
+                        + len(event_jobs)
                         + len(design_jobs) + len(sensor_jobs), f"validate ({mode.name})")
         runs, keep = [], {}
-        for c, e, rd, s in jobs + decomp_jobs + element_jobs + design_jobs:
+        for c, e, rd, s in jobs + decomp_jobs + element_jobs + matched_jobs + design_jobs:
             want = mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
             r = run_one(c, e, rd, s, mode.duration_s, keep_series=want)
             runs.append(r.summary)
@@ -481,8 +524,19 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
             "estimator_slow_mode": estimator_slow_mode(),
             "kalman": kalman_tables(mode, road) if mode.kalman else [],
         }
+        # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
+        # refinement; quick: 1 decade, 40; tiny: 1.5, none).
+        step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
+        results["frontier"] = frontier.study(prm0, speed_mps=SPEED_MPS,
+                                             road_class=road_mod.parse_spec(road).option("road_class"),
+                                             fine=mode.name == "full", step=step, refine=refine,
+                                             candidates=_design_weights("lqg"))
+        results["frontier"]["placed"] = place_on_frontier(agg, road, results["frontier"]["passive"])
         if mode.figures:
             results["figures"] = figures.make_all(tmp / "figures", keep, mode, road, speed_mps=SPEED_MPS)
+            results["figures"]["frontier"] = figures.frontier_figure(tmp / "figures" / "lq_frontier.png",
+                                                                     results["frontier"],
+                                                                     results["frontier"]["placed"])
         results["runtime_s"] = time.time() - t_start
         (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
         (tmp / "report.md").write_text(report.render(results))

@@ -1,0 +1,219 @@
+"""Constrained model predictive control with wheelbase preview, solved by OSQP at every tick.
+
+At each 10 ms tick the controller takes the Kalman estimate x̂_k (or the true state)
+and solves, over a horizon of N ticks of the Eq 2.9 plant discretised with a
+zero-order hold at the tick (x_{j+1} = A_d x_j + B_d u_j + G_d w_j),
+
+    min  Σ_{j<N} Δ·(y_jᵀ W y_j + ρ u_j²) + x_Nᵀ P x_N
+    s.t. |u_j| ≤ 2·F_max                      (each motor within ±F_max: equal split)
+         |x3_j|, |x4_j| ≤ travel limit, j = 1 … N
+
+with y = (heave, pitch acceleration, rear travel, rear tire load over static) and the
+weights W, ρ of the output-weighted LQR (:mod:`linear_design.baselines`, ``lqg``), P the
+discrete Riccati solution of the same stage cost (so with no constraint active the
+first move is that LQR's). The rear road velocity over the horizon is known: it is the
+front road velocity a wheelbase earlier (τ = (a + b)/V = 0.243 s at 40 km/h, longer than
+the 0.2 s horizon), which the controller estimates from its own front state estimate,
+ż0f ≈ Δx̂1/Δt + x̂5 (x1 = z0f − z_uf, x5 = ż_uf), and keeps for τ; the front road over
+the horizon is its expectation, 0. Condensed to a QP in the N forces (the states are
+eliminated), its Hessian and constraint matrix are fixed; each tick only the linear
+term and the bounds change, and OSQP (a maintained operator-splitting QP solver) is
+warm-started from the previous solution. If the travel constraints cannot all be met
+(an obstacle beyond what the force can absorb), that tick is solved without the front
+strut's rows (the rear force hardly reaches it), then if need be with the force limits
+alone, and an event records it. Solve times are kept (:attr:`PreviewMPC.solve_s`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+import scipy.sparse
+
+from halfcar_mj.errors import InputError
+from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.params import WHEELS_PER_AXLE
+from linear_design.engine import discretize
+from linear_design.estimating import EstimatingController
+from linear_design.plant import Plant
+
+__all__ = ["PreviewMPC", "HORIZON"]
+
+#: Horizon [ticks]: 0.2 s at 10 ms, inside the wheelbase delay at up to 48 km/h.
+HORIZON = 20
+
+
+@dataclass
+class PreviewMPC(EstimatingController):
+    """The controller of the module doc.
+
+    Parameters
+    ----------
+    plant : Plant
+        Design plant (Eq 2.9), active.
+    estimator : kalman.KalmanEstimator or None
+    force_limit_per_motor : float [N]
+    weights : (float, float, float)
+        Output weights of pitch, rear travel, rear tire load (heave 1).
+    rho : float
+        Force weight [1/N²].
+    dt : float
+        Tick [s].
+    horizon : int
+    travel_limit : float [m]
+    preview : bool
+        Use the rear road from the front's estimate; False: the rear road is 0 too.
+    """
+
+    plant: Plant
+    estimator: Any
+    force_limit_per_motor: float
+    weights: tuple[float, float, float]
+    rho: float
+    dt: float = 0.01
+    horizon: int = HORIZON
+    travel_limit: float = THESIS_LIMITS.travel_m
+    preview: bool = True
+    name: str = "mpc-preview"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+    solve_s: list[float] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        import osqp
+
+        N = int(self.horizon)
+        if N < 1 or N > 200:
+            raise InputError("horizon", self.horizon, "an integer in [1, 200]")
+        P_ = self.plant
+        disc = discretize(P_, self.dt)
+        Ad, Bd, Gd = disc.Ad, disc.Bd[:, 0], disc.Gd
+        n = Ad.shape[0]
+        F_r0 = P_.params.static_axle_load()[1]
+        rows, feed = [], []
+        for name, scale in (("sma", 1.0), ("pitch_acc", 1.0), ("susp_defl_rear", 1.0), ("tire_load_rear", 1.0 / F_r0)):
+            c, d = P_.output(name)
+            rows.append(c * scale)
+            feed.append(d * scale)
+        C, D = np.array(rows), np.array(feed)
+        W = np.diag([1.0, *self.weights])
+        Q = C.T @ W @ C * self.dt
+        S = (C.T @ W @ D)[:, None] * self.dt
+        R = np.array([[float(D @ W @ D) + self.rho]]) * self.dt
+        Pn = scipy.linalg.solve_discrete_are(Ad, Bd[:, None], 0.5 * (Q + Q.T), R, s=S)
+        # Predictions: X_j = Sx_j x0 + Su_j U + Sw_j Wr (j = 0 … N), Wr the rear road velocities.
+        Sx = np.zeros((N + 1, n, n))
+        Su = np.zeros((N + 1, n, N))
+        Sw = np.zeros((N + 1, n, N))
+        Sx[0] = np.eye(n)
+        for j in range(N):
+            Sx[j + 1] = Ad @ Sx[j]
+            Su[j + 1] = Ad @ Su[j]
+            Su[j + 1][:, j] += Bd
+            Sw[j + 1] = Ad @ Sw[j]
+            Sw[j + 1][:, j] += Gd[:, 1]
+        # Stage cost Σ_j [x_j; u_j]ᵀ [[Q, S], [Sᵀ, R]] [x_j; u_j] + terminal x_Nᵀ Pn x_N.
+        H = np.zeros((N, N))
+        self._fx = np.zeros((N, n))
+        self._fw = np.zeros((N, N))
+        for j in range(N):
+            E_u = np.zeros((1, N))
+            E_u[0, j] = 1.0
+            Mx, Mu, Mw = Sx[j], Su[j], Sw[j]
+            H += Mu.T @ Q @ Mu + Mu.T @ S @ E_u + E_u.T @ S.T @ Mu + E_u.T @ R @ E_u
+            self._fx += Mu.T @ Q @ Mx + E_u.T @ S.T @ Mx
+            self._fw += Mu.T @ Q @ Mw + E_u.T @ S.T @ Mw
+        H += Su[N].T @ Pn @ Su[N]
+        self._fx += Su[N].T @ Pn @ Sx[N]
+        self._fw += Su[N].T @ Pn @ Sw[N]
+        H = 0.5 * (H + H.T)
+        # Constraints: forces, then x3 and x4 at j = 1 … N.
+        travel_rows = np.vstack([Su[j][[2, 3]] for j in range(1, N + 1)])  # (2N, N)
+        self._tx = np.vstack([Sx[j][[2, 3]] for j in range(1, N + 1)])
+        self._tw = np.vstack([Sw[j][[2, 3]] for j in range(1, N + 1)])
+        self._N, self._n = N, n
+        self._u_max = WHEELS_PER_AXLE * self.force_limit_per_motor
+        # Scaled variables v = u / u_max ∈ [−1, 1] and travels in units of the limit, so
+        # that the solver's tolerances mean the same thing in every row.
+        su, st = self._u_max, self.travel_limit
+        self._scale = su
+        H = H * su * su
+        self._fx, self._fw = self._fx * su, self._fw * su
+        self._tx, self._tw = self._tx / st, self._tw / st
+        A_c = np.vstack([np.eye(N), travel_rows * (su / st)])
+        self._solver = osqp.OSQP()
+        self._P = scipy.sparse.csc_matrix(np.triu(H))
+        self._A = scipy.sparse.csc_matrix(A_c)
+        self._l0 = -np.ones(3 * N)
+        self._u0 = np.ones(3 * N)
+        self._solver.setup(P=self._P, q=np.zeros(N), A=self._A, l=self._l0, u=self._u0, verbose=False,
+                           warm_starting=True, polishing=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000)
+        self._relaxed = None
+        self._delay_ticks = P_.params.wheelbase / P_.speed_mps / self.dt
+        self._reset_history()
+
+    def _reset_history(self) -> None:
+        m = int(math.ceil(self._delay_ticks)) + self._N + 2
+        self._front = np.zeros(m)  # estimated front road velocity of the last m ticks, newest last
+        self._x1_prev = None
+        self._u_applied = 0.0
+
+    def reset(self) -> None:
+        self._reset_estimation()
+        self.solve_s.clear()
+        self._reset_history()
+
+    def rear_preview(self) -> np.ndarray:
+        """The rear road velocity over the horizon [m/s]: the front's, a wheelbase earlier (interpolated)."""
+        if not self.preview:
+            return np.zeros(self._N)
+        # Tick j of the horizon (time t_k + j·dt) sees the front road of t_k + j·dt − τ,
+        # i.e. (delay − j) ticks before now; the newest entry is now.
+        back = self._delay_ticks - np.arange(self._N)
+        idx = len(self._front) - 1 - back
+        return np.interp(idx, np.arange(len(self._front)), self._front)
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
+        x = self._estimate(y, x_true)
+        # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
+        v_front = 0.0 if self._x1_prev is None else (x[0] - self._x1_prev) / self.dt + x[4]
+        self._x1_prev = float(x[0])
+        self._front = np.roll(self._front, -1)
+        self._front[-1] = v_front
+        wr = self.rear_preview()
+        q = self._fx @ x + self._fw @ wr
+        tx = self._tx @ x + self._tw @ wr
+        l = self._l0.copy()
+        u = self._u0.copy()
+        l[self._N:] -= tx
+        u[self._N:] -= tx
+        t0 = time.perf_counter()
+        self._solver.update(q=q, l=l, u=u)
+        res = self._solver.solve(raise_error=False)
+        if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+            # The travel constraints cannot all be met this tick. The front strut is the
+            # one the rear force hardly reaches: drop its rows first, then the rear's.
+            front = self._N + 2 * np.arange(self._N)
+            l[front], u[front] = -1e30, 1e30
+            self._solver.update(l=l, u=u)
+            res = self._solver.solve(raise_error=False)
+            what = "front travel constraint dropped"
+            if res.info.status_val not in (1, 2):
+                l[self._N:], u[self._N:] = -1e30, 1e30
+                self._solver.update(l=l, u=u)
+                res = self._solver.solve(raise_error=False)
+                what = "travel constraints infeasible, force limits only"
+            self.events.append({"t": float(t), "event": f"mpc: {what}"})
+        self.solve_s.append(time.perf_counter() - t0)
+        if res.x is None or not np.all(np.isfinite(res.x)):
+            u0 = 0.0
+            self.events.append({"t": float(t), "event": f"mpc: solver failed ({res.info.status}), zero force"})
+        else:
+            u0 = float(np.clip(res.x[0] * self._scale, -self._u_max, self._u_max))
+        return self._remember(u0)

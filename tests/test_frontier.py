@@ -1,0 +1,102 @@
+"""The LQ frontier: its exact RMS values against time-domain simulation, the delay's Padé model, preview."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from halfcar_mj.params import named
+from linear_design import frontier as F
+from linear_design.engine import simulate_open_loop
+from linear_design.plant import plant
+
+P = named("thesis_code")
+V = 40 / 3.6
+
+
+@pytest.fixture(scope="module")
+def prob():
+    return F.problem(P, speed_mps=V, road_class="B")
+
+
+def _simulate(K8, *, active, T=1500.0, seed=0):
+    """The 8-state plant on a Brownian road (white velocity of the frontier's intensity) with the
+    exact wheelbase delay: the rear wheel's road is the front's, shifted by a whole number of steps."""
+    tau = P.wheelbase / V
+    n_delay = 120
+    dt = tau / n_delay
+    n = int(T / dt)
+    W = F.road_velocity_intensity("B", V)
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal(n + n_delay) * np.sqrt(W / dt)  # piecewise-constant white velocity
+    h = np.concatenate([[0.0], np.cumsum(w * dt)])
+    z0f = h[n_delay:n_delay + n]
+    z0r = h[:n]
+    t = np.arange(n) * dt
+    Pl = plant(P, speed_mps=V, coupling="physical", active=active)
+    s = simulate_open_loop(Pl, t, z0f, z0r, K=K8)
+    cut = int(20.0 / dt)  # the start-up transient
+    x, u = s.x[cut:], s.u[cut:]
+    out = {}
+    for name in ("sma", "pitch_acc", "susp_defl_rear"):
+        c, d = Pl.output(name)
+        out[name] = float(np.sqrt(np.mean((x @ c + d * u) ** 2)))
+    return out
+
+
+def test_passive_frontier_point_equals_time_domain_rms():
+    exact = F.passive_point(P, speed_mps=V, road_class="B")
+    sim = _simulate(None, active=False)
+    assert sim["sma"] == pytest.approx(exact[0], rel=0.02)
+    assert sim["pitch_acc"] == pytest.approx(exact[1], rel=0.02)
+    assert sim["susp_defl_rear"] == pytest.approx(exact[2], rel=0.02)
+
+
+def test_one_weighting_equals_time_domain_rms(prob):
+    """No preview (8-state gain): the Lyapunov RMS of heave, pitch and rear travel within 2 %."""
+    pt = F.evaluate(prob, (1.0, 1e3, 0.0), preview=False)
+    sim = _simulate(pt.K[:8], active=True)
+    assert sim["sma"] == pytest.approx(pt.rms[0], rel=0.02)
+    assert sim["pitch_acc"] == pytest.approx(pt.rms[1], rel=0.02)
+    assert sim["susp_defl_rear"] == pytest.approx(pt.rms[2], rel=0.02)
+
+
+def test_force_is_held_to_its_three_sigma_bound(prob):
+    pt = F.evaluate(prob, (0.0, 0.0, 0.0), preview=False)  # heave alone: the force bound is active
+    assert F.SIGMA_FORCE * pt.rms_force == pytest.approx(2 * P.motor_force_max, rel=2e-3)
+
+
+def test_delay_model_has_converged():
+    """The stated order against twice it: the RMS values agree to 0.1 %, with and without preview."""
+    for preview in (False, True):
+        a = F.evaluate(F.problem(P, speed_mps=V), (1.0, 1e3, 0.0), preview=preview)
+        b = F.evaluate(F.problem(P, speed_mps=V, pade_order=2 * F.PADE_ORDER), (1.0, 1e3, 0.0), preview=preview)
+        assert np.allclose(a.rms, b.rms, rtol=1e-3)
+    # One high-order Padé approximant would have been useless: the delay model is all-pass.
+    import control
+    A, B, C, D = F.delay_model(0.243, F.PADE_ORDER)
+    w = 2 * np.pi * np.array([0.5, 5.0, 30.0])
+    g = [C @ np.linalg.solve(1j * x * np.eye(A.shape[0]) - A, B) + D for x in w]
+    assert np.allclose(np.abs(np.array(g)).ravel(), 1.0, atol=1e-9)
+
+
+def test_preview_never_loses_and_heave_alone_costs_pitch(prob):
+    passive = F.passive_point(P, speed_mps=V)
+    grid = {pv: F.weight_grid(prob, preview=pv, log_pitch=np.array([-1.0, 0.0, 1.0]),
+                              log_travel=np.array([1.0, 3.0, 5.0])) for pv in (False, True)}
+    # Same weights: feeding back the road between the wheels never raises the LQ cost, and
+    # the frontier's best heave at each constraint is at least as low with it.
+    for a, b in zip(grid[False], grid[True]):
+        w = np.array([1.0, *a.weights])
+        cost = lambda p: float(w @ np.square(p.rms)) + p.rho * p.rms_force ** 2  # noqa: E731
+        if a.rho == b.rho:
+            assert cost(b) <= cost(a) * (1 + 1e-9)
+    for travel in (2.0, 3.0):
+        without = F.constrained_best(prob, passive, preview=False, travel_max=travel, grid=grid[False],
+                                     max_evaluations=0)
+        with_ = F.constrained_best(prob, passive, preview=True, travel_max=travel, grid=grid[True], max_evaluations=0)
+        assert with_.heave <= without.heave * (1 + 1e-6)
+        assert without.rms[1] <= passive[1] and without.rms[2] <= travel * passive[2]
+    heave_only = F.evaluate(prob, (0.0, 0.0, 0.0), preview=False)
+    assert heave_only.heave < 0.2 * passive[0]
+    assert heave_only.rms[1] > passive[1] and heave_only.rms[2] > 3 * passive[2]

@@ -1,0 +1,65 @@
+"""Controllers beyond the thesis: skyhook, groundhook, lqg, mpc-preview, and the road-matched filter."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from halfcar_mj.params import named
+from halfcar_mj.road import velocity_intensity
+from linear_design import baselines, frontier
+from linear_design.controllers import DESIGNS_DIR, load_design, resolve
+from validation.experiment import RunConfig, prepare, simulate
+
+P = named("thesis_code")
+V = 40 / 3.6
+
+
+@pytest.mark.parametrize("name", ["skyhook", "groundhook", "lqg", "mpc-preview"])
+def test_committed_designs_reproduce_their_exact_figures(name):
+    d = load_design(DESIGNS_DIR / f"{name}.json")
+    prob = frontier.problem(P, speed_mps=V, road_class="B")
+    passive = frontier.passive_point(P, speed_mps=V)
+    rms, su = frontier.exact_rms(prob, np.concatenate([np.asarray(d["K"]), np.zeros(prob.A.shape[0] - 8)]))
+    assert np.allclose(rms, [d["rms_exact"][k] for k in frontier.OUTPUTS], rtol=1e-6)
+    assert d["constraints"]["met"]
+    if name == "lqg":  # on the frontier at the thesis' limits: pitch ≤ passive, 3σ rear travel ≤ 0.05 m
+        assert rms[1] <= passive[1] * (1 + 1e-6) and 3 * rms[2] <= 0.05 * (1 + 1e-6)
+
+
+def test_groundhook_without_its_ground_damper_is_the_passive_car():
+    prob = frontier.problem(P, speed_mps=V)
+    rms, _ = frontier.exact_rms(prob, np.concatenate([baselines.groundhook_gain(P, 0.0), np.zeros(prob.A.shape[0] - 8)]))
+    assert np.allclose(rms, frontier.passive_point(P, speed_mps=V), rtol=1e-9)
+
+
+def test_matched_filter_takes_the_road_class_and_speed():
+    spec = resolve("matched:lqr-ga")
+    assert spec.matched and spec.filter_q("iso:C", V) == pytest.approx(velocity_intensity("C", V))
+    assert resolve("lqr-ga").filter_q("iso:C", V) == 0.076  # Table 5.3
+    assert resolve("lqg").filter_q("iso:B", V) == pytest.approx(velocity_intensity("B", V))  # its design says so
+    a = simulate(RunConfig(road="iso:B", duration_s=3.0, seed=1), "lqr-ga")
+    b = simulate(RunConfig(road="iso:B", duration_s=3.0, seed=1), "matched:lqr-ga")
+    assert not np.array_equal(a.series.u, b.series.u)
+
+
+def test_mpc_meets_its_constraints_in_every_tick_on_the_linear_engine():
+    """True states (the model is the plant's): every force within the motors' limit and the rear
+    strut within the 0.05 m limit at every tick, where the unconstrained LQR of the same weights
+    goes beyond it; each QP solved well inside the 10 ms tick."""
+    p = prepare(RunConfig(road="iso:C", duration_s=6.0, seed=1, engine="linear"), "oracle:mpc-preview")
+    r = p.run()
+    assert np.all(np.abs(r.series.u_cmd) <= 2 * P.motor_force_max + 1e-9)
+    assert np.max(np.abs(r.series.x[:, 3])) <= 0.05 + 5e-4  # the prediction's error over one tick
+    assert not [e for e in p.runtime.events if "infeasible" in e["event"]]
+    assert np.percentile(p.runtime.solve_s, 99) < 0.005
+    lqr = simulate(RunConfig(road="iso:C", duration_s=6.0, seed=1, engine="linear"), "oracle:lqg")
+    assert np.max(np.abs(lqr.series.x[:, 3])) > 0.055
+
+
+def test_mpc_without_active_constraints_is_its_lqr():
+    """Small road: no constraint active, so the first move is the LQR of the same stage cost
+    (discrete, with the Riccati cost-to-go): the runs agree closely with the continuous lqg."""
+    a = simulate(RunConfig(road="iso:A", duration_s=4.0, seed=2, engine="linear"), "oracle:mpc-preview")
+    b = simulate(RunConfig(road="iso:A", duration_s=4.0, seed=2, engine="linear"), "oracle:lqg")
+    assert a.metrics.rms_sma == pytest.approx(b.metrics.rms_sma, rel=0.1)
