@@ -159,7 +159,7 @@ def design_record(params: VehicleParams, kind: str, *, params_name: str, speed_m
                                    "tire_rear": best.weights[2]}, "R": best.rho, "kalman_q": "matched",
                        "objective": "least RMS heave at RMS pitch acceleration <= passive and 3 sigma of the rear "
                                     "travel <= 0.05 m (the LQ frontier, no preview)",
-                       "solver": {"method": "frontier grid + Nelder-Mead (linear_design.frontier.constrained_best)",
+                       "solver": {"method": "frontier grid, bisection along the travel bound, Nelder-Mead polish (linear_design.frontier.constrained_best)",
                                   "pade_order": frontier.PADE_ORDER}})
     record["K"] = [float(k) for k in K]
     record["rms_exact"] = dict(zip(frontier.OUTPUTS, (float(x) for x in rms)))

@@ -232,19 +232,33 @@ def _rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float, preview: bool) -> np.ndarray:
-    import control
+    """The LQR gain over the augmented state (zeros on the delay's states without preview).
 
+    The delay's states are exogenous (no input reaches them, no output weights them),
+    so the augmented Riccati equation splits: the vehicle's block P11 is the Riccati
+    solution of the vehicle alone, its gain K1 is the gain without preview, and the
+    preview gain is K2 = R⁻¹ B1ᵀ P12 with P12 from the Sylvester equation
+    (A11 − B1 K1)ᵀ P12 + P12 A22 + P11 A12 = 0 (unique: both A22 and A11 − B1 K1 are
+    Hurwitz). Exact, and an 8-state Riccati solve instead of one of 48 states
+    (``tests/test_frontier.py`` checks it against the augmented solve).
+    """
     w = np.array([1.0, *weights])
     C, D = prob.C, prob.D
-    n = prob.n_plant if not preview else prob.A.shape[0]
+    n = prob.n_plant
     Cn = C[:, :n]
     Q = (Cn.T * w) @ Cn
     Q = 0.5 * (Q + Q.T)  # exactly symmetric (the products round differently)
     N = ((Cn.T * w) @ D)[:, None]
     R = np.array([[float(w @ (D * D)) + rho]])
-    K, _, _ = control.lqr(prob.A[:n, :n], prob.B[:n], Q, R, N)
-    K = np.asarray(K, dtype=float).reshape(n)
-    return K if preview else np.concatenate([K, np.zeros(prob.A.shape[0] - n)])
+    A11, B1 = prob.A[:n, :n], prob.B[:n]
+    P11 = scipy.linalg.solve_continuous_are(A11, B1, Q, R, s=N)
+    K1 = np.linalg.solve(R, B1.T @ P11 + N.T).reshape(n)
+    if not preview:
+        return np.concatenate([K1, np.zeros(prob.A.shape[0] - n)])
+    A12, A22 = prob.A[:n, n:], prob.A[n:, n:]
+    P12 = scipy.linalg.solve_sylvester((A11 - B1 @ K1[None, :]).T, A22, -P11 @ A12)
+    K2 = np.linalg.solve(R, B1.T @ P12).reshape(-1)
+    return np.concatenate([K1, K2])
 
 
 def evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, preview: bool,
@@ -335,36 +349,120 @@ def with_weights(point: Point, **changes) -> Point:
 
 def constrained_best(prob: FrontierProblem, passive: tuple[float, ...], *, preview: bool, pitch_max: float = 1.0,
                      travel_max: float = math.inf, grid: list[Point] | None = None,
-                     max_evaluations: int = 60) -> Point | None:
+                     max_evaluations: int = 60, starts: list[Point] = (),
+                     pool: list[Point] | None = None) -> Point | None:
     """The lowest heave with pitch ≤ ``pitch_max``·passive and rear travel ≤ ``travel_max``·passive.
 
     The constrained LQ problem's optimum is an LQR whose weights are the constraints'
     multipliers, so the search is over (log10 w_pitch, log10 w_travel) (w_tire = 0), the
-    force held to its 3σ bound throughout: the best feasible point of ``grid`` (designs
-    of this ``preview``), refined by Nelder–Mead (at most ``max_evaluations`` designs; 0:
-    the grid's point) on the heave with a steep penalty for a violated constraint. None
-    when no grid point is feasible.
+    force held to its 3σ bound throughout. An output's RMS falls as its own weight grows
+    (for the preview design exactly: each weighting's LQR is optimal for its own sum),
+    so the search follows the curve on which the travel bound is just met: for a
+    w_pitch, the w_travel that meets it by bisection (or the smallest, 0.01, where the
+    travel is already within it); along that curve pitch falls and heave rises with
+    w_pitch, so a second bisection finds the smallest w_pitch whose pitch is within its
+    bound. The best of that, of the feasible points of ``grid`` and of ``starts`` (e.g.
+    a tighter bound's
+    optimum, which keeps a sequence of looser bounds monotone), polished by Nelder–Mead
+    (at most ``max_evaluations`` designs) where that stays feasible and lowers the
+    heave, is returned; None when none is feasible. ``max_evaluations`` ≤ 0: the grid's
+    and starts' best only (no search). A design found, so an upper bound of the optimum. ``pool``: a list every
+    design the search evaluates is appended to (for later look-ups).
     """
     limits = np.array([pitch_max * passive[1], travel_max * passive[2]])
-    pts = [p for p in (grid or []) if p.preview == preview and p.weights[2] == 0.0]
-    start = best_heave(pts, passive, pitch_max=pitch_max, travel_max=travel_max)
-    if start is None:
+    pts = [p for p in [*(grid or []), *starts] if p.preview == preview and p.weights[2] == 0.0]
+    found = [p for p in pts if p.rms[1] <= limits[0] * (1 + 1e-9) and p.rms[2] <= limits[1] * (1 + 1e-9)]
+    if max_evaluations > 0:
+        found += _travel_curve_search(prob, limits, preview=preview, pool=pool)
+    if not found:
         return None
+    start = min(found, key=lambda p: p.heave)
+    if max_evaluations <= 0:
+        return start
 
+    # Polish: Nelder–Mead on log10 (w_pitch, w_travel) from the best point, the heave
+    # with a steep penalty for a violated bound (the bisections stop 0.03 decades short).
     def cost(z: np.ndarray) -> float:
         p = evaluate(prob, (10.0 ** z[0], 10.0 ** z[1], 0.0), preview=preview)
+        if pool is not None:
+            pool.append(p)
         over = np.maximum(np.array(p.rms[1:3]) / limits - 1.0, 0.0)
         return p.heave / passive[0] + 100.0 * float(np.sum(over))
 
-    z0 = np.log10(np.array(start.weights[:2]))
-    if max_evaluations <= 0:
-        return start
+    z0 = np.log10(np.maximum(np.array(start.weights[:2]), 1e-300))
     res = scipy.optimize.minimize(cost, z0, method="Nelder-Mead",
-                                  options={"xatol": 0.01, "fatol": 1e-5, "maxfev": max_evaluations,
-                                           "initial_simplex": np.array([z0, z0 + [0.25, 0.0], z0 + [0.0, 0.25]])})
+                                  options={"xatol": 0.005, "fatol": 1e-6, "maxfev": max_evaluations,
+                                           "initial_simplex": np.array([z0, z0 + [0.1, 0.0], z0 + [0.0, 0.1]])})
     best = evaluate(prob, (10.0 ** res.x[0], 10.0 ** res.x[1], 0.0), preview=preview)
-    feasible = best.rms[1] <= limits[0] * (1 + 1e-9) and best.rms[2] <= limits[1] * (1 + 1e-9)
-    return best if feasible and best.heave <= start.heave else start
+    ok = best.rms[1] <= limits[0] * (1 + 1e-9) and best.rms[2] <= limits[1] * (1 + 1e-9)
+    return best if ok and best.heave < start.heave else start
+
+
+def _evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, preview: bool) -> Point:
+    return evaluate(prob, weights, preview=preview)
+
+
+#: log10 w_pitch and w_travel brackets and bisection steps of :func:`_travel_curve_search`
+#: (8 halvings of 8 or 11 decades: 0.03–0.04 decades).
+_LOG_PITCH_BRACKET = (-4.0, 4.0)
+_LOG_TRAVEL_BRACKET = (-2.0, 9.0)
+_BISECTION_STEPS = 8
+
+
+def _travel_curve_search(prob: FrontierProblem, limits: np.ndarray, *, preview: bool,
+                         pool: list[Point] | None = None) -> list[Point]:
+    """Feasible designs along the curve where the rear travel bound is just met (see :func:`constrained_best`)."""
+    lo_t, hi_t = _LOG_TRAVEL_BRACKET
+
+    def evaluate(*args, **kw) -> Point:  # noqa: F811 - the module's, recorded in the pool
+        p = _evaluate(*args, **kw)
+        if pool is not None:
+            pool.append(p)
+        return p
+
+    def on_curve(log_wp: float) -> Point | None:
+        wp = 10.0 ** log_wp
+        p_lo = evaluate(prob, (wp, 10.0 ** lo_t, 0.0), preview=preview)
+        if p_lo.rms[2] <= limits[1]:
+            return p_lo
+        p_hi = evaluate(prob, (wp, 10.0 ** hi_t, 0.0), preview=preview)
+        if p_hi.rms[2] > limits[1]:
+            return None  # even the heaviest travel weight cannot meet the bound
+        a, b, best = lo_t, hi_t, p_hi
+        for _ in range(_BISECTION_STEPS):
+            m = 0.5 * (a + b)
+            p = evaluate(prob, (wp, 10.0 ** m, 0.0), preview=preview)
+            if p.rms[2] <= limits[1]:
+                b, best = m, p
+            else:
+                a = m
+        return best
+
+    # Pitch along the curve falls as w_pitch grows, and heave rises: the optimum is the
+    # smallest w_pitch whose curve point meets the pitch bound (bisection on log10 w_pitch).
+    lo_p, hi_p = _LOG_PITCH_BRACKET
+    out: list[Point] = []
+
+    def feasible(p: Point | None) -> bool:
+        return p is not None and p.rms[1] <= limits[0] * (1 + 1e-9)
+
+    p = on_curve(lo_p)
+    if feasible(p):
+        return [p]
+    p = on_curve(hi_p)
+    if not feasible(p):
+        return []
+    out.append(p)
+    a, b = lo_p, hi_p
+    for _ in range(_BISECTION_STEPS):
+        m = 0.5 * (a + b)
+        p = on_curve(m)
+        if feasible(p):
+            b = m
+            out.append(p)
+        else:
+            a = m
+    return out
 
 
 def weight_grid(prob: FrontierProblem, *, preview: bool, log_pitch: np.ndarray, log_travel: np.ndarray,
@@ -380,7 +478,8 @@ THESIS_HEAVE_RATIOS = (0.12, 0.19, 0.39)
 
 def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fine: bool = True,
           step: float | None = None, refine: int | None = None,
-          candidates: tuple[tuple[float, float], ...] = ()) -> dict:
+          candidates: tuple[tuple[float, float], ...] = (),
+          queries: tuple[tuple[float, float], ...] = ()) -> dict:
     """The frontier as the validation study reports it (JSON-able).
 
     A grid of weightings (``fine``: log10 w_pitch in −3 … 3 by 0.5 and log10 w_travel in
@@ -390,7 +489,10 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
     with rear travel ≤ 1, 2, 3 × passive (refined by :func:`constrained_best`), and what
     the thesis' heave ratios cost in pitch and in travel. Every value is a design found,
     so the frontier reported is an upper bound of the LTI full-state optimum (a finer
-    search can only lower it).
+    search can only lower it). ``queries``: (pitch, rear travel) ratios over passive at
+    which to report the frontier's heave (no preview; ``out["queries"]``, e.g. every
+    controller's own, so the report can say what its pitch and travel could buy):
+    the best of the grid and of every design the bounds' searches evaluated.
     """
     prob = problem(params, speed_mps=speed_mps, road_class=road_class)
     passive = passive_point(params, speed_mps=speed_mps, road_class=road_class)
@@ -400,7 +502,7 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
     lt = np.arange(-1.0, 7.0 + 1e-9, step)
     out: dict = {"road_class": road_class, "speed_kmh": speed_mps * 3.6, "pade_order": PADE_ORDER,
                  "sigma_force": SIGMA_FORCE, "passive": dict(zip(OUTPUTS, passive)), "points": [], "table": [],
-                 "thesis_claims": [], "target": []}
+                 "thesis_claims": [], "target": [], "queries": []}
     seat_pass_prob = problem(params, speed_mps=speed_mps, road_class=road_class, objective="seat_wk", active=False)
     seat_passive_wk = float(exact_rms(seat_pass_prob, np.zeros(seat_pass_prob.A.shape[0]))[0][0])
     out["passive"]["seat_wk"] = seat_passive_wk
@@ -411,17 +513,23 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
             grid += weight_grid(prob, preview=preview, log_pitch=lp[::2], log_travel=lt[::2], log_tire=(-1.0, 1.0, 3.0))
         out["points"] += [{"preview": preview, "weights": list(p.weights), "rho": p.rho,
                            "ratio": [r / q for r, q in zip(p.rms, passive)], "rms_force": p.rms_force} for p in grid]
-        for travel in (1.0, 2.0, 3.0):
+        # The thesis' limits in 3σ terms: RMS pitch acceleration ≤ passive, 3σ rear travel ≤ 0.05 m.
+        limit_travel = THESIS_LIMITS.travel_m / 3.0 / passive[2]
+        # Bounds in ascending order, each search also started from the tighter optima.
+        found: dict[float, Point] = {}
+        pool: list[Point] = []
+        for travel in sorted((1.0, 2.0, 3.0, limit_travel)):
             best = constrained_best(prob, passive, preview=preview, travel_max=travel, grid=grid,
-                                    max_evaluations=refine)
+                                    max_evaluations=refine, starts=list(found.values()), pool=pool)
+            if best is not None:
+                found[travel] = best
+        for travel in (1.0, 2.0, 3.0):
+            best = found.get(travel)
             out["table"].append({"preview": preview, "travel_max": travel, "pitch_max": 1.0,
                                  "ratio": None if best is None else [r / q for r, q in zip(best.rms, passive)],
                                  "weights": None if best is None else list(best.weights),
                                  "rms_force": None if best is None else best.rms_force})
-        # The thesis' limits in 3σ terms: RMS pitch acceleration ≤ passive, 3σ rear travel ≤ 0.05 m.
-        limit_travel = THESIS_LIMITS.travel_m / 3.0 / passive[2]
-        best = constrained_best(prob, passive, preview=preview, travel_max=limit_travel, grid=grid,
-                                max_evaluations=refine)
+        best = found.get(limit_travel)
         seat_prob = problem(params, speed_mps=speed_mps, road_class=road_class, objective="seat_wk")
         seat_passive = list(passive)
         seat_passive[0] = seat_passive_wk
@@ -435,7 +543,13 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
             "heave_design_ratios": None if best is None else [r / q for r, q in zip(best.rms, passive)],
             "seat_wk_ratio": None if seat_best is None else seat_best.rms[0] / seat_passive_wk,
         })
-        pts = [p for p in grid if p.weights[2] == 0.0]
+        pts = [p for p in grid if p.weights[2] == 0.0] + pool
+        if not preview:
+            for pitch, travel in queries:
+                q = constrained_best(prob, passive, preview=False, pitch_max=pitch, travel_max=travel, grid=pts,
+                                     max_evaluations=0)
+                out["queries"].append({"pitch_max": pitch, "travel_max": travel,
+                                       "heave_ratio": None if q is None else q.rms[0] / passive[0]})
         for r in THESIS_HEAVE_RATIOS:
             low_pitch = cheapest(pts + [evaluate(prob, (0.0, 0.0, 0.0), preview=preview)], passive, r, key=1)
             low_travel = cheapest(pts + [evaluate(prob, (0.0, 0.0, 0.0), preview=preview)], passive, r, key=2)

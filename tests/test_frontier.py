@@ -100,3 +100,33 @@ def test_preview_never_loses_and_heave_alone_costs_pitch(prob):
     heave_only = F.evaluate(prob, (0.0, 0.0, 0.0), preview=False)
     assert heave_only.heave < 0.2 * passive[0]
     assert heave_only.rms[1] > passive[1] and heave_only.rms[2] > 3 * passive[2]
+
+
+@pytest.mark.parametrize("objective", ["heave", "seat_wk"])
+def test_split_riccati_gain_equals_the_augmented_solve(objective):
+    # The preview gain from the vehicle's Riccati equation and a Sylvester equation is
+    # the augmented system's LQR gain (control.lqr on all states), to rounding.
+    import control
+
+    prob = F.problem(P, speed_mps=V, objective=objective, pade_order=12)
+    wts, rho = (0.3, 1e3, 0.0), 1e-9
+    K = F._gain(prob, wts, rho, True)
+    w = np.array([1.0, *wts])
+    Q = (prob.C.T * w) @ prob.C
+    N = ((prob.C.T * w) @ prob.D)[:, None]
+    R = np.array([[float(w @ (prob.D * prob.D)) + rho]])
+    K_full = np.asarray(control.lqr(prob.A, prob.B, 0.5 * (Q + Q.T), R, N)[0]).reshape(-1)
+    assert np.max(np.abs(K - K_full)) <= 1e-6 * np.max(np.abs(K_full))
+    K0 = F._gain(prob, wts, rho, False)
+    assert np.array_equal(K0[:prob.n_plant], K[:prob.n_plant]) and not np.any(K0[prob.n_plant:])
+
+
+@pytest.mark.slow  # 10 s: eight constrained searches
+def test_frontier_table_is_monotone_in_the_travel_bound():
+    out = F.study(P, speed_mps=V, fine=False, step=1.5, refine=10)
+    for preview in (False, True):
+        h = [r["ratio"][0] for r in out["table"] if r["preview"] == preview]
+        assert all(r["ratio"][1] <= 1.0 + 1e-9 for r in out["table"] if r["preview"] == preview)
+        assert h[0] >= h[1] >= h[2]
+        target = next(t for t in out["target"] if t["preview"] == preview)
+        assert target["heave_ratio"] <= h[2] + 1e-12  # its travel bound (3.3 × passive) is looser than 3 ×

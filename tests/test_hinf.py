@@ -65,6 +65,7 @@ def test_finite_frequency_design_beats_entire_in_band(problem, entire, finite):
     assert k2_all > entire.gamma * (1 - 1e-3)
 
 
+@pytest.mark.slow  # 7 s: every rho from 1e4 down is tried
 def test_finite_frequency_infeasible_request_is_an_error(code_params):
     P = plant(code_params, speed_mps=V, coupling="physical", active=True)
     pb = hinf.problem_from_plant(P, w_max=0.35, susp_defl_max=1e-6)
@@ -96,6 +97,7 @@ def test_kyp_certificate_refuses_an_unstable_loop(code_params):
         hinf.certified_norm(pb, np.zeros(8))
 
 
+@pytest.mark.slow  # 11 s: every rho and both solvers are tried
 def test_infeasible_request_is_an_error_not_a_gain(code_params):
     P = plant(code_params, speed_mps=V, coupling="physical", active=True)
     # A 1 micrometre deflection limit with a tiny force cannot be met.

@@ -800,11 +800,6 @@ def _events_table(res) -> str:
     return "\n".join(parts)
 
 
-def _frontier_best(points: list[dict], preview: bool, pitch: float, travel: float) -> float | None:
-    ok = [p["ratio"][0] for p in points if p["preview"] == preview and p["ratio"][1] <= pitch and p["ratio"][2] <= travel]
-    return min(ok) if ok else None
-
-
 def _frontier_section(res) -> str:
     fr = res.get("frontier")
     if not fr:
@@ -845,13 +840,14 @@ def _frontier_section(res) -> str:
     if placed:
         rows = []
         for c in placed:
-            best = _frontier_best(fr["points"], False, c["pitch"], c["travel"])
+            best = c.get("frontier_heave")
             rows.append([f"`{c['controller']}`", c["engine"], _f(c["heave"], 3), _f(c["pitch"], 3), _f(c["travel"], 3),
                          _f(c["tire"], 3), _f(best, 3) if best is not None else "–"])
         lines.append("### Every controller on the frontier\n\nRatios over the passive runs on the same engine and road "
-                     f"({res['roads'][0]}, mean over seeds; **Sim**); last column: the least heave a design on the "
-                     "frontier's grid has with no more pitch and rear travel (no preview), i.e. how far the controller "
-                     "is from what its pitch and travel could buy. Figure `figures/lq_frontier.png`.\n\n"
+                     f"({res['roads'][0]}, mean over seeds; **Sim**); last column: the frontier's heave at no more "
+                     "pitch and rear travel than the controller's (no preview; the grid's best feasible design refined "
+                     "by Nelder–Mead), i.e. how far the controller is from what its pitch and travel could buy; – : no "
+                     "LQ design on the search reaches so little pitch and travel together. Figure `figures/lq_frontier.png`.\n\n"
                      + _table(["controller", "engine", "heave", "pitch", "rear travel", "rear tire load",
                                "frontier heave at ≤ its pitch and travel"], rows) + "\n")
     return "\n".join(lines) + "\n"

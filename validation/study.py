@@ -372,11 +372,13 @@ def _design_weights(name: str) -> tuple[tuple[float, float], ...]:
     return ((float(w["pitch"]), float(w["travel_rear"])),) if w else ()
 
 
-def place_on_frontier(agg: dict, road: str, passive_lq: dict) -> list[dict]:
+def place_on_frontier(agg: dict, road: str) -> list[dict]:
     """Every controller's (heave, pitch, rear travel, rear tire load) over the passive car's, per engine.
 
     From the runs (mean over seeds), each over the passive runs on the same engine and
     road, for the linear engine and MuJoCo: the same ratios the frontier is drawn in.
+    :func:`run_study` adds ``frontier_heave``: the frontier's heave at no more pitch and
+    rear travel than the controller's (no preview).
     """
     out = []
     for engine in ("linear-physical", "mujoco-physical"):
@@ -527,11 +529,15 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
         # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
         # refinement; quick: 1 decade, 40; tiny: 1.5, none).
         step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
+        placed = place_on_frontier(agg, road)
         results["frontier"] = frontier.study(prm0, speed_mps=SPEED_MPS,
                                              road_class=road_mod.parse_spec(road).option("road_class"),
                                              fine=mode.name == "full", step=step, refine=refine,
-                                             candidates=_design_weights("lqg"))
-        results["frontier"]["placed"] = place_on_frontier(agg, road, results["frontier"]["passive"])
+                                             candidates=_design_weights("lqg"),
+                                             queries=tuple((c["pitch"], c["travel"]) for c in placed))
+        for c, q in zip(placed, results["frontier"].pop("queries")):
+            c["frontier_heave"] = q["heave_ratio"]
+        results["frontier"]["placed"] = placed
         if mode.figures:
             results["figures"] = figures.make_all(tmp / "figures", keep, mode, road, speed_mps=SPEED_MPS)
             results["figures"]["frontier"] = figures.frontier_figure(tmp / "figures" / "lq_frontier.png",
