@@ -166,6 +166,8 @@ def run_batch(
     if bool(controller.active) != bool(car.active):
         raise InputError("controller", type(controller).__name__,
                          f"a controller whose 'active' matches the model's rear damper (active={car.active})")
+    if noise.extended:
+        raise InputError("sensors", "ride_height", "Table 3.1's sensors on the batched engine (use simulate)")
     m = car.model
     p = car.params
     control_dt = noise.period_s if control_dt is None else control_dt

@@ -79,9 +79,10 @@ class NoiseStream:
 
     def draw(self, n: int) -> np.ndarray:
         """The noise of the next ``n`` ticks: (n, 3), or (B, n, 3) for a batch."""
+        m = self.std.size  # 3 (Table 3.1) or 6 (ride-height preset)
         if not self.batched:
-            return self.std * self.rngs[0].standard_normal((int(n), 3))
-        return np.stack([self.std * r.standard_normal((int(n), 3)) for r in self.rngs])
+            return self.std * self.rngs[0].standard_normal((int(n), m))
+        return np.stack([self.std * r.standard_normal((int(n), m)) for r in self.rngs])
 
 
 @dataclass(frozen=True)
@@ -155,7 +156,7 @@ def run_ticks(plant: Plant, controller, noise: NoiseStream, *, n: int, period_s:
                 y_log[:, j] = y
             else:
                 y = y_true + eps[j] if lsb is None else quantise(y_true + eps[j], lsb)
-                if not math.isfinite(y[0] + y[1] + y[2]):
+                if not math.isfinite(y[0] + y[1] + y[2]) or (y.size > 3 and not np.isfinite(y).all()):
                     raise SimulationError(f"non-finite sensor reading at tick {k}, t = {t:.4f} s")
                 y_log[j] = y
             if active:

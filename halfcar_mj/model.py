@@ -122,6 +122,7 @@ class CarIndex:
     acc_cg_z: int
     gyro_y: int
     acc_hub_r_z: int
+    acc_hub_f_z: int
     true_acc_cg_z: int
     strut_f: int
     strut_r: int
@@ -157,6 +158,7 @@ class CarIndex:
             act_l=m.actuator("motor_rear_left").id, act_r=m.actuator("motor_rear_right").id,
             tire_f=m.actuator("tire_front").id, tire_r=m.actuator("tire_rear").id,
             acc_cg_z=sens("acc_cg", 2), gyro_y=sens("gyro_cg", 1), acc_hub_r_z=sens("acc_hub_rear", 2),
+            acc_hub_f_z=sens("acc_hub_front", 2),
             true_acc_cg_z=sens("true_acc_cg", 2),
             strut_f=sens("strut_length_front"), strut_r=sens("strut_length_rear"),
             f_motor_l=sens("force_motor_left"), f_motor_r=sens("force_motor_right"),

@@ -71,7 +71,7 @@ class RunDirWriter:
     def __init__(self, out_dir: str | Path, *, params: VehicleParams, n: int, bilateral_tire: bool, estimate: bool,
                  inputs: Mapping[str, Any],
                  summary: Callable[[Metrics, list[dict[str, Any]], list[str]], dict[str, Any]],
-                 stops_modelled: bool = False, drain: bool = True) -> None:
+                 stops_modelled: bool = False, drain: bool = True, sensor_channels: int = 3) -> None:
         self.n, self.summary, self.drain = int(n), summary, drain
         self.stops_modelled = stops_modelled
         self.estimate = estimate
@@ -81,7 +81,7 @@ class RunDirWriter:
             self.csv = self._stack.enter_context((self.dir / "timeseries.csv").open("wb"))
             mcap = self._stack.enter_context((self.dir / "run.mcap").open("wb"))
             self.mcap = McapStream(mcap, n=self.n, inputs=inputs, motor_force_max=params.motor_force_max,
-                                   bilateral_tire=bilateral_tire, estimate=estimate)
+                                   bilateral_tire=bilateral_tire, estimate=estimate, sensor_channels=sensor_channels)
         except BaseException:
             self.abort()
             raise

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from halfcar_mj.errors import check_range
+from halfcar_mj.errors import InputError, check_range
 
 __all__ = [
     "SensorImperfections",
@@ -34,6 +34,10 @@ __all__ = [
     "quantise",
     "SensorNoise",
     "TABLE_3_1",
+    "RIDE_HEIGHT",
+    "SENSOR_SETS",
+    "MEASURED_CHANNELS",
+    "RIDE_HEIGHT_CHANNELS",
     "noise_sequence",
     "vertical_accel_from_specific_force",
     "conversion_error_bound",
@@ -60,25 +64,67 @@ class SensorNoise:
     var_pitch_rate: float
     var_sma: float
     period_s: float
+    #: The optional ride-height preset (:data:`RIDE_HEIGHT`): a front hub accelerometer
+    #: [m²/s⁴] and two suspension-deflection sensors [m²]; both None (Table 3.1) or both set.
+    var_unsprung_acc_front: float | None = None
+    var_susp_defl: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("var_unsprung_acc_rear", "var_pitch_rate", "var_sma"):
             check_range(name, getattr(self, name), 0.0, 1e6)
         check_range("period_s", self.period_s, 0.0, 10.0, low_inclusive=False, unit="s")
+        extra = (self.var_unsprung_acc_front, self.var_susp_defl)
+        if (extra[0] is None) != (extra[1] is None):
+            raise InputError("sensors", extra, "both var_unsprung_acc_front and var_susp_defl, or neither")
+        if self.extended:
+            check_range("var_unsprung_acc_front", self.var_unsprung_acc_front, 0.0, 1e6, low_inclusive=False)
+            check_range("var_susp_defl", self.var_susp_defl, 0.0, 1.0, low_inclusive=False)
+
+    @property
+    def extended(self) -> bool:
+        """Whether the ride-height channels (z̈_f, x3, x4) are measured too."""
+        return self.var_susp_defl is not None
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        """The measured outputs in order (``linear_design.plant`` output names)."""
+        return MEASURED_CHANNELS + (RIDE_HEIGHT_CHANNELS if self.extended else ())
 
     @property
     def variances(self) -> np.ndarray:
-        """Variances in the order of y = [z̈_r, θ̇, z̈_s], shape (3,)."""
-        return np.array([self.var_unsprung_acc_rear, self.var_pitch_rate, self.var_sma])
+        """Variances in the order of y = [z̈_r, θ̇, z̈_s(, z̈_f, x3, x4)], shape (3,) or (6,)."""
+        v = [self.var_unsprung_acc_rear, self.var_pitch_rate, self.var_sma]
+        if self.extended:
+            v += [self.var_unsprung_acc_front, self.var_susp_defl, self.var_susp_defl]
+        return np.array(v)
 
     @property
     def R(self) -> np.ndarray:
-        """Measurement covariance, shape (3, 3)."""
+        """Measurement covariance, shape (m, m), m = len(channels)."""
         return np.diag(self.variances)
 
 
+#: The measured outputs of Eq 2.6 (``linear_design.plant.MEASURED_OUTPUTS``): z̈_r, θ̇, z̈_s.
+MEASURED_CHANNELS: tuple[str, ...] = ("unsprung_acc_rear", "pitch_rate", "sma")
+#: The ride-height preset's further channels: front hub acceleration, front and rear
+#: suspension deflection (x3, x4, > 0 compression).
+RIDE_HEIGHT_CHANNELS: tuple[str, ...] = ("unsprung_acc_front", "susp_defl_front", "susp_defl_rear")
+
 #: Table 3.1 (and Table 5.3): z̈_u 0.4 m²/s⁴, θ̇ 0.0001 rad²/s², z̈_s 0.001 m²/s⁴, 10 ms.
 TABLE_3_1 = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01)
+
+#: Table 3.1 plus a front hub accelerometer and two ride-height (suspension deflection)
+#: sensors. The hub accelerometer has Table 3.1's own unsprung variance (0.4 m²/s⁴, the
+#: rear one's). Ride height: a Hall-effect angle sensor on the control arm (e.g. a
+#: 12-bit Melexis MLX90316-class sensor, ±0.3° typical noise over ±50°, a 2.5:1 arm:
+#: about 0.4 mm over ±75 mm of travel); taken as σ = 0.5 mm (var 2.5e-7 m²), the
+#: usual ±0.5 % of a 100 mm ride-height sensor's span. Any estimator uses every
+#: channel the run measures (``RunConfig(sensors=RIDE_HEIGHT)``, CLI ``--sensors ride_height``).
+RIDE_HEIGHT = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01,
+                          var_unsprung_acc_front=0.4, var_susp_defl=2.5e-7)
+
+#: Named sensor sets (the CLI's ``--sensors``).
+SENSOR_SETS: dict[str, SensorNoise] = {"table_3_1": TABLE_3_1, "ride_height": RIDE_HEIGHT}
 
 
 def noise_sequence(rng: np.random.Generator, noise: SensorNoise, n: int) -> np.ndarray:
@@ -89,7 +135,8 @@ def noise_sequence(rng: np.random.Generator, noise: SensorNoise, n: int) -> np.n
     successive draws of 3 (NumPy's generators fill arrays element by element), so a
     run's readings depend only on its seed, whatever engine or batch runs it.
     """
-    return np.sqrt(noise.variances) * rng.standard_normal((int(n), 3))
+    v = noise.variances
+    return np.sqrt(v) * rng.standard_normal((int(n), v.size))
 
 
 def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: float) -> np.ndarray | float:

@@ -66,7 +66,7 @@ class SimResult:
     ----------
     series : RunSeries
         True values at the controller rate.
-    y_meas : ndarray, shape (n, 3)
+    y_meas : ndarray, shape (n, 3), or (n, 6) with the ride-height preset
         The noisy measurements the controller saw.
     events : list of dict
         Notable moments (lift-off starts and ends, controller events).
@@ -301,9 +301,11 @@ class _Plant:
     """The MuJoCo car as :func:`halfcar_mj.loop.run_ticks` drives it (see module doc)."""
 
     def __init__(self, car: HalfCar, d: mujoco.MjData, *, n: int, n_sub: int, road: _RoadFeed,
-                 thesis_coupling: bool, trap: WarningTrap, sensors: "_Sensors | None" = None) -> None:
+                 thesis_coupling: bool, trap: WarningTrap, sensors: "_Sensors | None" = None,
+                 ride_height: bool = False) -> None:
         m = car.model
         self.sensors = sensors
+        self.ride_height = ride_height
         self.m, self.d, self.ix, self.n_sub, self.trap = m, d, car.index, n_sub, trap
         self.road = road
         self.strut0 = car.strut0
@@ -345,6 +347,8 @@ class _Plant:
         x, y = _now(ix, d, self.z0[self.k - self.k0], self.strut0, self.g)
         if self.sensors is not None:
             y = self.sensors.reading(y)
+        if self.ride_height:  # front hub accelerometer (world-vertical, like the rear one), x3, x4
+            y = np.array([y[0], y[1], y[2], d.sensordata[ix.acc_hub_f_z] - self.g, x[2], x[3]])
         return x, y
 
     def act(self, u_applied: float | None) -> None:
@@ -507,17 +511,22 @@ def run(
         out.add(series, y_meas, controller)
 
     imperfections = SensorImperfections.of(p)
+    if noise.extended and not imperfections.neutral:
+        # The imperfect sensor chain (bias, filter, latency, quantisation) is modelled
+        # for Table 3.1's three channels only.
+        raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
     sensors = None if imperfections.neutral else _Sensors(imperfections, dt=dt, period=control_dt, rng=rng)
     stream = NoiseStream(rng, noise, lsb=imperfections.lsb)
     with WarningTrap() as trap:
-        if open_loop_rollout and not controller.active and not coupling == "thesis" and sensors is None:
+        if (open_loop_rollout and not controller.active and not coupling == "thesis" and sensors is None
+                and not noise.extended):
             # Open loop (no force depends on the state): each block in one
             # mujoco.rollout call with the tire feed as its control sequence, the ticks
             # read from the stored states and sensors. Bitwise the same as the loop.
             steps = _rollout_open_loop(car, d, n, n_sub, road, trap, stream, emit)
         else:
             plant = _Plant(car, d, n=n, n_sub=n_sub, road=road, thesis_coupling=coupling == "thesis", trap=trap,
-                           sensors=sensors)
+                           sensors=sensors, ride_height=noise.extended)
 
             def on_block(b: Block) -> None:
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)

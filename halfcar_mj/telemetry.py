@@ -87,6 +87,12 @@ _SENSOR_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("pitch_rate", "rad/s", "pitch rate, noisy gyro reading"),
     ("acc_sprung", "m/s^2", "sprung mass (CG) vertical acceleration z''_s (SMA), noisy reading"),
 )
+#: The ride-height preset's further channels (halfcar_mj.sensors.RIDE_HEIGHT).
+_RIDE_HEIGHT_FIELDS: tuple[tuple[str, str, str], ...] = (
+    ("acc_unsprung_front", "m/s^2", "front unsprung vertical acceleration z''_f, noisy reading"),
+    ("susp_defl_front", "m", "front suspension deflection x3 (> 0 compression), noisy ride-height reading"),
+    ("susp_defl_rear", "m", "rear suspension deflection x4 (> 0 compression), noisy ride-height reading"),
+)
 
 _COMPRESSIONS = ("zstd", "lz4", "none")
 _NS = 1_000_000_000
@@ -262,7 +268,10 @@ class McapStream:
 
     def __init__(self, stream, *, n: int, inputs: Mapping[str, Any], motor_force_max: float, bilateral_tire: bool,
                  estimate: bool, extra: Sequence[str] = (), compression: str = "zstd",
-                 chunk_size: int = 1024 * 1024) -> None:
+                 chunk_size: int = 1024 * 1024, sensor_channels: int = 3) -> None:
+        if sensor_channels not in (3, 6):
+            raise InputError("sensor_channels", sensor_channels, "3 (Table 3.1) or 6 (the ride-height preset)")
+        self.sensor_fields = _SENSOR_FIELDS + (_RIDE_HEIGHT_FIELDS if sensor_channels == 6 else ())
         if compression not in _COMPRESSIONS:
             raise InputError("compression", compression, f"one of {list(_COMPRESSIONS)}")
         if not (isinstance(motor_force_max, (int, float)) and math.isfinite(motor_force_max) and motor_force_max > 0):
@@ -332,7 +341,7 @@ class McapStream:
             "/state": ("halfcar_mj.State", _schema("halfcar_mj.State", "True state of the half car at a controller tick", state_props)),
             "/sensors": ("halfcar_mj.Sensors", _schema(
                 "halfcar_mj.Sensors", "Noisy measurements y = [z''_r, theta', z''_s] (Eq 2.6, Table 3.1)",
-                {"t": _t_prop(), **{k: _num(k, u, d) for k, u, d in _SENSOR_FIELDS}})),
+                {"t": _t_prop(), **{k: _num(k, u, d) for k, u, d in self.sensor_fields}})),
             "/estimate": ("halfcar_mj.Estimate", _schema(
                 "halfcar_mj.Estimate", "Controller's state estimate x_hat", {"t": _t_prop(), **_state_props("estimated ")})),
             "/control": ("halfcar_mj.Control", _schema("halfcar_mj.Control", "Rear motor command and applied force", control_props)),
@@ -370,7 +379,7 @@ class McapStream:
         if self.k + nb > self.n:
             raise InputError("series", f"{self.k + nb} ticks", f"at most the run's {self.n}")
         x = _check_rows("series.x", series.x, nb, 8)
-        y = _check_rows("y_meas", y_meas, nb, 3)
+        y = _check_rows("y_meas", y_meas, nb, len(self.sensor_fields))
         if self.estimate != (x_hat is not None):
             raise InputError("x_hat", "missing" if x_hat is None else "given",
                              "estimates in every block or in none")
@@ -417,7 +426,11 @@ class McapStream:
             for name, col in ex.items():
                 st[name] = col[j]
             emit("/state", ns, st)
-            emit("/sensors", ns, {"t": tk, "acc_unsprung_rear": yl[j][0], "pitch_rate": yl[j][1], "acc_sprung": yl[j][2]})
+            if len(yl[j]) == 3:
+                emit("/sensors", ns, {"t": tk, "acc_unsprung_rear": yl[j][0], "pitch_rate": yl[j][1],
+                                      "acc_sprung": yl[j][2]})
+            else:
+                emit("/sensors", ns, {"t": tk, **{f[0]: v for f, v in zip(self.sensor_fields, yl[j])}})
             if xhl is not None:
                 emit("/estimate", ns, {"t": tk, **dict(zip(xkeys, xhl[j]))})
             u = c["u"][j]
@@ -473,7 +486,8 @@ def encode_mcap(
     buf = io.BytesIO()
     stream = McapStream(buf, n=n, inputs=inputs, motor_force_max=motor_force_max,
                         bilateral_tire=bool(series.bilateral_tire), estimate=xh is not None,
-                        extra=list(series.extra), compression=compression, chunk_size=chunk_size)
+                        extra=list(series.extra), compression=compression, chunk_size=chunk_size,
+                        sensor_channels=6 if np.ndim(y_meas) == 2 and np.shape(y_meas)[1] == 6 else 3)
     stream.add_events(EVENT_CONTROLLER, evs)
     stream.add(series, y_meas, x_hat=xh, gains=None if active_gain is None else list(active_gain))
     attachments = {} if model_xml is None else {"model.xml": ("application/xml", model_xml.encode("utf-8"))}
@@ -506,7 +520,7 @@ def write_mcap(
         the same directory and renamed when complete: on error no file is left.
     series : RunSeries, keyword-only
         True values at the controller rate, n ticks.
-    y_meas : ndarray, shape (n, 3), keyword-only
+    y_meas : ndarray, shape (n, 3) or (n, 6) (the ride-height preset), keyword-only
         Noisy [z̈_r, θ̇, z̈_s] the controller saw [m/s², rad/s, m/s²].
     x_hat : ndarray, shape (n, 8), or a sequence of n arrays (8,), keyword-only
         The controller's estimates (``StateFeedback.x_hat_log``); None: no ``/estimate``.

@@ -37,7 +37,7 @@ from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
-from halfcar_mj.sensors import TABLE_3_1
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from linear_design import kalman, smc, thesis
 from linear_design.estimating import EstimatingController
 from linear_design.mpc import PreviewMPC
@@ -146,13 +146,17 @@ class ControllerSpec:
         return road_mod.velocity_intensity(rs.option("road_class"), speed_mps, level=rs.option("level"))
 
     def build(self, params: VehicleParams, *, speed_mps: float, dt: float = TABLE_3_1.period_s,
-              road: "road_mod.RoadSpec | str | None" = None) -> Any:
-        """Instantiate the runtime controller for a parameter set, speed and (matched filters) road."""
+              road: "road_mod.RoadSpec | str | None" = None, noise: SensorNoise | None = None) -> Any:
+        """Instantiate the runtime controller for a parameter set, speed and (matched filters) road.
+
+        ``noise``: the run's sensors; the Kalman filter is designed for their channels
+        and variances (None: Table 3.1's).
+        """
         if self.kind == "passive":
             return Passive()
         design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
         est = None if self.oracle else kalman.KalmanEstimator(
-            kalman.design(design_plant, dt=dt, q=self.filter_q(road, speed_mps)))
+            kalman.design(design_plant, dt=dt, q=self.filter_q(road, speed_mps), noise=noise or TABLE_3_1))
         f = params.motor_force_max
         if self.kind == "smc":
             d = self.design or {}

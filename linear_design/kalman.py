@@ -392,7 +392,9 @@ def design(
         (Table 5.3: 0.076; see the module doc for the units).
     noise : SensorNoise, keyword-only
         Measurement variances; R = ``noise.R`` = diag(0.4, 1e-4, 1e-3) for Table 3.1.
-        Its ``period_s`` is not used: ``dt`` is the period.
+        Its ``period_s`` is not used: ``dt`` is the period. With the ride-height preset
+        (:data:`halfcar_mj.sensors.RIDE_HEIGHT`) the filter measures its six channels
+        (``noise.channels``: C, D from the plant's named outputs).
 
     Returns
     -------
@@ -419,8 +421,11 @@ def design(
     disc = discretize(plant, dt)
     _, Qd = van_loan(plant.A, plant.G, q, dt)  # its Ad equals disc.Ad to rounding (tested)
     Ad, Bd = disc.Ad, disc.Bd
-    C = np.array(plant.C, dtype=float)
-    D = np.array(plant.D, dtype=float)
+    if noise.extended:  # every channel the run measures (the ride-height preset: six)
+        C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
+    else:
+        C = np.array(plant.C, dtype=float)
+        D = np.array(plant.D, dtype=float)
     n = Ad.shape[0]
 
     try:
@@ -476,6 +481,10 @@ class KalmanEstimator:
         self._Bd1 = np.ascontiguousarray(design.Bd[:, 0])
         self._C = design.C
         self._D1 = np.ascontiguousarray(design.D[:, 0])
+        m = design.C.shape[0]
+        self._y_shape = (m,)
+        self._y_meaning = ("[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2]" if m == 3 else
+                           "[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2, z̈_f m/s^2, x3 m, x4 m]")
         self._sched = design._schedule
         self._kf = None
         if backend == "filterpy":
@@ -536,8 +545,10 @@ class KalmanEstimator:
 
         Parameters
         ----------
-        y : array_like, shape (3,)
-            Reading [z̈_r m/s², θ̇ rad/s, z̈_s m/s²] taken at this tick.
+        y : array_like, shape (m,)
+            Reading [z̈_r m/s², θ̇ rad/s, z̈_s m/s²] taken at this tick (m = 3), and with
+            the ride-height preset [z̈_f m/s², x3 m, x4 m] after it (m = 6): the
+            design's measured channels.
         u_prev : float
             Total rear force [N] applied since the previous tick and still applied when
             ``y`` was taken (u_{k−1}); it drives the prediction and the D·u feedthrough.
@@ -550,12 +561,12 @@ class KalmanEstimator:
         Raises
         ------
         InputError
-            ``y`` not of shape (3,) or not finite, ``u_prev`` not a finite number.
+            ``y`` not of the design's shape (m,) or not finite, ``u_prev`` not a finite number.
         """
         y = np.asarray(y, dtype=float)
-        if y.shape != (3,):
-            raise InputError("y", y.shape, "shape (3,): [z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2]")
-        if not math.isfinite(y[0] + y[1] + y[2]):
+        if y.shape != self._y_shape:
+            raise InputError("y", y.shape, f"shape {self._y_shape}: {self._y_meaning}")
+        if not math.isfinite(y[0] + y[1] + y[2]) or (y.size > 3 and not np.isfinite(y).all()):
             raise InputError("y", y.tolist(), "finite readings")
         try:
             u = float(u_prev)

@@ -113,6 +113,8 @@
     <accelerometer name="acc_cg" site="cg"/>
     <gyro name="gyro_cg" site="cg"/>
     <accelerometer name="acc_hub_rear" site="hub_rear"/>
+    <!-- The ride-height preset's front hub accelerometer (halfcar_mj.sensors.RIDE_HEIGHT). -->
+    <accelerometer name="acc_hub_front" site="hub_front"/>
     <!-- True values for the log. -->
     <framelinacc name="true_acc_cg" objtype="site" objname="cg"/>
     <tendonpos name="strut_length_front" tendon="susp_front"/>

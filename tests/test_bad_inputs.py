@@ -105,6 +105,8 @@ CASES: list[tuple[list[str], str]] = [
     ([S, "--out", "o", "--engine", "warp"], "engine"),
     ([S, "--out", "o", "--engine", "continuous"], "engine"),
     ([S, "--out", "o", "--tire", "square"], "tire"),
+    ([S, "--out", "o", "--sensors", "lidar"], "sensors"),
+    (["kalman", "--sensors", "ride-height"], "sensors"),
     ([S, "--out", "o", "--coupling", "magic"], "coupling"),
     # simulate: parameter files
     ([S, "--out", "o", "--params", "nope"], "params"),

@@ -28,6 +28,7 @@ from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.runio import RUN_FILES
+from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, smc, thesis
 from linear_design.baselines import BASELINES
@@ -64,8 +65,12 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 
 def _run_config(args: argparse.Namespace, *, engine: str | None = None) -> RunConfig:
     """The run every run-like command describes, validated (before any work)."""
+    name = getattr(args, "sensors", "table_3_1")
+    if name not in SENSOR_SETS:
+        raise InputError("sensors", name, f"one of {sorted(SENSOR_SETS)}")
     return RunConfig(params=args.params, road=args.road, speed_kmh=args.speed, duration_s=args.duration,
-                     seed=args.seed, engine=engine or args.engine, tire=args.tire, coupling=args.coupling)
+                     seed=args.seed, engine=engine or args.engine, tire=args.tire, coupling=args.coupling,
+                     sensors=SENSOR_SETS[name])
 
 
 # ------------------------------------------------------------------------ poles
@@ -303,13 +308,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(sp)
     sp.add_argument("--controller", default="passive",
                     help="passive | thesis-lqr-ga|thesis-lqr-gd|thesis-hinf-k1|thesis-hinf-k2|thesis-hinf-switch (printed gains) | "
-                         "lqr-ga|lqr-gd|lqr-ga-mujoco|hinf-k1|hinf-k2|hinf-switch|smc (committed designs) | FILE.json; "
-                         "prefix oracle: for true states")
+                         "lqr-ga|lqr-gd|lqr-ga-mujoco|hinf-k1|hinf-k2|hinf-switch|smc|skyhook|groundhook|lqg|"
+                         "mpc-preview (committed designs) | FILE.json; prefix oracle: for true states, matched: for "
+                         "the road-matched Kalman filter")
     sp.add_argument("--road", default="iso:C", help="iso:C[:seed=N] | bump:height=H,length=L | sine:amplitude=A,wavelength=W | "
                     "pothole:depth=D,length=L | cleat:height=H,length=L | file:PATH.csv | flat")
     sp.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
     sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
     sp.add_argument("--tire", default="contact", help="contact (default) | linear")
+    sp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
+                    "suspension deflections; every estimator uses them)")
     sp.set_defaults(func=cmd_simulate)
 
     vp = sub.add_parser("validate", help="the validation study: every controller on four engines, report.md")
@@ -336,6 +344,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--duration", type=float, default=20.0)
     rp.add_argument("--seed", type=int, default=0)
     rp.add_argument("--tire", default="contact")
+    rp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
+                    "suspension deflections; every estimator uses them)")
     rp.add_argument("--compare", default=None, help="a second controller shown beside (e.g. passive)")
     rp.add_argument("--fps", type=int, default=30)
     rp.add_argument("--frames", default=None, help="also write PNG frames into this directory")
@@ -351,10 +361,13 @@ def build_parser() -> argparse.ArgumentParser:
     kp.add_argument("--duration", type=float, default=20.0)
     kp.add_argument("--seed", type=int, default=0)
     kp.add_argument("--tire", default="contact")
+    kp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
+                    "suspension deflections; every estimator uses them)")
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller (on the linear model; lqr-ga-mujoco on MuJoCo); writes a design JSON")
-    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | skyhook | groundhook | lqg | lqr-ga-mujoco")
+    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | skyhook | groundhook | lqg | mpc-preview | "
+                    "lqr-ga-mujoco")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)
     dp.add_argument("--road", default="iso:B", help="design road, an iso:<class> spec (default iso:B)")

@@ -53,7 +53,7 @@ from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
 from halfcar_mj.rundir import RunDirWriter, liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
-from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from halfcar_mj.sensors import SENSOR_SETS, TABLE_3_1, SensorNoise
 from halfcar_mj.timing import ROAD_DX_M, Timing
 from linear_design import kalman
 from linear_design.batch_control import BatchStateFeedback
@@ -254,8 +254,8 @@ class RunConfig:
             "params": self.vehicle.to_dict(), "design_params": self.design_vehicle.to_dict(),
             "road": self.road_spec.canonical(), "speed_kmh": self.speed_kmh, "duration_s": self.duration_s,
             "seed": self.seed, "engine": self.engine, "tire": self.effective_tire, "coupling": self.coupling,
-            "timing": dataclasses.asdict(self.timing), "sensors": dataclasses.asdict(self.sensors),
-        }, sort_keys=True)
+            "timing": dataclasses.asdict(self.timing), "sensors": {k: v for k, v in dataclasses.asdict(self.sensors).items() if v is not None},
+        }, sort_keys=True)  # (the ride-height preset's fields only when set: older runs keep their ids)
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def replace(self, **changes: Any) -> "RunConfig":
@@ -300,7 +300,8 @@ class _UserController:
         self.oracle = False
         self.kind = "user"
 
-    def build(self, params: VehicleParams, *, speed_mps: float, dt: float, road: Any = None) -> Any:  # noqa: ARG002
+    def build(self, params: VehicleParams, *, speed_mps: float, dt: float, road: Any = None,  # noqa: ARG002
+              noise: Any = None) -> Any:
         return _Adapted(self.obj, self.active)
 
 
@@ -361,6 +362,7 @@ def _summary(config: RunConfig, info: ControllerInfo, metrics: Metrics, events: 
         duration_s=c.duration_s,
         seed=c.seed,
         tire=c.effective_tire,
+        sensors=next((k for k, v in SENSOR_SETS.items() if v == c.sensors), "custom"),
         coupling=c.coupling,
         physics_dt_s=c.timing.physics_dt_s,
         control_dt_s=c.control_dt_s,
@@ -403,7 +405,7 @@ class RunResult:
     controller : ControllerInfo
     series : RunSeries
         True values at the controller rate.
-    y_meas : ndarray, shape (n, 3) or None
+    y_meas : ndarray, shape (n, 3) (or (n, 6): the ride-height preset), or None
         The noisy readings the controller saw (None on the ``continuous`` engine).
     metrics : Metrics
     controller_events : tuple of dict
@@ -485,7 +487,8 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
             drain: bool) -> RunDirWriter:
     return RunDirWriter(out_dir, params=config.vehicle, n=n, bilateral_tire=bilateral, estimate=estimate,
                         inputs=_mcap_inputs(config, info), summary=lambda m, ev, v: _summary(config, info, m, ev, v),
-                        stops_modelled=STOPS_MODELLED[config.engine], drain=drain)
+                        stops_modelled=STOPS_MODELLED[config.engine], drain=drain,
+                        sensor_channels=len(config.sensors.channels))
 
 
 # ------------------------------------------------------------------------- runs
@@ -507,7 +510,8 @@ class PreparedRun:
         V = c.speed_mps
         self.x, self.h = road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, V, prm.wheelbase),
                                           c.timing.road_dx_m, c.seed)
-        self.runtime = self.spec.build(c.design_vehicle, speed_mps=V, dt=c.control_dt_s, road=c.road_spec)
+        self.runtime = self.spec.build(c.design_vehicle, speed_mps=V, dt=c.control_dt_s, road=c.road_spec,
+                                       noise=c.sensors)
         self.active = bool(self.runtime.active)
         self.car = None
         dt = c.timing.physics_dt_s
@@ -624,7 +628,8 @@ def simulate_to(config: RunConfig, controller: ControllerLike, out_dir: str | Pa
 # -------------------------------------------------------------------- many runs
 def _batch_key(config: RunConfig, spec: Any) -> tuple | None:
     """Runs with equal keys share a compiled car and a filter design: one batch."""
-    if config.engine != "mujoco" or config.coupling != "physical" or not isinstance(spec, ControllerSpec):
+    if (config.engine != "mujoco" or config.coupling != "physical" or not isinstance(spec, ControllerSpec)
+            or config.sensors.extended):  # the batched engine has Table 3.1's channels only
         return None
     if spec.kind == "passive":
         kind: tuple = ("passive",)
@@ -702,7 +707,7 @@ def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread
         design_plant = make_plant(c0.design_vehicle, speed_mps=V, coupling=s0.coupling, active=True)
         q = s0.filter_q(c0.road_spec, V)  # the same for the whole batch (its key)
         ctrl: Any = BatchStateFeedback(np.stack([s.K for s in specs]),
-                                       kalman.design(design_plant, dt=c0.control_dt_s, q=q),
+                                       kalman.design(design_plant, dt=c0.control_dt_s, q=q, noise=c0.sensors),
                                        B, force_limit_per_motor=c0.design_vehicle.motor_force_max)
     else:
         ctrl = Passive()

@@ -83,6 +83,10 @@ SENSOR_VARIANTS: tuple[tuple[str, float, float], ...] = (
     ("ideal", 0.0, 0.0), ("40 Hz", 40.0, 0.0), ("40 Hz + 1 ms", 40.0, 0.001), ("23 Hz", 23.0, 0.0),
     ("23 Hz + 1 ms", 23.0, 0.001), ("1 ms", 0.0, 0.001), ("2 ms", 0.0, 0.002),
 )
+#: The study engine of the thesis car with the ride-height sensor preset
+#: (:data:`halfcar_mj.sensors.RIDE_HEIGHT`: a front hub accelerometer and both
+#: suspension deflections besides Table 3.1's three).
+RIDE_HEIGHT_ENGINE = "mujoco-physical-rideheight"
 #: Time after the rear wheel has left the obstacle that an event run goes on [s]: the
 #: body's slowest mode (≈ 1 Hz) has decayed by then.
 EVENT_SETTLE_S = 1.5

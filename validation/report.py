@@ -14,6 +14,7 @@ from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import named
 from halfcar_mj.road import ISO8608Spectrum
 from linear_design import thesis
+from validation import realcar
 
 #: The engines of the main tables (validation.study.MAIN_ENGINES, here as the report's
 #: own list: the report renders any results file, whatever study wrote it).
@@ -898,19 +899,23 @@ def _comfort_section(res) -> str:
         if c.startswith(("matched:", "oracle:")) or c == "passive":
             continue
         m, mm, mo = _mean(res, c, e), _mean(res, f"matched:{c}", e), _mean(res, f"oracle:{c}", e)
-        if mm is None and mo is None:
+        mr = _mean(res, c, realcar.RIDE_HEIGHT_ENGINE)
+        if mm is None and mo is None and mr is None:
             continue
         p0 = base["rms_sma"]["mean"]
         rows.append([f"`{c}`", _f(m / p0, 3) if m else "diverged", _f(mm / p0, 3) if mm else "–",
-                     _f(mo / p0, 3) if mo else "–",
+                     _f(mr / p0, 3) if mr else "–", _f(mo / p0, 3) if mo else "–",
                      f"{(m - mm) / (m - mo) * 100:.0f} %" if m and mm and mo and abs(m - mo) > 1e-9 else "–"])
     if rows:
         parts.append("### The estimator's share\n\nRMS heave over passive on " + e + " with the thesis' Kalman filter "
                      "(q = 0.076), with the filter whose process noise matches the road class and speed "
-                     "(`matched:`), and with true states (`oracle:`; state-feedback designs only). Last column: the "
-                     "share of the estimator's cost (thesis filter − true states) the matched filter recovers "
-                     "(**Sim**). `lqg` and `mpc-preview` use the matched filter by design.\n\n"
-                     + _table(["controller", "thesis filter", "matched filter", "true states", "recovered"], rows)
+                     "(`matched:`), with the controller's own filter given the ride-height sensor preset (a front hub "
+                     "accelerometer and both suspension deflections, σ 0.5 mm, besides Table 3.1's three; "
+                     "`--sensors ride_height`), and with true states (`oracle:`; state-feedback designs only). Last "
+                     "column: the share of the estimator's cost (thesis filter − true states) the matched filter "
+                     "recovers (**Sim**). `lqg` and `mpc-preview` use the matched filter by design.\n\n"
+                     + _table(["controller", "thesis filter", "matched filter", "ride-height sensors", "true states",
+                               "recovered"], rows)
                      + "\n")
     # The target.
     fr = res.get("frontier") or {}

@@ -37,7 +37,7 @@ from tqdm import tqdm
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
-from halfcar_mj.sensors import TABLE_3_1
+from halfcar_mj.sensors import RIDE_HEIGHT, TABLE_3_1, SensorNoise
 from linear_design import analysis, frontier, hinf, kalman, thesis
 from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
 from linear_design.plant import plant
@@ -57,6 +57,7 @@ STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
 DIVERGED_TRAVEL_M = 0.5
 
 #: name -> (run API engine, coupling, tire, motor_force_max override or None)
+RIDE_HEIGHT_ENGINE = realcar.RIDE_HEIGHT_ENGINE
 ENGINES: dict[str, tuple[str, str, str, float | None]] = {
     "linear-thesis": ("linear", "thesis", "linear", None),
     "linear-physical": ("linear", "physical", "linear", None),
@@ -70,7 +71,12 @@ ENGINES: dict[str, tuple[str, str, str, float | None]] = {
     # the thesis car (the stops: moved out of reach).
     realcar.REALISTIC: ("mujoco", "physical", "contact", None),
     **{e: ("mujoco", "physical", "contact", None) for e in realcar.ELEMENT_ENGINES.values()},
+    # The thesis car with the ride-height sensor preset (front hub accelerometer and
+    # both suspension deflections besides Table 3.1's three; halfcar_mj.sensors.RIDE_HEIGHT).
+    RIDE_HEIGHT_ENGINE: ("mujoco", "physical", "contact", None),
 }
+#: Engines whose runs measure more than Table 3.1's channels.
+ENGINE_SENSORS: dict[str, SensorNoise] = {RIDE_HEIGHT_ENGINE: RIDE_HEIGHT}
 MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis", realcar.REALISTIC)
 
 OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
@@ -164,7 +170,7 @@ def config_of(engine: str, road: str, seed: int, duration: float, prm=None, *,
     if fmax is not None:
         prm = prm.replace(motor_force_max=fmax)
     return RunConfig(params=prm, road=road, speed_kmh=speed_kmh, duration_s=duration, seed=seed, engine=kind,
-                     tire=tire, coupling=coupling)
+                     tire=tire, coupling=coupling, sensors=ENGINE_SENSORS.get(engine, TABLE_3_1))
 
 
 def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
@@ -445,15 +451,20 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
         matched_jobs = [(f"matched:{c}", e, road, s) for c in mode.controllers
                         if c != "passive" and c not in MATCHED_BY_DESIGN
                         for e in ("linear-physical", "mujoco-physical") if e in mode.engines for s in seeds]
+        # Every estimating controller with the ride-height sensors too.
+        ride_jobs = [(c, RIDE_HEIGHT_ENGINE, road, s) for c in mode.controllers
+                     if c != "passive" and not c.startswith("oracle:") for s in seeds
+                     if "mujoco-physical" in mode.engines]
         sensor_jobs = [(c, label, fc, lat, s) for c in mode.element_controllers if c != "passive"
                        for label, fc, lat in realcar.SENSOR_VARIANTS for s in seeds]
         designs = realcar.realistic_designs(SPEED_MPS)
         design_jobs = [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
-        bar = _progress(len(jobs) + len(decomp_jobs) + len(element_jobs) + len(matched_jobs) + len(sweep_jobs)
+        bar = _progress(len(jobs) + len(decomp_jobs) + len(element_jobs) + len(matched_jobs) + len(ride_jobs)
+                        + len(sweep_jobs)
                         + len(event_jobs)
                         + len(design_jobs) + len(sensor_jobs), f"validate ({mode.name})")
         runs, keep = [], {}
-        for c, e, rd, s in jobs + decomp_jobs + element_jobs + matched_jobs + design_jobs:
+        for c, e, rd, s in jobs + decomp_jobs + element_jobs + matched_jobs + ride_jobs + design_jobs:
             want = mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
             r = run_one(c, e, rd, s, mode.duration_s, keep_series=want)
             runs.append(r.summary)
