@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["InputError", "SimulationError", "check_range"]
+__all__ = ["InputError", "SimulationError", "check_range", "show", "show_path", "path_name", "oneline"]
 
 
 class InputError(ValueError):
@@ -81,3 +81,59 @@ def check_range(
     if below or above:
         raise InputError(parameter, value, allowed)
     return v
+
+
+# ------------------------------------------------------------ showing user values
+#: Longest rendering of a user's value in a message [characters], so it stays one line.
+SHOW_MAX = 60
+
+
+class _Shown(str):
+    """A clipped rendering of a value; its repr is itself, so InputError prints it as is."""
+
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+def oneline(text: str, limit: int = SHOW_MAX) -> str:
+    """``text`` with non-printable characters escaped, clipped to ``limit`` characters.
+
+    For user text inside a parameter name (a key, a path): a newline there would
+    break the one-line message.
+    """
+    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text[: 4 * limit])
+    return out if len(out) <= limit else out[: limit - 3] + "..."
+
+
+def path_name(path: str) -> str:
+    """A path as shown in a parameter name: escaped, long ones clipped at the front.
+
+    The end of a path (the file name) tells the user most, so that part is kept.
+    """
+    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in path[-400:])
+    return out if len(out) <= 100 else "..." + out[-97:]
+
+
+def show_path(path: str) -> Any:
+    """A path as the value of an InputError: itself if short, else clipped keeping its end."""
+    text = repr(path)
+    if len(text) <= 100 and text.isprintable():
+        return path
+    return _Shown("'..." + path_name(path)[-90:] + "'")
+
+
+def show(value: Any) -> Any:
+    """The value as an InputError should print it: itself if its repr is short, else clipped.
+
+    An int beyond Python's 4300-digit conversion limit, or a very deep list, cannot even
+    be printed.
+    """
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):
+        text = f"<{type(value).__name__} too large to print>"
+    if len(text) <= SHOW_MAX and text.isprintable():
+        return value
+    return _Shown(oneline(text))

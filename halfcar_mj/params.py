@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.errors import InputError, check_range, oneline, path_name, show, show_path
 
 __all__ = ["VehicleParams", "NAMED_SETS", "named", "load", "from_toml", "WHEELS_PER_AXLE", "MAX_PARAMS_FILE_BYTES",
            "field_names", "allowed_fields", "describe", "ELEMENTS", "with_element", "without_stops"]
@@ -41,8 +41,6 @@ WHEELS_PER_AXLE = 2
 #: Largest parameter file [bytes] (1 MiB), refused before it is read: a complete
 #: parameter file is a few hundred bytes.
 MAX_PARAMS_FILE_BYTES = 2**20
-#: Longest rendering of a user's value in a message [characters], so it stays one line.
-_SHOW_MAX = 60
 
 
 def _f(unit: str, low: float, high: float, doc: str, *, low_inclusive: bool = False, default: float | None = None) -> Any:
@@ -385,53 +383,6 @@ def named(name: str) -> VehicleParams:
         raise InputError("params", name, f"one of {sorted(NAMED_SETS)} or a .toml file") from None
 
 
-class _Shown(str):
-    """A clipped rendering of a value; its repr is itself, so InputError prints it as is."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return str(self)
-
-
-def _oneline(text: str, limit: int = _SHOW_MAX) -> str:
-    """``text`` with non-printable characters escaped, clipped to ``limit`` characters.
-
-    For user text inside a parameter name (a key, a path): a newline there would
-    break the one-line message.
-    """
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text[: 4 * limit])
-    return out if len(out) <= limit else out[: limit - 3] + "..."
-
-
-def _path_name(path: str) -> str:
-    """A path as shown in a parameter name: escaped; a long one keeps its end (the file name)."""
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in path[-400:])
-    return out if len(out) <= 100 else "..." + out[-97:]
-
-
-def _show_path(path: str) -> Any:
-    """A path as the value of an InputError: itself if short, else clipped keeping its end."""
-    text = repr(path)
-    if len(text) <= 100 and text.isprintable():
-        return path
-    return _Shown("'..." + _path_name(path)[-90:] + "'")
-
-
-def _show(value: Any) -> Any:
-    """The value as an InputError should print it: itself if its repr is short, else clipped.
-
-    An int beyond Python's 4300-digit conversion limit cannot even be printed.
-    """
-    try:
-        text = repr(value)
-    except (ValueError, RecursionError):
-        text = f"<{type(value).__name__} too large to print>"
-    if len(text) <= _SHOW_MAX and text.isprintable():
-        return value
-    return _Shown(_oneline(text))
-
-
 def _read_params_bytes(path: str | Path) -> bytes:
     """The bytes of a parameter file; InputError ``params`` for what cannot be one.
 
@@ -447,14 +398,14 @@ def _read_params_bytes(path: str | Path) -> bytes:
                 data = fh.read(MAX_PARAMS_FILE_BYTES + 1)
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise InputError("params", _show_path(str(path)), f"{allowed} ({reason})") from None
+        raise InputError("params", show_path(str(path)), f"{allowed} ({reason})") from None
     except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("params", _show_path(str(path)), f"{allowed} (a valid path)") from None
+        raise InputError("params", show_path(str(path)), f"{allowed} (a valid path)") from None
     if not stat.S_ISREG(mode):
         what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("params", _show_path(str(path)), f"{allowed} (it is {what})")
+        raise InputError("params", show_path(str(path)), f"{allowed} (it is {what})")
     if len(data) > MAX_PARAMS_FILE_BYTES:
-        raise InputError("params", _show_path(str(path)), f"{allowed} (it is larger)")
+        raise InputError("params", show_path(str(path)), f"{allowed} (it is larger)")
     return data
 
 
@@ -476,11 +427,11 @@ def _toml_error(name: str, text: str, exc: Exception) -> InputError:
     if line is None and isinstance(exc, ValueError) and "digits" in msg:
         digits = re.search(r"[0-9_]{4300,}", text)
         line = text.count("\n", 0, digits.start()) + 1 if digits else None
-    reason = _oneline(_TOML_POSITION.sub("", msg), 80)
+    reason = oneline(_TOML_POSITION.sub("", msg), 80)
     if line is None:
         return InputError(name, "unparsable text", f"valid TOML ({reason})")
     source = text.split("\n")[line - 1] if line <= text.count("\n") + 1 else ""
-    return InputError(f"{name} line {line}", _show(source.strip()), f"valid TOML ({reason})")
+    return InputError(f"{name} line {line}", show(source.strip()), f"valid TOML ({reason})")
 
 
 def _toml_key_line(text: str, key: str) -> int | None:
@@ -523,7 +474,7 @@ def _number(parameter: str, value: Any, f: dataclasses.Field) -> float:
     try:
         return check_range(parameter, probe, m["low"], m["high"], **bounds)
     except InputError as exc:
-        raise InputError(parameter, _show(value), exc.allowed) from None
+        raise InputError(parameter, show(value), exc.allowed) from None
 
 
 def from_toml(path: str | Path) -> VehicleParams:
@@ -547,14 +498,14 @@ def from_toml(path: str | Path) -> VehicleParams:
         table, date), an integer beyond the float range, nan/inf, out of range.
     """
     if not isinstance(path, (str, os.PathLike)):  # os.stat would take an int as a descriptor
-        raise InputError("params", _show(path), "a path to a .toml file")
-    name = f"params file {_path_name(str(path))}"
+        raise InputError("params", show(path), "a path to a .toml file")
+    name = f"params file {path_name(str(path))}"
     raw = _read_params_bytes(path)
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         line = raw.count(b"\n", 0, exc.start) + 1
-        raise InputError(f"{name} line {line}", _show(raw[exc.start:exc.start + 8]), "UTF-8 text") from None
+        raise InputError(f"{name} line {line}", show(raw[exc.start:exc.start + 8]), "UTF-8 text") from None
     text = text.removeprefix("\ufeff")
     try:
         # TOML has nan/inf literals; they are rejected below by the range check.
@@ -564,16 +515,16 @@ def from_toml(path: str | Path) -> VehicleParams:
 
     def where(key: str) -> str:
         line = _toml_key_line(text, key)
-        return f"{name}{'' if line is None else f' line {line}'} key '{_oneline(key, 40)}'"
+        return f"{name}{'' if line is None else f' line {line}'} key '{oneline(key, 40)}'"
 
     names = field_names()
     for key in data:
         if key not in names and key != "base":
-            raise InputError(where(key), _show(data[key]), allowed_fields(key, extra=("base",)))
+            raise InputError(where(key), show(data[key]), allowed_fields(key, extra=("base",)))
     base_name = data.pop("base", None)
     if base_name is not None:
         if not isinstance(base_name, str) or base_name not in NAMED_SETS:
-            raise InputError(where("base"), _show(base_name), f"one of {sorted(NAMED_SETS)}")
+            raise InputError(where("base"), show(base_name), f"one of {sorted(NAMED_SETS)}")
         base = NAMED_SETS[base_name].to_dict()
     else:
         required = [f.name for f in dataclasses.fields(VehicleParams) if f.default is dataclasses.MISSING]
@@ -592,12 +543,12 @@ def from_toml(path: str | Path) -> VehicleParams:
 def load(spec: str) -> VehicleParams:
     """Resolve a ``--params`` value: a named set or a path to a ``.toml`` file."""
     if not isinstance(spec, str):
-        raise InputError("params", _show(spec), f"one of {sorted(NAMED_SETS)} or a path ending in .toml")
+        raise InputError("params", show(spec), f"one of {sorted(NAMED_SETS)} or a path ending in .toml")
     if spec in NAMED_SETS:
         return NAMED_SETS[spec]
     if spec.endswith(".toml"):
         return from_toml(spec)
-    raise InputError("params", _show(spec), f"one of {sorted(NAMED_SETS)} or a path ending in .toml")
+    raise InputError("params", show(spec), f"one of {sorted(NAMED_SETS)} or a path ending in .toml")
 
 
 def describe() -> str:

@@ -86,7 +86,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from scipy.fft import next_fast_len
 
-from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.errors import SHOW_MAX, InputError, check_range, oneline, path_name, show, show_path
 
 __all__ = [
     "generator_samples",
@@ -185,59 +185,6 @@ _MAX_LINE_BYTES = 2 * 2**20
 _LONE_CR = re.compile(r"(?<=\r)(?!\n)")
 
 _LEVEL_FACTOR = {"lower": 0.5, "mean": 1.0, "upper": 2.0}
-#: Longest rendering of a user's value in a message [characters], so it stays one line.
-_SHOW_MAX = 60
-
-
-class _Shown(str):
-    """A clipped rendering of a value; its repr is itself, so InputError prints it as is."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return str(self)
-
-
-def _oneline(text: str, limit: int = _SHOW_MAX) -> str:
-    """``text`` with every non-printable character escaped, clipped to ``limit`` characters.
-
-    Used for user text that goes into a parameter name or an allowed-text (a key, a
-    path): a newline or a line separator there would break the one-line message.
-    """
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text[: 4 * limit])
-    return out if len(out) <= limit else out[: limit - 3] + "..."
-
-
-def _path_name(path_text: str) -> str:
-    """A path as shown in a parameter name: escaped, long ones clipped at the front.
-
-    The end of a path (the file name) tells the user most, so that part is kept.
-    """
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in path_text[-400:])
-    return out if len(out) <= 100 else "..." + out[-97:]
-
-
-def _show_path(path: str) -> Any:
-    """A path as the value of an InputError: itself if short, else clipped keeping its end."""
-    text = repr(path)
-    if len(text) <= 100 and text.isprintable():
-        return path
-    return _Shown("'..." + _path_name(path)[-90:] + "'")
-
-
-def _show(value: Any) -> Any:
-    """The value as an InputError should print it: itself if its repr is short, else clipped.
-
-    A huge string, list or integer would make the message long; an integer beyond
-    Python's 4300-digit conversion limit (or a very deep list) cannot even be printed.
-    """
-    try:
-        text = repr(value)
-    except (ValueError, RecursionError):
-        text = f"<{type(value).__name__} too large to print>"
-    if len(text) <= _SHOW_MAX and text.isprintable():
-        return value
-    return _Shown(_oneline(text))
 
 
 def _check_speed(speed_mps: Any) -> float:
@@ -537,17 +484,17 @@ def _opt_float(key: str, text: str, *, unit: str, low: float, high: float, low_i
     try:
         v = float(text)
     except ValueError:
-        raise InputError(f"road option '{key}'", _show(text), allowed) from None
+        raise InputError(f"road option '{key}'", show(text), allowed) from None
     # float() never overflows on text ('1e999' is inf), so isfinite covers huge values.
     if not math.isfinite(v) or v > high or v < low or (v == low and not low_inclusive):
-        raise InputError(f"road option '{key}'", _show(text), allowed)
+        raise InputError(f"road option '{key}'", show(text), allowed)
     return v
 
 
 def _check_seed(parameter: str, value: Any, shown: Any) -> int:
     """``value`` as a seed in [0, MAX_SEED], else an InputError naming ``parameter``."""
     if isinstance(value, bool) or not isinstance(value, Integral) or not 0 <= value <= MAX_SEED:
-        raise InputError(parameter, _show(shown), "an integer in [0, 2**63 - 1]")
+        raise InputError(parameter, show(shown), "an integer in [0, 2**63 - 1]")
     return int(value)
 
 
@@ -565,17 +512,17 @@ def _split_options(kind: str, tokens: list[str], keys: tuple[str, ...], spec: st
     for tok in tokens:
         tok = tok.strip()
         if not tok:
-            raise InputError("road", _show(spec), f"no empty option between separators; {_ROAD_ALLOWED}")
+            raise InputError("road", show(spec), f"no empty option between separators; {_ROAD_ALLOWED}")
         if "=" not in tok:
-            raise InputError("road", _show(spec), f"options as key=value after '{kind}:'; {_ROAD_ALLOWED}")
+            raise InputError("road", show(spec), f"options as key=value after '{kind}:'; {_ROAD_ALLOWED}")
         key, _, val = tok.partition("=")
         key, val = key.strip().lower(), val.strip()
         if key not in keys:
             # The key is the user's text: escaped and clipped, it may hold a newline.
-            raise InputError(f"road option '{_oneline(key, 30)}'", _show(tok),
+            raise InputError(f"road option '{oneline(key, 30)}'", show(tok),
                              f"for {kind} roads one of {', '.join(keys)}")
         if key in raw:
-            raise InputError(f"road option '{key}'", _show(tok), "each option at most once")
+            raise InputError(f"road option '{key}'", show(tok), "each option at most once")
         raw[key] = val
     return raw
 
@@ -689,46 +636,46 @@ def parse_spec(spec: str) -> RoadSpec:
         an option that belongs to the other generator.
     """
     if not isinstance(spec, str):
-        raise InputError("road", _show(spec), _ROAD_ALLOWED)
+        raise InputError("road", show(spec), _ROAD_ALLOWED)
     s = spec.strip()
     kind, sep, rest = s.partition(":")
     kind = kind.strip().lower()
     if kind == "flat":
         if sep and rest.strip():
-            raise InputError("road", _show(spec), "'flat' takes no options")
+            raise InputError("road", show(spec), "'flat' takes no options")
         return RoadSpec("flat")
     if kind == "file":
         path = rest.strip()
         if not path:
-            raise InputError("road", _show(spec), "file:PATH.csv with a non-empty path")
+            raise InputError("road", show(spec), "file:PATH.csv with a non-empty path")
         return RoadSpec("file", (("path", path),))
     if kind == "iso":
         return _parse_iso(spec, rest)
     if kind in _DET_KEYS:
         return _parse_deterministic(spec, kind, rest)
-    raise InputError("road", _show(spec), _ROAD_ALLOWED)
+    raise InputError("road", show(spec), _ROAD_ALLOWED)
 
 
 def _parse_iso(spec: str, rest: str) -> RoadSpec:
     tokens = _SEP.split(rest) if rest else [""]
     road_class = tokens[0].strip().upper()
     if road_class not in ISO8608_CLASSES:
-        raise InputError("road", _show(spec),
+        raise InputError("road", show(spec),
                          "iso:CLASS with CLASS one of A, B, C, D, E, F, G, H (ISO 8608, Table 2.2)")
     raw = _split_options("iso", tokens[1:], _ISO_KEYS, spec)
     gen = raw.get("gen", "spectral").lower()
     if gen not in GENERATORS:
-        raise InputError("road option 'gen'", _show(raw["gen"]), "spectral or shape")
+        raise InputError("road option 'gen'", show(raw["gen"]), "spectral or shape")
     level = raw.get("level", "mean").lower()
     if level not in LEVELS:
-        raise InputError("road option 'level'", _show(raw["level"]), "mean, lower or upper (Table 2.2 columns)")
+        raise InputError("road option 'level'", show(raw["level"]), "mean, lower or upper (Table 2.2 columns)")
     _iso_gd0(road_class, level)  # raises for A/lower and H/upper
     opts: list[tuple[str, Any]] = [("road_class", road_class), ("gen", gen), ("level", level)]
     band = dict(unit="cycles/m", low=MIN_SPATIAL_FREQ, high=MAX_SPATIAL_FREQ, low_inclusive=True,
                 note="wavelengths 1000 km to 1 mm")
     if gen == "spectral":
         if "alpha" in raw:
-            raise InputError("road option 'alpha'", _show(raw["alpha"]), "only with gen=shape")
+            raise InputError("road option 'alpha'", show(raw["alpha"]), "only with gen=shape")
         nmin = _opt_float("nmin", raw["nmin"], **band) if "nmin" in raw else DEFAULT_N_MIN
         nmax = _opt_float("nmax", raw["nmax"], **band) if "nmax" in raw else DEFAULT_N_MAX
         if not nmin < nmax:
@@ -737,7 +684,7 @@ def _parse_iso(spec: str, rest: str) -> RoadSpec:
     else:
         for k in ("nmin", "nmax"):
             if k in raw:
-                raise InputError(f"road option '{k}'", _show(raw[k]),
+                raise InputError(f"road option '{k}'", show(raw[k]),
                                  "only with gen=spectral (the shape filter is not band-limited; set alpha)")
         alpha = (_opt_float("alpha", raw["alpha"], unit="rad/m", low=2.0 * math.pi * MIN_SPATIAL_FREQ,
                             high=2.0 * math.pi * MAX_SPATIAL_FREQ, low_inclusive=True,
@@ -819,7 +766,7 @@ def _grid_size(length_m: Any, dx_m: Any) -> int:
     dx = _checked("dx_m", dx_m, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="m")
     ratio = length / dx  # may be inf (1e300 m on a 1e-300 m grid): compared, never rounded
     if not ratio <= MAX_PROFILE_SAMPLES - 1 + 1e-9 * MAX_PROFILE_SAMPLES:
-        raise InputError("length_m", _show(length_m),
+        raise InputError("length_m", show(length_m),
                          f"<= {MAX_PROFILE_SAMPLES - 1}·dx_m = {(MAX_PROFILE_SAMPLES - 1) * dx:g} m for dx_m = "
                          f"{dx:g} m (at most MAX_PROFILE_SAMPLES = {MAX_PROFILE_SAMPLES} road samples)")
     # length/dx = 4000.0000000001 should give 4000 intervals, not 4001.
@@ -839,13 +786,13 @@ def _checked(parameter: str, value: Any, low: float, high: float, **kw: Any) -> 
     try:
         return check_range(parameter, value, low, high, **kw)
     except InputError as exc:
-        raise InputError(parameter, _show(value), exc.allowed) from None
+        raise InputError(parameter, show(value), exc.allowed) from None
     except OverflowError:
         pass
     try:
         check_range(parameter, math.inf, low, high, **kw)  # only for its allowed-text
     except InputError as exc:
-        raise InputError(parameter, _show(value), exc.allowed) from None
+        raise InputError(parameter, show(value), exc.allowed) from None
     raise AssertionError("unreachable: inf is outside every range check_range accepts")
 
 
@@ -947,16 +894,16 @@ def _open_road_file(path_text: str) -> BinaryIO:
             fh = path.open("rb")
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise InputError("road file", _show_path(path_text), f"{allowed} ({reason})") from None
+        raise InputError("road file", show_path(path_text), f"{allowed} ({reason})") from None
     except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("road file", _show_path(path_text), f"{allowed} (a valid path)") from None
+        raise InputError("road file", show_path(path_text), f"{allowed} (a valid path)") from None
     if not stat.S_ISREG(mode):
         what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("road file", _show_path(path_text), f"{allowed} (it is {what})")
+        raise InputError("road file", show_path(path_text), f"{allowed} (it is {what})")
     size = os.fstat(fh.fileno()).st_size
     if size > MAX_ROAD_FILE_BYTES:
         fh.close()
-        raise InputError("road file", _show_path(path_text), f"{allowed} (it has {size} bytes)")
+        raise InputError("road file", show_path(path_text), f"{allowed} (it has {size} bytes)")
     return fh
 
 
@@ -988,7 +935,7 @@ def _utf8_lines(fh: BinaryIO, name: str, where: list[int]) -> Iterator[str]:
 
 def _row_text(row: list[str]) -> str:
     """A row as the user wrote it, built from its first cells only (a row may be huge)."""
-    text = ",".join(c[:_SHOW_MAX] for c in row[:4])
+    text = ",".join(c[:SHOW_MAX] for c in row[:4])
     return text + (",..." if len(row) > 4 else "")
 
 
@@ -1015,7 +962,7 @@ def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
         or beyond :data:`MAX_PROFILE_SAMPLES` data rows; ``road file PATH`` for fewer
         than two data rows.
     """
-    name = f"road file {_path_name(path_text)}"
+    name = f"road file {path_name(path_text)}"
     allowed = "rows of two finite numbers x,h [m], optionally one header row first"
     xs, hs = array.array("d"), array.array("d")
     where = [0]
@@ -1030,13 +977,13 @@ def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
             except StopIteration:
                 break
             except csv.Error as exc:
-                raise InputError(f"{name} line {reader.line_num}", _show(str(exc)),
+                raise InputError(f"{name} line {reader.line_num}", show(str(exc)),
                                  f"CSV with fields of at most {csv.field_size_limit()} characters") from None
             except UnicodeDecodeError as exc:
-                raise InputError(f"{name} line {where[0]}", _show(exc.object[exc.start:exc.start + 8]),
+                raise InputError(f"{name} line {where[0]}", show(exc.object[exc.start:exc.start + 8]),
                                  "UTF-8 text") from None
             except OSError as exc:
-                raise InputError("road file", _show_path(path_text),
+                raise InputError("road file", show_path(path_text),
                                  f"a readable CSV file ({exc.strerror or type(exc).__name__})") from None
             line, last_line = last_line + 1, reader.line_num
             if not any(c.strip() for c in row):
@@ -1049,10 +996,10 @@ def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
                 if header_possible and len(row) == 2:
                     header_possible = False
                     continue  # header row
-                raise InputError(f"{name} line {line}", _show(_row_text(row)), allowed) from None
+                raise InputError(f"{name} line {line}", show(_row_text(row)), allowed) from None
             header_possible = False
             if not (math.isfinite(x) and math.isfinite(h)):
-                raise InputError(f"{name} line {line}", _show(_row_text(row)), allowed)
+                raise InputError(f"{name} line {line}", show(_row_text(row)), allowed)
             if xs and not x > xs[-1]:
                 raise InputError(f"{name} line {line}", f"x = {x:g} after x = {xs[-1]:g}", "strictly increasing x")
             if len(xs) == MAX_PROFILE_SAMPLES:
@@ -1135,7 +1082,7 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
         path = rs.option("path")
         xf, hf = _read_csv(path)
         if xf[0] > 0.0 or xf[-1] < x[-1]:
-            raise InputError(f"road file {_path_name(path)}", f"x from {xf[0]:g} to {xf[-1]:g} m",
+            raise InputError(f"road file {path_name(path)}", f"x from {xf[0]:g} to {xf[-1]:g} m",
                              f"x covering [0, {x[-1]:g}] m (length {_fmt(float(length_m))} m on a {_fmt(dx)} m grid)")
         return x, np.interp(x, xf, hf)
 

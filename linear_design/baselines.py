@@ -50,6 +50,15 @@ __all__ = ["BASELINES", "design_record", "skyhook_gain", "groundhook_gain"]
 
 #: The controllers this module designs.
 BASELINES: tuple[str, ...] = ("skyhook", "groundhook", "lqg", "mpc-preview")
+#: Margins of the lqg design inside the thesis' limits (pitch ≤ passive, 3σ rear travel
+#: ≤ 0.05 m): the frontier is exact for full state on a white-velocity road, and the
+#: study's runs are not. Measured in the full study with the design at the limits
+#: (iso:B, MuJoCo, 5 × 20 s): with true states its RMS pitch acceleration was 1.0002 ×
+#: passive, with the road-matched Kalman filter 1.030 ×, so the estimator costs 3 % of
+#: pitch; its worst run's largest travel was 0.0487 m (the peak of 2000 samples of a
+#: Gaussian is about 3.5σ). Hence 5 % of pitch and 10 % of travel.
+LQG_PITCH_MARGIN = 0.05
+LQG_TRAVEL_MARGIN = 0.10
 
 
 def skyhook_gain(params: VehicleParams, c: float) -> np.ndarray:
@@ -147,18 +156,25 @@ def design_record(params: VehicleParams, kind: str, *, params_name: str, speed_m
                                  "MPC's own are measured in the runs"}
         return record
     else:
-        travel_max = travel_bound / passive[2]
+        pitch_max = 1.0 - LQG_PITCH_MARGIN
+        travel_max = travel_bound * (1.0 - LQG_TRAVEL_MARGIN) / passive[2]
         grid = frontier.weight_grid(prob, preview=False, log_pitch=np.arange(-3.0, 3.01, 0.5),
                                     log_travel=np.arange(-1.0, 7.01, 0.5))
-        best = frontier.constrained_best(prob, passive, preview=False, pitch_max=1.0, travel_max=travel_max, grid=grid)
+        best = frontier.constrained_best(prob, passive, preview=False, pitch_max=pitch_max, travel_max=travel_max,
+                                         grid=grid)
         if best is None:
             raise InputError("lqg", "no weighting", "a design with pitch <= passive within the thesis' travel limit")
         K = best.K[:8]
         rms, su = np.array(best.rms), best.rms_force
         record.update({"weights": {"heave": 1.0, "pitch": best.weights[0], "travel_rear": best.weights[1],
                                    "tire_rear": best.weights[2]}, "R": best.rho, "kalman_q": "matched",
-                       "objective": "least RMS heave at RMS pitch acceleration <= passive and 3 sigma of the rear "
-                                    "travel <= 0.05 m (the LQ frontier, no preview)",
+                       "objective": f"least RMS heave at RMS pitch acceleration <= {pitch_max:g} x passive and 3 "
+                                    f"sigma of the rear travel <= {3 * travel_bound * (1 - LQG_TRAVEL_MARGIN):g} m "
+                                    "(the LQ frontier, no preview, inside the thesis' limits by the margins)",
+                       "margins": {"pitch": LQG_PITCH_MARGIN, "travel": LQG_TRAVEL_MARGIN,
+                                   "why": "what the frontier's assumptions leave out: the matched Kalman filter "
+                                          "adds 3 % to the RMS pitch acceleration, and the worst of 5 x 20 s runs "
+                                          "peaks near 3.5 sigma of the travel"},
                        "solver": {"method": "frontier grid, bisection along the travel bound, Nelder-Mead polish (linear_design.frontier.constrained_best)",
                                   "pade_order": frontier.PADE_ORDER}})
     record["K"] = [float(k) for k in K]

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from halfcar_mj import road as road_mod
-from halfcar_mj.errors import InputError
+from halfcar_mj.errors import InputError, oneline, path_name, show, show_path
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
@@ -184,50 +184,8 @@ def design_names() -> list[str]:
 #: Largest design file [bytes] (4 MiB), refused before it is read: the committed
 #: designs are 2-6 kB.
 MAX_DESIGN_FILE_BYTES = 4 * 2**20
-#: Longest rendering of a user's value in a message [characters], so it stays one line.
-_SHOW_MAX = 60
 #: Couplings a design may have been made on (``linear_design.plant``).
 _COUPLINGS = ("physical", "thesis")
-
-
-class _Shown(str):
-    """A clipped rendering of a value; its repr is itself, so InputError prints it as is."""
-
-    __slots__ = ()
-
-    def __repr__(self) -> str:
-        return str(self)
-
-
-def _oneline(text: str, limit: int = _SHOW_MAX) -> str:
-    """``text`` with non-printable characters escaped, clipped to ``limit`` characters."""
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text[: 4 * limit])
-    return out if len(out) <= limit else out[: limit - 3] + "..."
-
-
-def _path_name(path: str) -> str:
-    """A path as shown in a parameter name: escaped; a long one keeps its end (the file name)."""
-    out = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in path[-400:])
-    return out if len(out) <= 100 else "..." + out[-97:]
-
-
-def _show_path(path: str) -> Any:
-    """A path as the value of an InputError: itself if short, else clipped keeping its end."""
-    text = repr(path)
-    if len(text) <= 100 and text.isprintable():
-        return path
-    return _Shown("'..." + _path_name(path)[-90:] + "'")
-
-
-def _show(value: Any) -> Any:
-    """The value as an InputError should print it: itself if its repr is short, else clipped."""
-    try:
-        text = repr(value)
-    except (ValueError, RecursionError):  # an int over 4300 digits, a very deep list
-        text = f"<{type(value).__name__} too large to print>"
-    if len(text) <= _SHOW_MAX and text.isprintable():
-        return value
-    return _Shown(_oneline(text))
 
 
 def _read_design_bytes(path: Path | Traversable, shown: str) -> bytes:
@@ -246,14 +204,14 @@ def _read_design_bytes(path: Path | Traversable, shown: str) -> bytes:
                 data = fh.read(MAX_DESIGN_FILE_BYTES + 1)
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise InputError("controller", _show_path(shown), f"{allowed} ({reason})") from None
+        raise InputError("controller", show_path(shown), f"{allowed} ({reason})") from None
     except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("controller", _show_path(shown), f"{allowed} (a valid path)") from None
+        raise InputError("controller", show_path(shown), f"{allowed} (a valid path)") from None
     if not stat.S_ISREG(mode):
         what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("controller", _show_path(shown), f"{allowed} (it is {what})")
+        raise InputError("controller", show_path(shown), f"{allowed} (it is {what})")
     if len(data) > MAX_DESIGN_FILE_BYTES:
-        raise InputError("controller", _show_path(shown), f"{allowed} (it is larger)")
+        raise InputError("controller", show_path(shown), f"{allowed} (it is larger)")
     return data
 
 
@@ -343,16 +301,16 @@ def load_design(path: str | Path | Traversable) -> dict:
         missing, of the wrong type or shape, non-finite, out of range.
     """
     if not isinstance(path, (str, os.PathLike, Traversable)):  # os.stat would take an int as a descriptor
-        raise InputError("controller", _show(path), "a path to a design .json file")
+        raise InputError("controller", show(path), "a path to a design .json file")
     p = Path(path) if isinstance(path, str) else path
     shown = str(path)
-    name = f"design file {_path_name(shown)}"
+    name = f"design file {path_name(shown)}"
     raw = _read_design_bytes(p, shown)
     try:
         text = raw.decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError as exc:
         line = raw.count(b"\n", 0, exc.start) + 1
-        raise InputError(f"{name} line {line}", _show(raw[exc.start:exc.start + 8]), "UTF-8 text") from None
+        raise InputError(f"{name} line {line}", show(raw[exc.start:exc.start + 8]), "UTF-8 text") from None
     try:
         # json.loads accepts NaN and Infinity; the checks below refuse them.
         data = json.loads(text)
@@ -360,7 +318,7 @@ def load_design(path: str | Path | Traversable) -> dict:
         lo = max(exc.pos - 20, text.rfind("\n", 0, exc.pos) + 1)
         hi = text.find("\n", exc.pos)
         excerpt = text[lo:hi if hi >= 0 else len(text)][:40]
-        raise InputError(f"{name} line {exc.lineno}", _show(excerpt),
+        raise InputError(f"{name} line {exc.lineno}", show(excerpt),
                          f"valid JSON ({exc.msg} at column {exc.colno})") from None
     except ValueError as exc:  # an integer over Python's 4300-digit limit
         digits = re.search(r"[0-9]{4300,}", text)
@@ -369,12 +327,12 @@ def load_design(path: str | Path | Traversable) -> dict:
     except RecursionError:
         raise InputError(name, "nesting deeper than Python's recursion limit", "valid JSON") from None
     if not isinstance(data, dict):
-        raise InputError(name, _show(data), "a JSON object {\"controller\": ..., \"K\": [8 numbers], ...}")
+        raise InputError(name, show(data), "a JSON object {\"controller\": ..., \"K\": [8 numbers], ...}")
     key_lines = _json_key_lines(text)
 
     def fail(key: str, value: Any, allowed: str) -> InputError:
         line = f" line {key_lines[key]}" if key in key_lines else ""
-        return InputError(f"{name}{line} key '{key}'", _show(value), allowed)
+        return InputError(f"{name}{line} key '{key}'", show(value), allowed)
 
     def numbers(key: str, count: int, what: str, *, required: bool, positive: bool = False) -> None:
         if key not in data:
