@@ -331,11 +331,16 @@ def _sweep_section(res) -> str:
                      f"{max(x[f'max_travel_{REALISTIC}'] for x in done):.3f} m")
         real_rows.append(r)
     real_table = ""
+    failed = [(r[0], k) for r in real_rows for k, cell in zip(classes, r[1:]) if cell.startswith("failed")]
+    completeness = ("Every cell is a completed run: the stops bound the struts, and a wheel off the road may rise any "
+                    "height above it (on classes F–H the largest travel is that gap, not a strut)." if not failed else
+                    f"{len(failed)} cells failed (their message says why): "
+                    + ", ".join(f"{c} {k}" for c, k in failed) + ".")
     if any(x.get(f"rms_sma_{REALISTIC}") is not None for x in sw):
         real_table = ("\n### The realistic car over the classes\n\nRMS SMA [m/s²] of the realistic car (every "
                       "element, docs/car.md), its NRMSE against the linear prediction where the linear model stays in "
                       "range, the largest fraction of time on a stop and off the road, and the largest deflection or "
-                      "travel (**Sim**). Every cell is a completed run: the stops bound the struts.\n\n"
+                      f"travel (**Sim**). {completeness}\n\n"
                       + _table(["controller"] + classes, real_rows) + "\n")
     return ("## 7. Amplitude sweep: where the linear prediction stops holding\n\n"
             "NRMSE of the SMA time series of MuJoCo (physical coupling, contact tire; in brackets: linear tire) "

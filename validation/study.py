@@ -53,7 +53,10 @@ SPEED_MPS = SPEED_KMH / 3.6
 #: What a study directory holds (a rerun replaces it whole).
 STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
 #: A tire or suspension deflection beyond this [m] (10× the 0.05 m design limit) is a
-#: diverged run, recorded as such rather than averaged.
+#: diverged run, recorded as such rather than averaged. On MuJoCo only the struts count:
+#: their stops bound them, while a wheel off the road may be any height above it (its
+#: "travel" x1, x2 is then the gap), which is physics, not divergence. The linear
+#: engines have neither stops nor lift-off, so any of x1 … x4 counts there.
 DIVERGED_TRAVEL_M = 0.5
 
 #: name -> (run API engine, coupling, tire, motor_force_max override or None)
@@ -189,10 +192,11 @@ def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int,
         s = result.metrics.to_dict()
         if not np.all(np.isfinite(series.x)) or s["rms_sma"] > 1e3:
             raise FloatingPointError(f"diverged (rms_sma {s['rms_sma']:.3g})")
-        big = np.abs(series.x[:, :4]) > DIVERGED_TRAVEL_M
+        cols, what = (slice(2, 4), "a strut deflection") if kind == "mujoco" else (slice(0, 4), "a deflection/travel")
+        big = np.abs(series.x[:, cols]) > DIVERGED_TRAVEL_M
         if np.any(big):
             k = int(np.argmax(np.any(big, axis=1)))
-            raise FloatingPointError(f"diverged: a deflection/travel beyond {DIVERGED_TRAVEL_M} m at t = {series.t[k]:.2f} s")
+            raise FloatingPointError(f"diverged: {what} beyond {DIVERGED_TRAVEL_M} m at t = {series.t[k]:.2f} s")
         s["comfort_line"] = comfort_line(series.sma, series.fs_hz)
         s["ok"] = True
         return StudyRun({**base, **s}, series if keep_series else None, x_hat if keep_series else None)
