@@ -183,3 +183,40 @@ def test_tiny_study_reports_the_comfort_trade_off(tiny_study):
                 "vdv_driver_seat", "rms_tire_load_ratio_front", "rms_tire_load_ratio_rear", "mean_actuator_power"):
         assert key in run and np.isfinite(run[key]), key
     assert any(r["controller"] == "matched:lqr-ga" and r["ok"] for r in res["runs"])
+
+
+def test_batched_study_runs_equal_the_single_run_path(monkeypatch):
+    # The study's runs through the batched engine (run_many) against each run alone
+    # (run_one): bitwise for passive runs, 1e-12 relative with a Kalman filter; runs the
+    # batch cannot take (SMC, the linear engine) are run alone either way.
+    jobs = [(c, e, "iso:B", s) for c in ("passive", "lqr-ga", "matched:hinf-k1", "smc")
+            for e in ("mujoco-physical", "mujoco-realistic", "linear-physical") for s in (0, 1)]
+    sizes = []
+    many = study.simulate_many
+    monkeypatch.setattr(study, "simulate_many", lambda cs, ss: sizes.append(len(cs)) or many(cs, ss))
+    batched = study.run_many(jobs, 1.0)
+    # passive, lqr-ga, matched:hinf-k1 on both MuJoCo cars: six batches of both seeds.
+    assert sizes == [2] * 6
+    for job, b in zip(jobs, batched):
+        one = study.run_one(*job, 1.0).summary
+        assert b.summary["ok"] and one["ok"], job
+        for k in study.SUMMARY_KEYS:
+            x, y = one[k], b.summary[k]
+            if job[0] == "passive" or job[1] == "linear-physical" or job[0] == "smc":
+                assert x == y, (job, k)
+            else:
+                assert abs(x - y) <= 1e-12 * max(abs(x), 1e-300), (job, k, x, y)
+
+
+def test_study_runs_on_a_dask_cluster_equal_the_serial_ones():
+    distributed = pytest.importorskip("distributed")
+    jobs = [(c, e, "iso:B", s) for c in ("passive", "lqr-ga", "smc") for e in ("mujoco-physical", "linear-physical")
+            for s in (0, 1)]
+    serial = study.run_many(jobs, 1.0)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cl, distributed.Client(cl) as client:
+        remote = study.run_many(jobs, 1.0, client=client)
+        rows = study.sweep_block("lqr-ga", "A", 1, 1.0)
+        rows_remote = client.submit(study.sweep_block, "lqr-ga", "A", 1, 1.0, pure=False).result()
+    assert [r.summary for r in serial] == [r.summary for r in remote]
+    assert rows == rows_remote

@@ -35,7 +35,7 @@ from linear_design.baselines import BASELINES
 from linear_design.controllers import StateFeedback, resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
-from validation import experiment, nonlinear_tuning, study, sweep
+from validation import cluster, experiment, nonlinear_tuning, study, sweep
 from validation.experiment import RunConfig
 
 __all__ = ["main", "build_parser"]
@@ -141,7 +141,12 @@ def _note_validity(notes: list[str]) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
     mode = "quick" if args.quick else "full"
-    res = study.run_study(args.out, mode)
+    client = cluster.client(args.scheduler) if args.scheduler is not None else None
+    try:
+        res = study.run_study(args.out, mode, client=client)
+    finally:
+        if client is not None:
+            client.close()
     print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
     return 0
 
@@ -323,6 +328,8 @@ def build_parser() -> argparse.ArgumentParser:
     vp = sub.add_parser("validate", help="the validation study: every controller on four engines, report.md")
     vp.add_argument("--out", required=True, help="output directory (results.json, report.md, figures/)")
     vp.add_argument("--quick", action="store_true", help="fewer seeds, shorter runs (< 3 min on 2 cores)")
+    vp.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port): the runs go to its "
+                    "workers (docs/cluster.md); local if omitted")
     vp.set_defaults(func=cmd_validate)
 
     swp = sub.add_parser("sweep", help="grid / Monte Carlo runs, resumable, locally or on Dask")

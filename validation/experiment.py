@@ -626,8 +626,9 @@ def simulate_to(config: RunConfig, controller: ControllerLike, out_dir: str | Pa
 
 
 # -------------------------------------------------------------------- many runs
-def _batch_key(config: RunConfig, spec: Any) -> tuple | None:
-    """Runs with equal keys share a compiled car and a filter design: one batch."""
+def batch_key(config: RunConfig, spec: Any) -> tuple | None:
+    """Runs with equal keys share a compiled car and a filter design: one batch of
+    :func:`simulate_many` (None: a run the batched engine does not take)."""
     if (config.engine != "mujoco" or config.coupling != "physical" or not isinstance(spec, ControllerSpec)
             or config.sensors.extended):  # the batched engine has Table 3.1's channels only
         return None
@@ -675,7 +676,7 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
     results: list[RunResult | None] = [None] * len(configs)
     groups: dict[tuple, list[int]] = {}
     for i, (c, s) in enumerate(zip(configs, specs)):
-        key = _batch_key(c, s) if batch else None
+        key = batch_key(c, s) if batch else None
         if key is None:
             results[i] = simulate(c, s)
         else:
@@ -687,7 +688,7 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
 
 
 def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread: int) -> list[RunResult]:
-    """One batch: configurations of one :func:`_batch_key`."""
+    """One batch: configurations of one :func:`batch_key`."""
     c0, s0 = configs[0], specs[0]
     prm, V = c0.vehicle, c0.speed_mps
     length = road_mod.required_length(c0.duration_s, V, prm.wheelbase)

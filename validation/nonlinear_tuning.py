@@ -14,6 +14,7 @@ Same search space (log10 q in [−3, 9]) and library (PyGAD) as
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -37,8 +38,10 @@ class MujocoFitness:
     """Fitness of a population of log10(q) on MuJoCo batches (lower is better)."""
 
     def __init__(self, params: VehicleParams, *, road_spec: str, seeds: list[int], duration_s: float,
-                 speed_kmh: float = SPEED_KMH) -> None:
+                 speed_kmh: float = SPEED_KMH, client: Any = None) -> None:
         self.params = params
+        #: A Dask client: the population's batch is split over its workers (one chunk each).
+        self.client = client
         self.seeds = list(seeds)
         self.configs = [RunConfig(params=params, road=road_spec, speed_kmh=speed_kmh, duration_s=duration_s, seed=s)
                         for s in self.seeds]
@@ -62,11 +65,11 @@ class MujocoFitness:
             n_s = len(self.seeds)
             configs = [c for _ in idx for c in self.configs]
             specs = [ControllerSpec(f"ga-{i}", K[i], "physical", False, "GA individual") for i in idx for _ in range(n_s)]
-            results = simulate_many(configs, specs)
+            metrics = self._metrics(configs, specs)
             self.evaluations += len(configs)
             lim = THESIS_LIMITS
             for n, i in enumerate(idx):
-                ms = [r.metrics for r in results[n * n_s: (n + 1) * n_s]]
+                ms = metrics[n * n_s: (n + 1) * n_s]
                 rms = float(np.mean([m.rms_sma for m in ms]))
                 travel = max(m.max_travel for m in ms)
                 pitch = max(m.max_pitch_rate for m in ms)
@@ -77,6 +80,22 @@ class MujocoFitness:
                                 "liftoff": float(max(max(m.liftoff_fraction_front, m.liftoff_fraction_rear)
                                                      for m in ms))}
         return fit, summaries
+
+    def _metrics(self, configs: list[RunConfig], specs: list[ControllerSpec]) -> list:
+        """The runs' metrics: one batch here, or one chunk per Dask worker (the same to
+        1e-12: a batch's size changes only the rounding of its batched products)."""
+        if self.client is None:
+            return batch_metrics(configs, specs)
+        n = max(1, len(self.client.scheduler_info()["workers"]))
+        step = -(-len(configs) // n)
+        futs = [self.client.submit(batch_metrics, configs[k:k + step], specs[k:k + step], pure=False)
+                for k in range(0, len(configs), step)]
+        return [m for f in futs for m in f.result()]
+
+
+def batch_metrics(configs: list[RunConfig], specs: list[ControllerSpec]) -> list:
+    """The metrics of a batch of runs (:func:`simulate_many`), without their series."""
+    return [r.metrics for r in simulate_many(configs, specs)]
 
 
 def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tuple[int, ...] = (0, 1),

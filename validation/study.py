@@ -29,7 +29,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 from tqdm import tqdm
@@ -43,7 +43,7 @@ from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, 
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 from validation import figures, realcar, report, thesis_road
-from validation.experiment import RunConfig, simulate
+from validation.experiment import RunConfig, batch_key, simulate, simulate_many
 
 __all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES"]
 
@@ -176,17 +176,88 @@ def config_of(engine: str, road: str, seed: int, duration: float, prm=None, *,
                      tire=tire, coupling=coupling, sensors=ENGINE_SENSORS.get(engine, TABLE_3_1))
 
 
-def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
-            keep_series: bool = False, prm=None, speed_kmh: float = SPEED_KMH) -> StudyRun:
-    """One closed-loop run; failures (divergence, unstable design) are recorded, not raised."""
+def _job(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
+         prm=None, speed_kmh: float = SPEED_KMH) -> tuple[RunConfig, ControllerSpec, dict]:
+    """A study run's configuration, controller and record header."""
     kind, coupling, tire, fmax = ENGINES[engine]
     config = config_of(engine, road, seed, duration, prm, speed_kmh=speed_kmh)
     spec = controller if isinstance(controller, ControllerSpec) else resolve(controller)
     base = {"controller": spec.name if isinstance(controller, ControllerSpec) else controller, "engine": engine,
             "road": road, "seed": seed, "duration_s": duration, "speed_kmh": speed_kmh,
             "coupling": coupling, "tire": tire, "motor_force_max": config.vehicle.motor_force_max}
+    return config, spec, base
+
+
+def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
+            keep_series: bool = False, prm=None, speed_kmh: float = SPEED_KMH) -> StudyRun:
+    """One closed-loop run; failures (divergence, unstable design) are recorded, not raised."""
+    config, spec, base = _job(controller, engine, road, seed, duration, prm=prm, speed_kmh=speed_kmh)
     try:
         result = simulate(config, spec)
+    except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
+        return StudyRun({**base, "ok": False, "error": f"{type(exc).__name__}: {exc}"})
+    return _record(base, spec, result, keep_series=keep_series)
+
+
+def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool] = lambda job: False,
+             progress: Callable[[int], None] = lambda n: None, batch: bool = True,
+             client: Any = None) -> list[StudyRun]:
+    """The runs of ``jobs`` ((controller, engine, road, seed)), in order, as :func:`run_one` gives them.
+
+    Runs the run API can batch (:func:`validation.experiment.batch_key`: MuJoCo,
+    physical coupling, passive or state feedback with a filter, Table 3.1's channels)
+    go through :func:`simulate_many` a group at a time: the same numbers as the
+    single-run path, bitwise for passive runs and to 1e-12 with a Kalman filter (its
+    products are batched). A group in which any run fails is run again one run at a
+    time, so a failure is recorded for that run alone. ``keep(job)``: keep that run's
+    series (for figures); ``progress(n)``: called as runs finish; ``client``: a Dask
+    ``distributed.Client`` to run the groups and single runs on (the records are the
+    same, whichever worker runs them).
+    """
+    groups: dict[tuple, list[int]] = {}
+    for i, job in enumerate(jobs):
+        config, spec, _ = _job(*job, duration)
+        key = batch_key(config, spec) if batch else None
+        groups.setdefault(("single", i) if key is None else key, []).append(i)
+    parts = [(idx, [jobs[i] for i in idx], [bool(keep(jobs[i])) for i in idx], key[0] == "single")
+             for key, idx in groups.items()]
+    out: list[StudyRun | None] = [None] * len(jobs)
+    if client is None:
+        for idx, js, ks, alone in parts:
+            for i, r in zip(idx, run_group(js, duration, ks, alone=alone)):
+                out[i] = r
+            progress(len(idx))
+        return out  # type: ignore[return-value]
+    from distributed import as_completed
+
+    # Larger groups first, so the long tasks do not finish last.
+    parts.sort(key=lambda p: -len(p[0]))
+    futures = {client.submit(run_group, js, duration, ks, alone=alone, pure=False): idx
+               for idx, js, ks, alone in parts}
+    for fut in as_completed(futures):
+        idx = futures[fut]
+        for i, r in zip(idx, fut.result()):
+            out[i] = r
+        progress(len(idx))
+    return out  # type: ignore[return-value]
+
+
+def run_group(jobs: list[tuple], duration: float, keeps: list[bool], *, alone: bool = False) -> list[StudyRun]:
+    """The runs of one :func:`run_many` group as records: one batch, or (``alone``) each run by itself."""
+    if alone:
+        return [run_one(*job, duration, keep_series=k) for job, k in zip(jobs, keeps)]
+    prepared = [_job(*job, duration) for job in jobs]
+    try:
+        results = simulate_many([p[0] for p in prepared], [p[1] for p in prepared])
+    except Exception:  # one run's failure: record each run's own outcome
+        return [run_one(*job, duration, keep_series=k) for job, k in zip(jobs, keeps)]
+    return [_record(p[2], p[1], r, keep_series=k) for p, r, k in zip(prepared, results, keeps)]
+
+
+def _record(base: dict, spec: ControllerSpec, result, *, keep_series: bool) -> StudyRun:
+    """A run's record from its result: its metrics, or why it counts as diverged."""
+    kind = ENGINES[base["engine"]][0]
+    try:
         series = result.series
         x_hat = result.x_hat if not spec.oracle else None
         s = result.metrics.to_dict()
@@ -409,8 +480,75 @@ def _progress(total: int, desc: str):
     return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5)
 
 
-def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
-    """Run the whole study and write results.json, report.md and figures/ into ``out_dir``."""
+def event_row(controller: str, engine: str, name: str, speed_kmh: float, wheelbase: float) -> dict:
+    """One row of the events table: a run over one short obstacle at one speed."""
+    c, e, v = controller, engine, speed_kmh
+    spec_road = realcar.EVENT_ROADS[name]
+    T = realcar.event_duration(spec_road, v, wheelbase)
+    r = run_one(c, e, spec_road, 0, T, speed_kmh=v).summary
+    row = {"event": name, "road": spec_road, "speed_kmh": v, "controller": c, "engine": e, "duration_s": T,
+           "ok": r["ok"]}
+    if r["ok"]:
+        row.update(max_sma=r["max_sma"], max_force=r["max_force"], max_travel=max(r[x] for x in TRAVEL_KEYS),
+                   stop_time_s=T * max(r["stop_fraction_front"], r["stop_fraction_rear"]),
+                   liftoff_time_s=T * max(r["liftoff_fraction_front"], r["liftoff_fraction_rear"]),
+                   tension_time_s=T * max(r["tension_fraction_front"], r["tension_fraction_rear"]))
+    else:
+        row["error"] = r["error"]
+    return row
+
+
+def sensitivity_row(controller: str, label: str, cutoff_hz: float, latency_s: float, seed: int, road: str,
+                    duration: float) -> dict:
+    """One run of the sensor-sensitivity table: the thesis car with one filter / latency variant."""
+    car = params_mod.named("thesis_code").replace(sensor_filter_cutoff=cutoff_hz, sensor_latency=latency_s)
+    r = run_one(controller, "mujoco-physical", road, seed, duration, prm=car).summary
+    return {"controller": controller, "variant": label, "filter_cutoff_hz": cutoff_hz, "latency_s": latency_s,
+            "seed": seed, "ok": r["ok"], "rms_sma": r.get("rms_sma"), "error": r.get("error")}
+
+
+def sweep_block(controller: str, road_class: str, n_seeds: int, duration: float, *, batch: bool = True) -> list[dict]:
+    """Amplitude-sweep rows of one controller on one ISO class: each seed on every
+    :data:`SWEEP_ENGINES` engine against the linear reference (the block's series are
+    held only while its rows are computed)."""
+    c, k = controller, road_class
+    block = [(c, e, f"iso:{k}", s) for s in range(n_seeds) for e in SWEEP_ENGINES]
+    done = dict(zip(block, run_many(block, duration, keep=lambda job: True, batch=batch)))
+    rows = []
+    for s in range(n_seeds):
+        res = {e: done[(c, e, f"iso:{k}", s)] for e in SWEEP_ENGINES}
+        row = {"road_class": k, "controller": c, "seed": s}
+        ref = res["linear-physical"]
+        for e in SWEEP_ENGINES[1:]:
+            r = res[e]
+            if r.series is not None:
+                # The run itself, whether or not the linear model could follow it.
+                row[f"rms_sma_{e}"] = r.summary["rms_sma"]
+                row[f"liftoff_{e}"] = max(r.summary["liftoff_fraction_front"], r.summary["liftoff_fraction_rear"])
+                row[f"stops_{e}"] = max(r.summary["stop_fraction_front"], r.summary["stop_fraction_rear"])
+                row[f"max_travel_{e}"] = max(r.summary[x] for x in TRAVEL_KEYS)
+            if ref.series is not None and r.series is not None:
+                row[f"nrmse_{e}"] = nrmse(r.series.sma, ref.series.sma)
+                row[f"rms_ratio_{e}"] = r.summary["rms_sma"] / ref.summary["rms_sma"]
+            else:
+                row[f"nrmse_{e}"] = None
+                row[f"error_{e}"] = r.summary.get("error") or ref.summary.get("error")
+        rows.append(row)
+    return rows
+
+
+def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = False, client: Any = None) -> dict:
+    """Run the whole study and write results.json, report.md and figures/ into ``out_dir``.
+
+    ``batch``: run the tables' runs through the batched engine where it applies
+    (:func:`run_many`). Off by default, measured: the full study took 1093 s batched
+    against 1046 s alone on 2 cores (its groups are one configuration's 2–5 seeds, too
+    few for the batch's threads to pay), and the 1e-12 differences of the batched
+    Kalman products grow in the runs that limit-cycle or diverge (relative 0.08 in
+    `hinf-k2` on the realistic car, 1.5 in `thesis-hinf-k2` without the motor limit),
+    so the single path keeps every table reproducible to the bit. ``client``: a Dask ``distributed.Client`` the tables' and the amplitude
+    sweep's runs are spread over (the results are the same as without one).
+    """
     mode = MODES[mode] if isinstance(mode, str) else mode
     t_start = time.time()
     atomic.check_output_dir(out_dir, expected=STUDY_FILES)
@@ -468,62 +606,43 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick") -> dict:
                         + len(event_jobs)
                         + len(design_jobs) + len(sensor_jobs), f"validate ({mode.name})")
         runs, keep = [], {}
-        for c, e, rd, s in jobs + decomp_jobs + element_jobs + matched_jobs + ride_jobs + design_jobs:
-            want = mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
-            r = run_one(c, e, rd, s, mode.duration_s, keep_series=want)
+        main_jobs = jobs + decomp_jobs + element_jobs + matched_jobs + ride_jobs + design_jobs
+
+        def want(job: tuple) -> bool:
+            c, e, rd, s = job
+            return mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
+
+        for job, r in zip(main_jobs, run_many(main_jobs, mode.duration_s, keep=want, progress=bar.update,
+                                              batch=batch, client=client)):
             runs.append(r.summary)
-            if want and r.series is not None:
-                keep[(c, e)] = r.series
-            bar.update(1)
+            if want(job) and r.series is not None:
+                keep[(job[0], job[1])] = r.series
+        blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
         sweep = []
-        for k in mode.sweep_classes:
-            for c in mode.sweep_controllers:
-                for s in range(mode.sweep_seeds):
-                    res = {}
-                    for e in SWEEP_ENGINES:
-                        res[e] = run_one(c, e, f"iso:{k}", s, mode.duration_s, keep_series=True)
-                        bar.update(1)
-                    row = {"road_class": k, "controller": c, "seed": s}
-                    ref = res["linear-physical"]
-                    for e in SWEEP_ENGINES[1:]:
-                        r = res[e]
-                        if r.series is not None:
-                            # The run itself, whether or not the linear model could follow it.
-                            row[f"rms_sma_{e}"] = r.summary["rms_sma"]
-                            row[f"liftoff_{e}"] = max(r.summary["liftoff_fraction_front"],
-                                                      r.summary["liftoff_fraction_rear"])
-                            row[f"stops_{e}"] = max(r.summary["stop_fraction_front"], r.summary["stop_fraction_rear"])
-                            row[f"max_travel_{e}"] = max(r.summary[x] for x in TRAVEL_KEYS)
-                        if ref.series is not None and r.series is not None:
-                            row[f"nrmse_{e}"] = nrmse(r.series.sma, ref.series.sma)
-                            row[f"rms_ratio_{e}"] = r.summary["rms_sma"] / ref.summary["rms_sma"]
-                        else:
-                            row[f"nrmse_{e}"] = None
-                            row[f"error_{e}"] = r.summary.get("error") or ref.summary.get("error")
-                    sweep.append(row)
-        events = []
-        for c, e, name, v in event_jobs:
-            spec_road = realcar.EVENT_ROADS[name]
-            T = realcar.event_duration(spec_road, v, prm0.wheelbase)
-            r = run_one(c, e, spec_road, 0, T, speed_kmh=v).summary
-            row = {"event": name, "road": spec_road, "speed_kmh": v, "controller": c, "engine": e, "duration_s": T,
-                   "ok": r["ok"]}
-            if r["ok"]:
-                row.update(max_sma=r["max_sma"], max_force=r["max_force"], max_travel=max(r[x] for x in TRAVEL_KEYS),
-                           stop_time_s=T * max(r["stop_fraction_front"], r["stop_fraction_rear"]),
-                           liftoff_time_s=T * max(r["liftoff_fraction_front"], r["liftoff_fraction_rear"]),
-                           tension_time_s=T * max(r["tension_fraction_front"], r["tension_fraction_rear"]))
-            else:
-                row["error"] = r["error"]
-            events.append(row)
-            bar.update(1)
-        sensitivity = []
-        for c, label, fc, lat, s in sensor_jobs:
-            car = prm0.replace(sensor_filter_cutoff=fc, sensor_latency=lat)
-            r = run_one(c, "mujoco-physical", road, s, mode.duration_s, prm=car).summary
-            sensitivity.append({"controller": c, "variant": label, "filter_cutoff_hz": fc, "latency_s": lat, "seed": s,
-                                "ok": r["ok"], "rms_sma": r.get("rms_sma"), "error": r.get("error")})
-            bar.update(1)
+        per_block = mode.sweep_seeds * len(SWEEP_ENGINES)
+        if client is None:
+            for c, k in blocks:
+                sweep += sweep_block(c, k, mode.sweep_seeds, mode.duration_s, batch=batch)
+                bar.update(per_block)
+        else:
+            futs = [client.submit(sweep_block, c, k, mode.sweep_seeds, mode.duration_s, batch=batch, pure=False)
+                    for c, k in blocks]
+            for f in futs:  # in order: the table is the serial one
+                sweep += f.result()
+                bar.update(per_block)
+        events, sensitivity = [], []
+        tasks = [(event_row, (c, e, name, v, prm0.wheelbase), events) for c, e, name, v in event_jobs]
+        tasks += [(sensitivity_row, (c, label, fc, lat, s, road, mode.duration_s), sensitivity)
+                  for c, label, fc, lat, s in sensor_jobs]
+        if client is None:
+            for fn, args, into in tasks:
+                into.append(fn(*args))
+                bar.update(1)
+        else:
+            futs = [(client.submit(fn, *args, pure=False), into) for fn, args, into in tasks]
+            for f, into in futs:  # in order: the tables are the serial ones
+                into.append(f.result())
+                bar.update(1)
         bar.close()
         agg = aggregate(runs)
         results = {

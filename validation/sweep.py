@@ -42,7 +42,6 @@ import itertools
 import json
 import math
 import os
-import socket
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,6 +56,7 @@ from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.params import allowed_fields, field_names
 from linear_design.controllers import resolve
+from validation import cluster
 from validation.experiment import RunConfig, simulate
 
 __all__ = ["SweepSpec", "RunSpec", "load_spec", "expand", "run_one", "run_sweep", "robustness_report", "COLUMNS"]
@@ -326,29 +326,6 @@ def _check_resume(out: Path, record: dict[str, Any], ids: set[str]) -> None:
             raise InputError("out", str(out), f"{allowed}; its results.csv holds run {strange!r} of another spec")
 
 
-def _client(scheduler: str):
-    """A Dask client, or one line saying the scheduler cannot be reached (within seconds)."""
-    if not isinstance(scheduler, str) or not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-        raise InputError("scheduler", scheduler, "a Dask scheduler address such as tcp://host:8786")
-    import distributed
-
-    if scheduler.startswith(("tcp://", "tls://")):
-        # A plain TCP connect first: an unreachable address is known within a second,
-        # where the client would retry for its whole timeout.
-        hostport = scheduler.split("://", 1)[1].rsplit("/", 1)[0]
-        host, _, port = hostport.rpartition(":")
-        try:
-            socket.create_connection((host.strip("[]") or "127.0.0.1", int(port)), timeout=1.0).close()
-        except (OSError, ValueError) as exc:
-            raise InputError("scheduler", scheduler, f"a reachable Dask scheduler (tcp://host:port; "
-                             f"{type(exc).__name__}: {' '.join(str(exc).split())[:80]})") from None
-    try:
-        return distributed.Client(scheduler, timeout="5s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise InputError("scheduler", scheduler, f"a reachable Dask scheduler ({type(exc).__name__}: "
-                         f"{' '.join(str(exc).split())[:120]})") from None
-
-
 def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | None = None,
               progress: bool = True, client=None) -> Path:
     """Run (or resume) a sweep; returns the results table path.
@@ -378,7 +355,7 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     _check_resume(out, record, {r.run_id for r in runs})
     own_client = None
     if client is None and scheduler is not None:
-        own_client = client = _client(scheduler)
+        own_client = client = cluster.client(scheduler)
     try:
         out.mkdir(parents=True, exist_ok=True)
         atomic.write_text(out / "sweep.json", json.dumps(record, indent=1, sort_keys=True) + "\n")
