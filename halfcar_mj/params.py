@@ -537,7 +537,12 @@ def from_toml(path: str | Path) -> VehicleParams:
     for key in names:
         if key in data:
             values[key] = _number(where(key), data[key], VehicleParams.__dataclass_fields__[key])
-    return VehicleParams(**values)
+    try:
+        return VehicleParams(**values)
+    except InputError as exc:
+        # A check across fields (a progressive stop's end rate below its start rate, …):
+        # name the file and the key it points at, like every other error of the file.
+        raise InputError(where(exc.parameter) if exc.parameter in names else name, exc.value, exc.allowed) from None
 
 
 def load(spec: str) -> VehicleParams:

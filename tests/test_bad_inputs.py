@@ -29,6 +29,7 @@ def _files(d: Path) -> None:
     (d / "string.toml").write_text(GOOD_TOML + 'k_t = "stiff"\n')
     (d / "huge.toml").write_text(GOOD_TOML + f"k_t = {10**400}\n")
     (d / "negative.toml").write_text(GOOD_TOML + "k_t = -5\n")
+    (d / "stop.toml").write_text(GOOD_TOML + "bump_stop_rate_end = 16\n")  # found by the fuzz test
     (d / "unknown.toml").write_text(GOOD_TOML + "wheel_count = 4\n")
     (d / "base.toml").write_text('base = "nope"\n')
     (d / "basenum.toml").write_text("base = 3\n")
@@ -117,6 +118,7 @@ CASES: list[tuple[list[str], str]] = [
     ([S, "--out", "o", "--params", "string.toml"], "k_t"),
     ([S, "--out", "o", "--params", "huge.toml"], "k_t"),
     ([S, "--out", "o", "--params", "negative.toml"], "k_t"),
+    ([S, "--out", "o", "--params", "stop.toml"], "params file stop.toml line 2 key 'bump_stop_rate_end'"),
     ([S, "--out", "o", "--params", "unknown.toml"], "wheel_count"),
     ([S, "--out", "o", "--params", "base.toml"], "base"),
     ([S, "--out", "o", "--params", "basenum.toml"], "base"),

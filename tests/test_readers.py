@@ -39,7 +39,9 @@ BINARY = b"\xff\xfe\x00\x01\x80\x81binary\x00\xc3\x28"
 
 # Hypothesis: no example database (it would write .hypothesis/ into the repository) and
 # no per-example deadline (file I/O timing varies); example counts keep the file ~10 s.
-FUZZ = dict(deadline=None, database=None, suppress_health_check=[HealthCheck.too_slow])
+# derandomize: the same examples on every run (CI must not pass or fail by luck); the
+# examples found by earlier random runs are kept as explicit cases (test_bad_inputs.py).
+FUZZ = dict(deadline=None, database=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 def _one_line(exc: InputError) -> str:
