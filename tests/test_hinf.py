@@ -141,7 +141,8 @@ def test_committed_hinf_designs_reverify(name):
     assert d["command"].startswith(f"halfcar-mj design {name}")
 
 
-@pytest.mark.parametrize("coupling", ["physical", pytest.param("thesis", marks=pytest.mark.slow)])  # 6 s each
+@pytest.mark.slow  # 6 s each; thesis_code's certificates are checked in the default suite above
+@pytest.mark.parametrize("coupling", ["physical", "thesis"])
 def test_both_designs_certify_on_the_table_parameter_set(coupling):
     # Table 2.1's parameters (the other set): both designs end with an 'optimal'
     # certifying solve whose gain's KYP norm is within the certificate. Measured for

@@ -208,6 +208,7 @@ def test_batched_study_runs_equal_the_single_run_path(monkeypatch):
                 assert abs(x - y) <= 1e-12 * max(abs(x), 1e-300), (job, k, x, y)
 
 
+@pytest.mark.slow  # 4 s of cluster start-up; the sweep's LocalCluster test (test_sweep.py) is in the default suite
 def test_study_runs_on_a_dask_cluster_equal_the_serial_ones():
     distributed = pytest.importorskip("distributed")
     jobs = [(c, e, "iso:B", s) for c in ("passive", "lqr-ga", "smc") for e in ("mujoco-physical", "linear-physical")
