@@ -61,7 +61,7 @@ def test_infeasible_points_rank_below_feasible(problem):
 
 
 @pytest.mark.parametrize("method,opts", [("ga", {"population": 24, "generations": 12, "seed": 1}),
-                                         ("trust-constr", {"max_iter": 60})])
+                                         ("trust-constr", {"max_iter": 25})])
 def test_small_budget_design_satisfies_its_constraints(code_params, method, opts):
     d = tuning.design_lqr(code_params, params_name="thesis_code", method=method, speed_mps=V, coupling="physical",
                           road_spec="iso:B", command="test", progress=False, **opts)
