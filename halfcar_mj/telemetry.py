@@ -415,6 +415,7 @@ class McapStream:
         cf, cr, lf, lr, sat = (a.tolist() for a in (contact_f, contact_r, lift_f, lift_r, saturated))
         gl = None if gains is None else [g if isinstance(g, str) else int(g) for g in gains]
         xkeys = [f"x{i + 1}" for i in range(8)]
+        ykeys = [f[0] for f in self.sensor_fields]
         emit, queue = self._emit, self.queue
         for j in range(nb):
             tk = tl[j]
@@ -426,11 +427,7 @@ class McapStream:
             for name, col in ex.items():
                 st[name] = col[j]
             emit("/state", ns, st)
-            if len(yl[j]) == 3:
-                emit("/sensors", ns, {"t": tk, "acc_unsprung_rear": yl[j][0], "pitch_rate": yl[j][1],
-                                      "acc_sprung": yl[j][2]})
-            else:
-                emit("/sensors", ns, {"t": tk, **{f[0]: v for f, v in zip(self.sensor_fields, yl[j])}})
+            emit("/sensors", ns, {"t": tk, **dict(zip(ykeys, yl[j]))})
             if xhl is not None:
                 emit("/estimate", ns, {"t": tk, **dict(zip(xkeys, xhl[j]))})
             u = c["u"][j]

@@ -146,13 +146,11 @@ class _SampledPlant:
     """
 
     def __init__(self, plant: Plant, Phi: np.ndarray, gam: np.ndarray, road_terms, n: int,
-                 channels: tuple[str, ...] | None = None) -> None:
+                 channels: tuple[str, ...]) -> None:
         self.Phi, self.gam, self.road_terms = Phi, gam, road_terms
-        if channels is None:  # Table 3.1's three (Eq 2.6)
-            self.C, self.D = plant.C, plant.D[:, 0]
-        else:  # e.g. the ride-height preset's six (halfcar_mj.sensors.RIDE_HEIGHT)
-            C, D = plant.outputs(channels)
-            self.C, self.D = C, D[:, 0]
+        # The measured outputs: Table 3.1's three (Eq 2.6), or the ride-height preset's six.
+        C, D = plant.outputs(channels)
+        self.C, self.D = C, D[:, 0]
         self.x = np.zeros(plant.n_states)
         self.u_held = 0.0
         nb = min(BLOCK_TICKS, n)
@@ -294,7 +292,7 @@ def run_sampled_blocks(
 
     n = n_ticks + 1
     controller.reset()
-    lin = _SampledPlant(plant, Phi, Gam[:, 0], road_terms, n, channels=noise.channels if noise.extended else None)
+    lin = _SampledPlant(plant, Phi, Gam[:, 0], road_terms, n, channels=noise.channels)
     c_sma, d_sma = plant.output("sma")
     c_tf, c_tr = plant.output("tire_load_front")[0], plant.output("tire_load_rear")[0]
 

@@ -27,7 +27,6 @@ points over a grid of weightings; :func:`best_heave` reads it at constraints.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
@@ -155,6 +154,18 @@ def _wk_state_space() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C, D
 
 
+def output_map(P: Plant) -> tuple[np.ndarray, np.ndarray]:
+    """The :data:`OUTPUTS` of a plant as z = C x + D u: C (4, 8), D (4,); the rear tire
+    load over its static load (the frontier's and the MPC's stage outputs)."""
+    F_r0 = P.params.static_axle_load()[1]
+    rows, feed = [], []
+    for name, scale in (("sma", 1.0), ("pitch_acc", 1.0), ("susp_defl_rear", 1.0), ("tire_load_rear", 1.0 / F_r0)):
+        c, d = P.output(name)
+        rows.append(c * scale)
+        feed.append(d * scale)
+    return np.array(rows), np.array(feed)
+
+
 def problem(params: VehicleParams, *, speed_mps: float, road_class: str = "B", level: str = "mean",
             coupling: str = "physical", active: bool = True, pade_order: int = PADE_ORDER,
             objective: str = "heave") -> FrontierProblem:
@@ -177,14 +188,8 @@ def problem(params: VehicleParams, *, speed_mps: float, road_class: str = "B", l
     A = np.block([[P.A, g_r @ Cp], [np.zeros((m, n)), Ap]])
     B = np.vstack([P.B, np.zeros((m, 1))])
     E = np.vstack([g_f + g_r @ Dp, Bp])
-    F_r0 = params.static_axle_load()[1]
-    rows = []
-    feed = []
-    for name, scale in (("sma", 1.0), ("pitch_acc", 1.0), ("susp_defl_rear", 1.0), ("tire_load_rear", 1.0 / F_r0)):
-        c, d = P.output(name)
-        rows.append(np.concatenate([c * scale, np.zeros(m)]))
-        feed.append(d * scale)
-    C_out, D_out = np.array(rows), np.array(feed)
+    C8, D_out = output_map(P)
+    C_out = np.hstack([C8, np.zeros((C8.shape[0], m))])
     n_fb = n  # the states a gain without preview feeds back
     if objective == "seat_wk":
         # The W_k filter's states go right after the vehicle's (before the delay's): a
@@ -343,10 +348,6 @@ def cheapest(points: list[Point], passive: tuple[float, ...], heave_ratio: float
     return min(ok, key=lambda p: p.rms[key]) if ok else None
 
 
-def with_weights(point: Point, **changes) -> Point:
-    return dataclasses.replace(point, **changes)
-
-
 def constrained_best(prob: FrontierProblem, passive: tuple[float, ...], *, preview: bool, pitch_max: float = 1.0,
                      travel_max: float = math.inf, grid: list[Point] | None = None,
                      max_evaluations: int = 60, starts: list[Point] = (),
@@ -398,10 +399,6 @@ def constrained_best(prob: FrontierProblem, passive: tuple[float, ...], *, previ
     return best if ok and best.heave < start.heave else start
 
 
-def _evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, preview: bool) -> Point:
-    return evaluate(prob, weights, preview=preview)
-
-
 #: log10 w_pitch and w_travel brackets and bisection steps of :func:`_travel_curve_search`
 #: (8 halvings of 8 or 11 decades: 0.03–0.04 decades).
 _LOG_PITCH_BRACKET = (-4.0, 4.0)
@@ -414,24 +411,24 @@ def _travel_curve_search(prob: FrontierProblem, limits: np.ndarray, *, preview: 
     """Feasible designs along the curve where the rear travel bound is just met (see :func:`constrained_best`)."""
     lo_t, hi_t = _LOG_TRAVEL_BRACKET
 
-    def evaluate(*args, **kw) -> Point:  # noqa: F811 - the module's, recorded in the pool
-        p = _evaluate(*args, **kw)
+    def design(wp: float, log_wt: float) -> Point:
+        p = evaluate(prob, (wp, 10.0 ** log_wt, 0.0), preview=preview)
         if pool is not None:
             pool.append(p)
         return p
 
     def on_curve(log_wp: float) -> Point | None:
         wp = 10.0 ** log_wp
-        p_lo = evaluate(prob, (wp, 10.0 ** lo_t, 0.0), preview=preview)
+        p_lo = design(wp, lo_t)
         if p_lo.rms[2] <= limits[1]:
             return p_lo
-        p_hi = evaluate(prob, (wp, 10.0 ** hi_t, 0.0), preview=preview)
+        p_hi = design(wp, hi_t)
         if p_hi.rms[2] > limits[1]:
             return None  # even the heaviest travel weight cannot meet the bound
         a, b, best = lo_t, hi_t, p_hi
         for _ in range(_BISECTION_STEPS):
             m = 0.5 * (a + b)
-            p = evaluate(prob, (wp, 10.0 ** m, 0.0), preview=preview)
+            p = design(wp, m)
             if p.rms[2] <= limits[1]:
                 b, best = m, p
             else:

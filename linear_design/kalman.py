@@ -421,11 +421,8 @@ def design(
     disc = discretize(plant, dt)
     _, Qd = van_loan(plant.A, plant.G, q, dt)  # its Ad equals disc.Ad to rounding (tested)
     Ad, Bd = disc.Ad, disc.Bd
-    if noise.extended:  # every channel the run measures (the ride-height preset: six)
-        C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
-    else:
-        C = np.array(plant.C, dtype=float)
-        D = np.array(plant.D, dtype=float)
+    # Every channel the run measures: Table 3.1's three (plant.C, D) or the ride-height preset's six.
+    C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
     n = Ad.shape[0]
 
     try:

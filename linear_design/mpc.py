@@ -40,6 +40,7 @@ from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import WHEELS_PER_AXLE
 from linear_design.engine import discretize
 from linear_design.estimating import EstimatingController
+from linear_design.frontier import output_map
 from linear_design.plant import Plant
 
 __all__ = ["PreviewMPC", "HORIZON"]
@@ -95,13 +96,7 @@ class PreviewMPC(EstimatingController):
         disc = discretize(P_, self.dt)
         Ad, Bd, Gd = disc.Ad, disc.Bd[:, 0], disc.Gd
         n = Ad.shape[0]
-        F_r0 = P_.params.static_axle_load()[1]
-        rows, feed = [], []
-        for name, scale in (("sma", 1.0), ("pitch_acc", 1.0), ("susp_defl_rear", 1.0), ("tire_load_rear", 1.0 / F_r0)):
-            c, d = P_.output(name)
-            rows.append(c * scale)
-            feed.append(d * scale)
-        C, D = np.array(rows), np.array(feed)
+        C, D = output_map(P_)
         W = np.diag([1.0, *self.weights])
         Q = C.T @ W @ C * self.dt
         S = (C.T @ W @ D)[:, None] * self.dt

@@ -33,6 +33,7 @@ import numpy as np
 
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+from halfcar_mj.sensors import MEASURED_CHANNELS
 from halfcar_mj.states import STATE_NAMES
 
 __all__ = [
@@ -65,8 +66,8 @@ OUTPUT_NAMES: dict[str, str] = {
     "force": "N",  # total rear motor force u
 }
 
-#: The measured outputs y of Eq 2.6, in order.
-MEASURED_OUTPUTS: tuple[str, ...] = ("unsprung_acc_rear", "pitch_rate", "sma")
+#: The measured outputs y of Eq 2.6, in order (the sensors' own list).
+MEASURED_OUTPUTS: tuple[str, ...] = MEASURED_CHANNELS
 
 
 def check_coupling(coupling: str) -> str:

@@ -191,7 +191,11 @@ def _job(controller: str | ControllerSpec, engine: str, road: str, seed: int, du
 def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
             keep_series: bool = False, prm=None, speed_kmh: float = SPEED_KMH) -> StudyRun:
     """One closed-loop run; failures (divergence, unstable design) are recorded, not raised."""
-    config, spec, base = _job(controller, engine, road, seed, duration, prm=prm, speed_kmh=speed_kmh)
+    return _run_prepared(_job(controller, engine, road, seed, duration, prm=prm, speed_kmh=speed_kmh), keep_series)
+
+
+def _run_prepared(prepared: tuple[RunConfig, ControllerSpec, dict], keep_series: bool) -> StudyRun:
+    config, spec, base = prepared
     try:
         result = simulate(config, spec)
     except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
@@ -214,17 +218,17 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
     ``distributed.Client`` to run the groups and single runs on (the records are the
     same, whichever worker runs them).
     """
+    prepared = [_job(*job, duration) for job in jobs]
     groups: dict[tuple, list[int]] = {}
-    for i, job in enumerate(jobs):
-        config, spec, _ = _job(*job, duration)
+    for i, (config, spec, _) in enumerate(prepared):
         key = batch_key(config, spec) if batch else None
         groups.setdefault(("single", i) if key is None else key, []).append(i)
-    parts = [(idx, [jobs[i] for i in idx], [bool(keep(jobs[i])) for i in idx], key[0] == "single")
+    parts = [(idx, [prepared[i] for i in idx], [bool(keep(jobs[i])) for i in idx], key[0] == "single")
              for key, idx in groups.items()]
     out: list[StudyRun | None] = [None] * len(jobs)
     if client is None:
-        for idx, js, ks, alone in parts:
-            for i, r in zip(idx, run_group(js, duration, ks, alone=alone)):
+        for idx, ps, ks, alone in parts:
+            for i, r in zip(idx, run_group(ps, ks, alone=alone)):
                 out[i] = r
             progress(len(idx))
         return out  # type: ignore[return-value]
@@ -232,8 +236,7 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
 
     # Larger groups first, so the long tasks do not finish last.
     parts.sort(key=lambda p: -len(p[0]))
-    futures = {client.submit(run_group, js, duration, ks, alone=alone, pure=False): idx
-               for idx, js, ks, alone in parts}
+    futures = {client.submit(run_group, ps, ks, alone=alone, pure=False): idx for idx, ps, ks, alone in parts}
     for fut in as_completed(futures):
         idx = futures[fut]
         for i, r in zip(idx, fut.result()):
@@ -242,16 +245,18 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
     return out  # type: ignore[return-value]
 
 
-def run_group(jobs: list[tuple], duration: float, keeps: list[bool], *, alone: bool = False) -> list[StudyRun]:
-    """The runs of one :func:`run_many` group as records: one batch, or (``alone``) each run by itself."""
-    if alone:
-        return [run_one(*job, duration, keep_series=k) for job, k in zip(jobs, keeps)]
-    prepared = [_job(*job, duration) for job in jobs]
-    try:
-        results = simulate_many([p[0] for p in prepared], [p[1] for p in prepared])
-    except Exception:  # one run's failure: record each run's own outcome
-        return [run_one(*job, duration, keep_series=k) for job, k in zip(jobs, keeps)]
-    return [_record(p[2], p[1], r, keep_series=k) for p, r, k in zip(prepared, results, keeps)]
+def run_group(prepared: list[tuple[RunConfig, ControllerSpec, dict]], keeps: list[bool], *,
+              alone: bool = False) -> list[StudyRun]:
+    """The runs of one :func:`run_many` group (each its configuration, controller and record
+    header) as records: one batch, or (``alone``) each run by itself."""
+    if not alone:
+        try:
+            results = simulate_many([p[0] for p in prepared], [p[1] for p in prepared])
+        except Exception:  # one run's failure: record each run's own outcome below
+            results = None
+        if results is not None:
+            return [_record(p[2], p[1], r, keep_series=k) for p, r, k in zip(prepared, results, keeps)]
+    return [_run_prepared(p, k) for p, k in zip(prepared, keeps)]
 
 
 def _record(base: dict, spec: ControllerSpec, result, *, keep_series: bool) -> StudyRun:
