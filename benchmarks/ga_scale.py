@@ -29,6 +29,7 @@ import numpy as np
 import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
 from halfcar_mj.params import named
+from halfcar_mj.timing import PHYSICS_DT_S
 from linear_design import tuning
 from linear_design.controllers import DESIGNS_DIR, load_design
 from validation.nonlinear_tuning import MujocoFitness
@@ -63,7 +64,7 @@ def measure() -> dict:
     return {
         "linear_ga_wall_s": t_lin, "linear_ga_evaluations": n_lin, "linear_ga_evals_per_s": n_lin / t_lin,
         "mujoco_generation_s": t_gen, "mujoco_generation_dask2_s": t_gen2, "mujoco_runs_per_generation": runs,
-        "mujoco_steps_per_s": runs * DURATION / 0.001 / t_gen,
+        "mujoco_steps_per_s": runs * DURATION / PHYSICS_DT_S / t_gen,
         "projected_hours": {str(n): GENS * t_gen / n / 3600 for n in (1, 2, 4, 8, 16, 32)},
     }
 

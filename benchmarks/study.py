@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from halfcar_mj.timing import PHYSICS_DT_S
 from validation import study
 from validation.experiment import RunConfig, prepare
 
@@ -38,7 +39,7 @@ RAW_RUNS, RAW_DURATION = 16, 10.0
 
 def _steps(res: dict) -> tuple[int, int, int]:
     """Runs, MuJoCo runs and MuJoCo physics steps of a study's results."""
-    dt = 0.001
+    dt = PHYSICS_DT_S  # the study's runs use the default physics step
     runs = mj = steps = 0
 
     def add(engine: str, duration: float) -> None:
