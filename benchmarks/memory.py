@@ -11,7 +11,10 @@ process, then ``halfcar-mj inspect`` on each log, and prints::
      "inspect_ratio_3600_to_60": .., "wall_s": {...}}
 
 Peak memory is the process's maximum resident set size (``wait4``'s ``ru_maxrss``).
-Targets: ratios <= 1.3, every run <= 400 MB.
+Targets: ratios <= 1.3, every run <= 400 MB. The series are streamed to the files block
+by block and a long run's full-record metric columns wait in a temporary file
+(``halfcar_mj.metrics.SPILL_TICKS``); what still grows with the length is the road
+itself: the profile, MuJoCo's heightfield and its copy attached to the log.
 """
 
 from __future__ import annotations

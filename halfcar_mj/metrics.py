@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
+import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -145,13 +147,62 @@ def _rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(v))))
 
 
+#: The longest record whose full-record columns stay in memory [ticks]; a longer one
+#: keeps them in a temporary file (655 s at 100 Hz: six columns of 0.5 MB).
+SPILL_TICKS = 65536
+
+
+class _Columns:
+    """Named float64 columns of a whole run, filled block by block, read back one at a time.
+
+    The W_k/W_e weightings, the VDV and three plain RMS values need whole columns (an
+    FFT, and numpy's pairwise sums that the summary's numbers are made of). Held in
+    memory they would make a run's memory grow with its length (17 MB at 3600 s), so
+    a record longer than :data:`SPILL_TICKS` writes them to an unlinked temporary file,
+    column after column at fixed offsets, and :meth:`column` reads one back whole: the
+    same bytes, so the same numbers, with one column in memory at the end instead of six.
+    """
+
+    def __init__(self, names: tuple[str, ...], n: int) -> None:
+        self.n = n
+        self.slot = {name: i for i, name in enumerate(names)}
+        self.file = tempfile.TemporaryFile(prefix="halfcar-mj-columns-") if n > SPILL_TICKS else None
+        self.mem = None if self.file else {name: np.empty(n) for name in names}
+
+    def put(self, name: str, k0: int, values: np.ndarray) -> None:
+        """Ticks ``k0 .. k0 + len(values)`` of column ``name``."""
+        if self.mem is not None:
+            self.mem[name][k0:k0 + len(values)] = values
+            return
+        data = np.ascontiguousarray(values, dtype=np.float64).tobytes()
+        offset = (self.slot[name] * self.n + k0) * 8
+        while data:  # pwrite may write less than asked
+            done = os.pwrite(self.file.fileno(), data, offset)
+            data, offset = data[done:], offset + done
+
+    def column(self, name: str) -> np.ndarray:
+        """The whole column, shape (n,)."""
+        if self.mem is not None:
+            return self.mem[name]
+        self.file.seek(self.slot[name] * self.n * 8)
+        col = np.fromfile(self.file, dtype=np.float64, count=self.n)
+        if col.size != self.n:
+            raise OSError(f"the temporary file of the run's columns was cut short ({col.size} of {self.n} ticks)")
+        return col
+
+    def close(self) -> None:
+        if self.file is not None:
+            self.file.close()
+
+
 class MetricsAccumulator:
     """The metrics of a run handed on block by block; the same numbers as on the whole.
 
     Maxima and fractions of ticks are exact whatever the blocks (a maximum is a maximum,
     a fraction is an integer count over n). The RMS values and the W_k weighting
     (an FFT over the whole signal) need their full columns, so the accumulator keeps
-    those three (SMA, pitch rate, force: 24 bytes per tick) and nothing else.
+    those six (SMA, pitch rate, force, the two seats, pitch acceleration; in a temporary
+    file beyond :data:`SPILL_TICKS`) and nothing else.
 
     Parameters
     ----------
@@ -166,13 +217,9 @@ class MetricsAccumulator:
         self.u_limit = WHEELS_PER_AXLE * params.motor_force_max
         self.bil = bool(bilateral_tire)
         self.n = int(n)
-        self.sma = np.empty(self.n)
-        self.pitch_rate = np.empty(self.n)
-        self.u = np.empty(self.n)
-        # The weighted seat and pitch measures are FFTs over the whole record: their columns.
-        self.seat_d = np.empty(self.n)
-        self.seat_r = np.empty(self.n)
-        self.pitch_acc = np.empty(self.n)
+        # The weighted seat and pitch measures are FFTs over the whole record, and the
+        # three RMS values below numpy's sums over it: their columns.
+        self.cols = _Columns(("sma", "pitch_rate", "u", "seat_d", "seat_r", "pitch_acc"), self.n)
         self.static = params.static_axle_load()
         # Plain RMS and means from sums over chunks aligned to the run's blocks, added
         # exactly (math.fsum), so a run handed on in blocks and the same run whole give
@@ -195,13 +242,11 @@ class MetricsAccumulator:
         k0, k1 = self.k, self.k + nb
         if k1 > self.n:
             raise ValueError(f"more ticks ({k1}) than the run's {self.n}")
-        self.sma[k0:k1] = series.sma
-        self.pitch_rate[k0:k1] = x[:, 6]
-        self.u[k0:k1] = series.u
         body = series.extra
-        self.seat_d[k0:k1] = body["acc_driver_seat"]
-        self.seat_r[k0:k1] = body["acc_rear_seat"]
-        self.pitch_acc[k0:k1] = body["pitch_acc"]
+        for name, col in (("sma", series.sma), ("pitch_rate", x[:, 6]), ("u", series.u),
+                          ("seat_d", body["acc_driver_seat"]), ("seat_r", body["acc_rear_seat"]),
+                          ("pitch_acc", body["pitch_acc"])):
+            self.cols.put(name, k0, col)
         power = series.u * body["strut_vel_rear"]
         columns = {
             "pitch_acc_sq": body["pitch_acc"] ** 2, "front_body_sq": body["acc_front_body"] ** 2,
@@ -273,8 +318,19 @@ class MetricsAccumulator:
         def root(key: str) -> float:
             return math.sqrt(mean(key))
 
-        seat_wk = float(comfort.weighted_rms(self.seat_d, fs_hz))
-        pitch_we = float(comfort.weighted_rms(self.pitch_acc, fs_hz, weighting="e"))
+        col = self.cols.column
+        # One column at a time: each is read, used and dropped before the next.
+        seat_d = col("seat_d")
+        seat_wk = float(comfort.weighted_rms(seat_d, fs_hz))
+        vdv = float(comfort.vdv(seat_d, fs_hz)) if fs_hz > 25.0 else float(comfort.vdv(seat_d, fs_hz, method="fft"))
+        del seat_d
+        seat_r_wk = float(comfort.weighted_rms(col("seat_r"), fs_hz))
+        pitch_we = float(comfort.weighted_rms(col("pitch_acc"), fs_hz, weighting="e"))
+        sma = col("sma")
+        rms_sma, rms_sma_wk = _rms(sma), float(comfort.weighted_rms(sma, fs_hz))
+        del sma
+        rms_pitch_rate, rms_force = _rms(col("pitch_rate")), _rms(col("u"))
+        self.cols.close()
         travel = max(self.peak[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
                                              "max_wheel_travel_rear"))
         return Metrics(
@@ -284,21 +340,20 @@ class MetricsAccumulator:
             rms_acc_driver_seat=root("seat_d_sq"),
             rms_acc_driver_seat_wk=seat_wk,
             rms_acc_rear_seat=root("seat_r_sq"),
-            rms_acc_rear_seat_wk=float(comfort.weighted_rms(self.seat_r, fs_hz)),
+            rms_acc_rear_seat_wk=seat_r_wk,
             rms_pitch_acc_we=pitch_we,
             vibration_total_value=comfort.vibration_total_value(seat_wk, pitch_we),
-            vdv_driver_seat=float(comfort.vdv(self.seat_d, fs_hz)) if fs_hz > 25.0 else
-            float(comfort.vdv(self.seat_d, fs_hz, method="fft")),
+            vdv_driver_seat=vdv,
             rms_tire_load_ratio_front=root("tire_f_sq"),
             rms_tire_load_ratio_rear=root("tire_r_sq"),
             rms_susp_defl_front=root("defl_f_sq"),
             rms_susp_defl_rear=root("defl_r_sq"),
             travel_used=travel / THESIS_LIMITS.travel_m,
             mean_actuator_power=mean("power"),
-            rms_sma=_rms(self.sma),
-            rms_sma_wk=float(comfort.weighted_rms(self.sma, fs_hz)),
-            rms_pitch_rate=_rms(self.pitch_rate),
-            rms_force=_rms(self.u),
+            rms_sma=rms_sma,
+            rms_sma_wk=rms_sma_wk,
+            rms_pitch_rate=rms_pitch_rate,
+            rms_force=rms_force,
             saturated_fraction=c["saturated"] / n,
             liftoff_fraction_front=0.0 if bil else c["off_front"] / n,
             liftoff_fraction_rear=0.0 if bil else c["off_rear"] / n,

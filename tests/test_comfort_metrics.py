@@ -16,6 +16,7 @@ import pytest
 
 from halfcar_mj import comfort
 from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj import metrics as metrics_module
 from halfcar_mj.metrics import MetricsAccumulator, summarize
 from halfcar_mj.params import named
 from halfcar_mj.runio import BODY_COLUMNS
@@ -127,3 +128,18 @@ def test_metrics_streamed_in_blocks_equal_the_whole(runs):
     for k0 in range(0, len(s), 1000):
         acc.add(s.slice(k0, min(len(s), k0 + 1000)))
     assert acc.metrics(s.fs_hz).to_dict() == whole
+
+
+def test_long_runs_keep_their_columns_on_disk_with_the_same_numbers(runs, monkeypatch):
+    # A record longer than SPILL_TICKS keeps its full-record columns in a temporary file
+    # (issue 13: memory that does not grow with the run's length); the numbers are the
+    # in-memory ones, bit for bit.
+    s = runs["mujoco", "lqr-ga"].series
+    whole = summarize(s, P).to_dict()
+    monkeypatch.setattr(metrics_module, "SPILL_TICKS", 10)
+    acc = MetricsAccumulator(P, len(s), bilateral_tire=s.bilateral_tire)
+    assert acc.cols.file is not None and acc.cols.mem is None
+    for k0 in range(0, len(s), 1000):  # the loop's blocks
+        acc.add(s.slice(k0, min(len(s), k0 + 1000)))
+    assert acc.metrics(s.fs_hz).to_dict() == whole
+    assert acc.cols.file.closed
