@@ -26,14 +26,15 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.errors import InputError, SimulationError
-from halfcar_mj.loop import Block, NoiseStream, run_ticks
+from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
 from halfcar_mj.model import HalfCar
 from halfcar_mj.runio import RunSeries
-from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise
-from halfcar_mj.sim import initial_state, logged_from_rows, y_true_rows
+from halfcar_mj.protocol import applied_force
+from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, quantise
+from halfcar_mj.sim import Logged, initial_state, logged_from_rows, y_true_rows
 from halfcar_mj.tire import RoadInput
 
-__all__ = ["BatchResult", "surface_from_profile", "run_batch"]
+__all__ = ["BatchResult", "surface_from_profile", "run_batch", "BatchStepper"]
 
 
 @dataclass(frozen=True)
@@ -130,42 +131,29 @@ class _BatchPlant:
         self.k += 1
 
 
-def run_batch(
-    car: HalfCar,
-    roads: list[tuple[np.ndarray, np.ndarray]],
-    controller,
-    *,
-    duration_s: float,
-    seeds: list[int],
-    control_dt: float | None = None,
-    noise: SensorNoise = TABLE_3_1,
-    nthread: int = 2,
-) -> BatchResult:
-    """Run B closed loops together (physical coupling; the car's tire option).
+@dataclass
+class _Prepared:
+    """The arrays of a batch before its first tick (roads fed, states at rest, noise streams)."""
 
-    Parameters
-    ----------
-    car : HalfCar
-        The compiled car (its own road is not used: each run is fed its own).
-    roads : list of (x, h)
-        One road profile per run.
-    controller : halfcar_mj.protocol.Controller
-        Vectorised over the batch: ``tick(t, y (B, 3), x_true (B, 8))`` returns B
-        commands; its ``active`` must match the car's.
-    duration_s : float
-    seeds : list of int
-        Sensor-noise seed per run (``numpy.random.default_rng(seed)``, as ``sim.run``).
-    control_dt : float, optional
-        Controller period [s]; by default the sensor specification's ``noise.period_s``.
-    nthread : int
-        rollout threads.
-    """
+    B: int
+    n_ticks: int
+    n_sub: int
+    n_steps: int
+    control_dt: float
+    z_road: np.ndarray
+    z_feed: np.ndarray
+    state: np.ndarray
+    sens_now: np.ndarray
+    stream: NoiseStream
+    real: SensorImperfections | None
+    sensor_rngs: list | None
+
+
+def _prepare(car: HalfCar, roads: list[tuple[np.ndarray, np.ndarray]], *, duration_s: float, seeds: list[int],
+             control_dt: float | None, noise: SensorNoise) -> _Prepared:
     B = len(roads)
     if B < 1 or len(seeds) != B:
         raise InputError("batch", (len(roads), len(seeds)), "one road and one seed per run, at least one run")
-    if bool(controller.active) != bool(car.active):
-        raise InputError("controller", type(controller).__name__,
-                         f"a controller whose 'active' matches the model's rear damper (active={car.active})")
     if noise.extended:
         raise InputError("sensors", "ride_height", "Table 3.1's sensors on the batched engine (use simulate)")
     m = car.model
@@ -223,6 +211,49 @@ def run_batch(
         mujoco.mj_forward(m, d)
         mujoco.mj_getState(m, d, state[b], spec)
         sens_now[b] = d.sensordata
+    return _Prepared(B=B, n_ticks=n_ticks, n_sub=n_sub, n_steps=n_steps, control_dt=control_dt, z_road=z_road,
+                     z_feed=z_feed, state=state, sens_now=sens_now, stream=stream, real=real,
+                     sensor_rngs=sensor_rngs)
+
+
+def run_batch(
+    car: HalfCar,
+    roads: list[tuple[np.ndarray, np.ndarray]],
+    controller,
+    *,
+    duration_s: float,
+    seeds: list[int],
+    control_dt: float | None = None,
+    noise: SensorNoise = TABLE_3_1,
+    nthread: int = 2,
+) -> BatchResult:
+    """Run B closed loops together (physical coupling; the car's tire option).
+
+    Parameters
+    ----------
+    car : HalfCar
+        The compiled car (its own road is not used: each run is fed its own).
+    roads : list of (x, h)
+        One road profile per run.
+    controller : halfcar_mj.protocol.Controller
+        Vectorised over the batch: ``tick(t, y (B, 3), x_true (B, 8))`` returns B
+        commands; its ``active`` must match the car's.
+    duration_s : float
+    seeds : list of int
+        Sensor-noise seed per run (``numpy.random.default_rng(seed)``, as ``sim.run``).
+    control_dt : float, optional
+        Controller period [s]; by default the sensor specification's ``noise.period_s``.
+    nthread : int
+        rollout threads.
+    """
+    if bool(controller.active) != bool(car.active):
+        raise InputError("controller", type(controller).__name__,
+                         f"a controller whose 'active' matches the model's rear damper (active={car.active})")
+    pr = _prepare(car, roads, duration_s=duration_s, seeds=seeds, control_dt=control_dt, noise=noise)
+    m, p, ix, dt = car.model, car.params, car.index, car.model.opt.timestep
+    B, n_ticks, n_sub, n_steps, control_dt = pr.B, pr.n_ticks, pr.n_sub, pr.n_steps, pr.control_dt
+    z_road, z_feed, state, sens_now, stream = pr.z_road, pr.z_feed, pr.state, pr.sens_now, pr.stream
+    real, sensor_rngs = pr.real, pr.sensor_rngs
     datas = [mujoco.MjData(m) for _ in range(max(1, nthread))]
     controller.reset()
     n = n_ticks + 1
@@ -255,3 +286,101 @@ def run_batch(
             extra=lg.body,
         ))
     return BatchResult(series=series, y_meas=y_meas, steps=n_steps)
+
+
+class BatchStepper:
+    """B MuJoCo runs advanced one tick per call: the batch of :func:`run_batch` turned inside out.
+
+    The caller chooses each tick's B commands (a vectorised reinforcement-learning
+    environment). The arrays, the rollout chunks and the noise streams are those of
+    :func:`run_batch`, so driven by a vectorised controller's commands it reproduces
+    :func:`run_batch`, and through it :func:`halfcar_mj.sim.run`, bit for bit over ticks
+    0 … n_ticks − 1.
+
+    Parameters
+    ----------
+    car : HalfCar
+        The compiled car, active rear damper (its own road is not used).
+    roads : list of (x, h)
+        One road profile per run.
+    n_ticks : int, keyword-only
+        Commands each run takes.
+    seeds : list of int, keyword-only
+        Sensor-noise seed per run.
+    noise : SensorNoise, keyword-only
+    nthread : int, keyword-only
+        rollout threads.
+
+    Attributes
+    ----------
+    x, y_meas : ndarray, shapes (B, 8), (B, 3)
+        True states and noisy readings at the current tick.
+    """
+
+    def __init__(self, car: HalfCar, roads: list[tuple[np.ndarray, np.ndarray]], *, n_ticks: int, seeds: list[int],
+                 noise: SensorNoise = TABLE_3_1, nthread: int = 2) -> None:
+        if not car.active:
+            raise InputError("car", "passive", "a car built with the active rear damper (active=True)")
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 1:
+            raise InputError("n_ticks", n_ticks, "an integer >= 1")
+        pr = _prepare(car, roads, duration_s=n_ticks * noise.period_s, seeds=seeds, control_dt=None, noise=noise)
+        self.car, self.pr = car, pr
+        self.B, self.n_ticks, self.n = pr.B, pr.n_ticks, pr.n_ticks + 1
+        self.period = pr.control_dt
+        self.force_limit = car.params.motor_force_max
+        self.datas = [mujoco.MjData(car.model) for _ in range(max(1, nthread))]
+        self.pool = rollout.Rollout(nthread=nthread)
+        self.plant = _BatchPlant(car, state=pr.state, sens_now=pr.sens_now, z_road=pr.z_road, z_feed=pr.z_feed,
+                                 n=self.n, n_sub=pr.n_sub, pool=self.pool, datas=self.datas, period=pr.control_dt,
+                                 sensors=pr.real, sensor_rngs=pr.sensor_rngs)
+        self.k = 0
+        self._sample()
+
+    def _sample(self) -> None:
+        k = self.k
+        if k % BLOCK_TICKS == 0:  # the noise of a block, drawn when it starts (as run_ticks)
+            self.eps = self.pr.stream.draw(min(BLOCK_TICKS, self.n - k))
+        x, y_true = self.plant.sample()
+        e = self.eps[:, k % BLOCK_TICKS]
+        lsb = self.pr.stream.lsb
+        y = y_true + e if lsb is None else quantise(y_true + e, lsb)
+        if not np.isfinite(y).all():
+            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
+        self.x, self.y_meas = x, y
+
+    @property
+    def t(self) -> float:
+        """Time of the current tick [s]."""
+        return self.k * self.period
+
+    def step(self, u_cmd: np.ndarray) -> Logged:
+        """Apply B total force commands [N] from the current tick on and advance one tick.
+
+        Returns the logged quantities of the tick the commands were applied at (rows of
+        shape (B, ...)); afterwards :attr:`x` and :attr:`y_meas` are the next tick's.
+        """
+        k = self.k
+        if k >= self.n_ticks:
+            raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
+        u = np.asarray(u_cmd, dtype=float)
+        if u.shape != (self.B,) or not np.all(np.isfinite(u)):
+            raise SimulationError(f"controller returned a non-finite command at tick {k}, t = {k * self.period:.4f} s")
+        plant = self.plant
+        plant.act(applied_force(u, self.force_limit))
+        row = logged_from_rows(plant.ix, plant.qpos[:, k], plant.qvel[:, k], plant.sens[:, k],
+                               self.pr.z_road[:, k * self.pr.n_sub], plant.strut0, plant.g)
+        plant.advance()
+        for dd in self.datas:
+            for i, w in enumerate(dd.warning):
+                if w.number > 0:
+                    raise SimulationError(f"MuJoCo warning {mujoco.mjtWarning(i).name} in the batch at tick {k}, "
+                                          f"t = {k * self.period:.4f} s")
+        if not np.isfinite(plant.state).all():
+            raise SimulationError(f"non-finite state in the batch at tick {k}, t = {k * self.period:.4f} s")
+        self.k = k + 1
+        self._sample()
+        return row
+
+    def close(self) -> None:
+        """Stop the rollout threads."""
+        self.pool.close()

@@ -38,10 +38,10 @@ from mujoco import rollout
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
 from halfcar_mj.model import CarIndex, HalfCar, road_input
-from halfcar_mj.protocol import Controller
+from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
-from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise,
+from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, quantise,
                                 vertical_accel_from_specific_force)
 
 __all__ = [
@@ -53,6 +53,7 @@ __all__ = [
     "integrator_of",
     "WarningTrap",
     "COUPLINGS",
+    "Stepper",
 ]
 
 COUPLINGS: tuple[str, ...] = ("physical", "thesis")
@@ -603,3 +604,116 @@ def integrator_of(m: mujoco.MjModel):
     if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
         return mujoco.mj_implicit
     return mujoco.mj_step  # RK4 evaluates its own stages: redo the step from scratch
+
+
+class Stepper:
+    """One MuJoCo run advanced one controller tick per call: the closed loop turned inside out.
+
+    What a reinforcement-learning environment needs: the caller, not a controller
+    object, chooses each command. The plant, road feed, sensors and noise stream are
+    those of :func:`run`, and each call does what :func:`halfcar_mj.loop.run_ticks`
+    does in one tick, so a stepper driven by a controller's commands reproduces
+    :func:`run` bit for bit over ticks 0 … n_ticks − 1 (a test checks it).
+
+    Parameters
+    ----------
+    car : HalfCar
+        Compiled model with the active rear damper (``car.active``).
+    n_ticks : int, keyword-only
+        Commands the run takes (its ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
+    rng : numpy.random.Generator, keyword-only
+        Source of the sensor noise, as :func:`run` uses it.
+    coupling : {"physical", "thesis"}, keyword-only
+    noise : SensorNoise, keyword-only
+        Sensor specification; its period is the tick.
+
+    Attributes
+    ----------
+    k : int
+        The current tick.
+    x, y_meas : ndarray, shapes (8,), (3,) (or (6,): the ride-height preset)
+        True state and noisy readings at the current tick (before its command).
+    """
+
+    def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator, coupling: str = "physical",
+                 noise: SensorNoise = TABLE_3_1) -> None:
+        if coupling not in COUPLINGS:
+            raise InputError("coupling", coupling, f"one of {list(COUPLINGS)}")
+        if not car.active:
+            raise InputError("car", "passive", "a car built with the active rear damper (active=True)")
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 1:
+            raise InputError("n_ticks", n_ticks, "an integer >= 1")
+        m, p = car.model, car.params
+        self.period = noise.period_s
+        dt = m.opt.timestep
+        n_sub = int(round(self.period / dt))
+        if n_sub < 1 or abs(n_sub * dt - self.period) > 1e-9:
+            raise InputError("sensors", self.period, f"a period that is a whole multiple of the physics step {dt} s")
+        self.n_ticks = int(n_ticks)
+        self.n = self.n_ticks + 1
+        self.force_limit = p.motor_force_max
+        d = mujoco.MjData(m)
+        initial_state(car, d)
+        imperfections = SensorImperfections.of(p)
+        if noise.extended and not imperfections.neutral:
+            raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
+        sensors = None if imperfections.neutral else _Sensors(imperfections, dt=dt, period=self.period, rng=rng)
+        self.stream = NoiseStream(rng, noise, lsb=imperfections.lsb)
+        self.lsb = imperfections.lsb
+        self.trap = WarningTrap()
+        self.car, self.d = car, d
+        with self.trap:
+            self.plant = _Plant(car, d, n=self.n, n_sub=n_sub, road=_RoadFeed(car, self.n_ticks * n_sub),
+                                thesis_coupling=coupling == "thesis", trap=self.trap, sensors=sensors,
+                                ride_height=noise.extended)
+            self.k = 0
+            self._sample()
+
+    def _sample(self) -> None:
+        k = self.k
+        if k % BLOCK_TICKS == 0:  # the noise of a block, drawn when it starts (as run_ticks)
+            self.eps = self.stream.draw(min(BLOCK_TICKS, self.n - k))
+        x, y_true = self.plant.sample()
+        e = self.eps[k % BLOCK_TICKS]
+        y = y_true + e if self.lsb is None else quantise(y_true + e, self.lsb)
+        if not np.isfinite(y).all():
+            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
+        self.x, self.y_meas = x, y
+
+    @property
+    def t(self) -> float:
+        """Time of the current tick [s]."""
+        return self.k * self.period
+
+    def step(self, u_cmd: float) -> Logged:
+        """Apply a total force command [N] from the current tick on and advance one tick.
+
+        Returns the logged quantities of the tick the command was applied at (one row:
+        its state and accelerations with the new force, as the run's log has them);
+        afterwards :attr:`x` and :attr:`y_meas` are the next tick's.
+
+        Raises
+        ------
+        SimulationError
+            A non-finite command, a MuJoCo warning or a non-finite state, naming the
+            tick (or step) and time.
+        InputError
+            A step after the last tick.
+        """
+        k = self.k
+        if k >= self.n_ticks:
+            raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
+        u = float(u_cmd)
+        if not math.isfinite(u):
+            raise SimulationError(f"controller returned {u} at tick {k}, t = {k * self.period:.4f} s")
+        plant = self.plant
+        with self.trap:
+            plant.act(applied_force(u, self.force_limit))
+            j = plant.k - plant.k0
+            row = logged_from_rows(plant.ix, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1],
+                                   plant.z0[j:j + 1], plant.strut0, plant.g)
+            plant.advance()
+            self.trap.check(self.d, plant.steps)
+            self.k = k + 1
+            self._sample()
+        return row

@@ -38,7 +38,7 @@ from halfcar_mj.errors import InputError, oneline, path_name, show, show_path
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
-from linear_design import kalman, smc, thesis
+from linear_design import kalman, policy, smc, thesis
 from linear_design.estimating import EstimatingController
 from linear_design.mpc import PreviewMPC
 from linear_design.plant import plant
@@ -114,7 +114,7 @@ class ControllerSpec:
     oracle: bool
     source: str
     design: dict | None = None
-    kind: str = "state-feedback"  # | "passive" | "smc" | "switching"
+    kind: str = "state-feedback"  # | "passive" | "smc" | "switching" | "mpc" | "mlp-policy"
     K2: np.ndarray | None = None
     #: The Kalman filter's road process noise matched to the run's road class and speed
     #: (``matched:`` prefix, or a design whose ``kalman_q`` is ``"matched"``) instead of
@@ -154,6 +154,12 @@ class ControllerSpec:
         """
         if self.kind == "passive":
             return Passive()
+        if self.kind == "mlp-policy":
+            d = self.design or {}
+            observer = policy.Observer(d["observation"], params, speed_mps=speed_mps, dt=dt, noise=noise or TABLE_3_1,
+                                       q=self.filter_q(road, speed_mps))
+            return policy.PolicyController(policy.MLP.from_design(d), observer,
+                                           force_limit_per_motor=params.motor_force_max, name=self.name)
         design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
         est = None if self.oracle else kalman.KalmanEstimator(
             kalman.design(design_plant, dt=dt, q=self.filter_q(road, speed_mps), noise=noise or TABLE_3_1))
@@ -272,6 +278,10 @@ def load_design(path: str | Path | Traversable) -> dict:
                                   or ``"thesis"`` (absent: physical)
     state feedback                ``K`` 8 finite numbers (required); ``gamma``, ``R``
     (``controller`` ≠ ``"smc"``)  finite numbers; ``Q``, ``log10_Q`` 8 finite numbers
+    learned policy                ``observation`` one of ``sensors``, ``kalman``,
+    (kind ``"mlp-policy"``)       ``true``; ``activation`` ``tanh`` or ``relu``;
+                                  ``layers`` chained ``{"W", "b"}`` of finite
+                                  numbers ending in one output
     sliding mode                  ``Ka`` 8 finite numbers and ``eta`` a finite number
     (``controller`` = ``"smc"``)  >= 0 (required); ``boundary_layer`` null or a finite
                                   number > 0; ``deltas`` 4 finite numbers > 0; ``K``
@@ -359,6 +369,9 @@ def load_design(path: str | Path | Traversable) -> dict:
     if not (isinstance(coupling, str) and coupling in _COUPLINGS):
         raise fail("coupling", coupling, "'physical' or 'thesis' (the plant the design was made on)")
     gains = "8 numbers (finite, not booleans) for u = -K x"
+    if data.get("kind") == "mlp-policy":
+        policy.check_policy_design(data, fail, _real)
+        return data
     if data.get("controller") == "smc":
         numbers("Ka", 8, "8 numbers (finite, not booleans): the sliding surface S = Ka x", required=True)
         number("eta", "a finite number >= 0 [m/s^2]", lambda v: v >= 0, required=True)
@@ -418,6 +431,11 @@ def resolve(spec: str) -> ControllerSpec:
     data = load_design(path)
     if data.get("controller") == "smc":
         return ControllerSpec(spec, None, data.get("coupling", "physical"), oracle, source, data, kind="smc")
+    if data.get("kind") == "mlp-policy":
+        if oracle:
+            raise InputError("controller", spec, "a learned policy without 'oracle:' (it sees what it was trained on: "
+                                                 f"its observation '{data['observation']}')")
+        return ControllerSpec(spec, None, "physical", False, source, data, kind="mlp-policy")
     if data.get("kind") == "mpc":
         return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, source, data,
                               kind="mpc")

@@ -1,11 +1,13 @@
 """The layers of the project, enforced on the source (docs/architecture.md).
 
-``validation`` (application) → ``linear_design`` (synthesis on the linear model) →
-``halfcar_mj`` (foundations and the nonlinear model):
+``halfcar_gym`` (Gymnasium environments) → ``validation`` (application) →
+``linear_design`` (synthesis on the linear model) → ``halfcar_mj`` (foundations and the
+nonlinear model):
 
 * ``halfcar_mj`` never imports ``linear_design`` or ``validation`` (its ``__main__``, the
   program entry point above every layer, hands over to ``validation.cli``);
 * ``linear_design`` never imports mujoco or ``validation``;
+* nothing below ``halfcar_gym`` imports it or Gymnasium (0.3 s the command line skips);
 * no module imports another module's private (``_name``) names;
 * module-level imports form no cycle;
 * imports inside functions are only of heavy or optional third-party packages, so a
@@ -20,7 +22,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("halfcar_mj", "linear_design", "validation")
+PACKAGES = ("halfcar_mj", "linear_design", "validation", "halfcar_gym")
 #: Third-party packages a function may import: each costs ≥ 0.3 s to import or is needed
 #: by one command only (measured with python -X importtime on this machine), and the
 #: command line must answer bad input within a second.
@@ -30,6 +32,7 @@ HEAVY = {
     "matplotlib": "0.6 s, figures only", "distributed": "0.5 s, Dask sweeps only", "dask": "Dask only",
     "pygad": "genetic algorithm only", "imageio_ffmpeg": "video only", "PIL": "PNG frames only",
     "OpenGL": "rendering only",
+    "torch": "2 s, the [rl] extra's training only", "stable_baselines3": "the [rl] extra's training only",
 }
 
 
@@ -88,8 +91,10 @@ def _project(name: str) -> bool:
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_layer_direction(module):
     top = module.split(".")[0]
-    forbidden = {"halfcar_mj": ("linear_design", "validation"), "linear_design": ("validation", "mujoco"),
-                 "validation": ()}[top]
+    forbidden = {"halfcar_mj": ("linear_design", "validation", "halfcar_gym"),
+                 "linear_design": ("validation", "mujoco", "halfcar_gym"),
+                 # The command line does not pay Gymnasium's 0.3 s import.
+                 "validation": ("halfcar_gym", "gymnasium"), "halfcar_gym": ()}[top]
     if module == "halfcar_mj.__main__":
         forbidden = ("linear_design",)
     bad = [(node.lineno, name) for node, name, _, _ in _imports(TREES[module], module)

@@ -67,6 +67,7 @@ __all__ = [
     "ControllerInfo",
     "RunResult",
     "PreparedRun",
+    "mujoco_car",
     "as_controller",
     "prepare",
     "simulate",
@@ -492,6 +493,25 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
 
 
 # ------------------------------------------------------------------------- runs
+def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool) -> model.HalfCar:
+    return model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active,
+                       options=model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s))
+
+
+def mujoco_car(config: RunConfig, *, active: bool = True) -> model.HalfCar:
+    """The MuJoCo car of a run configuration, on its own road (as :func:`simulate` builds it).
+
+    For code that drives the car itself, one tick at a time
+    (:class:`halfcar_mj.sim.Stepper`, the Gymnasium environment of :mod:`halfcar_gym`).
+    """
+    if config.engine != "mujoco":
+        raise InputError("engine", config.engine, "mujoco (the car is MuJoCo's)")
+    c = config
+    x, h = road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, c.speed_mps, c.vehicle.wheelbase),
+                            c.timing.road_dx_m, c.seed)
+    return _build_car(c, x, h, active=active)
+
+
 class PreparedRun:
     """A run with its road, car or plant and controller built, ready to :meth:`run`.
 
@@ -517,8 +537,7 @@ class PreparedRun:
         dt = c.timing.physics_dt_s
         self.n_steps = c.n_ticks * c.timing.steps_per_tick(c.control_dt_s)
         if c.engine == "mujoco":
-            self.car = model.build(prm, self.x, self.h, speed_mps=V, active=self.active,
-                                   options=model.ModelOptions(tire=c.tire, timestep=dt))
+            self.car = _build_car(c, self.x, self.h, active=self.active)
             self.x = self.h = None  # the heightfield is the road now: no second copy of a long one
         else:
             self.plant = make_plant(prm, speed_mps=V, coupling=c.coupling, active=self.active)

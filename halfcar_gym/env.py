@@ -1,0 +1,162 @@
+"""``HalfCarSuspension-v0``: the validated MuJoCo half car as a Gymnasium environment.
+
+One step is one 10 ms controller tick of the car of :func:`validation.experiment.simulate`
+(the same model, road feed, sensors and noise: :class:`halfcar_mj.sim.Stepper`), so a
+policy trained here runs unchanged as the study's controller ``rl`` and its numbers
+stand beside LQR, H∞ and MPC.
+
+* **Observation** (``observation=``): ``"sensors"`` (default), the noisy readings of
+  the run's sensors (Table 3.1's three, the realistic car's imperfect ones, or the
+  ride-height preset's six); ``"kalman"``, the Kalman estimate of the eight states
+  (the filter of the estimating controllers); ``"true"``, the true states. Each is
+  scaled to order one (:mod:`linear_design.policy`), float32.
+* **Action**: the total rear force command as a fraction of the two motors' limit,
+  a ∈ [−1, 1] → u = 2 · 2150 · a N (``motor_force_max`` of the parameter set).
+* **Reward**: minus the comfort cost of :class:`halfcar_gym.reward.ComfortReward`.
+* **Episode**: a road drawn from ``roads`` and a seed drawn from the environment's
+  generator at every reset (``options={"road": ..., "seed": ...}`` picks them), for
+  ``duration_s`` at ``speed_kmh``; truncated after its ticks. Terminated on a physics
+  failure (a MuJoCo warning, a non-finite state: ``info["failure"]`` holds the
+  one-line message) and, with ``terminate_on_limits=True``, when a strut passes the
+  travel limit or a wheel leaves the road.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import gymnasium as gym
+import numpy as np
+
+from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.limits import THESIS_LIMITS, DesignLimits
+from halfcar_mj.params import WHEELS_PER_AXLE
+from halfcar_mj.protocol import applied_force
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from halfcar_mj.sim import Stepper
+from halfcar_gym.reward import ComfortReward
+from linear_design.policy import OBSERVATIONS, Observer
+from validation.experiment import RunConfig, mujoco_car
+
+__all__ = ["HalfCarSuspensionEnv", "episode_configs"]
+
+#: The training roads of the committed policy: ISO 8608 classes B and C.
+DEFAULT_ROADS: tuple[str, ...] = ("iso:B", "iso:C")
+
+
+def episode_configs(roads: Sequence[str], *, params: Any, speed_kmh: float, duration_s: float, tire: str,
+                    sensors: SensorNoise) -> list[RunConfig]:
+    """One validated run configuration per road (seed 0): every option checked before any work."""
+    if isinstance(roads, str) or not isinstance(roads, Sequence) or not roads:
+        raise InputError("roads", roads, "a non-empty sequence of road specs such as ('iso:B', 'iso:C')")
+    return [RunConfig(params=params, road=r, speed_kmh=speed_kmh, duration_s=duration_s, tire=tire,
+                      sensors=sensors, engine="mujoco") for r in roads]
+
+
+class HalfCarSuspensionEnv(gym.Env):
+    """The MuJoCo half car, one controller tick per step (see the module docstring).
+
+    Parameters
+    ----------
+    params : str or VehicleParams, keyword-only
+        The car (``thesis_code``, ``realistic``, a TOML path, ...).
+    roads : sequence of str, keyword-only
+        Road specs an episode's road is drawn from, uniformly.
+    speed_kmh : float, keyword-only
+    duration_s : float, keyword-only
+        Episode length [s], a whole number of sensor periods.
+    tire : {"contact", "linear"}, keyword-only
+    sensors : SensorNoise, keyword-only
+    observation : {"sensors", "kalman", "true"}, keyword-only
+    reward : ComfortReward, keyword-only
+    terminate_on_limits : bool, keyword-only
+    limits : DesignLimits, keyword-only
+        The travel limit of ``terminate_on_limits``.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": []}
+
+    def __init__(self, *, params: Any = "thesis_code", roads: Sequence[str] = DEFAULT_ROADS, speed_kmh: float = 40.0,
+                 duration_s: float = 10.0, tire: str = "contact", sensors: SensorNoise = TABLE_3_1,
+                 observation: str = "sensors", reward: ComfortReward | None = None,
+                 terminate_on_limits: bool = False, limits: DesignLimits = THESIS_LIMITS,
+                 render_mode: str | None = None) -> None:
+        if render_mode is not None:
+            raise InputError("render_mode", render_mode, "None (render a run with `halfcar-mj render`)")
+        self.configs = episode_configs(roads, params=params, speed_kmh=speed_kmh, duration_s=duration_s, tire=tire,
+                                       sensors=sensors)
+        if observation not in OBSERVATIONS:
+            raise InputError("observation", observation, f"one of {list(OBSERVATIONS)}")
+        if reward is not None and not isinstance(reward, ComfortReward):
+            raise InputError("reward", reward, "a halfcar_gym.ComfortReward")
+        if not isinstance(limits, DesignLimits):
+            raise InputError("limits", limits, "a halfcar_mj.limits.DesignLimits")
+        self.roads = tuple(roads)
+        self.reward_spec = reward or ComfortReward()
+        self.terminate_on_limits = bool(terminate_on_limits)
+        self.limits = limits
+        c = self.configs[0]
+        self.vehicle = c.vehicle
+        self.n_ticks = c.n_ticks
+        self.u_max = WHEELS_PER_AXLE * c.vehicle.motor_force_max
+        self.static_load = c.vehicle.static_axle_load()
+        self.observer = Observer(observation, c.vehicle, speed_mps=c.speed_mps, dt=c.control_dt_s, noise=sensors)
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(self.observer.size,), dtype=np.float32)
+        self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.stepper: Stepper | None = None
+        self.config: RunConfig | None = None
+        self._obs = np.zeros(self.observer.size, dtype=np.float32)
+
+    # ------------------------------------------------------------------ episode
+    def _pick(self, options: dict | None) -> RunConfig:
+        options = dict(options or {})
+        unknown = set(options) - {"road", "seed"}
+        if unknown:
+            raise InputError("options", sorted(unknown), "'road' and 'seed'")
+        i = int(self.np_random.integers(len(self.configs)))
+        seed = int(self.np_random.integers(2**31))
+        config = self.configs[i]
+        if "road" in options:
+            config = config.replace(road=options["road"])
+        return config.replace(seed=options.get("seed", seed))
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        self.config = c = self._pick(options)
+        self.stepper = Stepper(mujoco_car(c), n_ticks=c.n_ticks, rng=np.random.default_rng(c.seed),
+                               coupling=c.coupling, noise=c.sensors)
+        self.observer.reset()
+        self._obs = self._observe()
+        return self._obs.copy(), {"road": c.road, "seed": c.seed, "t": 0.0}
+
+    def _observe(self) -> np.ndarray:
+        st = self.stepper
+        return self.observer(st.y_meas, st.x).astype(np.float32)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        if self.stepper is None:
+            raise InputError("step", "before reset", "reset() first")
+        a = np.asarray(action, dtype=float).reshape(-1)
+        if a.shape != (1,) or not np.isfinite(a[0]):
+            raise InputError("action", action, "one finite number in [-1, 1] (the fraction of the motors' force)")
+        u = self.u_max * min(max(float(a[0]), -1.0), 1.0)
+        st = self.stepper
+        try:
+            row = st.step(u)
+        except SimulationError as exc:
+            self.stepper = None
+            return self._obs.copy(), 0.0, True, False, {"failure": str(exc), "t": st.t}
+        self.observer.remember(applied_force(u, self.vehicle.motor_force_max))
+        self._obs = self._observe()
+        terms = self.reward_spec.terms(row, self.static_load)
+        cost = float(sum(v[0] for v in terms.values()))
+        info: dict[str, Any] = {"t": st.t, "u": u, **{f"cost_{k}": float(v[0]) for k, v in terms.items()}}
+        terminated = False
+        if self.terminate_on_limits:
+            travel = max(abs(float(row.x[0, 2])), abs(float(row.x[0, 3])))
+            off = bool(row.tire[0, 0] <= 0.0 or row.tire[0, 1] <= 0.0)
+            if travel > self.limits.travel_m or off:
+                terminated = True
+                info["limit"] = "travel" if travel > self.limits.travel_m else "liftoff"
+        truncated = st.k >= st.n_ticks and not terminated
+        return self._obs.copy(), -cost, terminated, truncated, info

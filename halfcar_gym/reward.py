@@ -1,0 +1,86 @@
+"""The environment's reward: minus a normalised comfort cost made of the study's metrics.
+
+Per tick k, from the logged quantities of the tick the action was applied at (its
+accelerations with the new force, as the run's log has them)::
+
+    cost_k = w_heave · (a_s / a_ref)²                                  heave: SMA z̈_s
+           + w_pitch · (θ̈ / θ̈_ref)²                                   pitch acceleration
+           + w_travel · ((x3² + x4²) / 2) / d_lim²                    strut travel
+           + w_tire · ((ΔF_f/F_f0)² + (ΔF_r/F_r0)²) / 2               dynamic tire load
+           + w_limit · Σ max(0, |x_i|/d_lim − 1)², i = 3, 4           beyond the travel limit
+    reward_k = −cost_k
+
+with a_ref = 1 m/s², θ̈_ref = 1 rad/s², d_lim the study's travel limit
+(:data:`halfcar_mj.limits.THESIS_LIMITS`, 0.05 m) and F_0 the static axle loads
+(:meth:`halfcar_mj.params.VehicleParams.static_axle_load`). So the mean cost of an
+episode is the summary's metrics combined: w_heave·rms_sma² + w_pitch·rms_pitch_acc² +
+w_travel·(rms_susp_defl_front² + rms_susp_defl_rear²)/(2 d_lim²) + w_tire·
+(rms_tire_load_ratio_front² + rms_tire_load_ratio_rear²)/2 (+ the hinge), over the
+episode's ticks 0 … n − 1. A test checks that identity on a run.
+
+The default weights put heave first, as the thesis' ranking does (rms_sma), and price
+pitch, travel and tire load so that the policy cannot buy heave with the wheel's
+grip or the bump stops: 1, 0.5, 0.25, 0.25, and 20 beyond the limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from halfcar_mj.errors import check_range
+from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.sim import Logged
+
+__all__ = ["ComfortReward"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ComfortReward:
+    """Weights and references of the comfort cost (see the module docstring).
+
+    Attributes
+    ----------
+    heave, pitch, travel, tire, beyond_limit : float
+        Weights, each >= 0.
+    heave_ref_m_s2 : float
+        a_ref [m/s²], > 0.
+    pitch_ref_rad_s2 : float
+        θ̈_ref [rad/s²], > 0.
+    travel_limit_m : float
+        d_lim [m], > 0.
+    """
+
+    heave: float = 1.0
+    pitch: float = 0.5
+    travel: float = 0.25
+    tire: float = 0.25
+    beyond_limit: float = 20.0
+    heave_ref_m_s2: float = 1.0
+    pitch_ref_rad_s2: float = 1.0
+    travel_limit_m: float = THESIS_LIMITS.travel_m
+
+    def __post_init__(self) -> None:
+        for name in ("heave", "pitch", "travel", "tire", "beyond_limit"):
+            check_range(f"reward weight '{name}'", getattr(self, name), 0.0, 1e6)
+        for name, unit in (("heave_ref_m_s2", "m/s^2"), ("pitch_ref_rad_s2", "rad/s^2"), ("travel_limit_m", "m")):
+            check_range(name, getattr(self, name), 0.0, 1e3, low_inclusive=False, unit=unit)
+
+    def terms(self, row: Logged, static_load: tuple[float, float]) -> dict[str, np.ndarray]:
+        """The weighted terms of the tick(s) in ``row`` (rows (n, ...)): arrays of shape (n,)."""
+        x3, x4 = row.x[:, 2], row.x[:, 3]
+        lim = self.travel_limit_m
+        f0f, f0r = static_load
+        over = np.maximum(np.abs(x3) / lim - 1.0, 0.0) ** 2 + np.maximum(np.abs(x4) / lim - 1.0, 0.0) ** 2
+        return {
+            "heave": self.heave * (row.sma / self.heave_ref_m_s2) ** 2,
+            "pitch": self.pitch * (row.body["pitch_acc"] / self.pitch_ref_rad_s2) ** 2,
+            "travel": self.travel * 0.5 * (x3 ** 2 + x4 ** 2) / lim ** 2,
+            "tire": self.tire * 0.5 * (((row.tire[:, 0] - f0f) / f0f) ** 2 + ((row.tire[:, 1] - f0r) / f0r) ** 2),
+            "beyond_limit": self.beyond_limit * over,
+        }
+
+    def cost(self, row: Logged, static_load: tuple[float, float]) -> np.ndarray:
+        """The cost of the tick(s) in ``row``: shape (n,)."""
+        return sum(self.terms(row, static_load).values())

@@ -1,0 +1,228 @@
+"""A learned policy as a runtime controller: a small multilayer perceptron run with numpy.
+
+A reinforcement-learning policy (trained by :mod:`halfcar_gym.train`) is exported to a
+design JSON of kind ``"mlp-policy"``; inference here needs numpy alone, no torch. The
+policy sees what the Gymnasium environment :mod:`halfcar_gym` showed it in training,
+built by the same :class:`Observer`:
+
+* ``"sensors"``: the noisy readings y = [z̈_r, θ̇, z̈_s] (Table 3.1's three; six with the
+  ride-height preset), divided by :data:`SENSOR_SCALE`;
+* ``"kalman"``: the Kalman estimate x̂ of the eight thesis states (the filter of the
+  other estimating controllers, fed the force really applied), divided by
+  :data:`STATE_SCALE`;
+* ``"true"``: the true states (an oracle), divided by :data:`STATE_SCALE`.
+
+The action is the total rear force command as a fraction of the two motors' limit:
+u = clip(a, −1, 1) · 2 · ``motor_force_max``.
+
+The file holds ``observation`` (one of the three), ``layers`` (a list of
+``{"W": [[...]], "b": [...]}``, input to output), ``activation`` (``"tanh"`` or
+``"relu"``, between the layers; the last layer is linear) and the usual provenance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from halfcar_mj.errors import InputError
+from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from linear_design import kalman, thesis
+from linear_design.estimating import EstimatingController
+from linear_design.plant import plant
+
+__all__ = ["OBSERVATIONS", "SENSOR_SCALE", "STATE_SCALE", "ACTIVATIONS", "Observer", "MLP", "PolicyController",
+           "check_policy_design"]
+
+#: What a policy can be shown (see the module docstring).
+OBSERVATIONS: tuple[str, ...] = ("sensors", "kalman", "true")
+#: Scale of the readings [m/s², rad/s, m/s²] (and, with the ride-height preset, the
+#: front hub [m/s²] and the two deflections [m]): roughly their peak on an ISO class C
+#: road at 40 km/h, so the policy's inputs are of order one.
+SENSOR_SCALE = np.array([10.0, 0.2, 2.0, 10.0, 0.05, 0.05])
+#: Scale of the thesis states x1..x8 [m, m, m, m, m/s, m/s, rad/s, m/s]: tire and strut
+#: deflections, hub velocities, pitch rate, heave velocity, likewise.
+STATE_SCALE = np.array([0.01, 0.01, 0.05, 0.05, 0.5, 0.5, 0.2, 0.3])
+ACTIVATIONS: tuple[str, ...] = ("tanh", "relu")
+
+
+class Observer:
+    """The policy's input vector from a tick's readings (and true state), in training and in use.
+
+    Parameters
+    ----------
+    observation : {"sensors", "kalman", "true"}
+    params : VehicleParams
+        The car the Kalman filter is designed for (``"kalman"``) and whose motor limit
+        the applied force is clipped to.
+    speed_mps : float
+    dt : float
+        Sensor period [s].
+    noise : SensorNoise
+        The run's sensors (the filter is designed for their channels and variances).
+    q : float
+        The filter's road process noise [m²/s] (Table 5.3's 0.076 by default).
+    """
+
+    def __init__(self, observation: str, params: VehicleParams, *, speed_mps: float, dt: float = TABLE_3_1.period_s,
+                 noise: SensorNoise = TABLE_3_1, q: float = thesis.ROAD_PROCESS_NOISE_Q) -> None:
+        if observation not in OBSERVATIONS:
+            raise InputError("observation", observation, f"one of {list(OBSERVATIONS)}")
+        self.observation = observation
+        self.estimator = None
+        if observation == "kalman":
+            design_plant = plant(params, speed_mps=speed_mps, coupling="physical", active=True)
+            self.estimator = kalman.KalmanEstimator(kalman.design(design_plant, dt=dt, q=q, noise=noise))
+        m = len(noise.variances)
+        self.size = m if observation == "sensors" else 8
+        self.scale = SENSOR_SCALE[:m] if observation == "sensors" else STATE_SCALE
+        self.u_applied = 0.0
+
+    def reset(self) -> None:
+        """Forget the estimate and the remembered force (a new run)."""
+        self.u_applied = 0.0
+        if self.estimator is not None:
+            self.estimator.reset()
+
+    def raw(self, y: np.ndarray, x_true: np.ndarray) -> np.ndarray:
+        """The unscaled quantity the policy sees this tick: y, x̂ (filter fed the last applied force) or x."""
+        if self.observation == "sensors":
+            return np.array(y, dtype=float)
+        if self.observation == "true":
+            return np.array(x_true, dtype=float)
+        return np.array(self.estimator.step(y, self.u_applied), dtype=float)
+
+    def __call__(self, y: np.ndarray, x_true: np.ndarray) -> np.ndarray:
+        """The policy's input this tick, shape (size,): :meth:`raw` over the scale."""
+        return self.raw(y, x_true) / self.scale
+
+    def remember(self, u_applied: float) -> None:
+        """The total force the motors delivered from this tick on [N] (the filter's next input)."""
+        self.u_applied = float(u_applied)
+
+
+@dataclass(frozen=True)
+class MLP:
+    """A multilayer perceptron: affine layers with an activation between them, the last linear.
+
+    Attributes
+    ----------
+    weights : tuple of ndarray
+        Layer i maps n_i inputs to n_{i+1} outputs: shape (n_{i+1}, n_i).
+    biases : tuple of ndarray
+        Shape (n_{i+1},) each.
+    activation : {"tanh", "relu"}
+    """
+
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    activation: str = "tanh"
+
+    @property
+    def n_in(self) -> int:
+        return int(self.weights[0].shape[1])
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """Outputs for inputs ``x`` of shape (n_in,) or (B, n_in)."""
+        h = np.asarray(x, dtype=float)
+        act = np.tanh if self.activation == "tanh" else (lambda v: np.maximum(v, 0.0))
+        last = len(self.weights) - 1
+        for i, (W, b) in enumerate(zip(self.weights, self.biases)):
+            h = h @ W.T + b
+            if i < last:
+                h = act(h)
+        return h
+
+    @classmethod
+    def from_design(cls, design: dict) -> "MLP":
+        return cls(weights=tuple(np.asarray(layer["W"], dtype=float) for layer in design["layers"]),
+                   biases=tuple(np.asarray(layer["b"], dtype=float) for layer in design["layers"]),
+                   activation=design.get("activation", "tanh"))
+
+
+@dataclass
+class PolicyController(EstimatingController):
+    """u = clip(π(o), −1, 1) · 2 F_max, o from :class:`Observer` (see the module docstring).
+
+    Parameters
+    ----------
+    mlp : MLP
+    observer : Observer
+    force_limit_per_motor : float
+        [N]
+    name : str
+    """
+
+    mlp: MLP
+    observer: Observer
+    force_limit_per_motor: float
+    name: str = "rl"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.mlp.n_in != self.observer.size:
+            raise InputError("layers", f"{self.mlp.n_in} inputs",
+                             f"{self.observer.size} inputs (observation '{self.observer.observation}')")
+        # The estimate is logged only when there is one to log (the Kalman or oracle input).
+        self.estimator = self.observer.estimator
+        self._u_applied = 0.0
+
+    @property
+    def oracle(self) -> bool:
+        return self.observer.observation == "true"
+
+    def reset(self) -> None:
+        self.observer.reset()
+        self.events.clear()
+        self.x_hat_log.clear()
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
+        """Total force command [N]."""
+        raw = self.observer.raw(y, x_true)
+        if self.observer.observation != "sensors":
+            self.x_hat_log.append(raw)
+        a = float(self.mlp(raw / self.observer.scale)[0])
+        u = WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)
+        self.observer.remember(self.applied(u))
+        return u
+
+
+def check_policy_design(data: dict, fail, real) -> None:
+    """Validate an ``"mlp-policy"`` design's fields.
+
+    ``fail(key, value, allowed)`` makes the error, ``real(v)`` tells a finite number (not
+    a boolean, not an integer beyond the float range).
+    """
+    obs = data.get("observation")
+    if obs not in OBSERVATIONS:
+        raise fail("observation", obs, f"one of {list(OBSERVATIONS)}")
+    act = data.get("activation", "tanh")
+    if act not in ACTIVATIONS:
+        raise fail("activation", act, f"one of {list(ACTIVATIONS)}")
+    layers = data.get("layers")
+    allowed = ("a non-empty list of {\"W\": [[numbers]], \"b\": [numbers]} whose shapes chain from the "
+               "observation's size to one output, at most 4096 units a layer")
+    if not isinstance(layers, list) or not layers or len(layers) > 16:
+        raise fail("layers", "missing" if layers is None else layers, allowed)
+    n_prev = None
+    for i, layer in enumerate(layers):
+        if not isinstance(layer, dict) or set(layer) != {"W", "b"}:
+            raise fail("layers", f"layer {i}: {layer!r}"[:60], allowed)
+        W, b = layer["W"], layer["b"]
+        ok = (isinstance(W, list) and W and len(W) <= 4096 and all(isinstance(r, list) for r in W)
+              and isinstance(b, list) and len(b) == len(W))
+        if ok:
+            width = len(W[0])
+            ok = (0 < width <= 4096 and all(len(r) == width for r in W) and (n_prev is None or width == n_prev)
+                  and all(real(v) for r in W for v in r) and all(real(v) for v in b))
+        if not ok:
+            raise fail("layers", f"layer {i}", allowed)
+        n_prev = len(W)
+    if n_prev != 1:
+        raise fail("layers", f"{n_prev} outputs", allowed)
+

@@ -1,0 +1,204 @@
+"""The Gymnasium environment (issue "reinforcement learning on the validated car").
+
+The environment must be the study's car, not a look-alike: driven by a controller's
+commands it reproduces ``simulate`` bit for bit; the vector environment reproduces the
+single one; the reward is the study's metrics; and a learned policy runs as the
+controller ``rl`` on both engines with the observation it was trained on.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import halfcar_gym
+from halfcar_gym import ComfortReward, HalfCarSuspensionEnv, HalfCarSuspensionVectorEnv
+from halfcar_mj.errors import InputError
+from linear_design.controllers import resolve
+from linear_design.policy import STATE_SCALE, PolicyController
+from validation.experiment import RunConfig, prepare, simulate
+
+
+def _random_policy(path, *, observation="kalman", n_in=8, seed=0, width=16):
+    """A small random tanh MLP as a design file (weights small: a gentle controller)."""
+    rng = np.random.default_rng(seed)
+    dims = [n_in, width, width, 1]
+    layers = [{"W": (0.3 * rng.standard_normal((o, i))).tolist(), "b": (0.1 * rng.standard_normal(o)).tolist()}
+              for i, o in zip(dims[:-1], dims[1:])]
+    path.write_text(json.dumps({"controller": "rl-test", "kind": "mlp-policy", "observation": observation,
+                                "activation": "tanh", "layers": layers}))
+    return path
+
+
+def test_registered_on_import_and_passes_check_env():
+    assert halfcar_gym.ENV_ID in gym.registry
+    for observation in ("sensors", "kalman", "true"):
+        env = gym.make(halfcar_gym.ENV_ID, observation=observation, duration_s=1.0)
+        with warnings.catch_warnings():
+            # Only the checker's advice that an unbounded Box is "probably too low/high":
+            # the readings are unbounded.
+            warnings.filterwarnings("ignore", message=".*Box observation space (minimum|maximum) value.*")
+            check_env(env.unwrapped, skip_render_check=True)
+        env.close()
+
+
+def _episode(env, seed, actions):
+    obs, info = env.reset(seed=seed)
+    out = [obs.tobytes()]
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        out.append(obs.tobytes() + np.float64(r).tobytes())
+        if term or trunc:
+            break
+    return info, out
+
+
+def test_seeded_determinism():
+    actions = np.random.default_rng(1).uniform(-0.3, 0.3, (150, 1)).astype(np.float32)
+    env_a, env_b = (HalfCarSuspensionEnv(observation="kalman", duration_s=1.0) for _ in range(2))
+    info_a, run_a = _episode(env_a, 7, actions)
+    info_b, run_b = _episode(env_b, 7, actions)
+    assert info_a == info_b and run_a == run_b  # the same bytes
+    assert len(run_a) == 101  # 1 s of 10 ms ticks, then truncated
+    info_c, run_c = _episode(env_a, 8, actions)
+    assert run_c != run_a
+    # A second episode on the same env with the same seed is the first again.
+    assert _episode(env_a, 7, actions) == (info_a, run_a)
+
+
+class _AsActions:
+    """A controller whose command goes through the action's scaling (a = u / u_max, u = u_max · a)
+    on its way to the car, in simulate as in the environment, so both see the same bits."""
+
+    active = True
+
+    def __init__(self, runtime, u_max):
+        self.runtime, self.u_max = runtime, u_max
+
+    def reset(self):
+        self.runtime.reset()
+
+    def action(self, t, y, x):
+        return np.array([self.runtime.tick(t, y, x) / self.u_max])
+
+    def tick(self, t, y, x):
+        return self.u_max * min(max(float(self.action(t, y, x)[0]), -1.0), 1.0)
+
+
+def test_driven_by_a_controller_it_is_simulate_bit_for_bit():
+    config = RunConfig(road="iso:C", duration_s=3.0, seed=11)
+    env = HalfCarSuspensionEnv(observation="true", duration_s=3.0)
+    ref = simulate(config, _AsActions(prepare(config, "lqr-ga").runtime, env.u_max))
+    env.reset(seed=0, options={"road": "iso:C", "seed": 11})
+    ctl = _AsActions(prepare(config, "lqr-ga").runtime, env.u_max)
+    ctl.reset()
+    st = env.unwrapped.stepper
+    x, u, costs = [], [], []
+    while True:
+        a = ctl.action(st.t, st.y_meas, st.x)
+        x.append(st.x.copy())
+        _, r, term, trunc, info = env.step(a)
+        u.append(info["u"])
+        costs.append(info)
+        if term or trunc:
+            break
+    n = config.n_ticks
+    assert len(x) == n
+    assert np.array_equal(np.array(x), ref.series.x[:n])
+    assert np.array_equal(np.array(u), ref.series.u_cmd[:n])
+    # The reward is the study's metrics: the mean heave and pitch terms are rms_sma² and
+    # rms_pitch_acc² over the episode's ticks, the tire term the mean of the two load ratios².
+    s = ref.series
+    assert np.mean([c["cost_heave"] for c in costs]) == pytest.approx(np.mean(s.sma[:n] ** 2), rel=1e-12)
+    assert np.mean([c["cost_pitch"] for c in costs]) == pytest.approx(0.5 * np.mean(s.extra["pitch_acc"][:n] ** 2),
+                                                                       rel=1e-12)
+    f0 = config.vehicle.static_axle_load()
+    tire = 0.5 * (((s.tire_force_front[:n] - f0[0]) / f0[0]) ** 2 + ((s.tire_force_rear[:n] - f0[1]) / f0[1]) ** 2)
+    assert np.mean([c["cost_tire"] for c in costs]) == pytest.approx(0.25 * np.mean(tire), rel=1e-12)
+
+
+def test_vector_env_is_the_single_env_batched():
+    B, steps = 3, 120
+    actions = np.random.default_rng(2).uniform(-0.5, 0.5, (steps, B, 1))
+    venv = HalfCarSuspensionVectorEnv(B, observation="kalman", duration_s=1.0)
+    obs_v, info_v = venv.reset(seed=5)
+    rows_v = [obs_v]
+    rew_v = []
+    for k in range(steps):
+        obs, rew, term, trunc, _ = venv.step(actions[k])
+        if k == 100:  # the step after the last: the whole batch resets, rewards 0
+            assert not trunc.any() and np.all(rew == 0.0)
+            break
+        rows_v.append(obs)
+        rew_v.append(rew)
+        if k == 99:
+            assert trunc.all()
+    venv.close()
+    for b in range(B):
+        env = HalfCarSuspensionEnv(observation="kalman", duration_s=1.0,
+                                   roads=(str(info_v["road"][b]),))
+        obs, _ = env.reset(options={"road": str(info_v["road"][b]), "seed": int(info_v["seed"][b])})
+        assert np.array_equal(obs, rows_v[0][b])
+        for k in range(100):
+            obs, r, *_ = env.step(actions[k, b])
+            assert np.array_equal(obs, rows_v[k + 1][b]) and r == rew_v[k][b]
+
+
+def test_learned_policy_runs_as_a_controller_on_both_engines(tmp_path):
+    path = _random_policy(tmp_path / "policy.json")
+    spec = resolve(str(path))
+    assert spec.kind == "mlp-policy" and spec.active
+    for engine in ("mujoco", "linear"):
+        res = simulate(RunConfig(road="iso:B", duration_s=2.0, seed=3, engine=engine), str(path))
+        assert np.all(np.isfinite(res.series.u_cmd)) and np.max(np.abs(res.series.u_cmd)) > 10.0
+        assert res.metrics.rms_sma > 0
+    # What the controller sees is what the environment shows (float32 in the env).
+    config = RunConfig(road="iso:B", duration_s=1.0, seed=3)
+    ctl = prepare(config, str(path)).runtime
+    assert isinstance(ctl, PolicyController)
+    ctl.reset()
+    env = HalfCarSuspensionEnv(observation="kalman", duration_s=1.0)
+    obs, _ = env.reset(options={"road": "iso:B", "seed": 3})
+    st = env.unwrapped.stepper
+    for _ in range(50):
+        cmd = ctl.tick(st.t, st.y_meas, st.x)
+        assert np.array_equal(obs, (ctl.x_hat_log[-1] / STATE_SCALE).astype(np.float32))
+        obs, *_ = env.step(np.array([cmd / env.u_max]))
+    with pytest.raises(InputError, match="oracle"):
+        resolve(f"oracle:{path}")
+
+
+def test_limits_terminate_when_asked():
+    bump = "bump:height=0.12,length=0.5"
+    env = HalfCarSuspensionEnv(roads=(bump,), duration_s=3.0, terminate_on_limits=True, speed_kmh=60.0)
+    env.reset(seed=0)
+    for _ in range(300):
+        _, r, term, trunc, info = env.step(np.array([1.0], np.float32))  # full force: the struts hit the limit
+        if term or trunc:
+            break
+    assert term and info["limit"] in ("travel", "liftoff")
+    assert r < 0
+
+
+def test_bad_options_are_one_line_errors():
+    with pytest.raises(InputError, match="observation"):
+        HalfCarSuspensionEnv(observation="camera")
+    with pytest.raises(InputError, match="road"):
+        HalfCarSuspensionEnv(roads=("iso:Q",))
+    with pytest.raises(InputError, match="roads"):
+        HalfCarSuspensionEnv(roads="iso:B")
+    with pytest.raises(InputError, match="weight 'heave'"):
+        ComfortReward(heave=-1.0)
+    env = HalfCarSuspensionEnv(duration_s=0.5)
+    with pytest.raises(InputError, match="reset"):
+        env.step(np.zeros(1))
+    env.reset(seed=0)
+    with pytest.raises(InputError, match="action"):
+        env.step(np.array([np.nan]))
+    with pytest.raises(InputError, match="num_envs"):
+        HalfCarSuspensionVectorEnv(0)
