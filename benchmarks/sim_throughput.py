@@ -20,6 +20,7 @@ from __future__ import annotations
 import time
 
 import mujoco
+import numpy as np
 
 from halfcar_mj import sim
 from validation.experiment import RunConfig, prepare
@@ -55,6 +56,7 @@ def measure() -> dict[str, float | None]:
     t_bare = _best(bare)
     t_passive = _best(passive.run)
     t_lqr = _best(lqr_kf.run)
+    floor = _python_floor(lqr_kf, n_steps)
     return {
         "passive_realtime_factor": DURATION / t_passive,
         "passive_vs_bare_step_ratio": (n_steps / t_passive) / (n_steps / t_bare),
@@ -62,7 +64,48 @@ def measure() -> dict[str, float | None]:
         "lqr_kf_vs_bare_step_ratio": (n_steps / t_lqr) / (n_steps / t_bare),
         "bare_steps_per_s": n_steps / t_bare,
         "passive_steps_per_s": n_steps / t_passive,
+        "python_floor_us": floor,
+        "python_loop_bound_ratio": floor["bare_tick"] / (floor["bare_tick"] + floor["road_feed"] + floor["kalman_step"]
+                                                         + floor["gain"]),
     }
+
+
+def _python_floor(prepared, n_steps: int) -> dict[str, float]:
+    """µs per tick of a closed loop's unavoidable parts (see the module docstring)."""
+    car, runtime = prepared.car, prepared.runtime
+    m, ix = car.model, car.index
+    n_sub = int(round(0.01 / m.opt.timestep))
+    ticks = n_steps // n_sub
+    d = mujoco.MjData(m)
+    sim.initial_state(car, d)
+    ctrl, i_f, i_r, step = d.ctrl, ix.tire_f, ix.tire_r, mujoco.mj_step
+    zf, zr = float(ctrl[i_f]), float(ctrl[i_r])
+
+    def bare() -> None:
+        for _ in range(n_steps):
+            step(m, d)
+
+    def fed() -> None:
+        for _ in range(n_steps):
+            ctrl[i_f] = zf
+            ctrl[i_r] = zr
+            step(m, d)
+
+    est, K = runtime.estimator, runtime.K
+    y, x = np.zeros(3), np.zeros(8)
+
+    def kalman() -> None:
+        est.reset()
+        for _ in range(ticks):
+            est.step(y, 0.0)
+
+    def gain() -> None:
+        for _ in range(ticks):
+            float(K.dot(x))
+
+    t_bare, t_fed = _best(bare), _best(fed)
+    return {"bare_tick": 1e6 * t_bare / ticks, "road_feed": 1e6 * max(t_fed - t_bare, 0.0) / ticks,
+            "kalman_step": 1e6 * _best(kalman) / ticks, "gain": 1e6 * _best(gain) / ticks}
 
 
 def main() -> None:

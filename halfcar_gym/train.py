@@ -6,8 +6,9 @@ with a random seed per episode and writes into ``--out``:
 * ``progress.csv``: stable-baselines3's log, one row per PPO update (``time/total_timesteps``,
   ``rollout/ep_rew_mean``, the losses, ...);
 * ``checkpoints/``: the model every ``--checkpoint-every`` steps (``.zip``, torch);
-* ``policy.json``: the final policy as a design file of kind ``mlp-policy``, which the
-  controller ``rl`` runs with numpy alone (``--controller runs/rl/policy.json``);
+* ``policy.json``: the best policy of the periodic evaluations (:func:`train`) as a
+  design file of kind ``mlp-policy``, which the controller ``rl`` runs with numpy
+  alone (``--controller runs/rl/policy.json``), with its provenance and learning curve;
 * ``learning_curve.png``: mean episode reward against steps and wall time.
 
 A progress bar shows the steps. ``--max-minutes`` stops the training after that much
@@ -28,7 +29,8 @@ import numpy as np
 
 from halfcar_gym.env import DEFAULT_ROADS, HalfCarSuspensionEnv
 from halfcar_mj.errors import InputError
-from linear_design.policy import OBSERVATIONS
+from linear_design.policy import MLP, OBSERVATIONS
+from validation import figures
 
 __all__ = ["train", "export_policy", "main"]
 
@@ -57,72 +59,112 @@ def export_policy(model: Any, *, observation: str, meta: dict[str, Any]) -> dict
             **meta, "layers": layers}
 
 
-def _learning_curve(progress: Path, out_png: Path) -> None:
-    import matplotlib
+def _curve(progress: Path) -> dict[str, list[float]]:
+    """The learning curve from stable-baselines3's CSV log (rows with an episode mean)."""
+    rows = [r for r in csv.DictReader(progress.open()) if r.get("rollout/ep_rew_mean")]
+    return {"steps": [int(float(r["time/total_timesteps"])) for r in rows],
+            "ep_rew_mean": [round(float(r["rollout/ep_rew_mean"]), 3) for r in rows],
+            "wall_s": [round(float(r["time/time_elapsed"]), 1) for r in rows]}
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    rows = list(csv.DictReader(progress.open()))
-    rows = [r for r in rows if r.get("rollout/ep_rew_mean")]
-    steps = np.array([float(r["time/total_timesteps"]) for r in rows])
-    rew = np.array([float(r["rollout/ep_rew_mean"]) for r in rows])
-    wall = np.array([float(r["time/time_elapsed"]) for r in rows])
-    fig, ax = plt.subplots(figsize=(6.4, 3.6), constrained_layout=True)
-    ax.plot(steps / 1e6, rew, lw=1.5)
-    ax.set_xlabel("environment steps [million] (10 ms ticks)")
-    ax.set_ylabel("mean episode reward (10 s episodes)")
-    ax.set_title("PPO on HalfCarSuspension-v0, iso:B/C roads")
-    ax.grid(alpha=0.3)
-    if wall.size:
-        top = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps / 1e6, wall / 60.0),
-                                                   lambda m: np.interp(m, wall / 60.0, steps / 1e6)))
-        top.set_xlabel("wall time [min]")
-    fig.savefig(out_png, dpi=120)
-    plt.close(fig)
+#: The fixed episodes the policy is evaluated on during training, (road, seed): the
+#: training classes, seeds the study does not use (its runs take seeds 0 … 4).
+EVAL_EPISODES: tuple[tuple[str, int], ...] = tuple((r, 1000 + i) for r in DEFAULT_ROADS for i in range(4))
+
+
+def evaluate(design: dict[str, Any], *, observation: str, params: str, duration_s: float,
+             episodes: tuple[tuple[str, int], ...] = EVAL_EPISODES) -> float:
+    """Mean episode reward of an exported policy (numpy, deterministic) on fixed episodes."""
+    mlp = MLP.from_design(design)
+    env = HalfCarSuspensionEnv(observation=observation, params=params, duration_s=duration_s)
+    total = 0.0
+    for road, seed in episodes:
+        obs, _ = env.reset(options={"road": road, "seed": seed})
+        while True:
+            obs, r, term, trunc, _ = env.step(mlp(obs))
+            total += r
+            if term or trunc:
+                break
+    return total / len(episodes)
 
 
 def train(out: Path, *, timesteps: int, n_envs: int = 8, seed: int = 0, observation: str = "kalman",
           params: str = "thesis_code", duration_s: float = 10.0, max_minutes: float | None = None,
-          checkpoint_every: int = 200_000, progress_bar: bool = True) -> dict[str, Any]:
-    """Train PPO and write the outputs of the module docstring into ``out``; returns a summary."""
+          checkpoint_every: int = 200_000, eval_every: int = 100_000, progress_bar: bool = True) -> dict[str, Any]:
+    """Train PPO and write the outputs of the module docstring into ``out``; returns a summary.
+
+    PPO's rewards are normalised by their running standard deviation (``VecNormalize``,
+    rewards only: the observation has its fixed scale, so the exported network needs no
+    statistics), the learning rate falls linearly to zero, and every ``eval_every`` steps
+    the exported numpy policy is scored on :data:`EVAL_EPISODES`; the best one is kept
+    and written (its step and score are in the file).
+    """
     import torch
     from stable_baselines3 import PPO
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList, CheckpointCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import VecNormalize
 
     torch.set_num_threads(1)  # small networks: threads cost more than they give on 2 cores
     out.mkdir(parents=True, exist_ok=True)
-    env = make_vec_env(HalfCarSuspensionEnv, n_envs=n_envs, seed=seed,
-                       env_kwargs={"observation": observation, "params": params, "duration_s": duration_s})
+    env = VecNormalize(make_vec_env(HalfCarSuspensionEnv, n_envs=n_envs, seed=seed,
+                                    env_kwargs={"observation": observation, "params": params,
+                                                "duration_s": duration_s}),
+                       norm_obs=False, norm_reward=True, gamma=0.99)
+    best: dict[str, Any] = {"reward": -np.inf}
+    evals: dict[str, list] = {"steps": [], "reward": []}
 
-    class MaxMinutes(BaseCallback):
+    class Supervise(BaseCallback):
+        """The wall-time budget, and the periodic evaluation of the exported policy."""
+
         def __init__(self, minutes: float | None) -> None:
             super().__init__()
             self.deadline = None if minutes is None else time.monotonic() + 60.0 * minutes
+            self.next_eval = eval_every
+
+        def _evaluate(self) -> None:
+            design = export_policy(self.model, observation=observation, meta={})
+            score = evaluate(design, observation=observation, params=params, duration_s=duration_s)
+            evals["steps"].append(int(self.num_timesteps))
+            evals["reward"].append(round(score, 3))
+            self.logger.record("eval/mean_reward", score)
+            if score > best["reward"]:
+                best.update(reward=score, design=design, step=int(self.num_timesteps))
 
         def _on_step(self) -> bool:
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += eval_every
+                self._evaluate()
             return self.deadline is None or time.monotonic() < self.deadline
 
-    model = PPO("MlpPolicy", env, n_steps=512, batch_size=256, n_epochs=5, learning_rate=3e-4, gamma=0.99,
-                gae_lambda=0.95, clip_range=0.2, ent_coef=0.0, seed=seed, device="cpu", verbose=0,
+        def _on_training_end(self) -> None:
+            if not evals["steps"] or evals["steps"][-1] != self.num_timesteps:
+                self._evaluate()
+
+    model = PPO("MlpPolicy", env, n_steps=1024, batch_size=512, n_epochs=10,
+                learning_rate=lambda left: 3e-4 * left, gamma=0.99, gae_lambda=0.95, clip_range=0.2, ent_coef=0.0,
+                seed=seed, device="cpu", verbose=0,
                 policy_kwargs={"net_arch": [64, 64], "activation_fn": torch.nn.Tanh, "log_std_init": -2.0})
     model.set_logger(configure(str(out), ["csv"]))
     t0 = time.perf_counter()
     callbacks = CallbackList([CheckpointCallback(max(1, checkpoint_every // n_envs), str(out / "checkpoints")),
-                              MaxMinutes(max_minutes)])
+                              Supervise(max_minutes)])
     model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar)
     wall = time.perf_counter() - t0
     meta = {"trained": {"algorithm": "PPO (stable-baselines3)", "env": "HalfCarSuspension-v0",
                         "roads": list(DEFAULT_ROADS), "params": params, "episode_s": duration_s,
                         "timesteps": int(model.num_timesteps), "n_envs": n_envs, "seed": seed,
-                        "wall_s": round(wall, 1)}}
-    design = export_policy(model, observation=observation, meta=meta)
+                        "wall_s": round(wall, 1), "kept_step": best["step"],
+                        "kept_eval_reward": round(best["reward"], 3),
+                        "eval_episodes": [list(e) for e in EVAL_EPISODES]}}
+    if (out / "progress.csv").exists():
+        meta["trained"]["curve"] = {**_curve(out / "progress.csv"), "eval_steps": evals["steps"],
+                                    "eval_reward": evals["reward"]}
+        figures.learning_curve(out / "learning_curve.png", meta["trained"]["curve"])
+    design = {**best["design"], **meta, "layers": best["design"]["layers"]}
     (out / "policy.json").write_text(json.dumps(design, indent=1) + "\n")
     model.save(out / "checkpoints" / "final")
-    if (out / "progress.csv").exists():
-        _learning_curve(out / "progress.csv", out / "learning_curve.png")
     return meta["trained"]
 
 
@@ -137,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=10.0, help="episode length [s]")
     ap.add_argument("--max-minutes", type=float, default=None, help="stop after this much wall time")
     ap.add_argument("--checkpoint-every", type=int, default=200_000, help="steps between checkpoints")
+    ap.add_argument("--eval-every", type=int, default=100_000, help="steps between evaluations")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
     try:
@@ -152,6 +195,7 @@ def main(argv: list[str] | None = None) -> int:
         summary = train(args.out, timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed,
                         observation=args.observation, params=args.params, duration_s=args.duration,
                         max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
+                        eval_every=args.eval_every,
                         progress_bar=not args.no_progress)
     except InputError as exc:
         print(f"halfcar-mj: error: {exc}", file=sys.stderr)

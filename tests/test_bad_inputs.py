@@ -54,6 +54,15 @@ def _files(d: Path) -> None:
     (d / "smc_badKa.json").write_text(json.dumps({**smc, "Ka": [1, 2, 3]}))
     (d / "smc_stringK.json").write_text(json.dumps({**smc, "K": "gain"}))
     (d / "smc_coupling.json").write_text(json.dumps({**smc, "coupling": "warp"}))
+    layer = lambda o, i: {"W": [[0.1] * i for _ in range(o)], "b": [0.0] * o}  # noqa: E731
+    pol = {"controller": "rl", "kind": "mlp-policy", "observation": "kalman", "activation": "tanh",
+           "layers": [layer(4, 8), layer(1, 4)]}
+    (d / "mlp_obs.json").write_text(json.dumps({**pol, "observation": "camera"}))
+    (d / "mlp_chain.json").write_text(json.dumps({**pol, "layers": [layer(4, 8), layer(1, 5)]}))
+    (d / "mlp_bool.json").write_text(json.dumps({**pol, "layers": [{"W": [[True] * 8] * 4, "b": [0.0] * 4},
+                                                                 layer(1, 4)]}))
+    (d / "mlp_inputs.json").write_text(json.dumps({**pol, "observation": "sensors"}))
+    (d / "mlp_ok.json").write_text(json.dumps(pol))
     (d / "a_file").write_text("not a directory")
     home = d / "home"
     home.mkdir()
@@ -156,6 +165,11 @@ CASES: list[tuple[list[str], str]] = [
     ([S, "--out", "o", "--controller", "smc_badKa.json"], "Ka"),
     ([S, "--out", "o", "--controller", "smc_stringK.json"], "K"),
     ([S, "--out", "o", "--controller", "smc_coupling.json"], "coupling"),
+    ([S, "--out", "o", "--controller", "mlp_obs.json"], "observation"),
+    ([S, "--out", "o", "--controller", "mlp_chain.json"], "layers"),
+    ([S, "--out", "o", "--controller", "mlp_bool.json"], "layers"),
+    ([S, "--out", "o", "--controller", "mlp_inputs.json"], "layers"),
+    ([S, "--out", "o", "--controller", "oracle:mlp_ok.json"], "oracle"),
     # simulate: output paths
     ([S, "--out", ""], "out"),
     ([S, "--out", "/"], "out"),

@@ -38,7 +38,7 @@ def installed(tmp_path_factory):
     src.mkdir()
     for name in ("pyproject.toml", "README.md", "LICENSE"):
         shutil.copy2(ROOT / name, src / name)
-    for name in ("halfcar_mj", "linear_design", "validation", "mjcf", "designs"):
+    for name in ("halfcar_mj", "linear_design", "validation", "halfcar_gym", "mjcf", "designs"):
         shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     dist = base / "dist"
     r = _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", dist, src],
@@ -66,7 +66,8 @@ def installed(tmp_path_factory):
 def test_wheel_carries_the_model_the_designs_and_the_licence(installed):
     names = zipfile.ZipFile(installed["wheel"]).namelist()
     for n in ("halfcar_mj/mjcf/halfcar.xml", "halfcar_mj/mjcf/scene.xml", "linear_design/designs/lqr-ga.json",
-              "linear_design/designs/hinf-k1.json", "validation/cli.py"):
+              "linear_design/designs/hinf-k1.json", "linear_design/designs/rl.json", "validation/cli.py",
+              "halfcar_gym/env.py"):
         assert n in names, n
     assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names), names
 
@@ -88,6 +89,21 @@ def test_simulate_with_a_committed_design_from_the_wheel(installed):
     s = json.loads((out / "summary.json").read_text())
     assert s["engine"] == "mujoco" and s["controller_source"] == "designs/lqr-ga.json" and s["rms_sma"] > 0
     assert (out / "run.mcap").stat().st_size > 0
+
+
+def test_the_environment_and_the_learned_policy_from_the_wheel(installed):
+    # The Gymnasium environment registers on import; the committed policy runs with numpy.
+    code = ("import gymnasium, numpy as np, halfcar_gym; env = gymnasium.make('HalfCarSuspension-v0', duration_s=0.1); "
+            "o, _ = env.reset(seed=0); o, r, *_ = env.step(np.zeros(1, np.float32)); print(o.shape, r < 0)")
+    r = _run([installed["py"], "-c", code], installed["work"], installed["env"])
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["(3,)", "True"]
+    out = installed["work"] / "rl-run"
+    r = _run([installed["bin"] / "halfcar-mj", "simulate", "--out", out, "--controller", "rl", "--duration", "1"],
+             installed["work"], installed["env"])
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["controller_source"] == "designs/rl.json" and s["rms_sma"] > 0
 
 
 def test_poles_through_python_m_halfcar_mj(installed):

@@ -14,7 +14,7 @@ from linear_design.pid import plot_root_loci
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 
-__all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci"]
+__all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci", "frontier_figure", "learning_curve"]
 
 
 
@@ -195,3 +195,30 @@ def frontier_figure(path: Path, front: dict, placed: list[dict]) -> str:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return Path(path).name
+
+
+def learning_curve(path: Path, curve: dict) -> str:
+    """A policy's learning curve: mean episode reward against environment steps (and wall time).
+
+    ``curve``: ``steps``, ``ep_rew_mean`` and ``wall_s``, equal-length lists (the
+    ``trained.curve`` of an ``mlp-policy`` design, from stable-baselines3's log).
+    """
+    steps = np.asarray(curve["steps"], dtype=float)
+    rew = np.asarray(curve["ep_rew_mean"], dtype=float)
+    wall = np.asarray(curve["wall_s"], dtype=float)
+    fig, axes = _fig(size=(6.4, 3.8))
+    ax = axes[0][0]
+    ax.plot(steps / 1e6, rew, lw=1.2, label="training episodes (exploring)")
+    if curve.get("eval_steps"):
+        ax.plot(np.asarray(curve["eval_steps"], float) / 1e6, curve["eval_reward"], "o-", ms=3, lw=1.0,
+                label="exported policy, fixed evaluation episodes")
+        ax.legend(fontsize=7, loc="lower right")
+    ax.set_xlabel("environment steps [million] (10 ms ticks)")
+    ax.set_ylabel("mean episode reward (10 s episodes)")
+    ax.set_title(curve.get("title", "PPO on HalfCarSuspension-v0"), fontsize=9)
+    ax.grid(alpha=0.3)
+    if steps.size > 1 and np.all(np.diff(wall) > 0):
+        top = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps / 1e6, wall / 60.0),
+                                                   lambda m: np.interp(m, wall / 60.0, steps / 1e6)))
+        top.set_xlabel("wall time [min]")
+    return _save(fig, Path(path))

@@ -961,14 +961,99 @@ def _comfort_section(res) -> str:
     return "\n".join(parts) + "\n"
 
 
+#: The controllers the learned policy is compared with, beside passive.
+RL_PEERS = ("lqr-ga", "lqg", "mpc-preview", "hinf-switch", "skyhook")
+
+
+def _rl_section(res) -> str:
+    """The learned policy beside the designed controllers: trained roads, unseen roads, events."""
+    info = res.get("rl")
+    if not info or not _agg(res, "rl", "mujoco-physical"):
+        return ""
+    tr = info.get("trained") or {}
+    ctrls = ["rl", *[c for c in RL_PEERS if _agg(res, c, "mujoco-physical")]]
+    keys = [("rms_sma", "heave"), ("rms_acc_driver_seat_wk", "seat W_k"), ("rms_pitch_acc", "pitch acc."),
+            ("rms_tire_load_ratio_rear", "tire load r")]
+    trained_roads = tr.get("roads", [])
+    lines = ["## 14. A learned policy beside the designed controllers\n",
+             f"`rl` is a {tr.get('algorithm', 'reinforcement-learning')} policy trained on `HalfCarSuspension-v0` "
+             f"(`import halfcar_gym`): the MuJoCo thesis car (`{tr.get('params', 'thesis_code')}`), Table 3.1's noisy "
+             f"sensors through the same Kalman filter as the estimating controllers (its observation: "
+             f"`{info.get('observation')}`), {tr.get('episode_s', 10):g} s episodes on "
+             f"{' and '.join(f'`{r}`' for r in trained_roads) or 'its roads'} with a new seed each, "
+             f"{tr.get('timesteps', 0):,} steps in {tr.get('wall_s', 0) / 60:.0f} min on this 2-core machine. "
+             "Its reward is minus a comfort cost made of the study's metrics (heave, pitch acceleration, strut travel, "
+             "dynamic tire load, a steep price beyond the 0.05 m travel limit; `halfcar_gym.reward`). The exported "
+             "network runs with numpy as the controller `rl` on both engines, so every table of this report has it; "
+             "below, the comparison in one place (**Sim**).\n"]
+    if (res.get("figures") or {}).get("rl_learning_curve"):
+        lines.append(f"Learning curve: `figures/{res['figures']['rl_learning_curve']}`.\n")
+    rows = []
+    for e in ("mujoco-physical", REALISTIC):
+        for road in res["roads"]:
+            base = _agg(res, "passive", e, road)
+            if not base or not base["n_ok"]:
+                continue
+            seen = "trained class" if road in trained_roads else "unseen class"
+            for c in ctrls:
+                a = _agg(res, c, e, road)
+                if not a or not a["n_ok"]:
+                    rows.append([e, f"`{road}` ({seen})", f"`{c}`"] + ["diverged"] * (len(keys) + 1))
+                    continue
+                ok, worst = _limits_met_every_run(res, c, e, road)
+                rows.append([e, f"`{road}` ({seen})", f"`{c}`"]
+                            + [_f(a[k]["mean"] / base[k]["mean"], 3) if base[k]["mean"] else "–" for k, _ in keys]
+                            + [_f(a["travel_used"]["max"], 3), "yes" if ok else "no"])
+    lines.append("### On the study's roads, thesis car and realistic car\n\n"
+                 f"{res['seeds']} seeds × {res['duration_s']:g} s; each metric's mean over the passive car's on the "
+                 "same engine and road; travel used: the worst run's over the 0.05 m limit; limits: every run within "
+                 "every limit of Section 7.2. The realistic car (motor lag and force envelope, stops, dampers, imperfect "
+                 "sensors) is a car the policy never saw.\n\n"
+                 + _table(["engine", "road", "controller"] + [lab for _, lab in keys] + ["travel used", "limits met"],
+                          rows) + "\n")
+    # The amplitude sweep: classes it never saw.
+    sw = [x for x in res.get("sweep") or [] if x["controller"] in ("passive", *ctrls)]
+    classes = sorted({x["road_class"] for x in sw})
+    if sw and any(x["controller"] == "rl" for x in sw):
+        rows = []
+        for e in ("mujoco-physical", REALISTIC):
+            for c in ctrls:
+                r = [e, f"`{c}`"]
+                for k in classes:
+                    mine = [x.get(f"rms_sma_{e}") for x in sw if x["controller"] == c and x["road_class"] == k]
+                    pas = [x.get(f"rms_sma_{e}") for x in sw if x["controller"] == "passive" and x["road_class"] == k]
+                    mine, pas = [v for v in mine if v is not None], [v for v in pas if v is not None]
+                    r.append(_f(sum(mine) / sum(pas), 3) if mine and pas and len(mine) == len(pas) else "–")
+                rows.append(r)
+        lines.append("### Every road class\n\nRMS heave over passive per ISO 8608 class (the amplitude sweep's runs; "
+                     f"trained on {', '.join(trained_roads)}; **Sim**; – where a run failed).\n\n"
+                     + _table(["engine", "controller"] + [f"class {k}" for k in classes], rows) + "\n")
+    ev = [x for x in res.get("events") or [] if x["controller"] in ("passive", *ctrls) and x["engine"] == "mujoco-physical"]
+    if any(x["controller"] == "rl" for x in ev):
+        rows = []
+        for name in dict.fromkeys(x["event"] for x in ev):
+            for v in sorted({x["speed_kmh"] for x in ev if x["event"] == name}):
+                r = [name, f"{v:g}"]
+                for c in ("passive", *ctrls):
+                    hit = [x for x in ev if x["event"] == name and x["speed_kmh"] == v and x["controller"] == c]
+                    r.append("–" if not hit else ("failed" if not hit[0]["ok"] else
+                                                  f"{hit[0]['max_sma']:.2f} / {hit[0]['max_travel']:.3f}"))
+                rows.append(r)
+        lines.append("### Short obstacles it never saw\n\nOn mujoco-physical, seed 0: peak |SMA| [m/s²] / peak travel "
+                     "[m] (**Sim**).\n\n" + _table(["event", "km/h", *[f"`{c}`" for c in ("passive", *ctrls)]], rows)
+                     + "\n")
+    return "\n".join(lines) + "\n"
+
+
 def _render_extra(res: dict) -> str:
-    return _nonlinear_tuning_section(res) + "\n" + _hinf_section(res) + "\n" + _real_car_section(res) + "\n" + _frontier_section(res) + "\n" + _comfort_section(res)
+    return (_nonlinear_tuning_section(res) + "\n" + _hinf_section(res) + "\n" + _real_car_section(res) + "\n"
+            + _frontier_section(res) + "\n" + _comfort_section(res) + "\n" + _rl_section(res))
 
 
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
     flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
-    for k in ("sma_psd", "crossover", "root_loci", "frontier"):
+    for k in ("sma_psd", "crossover", "root_loci", "frontier", "rl_learning_curve"):
         if figs.get(k):
             flist.append(f"- `figures/{figs[k]}` ({k})")
     if figs.get("crossover_hz"):

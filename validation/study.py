@@ -83,7 +83,7 @@ ENGINE_SENSORS: dict[str, SensorNoise] = {RIDE_HEIGHT_ENGINE: RIDE_HEIGHT}
 MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis", realcar.REALISTIC)
 
 OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
-        "skyhook", "groundhook", "lqg", "mpc-preview")
+        "skyhook", "groundhook", "lqg", "mpc-preview", "rl")
 #: Designs whose own filter is already the road-matched one (their design file says so).
 MATCHED_BY_DESIGN = ("lqg", "mpc-preview")
 PRINTED = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "thesis-hinf-switch")
@@ -574,7 +574,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             for s in seeds:
                 for e in ("mujoco-physical-lintire", "mujoco-physical-nosat", "linear-physical-nosat"):
                     decomp_jobs.append((c, e, road, s))
-                if not c.startswith("passive"):
+                # A learned policy has no true-state variant: it sees what it was trained on.
+                if not c.startswith("passive") and resolve(c).kind != "mlp-policy":
                     decomp_jobs.append((f"oracle:{c}", "mujoco-physical", road, s))
                     decomp_jobs.append((f"oracle:{c}", "linear-physical", road, s))
                     # Without the motor limit and with true states: tells a divergence the
@@ -677,11 +678,20 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         for c, q in zip(placed, results["frontier"].pop("queries")):
             c["frontier_heave"] = q["heave_ratio"]
         results["frontier"]["placed"] = placed
+        if "rl" in mode.controllers:
+            # The learned policy's provenance (its learning curve is plotted, not tabled).
+            rl = resolve("rl").design
+            results["rl"] = {"observation": rl["observation"],
+                             "trained": {k: v for k, v in (rl.get("trained") or {}).items() if k != "curve"}}
         if mode.figures:
             results["figures"] = figures.make_all(tmp / "figures", keep, mode, road, speed_mps=SPEED_MPS)
             results["figures"]["frontier"] = figures.frontier_figure(tmp / "figures" / "lq_frontier.png",
                                                                      results["frontier"],
                                                                      results["frontier"]["placed"])
+            curve = (resolve("rl").design.get("trained") or {}).get("curve") if "rl" in mode.controllers else None
+            if curve:
+                results["figures"]["rl_learning_curve"] = figures.learning_curve(
+                    tmp / "figures" / "rl_learning_curve.png", curve)
         results["runtime_s"] = time.time() - t_start
         (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
         (tmp / "report.md").write_text(report.render(results))
