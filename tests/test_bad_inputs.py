@@ -208,6 +208,9 @@ CASES: list[tuple[list[str], str]] = [
     (["sweep", "--spec", "sweeps/good.toml", "--out", "home"], "out"),
     # design
     ([D, "nope", "--out", "d.json"], "design"),
+    ([D, "lqr-ga-mujoco", "--out", "d.json", "--fitness-seeds", "3,3"], "fitness-seeds"),
+    ([D, "lqr-ga-mujoco", "--out", "d.json", "--fitness-seeds", "a"], "fitness-seeds"),
+    ([D, "lqr-ga-mujoco", "--out", "d.json", "--fitness-duration", "0.005"], "duration"),
     ([D, "lqr-ga", "--out", "d.txt"], "out"),
     ([D, "lqr-ga", "--out", "d.json", "--population", "1"], "population"),
     ([D, "lqr-ga", "--out", "d.json", "--population", "100000", "--generations", "1000"], "population × generations"),

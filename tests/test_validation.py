@@ -11,6 +11,7 @@ import pytest
 
 from halfcar_mj.params import named
 from linear_design import hinf, thesis
+from linear_design.controllers import resolve
 from validation import study, thesis_road
 
 
@@ -113,7 +114,9 @@ NRMSE_LIMIT_STIFF = {"thesis-hinf-k1": 0.15}
 
 @pytest.mark.parametrize("controller", study.CONTROLLERS)
 def test_linear_matches_mujoco_at_small_amplitude(controller):
-    c = controller if controller == "passive" else f"oracle:{controller}"
+    # The learned policy has no true-state variant: it runs with its own Kalman filter
+    # (the same noise on both engines; measured NRMSE 1.1 %).
+    c = controller if controller == "passive" or resolve(controller).kind == "mlp-policy" else f"oracle:{controller}"
     lin = study.run_one(c, "linear-physical", "iso:A", 0, 3.0, keep_series=True)
     mj = study.run_one(c, "mujoco-physical-lintire", "iso:A", 0, 3.0, keep_series=True)
     assert lin.summary["ok"] and mj.summary["ok"]
@@ -130,6 +133,9 @@ def test_validate_quick_runs_from_the_command_line(tmp_path, capsys):
     assert main(["validate", "--quick", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
     assert "Mode **quick**" in report and "## 2. Table 7.2" in report
+    # The learned policy beside the designed controllers, with its learning curve.
+    assert "## 14. A learned policy" in report and "| `rl` |" in report
+    assert (out / "figures" / "rl_learning_curve.png").stat().st_size > 0
     assert (out / "figures" / "fig5_5_crossover.png").stat().st_size > 0
 
 

@@ -235,6 +235,22 @@ def _check_ga(kind: str, population: int, generations: int) -> None:
                          f"at most {MAX_GA_EVALUATIONS[kind]:,} evaluations for {kind}")
 
 
+#: The most MuJoCo runs one lqr-ga-mujoco design may take (population × generations × seeds).
+MAX_GA_RUNS = 400_000
+
+
+def _fitness_seeds(text: str) -> tuple[int, ...]:
+    """``--fitness-seeds``: distinct integers in [0, 2**32), 1 to 64 of them."""
+    allowed = "1 to 64 distinct integers in [0, 2**32), comma-separated, e.g. 100,101,102,103"
+    try:
+        seeds = tuple(int(v) for v in str(text).split(","))
+    except ValueError:
+        raise InputError("fitness-seeds", text, allowed) from None
+    if not 1 <= len(seeds) <= 64 or len(set(seeds)) != len(seeds) or not all(0 <= v < 2**32 for v in seeds):
+        raise InputError("fitness-seeds", text, allowed)
+    return seeds
+
+
 def cmd_design(args: argparse.Namespace) -> int:
     kinds = [*DESIGN_METHODS, *HINF_KINDS, "smc", *BASELINES, "lqr-ga-mujoco"]
     if args.kind not in kinds:
@@ -249,12 +265,21 @@ def cmd_design(args: argparse.Namespace) -> int:
         if args.coupling != "physical":
             raise InputError("coupling", args.coupling, "'physical' (the MuJoCo car has no V_x term)")
         _check_ga("lqr-ga-mujoco", args.population, args.generations)
+        seeds = _fitness_seeds(args.fitness_seeds)
+        # A fitness run is a run configuration: its duration is checked as one.
+        experiment.RunConfig(params=prm, road=args.road, duration_s=args.fitness_duration)
+        if args.population * args.generations * len(seeds) > MAX_GA_RUNS:
+            raise InputError("population × generations × fitness seeds",
+                             f"{args.population} × {args.generations} × {len(seeds)}",
+                             f"at most {MAX_GA_RUNS:,} MuJoCo runs")
         atomic.check_output_file(args.out, suffix=".json")
         argv += ["--road", args.road, "--population", str(args.population), "--generations", str(args.generations),
-                 "--seed", str(args.seed)]
+                 "--seed", str(args.seed), "--fitness-seeds", ",".join(map(str, seeds)),
+                 "--fitness-duration", f"{args.fitness_duration:g}"]
         record = nonlinear_tuning.design_record(prm, params_name=args.params, road_spec=args.road,
                                                 population=args.population, generations=args.generations,
-                                                seed=args.seed, command=shlex.join(argv), progress=not args.quiet)
+                                                seed=args.seed, seeds=seeds, duration_s=args.fitness_duration,
+                                                command=shlex.join(argv), progress=not args.quiet)
         atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
         print(f"wrote {args.out}: MuJoCo RMS SMA {record['rms_sma_mujoco']:.4f} m/s^2 ({record['wall_s']:.0f} s)")
         return 0
@@ -382,6 +407,10 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--generations", type=int, default=500, help="GA generations (thesis: 500)")
     dp.add_argument("--seed", type=int, default=0, help="GA seed")
     dp.add_argument("--max-iter", type=int, default=2000, help="trust-constr iterations (thesis: 2000)")
+    dp.add_argument("--fitness-seeds", default="0,1",
+                    help="lqr-ga-mujoco: road and noise seeds of the fitness runs, comma-separated (default 0,1)")
+    dp.add_argument("--fitness-duration", type=float, default=10.0,
+                    help="lqr-ga-mujoco: length of each fitness run [s] (default 10)")
     dp.add_argument("--quiet", action="store_true", help="no progress bar")
     dp.set_defaults(func=cmd_design)
 

@@ -145,7 +145,8 @@ def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tu
 
 
 def design_record(params: VehicleParams, *, params_name: str, road_spec: str, population: int, generations: int,
-                  seed: int, command: str, progress: bool = True) -> dict:
+                  seed: int, command: str, seeds: tuple[int, ...] = (0, 1), duration_s: float = 10.0,
+                  progress: bool = True) -> dict:
     """``halfcar-mj design lqr-ga-mujoco``: tune on MuJoCo from ``lqr-ga``'s weights; the design record.
 
     Raises
@@ -155,7 +156,8 @@ def design_record(params: VehicleParams, *, params_name: str, road_spec: str, po
     """
     start = load_design(DESIGNS_DIR / "lqr-ga.json")
     r = tune_on_mujoco(params, road_spec=road_spec, population=population, generations=generations, seed=seed,
-                       initial_log_q=np.asarray(start["log10_Q"]), progress=progress)
+                       seeds=tuple(seeds), duration_s=duration_s, initial_log_q=np.asarray(start["log10_Q"]),
+                       progress=progress)
     if r["fitness"] >= 1e3:
         raise InputError("design", "lqr-ga-mujoco", "a weighting whose MuJoCo runs meet the limits (none found)")
     lim = THESIS_LIMITS
