@@ -13,12 +13,18 @@ from validation.nonlinear_tuning import MujocoFitness, tune_on_mujoco
 def test_committed_mujoco_tuned_design_meets_its_limits_on_mujoco():
     d = load_design(DESIGNS_DIR / "lqr-ga-mujoco.json")
     s = d["solver"]
-    fit = MujocoFitness(named(d["params"]), road_spec=s["road"], seeds=s["seeds"], duration_s=s["duration_s"])
+    margin = s.get("travel_margin", 0.0)
+    args = dict(road_spec=s["road"], seeds=s["seeds"], duration_s=s["duration_s"])
+    fit = MujocoFitness(named(d["params"]), travel_margin=margin, **args)
     f, figs = fit(np.asarray(d["log10_Q"])[None])
-    # Deterministic runs: the recorded figure is reproduced, and the limits hold.
+    # Deterministic runs: the recorded figure is reproduced, and the limits hold (the
+    # travel within the margin the GA was given).
     assert f[0] < 1e3
     assert figs[0]["rms_sma"] == pytest.approx(d["rms_sma_mujoco"], rel=1e-9)
-    assert figs[0]["max_travel"] <= 0.05 and figs[0]["max_pitch_rate"] <= 0.2
+    assert figs[0]["max_travel"] <= 0.05 * (1.0 - margin) and figs[0]["max_pitch_rate"] <= 0.2
+    # A margin its runs do not keep is a penalty.
+    tight = MujocoFitness(named(d["params"]), travel_margin=1.0 - figs[0]["max_travel"] / 0.05 + 0.01, **args)
+    assert tight(np.asarray(d["log10_Q"])[None])[0][0] >= 1e3
 
 
 def test_small_budget_mujoco_ga_runs():

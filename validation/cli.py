@@ -25,7 +25,7 @@ import numpy as np
 from halfcar_mj import __version__, atomic, render
 from halfcar_mj import params as params_mod
 from halfcar_mj import road as road_mod
-from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.runio import RUN_FILES
 from halfcar_mj.sensors import SENSOR_SETS
@@ -268,6 +268,7 @@ def cmd_design(args: argparse.Namespace) -> int:
         seeds = _fitness_seeds(args.fitness_seeds)
         # A fitness run is a run configuration: its duration is checked as one.
         experiment.RunConfig(params=prm, road=args.road, duration_s=args.fitness_duration)
+        check_range("travel-margin", args.travel_margin, 0.0, 0.9)
         if args.population * args.generations * len(seeds) > MAX_GA_RUNS:
             raise InputError("population × generations × fitness seeds",
                              f"{args.population} × {args.generations} × {len(seeds)}",
@@ -275,10 +276,11 @@ def cmd_design(args: argparse.Namespace) -> int:
         atomic.check_output_file(args.out, suffix=".json")
         argv += ["--road", args.road, "--population", str(args.population), "--generations", str(args.generations),
                  "--seed", str(args.seed), "--fitness-seeds", ",".join(map(str, seeds)),
-                 "--fitness-duration", f"{args.fitness_duration:g}"]
+                 "--fitness-duration", f"{args.fitness_duration:g}", "--travel-margin", f"{args.travel_margin:g}"]
         record = nonlinear_tuning.design_record(prm, params_name=args.params, road_spec=args.road,
                                                 population=args.population, generations=args.generations,
                                                 seed=args.seed, seeds=seeds, duration_s=args.fitness_duration,
+                                                travel_margin=args.travel_margin,
                                                 command=shlex.join(argv), progress=not args.quiet)
         atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
         print(f"wrote {args.out}: MuJoCo RMS SMA {record['rms_sma_mujoco']:.4f} m/s^2 ({record['wall_s']:.0f} s)")
@@ -411,6 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lqr-ga-mujoco: road and noise seeds of the fitness runs, comma-separated (default 0,1)")
     dp.add_argument("--fitness-duration", type=float, default=10.0,
                     help="lqr-ga-mujoco: length of each fitness run [s] (default 10)")
+    dp.add_argument("--travel-margin", type=float, default=0.0,
+                    help="lqr-ga-mujoco: the fitness runs' peak travel within (1 - margin) x 0.05 m (default 0)")
     dp.add_argument("--quiet", action="store_true", help="no progress bar")
     dp.set_defaults(func=cmd_design)
 

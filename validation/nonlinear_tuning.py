@@ -38,8 +38,11 @@ class MujocoFitness:
     """Fitness of a population of log10(q) on MuJoCo batches (lower is better)."""
 
     def __init__(self, params: VehicleParams, *, road_spec: str, seeds: list[int], duration_s: float,
-                 speed_kmh: float = SPEED_KMH, client: Any = None) -> None:
+                 speed_kmh: float = SPEED_KMH, client: Any = None, travel_margin: float = 0.0) -> None:
         self.params = params
+        #: The fitness runs' peak travel must stay within (1 − margin) × the limit: a peak
+        #: over a few random roads understates the peak over others (the issue-16 note).
+        self.travel_limit = THESIS_LIMITS.travel_m * (1.0 - travel_margin)
         #: A Dask client: the population's batch is split over its workers (one chunk each).
         self.client = client
         self.seeds = list(seeds)
@@ -73,7 +76,7 @@ class MujocoFitness:
                 rms = float(np.mean([m.rms_sma for m in ms]))
                 travel = max(m.max_travel for m in ms)
                 pitch = max(m.max_pitch_rate for m in ms)
-                viol = max(travel / lim.travel_m - 1, 0) + max(pitch / lim.pitch_rate_rad_s - 1, 0)
+                viol = max(travel / self.travel_limit - 1, 0) + max(pitch / lim.pitch_rate_rad_s - 1, 0)
                 fit[i] = rms if viol == 0 else 1e3 + viol
                 summaries[i] = {"rms_sma": rms, "max_travel": travel, "max_pitch_rate": pitch,
                                 "saturated_fraction": float(np.mean([m.saturated_fraction for m in ms])),
@@ -100,7 +103,7 @@ def batch_metrics(configs: list[RunConfig], specs: list[ControllerSpec]) -> list
 
 def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tuple[int, ...] = (0, 1),
                    duration_s: float = 10.0, population: int = 32, generations: int = 20, seed: int = 0,
-                   initial_log_q: np.ndarray | None = None, progress: bool = True) -> dict:
+                   initial_log_q: np.ndarray | None = None, progress: bool = True, travel_margin: float = 0.0) -> dict:
     """Run the GA on MuJoCo fitness; returns the best individual and its figures.
 
     ``initial_log_q`` (e.g. the linear-tuned design's) is put into the random initial
@@ -108,7 +111,8 @@ def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tu
     """
     import pygad
 
-    fitness = MujocoFitness(params, road_spec=road_spec, seeds=list(seeds), duration_s=duration_s)
+    fitness = MujocoFitness(params, road_spec=road_spec, seeds=list(seeds), duration_s=duration_s,
+                            travel_margin=travel_margin)
     lo, hi = tuning.LOG_Q_BOUNDS
     history: list[float] = []
     bar = tqdm(total=generations, desc="GA on MuJoCo", disable=not progress, leave=False)
@@ -141,12 +145,13 @@ def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tu
     return {"log_q": sol, "K": K, "fitness": float(fit[0]), "figures": summ[0], "history": history,
             "evaluations": fitness.evaluations, "wall_s": time.perf_counter() - t0,
             "settings": {"population": population, "generations": generations, "seed": seed, "seeds": list(seeds),
-                         "duration_s": duration_s, "road": road_spec, "library": f"pygad {pygad.__version__}"}}
+                         "duration_s": duration_s, "travel_margin": travel_margin, "road": road_spec,
+                         "library": f"pygad {pygad.__version__}"}}
 
 
 def design_record(params: VehicleParams, *, params_name: str, road_spec: str, population: int, generations: int,
                   seed: int, command: str, seeds: tuple[int, ...] = (0, 1), duration_s: float = 10.0,
-                  progress: bool = True) -> dict:
+                  travel_margin: float = 0.0, progress: bool = True) -> dict:
     """``halfcar-mj design lqr-ga-mujoco``: tune on MuJoCo from ``lqr-ga``'s weights; the design record.
 
     Raises
@@ -157,7 +162,7 @@ def design_record(params: VehicleParams, *, params_name: str, road_spec: str, po
     start = load_design(DESIGNS_DIR / "lqr-ga.json")
     r = tune_on_mujoco(params, road_spec=road_spec, population=population, generations=generations, seed=seed,
                        seeds=tuple(seeds), duration_s=duration_s, initial_log_q=np.asarray(start["log10_Q"]),
-                       progress=progress)
+                       progress=progress, travel_margin=travel_margin)
     if r["fitness"] >= 1e3:
         raise InputError("design", "lqr-ga-mujoco", "a weighting whose MuJoCo runs meet the limits (none found)")
     lim = THESIS_LIMITS
