@@ -26,11 +26,11 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.errors import InputError, SimulationError
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
+from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, run_ticks
 from halfcar_mj.model import HalfCar
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.protocol import applied_force
-from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, quantise
+from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise
 from halfcar_mj.sim import Logged, initial_state, logged_from_rows, y_true_rows
 from halfcar_mj.tire import RoadInput
 
@@ -288,7 +288,7 @@ def run_batch(
     return BatchResult(series=series, y_meas=y_meas, steps=n_steps)
 
 
-class BatchStepper:
+class BatchStepper(Stepped):
     """B MuJoCo runs advanced one tick per call: the batch of :func:`run_batch` turned inside out.
 
     The caller chooses each tick's B commands (a vectorised reinforcement-learning
@@ -333,25 +333,9 @@ class BatchStepper:
         self.plant = _BatchPlant(car, state=pr.state, sens_now=pr.sens_now, z_road=pr.z_road, z_feed=pr.z_feed,
                                  n=self.n, n_sub=pr.n_sub, pool=self.pool, datas=self.datas, period=pr.control_dt,
                                  sensors=pr.real, sensor_rngs=pr.sensor_rngs)
+        self.readings = TickReadings(pr.stream, self.n, self.period)
         self.k = 0
         self._sample()
-
-    def _sample(self) -> None:
-        k = self.k
-        if k % BLOCK_TICKS == 0:  # the noise of a block, drawn when it starts (as run_ticks)
-            self.eps = self.pr.stream.draw(min(BLOCK_TICKS, self.n - k))
-        x, y_true = self.plant.sample()
-        e = self.eps[:, k % BLOCK_TICKS]
-        lsb = self.pr.stream.lsb
-        y = y_true + e if lsb is None else quantise(y_true + e, lsb)
-        if not np.isfinite(y).all():
-            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
-        self.x, self.y_meas = x, y
-
-    @property
-    def t(self) -> float:
-        """Time of the current tick [s]."""
-        return self.k * self.period
 
     def step(self, u_cmd: np.ndarray) -> Logged:
         """Apply B total force commands [N] from the current tick on and advance one tick.

@@ -36,7 +36,7 @@ from halfcar_mj.errors import SimulationError
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import SensorNoise, quantise
 
-__all__ = ["Plant", "NoiseStream", "Block", "run_ticks", "BLOCK_TICKS"]
+__all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS"]
 
 #: Ticks per block of a run (10 s at 10 ms): the unit in which noise is drawn and
 #: logged data is handed on.
@@ -84,6 +84,61 @@ class NoiseStream:
             return self.std * self.rngs[0].standard_normal((int(n), m))
         return np.stack([self.std * r.standard_normal((int(n), m)) for r in self.rngs])
 
+
+
+class TickReadings:
+    """The noisy readings of a run's ticks one at a time, as :func:`run_ticks` makes them.
+
+    For code that advances a plant one tick per call (:class:`halfcar_mj.sim.Stepper`,
+    :class:`halfcar_mj.batch.BatchStepper`): the noise of a block is drawn when its
+    first tick is read, then added and quantised, so the readings are the loop's.
+
+    Parameters
+    ----------
+    noise : NoiseStream
+    n : int
+        Ticks of the run.
+    period_s : float
+        [s], for the message of a non-finite reading.
+    """
+
+    def __init__(self, noise: NoiseStream, n: int, period_s: float) -> None:
+        self.noise, self.n, self.period = noise, int(n), period_s
+        self.eps: np.ndarray | None = None
+
+    def at(self, k: int, y_true: np.ndarray) -> np.ndarray:
+        """The reading of tick k (ticks read in order) from its true values (3,) or (B, 3)."""
+        if k % BLOCK_TICKS == 0:
+            self.eps = self.noise.draw(min(BLOCK_TICKS, self.n - k))
+        j = k % BLOCK_TICKS
+        e = self.eps[:, j] if self.noise.batched else self.eps[j]
+        lsb = self.noise.lsb
+        y = y_true + e if lsb is None else quantise(y_true + e, lsb)
+        if not np.isfinite(y).all():
+            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
+        return y
+
+
+class Stepped:
+    """Mixin of the plants advanced one tick per call: the current tick's reading.
+
+    Subclasses set ``plant`` (a :class:`Plant`), ``readings`` (:class:`TickReadings`),
+    ``k`` (the current tick) and ``period`` [s], and call :meth:`_sample` at each new tick.
+    """
+
+    plant: Plant
+    readings: TickReadings
+    k: int
+    period: float
+
+    def _sample(self) -> None:
+        x, y_true = self.plant.sample()
+        self.x, self.y_meas = x, self.readings.at(self.k, y_true)
+
+    @property
+    def t(self) -> float:
+        """Time of the current tick [s]."""
+        return self.k * self.period
 
 @dataclass(frozen=True)
 class Block:

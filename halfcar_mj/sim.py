@@ -36,12 +36,12 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.errors import InputError, SimulationError, check_range
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
+from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, run_ticks
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
-from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, quantise,
+from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise,
                                 vertical_accel_from_specific_force)
 
 __all__ = [
@@ -606,7 +606,7 @@ def integrator_of(m: mujoco.MjModel):
     return mujoco.mj_step  # RK4 evaluates its own stages: redo the step from scratch
 
 
-class Stepper:
+class Stepper(Stepped):
     """One MuJoCo run advanced one controller tick per call: the closed loop turned inside out.
 
     What a reinforcement-learning environment needs: the caller, not a controller
@@ -658,8 +658,7 @@ class Stepper:
         if noise.extended and not imperfections.neutral:
             raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
         sensors = None if imperfections.neutral else _Sensors(imperfections, dt=dt, period=self.period, rng=rng)
-        self.stream = NoiseStream(rng, noise, lsb=imperfections.lsb)
-        self.lsb = imperfections.lsb
+        self.readings = TickReadings(NoiseStream(rng, noise, lsb=imperfections.lsb), self.n, self.period)
         self.trap = WarningTrap()
         self.car, self.d = car, d
         with self.trap:
@@ -668,22 +667,6 @@ class Stepper:
                                 ride_height=noise.extended)
             self.k = 0
             self._sample()
-
-    def _sample(self) -> None:
-        k = self.k
-        if k % BLOCK_TICKS == 0:  # the noise of a block, drawn when it starts (as run_ticks)
-            self.eps = self.stream.draw(min(BLOCK_TICKS, self.n - k))
-        x, y_true = self.plant.sample()
-        e = self.eps[k % BLOCK_TICKS]
-        y = y_true + e if self.lsb is None else quantise(y_true + e, self.lsb)
-        if not np.isfinite(y).all():
-            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
-        self.x, self.y_meas = x, y
-
-    @property
-    def t(self) -> float:
-        """Time of the current tick [s]."""
-        return self.k * self.period
 
     def step(self, u_cmd: float) -> Logged:
         """Apply a total force command [N] from the current tick on and advance one tick.
