@@ -202,3 +202,12 @@ def test_bad_options_are_one_line_errors():
         env.step(np.array([np.nan]))
     with pytest.raises(InputError, match="num_envs"):
         HalfCarSuspensionVectorEnv(0)
+
+
+@pytest.mark.parametrize("engine", ["mujoco", "linear"])
+def test_the_committed_policy_rl_beats_passive_on_both_engines(engine):
+    config = RunConfig(road="iso:B", duration_s=5.0, seed=7, engine=engine)
+    rl, passive = simulate(config, "rl"), simulate(config, "passive")
+    assert rl.controller.source == "designs/rl.json"
+    assert rl.metrics.rms_sma < 0.8 * passive.metrics.rms_sma
+    assert rl.metrics.max_susp_defl_rear < 0.05

@@ -372,8 +372,22 @@ def _nonlinear_tuning_section(res) -> str:
             "`lqr-ga-mujoco`: the same GA (PyGAD, log10 q in [−3, 9], R = 1e-7) with fitness from batches of "
             "MuJoCo runs (contact tires, motor limits, Kalman filter; peaks measured in the runs), started "
             "from a random population that includes `lqr-ga`'s weights (**Sim**). Road "
-            f"{res['roads'][0]}, {res['duration_s']:g} s, {res['seeds']} seeds per engine here (the tuner used "
-            "other, shorter runs: see the design file).\n\n" + _table(head, rows) + "\n")
+            f"{res['roads'][0]}, {res['duration_s']:g} s, {res['seeds']} seeds per engine here" + _tuner_runs(res)
+            + ".\n\n" + _table(head, rows) + "\n")
+
+
+def _tuner_runs(res) -> str:
+    """What the tuner's own fitness runs were (the design file's ``solver``), against the study's."""
+    sv = (res.get("nonlinear_tuning") or {}).get("solver")
+    if not sv:
+        return " (the tuner used other runs: see the design file)"
+    margin = sv.get("travel_margin", 0.0)
+    return (f"; the tuner's fitness runs were other ones: {sv['road']}, {len(sv['seeds'])} seeds "
+            f"({', '.join(map(str, sv['seeds']))}) × {sv['duration_s']:g} s, a {sv['population']} × "
+            f"{sv['generations']} GA ({sv['evaluations_runs']:,} runs)"
+            + (f", their peak travel held to (1 − {margin:g}) × 0.05 m, since a peak over a few random roads "
+               "understates the peak over others" if margin else "")
+            + ". Meeting the limits here is therefore out of sample")
 
 
 def _findings(res) -> str:
@@ -618,7 +632,35 @@ def _summary(res) -> str:
             lines.append("- **Where the linear prediction stops holding:** the first ISO class whose MuJoCo SMA "
                          "departs from the linear engine's by NRMSE > 10 %: " + ", ".join(firsts) + ". Section 7.")
     lines += _summary_tradeoff(res)
+    lines += _summary_rl(res)
     return "\n".join(lines) + "\n"
+
+
+def _summary_rl(res) -> list[str]:
+    """The learned policy in one line: its heave on the trained class, an unseen one, the realistic car."""
+    e, rd = "mujoco-physical", res["roads"][0]
+    rl, pas = _mean(res, "rl", e), _mean(res, "passive", e)
+    if not (rl and pas and res.get("rl")):
+        return []
+    ok, _ = _limits_met_every_run(res, "rl", e, rd)
+    peers = [(c, _mean(res, c, e)) for c in ("lqg", "mpc-preview")]
+    peers = [(c, m / pas) for c, m in peers if m]
+    sw = [x for x in res.get("sweep") or [] if x["controller"] in ("rl", "passive")]
+    worse = []
+    for k in sorted({x["road_class"] for x in sw}):
+        mine = [x.get(f"rms_sma_{e}") for x in sw if x["controller"] == "rl" and x["road_class"] == k]
+        base = [x.get(f"rms_sma_{e}") for x in sw if x["controller"] == "passive" and x["road_class"] == k]
+        if mine and base and None not in mine + base and sum(mine) > sum(base):
+            worse.append(f"{k} ({sum(mine) / sum(base):.2f})")
+    real, real_pas = _mean(res, "rl", REALISTIC), _mean(res, "passive", REALISTIC)
+    trained = ", ".join(res["rl"]["trained"].get("roads", []))
+    return [f"- **A learned policy on the same car and sensors** (PPO on {trained}, Kalman-estimate input): `rl` "
+            f"at {rl / pas:.3f} × passive RMS heave on {e}, `{rd}`"
+            f"{', every limit met in every run' if ok else ', a limit missed'}"
+            + (f"; the designed " + ", ".join(f"`{c}` {r:.3f}" for c, r in peers) if peers else "")
+            + (f"; on the realistic car {real / real_pas:.3f}" if real and real_pas else "")
+            + (f"; worse than passive on the rough classes it never saw: {', '.join(worse)}" if worse else "")
+            + ". Section 14."]
 
 
 def _paired(res, ca: str, ea: str, cb: str, eb: str, key: str = "rms_sma", road: str | None = None):

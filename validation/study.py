@@ -678,6 +678,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         for c, q in zip(placed, results["frontier"].pop("queries")):
             c["frontier_heave"] = q["heave_ratio"]
         results["frontier"]["placed"] = placed
+        if "lqr-ga-mujoco" in mode.controllers:
+            # How the MuJoCo-tuned design was tuned (its fitness runs are not the study's).
+            results["nonlinear_tuning"] = {"solver": resolve("lqr-ga-mujoco").design.get("solver")}
         if "rl" in mode.controllers:
             # The learned policy's provenance (its learning curve is plotted, not tabled).
             rl = resolve("rl").design
