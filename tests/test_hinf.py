@@ -11,7 +11,9 @@ from linear_design.plant import plant
 V = 40 / 3.6
 
 
-@pytest.fixture(scope="module", params=["physical", "thesis"])
+# The thesis coupling's certificates (LMIs of the open-loop unstable plant: ~8 s) are a
+# long check: `pytest -m slow`; the physical plant's run by default.
+@pytest.fixture(scope="module", params=["physical", pytest.param("thesis", marks=pytest.mark.slow)])
 def problem(request, code_params):
     P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
     return hinf.problem_from_plant(P, w_max=0.35)
