@@ -11,9 +11,7 @@ from linear_design.plant import plant
 V = 40 / 3.6
 
 
-# The thesis coupling's certificates (LMIs of the open-loop unstable plant: ~8 s) are a
-# long check: `pytest -m slow`; the physical plant's run by default.
-@pytest.fixture(scope="module", params=["physical", pytest.param("thesis", marks=pytest.mark.slow)])
+@pytest.fixture(scope="module", params=["physical", "thesis"])
 def problem(request, code_params):
     P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
     return hinf.problem_from_plant(P, w_max=0.35)

@@ -29,10 +29,8 @@ def test_batched_riccati_equals_python_control(problem):
     assert np.max(np.abs(Kb - Kc) / np.abs(Kc).max(axis=1, keepdims=True)) < 1e-6
 
 
-# 12 random weightings by default; the 40 of the long check: `pytest -m slow`.
-@pytest.mark.parametrize("n", [12, pytest.param(40, marks=pytest.mark.slow)])
-def test_vectorised_fitness_equals_exact_rms(problem, n):
-    lq = np.random.default_rng(4).uniform(*tuning.LOG_Q_BOUNDS, (n, 8))
+def test_vectorised_fitness_equals_exact_rms(problem):
+    lq = np.random.default_rng(4).uniform(*tuning.LOG_Q_BOUNDS, (40, 8))
     ev = tuning.evaluate(problem, lq)
     g = ev.constraints(problem.limits, "1h")[:, :5].max(axis=1)
     spec = problem.spectrum
