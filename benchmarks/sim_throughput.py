@@ -66,7 +66,7 @@ def measure() -> dict[str, float | None]:
         "passive_steps_per_s": n_steps / t_passive,
         "python_floor_us": floor,
         "python_loop_bound_ratio": floor["bare_tick"] / (floor["bare_tick"] + floor["road_feed"] + floor["kalman_step"]
-                                                         + floor["gain"]),
+                                                         + floor["gain"] + floor["forward_new_force"]),
     }
 
 
@@ -103,9 +103,16 @@ def _python_floor(prepared, n_steps: int) -> dict[str, float]:
         for _ in range(ticks):
             float(K.dot(x))
 
+    stage = int(mujoco.mjtStage.mjSTAGE_VEL)
+
+    def forward() -> None:
+        for _ in range(ticks):
+            mujoco.mj_forwardSkip(m, d, stage, 0)
+
     t_bare, t_fed = _best(bare), _best(fed)
     return {"bare_tick": 1e6 * t_bare / ticks, "road_feed": 1e6 * max(t_fed - t_bare, 0.0) / ticks,
-            "kalman_step": 1e6 * _best(kalman) / ticks, "gain": 1e6 * _best(gain) / ticks}
+            "kalman_step": 1e6 * _best(kalman) / ticks, "gain": 1e6 * _best(gain) / ticks,
+            "forward_new_force": 1e6 * _best(forward) / ticks}
 
 
 def main() -> None:
