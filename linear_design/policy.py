@@ -162,15 +162,17 @@ class PolicyController(EstimatingController):
     name: str = "rl"
     active: bool = True
     events: list[dict[str, Any]] = field(default_factory=list)
-    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+    #: The Kalman (or true) states the policy saw, one per tick; None for a policy that
+    #: sees the readings: it has no estimate, and a run records none.
+    x_hat_log: list[np.ndarray] | None = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
         if self.mlp.n_in != self.observer.size:
             raise InputError("layers", f"{self.mlp.n_in} inputs",
                              f"{self.observer.size} inputs (observation '{self.observer.observation}')")
-        # The estimate is logged only when there is one to log (the Kalman or oracle input).
         self.estimator = self.observer.estimator
-        self._u_applied = 0.0
+        if self.observer.observation == "sensors":
+            self.x_hat_log = None
 
     @property
     def oracle(self) -> bool:
@@ -179,12 +181,13 @@ class PolicyController(EstimatingController):
     def reset(self) -> None:
         self.observer.reset()
         self.events.clear()
-        self.x_hat_log.clear()
+        if self.x_hat_log is not None:
+            self.x_hat_log.clear()
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N]."""
         raw = self.observer.raw(y, x_true)
-        if self.observer.observation != "sensors":
+        if self.x_hat_log is not None:
             self.x_hat_log.append(raw)
         a = float(self.mlp(raw / self.observer.scale)[0])
         u = WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)

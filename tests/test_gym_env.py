@@ -149,6 +149,17 @@ def test_vector_env_is_the_single_env_batched():
             assert np.array_equal(obs, rows_v[k + 1][b]) and r == rew_v[k][b]
 
 
+@pytest.mark.parametrize("observation,n_in", [("sensors", 3), ("true", 8)])
+def test_a_policy_of_every_observation_writes_a_run_on_both_engines(tmp_path, observation, n_in):
+    path = _random_policy(tmp_path / "policy.json", observation=observation, n_in=n_in)
+    for engine in ("mujoco", "linear"):
+        res = simulate(RunConfig(road="iso:B", duration_s=1.0, seed=3, engine=engine), str(path))
+        out = res.write(tmp_path / f"run-{engine}")
+        assert (out / "summary.json").is_file() and (out / "run.mcap").stat().st_size > 0
+        # A policy on the readings has no estimate to log; one on the states logs what it saw.
+        assert (res.x_hat is None) == (observation == "sensors")
+
+
 def test_learned_policy_runs_as_a_controller_on_both_engines(tmp_path):
     path = _random_policy(tmp_path / "policy.json")
     spec = resolve(str(path))
