@@ -222,3 +222,16 @@ def test_the_committed_policy_rl_beats_passive_on_both_engines(engine):
     assert rl.controller.source == "designs/rl.json"
     assert rl.metrics.rms_sma < 0.8 * passive.metrics.rms_sma
     assert rl.metrics.max_susp_defl_rear < 0.05
+
+
+def test_kalman_command_measures_the_filter_a_controller_has(tmp_path, capsys):
+    # A policy on the Kalman estimate is measured on its own filter in the loop; one on
+    # the readings gets a filter run offline on its run, fed the force it applied.
+    from validation.cli import main
+
+    for observation, n_in, where in (("kalman", 8, "in the loop of"), ("sensors", 3, "fed its applied force")):
+        path = _random_policy(tmp_path / f"{observation}.json", observation=observation, n_in=n_in)
+        assert main(["kalman", "--controller", str(path), "--duration", "1"]) == 0
+        assert where in capsys.readouterr().out
+    path = _random_policy(tmp_path / "true.json", observation="true", n_in=8)
+    assert main(["kalman", "--controller", str(path), "--duration", "1"]) == 2

@@ -32,7 +32,7 @@ from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, smc, thesis
 from linear_design.baselines import BASELINES
-from linear_design.controllers import StateFeedback, resolve
+from linear_design.controllers import resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
 from validation import cluster, experiment, nonlinear_tuning, study, sweep
@@ -202,17 +202,26 @@ def cmd_kalman(args: argparse.Namespace) -> int:
     if config.engine == "continuous":
         raise InputError("engine", args.engine, "one of ['linear', 'mujoco']")
     prep = experiment.prepare(config, ctrl)
+    if prep.active and getattr(prep.runtime, "oracle", False):
+        raise InputError("controller", args.controller, "a controller with a Kalman filter (this one sees the true "
+                                                        "states)")
     result = prep.run()
-    if isinstance(prep.runtime, StateFeedback):
+    if result.x_hat is not None:
+        # Every estimating controller (state feedback, sliding mode, switching, MPC, a
+        # policy on the estimate) logs the estimate its own filter made in the loop.
         x_hat = result.x_hat
         model_note = f"in the loop of {ctrl.name} (filter model: coupling {ctrl.coupling})"
     else:
-        # Passive: run the filter on the recorded readings with the passive plant as its model.
+        # Passive, or a controller without a filter: run one on the recorded readings,
+        # with the run's plant and, on the active car, the force the motors delivered.
         est = kalman.KalmanEstimator(kalman.design(
-            plant(config.vehicle, speed_mps=config.speed_mps, coupling=args.coupling, active=False),
+            plant(config.vehicle, speed_mps=config.speed_mps, coupling=args.coupling, active=prep.active),
             dt=config.control_dt_s, noise=config.sensors))
-        x_hat = np.array([est.step(y, 0.0) for y in result.y_meas])
-        model_note = f"offline on the passive run (filter model: passive plant, coupling {args.coupling})"
+        u_prev = np.concatenate([[0.0], result.series.u[:-1]])
+        x_hat = np.array([est.step(y, u) for y, u in zip(result.y_meas, u_prev)])
+        what = "the passive run (filter model: passive plant" if not prep.active else \
+            f"the run of {ctrl.name}, fed its applied force (filter model: active plant"
+        model_note = f"offline on {what}, coupling {args.coupling})"
     rows = kalman.rmse_table(result.series.x, x_hat)
     print(f"Kalman filter RMSE, {args.engine} engine, road {config.road_spec.canonical()}, "
           f"{args.speed:g} km/h, {config.duration_s:g} s, seed {args.seed}; {model_note}")
