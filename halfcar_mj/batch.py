@@ -28,8 +28,8 @@ from mujoco import rollout
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, run_ticks
 from halfcar_mj.model import HalfCar
-from halfcar_mj.runio import RunSeries
 from halfcar_mj.protocol import applied_force
+from halfcar_mj.runio import RunSeries
 from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise
 from halfcar_mj.sim import Logged, initial_state, logged_from_rows, y_true_rows
 from halfcar_mj.tire import RoadInput
@@ -319,10 +319,7 @@ class BatchStepper(Stepped):
 
     def __init__(self, car: HalfCar, roads: list[tuple[np.ndarray, np.ndarray]], *, n_ticks: int, seeds: list[int],
                  noise: SensorNoise = TABLE_3_1, nthread: int = 2) -> None:
-        if not car.active:
-            raise InputError("car", "passive", "a car built with the active rear damper (active=True)")
-        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 1:
-            raise InputError("n_ticks", n_ticks, "an integer >= 1")
+        self._check(car, n_ticks)
         pr = _prepare(car, roads, duration_s=n_ticks * noise.period_s, seeds=seeds, control_dt=None, noise=noise)
         self.car, self.pr = car, pr
         self.B, self.n_ticks, self.n = pr.B, pr.n_ticks, pr.n_ticks + 1

@@ -32,7 +32,7 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from halfcar_mj.errors import SimulationError
+from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import SensorNoise, quantise
 
@@ -85,7 +85,6 @@ class NoiseStream:
         return np.stack([self.std * r.standard_normal((int(n), m)) for r in self.rngs])
 
 
-
 class TickReadings:
     """The noisy readings of a run's ticks one at a time, as :func:`run_ticks` makes them.
 
@@ -131,6 +130,14 @@ class Stepped:
     k: int
     period: float
 
+    @staticmethod
+    def _check(car, n_ticks: int) -> None:
+        """A stepped run needs the active car (the caller commands its motors) and >= 1 tick."""
+        if not car.active:
+            raise InputError("car", "passive", "a car built with the active rear damper (active=True)")
+        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 1:
+            raise InputError("n_ticks", n_ticks, "an integer >= 1")
+
     def _sample(self) -> None:
         x, y_true = self.plant.sample()
         self.x, self.y_meas = x, self.readings.at(self.k, y_true)
@@ -139,6 +146,7 @@ class Stepped:
     def t(self) -> float:
         """Time of the current tick [s]."""
         return self.k * self.period
+
 
 @dataclass(frozen=True)
 class Block:

@@ -422,6 +422,28 @@ class _Plant:
         self.k += 1
 
 
+
+def _steps_per_tick(dt: float, control_dt: float, parameter: str) -> int:
+    """Physics steps per controller period; InputError ``parameter`` if not a whole number."""
+    n_sub = int(round(control_dt / dt))
+    if n_sub < 1 or abs(n_sub * dt - control_dt) > 1e-9:
+        raise InputError(parameter, control_dt, f"a whole multiple of the physics step {dt} s")
+    return n_sub
+
+
+def _sensing(car: HalfCar, noise: SensorNoise, *, period: float,
+             rng: np.random.Generator) -> tuple["_Sensors | None", NoiseStream]:
+    """The run's sensor chain (None: ideal sensors) and its white-noise stream, drawn from ``rng``
+    in that order (the chain spawns its generator first)."""
+    imperfections = SensorImperfections.of(car.params)
+    if noise.extended and not imperfections.neutral:
+        # The imperfect sensor chain (bias, filter, latency, quantisation) is modelled
+        # for Table 3.1's three channels only.
+        raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
+    sensors = None if imperfections.neutral else _Sensors(imperfections, dt=car.model.opt.timestep, period=period,
+                                                          rng=rng)
+    return sensors, NoiseStream(rng, noise, lsb=imperfections.lsb)
+
 def run(
     car: HalfCar,
     controller: Controller,
@@ -475,9 +497,7 @@ def run(
     T = check_range("duration", duration_s, 0.0, 3600.0, low_inclusive=False, unit="s")
     control_dt = noise.period_s if control_dt is None else control_dt
     dt = m.opt.timestep
-    n_sub = int(round(control_dt / dt))
-    if n_sub < 1 or abs(n_sub * dt - control_dt) > 1e-9:
-        raise InputError("control_dt", control_dt, f"a whole multiple of the physics step {dt} s")
+    n_sub = _steps_per_tick(dt, control_dt, "control_dt")
     if bool(controller.active) != bool(car.active):
         raise InputError(
             "controller", type(controller).__name__,
@@ -511,13 +531,7 @@ def run(
             off[0] = (bool(series.tire_force_front[-1] <= 0.0), bool(series.tire_force_rear[-1] <= 0.0))
         out.add(series, y_meas, controller)
 
-    imperfections = SensorImperfections.of(p)
-    if noise.extended and not imperfections.neutral:
-        # The imperfect sensor chain (bias, filter, latency, quantisation) is modelled
-        # for Table 3.1's three channels only.
-        raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
-    sensors = None if imperfections.neutral else _Sensors(imperfections, dt=dt, period=control_dt, rng=rng)
-    stream = NoiseStream(rng, noise, lsb=imperfections.lsb)
+    sensors, stream = _sensing(car, noise, period=control_dt, rng=rng)
     with WarningTrap() as trap:
         if (open_loop_rollout and not controller.active and not coupling == "thesis" and sensors is None
                 and not noise.extended):
@@ -639,26 +653,16 @@ class Stepper(Stepped):
                  noise: SensorNoise = TABLE_3_1) -> None:
         if coupling not in COUPLINGS:
             raise InputError("coupling", coupling, f"one of {list(COUPLINGS)}")
-        if not car.active:
-            raise InputError("car", "passive", "a car built with the active rear damper (active=True)")
-        if isinstance(n_ticks, bool) or not isinstance(n_ticks, (int, np.integer)) or n_ticks < 1:
-            raise InputError("n_ticks", n_ticks, "an integer >= 1")
-        m, p = car.model, car.params
+        self._check(car, n_ticks)
         self.period = noise.period_s
-        dt = m.opt.timestep
-        n_sub = int(round(self.period / dt))
-        if n_sub < 1 or abs(n_sub * dt - self.period) > 1e-9:
-            raise InputError("sensors", self.period, f"a period that is a whole multiple of the physics step {dt} s")
+        n_sub = _steps_per_tick(car.model.opt.timestep, self.period, "sensors period")
         self.n_ticks = int(n_ticks)
         self.n = self.n_ticks + 1
-        self.force_limit = p.motor_force_max
-        d = mujoco.MjData(m)
+        self.force_limit = car.params.motor_force_max
+        d = mujoco.MjData(car.model)
         initial_state(car, d)
-        imperfections = SensorImperfections.of(p)
-        if noise.extended and not imperfections.neutral:
-            raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
-        sensors = None if imperfections.neutral else _Sensors(imperfections, dt=dt, period=self.period, rng=rng)
-        self.readings = TickReadings(NoiseStream(rng, noise, lsb=imperfections.lsb), self.n, self.period)
+        sensors, stream = _sensing(car, noise, period=self.period, rng=rng)
+        self.readings = TickReadings(stream, self.n, self.period)
         self.trap = WarningTrap()
         self.car, self.d = car, d
         with self.trap:
