@@ -18,7 +18,6 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from halfcar_mj import road as road_mod
 from halfcar_mj.batch import BatchStepper
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -27,7 +26,7 @@ from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_gym.env import DEFAULT_ROADS, episode_configs
 from halfcar_gym.reward import ComfortReward
 from linear_design.policy import OBSERVATIONS, Observer
-from validation.experiment import mujoco_car
+from validation.experiment import mujoco_car, road_profile
 
 __all__ = ["HalfCarSuspensionVectorEnv"]
 
@@ -94,9 +93,7 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
         for _ in range(self.num_envs):
             c = self.configs[int(self.np_random.integers(len(self.configs)))]
             s = int(self.np_random.integers(2**31))
-            roads.append(road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, c.speed_mps,
-                                                                               c.vehicle.wheelbase),
-                                          c.timing.road_dx_m, s))
+            roads.append(road_profile(c.replace(seed=s)))
             self.episode_roads.append(c.road)
             self.episode_seeds.append(s)
         self.stepper = BatchStepper(self.car, roads, n_ticks=c0.n_ticks, seeds=self.episode_seeds,

@@ -68,6 +68,7 @@ __all__ = [
     "RunResult",
     "PreparedRun",
     "mujoco_car",
+    "road_profile",
     "as_controller",
     "prepare",
     "simulate",
@@ -498,6 +499,14 @@ def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool)
                        options=model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s))
 
 
+def road_profile(config: RunConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The road profile (x, h) [m] of a run: its road spec and seed, long enough for its
+    duration and speed (both axles), on its road grid."""
+    c = config
+    return road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, c.speed_mps, c.vehicle.wheelbase),
+                            c.timing.road_dx_m, c.seed)
+
+
 def mujoco_car(config: RunConfig, *, active: bool = True) -> model.HalfCar:
     """The MuJoCo car of a run configuration, on its own road (as :func:`simulate` builds it).
 
@@ -506,10 +515,7 @@ def mujoco_car(config: RunConfig, *, active: bool = True) -> model.HalfCar:
     """
     if config.engine != "mujoco":
         raise InputError("engine", config.engine, "mujoco (the car is MuJoCo's)")
-    c = config
-    x, h = road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, c.speed_mps, c.vehicle.wheelbase),
-                            c.timing.road_dx_m, c.seed)
-    return _build_car(c, x, h, active=active)
+    return _build_car(config, *road_profile(config), active=active)
 
 
 class PreparedRun:
@@ -528,8 +534,7 @@ class PreparedRun:
             raise InputError("controller", self.spec.name, "a state-feedback gain on the continuous engine")
         prm = c.vehicle
         V = c.speed_mps
-        self.x, self.h = road_mod.profile(c.road_spec, road_mod.required_length(c.duration_s, V, prm.wheelbase),
-                                          c.timing.road_dx_m, c.seed)
+        self.x, self.h = road_profile(c)
         self.runtime = self.spec.build(c.design_vehicle, speed_mps=V, dt=c.control_dt_s, road=c.road_spec,
                                        noise=c.sensors)
         self.active = bool(self.runtime.active)
