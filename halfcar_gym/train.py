@@ -12,7 +12,8 @@ with a random seed per episode and writes into ``--out``:
 * ``learning_curve.png``: mean episode reward against steps and wall time.
 
 A progress bar shows the steps. ``--max-minutes`` stops the training after that much
-wall time (the last policy is exported all the same), so a budget is a budget.
+wall time (the policy is evaluated once more and the best one written all the same), so a
+budget is a budget.
 """
 
 from __future__ import annotations
