@@ -12,7 +12,14 @@
   ``mj_step`` loop on the same compiled model in the same process (best of 3 each).
 * lqr_kf_realtime_factor: the same 20 s run with the committed ``designs/lqr-ga.json``
   controller and its Kalman filter (active car, contact tires);
-  lqr_kf_vs_bare_step_ratio its physics steps per second over the bare loop's.
+  lqr_kf_vs_bare_step_ratio its physics steps per second over the bare loop's. Such a
+  run takes the compiled loop (:mod:`halfcar_mj.compiled`) where Numba is installed.
+* lqr_kf_python_loop_vs_bare_step_ratio: the same run through the Python tick loop
+  (``sim.run(..., compiled_loop=False)``, metrics excluded), for comparison;
+  python_floor_us and python_loop_bound_ratio: the per-tick cost of the parts no loop
+  driven from Python avoids (the bare loop's 10 steps, the road feed, one Kalman step
+  through NumPy, the gain, the forward pass of the new force) and the ratio they bound
+  such a loop to.
 """
 
 from __future__ import annotations
@@ -56,12 +63,18 @@ def measure() -> dict[str, float | None]:
     t_bare = _best(bare)
     t_passive = _best(passive.run)
     t_lqr = _best(lqr_kf.run)
+
+    def python_loop() -> None:
+        sim.run(lqr_kf.car, lqr_kf.runtime, duration_s=DURATION, rng=np.random.default_rng(0), compiled_loop=False)
+
+    t_python = _best(python_loop)
     floor = _python_floor(lqr_kf, n_steps)
     return {
         "passive_realtime_factor": DURATION / t_passive,
         "passive_vs_bare_step_ratio": (n_steps / t_passive) / (n_steps / t_bare),
         "lqr_kf_realtime_factor": DURATION / t_lqr,
         "lqr_kf_vs_bare_step_ratio": (n_steps / t_lqr) / (n_steps / t_bare),
+        "lqr_kf_python_loop_vs_bare_step_ratio": t_bare / t_python,
         "bare_steps_per_s": n_steps / t_bare,
         "passive_steps_per_s": n_steps / t_passive,
         "python_floor_us": floor,

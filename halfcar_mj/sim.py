@@ -35,6 +35,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, run_ticks
 from halfcar_mj.model import CarIndex, HalfCar, road_input
@@ -454,6 +455,7 @@ def run(
     control_dt: float | None = None,
     noise: SensorNoise = TABLE_3_1,
     open_loop_rollout: bool = True,
+    compiled_loop: bool = True,
     sink: RunSink | None = None,
 ) -> SimResult:
     """Run the closed loop for ``duration_s``.
@@ -476,6 +478,11 @@ def run(
     open_loop_rollout : bool, keyword-only
         Run open-loop cases (passive, physical coupling) in ``mujoco.rollout`` calls
         (same numbers, bitwise; a test checks it). False forces the per-step loop.
+    compiled_loop : bool, keyword-only
+        Run a linear state-feedback controller (one that offers ``linear_feedback()``,
+        :class:`halfcar_mj.compiled.LinearFeedback`) with Table 3.1's kind of sensors in
+        the compiled loop of :mod:`halfcar_mj.compiled` (same numbers; ~1.7× faster).
+        False, or without Numba, the Python loop.
     sink : RunSink, keyword-only
         Where the run's blocks go (:class:`halfcar_mj.rundir.RunDirWriter` streams them
         to a run directory); None gathers them in memory for the result.
@@ -546,8 +553,13 @@ def run(
             def on_block(b: Block) -> None:
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)
 
-            run_ticks(plant, controller, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
-                      on_block=on_block)
+            fb = _compiled_feedback(controller, sensors, stream) if compiled_loop else None
+            if fb is not None:
+                _run_compiled(plant, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
+                              on_block=on_block)
+            else:
+                run_ticks(plant, controller, stream, n=n, period_s=control_dt,
+                          force_limit_per_motor=p.motor_force_max, on_block=on_block)
             steps = plant.steps
             trap.check(d, steps)
     liftoff.sort(key=lambda ev: ev["t"])
@@ -556,6 +568,82 @@ def run(
         series, y_meas = out.result()
         return SimResult(series=series, y_meas=y_meas, events=events, steps=steps)
     return SimResult(series=None, y_meas=None, events=events, steps=steps)
+
+
+def _compiled_feedback(controller: Controller, sensors: "_Sensors | None",
+                       stream: NoiseStream) -> "compiled.LinearFeedback | None":
+    """The controller as the compiled loop runs it, or None where that loop does not apply.
+
+    It applies to an active controller that describes itself as u = −K x̂
+    (``linear_feedback()``), with Table 3.1's three readings, no sensor chain and no
+    quantisation (the chain and the ride-height preset run in the Python loop).
+    """
+    get = getattr(controller, "linear_feedback", None)
+    if get is None or not controller.active or sensors is not None or stream.lsb is not None or stream.std.size != 3:
+        return None
+    fb = get()
+    if fb is None or not compiled.available():
+        return None
+    return fb
+
+
+def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback", noise: NoiseStream, *, n: int, period_s: float,
+                  force_limit_per_motor: float, on_block) -> None:
+    """:func:`halfcar_mj.loop.run_ticks` for a linear feedback, one compiled block at a time.
+
+    The same ticks, noise draws, failures and messages as the Python loop; the plant's
+    buffers receive the log and its step count, the controller its estimates.
+    """
+    m, d, ix = plant.m, plant.d, plant.ix
+    index = np.array([ix.hub_f, ix.hub_r, ix.strut_f, ix.strut_r, ix.pitch, ix.heave, ix.acc_hub_r_z, ix.gyro_y,
+                      ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r], dtype=np.int64)
+    env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
+    geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
+    # Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
+    # types (writability included), so every run hands it the same kinds.
+    K = np.array(fb.K, dtype=float, order="C")
+    has_filter = fb.filter is not None
+    Ad, Bd1, C, D1 = ((np.array(a, dtype=float, order="C") for a in fb.filter) if has_filter else
+                      (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
+    x_hat, k_est, u_applied = fb.state()
+    est = np.empty(9)
+    est[:8], est[8] = x_hat, k_est
+    u_out = np.array([u_applied, 0.0])
+    where = np.zeros(1, dtype=np.int64)
+    integ = compiled.integrator_code(m)
+    warn = d.warning.number  # a view of mjData's warning counters
+    no_gains = np.zeros((1, 8, 3))
+    for k0 in range(0, n, BLOCK_TICKS):
+        nb = min(BLOCK_TICKS, n - k0)
+        i0 = k0 * plant.n_sub
+        feed = plant.road.feed(i0, i0 + nb * plant.n_sub)  # as plant._block has it, as an array
+        if k0:
+            plant.z0 = plant.road.at(np.arange(k0, k0 + nb) * plant.n_sub)
+            plant.k0, plant.i0 = k0, i0
+        eps = noise.draw(nb)
+        gains = np.array(fb.gains(int(est[8]) + nb), dtype=float, order="C") if has_filter else no_gains
+        y_log = np.empty(eps.shape)
+        u_log = np.zeros(nb)
+        xh = np.empty((nb, 8))
+        status = compiled.run_block(
+            m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
+            feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
+            K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+            y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, where)
+        if status == compiled.OK:
+            plant.steps = int(where[0])
+            fb.commit(xh, int(est[8]), float(u_out[0]))
+            plant.k = min(k0 + nb, n - 1)
+            on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+            continue
+        if status == compiled.WARNED:
+            plant.steps = int(where[0])
+            plant.trap.check(d, plant.steps, finite=False)  # names the warning
+            raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
+        k = int(where[0])
+        if status == compiled.BAD_READING:
+            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * period_s:.4f} s")
+        raise SimulationError(f"controller returned {float(u_out[1])} at tick {k}, t = {k * period_s:.4f} s")
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,

@@ -537,6 +537,26 @@ class KalmanEstimator:
         s = self._sched
         return np.array(s.K[min(self._k - 1, s.n - 1)])
 
+    def gains_through(self, n: int) -> np.ndarray:
+        """The gains K_0 … K_{g−1} of the numpy backend, shape (g, 8, m), read-only: g >= n,
+        or the sequence is final and its last gain holds from g on (what :meth:`step` uses)."""
+        s = self._sched
+        if n > s.n and not s.final:
+            s.extend(n)
+        return s.K
+
+    @property
+    def matrices(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(Ad (8, 8), Bd1 (8,), C (m, 8), D1 (m,)): what :meth:`step` computes with, read-only."""
+        return self._Ad, self._Bd1, self._C, self._D1
+
+    def set_state(self, x_hat: np.ndarray, k: int) -> None:
+        """Set the estimate and step count, as ``k`` calls of :meth:`step` ending at
+        ``x_hat`` leave them (the compiled loop ran those steps)."""
+        x = np.array(x_hat, dtype=float)
+        x.flags.writeable = False
+        self._x, self._k = x, int(k)
+
     def step(self, y: np.ndarray, u_prev: float = 0.0) -> np.ndarray:
         """Process one reading and return the filtered estimate x̂(k|k).
 

@@ -1,0 +1,131 @@
+"""The closed loop of a linear state-feedback controller, compiled to machine code.
+
+A MuJoCo step of the half car takes ~3.3 µs; calling it from Python adds ~0.3 µs, and
+the Python around a tick (the road feed, reading the sensors, a Kalman step through
+NumPy, the gain, the checks, the log) adds ~25 µs to the tick's ~33 µs of physics:
+such a run steps at ~0.6 × a bare Python ``mj_step`` loop, and no loop driven from
+Python reaches 0.85 (``benchmarks/sim_throughput.py`` measures that bound). So for the
+controllers that are a fixed linear law, u = −K x̂ with x̂ from a Kalman filter with a
+precomputed gain sequence (or the true state), the whole tick runs here, compiled by
+Numba, calling MuJoCo's C functions (``mj_forward``, ``mj_forwardSkip``, the
+integrator, ``mj_step``) through ``ctypes`` on the very ``mjModel``/``mjData`` the
+Python bindings hold. MuJoCo offers no element for a discrete-time estimator with a
+time-varying gain, and no well-kept library compiles a MuJoCo closed loop, hence this
+module.
+
+Numbers: the physics is the same C functions called in the same order on the same
+data, and the filter is written with the same ``dot`` calls in the same order as
+:class:`linear_design.kalman.KalmanEstimator` (Numba's ``np.dot`` calls BLAS, as
+NumPy's does), so a compiled run equals the Python loop's bit for bit where both use
+the same BLAS kernels (they do on the machines we measured; a test checks 1e-12
+everywhere and the bits where they agree).
+
+The kernel runs one block of ticks per call (:data:`halfcar_mj.loop.BLOCK_TICKS`) and
+returns to Python between blocks, where the noise is drawn, the log is handed on and
+the gain sequence extended. It stops at the first MuJoCo warning (its counters are
+read after every call), non-finite reading or non-finite command, and reports where,
+so the caller raises the same one-line error as the Python loop.
+
+Without Numba, or without MuJoCo's shared library beside its bindings, :func:`available`
+is False and runs take the Python loop (same numbers, slower).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from dataclasses import dataclass
+from typing import Callable
+
+import mujoco
+import numpy as np
+
+__all__ = ["LinearFeedback", "available", "run_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
+
+#: Status codes of :func:`run_block`.
+OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
+#: Integrator codes: the step after an up-to-date forward pass (see ``sim.integrator_of``).
+EULER, IMPLICIT, FULL_STEP = 0, 1, 2
+
+
+@dataclass(frozen=True, eq=False)
+class LinearFeedback:
+    """A controller that is u = −K x̂, as the compiled loop runs it.
+
+    Attributes
+    ----------
+    K : ndarray, shape (8,)
+        [N per SI state unit].
+    filter : tuple of ndarray or None
+        (Ad (8, 8), Bd1 (8,), C (m, 8), D1 (m,)) of the Kalman filter, C-contiguous;
+        None: the controller uses the true state (oracle).
+    gains : callable(n) -> ndarray, shape (g, 8, m)
+        The filter's gains K_0 … K_{g−1}, with g >= n or the sequence final (then its
+        last gain holds from g on). None with ``filter`` None.
+    state : callable() -> (x_hat (8,), k, u_applied)
+        The controller's estimate, filter steps taken and last applied force [N].
+    commit : callable(x_hat_rows (nb, 8), k, u_applied) -> None
+        Hands the block's estimates back (they become the controller's log and state).
+    """
+
+    K: np.ndarray
+    filter: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
+    gains: Callable[[int], np.ndarray] | None
+    state: Callable[[], tuple[np.ndarray, int, float]]
+    commit: Callable[[np.ndarray, int, float], None]
+
+
+def shared_library() -> ctypes.CDLL | None:
+    """MuJoCo's shared library beside its bindings (the one they are linked to), or None."""
+    here = os.path.dirname(mujoco.__file__)
+    names = sorted(glob.glob(os.path.join(here, "libmujoco.so*")) + glob.glob(os.path.join(here, "libmujoco*.dylib"))
+                   + glob.glob(os.path.join(here, "mujoco.dll")))
+    for name in names:
+        try:
+            lib = ctypes.CDLL(name)
+        except OSError:
+            continue
+        lib.mj_version.restype = ctypes.c_int
+        if lib.mj_version() == mujoco.mj_version():  # the same build the bindings use
+            return lib
+    return None
+
+
+def _build():
+    """The compiled kernel (:mod:`halfcar_mj.compiled_kernel`), or None without Numba or the library."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return None
+    if shared_library() is None:
+        return None
+    import halfcar_mj.compiled_kernel as compiled_kernel
+
+    return compiled_kernel.block
+
+
+_KERNEL: list = []  # [kernel or None], built on first use
+
+
+def available() -> bool:
+    """True when Numba and MuJoCo's shared library are there (the compiled loop can run)."""
+    if not _KERNEL:
+        _KERNEL.append(_build())
+    return _KERNEL[0] is not None
+
+
+def run_block(*args):
+    """Run one block of ticks in the compiled kernel (arguments: see ``sim._run_compiled``)."""
+    if not available():
+        raise RuntimeError("the compiled loop is not available (no Numba or no MuJoCo shared library)")
+    return _KERNEL[0](*args)
+
+
+def integrator_code(m: mujoco.MjModel) -> int:
+    """The kernel's code of the step after a forward pass (``sim.integrator_of``'s choice)."""
+    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
+        return EULER
+    if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+        return IMPLICIT
+    return FULL_STEP

@@ -1,0 +1,155 @@
+"""The compiled tick loop of :mod:`halfcar_mj.compiled` (imported on first use: it loads Numba).
+
+Kept apart so that the command line does not pay Numba's import, and at module level
+so that Numba caches the machine code (``cache=True``) between processes. MuJoCo's C
+functions are external symbols of that code, registered with LLVM under their own
+names from the shared library the Python bindings are linked to.
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import mujoco
+import numba
+import numpy as np
+from llvmlite import binding
+from numba import types
+
+from halfcar_mj.compiled import shared_library
+
+_LIB = shared_library()
+if _LIB is None:  # compiled.available() checks this before importing the module
+    raise ImportError("MuJoCo's shared library was not found beside its bindings")
+
+# Pointers travel as intp: the addresses of the bindings' structs (`MjModel._address`).
+_p, _i32 = types.intp, types.int32
+_SIGS = {"mj_forward": types.void(_p, _p), "mj_step": types.void(_p, _p), "mj_Euler": types.void(_p, _p),
+         "mj_implicit": types.void(_p, _p), "mj_forwardSkip": types.void(_p, _p, _i32, _i32)}
+for _name in _SIGS:
+    binding.add_symbol(_name, ctypes.cast(getattr(_LIB, _name), ctypes.c_void_p).value)
+forward, step, euler, implicit, forward_skip = (types.ExternalFunction(n, s) for n, s in _SIGS.items())
+SKIP_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+
+
+@numba.njit(cache=True)
+def integrate(code, mp, dp):
+    """The step after an up-to-date forward pass (``compiled.integrator_code``)."""
+    if code == 0:
+        euler(mp, dp)
+    elif code == 1:
+        implicit(mp, dp)
+    else:
+        step(mp, dp)
+
+
+@numba.njit(cache=True)
+def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
+          feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
+          K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+          y_log, u_log, q_rows, v_rows, s_rows, xh_rows, where):
+    """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance`` and the
+    controller's ``tick`` of :func:`halfcar_mj.loop.run_ticks`, in their order.
+
+    Returns :data:`halfcar_mj.compiled.OK` (``where[0]``: the step count after the
+    block), ``WARNED`` (``where[0]``: the step of the warning), ``BAD_READING`` or
+    ``BAD_COMMAND`` (``where[0]``: the tick; ``u_out[1]``: the command). ``est`` (x̂,
+    filter steps) and ``u_out[0]`` (last applied force) carry the controller's state
+    from block to block; the other outputs are the block's rows.
+    """
+    # ix: hub_f, hub_r, strut_f, strut_r, pitch, heave, acc_hub_r_z, gyro_y, acc_cg_z,
+    #     tire_f, tire_r, act_l, act_r; geo: strut0_f, strut0_r, gravity, heave force per rad/s.
+    hub_f, hub_r, strut_f, strut_r, pitch, heave = ix[0], ix[1], ix[2], ix[3], ix[4], ix[5]
+    a_hub, gyro, a_cg, tire_f, tire_r, act_l, act_r = ix[6], ix[7], ix[8], ix[9], ix[10], ix[11], ix[12]
+    s0f, s0r, g, hf = geo[0], geo[1], geo[2], geo[3]
+    w0 = warn.sum()
+    steps = steps0
+    x_hat = est[:8].copy()
+    ek = int(est[8])
+    u_applied = u_out[0]
+    n_gain = gains.shape[0]
+    x = np.empty(8)
+    y = np.empty(3)
+    for j in range(nb):
+        k = k0 + j
+        # sample: the state at t_k with the command held since t_{k-1}
+        i = steps - k0 * n_sub
+        ctrl[tire_f] = feed[i, 0]
+        ctrl[tire_r] = feed[i, 1]
+        if thesis:
+            qfrc[heave] = hf * qvel[pitch]
+        forward(mp, dp)
+        if warn.sum() != w0:
+            where[0] = steps
+            return 1
+        x[0] = z0[j, 0] - qpos[hub_f]
+        x[1] = z0[j, 1] - qpos[hub_r]
+        x[2] = s0f - sens[strut_f]
+        x[3] = s0r - sens[strut_r]
+        x[4] = qvel[hub_f]
+        x[5] = qvel[hub_r]
+        x[6] = qvel[pitch]
+        x[7] = qvel[heave]
+        y[0] = sens[a_hub] - g
+        y[1] = sens[gyro]
+        y[2] = sens[a_cg] - g
+        for c in range(3):
+            y[c] = y[c] + eps[j, c]
+            y_log[j, c] = y[c]
+        if not np.isfinite(y[0] + y[1] + y[2]):
+            where[0] = k
+            return 2
+        # the controller: KalmanEstimator.step, then u = -K x_hat (same dot calls, same order)
+        if has_filter:
+            if ek:
+                xp = Ad.dot(x_hat) + Bd1 * u_applied
+            else:
+                xp = x_hat
+            Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
+            x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
+            ek += 1
+        else:
+            x_hat = x.copy()
+        xh_rows[j] = x_hat
+        u = -np.dot(K, x_hat)
+        u_log[j] = u
+        if not np.isfinite(u):
+            where[0] = k
+            u_out[1] = u
+            return 3
+        u_applied = 2 * min(max(u / 2, -flim), flim)
+        # act: the motors hold the new force from t_k on; the tick's log with it
+        f_half = 0.5 * u_applied
+        if f_half != ctrl[act_l] or f_half != ctrl[act_r]:
+            ctrl[act_l] = f_half
+            ctrl[act_r] = f_half
+            for e in env_cmd:
+                ctrl[e] = 2.0 * f_half
+            forward_skip(mp, dp, SKIP_VEL, 0)
+        q_rows[j] = qpos
+        v_rows[j] = qvel
+        s_rows[j] = sens
+        if k < n - 1:
+            # advance: integrate the step sampled above, then the period's other steps
+            integrate(integ, mp, dp)
+            steps += 1
+            if warn.sum() != w0:
+                where[0] = steps
+                return 1
+            for _ in range(n_sub - 1):
+                i = steps - k0 * n_sub
+                ctrl[tire_f] = feed[i, 0]
+                ctrl[tire_r] = feed[i, 1]
+                if thesis:
+                    qfrc[heave] = hf * qvel[pitch]
+                step(mp, dp)
+                steps += 1
+                if warn.sum() != w0:
+                    where[0] = steps
+                    return 1
+        est[:8] = x_hat
+        est[8] = ek
+        u_out[0] = u_applied
+        where[0] = steps
+    return 0
+

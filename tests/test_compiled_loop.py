@@ -1,0 +1,135 @@
+"""The compiled closed loop (halfcar_mj.compiled) against the Python loop it replaces.
+
+Same runs through both loops (``sim.run(..., compiled_loop=False)`` forces the Python
+one): every logged column, the readings, the estimates and the controller's state
+after the run agree to 1e-12 of each column's scale (bit for bit where Numba's BLAS and
+NumPy's round the filter's products alike, as on the machines measured: the project's
+recorded runs are unchanged). Failures stop both loops with the same message.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from halfcar_mj import compiled, sim
+from halfcar_mj.errors import SimulationError
+from halfcar_mj.sensors import RIDE_HEIGHT
+from halfcar_mj.params import ELEMENTS, named
+from linear_design.controllers import StateFeedback
+from linear_design.kalman import KalmanEstimator
+from validation.experiment import RunConfig, prepare
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="Numba or MuJoCo's shared library missing")
+
+
+def _run(config: RunConfig, controller: str, *, compiled_loop: bool, runtime=None):
+    p = prepare(config, controller)
+    rt = p.runtime if runtime is None else runtime
+    res = sim.run(p.car, rt, duration_s=config.duration_s, coupling=config.coupling,
+                  rng=np.random.default_rng(config.seed), noise=config.sensors, compiled_loop=compiled_loop)
+    return res, rt
+
+
+def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape, what
+    scale = max(float(np.max(np.abs(a))), 1e-300)
+    assert float(np.max(np.abs(a - b))) <= 1e-12 * scale, what
+
+
+def _same_run(ra, rb) -> None:
+    sa, sb = ra.series, rb.series
+    for name in ("t", "z0f", "z0r", "x", "sma", "u_cmd", "u", "tire_force_front", "tire_force_rear"):
+        _close(getattr(sa, name), getattr(sb, name), name)
+    for name in sa.extra:
+        _close(sa.extra[name], sb.extra[name], name)
+    _close(ra.y_meas, rb.y_meas, "y_meas")
+    assert ra.steps == rb.steps
+
+
+_PHYSICAL_ONLY_SENSORS = dataclasses.replace(named("realistic"), **{f: 0.0 for f in ELEMENTS["sensors"]})
+
+CASES = {
+    # 12 s: two blocks of ticks (the noise, the road feed and the gains cross a block)
+    "lqr-ga, contact tire, 12 s": (RunConfig(road="iso:C", duration_s=12.0, seed=3), "lqr-ga"),
+    "thesis coupling": (RunConfig(road="iso:B", duration_s=4.0, coupling="thesis"), "thesis-lqr-ga"),
+    "true states (oracle)": (RunConfig(road="bump:height=0.05,length=0.5", speed_kmh=60, duration_s=3.0),
+                             "oracle:lqr-ga"),
+    "linear tire, H-infinity gain": (RunConfig(road="iso:D", duration_s=4.0, tire="linear", seed=5), "hinf-k2"),
+    # the realistic car's motor lag and force-velocity envelope (its ctrl takes the pair's command)
+    "realistic actuator, ideal sensors": (RunConfig(params=_PHYSICAL_ONLY_SENSORS, road="iso:B", duration_s=4.0),
+                                          "lqr-ga"),
+    "matched filter": (RunConfig(road="iso:C", duration_s=4.0, seed=2), "matched:lqr-gd"),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_compiled_loop_equals_the_python_loop(case):
+    config, controller = CASES[case]
+    (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c) for c in (False, True))
+    _same_run(ra, rb)
+    # the controller is left as the Python loop leaves it: its log, estimate and force
+    assert len(ca.x_hat_log) == len(cb.x_hat_log) == ra.series.x.shape[0]
+    _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
+    assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
+    if ca.estimator is not None:
+        assert ca.estimator.k == cb.estimator.k
+        _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
+        assert not cb.estimator.x_hat.flags.writeable
+
+
+def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
+    calls = []
+    real = compiled.run_block
+
+    def counting(*args):
+        calls.append(1)
+        return real(*args)
+
+    monkeypatch.setattr(compiled, "run_block", counting)
+    _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True)
+    assert calls, "a Kalman LQR run takes the compiled loop"
+    calls.clear()
+    for config, controller in [
+        (RunConfig(road="iso:B", duration_s=0.5), "smc"),  # not a linear law
+        (RunConfig(road="iso:B", duration_s=0.5, params="realistic"), "lqr-ga"),  # the sensor chain
+        (RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
+    ]:
+        _run(config, controller, compiled_loop=True)
+        assert not calls, (config, controller)
+    # a filterpy filter stays in Python
+    p = prepare(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga")
+    est = KalmanEstimator(p.runtime.estimator.design, backend="filterpy")
+    fb_ctrl = StateFeedback(K=p.runtime.K, estimator=est, force_limit_per_motor=2150.0)
+    assert fb_ctrl.linear_feedback() is None
+    _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True, runtime=fb_ctrl)
+    assert not calls
+
+
+def test_without_numba_runs_take_the_python_loop_with_the_same_numbers(monkeypatch):
+    config = RunConfig(road="iso:C", duration_s=2.0, seed=4)
+    ref, _ = _run(config, "lqr-ga", compiled_loop=True)
+    monkeypatch.setattr(compiled, "_KERNEL", [None])
+    assert not compiled.available()
+    res, _ = _run(config, "lqr-ga", compiled_loop=True)
+    _same_run(ref, res)
+
+
+@pytest.mark.parametrize("gear", [1e9, 1e13])
+def test_a_failure_stops_both_loops_with_the_same_message(gear):
+    """Motors geared up until MuJoCo's accelerations blow up (a warning, or a non-finite
+    state): the same step, time and message from both loops."""
+    config = RunConfig(road="iso:C", duration_s=3.0)
+    messages = []
+    for c in (False, True):
+        p = prepare(config, "lqr-ga")
+        m, ix = p.car.model, p.car.index
+        m.actuator_gear[ix.act_l, 0] = m.actuator_gear[ix.act_r, 0] = gear
+        with pytest.raises(SimulationError) as err:
+            sim.run(p.car, p.runtime, duration_s=config.duration_s, rng=np.random.default_rng(0), compiled_loop=c)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
+    assert "at step" in messages[0] or "at tick" in messages[0], messages[0]
