@@ -16,6 +16,17 @@
   it did nothing but raw physics; efficiency = physics_bound_s / wall_s (issue target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
   H∞ LMIs, figures, the report) is the difference.
+* phases_s: wall time of the study's parts, measured by wrapping them in this process
+  (``mujoco_runs`` and ``mujoco_setup``: the MuJoCo runs' loops and their model builds;
+  ``linear_runs``: the linear engines' runs; then the frontier, the H∞ table, the Kalman
+  tables, the figures, ...); ``non_mujoco_s``: the parts that step no MuJoCo model (the
+  linear runs, frontier, LMIs, tables, figures, report);
+* single_thread_steps_per_s: a bare ``mj_step`` loop of the same car on one thread;
+* efficiency_bound: the most any schedule of this study on this machine's cores could
+  reach with its non-MuJoCo parts at their measured cost: the physics needs at least
+  physics_steps / single_thread_steps_per_s core-seconds and the rest non_mujoco_s, so
+  wall >= max(physics_bound_s, (those two) / cores), and efficiency <= physics_bound_s
+  over that.
 """
 
 from __future__ import annotations
@@ -31,7 +42,7 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.timing import PHYSICS_DT_S
-from validation import study
+from validation import experiment, study
 from validation.experiment import RunConfig, prepare
 
 RAW_RUNS, RAW_DURATION = 16, 10.0
@@ -77,16 +88,94 @@ def _raw_rate() -> float:
         return RAW_RUNS * n / (time.perf_counter() - t0)
 
 
+def _single_thread_rate() -> float:
+    car = prepare(RunConfig(road="iso:B", duration_s=RAW_DURATION), "passive").car
+    m, d = car.model, mujoco.MjData(car.model)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    n = int(round(RAW_DURATION / m.opt.timestep))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    return n / (time.perf_counter() - t0)
+
+
+class _Phases:
+    """Wall time of the study's parts: its functions wrapped for the duration of a run."""
+
+    STUDY = ("poles_table", "hinf_table", "estimator_slow_mode", "linearization_check", "kalman_tables",
+             "place_on_frontier")
+    NON_MUJOCO = ("linear_runs", "frontier", "figures", "report") + STUDY
+
+    def __init__(self) -> None:
+        self.t: dict[str, float] = {}
+        self._undo: list = []
+
+    def _wrap(self, owner, name: str, key: str) -> None:
+        fn = getattr(owner, name)
+
+        def timed(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                self.t[key] = self.t.get(key, 0.0) + time.perf_counter() - t0
+
+        setattr(owner, name, timed)
+        self._undo.append((owner, name, fn))
+
+    def __enter__(self) -> "_Phases":
+        for name in self.STUDY:
+            self._wrap(study, name, name)
+        self._wrap(study.frontier, "study", "frontier")
+        self._wrap(study.figures, "make_all", "figures")
+        self._wrap(study.figures, "frontier_figure", "figures")
+        self._wrap(study.report, "render", "report")
+        self._wrap(experiment.PreparedRun, "__init__", "setup")
+        self._wrap(experiment.PreparedRun, "_run", "runs")
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for owner, name, fn in reversed(self._undo):
+            setattr(owner, name, fn)
+
+
 def measure(mode: str) -> dict:
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        res = study.run_study(os.path.join(tmp, "study"), mode)
-        wall = time.perf_counter() - t0
+    with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
+        # Runs split by engine: the linear engines' loops are not MuJoCo work.
+        run0 = experiment.PreparedRun._run
+        split = {"mujoco_runs": 0.0, "linear_runs": 0.0}
+
+        def by_engine(self, sink):
+            t0 = time.perf_counter()
+            try:
+                return run0(self, sink)
+            finally:
+                split["mujoco_runs" if self.config.engine == "mujoco" else "linear_runs"] += time.perf_counter() - t0
+
+        experiment.PreparedRun._run = by_engine
+        try:
+            t0 = time.perf_counter()
+            res = study.run_study(os.path.join(tmp, "study"), mode)
+            wall = time.perf_counter() - t0
+        finally:
+            experiment.PreparedRun._run = run0
+    phases = dict(ph.t)
+    phases.pop("runs", None)
+    phases["mujoco_setup"] = phases.pop("setup", 0.0)  # both engines' setup; MuJoCo's model builds dominate
+    phases.update(split)
+    phases["other"] = wall - sum(phases.values())
     runs, mj, steps = _steps(res)
     rate = _raw_rate()
+    rate1 = _single_thread_rate()
     bound = steps / rate
+    non_mujoco = sum(phases.get(k, 0.0) for k in _Phases.NON_MUJOCO)
+    cores = os.cpu_count() or 1
+    floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall}
+            "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall,
+            "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
+            "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
+            "efficiency_bound": bound / floor}
 
 
 def main() -> None:

@@ -31,11 +31,14 @@ Example::
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
 import os
 import tempfile
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -494,9 +497,43 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
 
 
 # ------------------------------------------------------------------------- runs
+#: Compiled cars kept for reuse (:func:`_build_car`): at most this many, each on a road
+#: of at most :data:`CAR_CACHE_MAX_POINTS` points (a study's 20 s roads have ~4,500).
+CAR_CACHE_SIZE = 64
+CAR_CACHE_MAX_POINTS = 100_000
+_CARS: "OrderedDict[tuple, model.HalfCar]" = OrderedDict()
+_CARS_LOCK = threading.Lock()
+
+
 def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool) -> model.HalfCar:
-    return model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active,
-                       options=model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s))
+    """The compiled car of a run: from the cache when the same car was compiled before.
+
+    A study runs each road under some thirty controllers, and compiling the car (three
+    MuJoCo compilations with its MJCF text, ~40 ms) costs more than many of its runs'
+    loops; a hit costs a copy of the compiled model (~2 ms), the same bytes
+    (``mj_copyModel``), so each run still owns its model. The key is everything
+    :func:`halfcar_mj.model.build` reads: the parameters, the options, the speed, the
+    damper and the road profile's bytes. Long roads are not kept (their memory).
+    """
+    opts = model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s)
+    key = None
+    if x.size <= CAR_CACHE_MAX_POINTS:
+        digest = hashlib.blake2b(np.ascontiguousarray(x).tobytes(), digest_size=16)
+        digest.update(np.ascontiguousarray(h).tobytes())
+        key = (config.vehicle, opts, float(config.speed_mps), bool(active), x.size, digest.digest())
+        with _CARS_LOCK:
+            car = _CARS.get(key)
+            if car is not None:
+                _CARS.move_to_end(key)
+                return dataclasses.replace(car, model=copy.copy(car.model))
+    car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
+    if key is not None:
+        with _CARS_LOCK:
+            _CARS[key] = car
+            while len(_CARS) > CAR_CACHE_SIZE:
+                _CARS.popitem(last=False)
+        return dataclasses.replace(car, model=copy.copy(car.model))
+    return car
 
 
 def road_profile(config: RunConfig) -> tuple[np.ndarray, np.ndarray]:

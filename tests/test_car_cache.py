@@ -1,0 +1,84 @@
+"""Compiled cars reused across runs (validation.experiment._build_car's cache)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from validation import experiment
+from validation.experiment import RunConfig, prepare, simulate
+
+
+@pytest.fixture
+def empty_cache(monkeypatch):
+    monkeypatch.setattr(experiment, "_CARS", type(experiment._CARS)())
+    return experiment._CARS
+
+
+def _model_bytes(m) -> dict[str, bytes]:
+    return {n: np.asarray(getattr(m, n)).tobytes() for n in ("body_mass", "tendon_stiffness", "actuator_gainprm",
+                                                             "actuator_biasprm", "hfield_data", "geom_pos",
+                                                             "hfield_size", "key_qvel", "key_qpos")}
+
+
+def test_the_same_car_is_compiled_once_and_each_run_owns_a_copy(empty_cache, monkeypatch):
+    builds = []
+    real = experiment.model.build
+    monkeypatch.setattr(experiment.model, "build", lambda *a, **k: builds.append(1) or real(*a, **k))
+    config = RunConfig(road="iso:B", duration_s=2.0, seed=1)
+    a, b = prepare(config, "lqr-ga"), prepare(config, "hinf-k1")
+    assert len(builds) == 1 and len(empty_cache) == 1
+    assert a.car.model is not b.car.model  # a copy each: a run may change its own
+    assert _model_bytes(a.car.model) == _model_bytes(b.car.model)
+    assert a.car.xml == b.car.xml
+    # another road, damper or car is another build
+    prepare(RunConfig(road="iso:B", duration_s=2.0, seed=2), "lqr-ga")
+    prepare(config, "passive")
+    prepare(RunConfig(road="iso:B", duration_s=2.0, seed=1, tire="linear"), "lqr-ga")
+    prepare(RunConfig(road="iso:B", duration_s=2.0, seed=1, params="thesis_table"), "lqr-ga")
+    assert len(builds) == 5 and len(empty_cache) == 5
+
+
+def test_a_reused_car_gives_the_freshly_compiled_cars_numbers(empty_cache):
+    config = RunConfig(road="iso:C", duration_s=3.0, seed=4)
+    first = simulate(config, "lqr-ga")  # compiled
+    again = simulate(config, "lqr-ga")  # reused
+    assert len(empty_cache) == 1
+    for name in ("x", "sma", "u", "u_cmd", "tire_force_front", "tire_force_rear"):
+        assert np.array_equal(getattr(first.series, name), getattr(again.series, name)), name
+    assert first.model_xml == again.model_xml
+
+
+def test_changing_one_runs_model_does_not_reach_the_next_run(empty_cache):
+    config = RunConfig(road="iso:C", duration_s=1.0)
+    p = prepare(config, "lqr-ga")
+    p.car.model.actuator_gear[p.car.index.act_l, 0] = 1e9
+    q = prepare(config, "lqr-ga")
+    assert q.car.model.actuator_gear[q.car.index.act_l, 0] == 1.0
+
+
+def test_long_roads_are_not_kept(empty_cache, monkeypatch):
+    monkeypatch.setattr(experiment, "CAR_CACHE_MAX_POINTS", 1000)
+    prepare(RunConfig(road="iso:B", duration_s=2.0), "lqr-ga")  # ~640 points
+    assert len(empty_cache) == 1
+    prepare(RunConfig(road="iso:B", duration_s=20.0), "lqr-ga")  # ~4,500 points
+    assert len(empty_cache) == 1
+
+
+def test_the_cache_keeps_the_most_recent_cars(empty_cache, monkeypatch):
+    monkeypatch.setattr(experiment, "CAR_CACHE_SIZE", 2)
+    builds = []
+    real = experiment.model.build
+    monkeypatch.setattr(experiment.model, "build", lambda *a, **k: builds.append(1) or real(*a, **k))
+
+    def car(seed: int) -> None:
+        prepare(RunConfig(road="iso:B", duration_s=1.0, seed=seed), "lqr-ga")
+
+    for seed in (0, 1, 2):
+        car(seed)
+    assert len(builds) == 3 and len(empty_cache) == 2
+    car(2)  # kept
+    car(1)  # kept
+    assert len(builds) == 3
+    car(0)  # the oldest was dropped
+    assert len(builds) == 4
