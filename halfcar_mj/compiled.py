@@ -26,8 +26,9 @@ the gain sequence extended. It stops at the first MuJoCo warning (its counters a
 read after every call), non-finite reading or non-finite command, and reports where,
 so the caller raises the same one-line error as the Python loop.
 
-Without Numba, or without MuJoCo's shared library beside its bindings, :func:`available`
-is False and runs take the Python loop (same numbers, slower).
+Without Numba (or with ``NUMBA_DISABLE_JIT``), or without MuJoCo's shared library beside
+its bindings, :func:`available` is False and runs take the Python loop (same numbers,
+slower); a kernel that cannot be loaded says why, once, in a ``RuntimeWarning``.
 """
 
 from __future__ import annotations
@@ -35,11 +36,14 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
 import mujoco
 import numpy as np
+
+from halfcar_mj.errors import oneline
 
 __all__ = ["LinearFeedback", "available", "run_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
 
@@ -95,13 +99,17 @@ def shared_library() -> ctypes.CDLL | None:
 def _build():
     """The compiled kernel (:mod:`halfcar_mj.compiled_kernel`), or None without Numba or the library."""
     try:
-        import numba  # noqa: F401
+        import numba
     except ImportError:
         return None
-    if shared_library() is None:
+    if numba.config.DISABLE_JIT or shared_library() is None:  # the kernel only exists compiled
         return None
-    import halfcar_mj.compiled_kernel as compiled_kernel
-
+    try:
+        import halfcar_mj.compiled_kernel as compiled_kernel
+    except Exception as exc:  # noqa: BLE001 - e.g. no writable cache location for Numba
+        warnings.warn(f"halfcar_mj.compiled: the compiled loop is unavailable ({oneline(str(exc))}); "
+                      "runs take the Python loop (same numbers, slower)", RuntimeWarning, stacklevel=2)
+        return None
     return compiled_kernel.block
 
 

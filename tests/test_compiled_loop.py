@@ -133,3 +133,16 @@ def test_a_failure_stops_both_loops_with_the_same_message(gear):
         messages.append(str(err.value))
     assert messages[0] == messages[1]
     assert "at step" in messages[0] or "at tick" in messages[0], messages[0]
+
+
+def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(monkeypatch):
+    import sys
+
+    monkeypatch.setattr(compiled, "_KERNEL", [])
+    monkeypatch.setitem(sys.modules, "halfcar_mj.compiled_kernel", None)  # its import fails
+    with pytest.warns(RuntimeWarning, match="compiled loop is unavailable"):
+        assert not compiled.available()
+    assert not compiled.available()  # decided once
+    config = RunConfig(road="iso:C", duration_s=1.0)
+    res, _ = _run(config, "lqr-ga", compiled_loop=True)
+    assert res.steps == 1000
