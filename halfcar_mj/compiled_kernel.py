@@ -44,24 +44,85 @@ def integrate(code, mp, dp):
 
 
 @numba.njit(cache=True)
+def road_and_coupling(ctrl, qfrc, qvel, feed, i, tire_f, tire_r, heave, pitch, thesis, hf):
+    """Before a physics step: the tires' road feed of step i and, with the thesis coupling,
+    the heave force M_s·V_x·θ̇ from the current pitch rate (``sim._Plant``)."""
+    ctrl[tire_f] = feed[i, 0]
+    ctrl[tire_r] = feed[i, 1]
+    if thesis:
+        qfrc[heave] = hf * qvel[pitch]
+
+
+@numba.njit(cache=True)
+def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub):
+    """The sensor chain's reading of tick k from its true reading ``y`` (3,), in place:
+    ``sensors.SensorChain.start`` at k = 0 and ``tick`` after (scipy's ``sosfilt``
+    direct form II transposed, its operation order; the delay line; the bias walk).
+
+    ci: needs_steps, delay, sections, walks. rows (n_sub, 3): the true readings of the
+    steps since the last tick (the last row is this tick's, written here).
+    """
+    needs_steps, delay, n_sec, walks = ci[0], ci[1], ci[2], ci[3]
+    if k == 0:
+        for c in range(3):
+            for s_ in range(n_sec):
+                zi[c, s_, 0] = zi_unit[s_, 0] * y[c]
+                zi[c, s_, 1] = zi_unit[s_, 1] * y[c]
+            for d in range(delay):
+                line[d, c] = y[c]
+            y[c] = y[c] + bias[c]
+        return
+    n_in = n_sub if needs_steps else 1
+    for c in range(3):
+        rows[n_sub - 1, c] = y[c]
+    for c in range(3):
+        # the filter over this tick's samples, oldest first
+        seq = np.empty(delay + n_in)
+        for d in range(delay):
+            seq[d] = line[d, c]
+        for r in range(n_in):
+            x_n = rows[n_sub - n_in + r, c]
+            for s_ in range(n_sec):
+                y_n = sos[s_, 0] * x_n + zi[c, s_, 0]
+                zi[c, s_, 0] = sos[s_, 1] * x_n - sos[s_, 4] * y_n + zi[c, s_, 1]
+                zi[c, s_, 1] = sos[s_, 2] * x_n - sos[s_, 5] * y_n
+                x_n = y_n
+            seq[delay + r] = x_n
+        # the delay line: the reading `delay` samples back; the line keeps the last `delay`
+        y[c] = seq[delay + n_in - 1 - delay]
+        for d in range(delay):
+            line[d, c] = seq[n_in + d]
+    if walks:
+        for c in range(3):
+            bias[c] = bias[c] + walk[c] * walk_eps[j, c]
+    for c in range(3):
+        y[c] = y[c] + bias[c]
+
+
+@numba.njit(cache=True)
 def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
           feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
-          K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+          active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+          ci, sos, zi_unit, zi, line, bias, walk, walk_eps, rows, lsb,
           y_log, u_log, q_rows, v_rows, s_rows, xh_rows, where):
-    """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance`` and the
-    controller's ``tick`` of :func:`halfcar_mj.loop.run_ticks`, in their order.
+    """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance``, the sensors
+    and the controller's ``tick`` of :func:`halfcar_mj.loop.run_ticks`, in their order.
+
+    ``active`` False: a passive car (no controller, no motors). ``ci[4]``: the run has
+    a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised readings (``lsb``).
 
     Returns :data:`halfcar_mj.compiled.OK` (``where[0]``: the step count after the
     block), ``WARNED`` (``where[0]``: the step of the warning), ``BAD_READING`` or
     ``BAD_COMMAND`` (``where[0]``: the tick; ``u_out[1]``: the command). ``est`` (x̂,
-    filter steps) and ``u_out[0]`` (last applied force) carry the controller's state
-    from block to block; the other outputs are the block's rows.
+    filter steps), ``u_out[0]`` (last applied force) and the chain's arrays carry the
+    run's state from block to block; the other outputs are the block's rows.
     """
     # ix: hub_f, hub_r, strut_f, strut_r, pitch, heave, acc_hub_r_z, gyro_y, acc_cg_z,
     #     tire_f, tire_r, act_l, act_r; geo: strut0_f, strut0_r, gravity, heave force per rad/s.
     hub_f, hub_r, strut_f, strut_r, pitch, heave = ix[0], ix[1], ix[2], ix[3], ix[4], ix[5]
     a_hub, gyro, a_cg, tire_f, tire_r, act_l, act_r = ix[6], ix[7], ix[8], ix[9], ix[10], ix[11], ix[12]
     s0f, s0r, g, hf = geo[0], geo[1], geo[2], geo[3]
+    chain, quantised = ci[4], ci[5]
     w0 = warn.sum()
     steps = steps0
     x_hat = est[:8].copy()
@@ -73,11 +134,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     for j in range(nb):
         k = k0 + j
         # sample: the state at t_k with the command held since t_{k-1}
-        i = steps - k0 * n_sub
-        ctrl[tire_f] = feed[i, 0]
-        ctrl[tire_r] = feed[i, 1]
-        if thesis:
-            qfrc[heave] = hf * qvel[pitch]
+        road_and_coupling(ctrl, qfrc, qvel, feed, steps - k0 * n_sub, tire_f, tire_r, heave, pitch, thesis, hf)
         forward(mp, dp)
         if warn.sum() != w0:
             where[0] = steps
@@ -93,39 +150,44 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         y[0] = sens[a_hub] - g
         y[1] = sens[gyro]
         y[2] = sens[a_cg] - g
+        if chain:
+            chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub)
         for c in range(3):
             y[c] = y[c] + eps[j, c]
+            if quantised and lsb[c] > 0.0:  # sensors.quantise
+                y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
             y_log[j, c] = y[c]
         if not np.isfinite(y[0] + y[1] + y[2]):
             where[0] = k
             return 2
-        # the controller: KalmanEstimator.step, then u = -K x_hat (same dot calls, same order)
-        if has_filter:
-            if ek:
-                xp = Ad.dot(x_hat) + Bd1 * u_applied
+        if active:
+            # the controller: KalmanEstimator.step, then u = -K x_hat (same dot calls, same order)
+            if has_filter:
+                if ek:
+                    xp = Ad.dot(x_hat) + Bd1 * u_applied
+                else:
+                    xp = x_hat
+                Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
+                x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
+                ek += 1
             else:
-                xp = x_hat
-            Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
-            x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
-            ek += 1
-        else:
-            x_hat = x.copy()
-        xh_rows[j] = x_hat
-        u = -np.dot(K, x_hat)
-        u_log[j] = u
-        if not np.isfinite(u):
-            where[0] = k
-            u_out[1] = u
-            return 3
-        u_applied = 2 * min(max(u / 2, -flim), flim)
-        # act: the motors hold the new force from t_k on; the tick's log with it
-        f_half = 0.5 * u_applied
-        if f_half != ctrl[act_l] or f_half != ctrl[act_r]:
-            ctrl[act_l] = f_half
-            ctrl[act_r] = f_half
-            for e in env_cmd:
-                ctrl[e] = 2.0 * f_half
-            forward_skip(mp, dp, SKIP_VEL, 0)
+                x_hat = x.copy()
+            xh_rows[j] = x_hat
+            u = -np.dot(K, x_hat)
+            u_log[j] = u
+            if not np.isfinite(u):
+                where[0] = k
+                u_out[1] = u
+                return 3
+            u_applied = 2 * min(max(u / 2, -flim), flim)
+            # act: the motors hold the new force from t_k on; the tick's log with it
+            f_half = 0.5 * u_applied
+            if f_half != ctrl[act_l] or f_half != ctrl[act_r]:
+                ctrl[act_l] = f_half
+                ctrl[act_r] = f_half
+                for e in env_cmd:
+                    ctrl[e] = 2.0 * f_half
+                forward_skip(mp, dp, SKIP_VEL, 0)
         q_rows[j] = qpos
         v_rows[j] = qvel
         s_rows[j] = sens
@@ -136,20 +198,20 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
             if warn.sum() != w0:
                 where[0] = steps
                 return 1
-            for _ in range(n_sub - 1):
-                i = steps - k0 * n_sub
-                ctrl[tire_f] = feed[i, 0]
-                ctrl[tire_r] = feed[i, 1]
-                if thesis:
-                    qfrc[heave] = hf * qvel[pitch]
+            for r in range(n_sub - 1):
+                road_and_coupling(ctrl, qfrc, qvel, feed, steps - k0 * n_sub, tire_f, tire_r, heave, pitch, thesis,
+                                  hf)
                 step(mp, dp)
                 steps += 1
                 if warn.sum() != w0:
                     where[0] = steps
                     return 1
+                if chain:  # the sensors see the steps between ticks (their true readings)
+                    rows[r, 0] = sens[a_hub] - g
+                    rows[r, 1] = sens[gyro]
+                    rows[r, 2] = sens[a_cg] - g
         est[:8] = x_hat
         est[8] = ek
         u_out[0] = u_applied
         where[0] = steps
     return 0
-

@@ -31,6 +31,8 @@ from halfcar_mj.errors import InputError, check_range
 __all__ = [
     "SensorImperfections",
     "SensorChain",
+    "ChainDesign",
+    "chain_design",
     "quantise",
     "SensorNoise",
     "TABLE_3_1",
@@ -232,6 +234,56 @@ def quantise(y: np.ndarray, lsb: np.ndarray | None) -> np.ndarray:
     return np.where(lsb > 0.0, np.round(y / step) * step, y)
 
 
+@dataclass(frozen=True)
+class ChainDesign:
+    """The constants of a sensor chain (:func:`chain_design`).
+
+    Attributes
+    ----------
+    delay : int
+        Latency in physics steps.
+    sigma0 : ndarray, shape (3,)
+        Turn-on bias standard deviations per channel [m/s², rad/s, m/s²].
+    walk : ndarray, shape (3,)
+        Bias random-walk step per sample (intensity·√period).
+    sos : ndarray, shape (sections, 6), or None
+        The anti-aliasing filter (second-order Butterworth at the physics rate); None: none.
+    zi_unit : ndarray, shape (sections, 2), or None
+        Its steady state for a unit input (``scipy.signal.sosfilt_zi``).
+    """
+
+    delay: int
+    sigma0: np.ndarray
+    walk: np.ndarray
+    sos: np.ndarray | None
+    zi_unit: np.ndarray | None
+
+
+def chain_design(imperfections: SensorImperfections, *, dt: float, period: float) -> ChainDesign:
+    """The filter, delay and bias constants of :class:`SensorChain` for a physics step ``dt``
+    and a sampling ``period`` [s] (also what :mod:`halfcar_mj.compiled` runs the chain with).
+
+    Raises ValueError for a latency that is not whole steps or a cut-off at or above Nyquist.
+    """
+    delay = int(round(imperfections.latency_s / dt))
+    if abs(delay * dt - imperfections.latency_s) > 1e-9:
+        raise ValueError(f"sensor latency {imperfections.latency_s} s is not a whole number of {dt} s steps")
+    sigma0 = np.array([imperfections.acc_bias, imperfections.gyro_bias, imperfections.acc_bias])
+    walk = np.sqrt(period) * np.array([imperfections.acc_bias_walk, imperfections.gyro_bias_walk,
+                                       imperfections.acc_bias_walk])
+    sos = zi_unit = None
+    if imperfections.filter_cutoff_hz > 0.0:
+        from scipy.signal import butter, sosfilt_zi  # heavy; only real sensors need it
+
+        fs = 1.0 / dt
+        if not imperfections.filter_cutoff_hz < 0.5 * fs:
+            raise ValueError(f"sensor filter cut-off {imperfections.filter_cutoff_hz} Hz is not below the "
+                             f"physics rate's Nyquist frequency {0.5 * fs:g} Hz")
+        sos = butter(2, imperfections.filter_cutoff_hz, fs=fs, output="sos")
+        zi_unit = sosfilt_zi(sos)  # (sections, 2): steady state for a unit input
+    return ChainDesign(delay=delay, sigma0=sigma0, walk=walk, sos=sos, zi_unit=zi_unit)
+
+
 class SensorChain:
     """The sensors of one run, or of B runs: filter, latency, bias (white noise and
     quantisation are added by the tick loop, :class:`halfcar_mj.loop.NoiseStream`).
@@ -259,29 +311,18 @@ class SensorChain:
 
     def __init__(self, imperfections: SensorImperfections, *, dt: float, period: float,
                  rngs: np.random.Generator | list[np.random.Generator], y0: np.ndarray) -> None:
-        from scipy.signal import butter, sosfilt, sosfilt_zi  # heavy; only real sensors need it
-
         self.imp = imperfections
         self.batched = isinstance(rngs, (list, tuple))
         self.rngs = list(rngs) if self.batched else [rngs]
         y0 = np.asarray(y0, dtype=float).reshape(len(self.rngs), 3)
-        self.delay = int(round(imperfections.latency_s / dt))
-        if abs(self.delay * dt - imperfections.latency_s) > 1e-9:
-            raise ValueError(f"sensor latency {imperfections.latency_s} s is not a whole number of {dt} s steps")
-        sigma0 = np.array([imperfections.acc_bias, imperfections.gyro_bias, imperfections.acc_bias])
-        self.walk = np.sqrt(period) * np.array([imperfections.acc_bias_walk, imperfections.gyro_bias_walk,
-                                                imperfections.acc_bias_walk])
-        self.bias = np.stack([sigma0 * r.standard_normal(3) for r in self.rngs])
-        self.sos = None
-        if imperfections.filter_cutoff_hz > 0.0:
-            fs = 1.0 / dt
-            if not imperfections.filter_cutoff_hz < 0.5 * fs:
-                raise ValueError(f"sensor filter cut-off {imperfections.filter_cutoff_hz} Hz is not below the "
-                                 f"physics rate's Nyquist frequency {0.5 * fs:g} Hz")
-            self.sos = butter(2, imperfections.filter_cutoff_hz, fs=fs, output="sos")
-            zi = sosfilt_zi(self.sos)  # (sections, 2): steady state for a unit input
+        design = chain_design(imperfections, dt=dt, period=period)
+        self.delay, self.walk, self.sos = design.delay, design.walk, design.sos
+        self.bias = np.stack([design.sigma0 * r.standard_normal(3) for r in self.rngs])
+        if self.sos is not None:
+            from scipy.signal import sosfilt  # heavy; only real sensors need it
+
             # State per run and channel: (sections, B, 2, 3) -> sosfilt over axis 1 of (B, n, 3).
-            self.zi = zi[:, None, :, None] * y0[None, :, None, :]
+            self.zi = design.zi_unit[:, None, :, None] * y0[None, :, None, :]
             self._sosfilt = sosfilt
         # Delay line: the last `delay` filtered samples, oldest first.
         self.line = np.repeat(y0[:, None, :], self.delay, axis=1)

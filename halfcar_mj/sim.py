@@ -42,7 +42,7 @@ from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
-from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise,
+from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, chain_design,
                                 vertical_accel_from_specific_force)
 
 __all__ = [
@@ -479,9 +479,10 @@ def run(
         Run open-loop cases (passive, physical coupling) in ``mujoco.rollout`` calls
         (same numbers, bitwise; a test checks it). False forces the per-step loop.
     compiled_loop : bool, keyword-only
-        Run a linear state-feedback controller (one that offers ``linear_feedback()``,
-        :class:`halfcar_mj.compiled.LinearFeedback`) with Table 3.1's kind of sensors in
-        the compiled loop of :mod:`halfcar_mj.compiled` (same numbers; ~1.7× faster).
+        Run a passive car or a linear state-feedback controller (one that offers
+        ``linear_feedback()``, :class:`halfcar_mj.compiled.LinearFeedback`) with Table
+        3.1's three readings, ideal or through the imperfect sensor chain, in the
+        compiled loop of :mod:`halfcar_mj.compiled` (same numbers; 1.5–6× faster).
         False, or without Numba, the Python loop.
     sink : RunSink, keyword-only
         Where the run's blocks go (:class:`halfcar_mj.rundir.RunDirWriter` streams them
@@ -553,8 +554,8 @@ def run(
             def on_block(b: Block) -> None:
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)
 
-            fb = _compiled_feedback(controller, sensors, stream) if compiled_loop else None
-            if fb is not None:
+            fast, fb = _compiled_plan(controller, stream) if compiled_loop else (False, None)
+            if fast:
                 _run_compiled(plant, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
                               on_block=on_block)
             else:
@@ -570,29 +571,69 @@ def run(
     return SimResult(series=None, y_meas=None, events=events, steps=steps)
 
 
-def _compiled_feedback(controller: Controller, sensors: "_Sensors | None",
-                       stream: NoiseStream) -> "compiled.LinearFeedback | None":
-    """The controller as the compiled loop runs it, or None where that loop does not apply.
+def _compiled_plan(controller: Controller, stream: NoiseStream) -> "tuple[bool, compiled.LinearFeedback | None]":
+    """Whether the compiled loop runs this run, and the controller as it runs it.
 
-    It applies to an active controller that describes itself as u = −K x̂
-    (``linear_feedback()``), with Table 3.1's three readings, no sensor chain and no
-    quantisation (the chain and the ride-height preset run in the Python loop).
+    It runs a passive car, and an active controller that describes itself as u = −K x̂
+    (``linear_feedback()``), with Table 3.1's three readings, ideal or through the
+    sensor chain (the ride-height preset's six run in the Python loop).
     """
-    get = getattr(controller, "linear_feedback", None)
-    if get is None or not controller.active or sensors is not None or stream.lsb is not None or stream.std.size != 3:
-        return None
-    fb = get()
-    if fb is None or not compiled.available():
-        return None
-    return fb
+    if stream.std.size != 3:
+        return False, None
+    fb = None
+    if controller.active:
+        get = getattr(controller, "linear_feedback", None)
+        fb = None if get is None else get()
+        if fb is None:
+            return False, None
+    return compiled.available(), fb
 
 
-def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback", noise: NoiseStream, *, n: int, period_s: float,
-                  force_limit_per_motor: float, on_block) -> None:
-    """:func:`halfcar_mj.loop.run_ticks` for a linear feedback, one compiled block at a time.
+class _ChainState:
+    """The sensor chain of a compiled run as the kernel's arrays (its state carried from
+    block to block), built from :func:`halfcar_mj.sensors.chain_design` and drawn from
+    the run's sensor generator in :class:`~halfcar_mj.sensors.SensorChain`'s order: the
+    turn-on biases first, then one walk step per tick from tick 1 on."""
 
-    The same ticks, noise draws, failures and messages as the Python loop; the plant's
-    buffers receive the log and its step count, the controller its estimates.
+    def __init__(self, sensors: "_Sensors | None", *, n_sub: int, lsb: np.ndarray | None) -> None:
+        self.rows = np.zeros((n_sub, 3))
+        self.lsb = np.zeros(3) if lsb is None else np.array(lsb, dtype=float)
+        self.sensors = sensors
+        if sensors is None:
+            design = None
+            delay, sections, walks = 0, 0, False
+        else:
+            design = chain_design(sensors.imp, dt=sensors.dt, period=sensors.period)
+            delay, walks = design.delay, bool(design.walk.any())
+            sections = 0 if design.sos is None else design.sos.shape[0]
+        self.walks = walks
+        # needs_steps, delay, sections, walks, chain, quantised
+        self.ci = np.array([sensors is not None and sensors.steps is not None, delay, sections, walks,
+                            sensors is not None, lsb is not None], dtype=np.int64)
+        self.sos = np.zeros((1, 6)) if sections == 0 else np.array(design.sos, dtype=float, order="C")
+        self.zi_unit = np.zeros((1, 2)) if sections == 0 else np.array(design.zi_unit, dtype=float, order="C")
+        self.zi = np.zeros((3, max(sections, 1), 2))
+        self.line = np.zeros((max(delay, 1), 3))
+        self.walk = np.zeros(3) if design is None else np.array(design.walk, dtype=float)
+        self.bias = np.zeros(3) if design is None else design.sigma0 * sensors.rng.standard_normal(3)
+
+    def walk_noise(self, k0: int, nb: int) -> np.ndarray:
+        """The standard normal walk steps of ticks k0 … k0 + nb − 1, shape (nb, 3) (tick 0 has none)."""
+        out = np.zeros((nb, 3))
+        if self.walks:
+            first = 1 if k0 == 0 else 0
+            out[first:] = self.sensors.rng.standard_normal((nb - first, 3))
+        return out
+
+
+def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback | None", noise: NoiseStream, *, n: int,
+                  period_s: float, force_limit_per_motor: float, on_block) -> None:
+    """:func:`halfcar_mj.loop.run_ticks` for a linear feedback (or none: a passive car), one
+    compiled block at a time.
+
+    The same ticks, noise draws (the white noise, the sensor chain's biases and walks),
+    failures and messages as the Python loop; the plant's buffers receive the log and
+    its step count, the controller its estimates.
     """
     m, d, ix = plant.m, plant.d, plant.ix
     index = np.array([ix.hub_f, ix.hub_r, ix.strut_f, ix.strut_r, ix.pitch, ix.heave, ix.acc_hub_r_z, ix.gyro_y,
@@ -601,11 +642,13 @@ def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback", noise: NoiseStre
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
     # Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
     # types (writability included), so every run hands it the same kinds.
-    K = np.array(fb.K, dtype=float, order="C")
-    has_filter = fb.filter is not None
+    active = fb is not None
+    K = np.array(fb.K, dtype=float, order="C") if active else np.zeros(8)
+    has_filter = active and fb.filter is not None
     Ad, Bd1, C, D1 = ((np.array(a, dtype=float, order="C") for a in fb.filter) if has_filter else
                       (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
-    x_hat, k_est, u_applied = fb.state()
+    x_hat, k_est, u_applied = fb.state() if active else (np.zeros(8), 0, 0.0)
+    chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
     est = np.empty(9)
     est[:8], est[8] = x_hat, k_est
     u_out = np.array([u_applied, 0.0])
@@ -621,6 +664,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback", noise: NoiseStre
             plant.z0 = plant.road.at(np.arange(k0, k0 + nb) * plant.n_sub)
             plant.k0, plant.i0 = k0, i0
         eps = noise.draw(nb)
+        walk_eps = chain.walk_noise(k0, nb)
         gains = np.array(fb.gains(int(est[8]) + nb), dtype=float, order="C") if has_filter else no_gains
         y_log = np.empty(eps.shape)
         u_log = np.zeros(nb)
@@ -628,11 +672,13 @@ def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback", noise: NoiseStre
         status = compiled.run_block(
             m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
             feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
-            K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
-            y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, where)
+            active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+            chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
+            chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, where)
         if status == compiled.OK:
             plant.steps = int(where[0])
-            fb.commit(xh, int(est[8]), float(u_out[0]))
+            if active:
+                fb.commit(xh, int(est[8]), float(u_out[0]))
             plant.k = min(k0 + nb, n - 1)
             on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
             continue

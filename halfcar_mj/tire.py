@@ -49,6 +49,10 @@ __all__ = ["RoadInput", "cam_drop", "XI_PER_ROAD_STEP"]
 XI_PER_ROAD_STEP = 4
 #: Positions per chunk of the cam maximum (bounds its temporary arrays).
 _CHUNK = 4096
+#: Basic curves kept for reuse (a block's stretch for each wheel, and the one before).
+_CURVES_KEPT = 4
+#: Largest basic curve kept [grid points]: a block of 10 s at 200 m/s on a 5 cm road grid.
+_CURVE_MAX_POINTS = 170_000
 
 
 def cam_drop(params: VehicleParams, xi: np.ndarray) -> np.ndarray:
@@ -87,6 +91,7 @@ class RoadInput:
             self.drop = cam_drop(params, self.xi)
             self.half_sep = 0.5 * params.tire_cam_separation
             self.grid_step = road_step / XI_PER_ROAD_STEP
+        self._curves: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first index, grid, w), newest first
 
     @property
     def reach(self) -> float:
@@ -115,14 +120,33 @@ class RoadInput:
         if self.point:
             return self.surface(x)
         x = np.asarray(x, dtype=float)
-        g = self.grid_step
-        lo = float(np.min(x)) - self.half_sep
-        hi = float(np.max(x)) + self.half_sep
-        j0 = math.floor((lo - self.x_lo) / g) - 1
-        j1 = math.ceil((hi - self.x_lo) / g) + 1
-        grid = self.x_lo + g * np.arange(j0, j1 + 1)
-        w = self.cam(grid)
+        grid, w = self._basic_curve(*self._span(float(np.min(x)), float(np.max(x))))
         return 0.5 * (np.interp(x - self.half_sep, grid, w) + np.interp(x + self.half_sep, grid, w))
+
+    def _span(self, x_min: float, x_max: float) -> tuple[int, int]:
+        """The basic curve's grid indices that wheel centres in [x_min, x_max] need."""
+        g = self.grid_step
+        j0 = math.floor((x_min - self.half_sep - self.x_lo) / g) - 1
+        j1 = math.ceil((x_max + self.half_sep - self.x_lo) / g) + 1
+        return j0, j1
+
+    def _basic_curve(self, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
+        """The grid points j0 … j1 and w there, from the last curves computed when they cover it.
+
+        A block of a run asks for the same stretch of road several times (the feed's
+        midpoints and the two ends of each step, the ticks' heights) and for both wheels;
+        the value at grid point j depends on j alone (the grid is anchored at the road's
+        start, the maximum is taken point by point), so a slice of a wider curve is the
+        curve itself, bit for bit, and np.interp between the same two points is too.
+        """
+        for c0, grid, w in self._curves:
+            if c0 <= j0 and j1 - c0 < grid.size:
+                return grid[j0 - c0: j1 - c0 + 1], w[j0 - c0: j1 - c0 + 1]
+        grid = self.x_lo + self.grid_step * np.arange(j0, j1 + 1)
+        w = self.cam(grid)
+        if grid.size <= _CURVE_MAX_POINTS:  # a block's stretch; not a whole long road
+            self._curves = ([(j0, grid, w)] + self._curves)[:_CURVES_KEPT]
+        return grid, w
 
     def feed(self, x_mid: np.ndarray, step: float, dt: float) -> np.ndarray:
         """The tire actuator's control over physics steps whose midpoints are at x_mid [m].
@@ -131,9 +155,12 @@ class RoadInput:
         height at the midpoint plus, with tire damping, (c_t/k_t) times the road's mean
         rate over the step, (w(x_mid + step/2) − w(x_mid − step/2)) / dt.
         """
+        half = 0.5 * step
+        if not self.point and self.damping != 0.0:  # one basic curve for the three heights below
+            x = np.asarray(x_mid, dtype=float)
+            self._basic_curve(*self._span(float(np.min(x)) - half, float(np.max(x)) + half))
         mid = self.height(x_mid)
         if self.damping == 0.0:
             return mid
-        half = 0.5 * step
         rate = (self.height(x_mid + half) - self.height(x_mid - half)) / dt
         return mid + self.damping * rate

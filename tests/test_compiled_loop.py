@@ -63,6 +63,21 @@ CASES = {
     "realistic actuator, ideal sensors": (RunConfig(params=_PHYSICAL_ONLY_SENSORS, road="iso:B", duration_s=4.0),
                                           "lqr-ga"),
     "matched filter": (RunConfig(road="iso:C", duration_s=4.0, seed=2), "matched:lqr-gd"),
+    # the imperfect sensor chain: biases and their walk, 40 Hz filter, 1 ms latency, quantisation
+    "realistic car, 12 s": (RunConfig(params="realistic", road="iso:B", duration_s=12.0, seed=1), "lqr-ga"),
+    "realistic car, passive": (RunConfig(params="realistic", road="iso:C", duration_s=3.0), "passive"),
+    "thesis coupling, passive": (RunConfig(road="iso:B", duration_s=3.0, coupling="thesis"), "passive"),
+    # a latency longer than a controller period (15 steps > 10 per tick), no filter
+    "long latency": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_latency=0.015),
+                               road="iso:C", duration_s=3.0), "hinf-k1"),
+    # filter and bias walk without latency or quantisation
+    "filter and walk": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_filter_cutoff=23.0,
+                                                             sensor_acc_bias_walk=0.01, sensor_gyro_bias=0.01),
+                                  road="iso:C", duration_s=3.0, seed=6), "lqr-gd"),
+    # the bias alone (no step samples needed) and quantisation
+    "bias and quantisation": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_acc_bias=0.02,
+                                                                   sensor_acc_lsb=0.01, sensor_gyro_lsb=1e-4),
+                                        road="iso:C", duration_s=3.0, seed=7), "lqr-ga"),
 }
 
 
@@ -72,6 +87,8 @@ def test_compiled_loop_equals_the_python_loop(case):
     (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c) for c in (False, True))
     _same_run(ra, rb)
     # the controller is left as the Python loop leaves it: its log, estimate and force
+    if not ca.active:
+        return
     assert len(ca.x_hat_log) == len(cb.x_hat_log) == ra.series.x.shape[0]
     _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
     assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
@@ -93,10 +110,13 @@ def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True)
     assert calls, "a Kalman LQR run takes the compiled loop"
     calls.clear()
+    _run(RunConfig(road="iso:B", duration_s=0.5, params="realistic"), "lqr-ga", compiled_loop=True)
+    assert calls, "so does one through the sensor chain"
+    calls.clear()
     for config, controller in [
         (RunConfig(road="iso:B", duration_s=0.5), "smc"),  # not a linear law
-        (RunConfig(road="iso:B", duration_s=0.5, params="realistic"), "lqr-ga"),  # the sensor chain
         (RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
+        (RunConfig(road="iso:B", duration_s=0.5), "passive"),  # open loop: mujoco.rollout
     ]:
         _run(config, controller, compiled_loop=True)
         assert not calls, (config, controller)

@@ -234,6 +234,24 @@ def test_envelope_equals_point_tire_for_long_wavelengths(wavelength):
     assert b == pytest.approx(a, rel=0.005)
 
 
+def test_envelope_reuses_its_basic_curve_with_the_same_numbers():
+    """Heights and feeds from a tire that reuses its curves equal a fresh tire's, bit for bit,
+    for overlapping stretches asked in any order (the block feed's pattern and others)."""
+    p = dataclasses.replace(_envelope(named("thesis_code")), tire_damping=150.0)
+    x, h = road.profile("iso:C", 60.0, 0.05, 3)
+
+    def tire():
+        return RoadInput(p, lambda q: np.interp(q, x, h), x_range=(0.0, float(x[-1])), road_step=0.05)
+
+    reused = tire()
+    stretches = [(10.0, 21.1), (21.1, 32.2), (12.0, 15.0), (20.0, 25.0), (5.0, 40.0), (30.0, 31.0)]
+    for a, b in stretches:
+        xs = np.linspace(a, b, 1234)
+        assert np.array_equal(reused.height(xs), tire().height(xs)), (a, b)
+        assert np.array_equal(reused.feed(xs, 0.0111, 0.001), tire().feed(xs, 0.0111, 0.001)), (a, b)
+    assert len(reused._curves) <= 4
+
+
 def test_envelope_on_a_cleat_matches_the_basic_curve():
     """The tandem cam's effective height over a rectangular cleat, against its closed form.
 
