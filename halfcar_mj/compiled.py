@@ -1,4 +1,4 @@
-"""The closed loop of a linear state-feedback controller, compiled to machine code.
+"""The closed loop of a linear state-feedback controller (or none), compiled to machine code.
 
 A MuJoCo step of the half car takes ~3.3 µs; calling it from Python adds ~0.3 µs, and
 the Python around a tick (the road feed, reading the sensors, a Kalman step through
@@ -6,19 +6,25 @@ NumPy, the gain, the checks, the log) adds ~25 µs to the tick's ~33 µs of phys
 such a run steps at ~0.6 × a bare Python ``mj_step`` loop, and no loop driven from
 Python reaches 0.85 (``benchmarks/sim_throughput.py`` measures that bound). So for the
 controllers that are a fixed linear law, u = −K x̂ with x̂ from a Kalman filter with a
-precomputed gain sequence (or the true state), the whole tick runs here, compiled by
-Numba, calling MuJoCo's C functions (``mj_forward``, ``mj_forwardSkip``, the
-integrator, ``mj_step``) through ``ctypes`` on the very ``mjModel``/``mjData`` the
-Python bindings hold. MuJoCo offers no element for a discrete-time estimator with a
-time-varying gain, and no well-kept library compiles a MuJoCo closed loop, hence this
-module.
+precomputed gain sequence (or the true state), and for the passive car, the whole tick
+runs here, compiled by Numba, calling MuJoCo's C functions (``mj_forward``,
+``mj_forwardSkip``, the integrator, ``mj_step``) on the very ``mjModel``/``mjData``
+the Python bindings hold (their addresses, resolved in MuJoCo's shared library through
+``ctypes``). The sensors run here too: Table 3.1's white noise (drawn in Python, by
+block) and the realistic car's imperfect chain (turn-on bias and its walk, the
+anti-aliasing filter, the latency, quantisation), from the constants of
+:func:`halfcar_mj.sensors.chain_design`. MuJoCo offers no element for a discrete-time
+estimator with a time-varying gain or for a sampled sensor, and no well-kept library
+compiles a MuJoCo closed loop, hence this module. Other control laws (sliding mode,
+gain switching, MPC, learned policies) stay in Python.
 
 Numbers: the physics is the same C functions called in the same order on the same
-data, and the filter is written with the same ``dot`` calls in the same order as
+data; the filter is written with the same ``dot`` calls in the same order as
 :class:`linear_design.kalman.KalmanEstimator` (Numba's ``np.dot`` calls BLAS, as
-NumPy's does), so a compiled run equals the Python loop's bit for bit where both use
-the same BLAS kernels (they do on the machines we measured; a test checks 1e-12
-everywhere and the bits where they agree).
+NumPy's does), the sensor filter in the operation order of SciPy's ``sosfilt``, and
+the random numbers are drawn from the same generators in the same order. So a compiled
+run equals the Python loop's bit for bit where both use the same BLAS kernels (they do
+on the machines we measured; a test holds every column to 1e-12 of its scale).
 
 The kernel runs one block of ticks per call (:data:`halfcar_mj.loop.BLOCK_TICKS`) and
 returns to Python between blocks, where the noise is drawn, the log is handed on and

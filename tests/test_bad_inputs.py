@@ -182,6 +182,10 @@ CASES: list[tuple[list[str], str]] = [
     (["validate", "--out", "a_file"], "out"),
     (["validate", "--out", "/"], "out"),
     (["validate", "--out", "home"], "out"),
+    (["validate", "--out", "v", "--workers", "0"], "workers"),
+    (["validate", "--out", "v", "--workers", "two"], "workers"),
+    (["validate", "--out", "v", "--workers", "100000"], "workers"),
+    (["validate", "--out", "v", "--workers", "2", "--scheduler", "tcp://127.0.0.1:1"], "workers"),
     # sweep specs, output and scheduler
     (["sweep", "--spec", "missing.toml", "--out", "sw"], "spec"),
     (["sweep", "--spec", "sweeps/binary.toml", "--out", "sw"], "spec"),

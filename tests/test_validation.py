@@ -227,3 +227,29 @@ def test_study_runs_on_a_dask_cluster_equal_the_serial_ones():
         rows_remote = client.submit(study.sweep_block, "lqr-ga", "A", 1, 1.0, pure=False).result()
     assert [r.summary for r in serial] == [r.summary for r in remote]
     assert rows == rows_remote
+
+
+def test_validate_workers_runs_the_study_on_local_processes(tmp_path, monkeypatch, capsys):
+    """``validate --workers 2``: a local cluster of two processes whose runs (compiled loop
+    included) equal the serial ones; the study is handed its client."""
+    pytest.importorskip("distributed")
+    from validation import cli, cluster
+
+    jobs = [(c, e, "iso:B", s) for c in ("passive", "lqr-ga", "hinf-k1") for e in ("mujoco-physical",
+                                                                                  "mujoco-realistic")
+            for s in (0, 1)]
+    serial = study.run_many(jobs, 1.0)
+    seen = {}
+
+    def fake_study(out, mode, *, client=None):
+        seen["workers"] = len(client.scheduler_info()["workers"])
+        seen["remote"] = study.run_many(jobs, 1.0, client=client)
+        return {"runtime_s": 0.0}
+
+    monkeypatch.setattr(study, "run_study", fake_study)
+    assert cli.main(["validate", "--quick", "--out", str(tmp_path / "v"), "--workers", "2"]) == 0
+    assert seen["workers"] == 2
+    assert [r.summary for r in serial] == [r.summary for r in seen["remote"]]
+    with pytest.raises(Exception, match="workers"):
+        with cluster.local(0):
+            pass

@@ -141,12 +141,19 @@ def _note_validity(notes: list[str]) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
     mode = "quick" if args.quick else "full"
-    client = cluster.client(args.scheduler) if args.scheduler is not None else None
-    try:
-        res = study.run_study(args.out, mode, client=client)
-    finally:
-        if client is not None:
-            client.close()
+    workers = _workers(args.workers) if args.workers is not None else 1
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
+    if workers > 1:
+        with cluster.local(workers) as client:
+            res = study.run_study(args.out, mode, client=client)
+    else:  # one worker is the serial study (the same tables, no cluster to start)
+        client = cluster.client(args.scheduler) if args.scheduler is not None else None
+        try:
+            res = study.run_study(args.out, mode, client=client)
+        finally:
+            if client is not None:
+                client.close()
     print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
     return 0
 
@@ -246,6 +253,18 @@ def _check_ga(kind: str, population: int, generations: int) -> None:
 
 #: The most MuJoCo runs one lqr-ga-mujoco design may take (population × generations × seeds).
 MAX_GA_RUNS = 400_000
+
+
+def _workers(text: str) -> int:
+    """``validate --workers``: an integer from 1 to cluster.MAX_LOCAL_WORKERS."""
+    allowed = f"an integer from 1 to {cluster.MAX_LOCAL_WORKERS} (local worker processes)"
+    try:
+        n = int(str(text))
+    except ValueError:
+        raise InputError("workers", text, allowed) from None
+    if not 1 <= n <= cluster.MAX_LOCAL_WORKERS:
+        raise InputError("workers", text, allowed)
+    return n
 
 
 def _fitness_seeds(text: str) -> tuple[int, ...]:
@@ -366,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     vp.add_argument("--quick", action="store_true", help="fewer seeds, shorter runs (< 3 min on 2 cores)")
     vp.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port): the runs go to its "
                     "workers (docs/cluster.md); local if omitted")
+    vp.add_argument("--workers", default=None, help="run the runs on N local worker processes "
+                    "(a Dask cluster on this machine; same tables; default: one process)")
     vp.set_defaults(func=cmd_validate)
 
     swp = sub.add_parser("sweep", help="grid / Monte Carlo runs, resumable, locally or on Dask")

@@ -9,11 +9,16 @@ retry for its whole timeout), then the client itself.
 
 from __future__ import annotations
 
+import contextlib
 import socket
+from typing import Iterator
 
 from halfcar_mj.errors import InputError
 
-__all__ = ["client"]
+__all__ = ["client", "local", "MAX_LOCAL_WORKERS"]
+
+#: Most worker processes of a local cluster (``validate --workers``).
+MAX_LOCAL_WORKERS = 256
 
 
 def client(scheduler: str):
@@ -37,3 +42,20 @@ def client(scheduler: str):
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError("scheduler", scheduler, f"a reachable Dask scheduler ({type(exc).__name__}: "
                          f"{' '.join(str(exc).split())[:120]})") from None
+
+
+@contextlib.contextmanager
+def local(workers: int) -> Iterator:
+    """A Dask client over a cluster of ``workers`` single-threaded processes on this machine.
+
+    What ``validate --workers N`` runs the study's runs on: the same tasks as on a real
+    cluster (``docs/cluster.md``), so the tables are the serial ones. One thread per
+    process because a MuJoCo run holds the interpreter for its whole loop.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_LOCAL_WORKERS:
+        raise InputError("workers", workers, f"an integer from 1 to {MAX_LOCAL_WORKERS}")
+    import distributed
+
+    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+        yield c
