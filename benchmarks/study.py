@@ -1,7 +1,8 @@
 """Wall time of the validation study against its physics bound, in one process.
 
-``python benchmarks/study.py --json [--full]`` runs the study (quick mode, or full with
-``--full``) into a temporary directory and prints::
+``python benchmarks/study.py --json [--full] [--workers N]`` runs the study (quick mode,
+or full with ``--full``; with ``--workers N`` its runs on a local Dask cluster of N
+processes, as ``validate --workers N``) into a temporary directory and prints::
 
     {"mode": .., "runs": .., "mujoco_runs": .., "physics_steps": .., "wall_s": ..,
      "raw_rollout_steps_per_s": .., "physics_bound_s": .., "efficiency": ..}
@@ -42,7 +43,7 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.timing import PHYSICS_DT_S
-from validation import experiment, study
+from validation import cluster, experiment, study
 from validation.experiment import RunConfig, prepare
 
 RAW_RUNS, RAW_DURATION = 16, 10.0
@@ -139,7 +140,16 @@ class _Phases:
             setattr(owner, name, fn)
 
 
-def measure(mode: str) -> dict:
+def measure(mode: str, workers: int = 1) -> dict:
+    if workers > 1:  # the phases are the client's; the runs are timed on the workers, not here
+        with tempfile.TemporaryDirectory() as tmp, cluster.local(workers) as client:
+            t0 = time.perf_counter()
+            res = study.run_study(os.path.join(tmp, "study"), mode, client=client)
+            wall = time.perf_counter() - t0
+        runs, mj, steps = _steps(res)
+        bound = steps / _raw_rate()
+        return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
+                "wall_s": wall, "physics_bound_s": bound, "efficiency": bound / wall}
     with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
         # Runs split by engine: the linear engines' loops are not MuJoCo work.
         run0 = experiment.PreparedRun._run
@@ -182,8 +192,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--full", action="store_true", help="the full study (default: quick)")
+    ap.add_argument("--workers", type=int, default=1, help="local worker processes for the runs (default 1: serial)")
     args = ap.parse_args()
-    out = measure("full" if args.full else "quick")
+    out = measure("full" if args.full else "quick", args.workers)
     print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 
