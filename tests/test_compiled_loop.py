@@ -21,6 +21,7 @@ from halfcar_mj.params import ELEMENTS, named
 from linear_design.controllers import StateFeedback
 from linear_design.kalman import KalmanEstimator
 from validation.experiment import RunConfig, prepare
+from validation.experiment import road_profile as experiment_road
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="Numba or MuJoCo's shared library missing")
 
@@ -166,3 +167,24 @@ def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(mo
     config = RunConfig(road="iso:C", duration_s=1.0)
     res, _ = _run(config, "lqr-ga", compiled_loop=True)
     assert res.steps == 1000
+
+
+@pytest.mark.parametrize("params, control_dt, integrator", [
+    ("realistic", 0.001, None),  # one physics step a tick: no steps between ticks
+    ("realistic", 0.02, None),  # 20 steps a tick, a latency inside it
+    ("thesis_code", 0.01, "RK4"),  # mj_step redoes the forward pass
+    ("thesis_code", 0.01, "Euler"),
+])
+def test_other_periods_and_integrators_equal_the_python_loop(params, control_dt, integrator):
+    from halfcar_mj import model
+
+    config = RunConfig(params=params, road="iso:C", duration_s=1.5, seed=2)
+    p = prepare(config, "lqr-ga")
+    car = p.car
+    if integrator is not None:
+        x, h = experiment_road(config)
+        car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=True,
+                          options=model.ModelOptions(tire="contact", integrator=integrator))
+    ra, rb = (sim.run(car, p.runtime, duration_s=1.5, rng=np.random.default_rng(2), control_dt=control_dt,
+                      compiled_loop=c) for c in (False, True))
+    _same_run(ra, rb)
