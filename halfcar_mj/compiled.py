@@ -1,12 +1,13 @@
-"""The closed loop of a linear state-feedback controller (or none), compiled to machine code.
+"""The closed loop of a state-feedback or sliding-mode controller (or none), compiled to machine code.
 
 A MuJoCo step of the half car takes ~3.3 µs; calling it from Python adds ~0.3 µs, and
 the Python around a tick (the road feed, reading the sensors, a Kalman step through
 NumPy, the gain, the checks, the log) adds ~25 µs to the tick's ~33 µs of physics:
 such a run steps at ~0.6 × a bare Python ``mj_step`` loop, and no loop driven from
 Python reaches 0.85 (``benchmarks/sim_throughput.py`` measures that bound). So for the
-controllers that are a fixed linear law, u = −K x̂ with x̂ from a Kalman filter with a
-precomputed gain sequence (or the true state), and for the passive car, the whole tick
+controllers that are a fixed law of the estimate, u = −K x̂ or the sliding-mode reaching
+law, with x̂ from a Kalman filter with a precomputed gain sequence (or the true state),
+and for the passive car, the whole tick
 runs here, compiled by Numba, calling MuJoCo's C functions (``mj_forward``,
 ``mj_forwardSkip``, the integrator, ``mj_step``) on the very ``mjModel``/``mjData``
 the Python bindings hold (their addresses, resolved in MuJoCo's shared library through
@@ -15,8 +16,8 @@ block) and the realistic car's imperfect chain (turn-on bias and its walk, the
 anti-aliasing filter, the latency, quantisation), from the constants of
 :func:`halfcar_mj.sensors.chain_design`. MuJoCo offers no element for a discrete-time
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
-compiles a MuJoCo closed loop, hence this module. Other control laws (sliding mode,
-gain switching, MPC, learned policies) stay in Python.
+compiles a MuJoCo closed loop, hence this module. Other control laws (gain switching,
+MPC, learned policies, skyhook and groundhook) stay in Python.
 
 Numbers: the physics is the same C functions called in the same order on the same
 data; the filter is written with the same ``dot`` calls in the same order as
@@ -51,7 +52,7 @@ import numpy as np
 
 from halfcar_mj.errors import oneline
 
-__all__ = ["LinearFeedback", "available", "run_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
+__all__ = ["FeedbackLaw", "SlidingLaw", "available", "run_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
 OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
@@ -59,14 +60,37 @@ OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
 EULER, IMPLICIT, FULL_STEP = 0, 1, 2
 
 
+@dataclass(frozen=True)
+class SlidingLaw:
+    """The sliding-mode reaching law u = −(K_a A x̂ + η ψ(K_a x̂)) / (K_a B) (Section 5.4).
+
+    Attributes
+    ----------
+    Ka, KaA : ndarray, shape (8,)
+        The surface S = K_a x and K_a A.
+    KaB : float
+        K_a B.
+    eta : float
+        Reaching gain η [m/s²].
+    boundary_layer : float or None
+        φ [m/s]: ψ = sat(S/φ); None: ψ = sign(S).
+    """
+
+    Ka: np.ndarray
+    KaA: np.ndarray
+    KaB: float
+    eta: float
+    boundary_layer: float | None
+
+
 @dataclass(frozen=True, eq=False)
-class LinearFeedback:
-    """A controller that is u = −K x̂, as the compiled loop runs it.
+class FeedbackLaw:
+    """A controller as the compiled loop runs it: u = −K x̂, or a sliding-mode law on x̂.
 
     Attributes
     ----------
     K : ndarray, shape (8,)
-        [N per SI state unit].
+        [N per SI state unit] (unused with ``sliding``).
     filter : tuple of ndarray or None
         (Ad (8, 8), Bd1 (8,), C (m, 8), D1 (m,)) of the Kalman filter, C-contiguous;
         None: the controller uses the true state (oracle).
@@ -75,15 +99,19 @@ class LinearFeedback:
         last gain holds from g on). None with ``filter`` None.
     state : callable() -> (x_hat (8,), k, u_applied)
         The controller's estimate, filter steps taken and last applied force [N].
-    commit : callable(x_hat_rows (nb, 8), k, u_applied) -> None
-        Hands the block's estimates back (they become the controller's log and state).
+    commit : callable(x_hat_rows (nb, 8), s_rows (nb,), k, u_applied) -> None
+        Hands the block's estimates (and, for a sliding law, its surface values) back:
+        they become the controller's logs and state.
+    sliding : SlidingLaw or None
+        The sliding-mode law instead of −K x̂.
     """
 
     K: np.ndarray
     filter: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None
     gains: Callable[[int], np.ndarray] | None
     state: Callable[[], tuple[np.ndarray, int, float]]
-    commit: Callable[[np.ndarray, int, float], None]
+    commit: Callable[[np.ndarray, np.ndarray, int, float], None]
+    sliding: SlidingLaw | None = None
 
 
 def shared_library() -> ctypes.CDLL | None:

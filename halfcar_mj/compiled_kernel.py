@@ -102,14 +102,17 @@ def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, row
 @numba.njit(cache=True)
 def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
           feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
-          active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+          active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
           ci, sos, zi_unit, zi, line, bias, walk, walk_eps, rows, lsb,
-          y_log, u_log, q_rows, v_rows, s_rows, xh_rows, where):
+          y_log, u_log, q_rows, v_rows, s_rows, xh_rows, surf_rows, where):
     """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance``, the sensors
     and the controller's ``tick`` of :func:`halfcar_mj.loop.run_ticks`, in their order.
 
-    ``active`` False: a passive car (no controller, no motors). ``ci[4]``: the run has
-    a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised readings (``lsb``).
+    ``active`` False: a passive car (no controller, no motors). ``law``: [kind, K_a B, η,
+    φ]; kind 1 is the sliding-mode law on the surface ``Ka`` with ``K`` = K_a A (φ = 0:
+    ψ = sign), kind 0 is u = −K x̂.
+    ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
+    readings (``lsb``).
 
     Returns :data:`halfcar_mj.compiled.OK` (``where[0]``: the step count after the
     block), ``WARNED`` (``where[0]``: the step of the warning), ``BAD_READING`` or
@@ -173,7 +176,21 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
             else:
                 x_hat = x.copy()
             xh_rows[j] = x_hat
-            u = -np.dot(K, x_hat)
+            if law[0] == 0.0:
+                u = -np.dot(K, x_hat)
+            else:  # smc.reaching_law: K holds K_a A here
+                S = np.dot(Ka, x_hat)
+                surf_rows[j] = S
+                phi = law[3]
+                if phi == 0.0:
+                    psi = np.sign(S)
+                else:
+                    psi = S / phi
+                    if psi < -1.0:
+                        psi = -1.0
+                    elif psi > 1.0:
+                        psi = 1.0
+                u = -(np.dot(K, x_hat) + law[2] * psi) / law[1]
             u_log[j] = u
             if not np.isfinite(u):
                 where[0] = k

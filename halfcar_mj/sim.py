@@ -479,8 +479,8 @@ def run(
         Run open-loop cases (passive, physical coupling) in ``mujoco.rollout`` calls
         (same numbers, bitwise; a test checks it). False forces the per-step loop.
     compiled_loop : bool, keyword-only
-        Run a passive car or a linear state-feedback controller (one that offers
-        ``linear_feedback()``, :class:`halfcar_mj.compiled.LinearFeedback`) with Table
+        Run a passive car or a controller that offers ``compiled_law()`` (state
+        feedback, sliding mode; :class:`halfcar_mj.compiled.FeedbackLaw`) with Table
         3.1's three readings, ideal or through the imperfect sensor chain, in the
         compiled loop of :mod:`halfcar_mj.compiled` (same numbers; 1.5–6× faster).
         False, or without Numba, the Python loop.
@@ -571,18 +571,18 @@ def run(
     return SimResult(series=None, y_meas=None, events=events, steps=steps)
 
 
-def _compiled_plan(controller: Controller, stream: NoiseStream) -> "tuple[bool, compiled.LinearFeedback | None]":
+def _compiled_plan(controller: Controller, stream: NoiseStream) -> "tuple[bool, compiled.FeedbackLaw | None]":
     """Whether the compiled loop runs this run, and the controller as it runs it.
 
-    It runs a passive car, and an active controller that describes itself as u = −K x̂
-    (``linear_feedback()``), with Table 3.1's three readings, ideal or through the
-    sensor chain (the ride-height preset's six run in the Python loop).
+    It runs a passive car, and an active controller that describes its law
+    (``compiled_law()``: state feedback, sliding mode), with Table 3.1's three readings,
+    ideal or through the sensor chain (the ride-height preset's six run in the Python loop).
     """
     if stream.std.size != 3:
         return False, None
     fb = None
     if controller.active:
-        get = getattr(controller, "linear_feedback", None)
+        get = getattr(controller, "compiled_law", None)
         fb = None if get is None else get()
         if fb is None:
             return False, None
@@ -626,7 +626,7 @@ class _ChainState:
         return out
 
 
-def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback | None", noise: NoiseStream, *, n: int,
+def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: NoiseStream, *, n: int,
                   period_s: float, force_limit_per_motor: float, on_block) -> None:
     """:func:`halfcar_mj.loop.run_ticks` for a linear feedback (or none: a passive car), one
     compiled block at a time.
@@ -643,7 +643,10 @@ def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback | None", noise: No
     # Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
     # types (writability included), so every run hands it the same kinds.
     active = fb is not None
-    K = np.array(fb.K, dtype=float, order="C") if active else np.zeros(8)
+    sl = fb.sliding if active else None
+    K = np.zeros(8) if not active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
+    law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
+    Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
     has_filter = active and fb.filter is not None
     Ad, Bd1, C, D1 = ((np.array(a, dtype=float, order="C") for a in fb.filter) if has_filter else
                       (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
@@ -669,16 +672,17 @@ def _run_compiled(plant: _Plant, fb: "compiled.LinearFeedback | None", noise: No
         y_log = np.empty(eps.shape)
         u_log = np.zeros(nb)
         xh = np.empty((nb, 8))
+        surf = np.empty(nb)
         status = compiled.run_block(
             m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
             feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
-            active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out,
+            active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
             chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
-            chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, where)
+            chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
         if status == compiled.OK:
             plant.steps = int(where[0])
             if active:
-                fb.commit(xh, int(est[8]), float(u_out[0]))
+                fb.commit(xh, surf, int(est[8]), float(u_out[0]))
             plant.k = min(k0 + nb, n - 1)
             on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
             continue

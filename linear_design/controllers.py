@@ -35,7 +35,7 @@ import numpy as np
 
 from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError, oneline, path_name, show, show_path
-from halfcar_mj.compiled import LinearFeedback
+from halfcar_mj.compiled import FeedbackLaw
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
@@ -90,28 +90,12 @@ class StateFeedback(EstimatingController):
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
         return self._remember(-float(self.K @ self._estimate(y, x_true)))
 
-    def linear_feedback(self) -> LinearFeedback | None:
+    def compiled_law(self) -> FeedbackLaw | None:
         """This controller as :mod:`halfcar_mj.compiled` runs it (None: a filterpy filter,
-        which stays in Python)."""
-        est = self.estimator
-        if est is not None and (not isinstance(est, kalman.KalmanEstimator) or est.backend != "numpy"):
+        which stays in Python, or a subclass with a law of its own)."""
+        if type(self).tick is not StateFeedback.tick:
             return None
-        if type(self).tick is not StateFeedback.tick:  # a subclass with a law of its own
-            return None
-        return LinearFeedback(
-            K=self.K,
-            filter=None if est is None else est.matrices,
-            gains=None if est is None else est.gains_through,
-            state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, self._u_applied),
-            commit=self._commit_compiled,
-        )
-
-    def _commit_compiled(self, x_hat_rows: np.ndarray, k: int, u_applied: float) -> None:
-        """What ``nb`` ticks of :meth:`tick` leave behind, from the compiled loop."""
-        self.x_hat_log.extend(x_hat_rows)
-        self._u_applied = u_applied
-        if self.estimator is not None:
-            self.estimator.set_state(x_hat_rows[-1], k)
+        return self._feedback_law(self.K)
 
 
 @dataclass(frozen=True)

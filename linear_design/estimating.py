@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
 from halfcar_mj.protocol import applied_force
+from linear_design.kalman import KalmanEstimator
 
 __all__ = ["EstimatingController"]
 
@@ -52,3 +54,25 @@ class EstimatingController:
         """Store what the motors will deliver for ``u_cmd``; returns ``u_cmd``."""
         self._u_applied = self.applied(u_cmd)
         return u_cmd
+
+    def _feedback_law(self, K: np.ndarray, sliding: SlidingLaw | None = None) -> FeedbackLaw | None:
+        """The controller for :mod:`halfcar_mj.compiled`: its gain or law and its filter
+        (None: a filterpy filter, which stays in Python)."""
+        est = self.estimator
+        if est is not None and (not isinstance(est, KalmanEstimator) or est.backend != "numpy"):
+            return None
+        return FeedbackLaw(
+            K=K,
+            filter=None if est is None else est.matrices,
+            gains=None if est is None else est.gains_through,
+            state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, self._u_applied),
+            commit=self._commit_compiled,
+            sliding=sliding,
+        )
+
+    def _commit_compiled(self, x_hat_rows: np.ndarray, s_rows: np.ndarray, k: int, u_applied: float) -> None:
+        """What ``nb`` ticks of ``tick`` leave behind, from the compiled loop."""
+        self.x_hat_log.extend(x_hat_rows)
+        self._u_applied = u_applied
+        if self.estimator is not None:
+            self.estimator.set_state(x_hat_rows[-1], k)

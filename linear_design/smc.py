@@ -73,6 +73,7 @@ import numpy as np
 import scipy.linalg
 
 from halfcar_mj import __version__, road
+from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.sensors import TABLE_3_1
@@ -374,6 +375,20 @@ class SlidingMode(EstimatingController):
         """Zero the estimate, the remembered force and the logs."""
         self._reset_estimation()
         self.s_log.clear()
+
+    def compiled_law(self) -> FeedbackLaw | None:
+        """This controller as :mod:`halfcar_mj.compiled` runs it (None: a filterpy filter, or
+        a subclass with a law of its own)."""
+        if type(self).tick is not SlidingMode.tick:
+            return None
+        sf = self.surface
+        return self._feedback_law(np.zeros(8), SlidingLaw(
+            Ka=np.asarray(sf.Ka, dtype=float), KaA=np.asarray(sf.KaA, dtype=float), KaB=float(sf.KaB),
+            eta=float(self.eta), boundary_layer=None if self.boundary_layer is None else float(self.boundary_layer)))
+
+    def _commit_compiled(self, x_hat_rows: np.ndarray, s_rows: np.ndarray, k: int, u_applied: float) -> None:
+        super()._commit_compiled(x_hat_rows, s_rows, k, u_applied)
+        self.s_log.extend(s_rows.tolist())
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""

@@ -64,6 +64,11 @@ CASES = {
     "realistic actuator, ideal sensors": (RunConfig(params=_PHYSICAL_ONLY_SENSORS, road="iso:B", duration_s=4.0),
                                           "lqr-ga"),
     "matched filter": (RunConfig(road="iso:C", duration_s=4.0, seed=2), "matched:lqr-gd"),
+    # the sliding-mode law (boundary layer), with its filter, true states, and on the realistic car
+    "sliding mode": (RunConfig(road="iso:B", duration_s=12.0, seed=3), "smc"),
+    "sliding mode, true states": (RunConfig(road="iso:C", duration_s=3.0), "oracle:smc"),
+    "sliding mode, realistic car": (RunConfig(params="realistic", road="iso:B", duration_s=3.0), "smc"),
+    "sliding mode, thesis coupling": (RunConfig(road="iso:B", duration_s=3.0, coupling="thesis"), "smc"),
     # the imperfect sensor chain: biases and their walk, 40 Hz filter, 1 ms latency, quantisation
     "realistic car, 12 s": (RunConfig(params="realistic", road="iso:B", duration_s=12.0, seed=1), "lqr-ga"),
     "realistic car, passive": (RunConfig(params="realistic", road="iso:C", duration_s=3.0), "passive"),
@@ -93,6 +98,9 @@ def test_compiled_loop_equals_the_python_loop(case):
     assert len(ca.x_hat_log) == len(cb.x_hat_log) == ra.series.x.shape[0]
     _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
     assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
+    if hasattr(ca, "s_log"):
+        assert len(ca.s_log) == len(cb.s_log) == len(ca.x_hat_log)
+        _close(np.array(ca.s_log), np.array(cb.s_log), "s_log")
     if ca.estimator is not None:
         assert ca.estimator.k == cb.estimator.k
         _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
@@ -115,7 +123,7 @@ def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     assert calls, "so does one through the sensor chain"
     calls.clear()
     for config, controller in [
-        (RunConfig(road="iso:B", duration_s=0.5), "smc"),  # not a linear law
+        (RunConfig(road="iso:B", duration_s=0.5), "hinf-switch"),  # gain switching: not a fixed law
         (RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
         (RunConfig(road="iso:B", duration_s=0.5), "passive"),  # open loop: mujoco.rollout
     ]:
@@ -125,7 +133,7 @@ def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     p = prepare(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga")
     est = KalmanEstimator(p.runtime.estimator.design, backend="filterpy")
     fb_ctrl = StateFeedback(K=p.runtime.K, estimator=est, force_limit_per_motor=2150.0)
-    assert fb_ctrl.linear_feedback() is None
+    assert fb_ctrl.compiled_law() is None
     _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True, runtime=fb_ctrl)
     assert not calls
 
@@ -188,3 +196,16 @@ def test_other_periods_and_integrators_equal_the_python_loop(params, control_dt,
     ra, rb = (sim.run(car, p.runtime, duration_s=1.5, rng=np.random.default_rng(2), control_dt=control_dt,
                       compiled_loop=c) for c in (False, True))
     _same_run(ra, rb)
+
+
+def test_sliding_mode_without_a_boundary_layer_equals_the_python_loop():
+    """ψ = sign(S): the chattering law (the committed design has a boundary layer)."""
+    import dataclasses as dc
+
+    config = RunConfig(road="iso:B", duration_s=2.0, seed=1)
+    p = prepare(config, "smc")
+    assert p.runtime.boundary_layer is not None
+    runtime = dc.replace(p.runtime, boundary_layer=None)
+    (ra, ca), (rb, cb) = (_run(config, "smc", compiled_loop=c, runtime=runtime) for c in (False, True))
+    _same_run(ra, rb)
+    assert np.array_equal(np.array(ca.s_log), np.array(cb.s_log))
