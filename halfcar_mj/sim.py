@@ -628,7 +628,7 @@ class _ChainState:
 
 def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: NoiseStream, *, n: int,
                   period_s: float, force_limit_per_motor: float, on_block) -> None:
-    """:func:`halfcar_mj.loop.run_ticks` for a linear feedback (or none: a passive car), one
+    """:func:`halfcar_mj.loop.run_ticks` for a compiled law (or none: a passive car), one
     compiled block at a time.
 
     The same ticks, noise draws (the white noise, the sensor chain's biases and walks),
