@@ -89,6 +89,18 @@ def test_simulate_with_a_committed_design_from_the_wheel(installed):
     s = json.loads((out / "summary.json").read_text())
     assert s["engine"] == "mujoco" and s["controller_source"] == "designs/lqr-ga.json" and s["rms_sma"] > 0
     assert (out / "run.mcap").stat().st_size > 0
+    assert "compiled loop is unavailable" not in r.stderr
+
+
+def test_the_compiled_loop_runs_from_the_wheel(installed):
+    # The kernel loads (or compiles and caches) from the installed package, and an LQR run takes it.
+    code = ("from halfcar_mj import compiled; import validation.experiment as e; calls = []; rb = compiled.run_block; "
+            "compiled.run_block = lambda *a: calls.append(1) or rb(*a); "
+            "e.simulate(e.RunConfig(road='iso:B', duration_s=0.5), 'lqr-ga'); "
+            "print(compiled.available(), len(calls) > 0, compiled.__file__.startswith(r'%s'))" % installed["purelib"])
+    r = _run([installed["py"], "-c", code], installed["work"], installed["env"])
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ["True", "True", "True"], r.stdout + r.stderr
 
 
 def test_the_environment_and_the_learned_policy_from_the_wheel(installed):
