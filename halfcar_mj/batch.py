@@ -26,7 +26,7 @@ import numpy as np
 from mujoco import rollout
 
 from halfcar_mj.errors import InputError, SimulationError
-from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, run_ticks
+from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, bad_command, run_ticks
 from halfcar_mj.model import HalfCar
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.runio import RunSeries
@@ -345,7 +345,7 @@ class BatchStepper(Stepped):
             raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
         u = np.asarray(u_cmd, dtype=float)
         if u.shape != (self.B,) or not np.all(np.isfinite(u)):
-            raise SimulationError(f"controller returned a non-finite command at tick {k}, t = {k * self.period:.4f} s")
+            raise bad_command(None, k, k * self.period)
         plant = self.plant
         plant.act(applied_force(u, self.force_limit))
         row = logged_from_rows(plant.ix, plant.qpos[:, k], plant.qvel[:, k], plant.sens[:, k],

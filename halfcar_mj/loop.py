@@ -36,7 +36,8 @@ from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import SensorNoise, quantise
 
-__all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS"]
+__all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS", "bad_reading",
+           "bad_command"]
 
 #: Ticks per block of a run (10 s at 10 ms): the unit in which noise is drawn and
 #: logged data is handed on.
@@ -54,6 +55,17 @@ class Plant(Protocol):
 
     def advance(self) -> None:
         """Integrate to the next tick."""
+
+
+def bad_reading(k: int, t: float) -> SimulationError:
+    """The error of a non-finite sensor reading at tick k, time t [s] (every loop's message)."""
+    return SimulationError(f"non-finite sensor reading at tick {k}, t = {t:.4f} s")
+
+
+def bad_command(u: float | None, k: int, t: float) -> SimulationError:
+    """The error of a non-finite command ``u`` at tick k, time t [s] (None: one of a batch's)."""
+    what = "a non-finite command" if u is None else u
+    return SimulationError(f"controller returned {what} at tick {k}, t = {t:.4f} s")
 
 
 class NoiseStream:
@@ -114,7 +126,7 @@ class TickReadings:
         lsb = self.noise.lsb
         y = y_true + e if lsb is None else quantise(y_true + e, lsb)
         if not np.isfinite(y).all():
-            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * self.period:.4f} s")
+            raise bad_reading(k, k * self.period)
         return y
 
 
@@ -215,23 +227,23 @@ def run_ticks(plant: Plant, controller, noise: NoiseStream, *, n: int, period_s:
             if batched:
                 y = y_true + eps[:, j] if lsb is None else quantise(y_true + eps[:, j], lsb)
                 if not np.isfinite(y).all():
-                    raise SimulationError(f"non-finite sensor reading at tick {k}, t = {t:.4f} s")
+                    raise bad_reading(k, t)
                 y_log[:, j] = y
             else:
                 y = y_true + eps[j] if lsb is None else quantise(y_true + eps[j], lsb)
                 if not math.isfinite(y[0] + y[1] + y[2]) or (y.size > 3 and not np.isfinite(y).all()):
-                    raise SimulationError(f"non-finite sensor reading at tick {k}, t = {t:.4f} s")
+                    raise bad_reading(k, t)
                 y_log[j] = y
             if active:
                 if batched:
                     u = np.asarray(tick(t, y, x), dtype=float)
                     if u.shape != (B,) or not np.all(np.isfinite(u)):
-                        raise SimulationError(f"controller returned a non-finite command at tick {k}, t = {t:.4f} s")
+                        raise bad_command(None, k, t)
                     u_log[:, j] = u
                 else:
                     u = float(tick(t, y, x))
                     if not math.isfinite(u):
-                        raise SimulationError(f"controller returned {u} at tick {k}, t = {t:.4f} s")
+                        raise bad_command(u, k, t)
                     u_log[j] = u
                 plant.act(applied_force(u, f))
             else:

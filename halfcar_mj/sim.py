@@ -37,7 +37,8 @@ from mujoco import rollout
 
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, run_ticks
+from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command, bad_reading,
+                             run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
@@ -692,8 +693,8 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
             raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
         k = int(where[0])
         if status == compiled.BAD_READING:
-            raise SimulationError(f"non-finite sensor reading at tick {k}, t = {k * period_s:.4f} s")
-        raise SimulationError(f"controller returned {float(u_out[1])} at tick {k}, t = {k * period_s:.4f} s")
+            raise bad_reading(k, k * period_s)
+        raise bad_command(float(u_out[1]), k, k * period_s)
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,
@@ -830,7 +831,7 @@ class Stepper(Stepped):
             raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
         u = float(u_cmd)
         if not math.isfinite(u):
-            raise SimulationError(f"controller returned {u} at tick {k}, t = {k * self.period:.4f} s")
+            raise bad_command(u, k, k * self.period)
         plant = self.plant
         with self.trap:
             plant.act(applied_force(u, self.force_limit))
