@@ -132,7 +132,6 @@ class _Phases:
         self._wrap(study.figures, "frontier_figure", "figures")
         self._wrap(study.report, "render", "report")
         self._wrap(experiment.PreparedRun, "__init__", "setup")
-        self._wrap(experiment.PreparedRun, "_run", "runs")
         return self
 
     def __exit__(self, *exc) -> None:
@@ -170,7 +169,6 @@ def measure(mode: str, workers: int = 1) -> dict:
         finally:
             experiment.PreparedRun._run = run0
     phases = dict(ph.t)
-    phases.pop("runs", None)
     phases["mujoco_setup"] = phases.pop("setup", 0.0)  # both engines' setup; MuJoCo's model builds dominate
     phases.update(split)
     phases["other"] = wall - sum(phases.values())

@@ -165,7 +165,8 @@ def run_block(*args):
 
 
 def integrator_code(m: mujoco.MjModel) -> int:
-    """The kernel's code of the step after a forward pass (``sim.integrator_of``'s choice)."""
+    """The code of the step after a forward pass: Euler, implicit (also implicitfast), or the
+    whole ``mj_step`` for RK4, which evaluates its own stages (``sim.integrator_of`` maps it)."""
     if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
         return EULER
     if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):

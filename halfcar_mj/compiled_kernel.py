@@ -54,13 +54,14 @@ def road_and_coupling(ctrl, qfrc, qvel, feed, i, tire_f, tire_r, heave, pitch, t
 
 
 @numba.njit(cache=True)
-def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub):
+def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub, seq):
     """The sensor chain's reading of tick k from its true reading ``y`` (3,), in place:
     ``sensors.SensorChain.start`` at k = 0 and ``tick`` after (scipy's ``sosfilt``
     direct form II transposed, its operation order; the delay line; the bias walk).
 
     ci: needs_steps, delay, sections, walks. rows (n_sub, 3): the true readings of the
-    steps since the last tick (the last row is this tick's, written here).
+    steps since the last tick (the last row is this tick's, written here); seq
+    (delay + n_sub,): scratch for a channel's delay line and filtered samples.
     """
     needs_steps, delay, n_sec, walks = ci[0], ci[1], ci[2], ci[3]
     if k == 0:
@@ -77,7 +78,6 @@ def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, row
         rows[n_sub - 1, c] = y[c]
     for c in range(3):
         # the filter over this tick's samples, oldest first
-        seq = np.empty(delay + n_in)
         for d in range(delay):
             seq[d] = line[d, c]
         for r in range(n_in):
@@ -134,6 +134,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     n_gain = gains.shape[0]
     x = np.empty(8)
     y = np.empty(3)
+    seq = np.empty(ci[1] + n_sub)  # the sensor chain's scratch (chain_reading)
     for j in range(nb):
         k = k0 + j
         # sample: the state at t_k with the command held since t_{k-1}
@@ -154,7 +155,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         y[1] = sens[gyro]
         y[2] = sens[a_cg] - g
         if chain:
-            chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub)
+            chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub, seq)
         for c in range(3):
             y[c] = y[c] + eps[j, c]
             if quantised and lsb[c] > 0.0:  # sensors.quantise

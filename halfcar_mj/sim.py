@@ -331,6 +331,7 @@ class _Plant:
         i0 = k0 * self.n_sub
         # Plain floats: the per-step Python work is two item assignments and the step.
         feed = self.road.feed(i0, i0 + nb * self.n_sub)
+        self.feed = feed  # the compiled loop reads the array
         self.feed_f, self.feed_r = feed[:, 0].tolist(), feed[:, 1].tolist()
         self.z0 = self.road.at(np.arange(k0, k0 + nb) * self.n_sub)
         self.k0, self.i0 = k0, i0
@@ -662,11 +663,8 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
     no_gains = np.zeros((1, 8, 3))
     for k0 in range(0, n, BLOCK_TICKS):
         nb = min(BLOCK_TICKS, n - k0)
-        i0 = k0 * plant.n_sub
-        feed = plant.road.feed(i0, i0 + nb * plant.n_sub)  # as plant._block has it, as an array
         if k0:
-            plant.z0 = plant.road.at(np.arange(k0, k0 + nb) * plant.n_sub)
-            plant.k0, plant.i0 = k0, i0
+            plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
         eps = noise.draw(nb)
         walk_eps = chain.walk_noise(k0, nb)
         gains = np.array(fb.gains(int(est[8]) + nb), dtype=float, order="C") if has_filter else no_gains
@@ -676,7 +674,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
         surf = np.empty(nb)
         status = compiled.run_block(
             m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
-            feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
+            plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
             active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
             chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
             chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
@@ -750,13 +748,11 @@ def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road:
 def integrator_of(m: mujoco.MjModel):
     """The function that advances one step from an up-to-date ``mj_forward``.
 
-    mj_step minus its forward pass; chosen once per run (it is called every tick).
+    mj_step minus its forward pass; chosen once per run (it is called every tick), as
+    :func:`halfcar_mj.compiled.integrator_code` chooses it for the compiled loop.
     """
-    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
-        return mujoco.mj_Euler
-    if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
-        return mujoco.mj_implicit
-    return mujoco.mj_step  # RK4 evaluates its own stages: redo the step from scratch
+    return {compiled.EULER: mujoco.mj_Euler, compiled.IMPLICIT: mujoco.mj_implicit,
+            compiled.FULL_STEP: mujoco.mj_step}[compiled.integrator_code(m)]
 
 
 class Stepper(Stepped):
