@@ -108,6 +108,7 @@ dimensionless.
 from __future__ import annotations
 
 import math
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -234,6 +235,35 @@ class _GainSchedule:
                 self.final = True
 
 
+#: Gain schedules kept for designs built again (most recently used last).
+_SCHEDULES: "OrderedDict[bytes, _GainSchedule]" = OrderedDict()
+_SCHEDULES_KEPT = 64
+
+
+def _schedule_for(Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray, P0: np.ndarray,
+                  L: np.ndarray) -> _GainSchedule:
+    """The gain schedule of these matrices, shared by every design built from the same bytes.
+
+    The schedule is a function of its matrices alone (the same operations on the same
+    numbers), so a design built again, as every run of a study builds its controller's,
+    takes the gains computed for the first one instead of iterating the Riccati
+    recursion again (thousands of steps: it was half the cost of a Kalman run). At most
+    :data:`_SCHEDULES_KEPT` are kept (each at most ``SCHEDULE_MAX_STEPS`` × 192 bytes).
+    """
+    # Values, shapes and memory layouts (BLAS may round a product differently by layout).
+    key = b"".join(repr((a.shape, a.strides, a.dtype.str)).encode() + np.ascontiguousarray(a).tobytes()
+                   for a in (Ad, C, Qd, R, P0, L))
+    sched = _SCHEDULES.get(key)
+    if sched is None:
+        sched = _GainSchedule(Ad, C, Qd, R, P0, L, SCHEDULE_TOL, SCHEDULE_MAX_STEPS)
+        _SCHEDULES[key] = sched
+        while len(_SCHEDULES) > _SCHEDULES_KEPT:
+            _SCHEDULES.popitem(last=False)
+    else:
+        _SCHEDULES.move_to_end(key)
+    return sched
+
+
 @dataclass(frozen=True, eq=False)
 class KalmanDesign:
     """A discrete Kalman filter for the half car at the sensor period.
@@ -290,9 +320,8 @@ class KalmanDesign:
     _schedule: _GainSchedule = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        # Built from the fields, so dataclasses.replace() gets a fresh, matching cache.
-        sched = _GainSchedule(self.Ad, self.C, self.Qd, self.R, self.P0, self.L, SCHEDULE_TOL, SCHEDULE_MAX_STEPS)
-        object.__setattr__(self, "_schedule", sched)
+        # From the fields, so dataclasses.replace() gets a matching schedule.
+        object.__setattr__(self, "_schedule", _schedule_for(self.Ad, self.C, self.Qd, self.R, self.P0, self.L))
 
     @property
     def poles(self) -> np.ndarray:

@@ -108,14 +108,21 @@ def test_initialisation_and_first_step_convention(active_design):
     est.reset()
     y0, u_m1 = np.array([1.5, -0.02, 0.3]), 200.0
     x0 = est.step(y0, u_m1)
-    K0 = d.P0 @ C.T @ np.linalg.inv(C @ d.P0 @ C.T + R)
-    np.testing.assert_allclose(x0, K0 @ (y0 - D[:, 0] * u_m1), rtol=1e-12, atol=1e-15)
+    # The gains in filterpy's operation order (as the filter computes them): S = C P0 Cᵀ + R
+    # has a condition number ~5e17 (P0 = Cᵀ R C), so another order of the same products
+    # moves K0 by ~1e-8 relative on some BLAS builds; what is checked here is the convention.
+    dot, inv = np.dot, np.linalg.inv
+    PHT = dot(d.P0, C.T)
+    K0 = dot(PHT, inv(dot(C, PHT) + R))
+    np.testing.assert_allclose(x0, K0.dot((y0 - D[:, 0] * u_m1) - C.dot(np.zeros(8))), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(est.K, K0, rtol=1e-12, atol=1e-18)
     # Second call: predict with u_prev, then update (Joseph form P as filterpy).
     y1, u0 = np.array([-0.7, 0.01, -0.1]), -300.0
-    P0_post = (np.eye(8) - K0 @ C) @ d.P0 @ (np.eye(8) - K0 @ C).T + K0 @ R @ K0.T
-    Pp = d.Ad @ P0_post @ d.Ad.T + d.Qd
-    K1 = Pp @ C.T @ np.linalg.inv(C @ Pp @ C.T + R)
+    I_KH = np.eye(8) - dot(K0, C)
+    P0_post = dot(dot(I_KH, d.P0), I_KH.T) + dot(dot(K0, R), K0.T)
+    Pp = 1.0 * dot(dot(d.Ad, P0_post), d.Ad.T) + d.Qd
+    PHT = dot(Pp, C.T)
+    K1 = dot(PHT, inv(dot(C, PHT) + R))
     xp = d.Ad @ x0 + d.Bd[:, 0] * u0
     x1 = est.step(y1, u0)
     np.testing.assert_allclose(x1, xp + K1 @ (y1 - D[:, 0] * u0 - C @ xp), rtol=1e-10, atol=1e-14)
@@ -253,3 +260,25 @@ def test_bad_input_raises(code_params, active_design):
         kalman.rmse_table(np.zeros((10, 8)), np.zeros((10, 7)))
     with pytest.raises(InputError):
         kalman.rmse_table(np.zeros((10, 3)), np.zeros((10, 3)))
+
+
+def test_designs_of_the_same_matrices_share_one_gain_schedule_with_the_same_gains(code_params, monkeypatch):
+    """A design built again (each run builds its controller's) takes the schedule of the
+    first: the same gains bit for bit as a schedule computed on its own, computed once."""
+    build = lambda: kalman.design(plant(code_params, speed_mps=V, coupling="physical", active=True))  # noqa: E731
+    a, b = build(), build()
+    assert a is not b and a._schedule is b._schedule
+    Ka, _ = a.gain_sequence(1500, covariances=False)
+    n_after = b._schedule.n
+    Kb, _ = b.gain_sequence(1500, covariances=False)
+    assert b._schedule.n == n_after  # nothing computed again
+    fresh = kalman._GainSchedule(a.Ad, a.C, a.Qd, a.R, a.P0, a.L, kalman.SCHEDULE_TOL, kalman.SCHEDULE_MAX_STEPS)
+    fresh.extend(1500)
+    assert np.array_equal(Ka, fresh.K[:1500]) and np.array_equal(Kb, Ka)
+    # another noise intensity: another schedule
+    other = kalman.design(plant(code_params, speed_mps=V, coupling="physical", active=True), q=0.01)
+    assert other._schedule is not a._schedule
+    # bounded: the least recently used go first
+    monkeypatch.setattr(kalman, "_SCHEDULES_KEPT", 1)
+    c = kalman.design(plant(code_params, speed_mps=V, coupling="thesis", active=True))
+    assert len(kalman._SCHEDULES) == 1 and build()._schedule is not c._schedule
