@@ -52,7 +52,8 @@ import numpy as np
 
 from halfcar_mj.errors import oneline
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "available", "run_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
+__all__ = ["FeedbackLaw", "SlidingLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
+           "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
 OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
@@ -114,6 +115,63 @@ class FeedbackLaw:
     sliding: SlidingLaw | None = None
 
 
+def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
+    """Whether the compiled loop runs this run, and the controller as it runs it.
+
+    It runs a passive car, and an active controller that describes its law
+    (``compiled_law()``: state feedback, sliding mode), with Table 3.1's three readings
+    (``stream``: the run's :class:`halfcar_mj.loop.NoiseStream`; the ride-height
+    preset's six run in the Python loop).
+    """
+    if stream.std.size != 3:
+        return False, None
+    fb = None
+    if controller.active:
+        get = getattr(controller, "compiled_law", None)
+        fb = None if get is None else get()
+        if fb is None:
+            return False, None
+    return available(), fb
+
+
+class LawState:
+    """A :class:`FeedbackLaw` (or None: a passive car) as the kernels' arrays, its state
+    carried from block to block.
+
+    Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
+    types (writability included), so every run hands it the same kinds.
+    """
+
+    _NO_GAINS = np.zeros((1, 8, 3))
+
+    def __init__(self, fb: FeedbackLaw | None) -> None:
+        self.fb = fb
+        self.active = fb is not None
+        sl = fb.sliding if self.active else None
+        self.K = np.zeros(8) if not self.active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
+        self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
+        self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
+        self.has_filter = self.active and fb.filter is not None
+        self.Ad, self.Bd1, self.C, self.D1 = (
+            (np.array(a, dtype=float, order="C") for a in fb.filter) if self.has_filter else
+            (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
+        x_hat, k_est, u_applied = fb.state() if self.active else (np.zeros(8), 0, 0.0)
+        self.est = np.empty(9)  # x̂ and the filter's steps taken
+        self.est[:8], self.est[8] = x_hat, k_est
+        self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
+
+    def gains(self, nb: int) -> np.ndarray:
+        """The filter's gains through the next ``nb`` ticks (a placeholder without a filter)."""
+        if not self.has_filter:
+            return self._NO_GAINS
+        return np.array(self.fb.gains(int(self.est[8]) + nb), dtype=float, order="C")
+
+    def commit(self, xh: np.ndarray, surf: np.ndarray) -> None:
+        """Hands a block's estimates and surface values to the controller."""
+        if self.active:
+            self.fb.commit(xh, surf, int(self.est[8]), float(self.u_out[0]))
+
+
 def shared_library() -> ctypes.CDLL | None:
     """MuJoCo's shared library beside its bindings (the one they are linked to), or None."""
     here = os.path.dirname(mujoco.__file__)
@@ -144,7 +202,7 @@ def _build():
         warnings.warn(f"halfcar_mj.compiled: the compiled loop is unavailable ({oneline(str(exc))}); "
                       "runs take the Python loop (same numbers, slower)", RuntimeWarning, stacklevel=2)
         return None
-    return compiled_kernel.block
+    return compiled_kernel
 
 
 _KERNEL: list = []  # [kernel or None], built on first use
@@ -161,7 +219,14 @@ def run_block(*args):
     """Run one block of ticks in the compiled kernel (arguments: see ``sim._run_compiled``)."""
     if not available():
         raise RuntimeError("the compiled loop is not available (no Numba or no MuJoCo shared library)")
-    return _KERNEL[0](*args)
+    return _KERNEL[0].block(*args)
+
+
+def run_linear_block(*args):
+    """Run one block of a linear-engine run in the compiled kernel (see ``linear_design.engine``)."""
+    if not available():
+        raise RuntimeError("the compiled loop is not available (no Numba or no MuJoCo shared library)")
+    return _KERNEL[0].linear_block(*args)
 
 
 def integrator_code(m: mujoco.MjModel) -> int:

@@ -100,6 +100,42 @@ def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, row
 
 
 @numba.njit(cache=True)
+def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows):
+    """A controller's tick: ``KalmanEstimator.step`` on the readings ``y`` (or the true
+    state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
+    :func:`block`), with the same ``dot`` calls in the same order as the Python classes.
+    Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u)."""
+    if has_filter:
+        if ek:
+            xp = Ad.dot(x_hat) + Bd1 * u_applied
+        else:
+            xp = x_hat
+        n_gain = gains.shape[0]
+        Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
+        x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
+        ek += 1
+    else:
+        x_hat = x.copy()
+    xh_rows[j] = x_hat
+    if law[0] == 0.0:
+        u = -np.dot(K, x_hat)
+    else:  # smc.reaching_law: K holds K_a A here
+        S = np.dot(Ka, x_hat)
+        surf_rows[j] = S
+        phi = law[3]
+        if phi == 0.0:
+            psi = np.sign(S)
+        else:
+            psi = S / phi
+            if psi < -1.0:
+                psi = -1.0
+            elif psi > 1.0:
+                psi = 1.0
+        u = -(np.dot(K, x_hat) + law[2] * psi) / law[1]
+    return x_hat, ek, u
+
+
+@numba.njit(cache=True)
 def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
           feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
           active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
@@ -131,7 +167,6 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     x_hat = est[:8].copy()
     ek = int(est[8])
     u_applied = u_out[0]
-    n_gain = gains.shape[0]
     x = np.empty(8)
     y = np.empty(3)
     seq = np.empty(ci[1] + n_sub)  # the sensor chain's scratch (chain_reading)
@@ -165,33 +200,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
             where[0] = k
             return 2
         if active:
-            # the controller: KalmanEstimator.step, then u = -K x_hat (same dot calls, same order)
-            if has_filter:
-                if ek:
-                    xp = Ad.dot(x_hat) + Bd1 * u_applied
-                else:
-                    xp = x_hat
-                Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
-                x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
-                ek += 1
-            else:
-                x_hat = x.copy()
-            xh_rows[j] = x_hat
-            if law[0] == 0.0:
-                u = -np.dot(K, x_hat)
-            else:  # smc.reaching_law: K holds K_a A here
-                S = np.dot(Ka, x_hat)
-                surf_rows[j] = S
-                phi = law[3]
-                if phi == 0.0:
-                    psi = np.sign(S)
-                else:
-                    psi = S / phi
-                    if psi < -1.0:
-                        psi = -1.0
-                    elif psi > 1.0:
-                        psi = 1.0
-                u = -(np.dot(K, x_hat) + law[2] * psi) / law[1]
+            x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
+                                   xh_rows, surf_rows)
             u_log[j] = u
             if not np.isfinite(u):
                 where[0] = k
@@ -232,4 +242,55 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         est[8] = ek
         u_out[0] = u_applied
         where[0] = steps
+    return 0
+
+
+@numba.njit(cache=True)
+def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_filter, Ad, Bd1, C, D1, gains,
+                 est, u_out, law, Ka, lsb, quantised, y_log, u_log, X_rows, u_rows, xh_rows, surf_rows, where):
+    """Ticks k0 … k0 + nb − 1 of a linear-engine run (``linear_design.engine``): its
+    sampled plant's ``sample/act/advance`` and the controller's tick of
+    :func:`halfcar_mj.loop.run_ticks`, in their order and with the same operations.
+
+    Between ticks x ← Φ x + Γ u_held + r_j; the readings are y = C_y x + D_y u_held.
+    ``xu`` (9,): the plant's state x and its held force, carried from block to block
+    (as ``est`` and ``u_out[0]`` carry the controller's; the other arguments as in
+    :func:`block`). Returns ``OK``, or ``BAD_READING`` / ``BAD_COMMAND`` with the tick in
+    ``where[0]`` (and the command in ``u_out[1]``).
+    """
+    x = xu[:8].copy()
+    u_held = xu[8]
+    x_hat = est[:8].copy()
+    ek = int(est[8])
+    u_applied = u_out[0]
+    for j in range(nb):
+        k = k0 + j
+        y = Cy.dot(x) + Dy * u_held
+        for c in range(y.shape[0]):
+            y[c] = y[c] + eps[j, c]
+            if quantised and lsb[c] > 0.0:  # sensors.quantise
+                y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
+            y_log[j, c] = y[c]
+        if not np.isfinite(y[0] + y[1] + y[2]):
+            where[0] = k
+            return 2
+        if active:
+            x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
+                                   xh_rows, surf_rows)
+            u_log[j] = u
+            if not np.isfinite(u):
+                where[0] = k
+                u_out[1] = u
+                return 3
+            u_applied = 2 * min(max(u / 2, -flim), flim)
+            u_held = u_applied
+        X_rows[j] = x
+        u_rows[j] = u_held
+        if k < n - 1:
+            x = Phi.dot(x) + gam * u_held + r[j]
+    xu[:8] = x
+    xu[8] = u_held
+    est[:8] = x_hat
+    est[8] = ek
+    u_out[0] = u_applied
     return 0

@@ -556,7 +556,7 @@ def run(
             def on_block(b: Block) -> None:
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)
 
-            fast, fb = _compiled_plan(controller, stream) if compiled_loop else (False, None)
+            fast, fb = compiled.plan(controller, stream) if compiled_loop else (False, None)
             if fast:
                 _run_compiled(plant, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
                               on_block=on_block)
@@ -571,24 +571,6 @@ def run(
         series, y_meas = out.result()
         return SimResult(series=series, y_meas=y_meas, events=events, steps=steps)
     return SimResult(series=None, y_meas=None, events=events, steps=steps)
-
-
-def _compiled_plan(controller: Controller, stream: NoiseStream) -> "tuple[bool, compiled.FeedbackLaw | None]":
-    """Whether the compiled loop runs this run, and the controller as it runs it.
-
-    It runs a passive car, and an active controller that describes its law
-    (``compiled_law()``: state feedback, sliding mode), with Table 3.1's three readings,
-    ideal or through the sensor chain (the ride-height preset's six run in the Python loop).
-    """
-    if stream.std.size != 3:
-        return False, None
-    fb = None
-    if controller.active:
-        get = getattr(controller, "compiled_law", None)
-        fb = None if get is None else get()
-        if fb is None:
-            return False, None
-    return compiled.available(), fb
 
 
 class _ChainState:
@@ -642,32 +624,18 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
                       ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r], dtype=np.int64)
     env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
-    # Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
-    # types (writability included), so every run hands it the same kinds.
-    active = fb is not None
-    sl = fb.sliding if active else None
-    K = np.zeros(8) if not active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
-    law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
-    Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
-    has_filter = active and fb.filter is not None
-    Ad, Bd1, C, D1 = ((np.array(a, dtype=float, order="C") for a in fb.filter) if has_filter else
-                      (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
-    x_hat, k_est, u_applied = fb.state() if active else (np.zeros(8), 0, 0.0)
+    law = compiled.LawState(fb)
     chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
-    est = np.empty(9)
-    est[:8], est[8] = x_hat, k_est
-    u_out = np.array([u_applied, 0.0])
     where = np.zeros(1, dtype=np.int64)
     integ = compiled.integrator_code(m)
     warn = d.warning.number  # a view of mjData's warning counters
-    no_gains = np.zeros((1, 8, 3))
     for k0 in range(0, n, BLOCK_TICKS):
         nb = min(BLOCK_TICKS, n - k0)
         if k0:
             plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
         eps = noise.draw(nb)
         walk_eps = chain.walk_noise(k0, nb)
-        gains = np.array(fb.gains(int(est[8]) + nb), dtype=float, order="C") if has_filter else no_gains
+        gains = law.gains(nb)
         y_log = np.empty(eps.shape)
         u_log = np.zeros(nb)
         xh = np.empty((nb, 8))
@@ -675,13 +643,13 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
         status = compiled.run_block(
             m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
             plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
-            active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
+            law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
+            law.Ka,
             chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
             chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
         if status == compiled.OK:
             plant.steps = int(where[0])
-            if active:
-                fb.commit(xh, surf, int(est[8]), float(u_out[0]))
+            law.commit(xh, surf)
             plant.k = min(k0 + nb, n - 1)
             on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
             continue
@@ -692,7 +660,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
         k = int(where[0])
         if status == compiled.BAD_READING:
             raise bad_reading(k, k * period_s)
-        raise bad_command(float(u_out[1]), k, k * period_s)
+        raise bad_command(float(law.u_out[1]), k, k * period_s)
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,

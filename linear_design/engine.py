@@ -16,8 +16,9 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
+from halfcar_mj import compiled
 from halfcar_mj.errors import InputError
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
+from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, bad_command, bad_reading, run_ticks
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.runio import MemorySink, RunSeries
 from halfcar_mj.sensors import SensorNoise
@@ -191,6 +192,7 @@ def run_sampled(
     force_limit_per_motor: float,
     tire_static: tuple[float, float],
     control_dt: float | None = None,
+    compiled_loop: bool = True,
 ) -> tuple[RunSeries, np.ndarray]:
     """The sampled closed loop on the continuous plant, like for like with MuJoCo.
 
@@ -220,6 +222,10 @@ def run_sampled(
         Static axle loads [N], for the tire forces.
     control_dt : float, optional
         Controller period [s]; ``noise.period_s`` by default.
+    compiled_loop : bool, keyword-only
+        Run a state-feedback or sliding-mode controller (or none) in the compiled loop
+        (:mod:`halfcar_mj.compiled`) where it is available (default); False: the Python
+        loop. The numbers are the same.
 
     Returns
     -------
@@ -237,7 +243,7 @@ def run_sampled(
     sink = MemorySink()
     run_sampled_blocks(plant, lambda i0, i1: (z0f[i0:i1], z0r[i0:i1]), controller, n_steps=t.size - 1, dt=dt,
                        rng=rng, noise=noise, force_limit_per_motor=force_limit_per_motor, tire_static=tire_static,
-                       control_dt=control_dt, sink=sink)
+                       control_dt=control_dt, sink=sink, compiled_loop=compiled_loop)
     return sink.result()
 
 
@@ -254,6 +260,7 @@ def run_sampled_blocks(
     tire_static: tuple[float, float],
     sink,
     control_dt: float | None = None,
+    compiled_loop: bool = True,
 ) -> None:
     """:func:`run_sampled` with the road given per block and the series handed on per block.
 
@@ -308,8 +315,50 @@ def run_sampled_blocks(
         )
         sink.add(series, b.y_meas, controller)
 
-    run_ticks(lin, controller, NoiseStream(rng, noise), n=n, period_s=control_dt,
-              force_limit_per_motor=force_limit_per_motor, on_block=on_block)
+    stream = NoiseStream(rng, noise)
+    fast, fb = compiled.plan(controller, stream) if compiled_loop else (False, None)
+    if fast:
+        _run_compiled(lin, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=force_limit_per_motor,
+                      on_block=on_block)
+    else:
+        run_ticks(lin, controller, stream, n=n, period_s=control_dt, force_limit_per_motor=force_limit_per_motor,
+                  on_block=on_block)
+
+
+def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: NoiseStream, *, n: int,
+                  period_s: float, force_limit_per_motor: float, on_block: Callable[[Block], None]) -> None:
+    """:func:`halfcar_mj.loop.run_ticks` on the sampled plant for a compiled law (or none),
+    one compiled block at a time (:func:`halfcar_mj.compiled_kernel.linear_block`): the
+    same ticks, noise draws, failures and messages as the Python loop; the plant's
+    buffers receive the log, the controller its estimates."""
+    law = compiled.LawState(fb)
+    Phi, gam = (np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam))
+    Cy, Dy = (np.ascontiguousarray(a, dtype=float) for a in (lin.C, lin.D))
+    lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
+    xu = np.append(lin.x, lin.u_held)  # the plant's state and held force, from block to block
+    where = np.zeros(1, dtype=np.int64)
+    for k0 in range(0, n, BLOCK_TICKS):
+        nb = min(BLOCK_TICKS, n - k0)
+        if k0:  # the block's road terms (block 0's: the plant's own), as _SampledPlant.sample takes them
+            lin.k0, lin.r = k0, lin.road_terms(k0, min(k0 + BLOCK_TICKS, n - 1))
+        eps = noise.draw(nb)
+        y_log = np.empty(eps.shape)
+        u_log = np.zeros(nb)
+        xh = np.empty((nb, 8))
+        surf = np.empty(nb)
+        status = compiled.run_linear_block(
+            Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
+            law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb), law.est, law.u_out,
+            law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb], xh, surf, where)
+        if status != compiled.OK:
+            k = int(where[0])
+            if status == compiled.BAD_READING:
+                raise bad_reading(k, k * period_s)
+            raise bad_command(float(law.u_out[1]), k, k * period_s)
+        law.commit(xh, surf)
+        lin.x, lin.u_held = xu[:8].copy(), float(xu[8])
+        lin.k = min(k0 + nb, n - 1)
+        on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
 
 
 def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray, K: np.ndarray, *,
