@@ -4,6 +4,7 @@ unless the legend says Paper."""
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -13,6 +14,7 @@ from linear_design.controllers import resolve
 from linear_design.pid import plot_root_loci
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
+from validation.tasks import Work
 
 __all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci", "frontier_figure", "learning_curve"]
 
@@ -128,27 +130,41 @@ def root_loci(path: Path, *, speed_mps: float) -> str:
     return Path(plot_root_loci(P, path)).name
 
 
-def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float) -> dict:
-    """All figures; returns {what: file name(s)} (and the crossover frequencies)."""
+def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, draw: Callable | None = None) -> dict:
+    """All figures; returns {what: file name(s)} (and the crossover frequencies).
+
+    ``draw(fn, path, *args, **kwargs)``: how a figure is drawn, returning something with
+    ``result()`` (:meth:`validation.tasks.Work.figure`: here, or on a Dask worker); by
+    default here, one after the other. All are started before the first result is asked for.
+    """
     fig_dir = Path(fig_dir)
+    draw = draw or Work().figure
     out: dict = {"overlay": {}}
-    names = sorted({c for c, _ in keep})
-    for c in names:
+    pending: dict = {}
+    for c in sorted({c for c, _ in keep}):
         lin, mj = keep.get((c, "linear-physical")), keep.get((c, "mujoco-physical"))
         if lin is not None and mj is not None:
-            out["overlay"][c] = overlay(c, lin, mj, fig_dir / f"overlay_{c.replace(':', '_')}.png", road)
+            pending[("overlay", c)] = draw(overlay, fig_dir / f"overlay_{c.replace(':', '_')}.png", c, lin, mj,
+                                           road=road)
     mj_series = {c: s for (c, e), s in keep.items() if e == "mujoco-physical"}
     if mj_series:
-        out["sma_psd"] = sma_psd(mj_series, fig_dir / "sma_psd_mujoco.png",
-                                 f"MuJoCo physical, contact tire, {road}, 40 km/h (Sim)")
-    try:
-        out["crossover"], out["crossover_hz"] = crossover_figure(fig_dir / "fig5_5_crossover.png", road, speed_mps=speed_mps)
-    except Exception as exc:  # noqa: BLE001
-        out["crossover_error"] = str(exc)
-    try:
-        out["root_loci"] = root_loci(fig_dir / "root_loci.png", speed_mps=speed_mps)
-    except Exception as exc:  # noqa: BLE001
-        out["root_loci_error"] = str(exc)
+        pending["sma_psd"] = draw(sma_psd, fig_dir / "sma_psd_mujoco.png", mj_series,
+                                  title=f"MuJoCo physical, contact tire, {road}, 40 km/h (Sim)")
+    pending["crossover"] = draw(crossover_figure, fig_dir / "fig5_5_crossover.png", road=road, speed_mps=speed_mps)
+    pending["root_loci"] = draw(root_loci, fig_dir / "root_loci.png", speed_mps=speed_mps)
+    for key, p in pending.items():
+        if isinstance(key, tuple):
+            out["overlay"][key[1]] = p.result()
+        elif key == "sma_psd":
+            out[key] = p.result()
+        else:
+            try:
+                if key == "crossover":
+                    out["crossover"], out["crossover_hz"] = p.result()
+                else:
+                    out[key] = p.result()
+            except Exception as exc:  # noqa: BLE001
+                out[f"{key}_error"] = str(exc)
     return out
 
 

@@ -43,6 +43,7 @@ from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, 
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 from validation import figures, realcar, report, thesis_road
+from validation.tasks import Work
 from validation.experiment import RunConfig, batch_key, simulate, simulate_many
 
 __all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES"]
@@ -218,31 +219,48 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
     ``distributed.Client`` to run the groups and single runs on (the records are the
     same, whichever worker runs them).
     """
-    prepared = [_job(*job, duration) for job in jobs]
-    groups: dict[tuple, list[int]] = {}
-    for i, (config, spec, _) in enumerate(prepared):
-        key = batch_key(config, spec) if batch else None
-        groups.setdefault(("single", i) if key is None else key, []).append(i)
-    parts = [(idx, [prepared[i] for i in idx], [bool(keep(jobs[i])) for i in idx], key[0] == "single")
-             for key, idx in groups.items()]
-    out: list[StudyRun | None] = [None] * len(jobs)
-    if client is None:
-        for idx, ps, ks, alone in parts:
-            for i, r in zip(idx, run_group(ps, ks, alone=alone)):
+    return PendingRuns(jobs, duration, keep=keep, batch=batch, client=client).results(progress)
+
+
+class PendingRuns:
+    """:func:`run_many`'s runs, submitted: on a client they start at construction (the
+    caller can submit more work before it waits for them); without one they run when
+    :meth:`results` is called."""
+
+    def __init__(self, jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool] = lambda job: False,
+                 batch: bool = True, client: Any = None) -> None:
+        prepared = [_job(*job, duration) for job in jobs]
+        groups: dict[tuple, list[int]] = {}
+        for i, (config, spec, _) in enumerate(prepared):
+            key = batch_key(config, spec) if batch else None
+            groups.setdefault(("single", i) if key is None else key, []).append(i)
+        self.n = len(jobs)
+        self.parts = [(idx, [prepared[i] for i in idx], [bool(keep(jobs[i])) for i in idx], key[0] == "single")
+                      for key, idx in groups.items()]
+        self.futures = None
+        if client is not None:
+            # Larger groups first, so the long tasks do not finish last.
+            self.parts.sort(key=lambda p: -len(p[0]))
+            self.futures = {client.submit(run_group, ps, ks, alone=alone, pure=False): idx
+                            for idx, ps, ks, alone in self.parts}
+
+    def results(self, progress: Callable[[int], None] = lambda n: None) -> list[StudyRun]:
+        """The records, in the jobs' order; ``progress(n)`` as runs finish."""
+        out: list[StudyRun | None] = [None] * self.n
+        if self.futures is None:
+            for idx, ps, ks, alone in self.parts:
+                for i, r in zip(idx, run_group(ps, ks, alone=alone)):
+                    out[i] = r
+                progress(len(idx))
+            return out  # type: ignore[return-value]
+        from distributed import as_completed
+
+        for fut in as_completed(self.futures):
+            idx = self.futures[fut]
+            for i, r in zip(idx, fut.result()):
                 out[i] = r
             progress(len(idx))
         return out  # type: ignore[return-value]
-    from distributed import as_completed
-
-    # Larger groups first, so the long tasks do not finish last.
-    parts.sort(key=lambda p: -len(p[0]))
-    futures = {client.submit(run_group, ps, ks, alone=alone, pure=False): idx for idx, ps, ks, alone in parts}
-    for fut in as_completed(futures):
-        idx = futures[fut]
-        for i, r in zip(idx, fut.result()):
-            out[i] = r
-        progress(len(idx))
-    return out  # type: ignore[return-value]
 
 
 def run_group(prepared: list[tuple[RunConfig, ControllerSpec, dict]], keeps: list[bool], *,
@@ -618,39 +636,46 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             c, e, rd, s = job
             return mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
 
-        for job, r in zip(main_jobs, run_many(main_jobs, mode.duration_s, keep=want, progress=bar.update,
-                                              batch=batch, client=client)):
+        # Everything that needs no run's result is submitted at once (on a client it all
+        # starts now, and the workers go on with it while the frontier and the figures
+        # wait for the tables' runs); without a client each piece runs when its result
+        # is first asked for, in the order below.
+        work = Work(client)
+        pending = PendingRuns(main_jobs, mode.duration_s, keep=want, batch=batch, client=client)
+        blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
+        per_block = mode.sweep_seeds * len(SWEEP_ENGINES)
+        sweep_parts = [work.submit(sweep_block, c, k, mode.sweep_seeds, mode.duration_s, batch=batch)
+                       for c, k in blocks]
+        event_parts = [work.submit(event_row, c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
+        sensor_parts = [work.submit(sensitivity_row, c, label, fc, lat, s, road, mode.duration_s)
+                        for c, label, fc, lat, s in sensor_jobs]
+        tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
+                  "hinf": work.submit(hinf_table, road=road), "estimator_slow_mode": work.submit(estimator_slow_mode),
+                  "kalman": work.submit(kalman_tables, mode, road) if mode.kalman else None}
+        for job, r in zip(main_jobs, pending.results(bar.update)):
             runs.append(r.summary)
             if want(job) and r.series is not None:
                 keep[(job[0], job[1])] = r.series
-        blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
+        del pending
+        agg = aggregate(runs)
+        # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
+        # refinement; quick: 1 decade, 40; tiny: 1.5, none).
+        step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
+        placed = place_on_frontier(agg, road)
+        front = work.submit(frontier.study, prm0, speed_mps=SPEED_MPS,
+                            road_class=road_mod.parse_spec(road).option("road_class"), fine=mode.name == "full",
+                            step=step, refine=refine, candidates=_design_weights("lqg"),
+                            queries=tuple((c["pitch"], c["travel"]) for c in placed), priority=2)
         sweep = []
-        per_block = mode.sweep_seeds * len(SWEEP_ENGINES)
-        if client is None:
-            for c, k in blocks:
-                sweep += sweep_block(c, k, mode.sweep_seeds, mode.duration_s, batch=batch)
-                bar.update(per_block)
-        else:
-            futs = [client.submit(sweep_block, c, k, mode.sweep_seeds, mode.duration_s, batch=batch, pure=False)
-                    for c, k in blocks]
-            for f in futs:  # in order: the table is the serial one
-                sweep += f.result()
-                bar.update(per_block)
+        for part in sweep_parts:  # in order: the table is the serial one
+            sweep += part.result()
+            bar.update(per_block)
         events, sensitivity = [], []
-        tasks = [(event_row, (c, e, name, v, prm0.wheelbase), events) for c, e, name, v in event_jobs]
-        tasks += [(sensitivity_row, (c, label, fc, lat, s, road, mode.duration_s), sensitivity)
-                  for c, label, fc, lat, s in sensor_jobs]
-        if client is None:
-            for fn, args, into in tasks:
-                into.append(fn(*args))
-                bar.update(1)
-        else:
-            futs = [(client.submit(fn, *args, pure=False), into) for fn, args, into in tasks]
-            for f, into in futs:  # in order: the tables are the serial ones
-                into.append(f.result())
+        for parts, into in ((event_parts, events), (sensor_parts, sensitivity)):
+            for part in parts:
+                into.append(part.result())
                 bar.update(1)
         bar.close()
-        agg = aggregate(runs)
         results = {
             "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
@@ -662,19 +687,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                       "max_abs_dB": designs["max_abs_dB"],
                                       "K": {k: v.K.tolist() for k, v in designs["specs"].items()},
                                       "source": {k: v.source for k, v in designs["specs"].items()}}},
-            "poles": poles_table(), "linearization": linearization_check(), "hinf": hinf_table(road=road),
-            "estimator_slow_mode": estimator_slow_mode(),
-            "kalman": kalman_tables(mode, road) if mode.kalman else [],
+            **{k: ([] if v is None else v.result()) for k, v in tables.items()},
         }
-        # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
-        # refinement; quick: 1 decade, 40; tiny: 1.5, none).
-        step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
-        placed = place_on_frontier(agg, road)
-        results["frontier"] = frontier.study(prm0, speed_mps=SPEED_MPS,
-                                             road_class=road_mod.parse_spec(road).option("road_class"),
-                                             fine=mode.name == "full", step=step, refine=refine,
-                                             candidates=_design_weights("lqg"),
-                                             queries=tuple((c["pitch"], c["travel"]) for c in placed))
+        results["frontier"] = front.result()
         for c, q in zip(placed, results["frontier"].pop("queries")):
             c["frontier_heave"] = q["heave_ratio"]
         results["frontier"]["placed"] = placed
@@ -687,14 +702,15 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             results["rl"] = {"observation": rl["observation"],
                              "trained": {k: v for k, v in (rl.get("trained") or {}).items() if k != "curve"}}
         if mode.figures:
-            results["figures"] = figures.make_all(tmp / "figures", keep, mode, road, speed_mps=SPEED_MPS)
-            results["figures"]["frontier"] = figures.frontier_figure(tmp / "figures" / "lq_frontier.png",
-                                                                     results["frontier"],
-                                                                     results["frontier"]["placed"])
+            fig_dir = tmp / "figures"
             curve = (resolve("rl").design.get("trained") or {}).get("curve") if "rl" in mode.controllers else None
+            results["figures"] = figures.make_all(fig_dir, keep, mode, road, speed_mps=SPEED_MPS, draw=work.figure)
+            results["figures"]["frontier"] = work.figure(figures.frontier_figure, fig_dir / "lq_frontier.png",
+                                                         front=results["frontier"],
+                                                         placed=results["frontier"]["placed"]).result()
             if curve:
-                results["figures"]["rl_learning_curve"] = figures.learning_curve(
-                    tmp / "figures" / "rl_learning_curve.png", curve)
+                results["figures"]["rl_learning_curve"] = work.figure(
+                    figures.learning_curve, fig_dir / "rl_learning_curve.png", curve=curve).result()
         results["runtime_s"] = time.time() - t_start
         (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
         (tmp / "report.md").write_text(report.render(results))
