@@ -50,7 +50,8 @@ from typing import Callable
 import mujoco
 import numpy as np
 
-from halfcar_mj.errors import oneline
+from halfcar_mj.errors import SimulationError, oneline
+from halfcar_mj.loop import bad_command, bad_reading
 
 __all__ = ["FeedbackLaw", "SlidingLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
            "WARNED", "BAD_READING", "BAD_COMMAND"]
@@ -165,6 +166,16 @@ class LawState:
         if not self.has_filter:
             return self._NO_GAINS
         return np.array(self.fb.gains(int(self.est[8]) + nb), dtype=float, order="C")
+
+    def rows(self, nb: int) -> tuple[np.ndarray, np.ndarray]:
+        """Fresh buffers for a block's estimates (nb, 8) and surface values (nb,)."""
+        return np.empty((nb, 8)), np.empty(nb)
+
+    def failure(self, status: int, k: int, period_s: float) -> SimulationError:
+        """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k."""
+        if status == BAD_READING:
+            return bad_reading(k, k * period_s)
+        return bad_command(float(self.u_out[1]), k, k * period_s)
 
     def commit(self, xh: np.ndarray, surf: np.ndarray) -> None:
         """Hands a block's estimates and surface values to the controller."""

@@ -100,6 +100,18 @@ def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, row
 
 
 @numba.njit(cache=True)
+def noisy(y, eps, j, quantised, lsb, y_log):
+    """Tick j's reading ``y`` (3,) with its white noise, quantised (``lsb``; a step of 0:
+    not) and logged, in place, as ``loop.run_ticks`` takes it; False if it is not finite."""
+    for c in range(3):
+        y[c] = y[c] + eps[j, c]
+        if quantised and lsb[c] > 0.0:  # sensors.quantise
+            y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
+        y_log[j, c] = y[c]
+    return np.isfinite(y[0] + y[1] + y[2])
+
+
+@numba.njit(cache=True)
 def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows):
     """A controller's tick: ``KalmanEstimator.step`` on the readings ``y`` (or the true
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
@@ -191,12 +203,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         y[2] = sens[a_cg] - g
         if chain:
             chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub, seq)
-        for c in range(3):
-            y[c] = y[c] + eps[j, c]
-            if quantised and lsb[c] > 0.0:  # sensors.quantise
-                y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
-            y_log[j, c] = y[c]
-        if not np.isfinite(y[0] + y[1] + y[2]):
+        if not noisy(y, eps, j, quantised, lsb, y_log):
             where[0] = k
             return 2
         if active:
@@ -266,12 +273,7 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
     for j in range(nb):
         k = k0 + j
         y = Cy.dot(x) + Dy * u_held
-        for c in range(y.shape[0]):
-            y[c] = y[c] + eps[j, c]
-            if quantised and lsb[c] > 0.0:  # sensors.quantise
-                y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
-            y_log[j, c] = y[c]
-        if not np.isfinite(y[0] + y[1] + y[2]):
+        if not noisy(y, eps, j, quantised, lsb, y_log):
             where[0] = k
             return 2
         if active:
@@ -282,8 +284,7 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
                 where[0] = k
                 u_out[1] = u
                 return 3
-            u_applied = 2 * min(max(u / 2, -flim), flim)
-            u_held = u_applied
+            u_applied = u_held = 2 * min(max(u / 2, -flim), flim)
         X_rows[j] = x
         u_rows[j] = u_held
         if k < n - 1:

@@ -37,7 +37,7 @@ from mujoco import rollout
 
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
-from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command, bad_reading,
+from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
                              run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
@@ -638,8 +638,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
         gains = law.gains(nb)
         y_log = np.empty(eps.shape)
         u_log = np.zeros(nb)
-        xh = np.empty((nb, 8))
-        surf = np.empty(nb)
+        xh, surf = law.rows(nb)
         status = compiled.run_block(
             m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
             plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
@@ -657,10 +656,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
             plant.steps = int(where[0])
             plant.trap.check(d, plant.steps, finite=False)  # names the warning
             raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
-        k = int(where[0])
-        if status == compiled.BAD_READING:
-            raise bad_reading(k, k * period_s)
-        raise bad_command(float(law.u_out[1]), k, k * period_s)
+        raise law.failure(status, int(where[0]), period_s)
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,

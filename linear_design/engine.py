@@ -18,7 +18,7 @@ import scipy.linalg
 
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, bad_command, bad_reading, run_ticks
+from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.runio import MemorySink, RunSeries
 from halfcar_mj.sensors import SensorNoise
@@ -344,17 +344,13 @@ def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: 
         eps = noise.draw(nb)
         y_log = np.empty(eps.shape)
         u_log = np.zeros(nb)
-        xh = np.empty((nb, 8))
-        surf = np.empty(nb)
+        xh, surf = law.rows(nb)
         status = compiled.run_linear_block(
             Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
             law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb), law.est, law.u_out,
             law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb], xh, surf, where)
         if status != compiled.OK:
-            k = int(where[0])
-            if status == compiled.BAD_READING:
-                raise bad_reading(k, k * period_s)
-            raise bad_command(float(law.u_out[1]), k, k * period_s)
+            raise law.failure(status, int(where[0]), period_s)
         law.commit(xh, surf)
         lin.x, lin.u_held = xu[:8].copy(), float(xu[8])
         lin.k = min(k0 + nb, n - 1)

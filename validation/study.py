@@ -569,8 +569,11 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
     few for the batch's threads to pay), and the 1e-12 differences of the batched
     Kalman products grow in the runs that limit-cycle or diverge (relative 0.08 in
     `hinf-k2` on the realistic car, 1.5 in `thesis-hinf-k2` without the motor limit),
-    so the single path keeps every table reproducible to the bit. ``client``: a Dask ``distributed.Client`` the tables' and the amplitude
-    sweep's runs are spread over (the results are the same as without one).
+    so the single path keeps every table reproducible to the bit.
+
+    ``client``: a Dask ``distributed.Client`` the study's work is spread over: its runs,
+    the tables that need no run, the frontier and the figures (:mod:`validation.tasks`;
+    the results and figures are the same as without one).
     """
     mode = MODES[mode] if isinstance(mode, str) else mode
     t_start = time.time()
