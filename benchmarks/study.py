@@ -23,6 +23,10 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
   tables, the figures, ...); ``non_mujoco_s``: the parts that step no MuJoCo model (the
   linear runs, frontier, LMIs, tables, figures, report);
 * single_thread_steps_per_s: a bare ``mj_step`` loop of the same car on one thread;
+* with ``--workers N``: ``tasks``, ``worker_busy_s`` (the seconds the workers computed,
+  from Dask's task stream), ``worker_utilisation`` = worker_busy_s / (wall_s · N), and
+  ``efficiency_if_never_idle`` = physics_bound_s · N / worker_busy_s: the efficiency with
+  the same work and no worker ever waiting (what the schedule, not the work, costs);
 * efficiency_bound: the most any schedule of this study on this machine's cores could
   reach with its non-MuJoCo parts at their measured cost: the physics needs at least
   physics_steps / single_thread_steps_per_s core-seconds and the rest non_mujoco_s, so
@@ -140,15 +144,22 @@ class _Phases:
 
 
 def measure(mode: str, workers: int = 1) -> dict:
-    if workers > 1:  # the phases are the client's; the runs are timed on the workers, not here
+    if workers > 1:  # the phases are the client's; the work is timed on the workers, from Dask's task stream
+        from distributed import get_task_stream
+
         with tempfile.TemporaryDirectory() as tmp, cluster.local(workers) as client:
-            t0 = time.perf_counter()
-            res = study.run_study(os.path.join(tmp, "study"), mode, client=client)
-            wall = time.perf_counter() - t0
+            with get_task_stream(client=client) as stream:
+                t0 = time.perf_counter()
+                res = study.run_study(os.path.join(tmp, "study"), mode, client=client)
+                wall = time.perf_counter() - t0
+        busy = sum(ss["stop"] - ss["start"] for task in stream.data for ss in task["startstops"]
+                   if ss["action"] == "compute")
         runs, mj, steps = _steps(res)
         bound = steps / _raw_rate()
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
-                "wall_s": wall, "physics_bound_s": bound, "efficiency": bound / wall}
+                "wall_s": wall, "physics_bound_s": bound, "efficiency": bound / wall,
+                "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
+                "efficiency_if_never_idle": bound * workers / busy}
     with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
         # Runs split by engine: the linear engines' loops are not MuJoCo work.
         run0 = experiment.PreparedRun._run

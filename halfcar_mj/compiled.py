@@ -16,8 +16,11 @@ block) and the realistic car's imperfect chain (turn-on bias and its walk, the
 anti-aliasing filter, the latency, quantisation), from the constants of
 :func:`halfcar_mj.sensors.chain_design`. MuJoCo offers no element for a discrete-time
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
-compiles a MuJoCo closed loop, hence this module. Other control laws (gain switching,
-MPC, learned policies, skyhook and groundhook) stay in Python.
+compiles a MuJoCo closed loop, hence this module. Any other controller (gain switching,
+MPC, a learned policy, skyhook, groundhook, a filterpy filter, a user's own) keeps its
+own Python ``tick``, which the kernel calls for each command (Numba's object mode, ~10 µs
+a call) while the car, the road feed and the sensors stay compiled: the Python loop
+spent ~100 µs a tick on those.
 
 Numbers: the physics is the same C functions called in the same order on the same
 data; the filter is written with the same ``dot`` calls in the same order as
@@ -42,6 +45,7 @@ from __future__ import annotations
 
 import ctypes
 import glob
+import itertools
 import os
 import warnings
 from dataclasses import dataclass
@@ -114,15 +118,40 @@ class FeedbackLaw:
     state: Callable[[], tuple[np.ndarray, int, float]]
     commit: Callable[[np.ndarray, np.ndarray, int, float], None]
     sliding: SlidingLaw | None = None
+    #: A law the kernel does not know: the controller's own ``tick(t, y, x_true)``,
+    #: called from the kernel every tick (``K``, ``filter`` and ``sliding`` unused).
+    tick: Callable[[float, np.ndarray, np.ndarray], float] | None = None
+
+    @classmethod
+    def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
+        """The law of a controller that only has its ``tick`` (gain switching, MPC, a
+        policy, skyhook, a user's own): the kernel runs the car and the sensors and
+        calls it, in Python, for each command, with the same arguments as the Python
+        loop (fresh arrays)."""
+        return cls(K=np.zeros(8), filter=None, gains=None, state=lambda: (np.zeros(8), 0, 0.0),
+                   commit=lambda *a: None, tick=tick)
+
+
+#: The Python ticks the kernel calls (:func:`python_tick`), by the id a LawState gave them.
+_TICKS: dict[int, tuple[Callable, float]] = {}
+_TICK_IDS = itertools.count(1)
+
+
+def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
+    """Tick k's command of the controller registered as ``i``: ``float(tick(k·T, y, x))``,
+    as :func:`halfcar_mj.loop.run_ticks` calls it (called from the kernels' object mode)."""
+    tick, period = _TICKS[i]
+    return float(tick(k * period, y, x))
 
 
 def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
     """Whether the compiled loop runs this run, and the controller as it runs it.
 
-    It runs a passive car, and an active controller that describes its law
-    (``compiled_law()``: state feedback, sliding mode), with Table 3.1's three readings
+    It runs a passive car and every active controller with Table 3.1's three readings
     (``stream``: the run's :class:`halfcar_mj.loop.NoiseStream`; the ride-height
-    preset's six run in the Python loop).
+    preset's six run in the Python loop): a controller that describes its law
+    (``compiled_law()``: state feedback, sliding mode) runs in the kernel, any other has
+    its ``tick`` called from the kernel (:meth:`FeedbackLaw.python`).
     """
     if stream.std.size != 3:
         return False, None
@@ -131,7 +160,7 @@ def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
         get = getattr(controller, "compiled_law", None)
         fb = None if get is None else get()
         if fb is None:
-            return False, None
+            fb = FeedbackLaw.python(controller.tick)
     return available(), fb
 
 
@@ -151,6 +180,7 @@ class LawState:
         sl = fb.sliding if self.active else None
         self.K = np.zeros(8) if not self.active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
         self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
+        self._tick_id = None
         self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
         self.Ad, self.Bd1, self.C, self.D1 = (
@@ -160,6 +190,22 @@ class LawState:
         self.est = np.empty(9)  # x̂ and the filter's steps taken
         self.est[:8], self.est[8] = x_hat, k_est
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
+
+    def python(self, period_s: float) -> "LawState":
+        """Registers a Python tick (``fb.tick``) for the kernel, with the tick period [s]
+        its time is counted in; kind 2 of the kernel's ``law``: [2, id, period, 0]. Call
+        :meth:`release` when the run is over."""
+        if self.active and self.fb.tick is not None:
+            self._tick_id = next(_TICK_IDS)
+            _TICKS[self._tick_id] = (self.fb.tick, float(period_s))
+            self.law = np.array([2.0, float(self._tick_id), float(period_s), 0.0])
+        return self
+
+    def release(self) -> None:
+        """Forgets the registered Python tick."""
+        if self._tick_id is not None:
+            _TICKS.pop(self._tick_id, None)
+            self._tick_id = None
 
     def gains(self, nb: int) -> np.ndarray:
         """The filter's gains through the next ``nb`` ticks (a placeholder without a filter)."""

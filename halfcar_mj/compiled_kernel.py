@@ -16,7 +16,7 @@ import numpy as np
 from llvmlite import binding
 from numba import types
 
-from halfcar_mj.compiled import shared_library
+from halfcar_mj.compiled import python_tick, shared_library
 
 _LIB = shared_library()
 if _LIB is None:  # compiled.available() checks this before importing the module
@@ -112,11 +112,17 @@ def noisy(y, eps, j, quantised, lsb, y_log):
 
 
 @numba.njit(cache=True)
-def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows):
-    """A controller's tick: ``KalmanEstimator.step`` on the readings ``y`` (or the true
+def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows, k):
+    """A controller's tick k: ``KalmanEstimator.step`` on the readings ``y`` (or the true
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
     :func:`block`), with the same ``dot`` calls in the same order as the Python classes.
-    Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u)."""
+    Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u).
+    Law kind 2: the controller's own tick, called in Python (``compiled.python_tick``)."""
+    if law[0] == 2.0:
+        yc, xc = y.copy(), x.copy()  # fresh arrays, as the Python loop hands them
+        with numba.objmode(u="float64"):
+            u = python_tick(int(law[1]), k, yc, xc)
+        return x_hat, ek, u
     if has_filter:
         if ek:
             xp = Ad.dot(x_hat) + Bd1 * u_applied
@@ -158,7 +164,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
 
     ``active`` False: a passive car (no controller, no motors). ``law``: [kind, K_a B, η,
     φ]; kind 1 is the sliding-mode law on the surface ``Ka`` with ``K`` = K_a A (φ = 0:
-    ψ = sign), kind 0 is u = −K x̂.
+    ψ = sign), kind 0 is u = −K x̂, kind 2 ([2, id, period, 0]) the controller's own
+    Python tick (:func:`halfcar_mj.compiled.python_tick`).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 
@@ -208,7 +215,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
             return 2
         if active:
             x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
-                                   xh_rows, surf_rows)
+                                   xh_rows, surf_rows, k)
             u_log[j] = u
             if not np.isfinite(u):
                 where[0] = k
@@ -278,7 +285,7 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
             return 2
         if active:
             x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
-                                   xh_rows, surf_rows)
+                                   xh_rows, surf_rows, k)
             u_log[j] = u
             if not np.isfinite(u):
                 where[0] = k

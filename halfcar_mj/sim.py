@@ -624,39 +624,42 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
                       ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r], dtype=np.int64)
     env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
-    law = compiled.LawState(fb)
+    law = compiled.LawState(fb).python(period_s)
     chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
     where = np.zeros(1, dtype=np.int64)
     integ = compiled.integrator_code(m)
     warn = d.warning.number  # a view of mjData's warning counters
-    for k0 in range(0, n, BLOCK_TICKS):
-        nb = min(BLOCK_TICKS, n - k0)
-        if k0:
-            plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
-        eps = noise.draw(nb)
-        walk_eps = chain.walk_noise(k0, nb)
-        gains = law.gains(nb)
-        y_log = np.empty(eps.shape)
-        u_log = np.zeros(nb)
-        xh, surf = law.rows(nb)
-        status = compiled.run_block(
-            m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
-            plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
-            law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
-            law.Ka,
-            chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
-            chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
-        if status == compiled.OK:
-            plant.steps = int(where[0])
-            law.commit(xh, surf)
-            plant.k = min(k0 + nb, n - 1)
-            on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
-            continue
-        if status == compiled.WARNED:
-            plant.steps = int(where[0])
-            plant.trap.check(d, plant.steps, finite=False)  # names the warning
-            raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
-        raise law.failure(status, int(where[0]), period_s)
+    try:
+        for k0 in range(0, n, BLOCK_TICKS):
+            nb = min(BLOCK_TICKS, n - k0)
+            if k0:
+                plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
+            eps = noise.draw(nb)
+            walk_eps = chain.walk_noise(k0, nb)
+            gains = law.gains(nb)
+            y_log = np.empty(eps.shape)
+            u_log = np.zeros(nb)
+            xh, surf = law.rows(nb)
+            status = compiled.run_block(
+                m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
+                plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
+                law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
+                law.Ka,
+                chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
+                chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
+            if status == compiled.OK:
+                plant.steps = int(where[0])
+                law.commit(xh, surf)
+                plant.k = min(k0 + nb, n - 1)
+                on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+                continue
+            if status == compiled.WARNED:
+                plant.steps = int(where[0])
+                plant.trap.check(d, plant.steps, finite=False)  # names the warning
+                raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
+            raise law.failure(status, int(where[0]), period_s)
+    finally:
+        law.release()
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,

@@ -92,7 +92,7 @@ class StateFeedback(EstimatingController):
 
     def compiled_law(self) -> FeedbackLaw | None:
         """This controller as :mod:`halfcar_mj.compiled` runs it (None: a filterpy filter,
-        which stays in Python, or a subclass with a law of its own)."""
+        whose own tick the kernel calls, or a subclass with a law of its own)."""
         if type(self).tick is not StateFeedback.tick:
             return None
         return self._feedback_law(self.K)

@@ -331,30 +331,33 @@ def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: 
     one compiled block at a time (:func:`halfcar_mj.compiled_kernel.linear_block`): the
     same ticks, noise draws, failures and messages as the Python loop; the plant's
     buffers receive the log, the controller its estimates."""
-    law = compiled.LawState(fb)
+    law = compiled.LawState(fb).python(period_s)
     Phi, gam = (np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam))
     Cy, Dy = (np.ascontiguousarray(a, dtype=float) for a in (lin.C, lin.D))
     lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
     xu = np.append(lin.x, lin.u_held)  # the plant's state and held force, from block to block
     where = np.zeros(1, dtype=np.int64)
-    for k0 in range(0, n, BLOCK_TICKS):
-        nb = min(BLOCK_TICKS, n - k0)
-        if k0:  # the block's road terms (block 0's: the plant's own), as _SampledPlant.sample takes them
-            lin.k0, lin.r = k0, lin.road_terms(k0, min(k0 + BLOCK_TICKS, n - 1))
-        eps = noise.draw(nb)
-        y_log = np.empty(eps.shape)
-        u_log = np.zeros(nb)
-        xh, surf = law.rows(nb)
-        status = compiled.run_linear_block(
-            Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
-            law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb), law.est, law.u_out,
-            law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb], xh, surf, where)
-        if status != compiled.OK:
-            raise law.failure(status, int(where[0]), period_s)
-        law.commit(xh, surf)
-        lin.x, lin.u_held = xu[:8].copy(), float(xu[8])
-        lin.k = min(k0 + nb, n - 1)
-        on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+    try:
+        for k0 in range(0, n, BLOCK_TICKS):
+            nb = min(BLOCK_TICKS, n - k0)
+            if k0:  # the block's road terms (block 0's: the plant's own), as _SampledPlant.sample takes them
+                lin.k0, lin.r = k0, lin.road_terms(k0, min(k0 + BLOCK_TICKS, n - 1))
+            eps = noise.draw(nb)
+            y_log = np.empty(eps.shape)
+            u_log = np.zeros(nb)
+            xh, surf = law.rows(nb)
+            status = compiled.run_linear_block(
+                Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
+                law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb), law.est, law.u_out,
+                law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb], xh, surf, where)
+            if status != compiled.OK:
+                raise law.failure(status, int(where[0]), period_s)
+            law.commit(xh, surf)
+            lin.x, lin.u_held = xu[:8].copy(), float(xu[8])
+            lin.k = min(k0 + nb, n - 1)
+            on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+    finally:
+        law.release()
 
 
 def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray, K: np.ndarray, *,

@@ -57,7 +57,7 @@ class EstimatingController:
 
     def _feedback_law(self, K: np.ndarray, sliding: SlidingLaw | None = None) -> FeedbackLaw | None:
         """The controller for :mod:`halfcar_mj.compiled`: its gain or law and its filter
-        (None: a filterpy filter, which stays in Python)."""
+        (None: a filterpy filter, whose own tick the kernel calls)."""
         est = self.estimator
         if est is not None and (not isinstance(est, KalmanEstimator) or est.backend != "numpy"):
             return None

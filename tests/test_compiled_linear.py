@@ -21,6 +21,7 @@ from halfcar_mj.runio import MemorySink
 from halfcar_mj.sensors import RIDE_HEIGHT
 from linear_design.controllers import StateFeedback
 from linear_design.engine import run_sampled_blocks
+from test_compiled_loop import same_controller
 from validation.experiment import RunConfig, prepare
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="Numba or MuJoCo's shared library missing")
@@ -59,6 +60,12 @@ CASES = {
     "passive": (RunConfig(engine="linear", road="iso:D", duration_s=3.0, seed=5), "passive"),
     "no motor limit": (RunConfig(engine="linear", road="iso:C", duration_s=3.0,
                                  params=dataclasses.replace(named("thesis_code"), motor_force_max=1e6)), "hinf-k2"),
+    # controllers whose own tick the kernel calls in Python
+    "gain switching": (RunConfig(engine="linear", road="iso:C", duration_s=12.0, seed=3), "hinf-switch"),
+    "MPC with preview": (RunConfig(engine="linear", road="iso:C", duration_s=2.0, seed=2), "mpc-preview"),
+    "learned policy": (RunConfig(engine="linear", road="iso:B", duration_s=3.0), "rl"),
+    "skyhook, thesis coupling": (RunConfig(engine="linear", coupling="thesis", road="iso:B", duration_s=3.0),
+                                 "skyhook"),
     "quantised readings": (RunConfig(engine="linear", road="iso:C", duration_s=3.0, seed=7,
                                      params=dataclasses.replace(named("thesis_code"), sensor_acc_lsb=0.01,
                                                                 sensor_gyro_lsb=1e-4)), "lqr-ga"),
@@ -74,32 +81,20 @@ def test_compiled_linear_loop_equals_the_python_loop(case):
     for name in sa.extra:
         _close(sa.extra[name], sb.extra[name], name)
     _close(ya, yb, "y_meas")
-    if not ca.active:
-        return
-    assert len(ca.x_hat_log) == len(cb.x_hat_log) == sa.x.shape[0]
-    _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
-    assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
-    if hasattr(ca, "s_log"):
-        _close(np.array(ca.s_log), np.array(cb.s_log), "s_log")
-    if ca.estimator is not None:
-        assert ca.estimator.k == cb.estimator.k
-        _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
+    same_controller(ca, cb, sa.x.shape[0])
 
 
 def test_the_linear_engine_takes_the_compiled_loop_where_it_applies_and_only_there(monkeypatch):
     calls = []
     real = compiled.run_linear_block
     monkeypatch.setattr(compiled, "run_linear_block", lambda *a: calls.append(1) or real(*a))
-    for controller in ("lqr-ga", "passive", "smc"):
+    for controller in ("lqr-ga", "passive", "smc", "hinf-switch"):
         _run(RunConfig(engine="linear", road="iso:B", duration_s=0.5), controller, compiled_loop=True)
         assert calls, controller
         calls.clear()
-    for config, controller in [
-        (RunConfig(engine="linear", road="iso:B", duration_s=0.5), "hinf-switch"),  # not a fixed law
-        (RunConfig(engine="linear", road="iso:B", duration_s=0.5, sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
-    ]:
-        _run(config, controller, compiled_loop=True)
-        assert not calls, (config, controller)
+    # six readings: the Python loop
+    _run(RunConfig(engine="linear", road="iso:B", duration_s=0.5, sensors=RIDE_HEIGHT), "lqr-gd", compiled_loop=True)
+    assert not calls
 
 
 def test_a_bad_command_stops_both_linear_loops_with_the_same_message():

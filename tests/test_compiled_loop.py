@@ -80,6 +80,15 @@ CASES = {
     "filter and walk": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_filter_cutoff=23.0,
                                                              sensor_acc_bias_walk=0.01, sensor_gyro_bias=0.01),
                                   road="iso:C", duration_s=3.0, seed=6), "lqr-gd"),
+    # controllers the kernel calls back in Python (their own tick): gain switching (its
+    # spectrum and dwell), MPC (OSQP), a learned policy, skyhook, groundhook
+    "gain switching, 12 s": (RunConfig(road="iso:C", duration_s=12.0, seed=3), "hinf-switch"),
+    "printed switching, thesis coupling": (RunConfig(road="iso:B", duration_s=4.0, coupling="thesis"),
+                                           "thesis-hinf-switch"),
+    "MPC with preview": (RunConfig(road="iso:C", duration_s=2.0, seed=2), "mpc-preview"),
+    "learned policy, realistic car": (RunConfig(params="realistic", road="iso:B", duration_s=3.0), "rl"),
+    "skyhook": (RunConfig(road="bump:height=0.05,length=0.5", speed_kmh=60, duration_s=2.0), "skyhook"),
+    "groundhook, realistic car": (RunConfig(params="realistic", road="iso:C", duration_s=2.0), "groundhook"),
     # the bias alone (no step samples needed) and quantisation
     "bias and quantisation": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_acc_bias=0.02,
                                                                    sensor_acc_lsb=0.01, sensor_gyro_lsb=1e-4),
@@ -92,19 +101,32 @@ def test_compiled_loop_equals_the_python_loop(case):
     config, controller = CASES[case]
     (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c) for c in (False, True))
     _same_run(ra, rb)
-    # the controller is left as the Python loop leaves it: its log, estimate and force
+    same_controller(ca, cb, ra.series.x.shape[0])
+
+
+def same_controller(ca, cb, n: int) -> None:
+    """The controller is left as the Python loop leaves it: its logs, estimate, force, events."""
     if not ca.active:
         return
-    assert len(ca.x_hat_log) == len(cb.x_hat_log) == ra.series.x.shape[0]
-    _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
-    assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
+    if getattr(ca, "x_hat_log", None) is not None:
+        assert len(ca.x_hat_log) == len(cb.x_hat_log) == n
+        _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
+    if hasattr(ca, "_u_applied"):
+        assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
     if hasattr(ca, "s_log"):
         assert len(ca.s_log) == len(cb.s_log) == len(ca.x_hat_log)
         _close(np.array(ca.s_log), np.array(cb.s_log), "s_log")
-    if ca.estimator is not None:
+    for name in ("gain_log", "events"):  # gain switching's, MPC's, the policy's
+        if hasattr(ca, name):
+            assert getattr(ca, name) == getattr(cb, name), name
+    if hasattr(ca, "dominant_log"):
+        np.testing.assert_array_equal(ca.dominant_log, cb.dominant_log)
+    if hasattr(ca, "solve_s"):
+        assert len(ca.solve_s) == len(cb.solve_s) == n
+    if getattr(ca, "estimator", None) is not None:
         assert ca.estimator.k == cb.estimator.k
         _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
-        assert not cb.estimator.x_hat.flags.writeable
+        assert cb.estimator.x_hat.flags.writeable == ca.estimator.x_hat.flags.writeable
 
 
 def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
@@ -122,20 +144,23 @@ def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     _run(RunConfig(road="iso:B", duration_s=0.5, params="realistic"), "lqr-ga", compiled_loop=True)
     assert calls, "so does one through the sensor chain"
     calls.clear()
+    _run(RunConfig(road="iso:B", duration_s=0.5), "hinf-switch", compiled_loop=True)
+    assert calls, "and one whose tick is Python's (gain switching)"
+    calls.clear()
     for config, controller in [
-        (RunConfig(road="iso:B", duration_s=0.5), "hinf-switch"),  # gain switching: not a fixed law
         (RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
         (RunConfig(road="iso:B", duration_s=0.5), "passive"),  # open loop: mujoco.rollout
     ]:
         _run(config, controller, compiled_loop=True)
         assert not calls, (config, controller)
-    # a filterpy filter stays in Python
+    # a filterpy filter has no compiled law: its tick is called from the kernel
     p = prepare(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga")
     est = KalmanEstimator(p.runtime.estimator.design, backend="filterpy")
     fb_ctrl = StateFeedback(K=p.runtime.K, estimator=est, force_limit_per_motor=2150.0)
     assert fb_ctrl.compiled_law() is None
     _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True, runtime=fb_ctrl)
-    assert not calls
+    assert calls
+    assert not compiled._TICKS, "a run's Python tick is forgotten when the run ends"
 
 
 def test_without_numba_runs_take_the_python_loop_with_the_same_numbers(monkeypatch):
@@ -162,6 +187,21 @@ def test_a_failure_stops_both_loops_with_the_same_message(gear):
         messages.append(str(err.value))
     assert messages[0] == messages[1]
     assert "at step" in messages[0] or "at tick" in messages[0], messages[0]
+
+
+def test_an_error_in_a_python_tick_leaves_the_kernel_as_it_leaves_the_python_loop():
+    """Gain switching counts samples at its analyser's rate: ticked every 20 ms it stops at
+    its second tick with its own one-line error, from either loop; the tick is forgotten."""
+    from halfcar_mj.errors import InputError
+
+    messages = []
+    for c in (False, True):
+        p = prepare(RunConfig(road="iso:B", duration_s=1.0), "hinf-switch")
+        with pytest.raises(InputError) as err:
+            sim.run(p.car, p.runtime, duration_s=1.0, rng=np.random.default_rng(0), control_dt=0.02, compiled_loop=c)
+        messages.append(str(err.value))
+    assert messages[0] == messages[1] and "control_dt" in messages[0]
+    assert not compiled._TICKS
 
 
 def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(monkeypatch):

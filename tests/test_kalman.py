@@ -265,6 +265,9 @@ def test_bad_input_raises(code_params, active_design):
 def test_designs_of_the_same_matrices_share_one_gain_schedule_with_the_same_gains(code_params, monkeypatch):
     """A design built again (each run builds its controller's) takes the schedule of the
     first: the same gains bit for bit as a schedule computed on its own, computed once."""
+    from collections import OrderedDict
+
+    monkeypatch.setattr(kalman, "_SCHEDULES", OrderedDict())  # none kept from other tests
     build = lambda: kalman.design(plant(code_params, speed_mps=V, coupling="physical", active=True))  # noqa: E731
     a, b = build(), build()
     assert a is not b and a._schedule is b._schedule
