@@ -143,14 +143,15 @@ class _Phases:
             setattr(owner, name, fn)
 
 
-def measure(mode: str, workers: int = 1) -> dict:
+def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
+    """The figures of the module doc; ``out``: keep the study there (default: a temporary directory)."""
     if workers > 1:  # the phases are the client's; the work is timed on the workers, from Dask's task stream
         from distributed import get_task_stream
 
         with tempfile.TemporaryDirectory() as tmp, cluster.local(workers) as client:
             with get_task_stream(client=client) as stream:
                 t0 = time.perf_counter()
-                res = study.run_study(os.path.join(tmp, "study"), mode, client=client)
+                res = study.run_study(out or os.path.join(tmp, "study"), mode, client=client)
                 wall = time.perf_counter() - t0
         busy = sum(ss["stop"] - ss["start"] for task in stream.data for ss in task["startstops"]
                    if ss["action"] == "compute")
@@ -175,7 +176,7 @@ def measure(mode: str, workers: int = 1) -> dict:
         experiment.PreparedRun._run = by_engine
         try:
             t0 = time.perf_counter()
-            res = study.run_study(os.path.join(tmp, "study"), mode)
+            res = study.run_study(out or os.path.join(tmp, "study"), mode)
             wall = time.perf_counter() - t0
         finally:
             experiment.PreparedRun._run = run0
@@ -202,8 +203,9 @@ def main() -> None:
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--full", action="store_true", help="the full study (default: quick)")
     ap.add_argument("--workers", type=int, default=1, help="local worker processes for the runs (default 1: serial)")
+    ap.add_argument("--out", default=None, help="keep the study in this directory (default: a temporary one)")
     args = ap.parse_args()
-    out = measure("full" if args.full else "quick", args.workers)
+    out = measure("full" if args.full else "quick", args.workers, args.out)
     print(json.dumps(out) if args.json else "\n".join(f"{k}: {v}" for k, v in out.items()))
 
 

@@ -91,7 +91,7 @@ class SlidingLaw:
 
 @dataclass(frozen=True, eq=False)
 class FeedbackLaw:
-    """A controller as the compiled loop runs it: u = −K x̂, or a sliding-mode law on x̂.
+    """A controller as the compiled loop runs it: u = −K x̂, a sliding-mode law on x̂, or its own Python tick.
 
     Attributes
     ----------
@@ -110,6 +110,8 @@ class FeedbackLaw:
         they become the controller's logs and state.
     sliding : SlidingLaw or None
         The sliding-mode law instead of −K x̂.
+    tick : callable(t, y, x_true) -> float or None
+        The controller's own tick instead of either (:meth:`python`).
     """
 
     K: np.ndarray
@@ -118,8 +120,7 @@ class FeedbackLaw:
     state: Callable[[], tuple[np.ndarray, int, float]]
     commit: Callable[[np.ndarray, np.ndarray, int, float], None]
     sliding: SlidingLaw | None = None
-    #: A law the kernel does not know: the controller's own ``tick(t, y, x_true)``,
-    #: called from the kernel every tick (``K``, ``filter`` and ``sliding`` unused).
+    #: A law the kernel does not know, called every tick (``K``, ``filter``, ``sliding`` unused).
     tick: Callable[[float, np.ndarray, np.ndarray], float] | None = None
 
     @classmethod

@@ -26,7 +26,17 @@ class _Inline:
     def __init__(self) -> None:
         self.seen: list[dict] = []
 
+    def scatter(self, data, hash=True):
+        self.seen.append({"scattered": len(data)})
+
+        class Done:
+            def __init__(self, value):
+                self.value = value
+
+        return [Done(v) for v in data]
+
     def submit(self, fn, *args, pure=True, priority=0, **kwargs):
+        args = tuple(a.value if hasattr(a, "value") else a for a in args)  # a future's data, as Dask resolves it
         self.seen.append({"pure": pure, "priority": priority})
         value = fn(*args, **kwargs)
 
@@ -51,7 +61,8 @@ def test_a_figure_drawn_on_a_worker_is_written_where_the_serial_study_writes_it(
     assert not (tmp_path / "remote").exists()  # written when its result is asked for
     assert there.result() == here == "f.png"
     assert (tmp_path / "remote" / "f.png").read_bytes() == (tmp_path / "serial" / "f.png").read_bytes()
-    assert client.seen == [{"pure": False, "priority": 1}]  # never cached by value; ahead of the runs
+    # the data scattered first; the task never cached by value, ahead of the runs
+    assert client.seen == [{"scattered": 1}, {"pure": False, "priority": 1}]
 
 
 def test_drawn_returns_the_value_and_the_bytes_and_leaves_nothing_behind():

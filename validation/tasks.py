@@ -90,4 +90,7 @@ class Work:
         path = Path(path)
         if self.client is None:
             return Later(fn, args, {"path": path, **kwargs})
+        # The series a figure draws go to the cluster as data of their own, not inside the
+        # task (the PSD figure's are ~17 MB in the full study).
+        args = tuple(self.client.scatter(list(args), hash=False)) if args else ()
         return _Drawn(self.submit(drawn, fn, path.name, *args, priority=priority, **kwargs), path.parent)
