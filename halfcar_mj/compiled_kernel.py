@@ -154,6 +154,29 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
 
 
 @numba.njit(cache=True)
+def reading_and_command(y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1,
+                        C, D1, gains, K, law, Ka, xh_rows, surf_rows, u_log, flim, u_out, where):
+    """Tick k (row j of its block): the reading (:func:`noisy`), then, with a controller,
+    its command (:func:`control`), logged and split between the motors, each clipped to
+    ±``flim``. Returns (status, x̂, filter steps, applied force): status 0, or
+    ``BAD_READING`` / ``BAD_COMMAND`` with the tick in ``where[0]`` (and the command in
+    ``u_out[1]``)."""
+    if not noisy(y, eps, j, quantised, lsb, y_log):
+        where[0] = k
+        return 2, x_hat, ek, u_applied
+    if not active:
+        return 0, x_hat, ek, u_applied
+    x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows,
+                           surf_rows, k)
+    u_log[j] = u
+    if not np.isfinite(u):
+        where[0] = k
+        u_out[1] = u
+        return 3, x_hat, ek, u_applied
+    return 0, x_hat, ek, 2 * min(max(u / 2, -flim), flim)
+
+
+@numba.njit(cache=True)
 def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
           feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
           active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
@@ -210,18 +233,12 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         y[2] = sens[a_cg] - g
         if chain:
             chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub, seq)
-        if not noisy(y, eps, j, quantised, lsb, y_log):
-            where[0] = k
-            return 2
+        status, x_hat, ek, u_applied = reading_and_command(
+            y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains,
+            K, law, Ka, xh_rows, surf_rows, u_log, flim, u_out, where)
+        if status:
+            return status
         if active:
-            x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
-                                   xh_rows, surf_rows, k)
-            u_log[j] = u
-            if not np.isfinite(u):
-                where[0] = k
-                u_out[1] = u
-                return 3
-            u_applied = 2 * min(max(u / 2, -flim), flim)
             # act: the motors hold the new force from t_k on; the tick's log with it
             f_half = 0.5 * u_applied
             if f_half != ctrl[act_l] or f_half != ctrl[act_r]:
@@ -280,18 +297,13 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
     for j in range(nb):
         k = k0 + j
         y = Cy.dot(x) + Dy * u_held
-        if not noisy(y, eps, j, quantised, lsb, y_log):
-            where[0] = k
-            return 2
+        status, x_hat, ek, u_applied = reading_and_command(
+            y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains,
+            K, law, Ka, xh_rows, surf_rows, u_log, flim, u_out, where)
+        if status:
+            return status
         if active:
-            x_hat, ek, u = control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j,
-                                   xh_rows, surf_rows, k)
-            u_log[j] = u
-            if not np.isfinite(u):
-                where[0] = k
-                u_out[1] = u
-                return 3
-            u_applied = u_held = 2 * min(max(u / 2, -flim), flim)
+            u_held = u_applied
         X_rows[j] = x
         u_rows[j] = u_held
         if k < n - 1:
