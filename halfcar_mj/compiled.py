@@ -167,7 +167,8 @@ def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
 
 class LawState:
     """A :class:`FeedbackLaw` (or None: a passive car) as the kernels' arrays, its state
-    carried from block to block.
+    carried from block to block; ``period_s``: the tick period [s]. A Python tick is
+    registered for the kernel until :meth:`release` (call it when the run is over).
 
     Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
     types (writability included), so every run hands it the same kinds.
@@ -175,13 +176,19 @@ class LawState:
 
     _NO_GAINS = np.zeros((1, 8, 3))
 
-    def __init__(self, fb: FeedbackLaw | None) -> None:
+    def __init__(self, fb: FeedbackLaw | None, *, period_s: float) -> None:
         self.fb = fb
         self.active = fb is not None
         sl = fb.sliding if self.active else None
         self.K = np.zeros(8) if not self.active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
         self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
         self._tick_id = None
+        if self.active and fb.tick is not None:
+            # Kind 2 of the kernel's law, [2, id, period, 0]: the controller's own tick,
+            # registered for python_tick with the period its time is counted in.
+            self._tick_id = next(_TICK_IDS)
+            _TICKS[self._tick_id] = (fb.tick, float(period_s))
+            self.law = np.array([2.0, float(self._tick_id), float(period_s), 0.0])
         self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
         self.Ad, self.Bd1, self.C, self.D1 = (
@@ -191,16 +198,6 @@ class LawState:
         self.est = np.empty(9)  # x̂ and the filter's steps taken
         self.est[:8], self.est[8] = x_hat, k_est
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
-
-    def python(self, period_s: float) -> "LawState":
-        """Registers a Python tick (``fb.tick``) for the kernel, with the tick period [s]
-        its time is counted in; kind 2 of the kernel's ``law``: [2, id, period, 0]. Call
-        :meth:`release` when the run is over."""
-        if self.active and self.fb.tick is not None:
-            self._tick_id = next(_TICK_IDS)
-            _TICKS[self._tick_id] = (self.fb.tick, float(period_s))
-            self.law = np.array([2.0, float(self._tick_id), float(period_s), 0.0])
-        return self
 
     def release(self) -> None:
         """Forgets the registered Python tick."""
@@ -273,18 +270,20 @@ def available() -> bool:
     return _KERNEL[0] is not None
 
 
-def run_block(*args):
-    """Run one block of ticks in the compiled kernel (arguments: see ``sim._run_compiled``)."""
+def _kernel():
     if not available():
         raise RuntimeError("the compiled loop is not available (no Numba or no MuJoCo shared library)")
-    return _KERNEL[0].block(*args)
+    return _KERNEL[0]
+
+
+def run_block(*args):
+    """Run one block of ticks in the compiled kernel (arguments: see ``sim._run_compiled``)."""
+    return _kernel().block(*args)
 
 
 def run_linear_block(*args):
     """Run one block of a linear-engine run in the compiled kernel (see ``linear_design.engine``)."""
-    if not available():
-        raise RuntimeError("the compiled loop is not available (no Numba or no MuJoCo shared library)")
-    return _KERNEL[0].linear_block(*args)
+    return _kernel().linear_block(*args)
 
 
 def integrator_code(m: mujoco.MjModel) -> int:

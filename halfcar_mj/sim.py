@@ -624,11 +624,11 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
                       ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r], dtype=np.int64)
     env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
-    law = compiled.LawState(fb).python(period_s)
     chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
     where = np.zeros(1, dtype=np.int64)
     integ = compiled.integrator_code(m)
     warn = d.warning.number  # a view of mjData's warning counters
+    law = compiled.LawState(fb, period_s=period_s)  # released below, whatever happens
     try:
         for k0 in range(0, n, BLOCK_TICKS):
             nb = min(BLOCK_TICKS, n - k0)
@@ -641,8 +641,9 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
             u_log = np.zeros(nb)
             xh, surf = law.rows(nb)
             status = compiled.run_block(
-                m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd, geo,
-                plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis, force_limit_per_motor,
+                m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd,
+                geo, plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis,
+                force_limit_per_motor,
                 law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
                 law.Ka,
                 chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,

@@ -223,9 +223,9 @@ def run_sampled(
     control_dt : float, optional
         Controller period [s]; ``noise.period_s`` by default.
     compiled_loop : bool, keyword-only
-        Run a state-feedback or sliding-mode controller (or none) in the compiled loop
-        (:mod:`halfcar_mj.compiled`) where it is available (default); False: the Python
-        loop. The numbers are the same.
+        Run the loop compiled (:mod:`halfcar_mj.compiled`: state feedback and sliding mode
+        in the kernel, any other controller's own tick called back from it) where it is
+        available (default); False: the Python loop. The numbers are the same.
 
     Returns
     -------
@@ -331,12 +331,12 @@ def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: 
     one compiled block at a time (:func:`halfcar_mj.compiled_kernel.linear_block`): the
     same ticks, noise draws, failures and messages as the Python loop; the plant's
     buffers receive the log, the controller its estimates."""
-    law = compiled.LawState(fb).python(period_s)
     Phi, gam = (np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam))
     Cy, Dy = (np.ascontiguousarray(a, dtype=float) for a in (lin.C, lin.D))
     lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
     xu = np.append(lin.x, lin.u_held)  # the plant's state and held force, from block to block
     where = np.zeros(1, dtype=np.int64)
+    law = compiled.LawState(fb, period_s=period_s)  # released below, whatever happens
     try:
         for k0 in range(0, n, BLOCK_TICKS):
             nb = min(BLOCK_TICKS, n - k0)

@@ -108,6 +108,7 @@ dimensionless.
 from __future__ import annotations
 
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Literal
@@ -238,6 +239,7 @@ class _GainSchedule:
 #: Gain schedules kept for designs built again (most recently used last).
 _SCHEDULES: "OrderedDict[bytes, _GainSchedule]" = OrderedDict()
 _SCHEDULES_KEPT = 64
+_SCHEDULES_LOCK = threading.Lock()
 
 
 def _schedule_for(Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray, P0: np.ndarray,
@@ -253,15 +255,16 @@ def _schedule_for(Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray, 
     # Values, shapes and memory layouts (BLAS may round a product differently by layout).
     key = b"".join(repr((a.shape, a.strides, a.dtype.str)).encode() + np.ascontiguousarray(a).tobytes()
                    for a in (Ad, C, Qd, R, P0, L))
-    sched = _SCHEDULES.get(key)
-    if sched is None:
-        sched = _GainSchedule(Ad, C, Qd, R, P0, L, SCHEDULE_TOL, SCHEDULE_MAX_STEPS)
-        _SCHEDULES[key] = sched
-        while len(_SCHEDULES) > _SCHEDULES_KEPT:
-            _SCHEDULES.popitem(last=False)
-    else:
-        _SCHEDULES.move_to_end(key)
-    return sched
+    with _SCHEDULES_LOCK:  # runs on threads share the cache (its order is changed on a hit)
+        sched = _SCHEDULES.get(key)
+        if sched is None:
+            sched = _GainSchedule(Ad, C, Qd, R, P0, L, SCHEDULE_TOL, SCHEDULE_MAX_STEPS)
+            _SCHEDULES[key] = sched
+            while len(_SCHEDULES) > _SCHEDULES_KEPT:
+                _SCHEDULES.popitem(last=False)
+        else:
+            _SCHEDULES.move_to_end(key)
+        return sched
 
 
 @dataclass(frozen=True, eq=False)

@@ -65,11 +65,18 @@ def test_a_figure_drawn_on_a_worker_is_written_where_the_serial_study_writes_it(
     assert client.seen == [{"scattered": 1}, {"pure": False, "priority": 1}]
 
 
+def _figure_at(label: str, *, path: Path) -> str:
+    """A 'figure' that writes where it was drawn (to check that place is gone afterwards)."""
+    path.write_text(json.dumps({"label": label, "at": str(path)}))
+    return path.name
+
+
 def test_drawn_returns_the_value_and_the_bytes_and_leaves_nothing_behind():
-    value, files = tasks.drawn(_figure, "g.png", "b")
-    assert value == "g.png"
-    assert json.loads(files["g.png"]) == {"label": "b", "extra": "", "name": "g.png"}
-    assert not Path(json.loads(files["g.png"])["name"]).exists()
+    value, files = tasks.drawn(_figure_at, "g.png", "b")
+    assert value == "g.png" and list(files) == ["g.png"]
+    drawn_at = Path(json.loads(files["g.png"])["at"])
+    assert json.loads(files["g.png"])["label"] == "b" and drawn_at.name == "g.png"
+    assert drawn_at.is_absolute() and not drawn_at.parent.exists()  # its temporary directory removed
 
 
 def test_a_failing_piece_fails_when_its_result_is_asked_for():
@@ -92,4 +99,5 @@ def test_the_study_on_a_local_cluster_writes_the_serial_study_byte_for_byte(tmp_
     figs = sorted(p.name for p in (tmp_path / "serial" / "figures").iterdir())
     assert figs == sorted(p.name for p in (tmp_path / "remote" / "figures").iterdir()) and figs
     for name in figs:
-        assert (tmp_path / "serial" / "figures" / name).read_bytes() == (tmp_path / "remote" / "figures" / name).read_bytes(), name
+        serial, remote = (tmp_path / d / "figures" / name for d in ("serial", "remote"))
+        assert serial.read_bytes() == remote.read_bytes(), name
