@@ -4,8 +4,9 @@
 
     {"mode": .., "wall_1_worker_s": .., "wall_2_workers_s": .., "speedup": .., "tables_equal": ..}
 
-Each worker is one single-threaded process (as docs/cluster.md advises); the study runs
-into a temporary directory with ``client=`` (:func:`validation.study.run_study`).
+The cluster is the one ``validate --workers N`` starts (:func:`validation.cluster.local`:
+single-threaded processes, one BLAS thread each, Dask's housekeeping quieter); the study
+runs into a temporary directory with ``client=`` (:func:`validation.study.run_study`).
 ``tables_equal``: the two runs' results (every run record, the sweep, events and
 sensor tables) are identical. Cluster start-up is not timed.
 """
@@ -18,9 +19,7 @@ import os
 import tempfile
 import time
 
-import distributed
-
-from validation import study
+from validation import cluster, study
 
 
 def _tables(res: dict) -> list:
@@ -30,9 +29,7 @@ def _tables(res: dict) -> list:
 def measure(mode: str) -> dict:
     walls, tables = {}, {}
     for n in (1, 2):
-        with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                      dashboard_address=None) as cl, distributed.Client(cl) as client, \
-                tempfile.TemporaryDirectory() as tmp:
+        with cluster.local(n) as client, tempfile.TemporaryDirectory() as tmp:
             t0 = time.perf_counter()
             res = study.run_study(os.path.join(tmp, "study"), mode, client=client)
             walls[n] = time.perf_counter() - t0

@@ -231,7 +231,8 @@ def test_study_runs_on_a_dask_cluster_equal_the_serial_ones():
 
 def test_validate_workers_runs_the_study_on_local_processes(tmp_path, monkeypatch, capsys):
     """``validate --workers 2``: a local cluster of two processes whose runs (compiled loop
-    included) equal the serial ones; the study is handed its client."""
+    included) equal the serial ones; the study is handed its client; each worker has one
+    BLAS thread, Dask's profiler off and glibc's trim threshold unset (validation.cluster)."""
     pytest.importorskip("distributed")
     from validation import cli, cluster
 
@@ -241,15 +242,27 @@ def test_validate_workers_runs_the_study_on_local_processes(tmp_path, monkeypatc
     serial = study.run_many(jobs, 1.0)
     seen = {}
 
+    def worker_setup():
+        import os
+
+        import dask
+        from threadpoolctl import threadpool_info
+
+        return ([i["num_threads"] for i in threadpool_info()], dask.config.get("distributed.worker.profile.enabled"),
+                os.environ.get("MALLOC_TRIM_THRESHOLD_"))
+
     def fake_study(out, mode, *, client=None):
         seen["workers"] = len(client.scheduler_info()["workers"])
         seen["remote"] = study.run_many(jobs, 1.0, client=client)
+        seen["setup"] = list(client.run(worker_setup).values())
         return {"runtime_s": 0.0}
 
     monkeypatch.setattr(study, "run_study", fake_study)
     assert cli.main(["validate", "--quick", "--out", str(tmp_path / "v"), "--workers", "2"]) == 0
     assert seen["workers"] == 2
     assert [r.summary for r in serial] == [r.summary for r in seen["remote"]]
+    for threads, profiling, trim in seen["setup"]:
+        assert threads and set(threads) == {1} and profiling is False and trim is None
     with pytest.raises(Exception, match="workers"):
         with cluster.local(0):
             pass

@@ -13,12 +13,65 @@ import contextlib
 import socket
 from typing import Iterator
 
+import numpy  # noqa: F401 - loaded before one_blas_thread limits its OpenBLAS
+import scipy.linalg  # noqa: F401 - SciPy's own OpenBLAS, likewise
+from threadpoolctl import threadpool_limits
+
 from halfcar_mj.errors import InputError
 
-__all__ = ["client", "local", "MAX_LOCAL_WORKERS"]
+__all__ = ["client", "local", "one_blas_thread", "MAX_LOCAL_WORKERS", "ONE_THREAD_ENV", "QUIET_WORKERS"]
 
 #: Most worker processes of a local cluster (``validate --workers``).
 MAX_LOCAL_WORKERS = 256
+#: The environment that gives a process one BLAS / OpenMP thread from its start.
+ONE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: Dask settings of the cluster :func:`local` starts.
+#:
+#: * Dask's housekeeping on the workers, less often than its defaults (a 10 ms
+#:   statistical profiler, a 20 ms event-loop tick, 100 ms memory and 500 ms system
+#:   monitors). Each wakes the worker's event loop, which then waits for the interpreter
+#:   the run holds. Measured on 2 cores, the same 12 runs on each of two workers:
+#:   5.1–5.3 s with the defaults, 4.7–4.85 s with these, 4.6–4.8 s on one worker alone.
+#: * The environment the nanny starts a worker in: Dask's own (one BLAS and OpenMP
+#:   thread) without its ``MALLOC_TRIM_THRESHOLD_=65536`` (None unsets it). Set, it stops
+#:   glibc from raising its mmap threshold, so every array above 128 KiB is mapped and
+#:   unmapped again. Measured on 2 cores, 270 of the study's runs on two workers: 0.7–1.1
+#:   million page faults and 1.5–2.3 s of system time per worker with it, 70–90 thousand
+#:   and 0.3–0.5 s without; the workers computed 63–64 s in all against 66–69 s. The
+#:   price: a worker returns freed memory to the system later.
+QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
+                 "distributed.admin.system-monitor.interval": "2s", "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}
+
+
+def one_blas_thread() -> None:
+    """Limit this process's BLAS and OpenMP thread pools to one thread (threadpoolctl).
+
+    A worker process runs one task at a time on one core. Its linear algebra is on 8×8
+    matrices, where a second BLAS thread only waits. Left at its default, OpenBLAS keeps a
+    thread per core spinning after each call, on the core another worker computes on
+    (Dask's nanny starts a worker with one BLAS thread; a worker without a nanny, or
+    another pool of processes such as the test suite's, is not).
+    Measured on 2 cores, 180 runs of the study in each of two processes side by side:
+    1.36× as long as in one process alone, and 1.00–1.03× with one BLAS thread each. The numbers are
+    the same bits: a product of this size is computed in one thread either way. NumPy
+    and SciPy bring their own OpenBLAS, so this module imports both; a pool that loads
+    after this call is not limited.
+    """
+    threadpool_limits(limits=1)
+
+
+def _one_blas_thread_plugin():
+    """A Dask worker plugin that runs :func:`one_blas_thread` on every worker, present and future."""
+    from distributed import WorkerPlugin
+
+    class OneBlasThread(WorkerPlugin):
+        name = "halfcar-mj-one-blas-thread"
+
+        def setup(self, worker) -> None:
+            one_blas_thread()
+
+    return OneBlasThread()
 
 
 def client(scheduler: str):
@@ -38,10 +91,12 @@ def client(scheduler: str):
             raise InputError("scheduler", scheduler, f"a reachable Dask scheduler (tcp://host:port; "
                              f"{type(exc).__name__}: {' '.join(str(exc).split())[:80]})") from None
     try:
-        return distributed.Client(scheduler, timeout="5s")
+        c = distributed.Client(scheduler, timeout="5s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise InputError("scheduler", scheduler, f"a reachable Dask scheduler ({type(exc).__name__}: "
                          f"{' '.join(str(exc).split())[:120]})") from None
+    c.register_plugin(_one_blas_thread_plugin())
+    return c
 
 
 @contextlib.contextmanager
@@ -50,12 +105,17 @@ def local(workers: int) -> Iterator:
 
     What ``validate --workers N`` runs the study's runs on: the same tasks as on a real
     cluster (``docs/cluster.md``), so the tables are the serial ones. One thread per
-    process because a MuJoCo run holds the interpreter for its whole loop.
+    process because a MuJoCo run holds the interpreter for its whole loop; one BLAS
+    thread each, Dask's own housekeeping less often and glibc's memory reuse left as it
+    is (:data:`QUIET_WORKERS`, :func:`one_blas_thread`).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_LOCAL_WORKERS:
         raise InputError("workers", workers, f"an integer from 1 to {MAX_LOCAL_WORKERS}")
+    import dask
     import distributed
 
-    with distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None) as cl, distributed.Client(cl) as c:
+    with dask.config.set(QUIET_WORKERS), \
+            distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                     dashboard_address=None) as cl, distributed.Client(cl) as c:
+        c.register_plugin(_one_blas_thread_plugin())
         yield c
