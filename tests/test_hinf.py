@@ -17,9 +17,18 @@ def problem(request, code_params):
     return hinf.problem_from_plant(P, w_max=0.35)
 
 
+# The syntheses on both plants: the physical one in the default suite, the thesis one
+# (the same code on the other coupling, ~11 s of LMI solves) with the slow checks. The
+# analyses of the printed gains below run on both plants by default.
+@pytest.fixture(scope="module", params=["physical", pytest.param("thesis", marks=pytest.mark.slow)])
+def design_problem(request, code_params):
+    P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
+    return hinf.problem_from_plant(P, w_max=0.35)
+
+
 @pytest.fixture(scope="module")
-def entire(problem):
-    return hinf.design_entire(problem)
+def entire(design_problem):
+    return hinf.design_entire(design_problem)
 
 
 def test_entire_frequency_certificate_holds(entire):
@@ -37,8 +46,8 @@ def test_entire_frequency_certificate_holds(entire):
 
 
 @pytest.fixture(scope="module")
-def finite(problem, entire):
-    return hinf.design_finite(problem, rho=entire.rho)
+def finite(design_problem, entire):
+    return hinf.design_finite(design_problem, rho=entire.rho)
 
 
 def test_finite_frequency_certificate_holds_in_band(finite):
@@ -56,12 +65,12 @@ def test_finite_frequency_certificate_holds_in_band(finite):
     assert v["sweep_peak"] <= v["kyp_norm"] <= r.gamma * (1 + 1e-3 + v["kyp_relaxation"])
 
 
-def test_finite_frequency_design_beats_entire_in_band(problem, entire, finite):
+def test_finite_frequency_design_beats_entire_in_band(design_problem, entire, finite):
     # K2's purpose: a lower 4–8 Hz peak than K1 (both KYP-certified), at a price
     # outside the band.
-    k1_band = hinf.certified_norm(problem, entire.K, band_hz=(4.0, 8.0)).gamma
+    k1_band = hinf.certified_norm(design_problem, entire.K, band_hz=(4.0, 8.0)).gamma
     assert finite.verification["kyp_norm"] < k1_band
-    k2_all = hinf.certified_norm(problem, finite.K).gamma
+    k2_all = hinf.certified_norm(design_problem, finite.K).gamma
     assert k2_all > entire.gamma * (1 - 1e-3)
 
 

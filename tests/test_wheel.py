@@ -92,6 +92,7 @@ def test_simulate_with_a_committed_design_from_the_wheel(installed):
     assert "compiled loop is unavailable" not in r.stderr
 
 
+@pytest.mark.slow  # 5 s; the default suite runs simulate, poles and bad input from the wheel
 def test_the_compiled_loop_runs_from_the_wheel(installed):
     # The kernel loads (or compiles and caches) from the installed package, and an LQR run takes it.
     code = ("from halfcar_mj import compiled; import validation.experiment as e; calls = []; rb = compiled.run_block; "
@@ -103,6 +104,7 @@ def test_the_compiled_loop_runs_from_the_wheel(installed):
     assert r.stdout.split() == ["True", "True", "True"], r.stdout + r.stderr
 
 
+@pytest.mark.slow  # 5 s; the default suite runs simulate, poles and bad input from the wheel
 def test_the_environment_and_the_learned_policy_from_the_wheel(installed):
     # The Gymnasium environment registers on import; the committed policy runs with numpy.
     code = ("import gymnasium, numpy as np, halfcar_gym; env = gymnasium.make('HalfCarSuspension-v0', duration_s=0.1); "
@@ -133,6 +135,7 @@ def test_bad_input_from_the_wheel_is_one_line_exit_2(installed):
     assert not (installed["work"] / "x").exists()
 
 
+@pytest.mark.slow  # 3 s; rendering itself is tested in the tree (tests/test_render.py)
 @pytest.mark.skipif(render.gl_unavailable() is not None, reason=f"no OpenGL context: {render.gl_unavailable()}")
 def test_render_from_the_wheel(installed):
     clip = installed["work"] / "clip.mp4"
