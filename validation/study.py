@@ -222,6 +222,15 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
     return PendingRuns(jobs, duration, keep=keep, batch=batch, client=client).results(progress)
 
 
+#: Runs alone per task on a Dask client (:class:`PendingRuns`) and rows per task of the
+#: study's event and sensor tables: the full study is 787 tasks instead of 3115, so the
+#: scheduler and the messages of a task are paid once for several runs of 0.05–1 s.
+#: Measured on 2 cores, the gain is within the machine's noise (270 runs: 66.3 s of
+#: worker time as 54 tasks, 66.7 s as 270); a cluster of many workers has more to gain.
+#: The records are the same either way (each run is run alone).
+RUNS_PER_TASK = 5
+
+
 class PendingRuns:
     """:func:`run_many`'s runs, submitted: on a client they start at construction (the
     caller can submit more work before it waits for them); without one they run when
@@ -239,6 +248,14 @@ class PendingRuns:
                       for key, idx in groups.items()]
         self.futures = None
         if client is not None:
+            # Runs alone go RUNS_PER_TASK to a task (in the jobs' order): a task's own cost
+            # on the cluster is paid once for several runs.
+            singles = [p for p in self.parts if p[3]]
+            self.parts = [p for p in self.parts if not p[3]]
+            for j in range(0, len(singles), RUNS_PER_TASK):
+                chunk = singles[j: j + RUNS_PER_TASK]
+                self.parts.append(([i for p in chunk for i in p[0]], [x for p in chunk for x in p[1]],
+                                   [k for p in chunk for k in p[2]], True))
             # Larger groups first, so the long tasks do not finish last.
             self.parts.sort(key=lambda p: -len(p[0]))
             self.futures = {client.submit(run_group, ps, ks, alone=alone, pure=False): idx
@@ -530,6 +547,16 @@ def sensitivity_row(controller: str, label: str, cutoff_hz: float, latency_s: fl
             "seed": seed, "ok": r["ok"], "rms_sma": r.get("rms_sma"), "error": r.get("error")}
 
 
+def event_rows(args: list[tuple]) -> list[dict]:
+    """:func:`event_row` of each argument tuple: several rows in one task (:data:`RUNS_PER_TASK`)."""
+    return [event_row(*a) for a in args]
+
+
+def sensitivity_rows(args: list[tuple]) -> list[dict]:
+    """:func:`sensitivity_row` of each argument tuple: several rows in one task (:data:`RUNS_PER_TASK`)."""
+    return [sensitivity_row(*a) for a in args]
+
+
 def sweep_block(controller: str, road_class: str, n_seeds: int, duration: float, *, batch: bool = True) -> list[dict]:
     """Amplitude-sweep rows of one controller on one ISO class: each seed on every
     :data:`SWEEP_ENGINES` engine against the linear reference (the block's series are
@@ -649,9 +676,11 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         per_block = mode.sweep_seeds * len(SWEEP_ENGINES)
         sweep_parts = [work.submit(sweep_block, c, k, mode.sweep_seeds, mode.duration_s, batch=batch)
                        for c, k in blocks]
-        event_parts = [work.submit(event_row, c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
-        sensor_parts = [work.submit(sensitivity_row, c, label, fc, lat, s, road, mode.duration_s)
-                        for c, label, fc, lat, s in sensor_jobs]
+        event_args = [(c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
+        sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs]
+        event_parts, sensor_parts = ([work.submit(fn, args[j: j + RUNS_PER_TASK])
+                                      for j in range(0, len(args), RUNS_PER_TASK)]
+                                     for fn, args in ((event_rows, event_args), (sensitivity_rows, sensor_args)))
         tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
                   "hinf": work.submit(hinf_table, road=road), "estimator_slow_mode": work.submit(estimator_slow_mode),
                   "kalman": work.submit(kalman_tables, mode, road) if mode.kalman else None}
@@ -676,8 +705,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         events, sensitivity = [], []
         for parts, into in ((event_parts, events), (sensor_parts, sensitivity)):
             for part in parts:
-                into.append(part.result())
-                bar.update(1)
+                rows = part.result()
+                into.extend(rows)
+                bar.update(len(rows))
         bar.close()
         results = {
             "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
