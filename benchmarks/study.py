@@ -17,6 +17,13 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
   it did nothing but raw physics; efficiency = physics_bound_s / wall_s (issue target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
   H∞ LMIs, figures, the report) is the difference.
+* physics_bound_own_models_s: the same bound with each run's own car on its own road:
+  the study's MuJoCo runs grouped by engine, road, speed and sensor variant
+  (``physics_groups`` groups), each group's steps over a raw rollout of that group's
+  passive car on that road with its tires fed the road (:func:`_own_rate`), summed.
+  The raw rollout above holds the thesis car on a flat road (zero controls, the tires
+  fed height 0); measured, the realistic car's steps cost 1.2–1.4× those and the
+  thesis car's on classes G–H up to 1.2×; ``efficiency_own_models`` = physics_bound_own_models_s / wall_s.
 * phases_s: wall time of the study's parts, measured by wrapping them in this process
   (``mujoco_runs`` and ``mujoco_setup``: the MuJoCo runs' loops and their model builds;
   ``linear_runs``: the linear engines' runs; then the frontier, the H∞ table, the Kalman
@@ -26,7 +33,8 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
 * with ``--workers N``: ``tasks``, ``worker_busy_s`` (the seconds the workers computed,
   from Dask's task stream), ``worker_utilisation`` = worker_busy_s / (wall_s · N), and
   ``efficiency_if_never_idle`` = physics_bound_s · N / worker_busy_s: the efficiency with
-  the same work and no worker ever waiting (what the schedule, not the work, costs);
+  the same work and no worker ever waiting (what the schedule, not the work, costs), and
+  ``busy_by_task_s``: that busy time by the kind of task (Dask's key prefix);
 * efficiency_bound: the most any schedule of this study on this machine's cores could
   reach with its non-MuJoCo parts at their measured cost: the physics needs at least
   physics_steps / single_thread_steps_per_s core-seconds and the rest non_mujoco_s, so
@@ -46,6 +54,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from halfcar_mj import sim
 from halfcar_mj.timing import PHYSICS_DT_S
 from validation import cluster, experiment, study
 from validation.experiment import RunConfig, prepare
@@ -77,20 +86,81 @@ def _steps(res: dict) -> tuple[int, int, int]:
     return runs, mj, steps
 
 
-def _raw_rate() -> float:
-    m = prepare(RunConfig(road="iso:B", duration_s=RAW_DURATION), "passive").car.model
-    n = int(round(RAW_DURATION / m.opt.timestep))
-    threads = os.cpu_count() or 1
+def _physics_groups(res: dict) -> dict[tuple, list[float]]:
+    """The study's MuJoCo runs by the physics they step: ``(engine, road, speed_kmh,
+    sensor variant) -> [physics steps, duration of one run [s]]``."""
+    dt = PHYSICS_DT_S
+    out: dict[tuple, list[float]] = {}
+
+    def add(engine: str, road: str, speed: float, variant, duration: float) -> None:
+        if study.ENGINES[engine][0] != "mujoco":
+            return
+        g = out.setdefault((engine, road, float(speed), variant), [0, duration])
+        g[0] += int(round(duration / dt))
+
+    for r in res["runs"]:
+        add(r["engine"], r["road"], r["speed_kmh"], None, r["duration_s"])
+    for row in res["sweep"]:
+        for e in study.SWEEP_ENGINES:
+            add(e, f"iso:{row['road_class']}", study.SPEED_KMH, None, res["duration_s"])
+    for ev in res["events"]:
+        add(ev["engine"], ev["road"], ev["speed_kmh"], None, ev["duration_s"])
+    road = res["thesis_road"]["thesis_road"]["spec"]
+    for row in res["sensor_sensitivity"]:
+        add("mujoco-physical", road, study.SPEED_KMH, (row["filter_cutoff_hz"], row["latency_s"]), res["duration_s"])
+    return out
+
+
+def _own_rate(engine: str, road: str, speed_kmh: float, variant, duration: float) -> float:
+    """Raw ``mujoco.rollout`` step rate of one group's car on its own road (seed 0): the
+    passive car from its static state on the road, its tires fed the road as in its
+    runs (:class:`halfcar_mj.sim._RoadFeed`), its motors at zero (:func:`_rollout_rate`)."""
+    prm = None
+    if variant is not None:
+        prm = study.params_mod.named("thesis_code").replace(sensor_filter_cutoff=variant[0],
+                                                             sensor_latency=variant[1])
+    T = min(duration, RAW_DURATION)
+    config = study.config_of(engine, road, 0, T, prm, speed_kmh=speed_kmh)
+    car = experiment.mujoco_car(config, active=True)
+    m = car.model
+    n = int(round(T / m.opt.timestep))
     d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, 0)
+    sim.initial_state(car, d)
+    control = np.tile(d.ctrl, (n, 1))
+    feed = sim._RoadFeed(car, n).feed(0, n)
+    control[:, car.index.tire_f] = feed[:, 0]
+    control[:, car.index.tire_r] = feed[:, 1]
+    return _rollout_rate(m, d, control)
+
+
+def _own_bound(res: dict) -> tuple[float, int]:
+    """The physics bound with each run's own car and road: sum over the groups of
+    :func:`_physics_groups` of steps / :func:`_own_rate`; and the number of groups."""
+    groups = _physics_groups(res)
+    return sum(steps / _own_rate(*key, duration) for key, (steps, duration) in groups.items()), len(groups)
+
+
+def _rollout_rate(m: mujoco.MjModel, d: mujoco.MjData, control: np.ndarray) -> float:
+    """Steps per second of one ``mujoco.rollout`` call: RAW_RUNS copies of ``d``'s state
+    driven by ``control`` (n, nu), on as many threads as the machine has cores."""
+    threads = os.cpu_count() or 1
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
     s0 = np.empty(mujoco.mj_stateSize(m, spec))
     mujoco.mj_getState(m, d, s0, spec)
     datas = [mujoco.MjData(m) for _ in range(threads)]
     with rollout.Rollout(nthread=threads) as pool:
         t0 = time.perf_counter()
-        pool.rollout(m, datas, np.tile(s0, (RAW_RUNS, 1)), np.zeros((RAW_RUNS, n, m.nu)))
-        return RAW_RUNS * n / (time.perf_counter() - t0)
+        pool.rollout(m, datas, np.tile(s0, (RAW_RUNS, 1)), np.tile(control, (RAW_RUNS, 1, 1)))
+        return RAW_RUNS * control.shape[0] / (time.perf_counter() - t0)
+
+
+def _raw_rate() -> float:
+    """The thesis car from its static keyframe, all controls zero (the tires fed height 0)."""
+    m = prepare(RunConfig(road="iso:B", duration_s=RAW_DURATION), "passive").car.model
+    n = int(round(RAW_DURATION / m.opt.timestep))
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    return _rollout_rate(m, d, np.zeros((n, m.nu)))
 
 
 def _single_thread_rate() -> float:
@@ -143,6 +213,12 @@ class _Phases:
             setattr(owner, name, fn)
 
 
+def _own(res: dict, wall: float) -> dict:
+    """The own-model bound's entries of :func:`measure`'s figures."""
+    bound, groups = _own_bound(res)
+    return {"physics_bound_own_models_s": bound, "efficiency_own_models": bound / wall, "physics_groups": groups}
+
+
 def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     """The figures of the module doc; ``out``: keep the study there (default: a temporary directory)."""
     if workers > 1:  # the phases are the client's; the work is timed on the workers, from Dask's task stream
@@ -153,14 +229,24 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
                 t0 = time.perf_counter()
                 res = study.run_study(out or os.path.join(tmp, "study"), mode, client=client)
                 wall = time.perf_counter() - t0
-        busy = sum(ss["stop"] - ss["start"] for task in stream.data for ss in task["startstops"]
-                   if ss["action"] == "compute")
+        from dask.utils import key_split
+
+        by_task: dict[str, float] = {}
+        for task in stream.data:
+            for ss in task["startstops"]:
+                if ss["action"] == "compute":
+                    name = key_split(task["key"])
+                    by_task[name] = by_task.get(name, 0.0) + ss["stop"] - ss["start"]
+        busy = sum(by_task.values())
         runs, mj, steps = _steps(res)
-        bound = steps / _raw_rate()
+        rate = _raw_rate()
+        bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
-                "wall_s": wall, "physics_bound_s": bound, "efficiency": bound / wall,
+                "wall_s": wall, "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall,
+                **_own(res, wall),
                 "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
-                "efficiency_if_never_idle": bound * workers / busy}
+                "efficiency_if_never_idle": bound * workers / busy,
+                "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
     with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
         # Runs split by engine: the linear engines' loops are not MuJoCo work.
         run0 = experiment.PreparedRun._run
@@ -192,7 +278,7 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall,
+            "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
             "efficiency_bound": bound / floor}
