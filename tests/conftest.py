@@ -19,6 +19,29 @@ os.environ.update(ONE_THREAD_ENV)
 one_blas_thread()
 
 
+def pytest_configure(config):
+    """Load or compile the compiled loop's kernels once, before the test processes start.
+
+    Numba caches the kernels beside their source (~24 s to compile them on this kind of
+    machine, ~1 s to load them). Left to the tests, the two xdist workers and the commands
+    they start each compiled them on a fresh checkout, side by side; warmed here, in the
+    process that starts the workers, every later process loads them.
+    """
+    if hasattr(config, "workerinput"):  # an xdist worker: its controller has done it
+        return
+    from halfcar_mj import compiled
+
+    if not compiled.available():
+        return
+    from validation.experiment import RunConfig, simulate
+
+    for engine in ("mujoco", "linear"):  # each kernel's one specialisation
+        try:
+            simulate(RunConfig(road="iso:B", duration_s=0.05, engine=engine), "lqr-ga")
+        except Exception:  # noqa: BLE001 - a broken run is the tests' to report, not the warm-up's
+            return
+
+
 @pytest.fixture(scope="session")
 def code_params():
     """Appendix F parameter set."""
