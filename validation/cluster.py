@@ -51,12 +51,12 @@ def one_blas_thread() -> None:
     matrices, where a second BLAS thread only waits. Left at its default, OpenBLAS keeps a
     thread per core spinning after each call, on the core another worker computes on
     (Dask's nanny starts a worker with one BLAS thread; a worker without a nanny, or
-    another pool of processes such as the test suite's, is not).
-    Measured on 2 cores, 180 runs of the study in each of two processes side by side:
-    1.36× as long as in one process alone, and 1.00–1.03× with one BLAS thread each. The numbers are
-    the same bits: a product of this size is computed in one thread either way. NumPy
-    and SciPy bring their own OpenBLAS, so this module imports both; a pool that loads
-    after this call is not limited.
+    another pool of processes such as the test suite's, is not). Measured on 2 cores,
+    180 runs of the study in each of two processes side by side: 1.36× as long as in one
+    process alone, and 1.00–1.03× with one BLAS thread each. The numbers are the same
+    bits: a product of this size is computed in one thread either way. NumPy and SciPy
+    bring their own OpenBLAS, so this module imports both; a pool that loads after this
+    call is not limited.
     """
     threadpool_limits(limits=1)
 
