@@ -3,7 +3,9 @@
 The wheel is built from this checkout, installed (without its dependencies) into a fresh
 virtual environment whose only way to the dependencies is this environment's
 site-packages, and run from an empty temporary directory: a MuJoCo ``simulate`` with a
-committed design, ``poles`` through ``python -m halfcar_mj`` and a short ``render``.
+committed design, ``poles`` through ``python -m halfcar_mj`` and bad input; with
+``-m slow`` also the compiled loop's own check, the environment and policy, and a short
+``render``.
 Nothing of the source tree is importable there, so a file the wheel lacks fails here.
 """
 
