@@ -161,7 +161,10 @@ class _GainSchedule:
 
     Uses filterpy's formulas in filterpy's operation order (``KalmanFilter.predict`` /
     ``update``), so the gains equal filterpy's up to BLAS rounding. Not part of the
-    design's value; not thread-safe (an extension is idempotent, though).
+    design's value. Runs on threads may share one (:func:`_schedule_for`): an extension
+    is under the schedule's lock, since one that grows the array while another writes
+    into the old one would lose that one's gains; reads take no lock (a gain is written
+    before ``n`` counts it, and the grown array holds every gain already counted).
 
     The gains are kept in one array (192 bytes a step); of the covariances only every
     :data:`_CHUNK`-th and the last are kept, and any other is recomputed from the one
@@ -184,6 +187,7 @@ class _GainSchedule:
         self._P_last: np.ndarray | None = None
         self.n = 0
         self.final = False
+        self._lock = threading.Lock()
 
     @property
     def K(self) -> np.ndarray:
@@ -216,6 +220,11 @@ class _GainSchedule:
 
     def extend(self, n_needed: int) -> None:
         """Compute the sequence up to index ``n_needed − 1`` (or until final)."""
+        with self._lock:
+            if self.n < n_needed and not self.final:  # another thread may have done it meanwhile
+                self._extend(n_needed)
+
+    def _extend(self, n_needed: int) -> None:
         target = min(max(n_needed, self.n + _CHUNK), self._max)
         scale = self._L_norm if self._L_norm > 0.0 else 1.0
         if target > self._K.shape[0]:

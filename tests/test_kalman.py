@@ -285,3 +285,31 @@ def test_designs_of_the_same_matrices_share_one_gain_schedule_with_the_same_gain
     monkeypatch.setattr(kalman, "_SCHEDULES_KEPT", 1)
     c = kalman.design(plant(code_params, speed_mps=V, coupling="thesis", active=True))
     assert len(kalman._SCHEDULES) == 1 and build()._schedule is not c._schedule
+
+
+def test_a_schedule_extended_from_several_threads_has_the_gains_of_one_extended_alone(code_params):
+    """Runs on threads share a schedule; extensions that grow its array side by side
+    keep every gain (the schedule's lock), the same bits as one thread's."""
+    import threading
+
+    d = kalman.design(plant(code_params, speed_mps=V, coupling="physical", active=True))
+
+    def schedule():
+        return kalman._GainSchedule(d.Ad, d.C, d.Qd, d.R, d.P0, d.L, kalman.SCHEDULE_TOL, kalman.SCHEDULE_MAX_STEPS)
+
+    alone, shared = schedule(), schedule()
+    alone.extend(3000)
+    start = threading.Barrier(4)
+
+    def worker(i):
+        start.wait()
+        for n in range(100 + i, 3000, 97):  # small steps: many grows, each racing the others
+            shared.extend(n)
+
+    threads = [threading.Thread(target=worker, args=(i,)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    m = min(alone.n, shared.n)
+    assert m >= 2900 and np.array_equal(shared.K[:m], alone.K[:m])
