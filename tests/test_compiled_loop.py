@@ -127,6 +127,8 @@ def same_controller(ca, cb, n: int) -> None:
         assert ca.estimator.k == cb.estimator.k
         _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
         assert cb.estimator.x_hat.flags.writeable == ca.estimator.x_hat.flags.writeable
+        if getattr(cb.estimator, "backend", None) == "numpy":  # the estimator's own array: read-only
+            assert not cb.estimator.x_hat.flags.writeable
 
 
 def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
