@@ -54,7 +54,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from halfcar_mj import sim
+from halfcar_mj import params as params_mod, sim
 from halfcar_mj.timing import PHYSICS_DT_S
 from validation import cluster, experiment, study
 from validation.experiment import RunConfig, prepare
@@ -117,8 +117,7 @@ def _own_rate(engine: str, road: str, speed_kmh: float, variant, duration: float
     runs (:class:`halfcar_mj.sim._RoadFeed`), its motors at zero (:func:`_rollout_rate`)."""
     prm = None
     if variant is not None:
-        prm = study.params_mod.named("thesis_code").replace(sensor_filter_cutoff=variant[0],
-                                                             sensor_latency=variant[1])
+        prm = params_mod.named("thesis_code").replace(sensor_filter_cutoff=variant[0], sensor_latency=variant[1])
     T = min(duration, RAW_DURATION)
     config = study.config_of(engine, road, 0, T, prm, speed_kmh=speed_kmh)
     car = experiment.mujoco_car(config, active=True)
