@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -91,6 +91,11 @@ class FrontierProblem:
     n_plant: int
     force_limit: float
     plant: Plant
+    #: The designs :func:`evaluate` has computed for this problem, by their arguments'
+    #: bits: the frontier's searches ask for the same weighting again (each travel
+    #: bound's bisection starts from the same brackets), and a design is a pure function
+    #: of them.
+    designs: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -268,27 +273,42 @@ def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float
 
 def evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, preview: bool,
              rho: float | None = None) -> Point:
-    """The LQ design of one weighting; ρ from the 3σ force bound unless given [1/N²]."""
+    """The LQ design of one weighting; ρ from the 3σ force bound unless given [1/N²].
+
+    A weighting asked for again (the same bits) gets the Point computed the first time
+    (``prob.designs``)."""
+    key = (tuple(float(x).hex() for x in weights), bool(preview), None if rho is None else float(rho).hex())
+    hit = prob.designs.get(key)
+    if hit is not None:
+        return hit
     if rho is None:
-        rho = _rho_for_force(prob, weights, preview)
-    K = _gain(prob, weights, rho, preview)
-    rms, su = _rms(prob, K)
-    return Point(weights=tuple(float(x) for x in weights), rho=float(rho), preview=preview,
-                 rms=tuple(float(x) for x in rms), rms_force=su, K=K)
+        rho, K, (rms, su) = _rho_for_force(prob, weights, preview)
+    else:
+        K = _gain(prob, weights, rho, preview)
+        rms, su = _rms(prob, K)
+    point = Point(weights=tuple(float(x) for x in weights), rho=float(rho), preview=preview,
+                  rms=tuple(float(x) for x in rms), rms_force=su, K=K)
+    prob.designs[key] = point
+    return point
 
 
-def _rho_for_force(prob: FrontierProblem, weights, preview: bool) -> float:
-    """ρ with SIGMA_FORCE·σ_u = force limit, to 0.1 %.
+def _rho_for_force(prob: FrontierProblem, weights, preview: bool) -> tuple[float, np.ndarray, tuple]:
+    """ρ with SIGMA_FORCE·σ_u = force limit, to 0.1 %, with its gain and :func:`_rms`.
 
     σ_u falls monotonically as ρ grows: the root of log σ_u(log ρ) − log(bound) by
     the Illinois variant of regula falsi on [−14, 2] (safe like bisection, superlinear
     on this smooth curve: a handful of Riccati and Lyapunov solves). Where even
     ρ = 1e-14 keeps σ_u under the bound the bound is not active and that ρ is returned.
+    The gain and RMS values are those of the last evaluation, which is at the ρ returned.
     """
     target = math.log(prob.force_limit / SIGMA_FORCE)
+    last: list = []
 
     def f(log_rho: float) -> float:
-        su = _rms(prob, _gain(prob, weights, 10.0 ** log_rho, preview))[1]
+        K = _gain(prob, weights, 10.0 ** log_rho, preview)
+        out = _rms(prob, K)
+        last[:] = [10.0 ** log_rho, K, out]
+        su = out[1]
         if not math.isfinite(su):
             return 1e3  # an unstable loop counts as far too much force
         return math.log(max(su, 1e-300)) - target
@@ -296,16 +316,16 @@ def _rho_for_force(prob: FrontierProblem, weights, preview: bool) -> float:
     a, b = -14.0, 2.0
     fa = f(a)
     if fa <= 0.0:
-        return 10.0 ** a
+        return tuple(last)
     fb = f(b)
     if fb >= 0.0:
-        return 10.0 ** b
+        return tuple(last)
     side = 0
     for _ in range(60):
         c = b - fb * (b - a) / (fb - fa)
         fc = f(c)
         if abs(fc) < 1e-3:
-            return 10.0 ** c
+            return tuple(last)
         if fc > 0.0:
             a, fa = c, fc
             if side == -1:
@@ -316,7 +336,7 @@ def _rho_for_force(prob: FrontierProblem, weights, preview: bool) -> float:
             if side == 1:
                 fa *= 0.5
             side = 1
-    return 10.0 ** c
+    return tuple(last)
 
 
 def passive_point(params: VehicleParams, *, speed_mps: float, road_class: str = "B", level: str = "mean",

@@ -130,3 +130,28 @@ def test_frontier_table_is_monotone_in_the_travel_bound():
         assert h[0] >= h[1] >= h[2]
         target = next(t for t in out["target"] if t["preview"] == preview)
         assert target["heave_ratio"] <= h[2] + 1e-12  # its travel bound (3.3 × passive) is looser than 3 ×
+
+
+def test_a_weighting_asked_for_again_is_the_design_computed_the_first_time():
+    """evaluate's memo (``FrontierProblem.designs``): the same Point for the same bits, and
+    that Point is the one a problem without a memo computes, ρ from the force bound included."""
+    prob = F.problem(P, speed_mps=V)
+    a = F.evaluate(prob, (1.0, 1e3, 0.0), preview=True)
+    assert F.evaluate(prob, (1.0, 1e3, 0.0), preview=True) is a
+    assert len(prob.designs) == 1
+    fresh = F.evaluate(F.problem(P, speed_mps=V), (1.0, 1e3, 0.0), preview=True)
+    assert (a.rho, a.rms, a.rms_force) == (fresh.rho, fresh.rms, fresh.rms_force)
+    np.testing.assert_array_equal(a.K, fresh.K)
+    # the gain and RMS handed back by the ρ search are those of ρ itself
+    K = F._gain(prob, (1.0, 1e3, 0.0), a.rho, True)
+    np.testing.assert_array_equal(K, a.K)
+    assert tuple(float(x) for x in F._rms(prob, K)[0]) == a.rms
+    # another weighting, preview or given ρ is another design; −0.0 is not 0.0 (its weights' bits)
+    F.evaluate(prob, (1.0, 1e3, 0.0), preview=False)
+    F.evaluate(prob, (1.0, 1e3, 0.0), preview=True, rho=a.rho)
+    F.evaluate(prob, (1.0, 1e3, -0.0), preview=True)
+    assert len(prob.designs) == 4
+    # a copy of the problem (another road, another plant) does not share the memo
+    import dataclasses
+
+    assert dataclasses.replace(prob, W=2 * prob.W).designs == {}
