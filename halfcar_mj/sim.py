@@ -27,7 +27,10 @@ disabled in the MJCF, so nothing is silently reset.
 
 from __future__ import annotations
 
+import hashlib
 import math
+import threading
+from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -257,6 +260,9 @@ class _RoadFeed:
         self.half = 0.5 * self.step
         # The last point of the run (step n_steps + 1), as the whole-run array had it.
         self.x_last = car.x_cg0 + self.step * np.arange(n_steps + 1, n_steps + 2)[0]
+        # What a block's feed is a function of (_FEED_CACHE): the road surface and the
+        # car's tire, and where and how fast the wheels roll over it.
+        self._key = (_surface_key(car), car.x_cg0, self.step, self.dt, self.x_last, self.front, self.rear)
 
     def x_cg(self, i0: int, i1: int) -> np.ndarray:
         return self.car.x_cg0 + self.step * np.arange(i0, i1)
@@ -267,10 +273,76 @@ class _RoadFeed:
         return np.stack([self.input.height(x_cg + self.front), self.input.height(x_cg + self.rear)], axis=1)
 
     def feed(self, i0: int, i1: int) -> np.ndarray:
-        """The tire feed (front, rear) of physics steps i0 … i1 − 1, shape (i1 − i0, 2)."""
+        """The tire feed (front, rear) of physics steps i0 … i1 − 1, shape (i1 − i0, 2)
+        (a fresh array; the same numbers as the first run of this road and car computed)."""
+        key = (self._key, i0, i1)
+        hit = _FEED_CACHE.get(key)
+        if hit is not None:
+            return hit.copy()
         x_mid = np.minimum(self.x_cg(i0, i1) + self.half, self.x_last)
-        return np.stack([self.input.feed(x_mid + self.front, self.step, self.dt),
+        feed = np.stack([self.input.feed(x_mid + self.front, self.step, self.dt),
                          self.input.feed(x_mid + self.rear, self.step, self.dt)], axis=1)
+        _FEED_CACHE.put(key, feed.copy())
+        return feed
+
+
+def _surface_key(car: HalfCar) -> bytes:
+    """A digest of everything :func:`halfcar_mj.model.road_input` reads: the road
+    heightfield's samples and placement and the car's parameters (its tire's)."""
+    m = car.model
+    hid, gid = m.hfield("road").id, m.geom("road").id
+    adr, size = int(m.hfield_adr[hid]), int(m.hfield_nrow[hid]) * int(m.hfield_ncol[hid])
+    h = hashlib.blake2b(digest_size=20)
+    h.update(np.ascontiguousarray(m.hfield_data[adr: adr + size]).tobytes())
+    h.update(np.array([m.hfield_nrow[hid], m.hfield_ncol[hid]], dtype=np.int64).tobytes())
+    h.update(np.concatenate([m.hfield_size[hid], m.geom_pos[gid]]).astype(np.float64).tobytes())
+    h.update(repr(car.params).encode())
+    return h.digest()
+
+
+class _FeedCache:
+    """The road feeds of the last blocks computed in this process, by what they are a
+    function of (:class:`_RoadFeed`), up to ``max_bytes``, least recently used out.
+
+    A study runs every controller on the same roads with the same car: the feed of a
+    block (for the enveloping tire, a maximum over its cam at ~80 positions per
+    physics step) is the same for all of them, so it is computed once. Measured on the
+    full study: 45 s of 1160 s of worker time went to the feeds, most of it the cam.
+    """
+
+    def __init__(self, max_bytes: int) -> None:
+        self.max_bytes = max_bytes
+        self.bytes = 0
+        self._items: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
+        self._lock = threading.Lock()  # runs on threads share it
+
+    def get(self, key: tuple) -> np.ndarray | None:
+        with self._lock:
+            hit = self._items.get(key)
+            if hit is not None:
+                self._items.move_to_end(key)
+            return hit
+
+    def put(self, key: tuple, value: np.ndarray) -> None:
+        if value.nbytes > self.max_bytes:
+            return
+        with self._lock:
+            if key in self._items:
+                return
+            self._items[key] = value
+            self.bytes += value.nbytes
+            while self.bytes > self.max_bytes:
+                _, old = self._items.popitem(last=False)
+                self.bytes -= old.nbytes
+
+    def clear(self) -> None:
+        with self._lock:
+            self._items.clear()
+            self.bytes = 0
+
+
+#: The process's road feeds (:class:`_FeedCache`): 64 MB, ~400 blocks of 10 s at 1 ms.
+_FEED_CACHE = _FeedCache(64 * 2 ** 20)
 
 
 class _Sensors:

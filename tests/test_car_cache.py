@@ -82,3 +82,50 @@ def test_the_cache_keeps_the_most_recent_cars(empty_cache, monkeypatch):
     assert len(builds) == 3
     car(0)  # the oldest was dropped
     assert len(builds) == 4
+
+
+def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypatch):
+    """``sim._FEED_CACHE``: another controller on the same road and car gets the feed the
+    first run computed (a fresh array each time), and it equals the feed computed anew;
+    another road or car is another feed."""
+    from halfcar_mj import sim
+
+    monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
+    computed = []
+    from halfcar_mj import tire
+
+    real = tire.RoadInput.feed
+    monkeypatch.setattr(tire.RoadInput, "feed", lambda self, *a: computed.append(1) or real(self, *a))
+    config = RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=1)
+    a = simulate(config, "lqr-ga")
+    n_first = len(computed)
+    assert n_first > 0
+    b = simulate(config, "hinf-k1")
+    assert len(computed) == n_first, "the second controller's run reuses the feed"
+    car = prepare(config, "lqr-ga").car
+    road = sim._RoadFeed(car, 2000)
+    cached = road.feed(0, 2000)
+    assert cached is not road.feed(0, 2000)  # a copy per call
+    monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
+    np.testing.assert_array_equal(cached, sim._RoadFeed(car, 2000).feed(0, 2000))
+    assert not np.array_equal(a.series.u, b.series.u)
+    n = len(computed)
+    simulate(RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=2), "lqr-ga")
+    assert len(computed) > n, "another road"
+    n = len(computed)
+    simulate(RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=1, speed_kmh=50.0), "lqr-ga")
+    assert len(computed) > n, "another speed"
+
+
+def test_the_feed_cache_keeps_the_most_recent_feeds_within_its_bytes():
+    from halfcar_mj import sim
+
+    c = sim._FeedCache(3 * 800)
+    for i in range(5):
+        c.put(("k", i), np.full((50, 2), float(i)))  # 800 bytes each
+    assert c.bytes == 2400 and c.get(("k", 0)) is None and c.get(("k", 1)) is None
+    assert c.get(("k", 2)) is not None
+    c.put(("k", 5), np.zeros((50, 2)))  # 2 was used last: 3 goes
+    assert c.get(("k", 3)) is None and c.get(("k", 2)) is not None
+    c.put(("big",), np.zeros((1000, 2)))  # beyond the cache: not kept, nothing evicted
+    assert c.get(("big",)) is None and c.bytes == 2400
