@@ -20,7 +20,10 @@ compiles a MuJoCo closed loop, hence this module. Any other controller (gain swi
 MPC, a learned policy, skyhook, groundhook, a filterpy filter, a user's own) keeps its
 own Python ``tick``, which the kernel calls for each command (Numba's object mode, ~10 µs
 a call) while the car, the road feed and the sensors stay compiled: the Python loop
-spent ~100 µs a tick on those.
+spent ~100 µs a tick on those. Gain switching and MPC go one step further: the kernel
+runs their Kalman filter too (the same filter as state feedback's) and calls only
+their law of the estimate (``FeedbackLaw.command``); their Python filter step was
+~20 µs of a tick.
 
 Numbers: the physics is the same C functions called in the same order on the same
 data; the filter is written with the same ``dot`` calls in the same order as
@@ -112,6 +115,10 @@ class FeedbackLaw:
         The sliding-mode law instead of −K x̂.
     tick : callable(t, y, x_true) -> float or None
         The controller's own tick instead of either (:meth:`python`).
+    command : callable(t, y, x_hat) -> float or None
+        The controller's own law of the estimate instead of −K x̂ or ``sliding``: the
+        kernel runs the filter (``filter``, or takes the true state) and calls it, in
+        Python, with the tick's reading and estimate (gain switching, MPC).
     """
 
     K: np.ndarray
@@ -122,6 +129,8 @@ class FeedbackLaw:
     sliding: SlidingLaw | None = None
     #: A law the kernel does not know, called every tick (``K``, ``filter``, ``sliding`` unused).
     tick: Callable[[float, np.ndarray, np.ndarray], float] | None = None
+    #: A law of the kernel's estimate, called every tick after the filter (``K``, ``sliding`` unused).
+    command: Callable[[float, np.ndarray, np.ndarray], float] | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
@@ -140,7 +149,8 @@ _TICK_IDS = itertools.count(1)
 
 def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
     """Tick k's command of the controller registered as ``i``: ``float(tick(k·T, y, x))``,
-    as :func:`halfcar_mj.loop.run_ticks` calls it (called from the kernels' object mode)."""
+    as :func:`halfcar_mj.loop.run_ticks` calls it (called from the kernels' object mode).
+    For a :attr:`FeedbackLaw.command` ``x`` is the kernel's estimate x̂."""
     tick, period = _TICKS[i]
     return float(tick(k * period, y, x))
 
@@ -151,8 +161,10 @@ def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
     It runs a passive car and every active controller with Table 3.1's three readings
     (``stream``: the run's :class:`halfcar_mj.loop.NoiseStream`; the ride-height
     preset's six run in the Python loop): a controller that describes its law
-    (``compiled_law()``: state feedback, sliding mode) runs in the kernel, any other has
-    its ``tick`` called from the kernel (:meth:`FeedbackLaw.python`).
+    (``compiled_law()``: state feedback, sliding mode) runs in the kernel, one whose
+    law of the estimate is Python (gain switching, MPC) has its filter run in the
+    kernel and its ``command`` called from it, any other has its ``tick`` called from
+    the kernel (:meth:`FeedbackLaw.python`).
     """
     if stream.std.size != 3:
         return False, None
@@ -183,12 +195,15 @@ class LawState:
         self.K = np.zeros(8) if not self.active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
         self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
         self._tick_id = None
-        if self.active and fb.tick is not None:
-            # Kind 2 of the kernel's law, [2, id, period, 0]: the controller's own tick,
-            # registered for python_tick with the period its time is counted in.
+        own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (
+            (3.0, fb.command) if fb.command is not None else None)
+        if own is not None:
+            # Kind 2 of the kernel's law, [2, id, period, 0]: the controller's own tick;
+            # kind 3, [3, id, period, 0]: its own law of the kernel's estimate. Registered
+            # for python_tick with the period its time is counted in.
             self._tick_id = next(_TICK_IDS)
-            _TICKS[self._tick_id] = (fb.tick, float(period_s))
-            self.law = np.array([2.0, float(self._tick_id), float(period_s), 0.0])
+            _TICKS[self._tick_id] = (own[1], float(period_s))
+            self.law = np.array([own[0], float(self._tick_id), float(period_s), 0.0])
         self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
         self.Ad, self.Bd1, self.C, self.D1 = (

@@ -117,24 +117,30 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
     :func:`block`), with the same ``dot`` calls in the same order as the Python classes.
     Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u).
-    Law kind 2: the controller's own tick, called in Python (``compiled.python_tick``)."""
-    if law[0] == 2.0:
-        yc, xc = y.copy(), x.copy()  # fresh arrays, as the Python loop hands them
+    Law kind 2: the controller's own tick, called in Python (``compiled.python_tick``);
+    kind 3: the filter here, then the controller's own law of x̂ in Python."""
+    # One object-mode block for kinds 2 and 3 (Numba cannot compile two in a function).
+    if law[0] != 2.0:
+        if has_filter:
+            if ek:
+                xp = Ad.dot(x_hat) + Bd1 * u_applied
+            else:
+                xp = x_hat
+            n_gain = gains.shape[0]
+            Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
+            x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
+            ek += 1
+        else:
+            x_hat = x.copy()
+        xh_rows[j] = x_hat
+    if law[0] >= 2.0:
+        # fresh arrays, as the Python loop hands them: the true state to a tick (kind 2),
+        # the estimate to a law of the estimate (kind 3)
+        yc = y.copy()
+        xc = x.copy() if law[0] == 2.0 else x_hat.copy()
         with numba.objmode(u="float64"):
             u = python_tick(int(law[1]), k, yc, xc)
         return x_hat, ek, u
-    if has_filter:
-        if ek:
-            xp = Ad.dot(x_hat) + Bd1 * u_applied
-        else:
-            xp = x_hat
-        n_gain = gains.shape[0]
-        Kk = gains[ek] if ek < n_gain else gains[n_gain - 1]
-        x_hat = xp + Kk.dot((y - D1 * u_applied) - C.dot(xp))
-        ek += 1
-    else:
-        x_hat = x.copy()
-    xh_rows[j] = x_hat
     if law[0] == 0.0:
         u = -np.dot(K, x_hat)
     else:  # smc.reaching_law: K holds K_a A here
@@ -188,7 +194,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     ``active`` False: a passive car (no controller, no motors). ``law``: [kind, K_a B, η,
     φ]; kind 1 is the sliding-mode law on the surface ``Ka`` with ``K`` = K_a A (φ = 0:
     ψ = sign), kind 0 is u = −K x̂, kind 2 ([2, id, period, 0]) the controller's own
-    Python tick (:func:`halfcar_mj.compiled.python_tick`).
+    Python tick (:func:`halfcar_mj.compiled.python_tick`), kind 3 ([3, id, period, 0])
+    the filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 

@@ -10,6 +10,8 @@ clip (:func:`halfcar_mj.protocol.applied_force`). Subclasses (dataclasses) decla
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
@@ -69,6 +71,13 @@ class EstimatingController:
             commit=self._commit_compiled,
             sliding=sliding,
         )
+
+    def _command_law(self, command) -> FeedbackLaw | None:
+        """The controller for :mod:`halfcar_mj.compiled` when its law of the estimate is
+        Python, ``command(t, y, x_hat)``: the kernel runs the filter (None: a filterpy
+        filter, whose own tick the kernel calls)."""
+        fb = self._feedback_law(np.zeros(8))
+        return None if fb is None else dataclasses.replace(fb, command=command)
 
     def _commit_compiled(self, x_hat_rows: np.ndarray, s_rows: np.ndarray, k: int, u_applied: float) -> None:
         """What ``nb`` ticks of ``tick`` leave behind, from the compiled loop."""

@@ -35,6 +35,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
+from halfcar_mj.compiled import FeedbackLaw
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -149,6 +150,7 @@ class PreviewMPC(EstimatingController):
         self._u0 = np.ones(3 * N)
         self._solver.setup(P=self._P, q=np.zeros(N), A=self._A, l=self._l0, u=self._u0, verbose=False,
                            warm_starting=True, polishing=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000)
+        self._qp = _Solver(self._solver)
         self._relaxed = None
         self._delay_ticks = P_.params.wheelbase / P_.speed_mps / self.dt
         self._reset_history()
@@ -156,6 +158,9 @@ class PreviewMPC(EstimatingController):
     def _reset_history(self) -> None:
         m = int(math.ceil(self._delay_ticks)) + self._N + 2
         self._front = np.zeros(m)  # estimated front road velocity of the last m ticks, newest last
+        # rear_preview's interpolation points (fixed: the delay and the history's length are).
+        self._front_ticks = np.arange(m)
+        self._preview_at = m - 1 - (self._delay_ticks - np.arange(self._N))
         self._x1_prev = None
         self._u_applied = 0.0
 
@@ -170,17 +175,26 @@ class PreviewMPC(EstimatingController):
             return np.zeros(self._N)
         # Tick j of the horizon (time t_k + j·dt) sees the front road of t_k + j·dt − τ,
         # i.e. (delay − j) ticks before now; the newest entry is now.
-        back = self._delay_ticks - np.arange(self._N)
-        idx = len(self._front) - 1 - back
-        return np.interp(idx, np.arange(len(self._front)), self._front)
+        return np.interp(self._preview_at, self._front_ticks, self._front)
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
-        x = self._estimate(y, x_true)
+        return self._command(t, self._estimate(y, x_true))
+
+    def compiled_law(self) -> FeedbackLaw | None:
+        """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the QP here (None: a
+        subclass with a tick of its own, or a filterpy filter)."""
+        if type(self).tick is not PreviewMPC.tick:
+            return None
+        return self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
+
+    def _command(self, t: float, x: np.ndarray) -> float:
+        """The tick's force [N] from its estimate ``x`` (8,)."""
         # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
         v_front = 0.0 if self._x1_prev is None else (x[0] - self._x1_prev) / self.dt + x[4]
         self._x1_prev = float(x[0])
-        self._front = np.roll(self._front, -1)
-        self._front[-1] = v_front
+        front = self._front  # shifted one tick in place (np.roll's values, without a new array)
+        front[:-1] = front[1:]
+        front[-1] = v_front
         wr = self.rear_preview()
         q = self._fx @ x + self._fw @ wr
         tx = self._tx @ x + self._tw @ wr
@@ -188,27 +202,70 @@ class PreviewMPC(EstimatingController):
         u = self._u0.copy()
         l[self._N:] -= tx
         u[self._N:] -= tx
+        qp = self._qp
         t0 = time.perf_counter()
-        self._solver.update(q=q, l=l, u=u)
-        res = self._solver.solve(raise_error=False)
-        if res.info.status_val not in (1, 2):  # solved, solved inaccurate
+        qp.update(q, l, u)
+        status, x_opt = qp.solve()
+        if status not in (1, 2):  # solved, solved inaccurate
             # The travel constraints cannot all be met this tick. The front strut is the
             # one the rear force hardly reaches: drop its rows first, then the rear's.
-            front = self._N + 2 * np.arange(self._N)
-            l[front], u[front] = -1e30, 1e30
-            self._solver.update(l=l, u=u)
-            res = self._solver.solve(raise_error=False)
+            front_rows = self._N + 2 * np.arange(self._N)
+            l[front_rows], u[front_rows] = -1e30, 1e30
+            qp.update(None, l, u)
+            status, x_opt = qp.solve()
             what = "front travel constraint dropped"
-            if res.info.status_val not in (1, 2):
+            if status not in (1, 2):
                 l[self._N:], u[self._N:] = -1e30, 1e30
-                self._solver.update(l=l, u=u)
-                res = self._solver.solve(raise_error=False)
+                qp.update(None, l, u)
+                status, x_opt = qp.solve()
                 what = "travel constraints infeasible, force limits only"
             self.events.append({"t": float(t), "event": f"mpc: {what}"})
         self.solve_s.append(time.perf_counter() - t0)
-        if res.x is None or not np.all(np.isfinite(res.x)):
+        if x_opt is None or not np.isfinite(x_opt).all():
             u0 = 0.0
-            self.events.append({"t": float(t), "event": f"mpc: solver failed ({res.info.status}), zero force"})
+            self.events.append({"t": float(t), "event": f"mpc: solver failed ({qp.status()}), zero force"})
         else:
-            u0 = float(np.clip(res.x[0] * self._scale, -self._u_max, self._u_max))
+            # np.clip's value for a finite number, without its dispatch.
+            u0 = min(max(float(x_opt[0] * self._scale), -self._u_max), self._u_max)
         return self._remember(u0)
+
+
+class _Solver:
+    """OSQP's update and solve as :meth:`PreviewMPC.tick` uses them, called on the
+    extension's solver where the interface exposes it (``OSQP._solver``, osqp 1.x).
+
+    The interface's ``update`` and ``solve`` wrap the same two calls with bookkeeping
+    the controller does not use (a derivative cache, a namespace of every info field):
+    measured, 40 % of a tick's time besides the solve itself. The bounds are clamped to
+    ±OSQP_INFTY as the interface clamps them, so the solver gets the same numbers.
+    Without ``_solver`` (another interface) the public calls are used.
+    """
+
+    def __init__(self, interface: Any) -> None:
+        self.interface = interface
+        ext = getattr(interface, "_solver", None)
+        self.ext = ext if ext is not None and hasattr(ext, "update_data_vec") and hasattr(ext, "solution") else None
+        self.inf = float(interface.constant("OSQP_INFTY"))
+        self._last = None
+
+    def update(self, q: np.ndarray | None, l: np.ndarray, u: np.ndarray) -> None:
+        if self.ext is None:
+            if q is None:
+                self.interface.update(l=l, u=u)
+            else:
+                self.interface.update(q=q, l=l, u=u)
+            return
+        self.ext.update_data_vec(q=q, l=np.maximum(l, -self.inf), u=np.minimum(u, self.inf))
+
+    def solve(self) -> tuple[int, np.ndarray | None]:
+        """(status value, solution or None)."""
+        if self.ext is None:
+            res = self.interface.solve(raise_error=False)
+            self._last = res.info.status
+            return res.info.status_val, res.x
+        self.ext.solve()
+        return self.ext.info.status_val, self.ext.solution.x
+
+    def status(self) -> str:
+        """The last solve's status text."""
+        return self._last if self.ext is None else self.ext.info.status

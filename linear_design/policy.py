@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from halfcar_mj.compiled import FeedbackLaw
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
@@ -189,10 +190,36 @@ class PolicyController(EstimatingController):
         raw = self.observer.raw(y, x_true)
         if self.x_hat_log is not None:
             self.x_hat_log.append(raw)
+        return self._command(raw)
+
+    def _command(self, raw: np.ndarray) -> float:
         a = float(self.mlp(raw / self.observer.scale)[0])
         u = WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)
         self.observer.remember(self.applied(u))
         return u
+
+    def compiled_law(self) -> FeedbackLaw | None:
+        """For :mod:`halfcar_mj.compiled`, a policy that sees the Kalman estimate or the
+        true state: the filter (or the state) in the kernel, the network here. None for
+        one that sees the readings (the kernel calls its tick), a filterpy filter or a
+        subclass with a tick of its own."""
+        obs = self.observer
+        est = obs.estimator
+        if type(self).tick is not PolicyController.tick or obs.observation == "sensors" or (
+                est is not None and (not isinstance(est, kalman.KalmanEstimator) or est.backend != "numpy")):
+            return None
+
+        def commit(rows: np.ndarray, _surface: np.ndarray, k: int, u_applied: float) -> None:
+            self.x_hat_log.extend(rows)
+            obs.u_applied = u_applied
+            if est is not None:
+                est.set_state(rows[-1], k)
+
+        return FeedbackLaw(
+            K=np.zeros(8), filter=None if est is None else est.matrices,
+            gains=None if est is None else est.gains_through,
+            state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, obs.u_applied),
+            commit=commit, command=lambda t, y, x_hat: self._command(x_hat))
 
 
 def check_policy_design(data: dict, fail, real) -> None:

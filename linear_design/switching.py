@@ -42,6 +42,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
+from halfcar_mj.compiled import FeedbackLaw
 from halfcar_mj.errors import InputError, check_range
 from linear_design import analysis
 from linear_design.estimating import EstimatingController
@@ -381,14 +382,31 @@ class GainSwitching(EstimatingController):
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
+        self._listen(t, y)
+        return self._command(self._estimate(y, x_true))
+
+    def _listen(self, t: float, y: np.ndarray) -> None:
+        """The tick's reading into the spectrum, and the gain it decides."""
         self._check_rate(float(t))
         self._spec.push(float(np.asarray(y, float)[2]))
         self._decide(float(t))
-        x_hat = self._estimate(y, x_true)
+
+    def _command(self, x_hat: np.ndarray) -> float:
         d = self._spec.dominant_hz
         self.dominant_log.append(math.nan if d is None else d)
         self.gain_log.append(self.active_gain)
         return self._remember(-float(self.K @ x_hat))
+
+    def _compiled_command(self, t: float, y: np.ndarray, x_hat: np.ndarray) -> float:
+        self._listen(t, y)
+        return self._command(x_hat)
+
+    def compiled_law(self) -> FeedbackLaw | None:
+        """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the spectrum and the
+        gain here (None: a subclass with a tick of its own, or a filterpy filter)."""
+        if type(self).tick is not GainSwitching.tick:
+            return None
+        return self._command_law(self._compiled_command)
 
 
 @dataclass(frozen=True)

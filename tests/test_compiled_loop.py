@@ -80,13 +80,19 @@ CASES = {
     "filter and walk": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_filter_cutoff=23.0,
                                                              sensor_acc_bias_walk=0.01, sensor_gyro_bias=0.01),
                                   road="iso:C", duration_s=3.0, seed=6), "lqr-gd"),
-    # controllers the kernel calls back in Python (their own tick): gain switching (its
-    # spectrum and dwell), MPC (OSQP), a learned policy, skyhook, groundhook
+    # controllers the kernel calls back in Python: gain switching (its spectrum and
+    # dwell), MPC (OSQP) and a learned policy with their filter in the kernel (their law
+    # of the estimate in Python), skyhook and groundhook (their own tick)
     "gain switching, 12 s": (RunConfig(road="iso:C", duration_s=12.0, seed=3), "hinf-switch"),
     "printed switching, thesis coupling": (RunConfig(road="iso:B", duration_s=4.0, coupling="thesis"),
                                            "thesis-hinf-switch"),
     "MPC with preview": (RunConfig(road="iso:C", duration_s=2.0, seed=2), "mpc-preview"),
     "learned policy, realistic car": (RunConfig(params="realistic", road="iso:B", duration_s=3.0), "rl"),
+    "MPC, true states": (RunConfig(road="bump:height=0.05,length=0.5", speed_kmh=60, duration_s=2.0),
+                         "oracle:mpc-preview"),
+    "gain switching, realistic car, true states": (RunConfig(params="realistic", road="iso:D", duration_s=3.0),
+                                                   "oracle:hinf-switch"),
+    "MPC, realistic car": (RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=4), "mpc-preview"),
     "skyhook": (RunConfig(road="bump:height=0.05,length=0.5", speed_kmh=60, duration_s=2.0), "skyhook"),
     "groundhook, realistic car": (RunConfig(params="realistic", road="iso:C", duration_s=2.0), "groundhook"),
     # the bias alone (no step samples needed) and quantisation
@@ -113,6 +119,8 @@ def same_controller(ca, cb, n: int) -> None:
         _close(np.array(ca.x_hat_log), np.array(cb.x_hat_log), "x_hat_log")
     if hasattr(ca, "_u_applied"):
         assert ca._u_applied == pytest.approx(cb._u_applied, rel=1e-12, abs=1e-9)
+    if hasattr(ca, "observer"):  # a policy remembers the applied force in its observer
+        assert ca.observer.u_applied == pytest.approx(cb.observer.u_applied, rel=1e-12, abs=1e-9)
     if hasattr(ca, "s_log"):
         assert len(ca.s_log) == len(cb.s_log) == len(ca.x_hat_log)
         _close(np.array(ca.s_log), np.array(cb.s_log), "s_log")
@@ -251,3 +259,31 @@ def test_sliding_mode_without_a_boundary_layer_equals_the_python_loop():
     (ra, ca), (rb, cb) = (_run(config, "smc", compiled_loop=c, runtime=runtime) for c in (False, True))
     _same_run(ra, rb)
     assert np.array_equal(np.array(ca.s_log), np.array(cb.s_log))
+
+
+@pytest.mark.parametrize("controller", ["hinf-switch", "thesis-hinf-switch", "mpc-preview", "rl", "oracle:mpc-preview"])
+def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controller):
+    """Gain switching, MPC and the policy describe their filter (``FeedbackLaw.command``):
+    the kernel runs it and calls only their law; with a filterpy filter, or as a subclass
+    with a tick of its own, they keep their tick (the kernel calls it whole)."""
+    rt = prepare(RunConfig(road="iso:B", duration_s=0.5), controller).runtime
+    fb = rt.compiled_law()
+    assert fb is not None and fb.command is not None and fb.tick is None
+    assert (fb.filter is None) == controller.startswith("oracle:")
+    law = compiled.LawState(fb, period_s=0.01)
+    try:
+        assert law.law[0] == 3.0 and law.has_filter == (fb.filter is not None)
+    finally:
+        law.release()
+    assert not compiled._TICKS
+    # a subclass with a tick of its own (the same state, another class)
+    Sub = type("Sub", (type(rt),), {"tick": lambda self, t, y, x: type(rt).tick(self, t, y, x)})
+    sub = object.__new__(Sub)
+    sub.__dict__.update(rt.__dict__)
+    assert sub.compiled_law() is None
+    est = getattr(rt, "estimator", None)
+    if est is not None:
+        rt.estimator = KalmanEstimator(est.design, backend="filterpy")
+        if hasattr(rt, "observer"):
+            rt.observer.estimator = rt.estimator
+        assert rt.compiled_law() is None

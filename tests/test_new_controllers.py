@@ -63,3 +63,19 @@ def test_mpc_without_active_constraints_is_its_lqr():
     a = simulate(RunConfig(road="iso:A", duration_s=4.0, seed=2, engine="linear"), "oracle:mpc-preview")
     b = simulate(RunConfig(road="iso:A", duration_s=4.0, seed=2, engine="linear"), "oracle:lqg")
     assert a.metrics.rms_sma == pytest.approx(b.metrics.rms_sma, rel=0.1)
+
+
+def test_mpc_through_osqps_public_interface_gives_the_same_run():
+    """The tick calls the extension's update and solve (``mpc._Solver``); an interface
+    without them falls back to OSQP's public ``update``/``solve``: the same bounds reach
+    the solver, so the same forces, events and estimates come out."""
+    config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
+    a = prepare(config, "mpc-preview")
+    assert a.runtime._qp.ext is not None
+    b = prepare(config, "mpc-preview")
+    b.runtime._qp.ext = None
+    ra, rb = a.run(), b.run()
+    np.testing.assert_array_equal(ra.series.u_cmd, rb.series.u_cmd)
+    np.testing.assert_array_equal(ra.series.x, rb.series.x)
+    assert a.runtime.events == b.runtime.events
+    assert [e for e in a.runtime.events if e["event"].startswith("mpc:")], "the bump makes the travel rows bind"
