@@ -158,15 +158,15 @@ def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
 def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
     """Whether the compiled loop runs this run, and the controller as it runs it.
 
-    It runs a passive car and every active controller with Table 3.1's three readings
-    (``stream``: the run's :class:`halfcar_mj.loop.NoiseStream`; the ride-height
-    preset's six run in the Python loop): a controller that describes its law
+    It runs a passive car and every active controller, with Table 3.1's three readings
+    or the ride-height preset's six (``stream``: the run's
+    :class:`halfcar_mj.loop.NoiseStream`): a controller that describes its law
     (``compiled_law()``: state feedback, sliding mode) runs in the kernel, one whose
     law of the estimate is Python (gain switching, MPC) has its filter run in the
     kernel and its ``command`` called from it, any other has its ``tick`` called from
     the kernel (:meth:`FeedbackLaw.python`).
     """
-    if stream.std.size != 3:
+    if stream.std.size not in (3, 6):
         return False, None
     fb = None
     if controller.active:

@@ -101,14 +101,20 @@ def chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, row
 
 @numba.njit(cache=True)
 def noisy(y, eps, j, quantised, lsb, y_log):
-    """Tick j's reading ``y`` (3,) with its white noise, quantised (``lsb``; a step of 0:
-    not) and logged, in place, as ``loop.run_ticks`` takes it; False if it is not finite."""
-    for c in range(3):
+    """Tick j's reading ``y`` (3,) or, with the ride-height preset, (6,) with its white
+    noise, quantised (``lsb``, Table 3.1's three channels; a step of 0: not) and logged,
+    in place, as ``loop.run_ticks`` takes it; False if it is not finite (the loop's test:
+    the sum of the first three, then each further channel)."""
+    m = y.shape[0]
+    for c in range(m):
         y[c] = y[c] + eps[j, c]
-        if quantised and lsb[c] > 0.0:  # sensors.quantise
+        if quantised and c < lsb.shape[0] and lsb[c] > 0.0:  # sensors.quantise
             y[c] = np.rint(y[c] / lsb[c]) * lsb[c]
         y_log[j, c] = y[c]
-    return np.isfinite(y[0] + y[1] + y[2])
+    ok = np.isfinite(y[0] + y[1] + y[2])
+    for c in range(3, m):
+        ok = ok and np.isfinite(y[c])
+    return ok
 
 
 @numba.njit(cache=True)
@@ -206,9 +212,11 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     run's state from block to block; the other outputs are the block's rows.
     """
     # ix: hub_f, hub_r, strut_f, strut_r, pitch, heave, acc_hub_r_z, gyro_y, acc_cg_z,
-    #     tire_f, tire_r, act_l, act_r; geo: strut0_f, strut0_r, gravity, heave force per rad/s.
+    #     tire_f, tire_r, act_l, act_r, acc_hub_f_z; geo: strut0_f, strut0_r, gravity, heave
+    #     force per rad/s.
     hub_f, hub_r, strut_f, strut_r, pitch, heave = ix[0], ix[1], ix[2], ix[3], ix[4], ix[5]
     a_hub, gyro, a_cg, tire_f, tire_r, act_l, act_r = ix[6], ix[7], ix[8], ix[9], ix[10], ix[11], ix[12]
+    a_hub_f = ix[13]
     s0f, s0r, g, hf = geo[0], geo[1], geo[2], geo[3]
     chain, quantised = ci[4], ci[5]
     w0 = warn.sum()
@@ -217,7 +225,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     ek = int(est[8])
     u_applied = u_out[0]
     x = np.empty(8)
-    y = np.empty(3)
+    y = np.empty(eps.shape[1])  # Table 3.1's three readings, or the ride-height preset's six
     seq = np.empty(ci[1] + n_sub)  # the sensor chain's scratch (chain_reading)
     for j in range(nb):
         k = k0 + j
@@ -240,6 +248,10 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
         y[2] = sens[a_cg] - g
         if chain:
             chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub, seq)
+        if y.shape[0] == 6:  # the ride-height preset: front hub accelerometer, x3, x4 (sim._Plant.sample)
+            y[3] = sens[a_hub_f] - g
+            y[4] = x[2]
+            y[5] = x[3]
         status, x_hat, ek, u_applied = reading_and_command(
             y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains,
             K, law, Ka, xh_rows, surf_rows, u_log, flim, u_out, where)

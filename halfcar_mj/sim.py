@@ -693,7 +693,7 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
     """
     m, d, ix = plant.m, plant.d, plant.ix
     index = np.array([ix.hub_f, ix.hub_r, ix.strut_f, ix.strut_r, ix.pitch, ix.heave, ix.acc_hub_r_z, ix.gyro_y,
-                      ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r], dtype=np.int64)
+                      ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r, ix.acc_hub_f_z], dtype=np.int64)
     env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
     chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)

@@ -66,6 +66,9 @@ CASES = {
     "learned policy": (RunConfig(engine="linear", road="iso:B", duration_s=3.0), "rl"),
     "skyhook, thesis coupling": (RunConfig(engine="linear", coupling="thesis", road="iso:B", duration_s=3.0),
                                  "skyhook"),
+    "ride height, lqr-gd": (RunConfig(engine="linear", road="iso:C", duration_s=12.0, seed=2, sensors=RIDE_HEIGHT),
+                            "lqr-gd"),
+    "ride height, MPC": (RunConfig(engine="linear", road="iso:C", duration_s=2.0, sensors=RIDE_HEIGHT), "mpc-preview"),
     "quantised readings": (RunConfig(engine="linear", road="iso:C", duration_s=3.0, seed=7,
                                      params=dataclasses.replace(named("thesis_code"), sensor_acc_lsb=0.01,
                                                                 sensor_gyro_lsb=1e-4)), "lqr-ga"),
@@ -92,9 +95,9 @@ def test_the_linear_engine_takes_the_compiled_loop_where_it_applies_and_only_the
         _run(RunConfig(engine="linear", road="iso:B", duration_s=0.5), controller, compiled_loop=True)
         assert calls, controller
         calls.clear()
-    # six readings: the Python loop
+    # six readings (the ride-height preset) too
     _run(RunConfig(engine="linear", road="iso:B", duration_s=0.5, sensors=RIDE_HEIGHT), "lqr-gd", compiled_loop=True)
-    assert not calls
+    assert calls
 
 
 def test_a_bad_command_stops_both_linear_loops_with_the_same_message():

@@ -95,6 +95,13 @@ CASES = {
     "MPC, realistic car": (RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=4), "mpc-preview"),
     "skyhook": (RunConfig(road="bump:height=0.05,length=0.5", speed_kmh=60, duration_s=2.0), "skyhook"),
     "groundhook, realistic car": (RunConfig(params="realistic", road="iso:C", duration_s=2.0), "groundhook"),
+    # the ride-height preset's six readings (front hub accelerometer, x3, x4): a fixed
+    # gain, gain switching and MPC with their six-channel filter, and true states
+    "ride height, lqr-gd, 12 s": (RunConfig(road="iso:C", duration_s=12.0, seed=2, sensors=RIDE_HEIGHT), "lqr-gd"),
+    "ride height, gain switching": (RunConfig(road="iso:D", duration_s=3.0, sensors=RIDE_HEIGHT), "hinf-switch"),
+    "ride height, MPC, thesis coupling": (RunConfig(road="iso:C", duration_s=2.0, sensors=RIDE_HEIGHT,
+                                                    coupling="thesis"), "mpc-preview"),
+    "ride height, skyhook": (RunConfig(road="iso:C", duration_s=2.0, sensors=RIDE_HEIGHT), "skyhook"),
     # the bias alone (no step samples needed) and quantisation
     "bias and quantisation": (RunConfig(params=dataclasses.replace(named("thesis_code"), sensor_acc_bias=0.02,
                                                                    sensor_acc_lsb=0.01, sensor_gyro_lsb=1e-4),
@@ -157,12 +164,11 @@ def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     _run(RunConfig(road="iso:B", duration_s=0.5), "hinf-switch", compiled_loop=True)
     assert calls, "and one whose tick is Python's (gain switching)"
     calls.clear()
-    for config, controller in [
-        (RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd"),  # six readings
-        (RunConfig(road="iso:B", duration_s=0.5), "passive"),  # open loop: mujoco.rollout
-    ]:
-        _run(config, controller, compiled_loop=True)
-        assert not calls, (config, controller)
+    _run(RunConfig(road="iso:B", duration_s=0.5, tire="linear", sensors=RIDE_HEIGHT), "lqr-gd", compiled_loop=True)
+    assert calls, "and one with the ride-height preset's six readings"
+    calls.clear()
+    _run(RunConfig(road="iso:B", duration_s=0.5), "passive", compiled_loop=True)
+    assert not calls, "a passive car's open loop is mujoco.rollout's"
     # a filterpy filter has no compiled law: its tick is called from the kernel
     p = prepare(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga")
     est = KalmanEstimator(p.runtime.estimator.design, backend="filterpy")
