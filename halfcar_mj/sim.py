@@ -268,9 +268,17 @@ class _RoadFeed:
         return self.car.x_cg0 + self.step * np.arange(i0, i1)
 
     def at(self, steps: np.ndarray) -> np.ndarray:
-        """Road heights (front, rear) under the wheels at physics steps ``steps``, (len, 2)."""
-        x_cg = self.car.x_cg0 + self.step * np.asarray(steps)
-        return np.stack([self.input.height(x_cg + self.front), self.input.height(x_cg + self.rear)], axis=1)
+        """Road heights (front, rear) under the wheels at physics steps ``steps``, (len, 2)
+        (a fresh array; from :data:`_FEED_CACHE` as :meth:`feed`)."""
+        steps = np.asarray(steps)
+        key = (self._key, "at", hashlib.blake2b(np.ascontiguousarray(steps).tobytes(), digest_size=16).digest())
+        hit = _FEED_CACHE.get(key)
+        if hit is not None:
+            return hit.copy()
+        x_cg = self.car.x_cg0 + self.step * steps
+        heights = np.stack([self.input.height(x_cg + self.front), self.input.height(x_cg + self.rear)], axis=1)
+        _FEED_CACHE.put(key, heights.copy())
+        return heights
 
     def feed(self, i0: int, i1: int) -> np.ndarray:
         """The tire feed (front, rear) of physics steps i0 … i1 − 1, shape (i1 − i0, 2)
@@ -301,13 +309,16 @@ def _surface_key(car: HalfCar) -> bytes:
 
 
 class _FeedCache:
-    """The road feeds of the last blocks computed in this process, by what they are a
-    function of (:class:`_RoadFeed`), up to ``max_bytes``, least recently used out.
+    """The road feeds and tick heights of the last blocks computed in this process, by
+    what they are a function of (:class:`_RoadFeed`), up to ``max_bytes``, least
+    recently used out.
 
     A study runs every controller on the same roads with the same car: the feed of a
-    block (for the enveloping tire, a maximum over its cam at ~80 positions per
-    physics step) is the same for all of them, so it is computed once. Measured on the
-    full study: 45 s of 1160 s of worker time went to the feeds, most of it the cam.
+    block (for the realistic car's enveloping tire, a maximum over 75 cam offsets every
+    1.25 cm of road) is the same for all of them, so it is computed once. Measured on
+    the full study: 45 s of 1160 s of worker time went to the feeds, 38 s of it the cam
+    (and, once the feeds were kept, 37 s to the tick heights, which had reused the
+    feed's cam curves).
     """
 
     def __init__(self, max_bytes: int) -> None:
@@ -334,11 +345,6 @@ class _FeedCache:
             while self.bytes > self.max_bytes:
                 _, old = self._items.popitem(last=False)
                 self.bytes -= old.nbytes
-
-    def clear(self) -> None:
-        with self._lock:
-            self._items.clear()
-            self.bytes = 0
 
 
 #: The process's road feeds (:class:`_FeedCache`): 64 MB, ~400 blocks of 10 s at 1 ms.

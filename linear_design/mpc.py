@@ -236,9 +236,10 @@ class _Solver:
 
     The interface's ``update`` and ``solve`` wrap the same two calls with bookkeeping
     the controller does not use (a derivative cache, a namespace of every info field):
-    measured, 40 % of a tick's time besides the solve itself. The bounds are clamped to
-    ±OSQP_INFTY as the interface clamps them, so the solver gets the same numbers.
-    Without ``_solver`` (another interface) the public calls are used.
+    in a profile of the full study, ``update`` took 25 s and the namespace 9 s of the
+    MPC ticks' 185 s. The bounds are clamped to ±OSQP_INFTY as the interface clamps
+    them, so the solver gets the same numbers (a test runs both ways). Without
+    ``_solver`` (another interface) the public calls are used.
     """
 
     def __init__(self, interface: Any) -> None:

@@ -85,9 +85,9 @@ def test_the_cache_keeps_the_most_recent_cars(empty_cache, monkeypatch):
 
 
 def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypatch):
-    """``sim._FEED_CACHE``: another controller on the same road and car gets the feed the
-    first run computed (a fresh array each time), and it equals the feed computed anew;
-    another road or car is another feed."""
+    """``sim._FEED_CACHE``: another controller on the same road and car gets the feed and
+    tick heights the first run computed (a fresh array each time), and they equal those
+    computed anew; another road or car is another feed."""
     from halfcar_mj import sim
 
     monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
@@ -104,10 +104,14 @@ def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypat
     assert len(computed) == n_first, "the second controller's run reuses the feed"
     car = prepare(config, "lqr-ga").car
     road = sim._RoadFeed(car, 2000)
-    cached = road.feed(0, 2000)
+    cached, cached_at = road.feed(0, 2000), road.at(np.arange(0, 200) * 10)
     assert cached is not road.feed(0, 2000)  # a copy per call
+    assert cached_at is not road.at(np.arange(0, 200) * 10)
     monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
-    np.testing.assert_array_equal(cached, sim._RoadFeed(car, 2000).feed(0, 2000))
+    fresh = sim._RoadFeed(car, 2000)
+    np.testing.assert_array_equal(cached, fresh.feed(0, 2000))
+    np.testing.assert_array_equal(cached_at, fresh.at(np.arange(0, 200) * 10))
+    assert not np.array_equal(cached_at, fresh.at(np.arange(1, 201) * 10)), "other ticks, other heights"
     assert not np.array_equal(a.series.u, b.series.u)
     n = len(computed)
     simulate(RunConfig(params="realistic", road="iso:C", duration_s=2.0, seed=2), "lqr-ga")
