@@ -16,14 +16,14 @@ block) and the realistic car's imperfect chain (turn-on bias and its walk, the
 anti-aliasing filter, the latency, quantisation), from the constants of
 :func:`halfcar_mj.sensors.chain_design`. MuJoCo offers no element for a discrete-time
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
-compiles a MuJoCo closed loop, hence this module. Any other controller (gain switching,
-MPC, a learned policy, skyhook, groundhook, a filterpy filter, a user's own) keeps its
-own Python ``tick``, which the kernel calls for each command (Numba's object mode, ~10 µs
-a call) while the car, the road feed and the sensors stay compiled: the Python loop
-spent ~100 µs a tick on those. Gain switching and MPC go one step further: the kernel
-runs their Kalman filter too (the same filter as state feedback's) and calls only
-their law of the estimate (``FeedbackLaw.command``); their Python filter step was
-~20 µs of a tick.
+compiles a MuJoCo closed loop, hence this module. Gain switching, MPC and a learned
+policy of the estimate (or the true state) have their Kalman filter run here too (the
+same filter as state feedback's) and only their law of the estimate called in Python
+(``FeedbackLaw.command``; their Python filter step was ~20 µs of a tick). Any other
+controller (skyhook, groundhook, a policy of the readings, a filterpy filter, a user's
+own) keeps its own Python ``tick``, which the kernel calls for each command (Numba's
+object mode, ~10 µs a call) while the car, the road feed and the sensors stay compiled:
+the Python loop spent ~100 µs a tick on those.
 
 Numbers: the physics is the same C functions called in the same order on the same
 data; the filter is written with the same ``dot`` calls in the same order as
@@ -31,7 +31,11 @@ data; the filter is written with the same ``dot`` calls in the same order as
 NumPy's does), the sensor filter in the operation order of SciPy's ``sosfilt``, and
 the random numbers are drawn from the same generators in the same order. So a compiled
 run equals the Python loop's bit for bit where both use the same BLAS kernels (they do
-on the machines we measured; a test holds every column to 1e-12 of its scale).
+on the machines we measured; a test holds every column to 1e-12 of its scale). A run
+that fails part-way (a warning, a bad reading or command, an exception in a Python
+law) raises the Python loop's error; the controller is then left with its Python-side
+logs of the failed block but not the kernel's estimates of it (the run API discards a
+failed run's controller).
 
 The kernel runs one block of ticks per call (:data:`halfcar_mj.loop.BLOCK_TICKS`) and
 returns to Python between blocks, where the noise is drawn, the log is handed on and
@@ -118,7 +122,10 @@ class FeedbackLaw:
     command : callable(t, y, x_hat) -> float or None
         The controller's own law of the estimate instead of −K x̂ or ``sliding``: the
         kernel runs the filter (``filter``, or takes the true state) and calls it, in
-        Python, with the tick's reading and estimate (gain switching, MPC).
+        Python, with the tick's reading and estimate (gain switching, MPC, a policy of
+        the estimate or the true state).
+    force_limit_per_motor : float or None
+        [N] The limit the controller's filter clips the applied force to.
     """
 
     K: np.ndarray
@@ -131,13 +138,17 @@ class FeedbackLaw:
     tick: Callable[[float, np.ndarray, np.ndarray], float] | None = None
     #: A law of the kernel's estimate, called every tick after the filter (``K``, ``sliding`` unused).
     command: Callable[[float, np.ndarray, np.ndarray], float] | None = None
+    #: The per-motor limit [N] the controller's filter assumes the force was clipped to
+    #: (None: the run's); :func:`plan` leaves a law with another limit than the run's to
+    #: the controller's own tick, whose filter uses its own.
+    force_limit_per_motor: float | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
-        """The law of a controller that only has its ``tick`` (gain switching, MPC, a
-        policy, skyhook, a user's own): the kernel runs the car and the sensors and
-        calls it, in Python, for each command, with the same arguments as the Python
-        loop (fresh arrays)."""
+        """The law of a controller that only has its ``tick`` (skyhook, groundhook, a
+        policy of the readings, a filterpy filter, a user's own): the kernel runs the car
+        and the sensors and calls it, in Python, for each command, with the same
+        arguments as the Python loop (fresh arrays)."""
         return cls(K=np.zeros(8), filter=None, gains=None, state=lambda: (np.zeros(8), 0, 0.0),
                    commit=lambda *a: None, tick=tick)
 
@@ -155,16 +166,20 @@ def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
     return float(tick(k * period, y, x))
 
 
-def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
+def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tuple[bool, FeedbackLaw | None]":
     """Whether the compiled loop runs this run, and the controller as it runs it.
 
     It runs a passive car and every active controller, with Table 3.1's three readings
     or the ride-height preset's six (``stream``: the run's
     :class:`halfcar_mj.loop.NoiseStream`): a controller that describes its law
     (``compiled_law()``: state feedback, sliding mode) runs in the kernel, one whose
-    law of the estimate is Python (gain switching, MPC) has its filter run in the
-    kernel and its ``command`` called from it, any other has its ``tick`` called from
-    the kernel (:meth:`FeedbackLaw.python`).
+    law of the estimate is Python (gain switching, MPC, a policy of the estimate) has
+    its filter run in the kernel and its ``command`` called from it, any other has its
+    ``tick`` called from the kernel (:meth:`FeedbackLaw.python`). So does a controller
+    whose filter assumes another per-motor limit than the run's
+    (``force_limit_per_motor``, e.g. a sweep's perturbed motor under the nominal
+    design): the kernel's filter would be fed the run's clipped force, its own tick
+    feeds it the force its own limit gives.
     """
     if stream.std.size not in (3, 6):
         return False, None
@@ -172,7 +187,8 @@ def plan(controller, stream) -> "tuple[bool, FeedbackLaw | None]":
     if controller.active:
         get = getattr(controller, "compiled_law", None)
         fb = None if get is None else get()
-        if fb is None:
+        if fb is None or (fb.tick is None and None not in (fb.force_limit_per_motor, force_limit_per_motor)
+                          and fb.force_limit_per_motor != force_limit_per_motor):
             fb = FeedbackLaw.python(controller.tick)
     return available(), fb
 

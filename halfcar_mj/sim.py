@@ -271,7 +271,8 @@ class _RoadFeed:
         """Road heights (front, rear) under the wheels at physics steps ``steps``, (len, 2)
         (a fresh array; from :data:`_FEED_CACHE` as :meth:`feed`)."""
         steps = np.asarray(steps)
-        key = (self._key, "at", hashlib.blake2b(np.ascontiguousarray(steps).tobytes(), digest_size=16).digest())
+        key = (self._key, "at", steps.dtype.str, steps.shape,
+               hashlib.blake2b(np.ascontiguousarray(steps).tobytes(), digest_size=16).digest())
         hit = _FEED_CACHE.get(key)
         if hit is not None:
             return hit.copy()
@@ -634,7 +635,7 @@ def run(
             def on_block(b: Block) -> None:
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)
 
-            fast, fb = compiled.plan(controller, stream) if compiled_loop else (False, None)
+            fast, fb = compiled.plan(controller, stream, p.motor_force_max) if compiled_loop else (False, None)
             if fast:
                 _run_compiled(plant, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
                               on_block=on_block)

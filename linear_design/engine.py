@@ -316,7 +316,7 @@ def run_sampled_blocks(
         sink.add(series, b.y_meas, controller)
 
     stream = NoiseStream(rng, noise)
-    fast, fb = compiled.plan(controller, stream) if compiled_loop else (False, None)
+    fast, fb = compiled.plan(controller, stream, force_limit_per_motor) if compiled_loop else (False, None)
     if fast:
         _run_compiled(lin, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=force_limit_per_motor,
                       on_block=on_block)

@@ -59,10 +59,15 @@ class EstimatingController:
 
     def _feedback_law(self, K: np.ndarray, sliding: SlidingLaw | None = None) -> FeedbackLaw | None:
         """The controller for :mod:`halfcar_mj.compiled`: its gain or law and its filter
-        (None: a filterpy filter, whose own tick the kernel calls)."""
+        (None: a filterpy filter, or a subclass with its own estimate or applied force,
+        whose own tick the kernel calls)."""
         est = self.estimator
         if est is not None and (not isinstance(est, KalmanEstimator) or est.backend != "numpy"):
             return None
+        cls = type(self)
+        if (cls._estimate is not EstimatingController._estimate or cls._remember is not EstimatingController._remember
+                or cls.applied is not EstimatingController.applied):
+            return None  # a subclass that estimates or remembers otherwise: the kernel's filter is not its
         return FeedbackLaw(
             K=K,
             filter=None if est is None else est.matrices,
@@ -70,6 +75,7 @@ class EstimatingController:
             state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, self._u_applied),
             commit=self._commit_compiled,
             sliding=sliding,
+            force_limit_per_motor=float(self.force_limit_per_motor),
         )
 
     def _command_law(self, command) -> FeedbackLaw | None:

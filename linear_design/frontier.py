@@ -286,6 +286,7 @@ def evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, prev
     else:
         K = _gain(prob, weights, rho, preview)
         rms, su = _rms(prob, K)
+    K.flags.writeable = False  # shared by every caller that asks for this weighting again
     point = Point(weights=tuple(float(x) for x in weights), rho=float(rho), preview=preview,
                   rms=tuple(float(x) for x in rms), rms_force=su, K=K)
     prob.designs[key] = point

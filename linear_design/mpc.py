@@ -182,7 +182,7 @@ class PreviewMPC(EstimatingController):
 
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the QP here (None: a
-        subclass with a tick of its own, or a filterpy filter)."""
+        subclass with its own tick, estimate or applied force, or a filterpy filter)."""
         if type(self).tick is not PreviewMPC.tick:
             return None
         return self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
@@ -239,7 +239,8 @@ class _Solver:
     in a profile of the full study, ``update`` took 25 s and the namespace 9 s of the
     MPC ticks' 185 s. The bounds are clamped to ±OSQP_INFTY as the interface clamps
     them, so the solver gets the same numbers (a test runs both ways). Without
-    ``_solver`` (another interface) the public calls are used.
+    ``_solver`` (another interface) the public calls are used. The interface's
+    derivative data (``adjoint_derivative``) is not kept: the controller does not use it.
     """
 
     def __init__(self, interface: Any) -> None:

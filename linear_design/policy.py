@@ -202,10 +202,13 @@ class PolicyController(EstimatingController):
         """For :mod:`halfcar_mj.compiled`, a policy that sees the Kalman estimate or the
         true state: the filter (or the state) in the kernel, the network here. None for
         one that sees the readings (the kernel calls its tick), a filterpy filter or a
-        subclass with a tick of its own."""
+        subclass with its own tick, observation or applied force."""
         obs = self.observer
         est = obs.estimator
-        if type(self).tick is not PolicyController.tick or obs.observation == "sensors" or (
+        if (type(self).tick is not PolicyController.tick or type(self).applied is not EstimatingController.applied
+                or type(obs).raw is not Observer.raw or type(obs).remember is not Observer.remember):
+            return None  # a subclass that observes or remembers otherwise
+        if obs.observation == "sensors" or (
                 est is not None and (not isinstance(est, kalman.KalmanEstimator) or est.backend != "numpy")):
             return None
 
@@ -219,7 +222,8 @@ class PolicyController(EstimatingController):
             K=np.zeros(8), filter=None if est is None else est.matrices,
             gains=None if est is None else est.gains_through,
             state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, obs.u_applied),
-            commit=commit, command=lambda t, y, x_hat: self._command(x_hat))
+            commit=commit, command=lambda t, y, x_hat: self._command(x_hat),
+            force_limit_per_motor=float(self.force_limit_per_motor))
 
 
 def check_policy_design(data: dict, fail, real) -> None:

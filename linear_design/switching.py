@@ -403,7 +403,8 @@ class GainSwitching(EstimatingController):
 
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the spectrum and the
-        gain here (None: a subclass with a tick of its own, or a filterpy filter)."""
+        gain here (None: a subclass with its own tick, estimate or applied force, or a
+        filterpy filter)."""
         if type(self).tick is not GainSwitching.tick:
             return None
         return self._command_law(self._compiled_command)

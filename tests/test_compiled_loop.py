@@ -293,3 +293,37 @@ def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controlle
         if hasattr(rt, "observer"):
             rt.observer.estimator = rt.estimator
         assert rt.compiled_law() is None
+
+
+@pytest.mark.parametrize("controller", ["lqr-ga", "hinf-switch", "mpc-preview", "rl", "smc"])
+def test_a_controller_designed_for_another_motor_limit_runs_its_own_tick(controller):
+    """A sweep's perturbed car under the nominal design: the motors clip at 1000 N, the
+    controller's filter assumes 2150 N. The kernel's filter would be fed the run's
+    clipped force, so the run takes the controller's own tick (its filter fed what its
+    own limit gives), and equals the Python loop."""
+    car = dataclasses.replace(named("thesis_code"), motor_force_max=1000.0)
+    config = RunConfig(params=car, design_params="thesis_code", road="iso:D", duration_s=2.0, seed=1)
+    p = prepare(config, controller)
+    assert p.runtime.force_limit_per_motor == 2150.0
+    fast, fb = compiled.plan(p.runtime, sim.NoiseStream(np.random.default_rng(0), config.sensors), 1000.0)
+    assert fb.tick is not None, "its own tick"
+    _, fb_same = compiled.plan(p.runtime, sim.NoiseStream(np.random.default_rng(0), config.sensors), 2150.0)
+    assert fb_same.tick is None, "with the limit it assumes, the kernel's law"
+    (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c) for c in (False, True))
+    _same_run(ra, rb)
+    same_controller(ca, cb, ra.series.x.shape[0])
+    assert np.max(np.abs(ra.series.u)) <= 2 * 1000.0 + 1e-9
+
+
+def test_a_subclass_that_estimates_otherwise_keeps_its_own_tick():
+    """The kernel runs the mixin's filter: a subclass with its own ``_estimate`` (or
+    applied force) is called whole, for state feedback, gain switching and MPC alike."""
+    for name in ("lqr-ga", "hinf-switch", "mpc-preview"):
+        rt = prepare(RunConfig(road="iso:B", duration_s=0.5), name).runtime
+        assert rt.compiled_law() is not None
+        for method in ("_estimate", "applied"):
+            base = getattr(type(rt), method)
+            Sub = type("Sub", (type(rt),), {method: lambda self, *a, _f=base: _f(self, *a)})
+            sub = object.__new__(Sub)
+            sub.__dict__.update(rt.__dict__)
+            assert sub.compiled_law() is None, (name, method)
