@@ -18,7 +18,13 @@ from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
 from halfcar_mj.protocol import applied_force
 from linear_design.kalman import KalmanEstimator
 
-__all__ = ["EstimatingController"]
+__all__ = ["EstimatingController", "kernel_filter"]
+
+
+def kernel_filter(est: object | None) -> bool:
+    """Whether :mod:`halfcar_mj.compiled` can run this estimator: none (the true state)
+    or the numpy Kalman filter; a filterpy one is its controller's own tick's."""
+    return est is None or (isinstance(est, KalmanEstimator) and est.backend == "numpy")
 
 
 class EstimatingController:
@@ -62,7 +68,7 @@ class EstimatingController:
         (None: a filterpy filter, or a subclass with its own estimate or applied force,
         whose own tick the kernel calls)."""
         est = self.estimator
-        if est is not None and (not isinstance(est, KalmanEstimator) or est.backend != "numpy"):
+        if not kernel_filter(est):
             return None
         cls = type(self)
         if (cls._estimate is not EstimatingController._estimate or cls._remember is not EstimatingController._remember

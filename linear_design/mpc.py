@@ -251,11 +251,8 @@ class _Solver:
         self._last = None
 
     def update(self, q: np.ndarray | None, l: np.ndarray, u: np.ndarray) -> None:
-        if self.ext is None:
-            if q is None:
-                self.interface.update(l=l, u=u)
-            else:
-                self.interface.update(q=q, l=l, u=u)
+        if self.ext is None:  # the public update reads q=None as "q unchanged"
+            self.interface.update(q=q, l=l, u=u)
             return
         self.ext.update_data_vec(q=q, l=np.maximum(l, -self.inf), u=np.minimum(u, self.inf))
 

@@ -32,7 +32,7 @@ from halfcar_mj.errors import InputError
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from linear_design import kalman, thesis
-from linear_design.estimating import EstimatingController
+from linear_design.estimating import EstimatingController, kernel_filter
 from linear_design.plant import plant
 
 __all__ = ["OBSERVATIONS", "SENSOR_SCALE", "STATE_SCALE", "ACTIVATIONS", "Observer", "MLP", "PolicyController",
@@ -208,8 +208,7 @@ class PolicyController(EstimatingController):
         if (type(self).tick is not PolicyController.tick or type(self).applied is not EstimatingController.applied
                 or type(obs).raw is not Observer.raw or type(obs).remember is not Observer.remember):
             return None  # a subclass that observes or remembers otherwise
-        if obs.observation == "sensors" or (
-                est is not None and (not isinstance(est, kalman.KalmanEstimator) or est.backend != "numpy")):
+        if obs.observation == "sensors" or not kernel_filter(est):
             return None
 
         def commit(rows: np.ndarray, _surface: np.ndarray, k: int, u_applied: float) -> None:

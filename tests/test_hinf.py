@@ -11,10 +11,13 @@ from linear_design.plant import plant
 V = 40 / 3.6
 
 
+def _problem(params, coupling: str) -> hinf.HinfProblem:
+    return hinf.problem_from_plant(plant(params, speed_mps=V, coupling=coupling, active=True), w_max=0.35)
+
+
 @pytest.fixture(scope="module", params=["physical", "thesis"])
 def problem(request, code_params):
-    P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
-    return hinf.problem_from_plant(P, w_max=0.35)
+    return _problem(code_params, request.param)
 
 
 # The syntheses on both plants: the physical one in the default suite, the thesis one
@@ -22,8 +25,7 @@ def problem(request, code_params):
 # analyses of the printed gains below run on both plants by default.
 @pytest.fixture(scope="module", params=["physical", pytest.param("thesis", marks=pytest.mark.slow)])
 def design_problem(request, code_params):
-    P = plant(code_params, speed_mps=V, coupling=request.param, active=True)
-    return hinf.problem_from_plant(P, w_max=0.35)
+    return _problem(code_params, request.param)
 
 
 @pytest.fixture(scope="module")
