@@ -107,6 +107,8 @@ dimensionless.
 
 from __future__ import annotations
 
+import dataclasses
+import hashlib
 import math
 import threading
 from collections import OrderedDict
@@ -459,11 +461,47 @@ def design(
     if not np.all(np.diag(R) > 0.0):
         raise InputError("noise", noise.variances.tolist(), "measurement variances > 0 (R positive definite)")
 
+    # Every channel the run measures: Table 3.1's three (plant.C, D) or the ride-height preset's six.
+    C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
+    key = _design_key(plant, C, D, R, dt, q)
+    with _DESIGNS_LOCK:
+        kept = _DESIGNS.get(key)
+        if kept is not None:
+            _DESIGNS.move_to_end(key)
+    if kept is not None:
+        return dataclasses.replace(kept, plant=plant)
+    design = _design(plant, C, D, R, dt, q)
+    with _DESIGNS_LOCK:
+        _DESIGNS[key] = design
+        while len(_DESIGNS) > _DESIGNS_KEPT:
+            _DESIGNS.popitem(last=False)
+    return design
+
+
+#: Designs kept for plants designed again (most recently used last): every run of a
+#: study designs its controller's filter, and the Riccati equation and Van Loan's
+#: exponential cost ~3 ms a run (11 s of the full study's workers); the design is a
+#: function of the numbers of :func:`_design_key`, its arrays read-only.
+_DESIGNS: "OrderedDict[bytes, KalmanDesign]" = OrderedDict()
+_DESIGNS_KEPT = 64
+_DESIGNS_LOCK = threading.Lock()
+
+
+def _design_key(plant: Plant, C: np.ndarray, D: np.ndarray, R: np.ndarray, dt: float, q: float) -> bytes:
+    """What :func:`_design` reads: the plant's A, B, G, the measured C, D, R, dt and q."""
+    h = hashlib.blake2b(repr((float(dt), float(q))).encode(), digest_size=20)
+    for a in (plant.A, plant.B, plant.G, C, D, R):
+        a = np.asarray(a, dtype=float)
+        h.update(repr(a.shape).encode())
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.digest()
+
+
+def _design(plant: Plant, C: np.ndarray, D: np.ndarray, R: np.ndarray, dt: float, q: float) -> KalmanDesign:
+    """:func:`design` from its checked inputs (not kept)."""
     disc = discretize(plant, dt)
     _, Qd = van_loan(plant.A, plant.G, q, dt)  # its Ad equals disc.Ad to rounding (tested)
     Ad, Bd = disc.Ad, disc.Bd
-    # Every channel the run measures: Table 3.1's three (plant.C, D) or the ride-height preset's six.
-    C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
     n = Ad.shape[0]
 
     try:

@@ -313,3 +313,32 @@ def test_a_schedule_extended_from_several_threads_has_the_gains_of_one_extended_
         t.join()
     m = min(alone.n, shared.n)
     assert m >= 2900 and np.array_equal(shared.K[:m], alone.K[:m])
+
+
+def test_a_design_built_again_is_the_kept_one_with_the_callers_plant(code_params, monkeypatch):
+    """kalman.design keeps its designs: a plant with the same numbers gets the same arrays
+    (read-only) and its own plant; other numbers (q, the channels, the plant) another."""
+    from collections import OrderedDict
+
+    from halfcar_mj.sensors import RIDE_HEIGHT
+
+    monkeypatch.setattr(kalman, "_DESIGNS", OrderedDict())
+    p1 = plant(code_params, speed_mps=V, coupling="physical", active=True)
+    p2 = plant(code_params, speed_mps=V, coupling="physical", active=True)
+    a = kalman.design(p1)
+    fresh = kalman._design(p2, np.asarray(p2.C), np.asarray(p2.D), np.array(TABLE_3_1.R, float), TABLE_3_1.period_s,
+                           thesis.ROAD_PROCESS_NOISE_Q)
+    b = kalman.design(p2)
+    assert b.plant is p2 and a.plant is p1 and b.L is a.L and not b.L.flags.writeable
+    for f in ("Ad", "Bd", "C", "D", "G", "Qd", "R", "P0", "L", "P", "P_prior"):
+        assert np.array_equal(getattr(b, f), getattr(fresh, f)), f
+    assert len(kalman._DESIGNS) == 1
+    assert kalman.design(p1, q=0.01).L is not a.L
+    assert kalman.design(p1, noise=RIDE_HEIGHT).C.shape[0] == len(RIDE_HEIGHT.channels)
+    # the physical plant's matrices do not depend on the speed (only its road delay does):
+    assert kalman.design(plant(code_params, speed_mps=2 * V, coupling="physical", active=True)).L is a.L
+    assert kalman.design(plant(code_params, speed_mps=V, coupling="thesis", active=True)).L is not a.L
+    assert len(kalman._DESIGNS) == 4
+    monkeypatch.setattr(kalman, "_DESIGNS_KEPT", 2)
+    kalman.design(p1, q=0.02)
+    assert len(kalman._DESIGNS) == 2 and kalman.design(p1).L is not a.L  # the oldest went first
