@@ -10,9 +10,13 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
 * physics_steps: the MuJoCo physics steps of every run of the study (its tables, the
   amplitude sweep, the events and the sensor sensitivity), from the runs' durations;
   the linear engines' runs count as none (they step no MuJoCo model);
-* raw_rollout_steps_per_s: one ``mujoco.rollout`` call of the thesis car with fixed
-  controls, 16 runs of 10 s on as many threads as the machine has cores, measured after
-  the study in the same process;
+* raw_rollout_steps_per_s: the fastest of three ``mujoco.rollout`` calls
+  (``raw_rollout_calls_steps_per_s``, each of the thesis car with fixed controls, 16
+  runs of 10 s on as many threads as the machine has cores), measured after the study
+  in the same process. The fastest, because one call of ~2 s is a noisy measure of the
+  machine's physics rate: on 2 cores three calls in a row gave 192k, 221k and 218k
+  steps/s, and a minute later 222k, 249k and 256k (the first call of a process is the
+  slowest). The fastest call is the tightest physics bound the machine showed;
 * physics_bound_s = physics_steps / raw_rollout_steps_per_s: the study's wall time if
   it did nothing but raw physics; efficiency = physics_bound_s / wall_s (issue target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
@@ -153,13 +157,19 @@ def _rollout_rate(m: mujoco.MjModel, d: mujoco.MjData, control: np.ndarray) -> f
         return RAW_RUNS * control.shape[0] / (time.perf_counter() - t0)
 
 
-def _raw_rate() -> float:
-    """The thesis car from its static keyframe, all controls zero (the tires fed height 0)."""
+#: Raw rollout calls measured; the fastest is the bound's rate.
+RAW_CALLS = 3
+
+
+def _raw_rate() -> tuple[float, list[float]]:
+    """The thesis car from its static keyframe, all controls zero (the tires fed height 0):
+    the fastest of :data:`RAW_CALLS` calls, and every call's rate [steps/s]."""
     m = prepare(RunConfig(road="iso:B", duration_s=RAW_DURATION), "passive").car.model
     n = int(round(RAW_DURATION / m.opt.timestep))
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, 0)
-    return _rollout_rate(m, d, np.zeros((n, m.nu)))
+    rates = [_rollout_rate(m, d, np.zeros((n, m.nu))) for _ in range(RAW_CALLS)]
+    return max(rates), [round(r, 1) for r in rates]
 
 
 def _single_thread_rate() -> float:
@@ -238,11 +248,11 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
                     by_task[name] = by_task.get(name, 0.0) + ss["stop"] - ss["start"]
         busy = sum(by_task.values())
         runs, mj, steps = _steps(res)
-        rate = _raw_rate()
+        rate, calls = _raw_rate()
         bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
-                "wall_s": wall, "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall,
-                **_own(res, wall),
+                "wall_s": wall, "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
+                "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
                 "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
                 "efficiency_if_never_idle": bound * workers / busy,
                 "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
@@ -270,14 +280,15 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     phases.update(split)
     phases["other"] = wall - sum(phases.values())
     runs, mj, steps = _steps(res)
-    rate = _raw_rate()
+    rate, calls = _raw_rate()
     rate1 = _single_thread_rate()
     bound = steps / rate
     non_mujoco = sum(phases.get(k, 0.0) for k in _Phases.NON_MUJOCO)
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            "raw_rollout_steps_per_s": rate, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
+            "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls, "physics_bound_s": bound,
+            "efficiency": bound / wall, **_own(res, wall),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
             "efficiency_bound": bound / floor}
