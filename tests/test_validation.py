@@ -270,26 +270,20 @@ def test_validate_workers_runs_the_study_on_local_processes(tmp_path, monkeypatc
 
 def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatch):
     # figures._save lays a figure out itself and draws it once; savefig would draw it
-    # twice. The files must be the same bytes (an overlay of short series).
+    # twice. The files must be the same bytes (the SMA PSD figure of two short series).
     from types import SimpleNamespace
 
     from validation import figures
 
     rng = np.random.default_rng(3)
-    t = np.linspace(0.0, 3.0, 301)
-
-    def series(scale):
-        return SimpleNamespace(t=t, x=scale * rng.standard_normal((t.size, 8)), sma=rng.standard_normal(t.size),
-                               u=800.0 * rng.standard_normal(t.size))
-
-    lin, mj = series(1e-2), series(1.2e-2)
-    figures.overlay("lqg", lin, mj, tmp_path / "once.png", road="iso:C")
+    series = {name: SimpleNamespace(sma=rng.standard_normal(1024), fs_hz=100.0) for name in ("lqg", "thesis-lqr-ga")}
+    figures.sma_psd(series, tmp_path / "once.png", title="test")
 
     def plain(fig, path):
         fig.savefig(path, dpi=figures.DPI)
         return path.name
 
     monkeypatch.setattr(figures, "_save", plain)
-    figures.overlay("lqg", lin, mj, tmp_path / "savefig.png", road="iso:C")
+    figures.sma_psd(series, tmp_path / "savefig.png", title="test")
     once, twice = (tmp_path / "once.png").read_bytes(), (tmp_path / "savefig.png").read_bytes()
     assert len(once) > 5000 and once == twice
