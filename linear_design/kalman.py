@@ -469,20 +469,24 @@ def design(
         if kept is not None:
             _DESIGNS.move_to_end(key)
     if kept is not None:
-        return dataclasses.replace(kept, plant=plant)
+        return KalmanDesign(**kept, plant=plant)
     design = _design(plant, C, D, R, dt, q)
+    # The fields, not the design: a kept design would keep its gain schedule alive after
+    # _SCHEDULES let it go (up to 40 000 steps × 192 bytes each).
+    fields = {f.name: getattr(design, f.name) for f in dataclasses.fields(design) if f.init and f.name != "plant"}
     with _DESIGNS_LOCK:
-        _DESIGNS[key] = design
+        _DESIGNS[key] = fields
         while len(_DESIGNS) > _DESIGNS_KEPT:
             _DESIGNS.popitem(last=False)
     return design
 
 
-#: Designs kept for plants designed again (most recently used last): every run of a
-#: study designs its controller's filter, and the Riccati equation and Van Loan's
-#: exponential cost ~3 ms a run (11 s of the full study's workers); the design is a
-#: function of the numbers of :func:`_design_key`, its arrays read-only.
-_DESIGNS: "OrderedDict[bytes, KalmanDesign]" = OrderedDict()
+#: Designs kept for plants designed again (most recently used last), as their fields
+#: but the plant: every run of a study designs its controller's filter, and the Riccati
+#: equation and Van Loan's exponential cost ~3 ms a run (11 s of the full study's
+#: workers); the design is a function of the numbers of :func:`_design_key`, its arrays
+#: read-only, and one built from kept fields takes its schedule from :func:`_schedule_for`.
+_DESIGNS: "OrderedDict[bytes, dict]" = OrderedDict()
 _DESIGNS_KEPT = 64
 _DESIGNS_LOCK = threading.Lock()
 
