@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import hashlib
 import math
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -40,6 +38,7 @@ from mujoco import rollout
 
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
+from halfcar_mj.kept import Kept
 from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
                              run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
@@ -309,7 +308,7 @@ def _surface_key(car: HalfCar) -> bytes:
     return h.digest()
 
 
-class _FeedCache:
+def _feed_cache(max_bytes: int) -> Kept:
     """The road feeds and tick heights of the last blocks computed in this process, by
     what they are a function of (:class:`_RoadFeed`), up to ``max_bytes``, least
     recently used out.
@@ -321,35 +320,11 @@ class _FeedCache:
     (and, once the feeds were kept, 37 s to the tick heights, which had reused the
     feed's cam curves).
     """
-
-    def __init__(self, max_bytes: int) -> None:
-        self.max_bytes = max_bytes
-        self.bytes = 0
-        self._items: "OrderedDict[tuple, np.ndarray]" = OrderedDict()
-        self._lock = threading.Lock()  # runs on threads share it
-
-    def get(self, key: tuple) -> np.ndarray | None:
-        with self._lock:
-            hit = self._items.get(key)
-            if hit is not None:
-                self._items.move_to_end(key)
-            return hit
-
-    def put(self, key: tuple, value: np.ndarray) -> None:
-        if value.nbytes > self.max_bytes:
-            return
-        with self._lock:
-            if key in self._items:
-                return
-            self._items[key] = value
-            self.bytes += value.nbytes
-            while self.bytes > self.max_bytes:
-                _, old = self._items.popitem(last=False)
-                self.bytes -= old.nbytes
+    return Kept(max_bytes, size=lambda a: a.nbytes)
 
 
-#: The process's road feeds (:class:`_FeedCache`): 64 MB, ~400 blocks of 10 s at 1 ms.
-_FEED_CACHE = _FeedCache(64 * 2 ** 20)
+#: The process's road feeds (:func:`_feed_cache`): 64 MB, ~400 blocks of 10 s at 1 ms.
+_FEED_CACHE = _feed_cache(64 * 2 ** 20)
 
 
 class _Sensors:

@@ -119,6 +119,7 @@ import numpy as np
 import scipy.linalg
 
 from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.kept import Kept
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.states import STATE_NAMES
 from linear_design import thesis
@@ -464,20 +465,14 @@ def design(
     # Every channel the run measures: Table 3.1's three (plant.C, D) or the ride-height preset's six.
     C, D = (np.array(x, dtype=float) for x in plant.outputs(noise.channels))
     key = _design_key(plant, C, D, R, dt, q)
-    with _DESIGNS_LOCK:
-        kept = _DESIGNS.get(key)
-        if kept is not None:
-            _DESIGNS.move_to_end(key)
+    kept = _DESIGNS.get(key)
     if kept is not None:
         return KalmanDesign(**kept, plant=plant)
     design = _design(plant, C, D, R, dt, q)
     # The fields, not the design: a kept design would keep its gain schedule alive after
     # _SCHEDULES let it go (up to 40 000 steps × 192 bytes each).
-    fields = {f.name: getattr(design, f.name) for f in dataclasses.fields(design) if f.init and f.name != "plant"}
-    with _DESIGNS_LOCK:
-        _DESIGNS[key] = fields
-        while len(_DESIGNS) > _DESIGNS_KEPT:
-            _DESIGNS.popitem(last=False)
+    _DESIGNS.put(key, {f.name: getattr(design, f.name) for f in dataclasses.fields(design)
+                       if f.init and f.name != "plant"})
     return design
 
 
@@ -486,9 +481,7 @@ def design(
 #: equation and Van Loan's exponential cost ~3 ms a run (11 s of the full study's
 #: workers); the design is a function of the numbers of :func:`_design_key`, its arrays
 #: read-only, and one built from kept fields takes its schedule from :func:`_schedule_for`.
-_DESIGNS: "OrderedDict[bytes, dict]" = OrderedDict()
-_DESIGNS_KEPT = 64
-_DESIGNS_LOCK = threading.Lock()
+_DESIGNS = Kept(64)
 
 
 def _design_key(plant: Plant, C: np.ndarray, D: np.ndarray, R: np.ndarray, dt: float, q: float) -> bytes:

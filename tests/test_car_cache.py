@@ -90,7 +90,7 @@ def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypat
     computed anew; another road or car is another feed."""
     from halfcar_mj import sim
 
-    monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
+    monkeypatch.setattr(sim, "_FEED_CACHE", sim._feed_cache(8 * 2 ** 20))
     computed = []
     from halfcar_mj import tire
 
@@ -107,7 +107,7 @@ def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypat
     cached, cached_at = road.feed(0, 2000), road.at(np.arange(0, 200) * 10)
     assert cached is not road.feed(0, 2000)  # a copy per call
     assert cached_at is not road.at(np.arange(0, 200) * 10)
-    monkeypatch.setattr(sim, "_FEED_CACHE", sim._FeedCache(8 * 2 ** 20))
+    monkeypatch.setattr(sim, "_FEED_CACHE", sim._feed_cache(8 * 2 ** 20))
     fresh = sim._RoadFeed(car, 2000)
     np.testing.assert_array_equal(cached, fresh.feed(0, 2000))
     np.testing.assert_array_equal(cached_at, fresh.at(np.arange(0, 200) * 10))
@@ -124,12 +124,12 @@ def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypat
 def test_the_feed_cache_keeps_the_most_recent_feeds_within_its_bytes():
     from halfcar_mj import sim
 
-    c = sim._FeedCache(3 * 800)
+    c = sim._feed_cache(3 * 800)
     for i in range(5):
         c.put(("k", i), np.full((50, 2), float(i)))  # 800 bytes each
-    assert c.bytes == 2400 and c.get(("k", 0)) is None and c.get(("k", 1)) is None
+    assert c.used == 2400 and c.get(("k", 0)) is None and c.get(("k", 1)) is None
     assert c.get(("k", 2)) is not None
     c.put(("k", 5), np.zeros((50, 2)))  # 2 was used last: 3 goes
     assert c.get(("k", 3)) is None and c.get(("k", 2)) is not None
     c.put(("big",), np.zeros((1000, 2)))  # beyond the cache: not kept, nothing evicted
-    assert c.get(("big",)) is None and c.bytes == 2400
+    assert c.get(("big",)) is None and c.used == 2400

@@ -318,11 +318,10 @@ def test_a_schedule_extended_from_several_threads_has_the_gains_of_one_extended_
 def test_a_design_built_again_is_the_kept_one_with_the_callers_plant(code_params, monkeypatch):
     """kalman.design keeps its designs: a plant with the same numbers gets the same arrays
     (read-only) and its own plant; other numbers (q, the channels, the plant) another."""
-    from collections import OrderedDict
-
+    from halfcar_mj.kept import Kept
     from halfcar_mj.sensors import RIDE_HEIGHT
 
-    monkeypatch.setattr(kalman, "_DESIGNS", OrderedDict())
+    monkeypatch.setattr(kalman, "_DESIGNS", Kept(64))
     p1 = plant(code_params, speed_mps=V, coupling="physical", active=True)
     p2 = plant(code_params, speed_mps=V, coupling="physical", active=True)
     a = kalman.design(p1)
@@ -339,6 +338,6 @@ def test_a_design_built_again_is_the_kept_one_with_the_callers_plant(code_params
     assert kalman.design(plant(code_params, speed_mps=2 * V, coupling="physical", active=True)).L is a.L
     assert kalman.design(plant(code_params, speed_mps=V, coupling="thesis", active=True)).L is not a.L
     assert len(kalman._DESIGNS) == 4
-    monkeypatch.setattr(kalman, "_DESIGNS_KEPT", 2)
+    monkeypatch.setattr(kalman._DESIGNS, "limit", 2)
     kalman.design(p1, q=0.02)
     assert len(kalman._DESIGNS) == 2 and kalman.design(p1).L is not a.L  # the oldest went first
