@@ -148,6 +148,10 @@ class PreviewMPC(EstimatingController):
         self._A = scipy.sparse.csc_matrix(A_c)
         self._l0 = -np.ones(3 * N)
         self._u0 = np.ones(3 * N)
+        # The bounds handed to the solver, rewritten each tick: the force rows stay ±1 and
+        # every travel row is set anew (so a tick's relaxed rows do not outlive it).
+        self._l, self._u = self._l0.copy(), self._u0.copy()
+        self._zeros = np.zeros(N)
         self._solver.setup(P=self._P, q=np.zeros(N), A=self._A, l=self._l0, u=self._u0, verbose=False,
                            warm_starting=True, polishing=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000)
         self._qp = _Solver(self._solver)
@@ -190,18 +194,18 @@ class PreviewMPC(EstimatingController):
     def _command(self, t: float, x: np.ndarray) -> float:
         """The tick's force [N] from its estimate ``x`` (8,)."""
         # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
-        v_front = 0.0 if self._x1_prev is None else (x[0] - self._x1_prev) / self.dt + x[4]
-        self._x1_prev = float(x[0])
+        x0 = float(x[0])
+        v_front = 0.0 if self._x1_prev is None else (x0 - self._x1_prev) / self.dt + float(x[4])
+        self._x1_prev = x0
         front = self._front  # shifted one tick in place (np.roll's values, without a new array)
         front[:-1] = front[1:]
         front[-1] = v_front
         wr = self.rear_preview()
         q = self._fx @ x + self._fw @ wr
         tx = self._tx @ x + self._tw @ wr
-        l = self._l0.copy()
-        u = self._u0.copy()
-        l[self._N:] -= tx
-        u[self._N:] -= tx
+        l, u, N = self._l, self._u, self._N
+        np.subtract(self._l0[N:], tx, out=l[N:])
+        np.subtract(self._u0[N:], tx, out=u[N:])
         qp = self._qp
         t0 = time.perf_counter()
         qp.update(q, l, u)
@@ -221,7 +225,8 @@ class PreviewMPC(EstimatingController):
                 what = "travel constraints infeasible, force limits only"
             self.events.append({"t": float(t), "event": f"mpc: {what}"})
         self.solve_s.append(time.perf_counter() - t0)
-        if x_opt is None or not np.isfinite(x_opt).all():
+        # x·0 is NaN exactly when an entry is not finite (np.isfinite(x).all(), in one call).
+        if x_opt is None or not math.isfinite(x_opt.dot(self._zeros)):
             u0 = 0.0
             self.events.append({"t": float(t), "event": f"mpc: solver failed ({qp.status()}), zero force"})
         else:
@@ -254,7 +259,9 @@ class _Solver:
         if self.ext is None:  # the public update reads q=None as "q unchanged"
             self.interface.update(q=q, l=l, u=u)
             return
-        self.ext.update_data_vec(q=q, l=np.maximum(l, -self.inf), u=np.minimum(u, self.inf))
+        # In place: the caller's bounds are its own per-tick buffers, and clamping twice
+        # (after a relaxation) gives what clamping the relaxed bounds once does.
+        self.ext.update_data_vec(q=q, l=np.maximum(l, -self.inf, out=l), u=np.minimum(u, self.inf, out=u))
 
     def solve(self) -> tuple[int, np.ndarray | None]:
         """(status value, solution or None)."""

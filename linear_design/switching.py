@@ -225,7 +225,12 @@ class StreamingSpectrum:
         self._win = config.window_array()
         self._freqs = config.freqs_hz()
         self._mask = config.search_mask()
+        # The searched bins as a slice: the mask is a band of a rising frequency grid, so
+        # its bins are consecutive (argmax over the slice is _peak's, without the index).
+        idx = np.flatnonzero(self._mask)
+        self._band = slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
         self._buf = np.zeros(config.window_len)
+        self._seg = np.empty(config.window_len)  # the window in time order, oldest first
         self.reset()
 
     def reset(self) -> None:
@@ -247,10 +252,16 @@ class StreamingSpectrum:
         self._n += 1
         if self._n < N or (self._n - N) % hop:
             return None
-        seg = np.roll(self._buf, -(self._n % N))
-        seg = seg - seg.mean()
+        # The ring buffer in time order (np.roll's values, into a kept array: per hop, the
+        # Python around the FFT cost more than the FFT), less its mean (np.mean's sum
+        # and division).
+        i, buf, seg = self._n % N, self._buf, self._seg
+        seg[:N - i] = buf[i:]
+        seg[N - i:] = buf[:i]
+        seg = seg - seg.sum() / N
         self.magnitude = np.abs(np.fft.rfft(seg * self._win, n=self.config.nfft))
-        self.dominant_hz = _peak(self._freqs, self.magnitude, self._mask)
+        band = self._band
+        self.dominant_hz = float(self._freqs[band.start + int(np.argmax(self.magnitude[band]))])
         return self.dominant_hz
 
 
@@ -388,7 +399,7 @@ class GainSwitching(EstimatingController):
     def _listen(self, t: float, y: np.ndarray) -> None:
         """The tick's reading into the spectrum, and the gain it decides."""
         self._check_rate(float(t))
-        self._spec.push(float(np.asarray(y, float)[2]))
+        self._spec.push(float(y[2]))
         self._decide(float(t))
 
     def _command(self, x_hat: np.ndarray) -> float:

@@ -79,3 +79,40 @@ def test_mpc_through_osqps_public_interface_gives_the_same_run():
     np.testing.assert_array_equal(ra.series.x, rb.series.x)
     assert a.runtime.events == b.runtime.events
     assert [e for e in a.runtime.events if e["event"].startswith("mpc:")], "the bump makes the travel rows bind"
+
+
+def test_mpc_relaxed_travel_rows_last_one_tick():
+    """A tick that cannot meet its travel rows drops them for its own solves only: the
+    controller keeps its bounds in buffers it rewrites every tick, and the next tick's
+    first solve has every travel row back, at −1 − t and 1 − t (t the predicted travel
+    without force, in units of the limit)."""
+    from linear_design import mpc
+
+    config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
+    p = prepare(config, "mpc-preview")
+    ctl = p.runtime
+    calls: list[tuple[int, np.ndarray, np.ndarray]] = []
+    update = mpc._Solver.update
+
+    def record(self, q, l, u):
+        calls.append((len(ctl.solve_s), l.copy(), u.copy()))
+        return update(self, q, l, u)
+
+    mpc._Solver.update = record
+    try:
+        p.run()
+    finally:
+        mpc._Solver.update = update
+    N = ctl._N
+    relaxed = {tick for tick, l, _ in calls if np.any(l[N:] <= -1e30)}
+    assert relaxed, "the bump makes some tick drop its travel rows"
+    firsts = {}
+    for tick, l, u in calls:
+        firsts.setdefault(tick, (l, u))
+    after = [firsts[t + 1] for t in sorted(relaxed) if t + 1 in firsts and t + 1 not in relaxed]
+    assert after, "a tick after a relaxed one solves with every row"
+    for l, u in after:
+        # Each travel row's band is 2 wide (a relaxed row's is 2e30).
+        np.testing.assert_allclose(u[N:] - l[N:], 2.0, rtol=1e-12)
+        np.testing.assert_array_equal(l[:N], -np.ones(N))
+        np.testing.assert_array_equal(u[:N], np.ones(N))
