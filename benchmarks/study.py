@@ -10,13 +10,18 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
 * physics_steps: the MuJoCo physics steps of every run of the study (its tables, the
   amplitude sweep, the events and the sensor sensitivity), from the runs' durations;
   the linear engines' runs count as none (they step no MuJoCo model);
-* raw_rollout_steps_per_s: the fastest of three ``mujoco.rollout`` calls
-  (``raw_rollout_calls_steps_per_s``, each of the thesis car with fixed controls, 16
-  runs of 10 s on as many threads as the machine has cores), measured after the study
-  in the same process. The fastest, because one call of ~2 s is a noisy measure of the
-  machine's physics rate: on 2 cores three calls in a row gave 192k, 221k and 218k
-  steps/s, and a minute later 222k, 249k and 256k (the first call of a process is the
-  slowest). The fastest call is the tightest physics bound the machine showed;
+* raw_rollout_steps_per_s: the fastest of six ``mujoco.rollout`` calls, three before
+  the study (``raw_rollout_before_calls_steps_per_s``) and three after it
+  (``raw_rollout_calls_steps_per_s``), each of the thesis car with fixed controls, 16
+  runs of 10 s on as many threads as the machine has cores, in the same process. The
+  fastest, because one call of ~2 s is a noisy measure of the machine's physics rate:
+  on 2 cores three calls in a row gave 192k, 221k and 218k steps/s, and a minute later
+  222k, 249k and 256k (the first call of a process is the slowest). The fastest call is
+  the tightest physics bound the machine showed;
+* machine_drift: the fastest call after the study over the fastest before it. The
+  machine's speed can change within minutes (the same full study took 468 s and 631 s
+  an hour apart, its outputs identical); far from 1, the speed changed during the
+  study and its efficiency is not comparable with another run's;
 * physics_bound_s = physics_steps / raw_rollout_steps_per_s: the study's wall time if
   it did nothing but raw physics; efficiency = physics_bound_s / wall_s (issue target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
@@ -234,6 +239,7 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
         from distributed import get_task_stream
 
         with tempfile.TemporaryDirectory() as tmp, cluster.local(workers) as client:
+            before, before_calls = _raw_rate()  # the client's process, the workers idle
             with get_task_stream(client=client) as stream:
                 t0 = time.perf_counter()
                 res = study.run_study(out or os.path.join(tmp, "study"), mode, client=client)
@@ -248,14 +254,17 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
                     by_task[name] = by_task.get(name, 0.0) + ss["stop"] - ss["start"]
         busy = sum(by_task.values())
         runs, mj, steps = _steps(res)
-        rate, calls = _raw_rate()
+        after, calls = _raw_rate()
+        rate = max(before, after)
         bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
                 "wall_s": wall, "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
+                "raw_rollout_before_calls_steps_per_s": before_calls, "machine_drift": after / before,
                 "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
                 "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
                 "efficiency_if_never_idle": bound * workers / busy,
                 "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
+    before, before_calls = _raw_rate()
     with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
         # Runs split by engine: the linear engines' loops are not MuJoCo work.
         run0 = experiment.PreparedRun._run
@@ -280,14 +289,17 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     phases.update(split)
     phases["other"] = wall - sum(phases.values())
     runs, mj, steps = _steps(res)
-    rate, calls = _raw_rate()
+    after, calls = _raw_rate()
+    rate = max(before, after)
     rate1 = _single_thread_rate()
     bound = steps / rate
     non_mujoco = sum(phases.get(k, 0.0) for k in _Phases.NON_MUJOCO)
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls, "physics_bound_s": bound,
+            "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
+            "raw_rollout_before_calls_steps_per_s": before_calls, "machine_drift": after / before,
+            "physics_bound_s": bound,
             "efficiency": bound / wall, **_own(res, wall),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
