@@ -177,6 +177,15 @@ def _raw_rate() -> tuple[float, list[float]]:
     return max(rates), [round(r, 1) for r in rates]
 
 
+def _bound_rate(before: tuple[float, list[float]]) -> tuple[float, dict]:
+    """The bound's rate from :func:`_raw_rate` measured ``before`` the study and now,
+    after it: the fastest of both, and the entries of :func:`measure` that report them."""
+    after, calls = _raw_rate()
+    rate = max(before[0], after)
+    return rate, {"raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
+                  "raw_rollout_before_calls_steps_per_s": before[1], "machine_drift": after / before[0]}
+
+
 def _single_thread_rate() -> float:
     car = prepare(RunConfig(road="iso:B", duration_s=RAW_DURATION), "passive").car
     m, d = car.model, mujoco.MjData(car.model)
@@ -239,7 +248,7 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
         from distributed import get_task_stream
 
         with tempfile.TemporaryDirectory() as tmp, cluster.local(workers) as client:
-            before, before_calls = _raw_rate()  # the client's process, the workers idle
+            before = _raw_rate()  # the client's process, the workers idle
             with get_task_stream(client=client) as stream:
                 t0 = time.perf_counter()
                 res = study.run_study(out or os.path.join(tmp, "study"), mode, client=client)
@@ -254,17 +263,14 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
                     by_task[name] = by_task.get(name, 0.0) + ss["stop"] - ss["start"]
         busy = sum(by_task.values())
         runs, mj, steps = _steps(res)
-        after, calls = _raw_rate()
-        rate = max(before, after)
+        rate, rates = _bound_rate(before)
         bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
-                "wall_s": wall, "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
-                "raw_rollout_before_calls_steps_per_s": before_calls, "machine_drift": after / before,
-                "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
+                "wall_s": wall, **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
                 "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
                 "efficiency_if_never_idle": bound * workers / busy,
                 "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
-    before, before_calls = _raw_rate()
+    before = _raw_rate()
     with tempfile.TemporaryDirectory() as tmp, _Phases() as ph:
         # Runs split by engine: the linear engines' loops are not MuJoCo work.
         run0 = experiment.PreparedRun._run
@@ -289,18 +295,14 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     phases.update(split)
     phases["other"] = wall - sum(phases.values())
     runs, mj, steps = _steps(res)
-    after, calls = _raw_rate()
-    rate = max(before, after)
+    rate, rates = _bound_rate(before)
     rate1 = _single_thread_rate()
     bound = steps / rate
     non_mujoco = sum(phases.get(k, 0.0) for k in _Phases.NON_MUJOCO)
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            "raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
-            "raw_rollout_before_calls_steps_per_s": before_calls, "machine_drift": after / before,
-            "physics_bound_s": bound,
-            "efficiency": bound / wall, **_own(res, wall),
+            **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
             "efficiency_bound": bound / floor}

@@ -149,6 +149,12 @@ class StftConfig:
         hi = self.fs_hz / 2 if self.f_max_hz is None else self.f_max_hz
         return (f >= self.f_min_hz) & (f <= hi)
 
+    def search_band(self) -> slice:
+        """The same bins as a slice: the mask is a band of a rising frequency grid, so its
+        bins are consecutive (an empty slice where no bin lies in the band)."""
+        idx = np.flatnonzero(self.search_mask())
+        return slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+
 
 def spectrum_magnitude(segment: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """|DFT| of one mean-removed, windowed segment.
@@ -173,16 +179,16 @@ def spectrum_magnitude(segment: np.ndarray, config: StftConfig | None = None) ->
     return config.freqs_hz(), np.abs(X)
 
 
-def _peak(freqs: np.ndarray, mag: np.ndarray, mask: np.ndarray) -> float:
-    idx = np.flatnonzero(mask)
-    return float(freqs[idx[np.argmax(mag[idx])]])
+def _peak(freqs: np.ndarray, mag: np.ndarray, band: slice) -> float:
+    """Frequency of the largest magnitude within ``band`` (:meth:`StftConfig.search_band`)."""
+    return float(freqs[band.start + int(np.argmax(mag[band]))])
 
 
 def dominant_frequency(segment: np.ndarray, config: StftConfig | None = None) -> float:
     """Frequency [Hz] of the largest spectral magnitude above ``config.f_min_hz``."""
     config = config or StftConfig()
     f, mag = spectrum_magnitude(segment, config)
-    return _peak(f, mag, config.search_mask())
+    return _peak(f, mag, config.search_band())
 
 
 def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -205,9 +211,9 @@ def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = Non
     frames = np.lib.stride_tricks.sliding_window_view(x, N)[::hop]
     frames = frames - frames.mean(axis=1, keepdims=True)
     mag = np.abs(np.fft.rfft(frames * config.window_array()[None, :], n=config.nfft, axis=1))
-    idx = np.flatnonzero(config.search_mask())
+    band = config.search_band()
     f = config.freqs_hz()
-    dom = f[idx[np.argmax(mag[:, idx], axis=1)]]
+    dom = f[band.start + np.argmax(mag[:, band], axis=1)]
     ends = N - 1 + hop * np.arange(frames.shape[0])
     return ends / config.fs_hz, dom
 
@@ -224,11 +230,7 @@ class StreamingSpectrum:
         self.config = config
         self._win = config.window_array()
         self._freqs = config.freqs_hz()
-        self._mask = config.search_mask()
-        # The searched bins as a slice: the mask is a band of a rising frequency grid, so
-        # its bins are consecutive (argmax over the slice is _peak's, without the index).
-        idx = np.flatnonzero(self._mask)
-        self._band = slice(int(idx[0]), int(idx[-1]) + 1) if idx.size else slice(0, 0)
+        self._band = config.search_band()
         self._buf = np.zeros(config.window_len)
         self._seg = np.empty(config.window_len)  # the window in time order, oldest first
         self.reset()
@@ -260,8 +262,7 @@ class StreamingSpectrum:
         seg[N - i:] = buf[:i]
         seg = seg - seg.sum() / N
         self.magnitude = np.abs(np.fft.rfft(seg * self._win, n=self.config.nfft))
-        band = self._band
-        self.dominant_hz = float(self._freqs[band.start + int(np.argmax(self.magnitude[band]))])
+        self.dominant_hz = _peak(self._freqs, self.magnitude, self._band)
         return self.dominant_hz
 
 

@@ -81,7 +81,7 @@ def test_mpc_through_osqps_public_interface_gives_the_same_run():
     assert [e for e in a.runtime.events if e["event"].startswith("mpc:")], "the bump makes the travel rows bind"
 
 
-def test_mpc_relaxed_travel_rows_last_one_tick():
+def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
     """A tick that cannot meet its travel rows drops them for its own solves only: the
     controller keeps its bounds in buffers it rewrites every tick, and the next tick's
     first solve has every travel row back, at −1 − t and 1 − t (t the predicted travel
@@ -98,11 +98,8 @@ def test_mpc_relaxed_travel_rows_last_one_tick():
         calls.append((len(ctl.solve_s), l.copy(), u.copy()))
         return update(self, q, l, u)
 
-    mpc._Solver.update = record
-    try:
-        p.run()
-    finally:
-        mpc._Solver.update = update
+    monkeypatch.setattr(mpc._Solver, "update", record)
+    p.run()
     N = ctl._N
     relaxed = {tick for tick, l, _ in calls if np.any(l[N:] <= -1e30)}
     assert relaxed, "the bump makes some tick drop its travel rows"
