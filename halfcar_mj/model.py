@@ -35,7 +35,7 @@ heightfield's own surface gives the exact stiffness and lift-off without that no
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 import struct
 from importlib import resources
 
@@ -193,9 +193,10 @@ class HalfCar:
         World x of the CG at t = 0 [m] (rear wheel at x = 0).
     qpos0 : ndarray, shape (nq,)
         Static equilibrium on a flat road at height 0 (the ``static`` keyframe).
-    xml : str
+    xml : str (property)
         The compiled model as MJCF text (for logs and reproduction); the road heightfield
-        is the file it names, :data:`ROAD_ASSET`.
+        is the file it names, :data:`ROAD_ASSET`. Written when first read (a run that
+        logs nothing never needs it) from the car's parameters and its compiled road.
     road_asset : bytes (property)
         That file's content (:func:`road_asset`), read back from the compiled model:
         ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})`` rebuilds it.
@@ -212,9 +213,22 @@ class HalfCar:
     active: bool
     x_cg0: float
     qpos0: np.ndarray
-    xml: str
     index: CarIndex
     strut0: np.ndarray
+
+    @cached_property
+    def xml(self) -> str:
+        # The spec build() compiled, made again from what the model holds of the road
+        # (its samples, the heightfield's size and the geom's position, float64 as they
+        # were set) and of the keyframe, with the builtin textures MuJoCo's writer needs.
+        m = self.model
+        hid, gid, kid = m.hfield("road").id, m.geom("road").id, m.key("static").id
+        spec = _car_spec(self.params, self.road_asset, m.hfield_size[hid].tolist(), m.geom_pos[gid].tolist(),
+                         active=self.active, opt=self.options)
+        spec.compile()  # as build(): compiled once before the keyframe is added
+        _static_key(spec, qpos=m.key_qpos[kid], qvel=m.key_qvel[kid], ctrl=m.key_ctrl[kid],
+                    act=m.key_act[kid] if m.na else None)
+        return spec.to_xml()
 
     @property
     def road_asset(self) -> bytes:
@@ -267,8 +281,9 @@ def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:
     return bytes(out), h_min, span
 
 
-def _hfield(spec: mujoco.MjSpec, x: np.ndarray, h_min: float, span: float) -> None:
-    """Place and size the road heightfield so that vertex i sits at world (x_i, h_i).
+def _hfield(x: np.ndarray, h_min: float, span: float) -> tuple[list[float], list[float]]:
+    """The road heightfield's size and its geom's position, so that vertex i sits at
+    world (x_i, h_i).
 
     MuJoCo spreads ``ncol`` vertices evenly over [−size0, size0] about the geom's
     position and scales the normalised data [0, 1] by size2.
@@ -278,8 +293,7 @@ def _hfield(spec: mujoco.MjSpec, x: np.ndarray, h_min: float, span: float) -> No
         if not np.allclose(np.diff(x[i: i + _CHUNK + 1]), dx, rtol=1e-9, atol=1e-12):
             raise InputError("road", "non-uniform grid", "a uniform profile grid")
     half = 0.5 * (x[-1] - x[0])
-    spec.hfield("road").size = [half, 1.0, span, 0.1]
-    spec.geom("road").pos = [float(x[0]) + half, 0.0, h_min]
+    return [half, 1.0, span, 0.1], [float(x[0]) + half, 0.0, h_min]
 
 
 def build(
@@ -308,12 +322,42 @@ def build(
     """
     opt = options or ModelOptions()
     V = check_range("speed", speed_mps, 0.0, 200.0, low_inclusive=False, unit="m/s")
-    p = params
-    strut_load = dict(zip(("front", "rear"), p.static_strut_load()))
-    tire_load = dict(zip(("front", "rear"), p.static_axle_load()))
     x = np.asarray(road_x, dtype=float)
     h = np.asarray(road_h, dtype=float)
     asset, h_min, span = road_asset(h)
+    hfield_size, road_pos = _hfield(x, h_min, span)
+    spec = _car_spec(params, asset, hfield_size, road_pos, active=active, opt=opt)
+    # The builtin textures (the skybox, the asphalt) flat and 1 × 1 for the compilation
+    # that only sizes the keyframe, flat at their sizes for the last one, and their
+    # pixels painted in: generating them is most of a compilation's time.
+    textures = _flat_textures(spec)
+    model = spec.compile()
+    qvel = [0.0] * model.nv
+    qvel[int(model.jnt_dofadr[model.joint("carrier_x").id])] = V
+    act = None
+    if model.na:
+        act = np.zeros(model.na)
+        act[_latched_acts(model)] = 1.0
+    _static_key(spec, qpos=np.zeros(model.nq), qvel=qvel, ctrl=np.zeros(model.nu), act=act)
+    del model  # before the next compile: one heightfield copy at a time
+    for tex, width, height in textures:
+        tex.width, tex.height = width, height
+    model = spec.compile()
+    _paint_textures(model)
+    return HalfCar(
+        model=model, params=params, options=opt, speed_mps=V, active=active,
+        x_cg0=params.b, qpos0=np.zeros(model.nq), index=CarIndex.of(model),
+        strut0=_static_strut_lengths(model),
+    )
+
+
+def _car_spec(p: VehicleParams, asset: bytes, hfield_size: list[float], road_pos: list[float], *, active: bool,
+              opt: ModelOptions) -> mujoco.MjSpec:
+    """The spec of the car ``p`` over the road heightfield ``asset`` (placed by
+    ``hfield_size`` and ``road_pos``, :func:`_hfield`), without its keyframe
+    (:func:`_static_key`): what :func:`build` compiles and :attr:`HalfCar.xml` writes."""
+    strut_load = dict(zip(("front", "rear"), p.static_strut_load()))
+    tire_load = dict(zip(("front", "rear"), p.static_axle_load()))
     spec = _spec({ROAD_ASSET: asset})
     spec.option.timestep = opt.timestep
     spec.option.integrator = getattr(mujoco.mjtIntegrator, f"mjINT_{opt.integrator.upper()}")
@@ -369,29 +413,21 @@ def build(
     _add_dampers(spec, p, active=active)
     _add_motor_envelope(spec, p)
 
-    x_cg0 = p.b  # rear wheel at world x = 0
-    spec.body("carrier").pos = [x_cg0, 0.0, 0.0]
-    _hfield(spec, x, h_min, span)
-    model = spec.compile()
-    qpos0 = np.zeros(model.nq)
+    spec.body("carrier").pos = [p.b, 0.0, 0.0]  # rear wheel at world x = 0 (HalfCar.x_cg0)
+    spec.hfield("road").size = hfield_size
+    spec.geom("road").pos = road_pos
+    return spec
+
+
+def _static_key(spec: mujoco.MjSpec, *, qpos, qvel, ctrl, act) -> None:
+    """Add the keyframe ``static`` (``act`` None: the model has no activations)."""
     key = spec.add_key()
     key.name = "static"
-    key.qpos = qpos0.tolist()
-    key.qvel = [0.0] * model.nv
-    key.qvel[int(model.jnt_dofadr[model.joint("carrier_x").id])] = V
-    key.ctrl = [0.0] * model.nu
-    if model.na:
-        act0 = np.zeros(model.na)
-        act0[_latched_acts(model)] = 1.0
-        key.act = act0.tolist()
-    del model  # before the next compile: one heightfield copy at a time
-    xml = spec.to_xml()  # (compiles a copy of its own: before the model, not beside it)
-    model = spec.compile()
-    return HalfCar(
-        model=model, params=p, options=opt, speed_mps=V, active=active,
-        x_cg0=x_cg0, qpos0=qpos0, xml=xml, index=CarIndex.of(model),
-        strut0=_static_strut_lengths(model),
-    )
+    key.qpos = [float(v) for v in qpos]
+    key.qvel = [float(v) for v in qvel]
+    key.ctrl = [float(v) for v in ctrl]
+    if act is not None:
+        key.act = [float(v) for v in act]
 
 
 #: Strut length at static equilibrium [m]: the strut runs vertically from the chassis
@@ -604,6 +640,42 @@ def _spec(assets: dict[str, bytes]) -> mujoco.MjSpec:
     return mujoco.MjSpec.from_string(mjcf_text("scene.xml"),
                                      include={"halfcar.xml": mjcf_text("halfcar.xml").encode("utf-8")},
                                      assets=assets)
+
+
+@lru_cache(maxsize=4)
+def _builtin_pixels(scene: str, car: str) -> np.ndarray:
+    """The texture pixels (``MjModel.tex_data``) of the scene ``scene`` including
+    ``car``, as MuJoCo's compiler generates them from their builtin patterns: made once
+    per process from one compilation of the scene over a flat road (read-only)."""
+    spec = mujoco.MjSpec.from_string(scene, include={"halfcar.xml": car.encode("utf-8")},
+                                     assets={ROAD_ASSET: road_asset(np.zeros(2))[0]})
+    pixels = spec.compile().tex_data.copy()
+    pixels.flags.writeable = False
+    return pixels
+
+
+def _flat_textures(spec: mujoco.MjSpec) -> list[tuple[mujoco.MjsTexture, int, int]]:
+    """Make every builtin texture of a :func:`_spec` spec flat and 1 × 1 pixel: generated
+    in no time (the 512² gradient skybox is ~95 % of a compilation). Returns those
+    textures with their own widths and heights, to be set back before the compilation
+    whose textures count (:func:`_paint_textures`)."""
+    out = []
+    for tex in spec.textures:
+        if tex.builtin != mujoco.mjtBuiltin.mjBUILTIN_NONE:
+            out.append((tex, tex.width, tex.height))
+            tex.builtin = mujoco.mjtBuiltin.mjBUILTIN_FLAT
+            tex.width = tex.height = 1
+    return out
+
+
+def _paint_textures(m: mujoco.MjModel) -> None:
+    """Give a model compiled from a :func:`_flat_textures` spec its builtin textures'
+    pixels (:func:`_builtin_pixels`): then it is the model the spec compiles to, every
+    array the same bytes (tests/test_car_cache.py)."""
+    pixels = _builtin_pixels(mjcf_text("scene.xml"), mjcf_text("halfcar.xml"))
+    if m.tex_data.shape != pixels.shape:  # the scene's textures are the package's own
+        raise RuntimeError(f"texture data of {m.tex_data.size} bytes, the scene's have {pixels.size}")
+    m.tex_data[:] = pixels
 
 
 def _static_strut_lengths(m: mujoco.MjModel) -> np.ndarray:

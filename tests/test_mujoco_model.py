@@ -14,6 +14,56 @@ from halfcar_mj.protocol import Passive
 from mj_helpers import V40, build, passive_run, vertical_energy
 
 
+def _arrays(m: mujoco.MjModel) -> dict[str, bytes]:
+    """Every array of a compiled model, and its option and statistic fields, as bytes."""
+    out = {}
+    for obj, prefix in ((m, ""), (m.opt, "opt."), (m.stat, "stat."), (m.vis.global_, "vis.global.")):
+        for name in dir(obj):
+            if name.startswith("_"):
+                continue
+            try:
+                v = getattr(obj, name)
+            except Exception:  # pragma: no cover - a property MuJoCo computes on demand
+                continue
+            if isinstance(v, (np.ndarray, int, float)) and not isinstance(v, bool):
+                out[prefix + name] = np.asarray(v).tobytes()
+    return out
+
+
+@pytest.mark.parametrize("name,tire,active", [("thesis_code", "contact", True), ("thesis_code", "linear", False),
+                                              ("realistic", "contact", True), ("realistic", "contact", False)])
+def test_compiled_car_is_the_model_with_mujocos_own_textures(name, tire, active, monkeypatch):
+    # build() compiles with the builtin textures flat (1 × 1 for the keyframe's sizing)
+    # and paints MuJoCo's pixels in afterwards: the model must be the one the compiler
+    # makes with the builtin patterns themselves, every array the same bytes.
+    car = build(named(name), "iso:C", tire=tire, active=active, duration=2.0, seed=3)
+    monkeypatch.setattr(model, "_flat_textures", lambda spec: [])
+    monkeypatch.setattr(model, "_paint_textures", lambda m: None)
+    plain = build(named(name), "iso:C", tire=tire, active=active, duration=2.0, seed=3)
+    mine, theirs = _arrays(car.model), _arrays(plain.model)
+    assert mine.keys() == theirs.keys() and len(mine) > 300
+    assert [k for k in mine if mine[k] != theirs[k]] == []
+    assert car.model.tex_data.size > 4_000_000  # the 512² skybox, not a 1-pixel stand-in
+    assert car.xml == plain.xml
+
+
+def test_the_mjcf_describes_the_compiled_car():
+    # HalfCar.xml is written on first reading, from the car and its compiled road. Its
+    # numbers are MuJoCo's writer's (six significant digits in places: the carrier's
+    # 11.1111 m/s), so the rebuilt model agrees to that precision, the road and the
+    # textures exactly. (The realistic car's text does not compile back at all: a
+    # damper knee's control range, so written, is empty. Not mended here.)
+    car = build(named("thesis_code"), "iso:C", active=True, duration=2.0, seed=3)
+    assert 'builtin="gradient"' in car.xml and 'builtin="checker"' in car.xml
+    again = mujoco.MjSpec.from_string(car.xml, assets={model.ROAD_ASSET: car.road_asset}).compile()
+    for field in ("hfield_data", "tex_data", "jnt_type", "actuator_dyntype", "tendon_num"):
+        assert np.array_equal(getattr(car.model, field), getattr(again, field)), field
+    for field in ("body_mass", "body_inertia", "tendon_stiffness", "tendon_damping", "tendon_lengthspring",
+                  "actuator_gainprm", "actuator_biasprm", "actuator_dynprm", "actuator_ctrlrange", "hfield_size",
+                  "geom_pos", "key_qpos", "key_qvel", "key_act"):
+        assert np.allclose(getattr(car.model, field), getattr(again, field), rtol=2e-6, atol=1e-7), field
+
+
 @pytest.mark.parametrize("name", ["thesis_code", "thesis_table"])
 @pytest.mark.parametrize("tire", ["contact", "linear"])
 @pytest.mark.parametrize("active", [False, True])

@@ -508,9 +508,9 @@ _CARS_LOCK = threading.Lock()
 def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool) -> model.HalfCar:
     """The compiled car of a run: from the cache when the same car was compiled before.
 
-    A study runs each road under some thirty controllers, and compiling the car (three
-    MuJoCo compilations with its MJCF text, ~40 ms) costs more than many of its runs'
-    loops; a hit costs a copy of the compiled model (~2 ms), the same bytes
+    A study runs each road under some thirty controllers, and compiling the car (two
+    MuJoCo compilations, ~12 ms) costs as much as a tenth of a run's loop; a hit costs a
+    copy of the compiled model (~2 ms), the same bytes
     (``mj_copyModel``), so each run still owns its model. The key is everything
     :func:`halfcar_mj.model.build` reads: the parameters, the options, the speed, the
     damper and the road profile's bytes. Long roads are not kept (their memory).
