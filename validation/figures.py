@@ -61,8 +61,22 @@ def _save(fig, path: Path) -> str:
 
 
 def overlay(name: str, lin, mj, path: Path, road: str) -> str:
-    """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23)."""
-    fig, ax = _fig(3, 2, (12, 9))
+    """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23).
+
+    Six panels on one time axis, one legend for the two engines above them (the
+    deflection panel, four lines, has its own) and fixed margins: a layout engine would
+    measure every label twice, and a legend placed "best" searches every line's points,
+    which together took 45 % of the figure's 1.3 s. The margins hold tick labels of
+    seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
+    offset.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 9))
+    ax = fig.subplots(3, 2, squeeze=False, sharex=True)
     panels = [
         ("SMA [m/s²]", lambda s: s.sma),
         ("pitch rate θ̇ [rad/s]", lambda s: s.x[:, 6]),
@@ -74,18 +88,22 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     for i, (lab, fn) in enumerate(panels):
         a = ax[i // 2][i % 2]
         if fn is None:
-            a.plot(lin.t, lin.x[:, 2], lw=0.8, label="front, linear")
-            a.plot(mj.t, mj.x[:, 2], lw=0.8, ls="--", label="front, MuJoCo")
-            a.plot(lin.t, lin.x[:, 3], lw=0.8, label="rear, linear")
-            a.plot(mj.t, mj.x[:, 3], lw=0.8, ls="--", label="rear, MuJoCo")
+            a.plot(lin.t, lin.x[:, 2], lw=0.8, color="C0", label="front, linear")
+            a.plot(mj.t, mj.x[:, 2], lw=0.8, color="C1", ls="--", label="front, MuJoCo")
+            a.plot(lin.t, lin.x[:, 3], lw=0.8, color="C2", label="rear, linear")
+            a.plot(mj.t, mj.x[:, 3], lw=0.8, color="C3", ls="--", label="rear, MuJoCo")
+            a.legend(fontsize=7, loc="upper right", ncols=2)
         else:
-            a.plot(lin.t, fn(lin), lw=0.8, label="linear-physical")
-            a.plot(mj.t, fn(mj), lw=0.8, ls="--", label="MuJoCo physical, contact tire")
-        a.set_xlabel("time t [s]")
+            a.plot(lin.t, fn(lin), lw=0.8, color="C0", label="linear-physical")
+            a.plot(mj.t, fn(mj), lw=0.8, color="C1", ls="--", label="MuJoCo physical, contact tire")
         a.set_ylabel(lab)
         a.grid(alpha=0.3)
-        a.legend(fontsize=7)
-    fig.suptitle(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)")
+    for a in ax[-1]:
+        a.set_xlabel("time t [s]")
+    fig.legend(*ax[0][0].get_legend_handles_labels(), loc="upper right", ncols=2, fontsize=8,
+               bbox_to_anchor=(0.985, 0.985))
+    fig.suptitle(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)", x=0.075, y=0.975, ha="left")
+    fig.subplots_adjust(left=0.075, right=0.985, bottom=0.06, top=0.93, hspace=0.08, wspace=0.22)
     return _save(fig, path)
 
 
