@@ -9,7 +9,8 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
 
 * physics_steps: the MuJoCo physics steps of every run of the study (its tables, the
   amplitude sweep, the events and the sensor sensitivity), from the runs' durations;
-  the linear engines' runs count as none (they step no MuJoCo model);
+  the linear engines' runs count as none (they step no MuJoCo model), and a run two
+  tables share (``results.json``'s ``shared_runs``) counts once, as it is run once;
 * raw_rollout_steps_per_s: the fastest of six ``mujoco.rollout`` calls, three before
   the study (``raw_rollout_before_calls_steps_per_s``) and three after it
   (``raw_rollout_calls_steps_per_s``), each of the thesis car with fixed controls, 16
@@ -85,14 +86,27 @@ def _steps(res: dict) -> tuple[int, int, int]:
 
     for r in res["runs"]:
         add(r["engine"], r["duration_s"])
-    for _ in res["sweep"]:
-        for e in study.SWEEP_ENGINES:
-            add(e, res["duration_s"])
+    for row, e in _sweep_runs(res):
+        add(e, res["duration_s"])
     for ev in res["events"]:
         add(ev["engine"], ev["duration_s"])
-    for _ in res["sensor_sensitivity"]:
+    for _ in _sensor_runs(res):
         add("mujoco-physical", res["duration_s"])
     return runs, mj, steps
+
+
+def _sweep_runs(res: dict) -> list[tuple[dict, str]]:
+    """(row, engine) of every sweep run the study ran, not those it took from its main
+    table (``shared_runs``: counted there)."""
+    shared = {tuple(j) for j in res.get("shared_runs", {}).get("sweep", [])}
+    return [(row, e) for row in res["sweep"] for e in study.SWEEP_ENGINES
+            if (row["controller"], e, f"iso:{row['road_class']}", row["seed"]) not in shared]
+
+
+def _sensor_runs(res: dict) -> list[dict]:
+    """The sensor table's rows the study ran, not those it took from its main table."""
+    shared = {tuple(j) for j in res.get("shared_runs", {}).get("sensor_sensitivity", [])}
+    return [row for row in res["sensor_sensitivity"] if (row["controller"], row["variant"], row["seed"]) not in shared]
 
 
 def _physics_groups(res: dict) -> dict[tuple, list[float]]:
@@ -109,13 +123,12 @@ def _physics_groups(res: dict) -> dict[tuple, list[float]]:
 
     for r in res["runs"]:
         add(r["engine"], r["road"], r["speed_kmh"], None, r["duration_s"])
-    for row in res["sweep"]:
-        for e in study.SWEEP_ENGINES:
-            add(e, f"iso:{row['road_class']}", study.SPEED_KMH, None, res["duration_s"])
+    for row, e in _sweep_runs(res):
+        add(e, f"iso:{row['road_class']}", study.SPEED_KMH, None, res["duration_s"])
     for ev in res["events"]:
         add(ev["engine"], ev["road"], ev["speed_kmh"], None, ev["duration_s"])
     road = res["thesis_road"]["thesis_road"]["spec"]
-    for row in res["sensor_sensitivity"]:
+    for row in _sensor_runs(res):
         add("mujoco-physical", road, study.SPEED_KMH, (row["filter_cutoff_hz"], row["latency_s"]), res["duration_s"])
     return out
 

@@ -3,6 +3,7 @@ agreement per controller at small amplitude."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 
@@ -287,3 +288,62 @@ def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatc
     figures.sma_psd(series, tmp_path / "savefig.png", title="test")
     once, twice = (tmp_path / "once.png").read_bytes(), (tmp_path / "savefig.png").read_bytes()
     assert len(once) > 5000 and once == twice
+
+
+def test_a_sweep_block_gives_the_main_tables_runs_as_they_run_alone():
+    # The study takes the sweep's runs on a class its roads are from the sweep's block
+    # (run once): each such record must be the run the main table would make itself.
+    jobs = [("lqr-ga", "mujoco-physical", "iso:B", 0), ("lqr-ga", "linear-physical", "iso:B", 0),
+            ("lqr-ga", study.realcar.REALISTIC, "iso:B", 0)]
+    # (batch=False, as the study runs them: alone, bitwise the single-run path)
+    rows, records = study.sweep_block_runs("lqr-ga", "B", 1, 1.0, batch=False, records=jobs, keep=jobs[:1])
+    assert rows == study.sweep_block("lqr-ga", "B", 1, 1.0, batch=False)
+    assert set(records) == set(jobs)
+    for job in jobs:
+        alone = study.run_one(*job, 1.0, keep_series=True)
+        assert records[job].summary == alone.summary, job
+    assert np.array_equal(records[jobs[0]].series.sma, study.run_one(*jobs[0], 1.0, keep_series=True).series.sma)
+    assert records[jobs[1]].series is None  # only the runs a figure draws keep their series
+
+
+def test_the_sensor_table_takes_the_thesis_sensing_from_the_main_table(tiny_study):
+    # The "ideal" variant (no filter, no latency) is the thesis car's own sensing: its
+    # row comes from the main table's mujoco-physical run, and equals the row the
+    # variant's own run gives.
+    _, res = tiny_study
+    assert study._is_thesis_sensing(0.0, 0.0) and not study._is_thesis_sensing(40.0, 0.0)
+    assert res["shared_runs"]["sensor_sensitivity"] == [["lqr-ga", "ideal", 0]]
+    row = next(r for r in res["sensor_sensitivity"] if r["variant"] == "ideal")
+    road = res["roads"][0]
+    assert row == study.sensitivity_row("lqr-ga", "ideal", 0.0, 0.0, 0, road, res["duration_s"])
+    main = next(r for r in res["runs"] if r["controller"] == "lqr-ga" and r["engine"] == "mujoco-physical")
+    assert row["rms_sma"] == main["rms_sma"]
+    # The other variants are their own runs.
+    assert sum(r["rms_sma"] != row["rms_sma"] for r in res["sensor_sensitivity"]) == len(res["sensor_sensitivity"]) - 1
+
+
+@pytest.mark.slow
+def test_a_study_sweeping_its_own_road_runs_those_runs_once(tmp_path, monkeypatch):
+    # The tiny study with its road's class (B) in the sweep: the sweep's runs on B on
+    # the main table's engines are run once, and the main table's records of them are
+    # the runs alone.
+    # (No Kalman tables: they run their own copies of main-table runs, for the estimates.)
+    mode = dataclasses.replace(study.MODES["tiny"], sweep_classes=("B",), kalman=False)
+    calls = []
+    real = study._run_prepared
+    monkeypatch.setattr(study, "_run_prepared", lambda p, k: calls.append(p) or real(p, k))
+    res = study.run_study(tmp_path / "out", mode)
+    shared = [tuple(j) for j in res["shared_runs"]["sweep"]]
+    # The swept lqr-ga on all four sweep engines: the main table has linear-physical,
+    # mujoco-physical and the realistic car, its decomposition the linear tire.
+    assert sorted(j[1] for j in shared) == sorted(study.SWEEP_ENGINES)
+    assert all(j[0] == "lqr-ga" and j[2] == "iso:B" and j[3] == 0 for j in shared)
+    # Each shared run's configuration is run once in the whole study (the sensor table
+    # runs the same jobs with other sensors: other runs).
+    for job in shared:
+        config, spec, _ = study._job(*job, mode.duration_s)
+        assert sum(c == config and s.name == spec.name for c, s, _ in calls) == 1, job
+    by_job = {(r["controller"], r["engine"], r["road"], r["seed"]): r for r in res["runs"]}
+    monkeypatch.undo()
+    for job in shared[:2]:
+        assert by_job[job] == study.run_one(*job, mode.duration_s).summary, job

@@ -29,7 +29,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Collection
 
 import numpy as np
 from tqdm import tqdm
@@ -543,8 +543,21 @@ def sensitivity_row(controller: str, label: str, cutoff_hz: float, latency_s: fl
     """One run of the sensor-sensitivity table: the thesis car with one filter / latency variant."""
     car = params_mod.named("thesis_code").replace(sensor_filter_cutoff=cutoff_hz, sensor_latency=latency_s)
     r = run_one(controller, "mujoco-physical", road, seed, duration, prm=car).summary
+    return _sensitivity_record(controller, label, cutoff_hz, latency_s, seed, r)
+
+
+def _sensitivity_record(controller: str, label: str, cutoff_hz: float, latency_s: float, seed: int,
+                        summary: dict) -> dict:
+    """A sensor-sensitivity row from its run's record."""
     return {"controller": controller, "variant": label, "filter_cutoff_hz": cutoff_hz, "latency_s": latency_s,
-            "seed": seed, "ok": r["ok"], "rms_sma": r.get("rms_sma"), "error": r.get("error")}
+            "seed": seed, "ok": summary["ok"], "rms_sma": summary.get("rms_sma"), "error": summary.get("error")}
+
+
+def _is_thesis_sensing(cutoff_hz: float, latency_s: float) -> bool:
+    """Whether a sensor variant is the thesis car's own sensing: its runs are then the
+    main table's ``mujoco-physical`` runs (the same configuration)."""
+    thesis = params_mod.named("thesis_code")
+    return thesis.replace(sensor_filter_cutoff=cutoff_hz, sensor_latency=latency_s) == thesis
 
 
 def event_rows(args: list[tuple]) -> list[dict]:
@@ -561,6 +574,15 @@ def sweep_block(controller: str, road_class: str, n_seeds: int, duration: float,
     """Amplitude-sweep rows of one controller on one ISO class: each seed on every
     :data:`SWEEP_ENGINES` engine against the linear reference (the block's series are
     held only while its rows are computed)."""
+    return sweep_block_runs(controller, road_class, n_seeds, duration, batch=batch)[0]
+
+
+def sweep_block_runs(controller: str, road_class: str, n_seeds: int, duration: float, *, batch: bool = True,
+                     records: Collection[tuple] = (), keep: Collection[tuple] = ()) -> tuple[list[dict], dict]:
+    """:func:`sweep_block`'s rows, and the records of the block's runs named in
+    ``records`` ((controller, engine, road, seed) jobs), with their series for those in
+    ``keep``: the study's main table has the same runs on a road of a swept class and
+    takes them from here instead of running them twice."""
     c, k = controller, road_class
     block = [(c, e, f"iso:{k}", s) for s in range(n_seeds) for e in SWEEP_ENGINES]
     done = dict(zip(block, run_many(block, duration, keep=lambda job: True, batch=batch)))
@@ -584,7 +606,9 @@ def sweep_block(controller: str, road_class: str, n_seeds: int, duration: float,
                 row[f"nrmse_{e}"] = None
                 row[f"error_{e}"] = r.summary.get("error") or ref.summary.get("error")
         rows.append(row)
-    return rows
+    keep = set(keep)
+    out = {job: done[job] if job in keep else StudyRun(done[job].summary) for job in records}
+    return rows, out
 
 
 def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = False, client: Any = None) -> dict:
@@ -655,12 +679,25 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                        for label, fc, lat in realcar.SENSOR_VARIANTS for s in seeds]
         designs = realcar.realistic_designs(SPEED_MPS)
         design_jobs = [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
-        bar = _progress(len(jobs) + len(decomp_jobs) + len(element_jobs) + len(matched_jobs) + len(ride_jobs)
-                        + len(sweep_jobs)
-                        + len(event_jobs)
-                        + len(design_jobs) + len(sensor_jobs), f"validate ({mode.name})")
         runs, keep = [], {}
         main_jobs = jobs + decomp_jobs + element_jobs + matched_jobs + ride_jobs + design_jobs
+        # Runs two tables have, each run once: the sweep's on a class the main table's
+        # roads are (the same controller, engine, road, seed and duration: the same run)
+        # come from the sweep's block, and the sensor table's variant that is the thesis
+        # car's own sensing takes the main table's mujoco-physical run.
+        # (A run of a design given as an object, the realistic car's, is never shared.)
+        main_set = {j for j in main_jobs if isinstance(j[0], str)}
+        shared = [j for j in sweep_jobs if j in main_set]
+        shared_set = set(shared)
+
+        def is_shared(job: tuple) -> bool:
+            return isinstance(job[0], str) and job in shared_set
+
+        sensor_shared = [j for j in sensor_jobs
+                         if _is_thesis_sensing(j[2], j[3]) and (j[0], "mujoco-physical", road, j[4]) in main_set]
+        sensor_set = set(sensor_shared)
+        bar = _progress(len(main_jobs) - len(shared) + len(sweep_jobs) + len(event_jobs)
+                        + len(sensor_jobs) - len(sensor_shared), f"validate ({mode.name})")
 
         def want(job: tuple) -> bool:
             c, e, rd, s = job
@@ -671,24 +708,37 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         # wait for the tables' runs); without a client each piece runs when its result
         # is first asked for, in the order below.
         work = Work(client)
-        pending = PendingRuns(main_jobs, mode.duration_s, keep=want, batch=batch, client=client)
+        pending = PendingRuns([j for j in main_jobs if not is_shared(j)], mode.duration_s, keep=want,
+                              batch=batch, client=client)
         blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
         per_block = mode.sweep_seeds * len(SWEEP_ENGINES)
-        sweep_parts = [work.submit(sweep_block, c, k, mode.sweep_seeds, mode.duration_s, batch=batch)
-                       for c, k in blocks]
+        sweep_parts, sharing = [], []
+        for c, k in blocks:
+            mine = [j for j in shared if j[0] == c and j[2] == f"iso:{k}"]
+            # A block the main table waits for goes ahead of the runs queued with it.
+            sweep_parts.append(work.submit(sweep_block_runs, c, k, mode.sweep_seeds, mode.duration_s, batch=batch,
+                                           records=mine, keep=[j for j in mine if want(j)], priority=int(bool(mine))))
+            if mine:
+                sharing.append(sweep_parts[-1])
         event_args = [(c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
-        sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs]
+        sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs
+                       if (c, label, fc, lat, s) not in sensor_set]
         event_parts, sensor_parts = ([work.submit(fn, args[j: j + RUNS_PER_TASK])
                                       for j in range(0, len(args), RUNS_PER_TASK)]
                                      for fn, args in ((event_rows, event_args), (sensitivity_rows, sensor_args)))
         tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
                   "hinf": work.submit(hinf_table, road=road), "estimator_slow_mode": work.submit(estimator_slow_mode),
                   "kalman": work.submit(kalman_tables, mode, road) if mode.kalman else None}
-        for job, r in zip(main_jobs, pending.results(bar.update)):
+        own = iter(pending.results(bar.update))
+        from_sweep: dict[tuple, StudyRun] = {}
+        for part in sharing:
+            from_sweep.update(part.result()[1])
+        for job in main_jobs:
+            r = from_sweep.pop(job) if is_shared(job) else next(own)
             runs.append(r.summary)
             if want(job) and r.series is not None:
                 keep[(job[0], job[1])] = r.series
-        del pending
+        del pending, own
         agg = aggregate(runs)
         # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
         # refinement; quick: 1 decade, 40; tiny: 1.5, none).
@@ -700,19 +750,28 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                             queries=tuple((c["pitch"], c["travel"]) for c in placed), priority=2)
         sweep = []
         for part in sweep_parts:  # in order: the table is the serial one
-            sweep += part.result()
+            sweep += part.result()[0]
             bar.update(per_block)
-        events, sensitivity = [], []
-        for parts, into in ((event_parts, events), (sensor_parts, sensitivity)):
+        events, own_sensitivity = [], []
+        for parts, into in ((event_parts, events), (sensor_parts, own_sensitivity)):
             for part in parts:
                 rows = part.result()
                 into.extend(rows)
                 bar.update(len(rows))
         bar.close()
+        by_job = {j: r for j, r in zip(main_jobs, runs) if isinstance(j[0], str)}
+        own_rows = iter(own_sensitivity)
+        sensitivity = [_sensitivity_record(*j, by_job[(j[0], "mujoco-physical", road, j[4])]) if j in sensor_set
+                       else next(own_rows) for j in sensor_jobs]
         results = {
             "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
             "runs": runs, "aggregates": agg, "sweep": sweep, "events": events, "sensor_sensitivity": sensitivity,
+            # The runs of the sweep and the sensor table that are the main table's own,
+            # run once (above): sweep jobs (controller, engine, road, seed), and sensor
+            # rows (controller, variant, seed).
+            "shared_runs": {"sweep": [list(j) for j in shared],
+                            "sensor_sensitivity": [[j[0], j[1], j[4]] for j in sensor_shared]},
             "realistic": {"params": params_mod.named("realistic").to_dict(), "elements": dict(params_mod.ELEMENTS),
                           "element_engines": realcar.ELEMENT_ENGINES,
                           "element_controllers": list(mode.element_controllers),
