@@ -42,7 +42,7 @@ def _save(fig, path: Path) -> str:
     disabled, to lay it out, and once to render it. Here the engine lays it out at the
     saving resolution and is then removed, so the figure is drawn once. The file has the
     same bytes as ``fig.savefig(path, dpi=DPI)`` (tests/test_validation.py compares them);
-    an overlay, the study's most common figure, takes 1.4 s instead of 1.8 s.
+    a figure with a layout engine then takes a quarter less time.
     """
     import matplotlib
 
