@@ -199,7 +199,10 @@ class HalfCar:
         logs nothing never needs it) from the car's parameters and its compiled road.
     road_asset : bytes (property)
         That file's content (:func:`road_asset`), read back from the compiled model:
-        ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})`` rebuilds it.
+        ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})`` rebuilds it to
+        the precision of MuJoCo's XML writer, six significant digits in places (the
+        thesis car's; the realistic car's text does not compile back, a damper knee's
+        control range so written being empty).
     index : CarIndex
         Addresses of the joints, actuators and sensors.
     strut0 : ndarray, shape (2,)
