@@ -403,8 +403,19 @@ def wk_filter(accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear") ->
     n = x.shape[-1]
     m = next_fast_len(n, real=True)
     spectrum = np.fft.rfft(x, n=m, axis=-1)
-    spectrum *= wk_magnitude(np.fft.rfftfreq(m, d=1.0 / fs))
+    spectrum *= _bin_magnitudes(m, fs, "k")
     return np.fft.irfft(spectrum, n=m, axis=-1)[..., :n]
+
+
+@lru_cache(maxsize=16)
+def _bin_magnitudes(m: int, fs: float, weighting: str) -> NDArray[np.float64]:
+    """|W_k| (``"k"``) or |W_e| (``"e"``) at the rfft bins of an ``m``-point record
+    sampled at ``fs`` [Hz] (read-only). Every run of a study has the same length, and
+    the magnitudes took a tenth of a run's metrics when evaluated for each record."""
+    f = np.fft.rfftfreq(m, d=1.0 / fs)
+    out = wk_magnitude(f) if weighting == "k" else we_magnitude(f)
+    out.flags.writeable = False
+    return out
 
 
 def _weighted(accel: ArrayLike, fs_hz: float, method: Method, weighted: bool) -> tuple[NDArray[np.float64], float]:
@@ -454,7 +465,7 @@ def weighted_rms(
         n = x.shape[-1]
         m = next_fast_len(n, real=True)
         spectrum = np.fft.rfft(x, n=m, axis=-1)
-        spectrum *= we_magnitude(np.fft.rfftfreq(m, d=1.0 / fs))
+        spectrum *= _bin_magnitudes(m, fs, "e")
         aw = np.fft.irfft(spectrum, n=m, axis=-1)[..., :n]
         return _scalar_or_array(np.sqrt(np.mean(aw * aw, axis=-1)))
     if weighting not in ("k", "e"):
