@@ -86,7 +86,7 @@ def _steps(res: dict) -> tuple[int, int, int]:
 
     for r in res["runs"]:
         add(r["engine"], r["duration_s"])
-    for row, e in _sweep_runs(res):
+    for _, e in _sweep_runs(res):
         add(e, res["duration_s"])
     for ev in res["events"]:
         add(ev["engine"], ev["duration_s"])

@@ -645,14 +645,12 @@ def _spec(assets: dict[str, bytes]) -> mujoco.MjSpec:
                                      assets=assets)
 
 
-@lru_cache(maxsize=4)
-def _builtin_pixels(scene: str, car: str) -> np.ndarray:
-    """The texture pixels (``MjModel.tex_data``) of the scene ``scene`` including
-    ``car``, as MuJoCo's compiler generates them from their builtin patterns: made once
-    per process from one compilation of the scene over a flat road (read-only)."""
-    spec = mujoco.MjSpec.from_string(scene, include={"halfcar.xml": car.encode("utf-8")},
-                                     assets={ROAD_ASSET: road_asset(np.zeros(2))[0]})
-    pixels = spec.compile().tex_data.copy()
+@lru_cache(maxsize=None)
+def _builtin_pixels() -> np.ndarray:
+    """The texture pixels (``MjModel.tex_data``) of the package's scene, as MuJoCo's
+    compiler generates them from their builtin patterns: made once per process from one
+    compilation of :func:`_spec` over a flat road (read-only)."""
+    pixels = _spec({ROAD_ASSET: road_asset(np.zeros(2))[0]}).compile().tex_data.copy()
     pixels.flags.writeable = False
     return pixels
 
@@ -674,8 +672,8 @@ def _flat_textures(spec: mujoco.MjSpec) -> list[tuple[mujoco.MjsTexture, int, in
 def _paint_textures(m: mujoco.MjModel) -> None:
     """Give a model compiled from a :func:`_flat_textures` spec its builtin textures'
     pixels (:func:`_builtin_pixels`): then it is the model the spec compiles to, every
-    array the same bytes (tests/test_car_cache.py)."""
-    pixels = _builtin_pixels(mjcf_text("scene.xml"), mjcf_text("halfcar.xml"))
+    array the same bytes (tests/test_mujoco_model.py)."""
+    pixels = _builtin_pixels()
     if m.tex_data.shape != pixels.shape:  # the scene's textures are the package's own
         raise RuntimeError(f"texture data of {m.tex_data.size} bytes, the scene's have {pixels.size}")
     m.tex_data[:] = pixels

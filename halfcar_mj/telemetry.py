@@ -34,7 +34,8 @@ Channels (topics)
 The file also holds a metadata record ``run`` (the run's inputs as a string map:
 strings as they are, everything else as JSON) and, when given, the compiled model as
 the attachment ``model.xml`` (``application/xml``), so a run can be rebuilt from its
-log (to the precision of MuJoCo's XML writer: :class:`halfcar_mj.model.HalfCar`). Chunk CRCs and the data-section CRC are written and checked on reading.
+log (to the precision of MuJoCo's XML writer: :class:`halfcar_mj.model.HalfCar`).
+Chunk CRCs and the data-section CRC are written and checked on reading.
 
 Same inputs give the same bytes: no clock is read, records are written in a fixed
 order, the library string names this package and the mcap version (not the host), and

@@ -20,14 +20,16 @@ __all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci", "f
 
 
 
-def _fig(nrows=1, ncols=1, size=(10, 6)):
+def _fig(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bool = False):
+    """A figure of ``nrows`` × ``ncols`` axes (laid out by matplotlib's constrained
+    layout, or, ``constrained=False``, by the caller's ``subplots_adjust``)."""
     import matplotlib
 
     matplotlib.use("Agg")
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=size, constrained_layout=True)
-    axes = fig.subplots(nrows, ncols, squeeze=False)
+    fig = Figure(figsize=size, constrained_layout=constrained)
+    axes = fig.subplots(nrows, ncols, squeeze=False, sharex=sharex)
     return fig, axes
 
 
@@ -70,13 +72,7 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
     offset.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(12, 9))
-    ax = fig.subplots(3, 2, squeeze=False, sharex=True)
+    fig, ax = _fig(3, 2, (12, 9), constrained=False, sharex=True)
     panels = [
         ("SMA [m/s²]", lambda s: s.sma),
         ("pitch rate θ̇ [rad/s]", lambda s: s.x[:, 6]),
