@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -96,6 +97,10 @@ class FrontierProblem:
     #: bound's bisection starts from the same brackets), and a design is a pure function
     #: of them.
     designs: dict = field(default_factory=dict, init=False, compare=False, repr=False)
+    #: The vehicle block's Riccati solutions (P11, K1) :func:`_gain` has computed, by the
+    #: weighting's and ρ's bits: the gains with and without preview share them, and the
+    #: force bound's search starts every weighting from the same two ρ.
+    riccati: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
 @dataclass(frozen=True)
@@ -230,12 +235,31 @@ def exact_rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 def _rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
-    """Exact stationary RMS of the outputs and of u for u = −K x_a (K over the full augmented state)."""
+    """Exact stationary RMS of the outputs and of u for u = −K x_a (K over the full augmented state).
+
+    One real Schur form T = Uᵀ A_cl U serves the stability test and the Lyapunov
+    equation A_cl X + X A_clᵀ = −Q: its diagonal holds the eigenvalues' real parts (LAPACK
+    standardises the 2 × 2 blocks), and the Bartels–Stewart solve is
+    ``scipy.linalg.solve_continuous_lyapunov``'s own steps on it (Schur, Uᵀ(−Q)U, ``trsyl``,
+    scale, U Y Uᵀ), so X has the same bits; that function computes the form itself and
+    takes no precomputed one, and a separate ``eigvals`` for the test cost a third of the
+    time (``tests/test_frontier.py`` checks the bits and the test).
+    """
     Acl = prob.A - prob.B @ K[None, :]
-    if np.max(np.linalg.eigvals(Acl).real) >= 0.0:
+    T, U = scipy.linalg.schur(Acl, output="real")
+    if np.max(np.diag(T)) >= 0.0:
         return np.full(len(OUTPUTS), np.inf), math.inf
     Q = prob.W * prob.E @ prob.E.T
-    X = scipy.linalg.solve_continuous_lyapunov(Acl, -Q)
+    F = U.conj().T.dot((-Q).dot(U))
+    trsyl = scipy.linalg.get_lapack_funcs("trsyl", (T, F))
+    Y, scale, info = trsyl(T, T, F, tranb="T")
+    if info < 0:
+        raise ValueError(f"?TRSYL: illegal value in argument {-info}")
+    if info == 1:  # as scipy warns: two eigenvalues nearly opposite, the solve perturbed them
+        warnings.warn("the closed loop has an eigenvalue pair whose sum is nearly zero: the Lyapunov "
+                      "solution was obtained by perturbing it", RuntimeWarning, stacklevel=3)
+    Y *= scale
+    X = U.dot(Y).dot(U.conj().T)
     Ccl = prob.C - prob.D[:, None] * K[None, :]
     rms = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Ccl, X, Ccl), 0.0))
     return rms, math.sqrt(max(float(K @ X @ K), 0.0))
@@ -261,8 +285,13 @@ def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float
     N = ((Cn.T * w) @ D)[:, None]
     R = np.array([[float(w @ (D * D)) + rho]])
     A11, B1 = prob.A[:n, :n], prob.B[:n]
-    P11 = scipy.linalg.solve_continuous_are(A11, B1, Q, R, s=N)
-    K1 = np.linalg.solve(R, B1.T @ P11 + N.T).reshape(n)
+    key = (tuple(float(x).hex() for x in weights), float(rho).hex())
+    hit = prob.riccati.get(key)
+    if hit is None:
+        P11 = scipy.linalg.solve_continuous_are(A11, B1, Q, R, s=N)
+        K1 = np.linalg.solve(R, B1.T @ P11 + N.T).reshape(n)
+        hit = prob.riccati[key] = (P11, K1)
+    P11, K1 = hit
     if not preview:
         return np.concatenate([K1, np.zeros(prob.A.shape[0] - n)])
     A12, A22 = prob.A[:n, n:], prob.A[n:, n:]

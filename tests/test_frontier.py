@@ -155,3 +155,57 @@ def test_a_weighting_asked_for_again_is_the_design_computed_the_first_time():
     import dataclasses
 
     assert dataclasses.replace(prob, W=2 * prob.W).designs == {}
+
+
+def _rms_by_scipy(prob, K):
+    """_rms as it was written with scipy's own calls: eigvals for the test, then
+    solve_continuous_lyapunov."""
+    import math
+
+    import scipy.linalg
+
+    Acl = prob.A - prob.B @ K[None, :]
+    if np.max(np.linalg.eigvals(Acl).real) >= 0.0:
+        return np.full(len(F.OUTPUTS), np.inf), math.inf
+    X = scipy.linalg.solve_continuous_lyapunov(Acl, -(prob.W * prob.E @ prob.E.T))
+    Ccl = prob.C - prob.D[:, None] * K[None, :]
+    rms = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", Ccl, X, Ccl), 0.0))
+    return rms, math.sqrt(max(float(K @ X @ K), 0.0))
+
+
+@pytest.mark.parametrize("objective", ["heave", "seat_wk"])
+def test_rms_from_one_schur_form_has_scipys_bits(objective):
+    """_rms's shared Schur form: the stability test agrees with eigvals and every RMS has
+    the bits of solve_continuous_lyapunov's, stable and unstable loops, with and without
+    preview, passive too."""
+    prob = F.problem(P, speed_mps=V, objective=objective)
+    n = prob.A.shape[0]
+    gains = [np.zeros(n)]
+    for wts, rho in (((1.0, 1e3, 0.0), 1e-8), ((0.01, 10.0, 1.0), 1e-10), ((100.0, 1e6, 0.0), 1e-7)):
+        gains += [F._gain(prob, wts, rho, preview) for preview in (False, True)]
+    unstable = gains[1].copy()
+    unstable[7] -= 1e7  # u = +1e7·ż_s: positive feedback of the body's heave velocity
+    gains.append(unstable)
+    seen_unstable = 0
+    for K in gains:
+        rms, su = F._rms(prob, K)
+        ref, ref_su = _rms_by_scipy(prob, K)
+        np.testing.assert_array_equal(rms, ref)
+        assert su == ref_su
+        seen_unstable += not np.isfinite(su)
+    assert seen_unstable == 1
+
+
+def test_gains_with_and_without_preview_share_one_riccati_solve():
+    """_gain's memo (``FrontierProblem.riccati``): K1 is computed once per weighting and ρ,
+    and is the gain a problem without the memo computes."""
+    prob = F.problem(P, speed_mps=V)
+    wts, rho = (0.3, 1e3, 0.0), 1e-9
+    K_no = F._gain(prob, wts, rho, False)
+    K_pre = F._gain(prob, wts, rho, True)
+    assert len(prob.riccati) == 1
+    fresh = F.problem(P, speed_mps=V)
+    np.testing.assert_array_equal(K_pre, F._gain(fresh, wts, rho, True))
+    np.testing.assert_array_equal(K_no, F._gain(F.problem(P, speed_mps=V), wts, rho, False))
+    F._gain(prob, wts, 2e-9, True)
+    assert len(prob.riccati) == 2
