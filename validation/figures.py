@@ -3,6 +3,7 @@ unless the legend says Paper."""
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Callable
 
@@ -62,6 +63,69 @@ def _save(fig, path: Path) -> str:
     return str(path.name)
 
 
+#: The overlay's panels: y label and the series' column (None: the deflection panel's
+#: four lines, x3 and x4 of both engines).
+_OVERLAY_PANELS = (
+    ("SMA [m/s²]", lambda s: s.sma),
+    ("pitch rate θ̇ [rad/s]", lambda s: s.x[:, 6]),
+    ("front wheel travel x1 [m]", lambda s: s.x[:, 0]),
+    ("rear wheel travel x2 [m]", lambda s: s.x[:, 1]),
+    ("suspension deflection x3, x4 [m]", None),
+    ("actuator force u (total rear) [N]", lambda s: s.u),
+)
+
+#: This thread's overlay figure, drawn again for each overlay (:func:`overlay`).
+_OVERLAY = threading.local()
+
+
+def _overlay_data(lin, mj) -> list[list[tuple[np.ndarray, np.ndarray]]]:
+    """Each panel's lines' (t, y), in :data:`_OVERLAY_PANELS` order."""
+    out = []
+    for _, fn in _OVERLAY_PANELS:
+        if fn is None:
+            out.append([(s.t, s.x[:, col]) for s, col in ((lin, 2), (mj, 2), (lin, 3), (mj, 3))])
+        else:
+            out.append([(lin.t, fn(lin)), (mj.t, fn(mj))])
+    return out
+
+
+def _overlay_canvas(data) -> tuple[tuple, bool]:
+    """This thread's overlay figure (figure, axes, each panel's lines, title) and whether
+    it was built just now, with ``data`` (:func:`_overlay_data`) plotted.
+
+    Built once per thread: every overlay has the same panels, labels, legends and margins,
+    and building them (some 400 artists: the lines, ticks, labels and legends) took a
+    third of an overlay's time. :func:`overlay` then gives the lines another pair's data
+    and rescales the axes, and the file has the bytes of a figure built with that data
+    (``tests/test_validation.py`` draws overlays in two orders against fresh ones).
+    """
+    canvas = getattr(_OVERLAY, "canvas", None)
+    if canvas is not None:
+        return canvas, False
+    fig, ax = _fig(3, 2, (12, 9), constrained=False, sharex=True)
+    lines = []
+    for i, ((lab, fn), xy) in enumerate(zip(_OVERLAY_PANELS, data)):
+        a = ax[i // 2][i % 2]
+        if fn is None:
+            lines.append([a.plot(*d, lw=0.8, color=c, ls=ls, label=label)[0] for d, (c, ls, label) in zip(xy, (
+                ("C0", "-", "front, linear"), ("C1", "--", "front, MuJoCo"),
+                ("C2", "-", "rear, linear"), ("C3", "--", "rear, MuJoCo")))])
+            a.legend(fontsize=7, loc="upper right", ncols=2)
+        else:
+            lines.append([a.plot(*xy[0], lw=0.8, color="C0", label="linear-physical")[0],
+                          a.plot(*xy[1], lw=0.8, color="C1", ls="--", label="MuJoCo physical, contact tire")[0]])
+        a.set_ylabel(lab)
+        a.grid(alpha=0.3)
+    for a in ax[-1]:
+        a.set_xlabel("time t [s]")
+    fig.legend(*ax[0][0].get_legend_handles_labels(), loc="upper right", ncols=2, fontsize=8,
+               bbox_to_anchor=(0.985, 0.985))
+    title = fig.suptitle("", x=0.075, y=0.975, ha="left")
+    fig.subplots_adjust(left=0.075, right=0.985, bottom=0.06, top=0.93, hspace=0.08, wspace=0.22)
+    _OVERLAY.canvas = fig, ax, lines, title
+    return _OVERLAY.canvas, True
+
+
 def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23).
 
@@ -70,37 +134,26 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     measure every label twice, and a legend placed "best" searches every line's points,
     which together took 45 % of the figure's 1.3 s. The margins hold tick labels of
     seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
-    offset.
+    offset. The figure is this thread's :func:`_overlay_canvas`, given this pair's data.
     """
-    fig, ax = _fig(3, 2, (12, 9), constrained=False, sharex=True)
-    panels = [
-        ("SMA [m/s²]", lambda s: s.sma),
-        ("pitch rate θ̇ [rad/s]", lambda s: s.x[:, 6]),
-        ("front wheel travel x1 [m]", lambda s: s.x[:, 0]),
-        ("rear wheel travel x2 [m]", lambda s: s.x[:, 1]),
-        ("suspension deflection x3, x4 [m]", None),
-        ("actuator force u (total rear) [N]", lambda s: s.u),
-    ]
-    for i, (lab, fn) in enumerate(panels):
-        a = ax[i // 2][i % 2]
-        if fn is None:
-            a.plot(lin.t, lin.x[:, 2], lw=0.8, color="C0", label="front, linear")
-            a.plot(mj.t, mj.x[:, 2], lw=0.8, color="C1", ls="--", label="front, MuJoCo")
-            a.plot(lin.t, lin.x[:, 3], lw=0.8, color="C2", label="rear, linear")
-            a.plot(mj.t, mj.x[:, 3], lw=0.8, color="C3", ls="--", label="rear, MuJoCo")
-            a.legend(fontsize=7, loc="upper right", ncols=2)
-        else:
-            a.plot(lin.t, fn(lin), lw=0.8, color="C0", label="linear-physical")
-            a.plot(mj.t, fn(mj), lw=0.8, color="C1", ls="--", label="MuJoCo physical, contact tire")
-        a.set_ylabel(lab)
-        a.grid(alpha=0.3)
-    for a in ax[-1]:
-        a.set_xlabel("time t [s]")
-    fig.legend(*ax[0][0].get_legend_handles_labels(), loc="upper right", ncols=2, fontsize=8,
-               bbox_to_anchor=(0.985, 0.985))
-    fig.suptitle(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)", x=0.075, y=0.975, ha="left")
-    fig.subplots_adjust(left=0.075, right=0.985, bottom=0.06, top=0.93, hspace=0.08, wspace=0.22)
-    return _save(fig, path)
+    data = _overlay_data(lin, mj)
+    (fig, ax, lines, title), fresh = _overlay_canvas(data)
+    try:
+        if not fresh:
+            for group, xy in zip(lines, data):
+                for line, d in zip(group, xy):
+                    line.set_data(*d)
+            # Every panel's data limits first: the shared time axis is scaled over all six.
+            for a in ax.flat:
+                a.relim()
+            for a in ax.flat:
+                a.autoscale_view()
+        title.set_text(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)")
+        return _save(fig, path)
+    finally:
+        for group in lines:  # the figure does not hold the series past the call
+            for line in group:
+                line.set_data([], [])
 
 
 def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
