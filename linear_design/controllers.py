@@ -20,6 +20,7 @@ design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -275,6 +276,14 @@ def _real(value: Any) -> bool:
         return False
 
 
+#: SHA-256 digests of design files' bytes that passed :func:`load_design`'s checks, so
+#: that a file read again (the study resolves its controllers for each of its thousands
+#: of runs; the learned policy's checks took 5 ms of its 8.6 ms) is only parsed. At most
+#: :data:`_VALID_DESIGNS_MAX`, then forgotten at once.
+_VALID_DESIGNS: set[bytes] = set()
+_VALID_DESIGNS_MAX = 1024
+
+
 def load_design(path: str | Path | Traversable) -> dict:
     """Read and validate a design JSON (the format in ``docs/formats.md``, Section 3).
 
@@ -346,9 +355,15 @@ def load_design(path: str | Path | Traversable) -> dict:
         raise InputError(name, "nesting deeper than Python's recursion limit", "valid JSON") from None
     if not isinstance(data, dict):
         raise InputError(name, show(data), "a JSON object {\"controller\": ..., \"K\": [8 numbers], ...}")
-    key_lines = _json_key_lines(text)
+    digest = hashlib.sha256(raw).digest()
+    if digest in _VALID_DESIGNS:
+        # These bytes passed the checks below before: the checks are a function of the
+        # bytes alone (the path only names a failure, and failures are not kept). The
+        # data is parsed anew, so every caller has its own dict.
+        return data
 
     def fail(key: str, value: Any, allowed: str) -> InputError:
+        key_lines = _json_key_lines(text)  # only for the message: a walk of the whole text
         line = f" line {key_lines[key]}" if key in key_lines else ""
         return InputError(f"{name}{line} key '{key}'", show(value), allowed)
 
@@ -379,19 +394,21 @@ def load_design(path: str | Path | Traversable) -> dict:
     gains = "8 numbers (finite, not booleans) for u = -K x"
     if data.get("kind") == "mlp-policy":
         policy.check_policy_design(data, fail, _real)
-        return data
-    if data.get("controller") == "smc":
+    elif data.get("controller") == "smc":
         numbers("Ka", 8, "8 numbers (finite, not booleans): the sliding surface S = Ka x", required=True)
         number("eta", "a finite number >= 0 [m/s^2]", lambda v: v >= 0, required=True)
         number("boundary_layer", "null or a finite number > 0 [m/s]", lambda v: v > 0, nullable=True)
         numbers("deltas", 4, "4 finite numbers > 0 (Table 5.3 weights)", required=False, positive=True)
         numbers("K", 8, gains, required=False)
-        return data
-    numbers("K", 8, gains, required=True)
-    number("gamma", "a finite number")
-    number("R", "a finite number")
-    numbers("Q", 8, "8 finite numbers (the diagonal of Q)", required=False)
-    numbers("log10_Q", 8, "8 finite numbers (log10 of the diagonal of Q)", required=False)
+    else:
+        numbers("K", 8, gains, required=True)
+        number("gamma", "a finite number")
+        number("R", "a finite number")
+        numbers("Q", 8, "8 finite numbers (the diagonal of Q)", required=False)
+        numbers("log10_Q", 8, "8 finite numbers (log10 of the diagonal of Q)", required=False)
+    if len(_VALID_DESIGNS) >= _VALID_DESIGNS_MAX:
+        _VALID_DESIGNS.clear()
+    _VALID_DESIGNS.add(digest)
     return data
 
 

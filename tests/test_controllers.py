@@ -103,6 +103,26 @@ def test_malformed_design_file_is_an_input_error(tmp_path):
         controllers.resolve(str(p))
 
 
+def test_a_design_file_read_again_is_checked_by_its_bytes(tmp_path):
+    """load_design's memo of checked bytes: a file that passed is only parsed again (a
+    new dict each time); a failure is never kept, and other bytes at the same path are
+    checked anew."""
+    p = tmp_path / "d.json"
+    good = {"controller": "lqr", "K": [1.0] * 8}
+    p.write_text(json.dumps(good))
+    a, b = controllers.load_design(str(p)), controllers.load_design(str(p))
+    assert a == b == good and a is not b and a["K"] is not b["K"]
+    import hashlib
+
+    assert hashlib.sha256(p.read_bytes()).digest() in controllers._VALID_DESIGNS
+    p.write_text(json.dumps({**good, "K": [1.0] * 7}))
+    for _ in range(2):
+        with pytest.raises(InputError, match="line 1 key 'K'.*8 numbers"):
+            controllers.load_design(str(p))
+    p.write_text(json.dumps(good))
+    assert controllers.load_design(str(p)) == good
+
+
 @pytest.mark.parametrize("name", ["lqr-ga", "lqr-gd"])
 def test_committed_designs_satisfy_their_constraints_independently(name):
     from linear_design import checks

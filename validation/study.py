@@ -24,6 +24,7 @@ plus, for the gap decomposition, ``mujoco-physical-lintire`` (linear tire) and
 
 from __future__ import annotations
 
+import functools
 import json
 import sys
 import time
@@ -162,6 +163,20 @@ def comfort_line(sma: np.ndarray, fs_hz: float) -> str | None:
     return comfort.best_boundary_met(f[band], pw)
 
 
+def _car_for(engine: str, prm: "params_mod.VehicleParams") -> "params_mod.VehicleParams":
+    """The car a named engine runs, from ``prm``: its own car and motor limit."""
+    kind, coupling, tire, fmax = ENGINES[engine]
+    prm = realcar.car_of(engine, prm)
+    return prm if fmax is None else prm.replace(motor_force_max=fmax)
+
+
+@functools.lru_cache(maxsize=None)
+def _engine_car(engine: str) -> "params_mod.VehicleParams":
+    """:func:`_car_for` of the ``thesis_code`` car, kept per engine (parameters are
+    frozen): the full study asks for it for each of its thousands of runs."""
+    return _car_for(engine, params_mod.named("thesis_code"))
+
+
 def config_of(engine: str, road: str, seed: int, duration: float, prm=None, *,
               speed_kmh: float = SPEED_KMH) -> RunConfig:
     """The run API configuration of one study run on a named engine (:data:`ENGINES`).
@@ -169,20 +184,21 @@ def config_of(engine: str, road: str, seed: int, duration: float, prm=None, *,
     ``prm`` (default ``thesis_code``) is the thesis car; an engine of the realistic car
     builds its car from it (:func:`validation.realcar.car_of`).
     """
+    prm = _engine_car(engine) if prm is None else _car_for(engine, prm)
     kind, coupling, tire, fmax = ENGINES[engine]
-    prm = realcar.car_of(engine, prm or params_mod.named("thesis_code"))
-    if fmax is not None:
-        prm = prm.replace(motor_force_max=fmax)
     return RunConfig(params=prm, road=road, speed_kmh=speed_kmh, duration_s=duration, seed=seed, engine=kind,
                      tire=tire, coupling=coupling, sensors=ENGINE_SENSORS.get(engine, TABLE_3_1))
 
 
 def _job(controller: str | ControllerSpec, engine: str, road: str, seed: int, duration: float, *,
-         prm=None, speed_kmh: float = SPEED_KMH) -> tuple[RunConfig, ControllerSpec, dict]:
-    """A study run's configuration, controller and record header."""
+         prm=None, speed_kmh: float = SPEED_KMH, spec: ControllerSpec | None = None
+         ) -> tuple[RunConfig, ControllerSpec, dict]:
+    """A study run's configuration, controller and record header (``spec``: the
+    controller already resolved)."""
     kind, coupling, tire, fmax = ENGINES[engine]
     config = config_of(engine, road, seed, duration, prm, speed_kmh=speed_kmh)
-    spec = controller if isinstance(controller, ControllerSpec) else resolve(controller)
+    if spec is None:
+        spec = controller if isinstance(controller, ControllerSpec) else resolve(controller)
     base = {"controller": spec.name if isinstance(controller, ControllerSpec) else controller, "engine": engine,
             "road": road, "seed": seed, "duration_s": duration, "speed_kmh": speed_kmh,
             "coupling": coupling, "tire": tire, "motor_force_max": config.vehicle.motor_force_max}
@@ -238,7 +254,18 @@ class PendingRuns:
 
     def __init__(self, jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool] = lambda job: False,
                  batch: bool = True, client: Any = None) -> None:
-        prepared = [_job(*job, duration) for job in jobs]
+        # One resolved spec per controller name, shared by its jobs (a spec is not changed
+        # by a run): resolving each job's anew took 2.7 s of the full study's 1755.
+        specs: dict[str, ControllerSpec] = {}
+
+        def spec_of(c):
+            if not isinstance(c, str):
+                return c
+            if c not in specs:
+                specs[c] = resolve(c)
+            return specs[c]
+
+        prepared = [_job(*job, duration, spec=spec_of(job[0])) for job in jobs]
         groups: dict[tuple, list[int]] = {}
         for i, (config, spec, _) in enumerate(prepared):
             key = batch_key(config, spec) if batch else None
@@ -630,6 +657,19 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
     t_start = time.time()
     atomic.check_output_dir(out_dir, expected=STUDY_FILES)
     with atomic.staged_dir(out_dir) as tmp:
+        prm0 = params_mod.named("thesis_code")
+        work = Work(client)
+        # The work that needs neither the road nor a run goes first: on a client the
+        # workers start on it while this process reconstructs the road and prepares the
+        # runs (5–7 s of the full study); without one each piece still runs when its
+        # result is first asked for, in the order below.
+        event_jobs = [(c, e, name, v) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
+                      for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
+        event_args = [(c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
+        event_parts = [work.submit(event_rows, event_args[j: j + RUNS_PER_TASK])
+                       for j in range(0, len(event_args), RUNS_PER_TASK)]
+        tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
+                  "estimator_slow_mode": work.submit(estimator_slow_mode)}
         recon = thesis_road.reconstruct(code_seeds=mode.code_road_seeds)
         road = recon["thesis_road"]["spec"]
         roads = [road]
@@ -664,9 +704,6 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                          if c not in mode.controllers or realcar.REALISTIC not in mode.engines]
         sweep_jobs = [(c, e, f"iso:{k}", s) for k in mode.sweep_classes for c in mode.sweep_controllers
                       for e in SWEEP_ENGINES for s in range(mode.sweep_seeds)]
-        prm0 = params_mod.named("thesis_code")
-        event_jobs = [(c, e, name, v) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
-                      for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
         # Every estimating controller with the road-matched Kalman filter too.
         matched_jobs = [(f"matched:{c}", e, road, s) for c in mode.controllers
                         if c != "passive" and c not in MATCHED_BY_DESIGN
@@ -703,11 +740,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             c, e, rd, s = job
             return mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
 
-        # Everything that needs no run's result is submitted at once (on a client it all
-        # starts now, and the workers go on with it while the frontier and the figures
-        # wait for the tables' runs); without a client each piece runs when its result
-        # is first asked for, in the order below.
-        work = Work(client)
+        # Everything else that needs no run's result is submitted at once (on a client it
+        # all starts now, and the workers go on with it while the frontier and the
+        # figures wait for the tables' runs).
         pending = PendingRuns([j for j in main_jobs if not is_shared(j)], mode.duration_s, keep=want,
                               batch=batch, client=client)
         blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
@@ -720,15 +755,12 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                            records=mine, keep=[j for j in mine if want(j)], priority=int(bool(mine))))
             if mine:
                 sharing.append(sweep_parts[-1])
-        event_args = [(c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
         sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs
                        if (c, label, fc, lat, s) not in sensor_set]
-        event_parts, sensor_parts = ([work.submit(fn, args[j: j + RUNS_PER_TASK])
-                                      for j in range(0, len(args), RUNS_PER_TASK)]
-                                     for fn, args in ((event_rows, event_args), (sensitivity_rows, sensor_args)))
-        tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
-                  "hinf": work.submit(hinf_table, road=road), "estimator_slow_mode": work.submit(estimator_slow_mode),
-                  "kalman": work.submit(kalman_tables, mode, road) if mode.kalman else None}
+        sensor_parts = [work.submit(sensitivity_rows, sensor_args[j: j + RUNS_PER_TASK])
+                        for j in range(0, len(sensor_args), RUNS_PER_TASK)]
+        tables.update(hinf=work.submit(hinf_table, road=road),
+                      kalman=work.submit(kalman_tables, mode, road) if mode.kalman else None)
         own = iter(pending.results(bar.update))
         from_sweep: dict[tuple, StudyRun] = {}
         for part in sharing:
@@ -779,7 +811,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                       "max_abs_dB": designs["max_abs_dB"],
                                       "K": {k: v.K.tolist() for k, v in designs["specs"].items()},
                                       "source": {k: v.source for k, v in designs["specs"].items()}}},
-            **{k: ([] if v is None else v.result()) for k, v in tables.items()},
+            **{k: ([] if tables[k] is None else tables[k].result())
+               for k in ("poles", "linearization", "hinf", "estimator_slow_mode", "kalman")},
         }
         results["frontier"] = front.result()
         for c, q in zip(placed, results["frontier"].pop("queries")):
