@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,6 +153,7 @@ class PreviewMPC(EstimatingController):
         # every travel row is set anew (so a tick's relaxed rows do not outlive it).
         self._l, self._u = self._l0.copy(), self._u0.copy()
         self._zeros = np.zeros(N)
+        self._q = np.zeros(N)  # the linear term, rewritten each tick by the compiled call
         self._solver.setup(P=self._P, q=np.zeros(N), A=self._A, l=self._l0, u=self._u0, verbose=False,
                            warm_starting=True, polishing=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000)
         self._qp = _Solver(self._solver)
@@ -165,6 +167,17 @@ class PreviewMPC(EstimatingController):
         # rear_preview's interpolation points (fixed: the delay and the history's length are).
         self._front_ticks = np.arange(m)
         self._preview_at = m - 1 - (self._delay_ticks - np.arange(self._N))
+        # The same interpolation as np.interp takes it, for the compiled tick
+        # (mpc_kernel.qp_vectors): each point's interval j (x_j = j) and x − j, x − (j + 1),
+        # or (kind 1) the sample whose value np.interp returns: at a sample point and
+        # beyond either end.
+        at = self._preview_at
+        j = np.clip(np.floor(at), 0, m - 2).astype(np.int64)
+        kind = np.zeros(self._N, dtype=np.int64)
+        at_sample = (at == j) | (at < 0) | (at >= m - 1)
+        j = np.where(at < 0, 0, np.where(at >= m - 1, m - 1, j))
+        kind[at_sample] = 1
+        self._at = (j, at - j, at - (j + 1), kind)
         self._x1_prev = None
         self._u_applied = 0.0
 
@@ -191,12 +204,11 @@ class PreviewMPC(EstimatingController):
             return None
         return self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
 
-    def _command(self, t: float, x: np.ndarray) -> float:
-        """The tick's force [N] from its estimate ``x`` (8,)."""
-        # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
-        x0 = float(x[0])
-        v_front = 0.0 if self._x1_prev is None else (x0 - self._x1_prev) / self.dt + float(x[4])
-        self._x1_prev = x0
+    def _qp_vectors_numpy(self, x: np.ndarray, v_front: float) -> np.ndarray:
+        """The tick's QP vectors in NumPy: the front history shifted (``v_front`` the
+        newest), the rear preview, the linear term q (returned) and the travel rows'
+        bounds (written into the last rows of ``self._l``, ``self._u``). What
+        :func:`linear_design.mpc_kernel.qp_vectors` computes in one compiled call."""
         front = self._front  # shifted one tick in place (np.roll's values, without a new array)
         front[:-1] = front[1:]
         front[-1] = v_front
@@ -206,6 +218,22 @@ class PreviewMPC(EstimatingController):
         l, u, N = self._l, self._u, self._N
         np.subtract(self._l0[N:], tx, out=l[N:])
         np.subtract(self._u0[N:], tx, out=u[N:])
+        return q
+
+    def _command(self, t: float, x: np.ndarray) -> float:
+        """The tick's force [N] from its estimate ``x`` (8,)."""
+        # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
+        x0 = float(x[0])
+        v_front = 0.0 if self._x1_prev is None else (x0 - self._x1_prev) / self.dt + float(x[4])
+        self._x1_prev = x0
+        l, u = self._l, self._u
+        kernel = _kernel()
+        if kernel is None or x.dtype != np.float64 or x.shape != (self._n,) or not x.flags.c_contiguous:
+            q = self._qp_vectors_numpy(x, v_front)
+        else:
+            q = self._q
+            kernel.qp_vectors(x, v_front, self._front, *self._at, self.preview, self._fx, self._fw, self._tx,
+                              self._tw, self._l0, self._u0, q, l, u)
         qp = self._qp
         t0 = time.perf_counter()
         qp.update(q, l, u)
@@ -233,6 +261,26 @@ class PreviewMPC(EstimatingController):
             # np.clip's value for a finite number, without its dispatch.
             u0 = min(max(float(x_opt[0] * self._scale), -self._u_max), self._u_max)
         return self._remember(u0)
+
+
+_KERNEL: list = []  # [linear_design.mpc_kernel or None], imported on first use
+
+
+def _kernel():
+    """:mod:`linear_design.mpc_kernel`, or None where Numba does not compile (its JIT
+    disabled, no writable cache location): the NumPy path then computes the same vectors."""
+    if not _KERNEL:
+        import numba
+
+        kernel = None
+        if not numba.config.DISABLE_JIT:
+            try:
+                from linear_design import mpc_kernel as kernel
+            except Exception as exc:  # noqa: BLE001 - e.g. no writable cache location for Numba
+                warnings.warn(f"linear_design.mpc: the compiled QP vectors are unavailable ({exc}); the MPC "
+                              "takes its NumPy path (same numbers, slower)", RuntimeWarning, stacklevel=3)
+        _KERNEL.append(kernel)
+    return _KERNEL[0]
 
 
 class _Solver:

@@ -113,3 +113,56 @@ def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
         np.testing.assert_allclose(u[N:] - l[N:], 2.0, rtol=1e-12)
         np.testing.assert_array_equal(l[:N], -np.ones(N))
         np.testing.assert_array_equal(u[:N], np.ones(N))
+
+
+@pytest.mark.parametrize("case", ["between", "on", "beyond"])
+@pytest.mark.parametrize("preview", [True, False])
+def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
+    """mpc_kernel.qp_vectors against PreviewMPC._qp_vectors_numpy: the same front history,
+    linear term and bounds, bit for bit, over random states and road velocities, with
+    NaN and ±inf among them (np.interp's NaN branches), at speeds whose wheelbase delay
+    puts the preview points between the history's samples (40 km/h), on them (a delay
+    of exactly 25 ticks) and partly beyond its newest one (200 km/h: 4.9 ticks)."""
+    from linear_design import mpc, mpc_kernel
+    from linear_design.plant import plant as make_plant
+
+    speed = {"between": 40 / 3.6, "on": P.wheelbase / 0.25, "beyond": 200 / 3.6}[case]
+    design = resolve("mpc-preview").design
+    w = design["weights"]
+    pl = make_plant(P, speed_mps=speed, coupling="physical", active=True)
+    kw = dict(force_limit_per_motor=P.motor_force_max, rho=float(design["R"]), preview=preview,
+              weights=(float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])))
+    a, b = mpc.PreviewMPC(pl, None, **kw), mpc.PreviewMPC(pl, None, **kw)
+    kind = a._at[3]
+    assert {"between": np.all(kind == 0), "on": np.all(kind == 1),
+            "beyond": np.any(kind == 0) and np.any(kind == 1)}[case]
+    rng = np.random.default_rng(7 + preview)
+    special = [np.nan, np.inf, -np.inf]
+    for k in range(400):
+        x = rng.standard_normal(8) * 10.0 ** rng.uniform(-6, 1)
+        v = float(rng.standard_normal() * 10.0 ** rng.uniform(-4, 1))
+        if k in (150, 151, 300):
+            v = special[k % 3]
+        with np.errstate(invalid="ignore"):
+            q_ref = a._qp_vectors_numpy(x, v)
+        q = np.zeros_like(b._q)
+        mpc_kernel.qp_vectors(x, v, b._front, *b._at, b.preview, b._fx, b._fw, b._tx, b._tw, b._l0, b._u0, q,
+                              b._l, b._u)
+        for got, ref in ((q, q_ref), (b._front, a._front), (b._l, a._l), (b._u, a._u)):
+            assert got.tobytes() == ref.tobytes(), k
+        if k == 320:  # the history keeps no NaN or inf from here on
+            a._front[:] = b._front[:] = 0.0
+
+
+def test_mpc_run_is_the_same_with_and_without_its_compiled_vectors(monkeypatch):
+    """A run whose QP vectors come from NumPy (no compiled kernel) is the run whose vectors
+    come from mpc_kernel: the same forces, events and estimates."""
+    from linear_design import mpc
+
+    config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
+    assert mpc._kernel() is not None
+    ra = prepare(config, "mpc-preview").run()
+    monkeypatch.setattr(mpc, "_KERNEL", [None])
+    rb = prepare(config, "mpc-preview").run()
+    np.testing.assert_array_equal(ra.series.u_cmd, rb.series.u_cmd)
+    np.testing.assert_array_equal(ra.series.x, rb.series.x)
