@@ -165,7 +165,7 @@ def comfort_line(sma: np.ndarray, fs_hz: float) -> str | None:
 
 def _car_for(engine: str, prm: "params_mod.VehicleParams") -> "params_mod.VehicleParams":
     """The car a named engine runs, from ``prm``: its own car and motor limit."""
-    kind, coupling, tire, fmax = ENGINES[engine]
+    fmax = ENGINES[engine][3]
     prm = realcar.car_of(engine, prm)
     return prm if fmax is None else prm.replace(motor_force_max=fmax)
 
