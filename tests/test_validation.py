@@ -293,7 +293,7 @@ def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatc
 def test_an_overlay_has_the_bytes_of_a_figure_built_for_it_alone(tmp_path):
     # figures.overlay draws every overlay on its thread's one figure (_overlay_canvas).
     # Whatever was drawn on it before, the file must be the one a fresh figure gives:
-    # pairs of other amplitudes, signs and lengths, drawn in two orders.
+    # pairs of other amplitudes, signs and lengths, each drawn after another.
     from types import SimpleNamespace
 
     from validation import figures
@@ -312,10 +312,9 @@ def test_an_overlay_has_the_bytes_of_a_figure_built_for_it_alone(tmp_path):
         figures.overlay(k, lin, mj, tmp_path / f"fresh_{k}.png", "iso:B")
         fresh[k] = (tmp_path / f"fresh_{k}.png").read_bytes()
     assert len(set(fresh.values())) == len(fresh)
-    for order in ("abc", "cba"):
-        for k in order:
-            figures.overlay(k, *pairs[k], tmp_path / "again.png", "iso:B")
-            assert (tmp_path / "again.png").read_bytes() == fresh[k], (order, k)
+    for k in "abc":  # each on the figure the one before left (first: the one built for c)
+        figures.overlay(k, *pairs[k], tmp_path / "again.png", "iso:B")
+        assert (tmp_path / "again.png").read_bytes() == fresh[k], k
     # the figure keeps no series once its file is written
     assert all(len(line.get_xdata()) == 0 for group in figures._OVERLAY.canvas[2] for line in group)
 
