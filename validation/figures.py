@@ -97,7 +97,7 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
     and building them (some 400 artists: the lines, ticks, labels and legends) took a
     third of an overlay's time. :func:`overlay` then gives the lines another pair's data
     and rescales the axes, and the file has the bytes of a figure built with that data
-    (``tests/test_validation.py`` draws overlays one after another against fresh ones).
+    (``tests/test_figures.py`` draws overlays one after another against fresh ones).
     """
     canvas = getattr(_OVERLAY, "canvas", None)
     if canvas is not None:
