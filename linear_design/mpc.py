@@ -172,11 +172,9 @@ class PreviewMPC(EstimatingController):
         # or (kind 1) the sample whose value np.interp returns: at a sample point and
         # beyond either end.
         at = self._preview_at
-        j = np.clip(np.floor(at), 0, m - 2).astype(np.int64)
-        kind = np.zeros(self._N, dtype=np.int64)
-        at_sample = (at == j) | (at < 0) | (at >= m - 1)
-        j = np.where(at < 0, 0, np.where(at >= m - 1, m - 1, j))
-        kind[at_sample] = 1
+        j = np.clip(np.floor(at), 0, m - 2).astype(np.int64)  # 0 before the first sample
+        kind = ((at == j) | (at < 0) | (at >= m - 1)).astype(np.int64)
+        j[at >= m - 1] = m - 1
         self._at = (j, at - j, at - (j + 1), kind)
         self._x1_prev = None
         self._u_applied = 0.0

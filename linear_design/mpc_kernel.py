@@ -5,7 +5,8 @@ velocity, interpolates the rear road over the horizon from it, and forms the QP'
 term and travel bounds: some fifteen NumPy calls of 1–3 µs each on vectors of 20–60
 entries, 30 µs a tick, more than the operations themselves. :func:`qp_vectors` does the
 same operations in one call, in the same order and with the same BLAS ``dot`` (the bits
-are NumPy's: ``tests/test_mpc.py`` compares both over random histories and states).
+are NumPy's: ``tests/test_new_controllers.py`` compares both over random histories and
+states).
 """
 
 from __future__ import annotations
