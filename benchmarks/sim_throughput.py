@@ -20,10 +20,17 @@
   driven from Python avoids (the bare loop's 10 steps, the road feed, one Kalman step
   through NumPy, the gain, the forward pass of the new force) and the ratio they bound
   such a loop to.
+* python_law_call_us: what a law of the estimate written in Python costs the compiled
+  loop per tick (gain switching, MPC and a learned policy are such laws): the same
+  LQR + Kalman run with its u = −K x̂ handed to the kernel as a Python ``command``
+  (:attr:`halfcar_mj.compiled.FeedbackLaw.command`, called back every tick) against
+  the kernel's own −K x̂, over the run's ticks; python_law_vs_bare_step_ratio that
+  run's physics steps per second over the bare loop's.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import mujoco
@@ -68,6 +75,7 @@ def measure() -> dict[str, float | None]:
         sim.run(lqr_kf.car, lqr_kf.runtime, duration_s=DURATION, rng=np.random.default_rng(0), compiled_loop=False)
 
     t_python = _best(python_loop)
+    t_law = _python_law(lqr_kf)
     floor = _python_floor(lqr_kf, n_steps)
     return {
         "passive_realtime_factor": DURATION / t_passive,
@@ -78,9 +86,24 @@ def measure() -> dict[str, float | None]:
         "bare_steps_per_s": n_steps / t_bare,
         "passive_steps_per_s": n_steps / t_passive,
         "python_floor_us": floor,
+        "python_law_call_us": 1e6 * (t_law - t_lqr) / (n_steps // int(round(0.01 / m.opt.timestep))),
+        "python_law_vs_bare_step_ratio": t_bare / t_law,
         "python_loop_bound_ratio": floor["bare_tick"] / (floor["bare_tick"] + floor["road_feed"] + floor["kalman_step"]
                                                          + floor["gain"] + floor["forward_new_force"]),
     }
+
+
+def _python_law(prepared) -> float:
+    """Best time of the prepared LQR + Kalman run with its gain as a Python law of the estimate."""
+    controller = prepared.runtime
+    law = controller.compiled_law()
+    K = np.array(law.K)
+    # An instance attribute, for this measurement only: the same law, called back.
+    controller.compiled_law = lambda: dataclasses.replace(law, command=lambda t, y, x: -float(K.dot(x)))
+    try:
+        return _best(prepared.run)
+    finally:
+        del controller.compiled_law
 
 
 def _python_floor(prepared, n_steps: int) -> dict[str, float]:

@@ -21,9 +21,10 @@ policy of the estimate (or the true state) have their Kalman filter run here too
 same filter as state feedback's) and only their law of the estimate called in Python
 (``FeedbackLaw.command``; their Python filter step was ~20 µs of a tick). Any other
 controller (skyhook, groundhook, a policy of the readings, a filterpy filter, a user's
-own) keeps its own Python ``tick``, which the kernel calls for each command (Numba's
-object mode, ~10 µs a call) while the car, the road feed and the sensors stay compiled:
-the Python loop spent ~100 µs a tick on those.
+own) keeps its own Python ``tick``, which the kernel calls for each command while the
+car, the road feed and the sensors stay compiled: the Python loop spent ~100 µs a tick
+on those. Both kinds of Python law are called through a C callback
+(:func:`kernel_tick`), a few µs a call.
 
 Numbers: the physics is the same C functions called in the same order on the same
 data; the filter is written with the same ``dot`` calls in the same order as
@@ -53,6 +54,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import itertools
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -153,17 +155,50 @@ class FeedbackLaw:
                    commit=lambda *a: None, tick=tick)
 
 
-#: The Python ticks the kernel calls (:func:`python_tick`), by the id a LawState gave them.
-_TICKS: dict[int, tuple[Callable, float]] = {}
+#: The Python ticks the kernel calls (:func:`kernel_tick`), by the id a LawState gave
+#: them: (tick, period [s], the law's array).
+_TICKS: dict[int, tuple[Callable, float, np.ndarray]] = {}
 _TICK_IDS = itertools.count(1)
+#: What a Python tick raised, by its id: :meth:`LawState.failure` raises it.
+_RAISED: dict[int, BaseException] = {}
+#: Where a kind-2 or kind-3 law array (:class:`LawState`) holds, for :func:`kernel_tick`,
+#: the number of readings m, the tick's reading (m of up to six slots) and the state or
+#: estimate (8), written by the kernel.
+LAW_M, LAW_Y, LAW_X = 4, 5, 11
+LAW_SIZE = LAW_X + 8
 
 
 def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
     """Tick k's command of the controller registered as ``i``: ``float(tick(k·T, y, x))``,
-    as :func:`halfcar_mj.loop.run_ticks` calls it (called from the kernels' object mode).
-    For a :attr:`FeedbackLaw.command` ``x`` is the kernel's estimate x̂."""
-    tick, period = _TICKS[i]
+    as :func:`halfcar_mj.loop.run_ticks` calls it. For a :attr:`FeedbackLaw.command`
+    ``x`` is the kernel's estimate x̂."""
+    tick, period = _TICKS[i][:2]
     return float(tick(k * period, y, x))
+
+
+def kernel_tick(i: int, k: int) -> float:
+    """:func:`python_tick` as the kernels call it, through the C callback
+    :data:`KERNEL_TICK`: the reading and state from the law's slots (fresh arrays, as
+    the Python loop hands them).
+
+    A C callback cannot raise into the kernel, so an exception is kept for
+    :meth:`LawState.failure` and the command is NaN, which stops the kernel at this tick
+    (``BAD_COMMAND``). The kernels used to call ``python_tick`` in Numba's object mode:
+    in a 20 s run of the thesis car a law that returns 0 cost ~17 µs a tick that way,
+    ~7 µs through this callback (``benchmarks/sim_throughput.py``'s
+    ``python_law_call_us`` measures a law of the estimate)."""
+    try:
+        law = _TICKS[i][2]
+        return python_tick(i, k, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy())
+    except BaseException as exc:  # noqa: BLE001 - raised again by LawState.failure, after the kernel stops
+        _RAISED[i] = exc
+        return math.nan
+
+
+#: :func:`kernel_tick` as a C function ``double (int64 id, int64 k)``; the kernels get its
+#: address in the law array (kept here so that it lives as long as the module).
+KERNEL_TICK = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64, ctypes.c_int64)(kernel_tick)
+_KERNEL_TICK_ADDRESS = ctypes.cast(KERNEL_TICK, ctypes.c_void_p).value
 
 
 def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tuple[bool, FeedbackLaw | None]":
@@ -214,12 +249,17 @@ class LawState:
         own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (
             (3.0, fb.command) if fb.command is not None else None)
         if own is not None:
-            # Kind 2 of the kernel's law, [2, id, period, 0]: the controller's own tick;
-            # kind 3, [3, id, period, 0]: its own law of the kernel's estimate. Registered
-            # for python_tick with the period its time is counted in.
+            # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
+            # the kernel's estimate. [kind, id, period, address of KERNEL_TICK, m, reading
+            # slots, state slots]; registered for kernel_tick with the period its time is
+            # counted in. The address travels as a float: exact below 2^53 (user-space
+            # addresses are below 2^48 on 64-bit systems).
             self._tick_id = next(_TICK_IDS)
-            _TICKS[self._tick_id] = (own[1], float(period_s))
-            self.law = np.array([own[0], float(self._tick_id), float(period_s), 0.0])
+            self.law = np.zeros(LAW_SIZE)
+            self.law[:4] = own[0], float(self._tick_id), float(period_s), float(_KERNEL_TICK_ADDRESS)
+            if int(self.law[3]) != _KERNEL_TICK_ADDRESS:
+                raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
+            _TICKS[self._tick_id] = (own[1], float(period_s), self.law)
         self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
         self.Ad, self.Bd1, self.C, self.D1 = (
@@ -231,9 +271,10 @@ class LawState:
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
 
     def release(self) -> None:
-        """Forgets the registered Python tick."""
+        """Forgets the registered Python tick (and anything it raised)."""
         if self._tick_id is not None:
             _TICKS.pop(self._tick_id, None)
+            _RAISED.pop(self._tick_id, None)
             self._tick_id = None
 
     def gains(self, nb: int) -> np.ndarray:
@@ -247,7 +288,11 @@ class LawState:
         return np.empty((nb, 8)), np.empty(nb)
 
     def failure(self, status: int, k: int, period_s: float) -> SimulationError:
-        """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k."""
+        """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k:
+        what the controller's Python tick raised, if it did (:func:`kernel_tick`)."""
+        raised = _RAISED.pop(self._tick_id, None) if self._tick_id is not None else None
+        if raised is not None:
+            return raised
         if status == BAD_READING:
             return bad_reading(k, k * period_s)
         return bad_command(float(self.u_out[1]), k, k * period_s)

@@ -13,10 +13,11 @@ import ctypes
 import mujoco
 import numba
 import numpy as np
-from llvmlite import binding
+from llvmlite import binding, ir
 from numba import types
+from numba.extending import intrinsic
 
-from halfcar_mj.compiled import python_tick, shared_library
+from halfcar_mj.compiled import LAW_M, LAW_X, LAW_Y, shared_library
 
 _LIB = shared_library()
 if _LIB is None:  # compiled.available() checks this before importing the module
@@ -30,6 +31,20 @@ for _name in _SIGS:
     binding.add_symbol(_name, ctypes.cast(getattr(_LIB, _name), ctypes.c_void_p).value)
 forward, step, euler, implicit, forward_skip = (types.ExternalFunction(n, s) for n, s in _SIGS.items())
 SKIP_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
+
+
+@intrinsic
+def call_tick(typingctx, address, i, k):
+    """``double f(int64 i, int64 k)`` at ``address`` (:data:`halfcar_mj.compiled.KERNEL_TICK`,
+    a ctypes callback into :func:`halfcar_mj.compiled.kernel_tick`). The address is an
+    argument, not a constant of the machine code, so Numba still caches the kernels."""
+    sig = types.float64(types.int64, types.int64, types.int64)
+
+    def codegen(context, builder, signature, args):
+        fnty = ir.FunctionType(ir.DoubleType(), [ir.IntType(64), ir.IntType(64)])
+        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [args[1], args[2]])
+
+    return sig, codegen
 
 
 @numba.njit(cache=True)
@@ -123,9 +138,8 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
     :func:`block`), with the same ``dot`` calls in the same order as the Python classes.
     Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u).
-    Law kind 2: the controller's own tick, called in Python (``compiled.python_tick``);
+    Law kind 2: the controller's own tick, called in Python (``compiled.kernel_tick``);
     kind 3: the filter here, then the controller's own law of x̂ in Python."""
-    # One object-mode block for kinds 2 and 3 (Numba cannot compile two in a function).
     if law[0] != 2.0:
         if has_filter:
             if ek:
@@ -140,12 +154,16 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
             x_hat = x.copy()
         xh_rows[j] = x_hat
     if law[0] >= 2.0:
-        # fresh arrays, as the Python loop hands them: the true state to a tick (kind 2),
-        # the estimate to a law of the estimate (kind 3)
-        yc = y.copy()
-        xc = x.copy() if law[0] == 2.0 else x_hat.copy()
-        with numba.objmode(u="float64"):
-            u = python_tick(int(law[1]), k, yc, xc)
+        # The reading and the true state (kind 2) or the estimate (kind 3) into the law's
+        # own slots, where kernel_tick hands them on as fresh arrays (the Python loop's).
+        m = y.shape[0]
+        law[LAW_M] = m
+        for c in range(m):
+            law[LAW_Y + c] = y[c]
+        xs = x if law[0] == 2.0 else x_hat
+        for c in range(8):
+            law[LAW_X + c] = xs[c]
+        u = call_tick(np.int64(law[3]), np.int64(law[1]), k)
         return x_hat, ek, u
     if law[0] == 0.0:
         u = -np.dot(K, x_hat)
@@ -199,9 +217,10 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
 
     ``active`` False: a passive car (no controller, no motors). ``law``: [kind, K_a B, η,
     φ]; kind 1 is the sliding-mode law on the surface ``Ka`` with ``K`` = K_a A (φ = 0:
-    ψ = sign), kind 0 is u = −K x̂, kind 2 ([2, id, period, 0]) the controller's own
-    Python tick (:func:`halfcar_mj.compiled.python_tick`), kind 3 ([3, id, period, 0])
-    the filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``).
+    ψ = sign), kind 0 is u = −K x̂, kind 2 the controller's own Python tick, kind 3 the
+    filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``);
+    kinds 2 and 3 are [kind, id, period, callback address, m, reading slots, state slots]
+    (:class:`halfcar_mj.compiled.LawState`, called through :func:`call_tick`).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 

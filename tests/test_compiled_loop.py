@@ -220,6 +220,54 @@ def test_an_error_in_a_python_tick_leaves_the_kernel_as_it_leaves_the_python_loo
     assert not compiled._TICKS
 
 
+@pytest.mark.parametrize("kind", ["tick", "command"])
+def test_a_python_law_called_back_from_the_kernel_gets_fresh_arrays_and_its_exceptions_propagate(kind):
+    """The kernel calls a Python law through a C callback, which cannot raise: what the
+    law raises (any exception, KeyboardInterrupt too) is kept and raised again, as it
+    was, when the kernel stops at that tick; the law is handed fresh arrays of the
+    reading and the state (a tick) or the estimate (a law of the estimate)."""
+    config = RunConfig(road="iso:C", duration_s=1.0)
+    p = prepare(config, "lqg")
+    rt = p.runtime
+    law = rt.compiled_law()
+    K = np.array(law.K)
+    seen: list[tuple[float, np.ndarray, np.ndarray]] = []
+    raising = {}  # the exception to raise, by the call that raises it
+
+    def python_law(t, y, x):
+        seen.append((t, y, x))
+        if len(seen) in raising:
+            raise raising[len(seen)]
+        return -float(K.dot(x))
+
+    fb = (compiled.FeedbackLaw.python(python_law) if kind == "tick"
+          else dataclasses.replace(law, command=python_law))
+    rt.compiled_law = lambda: fb
+    for expected, message in ((KeyboardInterrupt, "tick 6"), (ZeroDivisionError, "tick 8")):
+        seen.clear()
+        raising.clear()
+        raising[int(message[5:]) + 1] = expected(message)
+        raised = None
+        try:  # not pytest.raises: it lets a KeyboardInterrupt through to the session
+            sim.run(p.car, rt, duration_s=1.0, rng=np.random.default_rng(0), compiled_loop=True)
+        except BaseException as exc:  # noqa: BLE001 - what the run raised, whatever it is
+            raised = exc
+        assert type(raised) is expected and str(raised) == message, repr(raised)
+        assert not compiled._TICKS and not compiled._RAISED
+    seen.clear()
+    if kind == "command":  # the run without raising: the law saw the kernel's estimates
+        rt.compiled_law = lambda: dataclasses.replace(law, command=lambda t, y, x: seen.append((t, y, x))
+                                                      or -float(K.dot(x)))
+        rt.reset()
+        sim.run(p.car, rt, duration_s=1.0, rng=np.random.default_rng(0), compiled_loop=True)
+        assert len(seen) == 101
+        assert np.array_equal(np.array([x for _, _, x in seen]), np.array(rt.x_hat_log))
+        assert [t for t, _, _ in seen] == [k * 0.01 for k in range(101)]
+        ids = {id(a) for _, y, x in seen for a in (y, x)}
+        assert len(ids) == 2 * len(seen)  # every array its own (none kept alive twice)
+        assert all(y.shape == (3,) and x.shape == (8,) and y.flags.owndata and x.flags.owndata for _, y, x in seen)
+
+
 def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(monkeypatch):
     import sys
 
