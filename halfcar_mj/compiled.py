@@ -18,8 +18,11 @@ anti-aliasing filter, the latency, quantisation), from the constants of
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
 compiles a MuJoCo closed loop, hence this module. Gain switching, MPC and a learned
 policy of the estimate (or the true state) have their Kalman filter run here too (the
-same filter as state feedback's) and only their law of the estimate called in Python
-(``FeedbackLaw.command``; their Python filter step was ~20 µs of a tick). Any other
+same filter as state feedback's; their Python filter step was ~20 µs of a tick). MPC
+and the policy have their law of the estimate called in Python every tick
+(``FeedbackLaw.command``); gain switching has its ring buffer, gain choice and −K x̂
+here as well and only each complete window's spectrum (every ``hop`` ticks) called
+in Python (:class:`SwitchingLaw`). Any other
 controller (skyhook, groundhook, a policy of the readings, a filterpy filter, a user's
 own) keeps its own Python ``tick``, which the kernel calls for each command while the
 car, the road feed and the sensors stay compiled: the Python loop spent ~100 µs a tick
@@ -66,7 +69,7 @@ import numpy as np
 from halfcar_mj.errors import SimulationError, oneline
 from halfcar_mj.loop import bad_command, bad_reading
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
+__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
            "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
@@ -99,6 +102,49 @@ class SlidingLaw:
 
 
 @dataclass(frozen=True, eq=False)
+class SwitchingLaw:
+    """Gain switching by the dominant frequency of a sliding spectrum (Section 7.2.2,
+    :class:`linear_design.switching.GainSwitching`): u = −K1 x̂ or −K2 x̂.
+
+    The kernel keeps the spectrum's ring buffer of the readings' channel 2 (the SMA),
+    decides the gain every tick and calls :attr:`analyse` back only when a window
+    completes (every ``hop`` ticks): the transform and its peak stay the controller's
+    own NumPy code.
+
+    Attributes
+    ----------
+    K1, K2 : ndarray, shape (8,)
+    threshold_hz : float
+    half_hysteresis_hz : float
+        Half the hysteresis band [Hz], as the controller computes it.
+    dwell_s : float
+    window_len, hop : int
+        The spectrum's window [samples] and the samples between windows.
+    fs_hz : float
+        The spectrum's rate [Hz]; the kernel runs the law only at ticks of 1/fs.
+    analyse : callable(ring (N,), n) -> float
+        The dominant frequency [Hz] of the window in ``ring`` (the ring buffer after
+        ``n`` samples, oldest at index n mod N).
+    state : callable() -> (ring (N,), n, dominant [Hz] or NaN, which (0 or 1), t_switch [s])
+    commit : callable(rows (nb, 3), state (9 + N,)) -> None
+        A block's ticks (dominant frequency or NaN, gain in use, t) and the law's state
+        after it, laid out as :data:`SW_STATE` says.
+    """
+
+    K1: np.ndarray
+    K2: np.ndarray
+    threshold_hz: float
+    half_hysteresis_hz: float
+    dwell_s: float
+    window_len: int
+    hop: int
+    fs_hz: float
+    analyse: Callable[[np.ndarray, int], float]
+    state: Callable[[], tuple[np.ndarray, int, float, int, float]]
+    commit: Callable[[np.ndarray, np.ndarray], None]
+
+
+@dataclass(frozen=True, eq=False)
 class FeedbackLaw:
     """A controller as the compiled loop runs it: u = −K x̂, a sliding-mode law on x̂, or its own Python tick.
 
@@ -128,6 +174,10 @@ class FeedbackLaw:
         the estimate or the true state).
     force_limit_per_motor : float or None
         [N] The limit the controller's filter clips the applied force to.
+    switching : SwitchingLaw or None
+        Gain switching run in the kernel, with ``command`` the same law in Python for
+        runs ticked at another rate than the spectrum's (there the controller's own
+        check raises its error).
     """
 
     K: np.ndarray
@@ -144,6 +194,7 @@ class FeedbackLaw:
     #: (None: the run's); :func:`plan` leaves a law with another limit than the run's to
     #: the controller's own tick, whose filter uses its own.
     force_limit_per_motor: float | None = None
+    switching: SwitchingLaw | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
@@ -166,6 +217,13 @@ _RAISED: dict[int, BaseException] = {}
 #: estimate (8), written by the kernel.
 LAW_M, LAW_Y, LAW_X = 4, 5, 11
 LAW_SIZE = LAW_X + 8
+#: A switching law's array (kind 4, :class:`SwitchingLaw`) after LAW_SIZE: the window
+#: N, the hop, the threshold, half the hysteresis, the dwell, the gain in use, the time
+#: of the last switch, the samples taken, the dominant frequency (NaN before the first
+#: window), then the ring buffer (N).
+SW_STATE = ("N", "hop", "threshold", "half_hysteresis", "dwell", "which", "t_switch", "n", "dominant")
+SW_N, SW_HOP, SW_THR, SW_HALF_H, SW_DWELL, SW_WHICH, SW_TSW, SW_COUNT, SW_DOM = range(LAW_SIZE, LAW_SIZE + 9)
+SW_RING = LAW_SIZE + 9
 
 
 def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
@@ -243,24 +301,43 @@ class LawState:
         self.fb = fb
         self.active = fb is not None
         sl = fb.sliding if self.active else None
-        self.K = np.zeros(8) if not self.active else np.array(fb.K if sl is None else sl.KaA, dtype=float, order="C")
+        sw = fb.switching if self.active else None
+        if sw is not None and abs(float(period_s) * sw.fs_hz - 1.0) > 1e-3:
+            # Ticks at another rate than the spectrum's: the law in Python (``command``),
+            # whose own check raises the controller's error at its second tick.
+            sw = None
+        self.switching = sw
+        self.K = np.zeros(8) if not self.active else np.array(
+            sw.K1 if sw is not None else fb.K if sl is None else sl.KaA, dtype=float, order="C")
         self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
         self._tick_id = None
-        own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (
+        own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (4.0, None) if sw else (
             (3.0, fb.command) if fb.command is not None else None)
         if own is not None:
             # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
-            # the kernel's estimate. [kind, id, period, address of KERNEL_TICK, m, reading
-            # slots, state slots]; registered for kernel_tick with the period its time is
-            # counted in. The address travels as a float: exact below 2^53 (user-space
-            # addresses are below 2^48 on 64-bit systems).
+            # the kernel's estimate; kind 4: gain switching, its analysis called back.
+            # [kind, id, period, address of KERNEL_TICK, m, reading slots, state slots,
+            # and for kind 4 SW_STATE and the ring]; registered for kernel_tick with the
+            # period its time is counted in. The address travels as a float: exact below
+            # 2^53 (user-space addresses are below 2^48 on 64-bit systems).
             self._tick_id = next(_TICK_IDS)
-            self.law = np.zeros(LAW_SIZE)
+            self.law = np.zeros(LAW_SIZE if sw is None else SW_RING + sw.window_len)
             self.law[:4] = own[0], float(self._tick_id), float(period_s), float(_KERNEL_TICK_ADDRESS)
             if int(self.law[3]) != _KERNEL_TICK_ADDRESS:
                 raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
-            _TICKS[self._tick_id] = (own[1], float(period_s), self.law)
-        self.Ka = np.zeros(8) if sl is None else np.array(sl.Ka, dtype=float, order="C")
+            tick = own[1]
+            if sw is not None:
+                ring, n, dominant, which, t_switch = sw.state()
+                self.law[SW_N:SW_RING] = (sw.window_len, sw.hop, sw.threshold_hz, sw.half_hysteresis_hz, sw.dwell_s,
+                                          which, t_switch, n, dominant)
+                self.law[SW_RING:] = ring
+                law, analyse = self.law, sw.analyse
+
+                def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:  # a window is complete
+                    return analyse(law[SW_RING:], int(law[SW_COUNT]))
+            _TICKS[self._tick_id] = (tick, float(period_s), self.law)
+        self.Ka = np.zeros(8) if not self.active else np.array(
+            sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
         self.Ad, self.Bd1, self.C, self.D1 = (
             (np.array(a, dtype=float, order="C") for a in fb.filter) if self.has_filter else
@@ -284,8 +361,10 @@ class LawState:
         return np.array(self.fb.gains(int(self.est[8]) + nb), dtype=float, order="C")
 
     def rows(self, nb: int) -> tuple[np.ndarray, np.ndarray]:
-        """Fresh buffers for a block's estimates (nb, 8) and surface values (nb,)."""
-        return np.empty((nb, 8)), np.empty(nb)
+        """Fresh buffers for a block's estimates (nb, 8) and per-tick law values (nb, 3):
+        a sliding law's surface (column 0), or a switching law's dominant frequency,
+        gain in use and tick time."""
+        return np.empty((nb, 8)), np.empty((nb, 3))
 
     def failure(self, status: int, k: int, period_s: float) -> SimulationError:
         """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k:
@@ -298,9 +377,11 @@ class LawState:
         return bad_command(float(self.u_out[1]), k, k * period_s)
 
     def commit(self, xh: np.ndarray, surf: np.ndarray) -> None:
-        """Hands a block's estimates and surface values to the controller."""
+        """Hands a block's estimates and law values (:meth:`rows`) to the controller."""
         if self.active:
-            self.fb.commit(xh, surf, int(self.est[8]), float(self.u_out[0]))
+            self.fb.commit(xh, surf[:, 0], int(self.est[8]), float(self.u_out[0]))
+            if self.switching is not None:
+                self.switching.commit(surf, self.law[SW_N:])
 
 
 def shared_library() -> ctypes.CDLL | None:

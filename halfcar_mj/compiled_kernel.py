@@ -17,7 +17,8 @@ from llvmlite import binding, ir
 from numba import types
 from numba.extending import intrinsic
 
-from halfcar_mj.compiled import LAW_M, LAW_X, LAW_Y, shared_library
+from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H, SW_HOP, SW_N, SW_RING,
+                                  SW_THR, SW_TSW, SW_WHICH, shared_library)
 
 _LIB = shared_library()
 if _LIB is None:  # compiled.available() checks this before importing the module
@@ -133,13 +134,52 @@ def noisy(y, eps, j, quantised, lsb, y_log):
 
 
 @numba.njit(cache=True)
+def switching(y, x_hat, K1, law, K2, j, rows, k):
+    """Tick k of :class:`linear_design.switching.GainSwitching` (kind 4,
+    :class:`halfcar_mj.compiled.SwitchingLaw`): the SMA reading into the ring buffer, the
+    window's dominant frequency from the controller's own analysis (called back when a
+    window completes), the gain decided as ``GainSwitching._decide`` decides it (the
+    same comparisons on the same floats), u = −K x̂ with the gain in use. Row j of
+    ``rows``: the dominant frequency (NaN before the first window), the gain, t.
+    A NaN from the analysis (it raised) is the command, which stops the kernel."""
+    N = int(law[SW_N])
+    n = int(law[SW_COUNT])
+    law[SW_RING + n % N] = y[2]  # StreamingSpectrum.push: oldest at index n mod N
+    n += 1
+    law[SW_COUNT] = n
+    t = k * law[2]
+    if n >= N and (n - N) % int(law[SW_HOP]) == 0:
+        f_new = call_tick(np.int64(law[3]), np.int64(law[1]), k)
+        if not np.isfinite(f_new):
+            return np.nan
+        law[SW_DOM] = f_new
+    f = law[SW_DOM]
+    if f == f:  # a window has been analysed
+        h = law[SW_HALF_H]
+        if law[SW_WHICH] == 0.0:
+            want = 1.0 if f >= law[SW_THR] + h else 0.0
+        else:
+            want = 0.0 if f < law[SW_THR] - h else 1.0
+        if want != law[SW_WHICH] and t - law[SW_TSW] >= law[SW_DWELL] - 1e-9:
+            law[SW_WHICH] = want
+            law[SW_TSW] = t
+    rows[j, 0] = f
+    rows[j, 1] = law[SW_WHICH]
+    rows[j, 2] = t
+    if law[SW_WHICH] == 0.0:
+        return -np.dot(K1, x_hat)
+    return -np.dot(K2, x_hat)
+
+
+@numba.njit(cache=True)
 def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows, k):
     """A controller's tick k: ``KalmanEstimator.step`` on the readings ``y`` (or the true
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
     :func:`block`), with the same ``dot`` calls in the same order as the Python classes.
     Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u).
     Law kind 2: the controller's own tick, called in Python (``compiled.kernel_tick``);
-    kind 3: the filter here, then the controller's own law of x̂ in Python."""
+    kind 3: the filter here, then the controller's own law of x̂ in Python; kind 4: the
+    filter here, then gain switching (:func:`switching`, ``K`` and ``Ka`` its two gains)."""
     if law[0] != 2.0:
         if has_filter:
             if ek:
@@ -153,7 +193,7 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
         else:
             x_hat = x.copy()
         xh_rows[j] = x_hat
-    if law[0] >= 2.0:
+    if law[0] == 2.0 or law[0] == 3.0:
         # The reading and the true state (kind 2) or the estimate (kind 3) into the law's
         # own slots, where kernel_tick hands them on as fresh arrays (the Python loop's).
         m = y.shape[0]
@@ -165,11 +205,13 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
             law[LAW_X + c] = xs[c]
         u = call_tick(np.int64(law[3]), np.int64(law[1]), k)
         return x_hat, ek, u
+    if law[0] == 4.0:
+        return x_hat, ek, switching(y, x_hat, K, law, Ka, j, surf_rows, k)
     if law[0] == 0.0:
         u = -np.dot(K, x_hat)
     else:  # smc.reaching_law: K holds K_a A here
         S = np.dot(Ka, x_hat)
-        surf_rows[j] = S
+        surf_rows[j, 0] = S
         phi = law[3]
         if phi == 0.0:
             psi = np.sign(S)
@@ -220,7 +262,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     ψ = sign), kind 0 is u = −K x̂, kind 2 the controller's own Python tick, kind 3 the
     filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``);
     kinds 2 and 3 are [kind, id, period, callback address, m, reading slots, state slots]
-    (:class:`halfcar_mj.compiled.LawState`, called through :func:`call_tick`).
+    (:class:`halfcar_mj.compiled.LawState`, called through :func:`call_tick`); kind 4 is
+    gain switching (:func:`switching`; ``K``, ``Ka``: K1, K2; its state in ``law``).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 

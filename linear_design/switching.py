@@ -35,6 +35,7 @@ Spectrum analyser (our choices; the thesis gives no window length, hop or cut)
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
@@ -42,7 +43,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from halfcar_mj.compiled import FeedbackLaw
+from halfcar_mj.compiled import SW_STATE, FeedbackLaw, SwitchingLaw
 from halfcar_mj.errors import InputError, check_range
 from linear_design import analysis
 from linear_design.estimating import EstimatingController
@@ -254,6 +255,12 @@ class StreamingSpectrum:
         self._n += 1
         if self._n < N or (self._n - N) % hop:
             return None
+        return self._analyse()
+
+    def _analyse(self) -> float:
+        """The dominant frequency [Hz] of the window in the ring buffer (set
+        :attr:`magnitude` and :attr:`dominant_hz`)."""
+        N = self.config.window_len
         # The ring buffer in time order (np.roll's values, into a kept array: per hop, the
         # Python around the FFT cost more than the FFT), less its mean (np.mean's sum
         # and division).
@@ -264,6 +271,13 @@ class StreamingSpectrum:
         self.magnitude = np.abs(np.fft.rfft(seg * self._win, n=self.config.nfft))
         self.dominant_hz = _peak(self._freqs, self.magnitude, self._band)
         return self.dominant_hz
+
+    def _analyse_ring(self, ring: np.ndarray, n: int) -> float:
+        """:meth:`_analyse` of a ring buffer kept elsewhere (the compiled loop's) after
+        ``n`` samples: it becomes this analyser's."""
+        self._buf[:] = ring
+        self._n = n
+        return self._analyse()
 
 
 @dataclass
@@ -414,12 +428,52 @@ class GainSwitching(EstimatingController):
         return self._command(x_hat)
 
     def compiled_law(self) -> FeedbackLaw | None:
-        """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the spectrum and the
-        gain here (None: a subclass with its own tick, estimate or applied force, or a
-        filterpy filter)."""
-        if type(self).tick is not GainSwitching.tick:
+        """For :mod:`halfcar_mj.compiled`: the filter, the ring buffer, the gain choice and
+        u = −K x̂ in the kernel, and each complete window's spectrum here
+        (:class:`halfcar_mj.compiled.SwitchingLaw`); the whole law here for a subclass
+        that listens, decides or commands otherwise, or another analyser (None: a
+        subclass with its own tick, estimate or applied force, or a filterpy filter)."""
+        cls = type(self)
+        if cls.tick is not GainSwitching.tick:
             return None
-        return self._command_law(self._compiled_command)
+        fb = self._command_law(self._compiled_command)
+        if fb is None or any(getattr(cls, name) is not getattr(GainSwitching, name)
+                             for name in ("_listen", "_decide", "_command", "_check_rate", "_compiled_command")) \
+                or type(self._spec) is not StreamingSpectrum:
+            return fb
+        spec, cfg = self._spec, self.stft
+        law = SwitchingLaw(
+            K1=self.K1, K2=self.K2, threshold_hz=float(self.threshold_hz),
+            half_hysteresis_hz=0.5 * self.hysteresis_hz, dwell_s=float(self.dwell_s),
+            window_len=cfg.window_len, hop=cfg.hop, fs_hz=float(cfg.fs_hz), analyse=spec._analyse_ring,
+            state=lambda: (spec._buf.copy(), spec._n, math.nan if spec.dominant_hz is None else spec.dominant_hz,
+                           self._which, self._t_switch),
+            commit=self._commit_switching)
+        return dataclasses.replace(fb, switching=law)
+
+    def _commit_switching(self, rows: np.ndarray, state: np.ndarray) -> None:
+        """A compiled block's ticks (dominant frequency or NaN, gain, t: rows (nb, 3)) and the
+        law's state after it (:data:`halfcar_mj.compiled.SW_STATE`, then the ring): the
+        logs, the switch events and the analyser as the Python ticks leave them."""
+        names = self.gain_names
+        which = rows[:, 1].astype(np.int64)
+        before = np.concatenate(([self._which], which[:-1]))
+        for j in np.flatnonzero(which != before):
+            self.events.append({"t": float(rows[j, 2]), "event": "gain_switch", "from": names[before[j]],
+                                "to": names[which[j]], "dominant_hz": float(rows[j, 0])})
+        self.dominant_log.extend(rows[:, 0].tolist())
+        self.gain_log.extend([names[w] for w in which.tolist()])
+        spec = self._spec
+        N = spec.config.window_len
+        i_which, i_tsw, i_n, i_dom = (SW_STATE.index(k) for k in ("which", "t_switch", "n", "dominant"))
+        spec._buf[:] = state[len(SW_STATE):len(SW_STATE) + N]
+        spec._n = int(state[i_n])
+        dominant = float(state[i_dom])
+        spec.dominant_hz = None if math.isnan(dominant) else dominant
+        self._which = int(state[i_which])
+        self._t_switch = float(state[i_tsw])
+        self.active_gain = names[self._which]
+        self._t_prev = float(rows[-1, 2])
 
 
 @dataclass(frozen=True)

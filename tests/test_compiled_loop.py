@@ -136,6 +136,13 @@ def same_controller(ca, cb, n: int) -> None:
             assert getattr(ca, name) == getattr(cb, name), name
     if hasattr(ca, "dominant_log"):
         np.testing.assert_array_equal(ca.dominant_log, cb.dominant_log)
+        # gain switching's analyser and decision state, as the Python ticks leave them
+        sa, sb = ca._spec, cb._spec
+        assert sa.n_samples == sb.n_samples and sa.dominant_hz == sb.dominant_hz
+        np.testing.assert_array_equal(sa._buf, sb._buf)
+        np.testing.assert_array_equal(sa.magnitude, sb.magnitude)
+        assert (ca._which, ca._t_switch, ca.active_gain, ca._t_prev) == (cb._which, cb._t_switch, cb.active_gain,
+                                                                         cb._t_prev)
     if hasattr(ca, "solve_s"):
         assert len(ca.solve_s) == len(cb.solve_s) == n
     if getattr(ca, "estimator", None) is not None:
@@ -302,6 +309,36 @@ def test_other_periods_and_integrators_equal_the_python_loop(params, control_dt,
     _same_run(ra, rb)
 
 
+def test_gain_switching_with_its_own_settings_equals_the_python_loop():
+    """The kernel's gain switching (:class:`halfcar_mj.compiled.SwitchingLaw`) with other
+    settings than the study's: a shorter window, another hop, hysteresis and a dwell
+    that holds back switches (made later, at ticks that complete no window), over two
+    blocks of ticks; and at another tick rate than its analyser's the kernel leaves the
+    law to Python, whose check stops both loops alike."""
+    from linear_design.switching import GainSwitching, StftConfig
+
+    config = RunConfig(road="iso:D", duration_s=12.0, seed=4)
+    base = prepare(config, "hinf-switch").runtime
+
+    def make():
+        return GainSwitching(base.K1, base.K2, KalmanEstimator(base.estimator.design), force_limit_per_motor=2150.0,
+                             threshold_hz=4.0, hysteresis_hz=1.0, dwell_s=0.37,
+                             stft=StftConfig(window_len=50, hop=7, nfft=128, f_max_hz=30.0))
+
+    (ra, ca), (rb, cb) = (_run(config, "hinf-switch", compiled_loop=c, runtime=make()) for c in (False, True))
+    law = compiled.LawState(make().compiled_law(), period_s=0.01)
+    try:
+        assert law.law[0] == 4.0  # run in the kernel
+    finally:
+        law.release()
+    _same_run(ra, rb)
+    same_controller(ca, cb, ra.series.x.shape[0])
+    ticks = [round(e["t"] / 0.01) for e in cb.events]
+    assert len(ticks) >= 4, cb.events
+    assert any((k + 1 - 50) % 7 for k in ticks), ticks  # a switch the dwell held back
+    assert any(k >= 1000 for k in ticks), ticks  # in the second block
+
+
 def test_sliding_mode_without_a_boundary_layer_equals_the_python_loop():
     """ψ = sign(S): the chattering law (the committed design has a boundary layer)."""
     import dataclasses as dc
@@ -326,7 +363,9 @@ def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controlle
     assert (fb.filter is None) == controller.startswith("oracle:")
     law = compiled.LawState(fb, period_s=0.01)
     try:
-        assert law.law[0] == 3.0 and law.has_filter == (fb.filter is not None)
+        # gain switching: its own kind, its spectrum called back; the others their law
+        assert law.law[0] == (4.0 if "switch" in controller else 3.0)
+        assert law.has_filter == (fb.filter is not None)
     finally:
         law.release()
     assert not compiled._TICKS
