@@ -18,11 +18,12 @@ anti-aliasing filter, the latency, quantisation), from the constants of
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
 compiles a MuJoCo closed loop, hence this module. Gain switching, MPC and a learned
 policy of the estimate (or the true state) have their Kalman filter run here too (the
-same filter as state feedback's; their Python filter step was ~20 µs of a tick). MPC
-and the policy have their law of the estimate called in Python every tick
+same filter as state feedback's; their Python filter step was ~20 µs of a tick). The
+policy has its law of the estimate called in Python every tick
 (``FeedbackLaw.command``); gain switching has its ring buffer, gain choice and −K x̂
 here as well and only each complete window's spectrum (every ``hop`` ticks) called
-in Python (:class:`SwitchingLaw`). Any other
+in Python (:class:`SwitchingLaw`); MPC has its QP's vectors formed here and only
+OSQP's solve called in Python (:class:`PreviewQPLaw`). Any other
 controller (skyhook, groundhook, a policy of the readings, a filterpy filter, a user's
 own) keeps its own Python ``tick``, which the kernel calls for each command while the
 car, the road feed and the sensors stay compiled: the Python loop spent ~100 µs a tick
@@ -69,7 +70,7 @@ import numpy as np
 from halfcar_mj.errors import SimulationError, oneline
 from halfcar_mj.loop import bad_command, bad_reading
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
+__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
            "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
@@ -145,6 +146,42 @@ class SwitchingLaw:
 
 
 @dataclass(frozen=True, eq=False)
+class PreviewQPLaw:
+    """A preview MPC's tick (:class:`linear_design.mpc.PreviewMPC`) up to its QP solve.
+
+    The kernel estimates the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
+    shifts it into the history and forms the QP's linear term and travel bounds
+    (:func:`halfcar_mj.preview_qp.qp_vectors`) in the controller's own arrays, then
+    calls :attr:`solve` back in Python: OSQP's update and solve stay the controller's.
+
+    Attributes
+    ----------
+    dt : float
+        The tick [s] the velocity is differenced over.
+    arrays : dict of str to ndarray
+        The controller's arrays the kernel reads and writes, C-contiguous, kept alive by
+        the controller: ``front`` (m,), ``fx``, ``fw``, ``tx``, ``tw``, ``l0``, ``u0``,
+        ``q``, ``l``, ``u``, ``at_j``, ``at_frac``, ``at_frac_right``, ``at_kind``
+        (``qp_vectors``'s arguments).
+    preview : bool
+    solve : callable(t) -> float
+        The command [N] from the QP the kernel has just written (no force remembered:
+        the kernel keeps the applied force).
+    state : callable() -> float or None
+        The estimate's x1 of the last tick (None before the first).
+    commit : callable(float or None) -> None
+        That x1 after a block.
+    """
+
+    dt: float
+    arrays: dict[str, np.ndarray]
+    preview: bool
+    solve: Callable[[float], float]
+    state: Callable[[], float | None]
+    commit: Callable[[float | None], None]
+
+
+@dataclass(frozen=True, eq=False)
 class FeedbackLaw:
     """A controller as the compiled loop runs it: u = −K x̂, a sliding-mode law on x̂, or its own Python tick.
 
@@ -178,6 +215,9 @@ class FeedbackLaw:
         Gain switching run in the kernel, with ``command`` the same law in Python for
         runs ticked at another rate than the spectrum's (there the controller's own
         check raises its error).
+    preview_qp : PreviewQPLaw or None
+        A preview MPC's QP vectors formed in the kernel and its solve called back,
+        instead of ``command``.
     """
 
     K: np.ndarray
@@ -195,6 +235,7 @@ class FeedbackLaw:
     #: the controller's own tick, whose filter uses its own.
     force_limit_per_motor: float | None = None
     switching: SwitchingLaw | None = None
+    preview_qp: PreviewQPLaw | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
@@ -224,6 +265,15 @@ LAW_SIZE = LAW_X + 8
 SW_STATE = ("N", "hop", "threshold", "half_hysteresis", "dwell", "which", "t_switch", "n", "dominant")
 SW_N, SW_HOP, SW_THR, SW_HALF_H, SW_DWELL, SW_WHICH, SW_TSW, SW_COUNT, SW_DOM = range(LAW_SIZE, LAW_SIZE + 9)
 SW_RING = LAW_SIZE + 9
+#: A preview QP law's array (kind 5, :class:`PreviewQPLaw`) after LAW_SIZE: the tick, a
+#: previous x1 (1) or none yet (0), that x1, preview on (1) or off, the horizon N, the
+#: history's length m, then the addresses of the law's arrays in :data:`QP_ARRAYS`' order
+#: (shapes: front (m,), fx (N, 8), fw (N, N), tx (2N, 8), tw (2N, N), l0, u0, l, u (3N,),
+#: q and the four interpolation arrays (N,)).
+QP_ARRAYS = ("front", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u", "at_frac", "at_frac_right", "at_j", "at_kind")
+QP_DT, QP_HAS_PREV, QP_X1_PREV, QP_PREVIEW, QP_N, QP_M = range(LAW_SIZE, LAW_SIZE + 6)
+QP_ADDR = LAW_SIZE + 6
+QP_SIZE = QP_ADDR + len(QP_ARRAYS)
 
 
 def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
@@ -311,8 +361,10 @@ class LawState:
             sw.K1 if sw is not None else fb.K if sl is None else sl.KaA, dtype=float, order="C")
         self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
         self._tick_id = None
+        qp = fb.preview_qp if self.active else None
+        self.preview_qp = qp
         own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (4.0, None) if sw else (
-            (3.0, fb.command) if fb.command is not None else None)
+            (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None else None)
         if own is not None:
             # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
             # the kernel's estimate; kind 4: gain switching, its analysis called back.
@@ -321,7 +373,7 @@ class LawState:
             # period its time is counted in. The address travels as a float: exact below
             # 2^53 (user-space addresses are below 2^48 on 64-bit systems).
             self._tick_id = next(_TICK_IDS)
-            self.law = np.zeros(LAW_SIZE if sw is None else SW_RING + sw.window_len)
+            self.law = np.zeros(SW_RING + sw.window_len if sw is not None else QP_SIZE if qp is not None else LAW_SIZE)
             self.law[:4] = own[0], float(self._tick_id), float(period_s), float(_KERNEL_TICK_ADDRESS)
             if int(self.law[3]) != _KERNEL_TICK_ADDRESS:
                 raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
@@ -335,6 +387,27 @@ class LawState:
 
                 def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:  # a window is complete
                     return analyse(law[SW_RING:], int(law[SW_COUNT]))
+            if qp is not None:
+                x1 = qp.state()
+                N, m = qp.arrays["q"].shape[0], qp.arrays["front"].shape[0]
+                self.law[QP_DT:QP_ADDR] = qp.dt, x1 is not None, 0.0 if x1 is None else x1, qp.preview, N, m
+                shapes = {"front": (m,), "fx": (N, 8), "fw": (N, N), "tx": (2 * N, 8), "tw": (2 * N, N),
+                          "l0": (3 * N,), "u0": (3 * N,), "l": (3 * N,), "u": (3 * N,)}
+                for i, name in enumerate(QP_ARRAYS):
+                    a = qp.arrays[name]
+                    want = np.int64 if name in ("at_j", "at_kind") else np.float64
+                    # The kernel reads them by address: their kind and shape checked here, once.
+                    if (a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable
+                            or a.shape != shapes.get(name, (N,))):
+                        raise ValueError(f"preview QP array {name}: {a.dtype} {a.shape}; a writable C-contiguous "
+                                         f"{np.dtype(want).name} array of shape {shapes.get(name, (N,))} is needed")
+                    self.law[QP_ADDR + i] = float(a.ctypes.data)
+                    if int(self.law[QP_ADDR + i]) != a.ctypes.data:
+                        raise RuntimeError(f"the address of {name} does not fit a float exactly")
+                solve = qp.solve
+
+                def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:  # the QP is written
+                    return solve(t)
             _TICKS[self._tick_id] = (tick, float(period_s), self.law)
         self.Ka = np.zeros(8) if not self.active else np.array(
             sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
@@ -382,6 +455,8 @@ class LawState:
             self.fb.commit(xh, surf[:, 0], int(self.est[8]), float(self.u_out[0]))
             if self.switching is not None:
                 self.switching.commit(surf, self.law[SW_N:])
+            if self.preview_qp is not None:
+                self.preview_qp.commit(float(self.law[QP_X1_PREV]) if self.law[QP_HAS_PREV] else None)
 
 
 def shared_library() -> ctypes.CDLL | None:

@@ -17,8 +17,10 @@ from llvmlite import binding, ir
 from numba import types
 from numba.extending import intrinsic
 
-from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H, SW_HOP, SW_N, SW_RING,
-                                  SW_THR, SW_TSW, SW_WHICH, shared_library)
+from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, QP_ADDR, QP_DT, QP_HAS_PREV, QP_M, QP_N, QP_PREVIEW, QP_X1_PREV,
+                                  SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H, SW_HOP, SW_N, SW_RING, SW_THR, SW_TSW,
+                                  SW_WHICH, shared_library)
+from halfcar_mj.preview_qp import qp_vectors
 
 _LIB = shared_library()
 if _LIB is None:  # compiled.available() checks this before importing the module
@@ -44,6 +46,28 @@ def call_tick(typingctx, address, i, k):
     def codegen(context, builder, signature, args):
         fnty = ir.FunctionType(ir.DoubleType(), [ir.IntType(64), ir.IntType(64)])
         return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [args[1], args[2]])
+
+    return sig, codegen
+
+
+@intrinsic
+def _f64_at(typingctx, address):
+    """The float64 pointer at ``address`` (an array a controller keeps, :func:`_array`)."""
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+    return sig, codegen
+
+
+@intrinsic
+def _i64_at(typingctx, address):
+    """The int64 pointer at ``address``."""
+    sig = types.CPointer(types.int64)(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
 
     return sig, codegen
 
@@ -172,6 +196,39 @@ def switching(y, x_hat, K1, law, K2, j, rows, k):
 
 
 @numba.njit(cache=True)
+def preview_qp(x_hat, law, k):
+    """Tick k of a preview MPC (kind 5, :class:`halfcar_mj.compiled.PreviewQPLaw`): the
+    front road velocity from the estimate as ``PreviewMPC._command`` forms it, the QP's
+    vectors (:func:`halfcar_mj.preview_qp.qp_vectors`) written into the controller's own
+    arrays, whose addresses ``law`` holds, then its solve, called back (the command)."""
+    N, m, a = int(law[QP_N]), int(law[QP_M]), QP_ADDR
+    x0 = x_hat[0]
+    v_front = 0.0
+    if law[QP_HAS_PREV] != 0.0:
+        v_front = (x0 - law[QP_X1_PREV]) / law[QP_DT] + x_hat[4]
+    law[QP_HAS_PREV] = 1.0
+    law[QP_X1_PREV] = x0
+    n = x_hat.shape[0]
+    qp_vectors(x_hat, v_front,
+               numba.carray(_f64_at(np.int64(law[a])), (m,)),
+               numba.carray(_i64_at(np.int64(law[a + 12])), (N,)),
+               numba.carray(_f64_at(np.int64(law[a + 10])), (N,)),
+               numba.carray(_f64_at(np.int64(law[a + 11])), (N,)),
+               numba.carray(_i64_at(np.int64(law[a + 13])), (N,)),
+               law[QP_PREVIEW] != 0.0,
+               numba.carray(_f64_at(np.int64(law[a + 1])), (N, n)),
+               numba.carray(_f64_at(np.int64(law[a + 2])), (N, N)),
+               numba.carray(_f64_at(np.int64(law[a + 3])), (2 * N, n)),
+               numba.carray(_f64_at(np.int64(law[a + 4])), (2 * N, N)),
+               numba.carray(_f64_at(np.int64(law[a + 5])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[a + 6])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[a + 7])), (N,)),
+               numba.carray(_f64_at(np.int64(law[a + 8])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[a + 9])), (3 * N,)))
+    return call_tick(np.int64(law[3]), np.int64(law[1]), k)
+
+
+@numba.njit(cache=True)
 def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows, k):
     """A controller's tick k: ``KalmanEstimator.step`` on the readings ``y`` (or the true
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
@@ -179,7 +236,8 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
     Writes row j of the estimates (and of the surface); returns (x̂, filter steps, u).
     Law kind 2: the controller's own tick, called in Python (``compiled.kernel_tick``);
     kind 3: the filter here, then the controller's own law of x̂ in Python; kind 4: the
-    filter here, then gain switching (:func:`switching`, ``K`` and ``Ka`` its two gains)."""
+    filter here, then gain switching (:func:`switching`, ``K`` and ``Ka`` its two gains);
+    kind 5: the filter here, then a preview MPC's QP vectors (:func:`preview_qp`)."""
     if law[0] != 2.0:
         if has_filter:
             if ek:
@@ -207,6 +265,8 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
         return x_hat, ek, u
     if law[0] == 4.0:
         return x_hat, ek, switching(y, x_hat, K, law, Ka, j, surf_rows, k)
+    if law[0] == 5.0:
+        return x_hat, ek, preview_qp(x_hat, law, k)
     if law[0] == 0.0:
         u = -np.dot(K, x_hat)
     else:  # smc.reaching_law: K holds K_a A here
@@ -263,7 +323,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``);
     kinds 2 and 3 are [kind, id, period, callback address, m, reading slots, state slots]
     (:class:`halfcar_mj.compiled.LawState`, called through :func:`call_tick`); kind 4 is
-    gain switching (:func:`switching`; ``K``, ``Ka``: K1, K2; its state in ``law``).
+    gain switching (:func:`switching`; ``K``, ``Ka``: K1, K2; its state in ``law``), kind 5
+    a preview MPC's QP vectors formed here and its solve called back (:func:`preview_qp`).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 

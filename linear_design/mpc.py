@@ -26,6 +26,7 @@ alone, and an event records it. Solve times are kept (:attr:`PreviewMPC.solve_s`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 import warnings
@@ -36,7 +37,7 @@ import numpy as np
 import scipy.linalg
 import scipy.sparse
 
-from halfcar_mj.compiled import FeedbackLaw
+from halfcar_mj.compiled import FeedbackLaw, PreviewQPLaw
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -159,23 +160,29 @@ class PreviewMPC(EstimatingController):
         self._qp = _Solver(self._solver)
         self._relaxed = None
         self._delay_ticks = P_.params.wheelbase / P_.speed_mps / self.dt
+        self._history_arrays()
         self._reset_history()
 
-    def _reset_history(self) -> None:
+    def _history_arrays(self) -> None:
+        """The front road history and its interpolation points, made once: the compiled
+        loop holds their addresses (:meth:`compiled_law`), so a reset zeroes them in place."""
         m = int(math.ceil(self._delay_ticks)) + self._N + 2
         self._front = np.zeros(m)  # estimated front road velocity of the last m ticks, newest last
         # rear_preview's interpolation points (fixed: the delay and the history's length are).
         self._front_ticks = np.arange(m)
         self._preview_at = m - 1 - (self._delay_ticks - np.arange(self._N))
         # The same interpolation as np.interp takes it, for the compiled tick
-        # (mpc_kernel.qp_vectors): each point's interval j (x_j = j) and x − j, x − (j + 1),
-        # or (kind 1) the sample whose value np.interp returns: at a sample point and
-        # beyond either end.
+        # (halfcar_mj.preview_qp.qp_vectors): each point's interval j (x_j = j) and x − j,
+        # x − (j + 1), or (kind 1) the sample whose value np.interp returns: at a sample
+        # point and beyond either end.
         at = self._preview_at
         j = np.clip(np.floor(at), 0, m - 2).astype(np.int64)  # 0 before the first sample
         kind = ((at == j) | (at < 0) | (at >= m - 1)).astype(np.int64)
         j[at >= m - 1] = m - 1
         self._at = (j, at - j, at - (j + 1), kind)
+
+    def _reset_history(self) -> None:
+        self._front[:] = 0.0
         self._x1_prev = None
         self._u_applied = 0.0
 
@@ -196,17 +203,34 @@ class PreviewMPC(EstimatingController):
         return self._command(t, self._estimate(y, x_true))
 
     def compiled_law(self) -> FeedbackLaw | None:
-        """For :mod:`halfcar_mj.compiled`: the filter in the kernel, the QP here (None: a
-        subclass with its own tick, estimate or applied force, or a filterpy filter)."""
-        if type(self).tick is not PreviewMPC.tick:
+        """For :mod:`halfcar_mj.compiled`: the filter and the QP's vectors in the kernel
+        (:class:`halfcar_mj.compiled.PreviewQPLaw`), OSQP's solve here; for a subclass
+        that commands or solves otherwise, the filter in the kernel and its law here
+        (None: a subclass with its own tick, estimate or applied force, or a filterpy
+        filter)."""
+        cls = type(self)
+        if cls.tick is not PreviewMPC.tick:
             return None
-        return self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
+        fb = self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
+        if fb is None or any(getattr(cls, name) is not getattr(PreviewMPC, name)
+                             for name in ("_command", "_solve", "_qp_vectors_numpy", "rear_preview")):
+            return fb
+        arrays = dict(front=self._front, fx=self._fx, fw=self._fw, tx=self._tx, tw=self._tw, l0=self._l0,
+                      u0=self._u0, q=self._q, l=self._l, u=self._u, at_j=self._at[0], at_frac=self._at[1],
+                      at_frac_right=self._at[2], at_kind=self._at[3])
+
+        def commit(x1_prev: float | None) -> None:
+            self._x1_prev = x1_prev
+
+        return dataclasses.replace(fb, preview_qp=PreviewQPLaw(
+            dt=float(self.dt), arrays=arrays, preview=bool(self.preview), solve=self._solve,
+            state=lambda: self._x1_prev, commit=commit))
 
     def _qp_vectors_numpy(self, x: np.ndarray, v_front: float) -> np.ndarray:
         """The tick's QP vectors in NumPy: the front history shifted (``v_front`` the
         newest), the rear preview, the linear term q (returned) and the travel rows'
         bounds (written into the last rows of ``self._l``, ``self._u``). What
-        :func:`linear_design.mpc_kernel.qp_vectors` computes in one compiled call."""
+        :func:`halfcar_mj.preview_qp.qp_vectors` computes in one compiled call."""
         front = self._front  # shifted one tick in place (np.roll's values, without a new array)
         front[:-1] = front[1:]
         front[-1] = v_front
@@ -232,6 +256,14 @@ class PreviewMPC(EstimatingController):
             q = self._q
             kernel.qp_vectors(x, v_front, self._front, *self._at, self.preview, self._fx, self._fw, self._tx,
                               self._tw, self._l0, self._u0, q, l, u)
+        return self._remember(self._solve(t, q))
+
+    def _solve(self, t: float, q: np.ndarray | None = None) -> float:
+        """The tick's force [N] from the QP whose linear term (``q``, default the kept
+        one) and bounds (``self._l``, ``self._u``) are written: OSQP's solve, its
+        relaxations and their events, the solve time kept."""
+        q = self._q if q is None else q
+        l, u = self._l, self._u
         qp = self._qp
         t0 = time.perf_counter()
         qp.update(q, l, u)
@@ -258,14 +290,14 @@ class PreviewMPC(EstimatingController):
         else:
             # np.clip's value for a finite number, without its dispatch.
             u0 = min(max(float(x_opt[0] * self._scale), -self._u_max), self._u_max)
-        return self._remember(u0)
+        return u0
 
 
-_KERNEL: list = []  # [linear_design.mpc_kernel or None], imported on first use
+_KERNEL: list = []  # [halfcar_mj.preview_qp or None], imported on first use
 
 
 def _kernel():
-    """:mod:`linear_design.mpc_kernel`, or None where Numba does not compile (its JIT
+    """:mod:`halfcar_mj.preview_qp`, or None where Numba does not compile (its JIT
     disabled, no writable cache location): the NumPy path then computes the same vectors."""
     if not _KERNEL:
         import numba
@@ -273,7 +305,7 @@ def _kernel():
         kernel = None
         if not numba.config.DISABLE_JIT:
             try:
-                from linear_design import mpc_kernel as kernel
+                from halfcar_mj import preview_qp as kernel
             except Exception as exc:  # noqa: BLE001 - e.g. no writable cache location for Numba
                 warnings.warn(f"linear_design.mpc: the compiled QP vectors are unavailable ({exc}); the MPC "
                               "takes its NumPy path (same numbers, slower)", RuntimeWarning, stacklevel=3)

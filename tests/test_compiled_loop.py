@@ -145,6 +145,9 @@ def same_controller(ca, cb, n: int) -> None:
                                                                          cb._t_prev)
     if hasattr(ca, "solve_s"):
         assert len(ca.solve_s) == len(cb.solve_s) == n
+        # the MPC's front road history and last x1, as the Python ticks leave them
+        np.testing.assert_array_equal(ca._front, cb._front)
+        assert ca._x1_prev == cb._x1_prev
     if getattr(ca, "estimator", None) is not None:
         assert ca.estimator.k == cb.estimator.k
         _close(ca.estimator.x_hat, cb.estimator.x_hat, "x_hat")
@@ -363,8 +366,9 @@ def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controlle
     assert (fb.filter is None) == controller.startswith("oracle:")
     law = compiled.LawState(fb, period_s=0.01)
     try:
-        # gain switching: its own kind, its spectrum called back; the others their law
-        assert law.law[0] == (4.0 if "switch" in controller else 3.0)
+        # gain switching and the MPC: their own kinds, the spectrum or the solve called
+        # back; the policy its law
+        assert law.law[0] == (4.0 if "switch" in controller else 5.0 if "mpc" in controller else 3.0)
         assert law.has_filter == (fb.filter is not None)
     finally:
         law.release()

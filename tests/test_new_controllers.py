@@ -118,12 +118,13 @@ def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
 @pytest.mark.parametrize("case", ["between", "on", "beyond"])
 @pytest.mark.parametrize("preview", [True, False])
 def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
-    """mpc_kernel.qp_vectors against PreviewMPC._qp_vectors_numpy: the same front history,
+    """preview_qp.qp_vectors against PreviewMPC._qp_vectors_numpy: the same front history,
     linear term and bounds, bit for bit, over random states and road velocities, with
     NaN and ±inf among them (np.interp's NaN branches), at speeds whose wheelbase delay
     puts the preview points between the history's samples (40 km/h), on them (a delay
     of exactly 25 ticks) and partly beyond its newest one (200 km/h: 4.9 ticks)."""
-    from linear_design import mpc, mpc_kernel
+    from halfcar_mj import preview_qp
+    from linear_design import mpc
     from linear_design.plant import plant as make_plant
 
     speed = {"between": 40 / 3.6, "on": P.wheelbase / 0.25, "beyond": 200 / 3.6}[case]
@@ -146,7 +147,7 @@ def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
         with np.errstate(invalid="ignore"):
             q_ref = a._qp_vectors_numpy(x, v)
         q = np.zeros_like(b._q)
-        mpc_kernel.qp_vectors(x, v, b._front, *b._at, b.preview, b._fx, b._fw, b._tx, b._tw, b._l0, b._u0, q,
+        preview_qp.qp_vectors(x, v, b._front, *b._at, b.preview, b._fx, b._fw, b._tx, b._tw, b._l0, b._u0, q,
                               b._l, b._u)
         for got, ref in ((q, q_ref), (b._front, a._front), (b._l, a._l), (b._u, a._u)):
             assert got.tobytes() == ref.tobytes(), k
@@ -156,7 +157,7 @@ def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
 
 def test_mpc_run_is_the_same_with_and_without_its_compiled_vectors(monkeypatch):
     """A run whose QP vectors come from NumPy (no compiled kernel) is the run whose vectors
-    come from mpc_kernel: the same forces, events and estimates."""
+    come from preview_qp: the same forces, events and estimates."""
     from linear_design import mpc
 
     config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")

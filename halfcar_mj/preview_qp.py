@@ -1,4 +1,4 @@
-"""The per-tick vectors of :class:`linear_design.mpc.PreviewMPC`'s QP, compiled (Numba).
+"""The per-tick vectors of a preview MPC's QP (:class:`linear_design.mpc.PreviewMPC`), compiled (Numba).
 
 Imported on first use. Each tick the controller shifts its history of the front road
 velocity, interpolates the rear road over the horizon from it, and forms the QP's linear
@@ -6,7 +6,9 @@ term and travel bounds: some fifteen NumPy calls of 1–3 µs each on vectors of
 entries, 30 µs a tick, more than the operations themselves. :func:`qp_vectors` does the
 same operations in one call, in the same order and with the same BLAS ``dot`` (the bits
 are NumPy's: ``tests/test_new_controllers.py`` compares both over random histories and
-states).
+states). The compiled closed loop (:mod:`halfcar_mj.compiled_kernel`, law kind 5) calls
+it inside its tick; the controller's own tick calls it from Python. It lives in the
+simulation layer because that loop does.
 """
 
 from __future__ import annotations
