@@ -70,8 +70,8 @@ import numpy as np
 from halfcar_mj.errors import SimulationError, oneline
 from halfcar_mj.loop import bad_command, bad_reading
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "LawState", "plan", "available", "run_block", "run_linear_block", "OK",
-           "WARNED", "BAD_READING", "BAD_COMMAND"]
+__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "LawState", "plan", "available", "run_block",
+           "run_linear_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
 OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
@@ -367,47 +367,19 @@ class LawState:
             (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None else None)
         if own is not None:
             # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
-            # the kernel's estimate; kind 4: gain switching, its analysis called back.
-            # [kind, id, period, address of KERNEL_TICK, m, reading slots, state slots,
-            # and for kind 4 SW_STATE and the ring]; registered for kernel_tick with the
-            # period its time is counted in. The address travels as a float: exact below
-            # 2^53 (user-space addresses are below 2^48 on 64-bit systems).
+            # the kernel's estimate; kind 4: gain switching, its analysis called back;
+            # kind 5: a preview MPC, its solve called back. [kind, id, period, address of
+            # KERNEL_TICK, m, reading slots, state slots, then kind 4's or 5's own];
+            # registered for kernel_tick with the period its time is counted in. The
+            # address travels as a float: exact below 2^53 (user-space addresses are below
+            # 2^48 on 64-bit systems).
             self._tick_id = next(_TICK_IDS)
             self.law = np.zeros(SW_RING + sw.window_len if sw is not None else QP_SIZE if qp is not None else LAW_SIZE)
             self.law[:4] = own[0], float(self._tick_id), float(period_s), float(_KERNEL_TICK_ADDRESS)
             if int(self.law[3]) != _KERNEL_TICK_ADDRESS:
                 raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
-            tick = own[1]
-            if sw is not None:
-                ring, n, dominant, which, t_switch = sw.state()
-                self.law[SW_N:SW_RING] = (sw.window_len, sw.hop, sw.threshold_hz, sw.half_hysteresis_hz, sw.dwell_s,
-                                          which, t_switch, n, dominant)
-                self.law[SW_RING:] = ring
-                law, analyse = self.law, sw.analyse
-
-                def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:  # a window is complete
-                    return analyse(law[SW_RING:], int(law[SW_COUNT]))
-            if qp is not None:
-                x1 = qp.state()
-                N, m = qp.arrays["q"].shape[0], qp.arrays["front"].shape[0]
-                self.law[QP_DT:QP_ADDR] = qp.dt, x1 is not None, 0.0 if x1 is None else x1, qp.preview, N, m
-                shapes = {"front": (m,), "fx": (N, 8), "fw": (N, N), "tx": (2 * N, 8), "tw": (2 * N, N),
-                          "l0": (3 * N,), "u0": (3 * N,), "l": (3 * N,), "u": (3 * N,)}
-                for i, name in enumerate(QP_ARRAYS):
-                    a = qp.arrays[name]
-                    want = np.int64 if name in ("at_j", "at_kind") else np.float64
-                    # The kernel reads them by address: their kind and shape checked here, once.
-                    if (a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable
-                            or a.shape != shapes.get(name, (N,))):
-                        raise ValueError(f"preview QP array {name}: {a.dtype} {a.shape}; a writable C-contiguous "
-                                         f"{np.dtype(want).name} array of shape {shapes.get(name, (N,))} is needed")
-                    self.law[QP_ADDR + i] = float(a.ctypes.data)
-                    if int(self.law[QP_ADDR + i]) != a.ctypes.data:
-                        raise RuntimeError(f"the address of {name} does not fit a float exactly")
-                solve = qp.solve
-
-                def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:  # the QP is written
-                    return solve(t)
+            kind = own[0]
+            tick = self._switching(sw) if kind == 4.0 else self._preview(qp) if kind == 5.0 else own[1]
             _TICKS[self._tick_id] = (tick, float(period_s), self.law)
         self.Ka = np.zeros(8) if not self.active else np.array(
             sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
@@ -419,6 +391,45 @@ class LawState:
         self.est = np.empty(9)  # x̂ and the filter's steps taken
         self.est[:8], self.est[8] = x_hat, k_est
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
+
+    def _switching(self, sw: SwitchingLaw) -> Callable[[float, np.ndarray, np.ndarray], float]:
+        """Kind 4's state into the law's array (:data:`SW_STATE`, the ring); the call-back
+        of a complete window."""
+        ring, n, dominant, which, t_switch = sw.state()
+        law, analyse = self.law, sw.analyse
+        law[SW_N:SW_RING] = (sw.window_len, sw.hop, sw.threshold_hz, sw.half_hysteresis_hz, sw.dwell_s, which,
+                             t_switch, n, dominant)
+        law[SW_RING:] = ring
+
+        def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:
+            return analyse(law[SW_RING:], int(law[SW_COUNT]))
+
+        return tick
+
+    def _preview(self, qp: PreviewQPLaw) -> Callable[[float, np.ndarray, np.ndarray], float]:
+        """Kind 5's state and its arrays' addresses into the law's array (the kernel reads
+        and writes them by address: their kind and shape are checked here, once); the
+        call-back of a written QP."""
+        x1 = qp.state()
+        N, m = qp.arrays["q"].shape[0], qp.arrays["front"].shape[0]
+        self.law[QP_DT:QP_ADDR] = qp.dt, x1 is not None, 0.0 if x1 is None else x1, qp.preview, N, m
+        shapes = {"front": (m,), "fx": (N, 8), "fw": (N, N), "tx": (2 * N, 8), "tw": (2 * N, N),
+                  "l0": (3 * N,), "u0": (3 * N,), "l": (3 * N,), "u": (3 * N,)}
+        for i, name in enumerate(QP_ARRAYS):
+            a = qp.arrays[name]
+            want, shape = np.int64 if name in ("at_j", "at_kind") else np.float64, shapes.get(name, (N,))
+            if a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable or a.shape != shape:
+                raise ValueError(f"preview QP array {name}: {a.dtype} {a.shape}; a writable C-contiguous "
+                                 f"{np.dtype(want).name} array of shape {shape} is needed")
+            self.law[QP_ADDR + i] = float(a.ctypes.data)
+            if int(self.law[QP_ADDR + i]) != a.ctypes.data:
+                raise RuntimeError(f"the address of {name} does not fit a float exactly")
+        solve = qp.solve
+
+        def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:
+            return solve(t)
+
+        return tick
 
     def release(self) -> None:
         """Forgets the registered Python tick (and anything it raised)."""

@@ -57,6 +57,23 @@ def test_changing_one_runs_model_does_not_reach_the_next_run(empty_cache):
     assert q.car.model.actuator_gear[q.car.index.act_l, 0] == 1.0
 
 
+def test_a_run_that_shares_the_car_takes_the_caches_own_and_gives_the_same_numbers(empty_cache):
+    """share_car (the study's runs): no copy, the cache's own model, and the numbers of a
+    run on a copy of it; a run that does not share still gets a copy."""
+    config = RunConfig(road="iso:C", duration_s=2.0, seed=3)
+    first = prepare(config, "lqr-ga", share_car=True)  # compiled, kept and shared
+    (kept,) = empty_cache.values()
+    assert first.car is kept
+    assert prepare(config, "hinf-k1", share_car=True).car.model is kept.model
+    owned = prepare(config, "lqr-ga")
+    assert owned.car.model is not kept.model and _model_bytes(owned.car.model) == _model_bytes(kept.model)
+    a, b = first.run(), owned.run()
+    for name in ("x", "sma", "u", "u_cmd", "tire_force_front", "tire_force_rear"):
+        assert np.array_equal(getattr(a.series, name), getattr(b.series, name)), name
+    assert np.array_equal(a.y_meas, b.y_meas)
+    assert _model_bytes(kept.model) == _model_bytes(owned.car.model)  # the run left the shared model as it was
+
+
 def test_long_roads_are_not_kept(empty_cache, monkeypatch):
     monkeypatch.setattr(experiment, "CAR_CACHE_MAX_POINTS", 1000)
     prepare(RunConfig(road="iso:B", duration_s=2.0), "lqr-ga")  # ~640 points

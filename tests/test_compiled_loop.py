@@ -264,18 +264,20 @@ def test_a_python_law_called_back_from_the_kernel_gets_fresh_arrays_and_its_exce
             raised = exc
         assert type(raised) is expected and str(raised) == message, repr(raised)
         assert not compiled._TICKS and not compiled._RAISED
+    # a run without raising: the law saw the readings and the true state or the kernel's
+    # estimates, each in an array of its own
     seen.clear()
-    if kind == "command":  # the run without raising: the law saw the kernel's estimates
-        rt.compiled_law = lambda: dataclasses.replace(law, command=lambda t, y, x: seen.append((t, y, x))
-                                                      or -float(K.dot(x)))
-        rt.reset()
-        sim.run(p.car, rt, duration_s=1.0, rng=np.random.default_rng(0), compiled_loop=True)
-        assert len(seen) == 101
-        assert np.array_equal(np.array([x for _, _, x in seen]), np.array(rt.x_hat_log))
-        assert [t for t, _, _ in seen] == [k * 0.01 for k in range(101)]
-        ids = {id(a) for _, y, x in seen for a in (y, x)}
-        assert len(ids) == 2 * len(seen)  # every array its own (none kept alive twice)
-        assert all(y.shape == (3,) and x.shape == (8,) and y.flags.owndata and x.flags.owndata for _, y, x in seen)
+    raising.clear()
+    res = sim.run(p.car, rt, duration_s=1.0, rng=np.random.default_rng(0), compiled_loop=True)
+    assert len(seen) == 101 and [t for t, _, _ in seen] == [k * 0.01 for k in range(101)]
+    np.testing.assert_array_equal(np.array([y for _, y, _ in seen]), res.y_meas)
+    xs = np.array([x for _, _, x in seen])
+    if kind == "command":
+        np.testing.assert_array_equal(xs, np.array(rt.x_hat_log))
+    else:
+        _close(xs, res.series.x, "true state")
+    assert len({id(a) for _, y, x in seen for a in (y, x)}) == 2 * len(seen)
+    assert all(y.shape == (3,) and x.shape == (8,) and y.flags.owndata and x.flags.owndata for _, y, x in seen)
 
 
 def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(monkeypatch):

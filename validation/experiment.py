@@ -505,15 +505,19 @@ _CARS: "OrderedDict[tuple, model.HalfCar]" = OrderedDict()
 _CARS_LOCK = threading.Lock()
 
 
-def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool) -> model.HalfCar:
+def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool, share: bool = False
+               ) -> model.HalfCar:
     """The compiled car of a run: from the cache when the same car was compiled before.
 
     A study runs each road under some thirty controllers, and compiling the car (two
     MuJoCo compilations, ~12 ms) costs as much as a tenth of a run's loop; a hit costs a
-    copy of the compiled model (~2 ms), the same bytes
-    (``mj_copyModel``), so each run still owns its model. The key is everything
-    :func:`halfcar_mj.model.build` reads: the parameters, the options, the speed, the
-    damper and the road profile's bytes. Long roads are not kept (their memory).
+    copy of the compiled model (~2 ms; in the full study's workers 3.3 ms, 7.7 s in all),
+    the same bytes (``mj_copyModel``), so each run still owns its model. With ``share``
+    the run takes the cache's own car instead, no copy: for callers that never change
+    the model (the study's runs; a run only reads it, also from several threads). The
+    key is everything :func:`halfcar_mj.model.build` reads: the parameters, the options,
+    the speed, the damper and the road profile's bytes. Long roads are not kept (their
+    memory).
     """
     opts = model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s)
     key = None
@@ -525,14 +529,14 @@ def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool)
             car = _CARS.get(key)
             if car is not None:
                 _CARS.move_to_end(key)
-                return dataclasses.replace(car, model=copy.copy(car.model))
+                return car if share else dataclasses.replace(car, model=copy.copy(car.model))
     car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
     if key is not None:
         with _CARS_LOCK:
             _CARS[key] = car
             while len(_CARS) > CAR_CACHE_SIZE:
                 _CARS.popitem(last=False)
-        return dataclasses.replace(car, model=copy.copy(car.model))
+        return car if share else dataclasses.replace(car, model=copy.copy(car.model))
     return car
 
 
@@ -564,7 +568,7 @@ class PreparedRun:
     run directory instead, keeping nothing of it in memory beyond a block of ticks.
     """
 
-    def __init__(self, config: RunConfig, controller: ControllerLike) -> None:
+    def __init__(self, config: RunConfig, controller: ControllerLike, *, share_car: bool = False) -> None:
         self.config = c = config
         self.spec = as_controller(controller)
         if c.engine == "continuous" and (getattr(self.spec, "kind", None) != "state-feedback"):
@@ -579,7 +583,7 @@ class PreparedRun:
         dt = c.timing.physics_dt_s
         self.n_steps = c.n_ticks * c.timing.steps_per_tick(c.control_dt_s)
         if c.engine == "mujoco":
-            self.car = _build_car(c, self.x, self.h, active=self.active)
+            self.car = _build_car(c, self.x, self.h, active=self.active, share=share_car)
             self.x = self.h = None  # the heightfield is the road now: no second copy of a long one
         else:
             self.plant = make_plant(prm, speed_mps=V, coupling=c.coupling, active=self.active)
@@ -648,12 +652,13 @@ class PreparedRun:
         return writer.finish(attachments=lambda: _attachments(car))
 
 
-def prepare(config: RunConfig, controller: ControllerLike) -> PreparedRun:
-    """Build a run without running it (see :class:`PreparedRun`)."""
-    return PreparedRun(config, controller)
+def prepare(config: RunConfig, controller: ControllerLike, *, share_car: bool = False) -> PreparedRun:
+    """Build a run without running it (see :class:`PreparedRun`; ``share_car``: as
+    :func:`simulate`'s)."""
+    return PreparedRun(config, controller, share_car=share_car)
 
 
-def simulate(config: RunConfig, controller: ControllerLike = "passive") -> RunResult:
+def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share_car: bool = False) -> RunResult:
     """Run one closed loop.
 
     Parameters
@@ -661,6 +666,9 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive") -> RunRe
     config : RunConfig
     controller : str, path, ControllerSpec or an object with ``tick(t, y, x_true)``
         See the module doc.
+    share_car : bool, keyword-only
+        Run on the car cache's own compiled model (no copy, ~2–3 ms a run less) instead
+        of a copy of it: only for a caller that does not change the result's car.
 
     Returns
     -------
@@ -673,7 +681,7 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive") -> RunRe
     SimulationError
         The physics failed (a MuJoCo warning, a non-finite state, reading or command).
     """
-    return prepare(config, controller).run()
+    return prepare(config, controller, share_car=share_car).run()
 
 
 def simulate_to(config: RunConfig, controller: ControllerLike, out_dir: str | Path) -> tuple[Metrics, dict[str, Any]]:

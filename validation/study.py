@@ -214,7 +214,7 @@ def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int,
 def _run_prepared(prepared: tuple[RunConfig, ControllerSpec, dict], keep_series: bool) -> StudyRun:
     config, spec, base = prepared
     try:
-        result = simulate(config, spec)
+        result = simulate(config, spec, share_car=True)  # a study run only reads its car
     except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
         return StudyRun({**base, "ok": False, "error": f"{type(exc).__name__}: {exc}"})
     return _record(base, spec, result, keep_series=keep_series)

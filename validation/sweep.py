@@ -261,7 +261,8 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         "duration_s": run.duration_s, "perturbation": json.dumps(dict(run.perturbation), sort_keys=True),
     }
     try:
-        metrics = simulate(_config(run), resolve(run.controller)).metrics.to_dict()
+        # share_car: only the metrics are kept, the car is only read
+        metrics = simulate(_config(run), resolve(run.controller), share_car=True).metrics.to_dict()
         row.update({k: metrics[k] for k in METRICS}, ok=True, error="")
     except (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError) as exc:
         row.update({k: float("nan") for k in METRICS}, ok=False, error=str(exc).replace("\n", " ")[:300])
