@@ -102,6 +102,27 @@ def test_run_one_is_deterministic():
     assert c.summary["ok"] and c.summary["rms_sma"] != a.summary["rms_sma"]  # the seed matters
 
 
+def test_a_run_that_fails_is_recorded_and_a_fault_of_the_code_stops_the_study(monkeypatch):
+    """A diverging run is a finding (recorded with its error); an error that is not a
+    run's failure (a bug: a typing error of the compiled loop once made every run of a
+    study 'fail' quietly) propagates."""
+    from halfcar_mj.errors import SimulationError
+
+    def diverges(*a, **k):
+        raise SimulationError("MuJoCo warning at step 7, t = 0.007 s")
+
+    monkeypatch.setattr(study, "simulate", diverges)
+    r = study.run_one("lqr-ga", "mujoco-physical", "iso:B", 3, 1.0).summary
+    assert r["ok"] is False and r["error"] == "SimulationError: MuJoCo warning at step 7, t = 0.007 s"
+
+    def bug(*a, **k):
+        raise TypeError("a fault of the code")
+
+    monkeypatch.setattr(study, "simulate", bug)
+    with pytest.raises(TypeError, match="a fault of the code"):
+        study.run_one("lqr-ga", "mujoco-physical", "iso:B", 3, 1.0)
+
+
 # Linear vs nonlinear at small amplitude: ISO class A (smallest), physical coupling,
 # MuJoCo with the linear (bilateral) tire, true-state feedback, 3 s, seed 0. Measured
 # NRMSE of SMA (MuJoCo vs linear engine) on this machine: 0.5–3.1 % for every controller

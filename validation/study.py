@@ -36,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
+from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.sensors import RIDE_HEIGHT, TABLE_3_1, SensorNoise
@@ -211,11 +212,18 @@ def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int,
     return _run_prepared(_job(controller, engine, road, seed, duration, prm=prm, speed_kmh=speed_kmh), keep_series)
 
 
+#: What a study run's failure may be, recorded as the run's outcome (a diverging
+#: thesis gain is a finding, not a crash): the physics failed, the configuration does
+#: not fit, the run diverged, a design's algebra failed. Anything else is a fault of
+#: the code and stops the study (a Numba typing error once made every run "fail").
+RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError)
+
+
 def _run_prepared(prepared: tuple[RunConfig, ControllerSpec, dict], keep_series: bool) -> StudyRun:
     config, spec, base = prepared
     try:
         result = simulate(config, spec, share_car=True)  # a study run only reads its car
-    except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
+    except RUN_FAILURES as exc:  # recorded: a diverging thesis gain is a finding, not a crash
         return StudyRun({**base, "ok": False, "error": f"{type(exc).__name__}: {exc}"})
     return _record(base, spec, result, keep_series=keep_series)
 
@@ -338,7 +346,7 @@ def _record(base: dict, spec: ControllerSpec, result, *, keep_series: bool) -> S
         s["comfort_line"] = comfort_line(series.sma, series.fs_hz)
         s["ok"] = True
         return StudyRun({**base, **s}, series if keep_series else None, x_hat if keep_series else None)
-    except Exception as exc:  # recorded: a diverging thesis gain is a finding, not a crash
+    except RUN_FAILURES as exc:  # recorded: a diverging thesis gain is a finding, not a crash
         return StudyRun({**base, "ok": False, "error": f"{type(exc).__name__}: {exc}"})
 
 
