@@ -50,26 +50,23 @@ def call_tick(typingctx, address, i, k):
     return sig, codegen
 
 
-@intrinsic
-def _f64_at(typingctx, address):
-    """The float64 pointer at ``address`` (an array a controller keeps, :func:`_array`)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_at(of: types.Type):
+    """An intrinsic: the pointer to ``of`` at an address (an int64: an array a controller
+    keeps, :class:`halfcar_mj.compiled.PreviewQPLaw`), for ``numba.carray``."""
 
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    @intrinsic
+    def at(typingctx, address):
+        sig = types.CPointer(of)(types.int64)
 
-    return sig, codegen
+        def codegen(context, builder, signature, args):
+            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+
+        return sig, codegen
+
+    return at
 
 
-@intrinsic
-def _i64_at(typingctx, address):
-    """The int64 pointer at ``address``."""
-    sig = types.CPointer(types.int64)(types.int64)
-
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-    return sig, codegen
+_f64_at, _i64_at = _pointer_at(types.float64), _pointer_at(types.int64)
 
 
 @numba.njit(cache=True)
