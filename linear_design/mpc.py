@@ -212,8 +212,7 @@ class PreviewMPC(EstimatingController):
         if cls.tick is not PreviewMPC.tick:
             return None
         fb = self._command_law(lambda t, y, x_hat: self._command(t, x_hat))
-        if fb is None or any(getattr(cls, name) is not getattr(PreviewMPC, name)
-                             for name in ("_command", "_solve", "_qp_vectors_numpy", "rear_preview")):
+        if fb is None or any(getattr(cls, name) is not getattr(PreviewMPC, name) for name in ("_command", "_solve")):
             return fb
         arrays = dict(front=self._front, fx=self._fx, fw=self._fw, tx=self._tx, tw=self._tw, l0=self._l0,
                       u0=self._u0, q=self._q, l=self._l, u=self._u, at_j=self._at[0], at_frac=self._at[1],

@@ -420,3 +420,32 @@ def test_a_subclass_that_estimates_otherwise_keeps_its_own_tick():
             sub = object.__new__(Sub)
             sub.__dict__.update(rt.__dict__)
             assert sub.compiled_law() is None, (name, method)
+
+
+@pytest.mark.parametrize("controller, method", [("hinf-switch", "_decide"), ("hinf-switch", "_command"),
+                                                ("mpc-preview", "_solve"), ("mpc-preview", "_command")])
+def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method):
+    """Gain switching and MPC run their law in the kernel (kinds 4 and 5) only as the
+    classes define it: a subclass that decides, commands or solves otherwise
+    has its filter in the kernel and its whole law called back (kind 3), with the
+    Python loop's numbers."""
+    config = RunConfig(road="iso:C", duration_s=2.0, seed=5)
+
+    def subclassed():
+        rt = prepare(config, controller).runtime
+        base = getattr(type(rt), method)
+        Sub = type("Sub", (type(rt),), {method: lambda self, *a, _f=base: _f(self, *a)})
+        sub = object.__new__(Sub)
+        sub.__dict__.update(rt.__dict__)
+        return sub
+
+    fb = subclassed().compiled_law()
+    assert fb is not None and fb.command is not None and fb.switching is None and fb.preview_qp is None
+    law = compiled.LawState(fb, period_s=0.01)
+    try:
+        assert law.law[0] == 3.0
+    finally:
+        law.release()
+    (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c, runtime=subclassed()) for c in (False, True))
+    _same_run(ra, rb)
+    same_controller(ca, cb, ra.series.x.shape[0])
