@@ -248,8 +248,9 @@ class FeedbackLaw:
 
 
 #: The Python ticks the kernel calls (:func:`kernel_tick`), by the id a LawState gave
-#: them: (tick, period [s], the law's array).
-_TICKS: dict[int, tuple[Callable, float, np.ndarray]] = {}
+#: them: (tick, period [s], the law's array, whether the tick takes the reading and state
+#: from the law's slots).
+_TICKS: dict[int, tuple[Callable, float, np.ndarray, bool]] = {}
 _TICK_IDS = itertools.count(1)
 #: What a Python tick raised, by its id: :meth:`LawState.failure` raises it.
 _RAISED: dict[int, BaseException] = {}
@@ -273,31 +274,29 @@ SW_RING = LAW_SIZE + 9
 QP_ARRAYS = ("front", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u", "at_frac", "at_frac_right", "at_j", "at_kind")
 QP_DT, QP_HAS_PREV, QP_X1_PREV, QP_PREVIEW, QP_N, QP_M = range(LAW_SIZE, LAW_SIZE + 6)
 QP_ADDR = LAW_SIZE + 6
+(QP_FRONT, QP_FX, QP_FW, QP_TX, QP_TW, QP_L0, QP_U0, QP_Q, QP_L, QP_U, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J,
+ QP_AT_KIND) = range(QP_ADDR, QP_ADDR + len(QP_ARRAYS))  # each array's address
 QP_SIZE = QP_ADDR + len(QP_ARRAYS)
 
 
-def python_tick(i: int, k: int, y: np.ndarray, x: np.ndarray) -> float:
-    """Tick k's command of the controller registered as ``i``: ``float(tick(k·T, y, x))``,
-    as :func:`halfcar_mj.loop.run_ticks` calls it. For a :attr:`FeedbackLaw.command`
-    ``x`` is the kernel's estimate x̂."""
-    tick, period = _TICKS[i][:2]
-    return float(tick(k * period, y, x))
-
-
 def kernel_tick(i: int, k: int) -> float:
-    """:func:`python_tick` as the kernels call it, through the C callback
-    :data:`KERNEL_TICK`: the reading and state from the law's slots (fresh arrays, as
-    the Python loop hands them).
+    """Tick k's command of the controller registered as ``i``, as the kernels call it
+    through the C callback :data:`KERNEL_TICK`: ``float(tick(k·T, y, x))`` as
+    :func:`halfcar_mj.loop.run_ticks` calls a tick, with the reading and the state (a
+    :attr:`FeedbackLaw.command`: the kernel's estimate x̂) from the law's slots as fresh
+    arrays; kinds 4 and 5 (their state is the law's array) ``float(tick(k·T))``.
 
     A C callback cannot raise into the kernel, so an exception is kept for
     :meth:`LawState.failure` and the command is NaN, which stops the kernel at this tick
-    (``BAD_COMMAND``). The kernels used to call ``python_tick`` in Numba's object mode:
-    in a 20 s run of the thesis car a law that returns 0 cost ~17 µs a tick that way,
-    ~7 µs through this callback (``benchmarks/sim_throughput.py``'s
-    ``python_law_call_us`` measures a law of the estimate)."""
+    (``BAD_COMMAND``). The kernels used to call the tick in Numba's object mode: in a
+    20 s run of the thesis car a law that returns 0 cost ~17 µs a tick that way, ~7 µs
+    through this callback (``benchmarks/sim_throughput.py``'s ``python_law_call_us``
+    measures a law of the estimate)."""
     try:
-        law = _TICKS[i][2]
-        return python_tick(i, k, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy())
+        tick, period, law, slots = _TICKS[i]
+        if not slots:
+            return float(tick(k * period))
+        return float(tick(k * period, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy()))
     except BaseException as exc:  # noqa: BLE001 - raised again by LawState.failure, after the kernel stops
         _RAISED[i] = exc
         return math.nan
@@ -380,7 +379,7 @@ class LawState:
                 raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
             kind = own[0]
             tick = self._switching(sw) if kind == 4.0 else self._preview(qp) if kind == 5.0 else own[1]
-            _TICKS[self._tick_id] = (tick, float(period_s), self.law)
+            _TICKS[self._tick_id] = (tick, float(period_s), self.law, kind in (2.0, 3.0))
         self.Ka = np.zeros(8) if not self.active else np.array(
             sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None
@@ -392,7 +391,7 @@ class LawState:
         self.est[:8], self.est[8] = x_hat, k_est
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
 
-    def _switching(self, sw: SwitchingLaw) -> Callable[[float, np.ndarray, np.ndarray], float]:
+    def _switching(self, sw: SwitchingLaw) -> Callable[[float], float]:
         """Kind 4's state into the law's array (:data:`SW_STATE`, the ring); the call-back
         of a complete window."""
         ring, n, dominant, which, t_switch = sw.state()
@@ -401,12 +400,12 @@ class LawState:
                              t_switch, n, dominant)
         law[SW_RING:] = ring
 
-        def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:
+        def tick(t: float) -> float:
             return analyse(law[SW_RING:], int(law[SW_COUNT]))
 
         return tick
 
-    def _preview(self, qp: PreviewQPLaw) -> Callable[[float, np.ndarray, np.ndarray], float]:
+    def _preview(self, qp: PreviewQPLaw) -> Callable[[float], float]:
         """Kind 5's state and its arrays' addresses into the law's array (the kernel reads
         and writes them by address: their kind and shape are checked here, once); the
         call-back of a written QP."""
@@ -424,12 +423,7 @@ class LawState:
             self.law[QP_ADDR + i] = float(a.ctypes.data)
             if int(self.law[QP_ADDR + i]) != a.ctypes.data:
                 raise RuntimeError(f"the address of {name} does not fit a float exactly")
-        solve = qp.solve
-
-        def tick(t: float, y: np.ndarray, x: np.ndarray) -> float:
-            return solve(t)
-
-        return tick
+        return qp.solve
 
     def release(self) -> None:
         """Forgets the registered Python tick (and anything it raised)."""

@@ -17,9 +17,10 @@ from llvmlite import binding, ir
 from numba import types
 from numba.extending import intrinsic
 
-from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, QP_ADDR, QP_DT, QP_HAS_PREV, QP_M, QP_N, QP_PREVIEW, QP_X1_PREV,
-                                  SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H, SW_HOP, SW_N, SW_RING, SW_THR, SW_TSW,
-                                  SW_WHICH, shared_library)
+from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J, QP_AT_KIND, QP_DT,
+                                  QP_FRONT, QP_FW, QP_FX, QP_HAS_PREV, QP_L, QP_L0, QP_M, QP_N, QP_PREVIEW, QP_Q,
+                                  QP_TW, QP_TX, QP_U, QP_U0, QP_X1_PREV, SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H,
+                                  SW_HOP, SW_N, SW_RING, SW_THR, SW_TSW, SW_WHICH, shared_library)
 from halfcar_mj.preview_qp import qp_vectors
 
 _LIB = shared_library()
@@ -198,7 +199,7 @@ def preview_qp(x_hat, law, k):
     front road velocity from the estimate as ``PreviewMPC._command`` forms it, the QP's
     vectors (:func:`halfcar_mj.preview_qp.qp_vectors`) written into the controller's own
     arrays, whose addresses ``law`` holds, then its solve, called back (the command)."""
-    N, m, a = int(law[QP_N]), int(law[QP_M]), QP_ADDR
+    N, m = int(law[QP_N]), int(law[QP_M])
     x0 = x_hat[0]
     v_front = 0.0
     if law[QP_HAS_PREV] != 0.0:
@@ -207,21 +208,21 @@ def preview_qp(x_hat, law, k):
     law[QP_X1_PREV] = x0
     n = x_hat.shape[0]
     qp_vectors(x_hat, v_front,
-               numba.carray(_f64_at(np.int64(law[a])), (m,)),
-               numba.carray(_i64_at(np.int64(law[a + 12])), (N,)),
-               numba.carray(_f64_at(np.int64(law[a + 10])), (N,)),
-               numba.carray(_f64_at(np.int64(law[a + 11])), (N,)),
-               numba.carray(_i64_at(np.int64(law[a + 13])), (N,)),
+               numba.carray(_f64_at(np.int64(law[QP_FRONT])), (m,)),
+               numba.carray(_i64_at(np.int64(law[QP_AT_J])), (N,)),
+               numba.carray(_f64_at(np.int64(law[QP_AT_FRAC])), (N,)),
+               numba.carray(_f64_at(np.int64(law[QP_AT_FRAC_RIGHT])), (N,)),
+               numba.carray(_i64_at(np.int64(law[QP_AT_KIND])), (N,)),
                law[QP_PREVIEW] != 0.0,
-               numba.carray(_f64_at(np.int64(law[a + 1])), (N, n)),
-               numba.carray(_f64_at(np.int64(law[a + 2])), (N, N)),
-               numba.carray(_f64_at(np.int64(law[a + 3])), (2 * N, n)),
-               numba.carray(_f64_at(np.int64(law[a + 4])), (2 * N, N)),
-               numba.carray(_f64_at(np.int64(law[a + 5])), (3 * N,)),
-               numba.carray(_f64_at(np.int64(law[a + 6])), (3 * N,)),
-               numba.carray(_f64_at(np.int64(law[a + 7])), (N,)),
-               numba.carray(_f64_at(np.int64(law[a + 8])), (3 * N,)),
-               numba.carray(_f64_at(np.int64(law[a + 9])), (3 * N,)))
+               numba.carray(_f64_at(np.int64(law[QP_FX])), (N, n)),
+               numba.carray(_f64_at(np.int64(law[QP_FW])), (N, N)),
+               numba.carray(_f64_at(np.int64(law[QP_TX])), (2 * N, n)),
+               numba.carray(_f64_at(np.int64(law[QP_TW])), (2 * N, N)),
+               numba.carray(_f64_at(np.int64(law[QP_L0])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[QP_U0])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[QP_Q])), (N,)),
+               numba.carray(_f64_at(np.int64(law[QP_L])), (3 * N,)),
+               numba.carray(_f64_at(np.int64(law[QP_U])), (3 * N,)))
     return call_tick(np.int64(law[3]), np.int64(law[1]), k)
 
 

@@ -280,14 +280,14 @@ def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float
     C, D = prob.C, prob.D
     n = prob.n_plant
     Cn = C[:, :n]
-    Q = (Cn.T * w) @ Cn
-    Q = 0.5 * (Q + Q.T)  # exactly symmetric (the products round differently)
-    N = ((Cn.T * w) @ D)[:, None]
     R = np.array([[float(w @ (D * D)) + rho]])
     A11, B1 = prob.A[:n, :n], prob.B[:n]
     key = (tuple(float(x).hex() for x in weights), float(rho).hex())
     hit = prob.riccati.get(key)
     if hit is None:
+        Q = (Cn.T * w) @ Cn
+        Q = 0.5 * (Q + Q.T)  # exactly symmetric (the products round differently)
+        N = ((Cn.T * w) @ D)[:, None]
         P11 = scipy.linalg.solve_continuous_are(A11, B1, Q, R, s=N)
         K1 = np.linalg.solve(R, B1.T @ P11 + N.T).reshape(n)
         hit = prob.riccati[key] = (P11, K1)

@@ -49,7 +49,7 @@ import numpy as np
 
 from halfcar_mj import __version__, model, road as road_mod, sim
 from halfcar_mj.batch import run_batch
-from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.loop import BLOCK_TICKS
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
@@ -497,6 +497,12 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
 
 
 # ------------------------------------------------------------------------- runs
+#: What a run's failure may be, for callers that record it as the run's outcome (the
+#: study, a sweep: a diverging thesis gain is a finding, not a crash): the physics
+#: failed, the configuration does not fit, the run diverged, a design's algebra failed.
+#: Anything else is a fault of the code and should stop them (a Numba typing error once
+#: made every run of a study "fail").
+RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError)
 #: Compiled cars kept for reuse (:func:`_build_car`): at most this many, each on a road
 #: of at most :data:`CAR_CACHE_MAX_POINTS` points (a study's 20 s roads have ~4,500).
 CAR_CACHE_SIZE = 64

@@ -36,7 +36,6 @@ import numpy as np
 from tqdm import tqdm
 
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
-from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.sensors import RIDE_HEIGHT, TABLE_3_1, SensorNoise
@@ -46,7 +45,7 @@ from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 from validation import figures, realcar, report, thesis_road
 from validation.tasks import Work
-from validation.experiment import RunConfig, batch_key, simulate, simulate_many
+from validation.experiment import RUN_FAILURES, RunConfig, batch_key, simulate, simulate_many
 
 __all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES"]
 
@@ -210,13 +209,6 @@ def run_one(controller: str | ControllerSpec, engine: str, road: str, seed: int,
             keep_series: bool = False, prm=None, speed_kmh: float = SPEED_KMH) -> StudyRun:
     """One closed-loop run; failures (divergence, unstable design) are recorded, not raised."""
     return _run_prepared(_job(controller, engine, road, seed, duration, prm=prm, speed_kmh=speed_kmh), keep_series)
-
-
-#: What a study run's failure may be, recorded as the run's outcome (a diverging
-#: thesis gain is a finding, not a crash): the physics failed, the configuration does
-#: not fit, the run diverged, a design's algebra failed. Anything else is a fault of
-#: the code and stops the study (a Numba typing error once made every run "fail").
-RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError)
 
 
 def _run_prepared(prepared: tuple[RunConfig, ControllerSpec, dict], keep_series: bool) -> StudyRun:
@@ -819,6 +811,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                       "max_abs_dB": designs["max_abs_dB"],
                                       "K": {k: v.K.tolist() for k, v in designs["specs"].items()},
                                       "source": {k: v.source for k, v in designs["specs"].items()}}},
+            # in results.json's order of keys (the tables were submitted in another)
             **{k: ([] if tables[k] is None else tables[k].result())
                for k in ("poles", "linearization", "hinf", "estimator_slow_mode", "kalman")},
         }

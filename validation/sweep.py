@@ -57,7 +57,7 @@ from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.params import allowed_fields, field_names
 from linear_design.controllers import resolve
 from validation import cluster
-from validation.experiment import RunConfig, simulate
+from validation.experiment import RUN_FAILURES, RunConfig, simulate
 
 __all__ = ["SweepSpec", "RunSpec", "load_spec", "expand", "run_one", "run_sweep", "robustness_report", "COLUMNS"]
 
@@ -264,7 +264,7 @@ def run_one(run: RunSpec) -> dict[str, Any]:
         # share_car: only the metrics are kept, the car is only read
         metrics = simulate(_config(run), resolve(run.controller), share_car=True).metrics.to_dict()
         row.update({k: metrics[k] for k in METRICS}, ok=True, error="")
-    except (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError) as exc:
+    except RUN_FAILURES as exc:
         row.update({k: float("nan") for k in METRICS}, ok=False, error=str(exc).replace("\n", " ")[:300])
     return row
 
