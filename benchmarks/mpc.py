@@ -5,7 +5,7 @@
     {"ticks": .., "solve_p50_ms": .., "solve_p99_ms": .., "solve_max_ms": .., "p99_over_tick": ..,
      "max_over_tick": .., "tick_share_of_run": ..}
 
-* solve_*: the OSQP solve (QP update, warm start, solve, fallback) of each tick of a
+* solve_*: the QP solve (DAQP: update, warm-started solve, fallback) of each tick of a
   20 s iso:C run on the MuJoCo car, from ``PreviewMPC.solve_s``;
 * *_over_tick: that over the 10 ms controller period (the room the solver leaves);
 * tick_share_of_run: all solves over the run's wall time, in the same process.

@@ -23,7 +23,7 @@ policy has its law of the estimate called in Python every tick
 (``FeedbackLaw.command``); gain switching has its ring buffer, gain choice and −K x̂
 here as well and only each complete window's spectrum (every ``hop`` ticks) called
 in Python (:class:`SwitchingLaw`); MPC has its QP's vectors formed here and only
-OSQP's solve called in Python (:class:`PreviewQPLaw`). Any other
+the QP's solve (DAQP) called in Python (:class:`PreviewQPLaw`). Any other
 controller (skyhook, groundhook, a policy of the readings, a filterpy filter, a user's
 own) keeps its own Python ``tick``, which the kernel calls for each command while the
 car, the road feed and the sensors stay compiled: the Python loop spent ~100 µs a tick
@@ -152,7 +152,8 @@ class PreviewQPLaw:
     The kernel estimates the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
     shifts it into the history and forms the QP's linear term and travel bounds
     (:func:`halfcar_mj.preview_qp.qp_vectors`) in the controller's own arrays, then
-    calls :attr:`solve` back in Python: OSQP's update and solve stay the controller's.
+    calls :attr:`solve` back in Python: the QP solver's update and solve (DAQP) stay the
+    controller's.
 
     Attributes
     ----------

@@ -148,7 +148,7 @@ def design_record(params: VehicleParams, kind: str, *, params_name: str, speed_m
         record.update({"kind": "mpc", "weights": w, "R": lqg["R"], "horizon": HORIZON, "preview": True,
                        "kalman_q": "matched", "travel_limit_m": THESIS_LIMITS.travel_m,
                        "objective": "lqg's stage cost over the horizon, the discrete Riccati cost-to-go after it",
-                       "solver": {"qp": "OSQP (warm-started, polished), condensed in the forces",
+                       "solver": {"qp": "DAQP (dual active set, warm-started), condensed in the forces",
                                   "horizon_ticks": HORIZON}})
         record["K"] = lqg["K"]  # the unconstrained first move's gain (continuous LQR of the same weights)
         record.update({k: lqg[k] for k in ("rms_exact", "ratio_to_passive", "rms_force_exact", "constraints")})

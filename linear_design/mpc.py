@@ -1,4 +1,4 @@
-"""Constrained model predictive control with wheelbase preview, solved by OSQP at every tick.
+"""Constrained model predictive control with wheelbase preview, its QP solved exactly at every tick.
 
 At each 10 ms tick the controller takes the Kalman estimate x̂_k (or the true state)
 and solves, over a horizon of N ticks of the Eq 2.9 plant discretised with a
@@ -17,11 +17,18 @@ the 0.2 s horizon), which the controller estimates from its own front state esti
 ż0f ≈ Δx̂1/Δt + x̂5 (x1 = z0f − z_uf, x5 = ż_uf), and keeps for τ; the front road over
 the horizon is its expectation, 0. Condensed to a QP in the N forces (the states are
 eliminated), its Hessian and constraint matrix are fixed; each tick only the linear
-term and the bounds change, and OSQP (a maintained operator-splitting QP solver) is
-warm-started from the previous solution. If the travel constraints cannot all be met
-(an obstacle beyond what the force can absorb), that tick is solved without the front
-strut's rows (the rear force hardly reaches it), then if need be with the force limits
-alone, and an event records it. Solve times are kept (:attr:`PreviewMPC.solve_s`).
+term and the bounds change. DAQP (a maintained dual active-set solver for small dense
+QPs; Arnström, Bemporad & Axehill, IEEE TAC 2022) solves it, warm-started from the
+previous tick's active set. An active-set method ends on the QP's optimum (its KKT
+conditions within DAQP's tolerances, 1e-6 primal), not on an iterate that met a stopping
+tolerance, and on this 20-force QP it is fast: on a 20 s iso:C run, 1.2 iterations and
+25 µs a tick called from Python, where OSQP (the operator-splitting solver this
+controller used before, at ε = 1e-5) took 37 iterations and 130 µs, and the first moves
+of the two differed by at most 1.3e-4 of the force limit (0.6 N), OSQP's tolerance. If
+the travel constraints cannot all be met (an obstacle beyond what the force can absorb),
+that tick is solved without the front strut's rows (the rear force hardly reaches it),
+then if need be with the force limits alone, and an event records it. Solve times are
+kept (:attr:`PreviewMPC.solve_s`).
 """
 
 from __future__ import annotations
@@ -33,9 +40,9 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
+import daqp
 import numpy as np
 import scipy.linalg
-import scipy.sparse
 
 from halfcar_mj.compiled import FeedbackLaw, PreviewQPLaw
 from halfcar_mj.errors import InputError
@@ -90,8 +97,6 @@ class PreviewMPC(EstimatingController):
     solve_s: list[float] = field(default_factory=list, repr=False)
 
     def __post_init__(self) -> None:
-        import osqp
-
         N = int(self.horizon)
         if N < 1 or N > 200:
             raise InputError("horizon", self.horizon, "an integer in [1, 200]")
@@ -144,10 +149,9 @@ class PreviewMPC(EstimatingController):
         H = H * su * su
         self._fx, self._fw = self._fx * su, self._fw * su
         self._tx, self._tw = self._tx / st, self._tw / st
-        A_c = np.vstack([np.eye(N), travel_rows * (su / st)])
-        self._solver = osqp.OSQP()
-        self._P = scipy.sparse.csc_matrix(np.triu(H))
-        self._A = scipy.sparse.csc_matrix(A_c)
+        # DAQP's form: the first N bounds are the forces' own (simple bounds on v), the
+        # other 2N the travel rows'.
+        travel = np.ascontiguousarray(travel_rows * (su / st))
         self._l0 = -np.ones(3 * N)
         self._u0 = np.ones(3 * N)
         # The bounds handed to the solver, rewritten each tick: the force rows stay ±1 and
@@ -155,9 +159,7 @@ class PreviewMPC(EstimatingController):
         self._l, self._u = self._l0.copy(), self._u0.copy()
         self._zeros = np.zeros(N)
         self._q = np.zeros(N)  # the linear term, rewritten each tick by the compiled call
-        self._solver.setup(P=self._P, q=np.zeros(N), A=self._A, l=self._l0, u=self._u0, verbose=False,
-                           warm_starting=True, polishing=False, eps_abs=1e-5, eps_rel=1e-5, max_iter=4000)
-        self._qp = _Solver(self._solver)
+        self._qp = _QP(np.ascontiguousarray(H), travel, self._l0, self._u0)
         self._relaxed = None
         self._delay_ticks = P_.params.wheelbase / P_.speed_mps / self.dt
         self._history_arrays()
@@ -190,6 +192,7 @@ class PreviewMPC(EstimatingController):
         self._reset_estimation()
         self.solve_s.clear()
         self._reset_history()
+        self._qp.reset()  # a run's first tick starts from no active set, whatever ran before
 
     def rear_preview(self) -> np.ndarray:
         """The rear road velocity over the horizon [m/s]: the front's, a wheelbase earlier (interpolated)."""
@@ -204,7 +207,7 @@ class PreviewMPC(EstimatingController):
 
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`: the filter and the QP's vectors in the kernel
-        (:class:`halfcar_mj.compiled.PreviewQPLaw`), OSQP's solve here; for a subclass
+        (:class:`halfcar_mj.compiled.PreviewQPLaw`), DAQP's solve here; for a subclass
         that commands or solves otherwise, the filter in the kernel and its law here
         (None: a subclass with its own tick, estimate or applied force, or a filterpy
         filter)."""
@@ -259,31 +262,31 @@ class PreviewMPC(EstimatingController):
 
     def _solve(self, t: float, q: np.ndarray | None = None) -> float:
         """The tick's force [N] from the QP whose linear term (``q``, default the kept
-        one) and bounds (``self._l``, ``self._u``) are written: OSQP's solve, its
+        one) and bounds (``self._l``, ``self._u``) are written: DAQP's solve, its
         relaxations and their events, the solve time kept."""
         q = self._q if q is None else q
         l, u = self._l, self._u
         qp = self._qp
         t0 = time.perf_counter()
         qp.update(q, l, u)
-        status, x_opt = qp.solve()
-        if status not in (1, 2):  # solved, solved inaccurate
+        solved, x_opt = qp.solve()
+        if not solved:
             # The travel constraints cannot all be met this tick. The front strut is the
             # one the rear force hardly reaches: drop its rows first, then the rear's.
             front_rows = self._N + 2 * np.arange(self._N)
             l[front_rows], u[front_rows] = -1e30, 1e30
             qp.update(None, l, u)
-            status, x_opt = qp.solve()
+            solved, x_opt = qp.solve()
             what = "front travel constraint dropped"
-            if status not in (1, 2):
+            if not solved:
                 l[self._N:], u[self._N:] = -1e30, 1e30
                 qp.update(None, l, u)
-                status, x_opt = qp.solve()
+                solved, x_opt = qp.solve()
                 what = "travel constraints infeasible, force limits only"
             self.events.append({"t": float(t), "event": f"mpc: {what}"})
         self.solve_s.append(time.perf_counter() - t0)
         # x·0 is NaN exactly when an entry is not finite (np.isfinite(x).all(), in one call).
-        if x_opt is None or not math.isfinite(x_opt.dot(self._zeros)):
+        if not solved or not math.isfinite(x_opt.dot(self._zeros)):
             u0 = 0.0
             self.events.append({"t": float(t), "event": f"mpc: solver failed ({qp.status()}), zero force"})
         else:
@@ -312,43 +315,55 @@ def _kernel():
     return _KERNEL[0]
 
 
-class _Solver:
-    """OSQP's update and solve as :meth:`PreviewMPC.tick` uses them, called on the
-    extension's solver where the interface exposes it (``OSQP._solver``, osqp 1.x).
+#: DAQP's exit flags (its ``constants.h``); a positive one is a solution.
+DAQP_EXIT = {2: "soft optimal", 1: "optimal", -1: "infeasible", -2: "cycling", -3: "unbounded",
+             -4: "iteration limit", -5: "nonconvex", -6: "overdetermined initial active set", -7: "time limit",
+             -8: "unsupported"}
 
-    The interface's ``update`` and ``solve`` wrap the same two calls with bookkeeping
-    the controller does not use (a derivative cache, a namespace of every info field):
-    in a profile of the full study, ``update`` took 25 s and the namespace 9 s of the
-    MPC ticks' 185 s. The bounds are clamped to ±OSQP_INFTY as the interface clamps
-    them, so the solver gets the same numbers (a test runs both ways). Without
-    ``_solver`` (another interface) the public calls are used. The interface's
-    derivative data (``adjoint_derivative``) is not kept: the controller does not use it.
+
+class _QP:
+    """The tick's QP, min ½ vᵀHv + qᵀv s.t. l ≤ [v; T v] ≤ u, in one DAQP workspace.
+
+    Parameters
+    ----------
+    H : ndarray, shape (N, N)
+        The condensed Hessian (scaled forces), positive definite.
+    T : ndarray, shape (2N, N)
+        The travel rows (in units of the travel limit).
+    l, u : ndarray, shape (3N,)
+        The bounds it is set up with: the N forces' (simple bounds), then the travel rows'.
+        ±1e30 (DAQP's infinity) leaves a row free.
+
+    DAQP keeps its working set from solve to solve, so each tick starts from the active
+    set of the tick before (a warm start; :meth:`reset` forgets it). The workspace copies
+    what it is given: the controller's buffers are its own to rewrite.
     """
 
-    def __init__(self, interface: Any) -> None:
-        self.interface = interface
-        ext = getattr(interface, "_solver", None)
-        self.ext = ext if ext is not None and hasattr(ext, "update_data_vec") and hasattr(ext, "solution") else None
-        self.inf = float(interface.constant("OSQP_INFTY"))
-        self._last = None
+    def __init__(self, H: np.ndarray, T: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
+        self._setup = (H, T, l.copy(), u.copy())
+        self.flag = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """A fresh workspace: no active set carried over."""
+        H, T, l, u = self._setup
+        self.model = daqp.Model()
+        self.model.setup(H, np.zeros(H.shape[0]), T, u.copy(), l.copy(), np.zeros(l.size, dtype=np.intc))
+        self.flag = 0
 
     def update(self, q: np.ndarray | None, l: np.ndarray, u: np.ndarray) -> None:
-        if self.ext is None:  # the public update reads q=None as "q unchanged"
-            self.interface.update(q=q, l=l, u=u)
-            return
-        # In place: the caller's bounds are its own per-tick buffers, and clamping twice
-        # (after a relaxation) gives what clamping the relaxed bounds once does.
-        self.ext.update_data_vec(q=q, l=np.maximum(l, -self.inf, out=l), u=np.minimum(u, self.inf, out=u))
+        """New bounds, and a new linear term unless ``q`` is None."""
+        if q is None:
+            self.model.update(bupper=u, blower=l)
+        else:
+            self.model.update(f=q, bupper=u, blower=l)
 
-    def solve(self) -> tuple[int, np.ndarray | None]:
-        """(status value, solution or None)."""
-        if self.ext is None:
-            res = self.interface.solve(raise_error=False)
-            self._last = res.info.status
-            return res.info.status_val, res.x
-        self.ext.solve()
-        return self.ext.info.status_val, self.ext.solution.x
+    def solve(self) -> tuple[bool, np.ndarray]:
+        """(solved, v): v the optimum where solved."""
+        x, _, flag, _ = self.model.solve()
+        self.flag = int(flag)
+        return self.flag > 0, x
 
     def status(self) -> str:
-        """The last solve's status text."""
-        return self._last if self.ext is None else self.ext.info.status
+        """The last solve's exit, in words."""
+        return DAQP_EXIT.get(self.flag, f"exit flag {self.flag}")

@@ -81,7 +81,7 @@ CASES = {
                                                              sensor_acc_bias_walk=0.01, sensor_gyro_bias=0.01),
                                   road="iso:C", duration_s=3.0, seed=6), "lqr-gd"),
     # controllers the kernel calls back in Python: gain switching (its spectrum and
-    # dwell), MPC (OSQP) and a learned policy with their filter in the kernel (their law
+    # dwell), MPC (its QP solve) and a learned policy with their filter in the kernel (their law
     # of the estimate in Python), skyhook and groundhook (their own tick)
     "gain switching, 12 s": (RunConfig(road="iso:C", duration_s=12.0, seed=3), "hinf-switch"),
     "printed switching, thesis coupling": (RunConfig(road="iso:B", duration_s=4.0, coupling="thesis"),

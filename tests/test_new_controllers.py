@@ -65,20 +65,62 @@ def test_mpc_without_active_constraints_is_its_lqr():
     assert a.metrics.rms_sma == pytest.approx(b.metrics.rms_sma, rel=0.1)
 
 
-def test_mpc_through_osqps_public_interface_gives_the_same_run():
-    """The tick calls the extension's update and solve (``mpc._Solver``); an interface
-    without them falls back to OSQP's public ``update``/``solve``: the same bounds reach
-    the solver, so the same forces, events and estimates come out."""
+def _clarabel_qp(H, q, T, l, u):
+    """min ½ vᵀHv + qᵀv s.t. l ≤ [v; T v] ≤ u by Clarabel (an interior-point solver,
+    independent of DAQP), rows at ±1e30 left out: (status, v)."""
+    import clarabel
+    import scipy.sparse as sp
+
+    G = np.vstack([np.eye(H.shape[0]), T])
+    keep_u, keep_l = u < 1e29, l > -1e29
+    A = sp.csc_matrix(np.vstack([G[keep_u], -G[keep_l]]))
+    b = np.concatenate([u[keep_u], -l[keep_l]])
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.tol_gap_abs = settings.tol_gap_rel = settings.tol_feas = 1e-10
+    solver = clarabel.DefaultSolver(sp.csc_matrix(np.triu(H)), q, A, b, [clarabel.NonnegativeConeT(b.size)], settings)
+    sol = solver.solve()
+    return str(sol.status), np.asarray(sol.x)
+
+
+def test_mpc_ticks_are_the_qps_optima_by_an_independent_solver(monkeypatch):
+    """Every solve of a run whose travel rows bind (a bump at 60 km/h): where DAQP finds
+    an optimum, Clarabel (interior point, tolerances 1e-10) finds the same forces to 1e-6
+    of the limit; where DAQP finds the rows infeasible, so does Clarabel."""
+    from linear_design import mpc
+
     config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
-    a = prepare(config, "mpc-preview")
-    assert a.runtime._qp.ext is not None
-    b = prepare(config, "mpc-preview")
-    b.runtime._qp.ext = None
-    ra, rb = a.run(), b.run()
-    np.testing.assert_array_equal(ra.series.u_cmd, rb.series.u_cmd)
-    np.testing.assert_array_equal(ra.series.x, rb.series.x)
-    assert a.runtime.events == b.runtime.events
-    assert [e for e in a.runtime.events if e["event"].startswith("mpc:")], "the bump makes the travel rows bind"
+    p = prepare(config, "mpc-preview")
+    qp = p.runtime._qp
+    H, T = qp._setup[0], qp._setup[1]
+    seen: list = []
+    state: dict = {}
+    update, solve = mpc._QP.update, mpc._QP.solve
+
+    def record_update(self, q, l, u):
+        if q is not None:
+            state["q"] = q.copy()
+        state["lu"] = (l.copy(), u.copy())
+        return update(self, q, l, u)
+
+    def record_solve(self):
+        solved, x = solve(self)
+        seen.append((state["q"], *state["lu"], solved, x.copy()))
+        return solved, x
+
+    monkeypatch.setattr(mpc._QP, "update", record_update)
+    monkeypatch.setattr(mpc._QP, "solve", record_solve)
+    p.run()
+    infeasible = [s for s in seen if not s[3]]
+    assert infeasible, "the bump makes some tick's travel rows infeasible"
+    assert len(seen) > len(infeasible) > 0
+    for q, l, u, solved, x in seen[::3] + infeasible:
+        status, v = _clarabel_qp(H, q, T, l, u)
+        if solved:
+            assert status == "Solved"
+            assert np.max(np.abs(x - v)) < 1e-6
+        else:
+            assert status == "PrimalInfeasible"
 
 
 def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
@@ -92,13 +134,13 @@ def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
     p = prepare(config, "mpc-preview")
     ctl = p.runtime
     calls: list[tuple[int, np.ndarray, np.ndarray]] = []
-    update = mpc._Solver.update
+    update = mpc._QP.update
 
     def record(self, q, l, u):
         calls.append((len(ctl.solve_s), l.copy(), u.copy()))
         return update(self, q, l, u)
 
-    monkeypatch.setattr(mpc._Solver, "update", record)
+    monkeypatch.setattr(mpc._QP, "update", record)
     p.run()
     N = ctl._N
     relaxed = {tick for tick, l, _ in calls if np.any(l[N:] <= -1e30)}
