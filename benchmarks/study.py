@@ -30,10 +30,17 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
 * physics_bound_own_models_s: the same bound with each run's own car on its own road:
   the study's MuJoCo runs grouped by engine, road, speed and sensor variant
   (``physics_groups`` groups), each group's steps over a raw rollout of that group's
-  passive car on that road with its tires fed the road (:func:`_own_rate`), summed.
-  The raw rollout above holds the thesis car on a flat road (zero controls, the tires
-  fed height 0); measured, the realistic car's steps cost 1.2–1.4× those and the
-  thesis car's on classes G–H up to 1.2×; ``efficiency_own_models`` = physics_bound_own_models_s / wall_s.
+  passive car on that road with its tires fed the road (:func:`_own_rate`), summed
+  (``physics_bound_own_models_measured_s``). The raw rollout above holds the thesis car
+  on a flat road (zero controls, the tires fed height 0); measured, the realistic car's
+  steps cost 1.2–1.4× those and the thesis car's on classes G–H up to 1.2×. The group
+  rollouts run after the study, right after the thesis car's last three, so the ratio of
+  the two bounds measured then (``own_models_cost_ratio``: what the study's own physics
+  costs over the thesis car's flat-road physics, a property of the models) is taken
+  with the thesis car's fastest rate: physics_bound_own_models_s = physics_bound_s ·
+  own_models_cost_ratio. (The measured bound alone inherits the machine's drift during
+  the study: with drift 1.10, a run's own-model efficiency read 0.07 high.)
+  ``efficiency_own_models`` = physics_bound_own_models_s / wall_s;
 * phases_s: wall time of the study's parts, measured by wrapping them in this process
   (``mujoco_runs`` and ``mujoco_setup``: the MuJoCo runs' loops and their model builds;
   ``linear_runs``: the linear engines' runs; then the frontier, the H∞ table, the Kalman
@@ -249,10 +256,17 @@ class _Phases:
             setattr(owner, name, fn)
 
 
-def _own(res: dict, wall: float) -> dict:
-    """The own-model bound's entries of :func:`measure`'s figures."""
-    bound, groups = _own_bound(res)
-    return {"physics_bound_own_models_s": bound, "efficiency_own_models": bound / wall, "physics_groups": groups}
+def _own(res: dict, wall: float, bound: float, rates: dict) -> dict:
+    """The own-model bound's entries of :func:`measure`'s figures (module doc): ``bound``
+    the thesis car's (physics_bound_s), ``rates`` :func:`_bound_rate`'s entries."""
+    measured, groups = _own_bound(res)
+    # The thesis car's bound at its rate just measured (the fastest of the calls after
+    # the study, made right before the groups' rollouts).
+    then = _steps(res)[2] / max(rates["raw_rollout_calls_steps_per_s"])
+    ratio = measured / then
+    return {"physics_bound_own_models_s": bound * ratio, "efficiency_own_models": bound * ratio / wall,
+            "physics_bound_own_models_measured_s": measured, "own_models_cost_ratio": ratio,
+            "physics_groups": groups}
 
 
 def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
@@ -279,8 +293,9 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
         rate, rates = _bound_rate(before)
         bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
-                "wall_s": wall, **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
-                "tasks": len(stream.data), "worker_busy_s": busy, "worker_utilisation": busy / (wall * workers),
+                "wall_s": wall, **rates, "physics_bound_s": bound, "efficiency": bound / wall,
+                **_own(res, wall, bound, rates), "tasks": len(stream.data), "worker_busy_s": busy,
+                "worker_utilisation": busy / (wall * workers),
                 "efficiency_if_never_idle": bound * workers / busy,
                 "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
     before = _raw_rate()
@@ -315,7 +330,7 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall),
+            **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall, bound, rates),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
             "efficiency_bound": bound / floor}

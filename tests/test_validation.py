@@ -302,7 +302,7 @@ def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatc
     figures.sma_psd(series, tmp_path / "once.png", title="test")
 
     def plain(fig, path):
-        fig.savefig(path, dpi=figures.DPI)
+        fig.savefig(path, dpi=figures.DPI, pil_kwargs=dict(figures.PNG))
         return path.name
 
     monkeypatch.setattr(figures, "_save", plain)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 from pathlib import Path
+from types import MappingProxyType
 from typing import Callable
 
 import numpy as np
@@ -37,6 +38,13 @@ def _fig(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bo
 #: Resolution of the study's figures [dots per inch].
 DPI = 90
 
+#: The PNG encoder's options (Pillow's, through matplotlib's ``pil_kwargs``): zlib level 1.
+#: The pixels are the same at any level; at the default, 6, encoding an overlay took
+#: 124 ms and its file 522 kB, at 1 it takes 68 ms and 544 kB (a tenth of a study's
+#: figure time for 4 % more bytes).
+#: (Copied for each call: matplotlib may add to the dict it is given.)
+PNG = MappingProxyType({"compress_level": 1})
+
 
 def _save(fig, path: Path) -> str:
     """Write ``fig`` at ``path`` as PNG at :data:`DPI`; returns the file name.
@@ -44,7 +52,8 @@ def _save(fig, path: Path) -> str:
     ``savefig`` of a figure with a layout engine draws it twice: once with rendering
     disabled, to lay it out, and once to render it. Here the engine lays it out at the
     saving resolution and is then removed, so the figure is drawn once. The file has the
-    same bytes as ``fig.savefig(path, dpi=DPI)`` (tests/test_validation.py compares them);
+    same bytes as ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (tests/test_validation.py
+    compares them);
     a figure with a layout engine then takes a quarter less time.
     """
     import matplotlib
@@ -59,7 +68,7 @@ def _save(fig, path: Path) -> str:
         # matplotlibrc may).
         with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
             fig.set_layout_engine(None)
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))
     return str(path.name)
 
 
@@ -297,7 +306,7 @@ def frontier_figure(path: Path, front: dict, placed: list[dict]) -> str:
                  "controllers: ● linear engine, ■ MuJoCo (Sim)", fontsize=8)
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, pil_kwargs=dict(PNG))
     plt.close(fig)
     return Path(path).name
 
