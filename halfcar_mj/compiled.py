@@ -18,9 +18,11 @@ anti-aliasing filter, the latency, quantisation), from the constants of
 estimator with a time-varying gain or for a sampled sensor, and no well-kept library
 compiles a MuJoCo closed loop, hence this module. Gain switching, MPC and a learned
 policy of the estimate (or the true state) have their Kalman filter run here too (the
-same filter as state feedback's; their Python filter step was ~20 µs of a tick). The
-policy has its law of the estimate called in Python every tick
-(``FeedbackLaw.command``); gain switching has its ring buffer, gain choice and −K x̂
+same filter as state feedback's; their Python filter step was ~20 µs of a tick). A
+tanh policy is evaluated here as well, with the BLAS routines NumPy's ``@`` calls and
+NumPy's own tanh loop (:class:`PolicyLaw`: checked bit for bit against the
+controller's NumPy code first, else called in Python every tick as
+``FeedbackLaw.command``); gain switching has its ring buffer, gain choice and −K x̂
 here as well and only each complete window's spectrum (every ``hop`` ticks) called
 in Python (:class:`SwitchingLaw`); MPC has its QP's vectors formed here and only
 the QP's solve (DAQP) called in Python (:class:`PreviewQPLaw`). Any other
@@ -57,6 +59,7 @@ from __future__ import annotations
 
 import ctypes
 import glob
+import hashlib
 import itertools
 import math
 import os
@@ -70,8 +73,8 @@ import numpy as np
 from halfcar_mj.errors import SimulationError, oneline
 from halfcar_mj.loop import bad_command, bad_reading
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "LawState", "plan", "available", "run_block",
-           "run_linear_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
+__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "LawState", "plan", "available",
+           "run_block", "run_linear_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
 
 #: Status codes of :func:`run_block`.
 OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
@@ -183,6 +186,43 @@ class PreviewQPLaw:
 
 
 @dataclass(frozen=True, eq=False)
+class PolicyLaw:
+    """A learned policy of the estimate (:class:`linear_design.policy.PolicyController`)
+    evaluated in the kernel: u = s · clip(π(x̂ / scale), −1, 1), π a multilayer perceptron
+    with tanh between its affine layers.
+
+    The kernel computes what the controller's NumPy code computes, with the same
+    routines: each layer's product by BLAS (``dgemv``; ``ddot`` for a one-output layer),
+    as NumPy's ``h @ W.T`` calls it, and the tanh by NumPy's own loop for float64 arrays
+    (its SIMD code, whose results differ from the C library's ``tanh`` in about a quarter
+    of inputs), reached through NumPy's ``_get_strided_loop`` (NEP 43, there for compiled
+    callers such as Numba). :class:`LawState` checks the two bit for bit on a set of
+    states before it uses the kernel's; on any difference (another BLAS build, say) the
+    law stays in Python (``FeedbackLaw.command``).
+
+    Attributes
+    ----------
+    weights : tuple of ndarray
+        Layer i's matrix, shape (n_{i+1}, n_i), C-contiguous float64.
+    biases : tuple of ndarray
+        Shape (n_{i+1},) each; the last layer has one output.
+    scale : ndarray, shape (8,)
+        The observation's scale (the policy sees x̂ / scale).
+    action_scale : float
+        [N] The total force of action 1 (both motors' limit).
+    reference : callable(x_hat (8,)) -> float
+        The controller's own command of an estimate, without side effects (the check's
+        reference).
+    """
+
+    weights: tuple[np.ndarray, ...]
+    biases: tuple[np.ndarray, ...]
+    scale: np.ndarray
+    action_scale: float
+    reference: Callable[[np.ndarray], float]
+
+
+@dataclass(frozen=True, eq=False)
 class FeedbackLaw:
     """A controller as the compiled loop runs it: u = −K x̂, a sliding-mode law on x̂, or its own Python tick.
 
@@ -219,6 +259,9 @@ class FeedbackLaw:
     preview_qp : PreviewQPLaw or None
         A preview MPC's QP vectors formed in the kernel and its solve called back,
         instead of ``command``.
+    policy : PolicyLaw or None
+        A learned policy evaluated in the kernel, instead of ``command`` where the
+        kernel's evaluation matches the controller's (``command`` the same law in Python).
     """
 
     K: np.ndarray
@@ -237,6 +280,7 @@ class FeedbackLaw:
     force_limit_per_motor: float | None = None
     switching: SwitchingLaw | None = None
     preview_qp: PreviewQPLaw | None = None
+    policy: PolicyLaw | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
@@ -278,6 +322,12 @@ QP_ADDR = LAW_SIZE + 6
 (QP_FRONT, QP_FX, QP_FW, QP_TX, QP_TW, QP_L0, QP_U0, QP_Q, QP_L, QP_U, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J,
  QP_AT_KIND) = range(QP_ADDR, QP_ADDR + len(QP_ARRAYS))  # each array's address
 QP_SIZE = QP_ADDR + len(QP_ARRAYS)
+#: A policy law's array (kind 6, :class:`PolicyLaw`) after LAW_SIZE: the layers L, the
+#: action scale, the address of the scale (8,), NumPy's float64 tanh loop (its function,
+#: context and auxiliary data, :func:`numpy_tanh_loop`), then per layer n_out, n_in and
+#: the addresses of its matrix and bias.
+PL_LAYERS, PL_ACTION, PL_SCALE, PL_TANH_FN, PL_TANH_CTX, PL_TANH_AUX = range(LAW_SIZE, LAW_SIZE + 6)
+PL_LAYER0 = LAW_SIZE + 6
 
 
 def kernel_tick(i: int, k: int) -> float:
@@ -307,6 +357,53 @@ def kernel_tick(i: int, k: int) -> float:
 #: address in the law array (kept here so that it lives as long as the module).
 KERNEL_TICK = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64, ctypes.c_int64)(kernel_tick)
 _KERNEL_TICK_ADDRESS = ctypes.cast(KERNEL_TICK, ctypes.c_void_p).value
+
+
+_TANH: list = []  # [(function, context, auxdata addresses, the capsule owning them) or None]
+
+
+def numpy_tanh_loop() -> tuple[int, int, int] | None:
+    """NumPy's strided loop of ``np.tanh`` for float64 arrays: the addresses of its
+    function, context and auxiliary data (a ``PyArrayMethod_StridedLoop``: int
+    (context, char **data, npy_intp *dimensions, npy_intp *strides, auxdata)), kept
+    alive for the process; None where NumPy lacks ``_get_strided_loop`` (it has it from
+    1.24 on) or its layout differs."""
+    if not _TANH:
+        loop = None
+        try:
+            _, info = np.tanh._resolve_dtypes_and_context((np.dtype(np.float64), np.dtype(np.float64)))
+            np.tanh._get_strided_loop(info)
+            get = ctypes.pythonapi.PyCapsule_GetPointer
+            get.restype, get.argtypes = ctypes.c_void_p, [ctypes.py_object, ctypes.c_char_p]
+            # struct {strided_loop, context, auxdata, requires_pyapi, no_floatingpoint_errors}
+            fn, ctx, aux = (ctypes.c_void_p * 3).from_address(get(info, b"numpy_1.24_ufunc_call_info"))
+            loop = (int(fn), int(ctx or 0), int(aux or 0), info)
+        except (AttributeError, TypeError, ValueError):
+            loop = None
+        _TANH.append(loop)
+    return None if _TANH[0] is None else _TANH[0][:3]
+
+
+#: The policies whose kernel evaluation was checked against their own, by digest of their
+#: numbers: True where every checked state gave the same bits.
+_POLICY_CHECKED: dict[bytes, bool] = {}
+
+
+def _policy_matches(pl: PolicyLaw, law: np.ndarray) -> bool:
+    """Whether the kernel's evaluation of ``law`` equals ``pl.reference`` bit for bit on
+    65 states: zero and 64 drawn at 1.5 times the observation's scale (standard
+    deviation: the clip's both sides and the tanh's curved range). Kept by the network's
+    numbers (what the kernel evaluates), once a process."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in (*pl.weights, *pl.biases, pl.scale, np.array([pl.action_scale])):
+        h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+    key = h.digest()
+    if key not in _POLICY_CHECKED:
+        xs = np.vstack([np.zeros(8), np.random.default_rng(0).normal(scale=1.5, size=(64, 8)) * pl.scale])
+        got = _kernel().policy_forces(law, xs)
+        want = np.array([pl.reference(x.copy()) for x in xs])
+        _POLICY_CHECKED[key] = bool(np.array_equal(got.view(np.int64), want.view(np.int64)))
+    return _POLICY_CHECKED[key]
 
 
 def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tuple[bool, FeedbackLaw | None]":
@@ -363,8 +460,11 @@ class LawState:
         self._tick_id = None
         qp = fb.preview_qp if self.active else None
         self.preview_qp = qp
+        policy = self._policy(fb.policy) if self.active and fb.tick is None and fb.policy is not None else None
         own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (4.0, None) if sw else (
             (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None else None)
+        if policy is not None:
+            self.law, own = policy, None  # kind 6: nothing called back
         if own is not None:
             # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
             # the kernel's estimate; kind 4: gain switching, its analysis called back;
@@ -391,6 +491,37 @@ class LawState:
         self.est = np.empty(9)  # x̂ and the filter's steps taken
         self.est[:8], self.est[8] = x_hat, k_est
         self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
+
+    @staticmethod
+    def _policy(pl: PolicyLaw) -> np.ndarray | None:
+        """Kind 6's law array (:data:`PL_LAYERS` …), the policy's arrays by address; None
+        where NumPy's tanh loop is not reachable or the kernel's evaluation differs from
+        the controller's (:func:`_policy_matches`): the law then stays in Python."""
+        tanh = numpy_tanh_loop()
+        if tanh is None or len(pl.weights) < 1 or pl.weights[-1].shape[0] != 1 or pl.scale.shape != (8,):
+            return None
+        law = np.zeros(PL_LAYER0 + 4 * len(pl.weights))
+        law[0] = 6.0
+        law[PL_LAYERS], law[PL_ACTION] = len(pl.weights), pl.action_scale
+        arrays = [pl.scale]
+        for i, (W, b) in enumerate(zip(pl.weights, pl.biases)):
+            if W.ndim != 2 or b.shape != (W.shape[0],) or (i and W.shape[1] != pl.weights[i - 1].shape[0]):
+                return None
+            law[PL_LAYER0 + 4 * i: PL_LAYER0 + 4 * i + 2] = W.shape
+            arrays += [W, b]
+        if pl.weights[0].shape[1] != 8:
+            return None
+        for a in arrays:
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                return None
+        addresses = [pl.scale.ctypes.data, *tanh]
+        for i, (W, b) in enumerate(zip(pl.weights, pl.biases)):
+            law[PL_LAYER0 + 4 * i + 2: PL_LAYER0 + 4 * i + 4] = W.ctypes.data, b.ctypes.data
+            addresses += [W.ctypes.data, b.ctypes.data]
+        law[PL_SCALE], law[PL_TANH_FN], law[PL_TANH_CTX], law[PL_TANH_AUX] = pl.scale.ctypes.data, *tanh
+        if any(a >= 2 ** 53 for a in addresses):  # an address travels as a float: exact below 2^53
+            return None
+        return law if _policy_matches(pl, law) else None
 
     def _switching(self, sw: SwitchingLaw) -> Callable[[float], float]:
         """Kind 4's state into the law's array (:data:`SW_STATE`, the ring); the call-back

@@ -17,7 +17,8 @@ from llvmlite import binding, ir
 from numba import types
 from numba.extending import intrinsic
 
-from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J, QP_AT_KIND, QP_DT,
+from halfcar_mj.compiled import (LAW_M, LAW_X, LAW_Y, PL_ACTION, PL_LAYER0, PL_LAYERS, PL_SCALE, PL_TANH_AUX,
+                                  PL_TANH_CTX, PL_TANH_FN, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J, QP_AT_KIND, QP_DT,
                                   QP_FRONT, QP_FW, QP_FX, QP_HAS_PREV, QP_L, QP_L0, QP_M, QP_N, QP_PREVIEW, QP_Q,
                                   QP_TW, QP_TX, QP_U, QP_U0, QP_X1_PREV, SW_COUNT, SW_DOM, SW_DWELL, SW_HALF_H,
                                   SW_HOP, SW_N, SW_RING, SW_THR, SW_TSW, SW_WHICH, shared_library)
@@ -47,6 +48,21 @@ def call_tick(typingctx, address, i, k):
     def codegen(context, builder, signature, args):
         fnty = ir.FunctionType(ir.DoubleType(), [ir.IntType(64), ir.IntType(64)])
         return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [args[1], args[2]])
+
+    return sig, codegen
+
+
+@intrinsic
+def call_strided(typingctx, address, context, data, dimensions, strides, auxdata):
+    """NumPy's strided loop at ``address`` (``int loop(context, char **data, npy_intp
+    *dimensions, npy_intp *strides, auxdata)``, :func:`halfcar_mj.compiled.numpy_tanh_loop`),
+    every argument an address (int64); returns the loop's status (0: done)."""
+    sig = types.int32(types.int64, types.int64, types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context_, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.IntType(32), [ptr] * 5)
+        return builder.call(builder.inttoptr(args[0], fnty.as_pointer()), [builder.inttoptr(a, ptr) for a in args[1:]])
 
     return sig, codegen
 
@@ -227,6 +243,55 @@ def preview_qp(x_hat, law, k):
 
 
 @numba.njit(cache=True)
+def policy(x_hat, law):
+    """A learned policy's command of the estimate (kind 6, :class:`halfcar_mj.compiled.PolicyLaw`):
+    ``PolicyController``'s 2·F_max·clip(π(x̂ / scale), −1, 1) with its operations: each
+    layer W h + b (``np.dot``: BLAS ``dgemv``, or ``ddot`` for one output, as NumPy's
+    ``h @ W.T``), NumPy's own tanh loop between the layers."""
+    n_layers = int(law[PL_LAYERS])
+    h = x_hat / numba.carray(_f64_at(np.int64(law[PL_SCALE])), (8,))
+    ptrs = np.empty(2, np.int64)
+    dims = np.empty(1, np.int64)
+    strides = np.full(2, 8, np.int64)
+    for i in range(n_layers):
+        at = PL_LAYER0 + 4 * i
+        n_out, n_in = int(law[at]), int(law[at + 1])
+        W = numba.carray(_f64_at(np.int64(law[at + 2])), (n_out, n_in))
+        b = numba.carray(_f64_at(np.int64(law[at + 3])), (n_out,))
+        if n_out == 1:
+            # NumPy's vector-by-vector product: a sum from 0.0 of BLAS ddot (-0.0 becomes 0.0)
+            z = np.empty(1)
+            z[0] = (0.0 + np.dot(W[0], h)) + b[0]
+        else:
+            z = np.dot(W, h) + b
+        if i < n_layers - 1:
+            out = np.empty(n_out)
+            ptrs[0], ptrs[1], dims[0] = z.ctypes.data, out.ctypes.data, n_out
+            if call_strided(np.int64(law[PL_TANH_FN]), np.int64(law[PL_TANH_CTX]), ptrs.ctypes.data,
+                            dims.ctypes.data, strides.ctypes.data, np.int64(law[PL_TANH_AUX])) != 0:
+                return np.nan  # BAD_COMMAND; not expected of NumPy's float64 tanh
+            h = out
+        else:
+            h = z
+    a = h[0]
+    # min(max(a, -1.0), 1.0) as Python takes it (NaN stays NaN)
+    if a < -1.0:
+        a = -1.0
+    elif a > 1.0:
+        a = 1.0
+    return law[PL_ACTION] * a
+
+
+@numba.njit(cache=True)
+def policy_forces(law, xs):
+    """:func:`policy` of each row of ``xs`` (n, 8): :class:`halfcar_mj.compiled.LawState`'s check."""
+    out = np.empty(xs.shape[0])
+    for r in range(xs.shape[0]):
+        out[r] = policy(xs[r].copy(), law)
+    return out
+
+
+@numba.njit(cache=True)
 def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, law, Ka, j, xh_rows, surf_rows, k):
     """A controller's tick k: ``KalmanEstimator.step`` on the readings ``y`` (or the true
     state ``x``: no filter), then u = −K x̂ or the sliding-mode law (``law``; see
@@ -235,7 +300,8 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
     Law kind 2: the controller's own tick, called in Python (``compiled.kernel_tick``);
     kind 3: the filter here, then the controller's own law of x̂ in Python; kind 4: the
     filter here, then gain switching (:func:`switching`, ``K`` and ``Ka`` its two gains);
-    kind 5: the filter here, then a preview MPC's QP vectors (:func:`preview_qp`)."""
+    kind 5: the filter here, then a preview MPC's QP vectors (:func:`preview_qp`); kind 6:
+    the filter here, then a learned policy (:func:`policy`)."""
     if law[0] != 2.0:
         if has_filter:
             if ek:
@@ -265,6 +331,8 @@ def control(y, x, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains, K, la
         return x_hat, ek, switching(y, x_hat, K, law, Ka, j, surf_rows, k)
     if law[0] == 5.0:
         return x_hat, ek, preview_qp(x_hat, law, k)
+    if law[0] == 6.0:
+        return x_hat, ek, policy(x_hat, law)
     if law[0] == 0.0:
         u = -np.dot(K, x_hat)
     else:  # smc.reaching_law: K holds K_a A here
@@ -322,7 +390,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     kinds 2 and 3 are [kind, id, period, callback address, m, reading slots, state slots]
     (:class:`halfcar_mj.compiled.LawState`, called through :func:`call_tick`); kind 4 is
     gain switching (:func:`switching`; ``K``, ``Ka``: K1, K2; its state in ``law``), kind 5
-    a preview MPC's QP vectors formed here and its solve called back (:func:`preview_qp`).
+    a preview MPC's QP vectors formed here and its solve called back (:func:`preview_qp`), kind 6
+    a learned policy of x̂ (:func:`policy`).
     ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
     readings (``lsb``).
 

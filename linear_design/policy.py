@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from halfcar_mj.compiled import FeedbackLaw
+from halfcar_mj.compiled import FeedbackLaw, PolicyLaw
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
@@ -192,20 +192,27 @@ class PolicyController(EstimatingController):
             self.x_hat_log.append(raw)
         return self._command(raw)
 
-    def _command(self, raw: np.ndarray) -> float:
+    def _force(self, raw: np.ndarray) -> float:
+        """The total force command [N] of what the policy sees unscaled (no side effect)."""
         a = float(self.mlp(raw / self.observer.scale)[0])
-        u = WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)
+        return WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)
+
+    def _command(self, raw: np.ndarray) -> float:
+        u = self._force(raw)
         self.observer.remember(self.applied(u))
         return u
 
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`, a policy that sees the Kalman estimate or the
-        true state: the filter (or the state) in the kernel, the network here. None for
-        one that sees the readings (the kernel calls its tick), a filterpy filter or a
-        subclass with its own tick, observation or applied force."""
+        true state: the filter (or the state) in the kernel, and a tanh network there too
+        (:class:`halfcar_mj.compiled.PolicyLaw`, used where its numbers are this class's
+        bit for bit), else called here. None for one that sees the readings (the kernel
+        calls its tick), a filterpy filter or a subclass with its own tick, observation
+        or applied force."""
         obs = self.observer
         est = obs.estimator
-        if (type(self).tick is not PolicyController.tick or type(self).applied is not EstimatingController.applied
+        cls = type(self)
+        if (cls.tick is not PolicyController.tick or cls.applied is not EstimatingController.applied
                 or type(obs).raw is not Observer.raw or type(obs).remember is not Observer.remember):
             return None  # a subclass that observes or remembers otherwise
         if obs.observation == "sensors" or not kernel_filter(est):
@@ -222,7 +229,19 @@ class PolicyController(EstimatingController):
             gains=None if est is None else est.gains_through,
             state=lambda: (np.zeros(8) if est is None else est.x_hat, 0 if est is None else est.k, obs.u_applied),
             commit=commit, command=lambda t, y, x_hat: self._command(x_hat),
-            force_limit_per_motor=float(self.force_limit_per_motor))
+            force_limit_per_motor=float(self.force_limit_per_motor), policy=self._kernel_policy())
+
+    def _kernel_policy(self) -> PolicyLaw | None:
+        """The network for the kernel (None: a ReLU network, a subclass that commands or
+        forces otherwise, or a network of another kind of MLP: the law stays here)."""
+        cls, mlp = type(self), self.mlp
+        if (cls._command is not PolicyController._command or cls._force is not PolicyController._force
+                or type(mlp) is not MLP or mlp.activation != "tanh"):
+            return None
+        return PolicyLaw(weights=tuple(np.ascontiguousarray(W, dtype=np.float64) for W in mlp.weights),
+                         biases=tuple(np.ascontiguousarray(b, dtype=np.float64) for b in mlp.biases),
+                         scale=np.ascontiguousarray(self.observer.scale, dtype=np.float64),
+                         action_scale=float(WHEELS_PER_AXLE * self.force_limit_per_motor), reference=self._force)
 
 
 def check_policy_design(data: dict, fail, real) -> None:

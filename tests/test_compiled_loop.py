@@ -369,8 +369,8 @@ def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controlle
     law = compiled.LawState(fb, period_s=0.01)
     try:
         # gain switching and the MPC: their own kinds, the spectrum or the solve called
-        # back; the policy its law
-        assert law.law[0] == (4.0 if "switch" in controller else 5.0 if "mpc" in controller else 3.0)
+        # back; the tanh policy its own kind too, nothing called back
+        assert law.law[0] == (4.0 if "switch" in controller else 5.0 if "mpc" in controller else 6.0)
         assert law.has_filter == (fb.filter is not None)
     finally:
         law.release()
@@ -449,3 +449,38 @@ def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method)
     (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c, runtime=subclassed()) for c in (False, True))
     _same_run(ra, rb)
     same_controller(ca, cb, ra.series.x.shape[0])
+
+
+def test_a_tanh_policy_of_the_estimate_runs_in_the_kernel_bit_for_bit():
+    """The learned policy (a tanh network of the Kalman estimate) is evaluated in the
+    kernel (law kind 6: BLAS products as NumPy's ``@`` calls them, NumPy's own tanh
+    loop), on the MuJoCo car and the linear engine: its runs equal the Python loop's
+    bit for bit."""
+    config = RunConfig(road="iso:C", duration_s=3.0, seed=2)
+    law = compiled.LawState(prepare(config, "rl").runtime.compiled_law(), period_s=config.control_dt_s).law
+    assert law[0] == 6.0
+    (ra, ca), (rb, cb) = (_run(config, "rl", compiled_loop=c) for c in (False, True))
+    for name in ("x", "sma", "u_cmd", "u"):
+        np.testing.assert_array_equal(getattr(ra.series, name), getattr(rb.series, name), name)
+    np.testing.assert_array_equal(np.array(ca.x_hat_log), np.array(cb.x_hat_log))
+    assert ca.observer.u_applied == cb.observer.u_applied
+    linear = dataclasses.replace(config, engine="linear")
+    a, b = (prepare(linear, "rl") for _ in range(2))
+    a.runtime.compiled_law = lambda: None  # the linear engine's Python loop
+    np.testing.assert_array_equal(a.run().series.u_cmd, b.run().series.u_cmd)
+
+
+def test_a_policy_the_kernel_cannot_match_stays_in_python(monkeypatch):
+    """The kernel's evaluation is checked against the controller's own before it is used:
+    a reference one ulp off (as another BLAS build might round) keeps the law in Python
+    (kind 3), and so does a ReLU network (not evaluated in the kernel)."""
+    config = RunConfig(road="iso:C", duration_s=1.0, seed=2)
+    fb = prepare(config, "rl").runtime.compiled_law()
+    off = dataclasses.replace(fb.policy, reference=lambda x: float(np.nextafter(fb.policy.reference(x), np.inf)))
+    monkeypatch.setattr(compiled, "_POLICY_CHECKED", {})
+    assert compiled.LawState(dataclasses.replace(fb, policy=off), period_s=0.01).law[0] == 3.0
+    monkeypatch.setattr(compiled, "_POLICY_CHECKED", {})
+    assert compiled.LawState(fb, period_s=0.01).law[0] == 6.0
+    ctl = prepare(config, "rl").runtime
+    ctl.mlp = dataclasses.replace(ctl.mlp, activation="relu")
+    assert ctl.compiled_law().policy is None
