@@ -1,4 +1,4 @@
-"""Constrained model predictive control with wheelbase preview, its QP solved exactly at every tick.
+"""Constrained model predictive control with wheelbase preview, its QP solved to its optimum at every tick.
 
 At each 10 ms tick the controller takes the Kalman estimate x̂_k (or the true state)
 and solves, over a horizon of N ticks of the Eq 2.9 plant discretised with a
