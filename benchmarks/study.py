@@ -197,13 +197,14 @@ def _raw_rate() -> tuple[float, list[float]]:
     return max(rates), [round(r, 1) for r in rates]
 
 
-def _bound_rate(before: tuple[float, list[float]]) -> tuple[float, dict]:
+def _bound_rate(before: tuple[float, list[float]]) -> tuple[float, float, dict]:
     """The bound's rate from :func:`_raw_rate` measured ``before`` the study and now,
-    after it: the fastest of both, and the entries of :func:`measure` that report them."""
+    after it: the fastest of both, the fastest after, and the entries of :func:`measure`
+    that report them."""
     after, calls = _raw_rate()
     rate = max(before[0], after)
-    return rate, {"raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
-                  "raw_rollout_before_calls_steps_per_s": before[1], "machine_drift": after / before[0]}
+    return rate, after, {"raw_rollout_steps_per_s": rate, "raw_rollout_calls_steps_per_s": calls,
+                         "raw_rollout_before_calls_steps_per_s": before[1], "machine_drift": after / before[0]}
 
 
 def _single_thread_rate() -> float:
@@ -256,14 +257,12 @@ class _Phases:
             setattr(owner, name, fn)
 
 
-def _own(res: dict, wall: float, bound: float, rates: dict) -> dict:
+def _own(res: dict, wall: float, bound: float, bound_after: float) -> dict:
     """The own-model bound's entries of :func:`measure`'s figures (module doc): ``bound``
-    the thesis car's (physics_bound_s), ``rates`` :func:`_bound_rate`'s entries."""
+    the thesis car's (physics_bound_s), ``bound_after`` the same at its rate measured
+    after the study (right before the groups' rollouts)."""
     measured, groups = _own_bound(res)
-    # The thesis car's bound at its rate just measured (the fastest of the calls after
-    # the study, made right before the groups' rollouts).
-    then = _steps(res)[2] / max(rates["raw_rollout_calls_steps_per_s"])
-    ratio = measured / then
+    ratio = measured / bound_after
     return {"physics_bound_own_models_s": bound * ratio, "efficiency_own_models": bound * ratio / wall,
             "physics_bound_own_models_measured_s": measured, "own_models_cost_ratio": ratio,
             "physics_groups": groups}
@@ -290,11 +289,11 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
                     by_task[name] = by_task.get(name, 0.0) + ss["stop"] - ss["start"]
         busy = sum(by_task.values())
         runs, mj, steps = _steps(res)
-        rate, rates = _bound_rate(before)
+        rate, after, rates = _bound_rate(before)
         bound = steps / rate
         return {"mode": mode, "workers": workers, "runs": runs, "mujoco_runs": mj, "physics_steps": steps,
                 "wall_s": wall, **rates, "physics_bound_s": bound, "efficiency": bound / wall,
-                **_own(res, wall, bound, rates), "tasks": len(stream.data), "worker_busy_s": busy,
+                **_own(res, wall, bound, steps / after), "tasks": len(stream.data), "worker_busy_s": busy,
                 "worker_utilisation": busy / (wall * workers),
                 "efficiency_if_never_idle": bound * workers / busy,
                 "busy_by_task_s": {k: round(v, 2) for k, v in sorted(by_task.items(), key=lambda kv: -kv[1])}}
@@ -323,14 +322,14 @@ def measure(mode: str, workers: int = 1, out: str | None = None) -> dict:
     phases.update(split)
     phases["other"] = wall - sum(phases.values())
     runs, mj, steps = _steps(res)
-    rate, rates = _bound_rate(before)
+    rate, after, rates = _bound_rate(before)
     rate1 = _single_thread_rate()
     bound = steps / rate
     non_mujoco = sum(phases.get(k, 0.0) for k in _Phases.NON_MUJOCO)
     cores = os.cpu_count() or 1
     floor = max(bound, (steps / rate1 + non_mujoco) / cores)
     return {"mode": mode, "runs": runs, "mujoco_runs": mj, "physics_steps": steps, "wall_s": wall,
-            **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall, bound, rates),
+            **rates, "physics_bound_s": bound, "efficiency": bound / wall, **_own(res, wall, bound, steps / after),
             "phases_s": {k: round(v, 2) for k, v in sorted(phases.items(), key=lambda kv: -kv[1])},
             "non_mujoco_s": non_mujoco, "single_thread_steps_per_s": rate1, "cores": cores,
             "efficiency_bound": bound / floor}

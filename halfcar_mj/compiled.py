@@ -461,10 +461,11 @@ class LawState:
         qp = fb.preview_qp if self.active else None
         self.preview_qp = qp
         policy = self._policy(fb.policy) if self.active and fb.tick is None and fb.policy is not None else None
-        own = None if not self.active else (2.0, fb.tick) if fb.tick is not None else (4.0, None) if sw else (
-            (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None else None)
         if policy is not None:
-            self.law, own = policy, None  # kind 6: nothing called back
+            self.law = policy  # kind 6: nothing called back
+        own = None if not self.active or policy is not None else (2.0, fb.tick) if fb.tick is not None else (
+            (4.0, None) if sw else (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None
+            else None)
         if own is not None:
             # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
             # the kernel's estimate; kind 4: gain switching, its analysis called back;
@@ -495,32 +496,33 @@ class LawState:
     @staticmethod
     def _policy(pl: PolicyLaw) -> np.ndarray | None:
         """Kind 6's law array (:data:`PL_LAYERS` …), the policy's arrays by address; None
-        where NumPy's tanh loop is not reachable or the kernel's evaluation differs from
-        the controller's (:func:`_policy_matches`): the law then stays in Python."""
+        where NumPy's tanh loop is not reachable, the network is not one the kernel
+        evaluates (8 inputs, one output, C-contiguous float64 layers), or the kernel's
+        evaluation differs from the controller's (:func:`_policy_matches`): the law then
+        stays in Python."""
         tanh = numpy_tanh_loop()
-        if tanh is None or len(pl.weights) < 1 or pl.weights[-1].shape[0] != 1 or pl.scale.shape != (8,):
+        n_in = 8
+        if tanh is None or not pl.weights or pl.weights[-1].shape[0] != 1 or pl.scale.shape != (n_in,):
             return None
         law = np.zeros(PL_LAYER0 + 4 * len(pl.weights))
         law[0] = 6.0
         law[PL_LAYERS], law[PL_ACTION] = len(pl.weights), pl.action_scale
+        addresses = {PL_SCALE: pl.scale.ctypes.data, PL_TANH_FN: tanh[0], PL_TANH_CTX: tanh[1], PL_TANH_AUX: tanh[2]}
         arrays = [pl.scale]
         for i, (W, b) in enumerate(zip(pl.weights, pl.biases)):
-            if W.ndim != 2 or b.shape != (W.shape[0],) or (i and W.shape[1] != pl.weights[i - 1].shape[0]):
+            if W.ndim != 2 or W.shape[1] != n_in or b.shape != (W.shape[0],):
                 return None
-            law[PL_LAYER0 + 4 * i: PL_LAYER0 + 4 * i + 2] = W.shape
+            at = PL_LAYER0 + 4 * i
+            law[at:at + 2] = W.shape
+            addresses.update({at + 2: W.ctypes.data, at + 3: b.ctypes.data})
             arrays += [W, b]
-        if pl.weights[0].shape[1] != 8:
+            n_in = W.shape[0]
+        if any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays):
             return None
-        for a in arrays:
-            if a.dtype != np.float64 or not a.flags.c_contiguous:
-                return None
-        addresses = [pl.scale.ctypes.data, *tanh]
-        for i, (W, b) in enumerate(zip(pl.weights, pl.biases)):
-            law[PL_LAYER0 + 4 * i + 2: PL_LAYER0 + 4 * i + 4] = W.ctypes.data, b.ctypes.data
-            addresses += [W.ctypes.data, b.ctypes.data]
-        law[PL_SCALE], law[PL_TANH_FN], law[PL_TANH_CTX], law[PL_TANH_AUX] = pl.scale.ctypes.data, *tanh
-        if any(a >= 2 ** 53 for a in addresses):  # an address travels as a float: exact below 2^53
-            return None
+        for slot, address in addresses.items():
+            law[slot] = address
+        if any(int(law[slot]) != address for slot, address in addresses.items()):
+            return None  # an address travels as a float: exact below 2^53 only
         return law if _policy_matches(pl, law) else None
 
     def _switching(self, sw: SwitchingLaw) -> Callable[[float], float]:

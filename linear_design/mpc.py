@@ -341,7 +341,6 @@ class _QP:
 
     def __init__(self, H: np.ndarray, T: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
         self._setup = (H, T, l.copy(), u.copy())
-        self.flag = 0
         self.reset()
 
     def reset(self) -> None:

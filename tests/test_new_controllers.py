@@ -84,9 +84,10 @@ def _clarabel_qp(H, q, T, l, u):
 
 
 def test_mpc_ticks_are_the_qps_optima_by_an_independent_solver(monkeypatch):
-    """Every solve of a run whose travel rows bind (a bump at 60 km/h): where DAQP finds
-    an optimum, Clarabel (interior point, tolerances 1e-10) finds the same forces to 1e-6
-    of the limit; where DAQP finds the rows infeasible, so does Clarabel."""
+    """The solves of a run whose travel rows bind (a bump at 60 km/h), every third and
+    every infeasible one: where DAQP finds an optimum, Clarabel (interior point,
+    tolerances 1e-10) finds the same forces to 1e-6 of the limit; where DAQP finds the
+    rows infeasible, so does Clarabel."""
     from linear_design import mpc
 
     config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
@@ -112,8 +113,7 @@ def test_mpc_ticks_are_the_qps_optima_by_an_independent_solver(monkeypatch):
     monkeypatch.setattr(mpc._QP, "solve", record_solve)
     p.run()
     infeasible = [s for s in seen if not s[3]]
-    assert infeasible, "the bump makes some tick's travel rows infeasible"
-    assert len(seen) > len(infeasible) > 0
+    assert 0 < len(infeasible) < len(seen), "the bump makes some tick's travel rows infeasible, not all"
     for q, l, u, solved, x in seen[::3] + infeasible:
         status, v = _clarabel_qp(H, q, T, l, u)
         if solved:
