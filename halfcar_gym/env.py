@@ -28,6 +28,7 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
+from halfcar_mj import seeding
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.limits import THESIS_LIMITS, DesignLimits
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -123,7 +124,9 @@ class HalfCarSuspensionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.config = c = self._pick(options)
-        self.stepper = Stepper(mujoco_car(c), n_ticks=c.n_ticks, rng=np.random.default_rng(c.seed),
+        # The seed's noise and sensor-chain streams, as simulate draws them (halfcar_mj.seeding).
+        self.stepper = Stepper(mujoco_car(c), n_ticks=c.n_ticks, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
+                               chain_rng=seeding.stream(c.seed, seeding.SENSOR_CHAIN),
                                coupling=c.coupling, noise=c.sensors)
         self.observer.reset()
         self._obs = self._observe()

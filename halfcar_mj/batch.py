@@ -25,6 +25,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from halfcar_mj import seeding
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, bad_command, run_ticks
 from halfcar_mj.model import HalfCar
@@ -186,12 +187,12 @@ def _prepare(car: HalfCar, roads: list[tuple[np.ndarray, np.ndarray]], *, durati
         z_road[b, :, 1] = tire.height(x_cg - p.b)
         z_feed[b, :, 0] = tire.feed(x_mid + p.a, V * dt, dt)
         z_feed[b, :, 1] = tire.feed(x_mid - p.b, V * dt, dt)
-    # Noise: each run's generator drawn as sim.run draws it.
-    rngs = [np.random.default_rng(s) for s in seeds]
+    # Each run's noise and sensor-chain streams of its seed, as a single run of
+    # validation.experiment draws them (halfcar_mj.seeding).
+    rngs = [seeding.stream(s, seeding.SENSOR_NOISE) for s in seeds]
     imperfections = SensorImperfections.of(p)
     real = None if imperfections.neutral else imperfections
-    # The sensors' own generators, spawned as sim.run spawns them (the noise is untouched).
-    sensor_rngs = [r.spawn(1)[0] for r in rngs] if real is not None else None
+    sensor_rngs = [seeding.stream(s, seeding.SENSOR_CHAIN) for s in seeds] if real is not None else None
     stream = NoiseStream(rngs, noise, lsb=imperfections.lsb)
 
     spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -240,7 +241,8 @@ def run_batch(
         commands; its ``active`` must match the car's.
     duration_s : float
     seeds : list of int
-        Sensor-noise seed per run (``numpy.random.default_rng(seed)``, as ``sim.run``).
+        Seed per run: its ``sensor_noise`` and ``sensor_chain`` streams
+        (:func:`halfcar_mj.seeding.stream`), as a single run of :mod:`validation.experiment`.
     control_dt : float, optional
         Controller period [s]; by default the sensor specification's ``noise.period_s``.
     nthread : int
@@ -306,7 +308,7 @@ class BatchStepper(Stepped):
     n_ticks : int, keyword-only
         Commands each run takes.
     seeds : list of int, keyword-only
-        Sensor-noise seed per run.
+        Seed per run (its noise and sensor-chain streams, as :func:`run_batch`).
     noise : SensorNoise, keyword-only
     nthread : int, keyword-only
         rollout threads.

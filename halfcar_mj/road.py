@@ -86,6 +86,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from scipy.fft import next_fast_len
 
+from halfcar_mj import seeding
 from halfcar_mj.errors import SHOW_MAX, InputError, check_range, oneline, path_name, show, show_path
 
 __all__ = [
@@ -1026,8 +1027,9 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
         and nmin >= 2/(dx·max(N, MAX_SPECTRAL_FFT)) (its padded record); bump length
         and sine wavelength must be at least 2·dx.
     seed : int
-        Seed in [0, :data:`MAX_SEED`] of the ``numpy.random.Generator`` for random
-        roads. A ``seed=N`` inside the spec overrides it. Ignored by deterministic roads
+        Seed in [0, :data:`MAX_SEED`] of random roads, which draw from its ``road``
+        stream (:func:`halfcar_mj.seeding.stream`). A ``seed=N`` inside the spec
+        overrides it. Ignored by deterministic roads
         (still validated). Same seed and arguments → bitwise identical arrays.
 
     Returns
@@ -1087,7 +1089,9 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
         return x, np.interp(x, xf, hf)
 
     # iso
-    rng = np.random.default_rng(rs.seed if rs.seed is not None else int(seed))
+    # The road's own stream of the seed (halfcar_mj.seeding): the run's sensor noise and
+    # bias come from other children, so no reading is a function of the road.
+    rng = seeding.stream(rs.seed if rs.seed is not None else int(seed), seeding.ROAD)
     spectrum = rs.spectrum()
     if isinstance(spectrum, ShapeFilterSpectrum):
         return x, _shape(spectrum, n, dx, rng)

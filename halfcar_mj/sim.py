@@ -339,7 +339,7 @@ class _Sensors:
     def __init__(self, imperfections: SensorImperfections, *, dt: float, period: float,
                  rng: np.random.Generator) -> None:
         self.imp, self.dt, self.period = imperfections, dt, period
-        self.rng = rng.spawn(1)[0]  # its own stream: the white noise stays the run's
+        self.rng = rng  # the chain's own stream (halfcar_mj.seeding's sensor_chain), not the noise's
         self.chain: SensorChain | None = None
         self.steps: list[tuple[float, float, float]] | None = [] if imperfections.needs_steps else None
 
@@ -488,17 +488,21 @@ def _steps_per_tick(dt: float, control_dt: float, parameter: str) -> int:
     return n_sub
 
 
-def _sensing(car: HalfCar, noise: SensorNoise, *, period: float,
-             rng: np.random.Generator) -> tuple["_Sensors | None", NoiseStream]:
-    """The run's sensor chain (None: ideal sensors) and its white-noise stream, drawn from ``rng``
-    in that order (the chain spawns its generator first)."""
+def _sensing(car: HalfCar, noise: SensorNoise, *, period: float, rng: np.random.Generator,
+             chain_rng: np.random.Generator | None) -> tuple["_Sensors | None", NoiseStream]:
+    """The run's sensor chain (None: ideal sensors), drawing its bias and walk from ``chain_rng``
+    (None: a child spawned from ``rng``, which leaves ``rng``'s draws as they are), and its
+    white-noise stream, drawn from ``rng``."""
     imperfections = SensorImperfections.of(car.params)
     if noise.extended and not imperfections.neutral:
         # The imperfect sensor chain (bias, filter, latency, quantisation) is modelled
         # for Table 3.1's three channels only.
         raise InputError("sensors", "ride_height", "Table 3.1's sensors with imperfect sensors (a sensor_* field set)")
-    sensors = None if imperfections.neutral else _Sensors(imperfections, dt=car.model.opt.timestep, period=period,
-                                                          rng=rng)
+    if imperfections.neutral:
+        sensors = None
+    else:
+        sensors = _Sensors(imperfections, dt=car.model.opt.timestep, period=period,
+                           rng=rng.spawn(1)[0] if chain_rng is None else chain_rng)
     return sensors, NoiseStream(rng, noise, lsb=imperfections.lsb)
 
 def run(
@@ -508,6 +512,7 @@ def run(
     duration_s: float,
     coupling: str = "physical",
     rng: np.random.Generator,
+    chain_rng: np.random.Generator | None = None,
     control_dt: float | None = None,
     noise: SensorNoise = TABLE_3_1,
     open_loop_rollout: bool = True,
@@ -526,7 +531,11 @@ def run(
     coupling : {"physical", "thesis"}, keyword-only
         ``thesis`` applies the heave force M_s·V_x·θ̇ (Eq 2.1) every physics step.
     rng : numpy.random.Generator, keyword-only
-        Source of the sensor noise.
+        Source of the sensor noise (a run of :mod:`validation.experiment` passes its
+        seed's ``sensor_noise`` stream, :func:`halfcar_mj.seeding.stream`).
+    chain_rng : numpy.random.Generator, keyword-only
+        Source of the imperfect sensors' bias and walk (the seed's ``sensor_chain``
+        stream); None: a child spawned from ``rng``. Unused with ideal sensors.
     control_dt : float, keyword-only
         Controller and sensor period [s]; by default the sensor specification's
         ``noise.period_s``. A whole number of physics steps.
@@ -595,7 +604,7 @@ def run(
             off[0] = (bool(series.tire_force_front[-1] <= 0.0), bool(series.tire_force_rear[-1] <= 0.0))
         out.add(series, y_meas, controller)
 
-    sensors, stream = _sensing(car, noise, period=control_dt, rng=rng)
+    sensors, stream = _sensing(car, noise, period=control_dt, rng=rng, chain_rng=chain_rng)
     with WarningTrap() as trap:
         if (open_loop_rollout and not controller.active and not coupling == "thesis" and sensors is None
                 and not noise.extended):
@@ -792,8 +801,9 @@ class Stepper(Stepped):
         Compiled model with the active rear damper (``car.active``).
     n_ticks : int, keyword-only
         Commands the run takes (its ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
-    rng : numpy.random.Generator, keyword-only
-        Source of the sensor noise, as :func:`run` uses it.
+    rng, chain_rng : numpy.random.Generator, keyword-only
+        Sources of the sensor noise and of the imperfect sensors' bias and walk, as
+        :func:`run` uses them.
     coupling : {"physical", "thesis"}, keyword-only
     noise : SensorNoise, keyword-only
         Sensor specification; its period is the tick.
@@ -806,7 +816,8 @@ class Stepper(Stepped):
         True state and noisy readings at the current tick (before its command).
     """
 
-    def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator, coupling: str = "physical",
+    def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator,
+                 chain_rng: np.random.Generator | None = None, coupling: str = "physical",
                  noise: SensorNoise = TABLE_3_1) -> None:
         if coupling not in COUPLINGS:
             raise InputError("coupling", coupling, f"one of {list(COUPLINGS)}")
@@ -818,7 +829,7 @@ class Stepper(Stepped):
         self.force_limit = car.params.motor_force_max
         d = mujoco.MjData(car.model)
         initial_state(car, d)
-        sensors, stream = _sensing(car, noise, period=self.period, rng=rng)
+        sensors, stream = _sensing(car, noise, period=self.period, rng=rng, chain_rng=chain_rng)
         self.readings = TickReadings(stream, self.n, self.period)
         self.trap = WarningTrap()
         self.car, self.d = car, d

@@ -37,6 +37,7 @@ import math
 import numpy as np
 import scipy.optimize
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
@@ -133,7 +134,8 @@ def design_record(params: VehicleParams, kind: str, *, params_name: str, speed_m
     record: dict = {"controller": kind, "K_convention": "u = -K x, x = thesis states x1..x8 (SI), u = total rear "
                                                        "force [N]",
                     "params": params_name, "params_values": params.to_dict(), "coupling": "physical",
-                    "speed_kmh": speed_mps * 3.6, "road": rs.canonical(), "command": command}
+                    "speed_kmh": speed_mps * 3.6, "road": rs.canonical(), "command": command,
+                    "versions": library_versions()}
     travel_bound = THESIS_LIMITS.travel_m / 3.0
     if kind in ("skyhook", "groundhook"):
         gain = (lambda c: skyhook_gain(params, c)) if kind == "skyhook" else (lambda c: groundhook_gain(params, c))

@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj import __version__, road
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
@@ -913,4 +914,5 @@ def design_record(
         "corrections": "see linear_design/hinf.py module docstring (D1, D2, C2, Eq C.11, rho, Eq 5.27 force LMI)",
         "command": command,
         "halfcar_mj": __version__,
+        "versions": library_versions(),  # the libraries that made these numbers
     }

@@ -72,6 +72,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj import __version__, road
 from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
 from halfcar_mj.errors import InputError, check_range
@@ -694,4 +695,5 @@ def design_record(params, *, params_name: str, speed_mps: float, coupling: str, 
         "solver": {"riccati": "scipy.linalg.solve_continuous_are (Eq 5.33)", "residual": surf.riccati_residual()},
         "command": command,
         "halfcar_mj": __version__,
+        "versions": library_versions(),  # the libraries that made these numbers
     }

@@ -36,6 +36,7 @@ import numpy as np
 import scipy.optimize
 from tqdm import tqdm
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj import __version__, comfort, road
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
@@ -636,4 +637,5 @@ def design_lqr(
         "history_best": res.history[-1] if res.history else None,
         "command": command,
         "halfcar_mj": __version__,
+        "versions": library_versions(),  # the libraries that made these numbers
     }

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from halfcar_mj import seeding
 from halfcar_mj import batch, model, road, sim
 from halfcar_mj.protocol import Passive
 from linear_design import kalman
@@ -34,7 +35,8 @@ def test_passive_batch_is_bitwise_the_single_runs(code_params, roads):
     res = batch.run_batch(car0, roads, Passive(), duration_s=T, seeds=[0, 1, 2])
     for b, (x, h) in enumerate(roads):
         car = model.build(code_params, x, h, speed_mps=V, active=False)
-        one = sim.run(car, Passive(), duration_s=T, rng=np.random.default_rng(b), open_loop_rollout=False)
+        one = sim.run(car, Passive(), duration_s=T, rng=seeding.stream(b, seeding.SENSOR_NOISE),
+                      open_loop_rollout=False)
         for name in ("t", "x", "sma", "u", "tire_force_front", "tire_force_rear", "z0f", "z0r"):
             assert np.array_equal(getattr(one.series, name), getattr(res.series[b], name)), (b, name)
         assert np.array_equal(one.y_meas, res.y_meas[b])
@@ -47,7 +49,8 @@ def test_lqr_kalman_batch_equals_single_runs_to_1e12(code_params, roads):
     res = batch.run_batch(car0, roads, BatchStateFeedback(spec.K, kd, 3, force_limit_per_motor=code_params.motor_force_max), duration_s=T, seeds=[0, 1, 2])
     for b, (x, h) in enumerate(roads):
         car = model.build(code_params, x, h, speed_mps=V, active=True)
-        one = sim.run(car, spec.build(code_params, speed_mps=V), duration_s=T, rng=np.random.default_rng(b)).series
+        one = sim.run(car, spec.build(code_params, speed_mps=V), duration_s=T,
+                     rng=seeding.stream(b, seeding.SENSOR_NOISE)).series
         for name in ("x", "sma", "u", "u_cmd"):
             a, c = getattr(one, name), getattr(res.series[b], name)
             # The physics is the same code path; the B filters run as (B, 8) matrix

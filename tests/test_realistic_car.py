@@ -13,6 +13,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from halfcar_mj import seeding
 from halfcar_mj import batch, model, road, sim, suspension
 from halfcar_mj.params import NAMED_SETS, WHEELS_PER_AXLE, named
 from halfcar_mj.protocol import Passive
@@ -345,7 +346,8 @@ def test_batch_equals_single_runs_on_the_realistic_car():
                           duration_s=T, seeds=[0, 1])
     for b, (x, h) in enumerate(roads):
         car = model.build(p, x, h, speed_mps=V, active=True)
-        one = sim.run(car, spec.build(p, speed_mps=V), duration_s=T, rng=np.random.default_rng(b))
+        one = sim.run(car, spec.build(p, speed_mps=V), duration_s=T, rng=seeding.stream(b, seeding.SENSOR_NOISE),
+                      chain_rng=seeding.stream(b, seeding.SENSOR_CHAIN))
         for name in ("x", "sma", "u", "u_cmd"):
             a, c = getattr(one.series, name), getattr(res.series[b], name)
             assert np.max(np.abs(a - c)) <= 1e-12 * np.max(np.abs(a)), (b, name)

@@ -39,8 +39,11 @@ def test_deflection_readings_are_the_true_deflection_plus_the_declared_noise(eng
 def test_front_hub_reading_matches_the_linear_model():
     # Near-noiseless sensors, bilateral tire, passive car on a class A road: MuJoCo's front
     # hub accelerometer (specific force minus g) against the linear plant's ẋ5 output,
-    # as closely as the rear hub's (Table 3.1's) reading does: both 3.5 % NRMSE (the
-    # hubs' wheel-hop content is where the engines differ most; the SMA is 1.6 %).
+    # as closely as the rear hub's (Table 3.1's) reading does. Both are 6.1 % NRMSE on
+    # MuJoCo 4.2, which integrates the struts' damping explicitly (3.5 % on 4.1, which
+    # took it implicitly; docs/versions.md): the hubs' 14 Hz wheel hop is where a 1 ms
+    # semi-implicit step errs most. test_the_car_converges_to_the_linear_model_with_rk4
+    # shows the gap is the integrator's, not the model's.
     quiet = SensorNoise(var_unsprung_acc_rear=1e-12, var_pitch_rate=1e-12, var_sma=1e-12, period_s=0.01,
                         var_unsprung_acc_front=1e-12, var_susp_defl=1e-12)
     cfg = BASE.replace(road="iso:A", sensors=quiet, tire="linear")
@@ -49,7 +52,7 @@ def test_front_hub_reading_matches_the_linear_model():
         a, b = mj.y_meas[:, ch], lin.y_meas[:, ch]
         return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
 
-    assert nrmse(3) < 0.05 and nrmse(3) < 1.2 * nrmse(0)
+    assert nrmse(3) < 0.07 and nrmse(3) < 1.2 * nrmse(0)
     assert nrmse(4) < 0.02 and nrmse(5) < 0.02  # the deflections
 
 
@@ -79,3 +82,28 @@ def test_cli_ride_height_run_logs_six_channels(tmp_path):
     ch = log.channels["/sensors"]
     assert {"acc_unsprung_front", "susp_defl_front", "susp_defl_rear"} <= set(ch)
     assert ch["susp_defl_rear"].size == 101 and np.all(np.isfinite(ch["susp_defl_rear"]))
+
+
+def test_the_car_converges_to_the_linear_model_with_rk4():
+    # The same run integrated by RK4 at the same 1 ms step: the MuJoCo car's readings
+    # and deflections close on the linear plant's (SMA 1.6-2 % -> 0.04 %, deflections
+    # 1.9 % -> 0.01 %, hubs 6 % -> 2.8 %), so the MuJoCo car is the linear model where
+    # the linear model holds and what remains at 1 ms is the integrator's error.
+    import mujoco
+
+    from validation.experiment import prepare
+
+    quiet = SensorNoise(var_unsprung_acc_rear=1e-12, var_pitch_rate=1e-12, var_sma=1e-12, period_s=0.01,
+                        var_unsprung_acc_front=1e-12, var_susp_defl=1e-12)
+    cfg = BASE.replace(road="iso:A", sensors=quiet, tire="linear", duration_s=5.0)
+    run = prepare(cfg, "passive")
+    run.car.model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
+    mj, lin = run.run(), simulate(cfg.replace(engine="linear"), "passive")
+
+    def nrmse(ch: int) -> float:
+        a, b = mj.y_meas[:, ch], lin.y_meas[:, ch]
+        return float(np.sqrt(np.mean((a - b) ** 2)) / np.sqrt(np.mean(b ** 2)))
+
+    assert nrmse(2) < 0.002 and nrmse(1) < 0.002  # SMA, pitch rate
+    assert nrmse(4) < 0.001 and nrmse(5) < 0.001  # the deflections
+    assert nrmse(0) < 0.04 and nrmse(3) < 0.04  # the hubs

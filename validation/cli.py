@@ -35,7 +35,7 @@ from linear_design.baselines import BASELINES
 from linear_design.controllers import resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
-from validation import cluster, experiment, nonlinear_tuning, study, sweep
+from validation import cluster, experiment, nonlinear_tuning, pins, study, sweep
 from validation.experiment import RunConfig
 
 __all__ = ["main", "build_parser"]
@@ -140,6 +140,9 @@ def _note_validity(notes: list[str]) -> None:
 # --------------------------------------------------------------------- validate
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
+    note = pins.engine_note()  # before the work: the reader knows what the numbers compare with
+    if note is not None:
+        print(f"halfcar-mj: {note}", file=sys.stderr)
     mode = "quick" if args.quick else "full"
     workers = _workers(args.workers) if args.workers is not None else 1
     if args.workers is not None and args.scheduler is not None:

@@ -44,16 +44,16 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-import mujoco
 import numpy as np
 
-from halfcar_mj import __version__, model, road as road_mod, sim
+from halfcar_mj import model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.loop import BLOCK_TICKS
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
+from halfcar_mj.provenance import library_versions
 from halfcar_mj.rundir import RunDirWriter, liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
 from halfcar_mj.sensors import SENSOR_SETS, TABLE_3_1, SensorNoise
@@ -101,8 +101,9 @@ MAX_ROAD_SAMPLES = 2_200_000
 
 
 def versions() -> dict[str, str]:
-    """Versions recorded with every run: this package, numpy and mujoco."""
-    return {"halfcar_mj": __version__, "numpy": np.__version__, "mujoco": mujoco.__version__}
+    """Versions recorded with every run: Python, this package and every library that can
+    move a number (:func:`halfcar_mj.provenance.library_versions`)."""
+    return library_versions()
 
 
 def kmh_to_mps(speed_kmh: float) -> float:
@@ -603,9 +604,11 @@ class PreparedRun:
 
     def _run(self, sink: RunSink | None) -> tuple[RunSeries | None, np.ndarray | None]:
         c, prm = self.config, self.config.vehicle
-        rng = np.random.default_rng(c.seed)
+        # The seed's noise and sensor-chain streams (halfcar_mj.seeding): never the road's.
+        rng = seeding.stream(c.seed, seeding.SENSOR_NOISE)
         if c.engine == "mujoco":
             res = sim.run(self.car, self.runtime, duration_s=c.duration_s, coupling=c.coupling, rng=rng,
+                          chain_rng=seeding.stream(c.seed, seeding.SENSOR_CHAIN),
                           noise=c.sensors, sink=sink)
             return res.series, res.y_meas
         if c.engine == "linear":

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj import __version__, road
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
@@ -189,5 +190,6 @@ def design_record(params: VehicleParams, *, params_name: str, road_spec: str, po
                    "initial_population": "random, plus designs/lqr-ga.json's log10_Q"},
         "command": command,
         "halfcar_mj": __version__,
+        "versions": library_versions(),  # the libraries that made these numbers
         "wall_s": r["wall_s"],
     }

@@ -1092,6 +1092,14 @@ def _render_extra(res: dict) -> str:
             + _frontier_section(res) + "\n" + _comfort_section(res) + "\n" + _rl_section(res))
 
 
+def _versions_line(res: dict) -> str:
+    """The libraries that made the numbers below (results.json ``versions``)."""
+    v = res.get("versions")
+    if not v:
+        return "Library versions: not recorded in these results.\n"
+    return "Made with " + ", ".join(f"{k} {v[k]}" for k in v) + " (docs/versions.md).\n"
+
+
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
     flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
@@ -1109,6 +1117,7 @@ def render(res: dict) -> str:
         "to match the thesis (reason given), **Sim** = computed here. Engines: linear-thesis / linear-physical = "
         "the linear model with / without Eq 2.1's V_x·θ̇ term; mujoco-physical = MuJoCo with the unilateral contact "
         "tire; mujoco-thesis = MuJoCo with a linear tire and the V_x·θ̇ term injected.\n",
+        _versions_line(res),
         _summary(res), _road_section(res), _t72_section(res), _poles_section(res), _kalman_section(res), _constraints_section(res),
         _decomp_section(res), _sweep_section(res), _findings(res), _render_extra(res),
         "## Figures\n\n" + ("\n".join(flist) if flist else "(none)") + "\n",

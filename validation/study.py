@@ -2,9 +2,9 @@
 
 Entry point :func:`run_study` (``halfcar-mj validate --out DIR [--quick]``). Writes
 ``DIR/results.json`` (every run's summary and the aggregates), ``DIR/report.md`` and
-``DIR/figures/*.png``. Everything is seeded: the road of seed ``s`` is
-``road.profile(spec, L, 0.05, s)`` and the sensor noise ``default_rng(s)``, so the same
-mode gives the same numbers.
+``DIR/figures/*.png``. Everything is seeded: the road, the sensor noise and the
+sensor chain of seed ``s`` come from that seed's separate streams
+(:mod:`halfcar_mj.seeding`), so the same mode gives the same numbers.
 
 Engines (all 40 km/h, ``thesis_code`` parameters):
 
@@ -35,6 +35,7 @@ from typing import Any, Callable, Collection
 import numpy as np
 from tqdm import tqdm
 
+from halfcar_mj.provenance import library_versions
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
@@ -797,6 +798,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                        else next(own_rows) for j in sensor_jobs]
         results = {
             "mode": mode.name, "duration_s": mode.duration_s, "seeds": mode.seeds, "speed_kmh": 40.0,
+            # The libraries that made these numbers (docs/versions.md).
+            "versions": library_versions(),
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
             "runs": runs, "aggregates": agg, "sweep": sweep, "events": events, "sensor_sensitivity": sensitivity,
             # The runs of the sweep and the sensor table that are the main table's own,

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from halfcar_mj import comfort, params as params_mod, road as road_mod
+from halfcar_mj import comfort, params as params_mod, road as road_mod, seeding
 from linear_design import analysis, thesis
 from linear_design.plant import plant
 
@@ -89,7 +89,7 @@ def code_road_rms(seeds: int = 20, *, coupling: str = "thesis", duration_s: floa
     tau = prm.wheelbase / speed_mps
     vals = []
     for s in range(seeds):
-        rng = np.random.default_rng(s)
+        rng = seeding.stream(s, seeding.ROAD)  # the road's stream of seed s, as road.profile's
         w = np.sqrt(thesis.APPENDIX_F_ROAD_GD0 * speed_mps) * rng.standard_normal(t.size)
         w = w - w.mean()
         _, z0f, _ = scipy.signal.lsim(road_sys, w, t, interp=False)
