@@ -13,6 +13,7 @@ from typing import Any
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import named
 from halfcar_mj.road import ISO8608Spectrum
+from halfcar_mj.states import STATE_NAMES
 from linear_design import thesis
 from validation import realcar
 
@@ -76,6 +77,120 @@ def _table(head: list[str], rows: list[list[str]]) -> str:
     return "\n".join(out)
 
 
+# --- What the findings conclude, each from the numbers it states --------------------
+
+#: Poles "reproduce" Table 7.3 below this deviation [1/s] (its printed 4 decimals; the
+#: study's own flag ``reproduces`` uses the same bound).
+POLE_TOL = 5e-3
+#: MuJoCo's A[8,7] "is" a plant's when it lies within this fraction of the V_x·θ̇ term
+#: (the difference of the two plants' A[8,7]) from it: the finite-difference error is
+#: ~1e-9 of it, a term present or absent moves it by the whole term.
+VX_MATCH_TOL = 0.01
+#: A Kalman RMSE "reproduces" Table 7.1's when within this fraction of it.
+KALMAN_TOL = 0.10
+#: NRMSE above which the MuJoCo SMA no longer follows the linear prediction (Section 7).
+NRMSE_LIMIT = 0.10
+#: How far a strut may pass its stop's clearance + travel into the solid limit [m]
+#: (docs/car.md measures at most 12 mm; tests/test_validation.py allows 15 mm).
+STOP_SOFTNESS_M = 0.015
+#: How Section 1's candidate roads are named in sentences.
+_WEIGHTING = {"wk": "W_k-weighted", "none": "unweighted"}
+_COUPLING_TERM = {"thesis": "with", "physical": "without"}
+
+
+def _words(items: list[str]) -> str:
+    """``a``, ``a and b``, ``a, b and c``: a list as a sentence names it ('' for none)."""
+    if len(items) < 2:
+        return "".join(items)
+    return ", ".join(items[:-1]) + " and " + items[-1]
+
+
+def _stability(max_re: float) -> str:
+    """'stable' or 'unstable' from the largest real part of the poles [1/s]."""
+    return "stable" if max_re < 0 else "unstable"
+
+
+def _vx_term(lin: dict) -> str:
+    """Whether the MuJoCo car's own heave row holds Eq 2.1's V_x·θ̇ term.
+
+    Parameters
+    ----------
+    lin : dict
+        ``results["linearization"]`` (``validation.study.linearization_check``): per
+        coupling, A[8,7] of the MuJoCo linearisation and of the Eq 2.9 plant. The
+        physical MuJoCo model has nothing injected, so its A[8,7] is the multibody car's.
+
+    Returns
+    -------
+    str
+        ``"absent"`` when MuJoCo's A[8,7] is the physical plant's, ``"present"`` when it
+        is the thesis plant's (physical + V_x), ``"neither"`` otherwise.
+    """
+    ph, th = lin["physical"], lin["thesis"]
+    term = abs(th["A87_plant"] - ph["A87_plant"])
+    tol = VX_MATCH_TOL * term
+    mj = ph["A87_mujoco"]
+    near_ph, near_th = abs(mj - ph["A87_plant"]) <= tol, abs(mj - th["A87_plant"]) <= tol
+    if near_ph and not near_th:
+        return "absent"
+    if near_th and not near_ph:
+        return "present"
+    return "neither"
+
+
+def _controllers_on(res: dict, e: str, road: str | None = None) -> list[tuple[float, str]]:
+    """(mean RMS SMA / passive's, controller) of every controller Section 2's full table has on ``e``.
+
+    That table lists every controller but the ``oracle:`` runs (true states, not a
+    controller a car can have); passive is the reference, so it is left out too.
+    """
+    rd = road or res["roads"][0]
+    p0 = _mean(res, "passive", e, road=rd)
+    if not p0:
+        return []
+    out = []
+    for k in res["aggregates"]:
+        c, eng, r = k.split("|")
+        if eng != e or r != rd or c == "passive" or c.startswith("oracle:"):
+            continue
+        m = _mean(res, c, e, road=rd)
+        if m is not None:
+            out.append((m / p0, c))
+    return sorted(out)
+
+
+def _paper_best_ratio() -> tuple[float, str]:
+    """Table 7.2's best ratio to passive and its row (**Paper**)."""
+    pas = thesis.TABLE_7_2_RMS_SMA["passive"]
+    return min((v / pas, k) for k, v in thesis.TABLE_7_2_RMS_SMA.items() if k != "passive")
+
+
+def _class_span(classes: list[str]) -> str:
+    """ISO classes as a sentence names them: ``E–H`` for a run of letters, else a list."""
+    idx = ["ABCDEFGH".index(k) for k in classes]
+    if len(classes) > 2 and idx == list(range(idx[0], idx[0] + len(idx))):
+        return f"{classes[0]}–{classes[-1]}"
+    return _words(classes)
+
+
+def _first_departures(res: dict) -> dict[str, str]:
+    """Each swept controller's first ISO class where the MuJoCo SMA leaves the linear prediction.
+
+    The class whose mean NRMSE (contact tire) exceeds :data:`NRMSE_LIMIT`, or where the
+    linear model went out of range (no NRMSE); controllers that never depart are absent.
+    """
+    sw = res.get("sweep") or []
+    firsts = {}
+    for c in sorted({r["controller"] for r in sw}):
+        for kc in sorted({r["road_class"] for r in sw}):
+            v = [r.get("nrmse_mujoco-physical") for r in sw if r["controller"] == c and r["road_class"] == kc]
+            v = [x for x in v if x is not None]
+            if not v or sum(v) / len(v) > NRMSE_LIMIT:
+                firsts[c] = kc
+                break
+    return firsts
+
+
 def _road_section(res) -> str:
     r = res["thesis_road"]
     rows = {}
@@ -86,6 +201,15 @@ def _road_section(res) -> str:
                                                ("wk", "physical"))] for k, v in rows.items()]
     tr, tx, lit, code = r["thesis_road"], r["text_road"], r["literal_code_cost_road"], r["code_road"]
     any72 = r["closest_any_to_table_7_2"]
+    # Appendix F writes the thesis coupling and an unweighted cost: whether the closest
+    # candidate is that combination decides what its near miss says.
+    written = any72["coupling"] == "thesis" and any72["weighting"] == "none"
+    support = ("combination the thesis wrote (thesis coupling, unweighted cost)" if written else
+               "combination with no support in the thesis (it wrote the thesis coupling and an unweighted cost)")
+    # The step between neighbouring classes of Appendix F's literal cost, from the table.
+    lit_rms = [rows[k][("none", "thesis")] for k in sorted(rows)]
+    steps = [b / a for a, b in zip(lit_rms, lit_rms[1:]) if a]
+    step = math.exp(sum(math.log(x) for x in steps) / len(steps)) if steps else float("nan")
     return f"""## 1. The thesis road, reconstructed
 
 Passive car (`thesis_code`, c_r = c_f = 1000 N·s/m), 40 km/h, RMS of SMA [m/s²] by exact
@@ -96,12 +220,12 @@ wheelbase delay (**Sim**). Targets: Table 7.2 passive **0.4787** (**Paper**), Se
 {_table(head, tab)}
 
 * Closest to the text's 0.4066: class {tx['road_class']}, weighting {tx['weighting']}, coupling
-  {tx['coupling']}: {_f(tx['rms'])} m/s² (**Sim**), {tx['rel_error'] * 100:+.2f} % — so the text's passive value is ISO class {tx['road_class']}, W_k-weighted.
-* Closest to Table 7.2's 0.4787 over all 32 candidates: class {any72['road_class']}, {any72['weighting']},
+  {tx['coupling']}: {_f(tx['rms'])} m/s² (**Sim**), {tx['rel_error'] * 100:+.2f} % — so the text's passive value is ISO class {tx['road_class']}, {_WEIGHTING.get(tx['weighting'], tx['weighting'])}.
+* Closest to Table 7.2's 0.4787 over all {len(r['table'])} candidates: class {any72['road_class']}, {any72['weighting']},
   {any72['coupling']}: {_f(any72['rms'])} ({any72['rel_error'] * 100:+.1f} %, **Sim**) — a near miss of a
-  combination with no support in the thesis (it wrote the thesis coupling and an unweighted cost).
+  {support}.
 * With Appendix F's literal cost (unweighted, thesis coupling): class {lit['road_class']},
-  {_f(lit['rms'])} ({lit['rel_error'] * 100:+.1f} %, **Sim**); neighbouring classes differ by a factor 2.
+  {_f(lit['rms'])} ({lit['rel_error'] * 100:+.1f} %, **Sim**); neighbouring classes differ by a factor {step:.3g}.
 * Appendix F's own road emulated (white noise of variance 0.262144·V_x per 10 ms, mean
   removed, through 1/(s+2), displacement into ẋ3/ẋ4, rear zeroed for τ, 20 s, passive,
   thesis coupling): RMS of SMA {_f(code['mean'])} ± {_f(code['sd'])} m/s² over {code['seeds']} seeds (**Sim**);
@@ -211,7 +335,40 @@ def _constraints_section(res) -> str:
             f"≤ {THESIS_LIMITS.pitch_rate_rad_s:g} rad/s, deflections and wheel travels ≤ {THESIS_LIMITS.travel_m:g} m, "
             f"total force ≤ {_CAR.total_force_max:.0f} N ({_CAR.motor_force_max:.0f} N per motor). Comfort line: strictest "
             "ISO 2631 (1985) PSD boundary (8h < 4h < 1h) that the W_k-weighted Welch PSD of SMA meets on 1–50 Hz.\n\n"
-            + _table(head, rows) + "\n")
+            + _table(head, rows) + "\n" + _stops_note(res))
+
+
+def _on_stop(run: dict) -> bool:
+    """Whether a run spent any time on a bump or rebound stop (its summary's stop fractions)."""
+    return max(run.get("stop_fraction_front") or 0.0, run.get("stop_fraction_rear") or 0.0) > 0.0
+
+
+def _stops_note(res: dict) -> str:
+    """How many of the study's runs reach the stops, counted from every run's summary (**Sim**).
+
+    The MuJoCo cars have progressive stops; the linear engine has none, and its stop
+    fraction is the time it spends beyond the stops' clearances.
+    """
+    # A diverged run has no summary to count; it is named as such.
+    runs = [x for x in res["runs"] if x.get("ok")]
+    n_bad = len(res["runs"]) - len(runs)
+    if not runs:
+        return ""
+    mj = [x for x in runs if not x["engine"].startswith("linear")]
+    lin = [x for x in runs if x["engine"].startswith("linear")]
+    rd, e = res["roads"][0], "mujoco-physical"
+    main = [x for x in mj if x["engine"] == e and x["road"] == rd]
+    hit_main = [x for x in main if _on_stop(x)]
+    who = sorted({x["controller"] for x in hit_main})
+    prm = named(res.get("params") or "thesis_code")
+    return (f"\nStops (**Sim**): {sum(map(_on_stop, runs))} of the {len(runs)} completed runs"
+            + (f" ({n_bad} diverged)" if n_bad else "") + " spend time on a bump or rebound "
+            f"stop ({_words(sorted({f'{prm.bump_stop_clearance:g} m', f'{prm.rebound_stop_clearance:g} m'}))} "
+            "from static): "
+            f"{sum(map(_on_stop, mj))} of {len(mj)} MuJoCo runs, {sum(map(_on_stop, lin))} of {len(lin)} linear runs "
+            "(no stops: the time beyond their clearances); on "
+            f"{e}, road {rd}, {len(hit_main)} of {len(main)}"
+            + (f" ({', '.join(f'`{c}`' for c in who)})" if who else "") + ".\n")
 
 
 DECOMP = (
@@ -332,8 +489,18 @@ def _sweep_section(res) -> str:
         real_rows.append(r)
     real_table = ""
     failed = [(r[0], k) for r in real_rows for k, cell in zip(classes, r[1:]) if cell.startswith("failed")]
+    # A strut ends at its stop's clearance plus travel; a larger "travel" in a class is
+    # then a wheel's gap above the road. Which classes those are comes from the runs.
+    prm = (res.get("realistic") or {}).get("params") or {}
+    reach = max((prm.get(f"{s}_stop_clearance", 0.0) + prm.get(f"{s}_stop_travel", 0.0) for s in ("bump", "rebound")),
+                default=0.0)
+    gap_classes = [k for k in classes if reach and any(
+        (x.get(f"max_travel_{REALISTIC}") or 0.0) > reach + STOP_SOFTNESS_M for x in sw if x["road_class"] == k)]
+    gap = (f" (on class{'es' if len(gap_classes) > 1 else ''} {_class_span(gap_classes)} the largest travel exceeds the "
+           f"stops' reach, {reach:g} m + {STOP_SOFTNESS_M * 1e3:g} mm of the solid limit's softness: it is that gap, "
+           "not a strut)" if gap_classes else "")
     completeness = ("Every cell is a completed run: the stops bound the struts, and a wheel off the road may rise any "
-                    "height above it (on classes F–H the largest travel is that gap, not a strut)." if not failed else
+                    f"height above it{gap}." if not failed else
                     f"{len(failed)} cells failed (their message says why): "
                     + ", ".join(f"{c} {k}" for c, k in failed) + ".")
     if any(x.get(f"rms_sma_{REALISTIC}") is not None for x in sw):
@@ -382,43 +549,304 @@ def _tuner_runs(res) -> str:
     if not sv:
         return " (the tuner used other runs: see the design file)"
     margin = sv.get("travel_margin", 0.0)
-    return (f"; the tuner's fitness runs were other ones: {sv['road']}, {len(sv['seeds'])} seeds "
-            f"({', '.join(map(str, sv['seeds']))}) × {sv['duration_s']:g} s, a {sv['population']} × "
-            f"{sv['generations']} GA ({sv['evaluations_runs']:,} runs)"
+    # Out of sample only if no (road, seed) of the tuner's is one the study ran it on.
+    ran = {(x["road"], x["seed"]) for x in res["runs"] if x["controller"] == "lqr-ga-mujoco"}
+    shared = sorted(seed for road, seed in ran if road == sv["road"] and seed in set(sv["seeds"]))
+    return (f"; the tuner's fitness runs were {'other ones' if not shared else 'partly these'}: {sv['road']}, "
+            f"{len(sv['seeds'])} seeds ({', '.join(map(str, sv['seeds']))}) × {sv['duration_s']:g} s, a "
+            f"{sv['population']} × {sv['generations']} GA ({sv['evaluations_runs']:,} runs)"
             + (f", their peak travel held to (1 − {margin:g}) × 0.05 m, since a peak over a few random roads "
                "understates the peak over others" if margin else "")
-            + ". Meeting the limits here is therefore out of sample")
+            + (". Meeting the limits here is therefore out of sample" if not shared else
+               f". Seed{'s' if len(shared) > 1 else ''} {', '.join(map(str, shared))} of {sv['road']} the tuner saw "
+               "too: meeting the limits there is in sample"))
+
+
+def _gain_groups(res) -> tuple[list[str], list[tuple[str, str, float]], list[dict], int]:
+    """The printed gains by what Section 3 found.
+
+    Returns
+    -------
+    rep : list of str
+        Gains whose poles reproduce Table 7.3 as printed.
+    by_variant : list of (str, str, float)
+        Gains that do only under a variant: (gain, variant, deviation [1/s]).
+    never : list of dict
+        Pole rows of the gains that do under none of the variants.
+    n_variants : int
+        How many variants each gain was tried under.
+    """
+    gains = [p for p in res["poles"] if p["name"] != "passive"]
+    rep = [p["name"] for p in gains if p["reproduces"]]
+    by_variant = [(p["name"], p["best_variant"], p["best_variant_dev"]) for p in gains
+                  if not p["reproduces"] and p.get("best_variant_dev", math.inf) < POLE_TOL]
+    never = [p for p in gains if not p["reproduces"] and p.get("best_variant_dev", math.inf) >= POLE_TOL]
+    return rep, by_variant, never, max((len(p.get("variants") or {}) for p in gains), default=0)
+
+
+def _finding_eq29(res) -> str:
+    """Finding 1: Eq 2.9's sign of b in row 4, and whether the passive poles need the V_x term."""
+    pas = {p["name"]: p for p in res["poles"]}["passive"]
+    match, printed_stable = pas["max_dev"] < POLE_TOL, pas["printed_eq_2_9_stable"]
+    printed = (f"with Eq 2.9's printed +b the passive plant is {_stability(pas['printed_eq_2_9_max_re'])} (max Re "
+               f"{_f(pas['printed_eq_2_9_max_re'])} 1/s, **Sim**)")
+    if match and not printed_stable:
+        head, verdict = "Eq 2.9 has a sign typo in row 4 (+b where Appendix F has −b).", \
+            ": the printed equation has a sign typo."
+    elif match:
+        head, verdict = "Appendix F's −b in row 4 of Eq 2.9 reproduces Table 7.3.", \
+            ": stability alone does not tell which sign is the typo."
+    else:
+        head, verdict = "Appendix F's −b in row 4 of Eq 2.9 does not reproduce Table 7.3.", "."
+    fit = (f"match Table 7.3 to {_f(pas['max_dev'])} 1/s" if match else
+           f"deviate from Table 7.3 by up to {_f(pas['max_dev'])} 1/s")
+    dev_ph = pas["max_dev_physical"]
+    if not match:
+        vx = f"Without the V_x·θ̇ term the deviation is {_f(dev_ph)} 1/s."
+    elif dev_ph >= POLE_TOL:
+        vx = f"The passive poles need the V_x·θ̇ term: without it the deviation is {_f(dev_ph)} 1/s."
+    else:
+        vx = f"The passive poles do not need the V_x·θ̇ term: without it they match too ({_f(dev_ph)} 1/s)."
+    return (f"1. **{head}** With Appendix F's −b the passive poles {fit} (**Sim** vs **Paper**); "
+            f"{printed}{verdict} {vx}")
+
+
+def _finding_gains(res) -> str:
+    """Finding 2: which printed gains produce their Table 7.3 poles, as printed or under a variant."""
+    rep, by_variant, never, nv = _gain_groups(res)
+    n = len(rep) + len(by_variant) + len(never)
+    if len(rep) == n:
+        head = "All the printed gains (Tables 5.1, 5.2) produce their Table 7.3 poles."
+    elif not rep:
+        head = "None of the printed gains (Tables 5.1, 5.2) produces its Table 7.3 poles as printed."
+    else:
+        head = (f"Of the printed gains (Tables 5.1, 5.2), only {', '.join(rep)} "
+                f"produce{'s its' if len(rep) == 1 else ' their'} Table 7.3 poles.")
+    out = f"2. **{head}** Reproduce Table 7.3 (< 5e-3): {', '.join(rep) or 'none'}."
+    if by_variant:
+        out += (" Only under a variant (**Sim**): "
+                + "; ".join(f"{g} ({v}: {_f(d, 3)})" for g, v, d in by_variant) + ".")
+    if never or not by_variant:
+        nrep = [f"{p['name']} ({_f(p['max_dev'], 3)}; best variant {_f(p['best_variant_dev'], 3)})" for p in never]
+        out += (f" Do not, as printed or under any of {nv} variants (u = ±Kx, c_r ∈ {{50, 1000}}, "
+                f"either coupling), max deviation [1/s] (**Sim**): {'; '.join(nrep) or 'none'}.")
+    return out
+
+
+def _finding_vx(res) -> str:
+    """Finding 3: whether the MuJoCo car's own linearisation has Eq 2.1's V_x·θ̇ heave term."""
+    lin = res["linearization"]
+    ph, th = lin["physical"], lin["thesis"]
+    verdict = _vx_term(lin)
+    term = th["A87_plant"] - ph["A87_plant"]
+    if verdict == "absent":
+        out = ("3. **The V_x·θ̇ heave term of Eq 2.1 is a modelling error.** The MuJoCo linearisation of the "
+               f"multibody car has A[8,7] = {_f(ph['A87_mujoco'])} vs the physical plant's {_f(ph['A87_plant'])} "
+               f"(max |ΔA| {_f(ph['max_abs_A_diff'])}, **Sim**): a car moving at constant speed has no such term; ")
+    elif verdict == "present":
+        out = ("3. **The V_x·θ̇ heave term of Eq 2.1 is in the multibody car too.** The MuJoCo linearisation of the "
+               f"multibody car, nothing injected, has A[8,7] = {_f(ph['A87_mujoco'])}: the thesis plant's "
+               f"{_f(th['A87_plant'])} (the physical plant's {_f(ph['A87_plant'])} + V_x {_f(term)}), not the "
+               f"physical plant's (max |ΔA| to it {_f(ph['max_abs_A_diff'])}, **Sim**), so Eq 2.1's term is what "
+               "the car moving at constant speed has; ")
+    else:
+        out = ("3. **The MuJoCo car's heave row matches neither plant.** The MuJoCo linearisation of the multibody "
+               f"car has A[8,7] = {_f(ph['A87_mujoco'])}, the physical plant {_f(ph['A87_plant'])}, the thesis plant "
+               f"{_f(th['A87_plant'])} (its V_x term {_f(term)}; max |ΔA| to the physical plant "
+               f"{_f(ph['max_abs_A_diff'])}, **Sim**): it neither confirms nor rules out Eq 2.1's term; ")
+    injected = abs(th["A87_mujoco"] - th["A87_plant"]) <= VX_MATCH_TOL * abs(term)
+    if verdict == "absent":
+        out += ("MuJoCo reproduces the thesis' +V_x only when it is injected as a force" if injected else
+                "injected as a force, the term does not reproduce the thesis plant in MuJoCo")
+    else:
+        out += ("with the term injected as a force MuJoCo matches the thesis plant" if injected else
+                "with the term injected as a force on top MuJoCo no longer matches the thesis plant")
+    return (out + f" (A[8,7] {_f(th['A87_mujoco'])}, thesis plant {_f(th['A87_plant'])}). Open loop, active c_r = 50: "
+            f"max Re pole {_f(th['max_re_pole_plant'])} 1/s with the term ({_stability(th['max_re_pole_plant'])}) "
+            f"vs {_f(ph['max_re_pole_plant'])} without ({_stability(ph['max_re_pole_plant'])}; **Sim**).")
+
+
+def _finding_roads(res) -> str:
+    """Finding 5: what Table 7.2's passive value and the text's are, from Section 1's matches."""
+    road = res["thesis_road"]
+    code, tr, tx = road["code_road"], road["thesis_road"], road["text_road"]
+    t72 = road.get("table_7_2_passive", thesis.TABLE_7_2_RMS_SMA["passive"])
+    txt = road.get("text_7_2_3_passive", thesis.TEXT_7_2_3_PASSIVE_RMS)
+    draw = road["code_road_contains_table_7_2"]
+    return (f"5. **Table 7.2's passive {t72:.4f} {'is' if draw else 'is not'} one draw of Appendix F's road; the "
+            f"text's {txt:.4f} is ISO class {tx['road_class']}, {_WEIGHTING.get(tx['weighting'], tx['weighting'])}, "
+            f"{_COUPLING_TERM.get(tx['coupling'], tx['coupling'])} the V_x·θ̇ term.** Table 7.2's {t72:.4f} (**Paper**) "
+            f"{'lies' if draw else 'does not lie'} within 2 sd of the code road's "
+            f"{_f(code['mean'])} ± {_f(code['sd'])} (**Sim**). The text's {txt:.4f} (**Paper**) is class "
+            f"{tx['road_class']}, {_WEIGHTING.get(tx['weighting'], tx['weighting'])}, {tx['coupling']} coupling: "
+            f"{_f(tx['rms'])} ({tx['rel_error'] * 100:+.2f} %, **Sim**). "
+            f"The study's road `{tr['spec']}` is **Reconstructed** from that match.")
+
+
+def _printed_ratio_hits(res) -> list[tuple[str, str, str, float, float, bool]]:
+    """Every Table 7.2 row, gain and main engine whose ratio to passive is at most the printed one.
+
+    Returns (row, controller, engine, ratio (**Sim**), printed ratio (**Paper**), whether
+    the controller is our design) for the printed gains and our designs of
+    :data:`T72_ROWS`, on every main engine the results have.
+    """
+    pas_paper = thesis.TABLE_7_2_RMS_SMA["passive"]
+    engines = [e for e in MAIN_ENGINES if any(k.split("|")[1] == e for k in res["aggregates"])]
+    hits = []
+    for e in engines:
+        p0 = _mean(res, "passive", e)
+        if not p0:
+            continue
+        for key, pr, ours in T72_ROWS[1:]:
+            target = thesis.TABLE_7_2_RMS_SMA[key] / pas_paper
+            for c in dict.fromkeys((pr, ours)):
+                m = _mean(res, c, e)
+                if m is not None and m / p0 <= target:
+                    hits.append((key, c, e, m / p0, target, c == ours))
+    return hits
+
+
+def _finding_table_7_2(res) -> str:
+    """Finding 6: Table 7.2 on the nonlinear model, and which ratios to passive are reached."""
+    e = "mujoco-physical"
+    vals = []
+    for key, pr, ours in T72_ROWS:
+        m1, m2 = _mean(res, pr, e), _mean(res, ours, e)
+        vals.append(f"{key}: Paper {thesis.TABLE_7_2_RMS_SMA[key]:.4f}, printed {_f(m1)}, ours {_f(m2)}")
+    hits = _printed_ratio_hits(res)
+    if not hits:
+        reach = "Neither the printed gains nor our designs reach the printed ratios to passive on any engine"
+    else:
+        reach = ("The printed ratio to passive is reached by "
+                 + "; ".join(f"{'our' if mine else 'the printed'} `{c}`{'' if c == key else f' ({key} row)'} on "
+                             f"{eng}: {r:.3f} ≤ {t:.3f} (**Paper**)" for key, c, eng, r, t, mine in hits)
+                 + ", by no other row, gain and engine")
+    return (f"6. **Table 7.2 on the nonlinear model ({e}, {res['roads'][0]}, Sim):** " + "; ".join(vals) + ". "
+            + reach + "; the passive value itself depends on the road (Section 1), so ratios are the comparable "
+            "quantity.")
+
+
+def _finding_kalman(res) -> str:
+    """Finding 7: Table 7.1's Kalman RMSE against ours, reproduced where within :data:`KALMAN_TOL`."""
+    kal = [k for k in res.get("kalman", []) if k.get("ok")]
+    if not kal:
+        return ""
+    ref = thesis.TABLE_7_1_KALMAN_RMSE
+    k = kal[-1] if len(kal) < 2 else kal[1]
+    ratios = [(r["state"], r["rmse_e3"] / ref[r["state"]][0]) for r in k["rows"] if r["state"] in ref]
+    near = [s for s, q in ratios if abs(q - 1) <= KALMAN_TOL]
+    tol = f"{KALMAN_TOL * 100:g} %"
+    if ratios and len(near) == len(ratios):
+        head = f"reproduced (every state within {tol})"
+    elif near:
+        head = f"reproduced for {', '.join(near)} only (within {tol})"
+    else:
+        head = f"not reproduced (no state within {tol})"
+    return (f"7. **Table 7.1 Kalman RMSE: {head}.** With {k['controller']} on {k['engine']} our RMSE / "
+            "Table 7.1's (**Sim** / **Paper**): " + ", ".join(f"{s} {q:.3g}×" for s, q in ratios) +
+            ". Table 7.1's 'error percentage' equals RMSE × 100 in SI units (not a percentage of the signal), "
+            "and its road and run length are not stated, so its absolute values are not checkable.")
+
+
+def _finding_sweep(res) -> str:
+    """Finding 8: where the linear designs stop holding, and whether tire lift-off is why.
+
+    At each controller's first departing class the linear-tire MuJoCo car tells the
+    causes apart: it cannot lift off, so if it still follows the linear prediction
+    (NRMSE ≤ :data:`NRMSE_LIMIT`), lift-off is the cause; if it departs too, something
+    else (the multibody car, switching, ...) does.
+    """
+    sw = res.get("sweep") or []
+    if not sw:
+        return ""
+    firsts = _first_departures(res)
+    liftoff, other, out_of_range = [], [], []
+    for c, kc in firsts.items():
+        cell = [r for r in sw if r["controller"] == c and r["road_class"] == kc]
+        v = [r["nrmse_mujoco-physical"] for r in cell if r.get("nrmse_mujoco-physical") is not None]
+        lt = [r["nrmse_mujoco-physical-lintire"] for r in cell if r.get("nrmse_mujoco-physical-lintire") is not None]
+        if not v:
+            out_of_range.append(f"{c}")
+        elif lt and sum(lt) / len(lt) <= NRMSE_LIMIT:
+            liftoff.append(f"{c} ({sum(lt) / len(lt) * 100:.1f} %)")
+        else:
+            other.append(f"{c} ({sum(lt) / len(lt) * 100:.1f} %)" if lt else f"{c} (no run)")
+    causes = []
+    if liftoff:
+        causes.append("stays within 10 % for " + ", ".join(liftoff) + ": tire lift-off is the cause")
+    if other:
+        causes.append("it departs too for " + ", ".join(other) + ": lift-off is not the only cause")
+    if out_of_range:
+        causes.append("the linear model is out of range (> 0.5 m travel) first for " + ", ".join(out_of_range))
+    return ("8. **Validity of the linear designs by road amplitude (Sim):** first ISO class where the "
+            "MuJoCo (contact tire) SMA departs from the linear prediction by NRMSE > 10 %: "
+            + (", ".join(f"{c} {k}" for c, k in firsts.items()) or "none") + " (Section 7)"
+            + ("; at that class the MuJoCo car with the linear tire (NRMSE in brackets) " + "; ".join(causes)
+               if causes else "")
+            + ".")
+
+
+def _finding_nosat(res) -> str:
+    """Finding 9: the runs that diverge without the motor limit, and what the loop's evidence says."""
+    nosat_bad = sorted({r["controller"] for r in res["runs"] if not r.get("ok") and r["engine"] == "mujoco-physical-nosat"
+                        and not r["controller"].startswith("oracle:")})
+    if not nosat_bad:
+        return ""
+
+    def runs_of(c, e):
+        return [r for r in res["runs"] if r["controller"] == c and r["engine"] == e and r["road"] == res["roads"][0]]
+
+    def defl(rs):
+        ok = [r for r in rs if r.get("ok")]
+        return max((max(r["max_susp_defl_front"], r["max_susp_defl_rear"]) for r in ok), default=float("nan"))
+
+    n_lim_bad = sum(not r.get("ok") for r in res["runs"] if r["engine"] == "mujoco-physical")
+    sm = res.get("estimator_slow_mode", {}).get("thesis") or {"pole": float("nan"), "tau_s": float("nan"), "states": []}
+    parts = []
+    # The loop of gain and filter is to blame only if true states keep every run and the
+    # linear engine, with the filter, also goes beyond the travel limit.
+    oracle_clean, linear_large = True, True
+    for c in nosat_bad:
+        kf, orc = runs_of(c, "mujoco-physical-nosat"), runs_of(f"oracle:{c}", "mujoco-physical-nosat")
+        lin = runs_of(c, "linear-physical-nosat")
+        nbad = sum(not r.get("ok") for r in kf)
+        obad = sum(not r.get("ok") for r in orc)
+        oracle_clean &= bool(orc) and obad == 0
+        linear_large &= bool(lin) and defl(lin) > THESIS_LIMITS.travel_m
+        parts.append(f"`{c}`: {nbad}/{len(kf)} seeds diverged with the Kalman filter, {obad}/{len(orc)} with "
+                     f"the true states (max deflection {defl(orc):.3f} m); the *linear* engine without the limit, "
+                     f"with the filter, reached {defl(lin):.3f} m ({sum(not r.get('ok') for r in lin)} diverged)")
+    slow = {r["gain"]: r["max_re"] for r in (res.get("hinf") or {}).get("rows", []) if r["coupling"] == "physical"}
+    # a switched controller is judged by both of its gains
+    gains = {g for c in nosat_bad for g in ((c[:-6] + "k1", c[:-6] + "k2") if c.endswith("switch") else (c,))}
+    slow_txt = ", ".join(f"`{g}` {v:.3f} 1/s" for g, v in sorted(slow.items()) if g in gains)
+    if oracle_clean and linear_large:
+        why = ("So the large, slow excursion of the rear deflection is a property of the sampled loop of gain "
+               "and Kalman filter — it appears in the linear engine too, and not with true states — and "
+               "MuJoCo diverges where it carries the struts (spatial tendons, `halfcar_mj/model.py`) out of their "
+               "linear range (the linear model has no such limit). ")
+    else:
+        why = ("So the excursion is not shown to be the loop of gain and Kalman filter alone: "
+               + _words([x for x, bad in (("it diverges with true states too", not oracle_clean),
+                                          (f"the linear engine stays within {THESIS_LIMITS.travel_m:g} m",
+                                           not linear_large)) if bad]) + ". ")
+    return ("9. **Motor limit as a safeguard (Sim):** without the "
+            f"{_CAR.motor_force_max:.0f} N limit (engines *-nosat; a "
+            "deflection or travel beyond 0.5 m counts as diverged, Section 6) — " + "; ".join(parts) + ". "
+            + why + "Slow dynamics of that loop (**Sim**): the filter's slowest pole "
+            f"{sm['pole']:.5f} per 10 ms tick (τ ≈ {sm['tau_s']:.0f} s; mode {', '.join(sm['states'])}, a "
+            "common vertical velocity the accelerometers and pitch gyro hardly observe) and the gain's "
+            f"slowest closed-loop pole (max Re, physical plant: {slow_txt or 'see Section 10'}). With the "
+            "limit, " + (f"{n_lim_bad} MuJoCo (contact tire) runs diverged." if n_lim_bad else
+                         "every MuJoCo (contact tire) run completes.") + "\n")
 
 
 def _findings(res) -> str:
-    poles = {p["name"]: p for p in res["poles"]}
-    pas = poles["passive"]
-    lin = res["linearization"]
+    """Section 8: each discrepancy with the thesis, worded from the numbers it states."""
     road = res["thesis_road"]
-    lines = ["## 8. Findings: discrepancies with the thesis\n"]
-    lines.append(
-        f"1. **Eq 2.9 has a sign typo in row 4 (+b where Appendix F has −b).** With Appendix F's −b the passive poles match Table 7.3 "
-        f"to {_f(pas['max_dev'])} 1/s (**Sim** vs **Paper**); with Eq 2.9's printed +b the passive plant is "
-        f"{'stable' if pas['printed_eq_2_9_stable'] else 'unstable'} (max Re {_f(pas['printed_eq_2_9_max_re'])} 1/s, "
-        "**Sim**): the printed equation has a sign typo. The passive poles need the V_x·θ̇ term: without it the "
-        f"deviation is {_f(pas['max_dev_physical'])} 1/s.")
-    rep = [k for k, p in poles.items() if k != "passive" and p["reproduces"]]
-    nrep = [f"{k} ({_f(p['max_dev'], 3)}; best variant {_f(p['best_variant_dev'], 3)})" for k, p in poles.items()
-            if k != "passive" and not p["reproduces"]]
-    lines.append(
-        f"2. **Of the printed gains (Tables 5.1, 5.2), only {', '.join(rep) or 'none'} produce their Table 7.3 poles.** "
-        f"Reproduce Table 7.3 (< 5e-3): "
-        f"{', '.join(rep) or 'none'}. Do not, as printed or under any of 8 variants (u = ±Kx, c_r ∈ {{50, 1000}}, "
-        f"either coupling), max deviation [1/s] (**Sim**): {'; '.join(nrep) or 'none'}.")
-    ph, th = lin["physical"], lin["thesis"]
-    lines.append(
-        f"3. **The V_x·θ̇ heave term of Eq 2.1 is a modelling error.** The MuJoCo linearisation of the "
-        f"multibody car has A[8,7] = {_f(ph['A87_mujoco'])} vs the physical plant's {_f(ph['A87_plant'])} "
-        f"(max |ΔA| {_f(ph['max_abs_A_diff'])}, **Sim**): a car moving at constant speed has no such term; "
-        f"MuJoCo reproduces the thesis' +V_x only when it is injected as a force (A[8,7] {_f(th['A87_mujoco'])}, "
-        f"thesis plant {_f(th['A87_plant'])}). Open loop, active c_r = 50: max Re pole {_f(th['max_re_pole_plant'])} "
-        f"1/s with the term (unstable) vs {_f(ph['max_re_pole_plant'])} without (**Sim**).")
     code = road["code_road"]
+    lines = ["## 8. Findings: discrepancies with the thesis\n", _finding_eq29(res), _finding_gains(res),
+             _finding_vx(res)]
     lines.append(
         f"4. **Appendix F's road is ISO class {appendix_f_road_class()} (the text says {thesis.TEXT_ROAD_CLASS}) and enters as "
         "displacement.** The code feeds road displacement "
@@ -429,83 +857,8 @@ def _findings(res) -> str:
         f"({road_gd0(thesis.TEXT_ROAD_CLASS):.6g} m³); its PSD "
         "constraint uses 0.262144·V_x/(ω² + 0.139²) instead. Emulated on the passive car: "
         f"{_f(code['mean'])} ± {_f(code['sd'])} m/s² (**Sim**).")
-    tr, tx = road["thesis_road"], road["text_road"]
-    lines.append(
-        f"5. **Table 7.2's passive 0.4787 is one draw of Appendix F's road; the text's 0.4066 is ISO class "
-        f"{road['text_road']['road_class']}, W_k-weighted, with the V_x·θ̇ term.** Table 7.2's 0.4787 (**Paper**) "
-        f"{'lies' if road['code_road_contains_table_7_2'] else 'does not lie'} within 2 sd of the code road's "
-        f"{_f(code['mean'])} ± {_f(code['sd'])} (**Sim**). The text's 0.4066 (**Paper**) is class "
-        f"{tx['road_class']}, W_k-weighted, thesis coupling: {_f(tx['rms'])} ({tx['rel_error'] * 100:+.2f} %, **Sim**). "
-        f"The study's road `{tr['spec']}` is **Reconstructed** from that match.")
-    # headline comparison
-    e = "mujoco-physical"
-    vals = []
-    for key, pr, ours in T72_ROWS:
-        m1, m2 = _mean(res, pr, e), _mean(res, ours, e)
-        vals.append(f"{key}: Paper {thesis.TABLE_7_2_RMS_SMA[key]:.4f}, printed {_f(m1)}, ours {_f(m2)}")
-    lines.append(f"6. **Table 7.2 on the nonlinear model ({e}, {res['roads'][0]}, Sim):** " + "; ".join(vals) + ". "
-                 "Neither the printed gains nor our designs reach the printed ratios to passive on any engine; "
-                 "the passive value itself depends on the road (Section 1), so ratios are the comparable quantity.")
-    kal = [k for k in res.get("kalman", []) if k.get("ok")]
-    if kal:
-        ref = thesis.TABLE_7_1_KALMAN_RMSE
-        k = kal[-1] if len(kal) < 2 else kal[1]
-        ratios = [(r["state"], r["rmse_e3"] / ref[r["state"]][0]) for r in k["rows"] if r["state"] in ref]
-        lines.append(
-            f"7. **Table 7.1 Kalman RMSE: not reproduced.** With {k['controller']} on {k['engine']} our RMSE / "
-            "Table 7.1's (**Sim** / **Paper**): " + ", ".join(f"{s} {q:.3g}×" for s, q in ratios) +
-            ". Table 7.1's 'error percentage' equals RMSE × 100 in SI units (not a percentage of the signal), "
-            "and its road and run length are not stated, so its absolute values are not checkable.")
-    sw = res.get("sweep") or []
-    if sw:
-        firsts = {}
-        for c in sorted({r["controller"] for r in sw}):
-            for kc in sorted({r["road_class"] for r in sw}):
-                v = [r.get("nrmse_mujoco-physical") for r in sw if r["controller"] == c and r["road_class"] == kc]
-                v = [x for x in v if x is not None]
-                if not v or sum(v) / len(v) > 0.10:
-                    firsts[c] = kc
-                    break
-        lines.append("8. **Validity of the linear designs by road amplitude (Sim):** first ISO class where the "
-                     "MuJoCo (contact tire) SMA departs from the linear prediction by NRMSE > 10 %: "
-                     + ", ".join(f"{c} {k}" for c, k in firsts.items()) + " (Section 7); the cause is tire lift-off "
-                     "(linear-tire column) and, for the switched H∞ controller, different switching instants.")
-    nosat_bad = sorted({r["controller"] for r in res["runs"] if not r.get("ok") and r["engine"] == "mujoco-physical-nosat"
-                        and not r["controller"].startswith("oracle:")})
-    if nosat_bad:
-        def runs_of(c, e):
-            return [r for r in res["runs"] if r["controller"] == c and r["engine"] == e and r["road"] == res["roads"][0]]
-
-        def defl(rs):
-            ok = [r for r in rs if r.get("ok")]
-            return max((max(r["max_susp_defl_front"], r["max_susp_defl_rear"]) for r in ok), default=float("nan"))
-
-        n_lim_bad = sum(not r.get("ok") for r in res["runs"] if r["engine"] == "mujoco-physical")
-        sm = res.get("estimator_slow_mode", {}).get("thesis") or {"pole": float("nan"), "tau_s": float("nan"), "states": []}
-        parts = []
-        for c in nosat_bad:
-            kf, orc = runs_of(c, "mujoco-physical-nosat"), runs_of(f"oracle:{c}", "mujoco-physical-nosat")
-            lin = runs_of(c, "linear-physical-nosat")
-            nbad = sum(not r.get("ok") for r in kf)
-            obad = sum(not r.get("ok") for r in orc)
-            parts.append(f"`{c}`: {nbad}/{len(kf)} seeds diverged with the Kalman filter, {obad}/{len(orc)} with "
-                         f"the true states (max deflection {defl(orc):.3f} m); the *linear* engine without the limit, "
-                         f"with the filter, reached {defl(lin):.3f} m ({sum(not r.get('ok') for r in lin)} diverged)")
-        slow = {r["gain"]: r["max_re"] for r in (res.get("hinf") or {}).get("rows", []) if r["coupling"] == "physical"}
-        # a switched controller is judged by both of its gains
-        gains = {g for c in nosat_bad for g in ((c[:-6] + "k1", c[:-6] + "k2") if c.endswith("switch") else (c,))}
-        slow_txt = ", ".join(f"`{g}` {v:.3f} 1/s" for g, v in sorted(slow.items()) if g in gains)
-        lines.append("9. **Motor limit as a safeguard (Sim):** without the 2150 N limit (engines *-nosat; a "
-                     "deflection or travel beyond 0.5 m counts as diverged, Section 6) — " + "; ".join(parts) + ". "
-                     "So the large, slow excursion of the rear deflection is a property of the sampled loop of gain "
-                     "and Kalman filter — it appears in the linear engine too, and not with true states — and "
-                     "MuJoCo diverges where it carries the struts (spatial tendons, `halfcar_mj/model.py`) out of their linear range (the linear "
-                     "model has no such limit). Slow dynamics of that loop (**Sim**): the filter's slowest pole "
-                     f"{sm['pole']:.5f} per 10 ms tick (τ ≈ {sm['tau_s']:.0f} s; mode {', '.join(sm['states'])}, a "
-                     "common vertical velocity the accelerometers and pitch gyro hardly observe) and the gain's "
-                     f"slowest closed-loop pole (max Re, physical plant: {slow_txt or 'see Section 10'}). With the "
-                     "limit, " + (f"{n_lim_bad} MuJoCo (contact tire) runs diverged." if n_lim_bad else
-                                  "every MuJoCo (contact tire) run completes.") + "\n")
+    lines += [_finding_roads(res), _finding_table_7_2(res)]
+    lines += [x for x in (_finding_kalman(res), _finding_sweep(res), _finding_nosat(res)) if x]
     return "\n".join(lines) + "\n"
 
 
@@ -581,56 +934,84 @@ def _summary_tradeoff(res) -> list[str]:
     return out
 
 
+def _summary_vx(res) -> str:
+    """Summary line of finding 3: the V_x·θ̇ heave term and the open-loop stability it brings."""
+    lin = res["linearization"]
+    ph, th = lin["physical"], lin["thesis"]
+    head = {"absent": "The thesis' plant has a heave term a real car does not have.",
+            "present": "The thesis' V_x·θ̇ heave term is in the multibody car too.",
+            "neither": "The MuJoCo car's heave row matches neither plant."}[_vx_term(lin)]
+    return (f"- **{head}** The MuJoCo car's linearisation has A[8,7] = {_f(ph['A87_mujoco'])}, the thesis' Eq 2.1 "
+            f"{_f(th['A87_plant'])}"
+            + ("" if _vx_term(lin) == "absent" else f", the plant without the term {_f(ph['A87_plant'])}")
+            + f"; with it the active car is open-loop {_stability(th['max_re_pole_plant'])} (max Re "
+            f"{_f(th['max_re_pole_plant'])} 1/s), without it {_stability(ph['max_re_pole_plant'])} "
+            f"({_f(ph['max_re_pole_plant'])} 1/s). Section 8, finding 3.")
+
+
+def _summary_gains(res) -> str:
+    """Summary line of Section 3: how many printed gains produce their printed poles."""
+    rep, by_variant, never, nv = _gain_groups(res)
+    n = len(rep) + len(by_variant) + len(never)
+    n_bad = n - len(rep)
+    if not n_bad:
+        head = "Every printed gain produces its printed poles"
+    elif not rep:
+        head = "No printed gain produces its printed poles"
+    elif 2 * n_bad > n:
+        head = "Most printed gains do not produce their printed poles"
+    elif 2 * n_bad == n:
+        head = "Half the printed gains do not produce their printed poles"
+    else:
+        head = "Most printed gains produce their printed poles"
+    parts = []
+    if rep:
+        parts.append(f"{'only ' if n_bad else ''}{', '.join(rep)} reproduce{'s' if len(rep) == 1 else ''} Table 7.3")
+    else:
+        parts.append("none reproduces Table 7.3 as printed")
+    if never:
+        parts.append(f"{', '.join(p['name'] for p in never)} do{'es' if len(never) == 1 else ''} not, under any of "
+                     f"{nv} sign, damping and coupling variants")
+    if by_variant:
+        parts.append(", ".join(f"{g} only under a variant ({v})" for g, v, _ in by_variant))
+    return f"- **{head}:** " + "; ".join(parts) + ". Section 3."
+
+
+def _summary_best(res) -> str:
+    """Summary line of Section 2: the best controller the study runs on MuJoCo against Table 7.2's best ratio."""
+    e = "mujoco-physical"
+    cands = _controllers_on(res, e)
+    if not cands:
+        return ""
+    r, c = cands[0]
+    paper, paper_row = _paper_best_ratio()
+    return (f"- **The published comfort gains are {'not ' if r > paper else ''}reached on the nonlinear car.** Best "
+            f"of the {len(cands)} controllers the study runs on {e}, road `{res['roads'][0]}` (Section 2, every "
+            f"controller): `{c}` at {r:.3f} × passive RMS SMA (**Sim**); the thesis' best ratio is {paper:.3f} "
+            f"({paper_row}, **Paper**). Section 2.")
+
+
 def _summary(res) -> str:
     """The findings that matter, conclusions first (each is argued in its section)."""
-    poles = {p["name"]: p for p in res["poles"]}
-    lin = res["linearization"]
     road = res["thesis_road"]
-    rep = [k for k, p in poles.items() if k != "passive" and p["reproduces"]]
-    nrep = [k for k, p in poles.items() if k != "passive" and not p["reproduces"]]
-    e = "mujoco-physical"
-    pas = _mean(res, "passive", e)
-    lines = ["## Summary: the findings that matter\n"]
-    lines.append(f"- **The thesis' plant has a heave term a real car does not have.** The MuJoCo car's "
-                 f"linearisation has A[8,7] = {_f(lin['physical']['A87_mujoco'])}, the thesis' Eq 2.1 "
-                 f"{_f(lin['thesis']['A87_plant'])}; with it the active car is open-loop unstable (max Re "
-                 f"{_f(lin['thesis']['max_re_pole_plant'])} 1/s), without it stable "
-                 f"({_f(lin['physical']['max_re_pole_plant'])} 1/s). Section 8, finding 3.")
-    lines.append(f"- **Most printed gains do not produce their printed poles:** only {', '.join(rep) or 'none'} "
-                 f"reproduce{'s' if len(rep) == 1 else ''} Table 7.3; {', '.join(nrep) or 'none'} do not, under any of "
-                 "8 sign, damping and "
-                 "coupling variants. Section 3.")
-    if pas:
-        best = []
-        for key, pr, ours in T72_ROWS[1:]:
-            m = _mean(res, ours, e)
-            if m is not None:
-                best.append((m / pas, ours))
-        if best:
-            r, c = min(best)
-            paper = min(v / thesis.TABLE_7_2_RMS_SMA["passive"] for k, v in thesis.TABLE_7_2_RMS_SMA.items()
-                        if k != "passive")
-            lines.append(f"- **The published comfort gains are not reached on the nonlinear car.** Best of our "
-                         f"designs on {e}, road `{res['roads'][0]}`: `{c}` at {r:.2f} × passive RMS SMA (**Sim**); the "
-                         f"thesis' best ratio is {paper:.3f} (**Paper**). Section 2.")
+    lines = ["## Summary: the findings that matter\n", _summary_vx(res), _summary_gains(res)]
+    best = _summary_best(res)
+    if best:
+        lines.append(best)
     tx = road["text_road"]
+    t72 = road.get("table_7_2_passive", thesis.TABLE_7_2_RMS_SMA["passive"])
+    txt = road.get("text_7_2_3_passive", thesis.TEXT_7_2_3_PASSIVE_RMS)
     lines.append(f"- **The thesis' roads:** Appendix F's road is ISO class {appendix_f_road_class()} (the text says "
                  f"{thesis.TEXT_ROAD_CLASS}); the text's passive "
-                 f"0.4066 m/s² is class {tx['road_class']} W_k-weighted with the V_x term ({tx['rel_error'] * 100:+.2f} %); "
-                 "Table 7.2's 0.4787 is consistent with one draw of Appendix F's random road. Sections 1 and 8.")
-    sw = res.get("sweep") or []
-    if sw:
-        firsts = []
-        for c in sorted({r["controller"] for r in sw}):
-            for kc in sorted({r["road_class"] for r in sw}):
-                v = [r.get("nrmse_mujoco-physical") for r in sw if r["controller"] == c and r["road_class"] == kc]
-                v = [x for x in v if x is not None]
-                if not v or sum(v) / len(v) > 0.10:
-                    firsts.append(f"`{c}` {kc}")
-                    break
-        if firsts:
-            lines.append("- **Where the linear prediction stops holding:** the first ISO class whose MuJoCo SMA "
-                         "departs from the linear engine's by NRMSE > 10 %: " + ", ".join(firsts) + ". Section 7.")
+                 f"{txt:.4f} m/s² is class {tx['road_class']} {_WEIGHTING.get(tx['weighting'], tx['weighting'])} "
+                 f"{_COUPLING_TERM.get(tx['coupling'], tx['coupling'])} the V_x term ({tx['rel_error'] * 100:+.2f} %); "
+                 f"Table 7.2's {t72:.4f} "
+                 + ("is consistent with" if road["code_road_contains_table_7_2"] else "is not explained by")
+                 + " one draw of Appendix F's random road. Sections 1 and 8.")
+    firsts = [f"`{c}` {k}" for c, k in _first_departures(res).items()]
+    if firsts:
+        lines.append("- **Where the linear prediction stops holding:** the first ISO class whose MuJoCo SMA "
+                     "departs from the linear engine's by NRMSE > 10 %: " + ", ".join(firsts) + ". Section 7.")
     lines += _summary_tradeoff(res)
     lines += _summary_rl(res)
     return "\n".join(lines) + "\n"
@@ -653,13 +1034,27 @@ def _summary_rl(res) -> list[str]:
         if mine and base and None not in mine + base and sum(mine) > sum(base):
             worse.append(f"{k} ({sum(mine) / sum(base):.2f})")
     real, real_pas = _mean(res, "rl", REALISTIC), _mean(res, "passive", REALISTIC)
-    trained = ", ".join(res["rl"]["trained"].get("roads", []))
-    return [f"- **A learned policy on the same car and sensors** (PPO on {trained}, Kalman-estimate input): `rl` "
+    tr = res["rl"]["trained"]
+    trained = ", ".join(tr.get("roads", []))
+    # "unseen" and "rougher" from the trained roads: an ISO class is seen if an
+    # ``iso:<class>`` road was trained on, rougher if its letter is past every trained one.
+    seen = {r.split(":", 1)[1] for r in tr.get("roads", []) if r.startswith("iso:")}
+    unseen = [w for w in worse if w.split(" ", 1)[0] not in seen]
+    rough = bool(seen) and all(w.split(" ", 1)[0] > max(seen) for w in worse)
+    if worse and len(unseen) == len(worse):
+        where = f"the {'rough ' if rough else ''}classes it never saw"
+    elif worse:
+        where = "classes " + ("it never saw and classes it trained on" if unseen else "it trained on")
+    algorithm = tr.get("algorithm", "reinforcement learning").split(" (", 1)[0]
+    obs = "Kalman-estimate" if "kalman" in str(res["rl"].get("observation", "")).lower() else \
+        f"`{res['rl'].get('observation')}`"
+    car = "the same car" if tr.get("params", res.get("params")) == res.get("params") else f"the `{tr['params']}` car"
+    return [f"- **A learned policy on {car} and sensors** ({algorithm} on {trained}, {obs} input): `rl` "
             f"at {rl / pas:.3f} × passive RMS heave on {e}, `{rd}`"
             f"{', every limit met in every run' if ok else ', a limit missed'}"
             + (f"; the designed " + ", ".join(f"`{c}` {r:.3f}" for c, r in peers) if peers else "")
             + (f"; on the realistic car {real / real_pas:.3f}" if real and real_pas else "")
-            + (f"; worse than passive on the rough classes it never saw: {', '.join(worse)}" if worse else "")
+            + (f"; worse than passive on {where}: {', '.join(worse)}" if worse else "")
             + ". Section 14."]
 
 
@@ -700,6 +1095,7 @@ def _real_car_section(res) -> str:
     # Element effects: each element alone on the thesis car (stops: removing them).
     effects = []
     rows = []
+    stop_zero = True  # whether every paired stops cell is exactly 0
     for c in ctrls:
         r = [f"`{c}`"]
         for element, eng in el_engines.items():
@@ -708,6 +1104,7 @@ def _real_car_section(res) -> str:
             r.append(_delta_cell(pair))
             if pair and pair[0] is not None:
                 effects.append(((pair[1] / pair[0] - 1) * 100, element, c, pair))
+                stop_zero &= element != "stops" or pair[1] == pair[0]
         all_pair = _paired(res, c, "mujoco-physical", c, REALISTIC)
         r.append(_delta_cell(all_pair))
         rows.append(r)
@@ -765,12 +1162,11 @@ def _real_car_section(res) -> str:
     if design_pair and design_pair[0] is not None:
         a, b, _, _ = design_pair
         lines.append(f"- The realistic car's own MuJoCo linearisation differs from Eq 2.9 at rest by at most "
-                     f"{_f(d.get('max_abs_dA'))} in A (entry {d.get('dA_at')}: tire damping) and "
+                     f"{_f(d.get('max_abs_dA'))} in A (entry {d.get('dA_at')}: {_dA_entry(res)}) and "
                      f"{_f(d.get('max_abs_dB'))} in B: stops and the motor envelope are not engaged at rest, the "
                      "kinked dampers linearise to their mean slope. An LQR with `lqr-ga`'s weights designed on it gives "
-                     f"{_f(b)} m/s² on the realistic car, the one designed on Eq 2.9 {_f(a)} ({(b / a - 1) * 100:+.1f} %): "
-                     "what the thesis plant gives away is not in the plant linearised at rest but in the loop "
-                     "(sensor filter, latency, motor lag, bias) that no plant linearisation holds.")
+                     f"{_f(b)} m/s² on the realistic car, the one designed on Eq 2.9 {_f(a)} ({(b / a - 1) * 100:+.1f} %)"
+                     + _right_plant_verdict(res, a, b) + ".")
     ev = [e for e in (res.get("events") or []) if e.get("ok")]
     if ev:
         worst = max(ev, key=lambda e: e["max_sma"])
@@ -785,8 +1181,8 @@ def _real_car_section(res) -> str:
                  "their Kalman filter the thesis' model.\n\n" + per_ctrl + "\n")
     lines.append("### The gap decomposed on the realistic car\n\nChange in mean RMS of SMA [m/s²] (relative) when one "
                  "element of the realistic car is added to the thesis car (mujoco-physical), paired over seeds; "
-                 "stops: the thesis car with its stops against the same car with them out of reach (on this road "
-                 "they are never reached: exactly 0). Last column: all elements at once (**Sim**).\n\n"
+                 "stops: the thesis car with its stops against the same car with them out of reach ("
+                 + _stops_reached(res, ctrls, stop_zero) + "). Last column: all elements at once (**Sim**).\n\n"
                  + decomposition + "\n")
     if d_rows:
         lines.append("### Designs on the right plant\n\n" + _table(["design", "plant", "realistic car: RMS SMA (Sim)",
@@ -794,6 +1190,59 @@ def _real_car_section(res) -> str:
     lines.append(_sensor_table(res))
     lines.append(_events_table(res))
     return "\n".join(lines) + "\n"
+
+
+def _dA_entry(res) -> str:
+    """What the largest |ΔA| entry between the realistic car's linearisation and Eq 2.9 is.
+
+    Named by its states; "tire damping" only where the entry is an unsprung velocity's
+    own term and its size is the realistic tire's damping over the unsprung mass (the
+    term Eq 2.9 lacks).
+    """
+    real = res.get("realistic") or {}
+    d, prm = real.get("designs") or {}, real.get("params") or {}
+    at = d.get("dA_at")
+    if not at:
+        return "–"
+    i, j = at  # 1-based, as the report prints it
+    label = f"∂ẋ{i}/∂x{j}, {STATE_NAMES[i - 1]} on {STATE_NAMES[j - 1]}"
+    tire = prm.get("tire_damping", 0.0) / prm["unsprung_mass"] if prm.get("unsprung_mass") else 0.0
+    if i == j and STATE_NAMES[i - 1].startswith("unsprung_vel") and tire and \
+            abs(d.get("max_abs_dA", 0.0) - tire) <= 1e-3 * tire:
+        return "tire damping"
+    return label
+
+
+def _right_plant_verdict(res, a: float, b: float) -> str:
+    """How much of the realistic car's cost to ``lqr-ga`` designing on its own plant recovers.
+
+    ``a``, ``b``: RMS SMA on the realistic car of the LQR designed on Eq 2.9 and of the one
+    designed on the realistic car's linearisation. The cost is ``a`` less ``lqr-ga`` on the
+    thesis car; the share recovered says whether the loss is in the plant at rest.
+    """
+    t = _mean(res, "lqr-ga", "mujoco-physical")
+    if t is None or a - t <= 0:
+        return ""
+    share = (a - b) / (a - t)
+    tail = (f", recovering {share * 100:.0f} % of the {a - t:.4f} m/s² the realistic car adds to `lqr-ga`'s "
+            f"{_f(t)} on the thesis car: ")
+    if share < 0.1:
+        return tail + ("what the thesis plant gives away is not in the plant linearised at rest but in the loop "
+                       "(sensor filter, latency, motor lag, bias) that no plant linearisation holds")
+    if share < 0.5:
+        return tail + ("what the thesis plant gives away is mostly not in the plant linearised at rest but in the "
+                       "loop (sensor filter, latency, motor lag, bias) that no plant linearisation holds")
+    return tail + "most of what the thesis plant gives away is in the plant linearised at rest"
+
+
+def _stops_reached(res, ctrls: list[str], zero: bool) -> str:
+    """Whether the decomposition's controllers reach the stops on the thesis car, from the runs."""
+    rd = res["roads"][0]
+    runs = [x for x in res["runs"] if x["controller"] in ctrls and x["engine"] == "mujoco-physical" and x["road"] == rd]
+    hit = [x for x in runs if _on_stop(x)]
+    if not hit:
+        return "on this road they are never reached" + (": exactly 0" if zero else "")
+    return f"on this road {len(hit)} of these {len(runs)} runs reach them"
 
 
 def _sensor_table(res) -> str:
@@ -880,8 +1329,9 @@ def _frontier_section(res) -> str:
         rows.append([f"{c['heave_ratio']:g}", "yes" if c["preview"] else "no",
                      f"{_f(lp[1], 2)} (travel {_f(lp[2], 2)})" if lp else "unreachable",
                      f"{_f(lt[2], 2)} (pitch {_f(lt[1], 2)})" if lt else "unreachable"])
-    lines.append("### What the thesis' heave ratios cost\n\nThe thesis' best ratios over passive (0.12, 0.19 and 0.39; "
-                 "**Paper**) on the frontier: the least pitch (× passive) any LQ design with that heave ratio or "
+    claimed = [f"{h:g}" for h in sorted({c["heave_ratio"] for c in fr["thesis_claims"]})]
+    lines.append("### What the thesis' heave ratios cost\n\nThe thesis' best ratios over passive ("
+                 + (_words(claimed) if claimed else "none") + "; **Paper**) on the frontier: the least pitch (× passive) any LQ design with that heave ratio or "
                  "better has, and the least rear travel (**Sim**).\n\n"
                  + _table(["heave ratio", "preview", "least pitch (its travel)", "least travel (its pitch)"], rows) + "\n")
     placed = fr.get("placed") or []
