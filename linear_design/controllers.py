@@ -15,6 +15,8 @@ SMA frequency (Section 7.2.2); ``lqr-ga``, ``lqr-gd``, ``hinf-k1``, ``hinf-k2``,
 for the committed design files (package data ``linear_design.designs``, the repository's
 ``designs/``); ``hinf-switch`` switches the hinf-k1/hinf-k2 designs; or a path to any
 design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
+:func:`controller_names` is the one list of the names; the command line's help is built
+from it.
 """
 
 from __future__ import annotations
@@ -47,7 +49,7 @@ from linear_design.plant import plant
 from linear_design.switching import GainSwitching
 
 __all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec",
-           "design_names"]
+           "design_names", "committed_names", "controller_names"]
 
 #: The committed designs (package data; ``designs/`` in the repository).
 DESIGNS_DIR: Traversable = resources.files("linear_design.designs")
@@ -192,8 +194,28 @@ class ControllerSpec:
 
 
 def design_names() -> list[str]:
-    """Names of the committed designs (``lqr-ga``, ``hinf-k1``, ...), sorted."""
+    """Names of the committed design files (``lqr-ga``, ``hinf-k1``, ...), sorted."""
     return sorted(e.name.removesuffix(".json") for e in DESIGNS_DIR.iterdir() if e.name.endswith(".json"))
+
+
+#: Names :func:`resolve` builds from committed designs without a file of their own.
+_COMPOSED_NAMES: tuple[str, ...] = ("hinf-switch",)
+
+
+def committed_names() -> list[str]:
+    """Names that run a committed design: every design file and ``hinf-switch``, sorted."""
+    return sorted([*design_names(), *_COMPOSED_NAMES])
+
+
+def controller_names() -> tuple[str, ...]:
+    """Every controller name :func:`resolve` accepts besides a design path, in help order.
+
+    ``passive``, the printed gains (:data:`THESIS_NAMES`), then the committed designs
+    (:func:`committed_names`). The command line's help and its error messages are built
+    from this list, and a test holds the README's synopsis to it, so none of them can
+    miss a name (a new design file joins all three by being committed).
+    """
+    return ("passive", *THESIS_NAMES, *committed_names())
 
 
 #: Largest design file [bytes] (4 MiB), refused before it is read: the committed
@@ -441,18 +463,21 @@ def resolve(spec: str) -> ControllerSpec:
         table = "Table 5.1" if key.startswith("lqr") else "Table 5.2"
         return ControllerSpec(spec, thesis.gain(key), "thesis", oracle, f"{table} (printed gains)")
     if name.endswith(".json"):
+        # A path: load_design says what is wrong with it (no such file, a directory,
+        # unreadable, ...) naming the path, rather than listing the names, which the
+        # user did not mean.
         path: Path | Traversable = Path(name)
         source = name
     else:
         path = DESIGNS_DIR / f"{name}.json"
         source = f"designs/{name}.json"  # the committed design: the same on every machine
-    if not path.is_file():
-        raise InputError(
-            "controller", spec,
-            f"passive, {', '.join(THESIS_NAMES)}, a committed design ({', '.join(design_names()) or 'none'}) "
-            "or a path to a design .json, optionally prefixed 'oracle:' (true states) or 'matched:' (road-matched "
-            "Kalman filter)",
-        )
+        if not path.is_file():
+            raise InputError(
+                "controller", spec,
+                f"passive, {', '.join(THESIS_NAMES)}, a committed design ({', '.join(committed_names()) or 'none'}) "
+                "or a path to a design .json, optionally prefixed 'oracle:' (true states) or 'matched:' (road-matched "
+                "Kalman filter)",
+            )
     data = load_design(path)
     if data.get("controller") == "smc":
         return ControllerSpec(spec, None, data.get("coupling", "physical"), oracle, source, data, kind="smc")

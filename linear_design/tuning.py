@@ -37,7 +37,7 @@ import scipy.optimize
 from tqdm import tqdm
 
 from halfcar_mj import __version__, comfort, road
-from halfcar_mj.errors import InputError
+from halfcar_mj.errors import InputError, show
 from halfcar_mj.limits import THESIS_LIMITS
 from linear_design import analysis, kalman
 from linear_design.analysis import RoadSpectrum
@@ -551,6 +551,47 @@ def tune(
     return result
 
 
+#: The thesis' search budgets (Section 6.2.1, Appendix F): a failed search smaller than
+#: these is blamed on its budget first, a failed one this large on the road.
+THESIS_GA_BUDGET = {"population": 200, "generations": 500}
+THESIS_TRUST_ITERATIONS = 2000
+
+
+def _infeasible(method: str, res: TuningResult, road_text: str) -> InputError:
+    """Why a design found no weighting that meets the constraints, as the user can act on it.
+
+    A search only shows that *it* found none; whether one exists is not known. A GA run
+    with fewer evaluations than the thesis' 200 × 500, or a trust region stopped at its
+    iteration limit, most likely ran out of budget (the same road succeeds with more), so
+    the message names the budget and the options that raise it; a search of the
+    thesis' size, or a trust region that converged, names the road (too rough for the
+    limits), as before.
+    """
+    worst = max(res.constraints, key=res.constraints.get)
+    best = f"the best violates '{worst}' by {res.constraints[worst]:+.3g} even with the 1 h comfort line"
+    st = res.settings
+    if method == "ga":
+        pop, gen = int(st["population"]), int(st["generations"])
+        small = pop * gen < THESIS_GA_BUDGET["population"] * THESIS_GA_BUDGET["generations"]
+        budget = ("population × generations", f"{pop} × {gen}", "--population/--generations",
+                  f"{THESIS_GA_BUDGET['population']} × {THESIS_GA_BUDGET['generations']}")
+    else:
+        small = int(st.get("scipy_status", -1)) == 0  # 0: stopped at max_iter
+        budget = ("max-iter", int(st["max_iter"]), "--max-iter", str(THESIS_TRUST_ITERATIONS))
+    road_shown = show(road_text)
+    if small:
+        return InputError(
+            budget[0], budget[1],
+            f"a search large enough that the constraints can be met on {road_shown} (none of this one's "
+            f"weightings did: {best}); raise {budget[2]} (the thesis: {budget[3]}), and try a smoother --road "
+            "only if that fails too",
+        )
+    return InputError(
+        "road", road_shown,
+        f"a road on which the constraints can be met (a {method} search of {budget[1]} found no weighting: {best})",
+    )
+
+
 def design_lqr(
     params,
     *,
@@ -575,7 +616,9 @@ def design_lqr(
     ------
     InputError
         If no comfort line could be met with every other constraint: a design that
-        violates its constraints is refused, not written.
+        violates its constraints is refused, not written. The message names the
+        search budget (``population × generations``, ``max-iter``) when the search was
+        smaller than the thesis' or stopped at its limit, else the road.
     """
     import control
 
@@ -590,12 +633,7 @@ def design_lqr(
     problem = SpectralProblem.build(P, spectrum, road=spec_obj.canonical(), f_min_hz=f_lo, f_max_hz=f_hi, kalman=kf)
     res = tune(problem, method, progress=progress, **options)
     if not res.feasible:
-        worst = max(res.constraints, key=res.constraints.get)
-        raise InputError(
-            "design", f"{method} on {spec_obj.canonical()}",
-            f"a road on which the constraints can be met (best found violates '{worst}' by "
-            f"{res.constraints[worst]:+.3g} even with the 1 h comfort line)",
-        )
+        raise _infeasible(method, res, road_spec)
     q = 10.0 ** res.log_q
     exact = analysis.exact_rms(P, "sma", spectrum, f_min_hz=f_lo, f_max_hz=f_hi, K=res.K)
     ev = analysis.poles(P, res.K)

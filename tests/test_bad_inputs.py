@@ -9,6 +9,7 @@ output, no temporary leftovers, an existing output untouched).
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 from pathlib import Path
@@ -79,6 +80,8 @@ def _files(d: Path) -> None:
         "speeds_bool": "speeds_kmh = [true]", "duration_str": 'duration_s = "long"', "road_bad": 'roads = ["iso:Q"]',
         "controllers_num": "controllers = [3]", "duration_odd": "duration_s = 2.005", "mode": 'mode = "zigzag"',
         "engine": 'engine = "warp"', "controller_bad": 'controllers = ["pid-magic"]', "unknown": "colour = 3",
+        "road_file_missing": 'roads = ["file:missing.csv"]', "road_file_short": 'roads = ["file:short.csv"]',
+        "design_missing": 'controllers = ["passive", "missing.json"]',
         "huge": "seeds = [" + ", ".join(str(i) for i in range(400)) + "]\n[perturbation]\nk_t = ["
                 + ", ".join(f"{1 + i / 1000:g}" for i in range(300)) + "]",
     }.items():
@@ -113,7 +116,9 @@ CASES: list[tuple[list[str], str]] = [
     ([S, "--out", "o", "--seed", "-1"], "seed"),
     ([S, "--out", "o", "--seed", str(2**70)], "seed"),
     ([S, "--out", "o", "--engine", "warp"], "engine"),
-    ([S, "--out", "o", "--engine", "continuous"], "engine"),
+    ([S, "--out", "o", "--engine", "continuous"], "engine: got 'continuous'; allowed: one of ['mujoco', 'linear']"),
+    ([S, "--out", "o", "--engine", "Linear"], "engine: got 'Linear'; allowed: one of ['mujoco', 'linear']"),
+    (["kalman", "--engine", "continuous"], "engine: got 'continuous'; allowed: one of ['linear', 'mujoco']"),
     ([S, "--out", "o", "--tire", "square"], "tire"),
     ([S, "--out", "o", "--sensors", "lidar"], "sensors"),
     (["kalman", "--sensors", "ride-height"], "sensors"),
@@ -143,7 +148,8 @@ CASES: list[tuple[list[str], str]] = [
     ([S, "--out", "o", "--road", "bump:height=5,length=1"], "height"),
     ([S, "--out", "o", "--road", "bump:height=0.1"], "length"),
     ([S, "--out", "o", "--road", "sine:amplitude=0.1,wavelength=0.01"], "wavelength"),
-    ([S, "--out", "o", "--road", "file:missing.csv"], "missing.csv"),
+    ([S, "--out", "o", "--road", "file:missing.csv"], "road file: got 'missing.csv'; allowed: a readable CSV file of at "
+                                                        f"most 256 MiB ({os.strerror(errno.ENOENT)})"),
     ([S, "--out", "o", "--road", "file:binary.csv"], "binary.csv"),
     ([S, "--out", "o", "--road", "file:bigfield.csv"], "bigfield.csv"),
     ([S, "--out", "o", "--road", "file:short.csv"], "short.csv"),
@@ -154,7 +160,8 @@ CASES: list[tuple[list[str], str]] = [
     # simulate: controllers and design files
     ([S, "--out", "o", "--controller", "nope"], "controller"),
     ([S, "--out", "o", "--controller", "oracle:passive"], "controller"),
-    ([S, "--out", "o", "--controller", "missing.json"], "controller"),
+    ([S, "--out", "o", "--controller", "missing.json"], "controller: got 'missing.json'; allowed: a readable design JSON "
+                                                          f"file of at most 4 MiB ({os.strerror(errno.ENOENT)})"),
     ([S, "--out", "o", "--controller", "binary.json"], "binary.json"),
     ([S, "--out", "o", "--controller", "bools.json"], "K"),
     ([S, "--out", "o", "--controller", "bigint.json"], "K"),
@@ -200,6 +207,9 @@ CASES: list[tuple[list[str], str]] = [
     (["sweep", "--spec", "sweeps/mode.toml", "--out", "sw"], "sweep.mode"),
     (["sweep", "--spec", "sweeps/engine.toml", "--out", "sw"], "sweep.engine"),
     (["sweep", "--spec", "sweeps/controller_bad.toml", "--out", "sw"], "controller"),
+    (["sweep", "--spec", "sweeps/road_file_missing.toml", "--out", "sw"], "spec key 'sweep.roads': got 'missing.csv'"),
+    (["sweep", "--spec", "sweeps/road_file_short.toml", "--out", "sw"], "spec key 'sweep.roads', road file short.csv"),
+    (["sweep", "--spec", "sweeps/design_missing.toml", "--out", "sw"], "spec key 'sweep.controllers': got 'missing.json'"),
     (["sweep", "--spec", "sweeps/unknown.toml", "--out", "sw"], "sweep.colour"),
     (["sweep", "--spec", "sweeps/huge.toml", "--out", "sw"], "spec"),
     (["sweep", "--spec", "sweeps/pert_scalar.toml", "--out", "sw"], "perturbation"),
@@ -248,6 +258,8 @@ CASES: list[tuple[list[str], str]] = [
     ([R, "--out", "clip.mp4", "--duration", "3600", "--fps", "240", "--speed", "10"], "duration × fps"),
     ([R, "--out", "clip.mp4", "--compare", "nope"], "controller"),
     ([R, "--out", "a_file/clip.mp4"], "out"),
+    ([R, "--out", "clip.mp4", "--engine", "linear"], "engine: got 'linear'; allowed: 'mujoco'"),
+    ([R, "--out", "clip.mp4", "--controller", "missing.json"], "controller: got 'missing.json'"),
 ]
 
 

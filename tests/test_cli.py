@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -169,4 +172,166 @@ def test_diverging_physics_stops_with_one_line_and_no_output(tmp_path, capsys):
     assert rc == 3
     lines = err.strip().splitlines()
     assert len(lines) == 1 and "step" in lines[0] and "t = " in lines[0]
+    assert not out.exists()
+
+
+# ------------------------------------------- help, README and behaviour agree (issue 32)
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _subparsers() -> dict[str, "argparse.ArgumentParser"]:
+    import argparse
+
+    from validation.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _help_of(command: str, option: str) -> str:
+    """An option's help as ``COMMAND --help`` prints it, on one line."""
+    action = next(a for a in _subparsers()[command]._actions if option in a.option_strings)
+    return " ".join(str(action.help).split())
+
+
+def _synopsis(command: str) -> str:
+    """The README's synopsis lines of ``halfcar-mj COMMAND``, joined (continuation lines included)."""
+    block = (ROOT / "README.md").read_text().split("## Command line", 1)[1].split("```", 2)[1]
+    lines, out = block.splitlines(), []
+    for i, line in enumerate(lines):
+        if line.startswith(f"halfcar-mj {command} "):
+            out.append(line)
+            out += [c for c in _continuations(lines[i + 1:])]
+    assert out, command
+    return " ".join(out)
+
+
+def _continuations(lines: list[str]):
+    for line in lines:
+        if not line.startswith(" "):
+            return
+        yield line.strip()
+
+
+def _engines_accepted(command: str) -> list[str]:
+    """The engines ``COMMAND`` accepts, found by trying each of the run API's."""
+    from halfcar_mj.errors import InputError
+    from validation import cli
+    from validation.experiment import ENGINES
+
+    ok = []
+    for engine in ENGINES:
+        argv = [command, "--engine", engine, "--duration", "1"] + (["--out", "x"] if command == "simulate" else [])
+        args = cli.build_parser().parse_args(argv)
+        try:
+            cli._run_config(args)
+        except InputError as exc:
+            assert exc.parameter == "engine", exc
+            continue
+        ok.append(engine)
+    return ok
+
+
+@pytest.mark.parametrize("command", ["simulate", "kalman", "render"])
+def test_engines_in_help_readme_and_behaviour_agree(command):
+    accepted = set(_engines_accepted(command))
+    helped = [e.replace("(default)", "").strip() for e in _help_of(command, "--engine").split(";")[0].split("|")]
+    assert set(helped) == accepted, (helped, accepted)
+    default = next(a.default for a in _subparsers()[command]._actions if "--engine" in a.option_strings)
+    assert helped[0] == default  # the help names the default first, as the README does
+    if command == "render":
+        assert "--engine mujoco only" in _synopsis("render") and accepted == {"mujoco"}
+    else:
+        listed = re.search(r"\[--engine ([a-z|]+)\]", _synopsis(command)).group(1).split("|")
+        assert listed == helped, (listed, helped)
+
+
+@pytest.mark.parametrize("argv,allowed", [
+    (["simulate", "--out", "o", "--engine", "Linear"], "allowed: one of ['mujoco', 'linear'] ("),
+    (["simulate", "--out", "o", "--engine", "continuous"], "allowed: one of ['mujoco', 'linear'] ("),
+    (["kalman", "--engine", "continuous"], "allowed: one of ['linear', 'mujoco'] ("),
+    (["render", "--out", "c.mp4", "--engine", "linear"], "allowed: 'mujoco' (the video draws the MuJoCo car"),
+])
+def test_a_refused_engine_lists_what_this_command_accepts(tmp_path, monkeypatch, capsys, argv, allowed):
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith("halfcar-mj: error: engine: got ") and allowed in lines[0], lines[0]
+    assert not any(tmp_path.iterdir())
+
+
+def test_controller_names_in_registry_help_and_readme_agree(capsys):
+    from linear_design.controllers import controller_names, resolve
+
+    names = set(controller_names())
+    assert {"passive", "rl", "hinf-switch", "thesis-hinf-switch", "mpc-preview"} <= names
+    for n in names:  # every registered name resolves (the registry lists nothing resolve refuses)
+        resolve(n)
+    # README: the simulate synopsis' --controller alternatives.
+    listed = re.search(r"\[--controller (.*?)\]", _synopsis("simulate")).group(1)
+    readme = {t.strip() for t in listed.split("|")} - {"FILE.json"}
+    assert readme == names, (readme ^ names)
+    # simulate --help as printed (argparse wraps lines; a name must not be split).
+    with pytest.raises(SystemExit):
+        main(["simulate", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    part = text.split("options:", 1)[1].split("--controller CONTROLLER", 1)[1].split("; prefix oracle:", 1)[0]
+    helped = {re.sub(r"\(.*?\)", "", t).strip() for t in part.split("|")} - {"FILE.json"}
+    assert helped == names, (helped ^ names)
+
+
+def test_render_takes_every_simulate_option():
+    parsers = _subparsers()
+    opts = {c: {o for a in p._actions for o in a.option_strings} for c, p in parsers.items()}
+    assert opts["simulate"] <= opts["render"], opts["simulate"] - opts["render"]
+
+
+def test_every_option_of_every_command_has_help():
+    import argparse
+
+    from validation.cli import build_parser
+
+    missing = []
+    parsers = {"halfcar-mj": build_parser(), **_subparsers()}
+    for name, p in parsers.items():
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                continue
+            if not a.help or a.help == argparse.SUPPRESS or not str(a.help).strip():
+                missing.append(f"{name} {'/'.join(a.option_strings) or a.dest}")
+    assert not missing, missing
+    assert len(parsers) == 9  # halfcar-mj and its eight commands
+
+
+@pytest.mark.parametrize("argv,parameter,path", [
+    (["simulate", "--out", "o", "--controller", "nope/design.json"], "controller", "nope/design.json"),
+    (["simulate", "--out", "o", "--controller", "oracle:gone.json"], "controller", "gone.json"),
+    (["render", "--out", "c.mp4", "--compare", "gone.json"], "controller", "gone.json"),
+    (["kalman", "--controller", "gone.json"], "controller", "gone.json"),
+    (["poles", "--controller", "gone.json"], "controller", "gone.json"),
+    (["simulate", "--out", "o", "--road", "file:gone.csv"], "road file", "gone.csv"),
+])
+def test_a_missing_file_is_named_as_missing(tmp_path, monkeypatch, capsys, argv, parameter, path):
+    monkeypatch.chdir(tmp_path)
+    rc, _, err = run_cli(argv, capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith(f"halfcar-mj: error: {parameter}: got '{path}'; allowed: "), lines[0]
+    assert lines[0].endswith(f"({os.strerror(errno.ENOENT)})"), lines[0]  # "No such file or directory"
+    assert "thesis-lqr-ga" not in lines[0]  # not the list of names: the user meant a file
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_small_ga_budget_that_finds_nothing_is_blamed_not_the_road(tmp_path, capsys):
+    # Seed 1 with 10 × 3 finds no weighting on iso:B, where the committed lqr-ga (200 × 500) and
+    # tests/test_lqr_tuning.py's 24 × 12 find one: the budget is the cause.
+    out = tmp_path / "d.json"
+    rc, _, err = run_cli(["design", "lqr-ga", "--population", "10", "--generations", "3", "--seed", "1",
+                          "--road", "iso:B", "--out", str(out), "--quiet"], capsys)
+    lines = err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, err
+    assert lines[0].startswith("halfcar-mj: error: population × generations: got '10 × 3'; allowed: "), lines[0]
+    assert "raise --population/--generations" in lines[0] and "on iso:B" in lines[0], lines[0]
     assert not out.exists()

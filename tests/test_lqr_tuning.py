@@ -77,3 +77,24 @@ def test_infeasible_design_request_is_refused(code_params):
     with pytest.raises(Exception, match="constraints can be met"):
         tuning.design_lqr(code_params, params_name="thesis_code", method="ga", speed_mps=V, coupling="physical",
                           road_spec="iso:F", command="test", progress=False, population=10, generations=3)
+
+
+def _failed(method: str, **settings) -> tuning.TuningResult:
+    g = {n: -0.5 for n in tuning.CONSTRAINT_NAMES} | {"force_peak": 9.87}
+    return tuning.TuningResult(method=method, log_q=np.zeros(8), K=np.zeros(8), rms_sma=1.0, exposure=None,
+                               feasible=False, constraints=g, evaluations=30, wall_s=0.1, settings=settings)
+
+
+@pytest.mark.parametrize("method,settings,parameter,value,hint", [
+    ("ga", {"population": 10, "generations": 3}, "population × generations", "10 × 3", "raise --population/--generations"),
+    ("ga", {"population": 200, "generations": 499}, "population × generations", "200 × 499", "(the thesis: 200 × 500)"),
+    ("ga", {"population": 200, "generations": 500}, "road", "iso:F", "a ga search of 200 × 500 found no weighting"),
+    ("trust-constr", {"max_iter": 25, "scipy_status": 0}, "max-iter", 25, "raise --max-iter (the thesis: 2000)"),
+    ("trust-constr", {"max_iter": 25, "scipy_status": 1}, "road", "iso:F", "a trust-constr search of 25 found"),
+])
+def test_a_failed_search_names_its_budget_or_the_road(method, settings, parameter, value, hint):
+    """The budget is blamed when the search was smaller than the thesis' or hit its limit, else the road."""
+    exc = tuning._infeasible(method, _failed(method, **settings), "iso:F")
+    assert exc.parameter == parameter and exc.value == value, str(exc)
+    text = str(exc)
+    assert hint in text and "'force_peak' by +9.87" in text and "\n" not in text and len(text) < 380, text

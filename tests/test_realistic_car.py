@@ -17,6 +17,7 @@ from halfcar_mj import batch, model, road, sim, suspension
 from halfcar_mj.params import NAMED_SETS, WHEELS_PER_AXLE, named
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import SensorChain, SensorImperfections, quantise
+from halfcar_mj.timing import ROAD_DX_M
 from halfcar_mj.tire import RoadInput, cam_drop
 from linear_design import kalman
 from linear_design.batch_control import BatchStateFeedback
@@ -277,6 +278,64 @@ def test_envelope_on_a_cleat_matches_the_basic_curve():
     assert np.max(err) <= 0.02 * H
     assert np.sqrt(np.mean(err ** 2)) <= 0.005 * H
     assert tire.height(np.array([x0 - p.tire_ellipse_length - half - 0.01]))[0] == 0.0  # before it reaches the cleat
+
+
+def _cleat_closed_form(p, H: float, L: float, x0: float, xs: np.ndarray) -> np.ndarray:
+    """The tandem cam's effective height over a cleat with vertical edges [m] (as above)."""
+    def cam(xc):
+        dist = np.maximum(np.maximum(x0 - xc, xc - (x0 + L)), 0.0)
+        return np.where(dist < p.tire_ellipse_length, np.maximum(H - cam_drop(p, dist), 0.0), 0.0)
+
+    half = 0.5 * p.tire_cam_separation
+    return 0.5 * (cam(xs - half) + cam(xs + half))
+
+
+#: docs/car.md's table: the largest envelope error over a 20 mm, 0.3 m cleat in a file
+#: road, in parts of the height, per road grid: (top corners on nodes, worst between).
+ENVELOPE_ACCURACY = {0.05: (0.012, 0.33), 0.02: (0.012, 0.15), 0.01: (0.012, 0.086)}
+
+
+@pytest.mark.parametrize("dx", sorted(ENVELOPE_ACCURACY, reverse=True))
+def test_envelope_accuracy_on_a_file_road_per_grid(tmp_path, dx):
+    """The realistic tire over a cleat written as a ``file:`` road, on each road grid.
+
+    The grid turns each vertical edge into a ramp one step long; with the edges' top
+    corners on grid nodes (the foot a hair outside) the effective height is within about
+    1 % of the height of the cams' closed form on any grid; with an edge between nodes
+    the top corner moves inside, by up to one step, and the error grows with the step.
+    The measured figures are docs/car.md's table; the lower bounds keep the table from
+    claiming a grid effect that is not there.
+    """
+    p = REAL
+    H, L, eps = 0.02, 0.3, 1e-9
+
+    def error(x0: float, corners_on_nodes: bool) -> float:
+        path = tmp_path / "cleat.csv"
+        pts = ([(x0 - eps, 0.0), (x0, H), (x0 + L, H), (x0 + L + eps, 0.0)] if corners_on_nodes
+               else [(x0, 0.0), (x0 + eps, H), (x0 + L - eps, H), (x0 + L, 0.0)])
+        path.write_text("x,h\n0,0\n" + "".join(f"{a!r},{b!r}\n" for a, b in pts) + "30,0\n")
+        x, h = road.profile(f"file:{path}", 12.0, dx, 0)
+        # The surface the MuJoCo car is built on (float32 heightfield), as a run has it.
+        tire = RoadInput(p, lambda q: batch.surface_from_profile(x, h, q), x_range=(0.0, float(x[-1])),
+                         road_step=dx)
+        xs = np.linspace(x0 - 1.5, x0 + L + 1.5, 6001)
+        return float(np.max(np.abs(tire.height(xs) - _cleat_closed_form(p, H, L, x0, xs)))) / H
+
+    on_nodes, worst = ENVELOPE_ACCURACY[dx]
+    assert error(5.0, True) <= on_nodes  # 5.0 and 5.3 are nodes of every grid here
+    # The edges at ten positions across one step; at 5.0 both top corners are a full
+    # step inside (the node at each edge takes the foot's height).
+    between = max(error(5.0 + k * dx / 10, False) for k in range(10))
+    assert 0.9 * worst <= between <= worst
+
+
+def test_file_roads_keep_the_default_grid_and_obstacles_get_a_fine_one(tmp_path):
+    """The grids docs/car.md's accuracy table names: 5 cm for a file road, length/30 for a cleat."""
+    f = tmp_path / "road.csv"
+    f.write_text("x,h\n0,0\n100,0\n")
+    assert RunConfig(road=f"file:{f}", duration_s=1.0).timing.road_dx_m == ROAD_DX_M == 0.05
+    assert RunConfig(road="cleat:height=0.02,length=0.3", duration_s=1.0).timing.road_dx_m == pytest.approx(0.01)
+    assert RunConfig(road="pothole:depth=0.05,length=0.3", duration_s=1.0).timing.road_dx_m == pytest.approx(0.01)
 
 
 @pytest.mark.parametrize("speed", [20.0, 40.0, 60.0])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import errno
 import os
 import signal
 import subprocess
@@ -90,3 +91,48 @@ def test_bad_spec_is_one_line_error(tmp_path, text, needle):
     with pytest.raises(Exception) as e:
         sweep.load_spec(p)
     assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+@pytest.mark.parametrize("body,needle", [
+    ('controllers = ["passive"]\nroads = ["file:gone.csv"]',
+     "spec key 'sweep.roads': got 'gone.csv'; allowed: a readable CSV file of at most 256 MiB "
+     f"({os.strerror(errno.ENOENT)})"),
+    ('controllers = ["passive"]\nroads = ["iso:B", "file:short.csv"]',
+     "spec key 'sweep.roads', road file short.csv: got 'x from 0 to 1 m'; allowed: x covering [0, "),
+    ('controllers = ["passive"]\nroads = ["file:bad.csv"]',
+     "spec key 'sweep.roads', road file bad.csv line 3: got '1,zz'"),
+    ('controllers = ["passive", "gone.json"]',
+     "spec key 'sweep.controllers': got 'gone.json'; allowed: a readable design JSON file of at most 4 MiB "
+     f"({os.strerror(errno.ENOENT)})"),
+    ('controllers = ["oracle:gone.json"]', "spec key 'sweep.controllers': got 'gone.json'"),
+    ('controllers = ["notjson.json"]', "spec key 'sweep.controllers', design file notjson.json line 1: got"),
+])
+def test_a_missing_or_bad_file_in_the_spec_refuses_it_before_any_run(tmp_path, monkeypatch, capsys, body, needle):
+    """A road or design file the spec names is read up front: exit 2, one line, nothing written.
+
+    (A road file used to be read by each run: every run failed, the sweep wrote its
+    table of failures and exited 3.)
+    """
+    from validation.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    Path("short.csv").write_text("x,h\n0,0\n1,0\n")
+    Path("bad.csv").write_text("x,h\n0,0\n1,zz\n")
+    Path("notjson.json").write_text("{nope")
+    Path("sweep.toml").write_text(f'[sweep]\n{body}\nengine = "linear"\nduration_s = 1\n')
+    before = sorted(p.name for p in tmp_path.iterdir())
+    rc = main(["sweep", "--spec", "sweep.toml", "--out", "out", "--quiet"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("halfcar-mj: error: ") and needle in lines[0], lines[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # no out/, no partial entries
+
+
+def test_a_good_road_file_in_the_spec_runs(tmp_path):
+    road = tmp_path / "road.csv"
+    road.write_text("x,h\n0,0\n" + "".join(f"{x},{0.01 * (x % 2)}\n" for x in range(1, 60)))
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(f'[sweep]\ncontrollers = ["passive"]\nroads = ["file:{road}"]\nengine = "linear"\n'
+                    'duration_s = 1\nspeeds_kmh = [40, 80]\n')
+    rows = _rows(sweep.run_sweep(spec, tmp_path / "out", progress=False))
+    assert len(rows) == 2 and all(r["ok"] == "True" for r in rows.values())

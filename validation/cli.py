@@ -17,6 +17,7 @@ import ctypes.util
 import json
 import shlex
 import sys
+import textwrap
 import warnings
 from typing import Any, NoReturn, Sequence
 
@@ -32,7 +33,7 @@ from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, smc, thesis
 from linear_design.baselines import BASELINES
-from linear_design.controllers import resolve
+from linear_design.controllers import THESIS_NAMES, controller_names, resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
 from validation import cluster, experiment, nonlinear_tuning, study, sweep
@@ -48,10 +49,37 @@ MAX_GA_EVALUATIONS = {"lqr-ga": 10_000_000, "lqr-ga-mujoco": 100_000}
 MAX_TRUST_ITERATIONS = 100_000
 #: Longest video: frames (about 55 minutes at 30 fps).
 MAX_FRAMES = 100_000
+#: The engines each run command takes, first the default. The run API's RunConfig takes
+#: every one of experiment.ENGINES, but ``continuous`` (u = −K x folded into the linear
+#: dynamics) has no sensors: no run directory to write (``simulate``) and no readings to
+#: filter (``kalman``); a video draws the MuJoCo car (``render``).
+SIMULATE_ENGINES: tuple[str, ...] = ("mujoco", "linear")
+KALMAN_ENGINES: tuple[str, ...] = ("linear", "mujoco")
+RENDER_ENGINES: tuple[str, ...] = ("mujoco",)
+_ENGINE_WHY = {
+    "simulate": "continuous, the run API's analysis engine, has no sensors to write a run directory of",
+    "kalman": "continuous, the run API's analysis engine, has no sensor readings to filter",
+    "render": "the video draws the MuJoCo car, which linear and continuous have not",
+}
+
+
+class _HelpFormatter(argparse.HelpFormatter):
+    """argparse's help layout, with lines broken at spaces only.
+
+    The default also breaks after a hyphen, which splits ``thesis-hinf-switch`` over
+    two lines, and a reader copying it gets a name that does not exist.
+    """
+
+    def _split_lines(self, text: str, width: int) -> list[str]:
+        return textwrap.wrap(" ".join(text.split()), width, break_on_hyphens=False)
 
 
 class _Parser(argparse.ArgumentParser):
     """argparse with one-line errors and exit status 2."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:  # noqa: D102
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -63,13 +91,51 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--speed", type=float, default=40.0, help="forward speed [km/h] (default 40)")
 
 
-def _run_config(args: argparse.Namespace, *, engine: str | None = None) -> RunConfig:
+def controller_help() -> str:
+    """The ``--controller`` help: every name :func:`linear_design.controllers.resolve` takes.
+
+    Built from the code's own list (``controller_names``), so a committed design is in
+    the help as soon as it is in the package.
+    """
+    names = controller_names()
+    printed = [n for n in names if n in THESIS_NAMES]
+    designs = [n for n in names if n not in printed and n != "passive"]
+    return (f"passive | {' | '.join(printed)} (printed gains) | {' | '.join(designs)} "
+            "(committed designs) | FILE.json (a design file); prefix oracle: for true states, matched: for the "
+            "road-matched Kalman filter (default passive)")
+
+
+def _add_engine(p: argparse.ArgumentParser, command: str, engines: tuple[str, ...]) -> None:
+    """``--engine`` of a run command: the engines it takes, the first the default."""
+    others = f" | {' | '.join(engines[1:])}" if len(engines) > 1 else ""
+    p.add_argument("--engine", default=engines[0], help=f"{engines[0]} (default){others}; {_ENGINE_WHY[command]}")
+    p.set_defaults(engines=engines, engine_command=command)
+
+
+def _add_run(p: argparse.ArgumentParser, *, controller_note: str = "") -> None:
+    """The options that describe one run, as ``simulate``, ``render`` and ``kalman`` take them."""
+    p.add_argument("--controller", default="passive", help=controller_help() + controller_note)
+    p.add_argument("--road", default="iso:C", help="iso:C[:seed=N] | bump:height=H,length=L | sine:amplitude=A,wavelength=W | "
+                   "pothole:depth=D,length=L | cleat:height=H,length=L | file:PATH.csv | flat (default iso:C)")
+    p.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
+    p.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
+    p.add_argument("--tire", default="contact", help="contact (default: unilateral, a wheel can leave the road) | "
+                   "linear (the linear model's bilateral spring); the linear engine always has the linear tire")
+    p.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub "
+                   "accelerometer and both suspension deflections; every estimator uses them)")
+
+
+def _run_config(args: argparse.Namespace) -> RunConfig:
     """The run every run-like command describes, validated (before any work)."""
+    if args.engine not in args.engines:
+        # Checked here, not by RunConfig, whose list is the API's (continuous included).
+        engines = f"one of {list(args.engines)}" if len(args.engines) > 1 else repr(args.engines[0])
+        raise InputError("engine", args.engine, f"{engines} ({_ENGINE_WHY[args.engine_command]})")
     name = getattr(args, "sensors", "table_3_1")
     if name not in SENSOR_SETS:
         raise InputError("sensors", name, f"one of {sorted(SENSOR_SETS)}")
     return RunConfig(params=args.params, road=args.road, speed_kmh=args.speed, duration_s=args.duration,
-                     seed=args.seed, engine=engine or args.engine, tire=args.tire, coupling=args.coupling,
+                     seed=args.seed, engine=args.engine, tire=args.tire, coupling=args.coupling,
                      sensors=SENSOR_SETS[name])
 
 
@@ -120,8 +186,6 @@ def cmd_poles(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------- simulate
 def cmd_simulate(args: argparse.Namespace) -> int:
     config = _run_config(args)
-    if config.engine == "continuous":
-        raise InputError("engine", args.engine, "one of ['linear', 'mujoco']")
     controller = resolve(args.controller)
     atomic.check_output_dir(args.out, expected=RUN_FILES)
     metrics, summary = experiment.simulate_to(config, controller, args.out)  # streamed: memory independent of length
@@ -171,7 +235,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    config = _run_config(args, engine="mujoco")
+    config = _run_config(args)
     render.check_fps(args.fps)
     if len(render.frame_times(config.duration_s, args.fps)) > MAX_FRAMES:
         raise InputError("duration × fps", f"{config.duration_s:g} s at {args.fps} fps", f"at most {MAX_FRAMES} frames")
@@ -206,8 +270,6 @@ def cmd_kalman(args: argparse.Namespace) -> int:
     ctrl = resolve(args.controller)
     if ctrl.oracle:
         raise InputError("controller", args.controller, "a controller without 'oracle:' (the filter is what is measured)")
-    if config.engine == "continuous":
-        raise InputError("engine", args.engine, "one of ['linear', 'mujoco']")
     prep = experiment.prepare(config, ctrl)
     if prep.active and getattr(prep.runtime, "oracle", False):
         raise InputError("controller", args.controller, "a controller with a Kalman filter (this one sees the true "
@@ -364,20 +426,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("simulate", help="one closed-loop run; writes DIR/summary.json, DIR/timeseries.csv and DIR/run.mcap")
     sp.add_argument("--out", required=True, help="output directory")
-    sp.add_argument("--engine", default="mujoco", help="mujoco (default) | linear")
+    _add_engine(sp, "simulate", SIMULATE_ENGINES)
     _add_common(sp)
-    sp.add_argument("--controller", default="passive",
-                    help="passive | thesis-lqr-ga|thesis-lqr-gd|thesis-hinf-k1|thesis-hinf-k2|thesis-hinf-switch (printed gains) | "
-                         "lqr-ga|lqr-gd|lqr-ga-mujoco|hinf-k1|hinf-k2|hinf-switch|smc|skyhook|groundhook|lqg|"
-                         "mpc-preview (committed designs) | FILE.json; prefix oracle: for true states, matched: for "
-                         "the road-matched Kalman filter")
-    sp.add_argument("--road", default="iso:C", help="iso:C[:seed=N] | bump:height=H,length=L | sine:amplitude=A,wavelength=W | "
-                    "pothole:depth=D,length=L | cleat:height=H,length=L | file:PATH.csv | flat")
-    sp.add_argument("--duration", type=float, default=20.0, help="run length [s] (default 20)")
-    sp.add_argument("--seed", type=int, default=0, help="seed of road and sensor noise (default 0)")
-    sp.add_argument("--tire", default="contact", help="contact (default) | linear")
-    sp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
-                    "suspension deflections; every estimator uses them)")
+    _add_run(sp)
     sp.set_defaults(func=cmd_simulate)
 
     vp = sub.add_parser("validate", help="the validation study: every controller on four engines, report.md")
@@ -393,40 +444,31 @@ def build_parser() -> argparse.ArgumentParser:
     swp.add_argument("--spec", required=True, help="sweep.toml (see docs/formats.md)")
     swp.add_argument("--out", required=True, help="output directory (results.csv, robustness.md)")
     swp.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port); local if omitted")
-    swp.add_argument("--quiet", action="store_true")
+    swp.add_argument("--quiet", action="store_true", help="no progress bar")
     swp.set_defaults(func=cmd_sweep)
 
     ip = sub.add_parser("inspect", help="channels, counts, duration and inputs of a run.mcap")
     ip.add_argument("path", help="an MCAP file written by simulate")
     ip.set_defaults(func=cmd_inspect)
 
-    rp = sub.add_parser("render", help="offscreen video of a run (EGL when there is no display)")
-    rp.add_argument("--out", default=None, help="clip (.mp4)")
+    rp = sub.add_parser("render", help="offscreen video of a run (EGL when there is no display); takes every "
+                        "simulate option, on the MuJoCo car")
+    rp.add_argument("--out", default=None, help="clip (.mp4); --out and/or --frames")
+    _add_engine(rp, "render", RENDER_ENGINES)
     _add_common(rp)
-    rp.add_argument("--controller", default="passive")
-    rp.add_argument("--road", default="iso:C")
-    rp.add_argument("--duration", type=float, default=20.0)
-    rp.add_argument("--seed", type=int, default=0)
-    rp.add_argument("--tire", default="contact")
-    rp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
-                    "suspension deflections; every estimator uses them)")
-    rp.add_argument("--compare", default=None, help="a second controller shown beside (e.g. passive)")
-    rp.add_argument("--fps", type=int, default=30)
+    _add_run(rp)
+    rp.add_argument("--compare", default=None, help="a second controller shown beside (e.g. passive), on the same road")
+    rp.add_argument("--fps", type=int, default=30, help="frames per second of the clip (default 30)")
     rp.add_argument("--frames", default=None, help="also write PNG frames into this directory")
-    rp.add_argument("--width", type=int, default=640)
-    rp.add_argument("--height", type=int, default=480)
+    rp.add_argument("--width", type=int, default=640, help="frame width [pixels] (default 640)")
+    rp.add_argument("--height", type=int, default=480, help="frame height [pixels] (default 480)")
     rp.set_defaults(func=cmd_render)
 
     kp = sub.add_parser("kalman", help="Kalman filter RMSE of one run beside Table 7.1")
-    kp.add_argument("--engine", default="linear", help="linear (default) | mujoco")
+    _add_engine(kp, "kalman", KALMAN_ENGINES)
     _add_common(kp)
-    kp.add_argument("--controller", default="passive", help="passive (filter run offline) | a state-feedback controller")
-    kp.add_argument("--road", default="iso:C", help="road spec (default iso:C)")
-    kp.add_argument("--duration", type=float, default=20.0)
-    kp.add_argument("--seed", type=int, default=0)
-    kp.add_argument("--tire", default="contact")
-    kp.add_argument("--sensors", default="table_3_1", help="table_3_1 (default: z̈_r, θ̇, z̈_s) | ride_height (+ front hub accelerometer and both "
-                    "suspension deflections; every estimator uses them)")
+    _add_run(kp, controller_note="; not oracle: (the filter is what is measured); passive's filter runs offline on "
+                                 "the run's readings")
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller (on the linear model; lqr-ga-mujoco on MuJoCo); writes a design JSON")

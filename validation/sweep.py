@@ -35,6 +35,7 @@ noise), so serial, threaded and Dask executions give the same table, row order a
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import hashlib
@@ -45,7 +46,7 @@ import os
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 from tqdm import tqdm
@@ -127,7 +128,10 @@ def load_spec(path: str | Path) -> SweepSpec:
         undecodable file, a wrong type (a string where a number belongs, a scalar where
         a list or table belongs, a boolean for a number), a value out of range, a
         duplicate in a list, more than :data:`MAX_SWEEP_RUNS` runs, or a combination
-        that no run accepts (a road too long for the duration and speed, ...).
+        that no run accepts (a road too long for the duration and speed, ...). A
+        design file (``sweep.controllers``) and a road file (``file:PATH.csv`` in
+        ``sweep.roads``) are read and checked too: missing, unreadable, malformed, or
+        (a road file) too short for the longest run on it.
     """
     p = Path(path)
     try:
@@ -177,10 +181,12 @@ def load_spec(path: str | Path) -> SweepSpec:
     mode = choice("mode", "grid", ("grid", "monte_carlo"))
     controllers = lst("controllers", ["passive"], lambda c: isinstance(c, str), "controller names")
     for c in controllers:
-        resolve(c)
+        with _in_key(key("controllers")):
+            resolve(c)  # a design file is read and checked here, not when its runs come
     roads = lst("roads", ["iso:B"], lambda r: isinstance(r, str), "road specs")
     for r in roads:
-        road_mod.parse_spec(r)
+        with _in_key(key("roads")):
+            road_mod.parse_spec(r)
     speeds = tuple(float(v) for v in lst("speeds_kmh", [40], _is_number, "speeds [km/h]"))
     if any(not (0 < v <= 400) for v in speeds):
         raise InputError(key("speeds_kmh"), list(speeds), "speeds in (0, 400] km/h")
@@ -220,9 +226,36 @@ def load_spec(path: str | Path) -> SweepSpec:
     spec = SweepSpec(mode, controllers, roads, speeds, seeds, engine, float(duration), tire, coupling, pert,
                      int(n_samples), int(sample_seed))
     # Every run's configuration is checked now, not when its turn comes.
+    longest: dict[tuple[str, float], float] = {}  # (file road, its runs' grid) -> longest road a run needs
     for run in expand(spec):
-        _config(run)
+        c = _config(run)
+        if c.road_spec.kind == "file":
+            need = road_mod.required_length(c.duration_s, c.speed_mps, c.vehicle.wheelbase)
+            k = (run.road, c.timing.road_dx_m)
+            longest[k] = max(longest.get(k, 0.0), need)
+    # A road file is read now too (a configuration only parses its spec): a missing or
+    # malformed file, or one too short for the longest run on it, would otherwise fail
+    # every run on it, one by one, and the sweep would end with status 3.
+    for (r, dx), length in longest.items():
+        with _in_key(key("roads")):
+            road_mod.profile(r, length, dx, 0)
     return spec
+
+
+@contextlib.contextmanager
+def _in_key(spec_key: str) -> Iterator[None]:
+    """Name the spec key in an InputError raised inside (its value and what is allowed kept).
+
+    ``controller: got 'x.json'; ...`` becomes ``spec key 'sweep.controllers': got
+    'x.json'; ...``; a message about a file's content keeps its own parameter after the
+    key (``spec key 'sweep.roads', road file r.csv line 3: ...``).
+    """
+    try:
+        yield
+    except InputError as exc:
+        generic = exc.parameter in ("controller", "road", "road file")
+        parameter = spec_key if generic else f"{spec_key}, {exc.parameter}"
+        raise InputError(parameter, exc.value, exc.allowed) from None
 
 
 def expand(spec: SweepSpec) -> list[RunSpec]:
