@@ -23,17 +23,27 @@ import csv
 import json
 import sys
 import time
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from halfcar_gym.env import DEFAULT_ROADS, HalfCarSuspensionEnv
+from halfcar_mj.provenance import library_versions
 from halfcar_mj.errors import InputError
 from linear_design.policy import MLP, OBSERVATIONS
 from validation import figures
 
 __all__ = ["train", "export_policy", "main"]
+
+
+def _dist_version(dist: str) -> str:
+    """An installed distribution's version, ``"absent"`` when it is not installed."""
+    try:
+        return metadata.version(dist)
+    except metadata.PackageNotFoundError:
+        return "absent"
 
 
 def export_policy(model: Any, *, observation: str, meta: dict[str, Any]) -> dict[str, Any]:
@@ -158,7 +168,9 @@ def train(out: Path, *, timesteps: int, n_envs: int = 8, seed: int = 0, observat
                         "timesteps": int(model.num_timesteps), "n_envs": n_envs, "seed": seed,
                         "wall_s": round(wall, 1), "kept_step": best["step"],
                         "kept_eval_reward": round(best["reward"], 3),
-                        "eval_episodes": [list(e) for e in EVAL_EPISODES]}}
+                        "eval_episodes": [list(e) for e in EVAL_EPISODES]},
+            # The libraries that trained it, torch and stable-baselines3 too (docs/versions.md).
+            "versions": {**library_versions(), **{k: _dist_version(k) for k in ("torch", "stable-baselines3")}}}
     if (out / "progress.csv").exists():
         meta["trained"]["curve"] = {**_curve(out / "progress.csv"), "eval_steps": evals["steps"],
                                     "eval_reward": evals["reward"]}
