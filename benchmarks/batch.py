@@ -3,8 +3,8 @@
 ``python benchmarks/batch.py --json`` prints
 ``{"batched_steps_per_s": .., "raw_rollout_steps_per_s": .., "ratio": ..}``: 256 runs of
 the committed lqr-ga design (contact tires, iso:C road of seed 0, 40 km/h, 5 s each, own
-sensor-noise seed per run) through :func:`validation.experiment.simulate_many` (one
-batch: :func:`halfcar_mj.batch.run_batch`, 2 threads; metrics included), against one
+sensor-noise seed per run) through :func:`validation.experiment.simulate_many` with
+``batch=True`` (one batch: :func:`halfcar_mj.batch.run_batch`, 2 threads; metrics included), against one
 ``mujoco.rollout`` call of the same compiled model, batch and thread count, with the
 same number of physics steps and fixed controls. Target ratio >= 0.85. Physics steps
 counted are the runs' own (the batched path computes 10 % more: see halfcar_mj.batch).
@@ -31,7 +31,7 @@ def measure() -> dict[str, float]:
     n_steps = int(round(DURATION / m.opt.timestep))
 
     t0 = time.perf_counter()
-    simulate_many(configs, "lqr-ga", nthread=THREADS)
+    simulate_many(configs, "lqr-ga", batch=True, nthread=THREADS)
     t_batch = time.perf_counter() - t0
 
     d = mujoco.MjData(m)

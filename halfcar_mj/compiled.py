@@ -64,6 +64,7 @@ import itertools
 import math
 import os
 import warnings
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -71,13 +72,14 @@ import mujoco
 import numpy as np
 
 from halfcar_mj.errors import SimulationError, oneline
-from halfcar_mj.loop import bad_command, bad_reading
+from halfcar_mj.loop import bad_command, bad_reading, command_value, controller_name
 
 __all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "LawState", "plan", "available",
-           "run_block", "run_linear_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND"]
+           "run_block", "run_linear_block", "OK", "WARNED", "BAD_READING", "BAD_COMMAND", "DIVERGED"]
 
-#: Status codes of :func:`run_block`.
-OK, WARNED, BAD_READING, BAD_COMMAND = 0, 1, 2, 3
+#: Status codes of :func:`run_block` and :func:`run_linear_block` (``DIVERGED``: the
+#: linear kernel's state beyond the divergence bound, :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
+OK, WARNED, BAD_READING, BAD_COMMAND, DIVERGED = 0, 1, 2, 3, 4
 #: Integrator codes: the step after an up-to-date forward pass (see ``sim.integrator_of``).
 EULER, IMPLICIT, FULL_STEP = 0, 1, 2
 
@@ -262,6 +264,9 @@ class FeedbackLaw:
     policy : PolicyLaw or None
         A learned policy evaluated in the kernel, instead of ``command`` where the
         kernel's evaluation matches the controller's (``command`` the same law in Python).
+    name : str or None
+        How a bad command's error names the controller (:func:`plan` sets it to the
+        Python loop's :func:`halfcar_mj.loop.controller_name`, so both loops say the same).
     """
 
     K: np.ndarray
@@ -281,6 +286,7 @@ class FeedbackLaw:
     switching: SwitchingLaw | None = None
     preview_qp: PreviewQPLaw | None = None
     policy: PolicyLaw | None = None
+    name: str | None = None
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
@@ -294,8 +300,8 @@ class FeedbackLaw:
 
 #: The Python ticks the kernel calls (:func:`kernel_tick`), by the id a LawState gave
 #: them: (tick, period [s], the law's array, whether the tick takes the reading and state
-#: from the law's slots).
-_TICKS: dict[int, tuple[Callable, float, np.ndarray, bool]] = {}
+#: from the law's slots, the controller's name for a bad command's error or None).
+_TICKS: dict[int, tuple[Callable, float, np.ndarray, bool, str | None]] = {}
 _TICK_IDS = itertools.count(1)
 #: What a Python tick raised, by its id: :meth:`LawState.failure` raises it.
 _RAISED: dict[int, BaseException] = {}
@@ -332,10 +338,12 @@ PL_LAYER0 = LAW_SIZE + 6
 
 def kernel_tick(i: int, k: int) -> float:
     """Tick k's command of the controller registered as ``i``, as the kernels call it
-    through the C callback :data:`KERNEL_TICK`: ``float(tick(k·T, y, x))`` as
-    :func:`halfcar_mj.loop.run_ticks` calls a tick, with the reading and the state (a
-    :attr:`FeedbackLaw.command`: the kernel's estimate x̂) from the law's slots as fresh
-    arrays; kinds 4 and 5 (their state is the law's array) ``float(tick(k·T))``.
+    through the C callback :data:`KERNEL_TICK`: ``tick(k·T, y, x)`` as
+    :func:`halfcar_mj.loop.run_ticks` calls a tick and takes its command
+    (:func:`halfcar_mj.loop.command_value`: a real number, or the loop's one-line error),
+    with the reading and the state (a :attr:`FeedbackLaw.command`: the kernel's
+    estimate x̂) from the law's slots as fresh arrays; kinds 4 and 5 (their state is the
+    law's array) ``tick(k·T)``.
 
     A C callback cannot raise into the kernel, so an exception is kept for
     :meth:`LawState.failure` and the command is NaN, which stops the kernel at this tick
@@ -344,10 +352,12 @@ def kernel_tick(i: int, k: int) -> float:
     through this callback (``benchmarks/sim_throughput.py``'s ``python_law_call_us``
     measures a law of the estimate)."""
     try:
-        tick, period, law, slots = _TICKS[i]
+        tick, period, law, slots, name = _TICKS[i]
+        t = k * period
         if not slots:
-            return float(tick(k * period))
-        return float(tick(k * period, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy()))
+            return command_value(tick(t), k, t, name)
+        return command_value(tick(t, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy()), k, t,
+                             name)
     except BaseException as exc:  # noqa: BLE001 - raised again by LawState.failure, after the kernel stops
         _RAISED[i] = exc
         return math.nan
@@ -430,6 +440,8 @@ def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tup
         if fb is None or (fb.tick is None and None not in (fb.force_limit_per_motor, force_limit_per_motor)
                           and fb.force_limit_per_motor != force_limit_per_motor):
             fb = FeedbackLaw.python(controller.tick)
+        # a bad command's error names the controller as the Python loop does
+        fb = dataclasses.replace(fb, name=controller_name(controller))
     return available(), fb
 
 
@@ -481,7 +493,7 @@ class LawState:
                 raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
             kind = own[0]
             tick = self._switching(sw) if kind == 4.0 else self._preview(qp) if kind == 5.0 else own[1]
-            _TICKS[self._tick_id] = (tick, float(period_s), self.law, kind in (2.0, 3.0))
+            _TICKS[self._tick_id] = (tick, float(period_s), self.law, kind in (2.0, 3.0), fb.name)
         self.Ka = np.zeros(8) if not self.active else np.array(
             sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
         self.has_filter = self.active and fb.filter is not None

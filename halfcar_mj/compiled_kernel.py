@@ -486,8 +486,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
 
 
 @numba.njit(cache=True)
-def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_filter, Ad, Bd1, C, D1, gains,
-                 est, u_out, law, Ka, lsb, quantised, y_log, u_log, X_rows, u_rows, xh_rows, surf_rows, where):
+def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, bound, active, K, has_filter, Ad, Bd1, C, D1,
+                 gains, est, u_out, law, Ka, lsb, quantised, y_log, u_log, X_rows, u_rows, xh_rows, surf_rows, where):
     """Ticks k0 … k0 + nb − 1 of a linear-engine run (``linear_design.engine``): its
     sampled plant's ``sample/act/advance`` and the controller's tick of
     :func:`halfcar_mj.loop.run_ticks`, in their order and with the same operations.
@@ -495,8 +495,10 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
     Between ticks x ← Φ x + Γ u_held + r_j; the readings are y = C_y x + D_y u_held.
     ``xu`` (9,): the plant's state x and its held force, carried from block to block
     (as ``est`` and ``u_out[0]`` carry the controller's; the other arguments as in
-    :func:`block`). Returns ``OK``, or ``BAD_READING`` / ``BAD_COMMAND`` with the tick in
-    ``where[0]`` (and the command in ``u_out[1]``).
+    :func:`block`). ``bound`` [m]: the divergence bound on x1 … x4, tested when a tick's
+    state is sampled (``_SampledPlant.sample``). Returns ``OK``; ``DIVERGED`` with the
+    tick in ``where[0]`` and that tick's state in ``xu[:8]``; or ``BAD_READING`` /
+    ``BAD_COMMAND`` with the tick in ``where[0]`` (and the command in ``u_out[1]``).
     """
     x = xu[:8].copy()
     u_held = xu[8]
@@ -505,6 +507,10 @@ def linear_block(Phi, gam, Cy, Dy, xu, r, eps, k0, nb, n, flim, active, K, has_f
     u_applied = u_out[0]
     for j in range(nb):
         k = k0 + j
+        if abs(x[0]) > bound or abs(x[1]) > bound or abs(x[2]) > bound or abs(x[3]) > bound:
+            xu[:8] = x
+            where[0] = k
+            return 4
         y = Cy.dot(x) + Dy * u_held
         status, x_hat, ek, u_applied = reading_and_command(
             y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains,

@@ -4,8 +4,10 @@ Every error a user can cause by what they pass in (a parameter file, a road spec
 command-line option) is an :class:`InputError`. Its message is one line naming the
 parameter, the value found and what is allowed, so the CLI can print it as is and exit 2.
 
-A run whose physics fails (a MuJoCo warning, a non-finite state or command) raises
-:class:`SimulationError` on either engine; the CLI prints it on one line and exits 3.
+A run that fails (a MuJoCo warning, a non-finite state or command, a command that is
+not a real number, a state beyond the divergence bound
+:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`) raises :class:`SimulationError` on either
+engine; the CLI prints it on one line and exits 3.
 """
 
 from __future__ import annotations
@@ -36,10 +38,12 @@ class InputError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """The physics went wrong: a MuJoCo warning or a non-finite value.
+    """The run went wrong: a MuJoCo warning, a non-finite value, a controller's command
+    that is not a real number, or a state beyond the divergence bound.
 
-    The message is one line naming what went wrong, the step and the time; the same
-    failure gives the same message on the linear and the MuJoCo engine.
+    The message is one line naming what went wrong, the step or tick and the time; the
+    same failure gives the same message on the linear and the MuJoCo engine. The study
+    records a run that raised it as failed (``ok: false``), diverged runs included.
     """
 
 

@@ -7,7 +7,8 @@ Every sensor period (t_k = k · period) the loop
 2. adds the sensor noise drawn for that tick;
 3. ticks the controller (``tick(t_k, y_k + noise, x_k)``), stops the run with a
    :class:`~halfcar_mj.errors.SimulationError` if the command or the reading is not
-   finite, and splits the command between the motors, each clipped to its limit
+   finite or the command is not a real number (:func:`command_value`), and splits the
+   command between the motors, each clipped to its limit
    (:func:`halfcar_mj.protocol.applied_force`);
 4. hands that force to the plant, which holds it from t_k on and logs the tick
    (``act``), and advances the plant to t_{k+1} (``advance``).
@@ -27,17 +28,19 @@ a run's memory does not grow with its length when the caller streams its outputs
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
-from typing import Callable, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
-from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.errors import InputError, SimulationError, show
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import SensorNoise, quantise
+from halfcar_mj.states import STATE_NAMES
 
 __all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS", "bad_reading",
-           "bad_command"]
+           "bad_command", "command_value", "controller_name", "diverged", "first_beyond", "COMMAND_ALLOWED"]
 
 #: Ticks per block of a run (10 s at 10 ms): the unit in which noise is drawn and
 #: logged data is handed on.
@@ -66,6 +69,70 @@ def bad_command(u: float | None, k: int, t: float) -> SimulationError:
     """The error of a non-finite command ``u`` at tick k, time t [s] (None: one of a batch's)."""
     what = "a non-finite command" if u is None else u
     return SimulationError(f"controller returned {what} at tick {k}, t = {t:.4f} s")
+
+
+#: What a controller's ``tick`` may return, as the error says it.
+COMMAND_ALLOWED = ("a real number, the total rear force [N] (a float, an int, a NumPy real scalar or 0-d array; "
+                   "not a bool, str, None, sequence, complex or array of another shape)")
+
+
+def controller_name(controller: Any) -> str:
+    """How an error names a controller: its ``name`` (a str), else its class name."""
+    name = getattr(controller, "name", None)
+    return name if isinstance(name, str) and name else type(controller).__name__
+
+
+def command_value(u: Any, k: int, t: float, name: str | None) -> float:
+    """Tick k's command ``u`` as the float the loop applies (finite or not: the caller's test);
+    ``name`` names the controller in the error (:func:`controller_name`; None: not named).
+
+    Every loop (the Python one, the compiled kernels' call-backs) takes a command through
+    here, so a controller that returns something else stops the run with one line on
+    either engine instead of a bare ``TypeError`` from ``float()``: a real number is taken
+    (a float, an int, a NumPy real scalar such as ``K @ x`` gives, or a 0-d real array),
+    converted exactly as ``float()`` converts it, so every such run keeps its numbers. A
+    bool (a truth value is not a force), a string (even "100": ``float()`` used to read
+    it), None, a sequence or an array of another shape (ambiguous: one force, or one per
+    motor?) and a complex number are refused.
+
+    Raises
+    ------
+    SimulationError
+        Not :class:`~halfcar_mj.errors.InputError`: the return is seen at a tick, in the
+        middle of a run, like a NaN command, and stops the run the same way (the command
+        line's exit status 3, nothing written; a failed run in the study and the sweeps).
+        An InputError promises a refusal before any work is done, which this cannot be.
+    """
+    if type(u) is float or type(u) is np.float64:  # what nearly every tick returns: no further test
+        return float(u)
+    real = (isinstance(u, numbers.Real) and not isinstance(u, bool)) or (
+        isinstance(u, np.ndarray) and u.ndim == 0 and u.dtype.kind in "iuf")
+    if real:
+        try:
+            return float(u)
+        except OverflowError:  # an int beyond float's range
+            pass
+    who = "controller" if name is None else f"controller {name!r}"
+    raise SimulationError(f"{who} returned {show(u)!r} ({type(u).__name__}) at tick {k}, t = {t:.4f} s; "
+                          f"allowed: {COMMAND_ALLOWED}")
+
+
+def first_beyond(x: np.ndarray, bound: float) -> tuple[int, int] | None:
+    """The first row and, in it, the first column of ``x`` (n, m) whose magnitude exceeds
+    ``bound``, or None (NaN is never beyond: a non-finite value has errors of its own)."""
+    big = np.abs(x) > bound
+    if not big.any():
+        return None
+    row = int(np.argmax(big.any(axis=1)))
+    return row, int(np.argmax(big[row]))
+
+
+def diverged(where: str, t: float, state: int, value: float, bound: float) -> SimulationError:
+    """The error of a run whose state passed the divergence bound
+    (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`): ``where`` is ``tick k`` or ``step i``,
+    ``state`` the index of the state (0 … 7) and ``value`` [m] its value there."""
+    return SimulationError(f"state diverged at {where}, t = {t:.4f} s: {STATE_NAMES[state]} (x{state + 1}) = "
+                           f"{value:.4g} m, beyond the divergence bound {bound:.4g} m")
 
 
 class NoiseStream:
@@ -207,11 +274,15 @@ def run_ticks(plant: Plant, controller, noise: NoiseStream, *, n: int, period_s:
     Raises
     ------
     SimulationError
-        A non-finite reading or command, naming the tick and time.
+        A non-finite reading or command, a command that is not a real number
+        (:func:`command_value`), or the plant's own failure (its ``sample`` or
+        ``advance``: a MuJoCo warning, a state beyond the divergence bound), naming the
+        tick or step and the time.
     """
     batched = noise.batched
     active = bool(controller.active)
     tick = controller.tick
+    name = controller_name(controller)  # for a bad command's error
     f = force_limit_per_motor
     B = len(noise.rngs)
     lsb = noise.lsb
@@ -241,7 +312,7 @@ def run_ticks(plant: Plant, controller, noise: NoiseStream, *, n: int, period_s:
                         raise bad_command(None, k, t)
                     u_log[:, j] = u
                 else:
-                    u = float(tick(t, y, x))
+                    u = command_value(tick(t, y, x), k, t, name)
                     if not math.isfinite(u):
                         raise bad_command(u, k, t)
                     u_log[j] = u

@@ -22,7 +22,14 @@ M_s·V_x·θ̇ of Eq 2.1 is applied to the chassis from the current pitch rate.
 
 MuJoCo warnings and non-finite state stop the run with a
 :class:`~halfcar_mj.errors.SimulationError` naming the step and time; autoreset is
-disabled in the MJCF, so nothing is silently reset.
+disabled in the MJCF, so nothing is silently reset. So does a strut deflection x3, x4
+beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`, the linear
+engine's), naming the first tick beyond it: tested on each block of ticks as it is
+handed on, so a MuJoCo warning later in the same block is reported first. The tire
+"deflections" x1, x2 are not tested: a wheel off the road may be any height above it
+(x1, x2 are then the gap), which is physics, not divergence. A :class:`Stepper` (an
+environment's tick per call) does not test it: its caller sees every tick's state and
+ends an episode by its own limits.
 """
 
 from __future__ import annotations
@@ -39,8 +46,9 @@ from mujoco import rollout
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.kept import Kept
-from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
-                             run_ticks)
+from halfcar_mj.limits import DIVERGENCE_BOUND_M
+from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command, diverged,
+                             first_beyond, run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
@@ -513,6 +521,7 @@ def run(
     open_loop_rollout: bool = True,
     compiled_loop: bool = True,
     sink: RunSink | None = None,
+    divergence_bound_m: float = DIVERGENCE_BOUND_M,
 ) -> SimResult:
     """Run the closed loop for ``duration_s``.
 
@@ -543,6 +552,9 @@ def run(
     sink : RunSink, keyword-only
         Where the run's blocks go (:class:`halfcar_mj.rundir.RunDirWriter` streams them
         to a run directory); None gathers them in memory for the result.
+    divergence_bound_m : float, keyword-only
+        [m] A run whose strut deflection x3 or x4 passes it has diverged
+        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default), > 0.
 
     Returns
     -------
@@ -552,7 +564,8 @@ def run(
     Raises
     ------
     SimulationError
-        A MuJoCo warning or a non-finite state, naming the step where it was raised.
+        A MuJoCo warning or a non-finite state, naming the step where it was raised; a
+        bad command; a strut beyond the divergence bound, naming the tick.
     """
     m = car.model
     p = car.params
@@ -569,6 +582,9 @@ def run(
         )
     n_ticks = int(round(T / control_dt))
     n_steps = n_ticks * n_sub
+    # A NaN or infinite bound, which nothing exceeds, would switch the test off unnoticed.
+    bound = check_range("divergence_bound_m", divergence_bound_m, 0.0, math.inf, low_inclusive=False,
+                        high_inclusive=False, unit="m")
     d = mujoco.MjData(m)
     initial_state(car, d)
     ix = car.index
@@ -585,6 +601,10 @@ def run(
 
     def emit(k0: int, lg: Logged, y_meas: np.ndarray, u_cmd: np.ndarray) -> None:
         nb = lg.x.shape[0]
+        hit = first_beyond(lg.x[:, 2:4], bound)
+        if hit is not None:
+            j, s = hit
+            raise diverged(f"tick {k0 + j}", (k0 + j) * n_sub * dt, s + 2, float(lg.x[j, s + 2]), bound)
         series = RunSeries(
             t=np.arange(k0, k0 + nb) * n_sub * dt, z0f=lg.z0[:, 0], z0r=lg.z0[:, 1], x=lg.x, sma=lg.sma,
             u_cmd=u_cmd, u=lg.u, tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1],

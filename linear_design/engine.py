@@ -6,10 +6,19 @@ gives at constant speed, up to the grid of the profile), so the road velocity
 w = ż0 is piecewise constant and the zero-order-hold discretisation of (A, [B G]) is
 exact for it. The plant states then stay consistent with the sampled road:
 x1 = z0f − zf holds at every sample without drift.
+
+The linear model has neither stops nor lift-off, so nothing bounds its deflections: a
+run whose tire or strut deflection x1 … x4 passes the divergence bound
+(:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`: 0.5 m, 10 × the 0.05 m design travel)
+stops with a one-line :class:`~halfcar_mj.errors.SimulationError` naming the tick (the
+physics step on the continuous engine), the time, the state and its value, where it
+would otherwise run on to metres or to overflow. Below the bound a run beyond the
+stops' clearances completes, with a validity note in its summary.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -17,8 +26,9 @@ import numpy as np
 import scipy.linalg
 
 from halfcar_mj import compiled
-from halfcar_mj.errors import InputError
-from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, run_ticks
+from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.limits import DIVERGENCE_BOUND_M
+from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, diverged, first_beyond, run_ticks
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.runio import MemorySink, RunSeries
 from halfcar_mj.sensors import SensorNoise
@@ -143,12 +153,14 @@ class _SampledPlant:
 
     Between ticks x_{k+1} = Φ x_k + Γ u_k + r_k exactly (Φ = Ad^{n_sub}, Γ the held
     force's response, r_k the road's, summed per physics step). The road terms and the
-    logged states are held a block of ticks at a time.
+    logged states are held a block of ticks at a time. A tick whose x1 … x4 exceeds
+    ``bound`` [m] stops the run (:func:`halfcar_mj.loop.diverged`).
     """
 
     def __init__(self, plant: Plant, Phi: np.ndarray, gam: np.ndarray, road_terms, n: int,
-                 channels: tuple[str, ...]) -> None:
+                 channels: tuple[str, ...], *, bound: float, period_s: float) -> None:
         self.Phi, self.gam, self.road_terms = Phi, gam, road_terms
+        self.bound, self.period = bound, period_s
         # The measured outputs: Table 3.1's three (Eq 2.6), or the ride-height preset's six.
         C, D = plant.outputs(channels)
         self.C, self.D = C, D[:, 0]
@@ -166,7 +178,15 @@ class _SampledPlant:
         if self.k - self.k0 == BLOCK_TICKS:  # the previous block has been handed on
             self.k0 = self.k
             self.r = self.road_terms(self.k, min(self.k + BLOCK_TICKS, self.n - 1))
-        return self.x, self.C @ self.x + self.D * self.u_held
+        x, b = self.x, self.bound
+        if abs(x[0]) > b or abs(x[1]) > b or abs(x[2]) > b or abs(x[3]) > b:  # the kernel's test, in its order
+            raise self.divergence(self.k, x)
+        return x, self.C @ x + self.D * self.u_held
+
+    def divergence(self, k: int, x: np.ndarray) -> Exception:
+        """The error of tick k, whose state x is beyond the bound."""
+        _, i = first_beyond(x[None, :4], self.bound)
+        return diverged(f"tick {k}", k * self.period, i, float(x[i]), self.bound)
 
     def act(self, u_applied: float | None) -> None:
         if u_applied is not None:
@@ -193,6 +213,7 @@ def run_sampled(
     tire_static: tuple[float, float],
     control_dt: float | None = None,
     compiled_loop: bool = True,
+    divergence_bound_m: float = DIVERGENCE_BOUND_M,
 ) -> tuple[RunSeries, np.ndarray]:
     """The sampled closed loop on the continuous plant, like for like with MuJoCo.
 
@@ -226,6 +247,9 @@ def run_sampled(
         Run the loop compiled (:mod:`halfcar_mj.compiled`: state feedback and sliding mode
         in the kernel, any other controller's own tick called back from it) where it is
         available (default); False: the Python loop. The numbers are the same.
+    divergence_bound_m : float, keyword-only
+        [m] A run whose x1 … x4 passes it at a tick has diverged
+        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
 
     Returns
     -------
@@ -235,7 +259,8 @@ def run_sampled(
     Raises
     ------
     SimulationError
-        A non-finite reading or command (the tick and time named).
+        A non-finite reading or command, a command that is not a real number, or a state
+        beyond the divergence bound (the tick and time named).
     """
     t = np.asarray(t, dtype=float)
     z0f, z0r = np.asarray(z0f, dtype=float), np.asarray(z0r, dtype=float)
@@ -243,8 +268,16 @@ def run_sampled(
     sink = MemorySink()
     run_sampled_blocks(plant, lambda i0, i1: (z0f[i0:i1], z0r[i0:i1]), controller, n_steps=t.size - 1, dt=dt,
                        rng=rng, noise=noise, force_limit_per_motor=force_limit_per_motor, tire_static=tire_static,
-                       control_dt=control_dt, sink=sink, compiled_loop=compiled_loop)
+                       control_dt=control_dt, sink=sink, compiled_loop=compiled_loop,
+                       divergence_bound_m=divergence_bound_m)
     return sink.result()
+
+
+def _bound(divergence_bound_m: float) -> float:
+    """The divergence bound [m], checked: > 0 and finite (a NaN or infinite bound, which
+    nothing exceeds, would switch the test off unnoticed)."""
+    return check_range("divergence_bound_m", divergence_bound_m, 0.0, math.inf, low_inclusive=False,
+                       high_inclusive=False, unit="m")
 
 
 def run_sampled_blocks(
@@ -261,6 +294,7 @@ def run_sampled_blocks(
     sink,
     control_dt: float | None = None,
     compiled_loop: bool = True,
+    divergence_bound_m: float = DIVERGENCE_BOUND_M,
 ) -> None:
     """:func:`run_sampled` with the road given per block and the series handed on per block.
 
@@ -276,8 +310,12 @@ def run_sampled_blocks(
         Physics step [s].
     sink : halfcar_mj.runio.RunSink
         Receives each block (series, readings, controller).
+    divergence_bound_m : float, keyword-only
+        [m] A run whose x1 … x4 passes it at a tick has diverged
+        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
     """
     control_dt = noise.period_s if control_dt is None else control_dt
+    bound = _bound(divergence_bound_m)
     n_sub = int(round(control_dt / dt))
     if n_sub < 1 or abs(n_sub * dt - control_dt) > 1e-12 or n_steps % n_sub:
         raise InputError("control_dt", control_dt, f"a whole multiple of dt = {dt} s dividing the run")
@@ -299,7 +337,8 @@ def run_sampled_blocks(
 
     n = n_ticks + 1
     controller.reset()
-    lin = _SampledPlant(plant, Phi, Gam[:, 0], road_terms, n, channels=noise.channels)
+    lin = _SampledPlant(plant, Phi, Gam[:, 0], road_terms, n, channels=noise.channels, bound=bound,
+                        period_s=control_dt)
     c_sma, d_sma = plant.output("sma")
     c_tf, c_tr = plant.output("tire_load_front")[0], plant.output("tire_load_rear")[0]
 
@@ -348,8 +387,11 @@ def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: 
             xh, surf = law.rows(nb)
             status = compiled.run_linear_block(
                 Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
-                law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb), law.est, law.u_out,
-                law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb], xh, surf, where)
+                float(lin.bound), law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb),
+                law.est, law.u_out, law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb],
+                xh, surf, where)
+            if status == compiled.DIVERGED:
+                raise lin.divergence(int(where[0]), xu[:8].copy())
             if status != compiled.OK:
                 raise law.failure(status, int(where[0]), period_s)
             law.commit(xh, surf)
@@ -361,7 +403,8 @@ def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: 
 
 
 def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray, K: np.ndarray, *,
-                   tire_static: tuple[float, float], sample_every: int) -> RunSeries:
+                   tire_static: tuple[float, float], sample_every: int,
+                   divergence_bound_m: float = DIVERGENCE_BOUND_M) -> RunSeries:
     """u = −K x with true states folded into the continuous dynamics: no sampling, no limit.
 
     The analysis engine that separates what sampling, sensor noise and the motor limit
@@ -381,8 +424,22 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
         Static axle loads [N].
     sample_every : int
         Physics steps per logged sample (the controller period of the other engines).
+    divergence_bound_m : float, keyword-only
+        [m] A run whose x1 … x4 passes it at a physics step has diverged
+        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
+
+    Raises
+    ------
+    SimulationError
+        A state beyond the divergence bound, naming the first physics step beyond it.
     """
-    ls = simulate_open_loop(plant, t, z0f, z0r, K=K)
+    bound = _bound(divergence_bound_m)
+    with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's overflow is reported below, once
+        ls = simulate_open_loop(plant, t, z0f, z0r, K=K)
+    hit = first_beyond(ls.x[:, :4], bound)
+    if hit is not None:
+        i, s = hit
+        raise diverged(f"step {i}", float(ls.t[i]), s, float(ls.x[i, s]), bound)
     c, d = plant.output("sma")
     sma = ls.x @ c + d * ls.u
     sl = slice(0, None, sample_every)

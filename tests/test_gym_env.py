@@ -164,8 +164,12 @@ def test_learned_policy_runs_as_a_controller_on_both_engines(tmp_path):
     path = _random_policy(tmp_path / "policy.json")
     spec = resolve(str(path))
     assert spec.kind == "mlp-policy" and spec.active
-    for engine in ("mujoco", "linear"):
-        res = simulate(RunConfig(road="iso:B", duration_s=2.0, seed=3, engine=engine), str(path))
+    # 1.5 s on the linear engine: this random policy's saturated command there drives the
+    # active car's rear wheel hop (under 1 % of critical damping with its 50 N·s/m
+    # damper) into a growing oscillation that passes the 0.5 m divergence bound at
+    # t = 1.98 s, which stops the run.
+    for engine, duration in (("mujoco", 2.0), ("linear", 1.5)):
+        res = simulate(RunConfig(road="iso:B", duration_s=duration, seed=3, engine=engine), str(path))
         assert np.all(np.isfinite(res.series.u_cmd)) and np.max(np.abs(res.series.u_cmd)) > 10.0
         assert res.metrics.rms_sma > 0
     # What the controller sees is what the environment shows (float32 in the env).

@@ -221,7 +221,9 @@ def test_batched_study_runs_equal_the_single_run_path(monkeypatch):
             for e in ("mujoco-physical", "mujoco-realistic", "linear-physical") for s in (0, 1)]
     sizes = []
     many = study.simulate_many
-    monkeypatch.setattr(study, "simulate_many", lambda cs, ss: sizes.append(len(cs)) or many(cs, ss))
+    # (the study asks for the batch: simulate_many's own default is the single path)
+    monkeypatch.setattr(study, "simulate_many",
+                        lambda cs, ss, *, batch: sizes.append(len(cs)) or many(cs, ss, batch=batch))
     batched = study.run_many(jobs, 1.0)
     # passive, lqr-ga, matched:hinf-k1 on both MuJoCo cars: six batches of both seeds.
     assert sizes == [2] * 6

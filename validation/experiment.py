@@ -7,10 +7,11 @@ and returns a :class:`RunResult`: the series at the controller rate, the reading
 controller saw, its estimates and events, the :class:`~halfcar_mj.metrics.Metrics` and
 the compiled model. :meth:`RunResult.write` produces the run directory of
 ``halfcar-mj simulate`` (``summary.json``, ``timeseries.csv``, ``run.mcap``).
-:func:`simulate_many` runs many configurations, through the batched MuJoCo engine
-(:func:`halfcar_mj.batch.run_batch`) where they share a compiled car and a Kalman
-filter design. The command line, the study, the sweeps, the video, the tuning on the
-nonlinear model and the benchmarks all run through this module.
+:func:`simulate_many` runs many configurations, each through :func:`simulate`, or with
+``batch=True`` through the batched MuJoCo engine (:func:`halfcar_mj.batch.run_batch`)
+where they share a compiled car and a Kalman filter design. The command line, the
+study, the sweeps, the video, the tuning on the nonlinear model and the benchmarks all
+run through this module.
 
 A controller is given as
 
@@ -50,7 +51,8 @@ import numpy as np
 from halfcar_mj import __version__, model, road as road_mod, sim
 from halfcar_mj.batch import run_batch
 from halfcar_mj.errors import InputError, SimulationError, check_range
-from halfcar_mj.loop import BLOCK_TICKS
+from halfcar_mj.limits import DIVERGENCE_BOUND_M
+from halfcar_mj.loop import BLOCK_TICKS, controller_name, diverged, first_beyond
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
@@ -69,6 +71,7 @@ __all__ = [
     "RunConfig",
     "ControllerInfo",
     "RunResult",
+    "RunCar",
     "PreparedRun",
     "mujoco_car",
     "road_profile",
@@ -143,7 +146,10 @@ class RunConfig:
     timing : Timing or None
         Physics step and road grid; None: the defaults, with the road grid refined for
         a pothole or cleat (:func:`halfcar_mj.road.feature_dx`). Resolved on
-        construction (the attribute is then a Timing).
+        construction (the attribute is then a Timing); :meth:`replace` resolves it again
+        for the new road unless a timing was given (use it rather than
+        ``dataclasses.replace``, which hands the resolved timing on as if it had been
+        given).
     sensors : SensorNoise
         Sensor specification; its period is the controller period.
     design_params : str or VehicleParams or None
@@ -184,6 +190,11 @@ class RunConfig:
             raise InputError("tire", self.tire, f"one of {list(model.TIRES)}")
         if self.coupling not in COUPLINGS:
             raise InputError("coupling", self.coupling, f"one of {list(COUPLINGS)}")
+        # What was given: a timing resolved from the road is resolved again from the
+        # road a replace() gives, not carried over as if it had been asked for (a pothole
+        # reached by replace would run on the 5 cm grid, not its fine one). Kept out of
+        # the fields, so equality, hashing and pickling see the run, not how it was spelled.
+        set_(self, "_timing_given", self.timing)
         if self.timing is None:
             set_(self, "timing", Timing(road_dx_m=road_mod.feature_dx(self._road, ROAD_DX_M)))
         if not isinstance(self.timing, Timing):
@@ -264,8 +275,21 @@ class RunConfig:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def replace(self, **changes: Any) -> "RunConfig":
-        """A copy with some fields changed (validated again)."""
-        return dataclasses.replace(self, **changes)
+        """A copy with some fields changed (validated again): ``RunConfig(**given, **changes)``,
+        ``given`` the fields this configuration was made from, so everything derived
+        from them (the timing a road's features refine, the parsed road, the vehicles)
+        is derived again from the new fields.
+
+        Raises
+        ------
+        TypeError
+            A name that is not a field (as ``RunConfig(**changes)`` would).
+        InputError
+            A value that is not allowed.
+        """
+        given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
+        given["timing"] = self._timing_given  # type: ignore[attr-defined]
+        return type(self)(**{**given, **changes})
 
 
 @dataclass(frozen=True)
@@ -317,6 +341,9 @@ class _Adapted:
         self.obj = obj
         self.active = active
         self.tick = obj.tick
+        # An error names the user's object as the compiled loop names it (the object its
+        # tick is a method of), so both loops give the same message.
+        self.name = controller_name(obj)
 
     @property
     def events(self) -> list[dict[str, Any]]:
@@ -400,9 +427,59 @@ def _attachments(car: model.HalfCar | None) -> dict[str, tuple[str, bytes]]:
             model.ROAD_ASSET: ("application/octet-stream", car.road_asset)}
 
 
+class RunCar:
+    """The compiled MuJoCo car of a run (:attr:`RunResult.car`), picklable.
+
+    A callable: ``source()`` is the run's car, or None on the linear engines. In the
+    process that ran it the car is the one the run drove (or None until it is asked
+    for: a batch's runs share one car, so each run's own is built when first asked
+    for). Pickled, only the recipe crosses (the configuration and the rear damper):
+    the compiled model holds MuJoCo's structs, and building it again from the same
+    inputs gives the same model (:func:`halfcar_mj.model.build` is a function of the
+    parameters, the road profile, the speed, the damper and the options, the car
+    cache's key), so the unpickled result's ``write()`` and ``model_xml`` are the same
+    bytes.
+
+    Parameters
+    ----------
+    config : RunConfig or None
+        The run's configuration (None, or an engine other than ``mujoco``: no car).
+    active : bool, keyword-only
+        Whether the car has the active rear damper (the controller's ``active``).
+    car : HalfCar or None, keyword-only
+        The car already built, if any.
+    """
+
+    __slots__ = ("config", "active", "_car")
+
+    def __init__(self, config: RunConfig | None, *, active: bool = True, car: model.HalfCar | None = None) -> None:
+        self.config = config
+        self.active = bool(active)
+        self._car = car
+
+    def __call__(self) -> model.HalfCar | None:
+        if self._car is None and self.config is not None and self.config.engine == "mujoco":
+            self._car = _build_car(self.config, *road_profile(self.config), active=self.active)
+        return self._car
+
+    def __getstate__(self) -> tuple[RunConfig | None, bool]:
+        return self.config, self.active  # the recipe; the car is built again where it is asked for
+
+    def __setstate__(self, state: tuple[RunConfig | None, bool]) -> None:
+        self.config, self.active = state
+        self._car = None
+
+    def __repr__(self) -> str:
+        return f"RunCar({'no car' if self.config is None else self.config.run_id}, active={self.active})"
+
+
 @dataclass(frozen=True, eq=False)
 class RunResult:
     """A finished run.
+
+    Picklable (e.g. back from a ``multiprocessing`` pool): its compiled car, which holds
+    MuJoCo's structs, is left out and built again where it is first asked for
+    (:class:`RunCar`).
 
     Attributes
     ----------
@@ -419,6 +496,10 @@ class RunResult:
         The controller's state estimates, when it logs them.
     gain_log : tuple or None
         The active gain per tick (switching controllers).
+    car_source : callable () -> HalfCar or None
+        Gives the run's car (:attr:`car`); a :class:`RunCar` from the run API. The
+        default gives None (no car). Anything else makes the result only as picklable
+        as that callable.
     """
 
     config: RunConfig
@@ -429,7 +510,11 @@ class RunResult:
     controller_events: tuple[dict[str, Any], ...] = ()
     x_hat: np.ndarray | None = None
     gain_log: tuple | None = None
-    car_source: Callable[[], Any] = field(default=lambda: None, repr=False)
+    car_source: Callable[[], Any] = field(default_factory=lambda: RunCar(None), repr=False)
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The compiled car (a cached property) stays behind: car_source builds it again.
+        return {k: v for k, v in self.__dict__.items() if k != "car"}
 
     @cached_property
     def car(self) -> Any:
@@ -629,12 +714,11 @@ class PreparedRun:
         series, y_meas = self._run(None)
         x_hat = getattr(self.runtime, "x_hat_log", None)
         gains = getattr(self.runtime, "gain_log", None)
-        car = self.car
         return RunResult(
             config=c, controller=_info(self.spec), series=series, y_meas=y_meas, metrics=summarize(series, prm),
             controller_events=tuple(getattr(self.runtime, "events", []) or []),
             x_hat=np.array(x_hat) if x_hat else None, gain_log=tuple(gains) if gains else None,
-            car_source=lambda: car,
+            car_source=RunCar(c, active=self.active, car=self.car),
         )
 
     def run_to(self, out_dir: str | Path) -> tuple[Metrics, dict[str, Any]]:
@@ -685,7 +769,10 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     InputError
         A controller that does not fit the engine, or bad input found while building.
     SimulationError
-        The physics failed (a MuJoCo warning, a non-finite state, reading or command).
+        The run failed: a MuJoCo warning, a non-finite state, reading or command, a
+        command that is not a real number (:func:`halfcar_mj.loop.command_value`), or a
+        state beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`;
+        the study records such a run as diverged), naming the step or tick and the time.
     """
     return prepare(config, controller, share_car=share_car).run()
 
@@ -718,8 +805,11 @@ def batch_key(config: RunConfig, spec: Any) -> tuple | None:
 
 
 def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Sequence[ControllerLike] = "passive",
-                  *, batch: bool = True, nthread: int = 2) -> list[RunResult]:
+                  *, batch: bool = False, nthread: int = 2) -> list[RunResult]:
     """Run many closed loops; results in the order of ``configs``.
+
+    By default every run goes through :func:`simulate`, so the numbers are the single
+    path's, bit for bit; ``batch=True`` trades that for the batched engine's speed.
 
     Parameters
     ----------
@@ -727,11 +817,22 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
     controller : a controller, or a sequence of one controller per configuration
         As for :func:`simulate`.
     batch : bool, keyword-only
-        Run MuJoCo runs that share a compiled car and a Kalman filter design (same
+        True: run MuJoCo runs that share a compiled car and a Kalman filter design (same
         parameters, tire, speed, duration, timing and sensors; physical coupling;
         passive, or state feedback with an estimator, each run with its own gain) as
-        one batch (:func:`halfcar_mj.batch.run_batch`); the rest one by one. Batched
-        numbers equal the single-run path's to rounding (passive: bitwise). False: every
+        one batch (:func:`halfcar_mj.batch.run_batch`), the rest one by one. Passive
+        runs are then bitwise the single path's. With a Kalman filter the B filters run
+        as (B, 8) matrix products, which round differently from the single path's
+        8-vector ones in the last bit; a stable loop damps that, so on well-behaved runs
+        the batch keeps every metric within 2e-12 relative of the single path and
+        every series within 1e-11 of its scale (measured: passive, ``lqr-ga``,
+        ``lqr-gd``, ``hinf-k1``, ``hinf-k2``, ``lqg``, ``thesis-lqr-ga``,
+        ``thesis-hinf-k1``, ``lqr-ga-mujoco`` on ``iso:B`` and ``iso:C``, 5 seeds, 20 s:
+        largest 1.1e-12 in a metric, ``thesis-hinf-k1`` on ``iso:C``, on the stops 5 %
+        of the time; 7e-12 in a series). It does not hold where the loop limit-cycles or
+        diverges, which amplifies the last bit to order one: ``hinf-k2`` on the
+        realistic car differs by 12 % in a metric, ``thesis-hinf-k2`` without the motor
+        limit by 100 % (the study runs alone for that reason). False (default): every
         run through :func:`simulate`.
     nthread : int, keyword-only
         Threads of the batched rollout.
@@ -789,17 +890,21 @@ def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread
         ctrl = Passive()
     res = run_batch(car, roads, ctrl, duration_s=c0.duration_s, seeds=[c.seed for c in configs],
                     noise=c0.sensors, nthread=nthread)
+    # The single path's divergence test (sim.run's): the batch stops at its first run
+    # with a strut beyond the bound.
+    for series in res.series:
+        hit = first_beyond(series.x[:, 2:4], DIVERGENCE_BOUND_M)
+        if hit is not None:
+            j, st = hit
+            raise diverged(f"tick {j}", float(series.t[j]), st + 2, float(series.x[j, st + 2]), DIVERGENCE_BOUND_M)
     x_hat = np.stack(ctrl.x_hat_log, axis=1) if active else None
     out = []
     for b, (c, s) in enumerate(zip(configs, specs)):
         series = res.series[b]
 
-        def car(c=c, road=roads[b]):
-            # The run's own car (its heightfield is its road); built only when asked for.
-            return model.build(c.vehicle, *road, speed_mps=V, active=active, options=opts)
-
         out.append(RunResult(
             config=c, controller=_info(s), series=series, y_meas=res.y_meas[b], metrics=summarize(series, prm),
-            x_hat=None if x_hat is None else x_hat[b], car_source=car,
+            # the run's own car (its heightfield is its road), built only when asked for
+            x_hat=None if x_hat is None else x_hat[b], car_source=RunCar(c, active=active),
         ))
     return out

@@ -1,8 +1,8 @@
 """LQR weights tuned on the nonlinear model: the GA of Controllers I with MuJoCo fitness.
 
 Each GA generation runs the whole population (× the fitness seeds) as one batch of
-closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many`, which batches them
-through :func:`halfcar_mj.batch.run_batch`: contact tires, motor limits, Table 3.1
+closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many` with ``batch=True``,
+which batches them through :func:`halfcar_mj.batch.run_batch`: contact tires, motor limits, Table 3.1
 sensors, Kalman filters), and the fitness is the mean RMS of the sprung mass
 acceleration over the seeds, with the Section 7.2 limits as penalties (peak pitch rate,
 peak deflection and wheel travel, measured in the runs; the motors clip themselves).
@@ -98,7 +98,9 @@ class MujocoFitness:
 
 def batch_metrics(configs: list[RunConfig], specs: list[ControllerSpec]) -> list:
     """The metrics of a batch of runs (:func:`simulate_many`), without their series."""
-    return [r.metrics for r in simulate_many(configs, specs)]
+    # Batched, as the committed lqr-ga-mujoco design was tuned (to rounding the single
+    # path's numbers on these well-behaved runs; simulate_many's docstring says how close).
+    return [r.metrics for r in simulate_many(configs, specs, batch=True)]
 
 
 def tune_on_mujoco(params: VehicleParams, *, road_spec: str = "iso:B", seeds: tuple[int, ...] = (0, 1),

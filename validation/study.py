@@ -36,6 +36,7 @@ import numpy as np
 from tqdm import tqdm
 
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
+from halfcar_mj.errors import SimulationError
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.sensors import RIDE_HEIGHT, TABLE_3_1, SensorNoise
@@ -54,12 +55,14 @@ SPEED_KMH = 40.0
 SPEED_MPS = SPEED_KMH / 3.6
 #: What a study directory holds (a rerun replaces it whole).
 STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
-#: A tire or suspension deflection beyond this [m] (10× the 0.05 m design limit) is a
-#: diverged run, recorded as such rather than averaged. On MuJoCo only the struts count:
-#: their stops bound them, while a wheel off the road may be any height above it (its
-#: "travel" x1, x2 is then the gap), which is physics, not divergence. The linear
-#: engines have neither stops nor lift-off, so any of x1 … x4 counts there.
-DIVERGED_TRAVEL_M = 0.5
+#: A run's RMS sprung-mass acceleration beyond this [m/s²] (100 g) is a diverged run,
+#: recorded as such rather than averaged (:func:`_record`). A deflection beyond the
+#: divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`: 0.5 m, 10× the 0.05 m
+#: design limit) is the engines' own test now: the run stops with a
+#: SimulationError, which the study records like any other failed run (on MuJoCo the
+#: struts count, whose stops bound them, not a wheel off the road, whose "travel" x1,
+#: x2 is then the gap; on the linear engines, without stops or lift-off, x1 … x4).
+DIVERGED_RMS_SMA = 1e3
 
 #: name -> (run API engine, coupling, tire, motor_force_max override or None)
 RIDE_HEIGHT_ENGINE = realcar.RIDE_HEIGHT_ENGINE
@@ -313,7 +316,7 @@ def run_group(prepared: list[tuple[RunConfig, ControllerSpec, dict]], keeps: lis
     header) as records: one batch, or (``alone``) each run by itself."""
     if not alone:
         try:
-            results = simulate_many([p[0] for p in prepared], [p[1] for p in prepared])
+            results = simulate_many([p[0] for p in prepared], [p[1] for p in prepared], batch=True)
         except Exception:  # one run's failure: record each run's own outcome below
             results = None
         if results is not None:
@@ -322,19 +325,18 @@ def run_group(prepared: list[tuple[RunConfig, ControllerSpec, dict]], keeps: lis
 
 
 def _record(base: dict, spec: ControllerSpec, result, *, keep_series: bool) -> StudyRun:
-    """A run's record from its result: its metrics, or why it counts as diverged."""
-    kind = ENGINES[base["engine"]][0]
+    """A run's record from its result: its metrics, or why it counts as diverged.
+
+    A state beyond the divergence bound never gets here (the engines stop such a run);
+    what is left to test is the finished run's acceleration. It raises the engines'
+    error type, so every diverged run is recorded as a ``SimulationError``.
+    """
     try:
         series = result.series
         x_hat = result.x_hat if not spec.oracle else None
         s = result.metrics.to_dict()
-        if not np.all(np.isfinite(series.x)) or s["rms_sma"] > 1e3:
-            raise FloatingPointError(f"diverged (rms_sma {s['rms_sma']:.3g})")
-        cols, what = (slice(2, 4), "a strut deflection") if kind == "mujoco" else (slice(0, 4), "a deflection/travel")
-        big = np.abs(series.x[:, cols]) > DIVERGED_TRAVEL_M
-        if np.any(big):
-            k = int(np.argmax(np.any(big, axis=1)))
-            raise FloatingPointError(f"diverged: {what} beyond {DIVERGED_TRAVEL_M} m at t = {series.t[k]:.2f} s")
+        if not np.all(np.isfinite(series.x)) or s["rms_sma"] > DIVERGED_RMS_SMA:
+            raise SimulationError(f"diverged: rms_sma {s['rms_sma']:.3g} m/s² beyond {DIVERGED_RMS_SMA:g} m/s²")
         s["comfort_line"] = comfort_line(series.sma, series.fs_hz)
         s["ok"] = True
         return StudyRun({**base, **s}, series if keep_series else None, x_hat if keep_series else None)
