@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+import functools
+import re
 import subprocess
 import sys
 import textwrap
@@ -29,8 +31,25 @@ ENGINES = ("mujoco", "linear")
 #: The run of issue 32: groundhook on the linear engine with the thesis coupling diverges
 #: (the committed study records all five of its seeds as diverged).
 DIVERGING = dict(engine="linear", coupling="thesis", road="iso:B", seed=1, duration_s=20.0)
-DIVERGING_LINE = ("state diverged at tick 665, t = 6.6500 s: susp_defl_rear (x4) = -0.523 m, "
-                  "beyond the divergence bound 0.5 m")
+_DIVERGED = re.compile(r"state diverged at tick (\d+), t = (\d+\.\d{4}) s: (\w+) \((x\d)\) = (-?\d+\.\d+) m, "
+                       r"beyond the divergence bound 0\.5 m")
+
+
+@functools.cache
+def _diverging_line() -> str:
+    """The run's one line, checked against the run itself: its tick and time agree, the
+    state named is past the bound, and the same run stopped one tick earlier completes
+    with every deflection within it (the failure is reported where it begins)."""
+    with pytest.raises(SimulationError) as err:
+        simulate(RunConfig(**DIVERGING), "groundhook")
+    line = _one_line(str(err.value))
+    m = _DIVERGED.fullmatch(line)
+    assert m, line
+    tick, t, value = int(m.group(1)), float(m.group(2)), float(m.group(5))
+    assert t == pytest.approx(tick * 0.01, abs=5e-5) and abs(value) > 0.5
+    before = simulate(RunConfig(**{**DIVERGING, "duration_s": tick * 0.01 - 0.01}), "groundhook")
+    assert before.series.x[:, :4].size and abs(before.series.x[:, :4]).max() <= 0.5
+    return line
 
 
 @pytest.fixture(params=[True, False], ids=["compiled", "python"])
@@ -51,14 +70,14 @@ def _one_line(text: str) -> str:
 
 # ------------------------------------------------------------------------- divergence
 def test_a_diverging_linear_run_raises_where_it_passes_the_bound(loop):
-    with pytest.raises(SimulationError) as err:
-        simulate(RunConfig(**DIVERGING), "groundhook")
-    assert _one_line(str(err.value)) == DIVERGING_LINE
+    # Each loop's own line, checked against its own run (the cache holds the default
+    # path's line for the other tests).
+    _diverging_line.__wrapped__()
 
 
 def test_the_study_records_that_run_with_the_same_error():
     r = study.run_one("groundhook", "linear-thesis", "iso:B", 1, 20.0).summary
-    assert r["ok"] is False and r["error"] == f"SimulationError: {DIVERGING_LINE}"
+    assert r["ok"] is False and r["error"] == f"SimulationError: {_diverging_line()}"
     # and a run the study counts as ok is still ok (the same controller, physical coupling)
     assert study.run_one("groundhook", "linear-physical", "iso:B", 1, 20.0).summary["ok"]
 
@@ -69,7 +88,7 @@ def test_the_command_line_exits_3_with_one_line_and_writes_nothing(tmp_path):
            "thesis", "--controller", "groundhook", "--road", "iso:B", "--seed", "1", "--duration", "20"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 3, proc.stderr
-    assert _one_line(proc.stderr) == f"halfcar-mj: simulation stopped: {DIVERGING_LINE}"
+    assert _one_line(proc.stderr) == f"halfcar-mj: simulation stopped: {_diverging_line()}"
     assert proc.stdout == "" and not out.exists()
 
 
