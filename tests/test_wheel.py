@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from halfcar_mj import render
+from validation import pins
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,9 +70,17 @@ def test_wheel_carries_the_model_the_designs_and_the_licence(installed):
     names = zipfile.ZipFile(installed["wheel"]).namelist()
     for n in ("halfcar_mj/mjcf/halfcar.xml", "halfcar_mj/mjcf/scene.xml", "linear_design/designs/lqr-ga.json",
               "linear_design/designs/hinf-k1.json", "linear_design/designs/rl.json", "validation/cli.py",
-              "halfcar_gym/env.py"):
+              "halfcar_gym/env.py", "validation/constraints.txt"):
         assert n in names, n
     assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE") for n in names), names
+
+
+def test_the_wheel_knows_the_pinned_versions(installed):
+    # validate's engine note reads the constraints the wheel carries (validation/pins.py).
+    r = _run([installed["py"], "-c", "from validation import pins; print(pins.pinned_versions()['mujoco'])"],
+             installed["work"], installed["env"])
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == pins.pinned_versions()["mujoco"]
 
 
 def test_installed_package_is_imported_from_the_venv_not_the_source_tree(installed):
