@@ -204,13 +204,15 @@ def _note_validity(notes: list[str]) -> None:
 # --------------------------------------------------------------------- validate
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
-    note = pins.engine_note()  # before the work: the reader knows what the numbers compare with
-    if note is not None:
-        print(f"halfcar-mj: {note}", file=sys.stderr)
     mode = "quick" if args.quick else "full"
     workers = _workers(args.workers) if args.workers is not None else 1
     if args.workers is not None and args.scheduler is not None:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
+    # After every check (a refusal stays one line), before the work: the reader knows
+    # what the numbers will be compared with.
+    note = pins.engine_note()
+    if note is not None:
+        print(f"halfcar-mj: {note}", file=sys.stderr)
     if workers > 1:
         with cluster.local(workers) as client:
             res = study.run_study(args.out, mode, client=client)
