@@ -23,13 +23,14 @@ stand beside LQR, H∞ and MPC.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
 
 from halfcar_mj import seeding
-from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.errors import InputError, SimulationError, show
 from halfcar_mj.limits import THESIS_LIMITS, DesignLimits
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
@@ -39,10 +40,41 @@ from halfcar_gym.reward import ComfortReward
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import RunConfig, mujoco_car
 
-__all__ = ["HalfCarSuspensionEnv", "episode_configs"]
+__all__ = ["HalfCarSuspensionEnv", "episode_configs", "action_array", "check_options"]
 
 #: The training roads of the committed policy: ISO 8608 classes B and C.
 DEFAULT_ROADS: tuple[str, ...] = ("iso:B", "iso:C")
+
+
+def action_array(action: Any, count: int, parameter: str, allowed: str) -> np.ndarray:
+    """``action`` as ``count`` finite floats, or the one-line InputError naming ``parameter``.
+
+    Only real numbers are actions: ``np.asarray(..., dtype=float)`` used to read the
+    string "0.5" as 0.5 and to answer "abc", a ragged list or a wrong size with NumPy's
+    ValueError. A bool (a truth value is not a force fraction) is refused too.
+    """
+    try:
+        a = np.asarray(action)
+    except (ValueError, TypeError):  # a ragged list
+        a = None
+    if a is None or a.dtype.kind not in "iuf" or a.size != count or not np.all(np.isfinite(a)):
+        raise InputError(parameter, show(action) if a is None or a.size <= 8 else f"an array of shape {a.shape}",
+                         allowed)
+    return a.astype(float).reshape(count)
+
+
+def check_options(options: Any, allowed_keys: tuple[str, ...]) -> dict:
+    """``reset``'s ``options`` as a dict: None, or a mapping with only ``allowed_keys``."""
+    allowed = (f"None or a dict with {' and '.join(repr(k) for k in allowed_keys)}" if allowed_keys
+               else "None or {} (no options on the vector environment)")
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise InputError("options", show(options), allowed)
+    unknown = sorted(str(k) for k in options if k not in allowed_keys)
+    if unknown:
+        raise InputError("options", unknown, allowed)
+    return dict(options)
 
 
 def episode_configs(roads: Sequence[str], *, params: Any, speed_kmh: float, duration_s: float, tire: str,
@@ -110,10 +142,7 @@ class HalfCarSuspensionEnv(gym.Env):
 
     # ------------------------------------------------------------------ episode
     def _pick(self, options: dict | None) -> RunConfig:
-        options = dict(options or {})
-        unknown = set(options) - {"road", "seed"}
-        if unknown:
-            raise InputError("options", sorted(unknown), "'road' and 'seed'")
+        options = check_options(options, ("road", "seed"))
         i = int(self.np_random.integers(len(self.configs)))
         seed = int(self.np_random.integers(2**31))
         config = self.configs[i]
@@ -139,9 +168,7 @@ class HalfCarSuspensionEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self.stepper is None:
             raise InputError("step", "before reset", "reset() first")
-        a = np.asarray(action, dtype=float).reshape(-1)
-        if a.shape != (1,) or not np.isfinite(a[0]):
-            raise InputError("action", action, "one finite number in [-1, 1] (the fraction of the motors' force)")
+        a = action_array(action, 1, "action", "one finite number in [-1, 1] (the fraction of the motors' force)")
         u = self.u_max * min(max(float(a[0]), -1.0), 1.0)
         st = self.stepper
         try:

@@ -23,7 +23,7 @@ from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
-from halfcar_gym.env import DEFAULT_ROADS, episode_configs
+from halfcar_gym.env import DEFAULT_ROADS, action_array, check_options, episode_configs
 from halfcar_gym.reward import ComfortReward
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import mujoco_car, road_profile
@@ -85,8 +85,7 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        if options:
-            raise InputError("options", sorted(options), "none on the vector environment")
+        check_options(options, ())
         self.close_stepper()
         c0 = self.configs[0]
         roads, self.episode_roads, self.episode_seeds = [], [], []
@@ -110,10 +109,9 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
             return obs, np.zeros(B), np.zeros(B, bool), np.zeros(B, bool), info
         if self.stepper is None:
             raise InputError("step", "before reset", "reset() first")
-        a = np.asarray(actions, dtype=float).reshape(B, -1)
-        if a.shape != (B, 1) or not np.all(np.isfinite(a)):
-            raise InputError("actions", np.shape(actions), f"{B} finite numbers in [-1, 1]")
-        u = self.u_max * np.clip(a[:, 0], -1.0, 1.0)
+        a = action_array(actions, B, "actions", f"{B} finite numbers in [-1, 1], one per car (shape ({B},) or "
+                         f"({B}, 1))")
+        u = self.u_max * np.clip(a, -1.0, 1.0)
         st = self.stepper
         try:
             row = st.step(u)

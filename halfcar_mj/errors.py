@@ -12,6 +12,7 @@ engine; the CLI prints it on one line and exits 3.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
 __all__ = ["InputError", "SimulationError", "check_range", "show", "show_path", "path_name", "oneline"]
@@ -64,7 +65,8 @@ def check_range(
     parameter : str
         Name used in the error message.
     value : Any
-        Value to check; bools and non-numbers are rejected.
+        Value to check: a real number (Python or NumPy scalar); bools and non-numbers
+        are rejected.
     low, high : float
         Interval bounds (``±inf`` allowed).
     low_inclusive, high_inclusive : bool
@@ -75,9 +77,14 @@ def check_range(
     lo = "[" if low_inclusive else "("
     hi = "]" if high_inclusive else ")"
     allowed = f"a finite number in {lo}{low:g}, {high:g}{hi}" + (f" {unit}" if unit else "")
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise InputError(parameter, value, allowed)
-    v = float(value)
+    # numbers.Real: a NumPy integer or floating scalar is a number as much as a Python
+    # one (np.int64(2) was refused with "allowed: a finite number", which it is).
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(parameter, show(value), allowed)
+    try:
+        v = float(value)
+    except (OverflowError, ValueError, TypeError):  # an int beyond the float range, an odd Real
+        raise InputError(parameter, show(value), allowed) from None
     if v != v or v in (float("inf"), float("-inf")):
         raise InputError(parameter, value, allowed)
     below = v < low or (v == low and not low_inclusive)

@@ -25,13 +25,13 @@ import difflib
 import math
 import os
 import re
-import stat
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from halfcar_mj.errors import InputError, check_range, oneline, path_name, show, show_path
+from halfcar_mj.userfile import read_regular
 
 __all__ = ["VehicleParams", "NAMED_SETS", "named", "load", "from_toml", "WHEELS_PER_AXLE", "MAX_PARAMS_FILE_BYTES",
            "field_names", "allowed_fields", "describe", "ELEMENTS", "with_element", "without_stops"]
@@ -391,22 +391,8 @@ def _read_params_bytes(path: str | Path) -> bytes:
     is refused without being read.
     """
     allowed = f"a readable TOML file of at most {MAX_PARAMS_FILE_BYTES // 2**20} MiB"
-    try:
-        mode = os.stat(path).st_mode
-        if stat.S_ISREG(mode):
-            with open(path, "rb") as fh:
-                data = fh.read(MAX_PARAMS_FILE_BYTES + 1)
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise InputError("params", show_path(str(path)), f"{allowed} ({reason})") from None
-    except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("params", show_path(str(path)), f"{allowed} (a valid path)") from None
-    if not stat.S_ISREG(mode):
-        what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("params", show_path(str(path)), f"{allowed} (it is {what})")
-    if len(data) > MAX_PARAMS_FILE_BYTES:
-        raise InputError("params", show_path(str(path)), f"{allowed} (it is larger)")
-    return data
+    return read_regular(path, MAX_PARAMS_FILE_BYTES,
+                        lambda reason: InputError("params", show_path(str(path)), f"{allowed} ({reason})"))
 
 
 _TOML_POSITION = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$|\s*\(at end of document\)\s*$")

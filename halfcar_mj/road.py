@@ -76,11 +76,9 @@ import csv
 import math
 import os
 import re
-import stat
 from collections.abc import Iterator
 from dataclasses import dataclass
 from numbers import Integral
-from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
@@ -88,6 +86,7 @@ from scipy.fft import next_fast_len
 
 from halfcar_mj import seeding
 from halfcar_mj.errors import SHOW_MAX, InputError, check_range, oneline, path_name, show, show_path
+from halfcar_mj.userfile import open_regular
 
 __all__ = [
     "generator_samples",
@@ -888,19 +887,7 @@ def _open_road_file(path_text: str) -> BinaryIO:
     the open file, so nothing is read of a file over :data:`MAX_ROAD_FILE_BYTES`.
     """
     allowed = f"a readable CSV file of at most {MAX_ROAD_FILE_BYTES // 2**20} MiB"
-    path = Path(path_text)
-    try:
-        mode = os.stat(path).st_mode
-        if stat.S_ISREG(mode):
-            fh = path.open("rb")
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise InputError("road file", show_path(path_text), f"{allowed} ({reason})") from None
-    except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("road file", show_path(path_text), f"{allowed} (a valid path)") from None
-    if not stat.S_ISREG(mode):
-        what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("road file", show_path(path_text), f"{allowed} (it is {what})")
+    fh = open_regular(path_text, lambda reason: InputError("road file", show_path(path_text), f"{allowed} ({reason})"))
     size = os.fstat(fh.fileno()).st_size
     if size > MAX_ROAD_FILE_BYTES:
         fh.close()

@@ -64,10 +64,11 @@ from mcap.writer import CompressionType, Writer
 from mcap.writer import __version__ as mcap_version
 
 from halfcar_mj import __version__, atomic
-from halfcar_mj.errors import InputError
+from halfcar_mj.errors import InputError, oneline, path_name
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.states import STATES
+from halfcar_mj.userfile import open_regular
 
 __all__ = [
     "TOPICS",
@@ -94,6 +95,13 @@ _RIDE_HEIGHT_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("susp_defl_front", "m", "front suspension deflection x3 (> 0 compression), noisy ride-height reading"),
     ("susp_defl_rear", "m", "rear suspension deflection x4 (> 0 compression), noisy ride-height reading"),
 )
+
+#: Each topic's schema name (jsonschema): the writer registers these and the reader
+#: expects them (one table for both). ``/estimate`` is logged for estimating controllers only.
+_TOPIC_SCHEMAS: dict[str, str] = {"/state": "halfcar_mj.State", "/sensors": "halfcar_mj.Sensors",
+                                  "/estimate": "halfcar_mj.Estimate", "/control": "halfcar_mj.Control",
+                                  "/road": "halfcar_mj.Road", "/events": "halfcar_mj.Event"}
+_OPTIONAL_TOPICS = frozenset({"/estimate"})
 
 _COMPRESSIONS = ("zstd", "lz4", "none")
 _NS = 1_000_000_000
@@ -123,7 +131,9 @@ class LogFileError(InputError):
         self.value = str(path)
         self.allowed = "a complete MCAP file written by halfcar-mj"
         self.problem = problem
-        ValueError.__init__(self, f"{problem} {str(path)!r}: {' '.join(detail.split())}")
+        # A path too long to print in full is clipped at its front (path_name), so the
+        # line still ends with what is wrong.
+        ValueError.__init__(self, f"{problem} {path_name(str(path))!r}: {' '.join(detail.split())}")
 
 
 # ------------------------------------------------------------------ schemas
@@ -339,16 +349,16 @@ class McapStream:
             else:
                 raise InputError("active_gain", sorted(k.__name__ for k in kinds), "all gain names (str) or all indices (int)")
         schemas: dict[str, tuple[str, bytes]] = {
-            "/state": ("halfcar_mj.State", _schema("halfcar_mj.State", "True state of the half car at a controller tick", state_props)),
-            "/sensors": ("halfcar_mj.Sensors", _schema(
-                "halfcar_mj.Sensors", "Noisy measurements y = [z''_r, theta', z''_s] (Eq 2.6, Table 3.1)",
+            "/state": (_TOPIC_SCHEMAS["/state"], _schema(_TOPIC_SCHEMAS["/state"], "True state of the half car at a controller tick", state_props)),
+            "/sensors": (_TOPIC_SCHEMAS["/sensors"], _schema(
+                _TOPIC_SCHEMAS["/sensors"], "Noisy measurements y = [z''_r, theta', z''_s] (Eq 2.6, Table 3.1)",
                 {"t": _t_prop(), **{k: _num(k, u, d) for k, u, d in self.sensor_fields}})),
-            "/estimate": ("halfcar_mj.Estimate", _schema(
-                "halfcar_mj.Estimate", "Controller's state estimate x_hat", {"t": _t_prop(), **_state_props("estimated ")})),
-            "/control": ("halfcar_mj.Control", _schema("halfcar_mj.Control", "Rear motor command and applied force", control_props)),
-            "/road": ("halfcar_mj.Road", _schema("halfcar_mj.Road", "Road heights under the wheels", {
+            "/estimate": (_TOPIC_SCHEMAS["/estimate"], _schema(
+                _TOPIC_SCHEMAS["/estimate"], "Controller's state estimate x_hat", {"t": _t_prop(), **_state_props("estimated ")})),
+            "/control": (_TOPIC_SCHEMAS["/control"], _schema(_TOPIC_SCHEMAS["/control"], "Rear motor command and applied force", control_props)),
+            "/road": (_TOPIC_SCHEMAS["/road"], _schema(_TOPIC_SCHEMAS["/road"], "Road heights under the wheels", {
                 "t": _t_prop(), "z0f": state_props["z0f"], "z0r": state_props["z0r"]})),
-            "/events": ("halfcar_mj.Event", _schema("halfcar_mj.Event", "A notable moment of the run", {
+            "/events": (_TOPIC_SCHEMAS["/events"], _schema(_TOPIC_SCHEMAS["/events"], "A notable moment of the run", {
                 "t": _t_prop(), "event": {"type": "string", "description": "what happened"}}, extra=True)),
         }
         for topic in TOPICS:
@@ -631,10 +641,13 @@ def _column(values: list[Any]) -> np.ndarray:
 
 def _open_checked(p: Path):
     """The file, opened, after the cheap checks: readable, MCAP magic at both ends."""
+    # The shared opener refuses a FIFO (opening one blocks: inspect waited forever), a
+    # directory and a name too long for the file system, each on one line.
+    fh = open_regular(p, lambda reason: LogFileError(p, "cannot read MCAP file", reason))
     try:
-        fh = p.open("rb")
         size = os.fstat(fh.fileno()).st_size
     except OSError as exc:
+        fh.close()
         raise LogFileError(p, "cannot read MCAP file", exc.strerror or str(exc)) from None
     try:
         head = fh.read(len(_MAGIC))
@@ -720,10 +733,54 @@ def _scan(p: Path, on_message) -> dict[str, Any]:
 
 def _json_row(p: Path, topic: str, m: Message) -> dict[str, Any]:
     try:
-        return json.loads(m.data)
+        row = json.loads(m.data)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise LogFileError(p, "corrupt MCAP file", f"a {topic} message at {m.log_time / _NS:.3f} s is not "
                            f"JSON ({exc})") from None
+    except RecursionError:
+        raise LogFileError(p, "corrupt MCAP file", f"a {topic} message at {m.log_time / _NS:.3f} s nests "
+                           "deeper than Python's recursion limit") from None
+    if not isinstance(row, dict):  # the writer sends one JSON object per message
+        raise LogFileError(p, "not a halfcar-mj MCAP log", f"a {topic} message at {m.log_time / _NS:.3f} s is "
+                           f"JSON {type(row).__name__}, not an object of fields")
+    return row
+
+
+def _check_layout(p: Path, schemas: Mapping[int, Schema], channels: Mapping[int, Channel],
+                  message_channels: Iterable[int]) -> None:
+    """Refuse a well-formed MCAP file that is not a halfcar-mj log, on one line.
+
+    Another program's MCAP (other topics, CDR or protobuf messages, no schema) passes
+    every CRC; what the reader then does with it is undefined, so the channels are held
+    to what :class:`McapStream` registers: the project's topics, each once, JSON
+    messages with its jsonschema schema, every topic but ``/estimate`` present, and no
+    message on a channel the file does not declare.
+    """
+    expected = ", ".join(_TOPIC_SCHEMAS)
+    seen: set[str] = set()
+    for ch in channels.values():
+        topic = ch.topic
+        if topic not in _TOPIC_SCHEMAS:
+            raise LogFileError(p, "not a halfcar-mj MCAP log", f"channel {oneline(repr(topic))} is not one of its "
+                               f"topics ({expected})")
+        if topic in seen:
+            raise LogFileError(p, "not a halfcar-mj MCAP log", f"topic {topic} has more than one channel")
+        seen.add(topic)
+        sch = schemas.get(ch.schema_id)
+        if ch.message_encoding != "json":
+            raise LogFileError(p, "not a halfcar-mj MCAP log", f"channel {topic} has message encoding "
+                               f"{oneline(repr(ch.message_encoding))}, not 'json'")
+        if sch is None or sch.encoding != "jsonschema" or sch.name != _TOPIC_SCHEMAS[topic]:
+            found = "no schema" if sch is None else f"schema {oneline(repr(sch.name))} ({oneline(repr(sch.encoding))})"
+            raise LogFileError(p, "not a halfcar-mj MCAP log", f"channel {topic} has {found}, not "
+                               f"'{_TOPIC_SCHEMAS[topic]}' (jsonschema)")
+    missing = [t for t in _TOPIC_SCHEMAS if t not in seen and t not in _OPTIONAL_TOPICS]
+    if missing:
+        raise LogFileError(p, "not a halfcar-mj MCAP log", f"no channel for {', '.join(missing)}")
+    stray = sorted(set(message_channels) - set(channels))
+    if stray:
+        raise LogFileError(p, "not a halfcar-mj MCAP log", f"messages on channel id {stray[0]}, which the file "
+                           "does not declare")
 
 
 def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
@@ -749,16 +806,19 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
     ------
     LogFileError
         (an :class:`~halfcar_mj.errors.InputError`) with a one-line message naming the
-        file: missing, not MCAP, truncated, or corrupt (CRC mismatch, undecodable chunk
-        or message).
+        file: missing, not a regular file (a FIFO is refused before it is opened), a name
+        too long for the file system, not MCAP, truncated, corrupt (CRC mismatch,
+        undecodable chunk or message), or well-formed MCAP that is not a halfcar-mj log
+        (other topics or encodings, a topic missing, a message that is not a JSON
+        object).
     """
     p = Path(path)
     rows: dict[int, list[Message]] = {}
     times: dict[int, list[int]] = {}
-    first: dict[int, dict[str, Any]] = {}
+    first: dict[int, Message] = {}
     counts: dict[int, int] = {}
     span: list[int | None] = [None, None]
-    events_rows: list[dict[str, Any]] = []
+    events_rows: list[Message] = []
 
     def on_message(m: Message, topic: str) -> None:
         cid = m.channel_id
@@ -770,13 +830,16 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
             rows.setdefault(cid, []).append(m)
             times.setdefault(cid, []).append(t)
             return
+        # Kept raw and decoded after the layout check, so another program's MCAP is
+        # refused as such, not as a corrupt file whose messages are not JSON.
         if cid not in first:
-            first[cid] = _json_row(p, topic, m)
+            first[cid] = m
         if topic == "/events":
-            events_rows.append(_json_row(p, topic, m))
+            events_rows.append(m)
 
     scanned = _scan(p, on_message)
     schemas, channels, stats = scanned["schemas"], scanned["channels"], scanned["stats"]
+    _check_layout(p, schemas, channels, counts)
     out: dict[str, dict[str, np.ndarray]] = {}
     log_times: dict[str, np.ndarray] = {}
     topic_counts: dict[str, int] = {}
@@ -797,10 +860,10 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
             if ch.topic == "/events":
                 events = decoded
         else:
-            out[ch.topic] = {k: np.empty(0) for k in first.get(cid, {})}
+            out[ch.topic] = {k: np.empty(0) for k in (_json_row(p, ch.topic, first[cid]) if cid in first else {})}
             log_times[ch.topic] = np.empty(0, dtype=np.int64)
             if ch.topic == "/events":
-                events = events_rows
+                events = [_json_row(p, ch.topic, m) for m in events_rows]
     stat_counts: dict[str, int] = {}
     if stats is not None:
         # The Statistics record lists only channels that have messages.

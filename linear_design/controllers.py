@@ -27,7 +27,6 @@ import json
 import math
 import os
 import re
-import stat
 from dataclasses import dataclass, field
 from importlib import resources
 from importlib.resources.abc import Traversable
@@ -42,6 +41,7 @@ from halfcar_mj.compiled import FeedbackLaw
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from halfcar_mj.userfile import read_regular
 from linear_design import kalman, policy, smc, thesis
 from linear_design.estimating import EstimatingController
 from linear_design.mpc import PreviewMPC
@@ -49,7 +49,8 @@ from linear_design.plant import plant
 from linear_design.switching import GainSwitching
 
 __all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec",
-           "design_names", "committed_names", "controller_names"]
+           "design_names", "committed_names", "controller_names", "DesignKey", "DESIGN_COMMON", "DESIGN_SCHEMA",
+           "design_kind", "check_design_schema"]
 
 #: The committed designs (package data; ``designs/`` in the repository).
 DESIGNS_DIR: Traversable = resources.files("linear_design.designs")
@@ -232,23 +233,19 @@ def _read_design_bytes(path: Path | Traversable, shown: str) -> bytes:
     block); at most ``MAX_DESIGN_FILE_BYTES + 1`` bytes are read of anything.
     """
     allowed = f"a readable design JSON file of at most {MAX_DESIGN_FILE_BYTES // 2**20} MiB"
-    mode = stat.S_IFREG
-    try:
-        if isinstance(path, (str, os.PathLike)):
-            mode = os.stat(path).st_mode
-        if stat.S_ISREG(mode):
-            with path.open("rb") as fh:
-                data = fh.read(MAX_DESIGN_FILE_BYTES + 1)
+
+    def fail(reason: str) -> InputError:
+        return InputError("controller", show_path(shown), f"{allowed} ({reason})")
+
+    if isinstance(path, (str, os.PathLike)):
+        return read_regular(path, MAX_DESIGN_FILE_BYTES, fail)
+    try:  # package data (a committed design): no FIFO can be there
+        with path.open("rb") as fh:
+            data = fh.read(MAX_DESIGN_FILE_BYTES + 1)
     except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise InputError("controller", show_path(shown), f"{allowed} ({reason})") from None
-    except ValueError:  # a NUL byte or an unencodable character in the path
-        raise InputError("controller", show_path(shown), f"{allowed} (a valid path)") from None
-    if not stat.S_ISREG(mode):
-        what = "a directory" if stat.S_ISDIR(mode) else "not a regular file"
-        raise InputError("controller", show_path(shown), f"{allowed} (it is {what})")
+        raise fail(exc.strerror or type(exc).__name__) from None
     if len(data) > MAX_DESIGN_FILE_BYTES:
-        raise InputError("controller", show_path(shown), f"{allowed} (it is larger)")
+        raise fail("it is larger")
     return data
 
 
@@ -298,6 +295,233 @@ def _real(value: Any) -> bool:
         return False
 
 
+# ---------------------------------------------------------------- design schema
+@dataclass(frozen=True)
+class DesignKey:
+    """One key of a design kind's schema (:data:`DESIGN_SCHEMA`).
+
+    Attributes
+    ----------
+    type : {"number", "integer", "numbers", "string", "boolean", "weights", "layers"}
+        ``number``: a finite real (not a boolean, not an integer beyond the float
+        range); ``integer``: a whole ``number``; ``numbers``: a list of ``shape``
+        of them; ``string``: one of ``choices`` (any string if empty); ``boolean``:
+        true or false; ``weights``: an object with a ``number`` for each of
+        ``fields`` (others allowed); ``layers``: a learned policy's network
+        (:func:`linear_design.policy.check_policy_design`).
+    required : bool
+    shape : int or None
+        The length of a ``numbers`` list.
+    low, high : float
+        Range of every number (``-inf``/``inf``: unbounded).
+    low_open : bool
+        True: ``low`` itself is refused (> low), else allowed (>= low).
+    choices : tuple of str
+        The strings a ``string`` key may be.
+    nullable : bool
+        JSON null is allowed too.
+    alternatives : tuple of str
+        Strings allowed instead of a ``number`` (``kalman_q``'s ``"matched"``).
+    fields : tuple of str
+        The required numbers of a ``weights`` object.
+    marks : bool
+        The key belongs to this kind alone: a file that has it must name this kind.
+    meaning : str
+        What the value is, for the message.
+    """
+
+    type: str
+    required: bool = False
+    shape: int | None = None
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    choices: tuple[str, ...] = ()
+    nullable: bool = False
+    alternatives: tuple[str, ...] = ()
+    fields: tuple[str, ...] = ()
+    marks: bool = False
+    meaning: str = ""
+
+    def in_range(self, v: Any) -> bool:
+        """A real ``v`` within this key's range."""
+        return (v > self.low if self.low_open else v >= self.low) and v <= self.high
+
+    def number_ok(self, v: Any) -> bool:
+        """``v`` is an allowed number of this key (type, integrality, range)."""
+        if not _real(v) or not self.in_range(v):
+            return False
+        return self.type != "integer" or float(v).is_integer()
+
+    def allowed(self) -> str:
+        """What the key allows, in words (the message's ``allowed:`` part)."""
+        rng = ""
+        if self.low > -math.inf and self.high < math.inf:
+            rng = f" in {'(' if self.low_open else '['}{self.low:g}, {self.high:g}]"
+        elif self.low > -math.inf:
+            rng = f" {'>' if self.low_open else '>='} {self.low:g}"
+        elif self.high < math.inf:
+            rng = f" <= {self.high:g}"
+        if self.type == "numbers":
+            text = f"{self.shape} numbers (finite{',' + rng if rng else ''}, not booleans)"
+        elif self.type == "integer":
+            text = f"an integer{rng}"
+        elif self.type == "number":
+            text = f"a finite number{rng}"
+        elif self.type == "string":
+            text = f"one of {list(self.choices)}" if self.choices else "a string"
+        elif self.type == "boolean":
+            text = "true or false"
+        elif self.type == "weights":
+            text = f"an object with a finite number{rng} for each of {', '.join(self.fields)}"
+        else:  # layers: the policy module words its own message
+            text = "a list of layers"
+        if self.alternatives:
+            text += " or " + " or ".join(repr(a) for a in self.alternatives)
+        if self.nullable:
+            text = "null or " + text
+        return f"{text} ({self.meaning})" if self.meaning else text
+
+
+_GAINS = DesignKey("numbers", shape=8, meaning="u = -K x")
+#: The road process noise of the Kalman filter (every estimating kind).
+_KALMAN_Q = DesignKey("number", low=0.0, low_open=True, alternatives=("matched",),
+                      meaning="the filter's road process noise q [m^2/s]; 'matched': the run's road")
+
+#: Keys every design may have, whatever its kind.
+DESIGN_COMMON: dict[str, DesignKey] = {
+    "controller": DesignKey("string", meaning="the design's name; 'smc' for sliding mode"),
+    "coupling": DesignKey("string", choices=("physical", "thesis"), meaning="the plant the design was made on"),
+    "kind": DesignKey("string", choices=("mpc", "mlp-policy"),
+                      meaning="absent: state feedback, or sliding mode when controller is 'smc'"),
+}
+
+#: What the runtime reads of each kind of design file, key by key: the one statement of
+#: docs/formats.md Section 3's table, which :func:`load_design` checks every file
+#: against (a key a kind does not list is recorded for people and not checked).
+DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
+    "state-feedback": {
+        "K": dataclasses.replace(_GAINS, required=True),
+        "gamma": DesignKey("number", meaning="H-infinity bound"),
+        "R": DesignKey("number", meaning="LQ force weight"),
+        "Q": DesignKey("numbers", shape=8, meaning="the diagonal of Q"),
+        "log10_Q": DesignKey("numbers", shape=8, meaning="log10 of the diagonal of Q"),
+        "kalman_q": _KALMAN_Q,
+    },
+    "smc": {
+        "Ka": DesignKey("numbers", shape=8, required=True, marks=True, meaning="the sliding surface S = Ka x"),
+        "eta": DesignKey("number", required=True, low=0.0, marks=True, meaning="reaching rate [m/s^2]"),
+        "boundary_layer": DesignKey("number", low=0.0, low_open=True, nullable=True,
+                                    meaning="[m/s]; null: pure sign(S)"),
+        "deltas": DesignKey("numbers", shape=4, low=0.0, low_open=True, meaning="Table 5.3 weights"),
+        "K": _GAINS,
+        "kalman_q": _KALMAN_Q,
+    },
+    "mpc": {
+        "K": dataclasses.replace(_GAINS, required=True, meaning="the unconstrained fallback u = -K x"),
+        "weights": DesignKey("weights", required=True, low=0.0, fields=("pitch", "travel_rear", "tire_rear"),
+                             meaning="the LQ cost's output weights"),
+        "R": DesignKey("number", required=True, low=0.0, low_open=True, meaning="the force weight"),
+        "horizon": DesignKey("integer", required=True, low=1, high=200, marks=True, meaning="QP horizon [ticks]"),
+        "travel_limit_m": DesignKey("number", required=True, low=0.0, low_open=True, high=1.0, marks=True,
+                                    meaning="hard travel bound [m]"),
+        "preview": DesignKey("boolean", meaning="wheelbase preview"),
+        "kalman_q": _KALMAN_Q,
+    },
+    "mlp-policy": {
+        "observation": DesignKey("string", required=True, choices=policy.OBSERVATIONS, marks=True,
+                                 meaning="what the policy sees"),
+        "activation": DesignKey("string", choices=policy.ACTIVATIONS, meaning="absent: tanh"),
+        "layers": DesignKey("layers", required=True, marks=True, meaning="input to output"),
+        "kalman_q": _KALMAN_Q,
+    },
+}
+#: How a message names each kind.
+_KIND_WORDS = {"state-feedback": "a state-feedback design", "smc": "a sliding-mode design",
+               "mpc": "an MPC design", "mlp-policy": "a learned policy"}
+
+
+def design_kind(data: dict) -> str:
+    """The kind a design file names: its ``kind``, else ``smc`` for ``controller`` ``"smc"``,
+    else ``state-feedback`` (a key of :data:`DESIGN_SCHEMA`; the file is not checked)."""
+    kind = data.get("kind")
+    if kind in DESIGN_SCHEMA:
+        return kind
+    return "smc" if data.get("controller") == "smc" else "state-feedback"
+
+
+def _check_key(data: dict, key: str, spec: DesignKey, fail: Any) -> None:
+    """Raise ``fail(key, value, allowed)`` unless ``data[key]`` fits ``spec`` (absent: unless required)."""
+    if key not in data:
+        if spec.required:
+            raise fail(key, "missing", spec.allowed())
+        return
+    v = data[key]
+    if v is None and spec.nullable:
+        return
+    if isinstance(v, str) and v in spec.alternatives:
+        return
+    t = spec.type
+    if t in ("number", "integer"):
+        ok = spec.number_ok(v)
+    elif t == "numbers":
+        ok = isinstance(v, list) and len(v) == spec.shape and all(spec.number_ok(e) for e in v)
+    elif t == "string":
+        ok = isinstance(v, str) and (not spec.choices or v in spec.choices)
+    elif t == "boolean":
+        ok = isinstance(v, bool)
+    elif t == "weights":
+        ok = isinstance(v, dict)
+        for f in spec.fields if ok else ():
+            if f not in v or not spec.number_ok(v[f]):
+                # Name the weight inside the object: "a weight that is a string" is one line.
+                raise fail(key, f"{f}: {'missing' if f not in v else show(v[f])!r}", spec.allowed())
+    elif t == "layers":
+        policy.check_policy_design(data, fail, _real)
+        return
+    else:  # a schema entry of a type this function does not know: a bug here, not in the file
+        raise AssertionError(f"design schema type {t!r}")
+    if not ok:
+        raise fail(key, v, spec.allowed())
+
+
+def check_design_schema(data: dict, fail: Any) -> str:
+    """Check a design file's object against :data:`DESIGN_SCHEMA`; return its kind.
+
+    The common keys first, then that the kind the file names (``kind``, ``controller``
+    ``"smc"``) is the kind its keys belong to (a key a schema ``marks`` is one kind's
+    alone: an smc file whose ``controller`` says ``"lqg"`` would otherwise run as
+    state feedback, silently), then every key of that kind's table, in table order.
+
+    Parameters
+    ----------
+    data : dict
+        The file's top-level object.
+    fail : callable
+        ``fail(key, value, allowed)`` builds the InputError (naming file, line and key).
+    """
+    for key, spec in DESIGN_COMMON.items():
+        _check_key(data, key, spec, fail)
+    kind = design_kind(data)
+    if kind != "smc" and data.get("controller") == "smc":  # kind "mpc" or "mlp-policy" with controller "smc"
+        raise fail("controller", "smc", f"a name other than 'smc' for {_KIND_WORDS[kind]} (kind "
+                                        f"{data['kind']!r}); 'smc' names a sliding-mode design, without 'kind'")
+    for other, table in DESIGN_SCHEMA.items():
+        marked = [k for k, spec in table.items() if spec.marks and k in data]
+        if other == kind or not marked:
+            continue
+        keys = ", ".join(repr(k) for k in marked)
+        if other == "smc":
+            raise fail("controller", data.get("controller", "missing"),
+                       f"'smc' (without 'kind'): the file has the keys of a sliding-mode design ({keys})")
+        raise fail("kind", data.get("kind", "missing"), f"{other!r}: the file has the keys of {_KIND_WORDS[other]} "
+                                                        f"({keys})")
+    for key, spec in DESIGN_SCHEMA[kind].items():
+        _check_key(data, key, spec, fail)
+    return kind
+
+
+
 #: SHA-256 digests of design files' bytes that passed :func:`load_design`'s checks, so
 #: that a file read again (the study resolves its controllers for each of its thousands
 #: of runs; the learned policy's checks took 5 ms of its 8.6 ms) is only parsed. At most
@@ -309,23 +533,11 @@ _VALID_DESIGNS_MAX = 1024
 def load_design(path: str | Path | Traversable) -> dict:
     """Read and validate a design JSON (the format in ``docs/formats.md``, Section 3).
 
-    Every field the runtime or the documented readers use must have its documented
-    type when present, for every kind of design:
-
-    ============================  ==================================================
-    all kinds                     ``controller`` a string; ``coupling`` ``"physical"``
-                                  or ``"thesis"`` (absent: physical)
-    state feedback                ``K`` 8 finite numbers (required); ``gamma``, ``R``
-    (``controller`` ≠ ``"smc"``)  finite numbers; ``Q``, ``log10_Q`` 8 finite numbers
-    learned policy                ``observation`` one of ``sensors``, ``kalman``,
-    (kind ``"mlp-policy"``)       ``true``; ``activation`` ``tanh`` or ``relu``;
-                                  ``layers`` chained ``{"W", "b"}`` of finite
-                                  numbers ending in one output
-    sliding mode                  ``Ka`` 8 finite numbers and ``eta`` a finite number
-    (``controller`` = ``"smc"``)  >= 0 (required); ``boundary_layer`` null or a finite
-                                  number > 0; ``deltas`` 4 finite numbers > 0; ``K``
-                                  8 finite numbers
-    ============================  ==================================================
+    Every key the runtime reads is checked against :data:`DESIGN_SCHEMA`, the one
+    table per kind (state feedback, sliding mode, MPC, learned policy: key -> type,
+    shape, range, required) that docs/formats.md Section 3 describes, and the kind the
+    file names (``kind``; ``controller`` ``"smc"``) must be the kind its keys belong to
+    (:func:`check_design_schema`).
 
     Booleans are not numbers here (JSON ``true`` is not a gain), nor are integers
     beyond the float range. A file is at most :data:`MAX_DESIGN_FILE_BYTES` (4 MiB)
@@ -347,7 +559,8 @@ def load_design(path: str | Path | Traversable) -> dict:
         On one line. ``controller`` naming the path: missing, unreadable, a directory,
         over 4 MiB. ``design file PATH line N``: not UTF-8, not JSON. ``design file
         PATH``: not a JSON object. ``design file PATH line N key 'KEY'``: a field
-        missing, of the wrong type or shape, non-finite, out of range.
+        of the wrong type or shape, non-finite, out of range, or a kind the keys
+        contradict (``design file PATH key 'KEY'``, no line: a required field missing).
     """
     if not isinstance(path, (str, os.PathLike, Traversable)):  # os.stat would take an int as a descriptor
         raise InputError("controller", show(path), "a path to a design .json file")
@@ -389,45 +602,7 @@ def load_design(path: str | Path | Traversable) -> dict:
         line = f" line {key_lines[key]}" if key in key_lines else ""
         return InputError(f"{name}{line} key '{key}'", show(value), allowed)
 
-    def numbers(key: str, count: int, what: str, *, required: bool, positive: bool = False) -> None:
-        if key not in data:
-            if required:
-                raise fail(key, "missing", what)
-            return
-        v = data[key]
-        if not (isinstance(v, list) and len(v) == count and all(_real(e) and (not positive or e > 0) for e in v)):
-            raise fail(key, v, what)
-
-    def number(key: str, what: str, ok: Any = lambda v: True, *, required: bool = False,
-               nullable: bool = False) -> None:
-        if key not in data:
-            if required:
-                raise fail(key, "missing", what)
-            return
-        v = data[key]
-        if not ((v is None and nullable) or (_real(v) and ok(v))):
-            raise fail(key, v, what)
-
-    if "controller" in data and not isinstance(data["controller"], str):
-        raise fail("controller", data["controller"], "a string naming the design (\"smc\" for sliding mode)")
-    coupling = data.get("coupling", "physical")
-    if not (isinstance(coupling, str) and coupling in _COUPLINGS):
-        raise fail("coupling", coupling, "'physical' or 'thesis' (the plant the design was made on)")
-    gains = "8 numbers (finite, not booleans) for u = -K x"
-    if data.get("kind") == "mlp-policy":
-        policy.check_policy_design(data, fail, _real)
-    elif data.get("controller") == "smc":
-        numbers("Ka", 8, "8 numbers (finite, not booleans): the sliding surface S = Ka x", required=True)
-        number("eta", "a finite number >= 0 [m/s^2]", lambda v: v >= 0, required=True)
-        number("boundary_layer", "null or a finite number > 0 [m/s]", lambda v: v > 0, nullable=True)
-        numbers("deltas", 4, "4 finite numbers > 0 (Table 5.3 weights)", required=False, positive=True)
-        numbers("K", 8, gains, required=False)
-    else:
-        numbers("K", 8, gains, required=True)
-        number("gamma", "a finite number")
-        number("R", "a finite number")
-        numbers("Q", 8, "8 finite numbers (the diagonal of Q)", required=False)
-        numbers("log10_Q", 8, "8 finite numbers (log10 of the diagonal of Q)", required=False)
+    check_design_schema(data, fail)
     if len(_VALID_DESIGNS) >= _VALID_DESIGNS_MAX:
         _VALID_DESIGNS.clear()
     _VALID_DESIGNS.add(digest)
@@ -471,9 +646,11 @@ def resolve(spec: str) -> ControllerSpec:
     else:
         path = DESIGNS_DIR / f"{name}.json"
         source = f"designs/{name}.json"  # the committed design: the same on every machine
-        if not path.is_file():
+        # Looked up in the list, not on the file system: a name too long for it (or with
+        # a NUL byte) made is_file() raise OSError, and '../x' would leave the package.
+        if name not in design_names():
             raise InputError(
-                "controller", spec,
+                "controller", show(spec),
                 f"passive, {', '.join(THESIS_NAMES)}, a committed design ({', '.join(committed_names()) or 'none'}) "
                 "or a path to a design .json, optionally prefixed 'oracle:' (true states) or 'matched:' (road-matched "
                 "Kalman filter)",

@@ -299,3 +299,368 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, m
     assert lines[0].startswith("halfcar-mj: error:") or lines[0].startswith("halfcar-mj "), lines[0]
     assert needle in lines[0], lines[0]
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
+
+
+# --- issue 33: readers, API and environments ---
+# Design files of every kind with each schema fault, FIFOs, names too long for the file
+# system and MCAP files of another program (the command line), then the Python API and
+# the Gymnasium environments (InputError, one line, naming the parameter).
+import stat  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from halfcar_mj.errors import InputError, SimulationError  # noqa: E402
+
+LONG = "n" * 300  # over NAME_MAX (255) as one component
+DEEP = "d/" * 2100  # over PATH_MAX (4096) in all
+
+
+def _put_first(d: dict, key: str, value) -> dict:
+    """``d`` with ``key`` set to ``value`` second (after ``controller``): line 3 of indent=2 JSON."""
+    rest = {k: v for k, v in d.items() if k not in ("controller", key)}
+    return {"controller": d["controller"], key: value, **rest}
+
+
+def _drop(d: dict, key: str) -> dict:
+    return {k: v for k, v in d.items() if k != key}
+
+
+def _mcap33(path: Path, *, topics=None, encoding: str = "json", schema_encoding: str = "jsonschema",
+            schema_name=None, payload: bytes = b'{"t": 0.0}') -> None:
+    """An MCAP file written with the mcap library: well-formed, content as asked."""
+    from mcap.writer import Writer
+
+    from halfcar_mj.telemetry import _TOPIC_SCHEMAS
+
+    topics = list(_TOPIC_SCHEMAS) if topics is None else topics
+    with path.open("wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="someone else")
+        for topic in topics:
+            name = schema_name or _TOPIC_SCHEMAS.get(topic, "other.Type")
+            sid = w.register_schema(name=name, encoding=schema_encoding, data=b"{}")
+            cid = w.register_channel(topic=topic, message_encoding=encoding, schema_id=sid)
+            w.add_message(channel_id=cid, log_time=0, publish_time=0, data=payload)
+        w.finish()
+
+
+def _files33(d: Path) -> None:
+    """Every file a case of this section names (FIFOs included: never read them here)."""
+    load = lambda name: json.loads((ROOT / "designs" / f"{name}.json").read_text())  # noqa: E731
+    lqr, lqg, smc, mpc, rl = (load(n) for n in ("lqr-ga", "lqg", "smc", "mpc-preview", "rl"))
+    designs = {
+        # state feedback
+        "sf_Q_short": _put_first(lqr, "Q", lqr["Q"][:7]),
+        "sf_R_string": _put_first(lqr, "R", "1e-7"),
+        "sf_kind_other": _put_first(lqr, "kind", "lqr"),
+        "lqg_q_list": _put_first(lqg, "kalman_q", [0.076]),
+        "lqg_q_word": _put_first(lqg, "kalman_q", "auto"),
+        "lqg_q_zero": _put_first(lqg, "kalman_q", 0),
+        # sliding mode
+        "smc_named_lqg": {**smc, "controller": "lqg"},
+        "smc_eta_string": _put_first(smc, "eta", "5.7"),
+        "smc_q_bool": _put_first(smc, "kalman_q", True),
+        "smc_kind_mpc": {**smc, "kind": "mpc"},
+        # MPC
+        "mpc_no_weights": _drop(mpc, "weights"),
+        "mpc_weight_string": _put_first(mpc, "weights", {**mpc["weights"], "pitch": "0.41"}),
+        "mpc_weights_list": _put_first(mpc, "weights", [1.0, 0.4, 6.2, 0.0]),
+        "mpc_weight_missing": _put_first(mpc, "weights", _drop(mpc["weights"], "travel_rear")),
+        "mpc_no_kind": _drop(mpc, "kind"),
+        "mpc_travel_negative": _put_first(mpc, "travel_limit_m", -1),
+        "mpc_horizon_float": _put_first(mpc, "horizon", 2.5),
+        "mpc_horizon_zero": _put_first(mpc, "horizon", 0),
+        "mpc_no_horizon": _drop(mpc, "horizon"),
+        "mpc_R_zero": _put_first(mpc, "R", 0.0),
+        "mpc_preview_string": _put_first(mpc, "preview", "yes"),
+        "mpc_no_K": _drop(mpc, "K"),
+        # learned policy
+        "mlp_no_kind": _drop(rl, "kind"),
+        "mlp_named_smc": {**rl, "controller": "smc"},
+        "mlp_q_list": _put_first(rl, "kalman_q", ["matched"]),
+        "mlp_activation": _put_first(rl, "activation", "sigmoid"),
+    }
+    (d / "designs").mkdir()
+    for name, body in designs.items():
+        (d / "designs" / f"{name}.json").write_text(json.dumps(body, indent=2) + "\n")
+    os.mkfifo(d / "fifo.mcap")
+    os.mkfifo(d / "fifo.toml")
+    os.mkfifo(d / "fifo.json")
+    (d / "mcap").mkdir()
+    _mcap33(d / "mcap" / "camera.mcap", topics=["/camera"], encoding="protobuf", schema_encoding="protobuf",
+            payload=b"\x08\x01")
+    _mcap33(d / "mcap" / "cdr.mcap", encoding="cdr", payload=b"\x00\x01")
+    _mcap33(d / "mcap" / "no_control.mcap", topics=["/state", "/sensors", "/road", "/events"])
+    _mcap33(d / "mcap" / "schema_name.mcap", schema_name="foxglove.Pose")
+    _mcap33(d / "mcap" / "schema_proto.mcap", schema_encoding="protobuf")
+    _mcap33(d / "mcap" / "payload_list.mcap", payload=b"[1, 2, 3]")
+    _mcap33(d / "mcap" / "payload_number.mcap", payload=b"5")
+    _mcap33(d / "mcap" / "payload_text.mcap", payload=b"hello")
+    _mcap33(d / "mcap" / "twice.mcap", topics=["/state", "/state", "/sensors", "/control", "/road", "/events"])
+
+
+def _l3(key: str) -> str:
+    return f"line 3 key '{key}'"
+
+
+DS = [S, "--out", "o", "--duration", "0.1", "--controller"]
+CASES_33: list[tuple[list[str], str]] = [
+    # design files: state feedback
+    ([*DS, "designs/sf_Q_short.json"], _l3("Q")),
+    ([*DS, "designs/sf_R_string.json"], _l3("R")),
+    ([*DS, "designs/sf_kind_other.json"], _l3("kind")),
+    ([*DS, "designs/lqg_q_list.json"], _l3("kalman_q")),
+    ([*DS, "designs/lqg_q_word.json"], _l3("kalman_q")),
+    ([*DS, "designs/lqg_q_zero.json"], _l3("kalman_q")),
+    # sliding mode
+    ([*DS, "designs/smc_named_lqg.json"], "line 2 key 'controller': got 'lqg'"),
+    ([*DS, "designs/smc_eta_string.json"], _l3("eta")),
+    ([*DS, "designs/smc_q_bool.json"], _l3("kalman_q")),
+    ([*DS, "designs/smc_kind_mpc.json"], "key 'controller': got 'smc'"),
+    # MPC
+    ([*DS, "designs/mpc_no_weights.json"], "key 'weights': got 'missing'"),
+    ([*DS, "designs/mpc_weight_string.json"], _l3("weights") + ": got \"pitch: '0.41'\""),
+    ([*DS, "designs/mpc_weights_list.json"], _l3("weights")),
+    ([*DS, "designs/mpc_weight_missing.json"], "travel_rear: 'missing'"),
+    ([*DS, "designs/mpc_no_kind.json"], "key 'kind': got 'missing'; allowed: 'mpc'"),
+    ([*DS, "designs/mpc_travel_negative.json"], _l3("travel_limit_m")),
+    ([*DS, "designs/mpc_horizon_float.json"], _l3("horizon")),
+    ([*DS, "designs/mpc_horizon_zero.json"], _l3("horizon")),
+    ([*DS, "designs/mpc_no_horizon.json"], "key 'horizon': got 'missing'"),
+    ([*DS, "designs/mpc_R_zero.json"], _l3("R")),
+    ([*DS, "designs/mpc_preview_string.json"], _l3("preview")),
+    ([*DS, "designs/mpc_no_K.json"], "key 'K': got 'missing'"),
+    # learned policy
+    ([*DS, "designs/mlp_no_kind.json"], "key 'kind': got 'missing'; allowed: 'mlp-policy'"),
+    ([*DS, "designs/mlp_named_smc.json"], "line 2 key 'controller': got 'smc'"),
+    ([*DS, "designs/mlp_q_list.json"], _l3("kalman_q")),
+    ([*DS, "designs/mlp_activation.json"], _l3("activation")),
+    # the same schema through the sweep's and the design-reading commands' doors
+    (["kalman", "--controller", "designs/lqg_q_word.json"], _l3("kalman_q")),
+    (["poles", "--controller", "designs/mpc_no_weights.json"], "key 'weights'"),
+    # non-regular files: refused before they are opened (each in a subprocess: a hang times out)
+    (["inspect", "fifo.mcap"], "cannot read MCAP file 'fifo.mcap': it is not a regular file"),
+    (["sweep", "--spec", "fifo.toml", "--out", "sw"], "spec: got 'fifo.toml'; allowed: a readable TOML file (it is "
+                                                      "not a regular file)"),
+    ([*DS, "fifo.json"], "controller: got 'fifo.json'"),
+    ([S, "--out", "o", "--params", "fifo.toml"], "params: got 'fifo.toml'"),
+    # names too long for the file system
+    (["inspect", LONG + ".mcap"], "File name too long"),
+    (["inspect", DEEP + "x.mcap"], "File name too long"),
+    (["sweep", "--spec", LONG + ".toml", "--out", "sw"], "spec"),
+    ([*DS, LONG + ".json"], "controller"),
+    ([*DS, DEEP + "x.json"], "controller"),
+    ([*DS, LONG], "controller: got 'nnnn"),
+    ([*DS, "oracle:" + LONG], "controller"),
+    ([S, "--out", "o", "--duration", "0.1", "--params", LONG + ".toml"], "params"),
+    ([S, "--out", "o", "--duration", "0.1", "--road", "file:" + LONG + ".csv"], "road file"),
+    # MCAP files of another program: well-formed, unexpected content
+    (["inspect", "mcap/camera.mcap"], "not a halfcar-mj MCAP log 'mcap/camera.mcap': channel '/camera'"),
+    (["inspect", "mcap/cdr.mcap"], "message encoding 'cdr'"),
+    (["inspect", "mcap/no_control.mcap"], "no channel for /control"),
+    (["inspect", "mcap/schema_name.mcap"], "schema 'foxglove.Pose'"),
+    (["inspect", "mcap/schema_proto.mcap"], "(jsonschema)"),
+    (["inspect", "mcap/payload_list.mcap"], "is JSON list, not an object"),
+    (["inspect", "mcap/payload_number.mcap"], "is JSON int, not an object"),
+    (["inspect", "mcap/payload_text.mcap"], "is not JSON"),
+    (["inspect", "mcap/twice.mcap"], "topic /state has more than one channel"),
+]
+#: Cases that name a FIFO: run in a subprocess with a timeout, so a regression hangs no test.
+_FIFOS = ("fifo.mcap", "fifo.toml", "fifo.json")
+
+
+def _tree33(d: Path) -> dict[str, object]:
+    """Like :func:`_tree`, but a FIFO is recorded as such, never opened (opening one blocks)."""
+    out: dict[str, object] = {}
+    for p in sorted(d.rglob("*")):
+        mode = p.lstat().st_mode
+        out[str(p.relative_to(d))] = (None if stat.S_ISDIR(mode) else "fifo" if stat.S_ISFIFO(mode)
+                                      else p.read_bytes())
+    return out
+
+
+@pytest.fixture(scope="module")
+def inputs33(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad_inputs_33")
+    _files33(d)
+    return d
+
+
+def test_issue33_table_size():
+    assert len(CASES_33) + len(API_CASES_33) >= 60
+
+
+@pytest.mark.parametrize("argv,needle", CASES_33, ids=[" ".join(a)[:60] for a, _ in CASES_33])
+def test_issue33_reader_refusal_is_one_line_exit_2(argv, needle, inputs33, monkeypatch, capsys):
+    monkeypatch.chdir(inputs33)
+    before = _tree33(inputs33)
+    if any(a in _FIFOS for a in argv):
+        code = f"import sys; from validation.cli import main; sys.exit(main({argv!r}))"
+        try:
+            done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                                  cwd=inputs33, env={**os.environ, "PYTHONPATH": str(ROOT)})
+        except subprocess.TimeoutExpired:
+            pytest.fail(f"{argv} waited on the FIFO (no answer in 60 s)")
+        rc, err = done.returncode, done.stderr
+    else:
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = exc.code
+        err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert rc == 2, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith("halfcar-mj: error:"), lines[0]
+    assert needle in lines[0], lines[0]
+    assert _tree33(inputs33) == before
+
+
+def test_issue33_committed_designs_fit_the_schema():
+    from linear_design import controllers
+
+    kinds = {controllers.design_kind(controllers.load_design(controllers.DESIGNS_DIR / f"{n}.json"))
+             for n in controllers.design_names()}
+    assert kinds == set(controllers.DESIGN_SCHEMA)  # every kind of the table has a committed file
+
+
+# ---------------------------------------------------------------- the API and the environments
+class _Sky:
+    """A user's controller: a sky-hook-like law on the pitch rate reading."""
+
+    name = "user-sky"
+
+    def __init__(self) -> None:
+        self.events: list = []
+
+    def tick(self, t, y, x_true):
+        return -400.0 * float(y[1])
+
+
+class _EventsNumber(_Sky):
+    def __init__(self) -> None:
+        self.events = 5
+
+
+class _Returns(_Sky):
+    def __init__(self, value) -> None:
+        super().__init__()
+        self.value = value
+
+    def tick(self, t, y, x_true):
+        return self.value
+
+
+def _cfg(**kw):
+    from validation.experiment import RunConfig
+
+    return RunConfig(**{"duration_s": 0.1, "engine": "linear", **kw})
+
+
+def _sim(*a, **kw):
+    from validation.experiment import simulate
+
+    return simulate(*a, **kw)
+
+
+def _many(*a, **kw):
+    from validation.experiment import simulate_many
+
+    return simulate_many(*a, **kw)
+
+
+@pytest.fixture(scope="module")
+def envs33():
+    from halfcar_gym.env import HalfCarSuspensionEnv
+    from halfcar_gym.vector import HalfCarSuspensionVectorEnv
+
+    env = HalfCarSuspensionEnv(duration_s=0.5)
+    venv = HalfCarSuspensionVectorEnv(2, duration_s=0.5)
+    env.reset(seed=0)
+    venv.reset(seed=0)
+    yield {"env": env, "venv": venv}
+    venv.close()
+
+
+API_CASES_33: list[tuple[str, object, type, str]] = [
+    # config
+    ("simulate dict config", lambda e: _sim({"road": "iso:C"}), InputError, "config: got {'road': 'iso:C'}"),
+    ("simulate str config", lambda e: _sim("iso:C"), InputError, "config"),
+    ("simulate None config", lambda e: _sim(None), InputError, "config"),
+    ("simulate_many dict item", lambda e: _many([_cfg(), {"road": "iso:C"}]), InputError, "configs[1]"),
+    ("simulate_many one config", lambda e: _many(_cfg()), InputError, "configs"),
+    ("simulate_many int", lambda e: _many(5), InputError, "configs"),
+    ("simulate_many nthread 0", lambda e: _many([_cfg()], nthread=0), InputError, "nthread"),
+    ("RunConfig duration str", lambda e: _cfg(duration_s="2"), InputError, "duration"),
+    ("RunConfig duration 10**400", lambda e: _cfg(duration_s=10**400), InputError, "duration"),
+    ("RunConfig speed np.nan", lambda e: _cfg(speed_kmh=np.float64("nan")), InputError, "speed"),
+    ("RunConfig speed np.bool_", lambda e: _cfg(speed_kmh=np.bool_(True)), InputError, "speed"),
+    ("RunConfig engine list", lambda e: _cfg(engine=["linear"]), InputError, "engine"),
+    ("RunConfig tire array", lambda e: _cfg(tire=np.array(["contact"])), InputError, "tire"),
+    # controller
+    ("simulate int controller", lambda e: _sim(_cfg(), 42), InputError, "controller"),
+    ("simulate object controller", lambda e: _sim(_cfg(), object()), InputError, "controller"),
+    ("simulate_many object controller", lambda e: _many([_cfg()], object()), InputError, "controller"),
+    ("simulate long controller name", lambda e: _sim(_cfg(), LONG), InputError, "controller"),
+    ("simulate long controller path", lambda e: _sim(_cfg(), DEEP + "x.json"), InputError, "controller"),
+    ("simulate events not iterable", lambda e: _sim(_cfg(), _EventsNumber()), InputError,
+     "controller 'user-sky' events: got 5"),
+    ("simulate_many events not iterable", lambda e: _many([_cfg()], _EventsNumber()), InputError, "events"),
+    ("simulate_many controllers too few", lambda e: _many([_cfg(), _cfg()], [_Sky()]), InputError, "controller"),
+    # controller output: a run-time failure at its tick (SimulationError, one line), on either loop
+    ("simulate returns str", lambda e: _sim(_cfg(), _Returns("100")), SimulationError,
+     "controller 'user-sky' returned '100'"),
+    ("simulate_many returns None", lambda e: _many([_cfg()], _Returns(None)), SimulationError, "returned None"),
+    ("simulate_many mujoco returns list", lambda e: _many([_cfg(engine="mujoco")], _Returns([1.0, 2.0])),
+     SimulationError, "returned [1.0, 2.0]"),
+    # the single environment
+    ("env step str number", lambda e: e["env"].step("0.5"), InputError, "action: got '0.5'"),
+    ("env step str", lambda e: e["env"].step("abc"), InputError, "action"),
+    ("env step two", lambda e: e["env"].step([0.1, 0.2]), InputError, "action"),
+    ("env step ragged", lambda e: e["env"].step([[0.1], [0.2, 0.3]]), InputError, "action"),
+    ("env step None", lambda e: e["env"].step(None), InputError, "action"),
+    ("env step nan", lambda e: e["env"].step(np.array([np.nan])), InputError, "action"),
+    ("env step bool", lambda e: e["env"].step(True), InputError, "action"),
+    ("env reset options str", lambda e: e["env"].reset(options="road"), InputError, "options: got 'road'"),
+    ("env reset options list", lambda e: e["env"].reset(options=["road"]), InputError, "options"),
+    ("env reset options unknown", lambda e: e["env"].reset(options={"speed": 3}), InputError, "options"),
+    ("env reset options road", lambda e: e["env"].reset(options={"road": 5}), InputError, "road"),
+    # the vector environment
+    ("venv step str", lambda e: e["venv"].step("ab"), InputError, "actions: got 'ab'"),
+    ("venv step three", lambda e: e["venv"].step(np.zeros(3)), InputError, "actions"),
+    ("venv step (2, 2)", lambda e: e["venv"].step(np.zeros((2, 2))), InputError, "actions"),
+    ("venv step ragged", lambda e: e["venv"].step([[1.0], [2.0, 3.0]]), InputError, "actions"),
+    ("venv step strs", lambda e: e["venv"].step(["0.1", "0.2"]), InputError, "actions"),
+    ("venv reset options str", lambda e: e["venv"].reset(options="x"), InputError, "options: got 'x'"),
+    ("venv reset options dict", lambda e: e["venv"].reset(options={"road": "iso:B"}), InputError, "options"),
+]
+
+
+@pytest.mark.parametrize("call,exc_type,needle", [c[1:] for c in API_CASES_33], ids=[c[0] for c in API_CASES_33])
+def test_issue33_api_refusal_is_one_line_naming_the_parameter(call, exc_type, needle, envs33):
+    with pytest.raises(exc_type) as exc:
+        call(envs33)
+    assert type(exc.value) is exc_type  # the project's error, not a subclass from elsewhere
+    msg = str(exc.value)
+    assert "\n" not in msg and needle in msg, msg
+    if exc_type is InputError:
+        assert needle.split(":")[0].split(" ")[0] in exc.value.parameter, exc.value.parameter
+
+
+def test_issue33_user_object_in_simulate_many_matches_simulate():
+    from validation.experiment import simulate, simulate_many
+
+    configs = [_cfg(engine=engine, seed=seed, duration_s=0.5) for engine in ("mujoco", "linear") for seed in (0, 1)]
+    many = simulate_many(configs, _Sky())
+    each = simulate_many(configs, [_Sky() for _ in configs])
+    for config, a, b in zip(configs, many, each):
+        one = simulate(config, _Sky())
+        assert a.metrics == one.metrics == b.metrics
+        assert a.controller.name == "user-sky" and a.controller.source.startswith("python:")
+
+
+def test_issue33_numpy_scalars_are_numbers_in_run_config():
+    assert _cfg(duration_s=np.int64(2)) == _cfg(duration_s=2.0)
+    assert _cfg(speed_kmh=np.float32(40.0), seed=np.int64(3)) == _cfg(speed_kmh=40.0, seed=3)

@@ -40,6 +40,7 @@ import os
 import tempfile
 import threading
 from collections import OrderedDict
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -49,7 +50,7 @@ import numpy as np
 
 from halfcar_mj import model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
-from halfcar_mj.errors import InputError, SimulationError, check_range
+from halfcar_mj.errors import InputError, SimulationError, check_range, show
 from halfcar_mj.limits import DIVERGENCE_BOUND_M
 from halfcar_mj.loop import BLOCK_TICKS, controller_name, diverged, first_beyond
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
@@ -185,12 +186,14 @@ class RunConfig:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2**63:
             raise InputError("seed", self.seed, "an integer in [0, 2**63)")
         set_(self, "seed", int(self.seed))
-        if self.engine not in ENGINES:
-            raise InputError("engine", self.engine, f"one of {list(ENGINES)}")
-        if self.tire not in model.TIRES:
-            raise InputError("tire", self.tire, f"one of {list(model.TIRES)}")
-        if self.coupling not in COUPLINGS:
-            raise InputError("coupling", self.coupling, f"one of {list(COUPLINGS)}")
+        # isinstance first: `in` on a NumPy array (or any object with an odd __eq__) is
+        # not a yes or no.
+        if not isinstance(self.engine, str) or self.engine not in ENGINES:
+            raise InputError("engine", show(self.engine), f"one of {list(ENGINES)}")
+        if not isinstance(self.tire, str) or self.tire not in model.TIRES:
+            raise InputError("tire", show(self.tire), f"one of {list(model.TIRES)}")
+        if not isinstance(self.coupling, str) or self.coupling not in COUPLINGS:
+            raise InputError("coupling", show(self.coupling), f"one of {list(COUPLINGS)}")
         # What was given: a timing resolved from the road is resolved again from the
         # road a replace() gives, not carried over as if it had been asked for (a pothole
         # reached by replace would run on the 5 cm grid, not its fine one). Kept out of
@@ -320,8 +323,14 @@ class _UserController:
 
     def __init__(self, obj: Any) -> None:
         if not callable(getattr(obj, "tick", None)):
-            raise InputError("controller", type(obj).__name__,
+            raise InputError("controller", show(obj) if isinstance(obj, (str, bytes, int, float)) else type(obj).__name__,
                              "a controller name, a design .json path, a ControllerSpec or an object with tick(t, y, x_true)")
+        events = getattr(obj, "events", None)
+        # Checked before the run, not found after it: the events are read once the run
+        # is over, when a failure would throw the whole run away.
+        if events is not None and (isinstance(events, (str, bytes)) or not isinstance(events, Iterable)):
+            raise InputError(f"controller {controller_name(obj)!r} events", show(events),
+                             "None or an iterable of event dicts ({'t': seconds, 'event': name, ...})")
         self.obj = obj
         self.name = str(getattr(obj, "name", type(obj).__name__))
         self.active = bool(getattr(obj, "active", True))
@@ -348,7 +357,8 @@ class _Adapted:
 
     @property
     def events(self) -> list[dict[str, Any]]:
-        return list(getattr(self.obj, "events", None) or [])
+        events = getattr(self.obj, "events", None)
+        return [] if events is None else list(events)  # not `or []`: an array has no truth value
 
     @property
     def x_hat_log(self) -> Any:
@@ -361,12 +371,30 @@ class _Adapted:
 
 
 def as_controller(controller: ControllerLike) -> ControllerSpec | _UserController:
-    """Resolve what :func:`simulate` accepts as a controller (see the module doc)."""
-    if isinstance(controller, ControllerSpec):
+    """Resolve what :func:`simulate` accepts as a controller (see the module doc).
+
+    Idempotent: a resolved controller is returned as it is (``simulate_many`` resolves
+    each controller once and hands the result to ``simulate``, which resolves again; a
+    user's object was wrapped twice, and the outer wrapper has no ``tick``).
+    """
+    if isinstance(controller, (ControllerSpec, _UserController)):
         return controller
     if isinstance(controller, (str, os.PathLike)):
         return resolve(os.fspath(controller))
     return _UserController(controller)
+
+
+#: What a run configuration may be, for the messages of :func:`simulate` and its kin.
+_CONFIG_ALLOWED = ("a validation.experiment.RunConfig, e.g. RunConfig(road='iso:C', speed_kmh=40, duration_s=20) "
+                   "(a dict of its fields: RunConfig(**d))")
+
+
+def _check_config(config: Any, parameter: str = "config") -> RunConfig:
+    """``config`` if it is a RunConfig, else the one-line InputError naming ``parameter``."""
+    if not isinstance(config, RunConfig):
+        raise InputError(parameter, show(config) if isinstance(config, (str, int, float, dict, list, tuple))
+                         else type(config).__name__, _CONFIG_ALLOWED)
+    return config
 
 
 def _info(spec: ControllerSpec | _UserController) -> ControllerInfo:
@@ -661,7 +689,7 @@ class PreparedRun:
     """
 
     def __init__(self, config: RunConfig, controller: ControllerLike, *, share_car: bool = False) -> None:
-        self.config = c = config
+        self.config = c = _check_config(config)
         self.spec = as_controller(controller)
         if c.engine == "continuous" and (getattr(self.spec, "kind", None) != "state-feedback"):
             raise InputError("controller", self.spec.name, "a state-feedback gain on the continuous engine")
@@ -770,7 +798,10 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     Raises
     ------
     InputError
-        A controller that does not fit the engine, or bad input found while building.
+        ``config`` not a RunConfig (a dict of its fields is not one: ``RunConfig(**d)``),
+        a controller that is none of the above or does not fit the engine, a user
+        object whose ``events`` is not iterable, or bad input found while building;
+        one line naming the parameter, before any work.
     SimulationError
         The run failed: a MuJoCo warning, a non-finite state, reading or command, a
         command that is not a real number (:func:`halfcar_mj.loop.command_value`), or a
@@ -842,10 +873,19 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
 
     Raises
     ------
-    InputError, SimulationError
+    InputError
+        As :func:`simulate`, and naming ``configs`` (not a sequence), ``configs[i]``
+        (not a RunConfig), ``controller`` (a sequence of the wrong length, or an
+        object without ``tick``) or ``nthread``, before any run.
+    SimulationError
         As :func:`simulate`; a batch stops at its first failure.
     """
-    configs = list(configs)
+    if isinstance(configs, (str, bytes, dict, RunConfig)) or not isinstance(configs, Iterable):
+        raise InputError("configs", show(configs) if isinstance(configs, (str, bytes, dict)) else type(configs).__name__,
+                         "a sequence of RunConfig (one run each); a single run: simulate(config)")
+    configs = [_check_config(c, f"configs[{i}]") for i, c in enumerate(configs)]
+    if isinstance(nthread, bool) or not isinstance(nthread, (int, np.integer)) or not 1 <= nthread <= 1024:
+        raise InputError("nthread", show(nthread), "an integer in [1, 1024] (threads of the batched rollout)")
     if isinstance(controller, (list, tuple)):
         if len(controller) != len(configs):
             raise InputError("controller", f"{len(controller)} controllers", f"one per configuration ({len(configs)})")

@@ -52,10 +52,11 @@ import numpy as np
 from tqdm import tqdm
 
 from halfcar_mj import atomic, params as params_mod, road as road_mod
-from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.errors import InputError, SimulationError, show_path
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.params import allowed_fields, field_names
+from halfcar_mj.userfile import read_regular
 from linear_design.controllers import resolve
 from validation import cluster
 from validation.experiment import RUN_FAILURES, RunConfig, simulate
@@ -134,12 +135,15 @@ def load_spec(path: str | Path) -> SweepSpec:
         (a road file) too short for the longest run on it.
     """
     p = Path(path)
+
+    def unreadable(reason: str) -> InputError:
+        if reason == "it is larger":
+            return InputError("spec", show_path(str(path)), f"a sweep spec of at most {MAX_SPEC_BYTES} bytes")
+        return InputError("spec", show_path(str(path)), f"a readable TOML file ({reason})")
+
     try:
-        if p.stat().st_size > MAX_SPEC_BYTES:
-            raise InputError("spec", str(path), f"a sweep spec of at most {MAX_SPEC_BYTES} bytes")
-        text = p.read_bytes().decode("utf-8")
-    except OSError as exc:
-        raise InputError("spec", str(path), f"a readable TOML file ({exc.strerror or exc})") from None
+        # The shared reader refuses a FIFO (opening one blocks) before opening it.
+        text = read_regular(p, MAX_SPEC_BYTES, unreadable).decode("utf-8")
     except UnicodeDecodeError as exc:
         raise InputError("spec", str(path), f"a UTF-8 TOML file (undecodable byte at offset {exc.start})") from None
     try:
