@@ -28,7 +28,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
-from halfcar_mj.errors import InputError
+from halfcar_mj.errors import InputError, show_path
+from halfcar_mj.userfile import check_name_lengths
 
 __all__ = ["write_bytes", "write_text", "staged_file", "staged_dir", "remove_leftovers", "check_output_dir",
            "check_output_file"]
@@ -124,6 +125,7 @@ def check_output_file(path: str | Path, *, parameter: str = "out", suffix: str |
     p = Path(text)
     if not text.strip() or p.name in ("", ".", ".."):
         raise InputError(parameter, text, "a file path")
+    check_name_lengths(text, lambda reason: InputError(parameter, show_path(text), f"a file path ({reason})"))
     if suffix is not None and p.suffix.lower() != suffix:
         raise InputError(parameter, text, f"a path ending in {suffix}")
     if p.is_dir():
@@ -149,6 +151,7 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
     text = os.fspath(path)
     p = Path(text)
     allowed = "a new directory, an empty one, or a previous output of this command"
+    check_name_lengths(text, lambda reason: InputError(parameter, show_path(text), f"{allowed} ({reason})"))
     if not text.strip() or p.name in ("", ".", "..") or p.resolve() == Path(p.resolve().anchor):
         raise InputError(parameter, text, allowed)
     if p.exists() or p.is_symlink():

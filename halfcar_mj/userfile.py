@@ -20,7 +20,7 @@ import stat
 from pathlib import Path
 from typing import BinaryIO, Callable
 
-__all__ = ["open_regular", "read_regular"]
+__all__ = ["open_regular", "read_regular", "check_name_lengths"]
 
 
 def open_regular(path: str | os.PathLike, fail: Callable[[str], Exception]) -> BinaryIO:
@@ -66,3 +66,30 @@ def read_regular(path: str | os.PathLike, max_bytes: int, fail: Callable[[str], 
     if len(data) > max_bytes:
         raise fail("it is larger")
     return data
+
+
+#: Fallbacks where ``os.pathconf`` cannot tell (Linux's NAME_MAX and PATH_MAX).
+_NAME_MAX, _PATH_MAX = 255, 4096
+
+
+def check_name_lengths(path: str | os.PathLike, fail: Callable[[str], Exception]) -> None:
+    """Refuse a path the file system cannot hold: a name over NAME_MAX or the whole over PATH_MAX bytes.
+
+    For the writers' checks, which look at a path before any work: every ``exists()``
+    on such a path raises ``OSError: [Errno 36] File name too long``, which reached the
+    user as a traceback. The limits are those of the nearest existing directory
+    (``os.pathconf``), else Linux's.
+    """
+    raw = os.fsencode(path)
+    probe = os.path.dirname(os.path.abspath(raw)) or b"/"
+    try:
+        while not os.path.isdir(probe) and probe != os.path.dirname(probe):
+            probe = os.path.dirname(probe)
+        name_max, path_max = os.pathconf(probe, "PC_NAME_MAX"), os.pathconf(probe, "PC_PATH_MAX")
+    except (OSError, ValueError):
+        name_max, path_max = _NAME_MAX, _PATH_MAX
+    if len(raw) >= path_max:  # PATH_MAX counts the terminating NUL
+        raise fail(f"the path has {len(raw)} bytes; the file system allows {path_max - 1}")
+    longest = max(raw.split(b"/"), key=len)
+    if len(longest) > name_max:
+        raise fail(f"a name of {len(longest)} bytes; the file system allows {name_max}")

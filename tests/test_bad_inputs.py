@@ -399,6 +399,7 @@ def _files33(d: Path) -> None:
     _mcap33(d / "mcap" / "payload_number.mcap", payload=b"5")
     _mcap33(d / "mcap" / "payload_text.mcap", payload=b"hello")
     _mcap33(d / "mcap" / "twice.mcap", topics=["/state", "/state", "/sensors", "/control", "/road", "/events"])
+    (d / "good_sweep.toml").write_text('[sweep]\ncontrollers = ["passive"]\nengine = "linear"\nduration_s = 1\n')
 
 
 def _l3(key: str) -> str:
@@ -456,6 +457,13 @@ CASES_33: list[tuple[list[str], str]] = [
     ([*DS, "oracle:" + LONG], "controller"),
     ([S, "--out", "o", "--duration", "0.1", "--params", LONG + ".toml"], "params"),
     ([S, "--out", "o", "--duration", "0.1", "--road", "file:" + LONG + ".csv"], "road file"),
+    # output names too long for the file system: refused before any work
+    ([S, "--out", LONG, "--duration", "0.1"], "out: got '...nnn"),
+    ([S, "--out", DEEP + "o", "--duration", "0.1"], "the path has"),
+    (["sweep", "--spec", "good_sweep.toml", "--out", LONG], "out"),
+    ([D, "smc", "--out", LONG + ".json"], "a name of 305 bytes"),
+    ([R, "--out", LONG + ".mp4"], "out"),
+    (["validate", "--quick", "--out", LONG], "out"),
     # MCAP files of another program: well-formed, unexpected content
     (["inspect", "mcap/camera.mcap"], "not a halfcar-mj MCAP log 'mcap/camera.mcap': channel '/camera'"),
     (["inspect", "mcap/cdr.mcap"], "message encoding 'cdr'"),
