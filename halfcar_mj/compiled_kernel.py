@@ -396,7 +396,8 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
     readings (``lsb``).
 
     Returns :data:`halfcar_mj.compiled.OK` (``where[0]``: the step count after the
-    block), ``WARNED`` (``where[0]``: the step of the warning), ``BAD_READING`` or
+    block), ``WARNED`` (``where[0]``: the step the warning arose in, from t = where[0]·dt: the
+    forward pass of the current state, or the step just taken), ``BAD_READING`` or
     ``BAD_COMMAND`` (``where[0]``: the tick; ``u_out[1]``: the command). ``est`` (x̂,
     filter steps), ``u_out[0]`` (last applied force) and the chain's arrays carry the
     run's state from block to block; the other outputs are the block's rows.
@@ -464,7 +465,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
             integrate(integ, mp, dp)
             steps += 1
             if warn.sum() != w0:
-                where[0] = steps
+                where[0] = steps - 1  # the step the warning arose in (it began there)
                 return 1
             for r in range(n_sub - 1):
                 road_and_coupling(ctrl, qfrc, qvel, feed, steps - k0 * n_sub, tire_f, tire_r, heave, pitch, thesis,
@@ -472,7 +473,7 @@ def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
                 step(mp, dp)
                 steps += 1
                 if warn.sum() != w0:
-                    where[0] = steps
+                    where[0] = steps - 1
                     return 1
                 if chain:  # the sensors see the steps between ticks (their true readings)
                     rows[r, 0] = sens[a_hub] - g

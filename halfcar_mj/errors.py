@@ -6,8 +6,9 @@ parameter, the value found and what is allowed, so the CLI can print it as is an
 
 A run that fails (a MuJoCo warning, a non-finite state or command, a command that is
 not a real number, a state beyond the divergence bound
-:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`) raises :class:`SimulationError` on either
-engine; the CLI prints it on one line and exits 3.
+:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` or a MuJoCo wheel beyond
+:data:`halfcar_mj.limits.WHEEL_TRAVEL_BOUND_M`, a metric that is not finite) raises
+:class:`SimulationError` on either engine; the CLI prints it on one line and exits 3.
 """
 
 from __future__ import annotations

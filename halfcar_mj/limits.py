@@ -9,6 +9,21 @@ The same travel limit sets where a run counts as diverged (:data:`DIVERGENCE_BOU
 both engines stop a run whose state passes that bound, with one
 :class:`~halfcar_mj.errors.SimulationError`, and the study records it as it does every
 other failed run.
+
+The model's range of validity, and what a run that leaves it gets (every exit 0 is
+physical; docs/conventions.md section 11):
+
+* a strut x3, x4 beyond :data:`DIVERGENCE_BOUND_M`: fails (status 3), either engine;
+* a wheel x1, x2 beyond :data:`DIVERGENCE_BOUND_M`: fails on the linear engines; a
+  validity note on MuJoCo, where a wheel may leave the road, which fails beyond
+  :data:`WHEEL_TRAVEL_BOUND_M`;
+* a strut beyond a stop's clearance: a validity note on the linear engines (MuJoCo's car
+  has the stops);
+* a bilateral tire in tension: a validity note, either engine;
+* a body acceleration |z̈_s| beyond :data:`BODY_ACCEL_BOUND_M_S2`: a validity note,
+  either engine;
+* a metric that is not finite: fails (status 3), either engine, before anything is
+  written (:func:`halfcar_mj.metrics.check_finite`).
 """
 
 from __future__ import annotations
@@ -17,7 +32,8 @@ from dataclasses import dataclass
 
 from halfcar_mj.errors import check_range
 
-__all__ = ["DesignLimits", "THESIS_LIMITS", "DIVERGENCE_BOUND_M"]
+__all__ = ["DesignLimits", "THESIS_LIMITS", "DIVERGENCE_BOUND_M", "WHEEL_TRAVEL_BOUND_M", "BODY_ACCEL_BOUND_M_S2",
+           "STANDARD_GRAVITY"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,3 +70,38 @@ THESIS_LIMITS = DesignLimits()
 #: well, as the study has always counted such runs. Between the stops' clearances and
 #: this bound a linear run completes, with a validity note (0.26 m on a 0.3 m bump).
 DIVERGENCE_BOUND_M = 10 * THESIS_LIMITS.travel_m
+
+
+#: A wheel farther than this [m] from its static height over the road, above it (the
+#: contact tire: the car is in the air) or into it, stops a MuJoCo run as diverged (x1,
+#: x2; the struts have :data:`DIVERGENCE_BOUND_M`). A MuJoCo wheel may leave the road, and
+#: a car may fly: the extreme roads of ``tests/test_realistic_car.py`` throw it up to
+#: 10.6 m (a 1 m bump at 120 km/h) and 35 m (a 2 m cleat at 200 km/h), runs that are
+#: MuJoCo's physics, which complete with a validity note (any wheel beyond
+#: :data:`DIVERGENCE_BOUND_M`, 0.5 m, where the linear engines stop); so do the committed
+#: study's amplitude-sweep runs on ISO class H (up to 16.8 m, ``lqr-gd``). 100 m is
+#: nearly three times the highest of those flights, 6 × the sweep's and 70 × the largest
+#: completed MuJoCo wheel travel of the study's main table (1.40 m, the thesis-coupled
+#: ground-hook limit-cycling on the stops with the bilateral tire): a wheel beyond it is
+#: the integration running
+#: away, not a car on a road (the car with every stiffness at its maximum, whose 1 ms
+#: step cannot resolve its 1e9 N/m tires, once finished with its wheels 326 m in the air
+#: and exit 0). Like :data:`DIVERGENCE_BOUND_M` it bounds the amplitude, not the physics.
+WHEEL_TRAVEL_BOUND_M = 100.0
+
+#: Standard gravity [m/s²] (ISO 80000-3), the unit of :data:`BODY_ACCEL_BOUND_M_S2`; not
+#: a run's ``VehicleParams.gravity``, which may be anything in [0, 100].
+STANDARD_GRAVITY = 9.80665
+
+#: A body (CG) vertical acceleration |z̈_s| beyond this [m/s²], 5 g, is outside the
+#: model's range: the run completes with a validity note (either engine). The model is a
+#: rigid body on springs and dampers for ride, and a road car's body stays well within
+#: 1–2 g over anything it can drive (the committed study's events table, potholes and
+#: cleats included, peaks at 10.2 m/s² ≈ 1 g on MuJoCo; its ordinary runs below
+#: 9.6 m/s²); 5 g is the start of crash and off-road-impact loads, where the body's
+#: structure, the tires' rims and the occupants (ISO 2631-5 shocks) are no longer what
+#: the model describes. It is a note, not a failure: the committed study's limit-cycling
+#: runs (the policy without the motor limit: 26–32 g; the thesis-coupled ground-hook:
+#: up to 366 g) are findings the report discusses, and their wheel and strut bounds say
+#: when such a run has stopped meaning anything.
+BODY_ACCEL_BOUND_M_S2 = 5.0 * STANDARD_GRAVITY

@@ -40,7 +40,8 @@ from halfcar_mj.sensors import SensorNoise, quantise
 from halfcar_mj.states import STATE_NAMES
 
 __all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS", "bad_reading",
-           "bad_command", "command_value", "controller_name", "diverged", "first_beyond", "COMMAND_ALLOWED"]
+           "bad_command", "command_value", "controller_name", "diverged", "first_beyond", "first_mujoco_divergence",
+           "WHEEL_BOUND_NAME", "COMMAND_ALLOWED"]
 
 #: Ticks per block of a run (10 s at 10 ms): the unit in which noise is drawn and
 #: logged data is handed on.
@@ -127,12 +128,34 @@ def first_beyond(x: np.ndarray, bound: float) -> tuple[int, int] | None:
     return row, int(np.argmax(big[row]))
 
 
-def diverged(where: str, t: float, state: int, value: float, bound: float) -> SimulationError:
+def diverged(where: str, t: float, state: int, value: float, bound: float, *,
+             bound_name: str = "the divergence bound") -> SimulationError:
     """The error of a run whose state passed the divergence bound
-    (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`): ``where`` is ``tick k`` or ``step i``,
-    ``state`` the index of the state (0 … 7) and ``value`` [m] its value there."""
+    (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`; ``bound_name`` names another, e.g.
+    MuJoCo's wheel-travel bound): ``where`` is ``tick k`` or ``step i``, ``state`` the
+    index of the state (0 … 7) and ``value`` [m] its value there."""
     return SimulationError(f"state diverged at {where}, t = {t:.4f} s: {STATE_NAMES[state]} (x{state + 1}) = "
-                           f"{value:.4g} m, beyond the divergence bound {bound:.4g} m")
+                           f"{value:.4g} m, beyond {bound_name} {bound:.4g} m")
+
+
+#: How a MuJoCo run's wheel-travel failure names its bound.
+WHEEL_BOUND_NAME = "the wheel-travel bound"
+
+
+def first_mujoco_divergence(x: np.ndarray, strut_bound: float, wheel_bound: float
+                            ) -> tuple[int, int, float, str] | None:
+    """The first row of a MuJoCo run's states ``x`` (n, 8) with a strut x3, x4 beyond
+    ``strut_bound`` or a wheel x1, x2 beyond ``wheel_bound`` [m], as (row, state index,
+    its bound, the bound's name for :func:`diverged`), or None. In one row the struts are
+    named first (the test runs have always reported)."""
+    hits = [(h[0], 0, h[1] + 2, strut_bound, "the divergence bound") for h in [first_beyond(x[:, 2:4], strut_bound)]
+            if h is not None]
+    hits += [(h[0], 1, h[1], wheel_bound, WHEEL_BOUND_NAME) for h in [first_beyond(x[:, 0:2], wheel_bound)]
+             if h is not None]
+    if not hits:
+        return None
+    row, _, state, bound, name = min(hits)
+    return row, state, bound, name
 
 
 class NoiseStream:

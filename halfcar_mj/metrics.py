@@ -17,12 +17,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from halfcar_mj import comfort
-from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.errors import SimulationError
+from halfcar_mj.limits import BODY_ACCEL_BOUND_M_S2, DIVERGENCE_BOUND_M, STANDARD_GRAVITY, THESIS_LIMITS
 from halfcar_mj.loop import BLOCK_TICKS
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.runio import RunSeries
 
-__all__ = ["Metrics", "METRIC_KEYS", "MetricsAccumulator", "summarize"]
+__all__ = ["Metrics", "METRIC_KEYS", "MetricsAccumulator", "summarize", "check_finite"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -234,6 +235,10 @@ class MetricsAccumulator:
         # Strut travel beyond the stops' clearances: peak and first time, per axle and side.
         self.clear = {"compression": params.bump_stop_clearance, "extension": params.rebound_stop_clearance}
         self.beyond: dict[tuple[str, str], tuple[float, float]] = {}  # (axle, side) -> (peak, first t)
+        # Outside the model's range (halfcar_mj.limits): a wheel beyond the struts'
+        # divergence bound (a MuJoCo wheel may go there and come back), a body
+        # acceleration beyond the ride model's bound. Key -> (signed peak, first t).
+        self.outside: dict[str, tuple[float, float]] = {}
 
     def add(self, series: RunSeries) -> None:
         """One block of consecutive ticks."""
@@ -283,7 +288,22 @@ class MetricsAccumulator:
                     prev = self.beyond.get((axle, side))
                     first = prev[1] if prev else float(series.t[int(np.argmax(over))])
                     self.beyond[(axle, side)] = (max(peak, prev[0]) if prev else peak, first)
+        for key, col, bound in (("wheel_front", x[:, 0], DIVERGENCE_BOUND_M),
+                                ("wheel_rear", x[:, 1], DIVERGENCE_BOUND_M),
+                                ("body_accel", series.sma, BODY_ACCEL_BOUND_M_S2)):
+            self._outside(key, col, bound, series.t)
         self.k = k1
+
+    def _outside(self, key: str, col: np.ndarray, bound: float, t: np.ndarray) -> None:
+        """Keep the signed peak of ``col`` and the first time |col| > ``bound`` (NaN is
+        never beyond: a non-finite value fails the run, :func:`check_finite`)."""
+        over = np.abs(col) > bound
+        if not over.any():
+            return
+        i = int(np.argmax(np.abs(np.where(over, col, 0.0))))
+        prev = self.outside.get(key)
+        peak = float(col[i]) if prev is None or abs(col[i]) > abs(prev[0]) else prev[0]
+        self.outside[key] = (peak, prev[1] if prev else float(t[int(np.argmax(over))]))
 
     def validity(self, *, stops_modelled: bool) -> list[str]:
         """Where the run left the model's range of validity, one note each (empty: it did not).
@@ -304,10 +324,28 @@ class MetricsAccumulator:
                 if c:
                     notes.append(f"{axle} tire in tension {100.0 * c / self.n:.3g} % of the time (a bilateral tire; "
                                  "a real wheel would have left the road)")
+        for axle in ("front", "rear"):
+            if f"wheel_{axle}" in self.outside:
+                peak, first = self.outside[f"wheel_{axle}"]
+                where = "above its static height over the road" if peak < 0 else "into the road"
+                notes.append(f"{axle} wheel {abs(peak):.3g} m {where} from t = {first:.2f} s, beyond the "
+                             f"{DIVERGENCE_BOUND_M:g} m divergence bound (limits.DIVERGENCE_BOUND_M): outside the "
+                             "model, a car on the road (the linear engines stop there)")
+        if "body_accel" in self.outside:
+            peak, first = self.outside["body_accel"]
+            notes.append(f"body acceleration {abs(peak):.4g} m/s^2 ({abs(peak) / STANDARD_GRAVITY:.3g} g) from "
+                         f"t = {first:.2f} s, beyond the {BODY_ACCEL_BOUND_M_S2 / STANDARD_GRAVITY:g} g bound "
+                         "(limits.BODY_ACCEL_BOUND_M_S2): outside the model, a body in ride, not in impact")
         return notes
 
     def metrics(self, fs_hz: float) -> Metrics:
-        """The metrics once every tick has been added (``fs_hz``: the tick rate [Hz])."""
+        """The metrics once every tick has been added (``fs_hz``: the tick rate [Hz]).
+
+        Raises
+        ------
+        SimulationError
+            A metric that is not finite (:func:`check_finite`).
+        """
         if self.k != self.n:
             raise ValueError(f"{self.k} of {self.n} ticks added")
         n, c, bil = self.n, self.count, self.bil
@@ -333,7 +371,8 @@ class MetricsAccumulator:
         self.cols.close()
         travel = max(self.peak[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
                                              "max_wheel_travel_rear"))
-        return Metrics(
+        # A non-finite metric fails the run here, before any summary is written.
+        return check_finite(Metrics(
             rms_pitch_acc=root("pitch_acc_sq"),
             rms_acc_front_body=root("front_body_sq"),
             rms_acc_rear_body=root("rear_body_sq"),
@@ -362,7 +401,27 @@ class MetricsAccumulator:
             stop_fraction_front=c["stop_front"] / n,
             stop_fraction_rear=c["stop_rear"] / n,
             **self.peak,
-        )
+        ))
+
+
+def check_finite(metrics: Metrics) -> Metrics:
+    """``metrics`` if every value is finite, else the run fails.
+
+    A non-finite metric (an overflow: a road spike of 1e300 m, a car whose algebra
+    overflows) is no number to write (``summary.json`` is strict JSON) nor to compare;
+    the run stops as every other failed run does, before anything is written.
+
+    Raises
+    ------
+    SimulationError
+        Naming the first metric that is not finite and its value.
+    """
+    for key in METRIC_KEYS:
+        v = getattr(metrics, key)
+        if not math.isfinite(v):
+            raise SimulationError(f"metric {key} is {v!r}, not a finite number: the run overflowed "
+                                  "(nothing written)")
+    return metrics
 
 
 def summarize(series: RunSeries, params: VehicleParams) -> Metrics:

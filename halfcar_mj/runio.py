@@ -12,14 +12,16 @@ from __future__ import annotations
 
 import io
 import json
+import math
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from halfcar_mj.errors import SimulationError
 from halfcar_mj.states import N_STATES
 
-__all__ = ["RunSeries", "RunSink", "MemorySink", "take_logs", "concat_series", "timeseries_csv",
+__all__ = ["first_non_finite", "finite_json", "RunSeries", "RunSink", "MemorySink", "take_logs", "concat_series", "timeseries_csv",
            "timeseries_header", "timeseries_rows", "summary_json", "liftoff_edges", "TIMESERIES_COLUMNS",
            "RUN_FILES", "LOG_ATTRS", "BODY_COLUMNS"]
 
@@ -188,6 +190,51 @@ def timeseries_csv(series: RunSeries) -> bytes:
     return (timeseries_header(series) + "\n").encode("ascii") + timeseries_rows(series)
 
 
+def first_non_finite(obj: Any, path: str = "") -> tuple[str, float] | None:
+    """The first number in ``obj`` (nested dicts, lists, tuples, arrays) that is not
+    finite, as (its key path, e.g. ``ratio_to_passive.heave`` or ``K[3]``, its value),
+    or None. Keys are visited in insertion order (sorted where the writer sorts)."""
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return None
+    if isinstance(obj, (float, np.floating)):
+        return None if math.isfinite(obj) else (path or "(top level)", float(obj))
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            hit = first_non_finite(v, f"{path}.{k}" if path else str(k))
+            if hit is not None:
+                return hit
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            hit = first_non_finite(v, f"{path}[{i}]")
+            if hit is not None:
+                return hit
+    return None
+
+
+def finite_json(obj: Any, *, fail: Callable[[str, float], Exception], **dumps: Any) -> str:
+    """``json.dumps(obj, **dumps)`` for a file: strict JSON, never ``NaN`` or ``Infinity``.
+
+    Python's ``json`` writes non-finite floats as ``NaN`` / ``Infinity``, which no strict
+    JSON reader accepts, so every file the project writes goes through here: a number
+    that is not finite raises ``fail(key_path, value)`` (the writer's one-line error:
+    :class:`~halfcar_mj.errors.SimulationError` for a run,
+    :class:`~halfcar_mj.errors.InputError` for a design) before anything is written;
+    ``allow_nan=False`` is the backstop for anything the walk does not see.
+    """
+    hit = first_non_finite(obj)
+    if hit is not None:
+        raise fail(*hit)
+    return json.dumps(obj, allow_nan=False, **dumps)
+
+
+def _summary_fail(key: str, value: float) -> Exception:
+    return SimulationError(f"summary.json key {key} is {value!r}, not a finite number: the run overflowed "
+                           "(nothing written)")
+
+
 def summary_json(summary: dict[str, Any]) -> bytes:
-    """``summary.json``: sorted keys, two-space indent, a final newline."""
-    return (json.dumps(summary, indent=2, sort_keys=True) + "\n").encode()
+    """``summary.json``: sorted keys, two-space indent, a final newline; strict JSON (a
+    non-finite number raises :class:`~halfcar_mj.errors.SimulationError` naming its key)."""
+    return (finite_json(summary, fail=_summary_fail, indent=2, sort_keys=True) + "\n").encode()

@@ -21,15 +21,19 @@ speed is exactly constant), and with ``coupling="thesis"`` the heave force
 M_s·V_x·θ̇ of Eq 2.1 is applied to the chassis from the current pitch rate.
 
 MuJoCo warnings and non-finite state stop the run with a
-:class:`~halfcar_mj.errors.SimulationError` naming the step and time; autoreset is
+:class:`~halfcar_mj.errors.SimulationError` naming the step where it began and its time
+(a warning: the step MuJoCo was computing, t = step·dt, MuJoCo's own "Time ="; the
+open-loop rollout path replays a failed block step by step to find it); autoreset is
 disabled in the MJCF, so nothing is silently reset. So does a strut deflection x3, x4
 beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`, the linear
-engine's), naming the first tick beyond it: tested on each block of ticks as it is
-handed on, so a MuJoCo warning later in the same block is reported first. The tire
-"deflections" x1, x2 are not tested: a wheel off the road may be any height above it
-(x1, x2 are then the gap), which is physics, not divergence. A :class:`Stepper` (an
-environment's tick per call) does not test it: its caller sees every tick's state and
-ends an episode by its own limits.
+engine's) or a wheel x1, x2 farther from its static height over the road than the
+wheel-travel bound (:data:`halfcar_mj.limits.WHEEL_TRAVEL_BOUND_M`, 100 m: a wheel off
+the road, even a car in flight, is physics; a wheel 100 m off it an integration that ran
+away), naming the first tick
+beyond it: tested on each block of ticks as it is handed on, so a MuJoCo warning later
+in the same block is reported first. A :class:`Stepper` (an environment's tick per
+call) does not test them: its caller sees every tick's state and ends an episode by its
+own limits.
 """
 
 from __future__ import annotations
@@ -46,9 +50,9 @@ from mujoco import rollout
 from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.kept import Kept
-from halfcar_mj.limits import DIVERGENCE_BOUND_M
+from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
 from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command, diverged,
-                             first_beyond, run_ticks)
+                             first_mujoco_divergence, run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
@@ -224,20 +228,29 @@ class WarningTrap:
     def __exit__(self, *exc: object) -> None:
         mujoco.set_mju_user_warning(None)
 
-    def check(self, d: mujoco.MjData, step: int, *, finite: bool = True) -> None:
+    def warned(self, d: mujoco.MjData, began: int) -> SimulationError:
+        """The error of the warning the trap saw, which arose in step ``began`` (from t =
+        began·dt, MuJoCo's own time of it), naming the warnings MuJoCo counted."""
+        names = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number > 0]
+        what = f" ({self.messages[0]})" if self.messages else ""
+        return SimulationError(f"MuJoCo warning {', '.join(names) or '?'}{what} at step {began}, "
+                               f"t = {began * d.model.opt.timestep:.4f} s")
+
+    def check(self, d: mujoco.MjData, step: int, *, finite: bool = True, stepped: bool = True) -> None:
         """Raise if MuJoCo warned (the trap saw its message) or the state is not finite.
 
         MuJoCo reports every warning through its warning callback, so the trap's list
         is the cheap test; the warning counters are read only to name the warning.
         Every ``mj_step`` runs MuJoCo's own NaN/huge-value checks, which warn, so inside
         a loop the explicit finiteness test (``finite``) is needed only at the end.
+
+        ``step`` is the number of steps taken; ``stepped``: the check follows a step, so a
+        warning arose in that step, which began at step ``step - 1`` (False: in a forward
+        pass at the current state, step ``step``). The message names where the failure
+        began, the step and its time t = step·dt, which is MuJoCo's own "Time =".
         """
         if self.messages:
-            names = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number > 0]
-            raise SimulationError(
-                f"MuJoCo warning {', '.join(names) or '?'} ({self.messages[0]}), "
-                f"detected at step {step}, t = {d.time:.4f} s"
-            )
+            raise self.warned(d, step - 1 if stepped else step)
         # One sum per array: NaN and ±inf propagate, so this is the finiteness test.
         if finite and not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
             raise SimulationError(f"non-finite state at step {step}, t = {d.time:.4f} s")
@@ -409,7 +422,7 @@ class _Plant:
             d.qfrc_applied[ix.heave] = self.heave_force * d.qvel[ix.pitch]
         mujoco.mj_forward(m, d)  # state at t_k with the force held since t_{k-1}
         if self.trap.messages:  # the cheap test inline; check() names the warning
-            self.trap.check(d, self.steps, finite=False)
+            self.trap.check(d, self.steps, finite=False, stepped=False)
         x, y = _now(ix, d, self.z0[self.k - self.k0], self.strut0, self.g)
         if self.sensors is not None:
             y = self.sensors.reading(y)
@@ -527,6 +540,7 @@ def run(
     compiled_loop: bool = True,
     sink: RunSink | None = None,
     divergence_bound_m: float = DIVERGENCE_BOUND_M,
+    wheel_travel_bound_m: float = WHEEL_TRAVEL_BOUND_M,
 ) -> SimResult:
     """Run the closed loop for ``duration_s``.
 
@@ -564,6 +578,10 @@ def run(
     divergence_bound_m : float, keyword-only
         [m] A run whose strut deflection x3 or x4 passes it has diverged
         (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default), > 0.
+    wheel_travel_bound_m : float, keyword-only
+        [m] A run whose wheel x1 or x2 is farther than this from its static height over
+        the road (above or into it) has diverged
+        (:data:`halfcar_mj.limits.WHEEL_TRAVEL_BOUND_M` by default), > 0.
 
     Returns
     -------
@@ -574,7 +592,8 @@ def run(
     ------
     SimulationError
         A MuJoCo warning or a non-finite state, naming the step where it was raised; a
-        bad command; a strut beyond the divergence bound, naming the tick.
+        bad command; a strut beyond the divergence bound or a wheel beyond the
+        wheel-travel bound, naming the tick.
     """
     m = car.model
     p = car.params
@@ -594,6 +613,8 @@ def run(
     # A NaN or infinite bound, which nothing exceeds, would switch the test off unnoticed.
     bound = check_range("divergence_bound_m", divergence_bound_m, 0.0, math.inf, low_inclusive=False,
                         high_inclusive=False, unit="m")
+    wheel_bound = check_range("wheel_travel_bound_m", wheel_travel_bound_m, 0.0, math.inf, low_inclusive=False,
+                              high_inclusive=False, unit="m")
     d = mujoco.MjData(m)
     initial_state(car, d)
     ix = car.index
@@ -610,10 +631,10 @@ def run(
 
     def emit(k0: int, lg: Logged, y_meas: np.ndarray, u_cmd: np.ndarray) -> None:
         nb = lg.x.shape[0]
-        hit = first_beyond(lg.x[:, 2:4], bound)
+        hit = first_mujoco_divergence(lg.x, bound, wheel_bound)
         if hit is not None:
-            j, s = hit
-            raise diverged(f"tick {k0 + j}", (k0 + j) * n_sub * dt, s + 2, float(lg.x[j, s + 2]), bound)
+            j, s, b, name = hit
+            raise diverged(f"tick {k0 + j}", (k0 + j) * n_sub * dt, s, float(lg.x[j, s]), b, bound_name=name)
         series = RunSeries(
             t=np.arange(k0, k0 + nb) * n_sub * dt, z0f=lg.z0[:, 0], z0r=lg.z0[:, 1], x=lg.x, sma=lg.sma,
             u_cmd=u_cmd, u=lg.u, tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1],
@@ -738,9 +759,10 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
                 on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
                 continue
             if status == compiled.WARNED:
+                # where[0]: the step the warning arose in (compiled_kernel.block), as the
+                # Python loop names it.
                 plant.steps = int(where[0])
-                plant.trap.check(d, plant.steps, finite=False)  # names the warning
-                raise SimulationError(f"MuJoCo warning at step {plant.steps}, t = {d.time:.4f} s")
+                raise plant.trap.warned(d, plant.steps)
             raise law.failure(status, int(where[0]), period_s)
     finally:
         law.release()
@@ -778,10 +800,8 @@ def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road:
         before = np.concatenate([state, states[0, :-1]])[ticks]
         bad = ~(np.isfinite(states[0]).all(axis=1))
         if trap.messages or bad.any():
-            first = int(np.argmax(bad)) if bad.any() else n_roll - 1
-            names = [mujoco.mjtWarning(i).name for i, w in enumerate(d.warning) if w.number > 0]
-            what = f"MuJoCo warning {', '.join(names) or '?'} ({trap.messages[0]})" if trap.messages else "non-finite state"
-            raise SimulationError(f"{what} at step {i0 + first + 1}, t = {(i0 + first + 1) * m.opt.timestep:.4f} s")
+            # rollout tells only that the block failed, not where: replay it step by step.
+            raise _replay_failure(m, d, state[0], control[0], trap, i0, spec)
         # FULLPHYSICS layout: time, qpos, qvel, act, ...
         qpos = before[:, 1: 1 + m.nq]
         qvel = before[:, 1 + m.nq: 1 + m.nq + m.nv]
@@ -794,6 +814,32 @@ def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road:
     # Leave d at the last tick's state, as the loop does.
     mujoco.mj_setState(m, d, before[-1], spec)
     return (n - 1) * n_sub
+
+
+def _replay_failure(m: mujoco.MjModel, d: mujoco.MjData, state0: np.ndarray, control: np.ndarray,
+                    trap: WarningTrap, i0: int, spec: int) -> SimulationError:
+    """The error of an open-loop block that failed, naming the step where it began.
+
+    ``mujoco.rollout`` returns the whole block: its warnings have no step (a warning that
+    is not fatal, such as a huge control MuJoCo zeroes, leaves every state finite), so
+    the block is replayed from its initial state ``state0`` with ``mj_step`` and the
+    same controls (the steps rollout takes) until MuJoCo warns or the state stops being
+    finite: the step and time the Python loop reports for the same run. Only a failing
+    run pays for it.
+    """
+    mujoco.mj_setState(m, d, state0, spec)
+    d.warning.number[:] = 0  # MuJoCo reports (and counts) each warning anew
+    trap.messages.clear()
+    for i in range(control.shape[0]):
+        d.ctrl[:] = control[i]
+        mujoco.mj_step(m, d)
+        if trap.messages or d.warning.number.sum():
+            return trap.warned(d, i0 + i)  # it arose in step i0 + i, from t = (i0 + i)·dt
+        if not math.isfinite(float(d.qpos.sum()) + float(d.qvel.sum())):
+            return SimulationError(f"non-finite state at step {i0 + i + 1}, t = {(i0 + i + 1) * m.opt.timestep:.4f} s")
+    # Not reproduced (it should be: the same steps): the block's end, as rollout saw it.
+    return trap.warned(d, i0 + control.shape[0]) if trap.messages else SimulationError(
+        f"non-finite state at step {i0 + control.shape[0]}, t = {(i0 + control.shape[0]) * m.opt.timestep:.4f} s")
 
 
 def integrator_of(m: mujoco.MjModel):

@@ -131,6 +131,13 @@ def design_record(params: VehicleParams, kind: str, *, params_name: str, speed_m
     prob = frontier.problem(params, speed_mps=speed_mps, road_class=rs.option("road_class"), level=rs.option("level"))
     passive = frontier.passive_point(params, speed_mps=speed_mps, road_class=rs.option("road_class"),
                                      level=rs.option("level"))
+    # Every figure of these designs is relative to the passive car's RMS outputs: a car on
+    # which one of them is 0, inf or NaN (masses of 1e-6 kg) has no design to write.
+    for name, v in zip(frontier.OUTPUTS, passive):
+        if not (math.isfinite(float(v)) and float(v) > 0.0):
+            raise InputError("params", params_name, f"a car whose passive RMS outputs on the design road are finite "
+                                                    f"and > 0 (its {name} is {float(v)!r}): the {kind} design is "
+                                                    "relative to them")
     record: dict = {"controller": kind, "K_convention": "u = -K x, x = thesis states x1..x8 (SI), u = total rear "
                                                        "force [N]",
                     "params": params_name, "params_values": params.to_dict(), "coupling": "physical",

@@ -299,3 +299,89 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, m
     assert lines[0].startswith("halfcar-mj: error:") or lines[0].startswith("halfcar-mj "), lines[0]
     assert needle in lines[0], lines[0]
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
+
+
+# --- issue 33: physical exits and valid JSON ---
+# A run that leaves the model's range stops with one line (exit 3), a design whose result
+# is not finite is refused with one line (exit 2); either way nothing is written and no
+# file ever holds NaN or Infinity (docs/conventions.md section 11, halfcar_mj/limits.py).
+
+def _physical_files(d: Path) -> None:
+    """Extreme-but-valid cars and roads with spikes the model cannot stand for."""
+    (d / "stiff.toml").write_text(GOOD_TOML + "k_sf = 1e8\nk_sr = 1e8\nk_t = 1e9\n")  # every stiffness at its maximum
+    (d / "tiny.toml").write_text(GOOD_TOML + "sprung_mass = 1e-6\nunsprung_mass = 1e-6\npitch_inertia = 1e-6\n")
+    for name, x0, h in (("spike6", 0.05, 1e6), ("spike300", 0.05, 1e300), ("front6", 2.7, 1e6),
+                        ("late6", 8.0, 1e6), ("late300", 8.0, 1e300), ("mid300", 6.0, 1e300)):
+        (d / f"{name}.csv").write_text(f"x,h\n-1,0\n{x0 - 0.05:g},0\n{x0:g},{h:g}\n{x0 + 0.05:g},0\n400,0\n")
+    (d / "run").mkdir()  # a previous run directory: a failed run leaves it as it was
+    (d / "run" / "summary.json").write_text('{"rms_sma": 1.0}\n')
+
+
+_STOP = "halfcar-mj: simulation stopped: "
+_DIV, _WHEEL, _WARN = "beyond the divergence bound 0.5 m", "beyond the wheel-travel bound 100 m", "MuJoCo warning"
+
+#: (argv, exit status, needle in the one line).
+PHYSICAL_CASES: list[tuple[list[str], int, str]] = [
+    # every stiffness at its documented maximum: before, exit 0 with the wheels 326 m in the air
+    ([S, "--out", "o", "--params", "stiff.toml", "--controller", "lqr-ga", "--duration", "3"], 3, _WHEEL),
+    ([S, "--out", "o", "--params", "stiff.toml", "--duration", "3"], 3, _DIV),
+    ([S, "--out", "o", "--params", "stiff.toml", "--controller", "lqg", "--duration", "3"], 3, _DIV),
+    ([S, "--out", "o", "--params", "stiff.toml", "--controller", "lqr-ga", "--tire", "linear", "--duration", "3"], 3,
+     _WARN),
+    ([S, "--out", "run", "--params", "stiff.toml", "--controller", "smc", "--duration", "3"], 3, _DIV),
+    # road spikes of 1e6 m and 1e300 m, both engines
+    ([S, "--out", "o", "--road", "file:spike6.csv", "--duration", "1"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:spike6.csv", "--duration", "1", "--engine", "linear"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:late6.csv", "--duration", "1"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:late6.csv", "--duration", "1", "--engine", "linear"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:front6.csv", "--duration", "1"], 3, "at step 0, t = 0.0000 s"),
+    ([S, "--out", "o", "--road", "file:spike6.csv", "--duration", "1", "--tire", "linear"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:spike6.csv", "--duration", "1", "--coupling", "thesis"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:spike6.csv", "--duration", "1", "--controller", "lqr-ga"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:spike300.csv", "--duration", "1", "--engine", "linear"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:late300.csv", "--duration", "1", "--engine", "linear"], 3, _DIV),
+    ([S, "--out", "run", "--road", "file:late300.csv", "--duration", "1", "--engine", "linear",
+      "--controller", "hinf-k1"], 3, _DIV),
+    ([S, "--out", "o", "--road", "file:spike300.csv", "--duration", "1"], 3, "at step 0, t = 0.0000 s"),
+    # the warning is named where MuJoCo raised it (the front wheel on the spike), not at the end of the rollout's block
+    ([S, "--out", "o", "--road", "file:mid300.csv", "--duration", "2"], 3, "Time = 0.2930.) at step 293, t = 0.2930 s"),
+    # a car of micrograms goes unstable in MuJoCo's first steps
+    ([S, "--out", "o", "--params", "tiny.toml", "--duration", "2"], 3, "at step 1, t = 0.0010 s"),
+    # designs whose results are not finite on that car: before, "heave": Infinity in the file
+    ([D, "skyhook", "--out", "d.json", "--params", "tiny.toml"], 2, "params: got 'tiny.toml'"),
+    ([D, "groundhook", "--out", "d.json", "--params", "tiny.toml"], 2, "params: got 'tiny.toml'"),
+    ([D, "lqg", "--out", "d.json", "--params", "tiny.toml"], 2, "params: got 'tiny.toml'"),
+    ([D, "mpc-preview", "--out", "d.json", "--params", "tiny.toml"], 2, "params: got 'tiny.toml'"),
+]
+
+
+@pytest.fixture(scope="module")
+def physical_inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("physical")
+    _physical_files(d)
+    return d
+
+
+def test_there_are_at_least_15_physical_cases():
+    assert len(PHYSICAL_CASES) >= 15
+    assert {status for _, status, _ in PHYSICAL_CASES} == {2, 3}
+
+
+@pytest.mark.parametrize("argv,status,needle", PHYSICAL_CASES,
+                         ids=[" ".join(a)[:70] for a, _, _ in PHYSICAL_CASES])
+def test_a_run_outside_the_model_is_one_line_and_leaves_nothing(argv, status, needle, physical_inputs, monkeypatch,
+                                                                capsys):
+    monkeypatch.chdir(physical_inputs)
+    before = _tree(physical_inputs)
+    try:
+        rc = main(argv)
+    except SystemExit as exc:
+        rc = exc.code
+    err = capsys.readouterr().err
+    lines = err.strip().splitlines()
+    assert rc == status, err
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    assert lines[0].startswith(_STOP if status == 3 else "halfcar-mj: error:"), lines[0]
+    assert needle in lines[0], lines[0]
+    assert _tree(physical_inputs) == before  # nothing written, nothing left behind, nothing replaced

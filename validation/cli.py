@@ -28,7 +28,7 @@ from halfcar_mj import params as params_mod
 from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.params import VehicleParams
-from halfcar_mj.runio import RUN_FILES
+from halfcar_mj.runio import RUN_FILES, finite_json
 from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, smc, thesis
@@ -377,7 +377,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                                                 seed=args.seed, seeds=seeds, duration_s=args.fitness_duration,
                                                 travel_margin=args.travel_margin,
                                                 command=shlex.join(argv), progress=not args.quiet)
-        atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+        _write_design(args, record)
         print(f"wrote {args.out}: MuJoCo RMS SMA {record['rms_sma_mujoco']:.4f} m/s^2 ({record['wall_s']:.0f} s)")
         return 0
     options: dict[str, Any] = {}
@@ -391,13 +391,13 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.kind == "smc":
         record = smc.design_record(prm, params_name=args.params, speed_mps=speed, coupling=args.coupling,
                                    road_spec=args.road, command=shlex.join(argv))
-        atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+        _write_design(args, record)
         print(f"wrote {args.out}: eta {record['eta']:.4g} m/s^2, boundary layer {record['boundary_layer']:.4g} m/s")
         return 0
     if args.kind in BASELINES:
         record = baselines.design_record(prm, args.kind, params_name=args.params, speed_mps=speed,
                                          road_spec=args.road, command=shlex.join(argv))
-        atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+        _write_design(args, record)
         r = record["ratio_to_passive"]
         print(f"wrote {args.out}: heave {r['heave']:.3f}, pitch {r['pitch']:.3f}, rear travel {r['travel_rear']:.3f} "
               f"x passive (exact, LQ frontier road)")
@@ -405,7 +405,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.kind in HINF_KINDS:
         record = hinf.design_record(prm, params_name=args.params, kind=args.kind, speed_mps=speed,
                                     coupling=args.coupling, road_spec=args.road, command=shlex.join(argv))
-        atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+        _write_design(args, record)
         v = record["verification"]
         print(f"wrote {args.out}: gamma {record['gamma']:.4g} (solver status {record['solver']['status']}), "
               f"sweep peak {v['sweep_peak']:.4g}, KYP-certified norm of the gain {v['kyp_norm']:.4g}")
@@ -417,9 +417,26 @@ def cmd_design(args: argparse.Namespace) -> int:
     record = design_lqr(prm, params_name=args.params, method=DESIGN_METHODS[args.kind], speed_mps=speed,
                         coupling=args.coupling, road_spec=args.road, command=shlex.join(argv),
                         progress=not args.quiet, **options)
-    atomic.write_text(args.out, json.dumps(record, indent=2) + "\n")
+    _write_design(args, record)
     print(f"wrote {args.out}: rms_sma {record['rms_sma']:.4f} m/s^2, comfort line {record['constraints']['comfort_line']}")
     return 0
+
+
+def _write_design(args: argparse.Namespace, record: dict[str, Any]) -> None:
+    """Write a design file (indent 2, insertion order, final newline) as strict JSON.
+
+    A design whose result is not finite (an overflowing Lyapunov solution, a gain of
+    inf on a car of 1e-6 kg masses) is refused with one :class:`InputError` naming the
+    car and the key, exit status 2, nothing written: the design's one input that can
+    make its algebra overflow is the car (and its speed) the user gave, and a design is
+    refused as a whole before the file exists, as a bad input is, not stopped part-way
+    like a run (a :class:`SimulationError` says a run went wrong at a tick).
+    """
+    def fail(key: str, value: float) -> InputError:
+        return InputError("params", args.params, f"a car on which the {args.kind} design is finite (its '{key}' is "
+                                                 f"{value!r}); nothing written")
+
+    atomic.write_text(args.out, finite_json(record, fail=fail, indent=2) + "\n")
 
 
 # ----------------------------------------------------------------------- parser
@@ -528,23 +545,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     # Third-party warnings (numpy overflow, solver notes, ...) never reach stderr raw:
     # they are gathered and, if any, summed up in one line at the end.
+    refused = False  # an error or a failed run: its one line is all stderr gets
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             status = int(args.func(args))
         except InputError as exc:
             print(f"halfcar-mj: error: {_one_line(exc)}", file=sys.stderr)
-            status = 2
+            status, refused = 2, True
         except SimulationError as exc:
             # Not the user's input but the physics: a distinct status, same one-line form.
             print(f"halfcar-mj: simulation stopped: {_one_line(exc)}", file=sys.stderr)
-            status = 3
+            status, refused = 3, True
         except KeyboardInterrupt:
             # Staged outputs are removed on the way out (halfcar_mj.atomic): nothing half-written.
             print("halfcar-mj: interrupted; outputs are as they were (a sweep keeps its finished rows)",
                   file=sys.stderr)
             status = 130
-    if caught:
+    # The libraries' warnings qualify the numbers of a command that completed; after a
+    # refusal or a failure (an overflowing design, a diverging run: warnings are its
+    # symptoms) the one line says what happened and nothing follows it.
+    if caught and not refused:
         first = caught[0]
         print(f"halfcar-mj: note: {len(caught)} warning(s) from the libraries, first: "
               f"{first.category.__name__}: {_one_line(first.message)}", file=sys.stderr)

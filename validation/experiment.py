@@ -50,8 +50,8 @@ import numpy as np
 from halfcar_mj import model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
 from halfcar_mj.errors import InputError, SimulationError, check_range
-from halfcar_mj.limits import DIVERGENCE_BOUND_M
-from halfcar_mj.loop import BLOCK_TICKS, controller_name, diverged, first_beyond
+from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
+from halfcar_mj.loop import BLOCK_TICKS, controller_name, diverged, first_mujoco_divergence
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
@@ -894,12 +894,12 @@ def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread
     res = run_batch(car, roads, ctrl, duration_s=c0.duration_s, seeds=[c.seed for c in configs],
                     noise=c0.sensors, nthread=nthread)
     # The single path's divergence test (sim.run's): the batch stops at its first run
-    # with a strut beyond the bound.
+    # with a strut beyond the divergence bound or a wheel beyond the wheel-travel bound.
     for series in res.series:
-        hit = first_beyond(series.x[:, 2:4], DIVERGENCE_BOUND_M)
+        hit = first_mujoco_divergence(series.x, DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M)
         if hit is not None:
-            j, st = hit
-            raise diverged(f"tick {j}", float(series.t[j]), st + 2, float(series.x[j, st + 2]), DIVERGENCE_BOUND_M)
+            j, st, b, name = hit
+            raise diverged(f"tick {j}", float(series.t[j]), st, float(series.x[j, st]), b, bound_name=name)
     x_hat = np.stack(ctrl.x_hat_log, axis=1) if active else None
     out = []
     for b, (c, s) in enumerate(zip(configs, specs)):
