@@ -3,17 +3,28 @@
 Every file and directory the project writes (run directories, study directories,
 design files, sweep reports, videos, logs) is first written under a temporary name in
 the same directory and then renamed into place, so a reader sees either the old
-output or the new one, never a mix, and a killed write leaves only a temporary entry.
-Temporary names start with a dot and carry the writer's process id
-(``.NAME.partial-PID-XXXX``, ``.NAME.old-PID-XXXX``): :func:`remove_leftovers`, which
-every writer calls first, deletes the entries of writers that no longer run.
+output or the new one, never a mix, and a killed write leaves only a staging entry.
 
-A directory is replaced whole (:func:`staged_dir`): the new tree is built in a
-temporary sibling and exchanged with the old one in one atomic step (Linux
+A staging entry is a directory beside the output, ``.NAME.partial-PID-XXXXXXXX``,
+holding a marker file (:data:`MARKER`) and the new output. The marker, not the name,
+says the entry is this program's: :func:`remove_leftovers`, which every writer calls,
+deletes only marked entries (or empty directories, whose removal loses nothing) of
+writers that no longer run, so a user's file or directory that happens to be named like
+one is never touched.
+
+Every writer checks its target first, with the rules the command line applies
+(:func:`check_output_dir`, :func:`check_output_file`; one function per rule below), so
+the Python API refuses what the command line refuses, and nothing of the user's is
+ever replaced. A directory output is written under an exclusive lock on the target
+(:func:`locked`): a second process writing the same target is refused with one line
+instead of racing at the rename.
+
+A directory is replaced whole (:func:`staged_dir`): the new tree is built in the
+staging entry and exchanged with the old one in one atomic step (Linux
 ``renameat2(RENAME_EXCHANGE)``), then the old tree is deleted; so the name always holds
 the old output or the new one. Where the exchange is not available the old directory
-is renamed aside and the new one renamed into place: between the two renames the name
-is briefly absent, never half-written.
+is renamed into the staging entry and the new one renamed into place: between the two
+renames the name is briefly absent, never half-written.
 """
 
 from __future__ import annotations
@@ -21,6 +32,8 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import ctypes.util
+import errno
+import fcntl
 import os
 import re
 import shutil
@@ -28,12 +41,19 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
-from halfcar_mj.errors import InputError
+from halfcar_mj.errors import InputError, show_path
 
 __all__ = ["write_bytes", "write_text", "staged_file", "staged_dir", "remove_leftovers", "check_output_dir",
-           "check_output_file"]
+           "check_output_file", "locked", "MARKER", "STAGING_OVERHEAD"]
 
+#: The file inside every staging entry that says this program made it.
+MARKER = ".halfcar-mj-staging"
 _LEFTOVER = re.compile(r"^\.(?P<name>.+)\.(?:partial|old)-(?P<pid>\d+)-[^/]*$")
+#: Bytes a staging name adds to the output's name: ``.`` + ``.partial-`` + a pid of up to
+#: 7 digits (Linux's largest pid_max is 4194304) + ``-`` + 8 random characters.
+STAGING_OVERHEAD = 1 + len(".partial-") + 7 + 1 + 8
+_NAME_MAX_DEFAULT = 255
+_PATH_MAX_DEFAULT = 4096
 
 
 def _pid_alive(pid: int) -> bool:
@@ -48,72 +68,197 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
-def remove_leftovers(path: str | Path) -> list[Path]:
-    """Delete temporary siblings of ``path`` left by writers that were killed.
+def _parent(p: Path) -> Path:
+    return p.parent if str(p.parent) else Path(".")
 
-    Only entries named like this module's temporary names for ``path`` whose process
-    no longer exists are removed; returns what was removed.
+
+# ------------------------------------------------------------------ staging entries
+def _is_ours(entry: Path) -> bool:
+    """Whether ``entry`` is a staging entry this program made: a real directory holding
+    :data:`MARKER`, or an empty directory (a writer killed between making it and marking
+    it; removing it loses nothing)."""
+    try:
+        if entry.is_symlink() or not entry.is_dir():
+            return False
+        if os.path.lexists(entry / MARKER):
+            return True
+        return not any(True for _ in os.scandir(entry))
+    except OSError:
+        return False
+
+
+def _is_staging_of(entry: Path, names: Callable[[str], bool]) -> bool:
+    """Whether ``entry`` is one of this program's staging entries for an output named as ``names`` allows."""
+    m = _LEFTOVER.match(entry.name)
+    return m is not None and names(m.group("name")) and _is_ours(entry)
+
+
+def _new_staging(p: Path) -> Path:
+    """Make and mark a staging entry beside ``p``."""
+    entry = Path(tempfile.mkdtemp(prefix=f".{p.name}.partial-{os.getpid()}-", dir=_parent(p)))
+    # Killed between the two calls, the entry is an empty directory: still removable.
+    fd = os.open(entry / MARKER, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
+    try:
+        os.write(fd, f"halfcar-mj staging entry of {p.name!r}, process {os.getpid()}\n".encode("utf-8", "replace"))
+    finally:
+        os.close(fd)
+    return entry
+
+
+def _discard(entry: Path) -> None:
+    """Delete a staging entry, its marker last, so an interrupted deletion stays marked."""
+    with contextlib.suppress(FileNotFoundError):
+        for child in os.scandir(entry):
+            if child.name == MARKER:
+                continue
+            if child.is_dir(follow_symlinks=False):
+                shutil.rmtree(child.path, ignore_errors=True)
+            else:
+                with contextlib.suppress(OSError):
+                    os.unlink(child.path)
+    with contextlib.suppress(OSError):
+        os.unlink(entry / MARKER)
+    with contextlib.suppress(OSError):
+        os.rmdir(entry)
+
+
+def remove_leftovers(path: str | Path) -> list[Path]:
+    """Delete the staging entries of ``path`` left by writers that were killed.
+
+    Only entries named as this module names staging entries for ``path``, made by this
+    program (holding :data:`MARKER`, or empty), whose process no longer exists are
+    removed; a sibling of the same name made by anyone else stays. Returns what was
+    removed.
     """
     p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
+    parent = _parent(p)
     removed: list[Path] = []
     if not parent.is_dir():
         return removed
     for entry in parent.iterdir():
         m = _LEFTOVER.match(entry.name)
-        if m is None or m.group("name") != p.name or _pid_alive(int(m.group("pid"))):
+        if m is None or m.group("name") != p.name or _pid_alive(int(m.group("pid"))) or not _is_ours(entry):
             continue
-        if entry.is_dir() and not entry.is_symlink():
-            shutil.rmtree(entry, ignore_errors=True)
-        else:
-            entry.unlink(missing_ok=True)
+        _discard(entry)
         removed.append(entry)
     return removed
 
 
-def _prefix(p: Path, kind: str) -> str:
-    return f".{p.name}.{kind}-{os.getpid()}-"
+# --------------------------------------------------------------------------- rules
+# One function per rule; check_output_dir and check_output_file combine them, and every
+# writer below calls those, so the command line and the API share every rule.
+def _rule_a_name(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """A path with a name: not empty, not ``.`` or ``..``."""
+    if not text.strip() or p.name in ("", ".", ".."):
+        raise InputError(parameter, show_path(text), allowed)
 
 
-@contextlib.contextmanager
-def staged_file(path: str | Path, *, mode: int = 0o644) -> Iterator[Path]:
-    """A temporary path beside ``path`` that replaces ``path`` when the block succeeds.
+def _limits(p: Path) -> tuple[int, int]:
+    """The file system's longest name and path [bytes] where ``p`` would be made."""
+    probe = _parent(p)
+    for _ in range(len(probe.parts) + 1):
+        try:
+            if probe.is_dir():
+                return os.pathconf(probe, "PC_NAME_MAX"), os.pathconf(probe, "PC_PATH_MAX")
+        except (OSError, ValueError):
+            break
+        probe = _parent(probe)
+    return _NAME_MAX_DEFAULT, _PATH_MAX_DEFAULT
 
-    For writers that need a file name (ffmpeg). On an exception the temporary file is
-    removed and ``path`` is left as it was.
-    """
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    remove_leftovers(p)
-    fd, name = tempfile.mkstemp(prefix=_prefix(p, "partial"), suffix=p.suffix, dir=parent)
-    os.close(fd)
-    tmp = Path(name)
+
+def _rule_name_length(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """Every name of the path within the file system's limit, the output's own with room
+    for its staging name (:data:`STAGING_OVERHEAD`); the whole path within its limit."""
+    name_max, path_max = _limits(p)
+    longest = max((len(os.fsencode(part)) for part in p.parts), default=0)
+    own = len(os.fsencode(p.name))
+    if own > name_max - STAGING_OVERHEAD or longest > name_max:
+        raise InputError(parameter, show_path(text), f"{allowed}, its name at most {name_max - STAGING_OVERHEAD} "
+                                                     f"bytes and every directory's {name_max} (got {max(own, longest)}; "
+                                                     f"the file system allows {name_max}, less room for the staging name)")
+    if len(os.fsencode(os.path.abspath(text))) >= path_max:
+        raise InputError(parameter, show_path(text), f"{allowed} shorter than {path_max} bytes in all")
+
+
+def _rule_not_root(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """Not a file system root (``/``), which no output may replace."""
+    if p.resolve() == Path(p.resolve().anchor):
+        raise InputError(parameter, show_path(text), allowed)
+
+
+def _rule_a_directory(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """An existing target of a directory output is a real directory (not a file, not a link)."""
+    if p.is_symlink():
+        raise InputError(parameter, show_path(text), f"{allowed} (it is a symbolic link)")
+    if p.exists() and not p.is_dir():
+        raise InputError(parameter, show_path(text), f"{allowed} (it is a file)")
+
+
+def _rule_only_previous_output(text: str, p: Path, parameter: str, allowed: str,
+                               ok: Callable[[str], bool]) -> None:
+    """An existing directory holds only a previous output of the same kind (names ``ok``
+    allows, and this program's staging entries of those), so replacing it loses nothing."""
+    if not p.is_dir():
+        return
+    stray = sorted(e.name for e in p.iterdir() if not ok(e.name) and not _is_staging_of(e, ok))
+    if stray:
+        raise InputError(parameter, show_path(text), f"{allowed} (it holds {stray[0]!r})")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise InputError(parameter, show_path(text), f"{allowed} (not writable)")
+
+
+def _rule_not_a_directory(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """The target of a file output is not an existing directory (a rename onto one fails,
+    and a directory is never replaced by a file)."""
+    if p.is_dir():
+        raise InputError(parameter, show_path(text), f"{allowed}, not an existing directory")
+
+
+def _rule_suffix(text: str, p: Path, parameter: str, suffix: str | None) -> None:
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise InputError(parameter, show_path(text), f"a path ending in {suffix}")
+
+
+def _rule_writable_parent(text: str, p: Path, parameter: str, allowed: str) -> None:
+    """The nearest existing ancestor is a directory this process can make entries in."""
+    probe = _parent(p)
+    while not probe.exists():
+        if probe.is_symlink() or probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise InputError(parameter, show_path(text), f"{allowed} under a directory ({probe} is a file)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise InputError(parameter, show_path(text), f"{allowed} under a writable directory ({probe} is not)")
+    # /proc, /sys and friends pass os.access for root but refuse writes: try one. The
+    # probe is named and made like a staging entry (an empty directory), so one a kill
+    # leaves behind is removed by the next writer.
     try:
-        yield tmp
-        os.chmod(tmp, mode)  # mkstemp makes 0600; outputs are for everyone to read
-        os.replace(tmp, p)
-    finally:
-        tmp.unlink(missing_ok=True)
+        name = tempfile.mkdtemp(prefix=f".{p.name}.partial-{os.getpid()}-", dir=probe)
+    except OSError as exc:
+        raise InputError(parameter, show_path(text), f"{allowed} under a writable directory "
+                                                     f"({probe}: {exc.strerror})") from None
+    os.rmdir(name)
 
 
-def write_bytes(path: str | Path, data: bytes, *, mode: int = 0o644) -> Path:
-    """Write ``data`` to ``path`` atomically (temporary sibling, then rename)."""
-    with staged_file(path, mode=mode) as tmp:
-        tmp.write_bytes(data)
-    return Path(path)
-
-
-def write_text(path: str | Path, text: str) -> Path:
-    """Write UTF-8 ``text`` to ``path`` atomically."""
-    return write_bytes(path, text.encode("utf-8"))
+def _checked(parameter: str, text: str, allowed: str, rules: Callable[[], None]) -> None:
+    """Run ``rules``; an OS error while looking at the path (a name too long, a directory
+    that cannot be read) is one line too, not a traceback."""
+    try:
+        rules()
+    except InputError:
+        raise
+    except OSError as exc:
+        raise InputError(parameter, show_path(text), f"{allowed} ({exc.strerror or exc})") from None
 
 
 def check_output_file(path: str | Path, *, parameter: str = "out", suffix: str | None = None) -> Path:
     """Check, before any work, that a file can be written at ``path``.
 
-    Allowed: a path whose parent is (or can be made) a writable directory, that is not
-    itself a directory, ending in ``suffix`` when given.
+    Allowed: a path whose parent is (or can be made) a writable directory, whose name
+    fits the file system with room for its staging name, that is not itself a
+    directory, ending in ``suffix`` when given. Every file writer of this module calls
+    it (:func:`staged_file`, :func:`write_bytes`, :func:`write_text`).
 
     Raises
     ------
@@ -122,13 +267,16 @@ def check_output_file(path: str | Path, *, parameter: str = "out", suffix: str |
     """
     text = os.fspath(path)
     p = Path(text)
-    if not text.strip() or p.name in ("", ".", ".."):
-        raise InputError(parameter, text, "a file path")
-    if suffix is not None and p.suffix.lower() != suffix:
-        raise InputError(parameter, text, f"a path ending in {suffix}")
-    if p.is_dir():
-        raise InputError(parameter, text, "a file path, not an existing directory")
-    _check_parent(p, parameter, "a file path")
+    allowed = "a file path"
+
+    def rules() -> None:
+        _rule_a_name(text, p, parameter, allowed)
+        _rule_suffix(text, p, parameter, suffix)
+        _rule_name_length(text, p, parameter, allowed)
+        _rule_not_a_directory(text, p, parameter, allowed)
+        _rule_writable_parent(text, p, parameter, allowed)
+
+    _checked(parameter, text, allowed, rules)
     return p
 
 
@@ -138,8 +286,10 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
 
     Allowed: a new path under a writable directory, an empty directory, or a directory
     holding only names in ``expected`` (names, or a test of a name: a previous output of
-    the same command, which the new one replaces whole). Anything else, such as ``/``, a home directory or a
-    file, is refused so that nothing of the user's is ever replaced.
+    the same command, which the new one replaces whole) and this program's staging
+    entries of those. Anything else, such as ``/``, a home directory, a file or a link,
+    is refused so that nothing of the user's is ever replaced. Every directory writer
+    calls it (:func:`staged_dir`; the sweep before its lock and under it).
 
     Raises
     ------
@@ -149,41 +299,110 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
     text = os.fspath(path)
     p = Path(text)
     allowed = "a new directory, an empty one, or a previous output of this command"
-    if not text.strip() or p.name in ("", ".", "..") or p.resolve() == Path(p.resolve().anchor):
-        raise InputError(parameter, text, allowed)
-    if p.exists() or p.is_symlink():
-        if p.is_symlink() or not p.is_dir():
-            raise InputError(parameter, text, f"{allowed} (it is a file)")
-        names = {e.name for e in p.iterdir()}
-        ok = expected if callable(expected) else set(expected).__contains__
-        stray = sorted(n for n in names if not ok(n))
-        if stray:
-            raise InputError(parameter, text, f"{allowed} (it holds {stray[0]!r})")
-        if not os.access(p, os.W_OK | os.X_OK):
-            raise InputError(parameter, text, f"{allowed} (not writable)")
-    _check_parent(p, parameter, allowed)
+    ok = expected if callable(expected) else set(expected).__contains__
+
+    def rules() -> None:
+        _rule_a_name(text, p, parameter, allowed)
+        _rule_name_length(text, p, parameter, allowed)
+        _rule_not_root(text, p, parameter, allowed)
+        _rule_a_directory(text, p, parameter, allowed)
+        _rule_only_previous_output(text, p, parameter, allowed, ok)
+        _rule_writable_parent(text, p, parameter, allowed)
+
+    _checked(parameter, text, allowed, rules)
     return p
 
 
-def _check_parent(p: Path, parameter: str, allowed: str) -> None:
-    parent = p.parent if str(p.parent) else Path(".")
-    probe = parent
-    while not probe.exists():
-        if probe.is_symlink() or probe.parent == probe:
+# --------------------------------------------------------------------------- lock
+@contextlib.contextmanager
+def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
+    """Hold an exclusive lock on the output ``path`` for the block, or refuse at once.
+
+    The lock is ``fcntl.flock`` on a lock file beside the target, ``.NAME.lock``
+    (the target itself may not exist yet, and a directory output is exchanged for a new
+    one). The kernel releases a flock when its holder's descriptor closes, so a
+    process that dies, however it dies, holds nothing: no stale lock to time out or
+    break, unlike an ``O_CREAT|O_EXCL`` lock file. The holder deletes the lock file
+    before it lets go; a process that opened the file just before the deletion finds,
+    once it has the lock, that the name is another file (or none) and tries again, so
+    two processes never both hold the lock of one target.
+
+    Raises
+    ------
+    InputError
+        Another process holds the lock (naming ``parameter`` and the holder's pid).
+    """
+    text = os.fspath(path)
+    p = Path(text)
+    lock = _parent(p) / f".{p.name}.lock"
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() if exc.errno in (
+                errno.EWOULDBLOCK, errno.EAGAIN) else ""
+            os.close(fd)
+            if exc.errno not in (errno.EWOULDBLOCK, errno.EAGAIN):
+                raise InputError(parameter, show_path(text), f"a path whose lock file {lock.name} can be locked "
+                                                             f"({exc.strerror})") from None
+            who = f"process {holder}" if holder.isdigit() else "another process"
+            raise InputError(parameter, show_path(text),
+                             f"an output no other process is writing ({who} is writing it now; wait for it or "
+                             f"choose another path)") from None
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
             break
-        probe = probe.parent
-    if not probe.is_dir():
-        raise InputError(parameter, os.fspath(p), f"{allowed} under a directory ({probe} is a file)")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(parameter, os.fspath(p), f"{allowed} under a writable directory ({probe} is not)")
-    # /proc, /sys and friends pass os.access for root but refuse writes: try one.
+        os.close(fd)  # the previous holder deleted that file: lock the one now named so
     try:
-        fd, name = tempfile.mkstemp(prefix=f".{p.name}.probe-{os.getpid()}-", dir=probe)
-    except OSError as exc:
-        raise InputError(parameter, os.fspath(p), f"{allowed} under a writable directory "
-                                                  f"({probe}: {exc.strerror})") from None
-    os.close(fd)
-    os.unlink(name)
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            os.unlink(lock)
+        os.close(fd)
+
+
+# -------------------------------------------------------------------------- writers
+@contextlib.contextmanager
+def staged_file(path: str | Path, *, mode: int = 0o644, parameter: str = "out",
+                suffix: str | None = None) -> Iterator[Path]:
+    """A temporary path beside ``path`` that replaces ``path`` when the block succeeds.
+
+    For writers that need a file name (ffmpeg, matplotlib). ``path`` is checked first
+    (:func:`check_output_file`, naming ``parameter``); the temporary file keeps its
+    suffix. On an exception the temporary file is removed and ``path`` is left as it
+    was.
+    """
+    p = check_output_file(path, parameter=parameter, suffix=suffix)
+    _parent(p).mkdir(parents=True, exist_ok=True)
+    remove_leftovers(p)
+    entry = _new_staging(p)
+    tmp = entry / f"new{p.suffix}"
+    try:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o600))
+        yield tmp
+        os.chmod(tmp, mode)  # made 0600 while being written; outputs are for everyone to read
+        os.replace(tmp, p)
+    finally:
+        _discard(entry)
+
+
+def write_bytes(path: str | Path, data: bytes, *, mode: int = 0o644, parameter: str = "out",
+                suffix: str | None = None) -> Path:
+    """Write ``data`` to ``path`` atomically (checked, a staging entry, then a rename)."""
+    with staged_file(path, mode=mode, parameter=parameter, suffix=suffix) as tmp:
+        tmp.write_bytes(data)
+    return Path(path)
+
+
+def write_text(path: str | Path, text: str, *, parameter: str = "out", suffix: str | None = None) -> Path:
+    """Write UTF-8 ``text`` to ``path`` atomically (as :func:`write_bytes`)."""
+    return write_bytes(path, text.encode("utf-8"), parameter=parameter, suffix=suffix)
 
 
 _RENAME_EXCHANGE = 2  # <linux/fs.h>
@@ -203,34 +422,37 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 @contextlib.contextmanager
-def staged_dir(path: str | Path) -> Iterator[Path]:
+def staged_dir(path: str | Path, *, expected: Iterable[str] | Callable[[str], bool],
+               parameter: str = "out") -> Iterator[Path]:
     """A temporary directory beside ``path`` that replaces ``path`` whole on success.
 
-    Yields the temporary directory to fill. On success an existing ``path`` is renamed
-    aside, the new directory renamed into place and the old one deleted; on an
-    exception the temporary directory is deleted and ``path`` is left as it was. The
-    caller checks ``path`` first (:func:`check_output_dir`).
+    ``path`` is checked (:func:`check_output_dir` with ``expected``, naming
+    ``parameter``), locked against other processes (:func:`locked`) and checked again
+    under the lock, then the temporary directory to fill is yielded. On success it
+    replaces ``path`` (an existing one is exchanged for it and deleted); on an
+    exception it is deleted and ``path`` is left as it was. The lock is held until the
+    output is in place.
     """
-    p = Path(path)
-    parent = p.parent if str(p.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    remove_leftovers(p)
-    tmp = Path(tempfile.mkdtemp(prefix=_prefix(p, "partial"), dir=parent))
-    try:
-        yield tmp
-        os.chmod(tmp, 0o755)  # mkdtemp makes 0700
-        if p.exists() or p.is_symlink():
-            if _exchange(tmp, p):
-                # One atomic step: the name holds the old tree or the new one, never neither.
-                shutil.rmtree(tmp, ignore_errors=True)  # now the old tree
+    p = check_output_dir(path, expected=expected, parameter=parameter)
+    _parent(p).mkdir(parents=True, exist_ok=True)
+    with locked(p, parameter=parameter):
+        # Again under the lock: what a writer that held it until now left is seen.
+        check_output_dir(p, expected=expected, parameter=parameter)
+        remove_leftovers(p)
+        entry = _new_staging(p)
+        tmp = entry / "new"
+        try:
+            os.mkdir(tmp)
+            yield tmp
+            os.chmod(tmp, 0o755)
+            if p.exists() or p.is_symlink():
+                if not _exchange(tmp, p):
+                    # Aside into the marked entry (deleted below), then the new one into place.
+                    os.rename(p, entry / "old")
+                    os.rename(tmp, p)
+                # else one atomic step: the name holds the old tree or the new one, never
+                # neither; the old tree is now entry/new, deleted below.
             else:
-                old = Path(tempfile.mkdtemp(prefix=_prefix(p, "old"), dir=parent))
-                os.rmdir(old)
-                os.rename(p, old)
                 os.rename(tmp, p)
-                shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.rename(tmp, p)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        finally:
+            _discard(entry)

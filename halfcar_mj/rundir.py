@@ -22,7 +22,7 @@ import numpy as np
 from halfcar_mj import atomic
 from halfcar_mj.metrics import Metrics, MetricsAccumulator
 from halfcar_mj.params import VehicleParams
-from halfcar_mj.runio import RunSeries, liftoff_edges, summary_json, take_logs, timeseries_header, timeseries_rows
+from halfcar_mj.runio import RUN_FILES, RunSeries, liftoff_edges, summary_json, take_logs, timeseries_header, timeseries_rows
 from halfcar_mj.telemetry import EVENT_CONTROLLER, EVENT_LIFTOFF, McapStream
 
 __all__ = ["RunDirWriter", "liftoff_events"]
@@ -48,7 +48,8 @@ class RunDirWriter:
     Parameters
     ----------
     out_dir : str or Path
-        The run directory (checked by the caller: :func:`halfcar_mj.atomic.check_output_dir`).
+        The run directory: new, empty or a previous run directory (checked here,
+        :func:`halfcar_mj.atomic.staged_dir`; anything else raises ``InputError``).
     params : VehicleParams
         The simulated car (motor limit for the metrics and the log).
     n : int
@@ -76,7 +77,8 @@ class RunDirWriter:
         self.stops_modelled = stops_modelled
         self.estimate = estimate
         self._stack = contextlib.ExitStack()
-        self.dir = self._stack.enter_context(atomic.staged_dir(out_dir))
+        # Checked (the command line's rules) and locked against other writers here, before the run.
+        self.dir = self._stack.enter_context(atomic.staged_dir(out_dir, expected=RUN_FILES))
         try:
             self.csv = self._stack.enter_context((self.dir / "timeseries.csv").open("wb"))
             mcap = self._stack.enter_context((self.dir / "run.mcap").open("wb"))

@@ -12,14 +12,16 @@ and exit status 3, on either engine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import ctypes.util
 import json
 import shlex
+import signal
 import sys
 import textwrap
 import warnings
-from typing import Any, NoReturn, Sequence
+from typing import Any, Iterator, NoReturn, Sequence
 
 import numpy as np
 
@@ -521,8 +523,56 @@ def _return_freed_memory() -> None:
         pass
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, as Ctrl-C raises KeyboardInterrupt.
+
+    A subclass of KeyboardInterrupt so that every path that already cleans up after
+    Ctrl-C (staged outputs removed, locks released, a compiled loop's callbacks, a
+    sweep's finished rows kept) does the same for a termination.
+    """
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    # Once: a second SIGTERM during the clean-up would cut it short and leave a staging
+    # entry (removed by the next writer, but not whole now). SIGKILL still kills.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` for the block; the previous handler after.
+
+    Only the main thread can set handlers (``main`` called from another thread runs
+    without this, as before).
+    """
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status."""
+    """Entry point of the console script; returns the exit status.
+
+    0 done, 2 bad input (one line), 3 the run failed (one line), 130 Ctrl-C and 143
+    SIGTERM (one line; staged outputs removed, so every output is the previous one or
+    none, and a sweep keeps its finished rows).
+    """
+    with _sigterm_as_interrupt():
+        try:
+            return _main(argv)
+        except Terminated:  # arrived after the command's own handling (the notes at the end)
+            print("halfcar-mj: terminated (SIGTERM); outputs are as they were", file=sys.stderr)
+            return 143
+
+
+def _main(argv: Sequence[str] | None) -> int:
     _return_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -539,11 +589,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             # Not the user's input but the physics: a distinct status, same one-line form.
             print(f"halfcar-mj: simulation stopped: {_one_line(exc)}", file=sys.stderr)
             status = 3
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             # Staged outputs are removed on the way out (halfcar_mj.atomic): nothing half-written.
-            print("halfcar-mj: interrupted; outputs are as they were (a sweep keeps its finished rows)",
-                  file=sys.stderr)
-            status = 130
+            why, status = ("terminated (SIGTERM)", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
+            print(f"halfcar-mj: {why}; outputs are as they were (a sweep keeps its finished rows)", file=sys.stderr)
     if caught:
         first = caught[0]
         print(f"halfcar-mj: note: {len(caught)} warning(s) from the libraries, first: "

@@ -47,7 +47,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from halfcar_mj import model, road as road_mod, seeding, sim
+from halfcar_mj import atomic, model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.limits import DIVERGENCE_BOUND_M
@@ -57,7 +57,7 @@ from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
 from halfcar_mj.provenance import library_versions
 from halfcar_mj.rundir import RunDirWriter, liftoff_events
-from halfcar_mj.runio import MemorySink, RunSeries, RunSink
+from halfcar_mj.runio import RUN_FILES, MemorySink, RunSeries, RunSink
 from halfcar_mj.sensors import SENSOR_SETS, TABLE_3_1, SensorNoise
 from halfcar_mj.timing import ROAD_DX_M, Timing
 from linear_design import kalman
@@ -554,9 +554,21 @@ class RunResult:
         The same bytes as the run streamed to the directory (:func:`simulate_to`); the
         directory appears whole or not at all. The ``continuous`` engine has no sensors
         and no log: it has no run directory.
+
+        ``out_dir`` must be new, empty or a previous run directory, as on the command
+        line (:func:`halfcar_mj.atomic.check_output_dir`); no other process may be
+        writing it (:func:`halfcar_mj.atomic.locked`).
+
+        Raises
+        ------
+        InputError
+            ``out_dir`` is a file, holds anything but a previous run's files, is being
+            written by another process or cannot be written (``out: got ...``); nothing
+            is written then.
         """
         if self.y_meas is None:
             raise InputError("engine", self.config.engine, "an engine with sensors (mujoco, linear) for a run directory")
+        atomic.check_output_dir(out_dir, expected=RUN_FILES)  # again, under its lock, by the writer
         car = self.car
         writer = _writer(out_dir, self.config, self.controller, n=len(self.series), estimate=self.x_hat is not None,
                          bilateral=self.series.bilateral_tire, drain=False)
@@ -786,7 +798,12 @@ def simulate_to(config: RunConfig, controller: ControllerLike, out_dir: str | Pa
     What ``halfcar-mj simulate`` does: the same files as ``simulate(...).write(out_dir)``,
     byte for byte, with a run's memory independent of its length. The directory
     appears whole or not at all. Returns the metrics and the summary.
+
+    ``out_dir`` is checked before any work, as on the command line: new, empty or a
+    previous run directory, and written by no other process (``InputError`` naming
+    ``out`` otherwise, and nothing is written).
     """
+    atomic.check_output_dir(out_dir, expected=RUN_FILES)  # before the car is built; again under the lock
     return prepare(config, controller).run_to(out_dir)
 
 

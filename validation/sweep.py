@@ -378,7 +378,8 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     Raises
     ------
     InputError
-        A bad spec, output directory or scheduler (before any run).
+        A bad spec, output directory or scheduler (before any run), or another
+        process sweeping into the same directory now (its lock, :func:`halfcar_mj.atomic.locked`).
     SimulationError
         When every run of the sweep failed (the table is written all the same).
     """
@@ -387,6 +388,19 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     out = atomic.check_output_dir(out_dir, expected=SWEEP_FILES)
     record = _spec_record(spec, runs)
     _check_resume(out, record, {r.run_id for r in runs})
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # The whole sweep holds the lock on its directory: a second sweep into it is refused
+    # at once (one line) instead of running the same runs and appending them twice.
+    with atomic.locked(out):
+        # Again under the lock: a sweep that held it until now may have left rows.
+        atomic.check_output_dir(out, expected=SWEEP_FILES)
+        _check_resume(out, record, {r.run_id for r in runs})
+        return _run_locked(out, runs, record, scheduler=scheduler, progress=progress, client=client)
+
+
+def _run_locked(out: Path, runs: list[RunSpec], record: dict[str, Any], *, scheduler: str | None, progress: bool,
+                client: Any) -> Path:
+    """The sweep's work once its directory is checked and locked (:func:`run_sweep`)."""
     own_client = None
     if client is None and scheduler is not None:
         own_client = client = cluster.client(scheduler)
