@@ -306,6 +306,11 @@ class MetricsAccumulator:
                                  "a real wheel would have left the road)")
         return notes
 
+    def close(self) -> None:
+        """Drop the columns' temporary file now (a run that stops before its metrics:
+        otherwise it is closed only when collected, with a ResourceWarning)."""
+        self.cols.close()
+
     def metrics(self, fs_hz: float) -> Metrics:
         """The metrics once every tick has been added (``fs_hz``: the tick rate [Hz])."""
         if self.k != self.n:

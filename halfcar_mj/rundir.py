@@ -155,5 +155,8 @@ class RunDirWriter:
 
     def abort(self) -> None:
         """Discard the staged directory: the output stays as it was."""
+        if getattr(self, "metrics", None) is not None:  # a long run's columns are in a temporary file
+            with contextlib.suppress(Exception):
+                self.metrics.close()
         with contextlib.suppress(Exception):
             self._stack.__exit__(RuntimeError, RuntimeError("aborted"), None)

@@ -13,6 +13,7 @@ kill points are counted events, not timing.
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -154,3 +155,165 @@ def test_a_killed_design_write_leaves_the_old_file_or_the_new_one(tmp_path):
     res = _drive(tmp_path, common + ["iso:B"], common + ["iso:C"], "smc.json")
     assert res["events"] >= 4 and res["old"] > 0 and res["new"] > 0
     assert res["leftovers_after_rerun"] == []
+
+
+# ------------------------------------------------- concurrent writers and signals
+# Out of process, as a user would: the console script's main via ``python -m halfcar_mj``.
+CLI = [sys.executable, "-m", "halfcar_mj"]
+RUN = ["simulate", "--engine", "linear", "--controller", "lqr-ga"]
+
+
+def _staging(d: Path) -> list[str]:
+    """Staging entries and lock files in ``d`` (none may outlive a writer)."""
+    return sorted(p.name for p in d.iterdir() if ".partial-" in p.name or ".old-" in p.name
+                  or p.name.endswith(".lock"))
+
+
+def _run_files(out: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+
+
+def _one_line_refusal(r: subprocess.CompletedProcess | tuple[int, str], needle: str) -> None:
+    rc, err = (r.returncode, r.stderr) if isinstance(r, subprocess.CompletedProcess) else r
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("halfcar-mj: error: out: got "), err
+    assert needle in lines[0] and "Traceback" not in err, err
+
+
+def _whole_run(out: Path) -> None:
+    """A run directory as one writer left it: the three files, a valid summary."""
+    assert sorted(p.name for p in out.iterdir()) == ["run.mcap", "summary.json", "timeseries.csv"]
+    summary = json.loads((out / "summary.json").read_text())
+    rows = (out / "timeseries.csv").read_text().splitlines()
+    assert len(rows) == round(summary["duration_s"] * 100) + 2  # header + one row per 10 ms tick, t = 0 included
+
+
+def test_a_run_into_an_output_another_process_is_writing_is_refused_with_one_line(tmp_path):
+    # Deterministic: this process holds the lock, as a running writer does.
+    from halfcar_mj import atomic
+
+    out = tmp_path / "run"
+    assert subprocess.run(CLI + RUN + ["--duration", "1", "--out", str(out)], capture_output=True,
+                          timeout=300).returncode == 0
+    before = _run_files(out)
+    with atomic.locked(out):
+        r = subprocess.run(CLI + RUN + ["--duration", "1", "--seed", "5", "--out", str(out)], capture_output=True,
+                           text=True, timeout=300)
+        _one_line_refusal(r, f"process {os.getpid()} is writing it now")
+        assert _run_files(out) == before
+    r = subprocess.run(CLI + RUN + ["--duration", "1", "--seed", "5", "--out", str(out)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert _run_files(out) != before
+    _whole_run(out)
+    assert _staging(tmp_path) == []
+
+
+def test_two_simulates_racing_for_one_out_end_with_one_whole_run(tmp_path):
+    # Started together; whichever way the race goes, every process ends with 0 or with the
+    # one-line refusal, and the output is one whole run of one of them.
+    out = tmp_path / "run"
+    procs = [subprocess.Popen(CLI + RUN + ["--duration", "60", "--seed", str(s), "--out", str(out)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for s in (1, 2)]
+    results = [(p.wait(timeout=600), p.communicate()[1]) for p in procs]
+    for rc, err in results:
+        assert "Traceback" not in err, err
+        if rc != 0:
+            _one_line_refusal((rc, err), "is writing it now")
+    assert any(rc == 0 for rc, _ in results)
+    _whole_run(out)
+    seed = json.loads((out / "summary.json").read_text())["seed"]
+    assert seed in [s for s, (rc, _) in zip((1, 2), results) if rc == 0]
+    assert _staging(tmp_path) == []
+
+
+SWEEP = '[sweep]\ncontrollers = ["passive"]\nengine = "linear"\nduration_s = {d}\nseeds = [0, 1, 2]\n'
+
+
+def _sweep_rows(out: Path) -> list[str]:
+    import csv
+
+    with (out / "results.csv").open(newline="") as fh:
+        return [r["run_id"] for r in csv.DictReader(fh)]
+
+
+def test_two_sweeps_into_one_out_write_each_run_once(tmp_path):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SWEEP.format(d=20))
+    out = tmp_path / "sw"
+    from halfcar_mj import atomic
+
+    with atomic.locked(out):  # deterministic: a sweep is running (this process holds its lock)
+        r = subprocess.run(CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"], capture_output=True,
+                           text=True, timeout=300)
+        _one_line_refusal(r, "is writing it now")
+        assert not out.exists()
+    # Two at once: whichever way it goes, three rows, each run once.
+    procs = [subprocess.Popen(CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    results = [(p.wait(timeout=600), p.communicate()[1]) for p in procs]
+    for rc, err in results:
+        assert "Traceback" not in err, err
+        if rc != 0:
+            _one_line_refusal((rc, err), "is writing it now")
+    assert any(rc == 0 for rc, _ in results)
+    rows = _sweep_rows(out)
+    assert len(rows) == 3 and len(set(rows)) == 3, rows
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "robustness.md", "sweep.json"]
+    assert _staging(tmp_path) == [] and _staging(out) == []
+
+
+def _wait_for(pred, proc: subprocess.Popen, timeout: float = 300.0) -> None:
+    import time
+
+    t0 = time.monotonic()
+    while not pred():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < timeout, "the writer never started writing"
+        time.sleep(0.01)
+
+
+def test_sigterm_mid_run_exits_143_with_one_line_and_the_previous_output_whole(tmp_path):
+    import signal
+
+    out = tmp_path / "run"
+    assert subprocess.run(CLI + RUN + ["--duration", "1", "--out", str(out)], capture_output=True,
+                          timeout=300).returncode == 0
+    before = _run_files(out)
+    p = subprocess.Popen(CLI + RUN + ["--duration", "1000", "--seed", "9", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Once it has started writing: its marked staging entry holds a timeseries with rows.
+    staged = lambda: [q for q in tmp_path.glob(".run.partial-*/new/timeseries.csv")  # noqa: E731
+                      if q.stat().st_size > 0]
+    _wait_for(lambda: bool(staged()), p)
+    p.send_signal(signal.SIGTERM)
+    rc = p.wait(timeout=120)
+    err = p.communicate()[1]
+    assert rc == 143, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("halfcar-mj: terminated (SIGTERM)"), err
+    assert "Traceback" not in err
+    assert _run_files(out) == before  # the previous output, whole
+    assert _staging(tmp_path) == []  # the staging entry and the lock are gone
+
+
+def test_sigterm_mid_sweep_keeps_the_finished_rows_and_resumes(tmp_path):
+    import signal
+
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SWEEP.format(d=600))
+    out = tmp_path / "sw"
+    p = subprocess.Popen(CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: (out / "results.csv").exists() and len(_sweep_rows(out)) >= 1, p)
+    p.send_signal(signal.SIGTERM)
+    rc = p.wait(timeout=120)
+    err = p.communicate()[1]
+    assert rc == 143, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("halfcar-mj: terminated (SIGTERM)") and "Traceback" not in err
+    done = _sweep_rows(out)
+    assert 1 <= len(done) < 3 and len(set(done)) == len(done)
+    assert (out / "results.csv").read_bytes().endswith(b"\n")  # whole rows only
+    assert _staging(tmp_path) == [] and _staging(out) == []
