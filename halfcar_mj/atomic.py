@@ -82,7 +82,8 @@ def _is_ours(entry: Path) -> bool:
             return False
         if os.path.lexists(entry / MARKER):
             return True
-        return not any(True for _ in os.scandir(entry))
+        with os.scandir(entry) as it:
+            return next(it, None) is None
     except OSError:
         return False
 
@@ -107,8 +108,8 @@ def _new_staging(p: Path) -> Path:
 
 def _discard(entry: Path) -> None:
     """Delete a staging entry, its marker last, so an interrupted deletion stays marked."""
-    with contextlib.suppress(FileNotFoundError):
-        for child in os.scandir(entry):
+    with contextlib.suppress(FileNotFoundError), os.scandir(entry) as children:
+        for child in list(children):
             if child.name == MARKER:
                 continue
             if child.is_dir(follow_symlinks=False):

@@ -299,3 +299,166 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, m
     assert lines[0].startswith("halfcar-mj: error:") or lines[0].startswith("halfcar-mj "), lines[0]
     assert needle in lines[0], lines[0]
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
+
+
+# --- issue 33: writers ---
+# Every writer, the API's too, refuses what the command line refuses: a user's file in
+# the target, a file where a directory is meant (or the reverse), a link, a previous
+# output of another kind, someone else's entry named like a staging entry, a target
+# another process is writing, a name longer than the file system allows. Each case runs
+# from its own directory tree; the command line's cases as above (exit 2, one line), the
+# API's raise InputError with a one-line message naming the parameter; afterwards the
+# tree holds exactly what it held (the user's files byte for byte, no staging entry, no
+# lock file).
+from typing import Any  # noqa: E402
+
+from halfcar_mj import atomic  # noqa: E402
+from halfcar_mj.errors import InputError  # noqa: E402
+from validation import study as study_mod, sweep as sweep_mod  # noqa: E402
+from validation.experiment import RunConfig, simulate, simulate_to  # noqa: E402
+
+W_CONFIG = RunConfig(engine="linear", duration_s=0.5)
+USER_BYTES = b"a user's work, not an output\n"
+LONG = "n" * 300  # beyond any name the file system allows (255 bytes)
+NEAR = "n" * 240  # fits the file system, not its staging name (26 bytes more)
+
+
+def _writer_files(d: Path) -> None:
+    home = d / "home"
+    home.mkdir()
+    (home / "thesis.tex").write_bytes(USER_BYTES)
+    (d / "a_file").write_bytes(USER_BYTES)
+    (d / "dir.json").mkdir()
+    (d / "dir.json" / "thesis.tex").write_bytes(USER_BYTES)
+    (d / "hidden").mkdir()
+    (d / "hidden" / ".bashrc").write_bytes(USER_BYTES)
+    os.symlink("home", d / "link")
+    run = d / "run_and_notes"
+    for name in ("summary.json", "timeseries.csv", "run.mcap", "notes.txt"):
+        (run / name).parent.mkdir(exist_ok=True)
+        (run / name).write_bytes(USER_BYTES)
+    (d / "a_run").mkdir()
+    for name in ("summary.json", "timeseries.csv", "run.mcap"):
+        (d / "a_run" / name).write_bytes(USER_BYTES)
+    (d / "a_study").mkdir()
+    (d / "a_study" / "results.json").write_bytes(USER_BYTES)
+    # Someone else's entry inside an output, named like a staging entry of its file but
+    # not marked: not a leftover of this program, so not a previous output either.
+    (d / "staged_like").mkdir()
+    (d / "staged_like" / "summary.json").write_bytes(USER_BYTES)
+    (d / "staged_like" / ".summary.json.partial-1-mine").mkdir()
+    (d / "staged_like" / ".summary.json.partial-1-mine" / "draft.txt").write_bytes(USER_BYTES)
+    (d / "staged_file_like").mkdir()
+    (d / "staged_file_like" / ".run.mcap.partial-1-x").write_bytes(USER_BYTES)
+    (d / "good.toml").write_text('[sweep]\ncontrollers = ["passive"]\nengine = "linear"\nduration_s = 1\n')
+
+
+@pytest.fixture(scope="module")
+def writer_inputs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad_writers")
+    _writer_files(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def a_result():
+    return simulate(W_CONFIG, "passive")
+
+
+def _locked_write(target: str):
+    def call(result):
+        with atomic.locked(target):
+            result.write(target)
+    return call
+
+
+SW = ["sweep", "--spec", "good.toml", "--out"]
+# (argv for the command line | a call given the module's RunResult, text the line must hold)
+WRITER_CASES: list[tuple[list[str] | Any, str]] = [
+    # the command line: files in place of directories, links, other outputs, staging-like entries
+    ([S, "--out", "link"], "out: got 'link'; allowed: a new directory, an empty one, or a previous output of this "
+                           "command (it is a symbolic link)"),
+    ([S, "--out", "hidden"], "it holds '.bashrc'"),
+    ([S, "--out", "run_and_notes"], "it holds 'notes.txt'"),
+    ([S, "--out", "a_study"], "it holds 'results.json'"),
+    ([S, "--out", "staged_like"], "it holds '.summary.json.partial-1-mine'"),
+    ([S, "--out", "staged_file_like"], "it holds '.run.mcap.partial-1-x'"),
+    (["validate", "--out", "a_run"], "it holds 'run.mcap'"),
+    (["validate", "--out", "link"], "symbolic link"),
+    (SW + ["a_run"], "it holds 'run.mcap'"),
+    (SW + ["link"], "symbolic link"),
+    ([D, "smc", "--out", "dir.json"], "not an existing directory"),
+    # the command line: names longer than the file system allows
+    ([S, "--out", LONG], "bytes"),
+    ([S, "--out", NEAR], "at most 229 bytes"),
+    ([S, "--out", LONG + "/run"], "bytes"),
+    (["validate", "--out", LONG], "bytes"),
+    (SW + [LONG], "bytes"),
+    ([D, "smc", "--out", LONG + ".json"], "bytes"),
+    ([R, "--out", "clip.mp4", "--frames", LONG], "frames"),
+    ([R, "--out", LONG + ".mp4"], "bytes"),
+    # the API: a user's file in the target, a file in place of a directory, ...
+    (lambda r: r.write("home"), "out: got 'home'; allowed: a new directory, an empty one, or a previous output of "
+                                "this command (it holds 'thesis.tex')"),
+    (lambda r: r.write("a_file"), "(it is a file)"),
+    (lambda r: r.write("a_file/run"), "a_file is a file"),
+    (lambda r: r.write("link"), "symbolic link"),
+    (lambda r: r.write("run_and_notes"), "it holds 'notes.txt'"),
+    (lambda r: r.write("staged_like"), "it holds '.summary.json.partial-1-mine'"),
+    (lambda r: r.write("/"), "out: got '/'"),
+    (lambda r: r.write(""), "out: got ''"),
+    (lambda r: r.write(LONG), "bytes"),
+    (lambda r: r.write(NEAR), "at most 229 bytes"),
+    (lambda r: simulate_to(W_CONFIG, "passive", "home"), "it holds 'thesis.tex'"),
+    (lambda r: simulate_to(W_CONFIG, "passive", "a_file"), "(it is a file)"),
+    (lambda r: simulate_to(W_CONFIG, "passive", "a_study"), "it holds 'results.json'"),
+    (lambda r: simulate_to(W_CONFIG, "passive", LONG), "bytes"),
+    (lambda r: sweep_mod.run_sweep("good.toml", "home", progress=False), "it holds 'thesis.tex'"),
+    (lambda r: sweep_mod.run_sweep("good.toml", "a_file", progress=False), "(it is a file)"),
+    (lambda r: study_mod.run_study("home", "quick"), "it holds 'thesis.tex'"),
+    (lambda r: study_mod.run_study("a_run", "quick"), "it holds 'run.mcap'"),
+    (lambda r: atomic.write_text("home", "{}"), "not an existing directory"),
+    (lambda r: atomic.write_text("dir.json", "{}"), "not an existing directory"),
+    (lambda r: atomic.write_text(LONG + ".json", "{}"), "bytes"),
+    (lambda r: atomic.write_text("a_file/d.json", "{}"), "a_file is a file"),
+    # ... and a target another process (here: this one, as another writer would) is writing
+    (_locked_write("busy"), "is writing it now"),
+]
+
+
+def _case_id(case: tuple[Any, str]) -> str:
+    what = case[0]
+    if isinstance(what, list):
+        return " ".join(a[:20] for a in what)[:60]
+    return f"api:{case[1]}"[:60]
+
+
+def test_there_are_at_least_20_writer_cases():
+    assert len(WRITER_CASES) >= 20
+    assert sum(callable(c[0]) for c in WRITER_CASES) >= 10  # the API's writers, not only the command line
+
+
+@pytest.mark.parametrize("what,needle", WRITER_CASES, ids=[_case_id(c) for c in WRITER_CASES])
+def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, needle, writer_inputs, a_result,
+                                                                         monkeypatch, capsys):
+    monkeypatch.chdir(writer_inputs)
+    before = _tree(writer_inputs)
+    if callable(what):
+        with pytest.raises(InputError) as info:
+            what(a_result)
+        message = str(info.value)
+        assert "\n" not in message and len(message) < 500, message
+        assert message.startswith(("out: got ", "frames: got ")), message
+        assert needle in message, message
+    else:
+        try:
+            rc = main(what)
+        except SystemExit as exc:
+            rc = exc.code
+        err = capsys.readouterr().err
+        lines = err.strip().splitlines()
+        assert rc == 2, err
+        assert len(lines) == 1 and lines[0].startswith("halfcar-mj: error:"), err
+        assert "Traceback" not in err
+        assert needle in lines[0], lines[0]
+    assert _tree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left
