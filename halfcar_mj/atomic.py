@@ -38,6 +38,7 @@ import os
 import re
 import shutil
 import tempfile
+import threading
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -315,6 +316,14 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
 
 
 # --------------------------------------------------------------------------- lock
+#: Locks this process holds: lock file → (holding thread, depth). The thread that holds
+#: a lock may take it again (the command line locks a study's directory before its
+#: cluster starts, the study then locks it as every writer does); any other thread, like
+#: any other process, is refused.
+_HELD: dict[str, tuple[int, int]] = {}
+_HELD_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
     """Hold an exclusive lock on the output ``path`` for the block, or refuse at once.
@@ -336,8 +345,26 @@ def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
     text = os.fspath(path)
     p = Path(text)
     lock = _parent(p) / f".{p.name}.lock"
+    key = os.path.abspath(lock)
+    me = threading.get_ident()
+    with _HELD_LOCK:
+        holder, depth = _HELD.get(key, (None, 0))
+        if holder == me:
+            _HELD[key] = (me, depth + 1)
+    if holder == me:  # this thread holds it already
+        try:
+            yield
+        finally:
+            with _HELD_LOCK:
+                _HELD[key] = (me, depth)
+        return
     while True:
-        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        try:
+            _parent(p).mkdir(parents=True, exist_ok=True)
+            fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+        except OSError as exc:  # the caller checked the path; this is the file system's refusal
+            raise InputError(parameter, show_path(text), f"a path whose lock file {lock.name} can be made "
+                                                         f"({exc.strerror})") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError as exc:
@@ -358,11 +385,15 @@ def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
         if same:
             break
         os.close(fd)  # the previous holder deleted that file: lock the one now named so
+    with _HELD_LOCK:
+        _HELD[key] = (me, 1)
     try:
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
         yield
     finally:
+        with _HELD_LOCK:
+            del _HELD[key]
         with contextlib.suppress(OSError):
             os.unlink(lock)
         os.close(fd)

@@ -366,9 +366,25 @@ def a_result():
 
 
 def _locked_write(target: str):
+    """A write to ``target`` while another writer (a thread here) holds its lock."""
+    import threading
+
     def call(result):
-        with atomic.locked(target):
+        got, done = threading.Event(), threading.Event()
+
+        def hold() -> None:
+            with atomic.locked(target):
+                got.set()
+                done.wait(60)
+
+        t = threading.Thread(target=hold)
+        t.start()
+        assert got.wait(60)
+        try:
             result.write(target)
+        finally:
+            done.set()
+            t.join()
     return call
 
 

@@ -317,3 +317,23 @@ def test_sigterm_mid_sweep_keeps_the_finished_rows_and_resumes(tmp_path):
     assert 1 <= len(done) < 3 and len(set(done)) == len(done)
     assert (out / "results.csv").read_bytes().endswith(b"\n")  # whole rows only
     assert _staging(tmp_path) == [] and _staging(out) == []
+
+
+def test_a_study_into_an_output_another_process_is_writing_is_refused_before_any_work(tmp_path):
+    # A study takes minutes: racing two is too slow for a test, so this process holds the
+    # lock as a running study would. The refusal comes before any work, before a
+    # cluster starts too (--workers 2).
+    import time
+
+    from halfcar_mj import atomic
+
+    out = tmp_path / "study"
+    with atomic.locked(out):
+        for extra in ([], ["--workers", "2"]):
+            t0 = time.monotonic()
+            r = subprocess.run(CLI + ["validate", "--quick", "--out", str(out), *extra], capture_output=True,
+                               text=True, timeout=300)
+            _one_line_refusal(r, f"process {os.getpid()} is writing it now")
+            assert time.monotonic() - t0 < 120
+        assert not out.exists()
+    assert _staging(tmp_path) == []

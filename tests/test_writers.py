@@ -11,8 +11,10 @@ a second writer out with one line.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
+import threading
 from pathlib import Path
 
 import pytest
@@ -178,9 +180,30 @@ def test_a_live_writers_staging_entry_is_left_alone(tmp_path, result):
 
 
 # ----------------------------------------------------------------------------- lock
+@contextlib.contextmanager
+def held_by_another_writer(target: Path):
+    """The lock of ``target`` held, for the block, by another thread (a thread that holds
+    a lock may take it again; any other writer is refused)."""
+    got, done = threading.Event(), threading.Event()
+
+    def hold() -> None:
+        with atomic.locked(target):
+            got.set()
+            done.wait(60)
+
+    t = threading.Thread(target=hold)
+    t.start()
+    assert got.wait(60)
+    try:
+        yield
+    finally:
+        done.set()
+        t.join()
+
+
 def test_a_locked_target_is_refused_with_the_holders_pid_and_free_after(tmp_path, result):
     run = tmp_path / "run"
-    with atomic.locked(run):
+    with held_by_another_writer(run):
         assert (tmp_path / ".run.lock").read_text().strip() == str(os.getpid())
         msg = _refused(lambda: result.write(run), "is writing it now")
         assert f"process {os.getpid()}" in msg
@@ -188,6 +211,15 @@ def test_a_locked_target_is_refused_with_the_holders_pid_and_free_after(tmp_path
         assert not run.exists()
     assert not (tmp_path / ".run.lock").exists()
     result.write(run)
+    assert sorted(p.name for p in run.iterdir()) == sorted(RUN_FILES)
+
+
+def test_the_thread_holding_a_lock_may_take_it_again(tmp_path, result):
+    run = tmp_path / "run"
+    with atomic.locked(run):  # as validate does before its study's own lock
+        result.write(run)
+        assert (tmp_path / ".run.lock").exists()  # still held: the inner release kept it
+    assert not (tmp_path / ".run.lock").exists()
     assert sorted(p.name for p in run.iterdir()) == sorted(RUN_FILES)
 
 

@@ -210,11 +210,20 @@ def cmd_validate(args: argparse.Namespace) -> int:
     workers = _workers(args.workers) if args.workers is not None else 1
     if args.workers is not None and args.scheduler is not None:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
-    # After every check (a refusal stays one line), before the work: the reader knows
-    # what the numbers will be compared with.
-    note = pins.engine_note()
-    if note is not None:
-        print(f"halfcar-mj: {note}", file=sys.stderr)
+    # Locked before a cluster starts: a second study into --out is refused at once.
+    with atomic.locked(args.out):
+        # After every check (a refusal stays one line), before the work: the reader knows
+        # what the numbers will be compared with.
+        note = pins.engine_note()
+        if note is not None:
+            print(f"halfcar-mj: {note}", file=sys.stderr)
+        res = _study(args, mode, workers)
+    print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
+    return 0
+
+
+def _study(args: argparse.Namespace, mode: str, workers: int) -> dict:
+    """The study of ``validate``, on local workers, a scheduler's or this process."""
     if workers > 1:
         with cluster.local(workers) as client:
             res = study.run_study(args.out, mode, client=client)
@@ -225,8 +234,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         finally:
             if client is not None:
                 client.close()
-    print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
-    return 0
+    return res
 
 
 # ------------------------------------------------------------------------ sweep
