@@ -274,7 +274,10 @@ def _wait_for(pred, proc: subprocess.Popen, timeout: float = 300.0) -> None:
         time.sleep(0.01)
 
 
-def test_sigterm_mid_run_exits_143_with_one_line_and_the_previous_output_whole(tmp_path):
+@pytest.mark.parametrize("signame,status,line", [("SIGTERM", 143, "halfcar-mj: terminated (SIGTERM)"),
+                                                 ("SIGINT", 130, "halfcar-mj: interrupted")])
+def test_a_signal_mid_run_exits_with_one_line_and_the_previous_output_whole(tmp_path, signame, status, line):
+    # SIGTERM behaves as Ctrl-C (SIGINT): the staging entry removed, the lock released.
     import signal
 
     out = tmp_path / "run"
@@ -287,12 +290,12 @@ def test_sigterm_mid_run_exits_143_with_one_line_and_the_previous_output_whole(t
     staged = lambda: [q for q in tmp_path.glob(".run.partial-*/new/timeseries.csv")  # noqa: E731
                       if q.stat().st_size > 0]
     _wait_for(lambda: bool(staged()), p)
-    p.send_signal(signal.SIGTERM)
+    p.send_signal(getattr(signal, signame))
     rc = p.wait(timeout=120)
     err = p.communicate()[1]
-    assert rc == 143, err
+    assert rc == status, err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("halfcar-mj: terminated (SIGTERM)"), err
+    assert len(lines) == 1 and lines[0].startswith(line), err
     assert "Traceback" not in err
     assert _run_files(out) == before  # the previous output, whole
     assert _staging(tmp_path) == []  # the staging entry and the lock are gone

@@ -388,7 +388,6 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     out = atomic.check_output_dir(out_dir, expected=SWEEP_FILES)
     record = _spec_record(spec, runs)
     _check_resume(out, record, {r.run_id for r in runs})
-    out.parent.mkdir(parents=True, exist_ok=True)
     # The whole sweep holds the lock on its directory: a second sweep into it is refused
     # at once (one line) instead of running the same runs and appending them twice.
     with atomic.locked(out):
