@@ -184,7 +184,8 @@ def _rule_name_length(text: str, p: Path, parameter: str, allowed: str) -> None:
 
 def _rule_not_root(text: str, p: Path, parameter: str, allowed: str) -> None:
     """Not a file system root (``/``), which no output may replace."""
-    if p.resolve() == Path(p.resolve().anchor):
+    real = Path(os.path.realpath(text))  # not Path.resolve: it raises on a symlink loop
+    if real == Path(real.anchor):
         raise InputError(parameter, show_path(text), allowed)
 
 
@@ -229,7 +230,8 @@ def _rule_writable_parent(text: str, p: Path, parameter: str, allowed: str) -> N
             break
         probe = probe.parent
     if not probe.is_dir():
-        raise InputError(parameter, show_path(text), f"{allowed} under a directory ({probe} is a file)")
+        what = "a link that leads to no directory" if probe.is_symlink() else "a file"
+        raise InputError(parameter, show_path(text), f"{allowed} under a directory ({probe} is {what})")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise InputError(parameter, show_path(text), f"{allowed} under a writable directory ({probe} is not)")
     # /proc, /sys and friends pass os.access for root but refuse writes: try one. The

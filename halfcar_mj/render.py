@@ -543,7 +543,8 @@ def render_run(
             tmp_video = stack.enter_context(atomic.staged_file(out))
             writer = _video_writer(tmp_video, w, h, f)
             stack.callback(_abandon_writer, writer)
-        tmp_frames = stack.enter_context(atomic.staged_dir(fdir, expected=is_frame_file, parameter="frames")) if fdir is not None else None
+        tmp_frames = (stack.enter_context(atomic.staged_dir(fdir, expected=is_frame_file, parameter="frames"))
+                      if fdir is not None else None)
         png = _png_writer() if tmp_frames is not None else None
         split = compare_car is not None and layout == "split"
         bar = tqdm(total=q.shape[0], unit="frame", desc=(out or fdir).name, disable=not progress, leave=False)

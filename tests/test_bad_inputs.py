@@ -333,6 +333,7 @@ def _writer_files(d: Path) -> None:
     (d / "hidden").mkdir()
     (d / "hidden" / ".bashrc").write_bytes(USER_BYTES)
     os.symlink("home", d / "link")
+    os.symlink("loop", d / "loop")  # a link to itself
     run = d / "run_and_notes"
     for name in ("summary.json", "timeseries.csv", "run.mcap", "notes.txt"):
         (run / name).parent.mkdir(exist_ok=True)
@@ -351,6 +352,12 @@ def _writer_files(d: Path) -> None:
     (d / "staged_file_like").mkdir()
     (d / "staged_file_like" / ".run.mcap.partial-1-x").write_bytes(USER_BYTES)
     (d / "good.toml").write_text('[sweep]\ncontrollers = ["passive"]\nengine = "linear"\nduration_s = 1\n')
+
+
+def _wtree(d: Path) -> dict[str, bytes | str | None]:
+    """As ``_tree``, with links as their targets (a link to itself cannot be read)."""
+    return {str(p.relative_to(d)): f"-> {os.readlink(p)}" if p.is_symlink() else None if p.is_dir() else p.read_bytes()
+            for p in sorted(d.rglob("*"))}
 
 
 @pytest.fixture(scope="module")
@@ -403,6 +410,8 @@ WRITER_CASES: list[tuple[list[str] | Any, str]] = [
     (["validate", "--out", "link"], "symbolic link"),
     (SW + ["a_run"], "it holds 'run.mcap'"),
     (SW + ["link"], "symbolic link"),
+    ([S, "--out", "loop"], "symbolic link"),
+    (["validate", "--out", "loop/study"], "under a directory (loop is a link that leads to no directory)"),
     ([D, "smc", "--out", "dir.json"], "not an existing directory"),
     # the command line: names longer than the file system allows
     ([S, "--out", LONG], "bytes"),
@@ -458,7 +467,7 @@ def test_there_are_at_least_20_writer_cases():
 def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, needle, writer_inputs, a_result,
                                                                          monkeypatch, capsys):
     monkeypatch.chdir(writer_inputs)
-    before = _tree(writer_inputs)
+    before = _wtree(writer_inputs)
     if callable(what):
         with pytest.raises(InputError) as info:
             what(a_result)
@@ -477,4 +486,4 @@ def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, n
         assert len(lines) == 1 and lines[0].startswith("halfcar-mj: error:"), err
         assert "Traceback" not in err
         assert needle in lines[0], lines[0]
-    assert _tree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left
+    assert _wtree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left
