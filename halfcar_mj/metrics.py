@@ -338,6 +338,11 @@ class MetricsAccumulator:
                          "(limits.BODY_ACCEL_BOUND_M_S2): outside the model, a body in ride, not in impact")
         return notes
 
+    def close(self) -> None:
+        """Drop the columns' temporary file now (a run that stops before its metrics:
+        otherwise it is closed only when collected, with a ResourceWarning)."""
+        self.cols.close()
+
     def metrics(self, fs_hz: float) -> Metrics:
         """The metrics once every tick has been added (``fs_hz``: the tick rate [Hz]).
 

@@ -12,14 +12,16 @@ and exit status 3, on either engine.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import ctypes
 import ctypes.util
 import json
 import shlex
+import signal
 import sys
 import textwrap
 import warnings
-from typing import Any, NoReturn, Sequence
+from typing import Any, Iterator, NoReturn, Sequence
 
 import numpy as np
 
@@ -208,11 +210,20 @@ def cmd_validate(args: argparse.Namespace) -> int:
     workers = _workers(args.workers) if args.workers is not None else 1
     if args.workers is not None and args.scheduler is not None:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
-    # After every check (a refusal stays one line), before the work: the reader knows
-    # what the numbers will be compared with.
-    note = pins.engine_note()
-    if note is not None:
-        print(f"halfcar-mj: {note}", file=sys.stderr)
+    # Locked before a cluster starts: a second study into --out is refused at once.
+    with atomic.locked(args.out):
+        # After every check (a refusal stays one line), before the work: the reader knows
+        # what the numbers will be compared with.
+        note = pins.engine_note()
+        if note is not None:
+            print(f"halfcar-mj: {note}", file=sys.stderr)
+        res = _study(args, mode, workers)
+    print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
+    return 0
+
+
+def _study(args: argparse.Namespace, mode: str, workers: int) -> dict:
+    """The study of ``validate``, on local workers, a scheduler's or this process."""
     if workers > 1:
         with cluster.local(workers) as client:
             res = study.run_study(args.out, mode, client=client)
@@ -223,8 +234,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         finally:
             if client is not None:
                 client.close()
-    print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
-    return 0
+    return res
 
 
 # ------------------------------------------------------------------------ sweep
@@ -538,8 +548,56 @@ def _return_freed_memory() -> None:
         pass
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, as Ctrl-C raises KeyboardInterrupt.
+
+    A subclass of KeyboardInterrupt so that every path that already cleans up after
+    Ctrl-C (staged outputs removed, locks released, a compiled loop's callbacks, a
+    sweep's finished rows kept) does the same for a termination.
+    """
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    # Once: a second SIGTERM during the clean-up would cut it short and leave a staging
+    # entry (removed by the next writer, but not whole now). SIGKILL still kills.
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise Terminated()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` for the block; the previous handler after.
+
+    Only the main thread can set handlers (``main`` called from another thread runs
+    without this, as before).
+    """
+    try:
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    except ValueError:  # not the main thread
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the console script; returns the exit status."""
+    """Entry point of the console script; returns the exit status.
+
+    0 done, 2 bad input (one line), 3 the run failed (one line), 130 Ctrl-C and 143
+    SIGTERM (one line; staged outputs removed, so every output is the previous one or
+    none, and a sweep keeps its finished rows).
+    """
+    with _sigterm_as_interrupt():
+        try:
+            return _main(argv)
+        except Terminated:  # arrived after the command's own handling (the notes at the end)
+            print("halfcar-mj: terminated (SIGTERM); outputs are as they were", file=sys.stderr)
+            return 143
+
+
+def _main(argv: Sequence[str] | None) -> int:
     _return_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -557,11 +615,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             # Not the user's input but the physics: a distinct status, same one-line form.
             print(f"halfcar-mj: simulation stopped: {_one_line(exc)}", file=sys.stderr)
             status, refused = 3, True
-        except KeyboardInterrupt:
+        except KeyboardInterrupt as exc:
             # Staged outputs are removed on the way out (halfcar_mj.atomic): nothing half-written.
-            print("halfcar-mj: interrupted; outputs are as they were (a sweep keeps its finished rows)",
-                  file=sys.stderr)
-            status = 130
+            why, status = ("terminated (SIGTERM)", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
+            print(f"halfcar-mj: {why}; outputs are as they were (a sweep keeps its finished rows)", file=sys.stderr)
+            refused = True
     # The libraries' warnings qualify the numbers of a command that completed; after a
     # refusal or a failure (an overflowing design, a diverging run: warnings are its
     # symptoms) the one line says what happened and nothing follows it.
