@@ -12,11 +12,21 @@ from __future__ import annotations
 import errno
 import json
 import os
+import stat
+import subprocess
+import sys
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
+from halfcar_mj import atomic
+from halfcar_mj.errors import InputError, SimulationError
+from lock_helpers import held_by_another_writer
+from validation import study as study_mod, sweep as sweep_mod
 from validation.cli import main
+from validation.experiment import RunConfig, simulate, simulate_to
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD_TOML = "base = \"thesis_code\"\n"
@@ -263,11 +273,33 @@ CASES: list[tuple[list[str], str]] = [
 ]
 
 
-def _tree(d: Path) -> dict[str, bytes | None]:
-    out = {}
+def _tree(d: Path) -> dict[str, bytes | str | None]:
+    """What ``d`` holds: file bytes, None for a directory, a link as its target (a link to
+    itself cannot be read), a FIFO as ``"fifo"`` (never opened: opening one blocks)."""
+    out: dict[str, bytes | str | None] = {}
     for p in sorted(d.rglob("*")):
-        out[str(p.relative_to(d))] = None if p.is_dir() else p.read_bytes()
+        mode = p.lstat().st_mode
+        out[str(p.relative_to(d))] = (f"-> {os.readlink(p)}" if stat.S_ISLNK(mode) else None if stat.S_ISDIR(mode)
+                                      else "fifo" if stat.S_ISFIFO(mode) else p.read_bytes())
     return out
+
+
+def _cli(argv: list[str], capsys) -> tuple[int, str]:
+    """The command line run in process: its status and stderr."""
+    try:
+        rc = main(argv)
+    except SystemExit as exc:  # argparse's own usage errors
+        rc = exc.code
+    return rc, capsys.readouterr().err
+
+
+def _one_line(rc: int, err: str, needle: str, *, status: int = 2, prefix: str = "halfcar-mj: error:") -> None:
+    """Status ``status``, exactly one stderr line starting ``prefix`` and holding ``needle``, no traceback."""
+    lines = err.strip().splitlines()
+    assert rc == status, err
+    assert len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith(prefix), lines[0]
+    assert needle in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")
@@ -287,17 +319,8 @@ def test_there_are_at_least_80_cases_over_every_command():
 def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, monkeypatch, capsys):
     monkeypatch.chdir(inputs)
     before = _tree(inputs)
-    try:
-        rc = main(argv)
-    except SystemExit as exc:  # argparse's own usage errors
-        rc = exc.code
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert rc == 2, err
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    assert lines[0].startswith("halfcar-mj: error:") or lines[0].startswith("halfcar-mj "), lines[0]
-    assert needle in lines[0], lines[0]
+    rc, err = _cli(argv, capsys)
+    _one_line(rc, err, needle, prefix="halfcar-mj")
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
@@ -305,13 +328,8 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, m
 # Design files of every kind with each schema fault, FIFOs, names too long for the file
 # system and MCAP files of another program (the command line), then the Python API and
 # the Gymnasium environments (InputError, one line, naming the parameter).
-import stat  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
 
-import numpy as np  # noqa: E402
 
-from halfcar_mj.errors import InputError, SimulationError  # noqa: E402
 
 LONG = "n" * 300  # over NAME_MAX (255) as one component
 DEEP = "d/" * 2100  # over PATH_MAX (4096) in all
@@ -479,16 +497,6 @@ CASES_33: list[tuple[list[str], str]] = [
 _FIFOS = ("fifo.mcap", "fifo.toml", "fifo.json")
 
 
-def _tree33(d: Path) -> dict[str, object]:
-    """Like :func:`_tree`, but a FIFO is recorded as such, never opened (opening one blocks)."""
-    out: dict[str, object] = {}
-    for p in sorted(d.rglob("*")):
-        mode = p.lstat().st_mode
-        out[str(p.relative_to(d))] = (None if stat.S_ISDIR(mode) else "fifo" if stat.S_ISFIFO(mode)
-                                      else p.read_bytes())
-    return out
-
-
 @pytest.fixture(scope="module")
 def inputs33(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_inputs_33")
@@ -503,7 +511,7 @@ def test_issue33_table_size():
 @pytest.mark.parametrize("argv,needle", CASES_33, ids=[" ".join(a)[:60] for a, _ in CASES_33])
 def test_issue33_reader_refusal_is_one_line_exit_2(argv, needle, inputs33, monkeypatch, capsys):
     monkeypatch.chdir(inputs33)
-    before = _tree33(inputs33)
+    before = _tree(inputs33)
     if any(a in _FIFOS for a in argv):
         code = f"import sys; from validation.cli import main; sys.exit(main({argv!r}))"
         try:
@@ -513,17 +521,9 @@ def test_issue33_reader_refusal_is_one_line_exit_2(argv, needle, inputs33, monke
             pytest.fail(f"{argv} waited on the FIFO (no answer in 60 s)")
         rc, err = done.returncode, done.stderr
     else:
-        try:
-            rc = main(argv)
-        except SystemExit as exc:
-            rc = exc.code
-        err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert rc == 2, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith("halfcar-mj: error:"), lines[0]
-    assert needle in lines[0], lines[0]
-    assert _tree33(inputs33) == before
+        rc, err = _cli(argv, capsys)
+    _one_line(rc, err, needle)
+    assert _tree(inputs33) == before
 
 
 def test_issue33_committed_designs_fit_the_schema():
@@ -746,17 +746,8 @@ def test_a_run_outside_the_model_is_one_line_and_leaves_nothing(argv, status, ne
                                                                 capsys):
     monkeypatch.chdir(physical_inputs)
     before = _tree(physical_inputs)
-    try:
-        rc = main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    err = capsys.readouterr().err
-    lines = err.strip().splitlines()
-    assert rc == status, err
-    assert len(lines) == 1, err
-    assert "Traceback" not in err
-    assert lines[0].startswith(_STOP if status == 3 else "halfcar-mj: error:"), lines[0]
-    assert needle in lines[0], lines[0]
+    rc, err = _cli(argv, capsys)
+    _one_line(rc, err, needle, status=status, prefix=_STOP if status == 3 else "halfcar-mj: error:")
     assert _tree(physical_inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
@@ -769,16 +760,10 @@ def test_a_run_outside_the_model_is_one_line_and_leaves_nothing(argv, status, ne
 # API's raise InputError with a one-line message naming the parameter; afterwards the
 # tree holds exactly what it held (the user's files byte for byte, no staging entry, no
 # lock file).
-from typing import Any  # noqa: E402
 
-from halfcar_mj import atomic  # noqa: E402
-from halfcar_mj.errors import InputError  # noqa: E402
-from validation import study as study_mod, sweep as sweep_mod  # noqa: E402
-from validation.experiment import RunConfig, simulate, simulate_to  # noqa: E402
 
 W_CONFIG = RunConfig(engine="linear", duration_s=0.5)
 USER_BYTES = b"a user's work, not an output\n"
-LONG = "n" * 300  # beyond any name the file system allows (255 bytes)
 NEAR = "n" * 240  # fits the file system, not its staging name (26 bytes more)
 
 
@@ -813,12 +798,6 @@ def _writer_files(d: Path) -> None:
     (d / "good.toml").write_text('[sweep]\ncontrollers = ["passive"]\nengine = "linear"\nduration_s = 1\n')
 
 
-def _wtree(d: Path) -> dict[str, bytes | str | None]:
-    """As ``_tree``, with links as their targets (a link to itself cannot be read)."""
-    return {str(p.relative_to(d)): f"-> {os.readlink(p)}" if p.is_symlink() else None if p.is_dir() else p.read_bytes()
-            for p in sorted(d.rglob("*"))}
-
-
 @pytest.fixture(scope="module")
 def writer_inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_writers")
@@ -833,24 +812,9 @@ def a_result():
 
 def _locked_write(target: str):
     """A write to ``target`` while another writer (a thread here) holds its lock."""
-    import threading
-
     def call(result):
-        got, done = threading.Event(), threading.Event()
-
-        def hold() -> None:
-            with atomic.locked(target):
-                got.set()
-                done.wait(60)
-
-        t = threading.Thread(target=hold)
-        t.start()
-        assert got.wait(60)
-        try:
+        with held_by_another_writer(Path(target)):
             result.write(target)
-        finally:
-            done.set()
-            t.join()
     return call
 
 
@@ -926,7 +890,7 @@ def test_there_are_at_least_20_writer_cases():
 def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, needle, writer_inputs, a_result,
                                                                          monkeypatch, capsys):
     monkeypatch.chdir(writer_inputs)
-    before = _wtree(writer_inputs)
+    before = _tree(writer_inputs)
     if callable(what):
         with pytest.raises(InputError) as info:
             what(a_result)
@@ -935,14 +899,6 @@ def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, n
         assert message.startswith(("out: got ", "frames: got ")), message
         assert needle in message, message
     else:
-        try:
-            rc = main(what)
-        except SystemExit as exc:
-            rc = exc.code
-        err = capsys.readouterr().err
-        lines = err.strip().splitlines()
-        assert rc == 2, err
-        assert len(lines) == 1 and lines[0].startswith("halfcar-mj: error:"), err
-        assert "Traceback" not in err
-        assert needle in lines[0], lines[0]
-    assert _wtree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left
+        rc, err = _cli(what, capsys)
+        _one_line(rc, err, needle)
+    assert _tree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left

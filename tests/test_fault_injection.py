@@ -210,18 +210,24 @@ def test_a_run_into_an_output_another_process_is_writing_is_refused_with_one_lin
     assert _staging(tmp_path) == []
 
 
-def test_two_simulates_racing_for_one_out_end_with_one_whole_run(tmp_path):
-    # Started together; whichever way the race goes, every process ends with 0 or with the
-    # one-line refusal, and the output is one whole run of one of them.
-    out = tmp_path / "run"
-    procs = [subprocess.Popen(CLI + RUN + ["--duration", "60", "--seed", str(s), "--out", str(out)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for s in (1, 2)]
+def _race(commands: list[list[str]]) -> list[tuple[int, str]]:
+    """Start the commands together; each ends with 0 or the one-line refusal of a locked
+    output, at least one wins. Returns (status, stderr) of each."""
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for c in commands]
     results = [(p.wait(timeout=600), p.communicate()[1]) for p in procs]
     for rc, err in results:
         assert "Traceback" not in err, err
         if rc != 0:
             _one_line_refusal((rc, err), "is writing it now")
     assert any(rc == 0 for rc, _ in results)
+    return results
+
+
+def test_two_simulates_racing_for_one_out_end_with_one_whole_run(tmp_path):
+    # Started together; whichever way the race goes, every process ends with 0 or with the
+    # one-line refusal, and the output is one whole run of one of them.
+    out = tmp_path / "run"
+    results = _race([CLI + RUN + ["--duration", "60", "--seed", str(s), "--out", str(out)] for s in (1, 2)])
     _whole_run(out)
     seed = json.loads((out / "summary.json").read_text())["seed"]
     assert seed in [s for s, (rc, _) in zip((1, 2), results) if rc == 0]
@@ -250,14 +256,7 @@ def test_two_sweeps_into_one_out_write_each_run_once(tmp_path):
         _one_line_refusal(r, "is writing it now")
         assert not out.exists()
     # Two at once: whichever way it goes, three rows, each run once.
-    procs = [subprocess.Popen(CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
-    results = [(p.wait(timeout=600), p.communicate()[1]) for p in procs]
-    for rc, err in results:
-        assert "Traceback" not in err, err
-        if rc != 0:
-            _one_line_refusal((rc, err), "is writing it now")
-    assert any(rc == 0 for rc, _ in results)
+    _race([CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"]] * 2)
     rows = _sweep_rows(out)
     assert len(rows) == 3 and len(set(rows)) == 3, rows
     assert sorted(p.name for p in out.iterdir()) == ["results.csv", "robustness.md", "sweep.json"]

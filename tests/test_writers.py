@@ -11,15 +11,14 @@ a second writer out with one line.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
-import threading
 from pathlib import Path
 
 import pytest
 
 from halfcar_mj import atomic
+from lock_helpers import held_by_another_writer
 from halfcar_mj.errors import InputError
 from halfcar_mj.runio import RUN_FILES
 from validation import study, sweep
@@ -180,27 +179,6 @@ def test_a_live_writers_staging_entry_is_left_alone(tmp_path, result):
 
 
 # ----------------------------------------------------------------------------- lock
-@contextlib.contextmanager
-def held_by_another_writer(target: Path):
-    """The lock of ``target`` held, for the block, by another thread (a thread that holds
-    a lock may take it again; any other writer is refused)."""
-    got, done = threading.Event(), threading.Event()
-
-    def hold() -> None:
-        with atomic.locked(target):
-            got.set()
-            done.wait(60)
-
-    t = threading.Thread(target=hold)
-    t.start()
-    assert got.wait(60)
-    try:
-        yield
-    finally:
-        done.set()
-        t.join()
-
-
 def test_a_locked_target_is_refused_with_the_holders_pid_and_free_after(tmp_path, result):
     run = tmp_path / "run"
     with held_by_another_writer(run):
