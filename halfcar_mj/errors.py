@@ -40,8 +40,9 @@ class InputError(ValueError):
 
 
 class SimulationError(RuntimeError):
-    """The run went wrong: a MuJoCo warning, a non-finite value, a controller's command
-    that is not a real number, or a state beyond the divergence bound.
+    """The run went wrong: a MuJoCo warning, a non-finite value (a NaN command included),
+    or a state beyond the divergence bound. (A command that is not a real number breaks
+    the controller protocol: an :class:`InputError`, :func:`halfcar_mj.loop.command_value`.)
 
     The message is one line naming what went wrong, the step or tick and the time; the
     same failure gives the same message on the linear and the MuJoCo engine. The study

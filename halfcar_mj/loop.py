@@ -98,11 +98,13 @@ def command_value(u: Any, k: int, t: float, name: str | None) -> float:
 
     Raises
     ------
-    SimulationError
-        Not :class:`~halfcar_mj.errors.InputError`: the return is seen at a tick, in the
-        middle of a run, like a NaN command, and stops the run the same way (the command
-        line's exit status 3, nothing written; a failed run in the study and the sweeps).
-        An InputError promises a refusal before any work is done, which this cannot be.
+    InputError
+        The controller broke the protocol (a user's object, issue 33: the API speaks
+        InputError for a bad controller output, as for a bad config or controller). It
+        is raised at the tick the value appears, naming the controller, the tick and the
+        value; every output is staged, so nothing is written (the command line's exit 2).
+        A finite-or-not float is the caller's to test: a NaN command is a run that failed
+        numerically (SimulationError, exit 3), not a broken protocol.
     """
     if type(u) is float or type(u) is np.float64:  # what nearly every tick returns: no further test
         return float(u)
@@ -114,8 +116,7 @@ def command_value(u: Any, k: int, t: float, name: str | None) -> float:
         except OverflowError:  # an int beyond float's range
             pass
     who = "controller" if name is None else f"controller {name!r}"
-    raise SimulationError(f"{who} returned {show(u)!r} ({type(u).__name__}) at tick {k}, t = {t:.4f} s; "
-                          f"allowed: {COMMAND_ALLOWED}")
+    raise InputError(f"{who} output at tick {k}, t = {t:.4f} s", show(u), f"{COMMAND_ALLOWED} (got a {type(u).__name__})")
 
 
 def first_beyond(x: np.ndarray, bound: float) -> tuple[int, int] | None:

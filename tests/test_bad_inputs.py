@@ -617,12 +617,13 @@ API_CASES_33: list[tuple[str, object, type, str]] = [
      "controller 'user-sky' events: got 5"),
     ("simulate_many events not iterable", lambda e: _many([_cfg()], _EventsNumber()), InputError, "events"),
     ("simulate_many controllers too few", lambda e: _many([_cfg(), _cfg()], [_Sky()]), InputError, "controller"),
-    # controller output: a run-time failure at its tick (SimulationError, one line), on either loop
-    ("simulate returns str", lambda e: _sim(_cfg(), _Returns("100")), SimulationError,
-     "controller 'user-sky' returned '100'"),
-    ("simulate_many returns None", lambda e: _many([_cfg()], _Returns(None)), SimulationError, "returned None"),
+    # controller output: the broken protocol is an InputError at the tick it appears, on either loop
+    ("simulate returns str", lambda e: _sim(_cfg(), _Returns("100")), InputError,
+     "controller 'user-sky' output at tick 0, t = 0.0000 s"),
+    ("simulate_many returns None", lambda e: _many([_cfg()], _Returns(None)), InputError,
+     "controller 'user-sky' output at tick 0"),
     ("simulate_many mujoco returns list", lambda e: _many([_cfg(engine="mujoco")], _Returns([1.0, 2.0])),
-     SimulationError, "returned [1.0, 2.0]"),
+     InputError, "controller 'user-sky' output at tick 0"),
     # the single environment
     ("env step str number", lambda e: e["env"].step("0.5"), InputError, "action: got '0.5'"),
     ("env step str", lambda e: e["env"].step("abc"), InputError, "action"),

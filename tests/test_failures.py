@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 from halfcar_mj import compiled, sim
-from halfcar_mj.errors import SimulationError
+from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.limits import DIVERGENCE_BOUND_M
 from halfcar_mj.runio import MemorySink
 from linear_design.engine import run_continuous, run_sampled_blocks
@@ -189,11 +189,13 @@ BAD = {"None": None, "list": [100.0], "tuple": (100.0,), "str": "100", "array (1
 @pytest.mark.parametrize("kind", list(BAD))
 def test_a_bad_return_is_one_line_naming_the_controller_the_tick_and_the_value(engine, kind, loop):
     value = BAD[kind]
-    with pytest.raises(SimulationError) as err:
+    # A broken protocol is the user's input (InputError), raised at the tick it appears.
+    with pytest.raises(InputError) as err:
         simulate(RunConfig(road="iso:B", duration_s=0.1, engine=engine), Returns(value))
     line = _one_line(str(err.value))
-    assert line.startswith(f"controller 'Returns' returned {value!r} ({type(value).__name__}) at tick 3, "
-                           "t = 0.0300 s; allowed: a real number, the total rear force [N]"), line
+    assert line.startswith(f"controller 'Returns' output at tick 3, t = 0.0300 s: got {value!r}; "
+                           "allowed: a real number, the total rear force [N]"), line
+    assert line.endswith(f"(got a {type(value).__name__})"), line
 
 
 @pytest.mark.parametrize("controller", ["mpc-preview", "hinf-switch"])
@@ -214,11 +216,11 @@ def test_a_law_of_the_estimate_that_returns_none_is_named_alike_by_both_loops(co
 
         sub = object.__new__(type("Sub", (type(p.runtime),), {"_command": _command}))
         sub.__dict__.update(p.runtime.__dict__)
-        with pytest.raises(SimulationError) as err:
+        with pytest.raises(InputError) as err:
             sim.run(p.car, sub, duration_s=0.5, rng=np.random.default_rng(0), compiled_loop=compiled_loop)
         messages.append(_one_line(str(err.value)))
     assert messages[0] == messages[1]
-    assert messages[0].startswith(f"controller {controller!r} returned None (NoneType) at tick 3, t = 0.0300 s"), messages
+    assert messages[0].startswith(f"controller {controller!r} output at tick 3, t = 0.0300 s: got None"), messages
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -237,7 +239,7 @@ def test_a_nan_command_keeps_its_message(engine, loop):
     assert _one_line(str(err.value)) == "controller returned nan at tick 3, t = 0.0300 s"
 
 
-def test_the_command_line_says_it_in_one_line_and_exits_3(tmp_path):
+def test_the_command_line_says_it_in_one_line_and_exits_2(tmp_path):
     """A user's controller through the command line's own code (``validation.cli.main``,
     its controller resolved to the user's object), in a process of its own."""
     out = tmp_path / "run"
@@ -259,8 +261,8 @@ def test_the_command_line_says_it_in_one_line_and_exits_3(tmp_path):
         proc = subprocess.run([sys.executable, "-c", code, "simulate", "--out", str(out), "--engine", engine,
                                "--controller", "bad", "--road", "iso:B", "--duration", "0.5"],
                               capture_output=True, text=True, timeout=300)
-        assert proc.returncode == 3, proc.stderr
+        assert proc.returncode == 2, proc.stderr
         assert _one_line(proc.stderr).startswith(
-            "halfcar-mj: simulation stopped: controller 'bad' returned None (NoneType) at tick 0, t = 0.0000 s; "
+            "halfcar-mj: error: controller 'bad' output at tick 0, t = 0.0000 s: got None; "
             "allowed: a real number"), proc.stderr
         assert not out.exists()
