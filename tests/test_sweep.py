@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from halfcar_mj.errors import InputError
 from validation import sweep
 
 SPEC = """
@@ -84,11 +85,14 @@ def test_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
     ('[sweep]\n[perturbation]\nwheel_count = [1.0]\n', "perturbation.wheel_count"),
     ('[sweep]\nmode = "monte_carlo"\nn_samples = 4\n[perturbation]\nk_t = [1.2]\n', "perturbation.k_t"),
     ('[sweep]\nseeds = [-1]\n', "seeds"),
+    # each run once: a Monte Carlo sweep with nothing to draw would run one run n times
+    ('[sweep]\nmode = "monte_carlo"\nn_samples = 3\n', "spec table 'perturbation': got 'absent'"),
+    ('[sweep]\nmode = "monte_carlo"\nn_samples = 3\n[perturbation]\nk_t = [1.1, 1.1]\n', "low < high"),
 ])
 def test_bad_spec_is_one_line_error(tmp_path, text, needle):
     p = tmp_path / "bad.toml"
     p.write_text(text)
-    with pytest.raises(Exception) as e:
+    with pytest.raises(InputError) as e:
         sweep.load_spec(p)
     assert needle in str(e.value) and "\n" not in str(e.value)
 
@@ -136,3 +140,13 @@ def test_a_good_road_file_in_the_spec_runs(tmp_path):
                     'duration_s = 1\nspeeds_kmh = [40, 80]\n')
     rows = _rows(sweep.run_sweep(spec, tmp_path / "out", progress=False))
     assert len(rows) == 2 and all(r["ok"] == "True" for r in rows.values())
+
+
+def test_a_monte_carlo_sweep_draws_distinct_runs_or_one(tmp_path):
+    # One sample needs no range; with a range every sample is its own run.
+    p = tmp_path / "mc.toml"
+    p.write_text('[sweep]\nmode = "monte_carlo"\nn_samples = 1\nengine = "linear"\n')
+    assert len(sweep.expand(sweep.load_spec(p))) == 1
+    p.write_text('[sweep]\nmode = "monte_carlo"\nn_samples = 3\nengine = "linear"\n[perturbation]\nk_t = [0.9, 1.1]\n')
+    runs = sweep.expand(sweep.load_spec(p))
+    assert len(runs) == 3 and len({r.run_id for r in runs}) == 3

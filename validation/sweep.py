@@ -220,6 +220,12 @@ def load_spec(path: str | Path) -> SweepSpec:
     n_samples = sw.get("n_samples", 0)
     if mode == "monte_carlo" and (not isinstance(n_samples, int) or isinstance(n_samples, bool) or n_samples < 1):
         raise InputError(key("n_samples"), n_samples, "an integer >= 1 for monte_carlo")
+    # Each run once: with no range to draw from (no perturbation, or every range a single
+    # factor) every Monte Carlo sample is the same run, n_samples times over.
+    if mode == "monte_carlo" and n_samples > 1 and all(lo == hi for lo, hi in pert.values()):
+        raise InputError("spec table 'perturbation'", {k: list(v) for k, v in pert.items()} or "absent",
+                         f"at least one [low, high] range with low < high for monte_carlo with n_samples = "
+                         f"{n_samples} (else every sample is the same run)")
     sample_seed = sw.get("sample_seed", 0)
     if not isinstance(sample_seed, int) or isinstance(sample_seed, bool) or not 0 <= sample_seed < 2**63:
         raise InputError(key("sample_seed"), sample_seed, "an integer in [0, 2**63)")
