@@ -626,19 +626,31 @@ def shared_library() -> ctypes.CDLL | None:
     return None
 
 
+def _unavailable(why: str) -> None:
+    """Say once, as one RuntimeWarning line, why runs take the Python loop: a missing or
+    broken Numba must not slow every run silently (the CLI prints it as one note)."""
+    warnings.warn(f"halfcar_mj.compiled: the compiled loop is unavailable ({why}); "
+                  "runs take the Python loop (same numbers, slower)", RuntimeWarning, stacklevel=3)
+
+
 def _build():
-    """The compiled kernel (:mod:`halfcar_mj.compiled_kernel`), or None without Numba or the library."""
+    """The compiled kernel (:mod:`halfcar_mj.compiled_kernel`), or None (with one warning)
+    without Numba, with its JIT disabled, or without MuJoCo's shared library."""
     try:
         import numba
-    except ImportError:
+    except Exception as exc:  # noqa: BLE001 - ImportError, or a broken install raising anything
+        _unavailable(f"Numba cannot be imported: {oneline(str(exc)) or type(exc).__name__}")
         return None
-    if numba.config.DISABLE_JIT or shared_library() is None:  # the kernel only exists compiled
+    if numba.config.DISABLE_JIT:  # the kernel only exists compiled
+        _unavailable("NUMBA_DISABLE_JIT is set")
+        return None
+    if shared_library() is None:
+        _unavailable("MuJoCo's shared library was not found beside its Python bindings")
         return None
     try:
         import halfcar_mj.compiled_kernel as compiled_kernel
     except Exception as exc:  # noqa: BLE001 - e.g. no writable cache location for Numba
-        warnings.warn(f"halfcar_mj.compiled: the compiled loop is unavailable ({oneline(str(exc))}); "
-                      "runs take the Python loop (same numbers, slower)", RuntimeWarning, stacklevel=2)
+        _unavailable(oneline(str(exc)))
         return None
     return compiled_kernel
 

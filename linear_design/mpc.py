@@ -302,15 +302,17 @@ def _kernel():
     """:mod:`halfcar_mj.preview_qp`, or None where Numba does not compile (its JIT
     disabled, no writable cache location): the NumPy path then computes the same vectors."""
     if not _KERNEL:
-        import numba
-
         kernel = None
-        if not numba.config.DISABLE_JIT:
-            try:
-                from halfcar_mj import preview_qp as kernel
-            except Exception as exc:  # noqa: BLE001 - e.g. no writable cache location for Numba
-                warnings.warn(f"linear_design.mpc: the compiled QP vectors are unavailable ({exc}); the MPC "
-                              "takes its NumPy path (same numbers, slower)", RuntimeWarning, stacklevel=3)
+        try:  # a missing or broken Numba, its JIT disabled, no writable cache: one warning line
+            import numba
+
+            if numba.config.DISABLE_JIT:
+                raise RuntimeError("NUMBA_DISABLE_JIT is set")
+            from halfcar_mj import preview_qp as kernel
+        except Exception as exc:  # noqa: BLE001 - ImportError or whatever a broken install raises
+            kernel = None
+            warnings.warn(f"linear_design.mpc: the compiled QP vectors are unavailable ({exc}); the MPC "
+                          "takes its NumPy path (same numbers, slower)", RuntimeWarning, stacklevel=3)
         _KERNEL.append(kernel)
     return _KERNEL[0]
 

@@ -10,6 +10,11 @@ recorded runs are unchanged). Failures stop both loops with the same message.
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -20,7 +25,7 @@ from halfcar_mj.sensors import RIDE_HEIGHT
 from halfcar_mj.params import ELEMENTS, named
 from linear_design.controllers import StateFeedback
 from linear_design.kalman import KalmanEstimator
-from validation.experiment import RunConfig, prepare
+from validation.experiment import RunConfig, prepare, simulate
 from validation.experiment import road_profile as experiment_road
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="Numba or MuJoCo's shared library missing")
@@ -291,6 +296,23 @@ def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(mo
     config = RunConfig(road="iso:C", duration_s=1.0)
     res, _ = _run(config, "lqr-ga", compiled_loop=True)
     assert res.steps == 1000
+
+
+@pytest.mark.parametrize("controller", ["lqr-ga", "mpc-preview"])  # the loop's kernel; the MPC's QP vectors too
+def test_a_missing_numba_is_one_warning_line_and_the_same_numbers(tmp_path, controller):
+    # A process where `import numba` fails: the command line says so in one note line,
+    # exits 0, and the run's numbers are the compiled loop's (this process's).
+    (tmp_path / "sitecustomize.py").write_text("import sys\nsys.modules['numba'] = None  # import numba fails\n")
+    out = tmp_path / "run"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(Path(__file__).resolve().parents[1])])}
+    r = subprocess.run([sys.executable, "-m", "validation.cli", "simulate", "--out", str(out), "--controller", controller,
+                        "--road", "iso:C", "--duration", "1"], capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "compiled loop is unavailable (Numba cannot be imported" in lines[0], r.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert compiled.available()
+    assert summary["rms_sma"] == simulate(RunConfig(road="iso:C", duration_s=1.0), controller).metrics.rms_sma
 
 
 @pytest.mark.parametrize("params, control_dt, integrator", [
