@@ -12,7 +12,6 @@ from __future__ import annotations
 import errno
 import json
 import os
-import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -22,10 +21,10 @@ import numpy as np
 import pytest
 
 from halfcar_mj import atomic
-from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.errors import InputError
+from cli_helpers import assert_one_line, run_cli, tree as _tree
 from lock_helpers import held_by_another_writer
 from validation import study as study_mod, sweep as sweep_mod
-from validation.cli import main
 from validation.experiment import RunConfig, simulate, simulate_to
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -273,35 +272,6 @@ CASES: list[tuple[list[str], str]] = [
 ]
 
 
-def _tree(d: Path) -> dict[str, bytes | str | None]:
-    """What ``d`` holds: file bytes, None for a directory, a link as its target (a link to
-    itself cannot be read), a FIFO as ``"fifo"`` (never opened: opening one blocks)."""
-    out: dict[str, bytes | str | None] = {}
-    for p in sorted(d.rglob("*")):
-        mode = p.lstat().st_mode
-        out[str(p.relative_to(d))] = (f"-> {os.readlink(p)}" if stat.S_ISLNK(mode) else None if stat.S_ISDIR(mode)
-                                      else "fifo" if stat.S_ISFIFO(mode) else p.read_bytes())
-    return out
-
-
-def _cli(argv: list[str], capsys) -> tuple[int, str]:
-    """The command line run in process: its status and stderr."""
-    try:
-        rc = main(argv)
-    except SystemExit as exc:  # argparse's own usage errors
-        rc = exc.code
-    return rc, capsys.readouterr().err
-
-
-def _one_line(rc: int, err: str, needle: str, *, status: int = 2, prefix: str = "halfcar-mj: error:") -> None:
-    """Status ``status``, exactly one stderr line starting ``prefix`` and holding ``needle``, no traceback."""
-    lines = err.strip().splitlines()
-    assert rc == status, err
-    assert len(lines) == 1 and "Traceback" not in err, err
-    assert lines[0].startswith(prefix), lines[0]
-    assert needle in lines[0], lines[0]
-
-
 @pytest.fixture(scope="module")
 def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_inputs")
@@ -319,8 +289,8 @@ def test_there_are_at_least_80_cases_over_every_command():
 def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, monkeypatch, capsys):
     monkeypatch.chdir(inputs)
     before = _tree(inputs)
-    rc, err = _cli(argv, capsys)
-    _one_line(rc, err, needle, prefix="halfcar-mj")
+    rc, _, err = run_cli(argv, capsys)
+    assert_one_line(rc, err, needle, prefix="halfcar-mj")
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
@@ -521,8 +491,8 @@ def test_issue33_reader_refusal_is_one_line_exit_2(argv, needle, inputs33, monke
             pytest.fail(f"{argv} waited on the FIFO (no answer in 60 s)")
         rc, err = done.returncode, done.stderr
     else:
-        rc, err = _cli(argv, capsys)
-    _one_line(rc, err, needle)
+        rc, _, err = run_cli(argv, capsys)
+    assert_one_line(rc, err, needle)
     assert _tree(inputs33) == before
 
 
@@ -747,8 +717,8 @@ def test_a_run_outside_the_model_is_one_line_and_leaves_nothing(argv, status, ne
                                                                 capsys):
     monkeypatch.chdir(physical_inputs)
     before = _tree(physical_inputs)
-    rc, err = _cli(argv, capsys)
-    _one_line(rc, err, needle, status=status, prefix=_STOP if status == 3 else "halfcar-mj: error:")
+    rc, _, err = run_cli(argv, capsys)
+    assert_one_line(rc, err, needle, status=status, prefix=_STOP if status == 3 else "halfcar-mj: error:")
     assert _tree(physical_inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
@@ -900,6 +870,6 @@ def test_a_writer_refuses_a_bad_target_in_one_line_and_leaves_everything(what, n
         assert message.startswith(("out: got ", "frames: got ")), message
         assert needle in message, message
     else:
-        rc, err = _cli(what, capsys)
-        _one_line(rc, err, needle)
+        rc, _, err = run_cli(what, capsys)
+        assert_one_line(rc, err, needle)
     assert _tree(writer_inputs) == before  # the user's files byte for byte; nothing written, nothing left

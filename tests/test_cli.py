@@ -13,17 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_helpers import run_cli
 from validation.cli import main
 from halfcar_mj.runio import TIMESERIES_COLUMNS
-
-
-def run_cli(args: list[str], capsys) -> tuple[int, str, str]:
-    try:
-        rc = main(args)
-    except SystemExit as e:  # argparse usage errors
-        rc = e.code
-    cap = capsys.readouterr()
-    return rc, cap.out, cap.err
 
 
 def test_poles_json_passive_matches_table_7_3(capsys):

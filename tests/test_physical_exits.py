@@ -22,7 +22,7 @@ from halfcar_mj.limits import BODY_ACCEL_BOUND_M_S2, DIVERGENCE_BOUND_M, WHEEL_T
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, check_finite
 from halfcar_mj.params import NAMED_SETS
 from halfcar_mj.runio import BODY_COLUMNS, RunSeries, finite_json, first_non_finite, summary_json
-from validation.cli import main
+from cli_helpers import run_cli
 from validation.experiment import RunConfig, prepare
 
 THESIS_CODE = NAMED_SETS["thesis_code"]
@@ -39,11 +39,7 @@ def _spike(path: Path, x0: float, h: float) -> str:
 
 
 def _cli(argv: list[str], capsys) -> tuple[int, list[str]]:
-    try:
-        rc = main(argv)
-    except SystemExit as exc:
-        rc = exc.code
-    err = capsys.readouterr().err
+    rc, _, err = run_cli(argv, capsys)
     assert "Traceback" not in err
     return rc, err.strip().splitlines()
 

@@ -165,7 +165,8 @@ def test_road_findings_follow_the_matches(res):
     road = res["thesis_road"]
     assert road["code_road_contains_table_7_2"]
     assert "is consistent with one draw" in _summary_line(res, "- **The thesis' roads")
-    assert "0.4787 is one draw of Appendix F's road" in _finding(res, 5)
+    t72 = report._f(road.get("table_7_2_passive", thesis.TABLE_7_2_RMS_SMA["passive"]), 4)
+    assert f"{t72} is one draw of Appendix F's road" in _finding(res, 5)
 
     road["code_road_contains_table_7_2"] = False
     road["text_road"].update(weighting="none", coupling="physical")
@@ -173,7 +174,7 @@ def test_road_findings_follow_the_matches(res):
     assert "is not explained by one draw" in line
     assert f"is class {road['text_road']['road_class']} unweighted without the V_x term" in line
     f5 = _finding(res, 5)
-    assert "0.4787 is not one draw of Appendix F's road" in f5
+    assert f"{t72} is not one draw of Appendix F's road" in f5
     assert "unweighted, without the V_x·θ̇ term.**" in f5 and "unweighted, physical coupling" in f5
     assert "W_k-weighted" not in f5
     assert "ISO class B, unweighted." in report._road_section(res)
@@ -184,6 +185,8 @@ def test_road_findings_follow_the_matches(res):
 
 def test_pole_findings_follow_the_deviations(res):
     poles = {p["name"]: p for p in res["poles"]}
+    gd_never = f"lqr-gd ({report._f(poles['lqr-gd']['max_dev'], 3)};"  # as finding 2 lists one that never does
+    assert gd_never in _finding(res, 2)
     line = _summary_line(res, "- **Most printed gains do not")
     bad = [p for p in poles.values() if p["name"] != "passive" and not p["reproduces"]]
     assert ", ".join(p["name"] for p in bad) + " do not, under any of 8" in line
@@ -197,7 +200,7 @@ def test_pole_findings_follow_the_deviations(res):
     assert f"lqr-gd only under a variant ({poles['lqr-gd']['best_variant']})" in text
     f2 = _finding(res, 2)
     assert f"lqr-gd ({poles['lqr-gd']['best_variant']}: {report._f(1e-4, 3)})" in f2
-    assert "lqr-gd (9.227" not in f2  # no longer among those that never do
+    assert gd_never not in f2  # no longer among those that never do
     # All reproduce.
     for p in poles.values():
         p["reproduces"] = True

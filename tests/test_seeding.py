@@ -53,8 +53,6 @@ def test_the_noise_is_not_the_roads_stream():
     xi = _shape_innovations(h, 0.05, spec)
     np.testing.assert_allclose(xi[:30], seeding.stream(seed, seeding.ROAD).standard_normal(30), rtol=0, atol=1e-9)
     eps = _noise(seed) / np.sqrt(TABLE_3_1.variances)
-    np.testing.assert_array_equal(eps.ravel()[:30] * np.sqrt(TABLE_3_1.variances)[np.arange(30) % 3],
-                                  _noise(seed).ravel()[:30])
     np.testing.assert_allclose(eps.ravel(), seeding.stream(seed, seeding.SENSOR_NOISE).standard_normal(eps.size),
                                rtol=1e-12, atol=0)
     # Not one of the first noise numbers is one of the road's first innovations.

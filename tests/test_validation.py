@@ -130,12 +130,12 @@ def test_a_run_that_fails_is_recorded_and_a_fault_of_the_code_stops_the_study(mo
 # between its switches; what remains at this amplitude is MuJoCo's 1 ms time integration
 # and the exact sin θ pitch geometry. Threshold 5 % (≈ 1.3× the worst measured value).
 # The printed K1 (k3 = 5.5e5 N/m, a real pole at −108.7 1/s) amplifies integration
-# differences: its stated threshold is 15 % (1.5× measured), and the pair's with it. A
+# differences: its stated threshold is 15 % (1.5× measured), the pair's 10 % (1.5×). A
 # switching law can also switch on one engine and not on the other when a window's
 # spectrum is marginal (seed 1: MuJoCo alone switches back to K2 at 2.97 s, 37 %), so
 # this check holds one seed, not every seed.
 NRMSE_LIMIT = 0.05
-NRMSE_LIMIT_STIFF = {"thesis-hinf-k1": 0.15, "thesis-hinf-switch": 0.15}
+NRMSE_LIMIT_STIFF = {"thesis-hinf-k1": 0.15, "thesis-hinf-switch": 0.10}
 
 
 @pytest.mark.parametrize("controller", study.CONTROLLERS)

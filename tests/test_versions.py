@@ -57,8 +57,14 @@ def test_library_versions_reads_the_installed_distributions():
     assert set(provenance.NUMERIC_LIBRARIES) <= set(v)
 
 
+def _mujoco(monkeypatch, version: str) -> None:
+    """The installed MuJoCo as pins sees it: ``version``, every other library as installed."""
+    monkeypatch.setattr(pins, "library_versions", lambda: {**provenance.library_versions(), "mujoco": version})
+
+
 def test_validate_notes_an_engine_other_than_the_pinned_one(monkeypatch):
-    assert pins.engine_note() is None or "note:" in pins.engine_note()
+    _mujoco(monkeypatch, pins.pinned_versions()["mujoco"])
+    assert pins.engine_note() is None
     monkeypatch.setattr(pins, "library_versions", lambda: {**provenance.library_versions(), "mujoco": "9.9.9"})
     note = pins.engine_note()
     assert note.startswith("note: MuJoCo 9.9.9 is installed") and pins.pinned_versions()["mujoco"] in note
@@ -74,7 +80,6 @@ def test_validate_prints_the_note_once_on_stderr(monkeypatch, capsys, tmp_path):
     assert cli.main(["validate", "--quick", "--out", str(tmp_path / "s")]) == 0
     err = capsys.readouterr().err.splitlines()
     assert [line for line in err if "note:" in line] == [f"halfcar-mj: {pins.engine_note()}"]
-    monkeypatch.setattr(pins, "library_versions", provenance.library_versions)
-    if pins.engine_note() is None:  # the pinned MuJoCo installed: no note
-        assert cli.main(["validate", "--quick", "--out", str(tmp_path / "t")]) == 0
-        assert "note:" not in capsys.readouterr().err
+    _mujoco(monkeypatch, pins.pinned_versions()["mujoco"])  # the pinned MuJoCo: no note
+    assert cli.main(["validate", "--quick", "--out", str(tmp_path / "t")]) == 0
+    assert "note:" not in capsys.readouterr().err

@@ -18,6 +18,7 @@ from pathlib import Path
 import pytest
 
 from halfcar_mj import atomic
+from cli_helpers import tree as _tree
 from lock_helpers import held_by_another_writer
 from halfcar_mj.errors import InputError
 from halfcar_mj.runio import RUN_FILES
@@ -32,10 +33,6 @@ USER_BYTES = b"\\documentclass{article} a user's thesis\n"
 @pytest.fixture(scope="module")
 def result():
     return simulate(CONFIG, "passive")
-
-
-def _tree(d: Path) -> dict[str, bytes | None]:
-    return {str(p.relative_to(d)): None if p.is_dir() else p.read_bytes() for p in sorted(d.rglob("*"))}
 
 
 def _home(tmp_path: Path) -> Path:
@@ -96,6 +93,7 @@ def test_the_design_writer_refuses_a_directory_and_keeps_its_files(tmp_path):
     before = _tree(tmp_path)
     with pytest.raises(InputError, match="not an existing directory"):
         atomic.write_text(home, json.dumps({"controller": "smc"}))
+    assert _tree(tmp_path) == before
     # The command line's design writer: the same rule, one line, exit 2.
     target = tmp_path / "d.json"
     target.mkdir()
@@ -112,6 +110,7 @@ def test_the_sweep_and_the_study_refuse_a_directory_with_a_users_file(tmp_path):
     before = _tree(tmp_path)
     _refused(lambda: sweep.run_sweep(spec, home, progress=False), "it holds 'thesis.tex'")
     _refused(lambda: study.run_study(home, "quick"), "it holds 'thesis.tex'")
+    assert _tree(tmp_path) == before
     (tmp_path / "a_file").write_bytes(USER_BYTES)
     before = _tree(tmp_path)
     _refused(lambda: sweep.run_sweep(spec, tmp_path / "a_file", progress=False), "it is a file")
