@@ -95,9 +95,14 @@ def _is_staging_of(entry: Path, names: Callable[[str], bool]) -> bool:
     return m is not None and names(m.group("name")) and _is_ours(entry)
 
 
+def _staging_prefix(p: Path) -> str:
+    """The name a staging entry (or a writability probe) of ``p`` starts with."""
+    return f".{p.name}.partial-{os.getpid()}-"
+
+
 def _new_staging(p: Path) -> Path:
     """Make and mark a staging entry beside ``p``."""
-    entry = Path(tempfile.mkdtemp(prefix=f".{p.name}.partial-{os.getpid()}-", dir=_parent(p)))
+    entry = Path(tempfile.mkdtemp(prefix=_staging_prefix(p), dir=_parent(p)))
     # Killed between the two calls, the entry is an empty directory: still removable.
     fd = os.open(entry / MARKER, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o644)
     try:
@@ -238,7 +243,7 @@ def _rule_writable_parent(text: str, p: Path, parameter: str, allowed: str) -> N
     # probe is named and made like a staging entry (an empty directory), so one a kill
     # leaves behind is removed by the next writer.
     try:
-        name = tempfile.mkdtemp(prefix=f".{p.name}.partial-{os.getpid()}-", dir=probe)
+        name = tempfile.mkdtemp(prefix=_staging_prefix(p), dir=probe)
     except OSError as exc:
         raise InputError(parameter, show_path(text), f"{allowed} under a writable directory "
                                                      f"({probe}: {exc.strerror})") from None
@@ -468,8 +473,7 @@ def staged_dir(path: str | Path, *, expected: Iterable[str] | Callable[[str], bo
     output is in place.
     """
     p = check_output_dir(path, expected=expected, parameter=parameter)
-    _parent(p).mkdir(parents=True, exist_ok=True)
-    with locked(p, parameter=parameter):
+    with locked(p, parameter=parameter):  # makes the parent, where the lock file lives
         # Again under the lock: what a writer that held it until now left is seen.
         check_output_dir(p, expected=expected, parameter=parameter)
         remove_leftovers(p)

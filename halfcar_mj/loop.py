@@ -40,7 +40,7 @@ from halfcar_mj.sensors import SensorNoise, quantise
 from halfcar_mj.states import STATE_NAMES
 
 __all__ = ["Plant", "NoiseStream", "TickReadings", "Stepped", "Block", "run_ticks", "BLOCK_TICKS", "bad_reading",
-           "bad_command", "command_value", "controller_name", "diverged", "first_beyond", "first_mujoco_divergence",
+           "bad_command", "command_value", "controller_name", "diverged", "first_beyond", "check_mujoco_divergence",
            "WHEEL_BOUND_NAME", "COMMAND_ALLOWED"]
 
 #: Ticks per block of a run (10 s at 10 ms): the unit in which noise is drawn and
@@ -143,20 +143,19 @@ def diverged(where: str, t: float, state: int, value: float, bound: float, *,
 WHEEL_BOUND_NAME = "the wheel-travel bound"
 
 
-def first_mujoco_divergence(x: np.ndarray, strut_bound: float, wheel_bound: float
-                            ) -> tuple[int, int, float, str] | None:
-    """The first row of a MuJoCo run's states ``x`` (n, 8) with a strut x3, x4 beyond
-    ``strut_bound`` or a wheel x1, x2 beyond ``wheel_bound`` [m], as (row, state index,
-    its bound, the bound's name for :func:`diverged`), or None. In one row the struts are
-    named first (the test runs have always reported)."""
-    hits = [(h[0], 0, h[1] + 2, strut_bound, "the divergence bound") for h in [first_beyond(x[:, 2:4], strut_bound)]
-            if h is not None]
-    hits += [(h[0], 1, h[1], wheel_bound, WHEEL_BOUND_NAME) for h in [first_beyond(x[:, 0:2], wheel_bound)]
-             if h is not None]
-    if not hits:
-        return None
-    row, _, state, bound, name = min(hits)
-    return row, state, bound, name
+def check_mujoco_divergence(x: np.ndarray, t: np.ndarray, k0: int, strut_bound: float, wheel_bound: float) -> None:
+    """Raise :func:`diverged` at the first row of a MuJoCo run's states ``x`` (n, 8), ticks
+    k0 … at times ``t`` (n,) [s], with a strut x3, x4 beyond ``strut_bound`` or a wheel
+    x1, x2 beyond ``wheel_bound`` [m]. In one row the struts are named first (as the
+    study's runs have always reported)."""
+    strut, wheel = first_beyond(x[:, 2:4], strut_bound), first_beyond(x[:, 0:2], wheel_bound)
+    if strut is not None and (wheel is None or strut[0] <= wheel[0]):
+        row, state, bound, name = strut[0], strut[1] + 2, strut_bound, "the divergence bound"
+    elif wheel is not None:
+        row, state, bound, name = wheel[0], wheel[1], wheel_bound, WHEEL_BOUND_NAME
+    else:
+        return
+    raise diverged(f"tick {k0 + row}", float(t[row]), state, float(x[row, state]), bound, bound_name=name)
 
 
 class NoiseStream:

@@ -10,6 +10,7 @@ without importing mujoco).
 from __future__ import annotations
 
 import platform
+from functools import cache
 from importlib import metadata
 
 from halfcar_mj import __version__
@@ -40,12 +41,20 @@ def library_versions() -> dict[str, str]:
     -------
     dict of str to str
         ``{"python": "3.11.7", "halfcar_mj": "0.1.0", "mujoco": "4.2.0", ...}``; a library
-        that is not installed reads ``"absent"``.
+        that is not installed reads ``"absent"``. A fresh dict each call (a caller may
+        change it).
     """
+    return dict(_installed())
+
+
+@cache
+def _installed() -> tuple[tuple[str, str], ...]:
+    # Read once per process: the metadata lookups take ~10 ms, and every run's summary
+    # records them (a process's installed versions do not change under it).
     out = {"python": platform.python_version(), "halfcar_mj": __version__}
     for name, dist in NUMERIC_LIBRARIES.items():
         try:
             out[name] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             out[name] = "absent"
-    return out
+    return tuple(out.items())

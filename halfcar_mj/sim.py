@@ -51,8 +51,8 @@ from halfcar_mj import compiled
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.kept import Kept
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
-from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command, diverged,
-                             first_mujoco_divergence, run_ticks)
+from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
+                             check_mujoco_divergence, run_ticks)
 from halfcar_mj.model import CarIndex, HalfCar, road_input
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
@@ -631,12 +631,10 @@ def run(
 
     def emit(k0: int, lg: Logged, y_meas: np.ndarray, u_cmd: np.ndarray) -> None:
         nb = lg.x.shape[0]
-        hit = first_mujoco_divergence(lg.x, bound, wheel_bound)
-        if hit is not None:
-            j, s, b, name = hit
-            raise diverged(f"tick {k0 + j}", (k0 + j) * n_sub * dt, s, float(lg.x[j, s]), b, bound_name=name)
+        t = np.arange(k0, k0 + nb) * n_sub * dt
+        check_mujoco_divergence(lg.x, t, k0, bound, wheel_bound)
         series = RunSeries(
-            t=np.arange(k0, k0 + nb) * n_sub * dt, z0f=lg.z0[:, 0], z0r=lg.z0[:, 1], x=lg.x, sma=lg.sma,
+            t=t, z0f=lg.z0[:, 0], z0r=lg.z0[:, 1], x=lg.x, sma=lg.sma,
             u_cmd=u_cmd, u=lg.u, tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1],
             bilateral_tire=bilateral, extra=lg.body,
         )

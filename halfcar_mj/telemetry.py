@@ -81,8 +81,6 @@ __all__ = [
     "cli_inspect",
 ]
 
-#: Topics in the order they are registered (channel ids 1..).
-TOPICS: tuple[str, ...] = ("/state", "/sensors", "/estimate", "/control", "/road", "/events")
 
 _SENSOR_FIELDS: tuple[tuple[str, str, str], ...] = (
     ("acc_unsprung_rear", "m/s^2", "rear unsprung vertical acceleration z''_r, noisy reading"),
@@ -102,6 +100,8 @@ _TOPIC_SCHEMAS: dict[str, str] = {"/state": "halfcar_mj.State", "/sensors": "hal
                                   "/estimate": "halfcar_mj.Estimate", "/control": "halfcar_mj.Control",
                                   "/road": "halfcar_mj.Road", "/events": "halfcar_mj.Event"}
 _OPTIONAL_TOPICS = frozenset({"/estimate"})
+#: Topics in the order they are registered (channel ids 1..).
+TOPICS: tuple[str, ...] = tuple(_TOPIC_SCHEMAS)
 
 _COMPRESSIONS = ("zstd", "lz4", "none")
 _NS = 1_000_000_000
@@ -362,7 +362,7 @@ class McapStream:
                 "t": _t_prop(), "event": {"type": "string", "description": "what happened"}}, extra=True)),
         }
         for topic in TOPICS:
-            if topic == "/estimate" and not self.estimate:
+            if topic in _OPTIONAL_TOPICS and not self.estimate:
                 continue
             name, data = schemas[topic]
             sid = self.writer.register_schema(name=name, encoding="jsonschema", data=data)

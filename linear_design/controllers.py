@@ -45,7 +45,7 @@ from halfcar_mj.userfile import read_regular
 from linear_design import kalman, policy, smc, thesis
 from linear_design.estimating import EstimatingController
 from linear_design.mpc import PreviewMPC
-from linear_design.plant import plant
+from linear_design.plant import COUPLINGS, plant
 from linear_design.switching import GainSwitching
 
 __all__ = ["StateFeedback", "resolve", "DESIGNS_DIR", "THESIS_NAMES", "load_design", "ControllerSpec",
@@ -222,8 +222,6 @@ def controller_names() -> tuple[str, ...]:
 #: Largest design file [bytes] (4 MiB), refused before it is read: the committed
 #: designs are 2-6 kB.
 MAX_DESIGN_FILE_BYTES = 4 * 2**20
-#: Couplings a design may have been made on (``linear_design.plant``).
-_COUPLINGS = ("physical", "thesis")
 
 
 def _read_design_bytes(path: Path | Traversable, shown: str) -> bytes:
@@ -391,7 +389,7 @@ _KALMAN_Q = DesignKey("number", low=0.0, low_open=True, alternatives=("matched",
 #: Keys every design may have, whatever its kind.
 DESIGN_COMMON: dict[str, DesignKey] = {
     "controller": DesignKey("string", meaning="the design's name; 'smc' for sliding mode"),
-    "coupling": DesignKey("string", choices=("physical", "thesis"), meaning="the plant the design was made on"),
+    "coupling": DesignKey("string", choices=COUPLINGS, meaning="the plant the design was made on"),
     "kind": DesignKey("string", choices=("mpc", "mlp-policy"),
                       meaning="absent: state feedback, or sliding mode when controller is 'smc'"),
 }

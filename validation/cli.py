@@ -30,7 +30,7 @@ from halfcar_mj import params as params_mod
 from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError, SimulationError, check_range
 from halfcar_mj.params import VehicleParams
-from halfcar_mj.runio import RUN_FILES, finite_json
+from halfcar_mj.runio import finite_json
 from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, smc, thesis
@@ -189,7 +189,7 @@ def cmd_poles(args: argparse.Namespace) -> int:
 def cmd_simulate(args: argparse.Namespace) -> int:
     config = _run_config(args)
     controller = resolve(args.controller)
-    atomic.check_output_dir(args.out, expected=RUN_FILES)
+    # simulate_to checks --out before any work, with the rules every writer shares.
     metrics, summary = experiment.simulate_to(config, controller, args.out)  # streamed: memory independent of length
     print(f"wrote {args.out}/summary.json, timeseries.csv and run.mcap (rms_sma {metrics.rms_sma:.4f} m/s^2)")
     _note_validity(summary["validity"])

@@ -52,7 +52,7 @@ from halfcar_mj import atomic, model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
 from halfcar_mj.errors import InputError, SimulationError, check_range, show
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
-from halfcar_mj.loop import BLOCK_TICKS, controller_name, diverged, first_mujoco_divergence
+from halfcar_mj.loop import BLOCK_TICKS, check_mujoco_divergence, controller_name
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
@@ -488,7 +488,7 @@ class RunCar:
 
     def __call__(self) -> model.HalfCar | None:
         if self._car is None and self.config is not None and self.config.engine == "mujoco":
-            self._car = _build_car(self.config, *road_profile(self.config), active=self.active)
+            self._car = mujoco_car(self.config, active=self.active)
         return self._car
 
     def __getstate__(self) -> tuple[RunConfig | None, bool]:
@@ -953,10 +953,7 @@ def _run_group(configs: list[RunConfig], specs: list[ControllerSpec], *, nthread
     # The single path's divergence test (sim.run's): the batch stops at its first run
     # with a strut beyond the divergence bound or a wheel beyond the wheel-travel bound.
     for series in res.series:
-        hit = first_mujoco_divergence(series.x, DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M)
-        if hit is not None:
-            j, st, b, name = hit
-            raise diverged(f"tick {j}", float(series.t[j]), st, float(series.x[j, st]), b, bound_name=name)
+        check_mujoco_divergence(series.x, series.t, 0, DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M)
     x_hat = np.stack(ctrl.x_hat_log, axis=1) if active else None
     out = []
     for b, (c, s) in enumerate(zip(configs, specs)):

@@ -938,12 +938,13 @@ def _summary_vx(res) -> str:
     """Summary line of finding 3: the V_x·θ̇ heave term and the open-loop stability it brings."""
     lin = res["linearization"]
     ph, th = lin["physical"], lin["thesis"]
+    verdict = _vx_term(lin)
     head = {"absent": "The thesis' plant has a heave term a real car does not have.",
             "present": "The thesis' V_x·θ̇ heave term is in the multibody car too.",
-            "neither": "The MuJoCo car's heave row matches neither plant."}[_vx_term(lin)]
+            "neither": "The MuJoCo car's heave row matches neither plant."}[verdict]
     return (f"- **{head}** The MuJoCo car's linearisation has A[8,7] = {_f(ph['A87_mujoco'])}, the thesis' Eq 2.1 "
             f"{_f(th['A87_plant'])}"
-            + ("" if _vx_term(lin) == "absent" else f", the plant without the term {_f(ph['A87_plant'])}")
+            + ("" if verdict == "absent" else f", the plant without the term {_f(ph['A87_plant'])}")
             + f"; with it the active car is open-loop {_stability(th['max_re_pole_plant'])} (max Re "
             f"{_f(th['max_re_pole_plant'])} 1/s), without it {_stability(ph['max_re_pole_plant'])} "
             f"({_f(ph['max_re_pole_plant'])} 1/s). Section 8, finding 3.")
@@ -1052,7 +1053,7 @@ def _summary_rl(res) -> list[str]:
     return [f"- **A learned policy on {car} and sensors** ({algorithm} on {trained}, {obs} input): `rl` "
             f"at {rl / pas:.3f} × passive RMS heave on {e}, `{rd}`"
             f"{', every limit met in every run' if ok else ', a limit missed'}"
-            + (f"; the designed " + ", ".join(f"`{c}` {r:.3f}" for c, r in peers) if peers else "")
+            + ("; the designed " + ", ".join(f"`{c}` {r:.3f}" for c, r in peers) if peers else "")
             + (f"; on the realistic car {real / real_pas:.3f}" if real and real_pas else "")
             + (f"; worse than passive on {where}: {', '.join(worse)}" if worse else "")
             + ". Section 14."]

@@ -658,8 +658,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
     """
     mode = MODES[mode] if isinstance(mode, str) else mode
     t_start = time.time()
-    atomic.check_output_dir(out_dir, expected=STUDY_FILES)
-    with atomic.staged_dir(out_dir, expected=STUDY_FILES) as tmp:  # locked until it is in place
+    with atomic.staged_dir(out_dir, expected=STUDY_FILES) as tmp:  # checked, then locked until it is in place
         prm0 = params_mod.named("thesis_code")
         work = Work(client)
         # The work that needs neither the road nor a run goes first: on a client the
