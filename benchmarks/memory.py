@@ -28,7 +28,7 @@ import tempfile
 import time
 from pathlib import Path
 
-CLI = [sys.executable, "-m", "halfcar_mj"]
+CLI = [sys.executable, "-m", "validation"]
 
 
 def _peak_mb(argv: list[str]) -> tuple[float, float]:

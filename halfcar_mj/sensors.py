@@ -26,9 +26,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from halfcar_mj import jit
 from halfcar_mj.errors import InputError, check_range
 
 __all__ = [
+    "chain_start",
+    "chain_step",
     "SensorImperfections",
     "SensorChain",
     "ChainDesign",
@@ -284,6 +287,52 @@ def chain_design(imperfections: SensorImperfections, *, dt: float, period: float
     return ChainDesign(delay=delay, sigma0=sigma0, walk=walk, sos=sos, zi_unit=zi_unit)
 
 
+def chain_start(y, zi_unit, zi, line, bias):
+    """The sensor chain at t = 0, in place: its filter (``zi`` (3, sections, 2), from the
+    unit steady state ``zi_unit`` (sections, 2)) and delay line (``line`` (delay, 3)) in
+    the steady state of the true reading ``y`` (3,), which becomes the reading y + b."""
+    for c in range(3):
+        for s in range(zi.shape[1]):
+            zi[c, s, 0] = zi_unit[s, 0] * y[c]
+            zi[c, s, 1] = zi_unit[s, 1] * y[c]
+        for d in range(line.shape[0]):
+            line[d, c] = y[c]
+        y[c] = y[c] + bias[c]
+
+
+def chain_step(samples, sos, zi, line, bias, walk, eps, walks, y):
+    """One tick of the sensor chain, in place: the true readings of the physics steps since
+    the last tick (``samples`` (n, 3), oldest first) through the anti-aliasing filter
+    (``sos`` (sections, 6), SciPy's ``sosfilt`` in its direct form II transposed and its
+    operation order, state ``zi`` (3, sections, 2)), the latency (``line`` (delay, 3), the
+    last filtered samples) and the bias, which walks by ``walk`` · ``eps`` (3,) first where
+    ``walks``; the tick's reading into ``y`` (3,)."""
+    n_in = samples.shape[0]
+    delay = line.shape[0]
+    n_sec = sos.shape[0]
+    seq = np.empty(delay + n_in)
+    for c in range(3):
+        for d in range(delay):
+            seq[d] = line[d, c]
+        for r in range(n_in):
+            x_n = samples[r, c]
+            for s in range(n_sec):
+                y_n = sos[s, 0] * x_n + zi[c, s, 0]
+                zi[c, s, 0] = sos[s, 1] * x_n - sos[s, 4] * y_n + zi[c, s, 1]
+                zi[c, s, 1] = sos[s, 2] * x_n - sos[s, 5] * y_n
+                x_n = y_n
+            seq[delay + r] = x_n
+        # the reading `delay` samples back; the line keeps the last `delay`
+        y[c] = seq[n_in - 1]
+        for d in range(delay):
+            line[d, c] = seq[n_in + d]
+    if walks:
+        for c in range(3):
+            bias[c] = bias[c] + walk[c] * eps[c]
+    for c in range(3):
+        y[c] = y[c] + bias[c]
+
+
 class SensorChain:
     """The sensors of one run, or of B runs: filter, latency, bias (white noise and
     quantisation are added by the tick loop, :class:`halfcar_mj.loop.NoiseStream`).
@@ -293,6 +342,8 @@ class SensorChain:
     step, it returns the reading of each controller tick::
 
         y_k = delay_L(butter2(y_true))(t_k) + b_k,    b_{k+1} = b_k + σ_w·√T·N(0, 1)
+
+    each tick :func:`chain_step`, the compiled loop's own.
 
     Parameters
     ----------
@@ -314,23 +365,26 @@ class SensorChain:
         self.imp = imperfections
         self.batched = isinstance(rngs, (list, tuple))
         self.rngs = list(rngs) if self.batched else [rngs]
-        y0 = np.asarray(y0, dtype=float).reshape(len(self.rngs), 3)
+        B = len(self.rngs)
+        y0 = np.asarray(y0, dtype=float).reshape(B, 3)
         design = chain_design(imperfections, dt=dt, period=period)
-        self.delay, self.walk, self.sos = design.delay, design.walk, design.sos
+        self.delay, self.walk = design.delay, np.array(design.walk, dtype=float)
+        self.walks = bool(self.walk.any())
         self.bias = np.stack([design.sigma0 * r.standard_normal(3) for r in self.rngs])
-        if self.sos is not None:
-            from scipy.signal import sosfilt  # heavy; only real sensors need it
-
-            # State per run and channel: (sections, B, 2, 3) -> sosfilt over axis 1 of (B, n, 3).
-            self.zi = design.zi_unit[:, None, :, None] * y0[None, :, None, :]
-            self._sosfilt = sosfilt
-        # Delay line: the last `delay` filtered samples, oldest first.
-        self.line = np.repeat(y0[:, None, :], self.delay, axis=1)
-        self.y0 = y0
+        self.sos = np.zeros((0, 6)) if design.sos is None else np.ascontiguousarray(design.sos, dtype=float)
+        zi_unit = np.zeros((0, 2)) if design.sos is None else np.ascontiguousarray(design.zi_unit, dtype=float)
+        self.zi = np.zeros((B, 3, self.sos.shape[0], 2))
+        self.line = np.zeros((B, self.delay, 3))
+        self._y0 = y0.copy()
+        start = jit.compiled(chain_start)
+        for b in range(B):
+            start(self._y0[b], zi_unit, self.zi[b], self.line[b], self.bias[b])
+        self._step = jit.compiled(chain_step)
+        self._no_walk = np.zeros(3)
 
     def start(self) -> np.ndarray:
         """The reading at t = 0: (3,) or (B, 3)."""
-        return self._out(self.y0 + self.bias)
+        return self._out(self._y0.copy())
 
     def tick(self, samples: np.ndarray) -> np.ndarray:
         """The reading at the next tick from the true readings of the physics steps since the last.
@@ -338,18 +392,12 @@ class SensorChain:
         ``samples``: (n_sub, 3), or (B, n_sub, 3) for a batch: the steps' times after
         the previous tick up to and including this one.
         """
-        s = np.asarray(samples, dtype=float).reshape(len(self.rngs), -1, 3)
-        if self.sos is not None:
-            s, self.zi = self._sosfilt(self.sos, s, axis=1, zi=self.zi)
-        if self.delay:
-            seq = np.concatenate([self.line, s], axis=1)
-            y = seq[:, -1 - self.delay]
-            self.line = seq[:, -self.delay:]
-        else:
-            y = s[:, -1]
-        if self.walk.any():
-            self.bias = self.bias + np.stack([self.walk * r.standard_normal(3) for r in self.rngs])
-        return self._out(y + self.bias)
+        s = np.ascontiguousarray(np.asarray(samples, dtype=float).reshape(len(self.rngs), -1, 3))
+        y = np.empty((len(self.rngs), 3))
+        for b, r in enumerate(self.rngs):
+            eps = r.standard_normal(3) if self.walks else self._no_walk
+            self._step(s[b], self.sos, self.zi[b], self.line[b], self.bias[b], self.walk, eps, self.walks, y[b])
+        return self._out(y)
 
     def _out(self, y: np.ndarray) -> np.ndarray:
         return y if self.batched else y[0]

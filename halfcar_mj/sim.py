@@ -38,6 +38,7 @@ own limits.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -47,8 +48,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from halfcar_mj import compiled
-from halfcar_mj.errors import InputError, SimulationError, check_range
+from halfcar_mj import compiled, jit
+from halfcar_mj.errors import InputError, SimulationError, check_range, oneline
 from halfcar_mj.kept import Kept
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
 from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
@@ -659,6 +660,7 @@ def run(
                 emit(b.k0, plant.logged(b.k1 - b.k0), b.y_meas, b.u_cmd)
 
             fast, fb = compiled.plan(controller, stream, p.motor_force_max) if compiled_loop else (False, None)
+            fast = fast and car_kernel() is not None
             if fast:
                 _run_compiled(plant, fb, stream, n=n, period_s=control_dt, force_limit_per_motor=p.motor_force_max,
                               on_block=on_block)
@@ -696,10 +698,10 @@ class _ChainState:
         # needs_steps, delay, sections, walks, chain, quantised
         self.ci = np.array([sensors is not None and sensors.steps is not None, delay, sections, walks,
                             sensors is not None, lsb is not None], dtype=np.int64)
-        self.sos = np.zeros((1, 6)) if sections == 0 else np.array(design.sos, dtype=float, order="C")
-        self.zi_unit = np.zeros((1, 2)) if sections == 0 else np.array(design.zi_unit, dtype=float, order="C")
-        self.zi = np.zeros((3, max(sections, 1), 2))
-        self.line = np.zeros((max(delay, 1), 3))
+        self.sos = np.zeros((0, 6)) if sections == 0 else np.array(design.sos, dtype=float, order="C")
+        self.zi_unit = np.zeros((0, 2)) if sections == 0 else np.array(design.zi_unit, dtype=float, order="C")
+        self.zi = np.zeros((3, sections, 2))
+        self.line = np.zeros((delay, 3))
         self.walk = np.zeros(3) if design is None else np.array(design.walk, dtype=float)
         self.bias = np.zeros(3) if design is None else design.sigma0 * sensors.rng.standard_normal(3)
 
@@ -728,7 +730,8 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
     geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
     chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
     where = np.zeros(1, dtype=np.int64)
-    integ = compiled.integrator_code(m)
+    integ = integrator_code(m)
+    kernel = car_kernel()
     warn = d.warning.number  # a view of mjData's warning counters
     law = compiled.LawState(fb, period_s=period_s)  # released below, whatever happens
     try:
@@ -742,14 +745,15 @@ def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: Noise
             y_log = np.empty(eps.shape)
             u_log = np.zeros(nb)
             xh, surf = law.rows(nb)
-            status = compiled.run_block(
-                m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd,
-                geo, plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis,
-                force_limit_per_motor,
-                law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
-                law.Ka,
-                chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
-                chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
+            with jit.announce_compiling("the closed loop") if k0 == 0 else contextlib.nullcontext():
+                status = kernel.block(
+                    m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd,
+                    geo, plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis,
+                    force_limit_per_motor,
+                    law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
+                    law.Ka,
+                    chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
+                    chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
             if status == compiled.OK:
                 plant.steps = int(where[0])
                 law.commit(xh, surf)
@@ -840,14 +844,43 @@ def _replay_failure(m: mujoco.MjModel, d: mujoco.MjData, state0: np.ndarray, con
         f"non-finite state at step {i0 + control.shape[0]}, t = {(i0 + control.shape[0]) * m.opt.timestep:.4f} s")
 
 
-def integrator_of(m: mujoco.MjModel):
-    """The function that advances one step from an up-to-date ``mj_forward``.
+#: Integrator codes of the compiled loop: the step after an up-to-date forward pass.
+EULER, IMPLICIT, FULL_STEP = 0, 1, 2
 
-    mj_step minus its forward pass; chosen once per run (it is called every tick), as
-    :func:`halfcar_mj.compiled.integrator_code` chooses it for the compiled loop.
-    """
-    return {compiled.EULER: mujoco.mj_Euler, compiled.IMPLICIT: mujoco.mj_implicit,
-            compiled.FULL_STEP: mujoco.mj_step}[compiled.integrator_code(m)]
+
+def integrator_code(m: mujoco.MjModel) -> int:
+    """The code of the step after a forward pass: Euler, implicit (also implicitfast), or the
+    whole ``mj_step`` for RK4, which evaluates its own stages."""
+    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_EULER:
+        return EULER
+    if m.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+        return IMPLICIT
+    return FULL_STEP
+
+
+def integrator_of(m: mujoco.MjModel):
+    """The function that advances one step from an up-to-date ``mj_forward``: mj_step minus
+    its forward pass, chosen once per run as :func:`integrator_code` chooses it for the
+    compiled loop."""
+    return {EULER: mujoco.mj_Euler, IMPLICIT: mujoco.mj_implicit, FULL_STEP: mujoco.mj_step}[integrator_code(m)]
+
+
+_CAR_KERNEL: list = []  # [halfcar_mj.car_kernel or None], on first use
+
+
+def car_kernel():
+    """The compiled car block (:mod:`halfcar_mj.car_kernel`), or None (said once, as a
+    ``RuntimeWarning``) without Numba or without MuJoCo's shared library beside its bindings."""
+    if not _CAR_KERNEL:
+        kernel = None
+        if compiled.available():
+            try:
+                import halfcar_mj.car_kernel as kernel
+            except Exception as exc:  # noqa: BLE001 - no shared library, no writable cache, ...
+                kernel = None
+                jit.unavailable(oneline(str(exc)))
+        _CAR_KERNEL.append(kernel)
+    return _CAR_KERNEL[0]
 
 
 class Stepper(Stepped):

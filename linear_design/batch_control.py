@@ -1,17 +1,18 @@
 """Vectorised runtime controllers for :func:`halfcar_mj.batch.run_batch`.
 
 :class:`BatchStateFeedback` is B copies of :class:`linear_design.controllers.StateFeedback`
-with their Kalman filters (:class:`linear_design.kalman.KalmanEstimator`) advanced as
-arrays: the gains of the filter do not depend on the data, so all B filters share one
-gain schedule and every tick is a few (B, 8) matrix products. The same equations as
-the single estimator; the results agree to rounding (a test: 1e-12).
+with their Kalman filters (:class:`linear_design.kalman.KalmanEstimator`): the gains of
+the filter do not depend on the data, so all B filters share one gain schedule, and each
+run's update is :func:`halfcar_mj.laws.kalman_update`, the single estimator's own.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from halfcar_mj import jit
 from halfcar_mj.errors import InputError
+from halfcar_mj.laws import kalman_update
 from halfcar_mj.protocol import applied_force
 from linear_design.kalman import KalmanDesign
 
@@ -54,6 +55,7 @@ class BatchStateFeedback:
         self._D1 = np.ascontiguousarray(design.D[:, 0])
         self._design = design
         self._gains = np.empty((0, 8, 3))
+        self._update = jit.compiled(kalman_update)
         self.reset()
 
     def reset(self) -> None:
@@ -77,12 +79,11 @@ class BatchStateFeedback:
         y = np.asarray(y, dtype=float)
         u = self._u_applied
         Kk = self._gain(self._k)
-        if self._k:
-            xp = self.x_hat @ self._Ad.T + u[:, None] * self._Bd1[None, :]
-        else:
-            xp = self.x_hat  # the first reading updates the prior x̂(0|0) directly
-        innov = (y - u[:, None] * self._D1[None, :]) - xp @ self._C.T
-        self.x_hat = xp + innov @ Kk.T
+        update, predict = self._update, self._k > 0
+        x_hat = np.empty_like(self.x_hat)
+        for b in range(self.B):
+            x_hat[b] = update(self._Ad, self._Bd1, self._C, self._D1, Kk, self.x_hat[b], y[b], float(u[b]), predict)
+        self.x_hat = x_hat
         self.x_hat_log.append(self.x_hat)
         self._k += 1
         if self.K.ndim == 1:

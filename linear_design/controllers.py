@@ -37,7 +37,7 @@ import numpy as np
 
 from halfcar_mj import road as road_mod
 from halfcar_mj.errors import InputError, oneline, path_name, show, show_path
-from halfcar_mj.compiled import FeedbackLaw
+from halfcar_mj.laws import FeedbackLaw
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise

@@ -14,7 +14,7 @@ import dataclasses
 
 import numpy as np
 
-from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
+from halfcar_mj.laws import FeedbackLaw, SlidingLaw
 from halfcar_mj.protocol import applied_force
 from linear_design.kalman import KalmanEstimator
 

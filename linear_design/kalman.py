@@ -118,8 +118,10 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
+from halfcar_mj import jit
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.kept import Kept
+from halfcar_mj.laws import kalman_update
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.states import STATE_NAMES
 from linear_design import thesis
@@ -559,6 +561,7 @@ class KalmanEstimator:
         self._y_meaning = ("[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2]" if m == 3 else
                            "[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2, z̈_f m/s^2, x3 m, x4 m]")
         self._sched = design._schedule
+        self._update = jit.compiled(kalman_update)  # the compiled loop's own step
         self._kf = None
         if backend == "filterpy":
             from filterpy.kalman import KalmanFilter
@@ -680,9 +683,7 @@ class KalmanEstimator:
             if k >= s.n and not s.final:
                 s.extend(k + 1)
             K = s._K[k] if k < s.n else s._K[s.n - 1]
-            # ndarray.dot, not @: the matmul ufunc costs ~1 µs more per call at this size.
-            xp = self._Ad.dot(self._x) + self._Bd1 * u if k else self._x
-            x = xp + K.dot((y - self._D1 * u) - self._C.dot(xp))
+            x = self._update(self._Ad, self._Bd1, self._C, self._D1, K, self._x, y, u, k > 0)
         x.flags.writeable = False
         self._x = x
         self._k = k + 1

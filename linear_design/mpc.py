@@ -36,7 +36,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,7 +43,8 @@ import daqp
 import numpy as np
 import scipy.linalg
 
-from halfcar_mj.compiled import FeedbackLaw, PreviewQPLaw
+from halfcar_mj import jit
+from halfcar_mj.laws import FeedbackLaw, PreviewQPLaw, qp_vectors
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -174,7 +174,7 @@ class PreviewMPC(EstimatingController):
         self._front_ticks = np.arange(m)
         self._preview_at = m - 1 - (self._delay_ticks - np.arange(self._N))
         # The same interpolation as np.interp takes it, for the compiled tick
-        # (halfcar_mj.preview_qp.qp_vectors): each point's interval j (x_j = j) and x − j,
+        # (halfcar_mj.laws.qp_vectors): each point's interval j (x_j = j) and x − j,
         # x − (j + 1), or (kind 1) the sample whose value np.interp returns: at a sample
         # point and beyond either end.
         at = self._preview_at
@@ -228,36 +228,16 @@ class PreviewMPC(EstimatingController):
             dt=float(self.dt), arrays=arrays, preview=bool(self.preview), solve=self._solve,
             state=lambda: self._x1_prev, commit=commit))
 
-    def _qp_vectors_numpy(self, x: np.ndarray, v_front: float) -> np.ndarray:
-        """The tick's QP vectors in NumPy: the front history shifted (``v_front`` the
-        newest), the rear preview, the linear term q (returned) and the travel rows'
-        bounds (written into the last rows of ``self._l``, ``self._u``). What
-        :func:`halfcar_mj.preview_qp.qp_vectors` computes in one compiled call."""
-        front = self._front  # shifted one tick in place (np.roll's values, without a new array)
-        front[:-1] = front[1:]
-        front[-1] = v_front
-        wr = self.rear_preview()
-        q = self._fx @ x + self._fw @ wr
-        tx = self._tx @ x + self._tw @ wr
-        l, u, N = self._l, self._u, self._N
-        np.subtract(self._l0[N:], tx, out=l[N:])
-        np.subtract(self._u0[N:], tx, out=u[N:])
-        return q
-
     def _command(self, t: float, x: np.ndarray) -> float:
         """The tick's force [N] from its estimate ``x`` (8,)."""
         # Front road velocity from the front estimate: ż0f = ẋ1 + ż_uf.
         x0 = float(x[0])
         v_front = 0.0 if self._x1_prev is None else (x0 - self._x1_prev) / self.dt + float(x[4])
         self._x1_prev = x0
-        l, u = self._l, self._u
-        kernel = _kernel()
-        if kernel is None or x.dtype != np.float64 or x.shape != (self._n,) or not x.flags.c_contiguous:
-            q = self._qp_vectors_numpy(x, v_front)
-        else:
-            q = self._q
-            kernel.qp_vectors(x, v_front, self._front, *self._at, self.preview, self._fx, self._fw, self._tx,
-                              self._tw, self._l0, self._u0, q, l, u)
+        q = self._q
+        jit.compiled(qp_vectors)(np.ascontiguousarray(x, dtype=np.float64), v_front, self._front, *self._at,
+                                 self.preview, self._fx, self._fw, self._tx, self._tw, self._l0, self._u0, q, self._l,
+                                 self._u)
         return self._remember(self._solve(t, q))
 
     def _solve(self, t: float, q: np.ndarray | None = None) -> float:
@@ -293,28 +273,6 @@ class PreviewMPC(EstimatingController):
             # np.clip's value for a finite number, without its dispatch.
             u0 = min(max(float(x_opt[0] * self._scale), -self._u_max), self._u_max)
         return u0
-
-
-_KERNEL: list = []  # [halfcar_mj.preview_qp or None], imported on first use
-
-
-def _kernel():
-    """:mod:`halfcar_mj.preview_qp`, or None where Numba does not compile (its JIT
-    disabled, no writable cache location): the NumPy path then computes the same vectors."""
-    if not _KERNEL:
-        kernel = None
-        try:  # a missing or broken Numba, its JIT disabled, no writable cache: one warning line
-            import numba
-
-            if numba.config.DISABLE_JIT:
-                raise RuntimeError("NUMBA_DISABLE_JIT is set")
-            from halfcar_mj import preview_qp as kernel
-        except Exception as exc:  # noqa: BLE001 - ImportError or whatever a broken install raises
-            kernel = None
-            warnings.warn(f"linear_design.mpc: the compiled QP vectors are unavailable ({exc}); the MPC "
-                          "takes its NumPy path (same numbers, slower)", RuntimeWarning, stacklevel=3)
-        _KERNEL.append(kernel)
-    return _KERNEL[0]
 
 
 #: DAQP's exit flags (its ``constants.h``); a positive one is a solution.

@@ -27,7 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from halfcar_mj.compiled import FeedbackLaw, PolicyLaw
+from halfcar_mj import jit
+from halfcar_mj.laws import FeedbackLaw, PolicyLaw, clipped_action, mlp_layer
 from halfcar_mj.errors import InputError
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
@@ -127,14 +128,15 @@ class MLP:
         return int(self.weights[0].shape[1])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
-        """Outputs for inputs ``x`` of shape (n_in,) or (B, n_in)."""
-        h = np.asarray(x, dtype=float)
-        act = np.tanh if self.activation == "tanh" else (lambda v: np.maximum(v, 0.0))
-        last = len(self.weights) - 1
+        """Outputs for inputs ``x`` of shape (n_in,) or (B, n_in): each layer
+        :func:`halfcar_mj.laws.mlp_layer`, the compiled loop's own."""
+        h = np.ascontiguousarray(x, dtype=float)
+        if h.ndim == 2:
+            return np.array([self(row) for row in h]).reshape(h.shape[0], -1)
+        layer = jit.compiled(mlp_layer)
+        act, last = (1 if self.activation == "tanh" else 2), len(self.weights) - 1
         for i, (W, b) in enumerate(zip(self.weights, self.biases)):
-            h = h @ W.T + b
-            if i < last:
-                h = act(h)
+            h = layer(W, b, h, 0 if i == last else act)
         return h
 
     @classmethod
@@ -195,7 +197,7 @@ class PolicyController(EstimatingController):
     def _force(self, raw: np.ndarray) -> float:
         """The total force command [N] of what the policy sees unscaled (no side effect)."""
         a = float(self.mlp(raw / self.observer.scale)[0])
-        return WHEELS_PER_AXLE * self.force_limit_per_motor * min(max(a, -1.0), 1.0)
+        return float(clipped_action(a, WHEELS_PER_AXLE * self.force_limit_per_motor))
 
     def _command(self, raw: np.ndarray) -> float:
         u = self._force(raw)
@@ -205,8 +207,8 @@ class PolicyController(EstimatingController):
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`, a policy that sees the Kalman estimate or the
         true state: the filter (or the state) in the kernel, and a tanh network there too
-        (:class:`halfcar_mj.compiled.PolicyLaw`, used where its numbers are this class's
-        bit for bit), else called here. None for one that sees the readings (the kernel
+        (:class:`halfcar_mj.laws.PolicyLaw`: the same layer function as :class:`MLP`'s), else
+        called here. None for one that sees the readings (the kernel
         calls its tick), a filterpy filter or a subclass with its own tick, observation
         or applied force."""
         obs = self.observer
@@ -241,7 +243,7 @@ class PolicyController(EstimatingController):
         return PolicyLaw(weights=tuple(np.ascontiguousarray(W, dtype=np.float64) for W in mlp.weights),
                          biases=tuple(np.ascontiguousarray(b, dtype=np.float64) for b in mlp.biases),
                          scale=np.ascontiguousarray(self.observer.scale, dtype=np.float64),
-                         action_scale=float(WHEELS_PER_AXLE * self.force_limit_per_motor), reference=self._force)
+                         action_scale=float(WHEELS_PER_AXLE * self.force_limit_per_motor))
 
 
 def check_policy_design(data: dict, fail, real) -> None:

@@ -74,7 +74,8 @@ import scipy.linalg
 
 from halfcar_mj.provenance import library_versions
 from halfcar_mj import __version__, road
-from halfcar_mj.compiled import FeedbackLaw, SlidingLaw
+from halfcar_mj import jit
+from halfcar_mj.laws import FeedbackLaw, SlidingLaw, sliding_command
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.params import VehicleParams
 from halfcar_mj.sensors import TABLE_3_1
@@ -279,12 +280,6 @@ def reaching_gain(surface: SlidingSurface, *, road_velocity_max: float, margin: 
     return float(k * np.sum(np.abs(surface.KaG)) * v)
 
 
-def _psi(S: float, boundary_layer: float | None) -> float:
-    if boundary_layer is None:
-        return float(np.sign(S))
-    return float(np.clip(S / boundary_layer, -1.0, 1.0))
-
-
 def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary_layer: float | None = None) -> float:
     """u = −(K_a B)⁻¹ (K_a A x + η ψ(S)) [N], ψ = sign or sat(S/φ).
 
@@ -303,9 +298,16 @@ def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary
     float
         Total rear force command [N], before any motor limit.
     """
-    xv = np.asarray(x, float)
-    S = float(surface.Ka @ xv)
-    return -(float(surface.KaA @ xv) + eta * _psi(S, boundary_layer)) / surface.KaB
+    return _sliding(surface, x, eta, boundary_layer)[0]
+
+
+def _sliding(surface: SlidingSurface, x: np.ndarray, eta: float, boundary_layer: float | None) -> tuple[float, float]:
+    """(u [N], S [m/s]) by :func:`halfcar_mj.laws.sliding_command`, the compiled loop's own step."""
+    u, S = jit.compiled(sliding_command)(np.ascontiguousarray(surface.Ka, dtype=float),
+                                         np.ascontiguousarray(surface.KaA, dtype=float), float(surface.KaB),
+                                         float(eta), 0.0 if boundary_layer is None else float(boundary_layer),
+                                         np.ascontiguousarray(x, dtype=float))
+    return float(u), float(S)
 
 
 def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer: float,
@@ -393,9 +395,9 @@ class SlidingMode(EstimatingController):
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
         """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
-        x_hat = self._estimate(y, x_true)
-        self.s_log.append(float(self.surface.Ka @ x_hat))
-        return self._remember(reaching_law(self.surface, x_hat, eta=self.eta, boundary_layer=self.boundary_layer))
+        u, S = _sliding(self.surface, self._estimate(y, x_true), self.eta, self.boundary_layer)
+        self.s_log.append(S)
+        return self._remember(u)
 
 
 def total_variation(u: np.ndarray) -> float:

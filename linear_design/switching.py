@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from halfcar_mj.compiled import SW_STATE, FeedbackLaw, SwitchingLaw
+from halfcar_mj.laws import SW_STATE, FeedbackLaw, SwitchingLaw, switch_choice
 from halfcar_mj.errors import InputError, check_range
 from linear_design import analysis
 from linear_design.estimating import EstimatingController
@@ -397,9 +397,9 @@ class GainSwitching(EstimatingController):
         f = self._spec.dominant_hz
         if f is None:
             return
-        h = 0.5 * self.hysteresis_hz
-        want = (1 if f >= self.threshold_hz + h else 0) if self._which == 0 else (0 if f < self.threshold_hz - h else 1)
-        if want != self._which and t - self._t_switch >= self.dwell_s - 1e-9:
+        want, _ = switch_choice(self._which, f, t, self._t_switch, self.threshold_hz, 0.5 * self.hysteresis_hz,
+                                self.dwell_s)
+        if want != self._which:
             self.events.append({"t": float(t), "event": "gain_switch", "from": self.gain_names[self._which],
                                 "to": self.gain_names[want], "dominant_hz": float(f)})
             self._which = want

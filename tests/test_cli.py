@@ -116,10 +116,10 @@ def test_bad_input_one_line_exit_2_no_output(tmp_path, capsys, extra, needle):
 
 def test_console_entry_point_runs_as_module(tmp_path):
     # The same main() is behind the `halfcar-mj` script; check it works out of process.
-    r = subprocess.run([sys.executable, "-m", "halfcar_mj", "poles", "--json"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "validation", "poles", "--json"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["stable"] is True
-    r = subprocess.run([sys.executable, "-m", "halfcar_mj", "poles", "--speed", "0"], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "validation", "poles", "--speed", "0"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
 
 

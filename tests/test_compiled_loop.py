@@ -163,13 +163,14 @@ def same_controller(ca, cb, n: int) -> None:
 
 def test_the_compiled_loop_runs_where_it_applies_and_only_there(monkeypatch):
     calls = []
-    real = compiled.run_block
+    kernel = sim.car_kernel()
+    real = kernel.block
 
     def counting(*args):
         calls.append(1)
         return real(*args)
 
-    monkeypatch.setattr(compiled, "run_block", counting)
+    monkeypatch.setattr(kernel, "block", counting)
     _run(RunConfig(road="iso:B", duration_s=0.5), "lqr-ga", compiled_loop=True)
     assert calls, "a Kalman LQR run takes the compiled loop"
     calls.clear()
@@ -289,7 +290,8 @@ def test_a_kernel_that_cannot_load_says_so_once_and_runs_take_the_python_loop(mo
     import sys
 
     monkeypatch.setattr(compiled, "_KERNEL", [])
-    monkeypatch.setitem(sys.modules, "halfcar_mj.compiled_kernel", None)  # its import fails
+    monkeypatch.setattr(sim, "_CAR_KERNEL", [])
+    monkeypatch.setitem(sys.modules, "halfcar_mj.tick_kernel", None)  # its import fails
     with pytest.warns(RuntimeWarning, match="compiled loop is unavailable"):
         assert not compiled.available()
     assert not compiled.available()  # decided once
@@ -475,9 +477,9 @@ def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method)
 
 def test_a_tanh_policy_of_the_estimate_runs_in_the_kernel_bit_for_bit():
     """The learned policy (a tanh network of the Kalman estimate) is evaluated in the
-    kernel (law kind 6: BLAS products as NumPy's ``@`` calls them, NumPy's own tanh
-    loop), on the MuJoCo car and the linear engine: its runs equal the Python loop's
-    bit for bit."""
+    kernel (law kind 6), on the MuJoCo car and the linear engine, with the layer function
+    the controller's own tick calls (``laws.mlp_layer``): its runs equal the Python
+    loop's bit for bit."""
     config = RunConfig(road="iso:C", duration_s=3.0, seed=2)
     law = compiled.LawState(prepare(config, "rl").runtime.compiled_law(), period_s=config.control_dt_s).law
     assert law[0] == 6.0
@@ -492,17 +494,15 @@ def test_a_tanh_policy_of_the_estimate_runs_in_the_kernel_bit_for_bit():
     np.testing.assert_array_equal(a.run().series.u_cmd, b.run().series.u_cmd)
 
 
-def test_a_policy_the_kernel_cannot_match_stays_in_python(monkeypatch):
-    """The kernel's evaluation is checked against the controller's own before it is used:
-    a reference one ulp off (as another BLAS build might round) keeps the law in Python
-    (kind 3), and so does a ReLU network (not evaluated in the kernel)."""
+def test_a_policy_the_kernel_does_not_evaluate_stays_in_python():
+    """A tanh network of the estimate is the kernel's (kind 6); one of another shape (two
+    outputs) keeps the law in Python (kind 3), and so does a ReLU network."""
     config = RunConfig(road="iso:C", duration_s=1.0, seed=2)
     fb = prepare(config, "rl").runtime.compiled_law()
-    off = dataclasses.replace(fb.policy, reference=lambda x: float(np.nextafter(fb.policy.reference(x), np.inf)))
-    monkeypatch.setattr(compiled, "_POLICY_CHECKED", {})
-    assert compiled.LawState(dataclasses.replace(fb, policy=off), period_s=0.01).law[0] == 3.0
-    monkeypatch.setattr(compiled, "_POLICY_CHECKED", {})
     assert compiled.LawState(fb, period_s=0.01).law[0] == 6.0
+    wide = dataclasses.replace(fb.policy, weights=(*fb.policy.weights[:-1], np.vstack([fb.policy.weights[-1]] * 2)),
+                               biases=(*fb.policy.biases[:-1], np.concatenate([fb.policy.biases[-1]] * 2)))
+    assert compiled.LawState(dataclasses.replace(fb, policy=wide), period_s=0.01).law[0] == 3.0
     ctl = prepare(config, "rl").runtime
     ctl.mlp = dataclasses.replace(ctl.mlp, activation="relu")
     assert ctl.compiled_law().policy is None

@@ -84,7 +84,7 @@ def test_the_study_records_that_run_with_the_same_error():
 
 def test_the_command_line_exits_3_with_one_line_and_writes_nothing(tmp_path):
     out = tmp_path / "x"
-    cmd = [sys.executable, "-m", "halfcar_mj", "simulate", "--out", str(out), "--engine", "linear", "--coupling",
+    cmd = [sys.executable, "-m", "validation", "simulate", "--out", str(out), "--engine", "linear", "--coupling",
            "thesis", "--controller", "groundhook", "--road", "iso:B", "--seed", "1", "--duration", "20"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 3, proc.stderr

@@ -158,8 +158,8 @@ def test_a_killed_design_write_leaves_the_old_file_or_the_new_one(tmp_path):
 
 
 # ------------------------------------------------- concurrent writers and signals
-# Out of process, as a user would: the console script's main via ``python -m halfcar_mj``.
-CLI = [sys.executable, "-m", "halfcar_mj"]
+# Out of process, as a user would: the console script's main via ``python -m validation``.
+CLI = [sys.executable, "-m", "validation"]
 RUN = ["simulate", "--engine", "linear", "--controller", "lqr-ga"]
 
 

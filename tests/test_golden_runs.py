@@ -41,6 +41,12 @@ CASES: tuple[tuple[str, str, str, str], ...] = (
     ("linear", "thesis_code", "iso:C", "thesis-hinf-switch"),
 )
 SEEDS = (1,)
+#: Controllers whose arithmetic changed since the runs were recorded, and the relative
+#: tolerance that change is held to: the learned policy's tanh is Numba's (the C
+#: library's) since its layers became one compiled function shared by the controller
+#: and the kernel, no longer NumPy's SIMD loop, which differs in the last bit for about a
+#: quarter of inputs.
+CHANGED_ARITHMETIC: dict[str, float] = {"rl": 1e-9}
 DURATION_S = 2.0
 RMS_KEYS = ("rms_sma", "rms_sma_wk", "rms_pitch_rate", "rms_force")
 PEAK_KEYS = ("max_susp_defl_front", "max_susp_defl_rear", "max_force", "vdv_driver_seat")
@@ -64,12 +70,15 @@ def golden() -> dict:
 @pytest.mark.parametrize("case", CASES, ids=lambda c: "|".join(c))
 def test_golden_run_is_reproduced(golden, case):
     recorded = golden["versions"]
+    changed = CHANGED_ARITHMETIC.get(case[3], 0.0)
     for seed in SEEDS:
         want, got = golden["runs"][_key(case, seed)], _metrics(case, seed)
         for k in RMS_KEYS:
-            assert got[k] == pytest.approx(want[k], rel=engine_drift.rtol(recorded), abs=1e-300), (seed, k)
+            rel = max(engine_drift.rtol(recorded), changed)
+            assert got[k] == pytest.approx(want[k], rel=rel, abs=1e-300), (seed, k)
         for k in PEAK_KEYS:
-            assert got[k] == pytest.approx(want[k], rel=engine_drift.rtol(recorded, peak=True), abs=1e-300), (seed, k)
+            rel = max(engine_drift.rtol(recorded, peak=True), changed)
+            assert got[k] == pytest.approx(want[k], rel=rel, abs=1e-300), (seed, k)
 
 
 def test_the_golden_file_covers_every_case(golden):

@@ -16,6 +16,9 @@ nonlinear model):
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import ast
 from pathlib import Path
 
@@ -97,8 +100,6 @@ def test_layer_direction(module):
                  "linear_design": ("validation", "mujoco", "halfcar_gym"),
                  # The command line does not pay Gymnasium's 0.3 s import.
                  "validation": ("halfcar_gym", "gymnasium"), "halfcar_gym": ()}[top]
-    if module == "halfcar_mj.__main__":
-        forbidden = ("linear_design",)
     bad = [(node.lineno, name) for node, name, _, _ in _imports(TREES[module], module)
            if name.split(".")[0] in forbidden]
     assert not bad, f"{module} imports {bad}"
@@ -175,3 +176,21 @@ def test_the_cli_lives_in_the_application_layer():
     text = (ROOT / "pyproject.toml").read_text()
     assert 'halfcar-mj = "validation.cli:main"' in text
     assert not (ROOT / "halfcar_mj" / "cli.py").exists()
+
+
+def test_linear_design_and_the_shared_tick_never_import_mujoco_even_transitively():
+    """Every linear_design module, the law descriptions both layers share and the linear
+    engine's compiled tick, imported in a fresh interpreter: no MuJoCo, no application layer."""
+    code = ("import importlib, pkgutil, sys, linear_design\n"
+            "for m in pkgutil.iter_modules(linear_design.__path__):\n"
+            "    importlib.import_module('linear_design.' + m.name)\n"
+            "import halfcar_mj.laws, halfcar_mj.compiled, halfcar_mj.jit\n"
+            "if halfcar_mj.compiled.available():\n"
+            "    import halfcar_mj.tick_kernel\n"
+            "print(sorted(k for k in sys.modules if k.split('.')[0] in ('mujoco', 'validation', 'halfcar_gym')))\n"
+            "print(len([k for k in sys.modules if k.startswith('linear_design.')]))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    found, n = r.stdout.split("\n")[:2]
+    assert found == "[]", found
+    assert int(n) >= 20

@@ -160,12 +160,14 @@ def test_mpc_relaxed_travel_rows_last_one_tick(monkeypatch):
 @pytest.mark.parametrize("case", ["between", "on", "beyond"])
 @pytest.mark.parametrize("preview", [True, False])
 def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
-    """preview_qp.qp_vectors against PreviewMPC._qp_vectors_numpy: the same front history,
-    linear term and bounds, bit for bit, over random states and road velocities, with
-    NaN and ±inf among them (np.interp's NaN branches), at speeds whose wheelbase delay
-    puts the preview points between the history's samples (40 km/h), on them (a delay
-    of exactly 25 ticks) and partly beyond its newest one (200 km/h: 4.9 ticks)."""
-    from halfcar_mj import preview_qp
+    """laws.qp_vectors (compiled, as the MPC and the kernel call it) against the same QP
+    vectors in NumPy (np.roll of the history, np.interp of the rear preview, the products):
+    the same front history, linear term and bounds, bit for bit, over random states and
+    road velocities, with NaN and ±inf among them (np.interp's NaN branches), at speeds
+    whose wheelbase delay puts the preview points between the history's samples (40 km/h),
+    on them (a delay of exactly 25 ticks) and partly beyond its newest one (200 km/h: 4.9
+    ticks)."""
+    from halfcar_mj import jit, laws
     from linear_design import mpc
     from linear_design.plant import plant as make_plant
 
@@ -187,10 +189,16 @@ def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
         if k in (150, 151, 300):
             v = special[k % 3]
         with np.errstate(invalid="ignore"):
-            q_ref = a._qp_vectors_numpy(x, v)
+            a._front[:] = np.roll(a._front, -1)
+            a._front[-1] = v
+            wr = a.rear_preview()
+            q_ref = a._fx @ x + a._fw @ wr
+            tx = a._tx @ x + a._tw @ wr
+            N = a._N
+            a._l[N:], a._u[N:] = a._l0[N:] - tx, a._u0[N:] - tx
         q = np.zeros_like(b._q)
-        preview_qp.qp_vectors(x, v, b._front, *b._at, b.preview, b._fx, b._fw, b._tx, b._tw, b._l0, b._u0, q,
-                              b._l, b._u)
+        jit.compiled(laws.qp_vectors)(x, v, b._front, *b._at, b.preview, b._fx, b._fw, b._tx, b._tw, b._l0, b._u0,
+                                      q, b._l, b._u)
         for got, ref in ((q, q_ref), (b._front, a._front), (b._l, a._l), (b._u, a._u)):
             assert got.tobytes() == ref.tobytes(), k
         if k == 320:  # the history keeps no NaN or inf from here on
@@ -198,14 +206,15 @@ def test_mpc_compiled_qp_vectors_have_the_numpy_bits(case, preview):
 
 
 def test_mpc_run_is_the_same_with_and_without_its_compiled_vectors(monkeypatch):
-    """A run whose QP vectors come from NumPy (no compiled kernel) is the run whose vectors
-    come from preview_qp: the same forces, events and estimates."""
-    from linear_design import mpc
+    """A run of the Python loop whose QP vectors come from laws.qp_vectors run as Python
+    (no Numba) is the compiled loop's run: the same forces, events and estimates."""
+    from halfcar_mj import jit, laws
 
     config = RunConfig(road="bump:height=0.08,length=0.5", speed_kmh=60, duration_s=2.0, seed=1, engine="linear")
-    assert mpc._kernel() is not None
     ra = prepare(config, "mpc-preview").run()
-    monkeypatch.setattr(mpc, "_KERNEL", [None])
-    rb = prepare(config, "mpc-preview").run()
+    monkeypatch.setitem(jit._COMPILED, laws.qp_vectors, laws.qp_vectors)
+    b = prepare(config, "mpc-preview")
+    b.runtime.compiled_law = lambda: None
+    rb = b.run()
     np.testing.assert_array_equal(ra.series.u_cmd, rb.series.u_cmd)
     np.testing.assert_array_equal(ra.series.x, rb.series.x)

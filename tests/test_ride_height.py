@@ -73,7 +73,7 @@ def test_the_preset_is_refused_with_the_imperfect_sensor_chain():
 
 def test_cli_ride_height_run_logs_six_channels(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "halfcar_mj", "simulate", "--out", str(out), "--controller", "smc", "--road", "iso:B",
+    cmd = [sys.executable, "-m", "validation", "simulate", "--out", str(out), "--controller", "smc", "--road", "iso:B",
            "--duration", "1", "--sensors", "ride_height"]
     subprocess.run(cmd, check=True, capture_output=True)
     summary = json.loads((out / "summary.json").read_text())

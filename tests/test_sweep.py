@@ -59,7 +59,7 @@ def test_dask_local_cluster_table_equals_serial(tmp_path):
 def test_killed_sweep_resumes_with_every_run_exactly_once(tmp_path):
     spec = _spec(tmp_path, duration=3.0)
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "halfcar_mj", "sweep", "--spec", str(spec), "--out", str(out), "--quiet"]
+    cmd = [sys.executable, "-m", "validation", "sweep", "--spec", str(spec), "--out", str(out), "--quiet"]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[1])}
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     table = out / "results.csv"

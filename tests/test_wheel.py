@@ -3,7 +3,7 @@
 The wheel is built from this checkout, installed (without its dependencies) into a fresh
 virtual environment whose only way to the dependencies is this environment's
 site-packages, and run from an empty temporary directory: a MuJoCo ``simulate`` with a
-committed design, ``poles`` through ``python -m halfcar_mj`` and bad input; with
+committed design, ``poles`` through ``python -m validation`` and bad input; with
 ``-m slow`` also the compiled loop's own check, the environment and policy, and a short
 ``render``.
 Nothing of the source tree is importable there, so a file the wheel lacks fails here.
@@ -106,8 +106,8 @@ def test_simulate_with_a_committed_design_from_the_wheel(installed):
 @pytest.mark.slow  # 5 s; the default suite runs simulate, poles and bad input from the wheel
 def test_the_compiled_loop_runs_from_the_wheel(installed):
     # The kernel loads (or compiles and caches) from the installed package, and an LQR run takes it.
-    code = ("from halfcar_mj import compiled; import validation.experiment as e; calls = []; rb = compiled.run_block; "
-            "compiled.run_block = lambda *a: calls.append(1) or rb(*a); "
+    code = ("from halfcar_mj import compiled, sim; import validation.experiment as e; calls = []; "
+            "k = sim.car_kernel(); rb = k.block; k.block = lambda *a: calls.append(1) or rb(*a); "
             "e.simulate(e.RunConfig(road='iso:B', duration_s=0.5), 'lqr-ga'); "
             "print(compiled.available(), len(calls) > 0, compiled.__file__.startswith(r'%s'))" % installed["purelib"])
     r = _run([installed["py"], "-c", code], installed["work"], installed["env"])
@@ -131,8 +131,8 @@ def test_the_environment_and_the_learned_policy_from_the_wheel(installed):
     assert s["controller_source"] == "designs/rl.json" and s["rms_sma"] > 0
 
 
-def test_poles_through_python_m_halfcar_mj(installed):
-    r = _run([installed["py"], "-m", "halfcar_mj", "poles", "--controller", "hinf-k1", "--json"], installed["work"],
+def test_poles_through_python_m_validation(installed):
+    r = _run([installed["py"], "-m", "validation", "poles", "--controller", "hinf-k1", "--json"], installed["work"],
              installed["env"])
     assert r.returncode == 0, r.stderr
     data = json.loads(r.stdout)

@@ -1,4 +1,4 @@
-"""The ``halfcar-mj`` command line (also ``python -m halfcar_mj``).
+"""The ``halfcar-mj`` command line (also ``python -m validation``).
 
 The command line is a thin layer over the run API (:mod:`validation.experiment`) and
 the study, sweep and design modules. Every input is checked before any work, the

@@ -1,0 +1,88 @@
+"""One numerical step, compiled by Numba where it can be, else run as the Python it is.
+
+Each step of the closed loop (the Kalman update, the sliding-mode law, the gain-switch
+choice, the MPC's QP vectors, a policy layer, the sensor chain, the state map) is written
+once, as a plain function in NumPy's subset that Numba compiles. The compiled loop and the
+Python objects both call :func:`compiled` of it, so their numbers agree by construction.
+Numba is imported on first use (the command line does not pay for it); without it (or
+broken, or ``NUMBA_DISABLE_JIT`` set) every step runs as Python, with the same source,
+and one ``RuntimeWarning`` line says so.
+"""
+
+from __future__ import annotations
+
+import sys
+import threading
+import warnings
+from typing import Callable
+
+from halfcar_mj.errors import oneline
+
+__all__ = ["compiled", "available", "announce_compiling"]
+
+_NUMBA: list = []  # [numba module or None], on first use
+_COMPILED: dict[Callable, Callable] = {}
+
+
+def _numba():
+    if not _NUMBA:
+        try:
+            import numba
+        except Exception as exc:  # noqa: BLE001 - ImportError, or a broken install raising anything
+            _NUMBA.append(None)
+            unavailable(f"Numba cannot be imported: {oneline(str(exc)) or type(exc).__name__}")
+        else:
+            if numba.config.DISABLE_JIT:
+                _NUMBA.append(None)
+                unavailable("NUMBA_DISABLE_JIT is set")
+            else:
+                _NUMBA.append(numba)
+    return _NUMBA[0]
+
+
+def unavailable(why: str) -> None:
+    """Say once, as one RuntimeWarning line, why runs take the Python loop: a missing or
+    broken Numba must not slow every run silently (the CLI prints it as one note)."""
+    warnings.warn(f"halfcar_mj: the compiled loop is unavailable ({why}); runs take the Python loop "
+                  "(same numbers, slower)", RuntimeWarning, stacklevel=3)
+
+
+def available() -> bool:
+    """True when Numba compiles (the steps and the closed loop run as machine code)."""
+    return _numba() is not None
+
+
+def compiled(fn: Callable) -> Callable:
+    """``fn`` compiled by Numba (nopython, cached on disk), or ``fn`` itself without Numba.
+
+    One dispatcher per function for the process, so the closed loop and the Python
+    objects call the same machine code.
+    """
+    got = _COMPILED.get(fn)
+    if got is None:
+        nb = _numba()
+        got = fn if nb is None else nb.njit(cache=True)(fn)
+        _COMPILED[fn] = got
+    return got
+
+
+class announce_compiling:
+    """A context that prints one line to stderr if what it wraps takes longer than
+    ``after_s`` (Numba compiling the closed loop on the first run after an install; a
+    cached kernel loads well within it), so a long first wait is never silent."""
+
+    def __init__(self, what: str, *, after_s: float = 1.0) -> None:
+        self._timer = threading.Timer(after_s, self._say, args=(what,))
+        self._timer.daemon = True
+
+    @staticmethod
+    def _say(what: str) -> None:
+        print(f"halfcar_mj: compiling {what} for this machine (once; cached for later runs) ...",
+              file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "announce_compiling":
+        self._timer.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._timer.cancel()
