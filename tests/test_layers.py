@@ -16,10 +16,9 @@ nonlinear model):
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
-
-import ast
 from pathlib import Path
 
 import pytest
