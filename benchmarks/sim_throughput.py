@@ -23,7 +23,7 @@
 * python_law_call_us: what a law of the estimate written in Python costs the compiled
   loop per tick (gain switching, MPC and a learned policy are such laws): the same
   LQR + Kalman run with its u = −K x̂ handed to the kernel as a Python ``command``
-  (:attr:`halfcar_mj.compiled.FeedbackLaw.command`, called back every tick) against
+  (:attr:`halfcar_mj.laws.FeedbackLaw.command`, called back every tick) against
   the kernel's own −K x̂, over the run's ticks; python_law_vs_bare_step_ratio that
   run's physics steps per second over the bare loop's.
 """

@@ -32,7 +32,7 @@ from halfcar_mj.model import HalfCar
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise
-from halfcar_mj.sim import Logged, initial_state, logged_from_rows, y_true_rows
+from halfcar_mj.sim import Logged, initial_state, logged_from_rows, true_readings
 from halfcar_mj.tire import RoadInput
 
 __all__ = ["BatchResult", "surface_from_profile", "run_batch", "BatchStepper"]
@@ -71,6 +71,7 @@ class _BatchPlant:
                  z_feed: np.ndarray, n: int, n_sub: int, pool, datas, period: float,
                  sensors: SensorImperfections | None = None, sensor_rngs: list | None = None) -> None:
         m = car.model
+        self.car = car
         self.m, self.ix, self.n_sub, self.pool, self.datas = m, car.index, n_sub, pool, datas
         self.strut0, self.g = car.strut0, car.params.gravity
         self.state, self.sens_now = state, sens_now
@@ -93,7 +94,7 @@ class _BatchPlant:
     def sample(self) -> tuple[np.ndarray, np.ndarray]:
         qpos, qvel = self._rows()
         z0 = self.z_road[:, self.k * self.n_sub]
-        lg = logged_from_rows(self.ix, qpos, qvel, self.sens_now, z0, self.strut0, self.g)
+        lg = logged_from_rows(self.car, qpos, qvel, self.sens_now, z0)
         if self.sensors is None:
             return lg.x, lg.y_true
         if self.chain is None:
@@ -105,7 +106,7 @@ class _BatchPlant:
         # The steps since the last tick: the previous chunk's steps 1 … n_sub (the last
         # is the sensors now), as sim.run collects them.
         B, n1 = self.se_out.shape[0], self.n_sub
-        rows = y_true_rows(self.ix, self.se_out[:, 1: n1 + 1].reshape(B * n1, -1), self.g).reshape(B, n1, 3)
+        rows = true_readings(self.car, self.se_out[:, 1: n1 + 1].reshape(B * n1, -1)).reshape(B, n1, 3)
         return lg.x, self.chain.tick(rows)
 
     def act(self, u_applied: np.ndarray | None) -> None:
@@ -281,7 +282,7 @@ def run_batch(
     t_log = np.arange(n) * n_sub * dt
     series = []
     for b in range(B):
-        lg = logged_from_rows(ix, plant.qpos[b], plant.qvel[b], plant.sens[b], z0_ticks[b], car.strut0, p.gravity)
+        lg = logged_from_rows(car, plant.qpos[b], plant.qvel[b], plant.sens[b], z0_ticks[b])
         series.append(RunSeries(
             t=t_log, z0f=z0_ticks[b, :, 0], z0r=z0_ticks[b, :, 1], x=lg.x, sma=lg.sma, u_cmd=u_cmd[b], u=lg.u,
             tire_force_front=lg.tire[:, 0], tire_force_rear=lg.tire[:, 1], bilateral_tire=car.options.tire == "linear",
@@ -350,8 +351,8 @@ class BatchStepper(Stepped):
             raise bad_command(None, k, k * self.period)
         plant = self.plant
         plant.act(applied_force(u, self.force_limit))
-        row = logged_from_rows(plant.ix, plant.qpos[:, k], plant.qvel[:, k], plant.sens[:, k],
-                               self.pr.z_road[:, k * self.pr.n_sub], plant.strut0, plant.g)
+        row = logged_from_rows(plant.car, plant.qpos[:, k], plant.qvel[:, k], plant.sens[:, k],
+                               self.pr.z_road[:, k * self.pr.n_sub])
         plant.advance()
         for dd in self.datas:
             for i, w in enumerate(dd.warning):

@@ -12,6 +12,7 @@ from __future__ import annotations
 import ctypes
 import glob
 import os
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -19,7 +20,12 @@ import numpy as np
 from llvmlite import binding
 from numba import types
 
-from halfcar_mj.tick_kernel import chain_reading, reading_and_command
+from halfcar_mj.compiled import BAD_COMMAND, BAD_READING, OK, WARNED  # noqa: F401 - the block's statuses
+from halfcar_mj.jit import compiled
+from halfcar_mj.model import StateMap, state_rows
+from halfcar_mj.tick_kernel import chain_reading, tick
+
+_state_rows = compiled(state_rows)
 
 
 def shared_library() -> ctypes.CDLL | None:
@@ -63,124 +69,133 @@ def integrate(code, mp, dp):
         step(mp, dp)
 
 
+class Car(NamedTuple):
+    """The MuJoCo car of a run as the kernel drives it: the bindings' ``mjModel``/``mjData``
+    (their addresses) and their arrays, where the car's elements are, and its coupling."""
+
+    mp: int
+    dp: int
+    qpos: np.ndarray
+    qvel: np.ndarray
+    ctrl: np.ndarray
+    qfrc: np.ndarray
+    sens: np.ndarray
+    warn: np.ndarray  #: mjData's warning counters
+    state_map: StateMap
+    tire_f: int
+    tire_r: int
+    act_l: int
+    act_r: int
+    envelope_cmd: np.ndarray  #: the motor envelope's actuators that take the pair's command
+    thesis: bool  #: the thesis coupling's heave force M_s·V_x·θ̇
+    heave_force: float  #: [N per rad/s] M_s·V_x
+    integrator: int  #: ``sim.integrator_code``
+    n_sub: int  #: physics steps per tick
+    n: int  #: the run's ticks
+    steps: np.ndarray  #: (1,) int64 physics steps taken
+
+
+class Chain(NamedTuple):
+    """The imperfect sensor chain (:func:`halfcar_mj.sensors.chain_step`; ``on`` False: none)."""
+
+    on: bool
+    needs_steps: bool
+    walks: bool
+    sos: np.ndarray
+    zi_unit: np.ndarray
+    zi: np.ndarray
+    line: np.ndarray
+    bias: np.ndarray
+    walk: np.ndarray
+    walk_eps: np.ndarray  #: (nb, 3) the block's walk steps
+    rows: np.ndarray  #: (n_sub, 3) the true readings of the period's steps
+
+
+class Log(NamedTuple):
+    """A block's rows: commands, estimates, law values and MuJoCo's state at the ticks."""
+
+    u_cmd: np.ndarray
+    x_hat: np.ndarray
+    law: np.ndarray
+    qpos: np.ndarray
+    qvel: np.ndarray
+    sens: np.ndarray
+
+
 @numba.njit(cache=True)
-def road_and_coupling(ctrl, qfrc, qvel, feed, i, tire_f, tire_r, heave, pitch, thesis, hf):
+def road_and_coupling(car, feed, i):
     """Before a physics step: the tires' road feed of step i and, with the thesis coupling,
     the heave force M_s·V_x·θ̇ from the current pitch rate (``sim._Plant``)."""
-    ctrl[tire_f] = feed[i, 0]
-    ctrl[tire_r] = feed[i, 1]
-    if thesis:
-        qfrc[heave] = hf * qvel[pitch]
+    car.ctrl[car.tire_f] = feed[i, 0]
+    car.ctrl[car.tire_r] = feed[i, 1]
+    if car.thesis:
+        car.qfrc[car.state_map.heave] = car.heave_force * car.qvel[car.state_map.pitch]
 
 
 @numba.njit(cache=True)
-def block(mp, dp, qpos, qvel, ctrl, qfrc, sens, warn, ix, env_cmd, geo,
-          feed, z0, eps, k0, nb, n, n_sub, steps0, integ, thesis, flim,
-          active, K, has_filter, Ad, Bd1, C, D1, gains, est, u_out, law, Ka,
-          ci, sos, zi_unit, zi, line, bias, walk, walk_eps, rows, lsb,
-          y_log, u_log, q_rows, v_rows, s_rows, xh_rows, surf_rows, where):
+def block(car, chain, ctl, rd, log, feed, z0, k0, nb, where):
     """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance``, the sensors
-    and the controller's ``tick`` of :func:`halfcar_mj.loop.run_ticks`, in their order.
+    and the controller's tick (:func:`halfcar_mj.tick_kernel.tick`) of
+    :func:`halfcar_mj.loop.run_ticks`, in their order.
 
-    ``active`` False: a passive car (no controller, no motors). ``law``: [kind, K_a B, η,
-    φ]; kind 1 is the sliding-mode law on the surface ``Ka`` with ``K`` = K_a A (φ = 0:
-    ψ = sign), kind 0 is u = −K x̂, kind 2 the controller's own Python tick, kind 3 the
-    filter here and the controller's own Python law of x̂ (``FeedbackLaw.command``);
-    kinds 2 and 3 are [kind, id, period, callback address, m, reading slots, state slots]
-    (:class:`halfcar_mj.compiled.LawState`, called through ``tick_kernel.call_tick``); kind 4 is
-    gain switching (:func:`switching`; ``K``, ``Ka``: K1, K2; its state in ``law``), kind 5
-    a preview MPC's QP vectors formed here and its solve called back (:func:`preview_qp`), kind 6
-    a learned policy of x̂ (:func:`policy`).
-    ``ci[4]``: the run has a sensor chain (:func:`chain_reading`); ``ci[5]``: quantised
-    readings (``lsb``).
-
-    Returns :data:`halfcar_mj.compiled.OK` (``where[0]``: the step count after the
-    block), ``WARNED`` (``where[0]``: the step the warning arose in, from t = where[0]·dt: the
-    forward pass of the current state, or the step just taken), ``BAD_READING`` or
-    ``BAD_COMMAND`` (``where[0]``: the tick; ``u_out[1]``: the command). ``est`` (x̂,
-    filter steps), ``u_out[0]`` (last applied force) and the chain's arrays carry the
-    run's state from block to block; the other outputs are the block's rows.
+    Returns OK (``car.steps``: the step count after the block), WARNED (``where[0]``: the
+    step the warning arose in, from t = where[0]·dt: the forward pass of the current
+    state, or the step just taken), BAD_READING or BAD_COMMAND (``where[0]``: the tick).
+    ``ctl.carried``, ``car.steps`` and the chain's arrays carry the run's state from
+    block to block; ``log`` and ``rd.log`` receive the block's rows.
     """
-    # ix: hub_f, hub_r, strut_f, strut_r, pitch, heave, acc_hub_r_z, gyro_y, acc_cg_z,
-    #     tire_f, tire_r, act_l, act_r, acc_hub_f_z; geo: strut0_f, strut0_r, gravity, heave
-    #     force per rad/s.
-    hub_f, hub_r, strut_f, strut_r, pitch, heave = ix[0], ix[1], ix[2], ix[3], ix[4], ix[5]
-    a_hub, gyro, a_cg, tire_f, tire_r, act_l, act_r = ix[6], ix[7], ix[8], ix[9], ix[10], ix[11], ix[12]
-    a_hub_f = ix[13]
-    s0f, s0r, g, hf = geo[0], geo[1], geo[2], geo[3]
-    chain, quantised = ci[4], ci[5]
+    mp, dp, warn, n_sub = car.mp, car.dp, car.warn, car.n_sub
     w0 = warn.sum()
-    steps = steps0
-    x_hat = est[:8].copy()
-    ek = int(est[8])
-    u_applied = u_out[0]
-    x = np.empty(8)
-    y = np.empty(eps.shape[1])  # Table 3.1's three readings, or the ride-height preset's six
+    steps = car.steps[0]
+    sm = car.state_map
+    q1, v1 = car.qpos.reshape((1, car.qpos.shape[0])), car.qvel.reshape((1, car.qvel.shape[0]))
+    s1 = car.sens.reshape((1, car.sens.shape[0]))
+    xs, ys = np.empty((1, 8)), np.empty((1, rd.eps.shape[1]))  # a tick's state and its true readings
     for j in range(nb):
         k = k0 + j
         # sample: the state at t_k with the command held since t_{k-1}
-        road_and_coupling(ctrl, qfrc, qvel, feed, steps - k0 * n_sub, tire_f, tire_r, heave, pitch, thesis, hf)
+        road_and_coupling(car, feed, steps - k0 * n_sub)
         forward(mp, dp)
         if warn.sum() != w0:
             where[0] = steps
-            return 1
-        x[0] = z0[j, 0] - qpos[hub_f]
-        x[1] = z0[j, 1] - qpos[hub_r]
-        x[2] = s0f - sens[strut_f]
-        x[3] = s0r - sens[strut_r]
-        x[4] = qvel[hub_f]
-        x[5] = qvel[hub_r]
-        x[6] = qvel[pitch]
-        x[7] = qvel[heave]
-        y[0] = sens[a_hub] - g
-        y[1] = sens[gyro]
-        y[2] = sens[a_cg] - g
-        if chain:
-            chain_reading(y, k, ci, sos, zi_unit, zi, line, bias, walk, walk_eps, j, rows, n_sub)
-        if y.shape[0] == 6:  # the ride-height preset: front hub accelerometer, x3, x4 (sim._Plant.sample)
-            y[3] = sens[a_hub_f] - g
-            y[4] = x[2]
-            y[5] = x[3]
-        status, x_hat, ek, u_applied = reading_and_command(
-            y, x, eps, j, k, quantised, lsb, y_log, active, u_applied, x_hat, ek, has_filter, Ad, Bd1, C, D1, gains,
-            K, law, Ka, xh_rows, surf_rows, u_log, flim, u_out, where)
+            return WARNED
+        _state_rows(sm, q1, v1, s1, z0[j:j + 1], xs, ys)
+        x, y = xs[0], ys[0]
+        if chain.on:
+            chain_reading(y, k, chain, j, n_sub)
+        status = tick(ctl, y, x, rd, j, k, log, where)
         if status:
             return status
-        if active:
+        if ctl.active:
             # act: the motors hold the new force from t_k on; the tick's log with it
-            f_half = 0.5 * u_applied
-            if f_half != ctrl[act_l] or f_half != ctrl[act_r]:
-                ctrl[act_l] = f_half
-                ctrl[act_r] = f_half
-                for e in env_cmd:
+            f_half = 0.5 * ctl.carried.u_applied[0]
+            ctrl = car.ctrl
+            if f_half != ctrl[car.act_l] or f_half != ctrl[car.act_r]:
+                ctrl[car.act_l] = f_half
+                ctrl[car.act_r] = f_half
+                for e in car.envelope_cmd:
                     ctrl[e] = 2.0 * f_half
                 forward_skip(mp, dp, SKIP_VEL, 0)
-        q_rows[j] = qpos
-        v_rows[j] = qvel
-        s_rows[j] = sens
-        if k < n - 1:
+        log.qpos[j] = car.qpos
+        log.qvel[j] = car.qvel
+        log.sens[j] = car.sens
+        if k < car.n - 1:
             # advance: integrate the step sampled above, then the period's other steps
-            integrate(integ, mp, dp)
+            integrate(car.integrator, mp, dp)
             steps += 1
             if warn.sum() != w0:
                 where[0] = steps - 1  # the step the warning arose in (it began there)
-                return 1
+                return WARNED
             for r in range(n_sub - 1):
-                road_and_coupling(ctrl, qfrc, qvel, feed, steps - k0 * n_sub, tire_f, tire_r, heave, pitch, thesis,
-                                  hf)
+                road_and_coupling(car, feed, steps - k0 * n_sub)
                 step(mp, dp)
                 steps += 1
                 if warn.sum() != w0:
                     where[0] = steps - 1
-                    return 1
-                if chain:  # the sensors see the steps between ticks (their true readings)
-                    rows[r, 0] = sens[a_hub] - g
-                    rows[r, 1] = sens[gyro]
-                    rows[r, 2] = sens[a_cg] - g
-        est[:8] = x_hat
-        est[8] = ek
-        u_out[0] = u_applied
-        where[0] = steps
-    return 0
-
-
+                    return WARNED
+                if chain.on:  # the sensors see the steps between ticks (their true readings)
+                    _state_rows(sm, q1, v1, s1, z0[j:j + 1], xs, ys)
+                    for i in range(3):
+                        chain.rows[r, i] = ys[0, i]
+        car.steps[0] = steps
+    return OK

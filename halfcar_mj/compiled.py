@@ -19,7 +19,7 @@ import ctypes
 import dataclasses
 import itertools
 import math
-from typing import Callable
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -28,79 +28,188 @@ from halfcar_mj.errors import SimulationError, oneline
 from halfcar_mj.laws import FeedbackLaw, PolicyLaw, PreviewQPLaw, SwitchingLaw
 from halfcar_mj.loop import bad_command, bad_reading, command_value, controller_name
 
-__all__ = ["LawState", "plan", "available", "run_linear_block", "KERNEL_TICK", "OK", "WARNED", "BAD_READING",
-           "BAD_COMMAND", "DIVERGED"]
+__all__ = ["LawState", "plan", "available", "kernel", "KERNEL_TICK", "OK", "WARNED", "BAD_READING", "BAD_COMMAND",
+           "DIVERGED", "Callback", "Filter", "Carried", "Passive", "Gain", "Sliding", "Switching", "PreviewQP",
+           "Policy", "PythonLaw", "Controller", "Readings"]
 
-#: Status codes of :func:`run_block` and :func:`run_linear_block` (``DIVERGED``: the
-#: linear kernel's state beyond the divergence bound, :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
+#: Status codes of a kernel's block (``DIVERGED``: the linear kernel's state beyond the
+#: divergence bound, :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
 OK, WARNED, BAD_READING, BAD_COMMAND, DIVERGED = 0, 1, 2, 3, 4
 
 
-#: The Python ticks the kernel calls (:func:`kernel_tick`), by the id a LawState gave
-#: them: (tick, period [s], the law's array, whether the tick takes the reading and state
-#: from the law's slots, the controller's name for a bad command's error or None).
-_TICKS: dict[int, tuple[Callable, float, np.ndarray, bool, str | None]] = {}
+
+
+# ---------------------------------------------------------------- what the kernels take
+# Typed data, module-level NamedTuples (Numba caches the kernels specialised on them): the
+# law's type picks its step in the kernel (halfcar_mj.tick_kernel.law_command); arrays of
+# one element are the state the kernel carries and writes.
+
+class Callback(NamedTuple):
+    """A Python function the kernel calls through :data:`KERNEL_TICK` (:func:`kernel_tick`)."""
+
+    address: int  #: KERNEL_TICK's address (data, not a constant of the cached machine code)
+    id: int  #: the registration of :class:`LawState`
+    y: np.ndarray  #: (6,) the tick's reading, its first ``m[0]`` entries, for a law of the reading
+    m: np.ndarray  #: (1,) int64
+    x: np.ndarray  #: (8,) the true state or the estimate
+
+
+class Filter(NamedTuple):
+    """The controller's Kalman filter (``on``; :func:`halfcar_mj.laws.kalman_update`) or the true state."""
+
+    on: bool
+    Ad: np.ndarray  #: (8, 8)
+    Bd1: np.ndarray  #: (8,)
+    C: np.ndarray  #: (m, 8)
+    D1: np.ndarray  #: (m,)
+    gains: np.ndarray  #: (g, 8, m) K_0 … K_{g−1}, the last holding from g on
+
+
+class Carried(NamedTuple):
+    """What a run carries from block to block."""
+
+    x_hat: np.ndarray  #: (8,) the estimate
+    steps: np.ndarray  #: (1,) int64 filter steps taken
+    u_applied: np.ndarray  #: (1,) [N] the last applied force
+    bad: np.ndarray  #: (1,) [N] a non-finite command, when a block stops on one
+
+
+class Passive(NamedTuple):
+    """No controller (no motors)."""
+
+    none: int = 0
+
+
+class Gain(NamedTuple):
+    """u = −K x̂."""
+
+    K: np.ndarray  #: (8,)
+
+
+class Sliding(NamedTuple):
+    """The sliding-mode law (:func:`halfcar_mj.laws.sliding_command`)."""
+
+    Ka: np.ndarray
+    KaA: np.ndarray
+    KaB: float
+    eta: float
+    phi: float  #: [m/s] the boundary layer; 0: ψ = sign(S)
+
+
+class Switching(NamedTuple):
+    """Gain switching (:class:`halfcar_mj.laws.SwitchingLaw`): the ring buffer of the SMA
+    readings, the window's analysis called back, the choice of K1 or K2, u = −K x̂."""
+
+    K1: np.ndarray
+    K2: np.ndarray
+    threshold_hz: float
+    half_hysteresis_hz: float
+    dwell_s: float
+    hop: int
+    period_s: float
+    ring: np.ndarray  #: (N,) oldest at index n mod N
+    which: np.ndarray  #: (1,) int64, 0: K1, 1: K2
+    t_switch: np.ndarray  #: (1,) [s]
+    n: np.ndarray  #: (1,) int64 samples taken
+    dominant: np.ndarray  #: (1,) [Hz], NaN before the first window
+    analyse: Callback
+
+
+class PreviewQP(NamedTuple):
+    """A preview MPC up to its QP solve (:class:`halfcar_mj.laws.PreviewQPLaw`): the
+    controller's own arrays, written by :func:`halfcar_mj.laws.qp_vectors`, and its solve
+    called back."""
+
+    dt: float
+    preview: bool
+    front: np.ndarray
+    at_j: np.ndarray
+    at_frac: np.ndarray
+    at_frac_right: np.ndarray
+    at_kind: np.ndarray
+    fx: np.ndarray
+    fw: np.ndarray
+    tx: np.ndarray
+    tw: np.ndarray
+    l0: np.ndarray
+    u0: np.ndarray
+    q: np.ndarray
+    l: np.ndarray  # noqa: E741 - the QP's lower bounds, as DAQP names them
+    u: np.ndarray
+    has_x1_prev: np.ndarray  #: (1,) bool
+    x1_prev: np.ndarray  #: (1,) [m] the estimate's x1 of the last tick
+    solve: Callback
+
+
+class Policy(NamedTuple):
+    """A tanh network of the estimate (:class:`halfcar_mj.laws.PolicyLaw`)."""
+
+    scale: np.ndarray  #: (8,)
+    action_scale: float  #: [N]
+    weights: tuple  #: of (n_out, n_in) arrays
+    biases: tuple  #: of (n_out,) arrays
+
+
+class PythonLaw(NamedTuple):
+    """A law in Python, called back every tick: the controller's own tick (of the reading
+    and the true state) or, ``of_estimate``, its law of the kernel's estimate."""
+
+    of_estimate: bool
+    call: Callback
+
+
+class Controller(NamedTuple):
+    """A run's controller for one block: its filter, its law and what it carries."""
+
+    active: bool
+    filter: Filter
+    law: Any  #: one of Passive, Gain, Sliding, Switching, PreviewQP, Policy, PythonLaw
+    carried: Carried
+    force_limit: float  #: [N] each motor's
+
+
+class Readings(NamedTuple):
+    """A block's white noise and the readings' log."""
+
+    eps: np.ndarray  #: (nb, m)
+    quantised: bool
+    lsb: np.ndarray  #: (3,) quantisation steps (0: none)
+    log: np.ndarray  #: (nb, m) the readings the controller saw
+
+
+#: The Python functions the kernels call (:func:`kernel_tick`), by registration id:
+#: (function, tick period [s], its Callback, how it is called, the controller's name).
+_TICKS: dict[int, tuple[Callable, float, Callback, str, str | None]] = {}
 _TICK_IDS = itertools.count(1)
-#: What a Python tick raised, by its id: :meth:`LawState.failure` raises it.
+#: What a Python function raised, by its id: :meth:`LawState.failure` raises it.
 _RAISED: dict[int, BaseException] = {}
-#: Where a kind-2 or kind-3 law array (:class:`LawState`) holds, for :func:`kernel_tick`,
-#: the number of readings m, the tick's reading (m of up to six slots) and the state or
-#: estimate (8), written by the kernel.
-LAW_M, LAW_Y, LAW_X = 4, 5, 11
-LAW_SIZE = LAW_X + 8
-#: A switching law's array (kind 4, :class:`SwitchingLaw`) after LAW_SIZE: the window
-#: N, the hop, the threshold, half the hysteresis, the dwell, the gain in use, the time
-#: of the last switch, the samples taken, the dominant frequency (NaN before the first
-#: window), then the ring buffer (N).
-SW_N, SW_HOP, SW_THR, SW_HALF_H, SW_DWELL, SW_WHICH, SW_TSW, SW_COUNT, SW_DOM = range(LAW_SIZE, LAW_SIZE + 9)
-SW_RING = LAW_SIZE + 9
-#: A preview QP law's array (kind 5, :class:`PreviewQPLaw`) after LAW_SIZE: the tick, a
-#: previous x1 (1) or none yet (0), that x1, preview on (1) or off, the horizon N, the
-#: history's length m, then the addresses of the law's arrays in :data:`QP_ARRAYS`' order
-#: (shapes: front (m,), fx (N, 8), fw (N, N), tx (2N, 8), tw (2N, N), l0, u0, l, u (3N,),
-#: q and the four interpolation arrays (N,)).
-QP_ARRAYS = ("front", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u", "at_frac", "at_frac_right", "at_j", "at_kind")
-QP_DT, QP_HAS_PREV, QP_X1_PREV, QP_PREVIEW, QP_N, QP_M = range(LAW_SIZE, LAW_SIZE + 6)
-QP_ADDR = LAW_SIZE + 6
-(QP_FRONT, QP_FX, QP_FW, QP_TX, QP_TW, QP_L0, QP_U0, QP_Q, QP_L, QP_U, QP_AT_FRAC, QP_AT_FRAC_RIGHT, QP_AT_J,
- QP_AT_KIND) = range(QP_ADDR, QP_ADDR + len(QP_ARRAYS))  # each array's address
-QP_SIZE = QP_ADDR + len(QP_ARRAYS)
-#: A policy law's array (kind 6, :class:`PolicyLaw`) after LAW_SIZE: the layers L, the
-#: action scale, the address of the scale (8,), then per layer n_out, n_in and the
-#: addresses of its matrix and bias.
-PL_LAYERS, PL_ACTION, PL_SCALE = range(LAW_SIZE, LAW_SIZE + 3)
-PL_LAYER0 = LAW_SIZE + 3
 
 
 def kernel_tick(i: int, k: int) -> float:
-    """Tick k's command of the controller registered as ``i``, as the kernels call it
-    through the C callback :data:`KERNEL_TICK`: ``tick(k·T, y, x)`` as
-    :func:`halfcar_mj.loop.run_ticks` calls a tick and takes its command
-    (:func:`halfcar_mj.loop.command_value`: a real number, or the loop's one-line error),
-    with the reading and the state (a :attr:`FeedbackLaw.command`: the kernel's
-    estimate x̂) from the law's slots as fresh arrays; kinds 4 and 5 (their state is the
-    law's array) ``tick(k·T)``.
+    """Tick k's value of the function registered as ``i``, as the kernels call it through
+    :data:`KERNEL_TICK`: a controller's tick ``tick(k·T, y, x)`` or a law of the estimate
+    (its reading and state from the Callback's slots, as fresh arrays; its command taken
+    as :func:`halfcar_mj.loop.command_value` takes it), gain switching's analysis of the
+    ring, or an MPC's solve ``solve(k·T)``.
 
     A C callback cannot raise into the kernel, so an exception is kept for
-    :meth:`LawState.failure` and the command is NaN, which stops the kernel at this tick
-    (``BAD_COMMAND``). The kernels used to call the tick in Numba's object mode: in a
-    20 s run of the thesis car a law that returns 0 cost ~17 µs a tick that way, ~7 µs
-    through this callback (``benchmarks/sim_throughput.py``'s ``python_law_call_us``
-    measures a law of the estimate)."""
+    :meth:`LawState.failure` and the value is NaN, which stops the kernel at this tick
+    (``BAD_COMMAND``)."""
     try:
-        tick, period, law, slots, name = _TICKS[i]
+        fn, period, cb, how, name = _TICKS[i]
         t = k * period
-        if not slots:
-            return command_value(tick(t), k, t, name)
-        return command_value(tick(t, law[LAW_Y:LAW_Y + int(law[LAW_M])].copy(), law[LAW_X:LAW_SIZE].copy()), k, t,
-                             name)
+        if how == "analyse":
+            return fn()
+        if how == "solve":
+            return command_value(fn(t), k, t, name)
+        return command_value(fn(t, cb.y[:int(cb.m[0])].copy(), cb.x.copy()), k, t, name)
     except BaseException as exc:  # noqa: BLE001 - raised again by LawState.failure, after the kernel stops
         _RAISED[i] = exc
         return math.nan
 
 
-#: :func:`kernel_tick` as a C function ``double (int64 id, int64 k)``; the kernels get its
-#: address in the law array (kept here so that it lives as long as the module).
+#: :func:`kernel_tick` as a C function ``double (int64 id, int64 k)`` (kept here so that it
+#: lives as long as the module).
 KERNEL_TICK = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_int64, ctypes.c_int64)(kernel_tick)
 _KERNEL_TICK_ADDRESS = ctypes.cast(KERNEL_TICK, ctypes.c_void_p).value
 
@@ -111,14 +220,11 @@ def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tup
     It runs a passive car and every active controller, with Table 3.1's three readings
     or the ride-height preset's six (``stream``: the run's
     :class:`halfcar_mj.loop.NoiseStream`): a controller that describes its law
-    (``compiled_law()``: state feedback, sliding mode) runs in the kernel, one whose
-    law of the estimate is Python (gain switching, MPC, a policy of the estimate) has
-    its filter run in the kernel and its ``command`` called from it, any other has its
-    ``tick`` called from the kernel (:meth:`FeedbackLaw.python`). So does a controller
-    whose filter assumes another per-motor limit than the run's
-    (``force_limit_per_motor``, e.g. a sweep's perturbed motor under the nominal
-    design): the kernel's filter would be fed the run's clipped force, its own tick
-    feeds it the force its own limit gives.
+    (``compiled_law()``) runs it in the kernel; any other has its ``tick`` called from
+    the kernel (:meth:`FeedbackLaw.python`). So does a controller whose filter assumes
+    another per-motor limit than the run's (``force_limit_per_motor``, e.g. a sweep's
+    perturbed motor under the nominal design): the kernel's filter would be fed the run's
+    clipped force, its own tick feeds it the force its own limit gives.
     """
     if stream.std.size not in (3, 6):
         return False, None
@@ -134,166 +240,158 @@ def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tup
     return available(), fb
 
 
+def _c(a, dtype=np.float64) -> np.ndarray:
+    return np.array(a, dtype=dtype, order="C")
+
+
 class LawState:
-    """A :class:`FeedbackLaw` (or None: a passive car) as the kernels' arrays, its state
-    carried from block to block; ``period_s``: the tick period [s]. A Python tick is
-    registered for the kernel until :meth:`release` (call it when the run is over).
+    """A :class:`FeedbackLaw` (or None: a passive car) as the kernels take it
+    (:meth:`controller`), its state carried from block to block; ``period_s``: the tick
+    period [s]. A Python function is registered for the kernel until :meth:`release`
+    (call it when the run is over).
 
     Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
     types (writability included), so every run hands it the same kinds.
     """
 
-    _NO_GAINS = np.zeros((1, 8, 3))
-
-    def __init__(self, fb: FeedbackLaw | None, *, period_s: float) -> None:
+    def __init__(self, fb: FeedbackLaw | None, *, period_s: float, force_limit_per_motor: float = 0.0) -> None:
         self.fb = fb
         self.active = fb is not None
-        sl = fb.sliding if self.active else None
-        sw = fb.switching if self.active else None
-        if sw is not None and abs(float(period_s) * sw.fs_hz - 1.0) > 1e-3:
-            # Ticks at another rate than the spectrum's: the law in Python (``command``),
-            # whose own check raises the controller's error at its second tick.
-            sw = None
-        self.switching = sw
-        self.K = np.zeros(8) if not self.active else np.array(
-            sw.K1 if sw is not None else fb.K if sl is None else sl.KaA, dtype=float, order="C")
-        self.law = np.zeros(4) if sl is None else np.array([1.0, sl.KaB, sl.eta, sl.boundary_layer or 0.0])
-        self._tick_id = None
-        qp = fb.preview_qp if self.active else None
-        self.preview_qp = qp
-        policy = self._policy(fb.policy) if self.active and fb.tick is None and fb.policy is not None else None
-        if policy is not None:
-            self.law = policy  # kind 6: nothing called back
-        own = None if not self.active or policy is not None else (2.0, fb.tick) if fb.tick is not None else (
-            (4.0, None) if sw else (5.0, None) if qp is not None else (3.0, fb.command) if fb.command is not None
-            else None)
-        if own is not None:
-            # Kind 2 of the kernel's law: the controller's own tick; kind 3: its own law of
-            # the kernel's estimate; kind 4: gain switching, its analysis called back;
-            # kind 5: a preview MPC, its solve called back. [kind, id, period, address of
-            # KERNEL_TICK, m, reading slots, state slots, then kind 4's or 5's own];
-            # registered for kernel_tick with the period its time is counted in. The
-            # address travels as a float: exact below 2^53 (user-space addresses are below
-            # 2^48 on 64-bit systems).
-            self._tick_id = next(_TICK_IDS)
-            self.law = np.zeros(SW_RING + sw.window_len if sw is not None else QP_SIZE if qp is not None else LAW_SIZE)
-            self.law[:4] = own[0], float(self._tick_id), float(period_s), float(_KERNEL_TICK_ADDRESS)
-            if int(self.law[3]) != _KERNEL_TICK_ADDRESS:
-                raise RuntimeError(f"the callback's address {_KERNEL_TICK_ADDRESS:#x} does not fit a float exactly")
-            kind = own[0]
-            tick = self._switching(sw) if kind == 4.0 else self._preview(qp) if kind == 5.0 else own[1]
-            _TICKS[self._tick_id] = (tick, float(period_s), self.law, kind in (2.0, 3.0), fb.name)
-        self.Ka = np.zeros(8) if not self.active else np.array(
-            sw.K2 if sw is not None else np.zeros(8) if sl is None else sl.Ka, dtype=float, order="C")
-        self.has_filter = self.active and fb.filter is not None
-        self.Ad, self.Bd1, self.C, self.D1 = (
-            (np.array(a, dtype=float, order="C") for a in fb.filter) if self.has_filter else
-            (np.zeros(s) for s in ((8, 8), (8,), (3, 8), (3,))))
+        self.period_s = float(period_s)
+        self._ids: list[int] = []
         x_hat, k_est, u_applied = fb.state() if self.active else (np.zeros(8), 0, 0.0)
-        self.est = np.empty(9)  # x̂ and the filter's steps taken
-        self.est[:8], self.est[8] = x_hat, k_est
-        self.u_out = np.array([u_applied, 0.0])  # the last applied force; a bad command
+        self.carried = Carried(x_hat=_c(x_hat), steps=np.array([k_est], dtype=np.int64), u_applied=_c([u_applied]),
+                               bad=np.zeros(1))
+        self.has_filter = self.active and fb.filter is not None
+        m = 3
+        if self.has_filter:
+            Ad, Bd1, C, D1 = (_c(a) for a in fb.filter)
+            m = C.shape[0]
+        else:
+            Ad, Bd1, C, D1 = np.zeros((8, 8)), np.zeros(8), np.zeros((3, 8)), np.zeros(3)
+        self._filter = Filter(on=self.has_filter, Ad=Ad, Bd1=Bd1, C=C, D1=D1, gains=np.zeros((1, 8, m)))
+        self.switching = self.preview_qp = None
+        self.law = self._law(fb) if self.active else Passive()
+        self.force_limit = float(force_limit_per_motor)
+
+    def _callback(self, fn: Callable, how: str) -> Callback:
+        i = next(_TICK_IDS)
+        cb = Callback(address=_KERNEL_TICK_ADDRESS, id=i, y=np.zeros(6), m=np.zeros(1, dtype=np.int64), x=np.zeros(8))
+        _TICKS[i] = (fn, self.period_s, cb, how, self.fb.name)
+        self._ids.append(i)
+        return cb
+
+    def _law(self, fb: FeedbackLaw):
+        """The kernel's law of ``fb``: its own tick, a policy, gain switching, an MPC, a
+        law of the estimate in Python, the sliding-mode law or the gain, in that order."""
+        if fb.tick is not None:
+            return PythonLaw(of_estimate=False, call=self._callback(fb.tick, "tick"))
+        if fb.policy is not None:
+            policy = self._policy(fb.policy)
+            if policy is not None:
+                return policy
+        sw = fb.switching
+        if sw is not None and abs(self.period_s * sw.fs_hz - 1.0) <= 1e-3:
+            # (ticks at another rate than the spectrum's: the law in Python, ``command``,
+            # whose own check raises the controller's error at its second tick)
+            return self._switching(sw)
+        if fb.preview_qp is not None:
+            return self._preview(fb.preview_qp)
+        if fb.command is not None:
+            return PythonLaw(of_estimate=True, call=self._callback(fb.command, "command"))
+        sl = fb.sliding
+        if sl is not None:
+            return Sliding(Ka=_c(sl.Ka), KaA=_c(sl.KaA), KaB=float(sl.KaB), eta=float(sl.eta),
+                           phi=float(sl.boundary_layer or 0.0))
+        return Gain(K=_c(fb.K))
 
     @staticmethod
-    def _policy(pl: PolicyLaw) -> np.ndarray | None:
-        """Kind 6's law array (:data:`PL_LAYERS` …), the policy's arrays by address; None
-        where the network is not one the kernel evaluates (8 inputs, one output,
-        C-contiguous float64 layers): the law then stays in Python."""
+    def _policy(pl: PolicyLaw) -> Policy | None:
+        """The network for the kernel; None where it is not one the kernel evaluates (8
+        inputs, one output, layers that chain): the law then stays in Python."""
         n_in = 8
         if not pl.weights or pl.weights[-1].shape[0] != 1 or pl.scale.shape != (n_in,):
             return None
-        law = np.zeros(PL_LAYER0 + 4 * len(pl.weights))
-        law[0] = 6.0
-        law[PL_LAYERS], law[PL_ACTION] = len(pl.weights), pl.action_scale
-        addresses = {PL_SCALE: pl.scale.ctypes.data}
-        arrays = [pl.scale]
-        for i, (W, b) in enumerate(zip(pl.weights, pl.biases)):
+        for W, b in zip(pl.weights, pl.biases):
             if W.ndim != 2 or W.shape[1] != n_in or b.shape != (W.shape[0],):
                 return None
-            at = PL_LAYER0 + 4 * i
-            law[at:at + 2] = W.shape
-            addresses.update({at + 2: W.ctypes.data, at + 3: b.ctypes.data})
-            arrays += [W, b]
             n_in = W.shape[0]
-        if any(a.dtype != np.float64 or not a.flags.c_contiguous for a in arrays):
-            return None
-        for slot, address in addresses.items():
-            law[slot] = address
-        if any(int(law[slot]) != address for slot, address in addresses.items()):
-            return None  # an address travels as a float: exact below 2^53 only
-        return law
+        return Policy(scale=_c(pl.scale), action_scale=float(pl.action_scale),
+                      weights=tuple(_c(W) for W in pl.weights), biases=tuple(_c(b) for b in pl.biases))
 
-    def _switching(self, sw: SwitchingLaw) -> Callable[[float], float]:
-        """Kind 4's state into the law's array (:data:`SW_STATE`, the ring); the call-back
-        of a complete window."""
+    def _switching(self, sw: SwitchingLaw) -> Switching:
+        """The law's state from the controller; its analysis of a complete window called back."""
         ring, n, dominant, which, t_switch = sw.state()
-        law, analyse = self.law, sw.analyse
-        law[SW_N:SW_RING] = (sw.window_len, sw.hop, sw.threshold_hz, sw.half_hysteresis_hz, sw.dwell_s, which,
-                             t_switch, n, dominant)
-        law[SW_RING:] = ring
+        law = Switching(K1=_c(sw.K1), K2=_c(sw.K2), threshold_hz=float(sw.threshold_hz),
+                        half_hysteresis_hz=float(sw.half_hysteresis_hz), dwell_s=float(sw.dwell_s), hop=int(sw.hop),
+                        period_s=self.period_s, ring=_c(ring), which=np.array([which], dtype=np.int64),
+                        t_switch=_c([t_switch]), n=np.array([n], dtype=np.int64), dominant=_c([dominant]),
+                        analyse=None)
+        self.switching = (sw, law)
+        return law._replace(analyse=self._callback(lambda: sw.analyse(law.ring, int(law.n[0])), "analyse"))
 
-        def tick(t: float) -> float:
-            return analyse(law[SW_RING:], int(law[SW_COUNT]))
-
-        return tick
-
-    def _preview(self, qp: PreviewQPLaw) -> Callable[[float], float]:
-        """Kind 5's state and its arrays' addresses into the law's array (the kernel reads
-        and writes them by address: their kind and shape are checked here, once); the
-        call-back of a written QP."""
+    def _preview(self, qp: PreviewQPLaw) -> PreviewQP:
+        """The controller's own arrays (the kernel writes them: kind and shape checked here,
+        once); its solve called back."""
         x1 = qp.state()
-        N, m = qp.arrays["q"].shape[0], qp.arrays["front"].shape[0]
-        self.law[QP_DT:QP_ADDR] = qp.dt, x1 is not None, 0.0 if x1 is None else x1, qp.preview, N, m
+        a = qp.arrays
+        N, m = a["q"].shape[0], a["front"].shape[0]
         shapes = {"front": (m,), "fx": (N, 8), "fw": (N, N), "tx": (2 * N, 8), "tw": (2 * N, N),
                   "l0": (3 * N,), "u0": (3 * N,), "l": (3 * N,), "u": (3 * N,)}
-        for i, name in enumerate(QP_ARRAYS):
-            a = qp.arrays[name]
+        for name in ("front", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u", "at_frac", "at_frac_right", "at_j",
+                     "at_kind"):
             want, shape = np.int64 if name in ("at_j", "at_kind") else np.float64, shapes.get(name, (N,))
-            if a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable or a.shape != shape:
-                raise ValueError(f"preview QP array {name}: {a.dtype} {a.shape}; a writable C-contiguous "
+            v = a[name]
+            if v.dtype != want or not v.flags.c_contiguous or not v.flags.writeable or v.shape != shape:
+                raise ValueError(f"preview QP array {name}: {v.dtype} {v.shape}; a writable C-contiguous "
                                  f"{np.dtype(want).name} array of shape {shape} is needed")
-            self.law[QP_ADDR + i] = float(a.ctypes.data)
-            if int(self.law[QP_ADDR + i]) != a.ctypes.data:
-                raise RuntimeError(f"the address of {name} does not fit a float exactly")
-        return qp.solve
+        law = PreviewQP(dt=float(qp.dt), preview=bool(qp.preview), **{k: a[k] for k in (
+            "front", "at_j", "at_frac", "at_frac_right", "at_kind", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u")},
+            has_x1_prev=np.array([x1 is not None]), x1_prev=_c([0.0 if x1 is None else x1]),
+            solve=self._callback(qp.solve, "solve"))
+        self.preview_qp = (qp, law)
+        return law
+
+    def controller(self, nb: int) -> Controller:
+        """The controller for the next ``nb`` ticks (its filter's gains through them)."""
+        f = self._filter
+        if self.has_filter:
+            f = f._replace(gains=_c(self.fb.gains(int(self.carried.steps[0]) + nb)))
+        return Controller(active=self.active, filter=f, law=self.law, carried=self.carried,
+                          force_limit=self.force_limit)
 
     def release(self) -> None:
-        """Forgets the registered Python tick (and anything it raised)."""
-        if self._tick_id is not None:
-            _TICKS.pop(self._tick_id, None)
-            _RAISED.pop(self._tick_id, None)
-            self._tick_id = None
-
-    def gains(self, nb: int) -> np.ndarray:
-        """The filter's gains through the next ``nb`` ticks (a placeholder without a filter)."""
-        if not self.has_filter:
-            return self._NO_GAINS
-        return np.array(self.fb.gains(int(self.est[8]) + nb), dtype=float, order="C")
-
-    def rows(self, nb: int) -> tuple[np.ndarray, np.ndarray]:
-        """Fresh buffers for a block's estimates (nb, 8) and per-tick law values (nb, 3):
-        a sliding law's surface (column 0), or a switching law's dominant frequency,
-        gain in use and tick time."""
-        return np.empty((nb, 8)), np.empty((nb, 3))
+        """Forgets the registered Python functions (and anything they raised)."""
+        for i in self._ids:
+            _TICKS.pop(i, None)
+            _RAISED.pop(i, None)
+        self._ids.clear()
 
     def failure(self, status: int, k: int, period_s: float) -> SimulationError:
         """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k:
-        what the controller's Python tick raised, if it did (:func:`kernel_tick`)."""
-        raised = _RAISED.pop(self._tick_id, None) if self._tick_id is not None else None
-        if raised is not None:
-            return raised
+        what a Python function of the controller raised, if one did (:func:`kernel_tick`)."""
+        for i in self._ids:
+            raised = _RAISED.pop(i, None)
+            if raised is not None:
+                return raised
         if status == BAD_READING:
             return bad_reading(k, k * period_s)
-        return bad_command(float(self.u_out[1]), k, k * period_s)
+        return bad_command(float(self.carried.bad[0]), k, k * period_s)
 
-    def commit(self, xh: np.ndarray, surf: np.ndarray) -> None:
-        """Hands a block's estimates and law values (:meth:`rows`) to the controller."""
-        if self.active:
-            self.fb.commit(xh, surf[:, 0], int(self.est[8]), float(self.u_out[0]))
-            if self.switching is not None:
-                self.switching.commit(surf, self.law[SW_N:])
-            if self.preview_qp is not None:
-                self.preview_qp.commit(float(self.law[QP_X1_PREV]) if self.law[QP_HAS_PREV] else None)
+    def commit(self, x_hat: np.ndarray, law_rows: np.ndarray) -> None:
+        """Hands a block's estimates (nb, 8) and law values (nb, 3: a sliding law's surface,
+        or a switching law's dominant frequency, gain in use and tick time) to the controller."""
+        if not self.active:
+            return
+        c = self.carried
+        self.fb.commit(x_hat, law_rows[:, 0], int(c.steps[0]), float(c.u_applied[0]))
+        if self.switching is not None:
+            sw, law = self.switching
+            sw.commit(law_rows, law.ring, int(law.n[0]), float(law.dominant[0]), int(law.which[0]),
+                      float(law.t_switch[0]))
+        if self.preview_qp is not None:
+            qp, law = self.preview_qp
+            qp.commit(float(law.x1_prev[0]) if law.has_x1_prev[0] else None)
 
 
 _KERNEL: list = []  # [halfcar_mj.tick_kernel or None], built on first use
@@ -325,7 +423,6 @@ def _kernel():
     return _KERNEL[0]
 
 
-def run_linear_block(*args):
-    """Run one block of a linear-engine run in the compiled kernel (see ``linear_design.engine``)."""
-    with jit.announce_compiling("the linear engine's closed loop"):
-        return _kernel().linear_block(*args)
+def kernel():
+    """The compiled tick's module (:mod:`halfcar_mj.tick_kernel`); :func:`available` first."""
+    return _kernel()

@@ -18,12 +18,8 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "SW_STATE", "kalman_update",
+__all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "kalman_update",
            "sliding_command", "switch_choice", "qp_vectors", "mlp_layer", "clipped_action"]
-
-#: A switching law's state as the kernel keeps it (:meth:`SwitchingLaw.commit`'s layout).
-SW_STATE = ("N", "hop", "threshold", "half_hysteresis", "dwell", "which", "t_switch", "n", "dominant")
-
 
 @dataclass(frozen=True)
 class SlidingLaw:
@@ -73,9 +69,9 @@ class SwitchingLaw:
         The dominant frequency [Hz] of the window in ``ring`` (the ring buffer after
         ``n`` samples, oldest at index n mod N).
     state : callable() -> (ring (N,), n, dominant [Hz] or NaN, which (0 or 1), t_switch [s])
-    commit : callable(rows (nb, 3), state (9 + N,)) -> None
+    commit : callable(rows (nb, 3), ring (N,), n, dominant, which, t_switch) -> None
         A block's ticks (dominant frequency or NaN, gain in use, t) and the law's state
-        after it, laid out as :data:`SW_STATE` says.
+        after it.
     """
 
     K1: np.ndarray

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
+from typing import NamedTuple
 import struct
 from importlib import resources
 
@@ -61,6 +62,8 @@ __all__ = [
     "road_asset",
     "TIRES",
     "ROAD_ASSET",
+    "StateMap",
+    "state_rows",
 ]
 
 TIRES: tuple[str, ...] = ("contact", "linear")
@@ -247,12 +250,76 @@ class HalfCar:
         data = np.ascontiguousarray(m.hfield_data[adr: adr + nrow * ncol], dtype=np.float32)
         return b"".join([struct.pack("<ii", nrow, ncol), memoryview(data).cast("B")])  # one copy
 
+    @cached_property
+    def state_map(self) -> "StateMap":
+        """What :func:`state_rows` reads of this car."""
+        ix = self.index
+        return StateMap(hub_f=ix.hub_f, hub_r=ix.hub_r, strut_f=ix.strut_f, strut_r=ix.strut_r, pitch=ix.pitch,
+                        heave=ix.heave, acc_hub_r_z=ix.acc_hub_r_z, gyro_y=ix.gyro_y, acc_cg_z=ix.acc_cg_z,
+                        acc_hub_f_z=ix.acc_hub_f_z, strut0_f=float(self.strut0[0]), strut0_r=float(self.strut0[1]),
+                        gravity=float(self.params.gravity))
+
     # Index helpers (qpos and dof addresses coincide for slide/hinge joints here).
     def qadr(self, joint: str) -> int:
         return int(self.model.jnt_qposadr[self.model.joint(joint).id])
 
     def dadr(self, joint: str) -> int:
         return int(self.model.jnt_dofadr[self.model.joint(joint).id])
+
+
+class StateMap(NamedTuple):
+    """Where the thesis' states and readings are in MuJoCo's qpos, qvel and sensordata."""
+
+    hub_f: int
+    hub_r: int
+    strut_f: int
+    strut_r: int
+    pitch: int
+    heave: int
+    acc_hub_r_z: int
+    gyro_y: int
+    acc_cg_z: int
+    acc_hub_f_z: int
+    strut0_f: float  #: [m] the struts' static lengths (x3 = x4 = 0)
+    strut0_r: float
+    gravity: float  #: [m/s²]
+
+
+def state_rows(sm, qpos, qvel, sens, z0, x, y):
+    """The states x1 … x8 (Eq 2.5) and the true readings of MuJoCo state rows, in place.
+
+    x1, x2 = road height − hub displacement; x3, x4 = strut compression from the static
+    length (the true, nonlinear deflection); velocities from qvel. The readings are
+    y = [z̈_r, θ̇, z̈_s] (the accelerometers' specific force less g:
+    :func:`halfcar_mj.sensors.vertical_accel_from_specific_force`) and, with the
+    ride-height preset's six columns, [z̈_f, x3, x4] after them.
+
+    Parameters
+    ----------
+    sm : StateMap
+    qpos, qvel, sens : ndarray, shape (n, nq), (n, nv), (n, nsensordata)
+    z0 : ndarray, shape (n, 2)
+        [m] The road heights under the wheels.
+    x : ndarray, shape (n, 8)
+    y : ndarray, shape (n, 3) or (n, 6)
+    """
+    g = sm.gravity
+    for r in range(x.shape[0]):
+        x[r, 0] = z0[r, 0] - qpos[r, sm.hub_f]
+        x[r, 1] = z0[r, 1] - qpos[r, sm.hub_r]
+        x[r, 2] = sm.strut0_f - sens[r, sm.strut_f]
+        x[r, 3] = sm.strut0_r - sens[r, sm.strut_r]
+        x[r, 4] = qvel[r, sm.hub_f]
+        x[r, 5] = qvel[r, sm.hub_r]
+        x[r, 6] = qvel[r, sm.pitch]
+        x[r, 7] = qvel[r, sm.heave]
+        y[r, 0] = sens[r, sm.acc_hub_r_z] - g
+        y[r, 1] = sens[r, sm.gyro_y]
+        y[r, 2] = sens[r, sm.acc_cg_z] - g
+        if y.shape[1] == 6:
+            y[r, 3] = sens[r, sm.acc_hub_f_z] - g
+            y[r, 4] = x[r, 2]
+            y[r, 5] = x[r, 3]
 
 
 def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:

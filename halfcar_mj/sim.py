@@ -48,24 +48,24 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from halfcar_mj import compiled, jit
+from halfcar_mj import compiled, jit, laws
 from halfcar_mj.errors import InputError, SimulationError, check_range, oneline
 from halfcar_mj.kept import Kept
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
 from halfcar_mj.loop import (BLOCK_TICKS, Block, NoiseStream, Stepped, TickReadings, bad_command,
                              check_mujoco_divergence, run_ticks)
-from halfcar_mj.model import CarIndex, HalfCar, road_input
+from halfcar_mj.model import CarIndex, HalfCar, road_input, state_rows
 from halfcar_mj.protocol import Controller, applied_force
 from halfcar_mj.rundir import liftoff_events
 from halfcar_mj.runio import MemorySink, RunSeries, RunSink
-from halfcar_mj.sensors import (TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, chain_design,
-                                vertical_accel_from_specific_force)
+from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise, chain_design
 
 __all__ = [
     "SimResult",
     "run",
     "initial_state",
     "logged_from_rows",
+    "true_readings",
     "Logged",
     "integrator_of",
     "WarningTrap",
@@ -111,47 +111,15 @@ class Logged:
     body: dict[str, np.ndarray] = field(default_factory=dict)  # BODY_COLUMNS, (n,) each
 
 
-def _now(ix: CarIndex, d: mujoco.MjData, z0: np.ndarray, strut0: np.ndarray, gravity: float) -> tuple[np.ndarray, np.ndarray]:
-    """x_true (8,) and y_true (3,) of the current state: :func:`logged_from_rows` for one
-    row, written out per element because it runs every tick (a test checks they agree)."""
-    q, v, s = d.qpos, d.qvel, d.sensordata
-    x = np.array([
-        z0[0] - q[ix.hub_f], z0[1] - q[ix.hub_r],
-        strut0[0] - s[ix.strut_f], strut0[1] - s[ix.strut_r],
-        v[ix.hub_f], v[ix.hub_r], v[ix.pitch], v[ix.heave],
-    ])
-    y = np.array([s[ix.acc_hub_r_z] - gravity, s[ix.gyro_y], s[ix.acc_cg_z] - gravity])
-    return x, y
-
-
-def y_true_rows(ix: CarIndex, sens: np.ndarray, gravity: float) -> np.ndarray:
-    """True readings y = [z̈_r, θ̇, z̈_s] from sensor rows (n, nsensordata): shape (n, 3)."""
-    return np.column_stack([
-        vertical_accel_from_specific_force(sens[:, ix.acc_hub_r_z], gravity),
-        sens[:, ix.gyro_y],
-        vertical_accel_from_specific_force(sens[:, ix.acc_cg_z], gravity),
-    ])
-
-
-def logged_from_rows(ix: CarIndex, qpos: np.ndarray, qvel: np.ndarray, sens: np.ndarray, z0: np.ndarray,
-                     strut0: np.ndarray, gravity: float) -> Logged:
-    """Convert rows of MuJoCo state and sensor data into the logged quantities.
-
-    x1, x2 = road height − hub displacement; x3, x4 = strut compression from the
-    static length (the true, nonlinear deflection: z_f − z_s + a·sinθ to first order);
-    velocities from qvel. Shapes: qpos, qvel (n, nv); sens (n, nsensordata); z0 (n, 2).
-    """
-    x = np.column_stack([
-        z0[:, 0] - qpos[:, ix.hub_f],
-        z0[:, 1] - qpos[:, ix.hub_r],
-        strut0[0] - sens[:, ix.strut_f],
-        strut0[1] - sens[:, ix.strut_r],
-        qvel[:, ix.hub_f],
-        qvel[:, ix.hub_r],
-        qvel[:, ix.pitch],
-        qvel[:, ix.heave],
-    ])
-    y_true = y_true_rows(ix, sens, gravity)
+def logged_from_rows(car: HalfCar, qpos: np.ndarray, qvel: np.ndarray, sens: np.ndarray, z0: np.ndarray) -> Logged:
+    """The logged quantities of rows of MuJoCo state and sensor data: the states and true
+    readings of :func:`halfcar_mj.model.state_rows`, the SMA, the motors' and tires'
+    forces and the body columns. Shapes: qpos, qvel (n, nv); sens (n, nsensordata); z0 (n, 2)."""
+    ix, gravity = car.index, car.params.gravity
+    n = qpos.shape[0]
+    x, y_true = np.empty((n, 8)), np.empty((n, 3))
+    jit.compiled(state_rows)(car.state_map, np.ascontiguousarray(qpos), np.ascontiguousarray(qvel),
+                             np.ascontiguousarray(sens), np.ascontiguousarray(z0), x, y_true)
     # Copies (the rows are the plant's buffers, reused block after block).
     body = {
         "pitch_acc": sens[:, ix.pitch_acc].copy(),
@@ -172,6 +140,16 @@ def logged_from_rows(ix: CarIndex, qpos: np.ndarray, qvel: np.ndarray, sens: np.
         y_true=y_true,
         z0=z0,
     )
+
+
+def true_readings(car: HalfCar, sens: np.ndarray) -> np.ndarray:
+    """The true readings [z̈_r, θ̇, z̈_s] of sensor rows (n, nsensordata), shape (n, 3)
+    (:func:`halfcar_mj.model.state_rows`' own)."""
+    n, m = sens.shape[0], car.model
+    y = np.empty((n, 3))
+    jit.compiled(state_rows)(car.state_map, np.zeros((n, m.nq)), np.zeros((n, m.nv)), np.ascontiguousarray(sens),
+                             np.zeros((n, 2)), np.empty((n, 8)), y)
+    return y
 
 
 def _motor_force(ix: CarIndex, sens: np.ndarray) -> np.ndarray:
@@ -383,8 +361,10 @@ class _Plant:
                  thesis_coupling: bool, trap: WarningTrap, sensors: "_Sensors | None" = None,
                  ride_height: bool = False) -> None:
         m = car.model
+        self.car = car
         self.sensors = sensors
         self.ride_height = ride_height
+        self._state = jit.compiled(state_rows)
         self.m, self.d, self.ix, self.n_sub, self.trap = m, d, car.index, n_sub, trap
         self.road = road
         self.strut0 = car.strut0
@@ -424,11 +404,12 @@ class _Plant:
         mujoco.mj_forward(m, d)  # state at t_k with the force held since t_{k-1}
         if self.trap.messages:  # the cheap test inline; check() names the warning
             self.trap.check(d, self.steps, finite=False, stepped=False)
-        x, y = _now(ix, d, self.z0[self.k - self.k0], self.strut0, self.g)
+        x, y = np.empty((1, 8)), np.empty((1, 6 if self.ride_height else 3))
+        j = self.k - self.k0
+        self._state(self.car.state_map, d.qpos[None], d.qvel[None], d.sensordata[None], self.z0[j:j + 1], x, y)
+        x, y = x[0], y[0]
         if self.sensors is not None:
             y = self.sensors.reading(y)
-        if self.ride_height:  # front hub accelerometer (world-vertical, like the rear one), x3, x4
-            y = np.array([y[0], y[1], y[2], d.sensordata[ix.acc_hub_f_z] - self.g, x[2], x[3]])
         return x, y
 
     def act(self, u_applied: float | None) -> None:
@@ -448,7 +429,7 @@ class _Plant:
 
     def logged(self, nb: int) -> Logged:
         """The logged quantities of the block's ``nb`` ticks."""
-        return logged_from_rows(self.ix, self.qpos[:nb], self.qvel[:nb], self.sens[:nb], self.z0[:nb], self.strut0, self.g)
+        return logged_from_rows(self.car, self.qpos[:nb], self.qvel[:nb], self.sens[:nb], self.z0[:nb])
 
     def advance(self) -> None:
         m, d, ix = self.m, self.d, self.ix
@@ -467,8 +448,8 @@ class _Plant:
             # true reading kept (its sensors are computed in the step's forward pass).
             i_heave, i_pitch, hf = ix.heave, ix.pitch, self.heave_force
             rows = self.sensors.steps
-            sens = d.sensordata
-            i_a, i_g, i_c, g = ix.acc_hub_r_z, ix.gyro_y, ix.acc_cg_z, self.g
+            sm, state, z0 = self.car.state_map, self._state, self.z0[:1]
+            xs, ys = np.empty((1, 8)), np.empty((1, 3))
             for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
                 ctrl[i_tf] = zf
                 ctrl[i_tr] = zr
@@ -478,7 +459,8 @@ class _Plant:
                 steps += 1
                 if trap.messages:
                     trap.check(d, steps, finite=False)
-                rows.append((sens[i_a] - g, sens[i_g], sens[i_c] - g))
+                state(sm, d.qpos[None], d.qvel[None], d.sensordata[None], z0, xs, ys)
+                rows.append(tuple(ys[0].tolist()))
         elif self.thesis:
             i_heave, i_pitch, hf = ix.heave, ix.pitch, self.heave_force
             for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
@@ -569,7 +551,7 @@ def run(
         (same numbers, bitwise; a test checks it). False forces the per-step loop.
     compiled_loop : bool, keyword-only
         Run a passive car or a controller that offers ``compiled_law()`` (state
-        feedback, sliding mode; :class:`halfcar_mj.compiled.FeedbackLaw`) with Table
+        feedback, sliding mode; :class:`halfcar_mj.laws.FeedbackLaw`) with Table
         3.1's three readings, ideal or through the imperfect sensor chain, in the
         compiled loop of :mod:`halfcar_mj.compiled` (same numbers; 1.5–6× faster).
         False, or without Numba, the Python loop.
@@ -677,92 +659,75 @@ def run(
     return SimResult(series=None, y_meas=None, events=events, steps=steps)
 
 
-class _ChainState:
-    """The sensor chain of a compiled run as the kernel's arrays (its state carried from
-    block to block), built from :func:`halfcar_mj.sensors.chain_design` and drawn from
-    the run's sensor generator in :class:`~halfcar_mj.sensors.SensorChain`'s order: the
-    turn-on biases first, then one walk step per tick from tick 1 on."""
-
-    def __init__(self, sensors: "_Sensors | None", *, n_sub: int, lsb: np.ndarray | None) -> None:
-        self.rows = np.zeros((n_sub, 3))
-        self.lsb = np.zeros(3) if lsb is None else np.array(lsb, dtype=float)
-        self.sensors = sensors
-        if sensors is None:
-            design = None
-            delay, sections, walks = 0, 0, False
-        else:
-            design = chain_design(sensors.imp, dt=sensors.dt, period=sensors.period)
-            delay, walks = design.delay, bool(design.walk.any())
-            sections = 0 if design.sos is None else design.sos.shape[0]
-        self.walks = walks
-        # needs_steps, delay, sections, walks, chain, quantised
-        self.ci = np.array([sensors is not None and sensors.steps is not None, delay, sections, walks,
-                            sensors is not None, lsb is not None], dtype=np.int64)
-        self.sos = np.zeros((0, 6)) if sections == 0 else np.array(design.sos, dtype=float, order="C")
-        self.zi_unit = np.zeros((0, 2)) if sections == 0 else np.array(design.zi_unit, dtype=float, order="C")
-        self.zi = np.zeros((3, sections, 2))
-        self.line = np.zeros((delay, 3))
-        self.walk = np.zeros(3) if design is None else np.array(design.walk, dtype=float)
-        self.bias = np.zeros(3) if design is None else design.sigma0 * sensors.rng.standard_normal(3)
-
-    def walk_noise(self, k0: int, nb: int) -> np.ndarray:
-        """The standard normal walk steps of ticks k0 … k0 + nb − 1, shape (nb, 3) (tick 0 has none)."""
-        out = np.zeros((nb, 3))
-        if self.walks:
-            first = 1 if k0 == 0 else 0
-            out[first:] = self.sensors.rng.standard_normal((nb - first, 3))
-        return out
+def _chain(kernel, sensors: "_Sensors | None", *, n_sub: int):
+    """The sensor chain of a compiled run as the kernel takes it (its state carried from
+    block to block), built from :func:`halfcar_mj.sensors.chain_design` and drawn from the
+    run's sensor generator in :class:`~halfcar_mj.sensors.SensorChain`'s order: the turn-on
+    biases first, then one walk step per tick from tick 1 on (:func:`_walk_noise`)."""
+    design = None if sensors is None else chain_design(sensors.imp, dt=sensors.dt, period=sensors.period)
+    sections = 0 if design is None or design.sos is None else design.sos.shape[0]
+    delay = 0 if design is None else design.delay
+    return kernel.Chain(
+        on=sensors is not None, needs_steps=sensors is not None and sensors.steps is not None,
+        walks=design is not None and bool(design.walk.any()),
+        sos=np.zeros((0, 6)) if sections == 0 else np.array(design.sos, dtype=float, order="C"),
+        zi_unit=np.zeros((0, 2)) if sections == 0 else np.array(design.zi_unit, dtype=float, order="C"),
+        zi=np.zeros((3, sections, 2)), line=np.zeros((delay, 3)),
+        bias=np.zeros(3) if design is None else design.sigma0 * sensors.rng.standard_normal(3),
+        walk=np.zeros(3) if design is None else np.array(design.walk, dtype=float),
+        walk_eps=np.zeros((0, 3)), rows=np.zeros((n_sub, 3)))
 
 
-def _run_compiled(plant: _Plant, fb: "compiled.FeedbackLaw | None", noise: NoiseStream, *, n: int,
+def _walk_noise(chain, sensors: "_Sensors | None", k0: int, nb: int) -> np.ndarray:
+    """The standard normal walk steps of ticks k0 … k0 + nb − 1, shape (nb, 3) (tick 0 has none)."""
+    out = np.zeros((nb, 3))
+    if chain.walks:
+        first = 1 if k0 == 0 else 0
+        out[first:] = sensors.rng.standard_normal((nb - first, 3))
+    return out
+
+
+def _run_compiled(plant: _Plant, fb: "laws.FeedbackLaw | None", noise: NoiseStream, *, n: int,
                   period_s: float, force_limit_per_motor: float, on_block) -> None:
     """:func:`halfcar_mj.loop.run_ticks` for a compiled law (or none: a passive car), one
-    compiled block at a time.
+    compiled block (:func:`halfcar_mj.car_kernel.block`) at a time.
 
     The same ticks, noise draws (the white noise, the sensor chain's biases and walks),
     failures and messages as the Python loop; the plant's buffers receive the log and
     its step count, the controller its estimates.
     """
     m, d, ix = plant.m, plant.d, plant.ix
-    index = np.array([ix.hub_f, ix.hub_r, ix.strut_f, ix.strut_r, ix.pitch, ix.heave, ix.acc_hub_r_z, ix.gyro_y,
-                      ix.acc_cg_z, ix.tire_f, ix.tire_r, ix.act_l, ix.act_r, ix.acc_hub_f_z], dtype=np.int64)
-    env_cmd = np.array(ix.envelope_cmd, dtype=np.int64)
-    geo = np.array([plant.strut0[0], plant.strut0[1], plant.g, plant.heave_force])
-    chain = _ChainState(plant.sensors, n_sub=plant.n_sub, lsb=noise.lsb)
-    where = np.zeros(1, dtype=np.int64)
-    integ = integrator_code(m)
     kernel = car_kernel()
-    warn = d.warning.number  # a view of mjData's warning counters
-    law = compiled.LawState(fb, period_s=period_s)  # released below, whatever happens
-    try:
+    car = kernel.Car(mp=m._address, dp=d._address, qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl, qfrc=d.qfrc_applied,
+                     sens=d.sensordata, warn=d.warning.number, state_map=plant.car.state_map, tire_f=ix.tire_f,
+                     tire_r=ix.tire_r, act_l=ix.act_l, act_r=ix.act_r,
+                     envelope_cmd=np.array(ix.envelope_cmd, dtype=np.int64), thesis=bool(plant.thesis),
+                     heave_force=float(plant.heave_force), integrator=integrator_code(m), n_sub=plant.n_sub, n=n,
+                     steps=np.array([plant.steps], dtype=np.int64))
+    chain = _chain(kernel, plant.sensors, n_sub=plant.n_sub)
+    lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
+    where = np.zeros(1, dtype=np.int64)
+    law = compiled.LawState(fb, period_s=period_s, force_limit_per_motor=force_limit_per_motor)
+    try:  # the law is released below, whatever happens
         for k0 in range(0, n, BLOCK_TICKS):
             nb = min(BLOCK_TICKS, n - k0)
             if k0:
                 plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
             eps = noise.draw(nb)
-            walk_eps = chain.walk_noise(k0, nb)
-            gains = law.gains(nb)
-            y_log = np.empty(eps.shape)
-            u_log = np.zeros(nb)
-            xh, surf = law.rows(nb)
+            rd = compiled.Readings(eps=eps, quantised=noise.lsb is not None, lsb=lsb, log=np.empty(eps.shape))
+            log = kernel.Log(u_cmd=np.zeros(nb), x_hat=np.empty((nb, 8)), law=np.empty((nb, 3)), qpos=plant.qpos,
+                             qvel=plant.qvel, sens=plant.sens)
+            ch = chain._replace(walk_eps=_walk_noise(chain, plant.sensors, k0, nb))
             with jit.announce_compiling("the closed loop") if k0 == 0 else contextlib.nullcontext():
-                status = kernel.block(
-                    m._address, d._address, d.qpos, d.qvel, d.ctrl, d.qfrc_applied, d.sensordata, warn, index, env_cmd,
-                    geo, plant.feed, plant.z0, eps, k0, nb, n, plant.n_sub, plant.steps, integ, plant.thesis,
-                    force_limit_per_motor,
-                    law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, gains, law.est, law.u_out, law.law,
-                    law.Ka,
-                    chain.ci, chain.sos, chain.zi_unit, chain.zi, chain.line, chain.bias, chain.walk, walk_eps, chain.rows,
-                    chain.lsb, y_log, u_log, plant.qpos, plant.qvel, plant.sens, xh, surf, where)
+                status = kernel.block(car, ch, law.controller(nb), rd, log, plant.feed, plant.z0, k0, nb, where)
             if status == compiled.OK:
-                plant.steps = int(where[0])
-                law.commit(xh, surf)
+                plant.steps = int(car.steps[0])
+                law.commit(log.x_hat, log.law)
                 plant.k = min(k0 + nb, n - 1)
-                on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+                on_block(Block(k0=k0, k1=k0 + nb, y_meas=rd.log, u_cmd=log.u_cmd))
                 continue
             if status == compiled.WARNED:
-                # where[0]: the step the warning arose in (compiled_kernel.block), as the
-                # Python loop names it.
+                # where[0]: the step the warning arose in, as the Python loop names it.
                 plant.steps = int(where[0])
                 raise plant.trap.warned(d, plant.steps)
             raise law.failure(status, int(where[0]), period_s)
@@ -808,7 +773,7 @@ def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road:
         qpos = before[:, 1: 1 + m.nq]
         qvel = before[:, 1 + m.nq: 1 + m.nq + m.nv]
         z0 = road.at(np.arange(k0, k1) * n_sub)
-        lg = logged_from_rows(ix, qpos, qvel, sensordata[0, ticks], z0, strut0, g)
+        lg = logged_from_rows(car, qpos, qvel, sensordata[0, ticks], z0)
         y_meas = lg.y_true + stream.draw(k1 - k0)
         emit(k0, lg, y_meas, np.zeros(k1 - k0))
         if k1 < n:
@@ -962,8 +927,8 @@ class Stepper(Stepped):
         with self.trap:
             plant.act(applied_force(u, self.force_limit))
             j = plant.k - plant.k0
-            row = logged_from_rows(plant.ix, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1],
-                                   plant.z0[j:j + 1], plant.strut0, plant.g)
+            row = logged_from_rows(plant.car, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1],
+                                   plant.z0[j:j + 1])
             plant.advance()
             self.trap.check(self.d, plant.steps)
             self.k = k + 1

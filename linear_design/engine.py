@@ -18,6 +18,7 @@ stops' clearances completes, with a validity note in its summary.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -25,7 +26,7 @@ from typing import Callable
 import numpy as np
 import scipy.linalg
 
-from halfcar_mj import compiled
+from halfcar_mj import compiled, jit
 from halfcar_mj.errors import InputError, check_range
 from halfcar_mj.limits import DIVERGENCE_BOUND_M
 from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, diverged, first_beyond, run_ticks
@@ -364,40 +365,39 @@ def run_sampled_blocks(
                   on_block=on_block)
 
 
-def _run_compiled(lin: _SampledPlant, fb: "compiled.FeedbackLaw | None", noise: NoiseStream, *, n: int,
-                  period_s: float, force_limit_per_motor: float, on_block: Callable[[Block], None]) -> None:
-    """:func:`halfcar_mj.loop.run_ticks` on the sampled plant for a compiled law (or none),
-    one compiled block at a time (:func:`halfcar_mj.compiled_kernel.linear_block`): the
-    same ticks, noise draws, failures and messages as the Python loop; the plant's
-    buffers receive the log, the controller its estimates."""
-    Phi, gam = (np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam))
-    Cy, Dy = (np.ascontiguousarray(a, dtype=float) for a in (lin.C, lin.D))
+def _run_compiled(lin: _SampledPlant, fb, noise: NoiseStream, *, n: int, period_s: float,
+                  force_limit_per_motor: float, on_block: Callable[[Block], None]) -> None:
+    """:func:`halfcar_mj.loop.run_ticks` on the sampled plant for a compiled law ``fb`` (a
+    :class:`halfcar_mj.laws.FeedbackLaw`, or None), one compiled block at a time
+    (:func:`halfcar_mj.tick_kernel.linear_block`): the same ticks, noise draws, failures
+    and messages as the Python loop; the plant's buffers receive the log, the controller
+    its estimates."""
+    kernel = compiled.kernel()
+    plant = kernel.LinearPlant(*(np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam, lin.C, lin.D)),
+                               bound=float(lin.bound), xu=np.append(lin.x, lin.u_held))
     lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
-    xu = np.append(lin.x, lin.u_held)  # the plant's state and held force, from block to block
     where = np.zeros(1, dtype=np.int64)
-    law = compiled.LawState(fb, period_s=period_s)  # released below, whatever happens
-    try:
+    law = compiled.LawState(fb, period_s=period_s, force_limit_per_motor=force_limit_per_motor)
+    try:  # the law is released below, whatever happens
         for k0 in range(0, n, BLOCK_TICKS):
             nb = min(BLOCK_TICKS, n - k0)
             if k0:  # the block's road terms (block 0's: the plant's own), as _SampledPlant.sample takes them
                 lin.k0, lin.r = k0, lin.road_terms(k0, min(k0 + BLOCK_TICKS, n - 1))
             eps = noise.draw(nb)
-            y_log = np.empty(eps.shape)
-            u_log = np.zeros(nb)
-            xh, surf = law.rows(nb)
-            status = compiled.run_linear_block(
-                Phi, gam, Cy, Dy, xu, np.ascontiguousarray(lin.r, dtype=float), eps, k0, nb, n, force_limit_per_motor,
-                float(lin.bound), law.active, law.K, law.has_filter, law.Ad, law.Bd1, law.C, law.D1, law.gains(nb),
-                law.est, law.u_out, law.law, law.Ka, lsb, noise.lsb is not None, y_log, u_log, lin.X[:nb], lin.u[:nb],
-                xh, surf, where)
+            rd = compiled.Readings(eps=eps, quantised=noise.lsb is not None, lsb=lsb, log=np.empty(eps.shape))
+            log = kernel.LinearLog(u_cmd=np.zeros(nb), x_hat=np.empty((nb, 8)), law=np.empty((nb, 3)), X=lin.X[:nb],
+                                   u=lin.u[:nb])
+            with jit.announce_compiling("the linear engine's closed loop") if k0 == 0 else contextlib.nullcontext():
+                status = kernel.linear_block(plant, law.controller(nb), rd, log,
+                                             np.ascontiguousarray(lin.r, dtype=float), k0, nb, n, where)
             if status == compiled.DIVERGED:
-                raise lin.divergence(int(where[0]), xu[:8].copy())
+                raise lin.divergence(int(where[0]), plant.xu[:8].copy())
             if status != compiled.OK:
                 raise law.failure(status, int(where[0]), period_s)
-            law.commit(xh, surf)
-            lin.x, lin.u_held = xu[:8].copy(), float(xu[8])
+            law.commit(log.x_hat, log.law)
+            lin.x, lin.u_held = plant.xu[:8].copy(), float(plant.xu[8])
             lin.k = min(k0 + nb, n - 1)
-            on_block(Block(k0=k0, k1=k0 + nb, y_meas=y_log, u_cmd=u_log))
+            on_block(Block(k0=k0, k1=k0 + nb, y_meas=rd.log, u_cmd=log.u_cmd))
     finally:
         law.release()
 

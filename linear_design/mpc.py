@@ -207,7 +207,7 @@ class PreviewMPC(EstimatingController):
 
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`: the filter and the QP's vectors in the kernel
-        (:class:`halfcar_mj.compiled.PreviewQPLaw`), DAQP's solve here; for a subclass
+        (:class:`halfcar_mj.laws.PreviewQPLaw`), DAQP's solve here; for a subclass
         that commands or solves otherwise, the filter in the kernel and its law here
         (None: a subclass with its own tick, estimate or applied force, or a filterpy
         filter)."""

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 import scipy.optimize
 
-from halfcar_mj.laws import SW_STATE, FeedbackLaw, SwitchingLaw, switch_choice
+from halfcar_mj.laws import FeedbackLaw, SwitchingLaw, switch_choice
 from halfcar_mj.errors import InputError, check_range
 from linear_design import analysis
 from linear_design.estimating import EstimatingController
@@ -430,7 +430,7 @@ class GainSwitching(EstimatingController):
     def compiled_law(self) -> FeedbackLaw | None:
         """For :mod:`halfcar_mj.compiled`: the filter, the ring buffer, the gain choice and
         u = −K x̂ in the kernel, and each complete window's spectrum here
-        (:class:`halfcar_mj.compiled.SwitchingLaw`); the whole law here for a subclass
+        (:class:`halfcar_mj.laws.SwitchingLaw`); the whole law here for a subclass
         that listens, decides or commands otherwise, or another analyser (None: a
         subclass with its own tick, estimate or applied force, or a filterpy filter)."""
         cls = type(self)
@@ -451,10 +451,12 @@ class GainSwitching(EstimatingController):
             commit=self._commit_switching)
         return dataclasses.replace(fb, switching=law)
 
-    def _commit_switching(self, rows: np.ndarray, state: np.ndarray) -> None:
+    def _commit_switching(self, rows: np.ndarray, ring: np.ndarray, n: int, dominant: float, in_use: int,
+                          t_switch: float) -> None:
         """A compiled block's ticks (dominant frequency or NaN, gain, t: rows (nb, 3)) and the
-        law's state after it (:data:`halfcar_mj.compiled.SW_STATE`, then the ring): the
-        logs, the switch events and the analyser as the Python ticks leave them."""
+        law's state after it (the ring buffer, the samples taken, the dominant frequency, the
+        gain in use, the time of the last switch): the logs, the switch events and the
+        analyser as the Python ticks leave them."""
         names = self.gain_names
         which = rows[:, 1].astype(np.int64)
         before = np.concatenate(([self._which], which[:-1]))
@@ -464,14 +466,11 @@ class GainSwitching(EstimatingController):
         self.dominant_log.extend(rows[:, 0].tolist())
         self.gain_log.extend([names[w] for w in which.tolist()])
         spec = self._spec
-        N = spec.config.window_len
-        i_which, i_tsw, i_n, i_dom = (SW_STATE.index(k) for k in ("which", "t_switch", "n", "dominant"))
-        spec._buf[:] = state[len(SW_STATE):len(SW_STATE) + N]
-        spec._n = int(state[i_n])
-        dominant = float(state[i_dom])
+        spec._buf[:] = ring
+        spec._n = n
         spec.dominant_hz = None if math.isnan(dominant) else dominant
-        self._which = int(state[i_which])
-        self._t_switch = float(state[i_tsw])
+        self._which = in_use
+        self._t_switch = t_switch
         self.active_gain = names[self._which]
         self._t_prev = float(rows[-1, 2])
 

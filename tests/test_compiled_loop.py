@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from halfcar_mj import compiled, sim
+from halfcar_mj import compiled, laws, sim
 from halfcar_mj.errors import SimulationError
 from halfcar_mj.sensors import RIDE_HEIGHT
 from halfcar_mj.params import ELEMENTS, named
@@ -256,7 +256,7 @@ def test_a_python_law_called_back_from_the_kernel_gets_fresh_arrays_and_its_exce
             raise raising[len(seen)]
         return -float(K.dot(x))
 
-    fb = (compiled.FeedbackLaw.python(python_law) if kind == "tick"
+    fb = (laws.FeedbackLaw.python(python_law) if kind == "tick"
           else dataclasses.replace(law, command=python_law))
     rt.compiled_law = lambda: fb
     for expected, message in ((KeyboardInterrupt, "tick 6"), (ZeroDivisionError, "tick 8")):
@@ -339,7 +339,7 @@ def test_other_periods_and_integrators_equal_the_python_loop(params, control_dt,
 
 
 def test_gain_switching_with_its_own_settings_equals_the_python_loop():
-    """The kernel's gain switching (:class:`halfcar_mj.compiled.SwitchingLaw`) with other
+    """The kernel's gain switching (:class:`halfcar_mj.laws.SwitchingLaw`) with other
     settings than the study's: a shorter window, another hop, hysteresis and a dwell
     that holds back switches (made later, at ticks that complete no window), over two
     blocks of ticks; and at another tick rate than its analyser's the kernel leaves the
