@@ -252,11 +252,6 @@ class ISO8608Spectrum:
         """G_d(n0) [m³] for this class and level (Table 2.2)."""
         return _iso_gd0(self.road_class, self.level)
 
-    @property
-    def band_limited(self) -> bool:
-        """True when the band is narrower than (0, inf)."""
-        return self.n_min > 0.0 or self.n_max < math.inf
-
     def psd(self, n: Any) -> np.ndarray:
         """One-sided spatial displacement PSD G_d(n).
 
@@ -393,11 +388,6 @@ class ShapeFilterSpectrum:
                         high_inclusive=False, unit="rad/m")
         gd0 = _iso_gd0(road_class, level)
         return cls(alpha=a, sigma2=math.pi**2 * gd0 * ISO8608_N0**2 / a)
-
-    @property
-    def breakaway_n(self) -> float:
-        """Breakaway frequency α/2π [cycles/m]."""
-        return self.alpha / (2.0 * math.pi)
 
     def psd_angular(self, omega: Any) -> np.ndarray:
         """S(Ω) of Eq 2.12, one-sided in Ω [rad/m]; returns [m²/(rad/m)], shape of ``omega``."""

@@ -16,7 +16,7 @@ acceleration the controllers expect is explicit (:func:`vertical_accel_from_spec
 
 Noise: zero-mean Gaussian white noise with the variances of Table 3.1 / Table 5.3,
 drawn from a seeded ``numpy.random.Generator`` once per sample (10 ms,
-:func:`noise_sequence`), so the same seed gives the same readings. The sampling period
+:class:`halfcar_mj.loop.NoiseStream`), so the same seed gives the same readings. The sampling period
 of the sensor specification is the controller period of every run.
 """
 
@@ -40,7 +40,6 @@ __all__ = [
     "SENSOR_SETS",
     "MEASURED_CHANNELS",
     "RIDE_HEIGHT_CHANNELS",
-    "noise_sequence",
     "vertical_accel_from_specific_force",
     "conversion_error_bound",
 ]
@@ -127,18 +126,6 @@ RIDE_HEIGHT = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_
 
 #: Named sensor sets (the CLI's ``--sensors``).
 SENSOR_SETS: dict[str, SensorNoise] = {"table_3_1": TABLE_3_1, "ride_height": RIDE_HEIGHT}
-
-
-def noise_sequence(rng: np.random.Generator, noise: SensorNoise, n: int) -> np.ndarray:
-    """The sensor noise of ``n`` ticks, shape (n, 3): one draw per sample.
-
-    Zero-mean Gaussian with the variances of ``noise``, in the order of
-    y = [z̈_r, θ̇, z̈_s]. Drawn in one call, which gives the same numbers as ``n``
-    successive draws of 3 (NumPy's generators fill arrays element by element), so a
-    run's readings depend only on its seed, whatever engine or batch runs it.
-    """
-    v = noise.variances
-    return np.sqrt(v) * rng.standard_normal((int(n), v.size))
 
 
 def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: float) -> np.ndarray | float:

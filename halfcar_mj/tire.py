@@ -93,11 +93,6 @@ class RoadInput:
             self.grid_step = road_step / XI_PER_ROAD_STEP
         self._curves: list[tuple[int, np.ndarray, np.ndarray]] = []  # (first index, grid, w), newest first
 
-    @property
-    def reach(self) -> float:
-        """How far ahead of (and behind) the wheel centre the tire feels the road [m]."""
-        return 0.0 if self.point else self.half_sep + float(self.xi[-1])
-
     def cam(self, x: np.ndarray) -> np.ndarray:
         """Lowest point of one cam centred at x [m] (the basic curve w)."""
         x = np.asarray(x, dtype=float)

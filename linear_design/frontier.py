@@ -22,7 +22,7 @@ the front wheel's passage; *without preview* the gain is the 8-state LQR (the LQ
 does not depend on the disturbance model) applied to the same correlated road.
 
 The frontier is the set of non-dominated (heave, pitch, rear travel, rear tire load)
-points over a grid of weightings; :func:`best_heave` reads it at constraints.
+points over a grid of weightings; :func:`constrained_best` reads it at constraints.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.road import velocity_intensity
 from linear_design.plant import Plant, plant as make_plant
 
-__all__ = ["exact_rms", "FrontierProblem", "Point", "problem", "evaluate", "passive_point", "frontier", "best_heave", "constrained_best", "weight_grid",
+__all__ = ["exact_rms", "FrontierProblem", "Point", "problem", "evaluate", "passive_point", "frontier", "constrained_best", "weight_grid",
            "cheapest", "OUTPUTS", "PADE_ORDER", "SIGMA_FORCE", "study", "THESIS_HEAVE_RATIOS", "delay_model",
            "road_velocity_intensity"]
 
@@ -382,14 +382,6 @@ def frontier(prob: FrontierProblem, *, preview: bool, grid: dict[str, np.ndarray
     """Designs over a grid of weightings (keys ``pitch``, ``travel``, ``tire``: weight values)."""
     return [evaluate(prob, (wp, wt, wr), preview=preview)
             for wp, wt, wr in itertools.product(grid["pitch"], grid["travel"], grid["tire"])]
-
-
-def best_heave(points: list[Point], passive: tuple[float, ...], *, pitch_max: float = 1.0,
-               travel_max: float = math.inf, tire_max: float = math.inf) -> Point | None:
-    """The lowest-heave point with pitch, rear travel and tire load within the given multiples of passive."""
-    ok = [p for p in points if p.rms[1] <= pitch_max * passive[1] and p.rms[2] <= travel_max * passive[2]
-          and p.rms[3] <= tire_max * passive[3]]
-    return min(ok, key=lambda p: p.heave) if ok else None
 
 
 def cheapest(points: list[Point], passive: tuple[float, ...], heave_ratio: float, *, key: int) -> Point | None:
