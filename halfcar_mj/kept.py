@@ -46,6 +46,11 @@ class Kept:
     def __len__(self) -> int:
         return len(self._items)
 
+    def values(self) -> list[Any]:
+        """The kept values, least recently used first."""
+        with self._lock:
+            return [v for v, _ in self._items.values()]
+
     def get(self, key: Hashable) -> Any | None:
         """The value kept for ``key`` (now the most recently used), or None."""
         with self._lock:

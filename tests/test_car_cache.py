@@ -5,13 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from halfcar_mj.kept import Kept
 from validation import experiment
 from validation.experiment import RunConfig, prepare, simulate
 
 
 @pytest.fixture
 def empty_cache(monkeypatch):
-    monkeypatch.setattr(experiment, "_CARS", type(experiment._CARS)())
+    monkeypatch.setattr(experiment, "_CARS", Kept(experiment.CAR_CACHE_SIZE))
     return experiment._CARS
 
 
@@ -83,7 +84,7 @@ def test_long_roads_are_not_kept(empty_cache, monkeypatch):
 
 
 def test_the_cache_keeps_the_most_recent_cars(empty_cache, monkeypatch):
-    monkeypatch.setattr(experiment, "CAR_CACHE_SIZE", 2)
+    empty_cache.limit = 2
     builds = []
     real = experiment.model.build
     monkeypatch.setattr(experiment.model, "build", lambda *a, **k: builds.append(1) or real(*a, **k))

@@ -38,8 +38,6 @@ import hashlib
 import json
 import os
 import tempfile
-import threading
-from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -50,6 +48,7 @@ import numpy as np
 
 from halfcar_mj import atomic, model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
+from halfcar_mj.kept import Kept
 from halfcar_mj.errors import InputError, SimulationError, check_range, show
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
 from halfcar_mj.loop import BLOCK_TICKS, check_mujoco_divergence, controller_name
@@ -633,43 +632,33 @@ RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAl
 #: of at most :data:`CAR_CACHE_MAX_POINTS` points (a study's 20 s roads have ~4,500).
 CAR_CACHE_SIZE = 64
 CAR_CACHE_MAX_POINTS = 100_000
-_CARS: "OrderedDict[tuple, model.HalfCar]" = OrderedDict()
-_CARS_LOCK = threading.Lock()
+_CARS = Kept(CAR_CACHE_SIZE)
 
 
 def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool, share: bool = False
                ) -> model.HalfCar:
-    """The compiled car of a run: from the cache when the same car was compiled before.
+    """The compiled car of a run, from the cache when the same car was compiled before.
 
-    A study runs each road under some thirty controllers, and compiling the car (two
-    MuJoCo compilations, ~12 ms) costs as much as a tenth of a run's loop; a hit costs a
-    copy of the compiled model (~2 ms; in the full study's workers 3.3 ms, 7.7 s in all),
-    the same bytes (``mj_copyModel``), so each run still owns its model. With ``share``
-    the run takes the cache's own car instead, no copy: for callers that never change
-    the model (the study's runs; a run only reads it, also from several threads). The
-    key is everything :func:`halfcar_mj.model.build` reads: the parameters, the options,
-    the speed, the damper and the road profile's bytes. Long roads are not kept (their
-    memory).
+    Compiling the car costs a noticeable share of a run, and a study runs each road
+    under some thirty controllers. A hit returns a copy of the compiled model
+    (``mj_copyModel``), so each run owns its model; with ``share`` the run takes the
+    cache's own car (for callers that only read the model, also from several threads).
+    The key is everything :func:`halfcar_mj.model.build` reads: the parameters, the
+    options, the speed, the damper and the road profile's bytes. Long roads are not kept.
     """
     opts = model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s)
-    key = None
+    key = car = None
     if x.size <= CAR_CACHE_MAX_POINTS:
         digest = hashlib.blake2b(np.ascontiguousarray(x).tobytes(), digest_size=16)
         digest.update(np.ascontiguousarray(h).tobytes())
         key = (config.vehicle, opts, float(config.speed_mps), bool(active), x.size, digest.digest())
-        with _CARS_LOCK:
-            car = _CARS.get(key)
-            if car is not None:
-                _CARS.move_to_end(key)
-                return car if share else dataclasses.replace(car, model=copy.copy(car.model))
-    car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
-    if key is not None:
-        with _CARS_LOCK:
-            _CARS[key] = car
-            while len(_CARS) > CAR_CACHE_SIZE:
-                _CARS.popitem(last=False)
-        return car if share else dataclasses.replace(car, model=copy.copy(car.model))
-    return car
+        car = _CARS.get(key)
+    if car is None:
+        car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
+        if key is None:
+            return car
+        _CARS.put(key, car)
+    return car if share else dataclasses.replace(car, model=copy.copy(car.model))
 
 
 def road_profile(config: RunConfig) -> tuple[np.ndarray, np.ndarray]:
