@@ -4,22 +4,8 @@ Entry point :func:`run_study` (``halfcar-mj validate --out DIR [--quick]``). Wri
 ``DIR/results.json`` (every run's summary and the aggregates), ``DIR/report.md`` and
 ``DIR/figures/*.png``. Everything is seeded: the road, the sensor noise and the
 sensor chain of seed ``s`` come from that seed's separate streams
-(:mod:`halfcar_mj.seeding`), so the same mode gives the same numbers.
-
-Engines (all 40 km/h, ``thesis_code`` parameters):
-
-=================  ========  ========  =========  =========================
-name               engine    coupling  tire       notes
-=================  ========  ========  =========  =========================
-linear-thesis      linear    thesis    bilateral  Eq 2.1 with the V_x·θ̇ term
-linear-physical    linear    physical  bilateral
-mujoco-physical    mujoco    physical  contact    the nonlinear model
-mujoco-thesis      mujoco    thesis    linear     thesis' heave term in MuJoCo
-=================  ========  ========  =========  =========================
-
-plus, for the gap decomposition, ``mujoco-physical-lintire`` (linear tire) and
-``mujoco-physical-nosat`` / ``linear-physical-nosat`` (motor limit 1e6 N), and ``linear-physical-continuous``
-(u = −K x with true states folded into the continuous dynamics, no sampling).
+(:mod:`halfcar_mj.seeding`), so the same mode gives the same numbers. The engines are
+those of :mod:`validation.engines`; the groups of runs, :data:`RUNS`.
 """
 
 from __future__ import annotations
@@ -40,12 +26,13 @@ from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
 from halfcar_mj.errors import SimulationError
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
-from halfcar_mj.sensors import RIDE_HEIGHT, TABLE_3_1, SensorNoise
+from halfcar_mj.sensors import TABLE_3_1
 from linear_design import analysis, frontier, hinf, kalman, thesis
 from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 from validation import figures, realcar, report, thesis_road
+from validation.engines import ENGINE_SENSORS, ENGINES, MAIN_ENGINES, RIDE_HEIGHT_ENGINE, SWEEP_ENGINES
 from validation.tasks import Work
 from validation.experiment import RUN_FAILURES, RunConfig, batch_key, simulate, simulate_many
 
@@ -57,36 +44,10 @@ SPEED_MPS = SPEED_KMH / 3.6
 #: What a study directory holds (a rerun replaces it whole).
 STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
 #: A run's RMS sprung-mass acceleration beyond this [m/s²] (100 g) is a diverged run,
-#: recorded as such rather than averaged (:func:`_record`). A deflection beyond the
-#: divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`: 0.5 m, 10× the 0.05 m
-#: design limit) is the engines' own test now: the run stops with a
-#: SimulationError, which the study records like any other failed run (on MuJoCo the
-#: struts count, whose stops bound them, not a wheel off the road, whose "travel" x1,
-#: x2 is then the gap; on the linear engines, without stops or lift-off, x1 … x4).
+#: recorded as such rather than averaged (:func:`_record`). A deflection beyond
+#: :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` stops the run in the engine itself, with
+#: a SimulationError the study records like any other failed run.
 DIVERGED_RMS_SMA = 1e3
-
-#: name -> (run API engine, coupling, tire, motor_force_max override or None)
-RIDE_HEIGHT_ENGINE = realcar.RIDE_HEIGHT_ENGINE
-ENGINES: dict[str, tuple[str, str, str, float | None]] = {
-    "linear-thesis": ("linear", "thesis", "linear", None),
-    "linear-physical": ("linear", "physical", "linear", None),
-    "mujoco-physical": ("mujoco", "physical", "contact", None),
-    "mujoco-thesis": ("mujoco", "thesis", "linear", None),
-    "mujoco-physical-lintire": ("mujoco", "physical", "linear", None),
-    "mujoco-physical-nosat": ("mujoco", "physical", "contact", 1e6),
-    "linear-physical-nosat": ("linear", "physical", "linear", 1e6),
-    "linear-physical-continuous": ("continuous", "physical", "linear", None),
-    # The realistic car (validation.realcar): every element, and each element alone on
-    # the thesis car (the stops: moved out of reach).
-    realcar.REALISTIC: ("mujoco", "physical", "contact", None),
-    **{e: ("mujoco", "physical", "contact", None) for e in realcar.ELEMENT_ENGINES.values()},
-    # The thesis car with the ride-height sensor preset (front hub accelerometer and
-    # both suspension deflections besides Table 3.1's three; halfcar_mj.sensors.RIDE_HEIGHT).
-    RIDE_HEIGHT_ENGINE: ("mujoco", "physical", "contact", None),
-}
-#: Engines whose runs measure more than Table 3.1's channels.
-ENGINE_SENSORS: dict[str, SensorNoise] = {RIDE_HEIGHT_ENGINE: RIDE_HEIGHT}
-MAIN_ENGINES = ("linear-thesis", "linear-physical", "mujoco-physical", "mujoco-thesis", realcar.REALISTIC)
 
 OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
         "skyhook", "groundhook", "lqg", "mpc-preview", "rl")
@@ -98,8 +59,6 @@ CONTROLLERS = OURS + PRINTED
 SUMMARY_KEYS = METRIC_KEYS
 #: The peak deflections and travels the thesis' 0.05 m limit applies to.
 TRAVEL_KEYS = ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear")
-#: Engines of the amplitude sweep: the linear reference first.
-SWEEP_ENGINES = ("linear-physical", "mujoco-physical-lintire", "mujoco-physical", realcar.REALISTIC)
 
 
 @dataclass(frozen=True)
@@ -136,6 +95,74 @@ MODES = {
                  False, ("lqr-ga",), ("A", "E"), ("lqr-ga",), 1, code_road_seeds=3,
                  element_controllers=("lqr-ga",), event_controllers=("lqr-ga",), event_speeds_kmh=(40.0,)),
 }
+
+
+@dataclass(frozen=True)
+class Runs:
+    """One group of the study's runs (a row of :data:`RUNS`).
+
+    Each controller of the mode's field ``controllers`` with each ``(prefix, engine)``
+    of ``variants`` (or, for a string, ``("", e)`` for each engine of that mode field)
+    that ``when(controller, prefix, engine, mode)`` admits, on every seed of the study's
+    road: controller by controller, and within one, variant by variant (``by_seed``:
+    seed by seed). ``every_road``: on each of the mode's roads, road by road.
+    """
+
+    controllers: str
+    variants: str | tuple[tuple[str, str], ...]
+    when: Callable[[str, str, str, Mode], bool] = lambda c, prefix, e, mode: True
+    by_seed: bool = False
+    every_road: bool = False
+
+    def jobs(self, mode: Mode, roads: list[str], seeds: range) -> list[tuple]:
+        """The group's (controller, engine, road, seed) jobs."""
+        variants = (tuple(("", e) for e in getattr(mode, self.variants)) if isinstance(self.variants, str)
+                    else self.variants)
+        out = []
+        for rd in roads if self.every_road else roads[:1]:
+            for c in getattr(mode, self.controllers):
+                ok = [v for v in variants if self.when(c, *v, mode)]
+                pairs = [(v, s) for s in seeds for v in ok] if self.by_seed else [(v, s) for v in ok for s in seeds]
+                out += [(prefix + c, e, rd, s) for (prefix, e), s in pairs]
+        return out
+
+
+def _outside_main(c: str, prefix: str, e: str, mode: Mode) -> bool:
+    """Whether the main table lacks this run (its controller or engine is not in it)."""
+    return c not in mode.controllers or e not in mode.engines
+
+
+def _in_decomposition(c: str, prefix: str, e: str, mode: Mode) -> bool:
+    if prefix == "oracle:":  # a learned policy has no true-state variant: it sees what it was trained on
+        return not c.startswith("passive") and resolve(c).kind != "mlp-policy"
+    if e == "linear-physical-continuous":
+        return c in ("lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2") or c in PRINTED[:4]
+    return e not in ("linear-thesis", "linear-physical", "mujoco-physical") or _outside_main(c, prefix, e, mode)
+
+
+#: The study's groups of runs besides the realistic car's designs, the sweep, the events
+#: and the sensor table, in the order of results.json's ``runs``.
+RUNS = (
+    Runs("controllers", "engines", every_road=True),  # the main table
+    # The gap decomposition: the linear tire, no motor limit, true states (also without
+    # the motor limit: an estimator's divergence told from the controller's),
+    # continuous-time control, and the main engines the main table lacks.
+    Runs("decomp_controllers", (("", "mujoco-physical-lintire"), ("", "mujoco-physical-nosat"),
+                                ("", "linear-physical-nosat"), ("oracle:", "mujoco-physical"),
+                                ("oracle:", "linear-physical"), ("oracle:", "mujoco-physical-nosat"),
+                                ("", "linear-physical-continuous"), ("", "linear-thesis"), ("", "linear-physical"),
+                                ("", "mujoco-physical")), when=_in_decomposition, by_seed=True),
+    # The realistic car's elements, each alone, and the whole car.
+    Runs("element_controllers", tuple(("", e) for e in realcar.ELEMENT_ENGINES.values())),
+    Runs("element_controllers", (("", realcar.REALISTIC),), when=_outside_main),
+    # Every estimating controller with the road-matched Kalman filter.
+    Runs("controllers", (("matched:", "linear-physical"), ("matched:", "mujoco-physical")),
+         when=lambda c, prefix, e, mode: c != "passive" and c not in MATCHED_BY_DESIGN and e in mode.engines),
+    # Every estimating controller with the ride-height sensors.
+    Runs("controllers", (("", RIDE_HEIGHT_ENGINE),),
+         when=lambda c, prefix, e, mode: (c != "passive" and not c.startswith("oracle:")
+                                          and "mujoco-physical" in mode.engines)),
+)
 
 
 # ----------------------------------------------------------------------------- runs
@@ -176,8 +203,7 @@ def _car_for(engine: str, prm: "params_mod.VehicleParams") -> "params_mod.Vehicl
 
 @functools.lru_cache(maxsize=None)
 def _engine_car(engine: str) -> "params_mod.VehicleParams":
-    """:func:`_car_for` of the ``thesis_code`` car, kept per engine (parameters are
-    frozen): the full study asks for it for each of its thousands of runs."""
+    """:func:`_car_for` of the ``thesis_code`` car, kept per engine (parameters are frozen)."""
     return _car_for(engine, params_mod.named("thesis_code"))
 
 
@@ -243,11 +269,8 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
 
 
 #: Runs alone per task on a Dask client (:class:`PendingRuns`) and rows per task of the
-#: study's event and sensor tables: the full study is 787 tasks instead of 3115, so the
-#: scheduler and the messages of a task are paid once for several runs of 0.05–1 s.
-#: Measured on 2 cores, the gain is within the machine's noise (270 runs: 66.3 s of
-#: worker time as 54 tasks, 66.7 s as 270); a cluster of many workers has more to gain.
-#: The records are the same either way (each run is run alone).
+#: study's event and sensor tables: a task's scheduling and messages are paid once for
+#: several short runs. The records are the same either way (each run is run alone).
 RUNS_PER_TASK = 5
 
 
@@ -258,8 +281,7 @@ class PendingRuns:
 
     def __init__(self, jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool] = lambda job: False,
                  batch: bool = True, client: Any = None) -> None:
-        # One resolved spec per controller name, shared by its jobs (a spec is not changed
-        # by a run): resolving each job's anew took 2.7 s of the full study's 1755.
+        # One resolved spec per controller name, shared by its jobs (a run does not change it).
         specs: dict[str, ControllerSpec] = {}
 
         def spec_of(c):
@@ -641,20 +663,56 @@ def sweep_block_runs(controller: str, road_class: str, n_seeds: int, duration: f
     return rows, out
 
 
+def _study_roads(recon: dict) -> list[str]:
+    """The thesis road and the alternative candidate (the literal code cost's, or the text's)."""
+    road = recon["thesis_road"]["spec"]
+    alt = recon["literal_code_cost_road"]["spec"]
+    if alt == road:
+        alt = recon["text_road"]["spec"]
+    return [road] if alt == road else [road, alt]
+
+
+def _in_tasks(work: Work, rows: Callable, args: list[tuple]) -> list:
+    """``rows`` of ``args`` submitted :data:`RUNS_PER_TASK` argument tuples to a task."""
+    return [work.submit(rows, args[j: j + RUNS_PER_TASK]) for j in range(0, len(args), RUNS_PER_TASK)]
+
+
+def _realistic_record(mode: Mode, designs: dict) -> dict:
+    """results.json's ``realistic``: the realistic car, its elements and its designs."""
+    specs = designs["specs"]
+    return {"params": params_mod.named("realistic").to_dict(), "elements": dict(params_mod.ELEMENTS),
+            "element_engines": realcar.ELEMENT_ENGINES, "element_controllers": list(mode.element_controllers),
+            "designs": {"max_abs_dA": designs["max_abs_dA"], "dA_at": designs["dA_at"],
+                        "max_abs_dB": designs["max_abs_dB"], "K": {k: v.K.tolist() for k, v in specs.items()},
+                        "source": {k: v.source for k, v in specs.items()}}}
+
+
+def _figures(fig_dir: Path, keep: dict, mode: Mode, road: str, front: dict, work: Work) -> dict:
+    """The study's figures (``results["figures"]``), the frontier's and the learning curve's included."""
+    curve = (resolve("rl").design.get("trained") or {}).get("curve") if "rl" in mode.controllers else None
+    out = figures.make_all(fig_dir, keep, mode, road, speed_mps=SPEED_MPS, draw=work.figure)
+    out["frontier"] = work.figure(figures.frontier_figure, fig_dir / "lq_frontier.png", front=front,
+                                  placed=front["placed"]).result()
+    if curve:
+        out["rl_learning_curve"] = work.figure(figures.learning_curve, fig_dir / "rl_learning_curve.png",
+                                               curve=curve).result()
+    return out
+
+
 def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = False, client: Any = None) -> dict:
     """Run the whole study and write results.json, report.md and figures/ into ``out_dir``.
 
-    ``batch``: run the tables' runs through the batched engine where it applies
-    (:func:`run_many`). Off by default, measured: the full study took 1093 s batched
-    against 1046 s alone on 2 cores (its groups are one configuration's 2–5 seeds, too
-    few for the batch's threads to pay), and the 1e-12 differences of the batched
-    Kalman products grow in the runs that limit-cycle or diverge (relative 0.08 in
-    `hinf-k2` on the realistic car, 1.5 in `thesis-hinf-k2` without the motor limit),
-    so the single path keeps every table reproducible to the bit.
-
-    ``client``: a Dask ``distributed.Client`` the study's work is spread over: its runs,
-    the tables that need no run, the frontier and the figures (:mod:`validation.tasks`;
-    the results and figures are the same as without one).
+    Parameters
+    ----------
+    batch : bool
+        Run the tables' runs through the batched engine where it applies
+        (:func:`run_many`). Off by default: the study's groups (one configuration's few
+        seeds) are too small for the batch to pay, and the batched Kalman products'
+        last-bit differences grow in runs that limit-cycle or diverge, so the single
+        path keeps every table reproducible to the bit.
+    client : distributed.Client, optional
+        Spreads the runs, the tables that need no run, the frontier and the figures
+        over a Dask cluster (:mod:`validation.tasks`); the results are the same.
     """
     mode = MODES[mode] if isinstance(mode, str) else mode
     t_start = time.time()
@@ -663,63 +721,24 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         work = Work(client)
         # The work that needs neither the road nor a run goes first: on a client the
         # workers start on it while this process reconstructs the road and prepares the
-        # runs (5–7 s of the full study); without one each piece still runs when its
-        # result is first asked for, in the order below.
-        event_jobs = [(c, e, name, v) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
+        # runs; without one each piece runs when its result is first asked for.
+        event_jobs = [(c, e, name, v, prm0.wheelbase) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
                       for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
-        event_args = [(c, e, name, v, prm0.wheelbase) for c, e, name, v in event_jobs]
-        event_parts = [work.submit(event_rows, event_args[j: j + RUNS_PER_TASK])
-                       for j in range(0, len(event_args), RUNS_PER_TASK)]
+        event_parts = _in_tasks(work, event_rows, event_jobs)
         tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
                   "estimator_slow_mode": work.submit(estimator_slow_mode)}
         recon = thesis_road.reconstruct(code_seeds=mode.code_road_seeds)
         road = recon["thesis_road"]["spec"]
-        roads = [road]
-        if mode.extra_roads:
-            alt = recon["literal_code_cost_road"]["spec"]
-            if alt == road:
-                alt = recon["text_road"]["spec"]
-            if alt != road:
-                roads.append(alt)
+        roads = _study_roads(recon) if mode.extra_roads else [road]
         seeds = range(mode.seeds)
-        jobs = [(c, e, rd, s) for rd in roads for c in mode.controllers for e in mode.engines for s in seeds]
-        decomp_jobs = []
-        for c in mode.decomp_controllers:
-            for s in seeds:
-                for e in ("mujoco-physical-lintire", "mujoco-physical-nosat", "linear-physical-nosat"):
-                    decomp_jobs.append((c, e, road, s))
-                # A learned policy has no true-state variant: it sees what it was trained on.
-                if not c.startswith("passive") and resolve(c).kind != "mlp-policy":
-                    decomp_jobs.append((f"oracle:{c}", "mujoco-physical", road, s))
-                    decomp_jobs.append((f"oracle:{c}", "linear-physical", road, s))
-                    # Without the motor limit and with true states: tells a divergence the
-                    # estimator causes from one the controller causes (report finding 9).
-                    decomp_jobs.append((f"oracle:{c}", "mujoco-physical-nosat", road, s))
-                if c in ("lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2") or c in PRINTED[:4]:
-                    decomp_jobs.append((c, "linear-physical-continuous", road, s))
-                for e in ("linear-thesis", "linear-physical", "mujoco-physical"):
-                    if c not in mode.controllers or e not in mode.engines:
-                        decomp_jobs.append((c, e, road, s))
-        element_jobs = [(c, e, road, s) for c in mode.element_controllers for e in realcar.ELEMENT_ENGINES.values()
-                        for s in seeds]
-        element_jobs += [(c, realcar.REALISTIC, road, s) for c in mode.element_controllers for s in seeds
-                         if c not in mode.controllers or realcar.REALISTIC not in mode.engines]
         sweep_jobs = [(c, e, f"iso:{k}", s) for k in mode.sweep_classes for c in mode.sweep_controllers
                       for e in SWEEP_ENGINES for s in range(mode.sweep_seeds)]
-        # Every estimating controller with the road-matched Kalman filter too.
-        matched_jobs = [(f"matched:{c}", e, road, s) for c in mode.controllers
-                        if c != "passive" and c not in MATCHED_BY_DESIGN
-                        for e in ("linear-physical", "mujoco-physical") if e in mode.engines for s in seeds]
-        # Every estimating controller with the ride-height sensors too.
-        ride_jobs = [(c, RIDE_HEIGHT_ENGINE, road, s) for c in mode.controllers
-                     if c != "passive" and not c.startswith("oracle:") for s in seeds
-                     if "mujoco-physical" in mode.engines]
         sensor_jobs = [(c, label, fc, lat, s) for c in mode.element_controllers if c != "passive"
                        for label, fc, lat in realcar.SENSOR_VARIANTS for s in seeds]
         designs = realcar.realistic_designs(SPEED_MPS)
-        design_jobs = [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
+        main_jobs = [job for group in RUNS for job in group.jobs(mode, roads, seeds)]
+        main_jobs += [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
         runs, keep = [], {}
-        main_jobs = jobs + decomp_jobs + element_jobs + matched_jobs + ride_jobs + design_jobs
         # Runs two tables have, each run once: the sweep's on a class the main table's
         # roads are (the same controller, engine, road, seed and duration: the same run)
         # come from the sweep's block, and the sensor table's variant that is the thesis
@@ -759,8 +778,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                 sharing.append(sweep_parts[-1])
         sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs
                        if (c, label, fc, lat, s) not in sensor_set]
-        sensor_parts = [work.submit(sensitivity_rows, sensor_args[j: j + RUNS_PER_TASK])
-                        for j in range(0, len(sensor_args), RUNS_PER_TASK)]
+        sensor_parts = _in_tasks(work, sensitivity_rows, sensor_args)
         tables.update(hinf=work.submit(hinf_table, road=road),
                       kalman=work.submit(kalman_tables, mode, road) if mode.kalman else None)
         own = iter(pending.results(bar.update))
@@ -808,13 +826,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             # rows (controller, variant, seed).
             "shared_runs": {"sweep": [list(j) for j in shared],
                             "sensor_sensitivity": [[j[0], j[1], j[4]] for j in sensor_shared]},
-            "realistic": {"params": params_mod.named("realistic").to_dict(), "elements": dict(params_mod.ELEMENTS),
-                          "element_engines": realcar.ELEMENT_ENGINES,
-                          "element_controllers": list(mode.element_controllers),
-                          "designs": {"max_abs_dA": designs["max_abs_dA"], "dA_at": designs["dA_at"],
-                                      "max_abs_dB": designs["max_abs_dB"],
-                                      "K": {k: v.K.tolist() for k, v in designs["specs"].items()},
-                                      "source": {k: v.source for k, v in designs["specs"].items()}}},
+            "realistic": _realistic_record(mode, designs),
             # in results.json's order of keys (the tables were submitted in another)
             **{k: ([] if tables[k] is None else tables[k].result())
                for k in ("poles", "linearization", "hinf", "estimator_slow_mode", "kalman")},
@@ -832,15 +844,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             results["rl"] = {"observation": rl["observation"],
                              "trained": {k: v for k, v in (rl.get("trained") or {}).items() if k != "curve"}}
         if mode.figures:
-            fig_dir = tmp / "figures"
-            curve = (resolve("rl").design.get("trained") or {}).get("curve") if "rl" in mode.controllers else None
-            results["figures"] = figures.make_all(fig_dir, keep, mode, road, speed_mps=SPEED_MPS, draw=work.figure)
-            results["figures"]["frontier"] = work.figure(figures.frontier_figure, fig_dir / "lq_frontier.png",
-                                                         front=results["frontier"],
-                                                         placed=results["frontier"]["placed"]).result()
-            if curve:
-                results["figures"]["rl_learning_curve"] = work.figure(
-                    figures.learning_curve, fig_dir / "rl_learning_curve.png", curve=curve).result()
+            results["figures"] = _figures(tmp / "figures", keep, mode, road, results["frontier"], work)
         results["runtime_s"] = time.time() - t_start
         (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
         (tmp / "report.md").write_text(report.render(results))
