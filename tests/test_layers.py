@@ -41,9 +41,9 @@ HEAVY = {
 def _modules() -> dict[str, Path]:
     out = {}
     for pkg in PACKAGES:
-        for f in sorted((ROOT / pkg).glob("*.py")):
-            name = pkg if f.stem == "__init__" else f"{pkg}.{f.stem}"
-            out[name] = f
+        for f in sorted((ROOT / pkg).rglob("*.py")):
+            parts = f.relative_to(ROOT).with_suffix("").parts
+            out[".".join(parts[:-1] if f.stem == "__init__" else parts)] = f
     out["halfcar_mj.mjcf"] = ROOT / "mjcf" / "__init__.py"
     out["linear_design.designs"] = ROOT / "designs" / "__init__.py"
     return out

@@ -1,4 +1,4 @@
-"""The report's findings say what its numbers show (validation/report.py).
+"""The report's findings say what its numbers show (validation/report/).
 
 Each test renders a sentence from the committed results (validation/results/results.json,
 read only, a fresh copy per test), then from results altered so that a different outcome
@@ -36,12 +36,12 @@ def res(raw: str) -> dict:
 
 def _summary_line(res: dict, start: str) -> str:
     """The summary's bullet that starts with ``start`` (its bold head)."""
-    return next(line for line in report._summary(res).splitlines() if line.startswith(start))
+    return next(line for line in report.summary_section(res).splitlines() if line.startswith(start))
 
 
 def _finding(res: dict, n: int) -> str:
     """Section 8's finding ``n``."""
-    return next(line for line in report._findings(res).splitlines() if line.startswith(f"{n}. "))
+    return next(line for line in report.findings_section(res).splitlines() if line.startswith(f"{n}. "))
 
 
 def _key(c: str, e: str = E, road: str = "iso:B") -> str:
@@ -165,7 +165,7 @@ def test_road_findings_follow_the_matches(res):
     road = res["thesis_road"]
     assert road["code_road_contains_table_7_2"]
     assert "is consistent with one draw" in _summary_line(res, "- **The thesis' roads")
-    t72 = report._f(road.get("table_7_2_passive", thesis.TABLE_7_2_RMS_SMA["passive"]), 4)
+    t72 = report.fmt(road.get("table_7_2_passive", thesis.TABLE_7_2_RMS_SMA["passive"]), 4)
     assert f"{t72} is one draw of Appendix F's road" in _finding(res, 5)
 
     road["code_road_contains_table_7_2"] = False
@@ -177,7 +177,7 @@ def test_road_findings_follow_the_matches(res):
     assert f"{t72} is not one draw of Appendix F's road" in f5
     assert "unweighted, without the V_x·θ̇ term.**" in f5 and "unweighted, physical coupling" in f5
     assert "W_k-weighted" not in f5
-    assert "ISO class B, unweighted." in report._road_section(res)
+    assert "ISO class B, unweighted." in report.road_section(res)
 
 
 # --- Findings 1 and 2: Eq 2.9's sign and the printed gains' poles --------------------
@@ -185,7 +185,7 @@ def test_road_findings_follow_the_matches(res):
 
 def test_pole_findings_follow_the_deviations(res):
     poles = {p["name"]: p for p in res["poles"]}
-    gd_never = f"lqr-gd ({report._f(poles['lqr-gd']['max_dev'], 3)};"  # as finding 2 lists one that never does
+    gd_never = f"lqr-gd ({report.fmt(poles['lqr-gd']['max_dev'], 3)};"  # as finding 2 lists one that never does
     assert gd_never in _finding(res, 2)
     line = _summary_line(res, "- **Most printed gains do not")
     bad = [p for p in poles.values() if p["name"] != "passive" and not p["reproduces"]]
@@ -193,19 +193,19 @@ def test_pole_findings_follow_the_deviations(res):
 
     # Half of the four reproduce: the summary says half.
     poles["lqr-ga"]["reproduces"] = True
-    assert "Half the printed gains do not produce" in report._summary(res)
+    assert "Half the printed gains do not produce" in report.summary_section(res)
     # One reproduces under a variant only: named with its variant, not "under any".
     poles["lqr-gd"]["best_variant_dev"] = 1e-4
-    text = report._summary(res)
+    text = report.summary_section(res)
     assert f"lqr-gd only under a variant ({poles['lqr-gd']['best_variant']})" in text
     f2 = _finding(res, 2)
-    assert f"lqr-gd ({poles['lqr-gd']['best_variant']}: {report._f(1e-4, 3)})" in f2
+    assert f"lqr-gd ({poles['lqr-gd']['best_variant']}: {report.fmt(1e-4, 3)})" in f2
     assert gd_never not in f2  # no longer among those that never do
     # All reproduce.
     for p in poles.values():
         p["reproduces"] = True
-    assert "Every printed gain produces its printed poles" in report._summary(res)
-    assert "2. **All the printed gains" in report._findings(res)
+    assert "Every printed gain produces its printed poles" in report.summary_section(res)
+    assert "2. **All the printed gains" in report.findings_section(res)
 
 
 def test_eq29_finding_follows_the_passive_poles(res):
@@ -216,7 +216,7 @@ def test_eq29_finding_follows_the_passive_poles(res):
     pas["max_dev_physical"] = 1e-5
     f1 = _finding(res, 1)
     assert "sign typo" not in f1 and "the passive plant is stable (max Re -0.3000 1/s" in f1
-    assert f"do not need the V_x·θ̇ term: without it they match too ({report._f(1e-5)} 1/s)" in f1
+    assert f"do not need the V_x·θ̇ term: without it they match too ({report.fmt(1e-5)} 1/s)" in f1
     pas["max_dev"] = 0.2
     assert "does not reproduce Table 7.3" in _finding(res, 1) and "deviate from Table 7.3 by up to 0.2000" in _finding(res, 1)
 
@@ -237,7 +237,7 @@ def test_kalman_finding_follows_the_ratios(res):
 
 def test_sweep_finding_tells_lift_off_from_other_causes(res):
     sw = res["sweep"]
-    firsts = report._first_departures(res)
+    firsts = report.first_departures(res)
 
     def lin_tire(c, kc):
         v = [r["nrmse_mujoco-physical-lintire"] for r in sw if r["controller"] == c and r["road_class"] == kc]
@@ -260,7 +260,7 @@ def test_sweep_finding_tells_lift_off_from_other_causes(res):
 
 
 def test_nosat_finding_concludes_only_what_the_runs_show(res):
-    assert not any(line.startswith("9. ") for line in report._findings(res).splitlines())
+    assert not any(line.startswith("9. ") for line in report.findings_section(res).splitlines())
     rd = res["roads"][0]
     runs = [r for r in res["runs"] if r["road"] == rd]
     kf = [r for r in runs if r["controller"] == "lqr-ga" and r["engine"] == "mujoco-physical-nosat"]
@@ -292,13 +292,13 @@ def test_report_counts_the_runs_on_a_stop(res):
     done = [r for r in res["runs"] if r.get("ok")]
     n = sum(map(on_stop, done))
     assert n > 0  # the README's old "never reached on the study's roads" was false
-    text = report._constraints_section(res)
+    text = report.constraints_section(res)
     assert f"Stops (**Sim**): {n} of the {len(done)} completed runs" in text
     main = [r for r in done if r["engine"] == E and r["road"] == res["roads"][0]]
     assert f"on {E}, road {res['roads'][0]}, {sum(map(on_stop, main))} of {len(main)}" in text
 
     # Section 11's decomposition: its controllers never reach them on the thesis car ...
-    real = report._real_car_section(res)
+    real = report.real_car_section(res)
     assert "on this road they are never reached: exactly 0" in real
     # ... until one run does.
     ctrl = res["realistic"]["element_controllers"][1]
@@ -306,11 +306,11 @@ def test_report_counts_the_runs_on_a_stop(res):
     run["stop_fraction_rear"] = 0.01
     n_runs = sum(1 for r in res["runs"] if r["controller"] in res["realistic"]["element_controllers"]
                  and r["engine"] == E and r["road"] == res["roads"][0])
-    real = report._real_car_section(res)
+    real = report.real_car_section(res)
     assert "never reached" not in real and f"on this road 1 of these {n_runs} runs reach them" in real
     for r in res["runs"]:
         r["stop_fraction_front"] = r["stop_fraction_rear"] = 0.0
-    assert f"Stops (**Sim**): 0 of the {len(done)} completed runs" in report._constraints_section(res)
+    assert f"Stops (**Sim**): 0 of the {len(done)} completed runs" in report.constraints_section(res)
 
 
 def test_realistic_sweep_names_the_classes_beyond_the_stops(res):
@@ -319,12 +319,12 @@ def test_realistic_sweep_names_the_classes_beyond_the_stops(res):
                 prm["rebound_stop_clearance"] + prm["rebound_stop_travel"]) + report.STOP_SOFTNESS_M
     classes = sorted({r["road_class"] for r in res["sweep"]
                       if (r.get("max_travel_mujoco-realistic") or 0) > reach})
-    text = report._sweep_section(res)
+    text = report.sweep_section(res)
     assert f"on classes {classes[0]}–{classes[-1]} the largest travel exceeds the stops' reach" in text
     for r in res["sweep"]:
         if r["road_class"] != "H" and r.get("max_travel_mujoco-realistic") is not None:
             r["max_travel_mujoco-realistic"] = min(r["max_travel_mujoco-realistic"], 0.1)
-    assert "on class H the largest travel exceeds" in report._sweep_section(res)
+    assert "on class H the largest travel exceeds" in report.sweep_section(res)
 
 
 # --- The whole report -------------------------------------------------------------------
@@ -341,7 +341,7 @@ def test_render_keeps_the_committed_report_headings(res):
 
 
 def _realistic_conclusion(res: dict) -> str:
-    return next(line for line in report._real_car_section(res).splitlines()
+    return next(line for line in report.real_car_section(res).splitlines()
                 if line.startswith("- The realistic car's own MuJoCo linearisation"))
 
 
@@ -385,9 +385,9 @@ def test_tuner_runs_say_whether_the_study_is_out_of_sample(res):
     sv = res["nonlinear_tuning"]["solver"]
     seeds = {r["seed"] for r in res["runs"] if r["controller"] == "lqr-ga-mujoco" and r["road"] == sv["road"]}
     assert not seeds & set(sv["seeds"])
-    assert "were other ones" in report._tuner_runs(res) and "out of sample" in report._tuner_runs(res)
+    assert "were other ones" in report.tuner_runs(res) and "out of sample" in report.tuner_runs(res)
     sv["seeds"] = sorted(seeds)[:2] + [100]
-    text = report._tuner_runs(res)
+    text = report.tuner_runs(res)
     shared = ", ".join(map(str, sorted(seeds)[:2]))
     assert "partly these" in text and f"Seeds {shared} of {sv['road']} the tuner saw too" in text
     assert "out of sample" not in text
