@@ -10,7 +10,7 @@
   --population 200 --generations 500``: spectral fitness with the sampled loop's sensor
   noise, constraints as penalties), its wall time and fitness evaluations per second;
 * mujoco_generation_s: one generation of the GA on the MuJoCo car at the thesis'
-  population, with the fitness set the issue asks for (4 seeds × 20 s of iso:B): 200
+  population, with the study's fitness set (4 seeds × 20 s of iso:B): 200
   individuals around ``designs/lqr-ga.json``'s log10 Q (σ 0.5 decades, seed 0) in one
   batch (:class:`validation.nonlinear_tuning.MujocoFitness`, 2 threads);
   mujoco_generation_dask2_s: the same on a LocalCluster of 2 single-threaded workers

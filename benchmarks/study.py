@@ -24,7 +24,7 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
   an hour apart, its outputs identical); far from 1, the speed changed during the
   study and its efficiency is not comparable with another run's;
 * physics_bound_s = physics_steps / raw_rollout_steps_per_s: the study's wall time if
-  it did nothing but raw physics; efficiency = physics_bound_s / wall_s (issue target
+  it did nothing but raw physics; efficiency = physics_bound_s / wall_s (target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
   H∞ LMIs, figures, the report) is the difference.
 * physics_bound_own_models_s: the same bound with each run's own car on its own road:

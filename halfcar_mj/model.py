@@ -23,7 +23,7 @@ checks it against ``mj_ray`` on the compiled heightfield.
 
 Why not MuJoCo's geom–heightfield contact. A tread body on a slide joint of stiffness
 2·k_t touching the heightfield through a stiff frictionless contact was built and
-measured first (see the issue note): it holds the static load exactly, but driving at
+measured first: it holds the static load exactly, but driving at
 40 km/h it is erratic, as google-deepmind/mujoco issues 236, 689 and 2883 describe. On
 ``iso:A`` the tread force swung between 0 and 23–28 kN (static 8.1 kN) for every tread
 shape tried (spheres of 2, 5 and 30 cm, capsules, cylinder, box; native CCD and

@@ -294,7 +294,7 @@ def test_bad_input_is_one_line_exit_2_and_leaves_nothing(argv, needle, inputs, m
     assert _tree(inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
-# --- issue 33: readers, API and environments ---
+# --- readers, API and environments ---
 # Design files of every kind with each schema fault, FIFOs, names too long for the file
 # system and MCAP files of another program (the command line), then the Python API and
 # the Gymnasium environments (InputError, one line, naming the parameter).
@@ -645,7 +645,7 @@ def test_issue33_numpy_scalars_are_numbers_in_run_config():
     assert _cfg(speed_kmh=np.float32(40.0), seed=np.int64(3)) == _cfg(speed_kmh=40.0, seed=3)
 
 
-# --- issue 33: physical exits and valid JSON ---
+# --- physical exits and valid JSON ---
 # A run that leaves the model's range stops with one line (exit 3), a design whose result
 # is not finite is refused with one line (exit 2); either way nothing is written and no
 # file ever holds NaN or Infinity (docs/conventions.md section 11, halfcar_mj/limits.py).
@@ -722,7 +722,7 @@ def test_a_run_outside_the_model_is_one_line_and_leaves_nothing(argv, status, ne
     assert _tree(physical_inputs) == before  # nothing written, nothing left behind, nothing replaced
 
 
-# --- issue 33: writers ---
+# --- writers ---
 # Every writer, the API's too, refuses what the command line refuses: a user's file in
 # the target, a file where a directory is meant (or the reverse), a link, a previous
 # output of another kind, someone else's entry named like a staging entry, a target

@@ -167,7 +167,7 @@ def test_diverging_physics_stops_with_one_line_and_no_output(tmp_path, capsys):
     assert not out.exists()
 
 
-# ------------------------------------------- help, README and behaviour agree (issue 32)
+# ---------------------------------------------------- help, README and behaviour agree
 ROOT = Path(__file__).resolve().parents[1]
 
 

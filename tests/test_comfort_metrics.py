@@ -132,7 +132,7 @@ def test_metrics_streamed_in_blocks_equal_the_whole(runs):
 
 def test_long_runs_keep_their_columns_on_disk_with_the_same_numbers(runs, monkeypatch):
     # A record longer than SPILL_TICKS keeps its full-record columns in a temporary file
-    # (issue 13: memory that does not grow with the run's length); the numbers are the
+    # (memory that does not grow with the run's length); the numbers are the
     # in-memory ones, bit for bit.
     s = runs["mujoco", "lqr-ga"].series
     whole = summarize(s, P).to_dict()

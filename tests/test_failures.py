@@ -28,7 +28,7 @@ from validation import study
 from validation.experiment import RunConfig, prepare, simulate
 
 ENGINES = ("mujoco", "linear")
-#: The run of issue 32: groundhook on the linear engine with the thesis coupling diverges
+#: A diverging run: groundhook on the linear engine with the thesis coupling diverges
 #: (the committed study records all five of its seeds as diverged).
 DIVERGING = dict(engine="linear", coupling="thesis", road="iso:B", seed=1, duration_s=20.0)
 _DIVERGED = re.compile(r"state diverged at tick (\d+), t = (\d+\.\d{4}) s: (\w+) \((x\d)\) = (-?\d+\.\d+) m, "

@@ -1,4 +1,4 @@
-"""The Gymnasium environment (issue "reinforcement learning on the validated car").
+"""The Gymnasium environment on the validated car.
 
 The environment must be the study's car, not a look-alike: driven by a controller's
 commands it reproduces ``simulate`` bit for bit; the vector environment reproduces the

@@ -19,7 +19,7 @@ def test_linearisation_matches_the_plant_entry_by_entry(code_params, coupling, a
     L = linearize(code_params, speed_mps=V40, coupling=coupling, active=active)
     P = plant(code_params, speed_mps=V40, coupling=coupling, active=active)
     row_norm = np.linalg.norm(P.A, axis=1)
-    # Issue: within 1% of each row's norm. Measured: ~4e-11 (finite differences), i.e.
+    # Required: within 1% of each row's norm. Measured: ~4e-11 (finite differences), i.e.
     # no physical effect of the multibody model is missing from the linear plant.
     assert np.max(np.abs(L.A - P.A) / row_norm[:, None]) < 1e-6
     assert np.max(np.abs(L.B - P.B)) < 1e-6 * np.max(np.abs(P.B))
@@ -48,7 +48,7 @@ def _linear_engine(params, x, h, duration, coupling, active=False):
 
 @pytest.mark.parametrize("coupling", ["physical", "thesis"])
 def test_passive_linear_tire_iso_a_matches_linear_engine(code_params, coupling):
-    """Issue: passive, tire linear, iso:A, 10 s at 40 km/h: SMA and pitch rate NRMSE < 3%."""
+    """Required: passive, tire linear, iso:A, 10 s at 40 km/h: SMA and pitch rate NRMSE < 3%."""
     car = build(code_params, "iso:A", duration=10.0, tire="linear")
     s = passive_run(car, 10.0, coupling=coupling).series
     x, h = road.profile("iso:A", road.required_length(10.0, V40, code_params.wheelbase), 0.05, 0)  # the car's road
@@ -64,7 +64,7 @@ def test_contact_and_linear_tire_agree_without_liftoff(code_params):
         car = build(code_params, "iso:A", duration=10.0, tire=tire)
         out[tire] = passive_run(car, 10.0).series
     assert summarize(out["contact"], code_params).liftoff_fraction_front == 0.0
-    # Issue: NRMSE < 5%. Without lift-off the unilateral tire is the linear one exactly.
+    # Required: NRMSE < 5%. Without lift-off the unilateral tire is the linear one exactly.
     assert nrmse(out["contact"].sma, out["linear"].sma) < 1e-12
 
 

@@ -147,7 +147,7 @@ def test_constant_speed(code_params):
     d = mujoco.MjData(m)
     sim.initial_state(car, d)
     mujoco.mj_step(m, d, nstep=5000)
-    assert abs(d.qvel[car.dadr("carrier_x")] / V40 - 1.0) < 1e-3  # issue: speed error < 0.1%
+    assert abs(d.qvel[car.dadr("carrier_x")] / V40 - 1.0) < 1e-3  # required: speed error < 0.1%
     assert d.qpos[car.dadr("carrier_x")] == pytest.approx(V40 * 5.0, rel=1e-3)
 
 
@@ -206,7 +206,7 @@ def test_flat_road_tire_force_constant(code_params):
     car = build(code_params, "flat", duration=10.0, tire="contact")
     s = passive_run(car, 10.0).series
     f = code_params.static_axle_load()
-    assert np.max(np.abs(s.tire_force_front / f[0] - 1)) < 1e-3  # issue: constant to 0.1%
+    assert np.max(np.abs(s.tire_force_front / f[0] - 1)) < 1e-3  # required: constant to 0.1%
     assert np.max(np.abs(s.tire_force_rear / f[1] - 1)) < 1e-3
 
 

@@ -1,4 +1,4 @@
-"""Every exit 0 is physical and every file is valid JSON (issue 33, deliverable 2).
+"""Every exit 0 is physical and every file is valid JSON.
 
 A run that leaves the model's range fails with one line (exit 3) or completes with the
 condition in ``validity``; no number that is not finite reaches a file; a failure names

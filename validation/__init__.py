@@ -1,1 +1,1 @@
-"""The validation study: linear vs nonlinear vs thesis (issue "validation study")."""
+"""The validation study: linear vs nonlinear vs thesis."""

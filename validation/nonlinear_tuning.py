@@ -42,7 +42,7 @@ class MujocoFitness:
                  speed_kmh: float = SPEED_KMH, client: Any = None, travel_margin: float = 0.0) -> None:
         self.params = params
         #: The fitness runs' peak travel must stay within (1 − margin) × the limit: a peak
-        #: over a few random roads understates the peak over others (the issue-16 note).
+        #: over a few random roads understates the peak over others.
         self.travel_limit = THESIS_LIMITS.travel_m * (1.0 - travel_margin)
         #: A Dask client: the population's batch is split over its workers (one chunk each).
         self.client = client
