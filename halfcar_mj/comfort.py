@@ -1,29 +1,17 @@
 """ISO 2631-1 ride comfort: the W_k weighting, weighted RMS, VDV, comfort boundaries, PSDs.
 
-The thesis (chapter 4) rates ride comfort by the vertical sprung-mass acceleration
-(SMA) after the ISO 2631-1 W_k frequency weighting (Eq 4.1-4.5, Table 4.1), its RMS
-(Eq 4.6) against the ISO 2631-1 Annex C comfort scale (Figure 4.2), and its PSD against
-the ISO 2631-1:1985 comfort boundaries (Tables 4.2, 4.3). This module implements those
-pieces, all in SI units: accelerations in m/s², frequencies in Hz, PSDs in (m/s²)²/Hz.
+The thesis (chapter 4) rates ride comfort by the W_k-weighted vertical sprung-mass
+acceleration (SMA, Eq 4.1-4.5, Table 4.1), its RMS (Eq 4.6) against the ISO 2631-1
+Annex C scale (Figure 4.2), and its PSD against the ISO 2631-1:1985 comfort boundaries
+(Tables 4.2, 4.3). SI units throughout (m/s², Hz, (m/s²)²/Hz); sampled signals carry
+time along their **last** axis.
 
-Sampled signals carry time along their **last** axis, so a ``(n_channels, n_samples)``
-array is filtered channel by channel.
-
-The W_k weighting
------------------
-``H(s) = H_h(s) H_l(s) H_t(s) H_s(s)`` with ``ω_i = 2π f_i`` (Table 4.1, W_k row):
-
-* ``H_h = s² / (s² + √2 ω1 s + ω1²)``            high pass, f1 = 0.4 Hz (Eq 4.2)
-* ``H_l = ω2² / (s² + √2 ω2 s + ω2²)``           low pass, f2 = 100 Hz (Eq 4.3)
-* ``H_t = (1 + s/ω3) / (1 + s/(Q4 ω4) + (s/ω4)²)``  a–v transition (Eq 4.4)
-* ``H_s = (1 + s/(Q5 ω5) + (s/ω5)²) / (1 + s/(Q6 ω6) + (s/ω6)²) · (ω5/ω6)²``  (Eq 4.5)
-
-Eq 4.5 as printed, with the normalised quadratics and the factor (ω5/ω6)² outside, is
-the same function as ``(s² + ω5 s/Q5 + ω5²) / (s² + ω6 s/Q6 + ω6²)``: gain (f5/f6)² ≈ 0.50
-at low frequency, 1 at high frequency. That is the form that reproduces ISO 2631-1
-Table 3 (to 0.3 %, see :data:`ISO2631_WK_TABLE`); the variant multiplied by (ω6/ω5)²
-instead, i.e. with unit low-frequency gain, came out exactly 2.0 times every tabulated
-factor when checked, so it is not the standard's weighting.
+W_k is ``H(s) = H_h(s) H_l(s) H_t(s) H_s(s)`` with ``ω_i = 2π f_i``: high pass f1 = 0.4 Hz
+(Eq 4.2), low pass f2 = 100 Hz (Eq 4.3), the a–v transition (Eq 4.4) and the upward step
+``H_s = (s² + ω5 s/Q5 + ω5²) / (s² + ω6 s/Q6 + ω6²)`` (Eq 4.5 as printed, gain (f5/f6)² at
+low frequency, 1 at high). That form reproduces ISO 2631-1 Table 3
+(:data:`ISO2631_WK_TABLE`); the variant with unit low-frequency gain is twice every
+tabulated factor, so it is not the standard's weighting.
 """
 
 from __future__ import annotations
@@ -315,22 +303,10 @@ def _wk_sos_cached(fs_hz: float) -> NDArray[np.float64]:
 
 
 def wk_sos(fs_hz: float) -> NDArray[np.float64]:
-    """Second-order sections of the digital W_k filter used by ``wk_filter(method="bilinear")``.
+    """Second-order sections of the digital W_k filter of ``wk_filter(method="bilinear")``.
 
-    Parameters
-    ----------
-    fs_hz : float
-        Sampling rate in Hz, > 2·f4 = 25 Hz (the a–v transition must lie below Nyquist).
-
-    Returns
-    -------
-    ndarray, shape (n_sections, 6)
-        ``scipy.signal`` SOS rows ``[b0, b1, b2, 1, a1, a2]``: 3 sections for
-        fs <= 400 Hz (H_l dropped), 4 above. A fresh writable copy.
-
-    Notes
-    -----
-    See :func:`wk_filter` for the design and its measured error.
+    ``fs_hz`` > 2·f4 = 25 Hz. Returns a fresh ``scipy.signal`` SOS array, shape
+    (n_sections, 6): 3 sections for fs <= 400 Hz (H_l dropped), 4 above.
     """
     fs = _check_fs(fs_hz)
     _check_bilinear_fs(fs)
@@ -359,43 +335,23 @@ def wk_filter(accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear") ->
     Raises
     ------
     InputError
-        For ``fs_hz <= 0`` or non-finite, ``fs_hz <= 25`` with ``"bilinear"``, empty,
-        scalar or non-finite data, or an unknown ``method``.
+        For a bad ``fs_hz``, empty, scalar or non-finite data, or an unknown ``method``.
 
     Notes
     -----
-    **Bilinear design.** Each factor of Eq 4.1 is mapped by the bilinear transform with
-    its own corner frequency prewarped, and run as second-order sections
-    (``scipy.signal.sosfilt``), which stays accurate where an expanded degree-8
-    polynomial would not.
-
-    **Band limit.** A digital filter represents only 0..fs/2. At the 100 Hz controller
-    rate Nyquist is 50 Hz, below the 100 Hz corner of H_l, so H_l is dropped whenever
-    fs/2 <= 2·f2 (fs <= 400 Hz), and kept (prewarped) above. Dropping it costs at most
-    1.3 % (|H_l| = 0.987 at 40 Hz), far less than mapping it would.
-
-    **Measured error at fs = 100 Hz**, max over a log-spaced grid of the relative error
-    |H_d(e^{j2πf/fs})| / |W_k(j2πf)| - 1: 0.46 % on 0.5-10 Hz (between -0.46 % and
-    +0.44 %), 8.2 % on 0.5-20 Hz (low, at 20 Hz), 57 % on 0.5-40 Hz (low, at 40 Hz); at
-    1, 2, 4, 8, 16 Hz: -0.39, -0.46, -0.03, +0.27, -2.8 %. The error above ~10 Hz is the
-    bilinear map squeezing the whole response above 12.5 Hz into 12.5-50 Hz; it is not
-    a defect that a better prewarp can fix. On 0.5-80 Hz the error falls to 2.9 % at
-    fs = 400 Hz and 1.4 % at 1 kHz. Use ``"fft"`` at 100 Hz when content above ~10 Hz
-    matters and causality does not.
-
-    **FFT method.** The record, padded with zeros to the next 2·3·5-smooth length
-    (``scipy.fft.next_fast_len``; no padding when its length is one), is treated as one
-    period of a periodic signal: the jump at the record's end leaks a little broadband
-    energy. The padding bounds the FFT's memory and time: a length with a large prime
-    factor (a 3600 s run has 360001 samples = 157·2293) sends it to Bluestein's
-    algorithm, which took 83 MB and 0.8 s there, against a few MB and milliseconds. The
-    mean is removed implicitly, since |W_k(0)| = 0.
+    The bilinear filter maps each factor of Eq 4.1 with its own corner prewarped and runs
+    them as second-order sections (an expanded degree-8 polynomial would lose accuracy).
+    H_l is dropped when fs <= 400 Hz (its 100 Hz corner lies beyond Nyquist; it costs about
+    1 %). The bilinear map squeezes the response above fs/8 towards Nyquist, so at 100 Hz it
+    is accurate to 10 Hz only; use ``"fft"`` when content above that matters and causality
+    does not. The FFT method pads the record to a 2·3·5-smooth length (a large prime factor
+    would send the FFT to Bluestein's algorithm) and treats it as one period.
     """
     x = _as_signal(accel, "accel")
     fs = _check_fs(fs_hz)
     m = _check_method(method)
     if m == "bilinear":
-        import scipy.signal  # only here: 0.5 s and ~20 MB to import, the FFT path needs none
+        import scipy.signal  # only here: a heavy import the FFT path needs none of
 
         _check_bilinear_fs(fs)
         # sosfilt wants a writable buffer; the cached design is read-only, copy 18 numbers.
@@ -410,8 +366,7 @@ def wk_filter(accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear") ->
 @lru_cache(maxsize=16)
 def _bin_magnitudes(m: int, fs: float, weighting: str) -> NDArray[np.float64]:
     """|W_k| (``"k"``) or |W_e| (``"e"``) at the rfft bins of an ``m``-point record
-    sampled at ``fs`` [Hz] (read-only). Every run of a study has the same length, and
-    the magnitudes took a tenth of a run's metrics when evaluated for each record."""
+    sampled at ``fs`` [Hz] (read-only), kept: every run of a study has the same length."""
     f = np.fft.rfftfreq(m, d=1.0 / fs)
     out = wk_magnitude(f) if weighting == "k" else we_magnitude(f)
     out.flags.writeable = False
@@ -442,9 +397,9 @@ def weighted_rms(
     fs_hz : float
         Sampling rate in Hz, > 0.
     method : {"fft", "bilinear"}, keyword-only
-        Weighting method, see :func:`wk_filter`. Default ``"fft"``: the RMS ignores
-        phase, and the frequency-domain weighting is exact in magnitude where the
-        100 Hz bilinear filter is 3-57 % low on 16-40 Hz.
+        Weighting method (:func:`wk_filter`). Default ``"fft"``: the RMS ignores phase, and
+        the frequency-domain weighting is exact in magnitude where the 100 Hz bilinear
+        filter is low above 10 Hz.
     weighted : bool, keyword-only
         True if ``accel`` is already a_w(t): skip the weighting.
     weighting : {"k", "e"}, keyword-only
@@ -454,8 +409,7 @@ def weighted_rms(
     Returns
     -------
     float or ndarray of shape (...)
-        a_w = sqrt(mean(a_w(t)²)) in m/s² (rad/s² for W_e) over the whole record (float
-        for 1-D input).
+        a_w in m/s² (rad/s² for W_e) over the whole record.
     """
     if weighting == "e" and not weighted:
         if method != "fft":
@@ -505,27 +459,9 @@ def crest_factor(
 ) -> float | NDArray[np.float64]:
     """Crest factor, ISO 2631-1 §6.2.1: max |a_w(t)| / a_w (RMS) of the weighted signal.
 
-    Parameters
-    ----------
-    accel : array_like, shape (..., n_samples)
-        Acceleration in m/s², time along the last axis.
-    fs_hz : float
-        Sampling rate in Hz, > 0.
-    method : {"bilinear", "fft"}, keyword-only
-        Weighting method; default ``"bilinear"`` for the same reason as :func:`vdv`.
-    weighted : bool, keyword-only
-        True if ``accel`` is already a_w(t).
-
-    Returns
-    -------
-    float or ndarray of shape (...)
-        Dimensionless crest factor (√2 for a sine; ISO 2631-1 says the basic RMS method
-        suffices up to 9).
-
-    Raises
-    ------
-    InputError
-        If a weighted signal is identically zero (the ratio is undefined).
+    Arguments as :func:`vdv`. Returns the dimensionless factor (√2 for a sine; ISO 2631-1
+    says the basic RMS method suffices up to 9); raises InputError for a weighted signal
+    that is identically zero.
     """
     aw, _ = _weighted(accel, fs_hz, method, weighted)
     rms = np.sqrt(np.mean(aw * aw, axis=-1))
@@ -627,21 +563,13 @@ def comfort_rms_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float6
     freq_hz : array_like, any shape
         Frequencies in Hz.
     exposure : str
-        One of "1min", "16min", "25min", "1h", "2.5h", "4h", "8h".
+        One of "1min", "16min", "25min", "1h", "2.5h", "4h", "8h" (InputError otherwise).
 
     Returns
     -------
     ndarray, same shape as ``freq_hz``
-        Limiting RMS acceleration in m/s²; NaN outside 1-80 Hz, where the boundaries are
-        not defined. Between the 1, 4, 8, 80 Hz nodes the boundary is linear on log-log
-        axes (the 1985 boundaries are straight lines there); at the nodes it is the table
-        value exactly.
-
-    Raises
-    ------
-    InputError
-        For an unknown exposure (the message lists the allowed ones) or non-finite
-        frequencies.
+        Limiting RMS acceleration in m/s²: the table value at the 1, 4, 8, 80 Hz nodes,
+        linear on log-log axes between them, NaN outside 1-80 Hz.
     """
     return _boundary(ISO2631_1985_RMS_BOUNDARY, freq_hz, exposure)
 
@@ -649,23 +577,7 @@ def comfort_rms_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float6
 def comfort_psd_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float64]:
     """ISO 2631-1:1985 comfort boundary for the acceleration PSD (thesis Table 4.3).
 
-    Parameters
-    ----------
-    freq_hz : array_like, any shape
-        Frequencies in Hz.
-    exposure : str
-        One of "1h", "4h", "8h".
-
-    Returns
-    -------
-    ndarray, same shape as ``freq_hz``
-        Limiting PSD in (m/s²)²/Hz; NaN outside 1-80 Hz, log-log linear between the
-        nodes, exact at the nodes (as :func:`comfort_rms_boundary`).
-
-    Raises
-    ------
-    InputError
-        For an unknown exposure or non-finite frequencies.
+    As :func:`comfort_rms_boundary`, for the exposures "1h", "4h", "8h", in (m/s²)²/Hz.
     """
     return _boundary(ISO2631_1985_PSD_BOUNDARY, freq_hz, exposure)
 
@@ -685,10 +597,8 @@ def psd_meets_boundary(freq_hz: ArrayLike, psd: ArrayLike, exposure: str) -> boo
 
     Parameters
     ----------
-    freq_hz : array_like, shape (n,)
-        Frequencies in Hz at which the PSD is sampled.
-    psd : array_like, shape (n,)
-        Acceleration PSD in (m/s²)²/Hz, >= 0.
+    freq_hz, psd : array_like, shape (n,)
+        Sampled frequencies [Hz] and the PSD [(m/s²)²/Hz], >= 0.
     exposure : str
         "1h", "4h" or "8h".
 
@@ -696,14 +606,8 @@ def psd_meets_boundary(freq_hz: ArrayLike, psd: ArrayLike, exposure: str) -> boo
     -------
     bool
         True if ``psd <= comfort_psd_boundary(f, exposure)`` at every sampled f in
-        [1, 80] Hz. Samples outside 1-80 Hz are ignored (no boundary is defined there);
-        only the sampled frequencies are checked, no interpolation between them.
-
-    Raises
-    ------
-    InputError
-        For an unknown exposure, mismatched shapes, negative or non-finite values, or no
-        sample in 1-80 Hz (a check over nothing would pass vacuously).
+        [1, 80] Hz (no interpolation between samples). InputError when no sample lies in
+        1-80 Hz (a check over nothing would pass vacuously) or for bad values.
     """
     f, p = _check_psd_pair(freq_hz, psd)
     limit = comfort_psd_boundary(f, exposure)
@@ -716,18 +620,8 @@ def psd_meets_boundary(freq_hz: ArrayLike, psd: ArrayLike, exposure: str) -> boo
 def best_boundary_met(freq_hz: ArrayLike, psd: ArrayLike) -> str | None:
     """The strictest 1985 PSD comfort boundary ("8h", then "4h", then "1h") the PSD meets.
 
-    Parameters
-    ----------
-    freq_hz : array_like, shape (n,)
-        Frequencies in Hz.
-    psd : array_like, shape (n,)
-        Acceleration PSD in (m/s²)²/Hz.
-
-    Returns
-    -------
-    str or None
-        "8h", "4h" or "1h" (longer exposure = lower boundary = stricter), or None if the
-        PSD exceeds even the 1 h boundary somewhere in 1-80 Hz.
+    ``freq_hz`` [Hz] and ``psd`` [(m/s²)²/Hz], shape (n,). None if the PSD exceeds even the
+    1 h boundary somewhere in 1-80 Hz.
     """
     for exposure in ("8h", "4h", "1h"):
         if psd_meets_boundary(freq_hz, psd, exposure):
@@ -756,23 +650,9 @@ COMFORT_SCALE: tuple[tuple[str, float, float], ...] = (
 def comfort_scale(a_w_rms: float) -> list[str]:
     """Labels of the ISO 2631-1 Annex C comfort scale that apply to a weighted RMS.
 
-    Parameters
-    ----------
-    a_w_rms : float
-        Frequency-weighted RMS acceleration in m/s², finite and >= 0.
-
-    Returns
-    -------
-    list of str
-        Every label whose range holds the value, mildest first; one or two labels, since
-        the ranges overlap (0.6 m/s² is both "a little" and "fairly uncomfortable").
-        "not uncomfortable" is a_w < 0.315, "extremely uncomfortable" a_w > 2; the other
-        ranges include their ends.
-
-    Raises
-    ------
-    InputError
-        If ``a_w_rms`` is not a finite number >= 0.
+    ``a_w_rms`` [m/s²], finite and >= 0. Every label whose range holds the value, mildest
+    first: one or two, since the ranges overlap (0.6 m/s² is both "a little" and "fairly
+    uncomfortable").
     """
     a = check_range("a_w_rms", _plain_number(a_w_rms), 0.0, math.inf, high_inclusive=False, unit="m/s^2")
     labels = []

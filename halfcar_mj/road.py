@@ -1,72 +1,25 @@
 """Road profiles h(x) and the inputs both wheels of the half car see.
 
-Road specs are strings as on the command line (``docs/formats.md``)::
+Road specs are strings as on the command line (grammar and options: ``docs/formats.md``,
+:func:`parse_spec`)::
 
     iso:C                       ISO 8608 class C, all defaults
-    iso:C:seed=3                options after the class, separated by ':' or ','
     iso:D:gen=shape:alpha=0.1   first-order shape filter (Eq 2.12-2.13) instead
     bump:height=0.05,length=0.5[,start=10]
     sine:amplitude=0.01,wavelength=5[,start=10]
-    pothole:depth=0.05,length=0.3[,start=10]   rectangular hole, vertical edges
-    cleat:height=0.02,length=0.3[,start=10]    rectangular cleat (a raised strip)
+    pothole:depth=0.05,length=0.3[,start=10]
+    cleat:height=0.02,length=0.3[,start=10]
     flat
     file:PATH.csv               two columns x,h [m], optional header row
 
-Options of ``iso:`` specs
-
-``seed=N``
-    Non-negative integer; overrides the ``seed`` argument of :func:`profile`.
-``gen=spectral|shape``
-    Generator, default ``spectral`` (sum of cosines with random phases, band-limited
-    to ``[nmin, nmax]``); ``shape`` is the exact discretisation of the first-order
-    shape filter (an Ornstein-Uhlenbeck process in x).
-``level=mean|lower|upper``
-    Which column of Table 2.2 gives G_d(n0): the geometric mean (default) or the
-    class' lower or upper limit. Sources in this field disagree on which one a "class
-    C road" means, so :meth:`RoadSpec.canonical` always names it.
-``nmin=, nmax=``
-    Band of the spectral generator [cycles/m], default 0.011-2.83 (the spatial
-    frequency range over which ISO 8608 classifies roads: wavelengths 90 m to 0.35 m).
-``alpha=``
-    Breakaway spatial frequency of the shape generator [rad/m], default
-    ``2π·0.011`` (see :class:`ShapeFilterSpectrum`).
-
-``nmin``/``nmax`` belong to the spectral generator and ``alpha`` to the shape
-generator; giving one to the other generator is an error rather than silently ignored.
+An option of one generator given to the other (``nmin``/``nmax`` to ``shape``,
+``alpha`` to ``spectral``) is an error, not silently ignored; :meth:`RoadSpec.canonical`
+always names the Table 2.2 level (sources disagree on what a "class C road" means).
 
 Conventions: x [m] along the road from the rear wheel's starting point, h [m] up.
-Spatial PSDs are one-sided in n [cycles/m] with unit m³ = m²/(cycles/m); temporal
-PSDs are one-sided in f [Hz] with unit m²/Hz. Bad input raises
-:class:`~halfcar_mj.errors.InputError` naming the parameter, the value and what is
-allowed, on one line; nothing else escapes for bad input.
-
-Stated limits (module constants; each is checked before anything is allocated)
-
-:data:`MAX_PROFILE_SAMPLES`
-    At most 10,000,000 grid points per profile (500 km at the default 5 cm grid) and at
-    most as many data rows in a road file. A run configuration bounds a run to 3600 s
-    at up to 400 km/h, i.e. at most 400 km of road: no run it accepts is refused here.
-:data:`MAX_SPECTRAL_FFT`
-    The spectral generator pads its record to resolve nmin/2; the padded length
-    ``ceil(2/(nmin·dx))`` may not exceed ``max(N, MAX_SPECTRAL_FFT)`` (N the profile's
-    grid points), i.e. ``nmin >= 2/(dx·max(N, 2**23))``: 4.8e-6 cycles/m at 5 cm.
-:data:`MIN_SPATIAL_FREQ`, :data:`MAX_SPATIAL_FREQ`
-    ``nmin`` and ``nmax`` lie in [1e-6, 1e3] cycles/m (wavelengths 1000 km to 1 mm) and
-    ``alpha`` in 2π times that [rad/m]. ISO 8608 classifies 0.011-2.83 cycles/m; a
-    wavelength of 1000 km is longer than any run (at most 400 km), 1 mm is finer than
-    a tire's contact patch, and ``alpha`` → 0 makes the shape filter's variance
-    σ² ∝ 1/α overflow.
-:data:`MAX_FEATURE_HEIGHT_M`
-    A bump height or sine amplitude is at most 2 m: road features beyond ±2 m are not
-    roads (a kerb is 0.15 m, a speed hump 0.1 m).
-:data:`MAX_ROAD_DISTANCE_M`
-    A bump length, sine wavelength or start is at most 1000 km (2.5 times the longest
-    run, 400 km; twice the longest profile on the default 5 cm grid).
-:data:`MAX_SEED`
-    Seeds are integers in [0, 2**63 − 1] (they are recorded as int64).
-:data:`MAX_ROAD_FILE_BYTES`
-    A road file is at most 256 MiB (checked before it is read); a CSV field is at most
-    :func:`csv.field_size_limit` (128 KiB) long.
+Spatial PSDs are one-sided in n [cycles/m] [m³]; temporal PSDs one-sided in f [Hz]
+[m²/Hz]. Bad input raises :class:`~halfcar_mj.errors.InputError` on one line, checked
+against the stated limits (the ``MAX_*`` constants) before anything is allocated.
 """
 
 from __future__ import annotations
@@ -331,24 +284,14 @@ class ISO8608Spectrum:
 class ShapeFilterSpectrum:
     r"""First-order shape filter road spectrum (Eq 2.12-2.13).
 
-    S(Ω) = (2ασ²/π) / (α² + Ω²), one-sided in the spatial angular frequency
-    Ω [rad/m], so ∫₀^∞ S dΩ = σ². Per cycles/m (n = Ω/2π, S dΩ = G dn):
-    G(n) = 2π·S(2πn) [m³]. In time at speed V (Eq 2.13) it is the output of
-    ż0 = −αV z0 + w with white noise of intensity 2αVσ²: an Ornstein-Uhlenbeck
+    S(Ω) = (2ασ²/π) / (α² + Ω²), one-sided in Ω [rad/m], so ∫₀^∞ S dΩ = σ²; per cycles/m,
+    G(n) = 2π·S(2πn) [m³]. In time at speed V it is ż0 = −αV z0 + w, an Ornstein-Uhlenbeck
     process with variance σ² and correlation length 1/α.
 
-    **Mapping from an ISO class** (:meth:`from_iso`). ISO 8608 per rad/m: with
-    Ω = 2πn, Φ(Ω) = G_d(n)/(2π) = G_d(n0)·n0²/(2π n²) = G_d(n0)·n0²·2π/Ω².
-    The shape filter for Ω >> α is S(Ω) ≈ (2ασ²/π)/Ω². Matching the two
-    high-frequency asymptotes, 2ασ²/π = 2π·G_d(n0)·n0², gives
-
-        α·σ² = π²·G_d(n0)·n0²,   i.e.   σ² = π²·G_d(n0)·n0² / α.
-
-    α is free; the default α = 2π·0.011 rad/m puts the breakaway n_b = α/2π at the
-    spectral generator's lower band edge 0.011 cycles/m. Then
-    G(n)/G_d(n) = n²/(n² + n_b²): −50 % at n = 0.011, −4.6 % at n = 0.05 cycles/m
-    (1/(1 + 0.22²) = 0.954), −1.2 % at 0.1; below n_b the shape filter stays finite
-    (variance σ², e.g. 3.66e-4 m² for class C mean) where Eq 2.10 diverges.
+    From an ISO class (:meth:`from_iso`): matching the high-frequency asymptotes,
+    2ασ²/π = 2π·G_d(n0)·n0², gives σ² = π²·G_d(n0)·n0²/α. The default α = 2π·0.011 rad/m
+    puts the breakaway at the spectral generator's lower band edge; below it the shape
+    filter stays finite where Eq 2.10 diverges.
 
     Parameters
     ----------
@@ -372,8 +315,6 @@ class ShapeFilterSpectrum:
     @classmethod
     def from_iso(cls, road_class: str, level: str = "mean", *, alpha: float = DEFAULT_ALPHA) -> ShapeFilterSpectrum:
         """Shape filter with the high-frequency asymptote of an ISO 8608 class.
-
-        σ² = π²·G_d(n0)·n0²/α (derivation in the class docstring).
 
         Parameters
         ----------
@@ -606,24 +547,12 @@ def velocity_intensity(road_class: str, speed_mps: float, *, level: str = "mean"
 
 
 def parse_spec(spec: str) -> RoadSpec:
-    """Parse a road spec string (grammar in the module docstring).
+    """Parse a road spec string, e.g. ``"iso:C:seed=3"``, into a :class:`RoadSpec` with
+    every default resolved.
 
-    Parameters
-    ----------
-    spec : str
-        E.g. ``"iso:C:seed=3"``, ``"bump:height=0.05,length=0.5"``, ``"flat"``.
-
-    Returns
-    -------
-    RoadSpec
-        With every default resolved.
-
-    Raises
-    ------
-    InputError
-        Unknown kind or class, unknown/duplicated/missing option, non-numeric or
-        non-finite value, non-positive size, a Table 2.2 limit that does not exist,
-        an option that belongs to the other generator.
+    Raises InputError for an unknown kind or class, an unknown, duplicated or missing
+    option, a non-numeric, non-finite or non-positive value, a Table 2.2 limit that does not
+    exist, or an option of the other generator.
     """
     if not isinstance(spec, str):
         raise InputError("road", show(spec), _ROAD_ALLOWED)
@@ -789,16 +718,10 @@ def _checked(parameter: str, value: Any, low: float, high: float, **kw: Any) -> 
 def _spectral_fft_length(spectrum: ISO8608Spectrum, n_points: int, dx: float) -> int:
     """Length N_fft of the spectral generator's record, or an InputError naming nmin.
 
-    N_fft = next_fast_len(max(n_points, ceil(2/(n_min·dx)))): at least the profile, long
-    enough that the line spacing 1/(N_fft·dx) is at most n_min/2, and a 2·3·5-smooth
-    length, for which the inverse FFT needs no more than its input and output. (A
-    length with a large prime factor sends the FFT to Bluestein's algorithm: on a
-    40 km road at 5 cm that took 110 MB and 0.2 s, against 13 MB and 0.02 s; it made a
-    run's memory grow with its length.) The padded length may not exceed
-    ``max(n_points, MAX_SPECTRAL_FFT)``: the generator allocates about 6 arrays of
-    N_fft/2 to N_fft elements (amplitudes, phases, the complex spectrum, the output),
-    so this bounds its memory at about 60 bytes × max(n_points, 2**23) ≈ 0.6 GB. 2**23
-    is itself a fast length, so next_fast_len of anything up to it stays within it.
+    N_fft = next_fast_len(max(n_points, ceil(2/(n_min·dx)))): at least the profile, fine
+    enough that the line spacing is at most n_min/2, and 2·3·5-smooth (a large prime factor
+    sends the FFT to Bluestein's algorithm, whose memory grows with the road). At most
+    ``max(n_points, MAX_SPECTRAL_FFT)``, which bounds the generator's memory.
     """
     need = 2.0 / (spectrum.n_min * dx)  # float: inf for a denormal nmin, never ceil'ed then
     limit = max(n_points, MAX_SPECTRAL_FFT)
@@ -817,22 +740,12 @@ _SPECTRAL_CHUNK = 65536
 def _spectral(spectrum: ISO8608Spectrum, n_points: int, dx: float, rng: np.random.Generator) -> np.ndarray:
     """Sum of cosines h(x) = Σ A_k cos(2π n_k x + φ_k) on x_j = j·dx, by inverse FFT.
 
-    The frequencies are n_k = k/L_total with L_total = N_fft·dx: the inverse real FFT of
-    c_k = (N_fft/2)·A_k·e^{iφ_k} is exactly Σ_k A_k cos(2π k j/N_fft + φ_k), i.e. the
-    sum of cosines evaluated on the grid. N_fft = n_points unless that makes the
-    resolution Δn = 1/L_total coarser than n_min/2; then the record is padded (and
-    the profile is a window of one period of the padded sum). The padded length is
-    bounded by :func:`_spectral_fft_length` (an InputError naming nmin beyond it).
-
-    Amplitudes are deterministic: A_k = sqrt(2·P_k), P_k = ∫ G_d over the bin
-    [n_k − Δn/2, n_k + Δn/2] ∩ [n_min, n_max], i.e. sqrt(2·Ḡ_k·Δn) with Ḡ_k the bin
-    average of G_d. Using the bin average instead of G_d(n_k) makes Σ A_k²/2 equal
-    ∫_{n_min}^{n_max} G_d exactly; with G_d ∝ n^-2 and a few bins near n_min the point
-    value would overstate or understate the low-frequency power by tens of percent.
-    Over one full period (n_points itself an FFT-friendly length, no padding) the
-    spatial variance of the profile is then exactly ∫ G_d for every seed. The Nyquist bin (even N_fft) is left empty: a cosine
-    at Nyquist keeps only cos φ of its amplitude. Phases φ_k ~ U[0, 2π), one draw per
-    bin in increasing k.
+    n_k = k/(N_fft·dx), the record padded (:func:`_spectral_fft_length`) when the profile
+    alone would resolve coarser than n_min/2; the profile is then a window of the padded
+    sum. A_k = sqrt(2·Ḡ_k·Δn) with Ḡ_k the bin average of G_d over [n_min, n_max], so
+    Σ A_k²/2 = ∫ G_d exactly (a point value G_d(n_k) would misstate the low-frequency power
+    of n^-2 by tens of percent). The Nyquist bin is left empty. Phases φ_k ~ U[0, 2π), one
+    draw per bin in increasing k.
     """
     n_fft = _spectral_fft_length(spectrum, n_points, dx)  # Δn <= n_min/2, bounded
     dn = 1.0 / (n_fft * dx)
@@ -888,12 +801,9 @@ def _open_road_file(path_text: str) -> BinaryIO:
 def _utf8_lines(fh: BinaryIO, name: str, where: list[int]) -> Iterator[str]:
     """The file's lines decoded one by one, so a decoding error knows its line.
 
-    ``where[0]`` is the number of the line being read. Lines end at ``\\n``, ``\\r\\n``
-    or a lone ``\\r`` (universal newlines, as a text file opened with ``newline=""``
-    gives them to the csv module). UTF-8 never uses the bytes 0x0A or 0x0D inside a
-    multi-byte character, so splitting the bytes first is exact. A byte-order mark
-    (written by some spreadsheet programs) is dropped. A line over
-    :data:`_MAX_LINE_BYTES` is refused without being read whole.
+    ``where[0]`` is the number of the line being read. Lines end as with universal newlines
+    (UTF-8 never has 0x0A or 0x0D inside a character, so splitting the bytes first is exact);
+    a byte-order mark is dropped; a line over :data:`_MAX_LINE_BYTES` is refused unread.
     """
     n = 0
     while raw := fh.readline(_MAX_LINE_BYTES + 1):
@@ -933,12 +843,9 @@ def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
     Raises
     ------
     InputError
-        ``road file`` naming the path for a file that cannot be read (missing, a
-        directory, not a regular file, over :data:`MAX_ROAD_FILE_BYTES`);
-        ``road file PATH line N`` for a line that is not UTF-8, not CSV (a field over
-        :func:`csv.field_size_limit`), not two finite numbers, whose x does not increase,
-        or beyond :data:`MAX_PROFILE_SAMPLES` data rows; ``road file PATH`` for fewer
-        than two data rows.
+        ``road file PATH`` for a file that cannot be read or is too large or too short;
+        ``road file PATH line N`` for a line that is not UTF-8, not CSV, not two finite
+        numbers, whose x does not increase, or beyond the row limit.
     """
     name = f"road file {path_name(path_text)}"
     allowed = "rows of two finite numbers x,h [m], optionally one header row first"
@@ -996,36 +903,28 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
     Parameters
     ----------
     spec : str or RoadSpec
-        Road spec as on the command line (see module docstring).
+        Road spec as on the command line.
     length_m : float
         Length to cover, > 0 [m]; at most (MAX_PROFILE_SAMPLES − 1)·dx_m.
     dx_m : float
-        Grid step, > 0 [m]. The spectral generator needs dx <= 1/(2·nmax) (Nyquist)
-        and nmin >= 2/(dx·max(N, MAX_SPECTRAL_FFT)) (its padded record); bump length
+        Grid step, > 0 [m]. The spectral generator needs dx <= 1/(2·nmax); bump length
         and sine wavelength must be at least 2·dx.
     seed : int
-        Seed in [0, :data:`MAX_SEED`] of random roads, which draw from its ``road``
-        stream (:func:`halfcar_mj.seeding.stream`). A ``seed=N`` inside the spec
-        overrides it. Ignored by deterministic roads
-        (still validated). Same seed and arguments → bitwise identical arrays.
+        Seed in [0, :data:`MAX_SEED`] of random roads (their ``road`` stream,
+        :func:`halfcar_mj.seeding.stream`); a ``seed=N`` in the spec overrides it.
 
     Returns
     -------
     x : ndarray, shape (N,)
-        0, dx, ..., (N−1)·dx with (N−1)·dx >= length_m (the first grid point at or past
-        length_m) [m].
+        0, dx, ..., (N−1)·dx, the first grid point at or past length_m [m].
     h : ndarray, shape (N,)
-        Road height [m].
+        Road height [m]; a feature starting beyond the end is cut off there.
 
     Raises
     ------
     InputError
-        For any malformed spec, bad length/step/seed, a profile or spectral record
-        beyond the stated limits (module docstring), or an unreadable/short road file.
-
-    Notes
-    -----
-    A bump or sine that starts beyond the profile end is cut off there, not an error.
+        For a malformed spec, a bad length, step or seed, a profile beyond the stated
+        limits, or an unreadable or short road file.
     """
     # A RoadSpec goes through its canonical text so a hand-built one is validated too.
     rs = parse_spec(spec.canonical() if isinstance(spec, RoadSpec) else spec)
@@ -1168,34 +1067,24 @@ def wheel_inputs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Road heights under the front and rear wheels at times t.
 
-    The rear wheel is at x_rear0 + V·t, the front wheel one wheelbase ahead at
-    x_rear0 + wheelbase + V·t, so the rear sees the front's road τ = wheelbase/V later:
-    z0r(t) = z0f(t − τ). The rear position is evaluated as the front's formula at
-    t − τ, so the equality is bitwise when the caller forms t − τ as
-    ``t - wheelbase_m / speed_mps``, and within one rounding of the position otherwise.
+    The rear wheel is at x_rear0 + V·t, the front one wheelbase ahead, so the rear sees the
+    front's road τ = wheelbase/V later; the rear position is evaluated as the front's
+    formula at t − τ, so z0r(t) = z0f(t − τ) bitwise when the caller forms t − τ as
+    ``t - wheelbase_m / speed_mps``.
 
     Parameters
     ----------
     x, h : array_like, shape (N,)
-        Road profile [m] (e.g. from :func:`profile`).
+        Road profile [m].
     t : array_like
         Times [s], any shape.
-    speed_mps : float
-        Forward speed V > 0 [m/s].
-    wheelbase_m : float
-        a + b > 0 [m] (``VehicleParams.wheelbase``).
-    x_rear0 : float
-        Rear wheel position at t = 0 [m].
+    speed_mps, wheelbase_m, x_rear0 : float
+        V > 0 [m/s], a + b > 0 [m], rear wheel position at t = 0 [m].
 
     Returns
     -------
     z0f, z0r : ndarray, shape of ``t``
-        Road heights under the front and rear wheels [m].
-
-    Raises
-    ------
-    InputError
-        If a wheel runs off the profile ("road length", naming the needed length).
+        [m]. Raises InputError ("road length") if a wheel runs off the profile.
     """
     xa, ha = _check_profile(x, h)
     front, rear, _ = _positions(t, speed_mps, wheelbase_m, x_rear0)
@@ -1226,19 +1115,8 @@ def required_length(
 ) -> float:
     """Profile length a run needs: x_rear0 + wheelbase + V·duration + margin [m].
 
-    Parameters
-    ----------
-    duration_s : float
-        Run duration >= 0 [s].
-    speed_mps : float
-        V > 0 [m/s].
-    wheelbase_m : float
-        a + b > 0 [m].
-    x_rear0 : float
-        Rear wheel start position >= 0 [m].
-    margin_m : float
-        Extra length >= 0 [m] (default 1 m: covers a last controller tick and the grid
-        rounding of the profile end).
+    ``margin_m`` (default 1 m) covers a last controller tick and the grid rounding of the
+    profile end; every argument is >= 0 (V and the wheelbase > 0).
     """
     d = check_range("duration_s", duration_s, 0.0, math.inf, high_inclusive=False, unit="s")
     v = _check_speed(speed_mps)
