@@ -1,58 +1,28 @@
 """PID control of the sprung mass acceleration (thesis Section 5.1), re-examined.
 
-The thesis closes one loop, u = −C(s)·SMA, from the sprung mass (CG) acceleration
-SMA = z̈_s to the total rear motor force u (Figure 5.1: disturbance rejection, reference
-0), with the PID of Eq 5.1
+The thesis closes u = −C(s)·SMA from the CG acceleration SMA = z̈_s to the total rear
+motor force u with the PID of Eq 5.1, C(s) = K_p + K_i/s + K_d·s/(τ_d·s + 1) (printed
+with the typo "τ_d + 1"), draws the root loci of G_P, G_P/s and G_D (Figures 5.2–5.4)
+and concludes that PID is "not a sufficient control method". This module rebuilds the
+loci and tests the claim on a (K_p, K_i, K_d) grid of both signs, closing the loop
+exactly in state space. Units: K_p [kg], K_i [N·s/m], K_d [N·s³/m], τ_d [s], poles [1/s].
 
-    C(s) = K_p + K_i/s + K_d·s/(τ_d·s + 1)
+Three facts of G_P(s) = c(sI − A)⁻¹B + d decide the answer; the code computes each:
 
-(Eq 5.1 prints the denominator as "τ_d + 1", a typo for τ_d·s + 1). It draws root loci
-of G_P (Figure 5.3), of G_P/s (Figure 5.4, "the effect of the integral term") and of the
-road-to-SMA transfer G_D (Figure 5.2), and concludes that "there are always closed-loop
-poles at the open right half-plane", with and without the integral term, so that PID
-is "not a sufficient control method". This module rebuilds those loci and tests the
-claim on a (K_p, K_i, K_d) grid of both signs, closing the loop exactly in state space.
+* **Feedthrough** d = 1/M_s > 0: a static gain closes an algebraic loop,
+  A − B k c/(1 + k d), ill-posed at k·d = −1 and fragile for 1 + k·d < 0 (any actuator
+  lag adds a right-half-plane pole; :attr:`StabilityMap.lag_robust`).
+* **Double zero at the origin** (G_P = s²·H(s)): with K_i ≠ 0 one closed-loop pole sits
+  exactly at s = 0. The integral of SMA is v·x + const (v = c A⁻¹ = e_8), so K_i on SMA
+  is a skyhook damper on the sprung velocity plus a conserved, uncontrollable mode;
+  :func:`stability_map` removes that pole analytically (:attr:`StabilityMap.origin_pole`).
+* **Zeros on the imaginary axis** (s = 0 and ±j√(k_t/m_u)): G_P is biproper, so high
+  gain drives the branches onto them, and the side a branch arrives from decides
+  whether P control can stabilise.
 
-Units: K_p [N/(m/s²)] = [kg] (u = −K_p·z̈_s acts like K_p of extra heave inertia),
-K_i [N/(m/s)] = [N·s/m], K_d [N/(m/s³)] = [N·s³/m], τ_d [s], poles [1/s].
-
-Three structural facts of G_P(s) = c(sI − A)⁻¹B + d decide the answer, and the code
-computes rather than assumes each of them:
-
-* **Feedthrough.** SMA responds instantly to force: d = 1/M_s > 0. A static gain k
-  closes an algebraic loop, u = −k(c x + d u), so u = −k c x/(1 + k d) and the closed
-  loop is A − B k c/(1 + k d). It is ill-posed at k·d = −1 and, for 1 + k·d < 0 (that
-  is k < −M_s: "negative added mass"), it is exact but fragile: any actuator lag
-  1/(εs + 1) adds a pole near −(1 + k d)/ε, in the right half-plane. Such points are
-  flagged by :attr:`StabilityMap.lag_robust`.
-* **Double zero at the origin.** Acceleration has no DC response to a constant force:
-  G_P(0) = 0 (in fact G_P = s²·H(s)). So an integrator on SMA cannot be moved: every
-  loop with K_i ≠ 0 keeps one closed-loop pole exactly at s = 0. Here the integral of
-  SMA is v·x + const with v = c A⁻¹ (for this plant v = e_8: ∫z̈_s dt = ż_s), the
-  combination η = ξ − v·x is conserved (uncontrollable from u and from the road) and
-  the remaining poles are those of the loop with ξ replaced by v·x. That is: K_i on
-  SMA is a *skyhook damper* of K_i N·s/m on the sprung velocity, plus a neutral bias
-  mode. :func:`stability_map` removes this fixed pole analytically (no numerical
-  guessing which eigenvalue is "the" zero one) and reports it in
-  :attr:`StabilityMap.origin_pole`; such a loop is marginally, not asymptotically,
-  stable (and an accelerometer bias would be integrated into a force ramp).
-* **Zeros on the imaginary axis.** G_P is biproper, so as |k| → ∞ all eight
-  proportional-loop poles tend to the eight zeros of G_P. Its zeros at s = 0 (double)
-  and at ±j·62.55 rad/s (≈ √(k_t/m_u): the rear wheel on its tires with the heave held
-  still) lie on the axis, so high gain can at best push a branch onto the axis; from
-  which side it arrives decides whether P control can stabilise.
-
-Findings (``thesis_code``, 40 km/h, τ_d = 1 ms; :func:`pid_claim` recomputes them and
-builds its ``reason`` from the numbers):
-
-* ``coupling="physical"``: the open loop is stable (rightmost poles ≈ −0.11 ± 8.26j), so
-  K = 0 and every small gain stabilise: the thesis' claim is false for this model.
-* ``coupling="thesis"`` (the V_x·θ̇ heave term, open loop ≈ +1.23 ± 8.53j): G_P has no
-  zeros in the open right half-plane. The unstable pair's proportional branch ends on
-  the double zero at the origin and arrives from the right: no P gain of either sign
-  stabilises (the claim holds for P). With the integral term it fails: K_i ≳ 2·10³
-  N·s/m (skyhook damping) leaves no pole in the open right half-plane apart from the
-  fixed one at s = 0.
+:func:`pid_claim` evaluates the claim per coupling and builds its ``reason`` from the
+numbers (``coupling="physical"``: the open loop is stable, the claim is false;
+``"thesis"``: no P gain stabilises, a large enough K_i does).
 """
 
 from __future__ import annotations
@@ -219,31 +189,27 @@ def sma_transfer_functions(
     delay: Literal["pade", "none"] = "pade",
     pade_order: int = DEFAULT_PADE_ORDER,
 ) -> tuple[control.StateSpace, control.StateSpace]:
-    """G_P (Eq 5.4) and G_D (Eq 5.5): force and road velocity to SMA.
-
-    Returned as state-space objects (an 8th-order transfer-function polynomial would
-    lose digits; ``control.tf(G)`` converts if wanted).
+    """G_P (Eq 5.4) and G_D (Eq 5.5): force and road velocity to SMA, in state space (an
+    8th-order polynomial would lose digits).
 
     Parameters
     ----------
     plant : Plant
         Normally the active plant (c_r = ``c_r_active``).
     delay : {"pade", "none"}, keyword-only
-        Road disturbance model. ``"pade"``: one input, the front road velocity ż0f
-        [m/s]; the rear wheel sees it τ = (a + b)/V_x later, represented by a Padé
-        approximant of order ``pade_order`` (states appended after x1..x8, see
+        ``"pade"``: one input, the front road velocity ż0f [m/s], the rear's delay
+        (a + b)/V_x by a Padé approximant of order ``pade_order`` (states after x1..x8,
         :func:`linear_design.analysis.pade_road_model`). ``"none"``: two independent
-        inputs [ż0f, ż0r] [m/s], no delay model.
+        inputs [ż0f, ż0r] [m/s].
     pade_order : int, keyword-only
-        Order of the Padé approximant, >= 1 (only with ``delay="pade"``).
+        >= 1 (only with ``delay="pade"``).
 
     Returns
     -------
     G_P : control.StateSpace
-        8 states, 1 input u [N], 1 output SMA [m/s²]; D = 1/M_s [m/s² per N].
+        u [N] → SMA [m/s²], 8 states, D = 1/M_s.
     G_D : control.StateSpace
-        Road velocity [m/s] → SMA [m/s²], D = 0. 8 + ``pade_order`` states and 1 input
-        (``"pade"``) or 8 states and 2 inputs (``"none"``).
+        Road velocity [m/s] → SMA [m/s²], D = 0.
     """
     import control
 
@@ -612,55 +578,31 @@ def stability_map(
 class PidClaim:
     """The thesis' Section 5.1 claim evaluated for one coupling.
 
-    "Stabilising" below means :attr:`StabilityMap.stable` (every pole except the fixed
-    origin pole of an integral loop has Re < −margin) *and* ``lag_robust``
-    (1 + d·D_c > 0), so that no example rests on a fragile algebraic loop.
+    "Stabilising" means :attr:`StabilityMap.stable` (every pole but an integral loop's
+    fixed origin pole has Re < −margin) *and* ``lag_robust`` (1 + d·D_c > 0).
 
     Attributes
     ----------
-    coupling : str
-    speed_mps : float
-    tau_d : float [s]
-    open_loop_stable : bool
-    open_loop_max_real_part : float [1/s]
-    unstable_poles : tuple of complex
-        Open-loop poles with Re >= 0 [1/s].
-    zeros : tuple of complex
-        All zeros of G_P [1/s], sorted by real part.
-    rhp_zeros : tuple of complex
-        Zeros in the open right half-plane (Re > tolerance).
-    axis_zeros : tuple of complex
-        Zeros on the imaginary axis (|Re| <= 1e-6·(1 + |z|)).
-    p_stabilises : bool
-        Some static gain (dense scan, both signs) stabilises.
-    p_scan_gains : int
-        Number of gains in that scan: 0 and ±400 log-spaced values over [1e-1, 1e7].
-    p_best_gain : float [N/(m/s²)]
-        Scan gain with the least max real part.
-    p_best_max_real_part : float [1/s]
+    coupling, speed_mps, tau_d : str, float [m/s], float [s]
+    open_loop_stable, open_loop_max_real_part : bool, float [1/s]
+    unstable_poles, zeros, rhp_zeros, axis_zeros : tuple of complex
+        Open-loop poles with Re >= 0, all zeros of G_P (by real part), those in the open
+        right half-plane, those on the imaginary axis (|Re| <= 1e-6·(1 + |z|)) [1/s].
+    p_stabilises, p_scan_gains, p_best_gain, p_best_max_real_part : bool, int, float, float
+        Whether a static gain of a dense scan of both signs (``p_scan_gains`` gains: 0 and
+        ±400 log-spaced over [1e-1, 1e7]) stabilises; the scan's best gain and its max Re.
     p_rightmost_pole_at_max_gain : complex
         Rightmost closed-loop pole at the largest positive scan gain [1/s].
-    pi_stabilises : bool
-        Some grid point with K_d = 0 (P or PI) stabilises.
-    pid_stabilises : bool
-        Some grid point stabilises.
+    pi_stabilises, pid_stabilises : bool
+        Some grid point with K_d = 0 (P or PI), or any grid point, stabilises.
     family_counts : dict
-        ``{"P"|"PI"|"PD"|"PID": (n_stabilising, n_points)}`` with families by which of
-        K_i, K_d are non-zero.
-    stabilising_fraction : float
-        Fraction of the whole grid that is stabilising.
-    asymptotic_fraction : float
-        Fraction that is stabilising and has no fixed origin pole.
-    example_gain : (float, float, float) or None
-        (K_p, K_i, K_d) of the stabilising grid point with the least max real part.
-    example_max_real_part : float or None [1/s]
-    claim_p_holds : bool
-        "Not stabilizable with proportional gain" holds.
-    claim_pi_holds : bool
-        "Always closed-loop poles in the open RHP with the integral term either"
-        holds: no stabilising PI point (K_i ≠ 0, K_d = 0).
-    claim_pid_holds : bool
-        The conclusion "PID is not sufficient": no stabilising grid point at all.
+        ``{"P"|"PI"|"PD"|"PID": (n_stabilising, n_points)}``.
+    stabilising_fraction, asymptotic_fraction : float
+        Fraction of the grid stabilising, and stabilising without a fixed origin pole.
+    example_gain, example_max_real_part : (float, float, float) or None, float or None
+        The stabilising grid point with the least max real part.
+    claim_p_holds, claim_pi_holds, claim_pid_holds : bool
+        No stabilising P gain; no stabilising PI point (K_i ≠ 0, K_d = 0); none at all.
     reason : str
         The explanation, built from the numbers above.
     stability : StabilityMap
@@ -881,18 +823,8 @@ def pid_claim(
 ) -> dict[str, PidClaim]:
     """Evaluate Section 5.1's "not stabilizable with P, PI (or PID)" on the active plant.
 
-    For each coupling the active plant (c_r = ``c_r_active``) is built, the PID map of
-    :func:`stability_map` computed on the grid and a dense scan of static gains run.
-
-    * ``"physical"``: the open loop is stable, so K = 0 (and every small gain) is
-      stabilising and the claim is false.
-    * ``"thesis"``: G_P has no open-RHP zeros, but its double zero at the origin and
-      the ±j√(k_t/m_u) pair sit on the axis. The unstable pair's P branch ends on the
-      origin zeros approaching from the right, so P fails; the integral term turns into
-      skyhook damping of the sprung velocity and stabilises (apart from the fixed,
-      uncontrollable integrator pole at s = 0).
-
-    The sentence in :attr:`PidClaim.reason` is assembled from the computed numbers.
+    For each coupling: the active plant (c_r = ``c_r_active``), the PID map of
+    :func:`stability_map` on the grid and a dense scan of static gains.
 
     Parameters
     ----------
