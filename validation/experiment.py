@@ -134,7 +134,7 @@ class RunConfig:
     road : str
         Road spec as on the command line (``iso:C``, ``bump:height=0.05,length=0.5``, ...).
     speed_kmh : float
-        Forward speed [km/h], in (0, 400] (the unit of the ``speed_kmh`` summary key).
+        Forward speed [km/h], in (0, 400].
     duration_s : float
         Run length [s], in (0, 3600], a whole number of sensor periods.
     seed : int
@@ -145,18 +145,14 @@ class RunConfig:
     coupling : {"physical", "thesis"}
         ``thesis`` keeps Eq 2.1's V_x·θ̇ heave term (in the plant, and as a force in MuJoCo).
     timing : Timing or None
-        Physics step and road grid; None: the defaults, with the road grid refined for
-        a pothole or cleat (:func:`halfcar_mj.road.feature_dx`). Resolved on
-        construction (the attribute is then a Timing); :meth:`replace` resolves it again
-        for the new road unless a timing was given (use it rather than
-        ``dataclasses.replace``, which hands the resolved timing on as if it had been
-        given).
+        Physics step and road grid; None: the defaults, the road grid refined for a
+        pothole or cleat (:func:`halfcar_mj.road.feature_dx`). Use :meth:`replace` (not
+        ``dataclasses.replace``) so a new road resolves it again.
     sensors : SensorNoise
         Sensor specification; its period is the controller period.
     design_params : str or VehicleParams or None
-        The car the controller is built for (its Kalman model and force limit); None:
-        the simulated car. Robustness sweeps simulate a perturbed car with a controller
-        built for the nominal one.
+        The car the controller is built for (its Kalman model and force limit); None: the
+        simulated car (robustness sweeps build for the nominal one).
     """
 
     params: str | VehicleParams = "thesis_code"
@@ -458,15 +454,11 @@ def _attachments(car: model.HalfCar | None) -> dict[str, tuple[str, bytes]]:
 class RunCar:
     """The compiled MuJoCo car of a run (:attr:`RunResult.car`), picklable.
 
-    A callable: ``source()`` is the run's car, or None on the linear engines. In the
-    process that ran it the car is the one the run drove (or None until it is asked
-    for: a batch's runs share one car, so each run's own is built when first asked
-    for). Pickled, only the recipe crosses (the configuration and the rear damper):
-    the compiled model holds MuJoCo's structs, and building it again from the same
-    inputs gives the same model (:func:`halfcar_mj.model.build` is a function of the
-    parameters, the road profile, the speed, the damper and the options, the car
-    cache's key), so the unpickled result's ``write()`` and ``model_xml`` are the same
-    bytes.
+    ``source()`` is the run's car, or None on the linear engines: in the process that ran
+    it, the car the run drove (or, for a batch's runs that shared one, built when first
+    asked for). Pickled, only the recipe crosses (the configuration and the rear damper);
+    :func:`halfcar_mj.model.build` gives the same model from the same inputs, so the
+    unpickled result's ``write()`` and ``model_xml`` are the same bytes.
 
     Parameters
     ----------
@@ -578,20 +570,11 @@ class RunResult:
     def write(self, out_dir: str | Path) -> Path:
         """Write the run directory: ``summary.json``, ``timeseries.csv`` and ``run.mcap``.
 
-        The same bytes as the run streamed to the directory (:func:`simulate_to`); the
-        directory appears whole or not at all. The ``continuous`` engine has no sensors
-        and no log: it has no run directory.
-
-        ``out_dir`` must be new, empty or a previous run directory, as on the command
-        line (:func:`halfcar_mj.atomic.check_output_dir`); no other process may be
-        writing it (:func:`halfcar_mj.atomic.locked`).
-
-        Raises
-        ------
-        InputError
-            ``out_dir`` is a file, holds anything but a previous run's files, is being
-            written by another process or cannot be written (``out: got ...``); nothing
-            is written then.
+        The same bytes as the run streamed to the directory (:func:`simulate_to`), appearing
+        whole or not at all; the ``continuous`` engine (no sensors, no log) has none.
+        ``out_dir`` must be new, empty or a previous run directory that no other process is
+        writing (:func:`halfcar_mj.atomic.check_output_dir`, :func:`halfcar_mj.atomic.locked`);
+        otherwise an InputError naming ``out`` and nothing is written.
         """
         if self.y_meas is None:
             raise InputError("engine", self.config.engine, "an engine with sensors (mujoco, linear) for a run directory")
@@ -789,8 +772,8 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     controller : str, path, ControllerSpec or an object with ``tick(t, y, x_true)``
         See the module doc.
     share_car : bool, keyword-only
-        Run on the car cache's own compiled model (no copy, ~2–3 ms a run less) instead
-        of a copy of it: only for a caller that does not change the result's car.
+        Run on the car cache's own compiled model instead of a copy: only for a caller
+        that does not change the result's car.
 
     Returns
     -------
@@ -799,15 +782,12 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     Raises
     ------
     InputError
-        ``config`` not a RunConfig (a dict of its fields is not one: ``RunConfig(**d)``),
-        a controller that is none of the above or does not fit the engine, a user
-        object whose ``events`` is not iterable, or bad input found while building;
-        one line naming the parameter, before any work.
+        A ``config`` that is not a RunConfig, a controller that is none of the above or
+        does not fit the engine, or bad input found while building: one line naming the
+        parameter, before any work.
     SimulationError
-        The run failed: a MuJoCo warning, a non-finite state, reading or command, a
-        command that is not a real number (:func:`halfcar_mj.loop.command_value`), or a
-        state beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`;
-        the study records such a run as diverged), naming the step or tick and the time.
+        The run failed (a MuJoCo warning, a non-finite state, reading or command, or a
+        state beyond :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`), naming the tick and time.
     """
     return prepare(config, controller, share_car=share_car).run()
 
@@ -848,41 +828,28 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
                   *, batch: bool = False, nthread: int = 2) -> list[RunResult]:
     """Run many closed loops; results in the order of ``configs``.
 
-    By default every run goes through :func:`simulate`, so the numbers are the single
-    path's, bit for bit; ``batch=True`` trades that for the batched engine's speed.
-
     Parameters
     ----------
     configs : sequence of RunConfig
     controller : a controller, or a sequence of one controller per configuration
         As for :func:`simulate`.
     batch : bool, keyword-only
-        True: run MuJoCo runs that share a compiled car and a Kalman filter design (same
-        parameters, tire, speed, duration, timing and sensors; physical coupling;
-        passive, or state feedback with an estimator, each run with its own gain) as
-        one batch (:func:`halfcar_mj.batch.run_batch`), the rest one by one. Passive
-        runs are then bitwise the single path's. With a Kalman filter the B filters run
-        as (B, 8) matrix products, which round differently from the single path's
-        8-vector ones in the last bit; a stable loop damps that, so on well-behaved runs
-        the batch keeps every metric within 2e-12 relative of the single path and
-        every series within 1e-11 of its scale (measured: passive, ``lqr-ga``,
-        ``lqr-gd``, ``hinf-k1``, ``hinf-k2``, ``lqg``, ``thesis-lqr-ga``,
-        ``thesis-hinf-k1``, ``lqr-ga-mujoco`` on ``iso:B`` and ``iso:C``, 5 seeds, 20 s:
-        largest 1.1e-12 in a metric, ``thesis-hinf-k1`` on ``iso:C``, on the stops 5 %
-        of the time; 7e-12 in a series). It does not hold where the loop limit-cycles or
-        diverges, which amplifies the last bit to order one: ``hinf-k2`` on the
-        realistic car differs by 12 % in a metric, ``thesis-hinf-k2`` without the motor
-        limit by 100 % (the study runs alone for that reason). False (default): every
-        run through :func:`simulate`.
+        False (default): every run through :func:`simulate`, bit for bit the single path.
+        True: MuJoCo runs that share a compiled car and a Kalman filter design (same
+        parameters, tire, speed, duration, timing and sensors; physical coupling; passive,
+        or state feedback with an estimator) run as one batch
+        (:func:`halfcar_mj.batch.run_batch`), the rest one by one. Passive runs stay
+        bitwise; the batch's (B, 8) Kalman products round differently in the last bit,
+        which a stable loop damps but a limit-cycling or diverging one amplifies (the
+        study runs alone for that reason).
     nthread : int, keyword-only
         Threads of the batched rollout.
 
     Raises
     ------
     InputError
-        As :func:`simulate`, and naming ``configs`` (not a sequence), ``configs[i]``
-        (not a RunConfig), ``controller`` (a sequence of the wrong length, or an
-        object without ``tick``) or ``nthread``, before any run.
+        As :func:`simulate`, and naming ``configs``, ``configs[i]``, ``controller`` or
+        ``nthread``, before any run.
     SimulationError
         As :func:`simulate`; a batch stops at its first failure.
     """
