@@ -49,8 +49,8 @@ def library_versions() -> dict[str, str]:
 
 @cache
 def _installed() -> tuple[tuple[str, str], ...]:
-    # Read once per process: the metadata lookups take ~10 ms, and every run's summary
-    # records them (a process's installed versions do not change under it).
+    # Read once per process: the metadata lookups are slow, every run's summary records
+    # them, and a process's installed versions do not change under it.
     out = {"python": platform.python_version(), "halfcar_mj": __version__}
     for name, dist in NUMERIC_LIBRARIES.items():
         try:

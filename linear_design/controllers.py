@@ -522,7 +522,7 @@ def check_design_schema(data: dict, fail: Any) -> str:
 
 #: SHA-256 digests of design files' bytes that passed :func:`load_design`'s checks, so
 #: that a file read again (the study resolves its controllers for each of its thousands
-#: of runs; the learned policy's checks took 5 ms of its 8.6 ms) is only parsed. At most
+#: of runs) is only parsed. At most
 #: :data:`_VALID_DESIGNS_MAX`, then forgotten at once.
 _VALID_DESIGNS: set[bytes] = set()
 _VALID_DESIGNS_MAX = 1024

@@ -577,7 +577,7 @@ def design_finite(
         rho = design_entire(pb, eps=eps, solvers=solvers).rho
     err: HinfError | None = None
     # If the LMIs fail at ρ, relax ρ by decades with the first solver; the fallback
-    # solvers get one try at the requested ρ after that (SCS needs ~100 s here).
+    # solvers get one try at the requested ρ after that (SCS is slow here).
     attempts = [(rho / 10.0**k, solvers[:1]) for k in range(8)] + ([(rho, solvers[1:])] if solvers[1:] else [])
     for rho_k, solv in attempts:
         try:

@@ -27,18 +27,14 @@ MAX_LOCAL_WORKERS = 256
 ONE_THREAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 #: Dask settings of the cluster :func:`local` starts.
 #:
-#: * Dask's housekeeping on the workers, less often than its defaults (a 10 ms
-#:   statistical profiler, a 20 ms event-loop tick, 100 ms memory and 500 ms system
-#:   monitors). Each wakes the worker's event loop, which then waits for the interpreter
-#:   the run holds. Measured on 2 cores, the same 12 runs on each of two workers:
-#:   5.1–5.3 s with the defaults, 4.7–4.85 s with these, 4.6–4.8 s on one worker alone.
+#: * Dask's housekeeping on the workers less often than its defaults (the profiler,
+#:   the event-loop tick, the memory and system monitors): each wakes the worker's
+#:   event loop, which then waits for the interpreter the run holds.
 #: * The environment the nanny starts a worker in: Dask's own (one BLAS and OpenMP
-#:   thread) without its ``MALLOC_TRIM_THRESHOLD_=65536`` (None unsets it). Set, it stops
-#:   glibc from raising its mmap threshold, so every array above 128 KiB is mapped and
-#:   unmapped again. Measured on 2 cores, 270 of the study's runs on two workers: 0.7–1.1
-#:   million page faults and 1.5–2.3 s of system time per worker with it, 70–90 thousand
-#:   and 0.3–0.5 s without; the workers computed 63–64 s in all against 66–69 s. The
-#:   price: a worker returns freed memory to the system later.
+#:   thread) without its ``MALLOC_TRIM_THRESHOLD_=65536`` (None unsets it), which stops
+#:   glibc from raising its mmap threshold, so every array above 128 KiB would be mapped
+#:   and unmapped again (page faults and system time). The price: a worker returns
+#:   freed memory to the system later.
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "500ms",
                  "distributed.admin.system-monitor.interval": "2s", "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None}

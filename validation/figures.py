@@ -39,9 +39,8 @@ def _fig(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bo
 DPI = 90
 
 #: The PNG encoder's options (Pillow's, through matplotlib's ``pil_kwargs``): zlib level 1.
-#: The pixels are the same at any level; at the default, 6, encoding an overlay took
-#: 124 ms and its file 522 kB, at 1 it takes 68 ms and 544 kB (a tenth of a study's
-#: figure time for 4 % more bytes).
+#: The pixels are the same at any level; level 1 encodes in about half the default's
+#: time for a few percent more bytes.
 #: (Copied for each call: matplotlib may add to the dict it is given.)
 PNG = MappingProxyType({"compress_level": 1})
 
@@ -103,8 +102,7 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
     it was built just now, with ``data`` (:func:`_overlay_data`) plotted.
 
     Built once per thread: every overlay has the same panels, labels, legends and margins,
-    and building them (some 400 artists: the lines, ticks, labels and legends) took a
-    third of an overlay's time. :func:`overlay` then gives the lines another pair's data
+    and building them (some 400 artists) is a large part of an overlay's time. :func:`overlay` then gives the lines another pair's data
     and rescales the axes, and the file has the bytes of a figure built with that data
     (``tests/test_figures.py`` draws overlays one after another against fresh ones).
     """
@@ -140,8 +138,8 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
 
     Six panels on one time axis, one legend for the two engines above them (the
     deflection panel, four lines, has its own) and fixed margins: a layout engine would
-    measure every label twice, and a legend placed "best" searches every line's points,
-    which together took 45 % of the figure's 1.3 s. The margins hold tick labels of
+    measure every label twice, and a legend placed "best" searches every line's points.
+    The margins hold tick labels of
     seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
     offset. The figure is this thread's :func:`_overlay_canvas`, given this pair's data.
     """
