@@ -10,55 +10,29 @@ the project's u = −K x on output):
 with z2 = [2k_t x1 / F_static,f,  2k_t x2 / F_static,r,  x3 / x_max,  x4 / x_max,
 x7 / θ̇_max] and the force |u| ≤ F_max (both motors).
 
-Corrections to the printed equations (each checked against the proof in Appendices C, D
-or against the plant; the code uses the corrected form):
+Corrections to the printed equations (each checked against Appendices C, D or the plant):
 
-1. D1 (Eq 5.19) is printed as [1; M_s/b; I_yy]: garbled. z1's feedthrough from u is
-   the B rows of z̈_s and θ̈: D1 = [1/M_s; b/I_yy].
-2. D2 (Eq 5.21) has six entries ([0 0 0 0 1 1/(M_s a_zmax)]) for five constrained
-   outputs, and none of tire load, deflection or pitch rate responds to u directly:
-   D2 = 0.
-3. C2 rows 1–2 (Eq 5.21) use k_t / (M_s g b/l + m g): per-tire stiffness over an axle's
-   sprung share plus one unsprung mass. The axle's dynamic load is 2 k_t x1 and its
-   static load M_s g b/l + 2 m_u g (front; a for the rear), as in
-   :meth:`VehicleParams.static_axle_load`.
-4. Eq C.11 states (ρ/F²)(P^{-½} Kᵀ K P^{-½}) < 0; it must be < I (a PSD matrix cannot be
-   negative definite), which is what the printed third LMI of Eq 5.24 encodes.
-5. The constraint LMIs carry √ρ with ρ = γ² w_max (Eq C.6, V(0) = 0), which makes them
-   bilinear in γ. Here ρ is fixed per solve and searched (:func:`design_entire`): the
-   design records ρ and the disturbance energy ρ/γ² for which the constraints are
-   certified, and whether that covers the requested w_max.
-6. Eq 5.27 (finite frequency) has no force constraint although the text says both
-   designs limit the actuator force, and its z2 LMI omits D2 K̄. The force LMI
-   [[−I, (√ρ/F_max) K̄], [*, −P̄1]] < 0 is added (same derivation as D.22–D.24 with
-   u = K x); with D2 = 0 the second omission is immaterial. The energy bound of D.21
-   gives ρ = η w_max: with ρ fixed, the certified energy is ρ/η (recorded).
+1. D1 (Eq 5.19, printed [1; M_s/b; I_yy]) is the B rows of z̈_s and θ̈: [1/M_s; b/I_yy].
+2. D2 (Eq 5.21, six entries for five outputs) is 0: none of tire load, deflection or
+   pitch rate responds to u directly.
+3. C2 rows 1–2: the axle's dynamic load is 2 k_t x1 over its static load
+   M_s g b/l + 2 m_u g (:meth:`VehicleParams.static_axle_load`), not k_t / (M_s g b/l + m g).
+4. Eq C.11's "< 0" must be "< I" (a PSD matrix cannot be negative definite), as the
+   printed third LMI of Eq 5.24 encodes.
+5. The constraint LMIs carry √ρ with ρ = γ² w_max (Eq C.6), bilinear in γ: here ρ is fixed
+   per solve and searched (:func:`design_entire`), and the design records the
+   disturbance energy ρ/γ² its constraints are certified for.
+6. Eq 5.27 lacks the force constraint the text says both designs have: the force LMI
+   [[−I, (√ρ/F_max) K̄], [*, −P̄1]] < 0 is added (as D.22–D.24); the certified energy is ρ/η.
 
-Numerics: the LMIs are solved in scaled coordinates (states, force, disturbance, outputs
-and time divided by typical magnitudes, :data:`SCALES`): in SI the entries span ~10
-decades and Clarabel fails (seen on the thesis' K1 closed loop). γ is minimised in two phases
-(:func:`_minimise_gamma`): the minimising solve, then — when that one did not end with
-status 'optimal' and verified LMIs, which is the rule for the GKYP LMIs of Eq 5.27,
-degenerate at their optimum — the feasibility problem at γ relaxed by 0.1 % (1 % as the
-last try), which has ended 'optimal' in every case measured. Only an 'optimal' solve
-whose LMIs verify with numpy is ever a certificate.
-
-Every result is verified independently (:func:`verify`): the LMIs re-evaluated with
-numpy at the solution must have all eigenvalues below −margin, the closed loop must be
-stable, the H∞ norm from a dense frequency sweep (over 4–8 Hz for the finite-frequency
-design) must not exceed γ by more than 1e-3 relative, and the (generalised) KYP lemma
-applied to the delivered gain alone (:func:`certified_norm`: analysis, lossless) must
-certify a norm between the sweep peak and γ. A request the LMIs cannot meet raises
-:class:`HinfError`.
-
-Measured (thesis_code, physical coupling, 40 km/h): the entire-frequency γ is tight
-(sweep peak = KYP norm = γ = 11.23). The finite-frequency γ of Eq 5.27 is not: 11.85
-certified against a 4–8 Hz peak of 4.47 for the same gain (KYP analysis 4.47) — the
-price of one slack F shared by the stability/energy LMI, the band LMI and the
-constraint LMIs (K = K̄F̄⁻¹ needs it common). Eq 5.27's optimum even exceeds the γ
-that K1 certifies over all frequencies, so K1 is not feasible for Eq 5.27 at its own γ:
-the band bound is only useful through the gain it produces (K2's band peak 4.47 against
-K1's 5.13).
+Numerics: the LMIs are solved in scaled coordinates (:data:`SCALES`; in SI the entries
+span ~10 decades and Clarabel fails). γ is minimised in two phases
+(:func:`_minimise_gamma`), and only an 'optimal' solve whose LMIs verify with numpy is a
+certificate. Every result is verified independently (:func:`verify`): stability, a
+dense frequency sweep within γ, and the (generalised) KYP lemma applied to the delivered
+gain alone (:func:`certified_norm`). The finite-frequency γ of Eq 5.27 is conservative
+(one slack shared by all its LMIs, which K = K̄F̄⁻¹ needs): the band bound is useful
+through the gain it produces. A request the LMIs cannot meet raises :class:`HinfError`.
 """
 
 from __future__ import annotations
@@ -202,24 +176,18 @@ class HinfResult:
     K : ndarray, shape (8,)
         Gain for u = −K x (project convention).
     gamma : float
-        Certified bound on ‖T_z1w‖∞ (entire) or on its peak over the band (finite)
-        [(m/s²) / (m/s)].
+        Certified bound on ‖T_z1w‖∞ (entire) or on its band peak [(m/s²) / (m/s)].
     band_hz : tuple[float, float] or None
         The finite-frequency band, None for the entire-frequency design.
     rho : float
         The ρ the constraint LMIs used.
-    solver : str
-    status : str
+    solver, status : str
     solve_s : float
         Wall time of the certifying solve [s].
     verification : dict
-        What :func:`verify` measured.
-    gamma_minimised : float
-        The γ of the minimising solve (phase 1 of :func:`_minimise_gamma`); ``gamma``
-        is at most ``gamma_relaxation`` above it.
-    phase1_status : str
-        The minimising solve's status.
-    gamma_relaxation : float
+        What :func:`verify` found.
+    gamma_minimised, phase1_status, gamma_relaxation : float, str, float
+        The minimising solve's γ and status (phase 1 of :func:`_minimise_gamma`), and the
         δ of the certifying solve (0: the minimising solve itself certified).
     """
 
@@ -300,39 +268,29 @@ GAMMA_RELAXATION = (1e-3, 1e-2)
 def _minimise_gamma(build, check, solvers: tuple[str, ...], *, g_floor: float | None = None) -> tuple[dict, dict]:
     """Minimise γ̃² over an LMI set and return a solution solved to status 'optimal'.
 
-    Interior-point solvers approach the optimum of these problems on the boundary of
-    the cone, where the finite-frequency (GKYP) LMIs are degenerate: a complex
-    eigenvalue pair of Q goes to 0 and η is not unique, and Clarabel stops one step
-    short of its tolerance ('optimal_inaccurate', AlmostSolved, at a relative gap of
-    ~3e-5) whatever its settings. So γ is found in two phases, as LMI-Lab-style
-    bisection does: (1) minimise γ̃² — this answer may be inaccurate (off in either
-    direction) and is only a starting value, never a certificate; (2) if phase 1 did
-    not end 'optimal' with verified LMIs, solve the *feasibility* problem with γ fixed
-    at γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION` in turn, and take the first solve
-    that ends 'optimal' with verified LMIs. That has been every case measured here
-    with δ = 1e-3 (see tests); the certified γ is then 0.1 % (at most 1 %) above γ₁.
-    Both γ and γ₁ are recorded.
+    At the optimum the finite-frequency (GKYP) LMIs are degenerate, and interior-point
+    solvers stop one step short ('optimal_inaccurate') whatever their settings. So, as
+    LMI-Lab-style bisection does: (1) minimise γ̃² (a starting value, never a certificate);
+    (2) unless that ended 'optimal' with verified LMIs, solve the *feasibility* problem at
+    γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION` in turn, and take the first solve that does.
 
     Parameters
     ----------
     build : callable
-        ``build(g_fixed)`` → (cvxpy problem, callable returning the solution's values
-        as a dict with key "g"). With ``g_fixed=None`` the problem minimises g = γ̃²;
-        otherwise g is the constant ``g_fixed`` and the objective is 0.
+        ``build(g_fixed)`` → (cvxpy problem, callable returning the solution's values as a
+        dict with key "g"); ``g_fixed=None`` minimises g = γ̃², otherwise g is fixed.
     check : callable
         ``check(values)`` → True when the LMIs re-evaluated with numpy hold strictly.
     g_floor : float, optional
-        A known lower bound on g (the squared sweep peak, for an analysis): phase 2
-        starts from max(g₁, g_floor), and from g_floor when phase 1 fails outright.
+        A known lower bound on g (the squared sweep peak, for an analysis).
 
     Returns
     -------
     values : dict
         The certified solution's values.
     info : dict
-        solver, status, solve_s (the certifying solve), gamma_minimised_scaled (√g₁,
-        NaN when phase 1 failed), phase1_status, relaxation (δ, 0 when phase 1
-        certified).
+        solver, status, solve_s, gamma_minimised_scaled (NaN when phase 1 failed),
+        phase1_status, relaxation (δ).
     """
     prob, collect = build(None)
     t0 = time.perf_counter()
@@ -634,25 +592,15 @@ def certified_norm(
 
     ``band_hz`` None: the bounded-real lemma, P = Pᵀ > 0 and
     [[ĀᵀP + PĀ, PG, C̄ᵀ], [*, −γ²I, 0], [*, *, −I]] < 0 (certifies stability too).
-    Otherwise the generalised KYP lemma of Eq 5.25–5.26 for Ā, G with
-    Θ = diag(C̄ᵀC̄, −γ²I) in its Schur form: Hermitian P, Q, Q > 0,
-    [[Tᴴ Ξ T + diag(0, −γ²I), [C̄ 0]ᵀ], [*, −I]] < 0, T = [[Ā, G], [I, 0]],
-    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]]. Here Ā = A − BK, C̄ = C1 − D1K. The
-    band lemma says nothing about stability (check it separately, as :func:`verify`
-    does); it holds for an unstable loop too, whose bounded-real LMI is infeasible.
+    Otherwise the generalised KYP lemma of Eq 5.25–5.26 with Θ = diag(C̄ᵀC̄, −γ²I): Hermitian
+    P, Q > 0, [[Tᴴ Ξ T + diag(0, −γ²I), [C̄ 0]ᵀ], [*, −I]] < 0, T = [[Ā, G], [I, 0]],
+    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]], Ā = A − BK, C̄ = C1 − D1K; it says nothing
+    about stability (:func:`verify` checks that).
 
-    Both lemmas are lossless for a fixed gain, so the certified γ is the true (band)
-    norm times (1 + δ) for the relaxation δ of :func:`_minimise_gamma`, as far as the
-    minimising solve's γ₁ is accurate; the certifying solve starts from the dense
-    sweep's peak where γ₁ is below it (or the minimising solve fails). A certificate is
-    an upper bound, the sweep a lower one (it can miss a peak, never overstate it):
-    together they bracket the norm. ``sweep_peak``: that peak over :func:`_dense_grid`
-    [(m/s²)/(m/s)] if the caller has it (:func:`verify` does); computed otherwise.
-    Measured for the printed and our K1, K2 on both
-    plants, all frequencies and the bands 0.3–0.6, 1–1.3, 4–8, 10–20, 20–60 and
-    50–200 Hz: certificate / sweep peak 1.0000–1.0100 (55 cases). A band three decades
-    below the wheel-hop modes (0.01–0.05 Hz) is too ill-conditioned in any time unit
-    and raises :class:`HinfError`, like any request that cannot be certified.
+    Both lemmas are lossless for a fixed gain: the certificate is an upper bound, the dense
+    sweep's peak (``sweep_peak``, computed if not given) a lower one, and together they
+    bracket the norm. A request that cannot be certified (e.g. a band decades below the
+    wheel-hop modes, too ill-conditioned) raises :class:`HinfError`.
     """
     import cvxpy as cp
 
