@@ -2,33 +2,21 @@
 
 ``mjcf/halfcar.xml`` and ``mjcf/scene.xml`` give the structure (bodies, joints,
 tendons, motors, sensors, the road heightfield); every physical number is set here
-through :class:`mujoco.MjSpec` from :class:`~halfcar_mj.params.VehicleParams`, so no
-number is copied by hand, and :func:`compiled_values` reads them back from the compiled
-model for the test that checks they are exactly the parameters.
-
-Static equilibrium. Spring preloads are computed from the static loads so that on a
-flat road at height 0 the keyframe ``static`` (every joint at 0) is an equilibrium: the
-strut spring lengths carry the sprung weight shares M_s·g·b/l and M_s·g·a/l, the tires
-carry the axle loads; a test checks |qacc| there.
+through :class:`mujoco.MjSpec` from :class:`~halfcar_mj.params.VehicleParams`, and
+:func:`compiled_values` reads them back for the test that checks they are exactly the
+parameters. Spring preloads make the keyframe ``static`` (every joint at 0, flat road)
+an equilibrium.
 
 Tires. Each axle's tire is an affine actuator on the hub's vertical slide with force
-``F0 + 2·k_t·(z_road − z_hub)`` (F0 the static axle load), ``z_road`` being the height
-of the road heightfield under the wheel, fed as the actuator's control every physics
-step. ``contact`` (default) clamps the force to [0, ∞) (MuJoCo ``forcerange``): the
-road can only push, the wheel leaves it when the tire would pull, and the vertical
-stiffness is exactly 2·k_t. ``linear`` leaves it unclamped: the linear model's
-bilateral tire. :func:`road_surface_height` evaluates the heightfield's own surface
-(its float32 samples, linearly interpolated as MuJoCo's triangles are), and a test
-checks it against ``mj_ray`` on the compiled heightfield.
+``F0 + 2·k_t·(z_road − z_hub)``, ``z_road`` the heightfield under the wheel
+(:func:`road_surface_height`: its float32 samples interpolated as MuJoCo's triangles
+are) fed as the actuator's control every physics step. ``contact`` (default) clamps the
+force to [0, ∞): the wheel leaves the road when the tire would pull. ``linear`` leaves
+it unclamped: the linear model's bilateral tire.
 
-Why not MuJoCo's geom–heightfield contact. A tread body on a slide joint of stiffness
-2·k_t touching the heightfield through a stiff frictionless contact was built and
-measured first: it holds the static load exactly, but driving at
-40 km/h it is erratic, as google-deepmind/mujoco issues 236, 689 and 2883 describe. On
-``iso:A`` the tread force swung between 0 and 23–28 kN (static 8.1 kN) for every tread
-shape tried (spheres of 2, 5 and 30 cm, capsules, cylinder, box; native CCD and
-libccd), and the SMA differed from the linear tire's by NRMSE 0.38–0.85; a
-0.15 m bump at 60 km/h drove spheres through the field. A unilateral tire on the
+MuJoCo's own geom–heightfield contact was tried first and rejected: it holds the static
+load, but driving it is erratic for every tread shape and collision option (as
+google-deepmind/mujoco issues 236, 689 and 2883 describe). A unilateral tire on the
 heightfield's own surface gives the exact stiffness and lift-off without that noise.
 """
 
@@ -88,10 +76,8 @@ class ModelOptions:
     timestep : float
         Physics step [s].
     integrator : str
-        MuJoCo integrator name. ``implicitfast`` integrates the velocity-dependent
-        forces (the strut dampers) implicitly; the springs are semi-implicit Euler,
-        and the fastest mode, wheel hop at ≈ 64 rad/s, has ω·dt ≈ 0.064 at 1 ms, far
-        inside its stability limit of 2. A test shows 0.5 ms agrees within 1%.
+        MuJoCo integrator name. ``implicitfast`` integrates the strut dampers implicitly;
+        the fastest mode (wheel hop) is far inside the springs' explicit stability limit.
     """
 
     tire: str = "contact"
@@ -194,15 +180,11 @@ class HalfCar:
     qpos0 : ndarray, shape (nq,)
         Static equilibrium on a flat road at height 0 (the ``static`` keyframe).
     xml : str (property)
-        The compiled model as MJCF text (for logs and reproduction); the road heightfield
-        is the file it names, :data:`ROAD_ASSET`. Written when first read (a run that
-        logs nothing never needs it) from the car's parameters and its compiled road.
+        The compiled model as MJCF text, written when first read; the road heightfield is
+        the file it names, :data:`ROAD_ASSET`.
     road_asset : bytes (property)
-        That file's content (:func:`road_asset`), read back from the compiled model:
-        ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})`` rebuilds it to
-        the precision of MuJoCo's XML writer, six significant digits in places (the
-        thesis car's; the realistic car's text does not compile back, a damper knee's
-        control range so written being empty).
+        That file's content: ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})``
+        rebuilds the model to the precision of MuJoCo's XML writer.
     index : CarIndex
         Addresses of the joints, actuators and sensors.
     strut0 : ndarray, shape (2,)

@@ -1,46 +1,20 @@
 """Telemetry logs of a run as MCAP files that Foxglove opens.
 
-One run becomes one ``run.mcap``: every channel carries JSON messages described by a
-JSON Schema (message encoding ``json``, schema encoding ``jsonschema``), one message
-per controller tick per channel, with ``log_time = publish_time = t`` in nanoseconds
-from the start of the run (t = 0 is the first tick, never a wall-clock time).
+One run becomes one ``run.mcap``: JSON messages described by JSON Schemas, one message
+per controller tick per channel, ``log_time = publish_time = t`` in nanoseconds from the
+first tick (never a wall-clock time). Channels (fields: ``docs/formats.md``):
+``/state`` (true states, SMA, road, tire forces, contact and lift-off), ``/sensors``
+(the noisy readings the controller saw), ``/estimate`` (x̂, when given), ``/control``
+(command, applied and per-motor force, saturation, active gain), ``/road`` and
+``/events`` (the run's events in time order, plus ``saturation_start`` /
+``saturation_end`` derived from the command).
 
-Channels (topics)
-
-``/state``
-    ``t``, the true states ``x1..x8`` (Eq 2.5; each property's JSON Schema title and
-    description give its name and unit), ``sma``, ``z0f``, ``z0r``, the axle tire
-    forces, and per axle ``contact_*`` (the tire touches the road) and ``liftoff_*``
-    (the wheel is off the road, or for a bilateral tire, the tire pulls where a real
-    wheel would have left the road: the same rule as ``runio.summarize``). Extra series
-    columns (``RunSeries.extra``) follow.
-``/sensors``
-    The noisy measurements the controller saw: ``acc_unsprung_rear`` (z̈_r),
-    ``pitch_rate`` (θ̇), ``acc_sprung`` (z̈_s, the SMA).
-``/estimate``
-    The controller's state estimate x̂ ``x1..x8`` (only when given).
-``/control``
-    ``u_cmd``, the applied total ``u``, each motor's force ``motor_left`` and
-    ``motor_right`` (the total is split equally, so each is u/2), ``saturated``
-    (|u_cmd| above the two motors' limit, as in ``saturated_fraction``), and the active
-    gain (``gain`` name or ``gain_index``) when given.
-``/road``
-    ``z0f``, ``z0r``: road heights under the wheels.
-``/events``
-    One message per event: the run's events (lift-off, touchdown, gain switches, ...),
-    in time order, plus ``saturation_start`` / ``saturation_end`` warnings derived from
-    the command. Every event has ``t`` and ``event``; other keys are kept as they are.
-
-The file also holds a metadata record ``run`` (the run's inputs as a string map:
-strings as they are, everything else as JSON) and, when given, the compiled model as
-the attachment ``model.xml`` (``application/xml``), so a run can be rebuilt from its
-log (to the precision of MuJoCo's XML writer: :class:`halfcar_mj.model.HalfCar`).
-Chunk CRCs and the data-section CRC are written and checked on reading.
-
-Same inputs give the same bytes: no clock is read, records are written in a fixed
-order, the library string names this package and the mcap version (not the host), and
-zstd is deterministic for a given level. Files are written under a temporary name
-and renamed when complete.
+The file also holds the metadata record ``run`` (the run's inputs as a string map) and,
+when given, the compiled model as the attachment ``model.xml``, so a run can be rebuilt
+from its log. Chunk and data-section CRCs are written and checked on reading. Same
+inputs give the same bytes: no clock is read, records come in a fixed order, and zstd
+is deterministic for a given level. Files are written under a temporary name and
+renamed when complete.
 """
 
 from __future__ import annotations
@@ -112,18 +86,9 @@ _FOOTER_LEN = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary start, summary
 class LogFileError(InputError):
     """A telemetry file that cannot be read: missing, truncated or corrupt.
 
-    A subclass of :class:`~halfcar_mj.errors.InputError` (the file is the user's
-    input), so the CLI prints it on one line and exits 2; its message starts with what
-    is wrong and names the file.
-
-    Parameters
-    ----------
-    path : str or Path
-        The file.
-    problem : str
-        What is wrong, e.g. ``"truncated MCAP file"``.
-    detail : str
-        One line of detail.
+    An :class:`~halfcar_mj.errors.InputError` (the file is the user's input), so the CLI
+    prints it on one line and exits 2. ``problem``: what is wrong (e.g. ``"truncated MCAP
+    file"``); ``detail``: one line of detail.
     """
 
     def __init__(self, path: str | Path, problem: str, detail: str) -> None:
@@ -568,26 +533,19 @@ class McapLog:
     ----------
     path : str
     channels : dict[str, dict[str, ndarray]]
-        Topic → field → values in message order, shape (count,): float64 for numbers
-        (NaN where a message has null or lacks the field), int64 for integers, bool for
-        flags, str for strings; object arrays (None where missing) for other fields not
-        in every message (``/events``).
+        Topic → field → values in message order: float64 for numbers (NaN where null or
+        missing), int64 for integers, bool for flags, str for strings; object arrays
+        (None where missing) for fields not in every message (``/events``).
     log_time_ns : dict[str, ndarray]
         Topic → message log times [ns], int64.
-    counts : dict[str, int]
-        Messages read per topic.
-    statistics_counts : dict[str, int]
-        Messages per topic as the file's Statistics record states them.
-    message_count : int
-        Total messages (Statistics record).
-    duration_s : float
-        Last minus first message time [s] (Statistics record).
-    start_s : float
-        First message time [s].
+    counts, statistics_counts : dict[str, int]
+        Messages read per topic, and as the file's Statistics record states them.
+    message_count, duration_s, start_s : int, float, float
+        Total messages, last minus first message time [s] (Statistics record), first
+        message time [s].
     metadata : dict[str, dict[str, str]]
         Metadata records by name (``"run"``: the run's inputs).
-    attachments : dict[str, bytes]
-    attachment_media_types : dict[str, str]
+    attachments, attachment_media_types : dict[str, bytes], dict[str, str]
     channel_info : dict[str, dict[str, str]]
         Topic → ``message_encoding``, ``schema_name``, ``schema_encoding``.
     library, profile : str
@@ -784,19 +742,14 @@ def _check_layout(p: Path, schemas: Mapping[int, Schema], channels: Mapping[int,
 
 
 def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
-    """Read and verify a telemetry log.
-
-    Every CRC in the file is checked (each chunk's, the data section's, the summary's),
-    so a flipped byte anywhere is detected. The file is read as a stream, a chunk at a
-    time.
+    """Read and verify a telemetry log, a chunk at a time, every CRC checked.
 
     Parameters
     ----------
     path : str or Path
     messages : bool, keyword-only
-        False reads the structure only (what ``inspect`` shows): message counts and
-        times per topic, each topic's fields (from its first message) and the events;
-        ``channels`` then holds empty arrays, so memory does not grow with the log.
+        False reads the structure only (what ``inspect`` shows): counts, times, each
+        topic's fields and the events; ``channels`` then holds empty arrays.
 
     Returns
     -------
@@ -805,12 +758,9 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
     Raises
     ------
     LogFileError
-        (an :class:`~halfcar_mj.errors.InputError`) with a one-line message naming the
-        file: missing, not a regular file (a FIFO is refused before it is opened), a name
-        too long for the file system, not MCAP, truncated, corrupt (CRC mismatch,
-        undecodable chunk or message), or well-formed MCAP that is not a halfcar-mj log
-        (other topics or encodings, a topic missing, a message that is not a JSON
-        object).
+        (an :class:`~halfcar_mj.errors.InputError`) with a one-line message naming the file:
+        missing, not a regular file, not MCAP, truncated, corrupt, or MCAP that is not a
+        halfcar-mj log.
     """
     p = Path(path)
     rows: dict[int, list[Message]] = {}
