@@ -1,30 +1,19 @@
 """Offscreen video of a run: the half car driving over its road, seen from the side.
 
-Rendering is headless through MuJoCo's OpenGL offscreen buffer. With ``MUJOCO_GL`` set
-(``egl``, ``osmesa``, ``glfw``) that backend is used; with it unset and no display
-(no ``DISPLAY`` or ``WAYLAND_DISPLAY`` on Linux) this module picks EGL by itself (Mesa's
-EGL works without a display or GPU), then OSMesa.
+Rendering is headless through MuJoCo's OpenGL offscreen buffer: ``MUJOCO_GL``'s backend
+when set, otherwise without a display EGL (which needs no display or GPU), then OSMesa.
 
-Replay. A run is rendered from its configurations (``qpos``) at the frame times. They
-are not recomputed by a second simulation: the logged states determine the
-configuration exactly, so :func:`qpos_from_series` rebuilds it from a
-:class:`~halfcar_mj.runio.RunSeries` (carrier at V·t, hubs at z0 − x1, z0 − x2, heave
-and pitch by Newton's method on the two strut lengths, strut0 − x3 and strut0 − x4,
-computed by MuJoCo's own kinematics). :func:`record_qpos` runs ``sim.run`` and
-interpolates those configurations to the frame times (linear interpolation is exact
-enough at 10 ms ticks and valid because every joint is a slide or hinge: no
-quaternions). A test checks the rebuilt configurations against an independent
-step-by-step replay of the same model to 1e-9. The same works for a run read back
-from its ``timeseries.csv`` or ``run.mcap``, without simulating again.
+Replay. A run is rendered from its configurations at the frame times, not simulated
+again: the logged states determine the configuration exactly
+(:func:`qpos_from_series`), so a run read back from its ``timeseries.csv`` or
+``run.mcap`` renders too. :func:`record_qpos` runs ``sim.run`` and interpolates the
+configurations to the frame times (exact enough at the controller's ticks, and valid
+because every joint is a slide or hinge).
 
-Camera. A free camera looks along +y at the chassis and follows the carrier's x
-exactly (the MJCF's ``side`` camera is left alone), so the car stays in frame and the
-road's checker texture scrolls past. A second car (``compare_car``, e.g. the passive
-one on the same road, body recoloured orange) is shown either in the bottom half of
-the frame with the same camera (``layout="split"``, the default: each car is seen
-whole), or in the lane behind in one scene, its geoms added with ``mjv_addGeoms`` and
-shifted by one road width (``layout="lane"``; the near car then hides much of the far
-one's wheels and struts).
+Camera. A free camera looks along +y and follows the carrier's x, so the car stays in
+frame and the road's checker texture scrolls past. A second car (``compare_car``,
+recoloured orange) is shown in the bottom half of the frame (``layout="split"``, the
+default) or in the lane behind in one scene (``layout="lane"``).
 
 Output. An H.264 (libx264, yuv420p) MP4 through imageio-ffmpeg and/or one PNG per
 frame (Pillow), each written under a temporary name and renamed when complete.
@@ -182,21 +171,9 @@ def qpos_from_series(car: HalfCar, series: RunSeries, *, tol_m: float = 1e-12) -
 
 
 def qpos_at(t_ticks: np.ndarray, qpos_ticks: np.ndarray, t_frames: np.ndarray) -> np.ndarray:
-    """Configurations at ``t_frames`` by linear interpolation between ticks.
-
-    Valid for this car's slide and hinge joints (no quaternions).
-
-    Parameters
-    ----------
-    t_ticks : ndarray, shape (n,)
-        [s], increasing.
-    qpos_ticks : ndarray, shape (n, nq)
-    t_frames : ndarray, shape (f,)
-        [s], inside [t_ticks[0], t_ticks[-1]].
-
-    Returns
-    -------
-    ndarray, shape (f, nq)
+    """Configurations at ``t_frames`` (shape (f,), inside the ticks) by linear
+    interpolation between the ticks ``t_ticks`` (n,) of ``qpos_ticks`` (n, nq); valid for
+    this car's slide and hinge joints. Returns shape (f, nq).
     """
     tt = np.asarray(t_ticks, float)
     qt = np.asarray(qpos_ticks, float)
@@ -216,23 +193,8 @@ def record_qpos(
 ) -> Recording:
     """Run the closed loop (``sim.run``) and the configurations at the frame times.
 
-    Parameters
-    ----------
-    car : HalfCar
-    controller : halfcar_mj.protocol.Controller
-    duration_s : float, keyword-only
-        [s]
-    coupling : {"physical", "thesis"}, keyword-only
-    rng : numpy.random.Generator, keyword-only
-        Sensor noise source, as for ``sim.run`` (same seed, same run).
-    fps : int, keyword-only
-        Frames per second.
-    control_dt : float, keyword-only
-        Controller period [s].
-
-    Returns
-    -------
-    Recording
+    ``duration_s`` [s], ``coupling``, ``rng`` (the sensor noise, as for ``sim.run``), ``fps``
+    and ``control_dt`` [s] are keyword-only. Returns a :class:`Recording`.
     """
     t_frames = frame_times(duration_s, fps)
     result = sim.run(car, controller, duration_s=duration_s, coupling=coupling, rng=rng, control_dt=control_dt)
@@ -314,13 +276,11 @@ def _first_line(exc: BaseException) -> str:
 class Scene:
     """One offscreen GL context and MuJoCo scene(s) for a video.
 
-    ``layout="split"``: the car in the top half of the frame, the compare car in the
-    bottom half, each in its own scene with the same camera (a side view shows either
-    car whole, which no single viewpoint of two cars side by side does: the near car
-    hides the far one's wheels and struts). ``layout="lane"``: one scene, the compare
-    car's geoms added with ``mjv_addGeoms`` in the lane behind. Both draw with the
-    first car's render context: the models come from the same MJCF over the same road,
-    so heightfield, materials and textures have the same ids and contents.
+    ``layout="split"``: the car in the top half, the compare car in the bottom half, each
+    in its own scene with the same camera (two cars side by side hide each other's wheels).
+    ``layout="lane"``: one scene, the compare car's geoms added with ``mjv_addGeoms`` in the
+    lane behind. Both draw with the first car's render context: the models come from the
+    same MJCF over the same road, so their assets have the same ids and contents.
     """
 
     def __init__(self, car: HalfCar, width: int, height: int, compare: HalfCar | None, layout: str, fps: int) -> None:
@@ -369,13 +329,11 @@ class Scene:
     def _render_model(car: HalfCar, fps: int) -> mujoco.MjModel:
         """A copy of the model whose road checker visibly scrolls at the frame rate.
 
-        The MJCF repeats the texture a fixed number of times over the heightfield,
-        whatever its length, so on a short road the checks are centimetres long and the
-        car moves several periods per frame (the road seems to stand still or run
-        backwards). The copy's repeat makes one period at least 2 m and at least three
-        frames of travel. MuJoCo bakes the heightfield's texture coordinates into the
-        render context when it is created, so the copy is what the context is made
-        from; the car's own model is not changed.
+        The MJCF repeats the texture a fixed number of times over the heightfield, so on a
+        short road the car would move several periods per frame; the copy's repeat makes one
+        period at least 2 m and three frames of travel. MuJoCo bakes the texture coordinates
+        into the render context, so the context is made from the copy; the car's own model is
+        not changed.
         """
         m = copy.copy(car.model)  # MjModel's copy is a deep copy
         try:

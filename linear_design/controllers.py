@@ -1,22 +1,16 @@
 """Runtime controllers that both simulators drive (``halfcar_mj.protocol.Controller``).
 
-A :class:`StateFeedback` controller applies u = −K x̂ every 10 ms, x̂ from the Kalman
-filter of :mod:`linear_design.kalman` on the measurements y = [z̈_r, θ̇, z̈_s], or from
-the true states with ``oracle=True`` (to separate estimation error from model error).
-The filter must know the force that was really applied, so the controller reproduces
-the simulators' actuator model: the command is split equally between the two rear
-motors and each is clipped to ``motor_force_max``.
+A :class:`StateFeedback` controller applies u = −K x̂ every controller tick, x̂ from the
+Kalman filter of :mod:`linear_design.kalman`, or the true states with ``oracle=True``
+(to separate estimation error from model error). The filter is told the force really
+applied: the command split between the two rear motors, each clipped to its limit.
 
-Controller names (``--controller``): ``passive``; ``thesis-lqr-ga``, ``thesis-lqr-gd``,
-``thesis-hinf-k1``, ``thesis-hinf-k2`` with the printed gains (Tables 5.1, 5.2)
-converted to u = −K x (:mod:`linear_design.thesis`), designed on the thesis' plant
-(coupling "thesis"); ``thesis-hinf-switch`` switches the printed K1/K2 on the dominant
-SMA frequency (Section 7.2.2); ``lqr-ga``, ``lqr-gd``, ``hinf-k1``, ``hinf-k2``, ``smc``
-for the committed design files (package data ``linear_design.designs``, the repository's
-``designs/``); ``hinf-switch`` switches the hinf-k1/hinf-k2 designs; or a path to any
-design JSON. An ``oracle:`` prefix feeds true states instead of estimates.
-:func:`controller_names` is the one list of the names; the command line's help is built
-from it.
+Controller names (``--controller``): ``passive``; the printed gains ``thesis-lqr-ga``,
+``thesis-lqr-gd``, ``thesis-hinf-k1``, ``thesis-hinf-k2`` (Tables 5.1, 5.2, designed on
+the thesis' plant) and ``thesis-hinf-switch`` (Section 7.2.2); the committed designs
+(package data ``linear_design.designs``, the repository's ``designs/``); or a path to any
+design JSON. An ``oracle:`` prefix feeds true states. :func:`controller_names` is the
+one list of the names; the command line's help is built from it.
 """
 
 from __future__ import annotations
@@ -486,17 +480,10 @@ def _check_key(data: dict, key: str, spec: DesignKey, fail: Any) -> None:
 def check_design_schema(data: dict, fail: Any) -> str:
     """Check a design file's object against :data:`DESIGN_SCHEMA`; return its kind.
 
-    The common keys first, then that the kind the file names (``kind``, ``controller``
-    ``"smc"``) is the kind its keys belong to (a key a schema ``marks`` is one kind's
-    alone: an smc file whose ``controller`` says ``"lqg"`` would otherwise run as
-    state feedback, silently), then every key of that kind's table, in table order.
-
-    Parameters
-    ----------
-    data : dict
-        The file's top-level object.
-    fail : callable
-        ``fail(key, value, allowed)`` builds the InputError (naming file, line and key).
+    The common keys first, then that the kind the file names is the kind its keys belong
+    to (otherwise an smc file whose ``controller`` says ``"lqg"`` would run as state
+    feedback, silently), then every key of that kind's table, in table order. ``fail(key,
+    value, allowed)`` builds the InputError (naming file, line and key).
     """
     for key, spec in DESIGN_COMMON.items():
         _check_key(data, key, spec, fail)
@@ -529,17 +516,12 @@ _VALID_DESIGNS_MAX = 1024
 
 
 def load_design(path: str | Path | Traversable) -> dict:
-    """Read and validate a design JSON (the format in ``docs/formats.md``, Section 3).
+    """Read and validate a design JSON (``docs/formats.md``, Section 3).
 
-    Every key the runtime reads is checked against :data:`DESIGN_SCHEMA`, the one
-    table per kind (state feedback, sliding mode, MPC, learned policy: key -> type,
-    shape, range, required) that docs/formats.md Section 3 describes, and the kind the
-    file names (``kind``; ``controller`` ``"smc"``) must be the kind its keys belong to
-    (:func:`check_design_schema`).
-
-    Booleans are not numbers here (JSON ``true`` is not a gain), nor are integers
-    beyond the float range. A file is at most :data:`MAX_DESIGN_FILE_BYTES` (4 MiB)
-    of UTF-8 text (an initial byte-order mark is dropped).
+    Every key the runtime reads is checked against :data:`DESIGN_SCHEMA` (one table per
+    kind: key -> type, shape, range, required), and the kind the file names must be the
+    kind its keys belong to (:func:`check_design_schema`). Booleans are not numbers here,
+    nor are integers beyond the float range. At most :data:`MAX_DESIGN_FILE_BYTES` of UTF-8.
 
     Parameters
     ----------
@@ -554,11 +536,9 @@ def load_design(path: str | Path | Traversable) -> dict:
     Raises
     ------
     InputError
-        On one line. ``controller`` naming the path: missing, unreadable, a directory,
-        over 4 MiB. ``design file PATH line N``: not UTF-8, not JSON. ``design file
-        PATH``: not a JSON object. ``design file PATH line N key 'KEY'``: a field
-        of the wrong type or shape, non-finite, out of range, or a kind the keys
-        contradict (``design file PATH key 'KEY'``, no line: a required field missing).
+        On one line, naming ``controller`` (an unreadable or too large file) or ``design
+        file PATH`` with the line and key where known (not UTF-8 or JSON, not an object, a
+        field of the wrong type, shape or range, a missing field, a contradicted kind).
     """
     if not isinstance(path, (str, os.PathLike, Traversable)):  # os.stat would take an int as a descriptor
         raise InputError("controller", show(path), "a path to a design .json file")
