@@ -1,28 +1,22 @@
 """The LQ frontier: what linear full-state feedback can buy in heave comfort, computed exactly.
 
-A bound for linear time-invariant full-state feedback under stated assumptions, not for
-every controller: the linear plant (Eq 2.9, physical coupling by default), one rear
-force, the full state known (no estimator, no noise, no sampling), an unlimited ISO
-8608 road whose displacement PSD is G_d(n0)·(n/n0)⁻² at every wavenumber, so that the
-road *velocity* under the front wheel is white with one-sided PSD
-(2π·n0)²·G_d(n0)·V, and the rear wheel sees the same road a wheelbase later, the delay
-e^{−sτ}, τ = (a + b)/V, replaced by a Padé approximant of stated order (python-control's
-``pade``, cascaded: :func:`delay_model`). The force limit enters statistically: 3σ of the force equals the motors'
-2·2150 N.
+A bound for LTI full-state feedback under stated assumptions: the linear plant (Eq 2.9,
+physical coupling by default), one rear force, the state known (no estimator, noise or
+sampling), an unlimited ISO 8608 road (so the front road velocity is white, one-sided
+PSD (2π·n0)²·G_d(n0)·V), and the rear's delay (a + b)/V by a Padé approximant
+(:func:`delay_model`). The force limit enters statistically: 3σ of the force equals the
+motors' total.
 
 For a weighting w = (w_pitch, w_travel, w_tire) the LQR minimises
 
     E[ z̈_s² + w_pitch·θ̈² + w_travel·x4² + w_tire·(ΔF_tr/F_r0)² + ρ·u² ]
 
-(z̈_s and θ̈ have a feedthrough of u, so the cost has cross terms; python-control's
-``lqr`` takes them), ρ chosen by bisection so that 3σ_u = 4300 N. The closed loop's
-stationary covariance (a Lyapunov equation) gives every RMS exactly. *With preview*
-the gain also feeds back the Padé states, i.e. the road between the wheels, known from
-the front wheel's passage; *without preview* the gain is the 8-state LQR (the LQR gain
-does not depend on the disturbance model) applied to the same correlated road.
-
-The frontier is the set of non-dominated (heave, pitch, rear travel, rear tire load)
-points over a grid of weightings; :func:`constrained_best` reads it at constraints.
+(with the cross terms of z̈_s's and θ̈'s feedthrough), ρ bisected so that 3σ_u is the
+limit; a Lyapunov equation gives every RMS exactly. *With preview* the gain also feeds
+back the Padé states (the road between the wheels, known from the front wheel);
+*without*, the 8-state LQR on the same correlated road. The frontier is the set of
+non-dominated (heave, pitch, rear travel, rear tire load) points over a grid of
+weightings; :func:`constrained_best` reads it at constraints.
 """
 
 from __future__ import annotations
@@ -396,21 +390,14 @@ def constrained_best(prob: FrontierProblem, passive: tuple[float, ...], *, previ
                      pool: list[Point] | None = None) -> Point | None:
     """The lowest heave with pitch ≤ ``pitch_max``·passive and rear travel ≤ ``travel_max``·passive.
 
-    The constrained LQ problem's optimum is an LQR whose weights are the constraints'
-    multipliers, so the search is over (log10 w_pitch, log10 w_travel) (w_tire = 0), the
-    force held to its 3σ bound throughout. An output's RMS falls as its own weight grows
-    (for the preview design exactly: each weighting's LQR is optimal for its own sum),
-    so the search follows the curve on which the travel bound is just met: for a
-    w_pitch, the w_travel that meets it by bisection (or the smallest, 0.01, where the
-    travel is already within it); along that curve pitch falls and heave rises with
-    w_pitch, so a second bisection finds the smallest w_pitch whose pitch is within its
-    bound. The best of that, of the feasible points of ``grid`` and of ``starts`` (e.g.
-    a tighter bound's
-    optimum, which keeps a sequence of looser bounds monotone), polished by Nelder–Mead
-    (at most ``max_evaluations`` designs) where that stays feasible and lowers the
-    heave, is returned; None when none is feasible. ``max_evaluations`` ≤ 0: the grid's
-    and starts' best only (no search). A design found, so an upper bound of the optimum. ``pool``: a list every
-    design the search evaluates is appended to (for later look-ups).
+    The constrained optimum is an LQR weighted by the constraints' multipliers, so the search
+    is over (log10 w_pitch, log10 w_travel) (w_tire = 0). It follows the curve on which the
+    travel bound is just met (bisection on w_travel for each w_pitch), then bisects w_pitch
+    for the pitch bound; the best of that, of ``grid``'s and ``starts``' feasible points (a
+    tighter bound's optimum keeps a sequence of bounds monotone), polished by Nelder–Mead
+    within ``max_evaluations`` designs (≤ 0: no search), is returned, or None when none is
+    feasible. A design found, so an upper bound of the optimum. ``pool`` collects every
+    design evaluated.
     """
     limits = np.array([pitch_max * passive[1], travel_max * passive[2]])
     pts = [p for p in [*(grid or []), *starts] if p.preview == preview and p.weights[2] == 0.0]
@@ -521,17 +508,13 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
           queries: tuple[tuple[float, float], ...] = ()) -> dict:
     """The frontier as the validation study reports it (JSON-able).
 
-    A grid of weightings (``fine``: log10 w_pitch in −3 … 3 by 0.5 and log10 w_travel in
-    −1 … 7 by 0.5, both with and without preview, plus three tire weights for the
-    surface; else a coarse grid and no refinement; ``candidates``: further (w_pitch,
-    w_travel) weightings to start from, e.g. a committed design's), the best heave at pitch ≤ passive
-    with rear travel ≤ 1, 2, 3 × passive (refined by :func:`constrained_best`), and what
-    the thesis' heave ratios cost in pitch and in travel. Every value is a design found,
-    so the frontier reported is an upper bound of the LTI full-state optimum (a finer
-    search can only lower it). ``queries``: (pitch, rear travel) ratios over passive at
-    which to report the frontier's heave (no preview; ``out["queries"]``, e.g. every
-    controller's own, so the report can say what its pitch and travel could buy):
-    the best of the grid and of every design the bounds' searches evaluated.
+    A grid of weightings (``fine``: 0.5-decade steps, with and without preview, plus three
+    tire weights; else coarse, no refinement; ``candidates``: further (w_pitch, w_travel)
+    starts, e.g. a committed design's), the best heave at pitch ≤ passive with rear travel
+    ≤ 1, 2, 3 × passive (:func:`constrained_best`), and what the thesis' heave ratios cost
+    in pitch and travel. Every value is a design found, so an upper bound of the optimum.
+    ``queries``: (pitch, rear travel) ratios over passive at which to report the frontier's
+    heave without preview (``out["queries"]``), from the grid and every design evaluated.
     """
     prob = problem(params, speed_mps=speed_mps, road_class=road_class)
     passive = passive_point(params, speed_mps=speed_mps, road_class=road_class)

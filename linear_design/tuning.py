@@ -1,27 +1,20 @@
 """Tuning the LQR weights Q = diag(q1..q8): a genetic algorithm and a trust region.
 
-The thesis (Section 5.2.1.1, Chapter 6, Appendix F) minimises the RMS of the sprung
-mass acceleration over Q, with R = ρ = 1e-7, subject to: closed loop stable, the
-W_k-weighted SMA PSD under the 8 h comfort line of Table 4.3 (falling back to 4 h,
-then 1 h, "if the algorithm is not providing a solution"), actuator force within
-4300 N total, suspension deflection and wheel travel within 0.05 m, pitch rate
-within 0.2 rad/s (Section 7.2).
+The thesis (Section 5.2.1.1, Chapter 6, Appendix F) minimises the RMS of the sprung mass
+acceleration over Q, with R = ρ = 1e-7, subject to: closed loop stable, the W_k-weighted
+SMA PSD under the 8 h comfort line of Table 4.3 (falling back to 4 h, then 1 h), and the
+force, deflection, travel and pitch-rate limits of Section 7.2.
 
-Fitness here is computed exactly from the closed-loop frequency response under the
-design road's spectrum (the front→rear delay exact), not from one noisy random run:
-the RMS of any output is √(Σ |H(f_i)|² S(f_i) w_i) over fixed Gauss–Legendre nodes
-on a log grid (:class:`SpectralProblem`), vectorised over a whole population. Peak
-values are bounded from the spectrum as ``peak_factor`` (3) standard deviations: for
-a Gaussian response a 3σ excursion is exceeded 0.27% of the time, i.e. the bound is
-"almost never exceeded" rather than a hard maximum, and the validation study checks
-the peaks in time runs. The thesis' own cost (unweighted RMS of a 20 s ``lsim`` run
-on Appendix F's road) is available as ``cost="thesis_time"`` for reproduction.
+Fitness here is exact, from the closed-loop frequency response under the design road's
+spectrum, not one noisy random run: RMS = √(Σ |H(f_i)|² S(f_i) w_i) over fixed
+Gauss–Legendre nodes (:class:`SpectralProblem`), vectorised over a population. Peaks are
+bounded as ``peak_factor`` (3) standard deviations ("almost never exceeded"; the study
+checks the peaks in time runs). The thesis' own cost (a 20 s ``lsim`` run on Appendix
+F's road) is ``cost="thesis_time"``.
 
-Optimisers: PyGAD (a maintained GA library; thesis size: population 200, 500
-generations, 5% elite, single-point crossover) and SciPy's ``trust-constr`` (the
-thesis' "GD", MATLAB fmincon). Both search log10(q) within [−3, 9]: the weights span
-many decades and the thesis' lower bound 0 becomes the lower end of the box. The
-trust region starts at q = 1 (log10 q = 0), where the thesis started at q = 0.
+Optimisers: PyGAD (thesis size: population 200, 500 generations) and SciPy's
+``trust-constr`` (the thesis' "GD", MATLAB fmincon), both over log10(q) in [−3, 9]: the
+weights span many decades; the trust region starts at q = 1.
 """
 
 from __future__ import annotations
