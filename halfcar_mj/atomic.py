@@ -1,30 +1,18 @@
 """Outputs that appear whole or not at all: the one atomic writer of the project.
 
-Every file and directory the project writes (run directories, study directories,
-design files, sweep reports, videos, logs) is first written under a temporary name in
-the same directory and then renamed into place, so a reader sees either the old
-output or the new one, never a mix, and a killed write leaves only a staging entry.
+Every file and directory the project writes is first written under a temporary name in
+the same directory and renamed into place, so a reader sees the old output or the new
+one, never a mix. A staging entry, ``.NAME.partial-PID-XXXXXXXX``, holds a marker file
+(:data:`MARKER`) and the new output; :func:`remove_leftovers`, which every writer calls,
+deletes only marked entries (or empty directories) of writers no longer running, so a
+user's file that happens to be named like one is never touched.
 
-A staging entry is a directory beside the output, ``.NAME.partial-PID-XXXXXXXX``,
-holding a marker file (:data:`MARKER`) and the new output. The marker, not the name,
-says the entry is this program's: :func:`remove_leftovers`, which every writer calls,
-deletes only marked entries (or empty directories, whose removal loses nothing) of
-writers that no longer run, so a user's file or directory that happens to be named like
-one is never touched.
-
-Every writer checks its target first, with the rules the command line applies
-(:func:`check_output_dir`, :func:`check_output_file`; one function per rule below), so
-the Python API refuses what the command line refuses, and nothing of the user's is
-ever replaced. A directory output is written under an exclusive lock on the target
-(:func:`locked`): a second process writing the same target is refused with one line
-instead of racing at the rename.
-
-A directory is replaced whole (:func:`staged_dir`): the new tree is built in the
-staging entry and exchanged with the old one in one atomic step (Linux
-``renameat2(RENAME_EXCHANGE)``), then the old tree is deleted; so the name always holds
-the old output or the new one. Where the exchange is not available the old directory
-is renamed into the staging entry and the new one renamed into place: between the two
-renames the name is briefly absent, never half-written.
+Every writer checks its target first with the command line's rules
+(:func:`check_output_dir`, :func:`check_output_file`), so nothing of the user's is ever
+replaced, and writes a directory under an exclusive lock on the target (:func:`locked`).
+A directory is replaced whole (:func:`staged_dir`), exchanged with the old one in one
+step (Linux ``renameat2(RENAME_EXCHANGE)``); without it, by two renames, between which
+the name is briefly absent but never half-written.
 """
 
 from __future__ import annotations
@@ -335,19 +323,11 @@ _HELD_LOCK = threading.Lock()
 def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
     """Hold an exclusive lock on the output ``path`` for the block, or refuse at once.
 
-    The lock is ``fcntl.flock`` on a lock file beside the target, ``.NAME.lock``
-    (the target itself may not exist yet, and a directory output is exchanged for a new
-    one). The kernel releases a flock when its holder's descriptor closes, so a
-    process that dies, however it dies, holds nothing: no stale lock to time out or
-    break, unlike an ``O_CREAT|O_EXCL`` lock file. The holder deletes the lock file
-    before it lets go; a process that opened the file just before the deletion finds,
-    once it has the lock, that the name is another file (or none) and tries again, so
-    two processes never both hold the lock of one target.
-
-    Raises
-    ------
-    InputError
-        Another process holds the lock (naming ``parameter`` and the holder's pid).
+    ``fcntl.flock`` on a lock file beside the target, ``.NAME.lock``: the kernel releases it
+    when its holder dies, so there is no stale lock to break. The holder deletes the lock
+    file before it lets go, and a process that then finds another file (or none) under the
+    name tries again, so two processes never both hold one target's lock. Another holder:
+    InputError naming ``parameter`` and its pid.
     """
     text = os.fspath(path)
     p = Path(text)

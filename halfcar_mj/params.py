@@ -464,24 +464,14 @@ def _number(parameter: str, value: Any, f: dataclasses.Field) -> float:
 
 
 def from_toml(path: str | Path) -> VehicleParams:
-    """Load parameters from a TOML file.
+    """Load parameters from a TOML file: the VehicleParams fields as top-level keys in SI
+    units; with ``base = "thesis_code"`` (or another named set) only the keys that differ.
 
-    The file holds the VehicleParams fields as top-level keys, in SI units. With
-    ``base = "thesis_code"`` (or another named set) only the keys that differ need be
-    given; without ``base`` every field is required. A file is at most
-    :data:`MAX_PARAMS_FILE_BYTES` (1 MiB) of UTF-8 text (an initial byte-order mark is
-    dropped).
-
-    Raises
-    ------
-    InputError
-        On one line, for every bad input. ``params`` naming the path: missing,
-        unreadable, a directory or other non-regular file, larger than 1 MiB.
-        ``params file PATH line N``: bytes that are not UTF-8, invalid TOML.
-        ``params file PATH line N key 'KEY'`` (without ``line N`` where the key's line
-        is not found, e.g. a missing key): unknown key, missing key, ``base`` not one of
-        the named sets, a value that is not a real number (a boolean, string, array,
-        table, date), an integer beyond the float range, nan/inf, out of range.
+    At most :data:`MAX_PARAMS_FILE_BYTES` of UTF-8 (a byte-order mark is dropped). Every bad
+    input is an InputError on one line: ``params`` naming the path (missing, unreadable, not
+    a regular file, too large), or ``params file PATH [line N] [key 'KEY']`` (not UTF-8,
+    invalid TOML, an unknown or missing key, an unknown ``base``, a value that is not a
+    finite real number in range).
     """
     if not isinstance(path, (str, os.PathLike)):  # os.stat would take an int as a descriptor
         raise InputError("params", show(path), "a path to a .toml file")
