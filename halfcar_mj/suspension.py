@@ -3,49 +3,27 @@
 Each function here is the curve a parameter set declares, per corner, in SI units; the
 MuJoCo car (:mod:`halfcar_mj.model`) builds each element from MuJoCo's own actuators
 (no Python per physics step), and the tests measure the compiled model against these
-curves. Sources of the ``realistic`` values: ``docs/car.md``.
-
-Strut sign convention (``docs/conventions.md``): compression δ > 0 shortens the strut;
-the strut velocity v = dL/dt > 0 is extension (rebound). A force F > 0 lengthens the
-strut (pushes the body up and the wheel down).
+curves. Sources of the ``realistic`` values: ``docs/car.md``. Strut convention
+(``docs/conventions.md``): compression δ > 0 shortens the strut, v = dL/dt > 0 is
+extension, F > 0 lengthens the strut.
 
 Bump and rebound stops
-    Elastomer stops reached at ``*_stop_clearance`` from static. Over the stop's travel
-    T its stiffness rises linearly from ``*_stop_rate`` k0 to ``*_stop_rate_end`` k1::
-
-        0 ≤ s ≤ T:  F(s) = k0·s + (k1 − k0)·s²/(2T)
-
-    and at s = T the elastomer is solid: the strut's length is limited there by a
-    MuJoCo tendon limit (a hard constraint, :data:`halfcar_mj.model.STOP_SOLREF`), so
-    no force, however large, drives it further than the constraint's softness allows
-    (beyond T the curve below continues with slope k1 only for reference).
-
-    with s the compression of the stop. While the stop is compressed its damping adds
-    c·ds/dt, bounded so that the stop never pulls (the linear part's force plus the
-    damping is clamped at zero). The quadratic-then-linear part is MuJoCo's muscle
-    passive-force curve (``mju_muscleBias``: 0.5·x² then 0.5·(1 + 2(x − 1)) of its
-    force scale), which is exactly this shape; the linear part and the damping are an
-    affine actuator with a one-sided force range.
+    Elastomer stops reached at ``*_stop_clearance`` from static, stiffening linearly
+    from k0 to k1 over their travel T: F(s) = k0·s + (k1 − k0)·s²/(2T) for 0 ≤ s ≤ T (the
+    shape of MuJoCo's muscle passive force), plus damping c·ds/dt clamped so a stop never
+    pulls. At s = T the elastomer is solid: a MuJoCo tendon limit holds the strut there.
 
 Dampers
-    Asymmetric and digressive about the axle's linear coefficient c (``c_f``,
-    ``c_r_passive``, ``c_r_active``): low-speed slopes c·2r/(1 + r) in rebound and
-    c·2/(1 + r) in compression (r = ``damper_rebound_ratio``; their mean is c, so the
-    car's damping linearised about v = 0 by a centred difference is the linear
-    model's), times ``damper_high_speed_ratio`` beyond ``damper_knee_velocity`` in
-    either direction. Composed from the strut's linear damping and affine actuators
-    with one-sided force ranges (each active on one side of a knee).
+    Asymmetric and digressive about the axle's linear coefficient c: low-speed slopes
+    c·2r/(1 + r) in rebound and c·2/(1 + r) in compression (r =
+    ``damper_rebound_ratio``; their mean is c, the linear model's), times
+    ``damper_high_speed_ratio`` beyond ``damper_knee_velocity``.
 
 Motor envelope
-    A tubular permanent-magnet motor fed from a voltage-limited drive: its force lags
-    the command by ``motor_time_constant`` (first order), and the force it can produce
-    in the motoring direction (force and velocity of the same sign) falls with strut
-    velocity by ``motor_back_emf`` per m/s, while braking is limited by the current
-    (``motor_force_max``) alone::
-
-        F ∈ [clip(−F_max − c_e·v), clip(F_max − c_e·v)],  clip to [−F_max, F_max]
-
-    A command outside the envelope produces the envelope's edge.
+    A tubular permanent-magnet motor: its force lags the command by
+    ``motor_time_constant``, and the motoring force falls with strut velocity by
+    ``motor_back_emf`` per m/s while braking is limited by the current alone:
+    F ∈ [clip(−F_max − c_e·v), clip(F_max − c_e·v)], clip to [−F_max, F_max].
 """
 
 from __future__ import annotations

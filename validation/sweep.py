@@ -4,30 +4,11 @@
 combination of controller × road × speed × parameter perturbation × seed (``grid``),
 or ``n_samples`` random perturbations per controller × road × speed × seed
 (``monte_carlo``, uniform factors within the given ranges, drawn from the spec's own
-seed). Every finished run is appended, as one CSV row, to ``DIR/results.csv`` and
-flushed to disk at once, so a sweep that is killed loses only the runs in flight;
-started again with the same spec it skips every run whose ``run_id`` is already in
-the table. ``DIR/robustness.md`` summarises, per controller, the distribution of the
-RMS of SMA and how often each constraint was violated under the perturbations (the
-thesis motivates SMC by robustness to sprung mass).
-
-Spec (TOML)::
-
-    [sweep]
-    mode = "grid"                  # or "monte_carlo"
-    controllers = ["passive", "lqr-ga", "smc"]
-    roads = ["iso:B"]
-    speeds_kmh = [40]
-    seeds = [0, 1]
-    engine = "mujoco"              # or "linear"
-    duration_s = 10
-    tire = "contact"
-    coupling = "physical"
-    n_samples = 16                 # monte_carlo only
-    sample_seed = 0                # monte_carlo only
-    [perturbation]                 # grid: factor lists; monte_carlo: [low, high] ranges
-    sprung_mass = [0.8, 1.0, 1.2]
-    k_sf = [0.9, 1.1]
+seed); the spec's format is in ``docs/formats.md``. Every finished run is appended as
+one CSV row to ``DIR/results.csv`` and flushed at once, so a killed sweep loses only
+the runs in flight, and started again with the same spec it skips every ``run_id``
+already in the table. ``DIR/robustness.md`` summarises, per controller, the RMS of SMA
+and how often each constraint was violated under the perturbations.
 
 Runs are independent and deterministic (a run's seed drives its road and sensor
 noise), so serial, threaded and Dask executions give the same table, row order aside.
@@ -120,19 +101,12 @@ def _is_number(v: Any) -> bool:
 
 
 def load_spec(path: str | Path) -> SweepSpec:
-    """Read and validate a sweep spec (TOML, see the module doc), every run included.
+    """Read and validate a sweep spec (TOML), every run included.
 
-    Raises
-    ------
-    InputError
-        One line naming the spec's key (``spec key 'sweep.seeds'``): an unreadable or
-        undecodable file, a wrong type (a string where a number belongs, a scalar where
-        a list or table belongs, a boolean for a number), a value out of range, a
-        duplicate in a list, more than :data:`MAX_SWEEP_RUNS` runs, or a combination
-        that no run accepts (a road too long for the duration and speed, ...). A
-        design file (``sweep.controllers``) and a road file (``file:PATH.csv`` in
-        ``sweep.roads``) are read and checked too: missing, unreadable, malformed, or
-        (a road file) too short for the longest run on it.
+    Raises InputError on one line naming the spec's key (``spec key 'sweep.seeds'``): an
+    unreadable file, a wrong type, a value out of range, a duplicate, more than
+    :data:`MAX_SWEEP_RUNS` runs, or a combination no run accepts; design files and road
+    files the spec names are read and checked too.
     """
     p = Path(path)
 
