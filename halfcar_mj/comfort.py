@@ -113,17 +113,9 @@ SEAT_FACTOR_PITCH = 0.40
 _TWO_PI = 2.0 * math.pi
 
 # ISO 2631-1:1997 Table 3, W_k column, as the standard prints it (factor x 1000), keyed
-# by the *nominal* one-third-octave band centre frequency in Hz. Source: ISO 2631-1:1997
-# Table 3; the 0.1-125 Hz entries were given from memory in the brief, and all 37 entries
-# (0.1-400 Hz) agree with an independent public transcription of Table 3 found by code
-# search (a Python "overall_aw_value" snippet listing the wk factors), several other
-# transcriptions agree on 0.5-80 Hz. The 200-400 Hz entries recalled in the brief
-# (11.5, 4.07, 1.29, 0.40) were wrong: the transcription's 15.2, 7.90, 3.98, 1.95 match
-# Eq 4.1-4.5 to 0.2 % and fall at the -18 dB/octave the weighting has above 100 Hz.
-# Nominal vs exact centre frequencies: the tabulated factors are |W_k| at the nominal
-# frequencies (worst deviation 0.28 %, at 80 Hz); evaluated at the exact centres
-# 10^(n/10) Hz they deviate by up to 1.4 % (80 Hz), 1.8 % (0.16 Hz). So compare at the
-# nominal frequencies, which is what the keys are.
+# by the *nominal* one-third-octave band centre frequency in Hz (checked against public
+# transcriptions of the table and against Eq 4.1-4.5). The factors are |W_k| at the
+# nominal frequencies, not at the exact centres 10^(n/10) Hz, so compare there.
 _WK_TABLE_X1000 = (
     (0.1, 31.2), (0.125, 48.6), (0.16, 79.0), (0.2, 121.0), (0.25, 182.0), (0.315, 263.0),
     (0.4, 352.0), (0.5, 418.0), (0.63, 459.0), (0.8, 477.0), (1.0, 482.0), (1.25, 484.0),
@@ -270,9 +262,8 @@ def _drops_low_pass(fs_hz: float) -> bool:
     # A digital filter only represents 0..fs/2. The 100 Hz band limit H_l can only be
     # mapped when it lies well below Nyquist: with per-section prewarping its corner is
     # undefined at fs/2 <= f2, and for f2 < fs/2 <= 2 f2 the bilinear frequency
-    # compression makes the mapped low pass cut far too early. Measured max error on
-    # 0.5-80 Hz with H_l dropped / kept: fs = 400 Hz 2.9 % / 9.0 %, 500 Hz 8.7 % / 5.7 %,
-    # 1 kHz 16 % / 1.4 %; so drop it for fs/2 <= 2 f2 (fs <= 400 Hz).
+    # compression makes the mapped low pass cut far too early: dropping it is the smaller
+    # error for fs/2 <= 2 f2 (fs <= 400 Hz).
     return fs_hz / 2.0 <= 2.0 * WK_PARAMS.f2
 
 
@@ -284,9 +275,7 @@ def _wk_sos_cached(fs_hz: float) -> NDArray[np.float64]:
     include_low_pass = not _drops_low_pass(fs_hz)
     # Prewarp every corner frequency to itself (ω -> 2 fs tan(ω / 2 fs)) rather than the
     # whole filter at one frequency: each factor then keeps its corner where Table 4.1
-    # puts it. At fs = 100 Hz this gave max error 0.46 % on 0.5-10 Hz and 8.2 % on
-    # 0.5-20 Hz, against 0.78 % and 12.1 % for one prewarp at 5 Hz and 1.0 % and 12.8 %
-    # for none.
+    # puts it (smaller errors than one prewarp for the whole filter, or none).
     omegas = tuple(
         2.0 * fs_hz * math.tan(w / (2.0 * fs_hz)) if w < math.pi * fs_hz else w
         for w in _true_omegas(p)

@@ -60,33 +60,22 @@ class DesignLimits:
 THESIS_LIMITS = DesignLimits()
 
 #: A tire or strut deflection beyond this [m] is a run that diverged: 10 × the 0.05 m
-#: design travel, the bound the validation study has always used (a car's suspension
-#: has about 0.1 m of travel, so a linear car this far out is nothing the model can
-#: stand for, whether its loop runs away or a bounded input, such as a policy's
-#: saturated command without the motor limit, drives it metres out of shape). It is a
-#: bound on the amplitude, not a test of stability: a stable car on a road rough or
-#: tall enough to drive it beyond 0.5 m (ISO 8608 classes F–H at 40 km/h in the study's
-#: amplitude sweep, the passive linear car on a bump of about 0.6 m) is stopped as
-#: well, as the study has always counted such runs. Between the stops' clearances and
-#: this bound a linear run completes, with a validity note (0.26 m on a 0.3 m bump).
+#: design travel (a car's suspension has about 0.1 m of travel, so a linear car this
+#: far out is nothing the model can stand for). A bound on the amplitude, not a test of
+#: stability: a stable car on a road tall enough to drive it beyond 0.5 m is stopped as
+#: well. Between the stops' clearances and this bound a linear run completes, with a
+#: validity note.
 DIVERGENCE_BOUND_M = 10 * THESIS_LIMITS.travel_m
 
 
 #: A wheel farther than this [m] from its static height over the road, above it (the
 #: contact tire: the car is in the air) or into it, stops a MuJoCo run as diverged (x1,
-#: x2; the struts have :data:`DIVERGENCE_BOUND_M`). A MuJoCo wheel may leave the road, and
-#: a car may fly: the extreme roads of ``tests/test_realistic_car.py`` throw it up to
-#: 10.6 m (a 1 m bump at 120 km/h) and 35 m (a 2 m cleat at 200 km/h), runs that are
-#: MuJoCo's physics, which complete with a validity note (any wheel beyond
-#: :data:`DIVERGENCE_BOUND_M`, 0.5 m, where the linear engines stop); so do the committed
-#: study's amplitude-sweep runs on ISO class H (up to 16.8 m, ``lqr-gd``). 100 m is
-#: nearly three times the highest of those flights, 6 × the sweep's and 70 × the largest
-#: completed MuJoCo wheel travel of the study's main table (1.40 m, the thesis-coupled
-#: ground-hook limit-cycling on the stops with the bilateral tire): a wheel beyond it is
-#: the integration running
-#: away, not a car on a road (the car with every stiffness at its maximum, whose 1 ms
-#: step cannot resolve its 1e9 N/m tires, once finished with its wheels 326 m in the air
-#: and exit 0). Like :data:`DIVERGENCE_BOUND_M` it bounds the amplitude, not the physics.
+#: x2; the struts have :data:`DIVERGENCE_BOUND_M`). A MuJoCo wheel may leave the road and
+#: a car may fly (the extreme roads of ``tests/test_realistic_car.py`` throw it tens of
+#: metres up): such runs are MuJoCo's physics and complete with a validity note. 100 m is
+#: well above the highest of those flights: a wheel beyond it is the integration running
+#: away (e.g. a step too long for the tires' stiffness), not a car on a road. Like
+#: :data:`DIVERGENCE_BOUND_M` it bounds the amplitude, not the physics.
 WHEEL_TRAVEL_BOUND_M = 100.0
 
 #: Standard gravity [m/s²] (ISO 80000-3), the unit of :data:`BODY_ACCEL_BOUND_M_S2`; not
@@ -95,13 +84,8 @@ STANDARD_GRAVITY = 9.80665
 
 #: A body (CG) vertical acceleration |z̈_s| beyond this [m/s²], 5 g, is outside the
 #: model's range: the run completes with a validity note (either engine). The model is a
-#: rigid body on springs and dampers for ride, and a road car's body stays well within
-#: 1–2 g over anything it can drive (the committed study's events table, potholes and
-#: cleats included, peaks at 10.2 m/s² ≈ 1 g on MuJoCo; its ordinary runs below
-#: 9.6 m/s²); 5 g is the start of crash and off-road-impact loads, where the body's
-#: structure, the tires' rims and the occupants (ISO 2631-5 shocks) are no longer what
-#: the model describes. It is a note, not a failure: the committed study's limit-cycling
-#: runs (the policy without the motor limit: 26–32 g; the thesis-coupled ground-hook:
-#: up to 366 g) are findings the report discusses, and their wheel and strut bounds say
-#: when such a run has stopped meaning anything.
+#: rigid body on springs and dampers for ride, and a road car's body stays within 1–2 g
+#: over anything it can drive (the study's potholes and cleats included); 5 g is the
+#: start of crash and off-road-impact loads the model does not describe. A note, not a
+#: failure: limit-cycling runs far beyond it are findings the report discusses.
 BODY_ACCEL_BOUND_M_S2 = 5.0 * STANDARD_GRAVITY

@@ -107,9 +107,8 @@ LEVELS = ("mean", "lower", "upper")
 GENERATORS = ("spectral", "shape")
 
 #: Most grid points of one profile, and most data rows of a road file [samples]:
-#: 500 km at the default 5 cm grid (80 MB per float64 array). Above the longest run a
-#: run configuration accepts (3600 s at 400 km/h: 400 km, 8.0e6 samples), so this only
-#: guards the memory of the Python API.
+#: 500 km at the default 5 cm grid. Above the longest run a run configuration accepts,
+#: so this only guards the memory of the Python API.
 MAX_PROFILE_SAMPLES = 10_000_000
 #: Longest record the spectral generator pads to [points] (2**23, 64 MiB per float64
 #: array): padding beyond the profile itself is only for the resolution nmin/2.

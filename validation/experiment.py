@@ -608,8 +608,7 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
 #: What a run's failure may be, for callers that record it as the run's outcome (the
 #: study, a sweep: a diverging thesis gain is a finding, not a crash): the physics
 #: failed, the configuration does not fit, the run diverged, a design's algebra failed.
-#: Anything else is a fault of the code and should stop them (a Numba typing error once
-#: made every run of a study "fail").
+#: Anything else is a fault of the code and should stop them.
 RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError)
 #: Compiled cars kept for reuse (:func:`_build_car`): at most this many, each on a road
 #: of at most :data:`CAR_CACHE_MAX_POINTS` points (a study's 20 s roads have ~4,500).
