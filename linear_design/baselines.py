@@ -53,11 +53,9 @@ __all__ = ["BASELINES", "design_record", "skyhook_gain", "groundhook_gain"]
 BASELINES: tuple[str, ...] = ("skyhook", "groundhook", "lqg", "mpc-preview")
 #: Margins of the lqg design inside the thesis' limits (pitch ≤ passive, 3σ rear travel
 #: ≤ 0.05 m): the frontier is exact for full state on a white-velocity road, and the
-#: study's runs are not. Measured in the full study with the design at the limits
-#: (iso:B, MuJoCo, 5 × 20 s): with true states its RMS pitch acceleration was 1.0002 ×
-#: passive, with the road-matched Kalman filter 1.030 ×, so the estimator costs 3 % of
-#: pitch; its worst run's largest travel was 0.0487 m (the peak of 2000 samples of a
-#: Gaussian is about 3.5σ). Hence 5 % of pitch and 10 % of travel.
+#: study's runs are not: the estimator costs a few percent of pitch, and a run's peak
+#: travel exceeds its 3σ (the peak of 2000 Gaussian samples is about 3.5σ). Hence 5 % of
+#: pitch and 10 % of travel.
 LQG_PITCH_MARGIN = 0.05
 LQG_TRAVEL_MARGIN = 0.10
 

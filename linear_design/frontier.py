@@ -46,10 +46,9 @@ __all__ = ["exact_rms", "FrontierProblem", "Point", "problem", "evaluate", "pass
 #: the static load [-].
 OUTPUTS: tuple[str, ...] = ("heave", "pitch", "travel_rear", "tire_rear")
 #: Order of the wheelbase delay's model (:func:`delay_model`: 20 cascaded second-order
-#: Padé sections). At 40 km/h (τ = 0.243 s) a single order-6 Padé put the passive heave
-#: RMS 10.7 % high (its phase stops turning above a few Hz, so front and rear inputs
-#: stay coherent where the real delay decorrelates them); orders 20, 40 and 120 give
-#: 0.31188, 0.31214, 0.31217 m/s², and a time-domain run with the exact delay 0.3116.
+#: Padé sections): a single low-order Padé's phase stops turning above a few Hz, so
+#: front and rear inputs stay coherent where the real delay decorrelates them and the
+#: heave RMS comes out high; 20 sections agree with the exact delay.
 PADE_ORDER = 40
 #: How many standard deviations of the force the motors' limit is: the force limit is
 #: met by 3σ (99.7 % of a Gaussian force).
