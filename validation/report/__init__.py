@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from validation.report.common import MAIN_ENGINES, REALISTIC, STOP_SOFTNESS_M, T72_ROWS, first_departures, fmt
 from validation.report.tables import (constraints_section, decomp_section, hinf_section, kalman_section,
-                                      nonlinear_tuning_section, poles_section, road_section, sweep_section,
-                                      t72_section, tuner_runs)
+                                      nonlinear_tuning_section, poles_section, road_section, sweep_section, t72_section,
+                                      tuner_runs)
 from validation.report.findings import findings_section
 from validation.report.summary import summary_section
 from validation.report.real_car import real_car_section

@@ -132,6 +132,12 @@ def vx_term(lin: dict) -> str:
     return "neither"
 
 
+def vx_verdict(res: dict) -> tuple[dict, dict, str]:
+    """The linearisation check's physical and thesis rows and :func:`vx_term`'s verdict."""
+    lin = res["linearization"]
+    return lin["physical"], lin["thesis"], vx_term(lin)
+
+
 def controllers_on(res: dict, e: str, road: str | None = None) -> list[tuple[float, str]]:
     """(mean RMS SMA / passive's, controller) of every controller Section 2's full table has on ``e``.
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 from halfcar_mj.limits import THESIS_LIMITS
 from linear_design import thesis
 from validation.report.common import (CAR, COUPLING_TERM, KALMAN_TOL, MAIN_ENGINES, NRMSE_LIMIT, POLE_TOL, T72_ROWS,
-    VX_MATCH_TOL, WEIGHTING, appendix_f_road_class, first_departures, fmt, gain_groups, mean, road_gd0, stability,
-    vx_term, words)
+                                      VX_MATCH_TOL, WEIGHTING, appendix_f_road_class, first_departures, fmt,
+                                      gain_groups, mean, road_gd0, stability, vx_verdict, words)
 
 
 def _finding_eq29(res) -> str:
@@ -60,9 +60,7 @@ def _finding_gains(res) -> str:
 
 def _finding_vx(res) -> str:
     """Finding 3: whether the MuJoCo car's own linearisation has Eq 2.1's V_x·θ̇ heave term."""
-    lin = res["linearization"]
-    ph, th = lin["physical"], lin["thesis"]
-    verdict = vx_term(lin)
+    ph, th, verdict = vx_verdict(res)
     term = th["A87_plant"] - ph["A87_plant"]
     if verdict == "absent":
         out = ("3. **The V_x·θ̇ heave term of Eq 2.1 is a modelling error.** The MuJoCo linearisation of the "

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 from linear_design import thesis
-from validation.report.common import (COUPLING_TERM, REALISTIC, WEIGHTING, agg, appendix_f_road_class,
-    controllers_on, first_departures, fmt, gain_groups, limits_met_every_run, mean, paper_best_ratio, stability,
-    vx_term)
+from validation.report.common import (COUPLING_TERM, REALISTIC, WEIGHTING, agg, appendix_f_road_class, controllers_on,
+                                      first_departures, fmt, gain_groups, limits_met_every_run, mean, paper_best_ratio,
+                                      stability, vx_verdict)
 
 
 def _summary_tradeoff(res) -> list[str]:
@@ -43,9 +43,7 @@ def _summary_tradeoff(res) -> list[str]:
 
 def _summary_vx(res) -> str:
     """Summary line of finding 3: the V_x·θ̇ heave term and the open-loop stability it brings."""
-    lin = res["linearization"]
-    ph, th = lin["physical"], lin["thesis"]
-    verdict = vx_term(lin)
+    ph, th, verdict = vx_verdict(res)
     head = {"absent": "The thesis' plant has a heave term a real car does not have.",
             "present": "The thesis' V_x·θ̇ heave term is in the multibody car too.",
             "neither": "The MuJoCo car's heave row matches neither plant."}[verdict]

@@ -8,8 +8,8 @@ import math
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.params import named
 from linear_design import thesis
-from validation.report.common import (CAR, LIMITS, MAIN_ENGINES, REALISTIC, STOP_SOFTNESS_M, T72_ROWS, WEIGHTING,
-    agg, class_span, fmt, mean, mean_sd, on_stop, table, words)
+from validation.report.common import (CAR, LIMITS, MAIN_ENGINES, REALISTIC, STOP_SOFTNESS_M, T72_ROWS, WEIGHTING, agg,
+                                      class_span, fmt, mean, mean_sd, on_stop, table, words)
 
 
 def road_section(res) -> str:
