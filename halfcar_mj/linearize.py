@@ -1,35 +1,19 @@
 """Linearisation of the MuJoCo half car at static equilibrium, in the thesis' coordinates.
 
 ``mujoco.mjd_transitionFD`` gives the discrete transition of the compiled model at the
-``static`` keyframe (centred differences). The elements a real car adds
-(``docs/car.md``) are linearised as MuJoCo sees them there: stops and the motor envelope
-are not engaged at rest, a kinked damper gives the mean of its two slopes (centred
-differences straddle the kink), a lagged motor enters through its activation (its
-steady-state gain), and tire damping adds to the hubs' damping (its road-rate term,
-fed with the road input, is not part of G). The model is compiled for this purpose with
-MuJoCo's semi-implicit Euler integrator, implicit damping switched off
-(``mjDSBL_EULERDAMP``), whose one-step map is known in closed form:
+``static`` keyframe (centred differences); the real car's elements (``docs/car.md``) are
+linearised as MuJoCo sees them at rest (stops and envelope not engaged, a kinked damper
+the mean of its slopes, a lagged motor through its steady-state gain). The model is
+compiled with semi-implicit Euler and implicit damping off (``mjDSBL_EULERDAMP``), whose
+one-step map v' = v + dt·(A_q q + A_v v + B_c u), q' = q + dt·v' gives the continuous
+Jacobians exactly (A_q = A_d[v, q]/dt, A_v = (A_d[v, v] − I)/dt, B_c = B_d[v, :]/dt). The
+tire actuators' control is the road height, so the same call yields the road input.
 
-    v' = v + dt·(A_q q + A_v v + B_c u),   q' = q + dt·v',
-
-so the continuous Jacobians follow exactly from the discrete ones (A_q = A_d[v, q]/dt,
-A_v = (A_d[v, v] − I)/dt, B_c = B_d[v, :]/dt), with no logarithm and no O(dt) error;
-``mjd_transitionFD`` supports neither RK4 nor a continuous-time mode. The tire
-actuators' control is the road height, so the same call yields the road-input matrix.
-
-MuJoCo's coordinates s = [z_s, θ, z_f, z_r, ż_s, θ̇, ż_f, ż_r] (the carrier's x is left
-out: nothing depends on it at constant speed) map to the thesis states (Eq 2.5) and
-the road heights z0 = [z0f, z0r] as x = T s + S z0. Then
-
-    ẋ = (T A_s T⁻¹) x + (T B_s) u + S ż0 + (T E_s − T A_s T⁻¹ S) z0,
-
-so A = T A_s T⁻¹, B = T B_s, G = S, and the last term must vanish (road height enters
-only through the tire deflection); :class:`Linearization` reports its size.
-
-``coupling="thesis"``: the simulator applies the heave force M_s·V_x·θ̇ from Python
-each step. For the finite differences to see exactly that force law, the same law is
-installed as MuJoCo's passive-force callback while ``mjd_transitionFD`` runs (and
-removed afterwards).
+MuJoCo's s = [z_s, θ, z_f, z_r, ż_s, θ̇, ż_f, ż_r] maps to the thesis states and the road
+heights as x = T s + S z0, so A = T A_s T⁻¹, B = T B_s, G = S, and the road-height term
+T E_s − T A_s T⁻¹ S must vanish (:class:`Linearization` reports its size).
+``coupling="thesis"``: the heave force M_s·V_x·θ̇ the simulator applies is installed as
+MuJoCo's passive-force callback while ``mjd_transitionFD`` runs.
 """
 
 from __future__ import annotations

@@ -1,37 +1,26 @@
 """What the tire feels of the road: point contact or the tandem elliptical cam envelope.
 
-The MuJoCo tire (:mod:`halfcar_mj.model`) is an affine actuator on the hub fed the
-road height under the wheel. This module computes that height from the road surface:
+The MuJoCo tire (:mod:`halfcar_mj.model`) is an affine actuator on the hub fed the road
+height under the wheel; this module computes that height from the road surface.
 
-Point tire (``tire_ellipse_length = 0``, today's car)
+Point tire (``tire_ellipse_length = 0``)
     The surface height under the wheel centre.
 
-Enveloping tire (Schmeitz 2004; Schmeitz, Besselink & Jansen 2007, the MF-Swift
-tandem-cam model)
-    A finite footprint bridges short obstacles. Two rigid super-elliptical cams,
-    ``|ξ/a_e|^c_e + |ζ/b_e|^c_e = 1``, a distance l_s apart, rest on the road; each cam's
-    lowest point rises to::
-
-        w(x) = max over |ξ| ≤ a_e of [ h(x + ξ) − b_e·(1 − (1 − |ξ/a_e|^c_e)^(1/c_e)) ]
-
-    (on a flat road w = h), and the effective road height is the tandem's mean
-    w_eff(x) = (w(x − l_s/2) + w(x + l_s/2)) / 2. Only the effective height is used:
-    the half car has no longitudinal tire force, so the effective slope and rolling
-    radius variation of MF-Swift do not enter. The cam geometry is fixed (MF-Swift
-    scales l_s with the contact length, which follows the load; here it is the
-    length at the static load: docs/car.md). The maximum is taken over a grid of ξ
-    finer than the road grid (:data:`XI_PER_ROAD_STEP` points per road step), so
-    every heightfield vertex in the footprint is within a quarter road step of one;
-    beyond the road's ends the road is continued at its end heights.
+Enveloping tire (Schmeitz 2004; Schmeitz, Besselink & Jansen 2007, MF-Swift's tandem cam)
+    Two rigid super-elliptical cams, ``|ξ/a_e|^c_e + |ζ/b_e|^c_e = 1``, l_s apart, rest
+    on the road; each cam's lowest point is
+    w(x) = max over |ξ| ≤ a_e of [h(x + ξ) − b_e·(1 − (1 − |ξ/a_e|^c_e)^(1/c_e))], and
+    the effective height is w_eff(x) = (w(x − l_s/2) + w(x + l_s/2)) / 2 (no
+    longitudinal force: the effective slope does not enter; l_s fixed at the static
+    load's). The maximum is over a ξ grid finer than the road's
+    (:data:`XI_PER_ROAD_STEP`); beyond the road's ends it continues flat.
 
 Tire damping (``tire_damping`` c_t)
-    The tire force is 2·k_t·(z_r − z) + 2·c_t·(ż_r − ż) + F0 per axle; the actuator
-    takes −2·c_t·ż from its velocity bias and the rest from its control, which is
-    therefore ``z_r + (c_t/k_t)·ż_r`` with ż_r the road's mean rate over the physics
-    step (exact for the piecewise-linear road the wheel rolls over at constant speed).
+    The force 2·k_t·(z_r − z) + 2·c_t·(ż_r − ż) + F0 per axle: −2·c_t·ż from the
+    actuator's velocity bias, the rest from its control ``z_r + (c_t/k_t)·ż_r``, ż_r the
+    road's mean rate over the physics step.
 
-No Python runs per physics step: the feed of a block of steps is computed before the
-block, as for the point tire.
+The feed of a block of physics steps is computed before the block: no Python per step.
 """
 
 from __future__ import annotations

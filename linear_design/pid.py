@@ -286,10 +286,8 @@ def root_locus_data(
 ) -> RootLocus:
     """Closed-loop pole loci of the negative-feedback loop u = −k·y (Figures 5.2–5.4).
 
-    The poles are eigenvalues of the exactly closed state-space loop,
-    A − B k C/(1 + k D), so G_P's feedthrough d = 1/M_s is included; they agree with
-    ``control.root_locus_map`` (roots of den + k·num) where that polynomial route is
-    accurate (the tests check this).
+    The eigenvalues of the exactly closed loop A − B k C/(1 + k D), G_P's feedthrough
+    included (they agree with ``control.root_locus_map`` where its polynomials are accurate).
 
     Parameters
     ----------
@@ -346,24 +344,12 @@ def plot_root_loci(
     xlim: tuple[float, float] = (-20.0, 10.0),
     ylim: tuple[float, float] = (-80.0, 80.0),
 ) -> Path:
-    """Write the three root loci of Figures 5.2–5.4 side by side as a PNG.
+    """Write the three root loci of Figures 5.2–5.4 side by side as a PNG at ``path``
+    (atomically; returns it).
 
-    Open-loop poles are marked ×, zeros ○, k > 0 only (the thesis' loci). The default
-    window shows the body and wheel-hop modes; Padé and far branches leave it.
-
-    Parameters
-    ----------
-    plant : Plant
-    path : path-like
-        Output file; written to a temporary name in the same folder, then renamed.
-    gains, pade_order : see :func:`root_locus_data`.
-    xlim, ylim : (float, float), keyword-only
-        Axis window [1/s].
-
-    Returns
-    -------
-    Path
-        The written file.
+    Open-loop poles ×, zeros ○, k > 0 only (the thesis' loci), in the window ``xlim``,
+    ``ylim`` [1/s] that shows the body and wheel-hop modes. ``gains`` and ``pade_order`` as
+    for :func:`root_locus_data`.
     """
     import matplotlib
 
@@ -404,30 +390,21 @@ class StabilityMap:
 
     Attributes
     ----------
-    kp : ndarray, shape (nkp,)
-        [N/(m/s²)]
-    ki : ndarray, shape (nki,)
-        [N/(m/s)]
-    kd : ndarray, shape (nkd,)
-        [N/(m/s³)]
-    tau_d : float
-        Derivative filter time constant [s].
-    margin : float
-        A pole counts as stable when Re < −margin [1/s].
+    kp, ki, kd : ndarray, shapes (nkp,), (nki,), (nkd,)
+        [N/(m/s²)], [N/(m/s)], [N/(m/s³)].
+    tau_d, margin : float
+        Derivative filter time constant [s]; a pole is stable when Re < −margin [1/s].
     max_real_part : ndarray, shape (nkp, nki, nkd)
-        Largest real part of the closed-loop poles other than the fixed pole at s = 0
-        (see ``origin_pole``) [1/s]; +inf where the loop is ill-posed (1 + d·D_c = 0).
-    stable : ndarray of bool, shape (nkp, nki, nkd)
-        ``max_real_part < −margin``: no closed-loop pole in the closed right half-plane
-        apart from the fixed origin pole. At K = 0 this is the open-loop stability.
-    asymptotically_stable : ndarray of bool, shape (nkp, nki, nkd)
-        ``stable`` and no fixed origin pole.
+        Largest real part of the closed-loop poles but the fixed one at s = 0 [1/s]; +inf
+        where the loop is ill-posed (1 + d·D_c = 0).
+    stable, asymptotically_stable : ndarray of bool, shape (nkp, nki, nkd)
+        ``max_real_part < −margin`` (at K = 0: the open loop's stability); and no fixed
+        origin pole.
     origin_pole : ndarray of bool, shape (nkp, nki, nkd)
-        The loop has an exact, gain-independent pole at s = 0: K_i ≠ 0 while
-        G_P(0) = 0 (the integrator meets G_P's zero at the origin).
+        K_i ≠ 0 while G_P(0) = 0: an exact, gain-independent pole at s = 0.
     lag_robust : ndarray of bool, shape (nkp, nki, nkd)
-        1 + d·D_c > 0 with D_c = K_p + K_d/τ_d the controller feedthrough. Where False the
-        exact loop may be stable, but any actuator lag adds a right-half-plane pole.
+        1 + d·D_c > 0 (D_c = K_p + K_d/τ_d): False means any actuator lag adds a
+        right-half-plane pole, whatever the exact loop does.
     """
 
     kp: np.ndarray
@@ -458,20 +435,15 @@ def _pid_poles(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Closed-loop poles of u = −C(s)·SMA for flat arrays of gains, exactly.
 
-    Controller realisation (states present only where their gain is non-zero, so a P
-    loop has no integrator and a PI loop no filter): ξ̇ = SMA (integral), ḟ = −f/τ_d +
-    SMA (filter), C output K_p·SMA + K_i·ξ + (K_d/τ_d)·SMA − (K_d/τ_d²)·f, because
-    K_d s/(τ_d s + 1) = K_d/τ_d − (K_d/τ_d²)/(s + 1/τ_d). With h = 1 + d·D_c,
-    D_c = K_p + K_d/τ_d, the algebraic loop solves to u = Kx·x + Kz·z,
-    Kx = −D_c c/h, Kz = [−K_i/h, (K_d/τ_d²)/h], and
-        ẋ = (A + b Kx) x + b Kz z,   ż = Bc (c + d Kx) x + (Ac + Bc d Kz) z.
-    When G_P(0) = 0 the integrator is replaced by ξ = v·x (the conserved η = ξ − v·x
-    carries the fixed pole at 0, removed here; see the module docstring).
+    The controller has only the states its gains need (ξ̇ = SMA for K_i, ḟ = −f/τ_d + SMA
+    for K_d, since K_d s/(τ_d s + 1) = K_d/τ_d − (K_d/τ_d²)/(s + 1/τ_d)); the algebraic loop
+    is solved with h = 1 + d·D_c. When G_P(0) = 0 the integrator is replaced by ξ = v·x, which
+    removes the fixed pole at 0 (module doc).
 
     Returns
     -------
     poles : ndarray, shape (N,), object
-        Each entry an ndarray of the poles of one loop (fixed origin pole excluded).
+        Each entry the poles of one loop (fixed origin pole excluded).
     h : ndarray, shape (N,)
     origin : ndarray of bool, shape (N,)
     """
