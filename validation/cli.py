@@ -435,12 +435,9 @@ def cmd_design(args: argparse.Namespace) -> int:
 def _write_design(args: argparse.Namespace, record: dict[str, Any]) -> None:
     """Write a design file (indent 2, insertion order, final newline) as strict JSON.
 
-    A design whose result is not finite (an overflowing Lyapunov solution, a gain of
-    inf on a car of 1e-6 kg masses) is refused with one :class:`InputError` naming the
-    car and the key, exit status 2, nothing written: the design's one input that can
-    make its algebra overflow is the car (and its speed) the user gave, and a design is
-    refused as a whole before the file exists, as a bad input is, not stopped part-way
-    like a run (a :class:`SimulationError` says a run went wrong at a tick).
+    A design whose result is not finite (a car whose numbers make its algebra overflow) is
+    refused whole with one :class:`InputError` naming the car and the key, exit status 2,
+    nothing written: the car is the design's one input that can do that.
     """
     def fail(key: str, value: float) -> InputError:
         return InputError("params", args.params, f"a car on which the {args.kind} design is finite (its '{key}' is "

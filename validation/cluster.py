@@ -43,15 +43,10 @@ QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin
 def one_blas_thread() -> None:
     """Limit this process's BLAS and OpenMP thread pools to one thread (threadpoolctl).
 
-    A worker process runs one task at a time on one core. Its linear algebra is on 8×8
-    matrices, where a second BLAS thread only waits. Left at its default, OpenBLAS keeps a
-    thread per core spinning after each call, on the core another worker computes on
-    (Dask's nanny starts a worker with one BLAS thread; a worker without a nanny, or
-    another pool of processes such as the test suite's, is not). Measured on 2 cores,
-    180 runs of the study in each of two processes side by side: 1.36× as long as in one
-    process alone, and 1.00–1.03× with one BLAS thread each. The numbers are the same
-    bits: a product of this size is computed in one thread either way. NumPy and SciPy
-    bring their own OpenBLAS, so this module imports both; a pool that loads after this
+    A worker process runs one task at a time on one core, on 8×8 matrices where a second
+    BLAS thread only waits; left at its default, OpenBLAS keeps a thread per core spinning
+    on the cores other workers compute on. The numbers are the same bits either way. NumPy
+    and SciPy bring their own OpenBLAS, so this imports both; a pool that loads after this
     call is not limited.
     """
     threadpool_limits(limits=1)
@@ -99,11 +94,10 @@ def client(scheduler: str):
 def local(workers: int) -> Iterator:
     """A Dask client over a cluster of ``workers`` single-threaded processes on this machine.
 
-    What ``validate --workers N`` runs the study's runs on: the same tasks as on a real
-    cluster (``docs/cluster.md``), so the tables are the serial ones. One thread per
-    process because a MuJoCo run holds the interpreter for its whole loop; one BLAS
-    thread each, Dask's own housekeeping less often and glibc's memory reuse left as it
-    is (:data:`QUIET_WORKERS`, :func:`one_blas_thread`).
+    What ``validate --workers N`` runs on: the same tasks as on a real cluster
+    (``docs/cluster.md``), so the tables are the serial ones. One thread per process (a
+    MuJoCo run holds the interpreter for its loop), one BLAS thread each, and Dask's
+    housekeeping tuned (:data:`QUIET_WORKERS`, :func:`one_blas_thread`).
     """
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_LOCAL_WORKERS:
         raise InputError("workers", workers, f"an integer from 1 to {MAX_LOCAL_WORKERS}")

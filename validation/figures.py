@@ -48,12 +48,9 @@ PNG = MappingProxyType({"compress_level": 1})
 def _save(fig, path: Path) -> str:
     """Write ``fig`` at ``path`` as PNG at :data:`DPI`; returns the file name.
 
-    ``savefig`` of a figure with a layout engine draws it twice: once with rendering
-    disabled, to lay it out, and once to render it. Here the engine lays it out at the
-    saving resolution and is then removed, so the figure is drawn once. The file has the
-    same bytes as ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (tests/test_validation.py
-    compares them);
-    a figure with a layout engine then takes a quarter less time.
+    A layout engine would draw the figure twice (once to lay it out); here it lays the
+    figure out at the saving resolution and is removed, so the figure is drawn once, with
+    the bytes of ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (a test compares them).
     """
     import matplotlib
 
@@ -101,10 +98,9 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
     """This thread's overlay figure (figure, axes, each panel's lines, title) and whether
     it was built just now, with ``data`` (:func:`_overlay_data`) plotted.
 
-    Built once per thread: every overlay has the same panels, labels, legends and margins,
-    and building them (some 400 artists) is a large part of an overlay's time. :func:`overlay` then gives the lines another pair's data
-    and rescales the axes, and the file has the bytes of a figure built with that data
-    (``tests/test_figures.py`` draws overlays one after another against fresh ones).
+    Built once per thread, since every overlay has the same panels, labels, legends and
+    margins: :func:`overlay` gives the lines another pair's data and rescales the axes, with
+    the bytes of a figure built afresh (``tests/test_figures.py`` checks).
     """
     canvas = getattr(_OVERLAY, "canvas", None)
     if canvas is not None:
@@ -136,12 +132,10 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
 def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23).
 
-    Six panels on one time axis, one legend for the two engines above them (the
-    deflection panel, four lines, has its own) and fixed margins: a layout engine would
-    measure every label twice, and a legend placed "best" searches every line's points.
-    The margins hold tick labels of
-    seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
-    offset. The figure is this thread's :func:`_overlay_canvas`, given this pair's data.
+    Six panels on one time axis, one legend for the two engines above them (the deflection
+    panel has its own) and fixed margins (a layout engine would measure every label twice,
+    a "best" legend search every point), wide enough for seven-character tick labels. The
+    figure is this thread's :func:`_overlay_canvas`, given this pair's data.
     """
     data = _overlay_data(lin, mj)
     (fig, ax, lines, title), fresh = _overlay_canvas(data)

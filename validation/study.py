@@ -255,15 +255,12 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
              client: Any = None) -> list[StudyRun]:
     """The runs of ``jobs`` ((controller, engine, road, seed)), in order, as :func:`run_one` gives them.
 
-    Runs the run API can batch (:func:`validation.experiment.batch_key`: MuJoCo,
-    physical coupling, passive or state feedback with a filter, Table 3.1's channels)
-    go through :func:`simulate_many` a group at a time: the same numbers as the
-    single-run path, bitwise for passive runs and to 1e-12 with a Kalman filter (its
-    products are batched). A group in which any run fails is run again one run at a
-    time, so a failure is recorded for that run alone. ``keep(job)``: keep that run's
-    series (for figures); ``progress(n)``: called as runs finish; ``client``: a Dask
-    ``distributed.Client`` to run the groups and single runs on (the records are the
-    same, whichever worker runs them).
+    Runs the run API can batch (:func:`validation.experiment.batch_key`) go through
+    :func:`simulate_many` a group at a time (bitwise for passive runs, to 1e-12 with a
+    Kalman filter); a group in which any run fails is run again one run at a time, so the
+    failure is recorded for that run alone. ``keep(job)``: keep that run's series (for
+    figures); ``progress(n)``: called as runs finish; ``client``: a Dask
+    ``distributed.Client`` to run the groups and single runs on (the same records).
     """
     return PendingRuns(jobs, duration, keep=keep, batch=batch, client=client).results(progress)
 
@@ -436,10 +433,9 @@ def poles_table(prm=None) -> list[dict]:
 def hinf_table(prm=None, road: str = "iso:B") -> dict:
     """Section 5.3 checks: certified norms, poles and the Figure 5.5 crossover of K1/K2.
 
-    For the printed gains (Table 5.2) and ours (designs/), on the thesis and the physical
-    plant: the entire-frequency norm and the 4–8 Hz peak of T_z1w, each from a dense
-    frequency sweep (a lower bound) and from the KYP lemma applied to the fixed gain
-    (an LMI upper bound solved to status 'optimal'); the slowest pole and the least
+    For the printed gains (Table 5.2) and ours, on the thesis and the physical plant: the
+    entire-frequency norm and the 4–8 Hz peak of T_z1w, from a dense sweep (a lower bound)
+    and the KYP lemma on the fixed gain (an upper bound); the slowest pole and the least
     damping; and where K2's SMA PSD first drops below K1's.
     """
     prm = prm or params_mod.named("thesis_code")
