@@ -7,7 +7,7 @@ vectorization_mode="vector_entry_point")`` gives the batched
 :class:`~halfcar_gym.vector.HalfCarSuspensionVectorEnv`. Training (stable-baselines3)
 is the optional extra ``[rl]``: :mod:`halfcar_gym.train`.
 
-A package of its own, beside ``validation``: Gymnasium takes 0.3 s to import, which
+A package of its own, beside ``validation``: Gymnasium is slow to import, which
 the command-line tool should not pay.
 """
 

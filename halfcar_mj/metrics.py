@@ -158,7 +158,7 @@ class _Columns:
 
     The W_k/W_e weightings, the VDV and three plain RMS values need whole columns (an
     FFT, and numpy's pairwise sums that the summary's numbers are made of). Held in
-    memory they would make a run's memory grow with its length (17 MB at 3600 s), so
+    memory they would make a run's memory grow with its length, so
     a record longer than :data:`SPILL_TICKS` writes them to an unlinked temporary file,
     column after column at fixed offsets, and :meth:`column` reads one back whole: the
     same bytes, so the same numbers, with one column in memory at the end instead of six.
