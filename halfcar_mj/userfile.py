@@ -5,8 +5,7 @@ sweep spec, a telemetry log) opens it here, so each refuses the same things the 
 way before reading a byte: a path that does not exist, cannot be read, is too long for
 the file system (``ENAMETOOLONG``), holds a NUL byte, or names a directory or any
 other non-regular file. The type is checked before opening because opening a FIFO
-for reading blocks until a writer appears: ``inspect`` and ``sweep --spec`` on a FIFO
-used to wait forever.
+for reading blocks until a writer appears.
 
 The caller turns the one reason these functions give into its own one-line error
 (:class:`~halfcar_mj.errors.InputError` naming its parameter, or the telemetry

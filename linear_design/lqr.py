@@ -55,9 +55,8 @@ def lqr_gains(plant: Plant, q_batch: np.ndarray, *, rho: float = RHO, check: boo
     Hamiltonian H = [[A, −B R⁻¹ Bᵀ], [−Q, −Aᵀ]] (numpy's batched eig): P = U₂₁ U₁₁⁻¹.
     That is the textbook method (Laub 1979); SciPy's ``solve_continuous_are`` uses the
     more robust ordered QZ but one problem per call, which would dominate a GA's time.
-    With ``check`` the ARE residual of each solution is computed and any solution whose
-    relative residual exceeds 1e-8 is
-    recomputed with SciPy; a test checks the batch against :func:`lqr_gain`.
+    With ``check``, a solution whose relative ARE residual exceeds 1e-8 is recomputed
+    with SciPy.
 
     Parameters
     ----------

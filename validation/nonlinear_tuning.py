@@ -1,11 +1,9 @@
 """LQR weights tuned on the nonlinear model: the GA of Controllers I with MuJoCo fitness.
 
 Each GA generation runs the whole population (× the fitness seeds) as one batch of
-closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many` with ``batch=True``,
-which batches them through :func:`halfcar_mj.batch.run_batch`: contact tires, motor limits, Table 3.1
-sensors, Kalman filters), and the fitness is the mean RMS of the sprung mass
-acceleration over the seeds, with the Section 7.2 limits as penalties (peak pitch rate,
-peak deflection and wheel travel, measured in the runs; the motors clip themselves).
+closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many` with ``batch=True``),
+and the fitness is the mean RMS of the sprung mass acceleration over the seeds, with
+the Section 7.2 limits on the runs' peaks as penalties (the motors clip themselves).
 Weightings whose sampled LQG loop is unstable are penalised without being simulated.
 Same search space (log10 q in [−3, 9]) and library (PyGAD) as
 :mod:`linear_design.tuning`.

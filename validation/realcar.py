@@ -1,19 +1,13 @@
 """What a real car changes: the realistic car in the study.
 
-The study's thesis car (``thesis_code``) is Eq 2.1 with exact pitch geometry, a
-unilateral tire and stops. The ``realistic`` set adds what real cars have and the
-linear model lacks (docs/car.md): nonlinear dampers, a lagged motor with a
-force-velocity envelope, tire damping and an enveloping tire, real sensors. This module
-holds the study's pieces for that car:
-
-* the engines (:data:`CAR_ENGINES`): ``mujoco-realistic`` and one engine per element
-  alone on the thesis car (the gap decomposition's columns), all MuJoCo with the
-  physical coupling and the contact tire;
-* the events table (:func:`event_jobs`): a speed hump, a pothole and a cleat at 20, 40
-  and 60 km/h on the linear model, the thesis car and the realistic car;
-* designs on the right plant (:func:`realistic_designs`): one LQR (``lqr-ga``'s
-  weights) on the realistic car's own MuJoCo linearisation, one on Eq 2.9, both run on
-  the realistic car.
+The ``realistic`` set adds to the thesis car what real cars have and the linear model
+lacks (docs/car.md): nonlinear dampers, a lagged motor with a force-velocity envelope,
+tire damping and an enveloping tire, real sensors. This module holds the study's pieces
+for that car: the engines (:data:`CAR_ENGINES`: ``mujoco-realistic`` and one per element
+alone on the thesis car), the events table (:data:`EVENT_ROADS`: a speed hump, a
+pothole and a cleat at several speeds) and designs on the right plant
+(:func:`realistic_designs`: ``lqr-ga``'s weights on the realistic car's own MuJoCo
+linearisation and on Eq 2.9).
 """
 
 from __future__ import annotations
