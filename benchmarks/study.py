@@ -15,14 +15,11 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
   the study (``raw_rollout_before_calls_steps_per_s``) and three after it
   (``raw_rollout_calls_steps_per_s``), each of the thesis car with fixed controls, 16
   runs of 10 s on as many threads as the machine has cores, in the same process. The
-  fastest, because one call of ~2 s is a noisy measure of the machine's physics rate:
-  on 2 cores three calls in a row gave 192k, 221k and 218k steps/s, and a minute later
-  222k, 249k and 256k (the first call of a process is the slowest). The fastest call is
-  the tightest physics bound the machine showed;
-* machine_drift: the fastest call after the study over the fastest before it. The
-  machine's speed can change within minutes (the same full study took 468 s and 631 s
-  an hour apart, its outputs identical); far from 1, the speed changed during the
-  study and its efficiency is not comparable with another run's;
+  fastest, because one short call is a noisy measure of the machine's physics rate (the
+  first call of a process is the slowest): it is the tightest bound the machine showed;
+* machine_drift: the fastest call after the study over the fastest before it; far from
+  1, the machine's speed changed during the study and its efficiency is not comparable
+  with another run's;
 * physics_bound_s = physics_steps / raw_rollout_steps_per_s: the study's wall time if
   it did nothing but raw physics; efficiency = physics_bound_s / wall_s (target
   ≥ 0.6). Everything else (linear engines, Kalman filters, controllers, the frontier,
@@ -38,8 +35,7 @@ processes, as ``validate --workers N``) into a temporary directory and prints::
   the two bounds measured then (``own_models_cost_ratio``: what the study's own physics
   costs over the thesis car's flat-road physics, a property of the models) is taken
   with the thesis car's fastest rate: physics_bound_own_models_s = physics_bound_s ·
-  own_models_cost_ratio. (The measured bound alone inherits the machine's drift during
-  the study: with drift 1.10, a run's own-model efficiency read 0.07 high.)
+  own_models_cost_ratio (the measured bound alone would inherit the machine's drift).
   ``efficiency_own_models`` = physics_bound_own_models_s / wall_s;
 * phases_s: wall time of the study's parts, measured by wrapping them in this process
   (``mujoco_runs`` and ``mujoco_setup``: the MuJoCo runs' loops and their model builds;

@@ -30,19 +30,18 @@ __all__ = ["Metrics", "METRIC_KEYS", "MetricsAccumulator", "summarize", "check_f
 class Metrics:
     """Summary metrics of one run (the metric keys of ``summary.json``).
 
-    RMS values are over the controller-rate samples, as the thesis computed them
-    (``lsim`` on a 10 ms grid).
+    RMS values are over the controller-rate samples, as the thesis computed them; ``*_wk``
+    and ``*_we`` are ISO 2631-1 W_k / W_e weighted (:mod:`halfcar_mj.comfort`).
 
     Attributes
     ----------
-    rms_sma : float
-        RMS of the sprung mass (CG) vertical acceleration [m/s²].
-    rms_sma_wk : float
-        ISO 2631-1 W_k weighted RMS of it (:func:`halfcar_mj.comfort.weighted_rms`) [m/s²].
+    rms_sma, rms_sma_wk, max_sma : float
+        Sprung mass (CG) vertical acceleration [m/s²]: RMS, weighted RMS, peak |·| (the
+        events' figure of merit: a pothole is a peak, not an RMS).
     rms_pitch_rate, max_pitch_rate : float
         [rad/s]
-    max_susp_defl_front, max_susp_defl_rear : float
-        Peak strut compression/extension from static, x3, x4 [m].
+    max_susp_defl_front, max_susp_defl_rear, rms_susp_defl_front, rms_susp_defl_rear : float
+        Strut deflection from static, x3, x4 [m].
     max_wheel_travel_front, max_wheel_travel_rear : float
         Peak tire deflection x1, x2 [m].
     rms_force, max_force : float
@@ -52,38 +51,31 @@ class Metrics:
     liftoff_fraction_front, liftoff_fraction_rear : float
         Fraction of samples with the axle's wheels off the road (0 for a bilateral tire).
     tension_fraction_front, tension_fraction_rear : float
-        Fraction of samples in which a bilateral tire pulled, where a real wheel would
-        have left the road (0 for the contact tire).
-    max_sma : float
-        Peak |SMA| [m/s²] (the events' figure of merit: a pothole is a peak, not an RMS).
+        Fraction of samples in which a bilateral tire pulled, where a real wheel would have
+        left the road (0 for the contact tire).
     stop_fraction_front, stop_fraction_rear : float
-        Fraction of samples with the axle's strut beyond a stop's clearance (on the bump
-        or rebound stop; for an engine without stops, where it would have been).
-    rms_pitch_acc, max_pitch_acc : float
+        Fraction of samples with the strut beyond a stop's clearance (for an engine without
+        stops, where it would have been).
+    rms_pitch_acc, max_pitch_acc, rms_pitch_acc_we : float
         Pitch acceleration θ̈ [rad/s²].
     rms_acc_front_body, rms_acc_rear_body : float
-        Vertical acceleration of the body at the front and rear strut tops [m/s²].
-    rms_acc_driver_seat, rms_acc_rear_seat : float
+        Vertical acceleration of the body at the strut tops [m/s²].
+    rms_acc_driver_seat, rms_acc_rear_seat (and ``*_wk``) : float
         Vertical acceleration at the seats (``VehicleParams.driver_seat_x``,
-        ``rear_seat_x``) [m/s²]; ``*_wk``: ISO 2631-1 W_k weighted.
-    rms_pitch_acc_we : float
-        ISO 2631-1 W_e weighted pitch acceleration [rad/s²].
+        ``rear_seat_x``) [m/s²].
     vibration_total_value : float
-        At the driver's seat, ISO 2631-1 §6.5 with the seated comfort factors (z 1.0,
-        pitch 0.40 m/rad; :func:`halfcar_mj.comfort.vibration_total_value`) [m/s²].
+        At the driver's seat, ISO 2631-1 §6.5 with the seated factors (z 1.0, pitch
+        0.40 m/rad; :func:`halfcar_mj.comfort.vibration_total_value`) [m/s²].
     vdv_driver_seat : float
-        Fourth-power vibration dose value of the W_k weighted driver's seat
-        acceleration (ISO 2631-1 §6.3.2, causal weighting) [m/s^1.75].
+        Vibration dose value of the weighted driver's seat acceleration [m/s^1.75].
     rms_tire_load_ratio_front, rms_tire_load_ratio_rear : float
-        RMS of the axle's dynamic tire load over its static load (road holding; a
-        wheel off the road counts as the whole static load lost).
-    rms_susp_defl_front, rms_susp_defl_rear : float
-        RMS of x3, x4 [m].
+        RMS dynamic tire load over the static load (a wheel off the road counts as the whole
+        static load lost).
     travel_used : float
         The largest peak deflection or wheel travel over the thesis' limit (0.05 m).
     mean_actuator_power, max_actuator_power : float
-        Mean and peak |·| of the motors' power u·(rear strut extension rate) [W];
-        positive mean: the motors put energy into the car.
+        Mean and peak |·| of the motors' power u·(rear strut extension rate) [W]; positive
+        mean: the motors put energy into the car.
     """
 
     rms_sma: float
