@@ -1,27 +1,19 @@
 """The public run API: a run as data, either engine, a frozen result.
 
-One run is a :class:`RunConfig` (parameters, road, speed, duration, seed, engine, tire,
-coupling, timing, sensors) and a controller. :func:`simulate` builds the road profile,
-the car (MuJoCo) or the plant (linear), the runtime controller, runs the closed loop
-and returns a :class:`RunResult`: the series at the controller rate, the readings the
-controller saw, its estimates and events, the :class:`~halfcar_mj.metrics.Metrics` and
-the compiled model. :meth:`RunResult.write` produces the run directory of
-``halfcar-mj simulate`` (``summary.json``, ``timeseries.csv``, ``run.mcap``).
-:func:`simulate_many` runs many configurations, each through :func:`simulate`, or with
-``batch=True`` through the batched MuJoCo engine (:func:`halfcar_mj.batch.run_batch`)
-where they share a compiled car and a Kalman filter design. The command line, the
-study, the sweeps, the video, the tuning on the nonlinear model and the benchmarks all
-run through this module.
+One run is a :class:`RunConfig` and a controller. :func:`simulate` builds the road
+profile, the car (MuJoCo) or the plant (linear) and the runtime controller, runs the
+closed loop and returns a :class:`RunResult`: the series at the controller rate, the
+readings the controller saw, its estimates and events, the
+:class:`~halfcar_mj.metrics.Metrics` and the compiled model; :meth:`RunResult.write`
+produces the run directory of ``halfcar-mj simulate``. :func:`simulate_many` runs many,
+optionally through the batched MuJoCo engine. The command line, the study, the sweeps,
+the video, the nonlinear tuning and the benchmarks all run through this module.
 
-A controller is given as
-
-* a name: ``passive``, ``thesis-lqr-ga`` (printed gains), ``lqr-ga`` (a committed
-  design), ``oracle:lqr-ga`` (true states instead of the Kalman estimate), ...;
-* a path to a design JSON file;
-* a :class:`linear_design.controllers.ControllerSpec`;
-* any Python object with the :class:`halfcar_mj.protocol.Controller` protocol: a
-  ``tick(t, y, x_true)`` method returning the total rear force [N]; ``active``
-  (default True), ``reset()`` and ``events`` are optional.
+A controller is given as a name (``passive``, ``thesis-lqr-ga``, ``lqr-ga``,
+``oracle:lqr-ga``, ...), a path to a design JSON file, a
+:class:`linear_design.controllers.ControllerSpec`, or any object with the
+:class:`halfcar_mj.protocol.Controller` protocol (a ``tick(t, y, x_true)`` method
+returning the total rear force [N]; ``active``, ``reset()`` and ``events`` optional).
 
 Example::
 
@@ -274,17 +266,10 @@ class RunConfig:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def replace(self, **changes: Any) -> "RunConfig":
-        """A copy with some fields changed (validated again): ``RunConfig(**given, **changes)``,
-        ``given`` the fields this configuration was made from, so everything derived
-        from them (the timing a road's features refine, the parsed road, the vehicles)
-        is derived again from the new fields.
-
-        Raises
-        ------
-        TypeError
-            A name that is not a field (as ``RunConfig(**changes)`` would).
-        InputError
-            A value that is not allowed.
+        """A copy with some fields changed, validated again: ``RunConfig(**given, **changes)``
+        with ``given`` the fields this configuration was made from, so everything derived from
+        them (the timing a road refines, the parsed road, the vehicles) is derived anew.
+        TypeError for a name that is not a field, InputError for a value not allowed.
         """
         given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         given["timing"] = self._timing_given  # type: ignore[attr-defined]
@@ -497,9 +482,8 @@ class RunCar:
 class RunResult:
     """A finished run.
 
-    Picklable (e.g. back from a ``multiprocessing`` pool): its compiled car, which holds
-    MuJoCo's structs, is left out and built again where it is first asked for
-    (:class:`RunCar`).
+    Picklable: its compiled car, which holds MuJoCo's structs, is left out and built again
+    where it is first asked for (:class:`RunCar`).
 
     Attributes
     ----------
@@ -517,9 +501,8 @@ class RunResult:
     gain_log : tuple or None
         The active gain per tick (switching controllers).
     car_source : callable () -> HalfCar or None
-        Gives the run's car (:attr:`car`); a :class:`RunCar` from the run API. The
-        default gives None (no car). Anything else makes the result only as picklable
-        as that callable.
+        Gives the run's car (:attr:`car`); the default gives None. The result is only as
+        picklable as this callable.
     """
 
     config: RunConfig
