@@ -72,20 +72,11 @@ _METHODS = ("bilinear", "fft")
 
 @dataclass(frozen=True)
 class WeightingParams:
-    """Parameters of an ISO 2631-1 frequency weighting (thesis Table 4.1).
+    """Parameters of an ISO 2631-1 frequency weighting (thesis Table 4.1), frequencies in Hz.
 
-    Attributes
-    ----------
-    f1, f2 : float
-        Band-limiting high-pass and low-pass corner frequencies, Hz.
-    f3, f4 : float
-        Acceleration–velocity transition zero and pole frequencies, Hz.
-    q4 : float
-        Quality factor of the transition pole pair (dimensionless).
-    f5, f6 : float
-        Upward-step zero and pole frequencies, Hz.
-    q5, q6 : float
-        Quality factors of the upward-step zero and pole pairs (dimensionless).
+    ``f1``, ``f2``: band-limiting high- and low-pass corners; ``f3``, ``f4`` and ``q4``: the
+    acceleration–velocity transition's zero, pole and pole quality factor; ``f5``, ``f6``,
+    ``q5``, ``q6``: the upward step's zero and pole frequencies and quality factors.
     """
 
     f1: float
@@ -169,19 +160,11 @@ def _true_omegas(p: WeightingParams) -> tuple[float, float, float, float, float,
 
 
 def wk_coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Numerator and denominator of the continuous W_k weighting H(s), Eq 4.1.
+    """Numerator (degree 5) and monic denominator (degree 8) of the continuous W_k
+    weighting H(s), Eq 4.1, in s [rad/s], highest power first.
 
-    Returns
-    -------
-    num : ndarray, shape (6,)
-        Numerator coefficients in s (s in rad/s), highest power first (degree 5).
-    den : ndarray, shape (9,)
-        Denominator coefficients, highest power first (degree 8, monic).
-
-    Notes
-    -----
-    The expanded polynomials span many decades (ω2² ≈ 3.9e5); for magnitudes use
-    :func:`wk_magnitude`, which evaluates the factors separately.
+    The expanded polynomials span many decades; for magnitudes use :func:`wk_magnitude`,
+    which evaluates the factors separately.
     """
     num = np.array([1.0])
     den = np.array([1.0])
@@ -192,13 +175,8 @@ def wk_coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
 
 
 def wk_transfer_function() -> control.TransferFunction:
-    """The continuous W_k weighting H(s) = H_h H_l H_t H_s (Eq 4.1-4.5) as a transfer function.
-
-    Returns
-    -------
-    control.TransferFunction
-        Continuous-time, input and output in m/s² (the weighting is dimensionless),
-        s in rad/s; same polynomials as :func:`wk_coefficients`.
+    """The continuous W_k weighting H(s) (Eq 4.1-4.5) as a ``control.TransferFunction``
+    (dimensionless, s in rad/s; the polynomials of :func:`wk_coefficients`).
     """
     import control
 
@@ -209,20 +187,8 @@ def wk_transfer_function() -> control.TransferFunction:
 def wk_magnitude(freq_hz: ArrayLike) -> NDArray[np.float64]:
     """|W_k(j 2π f)|, the ISO 2631-1 W_k weighting factor at each frequency.
 
-    Parameters
-    ----------
-    freq_hz : array_like, any shape
-        Frequencies in Hz (finite; the sign is irrelevant, |H(-jω)| = |H(jω)|).
-
-    Returns
-    -------
-    ndarray, same shape as ``freq_hz``
-        Dimensionless weighting factors; 0 at 0 Hz, about 1.05 at its 6.3 Hz peak.
-
-    Raises
-    ------
-    InputError
-        If any frequency is not a finite number.
+    ``freq_hz`` [Hz], any shape, finite (InputError otherwise; the sign is irrelevant).
+    Returns dimensionless factors of the same shape: 0 at 0 Hz, about 1.05 at the 6.3 Hz peak.
     """
     return _magnitude(freq_hz, WK_PARAMS)
 
@@ -420,7 +386,7 @@ def weighted_rms(
 def vdv(
     accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear", weighted: bool = False
 ) -> float | NDArray[np.float64]:
-    """Fourth-power vibration dose value, ISO 2631-1 §6.3.2: (∫ a_w⁴ dt)^(1/4).
+    """Fourth-power vibration dose value, ISO 2631-1 §6.3.2: (∫ a_w⁴ dt)^(1/4) [m/s^1.75].
 
     Parameters
     ----------
@@ -429,15 +395,10 @@ def vdv(
     fs_hz : float
         Sampling rate in Hz, > 0; the integral is the sum times 1/fs.
     method : {"bilinear", "fft"}, keyword-only
-        Weighting method. Default ``"bilinear"``: the VDV is dominated by peaks, which
-        depend on phase, and ISO defines it on the causally weighted time history.
+        Default ``"bilinear"``: the VDV is dominated by peaks, which depend on phase, and
+        ISO defines it on the causally weighted time history.
     weighted : bool, keyword-only
         True if ``accel`` is already a_w(t).
-
-    Returns
-    -------
-    float or ndarray of shape (...)
-        VDV in m/s^1.75 (float for 1-D input).
     """
     aw, fs = _weighted(accel, fs_hz, method, weighted)
     return _scalar_or_array((np.sum(aw**4, axis=-1) / fs) ** 0.25)

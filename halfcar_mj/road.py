@@ -205,18 +205,8 @@ class ISO8608Spectrum:
         return _iso_gd0(self.road_class, self.level)
 
     def psd(self, n: Any) -> np.ndarray:
-        """One-sided spatial displacement PSD G_d(n).
-
-        Parameters
-        ----------
-        n : array_like
-            Spatial frequency [cycles/m], any shape.
-
-        Returns
-        -------
-        ndarray, same shape as ``n``
-            [m³ = m²/(cycles/m)]; 0 outside [n_min, n_max] and for n < 0; inf at n = 0
-            when n_min = 0.
+        """One-sided spatial displacement PSD G_d(n) [m³ = m²/(cycles/m)] at ``n`` [cycles/m]
+        (any shape): 0 outside [n_min, n_max] and for n < 0, inf at n = 0 when n_min = 0.
         """
         n = np.asarray(n, dtype=float)
         inside = (n >= self.n_min) & (n <= self.n_max) & (n >= 0.0)
@@ -243,31 +233,14 @@ class ISO8608Spectrum:
         return float(self.integral(self.n_min, self.n_max))
 
     def temporal_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
-        """One-sided PSD of the road height under a wheel at speed V: G_d(f/V)/V.
-
-        Parameters
-        ----------
-        f_hz : array_like
-            Temporal frequency [Hz], any shape.
-        speed_mps : float
-            Forward speed V > 0 [m/s].
-
-        Returns
-        -------
-        ndarray, same shape as ``f_hz``
-            [m²/Hz]
+        """One-sided PSD [m²/Hz] of the road height under a wheel at speed V > 0 [m/s],
+        G_d(f/V)/V, at ``f_hz`` [Hz] (any shape).
         """
         v = _check_speed(speed_mps)
         return self.psd(np.asarray(f_hz, dtype=float) / v) / v
 
     def velocity_psd(self, f_hz: Any, speed_mps: float) -> np.ndarray:
-        """One-sided PSD of the road velocity ż0 under a wheel, (2πf)²·G_d(f/V)/V.
-
-        Returns
-        -------
-        ndarray, same shape as ``f_hz``
-            [(m/s)²/Hz]
-        """
+        """One-sided PSD [(m/s)²/Hz] of the road velocity ż0 under a wheel, (2πf)²·G_d(f/V)/V."""
         f = np.asarray(f_hz, dtype=float)
         with np.errstate(invalid="ignore"):
             out = (2.0 * math.pi * f) ** 2 * self.temporal_psd(f, speed_mps)
@@ -313,16 +286,9 @@ class ShapeFilterSpectrum:
 
     @classmethod
     def from_iso(cls, road_class: str, level: str = "mean", *, alpha: float = DEFAULT_ALPHA) -> ShapeFilterSpectrum:
-        """Shape filter with the high-frequency asymptote of an ISO 8608 class.
-
-        Parameters
-        ----------
-        road_class : str
-            "A" .. "H".
-        level : str
-            "mean", "lower" or "upper" (Table 2.2).
-        alpha : float
-            Breakaway frequency [rad/m], default :data:`DEFAULT_ALPHA`.
+        """Shape filter with the high-frequency asymptote of ISO 8608 class ``road_class``
+        ("A" .. "H") at ``level`` ("mean", "lower", "upper"); ``alpha`` [rad/m], default
+        :data:`DEFAULT_ALPHA`.
         """
         a = check_range("alpha", alpha, 0.0, math.inf, low_inclusive=False,
                         high_inclusive=False, unit="rad/m")
@@ -336,18 +302,7 @@ class ShapeFilterSpectrum:
         return np.where(om >= 0.0, s, 0.0)
 
     def psd(self, n: Any) -> np.ndarray:
-        """One-sided spatial PSD G(n) = 2π·S(2πn).
-
-        Parameters
-        ----------
-        n : array_like
-            [cycles/m], any shape.
-
-        Returns
-        -------
-        ndarray, same shape as ``n``
-            [m³]
-        """
+        """One-sided spatial PSD G(n) = 2π·S(2πn) [m³] at ``n`` [cycles/m] (any shape)."""
         n = np.asarray(n, dtype=float)
         return 2.0 * math.pi * self.psd_angular(2.0 * math.pi * n)
 
@@ -1012,19 +967,8 @@ def _check_position(xa: np.ndarray, pos: np.ndarray, what: str) -> None:
 
 
 def road_height_at(x: Any, h: Any, position: Any) -> np.ndarray:
-    """Height of the piecewise-linear profile (x, h) at positions.
-
-    Parameters
-    ----------
-    x, h : array_like, shape (N,)
-        Profile: strictly increasing x [m], height h [m].
-    position : array_like
-        Positions [m], any shape, inside [x[0], x[-1]].
-
-    Returns
-    -------
-    ndarray, shape of ``position``
-        [m]
+    """Height [m] of the piecewise-linear profile (x, h) (x strictly increasing) at
+    ``position`` [m], any shape, inside [x[0], x[-1]].
     """
     xa, ha = _check_profile(x, h)
     pos = np.asarray(position, dtype=float)
@@ -1093,16 +1037,9 @@ def wheel_inputs(
 def wheel_velocities(
     x: Any, h: Any, t: Any, *, speed_mps: float, wheelbase_m: float, x_rear0: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Road vertical velocities under the wheels, ż0 = V·dh/dx at the wheel positions.
-
-    Same positions as :func:`wheel_inputs`; dh/dx is the slope of the piecewise-linear
-    profile (:func:`road_slope_at`), so ż0 is the exact derivative of z0 between grid
-    nodes.
-
-    Returns
-    -------
-    dz0f, dz0r : ndarray, shape of ``t``
-        [m/s]
+    """Road vertical velocities [m/s] under the wheels, ż0 = V·dh/dx at the positions of
+    :func:`wheel_inputs` (the profile's exact slope between nodes, :func:`road_slope_at`).
+    Returns dz0f, dz0r, shape of ``t``.
     """
     xa, ha = _check_profile(x, h)
     front, rear, v = _positions(t, speed_mps, wheelbase_m, x_rear0)
