@@ -112,27 +112,11 @@ def check_fps(fps: Any) -> int:
 def qpos_from_series(car: HalfCar, series: RunSeries, *, tol_m: float = 1e-12) -> np.ndarray:
     """Configurations of the car at the series' ticks, rebuilt from its states.
 
-    carrier_x = V·t (no force acts along x); hub_*_z = z0 − x1 (x2); heave and pitch
-    solve the two strut lengths strut0 − x3, strut0 − x4 by Newton's method with
-    MuJoCo's tendon Jacobian, warm-started from the previous tick.
-
-    Parameters
-    ----------
-    car : HalfCar
-        The model the run was made with.
-    series : RunSeries
-        n ticks.
-    tol_m : float, keyword-only
-        Strut length residual to reach [m].
-
-    Returns
-    -------
-    ndarray, shape (n, nq)
-
-    Raises
-    ------
-    RenderError
-        If Newton's method does not converge (states that no configuration produces).
+    carrier_x = V·t; hub_*_z = z0 − x1 (x2); heave and pitch solve the strut lengths
+    strut0 − x3, strut0 − x4 by Newton's method with MuJoCo's tendon Jacobian, warm-started
+    from the previous tick, to ``tol_m`` [m]. ``car`` is the model the run was made with,
+    ``series`` its n ticks. Returns shape (n, nq); RenderError if Newton's method does not
+    converge (states no configuration produces).
     """
     m = car.model
     d = mujoco.MjData(m)
@@ -426,7 +410,7 @@ def render_run(
     frames_dir: str | Path | None = None,
     progress: bool = True,
 ) -> Path | None:
-    """Render a run as an MP4 clip and/or PNG frames.
+    """Render a run as an MP4 clip and/or PNG frames; returns ``out_path``.
 
     Parameters
     ----------
@@ -435,29 +419,18 @@ def render_run(
         Configurations at t = k / fps (:func:`record_qpos`).
     out_path : str or Path or None, keyword-only
         MP4 file (``.mp4``); None writes only ``frames_dir``.
-    fps : int, keyword-only
-        Frames per second of the clip.
-    width, height : int, keyword-only
-        Pixels, even, at most the model's offscreen buffer (1280 × 720).
-    compare_car : HalfCar or None, keyword-only
-        A second car over the same road profile (drawn orange).
-    compare_qpos_frames : ndarray, shape (n_frames, nq), keyword-only
-        Its configurations; required with ``compare_car``.
+    fps, width, height : int, keyword-only
+        Frames per second; pixels, even, at most the model's offscreen buffer (1280 × 720).
+    compare_car, compare_qpos_frames : HalfCar, ndarray (n_frames, nq), keyword-only
+        A second car over the same road profile (drawn orange) and its configurations.
     labels : (str, str), keyword-only
-        Names of the car and the compare car for the overlay.
+        Names of the two cars for the overlay.
     layout : {"split", "lane"}, keyword-only
-        With a compare car: ``split`` shows the car in the top half of the frame and
-        the compare car in the bottom half, same camera; ``lane`` draws both in one
-        scene, the compare car in the lane behind (partly hidden by the first).
+        With a compare car: the two halves of the frame, or one scene (:class:`Scene`).
     frames_dir : str or Path or None, keyword-only
-        Directory (must not exist, or be empty) for ``frame_00000.png``, ...
+        Directory (new or empty) for ``frame_00000.png``, ...
     progress : bool, keyword-only
         tqdm progress bar on stderr.
-
-    Returns
-    -------
-    Path or None
-        ``out_path``.
 
     Raises
     ------

@@ -218,28 +218,26 @@ EVENT_LIFTOFF, EVENT_CONTROLLER, EVENT_SATURATION = 0, 1, 2
 class McapStream:
     """A run's MCAP log written tick by tick to a binary stream (see the module doc).
 
-    The file's records come in the same order whatever blocks the ticks arrive in, and
-    events are emitted after the messages of the first tick at or after their time, so
-    a run streamed block by block and the same run written at once give the same bytes.
+    Records come in the same order whatever blocks the ticks arrive in, and events are
+    emitted after the messages of the first tick at or after their time, so a run streamed
+    block by block and the same run written at once give the same bytes.
 
     Parameters
     ----------
     stream : binary file object
-        Where the MCAP goes (a file, or ``io.BytesIO``).
     n : int
         Ticks of the run (the last tick emits every event not yet emitted).
     inputs : mapping
         The run's inputs, stored as the metadata record ``run``.
     motor_force_max : float
         One motor's limit [N], for ``saturated``.
-    bilateral_tire : bool
-    estimate : bool
-        Whether ``/estimate`` is logged (every block then carries x̂).
+    bilateral_tire, estimate : bool
+        The tire can pull; ``/estimate`` is logged (every block then carries x̂).
     extra : sequence of str
         Names of extra ``/state`` columns (``RunSeries.extra``).
     compression : {"zstd", "lz4", "none"}
     chunk_size : int
-        Records per chunk before compression [bytes] (1 MiB holds about 10 s of a run).
+        Records per chunk before compression [bytes].
     """
 
     def __init__(self, stream, *, n: int, inputs: Mapping[str, Any], motor_force_max: float, bilateral_tire: bool,
@@ -484,39 +482,28 @@ def write_mcap(
     compression: str = "zstd",
     road_asset: bytes | None = None,
 ) -> Path:
-    """Write the MCAP log of a run.
+    """Write the MCAP log of a run at ``path`` (atomically, parents created); returns ``path``.
 
     Parameters
     ----------
-    path : str or Path
-        Output file (parent directories are created). Written to a temporary name in
-        the same directory and renamed when complete: on error no file is left.
     series : RunSeries, keyword-only
         True values at the controller rate, n ticks.
     y_meas : ndarray, shape (n, 3) or (n, 6) (the ride-height preset), keyword-only
         Noisy [z̈_r, θ̇, z̈_s] the controller saw [m/s², rad/s, m/s²].
     x_hat : ndarray, shape (n, 8), or a sequence of n arrays (8,), keyword-only
-        The controller's estimates (``StateFeedback.x_hat_log``); None: no ``/estimate``.
+        The controller's estimates; None: no ``/estimate``.
     events : iterable of dict, keyword-only
         Each with ``t`` [s] and ``event`` (str); other keys are logged as they are.
     inputs : mapping, keyword-only
-        The run's inputs (the summary's input fields and versions), stored as the
-        metadata record ``run``.
-    model_xml : str or None, keyword-only
-        Compiled model (``HalfCar.xml``), stored as the attachment ``model.xml``.
+        The run's inputs, stored as the metadata record ``run``.
+    model_xml, road_asset : str or None, bytes or None, keyword-only
+        The compiled model (attachment ``model.xml``) and the heightfield file it names
+        (``road.bin``): with both the XML compiles to the run's model.
     motor_force_max : float, keyword-only
-        One motor's limit [N] (``VehicleParams.motor_force_max``), for ``saturated``.
+        One motor's limit [N], for ``saturated``.
     active_gain : sequence of str or of int, length n, keyword-only
         The gain active at each tick (switching controllers), logged on ``/control``.
     compression : {"zstd", "lz4", "none"}, keyword-only
-    road_asset : bytes or None, keyword-only
-        The heightfield file the model XML names (``HalfCar.road_asset``), stored as the
-        attachment ``road.bin``: with it the XML compiles to the run's model.
-
-    Returns
-    -------
-    Path
-        ``path``.
     """
     data = encode_mcap(series=series, y_meas=y_meas, x_hat=x_hat, events=events, inputs=inputs,
                        model_xml=model_xml, motor_force_max=motor_force_max, active_gain=active_gain,

@@ -1,16 +1,12 @@
 """Poles, frequency responses and exact output spectra of the linear half car.
 
-The front→rear road delay τ = (a + b)/V_x enters the frequency-domain analysis exactly
-as e^{−jωτ}: the rear wheel sees the front's road τ later, so for road displacement
-z0f at the front the disturbance is w(jω) = jω·[1, e^{−jωτ}]·Z0f(jω). Where a finite
-state space is needed (time-domain Lyapunov solutions, LMIs) :func:`pade_road_model`
-gives a Padé approximation of chosen order.
-
-RMS values are "exact" in the sense that they integrate the output PSD over the road
-spectrum's band with composite Gauss–Legendre quadrature on a logarithmic grid fine
-enough to resolve every lightly damped pole (the grid is refined by the closed-loop
-pole damping); :func:`exact_rms` reports the quadrature error estimate from a
-half-resolution pass and raises if it exceeds the requested tolerance.
+The front→rear road delay τ = (a + b)/V_x enters the frequency domain exactly as
+e^{−jωτ}: for road displacement z0f at the front, w(jω) = jω·[1, e^{−jωτ}]·Z0f(jω); where
+a finite state space is needed, :func:`pade_road_model` approximates it. RMS values
+integrate the output PSD over the road spectrum's band with composite Gauss–Legendre
+quadrature on a logarithmic grid refined by the closed-loop pole damping;
+:func:`exact_rms` estimates its error from a half-resolution pass and raises beyond the
+requested tolerance.
 """
 
 from __future__ import annotations
@@ -236,17 +232,10 @@ def exact_rms(
 
 
 def pade_road_model(plant: Plant, order: int) -> tuple[np.ndarray, np.ndarray]:
-    """Single-input road disturbance model with the rear delay by a Padé approximant.
-
-    Augments the plant with the Padé states of e^{−sτ} so that one input, the front road
-    velocity ż0f, drives both wheels.
-
-    Returns
-    -------
-    A_aug : ndarray, shape (8 + order, 8 + order)
-        Open-loop dynamics; the first 8 states are the plant's.
-    G_aug : ndarray, shape (8 + order, 1)
-        ż0f → augmented states.
+    """Single-input road disturbance model with the rear delay by a Padé approximant:
+    the plant augmented with the Padé states of e^{−sτ}, so that the front road velocity
+    ż0f drives both wheels. Returns A_aug (8 + order, 8 + order; the plant's states first)
+    and G_aug (8 + order, 1).
     """
     import control
 
