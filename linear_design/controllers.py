@@ -295,27 +295,17 @@ class DesignKey:
     Attributes
     ----------
     type : {"number", "integer", "numbers", "string", "boolean", "weights", "layers"}
-        ``number``: a finite real (not a boolean, not an integer beyond the float
-        range); ``integer``: a whole ``number``; ``numbers``: a list of ``shape``
-        of them; ``string``: one of ``choices`` (any string if empty); ``boolean``:
-        true or false; ``weights``: an object with a ``number`` for each of
-        ``fields`` (others allowed); ``layers``: a learned policy's network
+        ``number``: a finite real (not a boolean, not an integer beyond the float range);
+        ``integer``: a whole ``number``; ``numbers``: a list of ``shape`` of them;
+        ``string``: one of ``choices`` (any if empty); ``boolean``; ``weights``: an object
+        with a ``number`` for each of ``fields``; ``layers``: a learned policy's network
         (:func:`linear_design.policy.check_policy_design`).
-    required : bool
-    shape : int or None
-        The length of a ``numbers`` list.
-    low, high : float
-        Range of every number (``-inf``/``inf``: unbounded).
-    low_open : bool
-        True: ``low`` itself is refused (> low), else allowed (>= low).
-    choices : tuple of str
-        The strings a ``string`` key may be.
-    nullable : bool
-        JSON null is allowed too.
+    required, nullable : bool
+        The key must be present; JSON null is allowed too.
+    low, high, low_open : float, float, bool
+        Range of every number (``±inf``: unbounded); ``low_open``: ``low`` itself refused.
     alternatives : tuple of str
         Strings allowed instead of a ``number`` (``kalman_q``'s ``"matched"``).
-    fields : tuple of str
-        The required numbers of a ``weights`` object.
     marks : bool
         The key belongs to this kind alone: a file that has it must name this kind.
     meaning : str

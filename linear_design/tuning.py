@@ -359,8 +359,7 @@ class TuningResult:
     ----------
     method : str
         ``"ga"`` or ``"trust-constr"``.
-    log_q : ndarray, shape (8,)
-    K : ndarray, shape (8,)
+    log_q, K : ndarray, shape (8,)
     rms_sma : float
         Objective at the optimum [m/s²].
     exposure : str or None
@@ -368,11 +367,9 @@ class TuningResult:
     feasible : bool
     constraints : dict[str, float]
         Constraint values g (<= 0 feasible) by name.
-    evaluations : int
-    wall_s : float
+    evaluations, wall_s, settings : int, float [s], dict
     history : list of float
         Best feasible objective per generation / iteration.
-    settings : dict
     """
 
     method: str
@@ -554,12 +551,9 @@ THESIS_TRUST_ITERATIONS = 2000
 def _infeasible(method: str, res: TuningResult, road_text: str) -> InputError:
     """Why a design found no weighting that meets the constraints, as the user can act on it.
 
-    A search only shows that *it* found none; whether one exists is not known. A GA run
-    with fewer evaluations than the thesis' 200 × 500, or a trust region stopped at its
-    iteration limit, most likely ran out of budget (the same road succeeds with more), so
-    the message names the budget and the options that raise it; a search of the
-    thesis' size, or a trust region that converged, names the road (too rough for the
-    limits), as before.
+    A search only shows that *it* found none. A GA smaller than the thesis' 200 × 500, or a
+    trust region stopped at its iteration limit, most likely ran out of budget, so the
+    message names the budget and the options that raise it; otherwise it names the road.
     """
     worst = max(res.constraints, key=res.constraints.get)
     best = f"the best violates '{worst}' by {res.constraints[worst]:+.3g} even with the 1 h comfort line"
@@ -601,18 +595,12 @@ def design_lqr(
 ) -> dict:
     """Tune an LQR on the design road and return the design record (``docs/formats.md``).
 
-    With ``sensor_noise`` (default) every RMS also carries the part driven by Table 3.1
-    sensor noise through the Kalman filter of the sampled loop: without it the tuner
-    is free to pick gains of 1e7 N/(m/s) that the spectral road response tolerates but
-    that turn the measurement noise into a saturated force.
-
-    Raises
-    ------
-    InputError
-        If no comfort line could be met with every other constraint: a design that
-        violates its constraints is refused, not written. The message names the
-        search budget (``population × generations``, ``max-iter``) when the search was
-        smaller than the thesis' or stopped at its limit, else the road.
+    With ``sensor_noise`` (default) every RMS also carries the part Table 3.1's sensor noise
+    drives through the sampled loop's Kalman filter: without it the tuner may pick huge
+    gains that the road response tolerates but that turn the noise into a saturated force.
+    InputError if no comfort line could be met with every other constraint (a design that
+    violates its constraints is not written), naming the search budget when it was smaller
+    than the thesis' or stopped at its limit, else the road.
     """
     import control
 
