@@ -240,19 +240,10 @@ class HalfCar:
 def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:
     """The road heightfield as MuJoCo's binary hfield file, and its base and elevation scale.
 
-    The file is (int32 nrow, int32 ncol, float32 data[nrow·ncol]): two identical rows
-    (the road's width) of the profile normalised to [0, 1] (MuJoCo scales them by the
-    elevation ``size[2]`` and adds the geom's height). Kept as bytes, it is compiled from
-    the spec's assets and attached to the run's log beside the XML, which names it
-    instead of carrying the elevations as text.
-
-    Returns
-    -------
-    data : bytes
-    h_min : float
-        Lowest road height [m] (the geom's z).
-    span : float
-        Height range [m] (at least 1e-6: a flat road still needs a positive scale).
+    The file is (int32 nrow, int32 ncol, float32 data[nrow·ncol]): two identical rows of the
+    profile normalised to [0, 1] (MuJoCo scales them by ``size[2]`` and adds the geom's
+    height). Returns the bytes, the lowest road height h_min [m] and the range span [m]
+    (at least 1e-6: a flat road still needs a positive scale).
     """
     h_min, h_max = float(np.min(h)), float(np.max(h))
     span = max(h_max - h_min, 1e-6)
@@ -491,14 +482,11 @@ _UNBOUNDED = 1e12
 def _add_stops(spec: mujoco.MjSpec, p: VehicleParams) -> None:
     """Bump and rebound stops on both struts (:func:`halfcar_mj.suspension.stop_force`).
 
-    Per stop, two actuators: MuJoCo's muscle passive force (``biastype="muscle"`` with
-    no activation: F0·0.5·x² up to x = 1, then F0·0.5·(1 + 2(x − 1))), mapped so that
-    x is the stop's compression over its travel and F0 = (k1 − k0)·T, gives the
-    progressive part; an affine ramp gives k0·s and the damping. The muscle's length is
-    the strut length (rebound: it grows as the strut extends) or minus it (bump: gear
-    −1), and its range [0, 1] maps ``lengthrange`` [len_c − T, len_c] so that contact
-    (len = len_c) is the muscle's optimal length 1 and the end of travel its 2
-    (``lmax`` = 3: the knee b = (1 + lmax)/2 = 2).
+    Per stop, MuJoCo's muscle passive force (``biastype="muscle"``, no activation:
+    F0·0.5·x² up to x = 1, then linear) gives the progressive part, with x the stop's
+    compression over its travel and F0 = (k1 − k0)·T, and an affine ramp gives k0·s and the
+    damping. The muscle's length is ± the strut length, its range [0, 1] mapped to
+    ``lengthrange`` [len_c − T, len_c] (``lmax`` = 3 puts the knee at the end of travel).
     """
     n = WHEELS_PER_AXLE
     for end in ("front", "rear"):
@@ -572,16 +560,13 @@ def _add_dampers(spec: mujoco.MjSpec, p: VehicleParams, *, active: bool) -> None
 def _add_motor_envelope(spec: mujoco.MjSpec, p: VehicleParams) -> None:
     """The motors' force-velocity envelope (:func:`halfcar_mj.suspension.motor_envelope`).
 
-    Per axle (both motors get the same command, so the pair is one force F_a = 2·F_max
-    and one back-EMF slope 2·c_e), with u the pair's produced command force (the
-    motors' own lagged force: the envelope actuators have the same lag and get the
-    total command as their control, so their activation is exactly twice a motor's)::
+    Per axle (both motors get the same command: one force F_a = 2·F_max, one back-EMF slope
+    2·c_e), with u the pair's lagged command force (the envelope actuators have the same lag
+    and get the total command)::
 
         up:         min(0,  F_a − 2c_e·v − u)     cuts the motoring force for v > 0
         down:       max(0, −F_a − 2c_e·v − u)     likewise for v < 0
-        overspeed:  max(0, 2c_e·v − 2F_a), min(0, 2c_e·v + 2F_a)
-                    beyond twice the no-load speed the back-EMF would drive the force past
-                    the current limit: these hold it at ∓F_a
+        overspeed:  max(0, 2c_e·v − 2F_a), min(0, 2c_e·v + 2F_a)   holds it at ∓F_a
 
     Total: clamp(u, max(−F_a, −F_a − 2c_e v), min(F_a, F_a − 2c_e v)) for every v.
     """
@@ -700,24 +685,11 @@ def compiled_values(car: HalfCar) -> dict[str, float]:
 
 
 def road_surface_height(car: HalfCar, x_world: np.ndarray) -> np.ndarray:
-    """Height of the compiled road heightfield along its centre line [m].
+    """Height [m] of the compiled road heightfield along its centre line at ``x_world`` [m].
 
-    Reads the heightfield's own float32 samples back from the compiled model and
-    interpolates linearly between them, which is the surface of MuJoCo's triangles on
-    a field that is constant across y. This, not the float64 profile, is the road the
-    MuJoCo tires are fed, so the heightfield is the single road surface of the
-    nonlinear model.
-
-    Parameters
-    ----------
-    car : HalfCar
-    x_world : ndarray
-        World x positions [m].
-
-    Raises
-    ------
-    InputError
-        If a position lies off the heightfield.
+    The heightfield's own float32 samples, linearly interpolated (the surface of MuJoCo's
+    triangles on a field constant across y): the road the MuJoCo tires are fed.
+    InputError for a position off the heightfield.
     """
     m = car.model
     hid = m.hfield("road").id

@@ -119,18 +119,9 @@ def problem_from_plant(
     pitch_rate_max: float = THESIS_LIMITS.pitch_rate_rad_s,
     w_max: float,
 ) -> HinfProblem:
-    """Build Eq 5.18–5.22 (corrected, see module doc) from a plant.
-
-    Parameters
-    ----------
-    plant : Plant
-        Active design plant.
-    susp_defl_max : float
-        x_{3,4 max} [m] (Section 7.2: 0.05).
-    pitch_rate_max : float
-        x_{7 max} [rad/s] (0.2).
-    w_max : float
-        Energy bound of the road-velocity disturbance ‖w‖₂² [m²/s], > 0.
+    """Build Eq 5.18–5.22 (corrected, see module doc) from the active design plant, with
+    the limits ``susp_defl_max`` x_{3,4 max} [m], ``pitch_rate_max`` x_{7 max} [rad/s] and
+    the road-velocity energy bound ``w_max`` ‖w‖₂² [m²/s] > 0.
     """
     if not w_max > 0:
         raise InputError("w_max", w_max, "a disturbance energy bound > 0 m^2/s")
@@ -704,18 +695,12 @@ def _dense_grid(band: tuple[float, float] | None, poles: np.ndarray) -> np.ndarr
 
 
 def verify(pb: HinfProblem, res: HinfResult, *, lmi=None, margin: float = 0.0) -> dict:
-    """Independent checks of an H∞ design.
+    """Independent checks of an H∞ design; each raises :class:`HinfError` when it fails.
 
-    Checks, each of which raises :class:`HinfError` when it fails:
-
-    - the closed loop is stable;
-    - the H∞ norm (entire) or band peak (finite) from a dense frequency sweep (numpy) is
-      ≤ γ(1 + 1e-3);
-    - with ``lmi`` given (the designs pass their solution): the LMIs re-evaluated with
-      numpy at the solver's variables have all eigenvalues < −margin;
-    - the KYP analysis of the delivered gain (:func:`certified_norm`, a second solve on
-      other LMIs) certifies a norm ≥ the sweep peak (the sweep is a lower bound, the
-      certificate an upper one: they bracket the true norm) and ≤ γ(1 + 1e-3 + δ).
+    The closed loop is stable; the dense-sweep norm (entire) or band peak (finite) is
+    ≤ γ(1 + 1e-3); with ``lmi`` given, the LMIs re-evaluated with numpy at the solver's
+    variables have all eigenvalues < −margin; and the KYP analysis of the delivered gain
+    (:func:`certified_norm`) certifies a norm between the sweep peak and γ(1 + 1e-3 + δ).
     """
     K = res.K
     ev = np.linalg.eigvals(pb.A - pb.B @ K.reshape(1, -1))
