@@ -250,17 +250,10 @@ def _checked(parameter: str, text: str, allowed: str, rules: Callable[[], None])
 
 
 def check_output_file(path: str | Path, *, parameter: str = "out", suffix: str | None = None) -> Path:
-    """Check, before any work, that a file can be written at ``path``.
-
-    Allowed: a path whose parent is (or can be made) a writable directory, whose name
-    fits the file system with room for its staging name, that is not itself a
-    directory, ending in ``suffix`` when given. Every file writer of this module calls
-    it (:func:`staged_file`, :func:`write_bytes`, :func:`write_text`).
-
-    Raises
-    ------
-    InputError
-        Naming ``parameter``.
+    """Check, before any work, that a file can be written at ``path`` (else InputError
+    naming ``parameter``): its parent is (or can be made) a writable directory, its name
+    fits the file system with room for its staging name, it is not a directory, and it ends
+    in ``suffix`` when given. Every file writer of this module calls it.
     """
     text = os.fspath(path)
     p = Path(text)
@@ -279,19 +272,13 @@ def check_output_file(path: str | Path, *, parameter: str = "out", suffix: str |
 
 def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[str], bool],
                      parameter: str = "out") -> Path:
-    """Check, before any work, that ``path`` can become an output directory.
+    """Check, before any work, that ``path`` can become an output directory (else
+    InputError naming ``parameter``).
 
-    Allowed: a new path under a writable directory, an empty directory, or a directory
-    holding only names in ``expected`` (names, or a test of a name: a previous output of
-    the same command, which the new one replaces whole) and this program's staging
-    entries of those. Anything else, such as ``/``, a home directory, a file or a link,
-    is refused so that nothing of the user's is ever replaced. Every directory writer
-    calls it (:func:`staged_dir`; the sweep before its lock and under it).
-
-    Raises
-    ------
-    InputError
-        Naming ``parameter``.
+    Allowed: a new path under a writable directory, an empty directory, or one holding only
+    names in ``expected`` (names, or tests of a name: a previous output of the same
+    command) and this program's staging entries. Anything else (``/``, a home directory, a
+    file, a link) is refused, so nothing of the user's is ever replaced.
     """
     text = os.fspath(path)
     p = Path(text)

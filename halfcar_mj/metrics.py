@@ -191,19 +191,10 @@ class _Columns:
 class MetricsAccumulator:
     """The metrics of a run handed on block by block; the same numbers as on the whole.
 
-    Maxima and fractions of ticks are exact whatever the blocks (a maximum is a maximum,
-    a fraction is an integer count over n). The RMS values and the W_k weighting
-    (an FFT over the whole signal) need their full columns, so the accumulator keeps
-    those six (SMA, pitch rate, force, the two seats, pitch acceleration; in a temporary
-    file beyond :data:`SPILL_TICKS`) and nothing else.
-
-    Parameters
-    ----------
-    params : VehicleParams
-        For the motors' limit of ``saturated_fraction``.
-    n : int
-        Ticks of the run.
-    bilateral_tire : bool
+    Maxima and tick fractions are exact whatever the blocks; the RMS values and the
+    weightings need whole columns, so the accumulator keeps those six (in a temporary file
+    beyond :data:`SPILL_TICKS`) and nothing else. ``params``: the car (its motors' limit);
+    ``n``: the run's ticks.
     """
 
     def __init__(self, params: VehicleParams, n: int, *, bilateral_tire: bool) -> None:
@@ -402,16 +393,9 @@ class MetricsAccumulator:
 
 
 def check_finite(metrics: Metrics) -> Metrics:
-    """``metrics`` if every value is finite, else the run fails.
-
-    A non-finite metric (an overflow: a road spike of 1e300 m, a car whose algebra
-    overflows) is no number to write (``summary.json`` is strict JSON) nor to compare;
-    the run stops as every other failed run does, before anything is written.
-
-    Raises
-    ------
-    SimulationError
-        Naming the first metric that is not finite and its value.
+    """``metrics`` if every value is finite, else a SimulationError naming the first that
+    is not: an overflowing run has no number to write (``summary.json`` is strict JSON), and
+    it stops as every other failed run does, before anything is written.
     """
     for key in METRIC_KEYS:
         v = getattr(metrics, key)

@@ -216,12 +216,9 @@ def first_non_finite(obj: Any, path: str = "") -> tuple[str, float] | None:
 def finite_json(obj: Any, *, fail: Callable[[str, float], Exception], **dumps: Any) -> str:
     """``json.dumps(obj, **dumps)`` for a file: strict JSON, never ``NaN`` or ``Infinity``.
 
-    Python's ``json`` writes non-finite floats as ``NaN`` / ``Infinity``, which no strict
-    JSON reader accepts, so every file the project writes goes through here: a number
-    that is not finite raises ``fail(key_path, value)`` (the writer's one-line error:
-    :class:`~halfcar_mj.errors.SimulationError` for a run,
-    :class:`~halfcar_mj.errors.InputError` for a design) before anything is written;
-    ``allow_nan=False`` is the backstop for anything the walk does not see.
+    A number that is not finite raises ``fail(key_path, value)`` (the writer's one-line
+    error) before anything is written; ``allow_nan=False`` is the backstop for anything the
+    walk does not see.
     """
     hit = first_non_finite(obj)
     if hit is not None:

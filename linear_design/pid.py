@@ -77,15 +77,9 @@ _AXIS_RTOL = 1e-6
 
 
 def default_gain_grid() -> np.ndarray:
-    """Gains of both signs over five decades plus zero: ±[1, 10, …, 1e5] ∪ {0}.
-
-    The sign that helps is not obvious (u > 0 pushes the body up; a positive gain in
-    u = −C·SMA resists acceleration), so both are searched.
-
-    Returns
-    -------
-    ndarray, shape (13,)
-        Sorted ascending; in the unit of whichever gain it is used for.
+    """Gains of both signs over five decades plus zero: ±[1, 10, …, 1e5] ∪ {0}, sorted,
+    shape (13,). The sign that helps is not obvious (a positive gain in u = −C·SMA resists
+    acceleration), so both are searched.
     """
     pos = np.logspace(0, 5, 6)
     return np.concatenate([-pos[::-1], [0.0], pos])

@@ -348,22 +348,16 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
               progress: bool = True, client=None) -> Path:
     """Run (or resume) a sweep; returns the results table path.
 
-    The whole spec (every run's configuration), the output directory (new, empty, or
-    one this same spec started) and the scheduler are checked before the first run.
-
-    Parameters
-    ----------
-    scheduler : str, optional
-        Address of a Dask distributed scheduler (``tcp://host:port``); runs are then
-        submitted to its workers and rows appended here as they complete.
-    client : distributed.Client, optional
-        An existing client (tests use a LocalCluster).
+    The whole spec, the output directory (new, empty, or one this same spec started) and
+    the scheduler are checked before the first run. ``scheduler``: a Dask scheduler's
+    address (``tcp://host:port``), whose workers run the runs while rows are appended here;
+    ``client``: an existing client instead.
 
     Raises
     ------
     InputError
-        A bad spec, output directory or scheduler (before any run), or another
-        process sweeping into the same directory now (its lock, :func:`halfcar_mj.atomic.locked`).
+        A bad spec, output directory or scheduler (before any run), or another process
+        sweeping into the same directory (:func:`halfcar_mj.atomic.locked`).
     SimulationError
         When every run of the sweep failed (the table is written all the same).
     """
