@@ -60,21 +60,10 @@ def check_range(
     high_inclusive: bool = True,
     unit: str = "",
 ) -> float:
-    """Return ``float(value)`` if it is finite and inside the interval, else raise.
-
-    Parameters
-    ----------
-    parameter : str
-        Name used in the error message.
-    value : Any
-        Value to check: a real number (Python or NumPy scalar); bools and non-numbers
-        are rejected.
-    low, high : float
-        Interval bounds (``±inf`` allowed).
-    low_inclusive, high_inclusive : bool
-        Whether the bounds themselves are allowed.
-    unit : str
-        Unit appended to the allowed range in the message.
+    """Return ``float(value)`` if it is a finite real number (Python or NumPy scalar, not a
+    bool) inside the interval [``low``, ``high``] (each end allowed per ``low_inclusive``,
+    ``high_inclusive``; ``±inf`` allowed), else raise an InputError naming ``parameter``,
+    the allowed range with ``unit``.
     """
     lo = "[" if low_inclusive else "("
     hi = "]" if high_inclusive else ")"

@@ -40,21 +40,9 @@ SOURCES: dict[str, int] = {"road": ROAD, "sensor_noise": SENSOR_NOISE, "sensor_c
 
 
 def stream(seed: int, source: int) -> np.random.Generator:
-    """The generator of one source of the run seeded ``seed``.
-
-    Parameters
-    ----------
-    seed : int
-        The run's seed, >= 0 (validated by the caller: :class:`validation.experiment.RunConfig`,
-        :func:`halfcar_mj.road.profile`).
-    source : int
-        One of :data:`ROAD`, :data:`SENSOR_NOISE`, :data:`SENSOR_CHAIN`.
-
-    Returns
-    -------
-    numpy.random.Generator
-        PCG64 on ``SeedSequence(seed, spawn_key=(source,))``: the same bits for the same
-        seed and source, on every machine.
+    """The generator of one source (:data:`ROAD`, :data:`SENSOR_NOISE`, :data:`SENSOR_CHAIN`)
+    of the run seeded ``seed`` (>= 0, validated by the caller): PCG64 on
+    ``SeedSequence(seed, spawn_key=(source,))``, the same bits on every machine.
     """
     if source not in SOURCES.values():
         raise ValueError(f"source {source!r}: one of {sorted(SOURCES.values())} (halfcar_mj.seeding)")

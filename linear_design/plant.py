@@ -129,18 +129,9 @@ class Plant:
         return self.params.c_r(active=self.active)
 
     def output(self, name: str) -> tuple[np.ndarray, float]:
-        """Output map of one named output: ``z = c @ x + d * u``.
-
-        Parameters
-        ----------
-        name : str
-            A key of :data:`OUTPUT_NAMES`.
-
-        Returns
-        -------
-        c : ndarray, shape (8,)
-        d : float
-            Feedthrough from u [output unit / N]. No output has feedthrough from w.
+        """Output map ``z = c @ x + d * u`` of the output ``name`` (a key of
+        :data:`OUTPUT_NAMES`): c, shape (8,), and the feedthrough d from u [output unit / N]
+        (no output has feedthrough from w).
         """
         try:
             c, d = self._rows[name]
@@ -193,12 +184,7 @@ def plant(
     active : bool, keyword-only
         Rear damping ``c_r_active`` (True) or ``c_r_passive`` (False).
     variant : {"code", "printed"}, keyword-only
-        Row 4 column 7 as −b (Appendix F code, consistent with x4) or +b (Eq 2.9 as
-        printed, a sign typo kept only to demonstrate its effect).
-
-    Returns
-    -------
-    Plant
+        Row 4 column 7 as −b (Appendix F) or +b (Eq 2.9's sign typo, to show its effect).
     """
     V = check_range("speed", speed_mps, 0.0, 1e3, low_inclusive=False, unit="m/s")
     check_coupling(coupling)
