@@ -2,33 +2,21 @@
 
 ``mjcf/halfcar.xml`` and ``mjcf/scene.xml`` give the structure (bodies, joints,
 tendons, motors, sensors, the road heightfield); every physical number is set here
-through :class:`mujoco.MjSpec` from :class:`~halfcar_mj.params.VehicleParams`, so no
-number is copied by hand, and :func:`compiled_values` reads them back from the compiled
-model for the test that checks they are exactly the parameters.
-
-Static equilibrium. Spring preloads are computed from the static loads so that on a
-flat road at height 0 the keyframe ``static`` (every joint at 0) is an equilibrium: the
-strut spring lengths carry the sprung weight shares M_s·g·b/l and M_s·g·a/l, the tires
-carry the axle loads; a test checks |qacc| there.
+through :class:`mujoco.MjSpec` from :class:`~halfcar_mj.params.VehicleParams`, and
+:func:`compiled_values` reads them back for the test that checks they are exactly the
+parameters. Spring preloads make the keyframe ``static`` (every joint at 0, flat road)
+an equilibrium.
 
 Tires. Each axle's tire is an affine actuator on the hub's vertical slide with force
-``F0 + 2·k_t·(z_road − z_hub)`` (F0 the static axle load), ``z_road`` being the height
-of the road heightfield under the wheel, fed as the actuator's control every physics
-step. ``contact`` (default) clamps the force to [0, ∞) (MuJoCo ``forcerange``): the
-road can only push, the wheel leaves it when the tire would pull, and the vertical
-stiffness is exactly 2·k_t. ``linear`` leaves it unclamped: the linear model's
-bilateral tire. :func:`road_surface_height` evaluates the heightfield's own surface
-(its float32 samples, linearly interpolated as MuJoCo's triangles are), and a test
-checks it against ``mj_ray`` on the compiled heightfield.
+``F0 + 2·k_t·(z_road − z_hub)``, ``z_road`` the heightfield under the wheel
+(:func:`road_surface_height`: its float32 samples interpolated as MuJoCo's triangles
+are) fed as the actuator's control every physics step. ``contact`` (default) clamps the
+force to [0, ∞): the wheel leaves the road when the tire would pull. ``linear`` leaves
+it unclamped: the linear model's bilateral tire.
 
-Why not MuJoCo's geom–heightfield contact. A tread body on a slide joint of stiffness
-2·k_t touching the heightfield through a stiff frictionless contact was built and
-measured first (see the issue note): it holds the static load exactly, but driving at
-40 km/h it is erratic, as google-deepmind/mujoco issues 236, 689 and 2883 describe. On
-``iso:A`` the tread force swung between 0 and 23–28 kN (static 8.1 kN) for every tread
-shape tried (spheres of 2, 5 and 30 cm, capsules, cylinder, box; native CCD and
-libccd), and the SMA differed from the linear tire's by NRMSE 0.38–0.85; a
-0.15 m bump at 60 km/h drove spheres through the field. A unilateral tire on the
+MuJoCo's own geom–heightfield contact was tried first and rejected: it holds the static
+load, but driving it is erratic for every tread shape and collision option (as
+google-deepmind/mujoco issues 236, 689 and 2883 describe). A unilateral tire on the
 heightfield's own surface gives the exact stiffness and lift-off without that noise.
 """
 
@@ -91,10 +79,8 @@ class ModelOptions:
     timestep : float
         Physics step [s].
     integrator : str
-        MuJoCo integrator name. ``implicitfast`` integrates the velocity-dependent
-        forces (the strut dampers) implicitly; the springs are semi-implicit Euler,
-        and the fastest mode, wheel hop at ≈ 64 rad/s, has ω·dt ≈ 0.064 at 1 ms, far
-        inside its stability limit of 2. A test shows 0.5 ms agrees within 1%.
+        MuJoCo integrator name. ``implicitfast`` integrates the strut dampers implicitly;
+        the fastest mode (wheel hop) is far inside the springs' explicit stability limit.
     """
 
     tire: str = "contact"
@@ -197,15 +183,11 @@ class HalfCar:
     qpos0 : ndarray, shape (nq,)
         Static equilibrium on a flat road at height 0 (the ``static`` keyframe).
     xml : str (property)
-        The compiled model as MJCF text (for logs and reproduction); the road heightfield
-        is the file it names, :data:`ROAD_ASSET`. Written when first read (a run that
-        logs nothing never needs it) from the car's parameters and its compiled road.
+        The compiled model as MJCF text, written when first read; the road heightfield is
+        the file it names, :data:`ROAD_ASSET`.
     road_asset : bytes (property)
-        That file's content (:func:`road_asset`), read back from the compiled model:
-        ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})`` rebuilds it to
-        the precision of MuJoCo's XML writer, six significant digits in places (the
-        thesis car's; the realistic car's text does not compile back, a damper knee's
-        control range so written being empty).
+        That file's content: ``MjSpec.from_string(xml, assets={ROAD_ASSET: car.road_asset})``
+        rebuilds the model to the precision of MuJoCo's XML writer.
     index : CarIndex
         Addresses of the joints, actuators and sensors.
     strut0 : ndarray, shape (2,)
@@ -325,19 +307,10 @@ def state_rows(sm, qpos, qvel, sens, z0, x, y):
 def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:
     """The road heightfield as MuJoCo's binary hfield file, and its base and elevation scale.
 
-    The file is (int32 nrow, int32 ncol, float32 data[nrow·ncol]): two identical rows
-    (the road's width) of the profile normalised to [0, 1] (MuJoCo scales them by the
-    elevation ``size[2]`` and adds the geom's height). Kept as bytes, it is compiled from
-    the spec's assets and attached to the run's log beside the XML, which names it
-    instead of carrying the elevations as text.
-
-    Returns
-    -------
-    data : bytes
-    h_min : float
-        Lowest road height [m] (the geom's z).
-    span : float
-        Height range [m] (at least 1e-6: a flat road still needs a positive scale).
+    The file is (int32 nrow, int32 ncol, float32 data[nrow·ncol]): two identical rows of the
+    profile normalised to [0, 1] (MuJoCo scales them by ``size[2]`` and adds the geom's
+    height). Returns the bytes, the lowest road height h_min [m] and the range span [m]
+    (at least 1e-6: a flat road still needs a positive scale).
     """
     h_min, h_max = float(np.min(h)), float(np.max(h))
     span = max(h_max - h_min, 1e-6)
@@ -576,14 +549,11 @@ _UNBOUNDED = 1e12
 def _add_stops(spec: mujoco.MjSpec, p: VehicleParams) -> None:
     """Bump and rebound stops on both struts (:func:`halfcar_mj.suspension.stop_force`).
 
-    Per stop, two actuators: MuJoCo's muscle passive force (``biastype="muscle"`` with
-    no activation: F0·0.5·x² up to x = 1, then F0·0.5·(1 + 2(x − 1))), mapped so that
-    x is the stop's compression over its travel and F0 = (k1 − k0)·T, gives the
-    progressive part; an affine ramp gives k0·s and the damping. The muscle's length is
-    the strut length (rebound: it grows as the strut extends) or minus it (bump: gear
-    −1), and its range [0, 1] maps ``lengthrange`` [len_c − T, len_c] so that contact
-    (len = len_c) is the muscle's optimal length 1 and the end of travel its 2
-    (``lmax`` = 3: the knee b = (1 + lmax)/2 = 2).
+    Per stop, MuJoCo's muscle passive force (``biastype="muscle"``, no activation:
+    F0·0.5·x² up to x = 1, then linear) gives the progressive part, with x the stop's
+    compression over its travel and F0 = (k1 − k0)·T, and an affine ramp gives k0·s and the
+    damping. The muscle's length is ± the strut length, its range [0, 1] mapped to
+    ``lengthrange`` [len_c − T, len_c] (``lmax`` = 3 puts the knee at the end of travel).
     """
     n = WHEELS_PER_AXLE
     for end in ("front", "rear"):
@@ -657,16 +627,13 @@ def _add_dampers(spec: mujoco.MjSpec, p: VehicleParams, *, active: bool) -> None
 def _add_motor_envelope(spec: mujoco.MjSpec, p: VehicleParams) -> None:
     """The motors' force-velocity envelope (:func:`halfcar_mj.suspension.motor_envelope`).
 
-    Per axle (both motors get the same command, so the pair is one force F_a = 2·F_max
-    and one back-EMF slope 2·c_e), with u the pair's produced command force (the
-    motors' own lagged force: the envelope actuators have the same lag and get the
-    total command as their control, so their activation is exactly twice a motor's)::
+    Per axle (both motors get the same command: one force F_a = 2·F_max, one back-EMF slope
+    2·c_e), with u the pair's lagged command force (the envelope actuators have the same lag
+    and get the total command)::
 
         up:         min(0,  F_a − 2c_e·v − u)     cuts the motoring force for v > 0
         down:       max(0, −F_a − 2c_e·v − u)     likewise for v < 0
-        overspeed:  max(0, 2c_e·v − 2F_a), min(0, 2c_e·v + 2F_a)
-                    beyond twice the no-load speed the back-EMF would drive the force past
-                    the current limit: these hold it at ∓F_a
+        overspeed:  max(0, 2c_e·v − 2F_a), min(0, 2c_e·v + 2F_a)   holds it at ∓F_a
 
     Total: clamp(u, max(−F_a, −F_a − 2c_e v), min(F_a, F_a − 2c_e v)) for every v.
     """
@@ -785,24 +752,11 @@ def compiled_values(car: HalfCar) -> dict[str, float]:
 
 
 def road_surface_height(car: HalfCar, x_world: np.ndarray) -> np.ndarray:
-    """Height of the compiled road heightfield along its centre line [m].
+    """Height [m] of the compiled road heightfield along its centre line at ``x_world`` [m].
 
-    Reads the heightfield's own float32 samples back from the compiled model and
-    interpolates linearly between them, which is the surface of MuJoCo's triangles on
-    a field that is constant across y. This, not the float64 profile, is the road the
-    MuJoCo tires are fed, so the heightfield is the single road surface of the
-    nonlinear model.
-
-    Parameters
-    ----------
-    car : HalfCar
-    x_world : ndarray
-        World x positions [m].
-
-    Raises
-    ------
-    InputError
-        If a position lies off the heightfield.
+    The heightfield's own float32 samples, linearly interpolated (the surface of MuJoCo's
+    triangles on a field constant across y): the road the MuJoCo tires are fed.
+    InputError for a position off the heightfield.
     """
     m = car.model
     hid = m.hfield("road").id

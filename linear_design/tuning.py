@@ -1,27 +1,20 @@
 """Tuning the LQR weights Q = diag(q1..q8): a genetic algorithm and a trust region.
 
-The thesis (Section 5.2.1.1, Chapter 6, Appendix F) minimises the RMS of the sprung
-mass acceleration over Q, with R = ρ = 1e-7, subject to: closed loop stable, the
-W_k-weighted SMA PSD under the 8 h comfort line of Table 4.3 (falling back to 4 h,
-then 1 h, "if the algorithm is not providing a solution"), actuator force within
-4300 N total, suspension deflection and wheel travel within 0.05 m, pitch rate
-within 0.2 rad/s (Section 7.2).
+The thesis (Section 5.2.1.1, Chapter 6, Appendix F) minimises the RMS of the sprung mass
+acceleration over Q, with R = ρ = 1e-7, subject to: closed loop stable, the W_k-weighted
+SMA PSD under the 8 h comfort line of Table 4.3 (falling back to 4 h, then 1 h), and the
+force, deflection, travel and pitch-rate limits of Section 7.2.
 
-Fitness here is computed exactly from the closed-loop frequency response under the
-design road's spectrum (the front→rear delay exact), not from one noisy random run:
-the RMS of any output is √(Σ |H(f_i)|² S(f_i) w_i) over fixed Gauss–Legendre nodes
-on a log grid (:class:`SpectralProblem`), vectorised over a whole population. Peak
-values are bounded from the spectrum as ``peak_factor`` (3) standard deviations: for
-a Gaussian response a 3σ excursion is exceeded 0.27% of the time, i.e. the bound is
-"almost never exceeded" rather than a hard maximum, and the validation study checks
-the peaks in time runs. The thesis' own cost (unweighted RMS of a 20 s ``lsim`` run
-on Appendix F's road) is available as ``cost="thesis_time"`` for reproduction.
+Fitness here is exact, from the closed-loop frequency response under the design road's
+spectrum, not one noisy random run: RMS = √(Σ |H(f_i)|² S(f_i) w_i) over fixed
+Gauss–Legendre nodes (:class:`SpectralProblem`), vectorised over a population. Peaks are
+bounded as ``peak_factor`` (3) standard deviations ("almost never exceeded"; the study
+checks the peaks in time runs). The thesis' own cost (a 20 s ``lsim`` run on Appendix
+F's road) is ``cost="thesis_time"``.
 
-Optimisers: PyGAD (a maintained GA library; thesis size: population 200, 500
-generations, 5% elite, single-point crossover) and SciPy's ``trust-constr`` (the
-thesis' "GD", MATLAB fmincon). Both search log10(q) within [−3, 9]: the weights span
-many decades and the thesis' lower bound 0 becomes the lower end of the box. The
-trust region starts at q = 1 (log10 q = 0), where the thesis started at q = 0.
+Optimisers: PyGAD (thesis size: population 200, 500 generations) and SciPy's
+``trust-constr`` (the thesis' "GD", MATLAB fmincon), both over log10(q) in [−3, 9]: the
+weights span many decades; the trust region starts at q = 1.
 """
 
 from __future__ import annotations
@@ -366,8 +359,7 @@ class TuningResult:
     ----------
     method : str
         ``"ga"`` or ``"trust-constr"``.
-    log_q : ndarray, shape (8,)
-    K : ndarray, shape (8,)
+    log_q, K : ndarray, shape (8,)
     rms_sma : float
         Objective at the optimum [m/s²].
     exposure : str or None
@@ -375,11 +367,9 @@ class TuningResult:
     feasible : bool
     constraints : dict[str, float]
         Constraint values g (<= 0 feasible) by name.
-    evaluations : int
-    wall_s : float
+    evaluations, wall_s, settings : int, float [s], dict
     history : list of float
         Best feasible objective per generation / iteration.
-    settings : dict
     """
 
     method: str
@@ -561,12 +551,9 @@ THESIS_TRUST_ITERATIONS = 2000
 def _infeasible(method: str, res: TuningResult, road_text: str) -> InputError:
     """Why a design found no weighting that meets the constraints, as the user can act on it.
 
-    A search only shows that *it* found none; whether one exists is not known. A GA run
-    with fewer evaluations than the thesis' 200 × 500, or a trust region stopped at its
-    iteration limit, most likely ran out of budget (the same road succeeds with more), so
-    the message names the budget and the options that raise it; a search of the
-    thesis' size, or a trust region that converged, names the road (too rough for the
-    limits), as before.
+    A search only shows that *it* found none. A GA smaller than the thesis' 200 × 500, or a
+    trust region stopped at its iteration limit, most likely ran out of budget, so the
+    message names the budget and the options that raise it; otherwise it names the road.
     """
     worst = max(res.constraints, key=res.constraints.get)
     best = f"the best violates '{worst}' by {res.constraints[worst]:+.3g} even with the 1 h comfort line"
@@ -608,18 +595,12 @@ def design_lqr(
 ) -> dict:
     """Tune an LQR on the design road and return the design record (``docs/formats.md``).
 
-    With ``sensor_noise`` (default) every RMS also carries the part driven by Table 3.1
-    sensor noise through the Kalman filter of the sampled loop: without it the tuner
-    is free to pick gains of 1e7 N/(m/s) that the spectral road response tolerates but
-    that turn the measurement noise into a saturated force.
-
-    Raises
-    ------
-    InputError
-        If no comfort line could be met with every other constraint: a design that
-        violates its constraints is refused, not written. The message names the
-        search budget (``population × generations``, ``max-iter``) when the search was
-        smaller than the thesis' or stopped at its limit, else the road.
+    With ``sensor_noise`` (default) every RMS also carries the part Table 3.1's sensor noise
+    drives through the sampled loop's Kalman filter: without it the tuner may pick huge
+    gains that the road response tolerates but that turn the noise into a saturated force.
+    InputError if no comfort line could be met with every other constraint (a design that
+    violates its constraints is not written), naming the search budget when it was smaller
+    than the thesis' or stopped at its limit, else the road.
     """
     import control
 

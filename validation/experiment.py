@@ -1,27 +1,19 @@
 """The public run API: a run as data, either engine, a frozen result.
 
-One run is a :class:`RunConfig` (parameters, road, speed, duration, seed, engine, tire,
-coupling, timing, sensors) and a controller. :func:`simulate` builds the road profile,
-the car (MuJoCo) or the plant (linear), the runtime controller, runs the closed loop
-and returns a :class:`RunResult`: the series at the controller rate, the readings the
-controller saw, its estimates and events, the :class:`~halfcar_mj.metrics.Metrics` and
-the compiled model. :meth:`RunResult.write` produces the run directory of
-``halfcar-mj simulate`` (``summary.json``, ``timeseries.csv``, ``run.mcap``).
-:func:`simulate_many` runs many configurations, each through :func:`simulate`, or with
-``batch=True`` through the batched MuJoCo engine (:func:`halfcar_mj.batch.run_batch`)
-where they share a compiled car and a Kalman filter design. The command line, the
-study, the sweeps, the video, the tuning on the nonlinear model and the benchmarks all
-run through this module.
+One run is a :class:`RunConfig` and a controller. :func:`simulate` builds the road
+profile, the car (MuJoCo) or the plant (linear) and the runtime controller, runs the
+closed loop and returns a :class:`RunResult`: the series at the controller rate, the
+readings the controller saw, its estimates and events, the
+:class:`~halfcar_mj.metrics.Metrics` and the compiled model; :meth:`RunResult.write`
+produces the run directory of ``halfcar-mj simulate``. :func:`simulate_many` runs many,
+optionally through the batched MuJoCo engine. The command line, the study, the sweeps,
+the video, the nonlinear tuning and the benchmarks all run through this module.
 
-A controller is given as
-
-* a name: ``passive``, ``thesis-lqr-ga`` (printed gains), ``lqr-ga`` (a committed
-  design), ``oracle:lqr-ga`` (true states instead of the Kalman estimate), ...;
-* a path to a design JSON file;
-* a :class:`linear_design.controllers.ControllerSpec`;
-* any Python object with the :class:`halfcar_mj.protocol.Controller` protocol: a
-  ``tick(t, y, x_true)`` method returning the total rear force [N]; ``active``
-  (default True), ``reset()`` and ``events`` are optional.
+A controller is given as a name (``passive``, ``thesis-lqr-ga``, ``lqr-ga``,
+``oracle:lqr-ga``, ...), a path to a design JSON file, a
+:class:`linear_design.controllers.ControllerSpec`, or any object with the
+:class:`halfcar_mj.protocol.Controller` protocol (a ``tick(t, y, x_true)`` method
+returning the total rear force [N]; ``active``, ``reset()`` and ``events`` optional).
 
 Example::
 
@@ -38,8 +30,6 @@ import hashlib
 import json
 import os
 import tempfile
-import threading
-from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -50,6 +40,7 @@ import numpy as np
 
 from halfcar_mj import atomic, model, road as road_mod, seeding, sim
 from halfcar_mj.batch import run_batch
+from halfcar_mj.kept import Kept
 from halfcar_mj.errors import InputError, SimulationError, check_range, show
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
 from halfcar_mj.loop import BLOCK_TICKS, check_mujoco_divergence, controller_name
@@ -135,7 +126,7 @@ class RunConfig:
     road : str
         Road spec as on the command line (``iso:C``, ``bump:height=0.05,length=0.5``, ...).
     speed_kmh : float
-        Forward speed [km/h], in (0, 400] (the unit of the ``speed_kmh`` summary key).
+        Forward speed [km/h], in (0, 400].
     duration_s : float
         Run length [s], in (0, 3600], a whole number of sensor periods.
     seed : int
@@ -146,18 +137,14 @@ class RunConfig:
     coupling : {"physical", "thesis"}
         ``thesis`` keeps Eq 2.1's V_x·θ̇ heave term (in the plant, and as a force in MuJoCo).
     timing : Timing or None
-        Physics step and road grid; None: the defaults, with the road grid refined for
-        a pothole or cleat (:func:`halfcar_mj.road.feature_dx`). Resolved on
-        construction (the attribute is then a Timing); :meth:`replace` resolves it again
-        for the new road unless a timing was given (use it rather than
-        ``dataclasses.replace``, which hands the resolved timing on as if it had been
-        given).
+        Physics step and road grid; None: the defaults, the road grid refined for a
+        pothole or cleat (:func:`halfcar_mj.road.feature_dx`). Use :meth:`replace` (not
+        ``dataclasses.replace``) so a new road resolves it again.
     sensors : SensorNoise
         Sensor specification; its period is the controller period.
     design_params : str or VehicleParams or None
-        The car the controller is built for (its Kalman model and force limit); None:
-        the simulated car. Robustness sweeps simulate a perturbed car with a controller
-        built for the nominal one.
+        The car the controller is built for (its Kalman model and force limit); None: the
+        simulated car (robustness sweeps build for the nominal one).
     """
 
     params: str | VehicleParams = "thesis_code"
@@ -279,17 +266,10 @@ class RunConfig:
         return hashlib.sha1(text.encode()).hexdigest()[:16]
 
     def replace(self, **changes: Any) -> "RunConfig":
-        """A copy with some fields changed (validated again): ``RunConfig(**given, **changes)``,
-        ``given`` the fields this configuration was made from, so everything derived
-        from them (the timing a road's features refine, the parsed road, the vehicles)
-        is derived again from the new fields.
-
-        Raises
-        ------
-        TypeError
-            A name that is not a field (as ``RunConfig(**changes)`` would).
-        InputError
-            A value that is not allowed.
+        """A copy with some fields changed, validated again: ``RunConfig(**given, **changes)``
+        with ``given`` the fields this configuration was made from, so everything derived from
+        them (the timing a road refines, the parsed road, the vehicles) is derived anew.
+        TypeError for a name that is not a field, InputError for a value not allowed.
         """
         given = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.init}
         given["timing"] = self._timing_given  # type: ignore[attr-defined]
@@ -459,15 +439,11 @@ def _attachments(car: model.HalfCar | None) -> dict[str, tuple[str, bytes]]:
 class RunCar:
     """The compiled MuJoCo car of a run (:attr:`RunResult.car`), picklable.
 
-    A callable: ``source()`` is the run's car, or None on the linear engines. In the
-    process that ran it the car is the one the run drove (or None until it is asked
-    for: a batch's runs share one car, so each run's own is built when first asked
-    for). Pickled, only the recipe crosses (the configuration and the rear damper):
-    the compiled model holds MuJoCo's structs, and building it again from the same
-    inputs gives the same model (:func:`halfcar_mj.model.build` is a function of the
-    parameters, the road profile, the speed, the damper and the options, the car
-    cache's key), so the unpickled result's ``write()`` and ``model_xml`` are the same
-    bytes.
+    ``source()`` is the run's car, or None on the linear engines: in the process that ran
+    it, the car the run drove (or, for a batch's runs that shared one, built when first
+    asked for). Pickled, only the recipe crosses (the configuration and the rear damper);
+    :func:`halfcar_mj.model.build` gives the same model from the same inputs, so the
+    unpickled result's ``write()`` and ``model_xml`` are the same bytes.
 
     Parameters
     ----------
@@ -506,9 +482,8 @@ class RunCar:
 class RunResult:
     """A finished run.
 
-    Picklable (e.g. back from a ``multiprocessing`` pool): its compiled car, which holds
-    MuJoCo's structs, is left out and built again where it is first asked for
-    (:class:`RunCar`).
+    Picklable: its compiled car, which holds MuJoCo's structs, is left out and built again
+    where it is first asked for (:class:`RunCar`).
 
     Attributes
     ----------
@@ -526,9 +501,8 @@ class RunResult:
     gain_log : tuple or None
         The active gain per tick (switching controllers).
     car_source : callable () -> HalfCar or None
-        Gives the run's car (:attr:`car`); a :class:`RunCar` from the run API. The
-        default gives None (no car). Anything else makes the result only as picklable
-        as that callable.
+        Gives the run's car (:attr:`car`); the default gives None. The result is only as
+        picklable as this callable.
     """
 
     config: RunConfig
@@ -579,20 +553,11 @@ class RunResult:
     def write(self, out_dir: str | Path) -> Path:
         """Write the run directory: ``summary.json``, ``timeseries.csv`` and ``run.mcap``.
 
-        The same bytes as the run streamed to the directory (:func:`simulate_to`); the
-        directory appears whole or not at all. The ``continuous`` engine has no sensors
-        and no log: it has no run directory.
-
-        ``out_dir`` must be new, empty or a previous run directory, as on the command
-        line (:func:`halfcar_mj.atomic.check_output_dir`); no other process may be
-        writing it (:func:`halfcar_mj.atomic.locked`).
-
-        Raises
-        ------
-        InputError
-            ``out_dir`` is a file, holds anything but a previous run's files, is being
-            written by another process or cannot be written (``out: got ...``); nothing
-            is written then.
+        The same bytes as the run streamed to the directory (:func:`simulate_to`), appearing
+        whole or not at all; the ``continuous`` engine (no sensors, no log) has none.
+        ``out_dir`` must be new, empty or a previous run directory that no other process is
+        writing (:func:`halfcar_mj.atomic.check_output_dir`, :func:`halfcar_mj.atomic.locked`);
+        otherwise an InputError naming ``out`` and nothing is written.
         """
         if self.y_meas is None:
             raise InputError("engine", self.config.engine, "an engine with sensors (mujoco, linear) for a run directory")
@@ -626,50 +591,39 @@ def _writer(out_dir: str | Path, config: RunConfig, info: ControllerInfo, *, n: 
 #: What a run's failure may be, for callers that record it as the run's outcome (the
 #: study, a sweep: a diverging thesis gain is a finding, not a crash): the physics
 #: failed, the configuration does not fit, the run diverged, a design's algebra failed.
-#: Anything else is a fault of the code and should stop them (a Numba typing error once
-#: made every run of a study "fail").
+#: Anything else is a fault of the code and should stop them.
 RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAlgError)
 #: Compiled cars kept for reuse (:func:`_build_car`): at most this many, each on a road
 #: of at most :data:`CAR_CACHE_MAX_POINTS` points (a study's 20 s roads have ~4,500).
 CAR_CACHE_SIZE = 64
 CAR_CACHE_MAX_POINTS = 100_000
-_CARS: "OrderedDict[tuple, model.HalfCar]" = OrderedDict()
-_CARS_LOCK = threading.Lock()
+_CARS = Kept(CAR_CACHE_SIZE)
 
 
 def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool, share: bool = False
                ) -> model.HalfCar:
-    """The compiled car of a run: from the cache when the same car was compiled before.
+    """The compiled car of a run, from the cache when the same car was compiled before.
 
-    A study runs each road under some thirty controllers, and compiling the car (two
-    MuJoCo compilations, ~12 ms) costs as much as a tenth of a run's loop; a hit costs a
-    copy of the compiled model (~2 ms; in the full study's workers 3.3 ms, 7.7 s in all),
-    the same bytes (``mj_copyModel``), so each run still owns its model. With ``share``
-    the run takes the cache's own car instead, no copy: for callers that never change
-    the model (the study's runs; a run only reads it, also from several threads). The
-    key is everything :func:`halfcar_mj.model.build` reads: the parameters, the options,
-    the speed, the damper and the road profile's bytes. Long roads are not kept (their
-    memory).
+    Compiling the car costs a noticeable share of a run, and a study runs each road
+    under some thirty controllers. A hit returns a copy of the compiled model
+    (``mj_copyModel``), so each run owns its model; with ``share`` the run takes the
+    cache's own car (for callers that only read the model, also from several threads).
+    The key is everything :func:`halfcar_mj.model.build` reads: the parameters, the
+    options, the speed, the damper and the road profile's bytes. Long roads are not kept.
     """
     opts = model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s)
-    key = None
+    key = car = None
     if x.size <= CAR_CACHE_MAX_POINTS:
         digest = hashlib.blake2b(np.ascontiguousarray(x).tobytes(), digest_size=16)
         digest.update(np.ascontiguousarray(h).tobytes())
         key = (config.vehicle, opts, float(config.speed_mps), bool(active), x.size, digest.digest())
-        with _CARS_LOCK:
-            car = _CARS.get(key)
-            if car is not None:
-                _CARS.move_to_end(key)
-                return car if share else dataclasses.replace(car, model=copy.copy(car.model))
-    car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
-    if key is not None:
-        with _CARS_LOCK:
-            _CARS[key] = car
-            while len(_CARS) > CAR_CACHE_SIZE:
-                _CARS.popitem(last=False)
-        return car if share else dataclasses.replace(car, model=copy.copy(car.model))
-    return car
+        car = _CARS.get(key)
+    if car is None:
+        car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
+        if key is None:
+            return car
+        _CARS.put(key, car)
+    return car if share else dataclasses.replace(car, model=copy.copy(car.model))
 
 
 def road_profile(config: RunConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -800,8 +754,8 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     controller : str, path, ControllerSpec or an object with ``tick(t, y, x_true)``
         See the module doc.
     share_car : bool, keyword-only
-        Run on the car cache's own compiled model (no copy, ~2–3 ms a run less) instead
-        of a copy of it: only for a caller that does not change the result's car.
+        Run on the car cache's own compiled model instead of a copy: only for a caller
+        that does not change the result's car.
 
     Returns
     -------
@@ -810,15 +764,12 @@ def simulate(config: RunConfig, controller: ControllerLike = "passive", *, share
     Raises
     ------
     InputError
-        ``config`` not a RunConfig (a dict of its fields is not one: ``RunConfig(**d)``),
-        a controller that is none of the above or does not fit the engine, a user
-        object whose ``events`` is not iterable, or bad input found while building;
-        one line naming the parameter, before any work.
+        A ``config`` that is not a RunConfig, a controller that is none of the above or
+        does not fit the engine, or bad input found while building: one line naming the
+        parameter, before any work.
     SimulationError
-        The run failed: a MuJoCo warning, a non-finite state, reading or command, a
-        command that is not a real number (:func:`halfcar_mj.loop.command_value`), or a
-        state beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`;
-        the study records such a run as diverged), naming the step or tick and the time.
+        The run failed (a MuJoCo warning, a non-finite state, reading or command, or a
+        state beyond :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`), naming the tick and time.
     """
     return prepare(config, controller, share_car=share_car).run()
 
@@ -859,41 +810,28 @@ def simulate_many(configs: Sequence[RunConfig], controller: ControllerLike | Seq
                   *, batch: bool = False, nthread: int = 2) -> list[RunResult]:
     """Run many closed loops; results in the order of ``configs``.
 
-    By default every run goes through :func:`simulate`, so the numbers are the single
-    path's, bit for bit; ``batch=True`` trades that for the batched engine's speed.
-
     Parameters
     ----------
     configs : sequence of RunConfig
     controller : a controller, or a sequence of one controller per configuration
         As for :func:`simulate`.
     batch : bool, keyword-only
-        True: run MuJoCo runs that share a compiled car and a Kalman filter design (same
-        parameters, tire, speed, duration, timing and sensors; physical coupling;
-        passive, or state feedback with an estimator, each run with its own gain) as
-        one batch (:func:`halfcar_mj.batch.run_batch`), the rest one by one. Passive
-        runs are then bitwise the single path's. With a Kalman filter the B filters run
-        as (B, 8) matrix products, which round differently from the single path's
-        8-vector ones in the last bit; a stable loop damps that, so on well-behaved runs
-        the batch keeps every metric within 2e-12 relative of the single path and
-        every series within 1e-11 of its scale (measured: passive, ``lqr-ga``,
-        ``lqr-gd``, ``hinf-k1``, ``hinf-k2``, ``lqg``, ``thesis-lqr-ga``,
-        ``thesis-hinf-k1``, ``lqr-ga-mujoco`` on ``iso:B`` and ``iso:C``, 5 seeds, 20 s:
-        largest 1.1e-12 in a metric, ``thesis-hinf-k1`` on ``iso:C``, on the stops 5 %
-        of the time; 7e-12 in a series). It does not hold where the loop limit-cycles or
-        diverges, which amplifies the last bit to order one: ``hinf-k2`` on the
-        realistic car differs by 12 % in a metric, ``thesis-hinf-k2`` without the motor
-        limit by 100 % (the study runs alone for that reason). False (default): every
-        run through :func:`simulate`.
+        False (default): every run through :func:`simulate`, bit for bit the single path.
+        True: MuJoCo runs that share a compiled car and a Kalman filter design (same
+        parameters, tire, speed, duration, timing and sensors; physical coupling; passive,
+        or state feedback with an estimator) run as one batch
+        (:func:`halfcar_mj.batch.run_batch`), the rest one by one. Passive runs stay
+        bitwise; the batch's (B, 8) Kalman products round differently in the last bit,
+        which a stable loop damps but a limit-cycling or diverging one amplifies (the
+        study runs alone for that reason).
     nthread : int, keyword-only
         Threads of the batched rollout.
 
     Raises
     ------
     InputError
-        As :func:`simulate`, and naming ``configs`` (not a sequence), ``configs[i]``
-        (not a RunConfig), ``controller`` (a sequence of the wrong length, or an
-        object without ``tick``) or ``nthread``, before any run.
+        As :func:`simulate`, and naming ``configs``, ``configs[i]``, ``controller`` or
+        ``nthread``, before any run.
     SimulationError
         As :func:`simulate`; a batch stops at its first failure.
     """

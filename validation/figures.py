@@ -39,9 +39,8 @@ def _fig(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bo
 DPI = 90
 
 #: The PNG encoder's options (Pillow's, through matplotlib's ``pil_kwargs``): zlib level 1.
-#: The pixels are the same at any level; at the default, 6, encoding an overlay took
-#: 124 ms and its file 522 kB, at 1 it takes 68 ms and 544 kB (a tenth of a study's
-#: figure time for 4 % more bytes).
+#: The pixels are the same at any level; level 1 encodes in about half the default's
+#: time for a few percent more bytes.
 #: (Copied for each call: matplotlib may add to the dict it is given.)
 PNG = MappingProxyType({"compress_level": 1})
 
@@ -49,12 +48,9 @@ PNG = MappingProxyType({"compress_level": 1})
 def _save(fig, path: Path) -> str:
     """Write ``fig`` at ``path`` as PNG at :data:`DPI`; returns the file name.
 
-    ``savefig`` of a figure with a layout engine draws it twice: once with rendering
-    disabled, to lay it out, and once to render it. Here the engine lays it out at the
-    saving resolution and is then removed, so the figure is drawn once. The file has the
-    same bytes as ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (tests/test_validation.py
-    compares them);
-    a figure with a layout engine then takes a quarter less time.
+    A layout engine would draw the figure twice (once to lay it out); here it lays the
+    figure out at the saving resolution and is removed, so the figure is drawn once, with
+    the bytes of ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (a test compares them).
     """
     import matplotlib
 
@@ -102,11 +98,9 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
     """This thread's overlay figure (figure, axes, each panel's lines, title) and whether
     it was built just now, with ``data`` (:func:`_overlay_data`) plotted.
 
-    Built once per thread: every overlay has the same panels, labels, legends and margins,
-    and building them (some 400 artists: the lines, ticks, labels and legends) took a
-    third of an overlay's time. :func:`overlay` then gives the lines another pair's data
-    and rescales the axes, and the file has the bytes of a figure built with that data
-    (``tests/test_figures.py`` draws overlays one after another against fresh ones).
+    Built once per thread, since every overlay has the same panels, labels, legends and
+    margins: :func:`overlay` gives the lines another pair's data and rescales the axes, with
+    the bytes of a figure built afresh (``tests/test_figures.py`` checks).
     """
     canvas = getattr(_OVERLAY, "canvas", None)
     if canvas is not None:
@@ -138,12 +132,10 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
 def overlay(name: str, lin, mj, path: Path, road: str) -> str:
     """Linear-physical vs MuJoCo (contact tire) time series (analogues of Figures 7.6–7.23).
 
-    Six panels on one time axis, one legend for the two engines above them (the
-    deflection panel, four lines, has its own) and fixed margins: a layout engine would
-    measure every label twice, and a legend placed "best" searches every line's points,
-    which together took 45 % of the figure's 1.3 s. The margins hold tick labels of
-    seven characters (``-0.0025``): matplotlib writes smaller or larger values with an
-    offset. The figure is this thread's :func:`_overlay_canvas`, given this pair's data.
+    Six panels on one time axis, one legend for the two engines above them (the deflection
+    panel has its own) and fixed margins (a layout engine would measure every label twice,
+    a "best" legend search every point), wide enough for seven-character tick labels. The
+    figure is this thread's :func:`_overlay_canvas`, given this pair's data.
     """
     data = _overlay_data(lin, mj)
     (fig, ax, lines, title), fresh = _overlay_canvas(data)

@@ -1,11 +1,9 @@
 """LQR weights tuned on the nonlinear model: the GA of Controllers I with MuJoCo fitness.
 
 Each GA generation runs the whole population (× the fitness seeds) as one batch of
-closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many` with ``batch=True``,
-which batches them through :func:`halfcar_mj.batch.run_batch`: contact tires, motor limits, Table 3.1
-sensors, Kalman filters), and the fitness is the mean RMS of the sprung mass
-acceleration over the seeds, with the Section 7.2 limits as penalties (peak pitch rate,
-peak deflection and wheel travel, measured in the runs; the motors clip themselves).
+closed-loop MuJoCo runs (:func:`validation.experiment.simulate_many` with ``batch=True``),
+and the fitness is the mean RMS of the sprung mass acceleration over the seeds, with
+the Section 7.2 limits on the runs' peaks as penalties (the motors clip themselves).
 Weightings whose sampled LQG loop is unstable are penalised without being simulated.
 Same search space (log10 q in [−3, 9]) and library (PyGAD) as
 :mod:`linear_design.tuning`.
@@ -42,7 +40,7 @@ class MujocoFitness:
                  speed_kmh: float = SPEED_KMH, client: Any = None, travel_margin: float = 0.0) -> None:
         self.params = params
         #: The fitness runs' peak travel must stay within (1 − margin) × the limit: a peak
-        #: over a few random roads understates the peak over others (the issue-16 note).
+        #: over a few random roads understates the peak over others.
         self.travel_limit = THESIS_LIMITS.travel_m * (1.0 - travel_margin)
         #: A Dask client: the population's batch is split over its workers (one chunk each).
         self.client = client
