@@ -29,8 +29,8 @@ from halfcar_mj.laws import FeedbackLaw, PolicyLaw, PreviewQPLaw, SwitchingLaw
 from halfcar_mj.loop import bad_command, bad_reading, command_value, controller_name
 
 __all__ = ["LawState", "plan", "available", "kernel", "KERNEL_TICK", "OK", "WARNED", "BAD_READING", "BAD_COMMAND",
-           "DIVERGED", "Callback", "Filter", "Carried", "Passive", "Gain", "Sliding", "Switching", "PreviewQP",
-           "Policy", "PythonLaw", "Controller", "Readings"]
+           "DIVERGED", "LAW", "KINDS", "LawArrays", "Filter", "Carried", "Controller", "Readings", "PASSIVE", "GAIN",
+           "SLIDING", "SWITCHING", "PREVIEW_QP", "POLICY", "PYTHON"]
 
 #: Status codes of a kernel's block (``DIVERGED``: the linear kernel's state beyond the
 #: divergence bound, :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
@@ -40,18 +40,63 @@ OK, WARNED, BAD_READING, BAD_COMMAND, DIVERGED = 0, 1, 2, 3, 4
 
 
 # ---------------------------------------------------------------- what the kernels take
-# Typed data, module-level NamedTuples (Numba caches the kernels specialised on them): the
-# law's type picks its step in the kernel (halfcar_mj.tick_kernel.law_command); arrays of
-# one element are the state the kernel carries and writes.
+# Typed data: module-level NamedTuples and one structured dtype (Numba caches the kernels
+# compiled for them). Every law is one record of LAW, its kind naming which fields it uses,
+# and the arrays of LawArrays (empty for the laws without them), so one machine code runs
+# every law: a kernel specialised on each law's own type compiled its whole block again for
+# each. Arrays of one element are the state the kernel carries and writes.
 
-class Callback(NamedTuple):
-    """A Python function the kernel calls through :data:`KERNEL_TICK` (:func:`kernel_tick`)."""
+#: The kinds of a LAW record.
+PASSIVE, GAIN, SLIDING, SWITCHING, PREVIEW_QP, POLICY, PYTHON = range(7)
+KINDS = ("passive", "gain", "sliding", "switching", "preview_qp", "policy", "python")
 
-    address: int  #: KERNEL_TICK's address (data, not a constant of the cached machine code)
-    id: int  #: the registration of :class:`LawState`
-    y: np.ndarray  #: (6,) the tick's reading, its first ``m[0]`` entries, for a law of the reading
-    m: np.ndarray  #: (1,) int64
-    x: np.ndarray  #: (8,) the true state or the estimate
+_f8, _i8 = np.float64, np.int64
+#: A law as the kernel runs it (one record; :meth:`LawState.law`).
+LAW = np.dtype([
+    ("kind", _i8),
+    ("K", _f8, 8),  # u = −K x̂ (GAIN)
+    ("Ka", _f8, 8), ("KaA", _f8, 8), ("KaB", _f8), ("eta", _f8),  # the sliding-mode law (SLIDING)
+    ("phi", _f8),  # [m/s] its boundary layer, 0: ψ = sign(S)
+    ("K1", _f8, 8), ("K2", _f8, 8), ("threshold_hz", _f8), ("half_hysteresis_hz", _f8),  # SWITCHING
+    ("dwell_s", _f8), ("hop", _i8), ("period_s", _f8),
+    ("which", _i8), ("t_switch", _f8), ("n", _i8), ("dominant", _f8),  # its state: gain in use, ...
+    ("dt", _f8), ("preview", _i8), ("has_x1_prev", _i8), ("x1_prev", _f8),  # PREVIEW_QP
+    ("scale", _f8, 8), ("action_scale", _f8),  # POLICY
+    ("of_estimate", _i8),  # PYTHON: a law of the estimate (1) or the controller's own tick (0)
+    # the Python function the law calls back (SWITCHING's analysis, PREVIEW_QP's solve,
+    # PYTHON's law): KERNEL_TICK's address (data, not a constant of the cached machine
+    # code), the registration's id, and the slots of the reading (m of 6) and the state
+    ("cb_address", _i8), ("cb_id", _i8), ("cb_m", _i8), ("cb_y", _f8, 6), ("cb_x", _f8, 8),
+])
+
+
+class LawArrays(NamedTuple):
+    """A law's arrays of its own sizes (size-one placeholders where its kind has none)."""
+
+    ring: np.ndarray  #: SWITCHING (N,): the SMA readings, oldest at index n mod N
+    front: np.ndarray  #: PREVIEW_QP: the controller's own arrays, written by laws.qp_vectors
+    at_j: np.ndarray
+    at_frac: np.ndarray
+    at_frac_right: np.ndarray
+    at_kind: np.ndarray
+    fx: np.ndarray
+    fw: np.ndarray
+    tx: np.ndarray
+    tw: np.ndarray
+    l0: np.ndarray
+    u0: np.ndarray
+    q: np.ndarray
+    l: np.ndarray  # noqa: E741 - the QP's lower bounds, as DAQP names them
+    u: np.ndarray
+    sizes: np.ndarray  #: POLICY (layers, 2) int64: each layer's (n_out, n_in)
+    params: np.ndarray  #: POLICY: layer i's matrix then its bias, one layer after the other
+
+
+def _no_arrays() -> dict[str, np.ndarray]:
+    f, i, m = np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, 1))
+    return dict(ring=f, front=f, at_j=i, at_frac=f, at_frac_right=f, at_kind=i, fx=np.zeros((1, 8)), fw=m,
+                tx=np.zeros((1, 8)), tw=m, l0=f, u0=f, q=f, l=f, u=f, sizes=np.zeros((1, 2), dtype=np.int64),
+                params=f)
 
 
 class Filter(NamedTuple):
@@ -74,96 +119,13 @@ class Carried(NamedTuple):
     bad: np.ndarray  #: (1,) [N] a non-finite command, when a block stops on one
 
 
-class Passive(NamedTuple):
-    """No controller (no motors)."""
-
-    none: int = 0
-
-
-class Gain(NamedTuple):
-    """u = −K x̂."""
-
-    K: np.ndarray  #: (8,)
-
-
-class Sliding(NamedTuple):
-    """The sliding-mode law (:func:`halfcar_mj.laws.sliding_command`)."""
-
-    Ka: np.ndarray
-    KaA: np.ndarray
-    KaB: float
-    eta: float
-    phi: float  #: [m/s] the boundary layer; 0: ψ = sign(S)
-
-
-class Switching(NamedTuple):
-    """Gain switching (:class:`halfcar_mj.laws.SwitchingLaw`): the ring buffer of the SMA
-    readings, the window's analysis called back, the choice of K1 or K2, u = −K x̂."""
-
-    K1: np.ndarray
-    K2: np.ndarray
-    threshold_hz: float
-    half_hysteresis_hz: float
-    dwell_s: float
-    hop: int
-    period_s: float
-    ring: np.ndarray  #: (N,) oldest at index n mod N
-    which: np.ndarray  #: (1,) int64, 0: K1, 1: K2
-    t_switch: np.ndarray  #: (1,) [s]
-    n: np.ndarray  #: (1,) int64 samples taken
-    dominant: np.ndarray  #: (1,) [Hz], NaN before the first window
-    analyse: Callback
-
-
-class PreviewQP(NamedTuple):
-    """A preview MPC up to its QP solve (:class:`halfcar_mj.laws.PreviewQPLaw`): the
-    controller's own arrays, written by :func:`halfcar_mj.laws.qp_vectors`, and its solve
-    called back."""
-
-    dt: float
-    preview: bool
-    front: np.ndarray
-    at_j: np.ndarray
-    at_frac: np.ndarray
-    at_frac_right: np.ndarray
-    at_kind: np.ndarray
-    fx: np.ndarray
-    fw: np.ndarray
-    tx: np.ndarray
-    tw: np.ndarray
-    l0: np.ndarray
-    u0: np.ndarray
-    q: np.ndarray
-    l: np.ndarray  # noqa: E741 - the QP's lower bounds, as DAQP names them
-    u: np.ndarray
-    has_x1_prev: np.ndarray  #: (1,) bool
-    x1_prev: np.ndarray  #: (1,) [m] the estimate's x1 of the last tick
-    solve: Callback
-
-
-class Policy(NamedTuple):
-    """A tanh network of the estimate (:class:`halfcar_mj.laws.PolicyLaw`)."""
-
-    scale: np.ndarray  #: (8,)
-    action_scale: float  #: [N]
-    weights: tuple  #: of (n_out, n_in) arrays
-    biases: tuple  #: of (n_out,) arrays
-
-
-class PythonLaw(NamedTuple):
-    """A law in Python, called back every tick: the controller's own tick (of the reading
-    and the true state) or, ``of_estimate``, its law of the kernel's estimate."""
-
-    of_estimate: bool
-    call: Callback
-
-
 class Controller(NamedTuple):
     """A run's controller for one block: its filter, its law and what it carries."""
 
     active: bool
     filter: Filter
-    law: Any  #: one of Passive, Gain, Sliding, Switching, PreviewQP, Policy, PythonLaw
+    law: np.ndarray  #: (1,) LAW
+    arrays: LawArrays
     carried: Carried
     force_limit: float  #: [N] each motor's
 
@@ -178,8 +140,8 @@ class Readings(NamedTuple):
 
 
 #: The Python functions the kernels call (:func:`kernel_tick`), by registration id:
-#: (function, tick period [s], its Callback, how it is called, the controller's name).
-_TICKS: dict[int, tuple[Callable, float, Callback, str, str | None]] = {}
+#: (function, tick period [s], the law's record, how it is called, the controller's name).
+_TICKS: dict[int, tuple[Callable, float, Any, str, str | None]] = {}
 _TICK_IDS = itertools.count(1)
 #: What a Python function raised, by its id: :meth:`LawState.failure` raises it.
 _RAISED: dict[int, BaseException] = {}
@@ -188,7 +150,7 @@ _RAISED: dict[int, BaseException] = {}
 def kernel_tick(i: int, k: int) -> float:
     """Tick k's value of the function registered as ``i``, as the kernels call it through
     :data:`KERNEL_TICK`: a controller's tick ``tick(k·T, y, x)`` or a law of the estimate
-    (its reading and state from the Callback's slots, as fresh arrays; its command taken
+    (its reading and state from the law record's slots, as fresh arrays; its command taken
     as :func:`halfcar_mj.loop.command_value` takes it), gain switching's analysis of the
     ring, or an MPC's solve ``solve(k·T)``.
 
@@ -196,13 +158,13 @@ def kernel_tick(i: int, k: int) -> float:
     :meth:`LawState.failure` and the value is NaN, which stops the kernel at this tick
     (``BAD_COMMAND``)."""
     try:
-        fn, period, cb, how, name = _TICKS[i]
+        fn, period, rec, how, name = _TICKS[i]
         t = k * period
         if how == "analyse":
             return fn()
         if how == "solve":
             return command_value(fn(t), k, t, name)
-        return command_value(fn(t, cb.y[:int(cb.m[0])].copy(), cb.x.copy()), k, t, name)
+        return command_value(fn(t, rec["cb_y"][:int(rec["cb_m"])].copy(), rec["cb_x"].copy()), k, t, name)
     except BaseException as exc:  # noqa: BLE001 - raised again by LawState.failure, after the kernel stops
         _RAISED[i] = exc
         return math.nan
@@ -271,25 +233,34 @@ class LawState:
             Ad, Bd1, C, D1 = np.zeros((8, 8)), np.zeros(8), np.zeros((3, 8)), np.zeros(3)
         self._filter = Filter(on=self.has_filter, Ad=Ad, Bd1=Bd1, C=C, D1=D1, gains=np.zeros((1, 8, m)))
         self.switching = self.preview_qp = None
-        self.law = self._law(fb) if self.active else Passive()
+        self.law = np.zeros(1, dtype=LAW)
+        self.rec = self.law[0]
+        self.arrays = _no_arrays()
+        if self.active:
+            self._describe(fb)
+        self.arrays = LawArrays(**self.arrays)
         self.force_limit = float(force_limit_per_motor)
 
-    def _callback(self, fn: Callable, how: str) -> Callback:
-        i = next(_TICK_IDS)
-        cb = Callback(address=_KERNEL_TICK_ADDRESS, id=i, y=np.zeros(6), m=np.zeros(1, dtype=np.int64), x=np.zeros(8))
-        _TICKS[i] = (fn, self.period_s, cb, how, self.fb.name)
-        self._ids.append(i)
-        return cb
+    @property
+    def kind(self) -> str:
+        """The law's kind (:data:`KINDS`)."""
+        return KINDS[int(self.rec["kind"])]
 
-    def _law(self, fb: FeedbackLaw):
+    def _callback(self, fn: Callable, how: str) -> None:
+        i = next(_TICK_IDS)
+        self.rec["cb_address"], self.rec["cb_id"] = _KERNEL_TICK_ADDRESS, i
+        _TICKS[i] = (fn, self.period_s, self.rec, how, self.fb.name)
+        self._ids.append(i)
+
+    def _describe(self, fb: FeedbackLaw) -> None:
         """The kernel's law of ``fb``: its own tick, a policy, gain switching, an MPC, a
         law of the estimate in Python, the sliding-mode law or the gain, in that order."""
+        r = self.rec
         if fb.tick is not None:
-            return PythonLaw(of_estimate=False, call=self._callback(fb.tick, "tick"))
-        if fb.policy is not None:
-            policy = self._policy(fb.policy)
-            if policy is not None:
-                return policy
+            r["kind"], r["of_estimate"] = PYTHON, 0
+            return self._callback(fb.tick, "tick")
+        if fb.policy is not None and self._policy(fb.policy):
+            return
         sw = fb.switching
         if sw is not None and abs(self.period_s * sw.fs_hz - 1.0) <= 1e-3:
             # (ticks at another rate than the spectrum's: the law in Python, ``command``,
@@ -298,39 +269,45 @@ class LawState:
         if fb.preview_qp is not None:
             return self._preview(fb.preview_qp)
         if fb.command is not None:
-            return PythonLaw(of_estimate=True, call=self._callback(fb.command, "command"))
+            r["kind"], r["of_estimate"] = PYTHON, 1
+            return self._callback(fb.command, "command")
         sl = fb.sliding
         if sl is not None:
-            return Sliding(Ka=_c(sl.Ka), KaA=_c(sl.KaA), KaB=float(sl.KaB), eta=float(sl.eta),
-                           phi=float(sl.boundary_layer or 0.0))
-        return Gain(K=_c(fb.K))
+            r["kind"], r["Ka"], r["KaA"], r["KaB"], r["eta"] = SLIDING, sl.Ka, sl.KaA, sl.KaB, sl.eta
+            r["phi"] = sl.boundary_layer or 0.0
+            return None
+        r["kind"], r["K"] = GAIN, fb.K
+        return None
 
-    @staticmethod
-    def _policy(pl: PolicyLaw) -> Policy | None:
-        """The network for the kernel; None where it is not one the kernel evaluates (8
+    def _policy(self, pl: PolicyLaw) -> bool:
+        """The network for the kernel; False where it is not one the kernel evaluates (8
         inputs, one output, layers that chain): the law then stays in Python."""
         n_in = 8
         if not pl.weights or pl.weights[-1].shape[0] != 1 or pl.scale.shape != (n_in,):
-            return None
+            return False
         for W, b in zip(pl.weights, pl.biases):
             if W.ndim != 2 or W.shape[1] != n_in or b.shape != (W.shape[0],):
-                return None
+                return False
             n_in = W.shape[0]
-        return Policy(scale=_c(pl.scale), action_scale=float(pl.action_scale),
-                      weights=tuple(_c(W) for W in pl.weights), biases=tuple(_c(b) for b in pl.biases))
+        r = self.rec
+        r["kind"], r["scale"], r["action_scale"] = POLICY, pl.scale, pl.action_scale
+        self.arrays["sizes"] = np.array([W.shape for W in pl.weights], dtype=np.int64)
+        self.arrays["params"] = np.concatenate([np.concatenate([np.ravel(W), b]) for W, b in zip(pl.weights, pl.biases)])
+        return True
 
-    def _switching(self, sw: SwitchingLaw) -> Switching:
+    def _switching(self, sw: SwitchingLaw) -> None:
         """The law's state from the controller; its analysis of a complete window called back."""
         ring, n, dominant, which, t_switch = sw.state()
-        law = Switching(K1=_c(sw.K1), K2=_c(sw.K2), threshold_hz=float(sw.threshold_hz),
-                        half_hysteresis_hz=float(sw.half_hysteresis_hz), dwell_s=float(sw.dwell_s), hop=int(sw.hop),
-                        period_s=self.period_s, ring=_c(ring), which=np.array([which], dtype=np.int64),
-                        t_switch=_c([t_switch]), n=np.array([n], dtype=np.int64), dominant=_c([dominant]),
-                        analyse=None)
-        self.switching = (sw, law)
-        return law._replace(analyse=self._callback(lambda: sw.analyse(law.ring, int(law.n[0])), "analyse"))
+        r = self.rec
+        r["kind"], r["K1"], r["K2"], r["threshold_hz"] = SWITCHING, sw.K1, sw.K2, sw.threshold_hz
+        r["half_hysteresis_hz"], r["dwell_s"], r["hop"], r["period_s"] = (sw.half_hysteresis_hz, sw.dwell_s, sw.hop,
+                                                                          self.period_s)
+        r["which"], r["t_switch"], r["n"], r["dominant"] = which, t_switch, n, dominant
+        ring = self.arrays["ring"] = _c(ring)
+        self.switching = sw
+        self._callback(lambda: sw.analyse(ring, int(r["n"])), "analyse")
 
-    def _preview(self, qp: PreviewQPLaw) -> PreviewQP:
+    def _preview(self, qp: PreviewQPLaw) -> None:
         """The controller's own arrays (the kernel writes them: kind and shape checked here,
         once); its solve called back."""
         x1 = qp.state()
@@ -345,19 +322,19 @@ class LawState:
             if v.dtype != want or not v.flags.c_contiguous or not v.flags.writeable or v.shape != shape:
                 raise ValueError(f"preview QP array {name}: {v.dtype} {v.shape}; a writable C-contiguous "
                                  f"{np.dtype(want).name} array of shape {shape} is needed")
-        law = PreviewQP(dt=float(qp.dt), preview=bool(qp.preview), **{k: a[k] for k in (
-            "front", "at_j", "at_frac", "at_frac_right", "at_kind", "fx", "fw", "tx", "tw", "l0", "u0", "q", "l", "u")},
-            has_x1_prev=np.array([x1 is not None]), x1_prev=_c([0.0 if x1 is None else x1]),
-            solve=self._callback(qp.solve, "solve"))
-        self.preview_qp = (qp, law)
-        return law
+            self.arrays[name] = v
+        r = self.rec
+        r["kind"], r["dt"], r["preview"] = PREVIEW_QP, qp.dt, qp.preview
+        r["has_x1_prev"], r["x1_prev"] = x1 is not None, 0.0 if x1 is None else x1
+        self.preview_qp = qp
+        self._callback(qp.solve, "solve")
 
     def controller(self, nb: int) -> Controller:
         """The controller for the next ``nb`` ticks (its filter's gains through them)."""
         f = self._filter
         if self.has_filter:
             f = f._replace(gains=_c(self.fb.gains(int(self.carried.steps[0]) + nb)))
-        return Controller(active=self.active, filter=f, law=self.law, carried=self.carried,
+        return Controller(active=self.active, filter=f, law=self.law, arrays=self.arrays, carried=self.carried,
                           force_limit=self.force_limit)
 
     def release(self) -> None:
@@ -383,15 +360,13 @@ class LawState:
         or a switching law's dominant frequency, gain in use and tick time) to the controller."""
         if not self.active:
             return
-        c = self.carried
+        c, r = self.carried, self.rec
         self.fb.commit(x_hat, law_rows[:, 0], int(c.steps[0]), float(c.u_applied[0]))
         if self.switching is not None:
-            sw, law = self.switching
-            sw.commit(law_rows, law.ring, int(law.n[0]), float(law.dominant[0]), int(law.which[0]),
-                      float(law.t_switch[0]))
+            self.switching.commit(law_rows, self.arrays.ring, int(r["n"]), float(r["dominant"]), int(r["which"]),
+                                  float(r["t_switch"]))
         if self.preview_qp is not None:
-            qp, law = self.preview_qp
-            qp.commit(float(law.x1_prev[0]) if law.has_x1_prev[0] else None)
+            self.preview_qp.commit(float(r["x1_prev"]) if r["has_x1_prev"] else None)
 
 
 _KERNEL: list = []  # [halfcar_mj.tick_kernel or None], built on first use

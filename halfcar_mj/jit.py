@@ -66,10 +66,18 @@ def compiled(fn: Callable) -> Callable:
     return got
 
 
+def _is_terminal(stream) -> bool:
+    try:
+        return bool(stream.isatty())
+    except (AttributeError, ValueError):  # no isatty, or closed
+        return False
+
+
 class announce_compiling:
-    """A context that prints one line to stderr if what it wraps takes longer than
-    ``after_s`` (Numba compiling the closed loop on the first run after an install; a
-    cached kernel loads well within it), so a long first wait is never silent."""
+    """A context that prints one line to a terminal's stderr if what it wraps takes longer
+    than ``after_s`` (Numba compiling the closed loop on the first run after an install; a
+    cached kernel loads well within it), so a long first wait is never silent. Not to a
+    pipe or a file: there a failing command's error stays its only line."""
 
     def __init__(self, what: str, *, after_s: float = 1.0) -> None:
         self._timer = threading.Timer(after_s, self._say, args=(what,))
@@ -81,7 +89,8 @@ class announce_compiling:
               file=sys.stderr, flush=True)
 
     def __enter__(self) -> "announce_compiling":
-        self._timer.start()
+        if _is_terminal(sys.stderr):
+            self._timer.start()
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -1,7 +1,7 @@
 """The compiled tick shared by both engines' closed loops (imported on first use: it loads Numba).
 
 A tick is the reading (its white noise and quantisation), the controller's estimate and
-its law, chosen by the law's type (:func:`law_command`), each law's step the one of
+its law, chosen by the law's kind (:func:`law_command`), each law's step the one of
 :mod:`halfcar_mj.laws` (compiled once, :func:`halfcar_mj.jit.compiled`), or a Python
 function called back through :data:`halfcar_mj.compiled.KERNEL_TICK`. The linear
 engine's block (:func:`linear_block`) and MuJoCo's (:mod:`halfcar_mj.car_kernel`) call
@@ -17,7 +17,7 @@ import numba
 import numpy as np
 from llvmlite import ir
 from numba import types
-from numba.extending import intrinsic, overload
+from numba.extending import intrinsic
 
 from halfcar_mj import compiled as c
 from halfcar_mj import laws
@@ -51,9 +51,9 @@ def _call_address(typingctx, address, i, k):
 
 
 @numba.njit(cache=True)
-def call(cb, k):
-    """Tick k's value of the Python function behind the Callback ``cb`` (NaN: it raised)."""
-    return _call_address(np.int64(cb.address), np.int64(cb.id), np.int64(k))
+def call(law, k):
+    """Tick k's value of the Python function the law calls back (NaN: it raised)."""
+    return _call_address(np.int64(law.cb_address), np.int64(law.cb_id), np.int64(k))
 
 
 @numba.njit(cache=True)
@@ -90,10 +90,10 @@ def noisy(y, rd, j):
 
 
 @numba.njit(cache=True)
-def estimate(ctl, y, x, j, log):
+def estimate(f, cr, y, x, j, x_log):
     """The controller's estimate x̂ of tick j (logged): the Kalman update of the reading
-    ``y`` fed the last applied force, or the true state ``x``."""
-    f, cr = ctl.filter, ctl.carried
+    ``y`` fed the last applied force (``f``, ``cr``: the controller's filter and carried
+    state), or the true state ``x``."""
     if f.on:
         s = cr.steps[0]
         g = f.gains.shape[0]
@@ -103,93 +103,101 @@ def estimate(ctl, y, x, j, log):
     else:
         x_hat = x.copy()
     cr.x_hat[:] = x_hat
-    log.x_hat[j] = x_hat
+    x_log[j] = x_hat
     return x_hat
 
 
-def law_command(law, ctl, y, x, j, k, log):
-    """Tick k's command [N] of ``law`` (row j of the block's ``log``); compiled only, by law type."""
-    raise NotImplementedError
+@numba.njit(cache=True)
+def switching(law, ring, y, x_hat, j, k, law_log):
+    """Gain switching's tick: the SMA reading into the ring (StreamingSpectrum.push: oldest
+    at index n mod N), a complete window's dominant frequency called back, the gain chosen
+    (:func:`halfcar_mj.laws.switch_choice`), u = −K x̂ with the gain in use; row j of the
+    log: the dominant frequency (NaN before the first window), the gain, t."""
+    N = ring.shape[0]
+    n = law.n
+    ring[n % N] = y[2]
+    n += 1
+    law.n = n
+    t = k * law.period_s
+    if n >= N and (n - N) % law.hop == 0:
+        f_new = call(law, k)
+        if not np.isfinite(f_new):
+            return np.nan
+        law.dominant = f_new
+    f = law.dominant
+    if f == f:  # a window has been analysed
+        which, t_switch = _switch_choice(law.which, f, t, law.t_switch, law.threshold_hz, law.half_hysteresis_hz,
+                                         law.dwell_s)
+        law.which = which
+        law.t_switch = t_switch
+    law_log[j, 0] = f
+    law_log[j, 1] = law.which
+    law_log[j, 2] = t
+    return -np.dot(law.K1 if law.which == 0 else law.K2, x_hat)
 
 
-@overload(law_command)
-def _law_command(law, ctl, y, x, j, k, log):
-    kind = getattr(law, "instance_class", None)
-    if kind is c.Gain:
-        def gain(law, ctl, y, x, j, k, log):
-            return -np.dot(law.K, estimate(ctl, y, x, j, log))
-        return gain
-    if kind is c.Sliding:
-        def sliding(law, ctl, y, x, j, k, log):
-            u, S = _sliding_command(law.Ka, law.KaA, law.KaB, law.eta, law.phi, estimate(ctl, y, x, j, log))
-            log.law[j, 0] = S
-            return u
-        return sliding
-    if kind is c.Switching:
-        def switching(law, ctl, y, x, j, k, log):
-            # the SMA reading into the ring (StreamingSpectrum.push: oldest at index n mod N),
-            # a complete window's dominant frequency called back, the gain chosen
-            x_hat = estimate(ctl, y, x, j, log)
-            N = law.ring.shape[0]
-            n = law.n[0]
-            law.ring[n % N] = y[2]
-            n += 1
-            law.n[0] = n
-            t = k * law.period_s
-            if n >= N and (n - N) % law.hop == 0:
-                f_new = call(law.analyse, k)
-                if not np.isfinite(f_new):
-                    return np.nan
-                law.dominant[0] = f_new
-            f = law.dominant[0]
-            if f == f:  # a window has been analysed
-                which, t_switch = _switch_choice(law.which[0], f, t, law.t_switch[0], law.threshold_hz,
-                                                 law.half_hysteresis_hz, law.dwell_s)
-                law.which[0] = which
-                law.t_switch[0] = t_switch
-            log.law[j, 0] = f
-            log.law[j, 1] = law.which[0]
-            log.law[j, 2] = t
-            return -np.dot(law.K1 if law.which[0] == 0 else law.K2, x_hat)
-        return switching
-    if kind is c.PreviewQP:
-        def preview_qp(law, ctl, y, x, j, k, log):
-            # the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5), as
-            # PreviewMPC._command forms it; the QP's vectors; its solve called back
-            x_hat = estimate(ctl, y, x, j, log)
-            v_front = 0.0
-            if law.has_x1_prev[0]:
-                v_front = (x_hat[0] - law.x1_prev[0]) / law.dt + x_hat[4]
-            law.has_x1_prev[0] = True
-            law.x1_prev[0] = x_hat[0]
-            _qp_vectors(x_hat, v_front, law.front, law.at_j, law.at_frac, law.at_frac_right, law.at_kind, law.preview,
-                        law.fx, law.fw, law.tx, law.tw, law.l0, law.u0, law.q, law.l, law.u)
-            return call(law.solve, k)
-        return preview_qp
-    if kind is c.Policy:
-        def policy(law, ctl, y, x, j, k, log):
-            h = estimate(ctl, y, x, j, log) / law.scale
-            last = len(law.weights) - 1
-            for i in range(last + 1):
-                h = _mlp_layer(law.weights[i], law.biases[i], h, 1 if i < last else 0)
-            return _clipped_action(h[0], law.action_scale)
-        return policy
-    if kind is c.PythonLaw:
-        def python_law(law, ctl, y, x, j, k, log):
-            # the reading and the true state (a tick) or the estimate into the callback's
-            # slots, where kernel_tick hands them on as fresh arrays
-            xs = estimate(ctl, y, x, j, log) if law.of_estimate else x
-            cb = law.call
-            cb.m[0] = y.shape[0]
-            cb.y[:y.shape[0]] = y
-            cb.x[:] = xs
-            return call(cb, k)
-        return python_law
-    if kind is c.Passive:
-        def passive(law, ctl, y, x, j, k, log):
-            return 0.0
-        return passive
-    return None
+@numba.njit(cache=True)
+def preview_qp(law, a, x_hat, k):
+    """A preview MPC's tick: the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
+    as PreviewMPC._command forms it; the QP's vectors in the controller's own arrays
+    ``a``; its solve called back."""
+    v_front = 0.0
+    if law.has_x1_prev:
+        v_front = (x_hat[0] - law.x1_prev) / law.dt + x_hat[4]
+    law.has_x1_prev = 1
+    law.x1_prev = x_hat[0]
+    _qp_vectors(x_hat, v_front, a.front, a.at_j, a.at_frac, a.at_frac_right, a.at_kind, law.preview != 0, a.fx,
+                a.fw, a.tx, a.tw, a.l0, a.u0, a.q, a.l, a.u)
+    return call(law, k)
+
+
+@numba.njit(cache=True)
+def policy(law, a, x_hat):
+    """A tanh network of the estimate: each layer :func:`halfcar_mj.laws.mlp_layer` of its
+    matrix and bias in ``a.params``, the output :func:`halfcar_mj.laws.clipped_action`."""
+    h = x_hat / law.scale
+    last = a.sizes.shape[0] - 1
+    o = 0
+    for i in range(last + 1):
+        n_out, n_in = a.sizes[i, 0], a.sizes[i, 1]
+        W = a.params[o:o + n_out * n_in].reshape((n_out, n_in))
+        o += n_out * n_in
+        b = a.params[o:o + n_out]
+        o += n_out
+        h = _mlp_layer(W, b, h, 1 if i < last else 0)
+    return _clipped_action(h[0], law.action_scale)
+
+
+@numba.njit(cache=True)
+def law_command(ctl, y, x, j, k, x_log, law_log):
+    """Tick k's command [N] of the controller's law (row j of the block's logs), by its kind."""
+    law, a = ctl.law[0], ctl.arrays
+    kind = law.kind
+    if kind == c.PYTHON and law.of_estimate == 0:
+        xs = x  # the controller's own tick: the reading and the true state
+    else:
+        xs = estimate(ctl.filter, ctl.carried, y, x, j, x_log)
+    if kind == c.GAIN:
+        return -np.dot(law.K, xs)
+    if kind == c.SLIDING:
+        u, S = _sliding_command(law.Ka, law.KaA, law.KaB, law.eta, law.phi, xs)
+        law_log[j, 0] = S
+        return u
+    if kind == c.SWITCHING:
+        return switching(law, a.ring, y, xs, j, k, law_log)
+    if kind == c.PREVIEW_QP:
+        return preview_qp(law, a, xs, k)
+    if kind == c.POLICY:
+        return policy(law, a, xs)
+    # PYTHON: the reading and the state or estimate into the record's slots, where
+    # kernel_tick hands them on as fresh arrays
+    m = y.shape[0]
+    law.cb_m = m
+    for i in range(m):
+        law.cb_y[i] = y[i]
+    for i in range(8):
+        law.cb_x[i] = xs[i]
+    return call(law, k)
 
 
 @numba.njit(cache=True)
@@ -203,7 +211,7 @@ def tick(ctl, y, x, rd, j, k, log, where):
         return BAD_READING
     if not ctl.active:
         return OK
-    u = law_command(ctl.law, ctl, y, x, j, k, log)
+    u = law_command(ctl, y, x, j, k, log.x_hat, log.law)
     log.u_cmd[j] = u
     if not np.isfinite(u):
         where[0] = k

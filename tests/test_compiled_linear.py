@@ -89,8 +89,9 @@ def test_compiled_linear_loop_equals_the_python_loop(case):
 
 def test_the_linear_engine_takes_the_compiled_loop_where_it_applies_and_only_there(monkeypatch):
     calls = []
-    real = compiled.run_linear_block
-    monkeypatch.setattr(compiled, "run_linear_block", lambda *a: calls.append(1) or real(*a))
+    kernel = compiled.kernel()
+    real = kernel.linear_block
+    monkeypatch.setattr(kernel, "linear_block", lambda *a: calls.append(1) or real(*a))
     for controller in ("lqr-ga", "passive", "smc", "hinf-switch"):
         _run(RunConfig(engine="linear", road="iso:B", duration_s=0.5), controller, compiled_loop=True)
         assert calls, controller

@@ -357,7 +357,7 @@ def test_gain_switching_with_its_own_settings_equals_the_python_loop():
     (ra, ca), (rb, cb) = (_run(config, "hinf-switch", compiled_loop=c, runtime=make()) for c in (False, True))
     law = compiled.LawState(make().compiled_law(), period_s=0.01)
     try:
-        assert law.law[0] == 4.0  # run in the kernel
+        assert law.kind == "switching"  # run in the kernel
     finally:
         law.release()
     _same_run(ra, rb)
@@ -394,7 +394,8 @@ def test_a_python_law_of_the_estimate_has_its_filter_run_in_the_kernel(controlle
     try:
         # gain switching and the MPC: their own kinds, the spectrum or the solve called
         # back; the tanh policy its own kind too, nothing called back
-        assert law.law[0] == (4.0 if "switch" in controller else 5.0 if "mpc" in controller else 6.0)
+        assert law.kind == ("switching" if "switch" in controller else "preview_qp" if "mpc" in controller
+                            else "policy")
         assert law.has_filter == (fb.filter is not None)
     finally:
         law.release()
@@ -449,9 +450,9 @@ def test_a_subclass_that_estimates_otherwise_keeps_its_own_tick():
 @pytest.mark.parametrize("controller, method", [("hinf-switch", "_decide"), ("hinf-switch", "_command"),
                                                 ("mpc-preview", "_solve"), ("mpc-preview", "_command")])
 def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method):
-    """Gain switching and MPC run their law in the kernel (kinds 4 and 5) only as the
+    """Gain switching and MPC run their law in the kernel only as the
     classes define it: a subclass that decides, commands or solves otherwise
-    has its filter in the kernel and its whole law called back (kind 3), with the
+    has its filter in the kernel and its whole law called back, with the
     Python loop's numbers."""
     config = RunConfig(road="iso:C", duration_s=2.0, seed=5)
 
@@ -467,7 +468,7 @@ def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method)
     assert fb is not None and fb.command is not None and fb.switching is None and fb.preview_qp is None
     law = compiled.LawState(fb, period_s=0.01)
     try:
-        assert law.law[0] == 3.0
+        assert law.kind == "python" and law.rec["of_estimate"] == 1
     finally:
         law.release()
     (ra, ca), (rb, cb) = (_run(config, controller, compiled_loop=c, runtime=subclassed()) for c in (False, True))
@@ -477,12 +478,12 @@ def test_a_subclass_with_its_own_law_keeps_its_law_in_python(controller, method)
 
 def test_a_tanh_policy_of_the_estimate_runs_in_the_kernel_bit_for_bit():
     """The learned policy (a tanh network of the Kalman estimate) is evaluated in the
-    kernel (law kind 6), on the MuJoCo car and the linear engine, with the layer function
+    kernel (its ``policy`` kind), on the MuJoCo car and the linear engine, with the layer function
     the controller's own tick calls (``laws.mlp_layer``): its runs equal the Python
     loop's bit for bit."""
     config = RunConfig(road="iso:C", duration_s=3.0, seed=2)
-    law = compiled.LawState(prepare(config, "rl").runtime.compiled_law(), period_s=config.control_dt_s).law
-    assert law[0] == 6.0
+    law = compiled.LawState(prepare(config, "rl").runtime.compiled_law(), period_s=config.control_dt_s)
+    assert law.kind == "policy"
     (ra, ca), (rb, cb) = (_run(config, "rl", compiled_loop=c) for c in (False, True))
     for name in ("x", "sma", "u_cmd", "u"):
         np.testing.assert_array_equal(getattr(ra.series, name), getattr(rb.series, name), name)
@@ -495,14 +496,14 @@ def test_a_tanh_policy_of_the_estimate_runs_in_the_kernel_bit_for_bit():
 
 
 def test_a_policy_the_kernel_does_not_evaluate_stays_in_python():
-    """A tanh network of the estimate is the kernel's (kind 6); one of another shape (two
-    outputs) keeps the law in Python (kind 3), and so does a ReLU network."""
+    """A tanh network of the estimate is the kernel's; one of another shape (two outputs)
+    keeps the law in Python (a law of the estimate), and so does a ReLU network."""
     config = RunConfig(road="iso:C", duration_s=1.0, seed=2)
     fb = prepare(config, "rl").runtime.compiled_law()
-    assert compiled.LawState(fb, period_s=0.01).law[0] == 6.0
+    assert compiled.LawState(fb, period_s=0.01).kind == "policy"
     wide = dataclasses.replace(fb.policy, weights=(*fb.policy.weights[:-1], np.vstack([fb.policy.weights[-1]] * 2)),
                                biases=(*fb.policy.biases[:-1], np.concatenate([fb.policy.biases[-1]] * 2)))
-    assert compiled.LawState(dataclasses.replace(fb, policy=wide), period_s=0.01).law[0] == 3.0
+    assert compiled.LawState(dataclasses.replace(fb, policy=wide), period_s=0.01).kind == "python"
     ctl = prepare(config, "rl").runtime
     ctl.mlp = dataclasses.replace(ctl.mlp, activation="relu")
     assert ctl.compiled_law().policy is None

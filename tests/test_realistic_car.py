@@ -200,8 +200,7 @@ def test_motor_envelope_on_compiled_model():
             for i in acts:  # in steady state the lagged force equals the command
                 d.act[m.actuator_actadr[i]] = d.ctrl[i]
             mujoco.mj_forward(m, d)
-            got = sim.logged_from_rows(ix, d.qpos[None], d.qvel[None], d.sensordata[None], np.zeros((1, 2)),
-                                       car.strut0, p.gravity).u[0]
+            got = sim.logged_from_rows(car, d.qpos[None], d.qvel[None], d.sensordata[None], np.zeros((1, 2))).u[0]
             lo, hi = suspension.motor_envelope(p, d.ten_velocity[tid])
             assert got == pytest.approx(WHEELS_PER_AXLE * np.clip(0.5 * u, lo, hi), abs=1e-6), (v, u)
             assert abs(got) <= WHEELS_PER_AXLE * p.motor_force_max + 1e-6
