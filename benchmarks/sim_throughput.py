@@ -20,6 +20,9 @@
   driven from Python avoids (the bare loop's 10 steps, the road feed, one Kalman step
   through NumPy, the gain, the forward pass of the new force) and the ratio they bound
   such a loop to.
+* hinf-switch_wall_s, mpc-preview_wall_s, rl_wall_s: the same 20 s run with gain
+  switching, the preview MPC and the learned policy (best of 3), and each one's
+  ``*_vs_bare_step_ratio``.
 * python_law_call_us: what a law of the estimate written in Python costs the compiled
   loop per tick (gain switching, MPC and a learned policy are such laws): the same
   LQR + Kalman run with its u = −K x̂ handed to the kernel as a Python ``command``
@@ -77,7 +80,12 @@ def measure() -> dict[str, float | None]:
     t_python = _best(python_loop)
     t_law = _python_law(lqr_kf)
     floor = _python_floor(lqr_kf, n_steps)
+    # The laws with Python parts (gain switching's spectrum, the MPC's QP solve) and the
+    # learned policy, each in the compiled loop: their wall time and step rate.
+    laws = {name: _best(prepare(config, name).run) for name in ("hinf-switch", "mpc-preview", "rl")}
     return {
+        **{f"{name}_wall_s": t for name, t in laws.items()},
+        **{f"{name}_vs_bare_step_ratio": t_bare / t for name, t in laws.items()},
         "passive_realtime_factor": DURATION / t_passive,
         "passive_vs_bare_step_ratio": (n_steps / t_passive) / (n_steps / t_bare),
         "lqr_kf_realtime_factor": DURATION / t_lqr,

@@ -20,12 +20,13 @@ one_blas_thread()
 
 
 def pytest_configure(config):
-    """Load or compile the compiled loop's kernels once, before the test processes start.
+    """Load or compile the compiled loop's kernels and steps once, before the test processes start.
 
-    Numba caches the kernels beside their source (~24 s to compile them on this kind of
-    machine, ~1 s to load them). Left to the tests, the two xdist workers and the commands
-    they start each compiled them on a fresh checkout, side by side; warmed here, in the
-    process that starts the workers, every later process loads them.
+    Numba caches them beside their source (tens of seconds to compile on a fresh
+    checkout, about a second to load). Left to the tests, the two xdist workers and the
+    commands they start each compiled them side by side; warmed here, in the process that
+    starts the workers, every later process loads them: each engine's kernel (one for
+    every law) and the steps as the Python loop's objects call them.
     """
     if hasattr(config, "workerinput"):  # an xdist worker: its controller has done it
         return
@@ -33,13 +34,20 @@ def pytest_configure(config):
 
     if not compiled.available():
         return
-    from validation.experiment import RunConfig, simulate
+    import numpy as np
 
-    for engine in ("mujoco", "linear"):  # each kernel's one specialisation
-        try:
+    from halfcar_mj import sim
+    from validation.experiment import RunConfig, prepare, simulate
+
+    try:
+        for engine in ("mujoco", "linear"):  # each kernel
             simulate(RunConfig(road="iso:B", duration_s=0.05, engine=engine), "lqr-ga")
-        except Exception:  # noqa: BLE001 - a broken run is the tests' to report, not the warm-up's
-            return
+        for params, name in (("thesis_code", "lqr-ga"), ("thesis_code", "smc"), ("thesis_code", "mpc-preview"),
+                             ("thesis_code", "rl"), ("realistic", "lqg")):  # the Python loop's steps
+            p = prepare(RunConfig(road="iso:B", duration_s=0.05, params=params), name)
+            sim.run(p.car, p.runtime, duration_s=0.05, rng=np.random.default_rng(0), compiled_loop=False)
+    except Exception:  # noqa: BLE001 - a broken run is the tests' to report, not the warm-up's
+        return
 
 
 @pytest.fixture(scope="session")
