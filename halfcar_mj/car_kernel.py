@@ -23,7 +23,7 @@ from numba import types
 from halfcar_mj.compiled import BAD_COMMAND, BAD_READING, OK, WARNED  # noqa: F401 - the block's statuses
 from halfcar_mj.jit import compiled
 from halfcar_mj.model import StateMap, state_rows
-from halfcar_mj.tick_kernel import chain_reading, tick
+from halfcar_mj.tick_kernel import chain_reading, put, tick
 
 _state_rows = compiled(state_rows)
 
@@ -58,7 +58,7 @@ forward, step, euler, implicit, forward_skip = (types.ExternalFunction(n, s) for
 SKIP_VEL = int(mujoco.mjtStage.mjSTAGE_VEL)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def integrate(code, mp, dp):
     """The step after an up-to-date forward pass (``compiled.integrator_code``)."""
     if code == 0:
@@ -122,7 +122,7 @@ class Log(NamedTuple):
     sens: np.ndarray
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def road_and_coupling(car, feed, i):
     """Before a physics step: the tires' road feed of step i and, with the thesis coupling,
     the heave force M_s·V_x·θ̇ from the current pitch rate (``sim._Plant``)."""
@@ -176,9 +176,9 @@ def block(car, chain, ctl, rd, log, feed, z0, k0, nb, where):
                 for e in car.envelope_cmd:
                     ctrl[e] = 2.0 * f_half
                 forward_skip(mp, dp, SKIP_VEL, 0)
-        log.qpos[j] = car.qpos
-        log.qvel[j] = car.qvel
-        log.sens[j] = car.sens
+        put(log.qpos[j], car.qpos)
+        put(log.qvel[j], car.qvel)
+        put(log.sens[j], car.sens)
         if k < car.n - 1:
             # advance: integrate the step sampled above, then the period's other steps
             integrate(car.integrator, mp, dp)

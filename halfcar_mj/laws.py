@@ -21,6 +21,7 @@ import numpy as np
 __all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "kalman_update",
            "sliding_command", "switch_choice", "qp_vectors", "mlp_layer", "clipped_action"]
 
+
 @dataclass(frozen=True)
 class SlidingLaw:
     """The sliding-mode reaching law u = −(K_a A x̂ + η ψ(K_a x̂)) / (K_a B) (Section 5.4).
@@ -84,7 +85,7 @@ class SwitchingLaw:
     fs_hz: float
     analyse: Callable[[np.ndarray, int], float]
     state: Callable[[], tuple[np.ndarray, int, float, int, float]]
-    commit: Callable[[np.ndarray, np.ndarray], None]
+    commit: Callable[[np.ndarray, np.ndarray, int, float, int, float], None]
 
 
 @dataclass(frozen=True, eq=False)
@@ -93,7 +94,7 @@ class PreviewQPLaw:
 
     The kernel estimates the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
     shifts it into the history and forms the QP's linear term and travel bounds
-    (:func:`halfcar_mj.preview_qp.qp_vectors`) in the controller's own arrays, then
+    (:func:`qp_vectors`) in the controller's own arrays, then
     calls :attr:`solve` back in Python: the QP solver's update and solve (DAQP) stay the
     controller's.
 
@@ -187,8 +188,8 @@ class FeedbackLaw:
         A preview MPC's QP vectors formed in the kernel and its solve called back,
         instead of ``command``.
     policy : PolicyLaw or None
-        A learned policy evaluated in the kernel, instead of ``command`` where the
-        kernel's evaluation matches the controller's (``command`` the same law in Python).
+        A learned policy evaluated in the kernel, instead of ``command`` where the kernel
+        evaluates its network (``command`` the same law in Python).
     name : str or None
         How a bad command's error names the controller (:func:`plan` sets it to the
         Python loop's :func:`halfcar_mj.loop.controller_name`, so both loops say the same).

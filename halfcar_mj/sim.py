@@ -443,42 +443,24 @@ class _Plant:
         n1 = self.n_sub - 1
         j = steps - self.i0
         mj_step = mujoco.mj_step
-        if self.sensors is not None and self.sensors.steps is not None:
-            # Real sensors see the signal between ticks too: the same steps, each step's
-            # true reading kept (its sensors are computed in the step's forward pass).
-            i_heave, i_pitch, hf = ix.heave, ix.pitch, self.heave_force
-            rows = self.sensors.steps
-            sm, state, z0 = self.car.state_map, self._state, self.z0[:1]
-            xs, ys = np.empty((1, 8)), np.empty((1, 3))
-            for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
-                ctrl[i_tf] = zf
-                ctrl[i_tr] = zr
-                if self.thesis:
-                    qfrc[i_heave] = hf * qvel[i_pitch]
-                mj_step(m, d)
-                steps += 1
-                if trap.messages:
-                    trap.check(d, steps, finite=False)
+        thesis, i_heave, i_pitch, hf = self.thesis, ix.heave, ix.pitch, self.heave_force
+        # Real sensors see the signal between ticks too: each step's true reading kept (its
+        # sensors are computed in the step's forward pass).
+        rows = None if self.sensors is None else self.sensors.steps
+        sm, state, z0 = self.car.state_map, self._state, self.z0[:1]
+        xs, ys = np.empty((1, 8)), np.empty((1, 3))
+        for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
+            ctrl[i_tf] = zf
+            ctrl[i_tr] = zr
+            if thesis:
+                qfrc[i_heave] = hf * qvel[i_pitch]
+            mj_step(m, d)
+            steps += 1
+            if trap.messages:  # names the step the warning came from
+                trap.check(d, steps, finite=False)
+            if rows is not None:
                 state(sm, d.qpos[None], d.qvel[None], d.sensordata[None], z0, xs, ys)
                 rows.append(tuple(ys[0].tolist()))
-        elif self.thesis:
-            i_heave, i_pitch, hf = ix.heave, ix.pitch, self.heave_force
-            for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
-                ctrl[i_tf] = zf
-                ctrl[i_tr] = zr
-                qfrc[i_heave] = hf * qvel[i_pitch]
-                mj_step(m, d)
-                steps += 1
-                if trap.messages:  # names the step the warning came from
-                    trap.check(d, steps, finite=False)
-        else:
-            for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
-                ctrl[i_tf] = zf
-                ctrl[i_tr] = zr
-                mj_step(m, d)
-                steps += 1
-                if trap.messages:
-                    trap.check(d, steps, finite=False)
         self.steps = steps
         self.k += 1
 

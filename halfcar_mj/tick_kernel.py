@@ -50,13 +50,21 @@ def _call_address(typingctx, address, i, k):
     return sig, codegen
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
+def put(dst, src):
+    """dst[:] = src for 1-D arrays, element by element: a slice assignment compiles its
+    shape check's error message, which was a quarter of the kernels' compile time."""
+    for i in range(src.shape[0]):
+        dst[i] = src[i]
+
+
+@numba.njit(cache=True, inline="always")
 def call(law, k):
     """Tick k's value of the Python function the law calls back (NaN: it raised)."""
     return _call_address(np.int64(law.cb_address), np.int64(law.cb_id), np.int64(k))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def chain_reading(y, k, chain, j, n_sub):
     """The sensor chain's reading of tick k from its true reading ``y`` (3,), in place:
     :func:`halfcar_mj.sensors.chain_start` at k = 0, :func:`halfcar_mj.sensors.chain_step`
@@ -71,7 +79,7 @@ def chain_reading(y, k, chain, j, n_sub):
     _chain_step(samples, chain.sos, chain.zi, chain.line, chain.bias, chain.walk, chain.walk_eps[j], chain.walks, y)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def noisy(y, rd, j):
     """Tick j's reading ``y`` (3,) or, with the ride-height preset, (6,) with its white
     noise, quantised (Table 3.1's three channels; a step of 0: not) and logged, in place,
@@ -89,7 +97,7 @@ def noisy(y, rd, j):
     return ok
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def estimate(f, cr, y, x, j, x_log):
     """The controller's estimate x̂ of tick j (logged): the Kalman update of the reading
     ``y`` fed the last applied force (``f``, ``cr``: the controller's filter and carried
@@ -102,12 +110,12 @@ def estimate(f, cr, y, x, j, x_log):
         cr.steps[0] = s + 1
     else:
         x_hat = x.copy()
-    cr.x_hat[:] = x_hat
-    x_log[j] = x_hat
+    put(cr.x_hat, x_hat)
+    put(x_log[j], x_hat)
     return x_hat
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def switching(law, ring, y, x_hat, j, k, law_log):
     """Gain switching's tick: the SMA reading into the ring (StreamingSpectrum.push: oldest
     at index n mod N), a complete window's dominant frequency called back, the gain chosen
@@ -136,7 +144,7 @@ def switching(law, ring, y, x_hat, j, k, law_log):
     return -np.dot(law.K1 if law.which == 0 else law.K2, x_hat)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def preview_qp(law, a, x_hat, k):
     """A preview MPC's tick: the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
     as PreviewMPC._command forms it; the QP's vectors in the controller's own arrays
@@ -151,7 +159,7 @@ def preview_qp(law, a, x_hat, k):
     return call(law, k)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def policy(law, a, x_hat):
     """A tanh network of the estimate: each layer :func:`halfcar_mj.laws.mlp_layer` of its
     matrix and bias in ``a.params``, the output :func:`halfcar_mj.laws.clipped_action`."""
@@ -168,7 +176,7 @@ def policy(law, a, x_hat):
     return _clipped_action(h[0], law.action_scale)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def law_command(ctl, y, x, j, k, x_log, law_log):
     """Tick k's command [N] of the controller's law (row j of the block's logs), by its kind."""
     law, a = ctl.law[0], ctl.arrays
@@ -200,7 +208,7 @@ def law_command(ctl, y, x, j, k, x_log, law_log):
     return call(law, k)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def tick(ctl, y, x, rd, j, k, log, where):
     """Tick k (row j of its block): the reading (:func:`noisy`), then, with a controller,
     its command (:func:`law_command`), logged, split between the motors and each clipped
@@ -263,7 +271,7 @@ def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
     for j in range(nb):
         k = k0 + j
         if abs(x[0]) > b or abs(x[1]) > b or abs(x[2]) > b or abs(x[3]) > b:
-            xu[:8] = x
+            put(xu, x)
             where[0] = k
             return DIVERGED
         y = plant.Cy.dot(x) + plant.Dy * u_held
@@ -272,10 +280,10 @@ def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
             return status
         if ctl.active:
             u_held = ctl.carried.u_applied[0]
-        log.X[j] = x
+        put(log.X[j], x)
         log.u[j] = u_held
         if k < n - 1:
             x = plant.Phi.dot(x) + plant.gam * u_held + r[j]
-    xu[:8] = x
+    put(xu, x)
     xu[8] = u_held
     return OK

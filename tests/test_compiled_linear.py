@@ -1,4 +1,4 @@
-"""The linear engine's compiled loop (halfcar_mj.compiled_kernel.linear_block) against its Python loop.
+"""The linear engine's compiled loop (halfcar_mj.tick_kernel.linear_block) against its Python loop.
 
 The same runs of ``linear_design.engine.run_sampled_blocks`` with ``compiled_loop``
 True and False: every logged column, the readings, the estimates and the controller's

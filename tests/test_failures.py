@@ -201,7 +201,7 @@ def test_a_bad_return_is_one_line_naming_the_controller_the_tick_and_the_value(e
 @pytest.mark.parametrize("controller", ["mpc-preview", "hinf-switch"])
 def test_a_law_of_the_estimate_that_returns_none_is_named_alike_by_both_loops(controller):
     """A subclass whose law of the estimate (``_command``) returns None from its fourth
-    call: the compiled loop runs the filter and calls that law back (kind 3), the Python
+    call: the compiled loop runs the filter and calls that law back, the Python
     loop calls the whole tick; both stop with the same line naming the controller."""
     config = RunConfig(road="iso:C", duration_s=0.5, seed=5)
     messages = []

@@ -35,7 +35,8 @@ HEAVY = {
     "pygad": "genetic algorithm only", "imageio_ffmpeg": "video only", "PIL": "PNG frames only",
     "OpenGL": "rendering only",
     "numba": "0.2 s, the compiled loop only",
-    "halfcar_mj.compiled_kernel": "imports Numba and compiles (or loads) the kernel: the compiled loop only",
+    "halfcar_mj.tick_kernel": "imports Numba and compiles (or loads) the kernel: the compiled loop only",
+    "halfcar_mj.car_kernel": "imports Numba and compiles (or loads) the kernel: the compiled loop only",
     "torch": "2 s, the [rl] extra's training only", "stable_baselines3": "the [rl] extra's training only",
 }
 
