@@ -1,108 +1,13 @@
 """Discrete Kalman filter at the sensor rate (thesis Chapter 3, Eq 3.1–3.8, Table 3.1).
 
-The filter estimates the eight states x1..x8 (Eq 2.5) from the three measurements
-y = [z̈_r, θ̇, z̈_s] (Eq 2.6), sampled every 10 ms, with the previous force command
-still applied when each sample is taken.
-
-Model
------
-Continuous plant (Eq 3.1) ẋ = A x + B u + G w, y = C x + D u + v, with w = [ż0f, ż0r]
-the road velocities under the wheels taken as independent white noises of intensity
-``q`` each (Table 5.3: q = 0.076), and v white measurement noise with the Table 3.1
-variances R = diag(0.4, 1e-4, 1e-3) for [z̈_r, θ̇, z̈_s].
-
-Discretisation at the sensor period ``dt`` (ZOH for u, which the controller holds):
-
-* Ad, Bd from :func:`linear_design.engine.discretize` (exact zero-order hold).
-* Qd by Van Loan's method, the exact covariance of the noise integrated over one step,
-
-      Qd = ∫₀^dt e^{Aτ} G (q I₂) Gᵀ e^{Aᵀτ} dτ
-         = G q Gᵀ dt + (A G q Gᵀ + G q Gᵀ Aᵀ) dt²/2 + O(dt³).
-
-  The crude ``G q Gᵀ dt`` keeps only the first term: it puts noise on x1, x2 only and
-  none on the unsprung velocities x5, x6. At 10 ms it is badly wrong for this plant,
-  because the wheel hop modes (≈ 64–66 rad/s, |A|·dt ≈ 0.65) are not slow against dt
-  and the tire stiffness term k_t/m_u ≈ 4500 s⁻² turns wheel-travel noise into
-  unsprung velocity within the step: Van Loan gives Var(x5) ≈ 0.30 (m/s)² per step
-  where the crude form gives 0, and 6.7e-4 m² on x1 instead of 7.6e-4 m².
-
-Units of q: with w white, E[w(t) w(s)ᵀ] = q I δ(t − s), so q is a spectral intensity
-[m²/s²·s = m²/s]. The thesis calls 0.076 a "covariance [m²/s²]"; reading it as the
-continuous intensity is our choice (it is what a continuous-time Eq 3.5 with G Q Gᵀ
-needs). For comparison, the ISO 8608 class C road at 40 km/h has a white road-velocity
-spectrum of two-sided intensity ≈ 5.6e-4 m²/s, so q = 0.076 makes the filter trust
-the measurements more than that road alone would justify.
-
-Initialisation (Section 3.2.1)
-------------------------------
-x̂(0|0) = 0 (car at rest at equilibrium) and P(0|0) = Cᵀ R C (Eq 3.7). Cᵀ R C has
-rank 3 (C is 3×8): it assigns zero prior variance to the 5-dimensional null space of C,
-i.e. the filter starts *certain* of every state combination the sensors cannot see
-instantaneously, and only the process noise Qd (from the first prediction on) lets the
-filter learn them. That is harmless for runs that really start at x = 0 (all of ours),
-and would make the filter slow to correct a true nonzero initial state. Its scale is
-not a state covariance either (units [y]²·[y/x]², eigenvalues from ~1e-4 up to 6e6,
-the latter along the k_t/m_u-weighted wheel-travel direction of the z̈_r row), so the
-first update essentially projects the first reading onto range(Cᵀ). A dimensionally
-consistent prior would be C⁺ R C⁺ᵀ; we keep the thesis' choice.
-
-Timing convention (exact)
--------------------------
-At tick k (t = k·dt) the reading y_k = C x_k + D u_{k−1} + v_k is taken with the
-previous command u_{k−1} still applied (u_{−1} = 0 normally). ``step(y_k, u_{k−1})``
-
-* k = 0 (first call after construction or ``reset()``): no prediction. The thesis'
-  initialisation is the prior of the first reading: x̂(0|−1) := 0, P(0|−1) := Cᵀ R C.
-* k ≥ 1: predict x̂(k|k−1) = Ad x̂(k−1|k−1) + Bd u_{k−1},
-  P(k|k−1) = Ad P(k−1|k−1) Adᵀ + Qd.
-* then update with the innovation r_k = y_k − D u_{k−1} − C x̂(k|k−1):
-  K_k = P(k|k−1) Cᵀ (C P(k|k−1) Cᵀ + R)⁻¹, x̂(k|k) = x̂(k|k−1) + K_k r_k,
-  P(k|k) = (I − K_k C) P(k|k−1) (I − K_k C)ᵀ + K_k R K_kᵀ (Joseph form, as filterpy),
-
-and returns x̂(k|k). So ``step(zeros(3), 0.0)`` on the first call returns exactly 0,
-and the first estimate after a nonzero reading is K_0 (y_0 − D u_{−1}), which lies in
-range(Cᵀ).
-
-The gain K_k is time varying. It converges slowly: one estimator pole sits at
-|z| ≈ 0.9996 (the road-velocity → acceleration path has a zero at s = 0), so K_k is
-within 1e-6 of the steady-state gain only after ≈ 10 000 steps (100 s) and within 1e-12
-after ≈ 29 000 (active car; ≈ 19 000 passive). Within 10 steps it is within ≈ 1 %
-though.
-
-Two implementations of the same equations
------------------------------------------
-``KalmanEstimator(design, backend="filterpy")`` calls ``filterpy.kalman.KalmanFilter``'s
-``predict``/``update``: ≈ 23 µs per step here, most of it per-call overhead (argument
-handling, reshapes, a ``deepcopy`` of z and copies of priors and posteriors in every
-call). The default ``backend="numpy"`` uses that the gains and covariances do not
-depend on the data: the sequence K_k, P(k|k) is computed once per design (lazily, in
-chunks, with filterpy's exact formulas and operation order) and shared by every
-estimator of that design and across ``reset()``; each step then costs three small
-matrix-vector products (≈ 5 µs; ≈ 21 µs the first time a step index is reached, which
-computes that entry of the shared sequence). The sequence is stored until K_k is
-within 1e-12 (relative) of the steady-state gain, after which the last gain is kept
-(≈ 30 MB for the full ≈ 29 000 steps; ≈ 2 MB for a 20 s run). Measured on this
-project's 2-core CPU box, one process, 2000-step runs. ``tests/test_kalman.py`` checks
-that both back ends give the same estimates to 1e-12.
-
-Gain conventions
-----------------
-:attr:`KalmanDesign.L` is the *filtered* (measurement-update) gain:
-x̂(k|k) = x̂(k|k−1) + L (y_k − D u − C x̂(k|k−1)), L = P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹ with P⁻ the
-steady prior covariance. python-control's ``dlqe`` returns the *predictor* gain
-L_p = Ad P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹ = Ad L of x̂[k+1|k] = Ad x̂[k|k−1] + Bd u + L_p (y − C
-x̂[k|k−1] − D u) (its own docstring, and its code: ``dare(A.T, C.T, ...)`` returns
-the gain (C P Cᵀ + R)⁻¹ C P Aᵀ, transposed), and P⁻ as its P. :func:`dlqe_gain`
-returns both.
-
-RMSE table (Table 7.1)
-----------------------
-The thesis' "Error Percentage" column is numerically RMSE × 100 with the RMSE in SI
-units (m, m/s, rad/s): every printed row satisfies |% − RMSE(×10⁻³)/10| ≤ 0.001, one
-unit of its last printed digit (e.g. 0.1001e-3 m ↔ 0.010 %). That number has no
-meaning as a percentage (it mixes m, m/s and rad/s and does not scale with the signal);
-:func:`rmse_table` gives it for comparison and also RMSE / RMS(x_true) × 100, which is
-dimensionless.
+Estimates x1..x8 (Eq 2.5) from y = [z̈_r, θ̇, z̈_s] (Eq 2.6) every 10 ms, with the
+previous force command still applied when each sample is taken. Qd by Van Loan's
+method, P(0|0) = Cᵀ R C (Eq 3.7), no prediction on the first step; the default back
+end precomputes the data-independent gain sequence once per design and shares it,
+``backend="filterpy"`` runs filterpy's predict/update (same estimates to 1e-12).
+:attr:`KalmanDesign.L` is the filtered gain, ``control.dlqe``'s the predictor gain
+Ad·L (:func:`dlqe_gain`). Model, units of q, timing and the Table 7.1 "error %"
+column: docs/estimation.md.
 """
 
 from __future__ import annotations
@@ -164,18 +69,11 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 class _GainSchedule:
     """K_k and P(k|k) of the time-varying filter, computed on demand and shared.
 
-    Uses filterpy's formulas in filterpy's operation order (``KalmanFilter.predict`` /
-    ``update``), so the gains equal filterpy's up to BLAS rounding. Not part of the
-    design's value. Runs on threads may share one (:func:`_schedule_for`): an extension
-    is under the schedule's lock, since one that grows the array while another writes
-    into the old one would lose that one's gains; reads take no lock (a gain is written
-    before ``n`` counts it, and the grown array holds every gain already counted).
-
-    The gains are kept in one array (192 bytes a step); of the covariances only every
-    :data:`_CHUNK`-th and the last are kept, and any other is recomputed from the one
-    before it by the same operations (so bitwise the same): the schedule of a slowly
-    converging filter runs to tens of thousands of steps, which as one object per
-    matrix took ~1.5 kB a step.
+    filterpy's formulas in its operation order, so the gains equal filterpy's up to
+    rounding. Extensions hold the lock (growing the array must not lose another
+    thread's gains); reads take none (a gain is written before ``n`` counts it). Only
+    every :data:`_CHUNK`-th covariance and the last are kept; the others are recomputed
+    bitwise from the one before.
     """
 
     def __init__(self, Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray,
@@ -260,11 +158,8 @@ def _schedule_for(Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray, 
                   L: np.ndarray) -> _GainSchedule:
     """The gain schedule of these matrices, shared by every design built from the same bytes.
 
-    The schedule is a function of its matrices alone (the same operations on the same
-    numbers), so a design built again, as every run of a study builds its controller's,
-    takes the gains computed for the first one instead of iterating the Riccati
-    recursion again (thousands of steps: it was half the cost of a Kalman run). At most
-    :data:`_SCHEDULES_KEPT` are kept (each at most ``SCHEDULE_MAX_STEPS`` × 192 bytes).
+    The schedule depends on its matrices alone, so a design built again reuses the gains
+    instead of iterating the Riccati recursion again. At most :data:`_SCHEDULES_KEPT` kept.
     """
     # Values, shapes and memory layouts (BLAS may round a product differently by layout).
     key = b"".join(repr((a.shape, a.strides, a.dtype.str)).encode() + np.ascontiguousarray(a).tobytes()
@@ -471,18 +366,14 @@ def design(
     if kept is not None:
         return KalmanDesign(**kept, plant=plant)
     design = _design(plant, C, D, R, dt, q)
-    # The fields, not the design: a kept design would keep its gain schedule alive after
-    # _SCHEDULES let it go (up to 40 000 steps × 192 bytes each).
+    # The fields, not the design: a kept design would keep its gain schedule alive.
     _DESIGNS.put(key, {f.name: getattr(design, f.name) for f in dataclasses.fields(design)
                        if f.init and f.name != "plant"})
     return design
 
 
 #: Designs kept for plants designed again (most recently used last), as their fields
-#: but the plant: every run of a study designs its controller's filter, and the Riccati
-#: equation and Van Loan's exponential cost ~3 ms a run (11 s of the full study's
-#: workers); the design is a function of the numbers of :func:`_design_key`, its arrays
-#: read-only, and one built from kept fields takes its schedule from :func:`_schedule_for`.
+#: but the plant: a design is a function of the numbers of :func:`_design_key`.
 _DESIGNS = Kept(64)
 
 
@@ -534,13 +425,10 @@ class KalmanEstimator:
     ----------
     design : KalmanDesign
     backend : {"numpy", "filterpy"}, keyword-only
-        ``"numpy"`` (default): precomputed, shared gain sequence, ≈ 5 µs per step.
-        ``"filterpy"``: ``filterpy.kalman.KalmanFilter.predict``/``update`` every step,
-        ≈ 23 µs per step. Same equations and estimates (to 1e-12); see the module doc.
+        ``"numpy"`` (default): precomputed, shared gain sequence. ``"filterpy"``:
+        filterpy's ``predict``/``update`` every step. Same estimates (to 1e-12).
 
-    Notes
-    -----
-    The timing convention (no prediction on the first call) is in the module doc.
+    No prediction on the first call (docs/estimation.md).
     """
 
     def __init__(self, design: KalmanDesign, *, backend: Backend = "numpy") -> None:
