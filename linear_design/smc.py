@@ -1,66 +1,13 @@
 """Optimal sliding mode control of the half car (thesis Section 5.4, Eq 5.29–5.43).
 
-Sliding surface (Eq 5.30–5.34)
-------------------------------
-The surface S = K_a x = 0 is designed as an LQ problem (Utkin & Young's "optimal
-sliding surface"). With the state weight Q = diag(δ1, δ1, δ2, δ2, 0, 0, δ3, δ4)
-(Eq 5.31; Table 5.3: δ = 30, 30, 100, 5) and the partition of Eq 5.32,
-
-    x = [x_r; x8],  x_r = x_{1:7},  A11 = A[0:7, 0:7],  A12 = A[0:7, 7],
-    Q11 = Q[0:7, 0:7],  Q12 = Q[0:7, 7],  Q22 = Q[7, 7],
-
-the cost ∫ xᵀ Q x dt is the LQR cost of the reduced system ẋ_r = A11 x_r + A12 x8 in
-which the sprung velocity x8 plays the input. Its Riccati equation (Eq 5.33)
-
-    A11ᵀ P + P A11 + Q11 − (P A12 + Q12) Q22⁻¹ (P A12 + Q12)ᵀ = 0
-
-is what the thesis prints as (P A11)ᵀ + P A11 + …: the same equation, because the
-stabilising solution P is symmetric, so (P A11)ᵀ = A11ᵀ Pᵀ = A11ᵀ P. It is solved with
-``scipy.linalg.solve_continuous_are(A11, A12, Q11, Q22, s=Q12)``. The optimal "input"
-is x8 = −K_r x_r with K_r = Q22⁻¹ (A12ᵀ P + Q12ᵀ) (Eq 5.34), so the optimal manifold is
-x8 + K_r x_r = 0 and
-
-    S = K_a x,   K_a = [K_r, 1]   (K_a[7] = 1; S in m/s).
-
-Convention: Eq 5.34 prints only the seven coefficients K_r, while Eq 5.36 and 5.38 use
-an eighth, K_a(8). The derivation fixes it: the surface is the graph x8 = −K_r x_r,
-whose normal is [K_r, 1] up to a scale, and any scale c defines the same surface (it
-only rescales S and the meaning of η). We take K_a(8) = 1, which makes S a velocity
-[m/s] and is what the thesis' own input coefficient in Eq 5.39 implies (its 1/M_s is
-K_a(8)·B[8] with K_a(8) = 1). Units of K_a: [1/s]×4, [1]×2, [m/rad], [1].
-
-Reduced vs true sliding dynamics
---------------------------------
-The thesis takes the "transformation matrix" as I₈ (text after Eq 5.31), i.e. treats
-A11, A12 as if the system were in regular form. It is not: B = [0 0 0 0 0 −1/(2m_u)
-b/I_yy 1/M_s]ᵀ also drives ẋ6 and ẋ7. So A11 − A12 K_r (:attr:`SlidingSurface.reduced_poles`,
-stable by the LQR construction) is the design model's closed loop, but the motion
-*on* S = 0 under the equivalent control u_eq = −(K_a B)⁻¹ K_a (A x + G w) is
-ẋ = (I − B (K_a B)⁻¹ K_a) A x, whose seven eigenvalues on the manifold
-(:attr:`SlidingSurface.sliding_poles`) are the invariant zeros of (A, B, K_a). Both sets
-are computed and reported; the controller's behaviour is governed by the second.
-
-Reaching law, matrix form
--------------------------
-Ṡ = K_a ẋ = K_a A x + (K_a B) u + K_a G w. Choosing
-
-    u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(S)),  ψ = sign (pure SMC) or sat(S/φ) (boundary layer)
-
-gives Ṡ = −η ψ(S) + K_a G w (exactly, on the model, with x̂ = x). With w = [ż0f, ż0r]
-(G = [e1, e2]), |K_a G w| ≤ (|K_a(1)| + |K_a(2)|) max|ż0|, so η above that bound makes
-S·Ṡ ≤ −ε|S| outside the layer: Eq 5.42 with absolute values (the thesis writes
-K_a(1) + K_a(2), which is a bound only when both are positive; here K_a(2) < 0).
-Inside the layer the S-loop is linear with pole −η/φ; sampled at 10 ms with the
-force held, it stays stable only for η/φ below ≈ 171 1/s (physical coupling; 163 1/s
-thesis coupling; measured by bisection on :func:`sampled_layer_radius`, against the
-first-order estimate 2/dt = 200 1/s).
-
-The printed derivation (Eq 5.38–5.40)
--------------------------------------
-:func:`printed_state_rows` and :func:`printed_reaching_coefficients` transcribe the
-printed equations literally, and :func:`compare_with_thesis` sets them against the
-matrix form, entry by entry. The differences, and why, are documented there. The
-project's controller uses the matrix form.
+The surface S = K_a x (Eq 5.30–5.34) is an LQ design on the reduced system with x8 as
+its input; K_a(8) = 1, so S is in m/s. The law is the matrix form
+u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(S)), ψ = sign or sat(S/φ), η from the bound of Eq 5.42
+with absolute values. The thesis' transformation is I₈, but the plant is not in regular
+form: :attr:`SlidingSurface.reduced_poles` are the design loop's,
+:attr:`SlidingSurface.sliding_poles` the motion on S = 0. The printed Eq 5.38–5.40 are
+transcribed literally and set against the matrix form (:func:`compare_with_thesis`).
+Derivation and findings: docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -611,29 +558,8 @@ def compare_with_thesis(surface: SlidingSurface) -> ThesisComparison:
     """Set the printed Eq 5.38 and 5.39 against the matrix form on the surface's plant.
 
     Use a plant with ``coupling="thesis"`` (Eq 5.38's row 8 carries V_x) and
-    ``active=True`` to compare like for like. Findings on the ``thesis_code`` active
-    plant (pinned in ``tests/test_smc.py``):
-
-    Eq 5.38 (the substituted state equations):
-
-    * the K_a(1) term reads ż0r where ẋ1 = −x5 + ż0f (G[1, ż0f] and G[1, ż0r] differ);
-    * the K_a(6) and K_a(7) rows are the rear-axle and pitch equations with the rear
-      suspension force eliminated through the heave equation Eq 2.1
-      (F_sr = M_s(z̈_s − V_x θ̇) − F_sf − u), which brings in the front terms, the
-      (a + b) factors and the M_s V_x terms, *and then the M_s z̈_s term dropped*:
-      printed row 6 = A[6] + M_s/(2m)·A[8], printed row 7 = A[7] − b M_s/I_yy·A[8]
-      (1-based rows; x parts; u parts equal), exactly;
-    * the K_a(8) row has 2c_f(a − b)/M_s for 2(a c_f − b c_r)/M_s (equal only for the
-      passive car, c_r = c_f);
-    * everything else agrees (rows 3, 4 use −b in ẋ4, the code's sign, not Eq 2.9's).
-
-    Eq 5.39 against K_a A, K_a B: no entry agrees. Eq 5.39 collects the x terms of
-    Eq 5.38 with (i) the whole K_a(8) row left out, (ii) every x coefficient negated
-    (Eq 5.41 has them un-negated), (iii) x5's coefficient printed on x4 (Eq 5.40, 5.41
-    use x̂5), and (iv) the input coefficient 1/M_s + b/I_yy − 1/(2m) missing its
-    factors K_a(6), K_a(7) (K_a(8) = 1): it should be −K_a(6)/(2m) + K_a(7) b/I_yy + 1/M_s.
-    With Table 5.3's surface the printed β is negative while K_a B is positive, so the
-    printed Eq 5.40 would push S away from 0.
+    ``active=True`` to compare like for like. Eq 5.38 differs from A, G in rows 1, 6, 7
+    and 8; no entry of Eq 5.39 agrees with K_a A, K_a B (docs/controllers.md).
     """
     P = surface.plant
     pr = printed_state_rows(P.params, speed_mps=P.speed_mps, active=P.active)
