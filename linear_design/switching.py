@@ -1,36 +1,10 @@
 """H∞ gain switching by the real-time spectrum of the sprung mass acceleration.
 
-Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 gives a
-lower SMA PSD at low frequency, the finite-frequency (4–8 Hz) gain K2 above a
-crossover (printed as 4 Hz in Section 5.3, 4.5 Hz and 3 Hz in Section 7.2.2); a
-time-dependent Fourier transform with a Hamming window (Section 6.3.2) finds the
-dominant SMA frequency, and "if it is smaller than 3 Hz, the gain K1 comes into play,
-but if it is more than 3 Hz, K2 is used" (Section 7.2.2).
-
-Spectrum analyser (our choices; the thesis gives no window length, hop or cut)
----------------------------------------------------------------------------------
-* Input: the measured SMA y[2] (Eq 2.6) at the sensor rate, 100 Hz.
-* Window: Hamming (Section 6.3.2), N = 128 samples = 1.28 s, periodic (DFT-even,
-  ``scipy.signal.get_window("hamming", N)``). Frequency resolution fs/N = 0.78 Hz;
-  the Hamming main lobe is ±2 bins = ±1.56 Hz wide, so 2 Hz and 6 Hz content (either
-  side of the 3 Hz rule) are far apart, while body bounce (≈ 1.3 Hz, Table 7.3's
-  ≈ 8–9 rad/s modes) completes 1.7 periods per window. A longer window would resolve
-  finer but react later to a change of road: 1.28 s is the compromise.
-* Hop: 10 samples = 0.1 s: the dominant frequency is refreshed 10× per second, far
-  faster than the 0.5 s minimum dwell, at the cost of one 512-point rfft per 0.1 s.
-* FFT length 512 (zero padding ×4): interpolates the spectrum on a 0.195 Hz grid so the
-  peak is located to ±0.1 Hz next to the 3 Hz threshold (zero padding does not improve
-  the 0.78 Hz resolution, only the peak's location).
-* Each window's mean is removed before windowing: an accelerometer offset (or the
-  gravity residue of a tilted sensor) would otherwise leak through the main lobe into
-  the bins below ≈ 1.6 Hz and pose as body bounce.
-* Dominant frequency: the bin of largest magnitude at f ≥ 0.5 Hz. The cut excludes DC
-  and the first zero-padded bins (≤ 0.4 Hz), which carry what remains of slow trends
-  after the mean removal and which a 1.28 s window cannot resolve anyway (< 0.64
-  periods); 1 Hz body bounce (Section 7.3: "dominant frequency content at 1 Hz") stays in.
-
-:func:`spectrum_magnitude` equals ``scipy.signal.ShortTimeFFT(..).stft_detrend(x,
-"constant")`` on the same segments (``tests/test_switching.py`` checks it).
+Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 below
+the crossover, the finite-frequency (4–8 Hz) gain K2 above it; a Hamming-windowed
+time-dependent Fourier transform of the measured SMA y[2] (Eq 2.6) picks the dominant
+frequency, K1 below 3 Hz and K2 above (Section 7.2.2). Window, hop, zero padding and
+peak search are our choices (:class:`StftConfig`), explained in docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -82,10 +56,9 @@ class StftConfig:
     f_min_hz : float
         Lower cut of the peak search [Hz].
     f_max_hz : float or None
-        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the body
-        and wheel-hop modes lie below 11 Hz, and above 20 Hz the accelerometer's white
-        noise (Table 3.1) dominates a quiet window — with the Nyquist limit the first
-        window of an iso:C run picked 50 Hz and switched to K2 on noise.
+        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the modes
+        lie below 11 Hz, and above 20 Hz the accelerometer noise (Table 3.1) dominates a
+        quiet window.
     window : str
         ``scipy.signal.get_window`` name.
     """
@@ -261,9 +234,7 @@ class StreamingSpectrum:
         """The dominant frequency [Hz] of the window in the ring buffer (set
         :attr:`magnitude` and :attr:`dominant_hz`)."""
         N = self.config.window_len
-        # The ring buffer in time order (np.roll's values, into a kept array: per hop, the
-        # Python around the FFT cost more than the FFT), less its mean (np.mean's sum
-        # and division).
+        # The ring buffer in time order (np.roll's values, into a kept array), less its mean.
         i, buf, seg = self._n % N, self._buf, self._seg
         seg[:N - i] = buf[i:]
         seg[N - i:] = buf[:i]
@@ -284,21 +255,11 @@ class StreamingSpectrum:
 class GainSwitching(EstimatingController):
     """Runtime H∞ gain switching: u = −K x̂ with K ∈ {K1, K2} chosen by the SMA spectrum.
 
-    Satisfies :class:`halfcar_mj.protocol.Controller`. One Kalman estimator (or the true
-    state with ``estimator=None``) serves both gains; it is fed the force the two
-    motors really delivered (command split in two, each clipped to
-    ``force_limit_per_motor``), exactly like
-    :class:`linear_design.controllers.StateFeedback`.
-
-    Rule (Section 7.2.2): the measured SMA y[2] feeds a :class:`StreamingSpectrum`; while
-    its dominant frequency is below ``threshold_hz`` the gain is K1, otherwise K2. With
-    ``hysteresis_hz`` h > 0 the switch to K2 needs f ≥ threshold + h/2 and back to K1
-    f < threshold − h/2. A switch is made only if at least ``dwell_s`` has passed since
-    the previous one (it is retried at every tick, so a blocked switch happens as soon
-    as the dwell has elapsed if the condition still holds). Before the first full
-    window (1.28 s by default) the gain is K1: it is the entire-frequency design, and
-    body bounce (< 3 Hz) is where road-induced SMA usually sits.
-
+    Satisfies :class:`halfcar_mj.protocol.Controller`. One estimator (or the true state,
+    ``estimator=None``) serves both gains and is fed the force really delivered, as in
+    :class:`linear_design.controllers.StateFeedback`. K1 while the dominant frequency of
+    y[2] is below ``threshold_hz`` (± ``hysteresis_hz``/2), else K2; at most one switch
+    per ``dwell_s``; K1 before the first full window (Section 7.2.2; docs/controllers.md).
     Each switch appends ``{"t", "event": "gain_switch", "from", "to", "dominant_hz"}``
     to :attr:`events`.
 
