@@ -1,34 +1,10 @@
 """Constrained model predictive control with wheelbase preview, its QP solved to its optimum at every tick.
 
-At each 10 ms tick the controller takes the Kalman estimate x̂_k (or the true state)
-and solves, over a horizon of N ticks of the Eq 2.9 plant discretised with a
-zero-order hold at the tick (x_{j+1} = A_d x_j + B_d u_j + G_d w_j),
-
-    min  Σ_{j<N} Δ·(y_jᵀ W y_j + ρ u_j²) + x_Nᵀ P x_N
-    s.t. |u_j| ≤ 2·F_max                      (each motor within ±F_max: equal split)
-         |x3_j|, |x4_j| ≤ travel limit, j = 1 … N
-
-with y = (heave, pitch acceleration, rear travel, rear tire load over static) and the
-weights W, ρ of the output-weighted LQR (:mod:`linear_design.baselines`, ``lqg``), P the
-discrete Riccati solution of the same stage cost (so with no constraint active the
-first move is that LQR's). The rear road velocity over the horizon is known: it is the
-front road velocity a wheelbase earlier (τ = (a + b)/V = 0.243 s at 40 km/h, longer than
-the 0.2 s horizon), which the controller estimates from its own front state estimate,
-ż0f ≈ Δx̂1/Δt + x̂5 (x1 = z0f − z_uf, x5 = ż_uf), and keeps for τ; the front road over
-the horizon is its expectation, 0. Condensed to a QP in the N forces (the states are
-eliminated), its Hessian and constraint matrix are fixed; each tick only the linear
-term and the bounds change. DAQP (a maintained dual active-set solver for small dense
-QPs; Arnström, Bemporad & Axehill, IEEE TAC 2022) solves it, warm-started from the
-previous tick's active set. An active-set method ends on the QP's optimum (its KKT
-conditions within DAQP's tolerances, 1e-6 primal), not on an iterate that met a stopping
-tolerance, and on this 20-force QP it is fast: on a 20 s iso:C run, 1.2 iterations and
-25 µs a tick called from Python, where OSQP (the operator-splitting solver this
-controller used before, at ε = 1e-5) took 37 iterations and 130 µs, and the first moves
-of the two differed by at most 1.3e-4 of the force limit (0.6 N), OSQP's tolerance. If
-the travel constraints cannot all be met (an obstacle beyond what the force can absorb),
-that tick is solved without the front strut's rows (the rear force hardly reaches it),
-then if need be with the force limits alone, and an event records it. Solve times are
-kept (:attr:`PreviewMPC.solve_s`).
+Each tick: a quadratic cost on the Eq 2.9 plant over a short horizon, with the motor
+limits and the strut travel as constraints; the rear road is previewed from the front
+wheel's estimate a wheelbase earlier. The condensed QP is solved by DAQP (active set,
+warm-started), relaxing the travel rows when they cannot all be met. Formulation:
+docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -142,20 +118,17 @@ class PreviewMPC(EstimatingController):
         self._tw = np.vstack([Sw[j][[2, 3]] for j in range(1, N + 1)])
         self._N, self._n = N, n
         self._u_max = WHEELS_PER_AXLE * self.force_limit_per_motor
-        # Scaled variables v = u / u_max ∈ [−1, 1] and travels in units of the limit, so
-        # that the solver's tolerances mean the same thing in every row.
+        # Scaled v = u / u_max ∈ [−1, 1], travels in units of the limit (one tolerance for all rows).
         su, st = self._u_max, self.travel_limit
         self._scale = su
         H = H * su * su
         self._fx, self._fw = self._fx * su, self._fw * su
         self._tx, self._tw = self._tx / st, self._tw / st
-        # DAQP's form: the first N bounds are the forces' own (simple bounds on v), the
-        # other 2N the travel rows'.
+        # DAQP's form: N simple bounds on v, then the 2N travel rows.
         travel = np.ascontiguousarray(travel_rows * (su / st))
         self._l0 = -np.ones(3 * N)
         self._u0 = np.ones(3 * N)
-        # The bounds handed to the solver, rewritten each tick: the force rows stay ±1 and
-        # every travel row is set anew (so a tick's relaxed rows do not outlive it).
+        # Bounds rewritten each tick (a tick's relaxed rows do not outlive it).
         self._l, self._u = self._l0.copy(), self._u0.copy()
         self._zeros = np.zeros(N)
         self._q = np.zeros(N)  # the linear term, rewritten each tick by the compiled call
@@ -173,10 +146,7 @@ class PreviewMPC(EstimatingController):
         # rear_preview's interpolation points (fixed: the delay and the history's length are).
         self._front_ticks = np.arange(m)
         self._preview_at = m - 1 - (self._delay_ticks - np.arange(self._N))
-        # The same interpolation as np.interp takes it, for the compiled tick
-        # (halfcar_mj.laws.qp_vectors): each point's interval j (x_j = j) and x − j,
-        # x − (j + 1), or (kind 1) the sample whose value np.interp returns: at a sample
-        # point and beyond either end.
+        # np.interp's interpolation, for the compiled tick (halfcar_mj.laws.qp_vectors).
         at = self._preview_at
         j = np.clip(np.floor(at), 0, m - 2).astype(np.int64)  # 0 before the first sample
         kind = ((at == j) | (at < 0) | (at >= m - 1)).astype(np.int64)
@@ -294,9 +264,7 @@ class _QP:
         The bounds it is set up with: the N forces' (simple bounds), then the travel rows'.
         ±1e30 (DAQP's infinity) leaves a row free.
 
-    DAQP keeps its working set from solve to solve, so each tick starts from the active
-    set of the tick before (a warm start; :meth:`reset` forgets it). The workspace copies
-    what it is given: the controller's buffers are its own to rewrite.
+    Warm-started from the previous solve's working set (:meth:`reset` forgets it).
     """
 
     def __init__(self, H: np.ndarray, T: np.ndarray, l: np.ndarray, u: np.ndarray) -> None:
