@@ -1,9 +1,7 @@
 """Runtime controllers that both simulators drive (``halfcar_mj.protocol.Controller``).
 
-A :class:`StateFeedback` controller applies u = −K x̂ every controller tick, x̂ from the
-Kalman filter of :mod:`linear_design.kalman`, or the true states with ``oracle=True``
-(to separate estimation error from model error). The filter is told the force really
-applied: the command split between the two rear motors, each clipped to its limit.
+:class:`StateFeedback` applies u = −K x̂ every tick, x̂ from :mod:`linear_design.kalman`
+or the true states (``oracle``), the filter told the force really applied.
 
 Controller names (``--controller``): ``passive``; the printed gains ``thesis-lqr-ga``,
 ``thesis-lqr-gd``, ``thesis-hinf-k1``, ``thesis-hinf-k2`` (Tables 5.1, 5.2, designed on
@@ -213,8 +211,7 @@ def controller_names() -> tuple[str, ...]:
     return ("passive", *THESIS_NAMES, *committed_names())
 
 
-#: Largest design file [bytes] (4 MiB), refused before it is read: the committed
-#: designs are 2-6 kB.
+#: Largest design file [bytes] (4 MiB), refused before it is read.
 MAX_DESIGN_FILE_BYTES = 4 * 2**20
 
 
@@ -497,10 +494,8 @@ def check_design_schema(data: dict, fail: Any) -> str:
 
 
 
-#: SHA-256 digests of design files' bytes that passed :func:`load_design`'s checks, so
-#: that a file read again (the study resolves its controllers for each of its thousands
-#: of runs) is only parsed. At most
-#: :data:`_VALID_DESIGNS_MAX`, then forgotten at once.
+#: SHA-256 digests of design files' bytes that passed :func:`load_design`'s checks, so a
+#: file read again is only parsed. At most :data:`_VALID_DESIGNS_MAX`, then forgotten at once.
 _VALID_DESIGNS: set[bytes] = set()
 _VALID_DESIGNS_MAX = 1024
 
@@ -508,10 +503,8 @@ _VALID_DESIGNS_MAX = 1024
 def load_design(path: str | Path | Traversable) -> dict:
     """Read and validate a design JSON (``docs/formats.md``, Section 3).
 
-    Every key the runtime reads is checked against :data:`DESIGN_SCHEMA` (one table per
-    kind: key -> type, shape, range, required), and the kind the file names must be the
-    kind its keys belong to (:func:`check_design_schema`). Booleans are not numbers here,
-    nor are integers beyond the float range. At most :data:`MAX_DESIGN_FILE_BYTES` of UTF-8.
+    Every key the runtime reads is checked against :data:`DESIGN_SCHEMA`, and the kind
+    the file names must be its keys' kind (:func:`check_design_schema`).
 
     Parameters
     ----------
@@ -526,9 +519,8 @@ def load_design(path: str | Path | Traversable) -> dict:
     Raises
     ------
     InputError
-        On one line, naming ``controller`` (an unreadable or too large file) or ``design
-        file PATH`` with the line and key where known (not UTF-8 or JSON, not an object, a
-        field of the wrong type, shape or range, a missing field, a contradicted kind).
+        Naming ``controller`` (an unreadable or too large file) or ``design file PATH``
+        with the line and key where known (any failed check).
     """
     if not isinstance(path, (str, os.PathLike, Traversable)):  # os.stat would take an int as a descriptor
         raise InputError("controller", show(path), "a path to a design .json file")
@@ -560,9 +552,7 @@ def load_design(path: str | Path | Traversable) -> dict:
         raise InputError(name, show(data), "a JSON object {\"controller\": ..., \"K\": [8 numbers], ...}")
     digest = hashlib.sha256(raw).digest()
     if digest in _VALID_DESIGNS:
-        # These bytes passed the checks below before: the checks are a function of the
-        # bytes alone (the path only names a failure, and failures are not kept). The
-        # data is parsed anew, so every caller has its own dict.
+        # These bytes passed the checks before (a function of the bytes alone); parsed anew.
         return data
 
     def fail(key: str, value: Any, allowed: str) -> InputError:
@@ -606,16 +596,13 @@ def resolve(spec: str) -> ControllerSpec:
         table = "Table 5.1" if key.startswith("lqr") else "Table 5.2"
         return ControllerSpec(spec, thesis.gain(key), "thesis", oracle, f"{table} (printed gains)")
     if name.endswith(".json"):
-        # A path: load_design says what is wrong with it (no such file, a directory,
-        # unreadable, ...) naming the path, rather than listing the names, which the
-        # user did not mean.
+        # A path: load_design names what is wrong with it rather than listing the names.
         path: Path | Traversable = Path(name)
         source = name
     else:
         path = DESIGNS_DIR / f"{name}.json"
         source = f"designs/{name}.json"  # the committed design: the same on every machine
-        # Looked up in the list, not on the file system: a name too long for it (or with
-        # a NUL byte) made is_file() raise OSError, and '../x' would leave the package.
+        # Looked up in the list, not on the file system ('../x' would leave the package).
         if name not in design_names():
             raise InputError(
                 "controller", show(spec),
