@@ -1,19 +1,10 @@
 """The linear engine: the Eq 2.9 plant driven through time by the wheels' road inputs.
 
-The road heights z0f, z0r are given at the physics step dt; between samples the road
-is taken as piecewise linear in time (which is what a piecewise-linear profile h(x)
-gives at constant speed, up to the grid of the profile), so the road velocity
-w = ż0 is piecewise constant and the zero-order-hold discretisation of (A, [B G]) is
-exact for it. The plant states then stay consistent with the sampled road:
-x1 = z0f − zf holds at every sample without drift.
-
-The linear model has neither stops nor lift-off, so nothing bounds its deflections: a
-run whose tire or strut deflection x1 … x4 passes the divergence bound
-(:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`: 0.5 m, 10 × the 0.05 m design travel)
-stops with a one-line :class:`~halfcar_mj.errors.SimulationError` naming the tick (the
-physics step on the continuous engine), the time, the state and its value, where it
-would otherwise run on to metres or to overflow. Below the bound a run beyond the
-stops' clearances completes, with a validity note in its summary.
+The road is piecewise linear in time between physics steps, so ż0 is piecewise constant
+and the ZOH discretisation of (A, [B G]) is exact for it (x1 = z0f − zf holds without
+drift). The linear model has no stops and no lift-off: a run whose x1 … x4 passes
+:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` stops with a one-line
+:class:`~halfcar_mj.errors.SimulationError` naming the tick, time, state and value.
 """
 
 from __future__ import annotations
@@ -218,12 +209,9 @@ def run_sampled(
 ) -> tuple[RunSeries, np.ndarray]:
     """The sampled closed loop on the continuous plant, like for like with MuJoCo.
 
-    Every sensor period the measurements y = C x + D u (the force still held from the
-    previous tick) get the sensor noise, the controller returns a total command, which
-    is split between the two motors, clipped per motor and held (zero-order hold) for
-    the next period (:func:`halfcar_mj.loop.run_ticks`, the tick the MuJoCo engine
-    shares); the plant is propagated exactly in between (road velocity piecewise
-    constant per physics step, force constant over the period).
+    Each period: noisy y = C x + D u (the previous force still held), a total command
+    split between the motors, clipped and held (:func:`halfcar_mj.loop.run_ticks`, the
+    MuJoCo engine's tick too); the plant propagated exactly in between.
 
     Parameters
     ----------
@@ -245,9 +233,8 @@ def run_sampled(
     control_dt : float, optional
         Controller period [s]; ``noise.period_s`` by default.
     compiled_loop : bool, keyword-only
-        Run the loop compiled (:mod:`halfcar_mj.compiled`: state feedback and sliding mode
-        in the kernel, any other controller's own tick called back from it) where it is
-        available (default); False: the Python loop. The numbers are the same.
+        Run the loop compiled (:mod:`halfcar_mj.compiled`) where available (default);
+        False: the Python loop. The numbers are the same.
     divergence_bound_m : float, keyword-only
         [m] A run whose x1 … x4 passes it at a tick has diverged
         (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
@@ -303,8 +290,7 @@ def run_sampled_blocks(
     ----------
     wheel_inputs : callable (i0, i1) -> (z0f, z0r)
         Road heights under the wheels at physics steps i0 … i1 − 1 [m] (step i at
-        t = i·dt), asked for a block at a time, so a run's memory does not grow with
-        its length.
+        t = i·dt), asked for a block at a time.
     n_steps : int
         Physics steps of the run (a whole number of control periods).
     dt : float
@@ -367,11 +353,9 @@ def run_sampled_blocks(
 
 def _run_compiled(lin: _SampledPlant, fb, noise: NoiseStream, *, n: int, period_s: float,
                   force_limit_per_motor: float, on_block: Callable[[Block], None]) -> None:
-    """:func:`halfcar_mj.loop.run_ticks` on the sampled plant for a compiled law ``fb`` (a
-    :class:`halfcar_mj.laws.FeedbackLaw`, or None), one compiled block at a time
-    (:func:`halfcar_mj.tick_kernel.linear_block`): the same ticks, noise draws, failures
-    and messages as the Python loop; the plant's buffers receive the log, the controller
-    its estimates."""
+    """:func:`halfcar_mj.loop.run_ticks` on the sampled plant for a compiled law ``fb`` (or
+    None), a block at a time (:func:`halfcar_mj.tick_kernel.linear_block`): the same ticks,
+    noise draws and failures as the Python loop."""
     kernel = compiled.kernel()
     plant = kernel.LinearPlant(*(np.ascontiguousarray(a, dtype=float) for a in (lin.Phi, lin.gam, lin.C, lin.D)),
                                bound=float(lin.bound), xu=np.append(lin.x, lin.u_held))
@@ -407,8 +391,7 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
                    divergence_bound_m: float = DIVERGENCE_BOUND_M) -> RunSeries:
     """u = −K x with true states folded into the continuous dynamics: no sampling, no limit.
 
-    The analysis engine that separates what sampling, sensor noise and the motor limit
-    cost from what the gain does on the linear plant (the study's gap decomposition).
+    Separates what sampling, noise and the motor limit cost from what the gain does.
 
     Parameters
     ----------
