@@ -1,23 +1,11 @@
 """Sampled, noisy measurements y = [z̈_r, θ̇, z̈_s] (Eq 2.6, Table 3.1).
 
-Accelerometers measure specific force, f = a − g (with g pointing down, a body at rest
-reads +g upwards), along their own axes, as real ones do. MuJoCo's ``accelerometer``
-sensor gives exactly that in the site frame. The conversion to the vertical
-acceleration the controllers expect is explicit (:func:`vertical_accel_from_specific_force`):
-
-* The rear unsprung accelerometer sits on the hub, which slides vertically in the
-  world: its z axis is the world's, so z̈_r = f_z − g exactly.
-* The CG accelerometer is fixed to the body, which pitches by θ. A car's controller
-  does not know θ (it has a gyro, not an inclinometer), so like a level-calibrated
-  ECU we take z̈_s ≈ f_z' − g from the body-z axis. The error is
-  g(1 − cos θ) − (ẍ' sin θ-terms) = O(θ²)·g plus the small body-x component
-  times sin θ; :func:`conversion_error_bound` gives it and a test checks it against the
-  truth in a pitching run.
-
-Noise: zero-mean Gaussian white noise with the variances of Table 3.1 / Table 5.3,
-drawn from a seeded ``numpy.random.Generator`` once per sample (10 ms,
-:class:`halfcar_mj.loop.NoiseStream`), so the same seed gives the same readings. The sampling period
-of the sensor specification is the controller period of every run.
+Accelerometers read specific force f = a − g along their own axes (MuJoCo's
+``accelerometer`` in the site frame); :func:`vertical_accel_from_specific_force` gives
+the vertical acceleration the controllers expect: exact on the hub, O(θ²)·g off on the
+pitching body (:func:`conversion_error_bound`). White Gaussian noise of the Table 3.1
+variances, seeded, once per sample; optional MEMS imperfections (:class:`SensorChain`).
+See docs/conventions.md, Section 7.
 """
 
 from __future__ import annotations
@@ -150,10 +138,9 @@ def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: fl
 def conversion_error_bound(theta_max: float, accel_x_max: float, gravity: float) -> float:
     """Bound on |z̈_true − (f_z' − g)| for a body-fixed accelerometer [m/s²].
 
-    With body axes pitched by θ, f_z' = (z̈ + g)·cos θ + ẍ·sin θ (signs per the pitch
-    convention), so the error is at most (|z̈| + g)(1 − cos θ) + |ẍ| |sin θ|; with
-    |z̈| ≪ g this is ≈ g θ²/2 + |ẍ| θ. ``accel_x_max`` bounds the horizontal acceleration
-    of the sensor point (from pitching: a·θ̈·sinθ-like terms and the carrier).
+    f_z' = (z̈ + g)·cos θ + ẍ·sin θ, so the error is at most
+    (|z̈| + g)(1 − cos θ) + |ẍ| |sin θ| ≈ g θ²/2 + |ẍ| θ; ``accel_x_max`` bounds the
+    sensor point's horizontal acceleration.
     """
     th = abs(theta_max)
     return 2.0 * gravity * (1.0 - np.cos(th)) + abs(accel_x_max) * np.sin(th)
@@ -288,12 +275,10 @@ def chain_start(y, zi_unit, zi, line, bias):
 
 
 def chain_step(samples, sos, zi, line, bias, walk, eps, walks, y):
-    """One tick of the sensor chain, in place: the true readings of the physics steps since
-    the last tick (``samples`` (n, 3), oldest first) through the anti-aliasing filter
-    (``sos`` (sections, 6), SciPy's ``sosfilt`` in its direct form II transposed and its
-    operation order, state ``zi`` (3, sections, 2)), the latency (``line`` (delay, 3), the
-    last filtered samples) and the bias, which walks by ``walk`` · ``eps`` (3,) first where
-    ``walks``; the tick's reading into ``y`` (3,)."""
+    """One tick of the sensor chain, in place: ``samples`` (n, 3), oldest first, through
+    the anti-aliasing filter (``sos`` (sections, 6), as SciPy's ``sosfilt``; state ``zi``
+    (3, sections, 2)), the latency (``line`` (delay, 3)) and the bias (walking by
+    ``walk`` · ``eps`` first where ``walks``); the reading into ``y`` (3,)."""
     n_in = samples.shape[0]
     delay = line.shape[0]
     n_sec = sos.shape[0]
@@ -322,15 +307,12 @@ def chain_step(samples, sos, zi, line, bias, walk, eps, walks, y):
 
 class SensorChain:
     """The sensors of one run, or of B runs: filter, latency, bias (white noise and
-    quantisation are added by the tick loop, :class:`halfcar_mj.loop.NoiseStream`).
+    quantisation are added by :class:`halfcar_mj.loop.NoiseStream`).
 
-    Fed the true readings y_true (specific-force accelerations converted as
-    :func:`vertical_accel_from_specific_force`, and the body rate) at every physics
-    step, it returns the reading of each controller tick::
+    From the true readings of every physics step, the reading of each tick
+    (:func:`chain_step`)::
 
         y_k = delay_L(butter2(y_true))(t_k) + b_k,    b_{k+1} = b_k + σ_w·√T·N(0, 1)
-
-    each tick :func:`chain_step`, the compiled loop's own.
 
     Parameters
     ----------
@@ -340,9 +322,8 @@ class SensorChain:
     period : float
         Sampling period [s].
     rngs : numpy.random.Generator or list of them
-        For the biases and their walks: one per run (a list for a batch), separate from
-        the white-noise generators so that a run's noise does not depend on whether its
-        sensors are ideal.
+        For the biases and their walks: one per run (a list for a batch), apart from
+        the white-noise generators.
     y0 : ndarray, shape (3,) or (B, 3)
         The true reading at t = 0; filter and delay line start in its steady state.
     """
