@@ -1,28 +1,13 @@
 """One controller tick, written once: the closed loop both engines and the batch share.
 
-Every sensor period (t_k = k · period) the loop
-
-1. asks the plant for the true state x_k and the true measurements y_k, sampled with
-   the previous command still applied (``sample``);
-2. adds the sensor noise drawn for that tick;
-3. ticks the controller (``tick(t_k, y_k + noise, x_k)``), stops the run with a
-   :class:`~halfcar_mj.errors.SimulationError` if the command or the reading is not
-   finite or the command is not a real number (:func:`command_value`), and splits the
-   command between the motors, each clipped to its limit
-   (:func:`halfcar_mj.protocol.applied_force`);
-4. hands that force to the plant, which holds it from t_k on and logs the tick
-   (``act``), and advances the plant to t_{k+1} (``advance``).
-
-The plant is anything with those three methods (:class:`Plant`): the MuJoCo car
-(:mod:`halfcar_mj.sim`), the Eq 2.9 linear plant (:mod:`linear_design.engine`) or a
-batch of MuJoCo cars (:mod:`halfcar_mj.batch`, where every array gains a leading axis B
-and the controller returns B commands). So the same failure stops both engines with
-the same message, and the same command is applied the same way everywhere.
-
-Runs are processed in blocks of :data:`BLOCK_TICKS` ticks: the noise of a block is
-drawn when the block starts (the same numbers as one draw for the whole run: NumPy's
-generators fill arrays element by element) and ``on_block`` is called when it ends, so
-a run's memory does not grow with its length when the caller streams its outputs.
+Each sensor period the plant gives the true state and measurements (``sample``, the
+previous command still applied), the loop adds the tick's noise, ticks the controller,
+checks the command (:func:`command_value`), splits and clips it per motor
+(:func:`halfcar_mj.protocol.applied_force`) and hands it to the plant (``act``,
+``advance``). The plant (:class:`Plant`) is the MuJoCo car, the Eq 2.9 linear plant or
+a batch of cars (a leading axis B), so every engine fails and applies a command alike.
+Ticks run in blocks of :data:`BLOCK_TICKS`: noise drawn per block (the same numbers as
+one draw), ``on_block`` called after each, so memory does not grow with run length.
 """
 
 from __future__ import annotations
@@ -87,24 +72,17 @@ def command_value(u: Any, k: int, t: float, name: str | None) -> float:
     """Tick k's command ``u`` as the float the loop applies (finite or not: the caller's test);
     ``name`` names the controller in the error (:func:`controller_name`; None: not named).
 
-    Every loop (the Python one, the compiled kernels' call-backs) takes a command through
-    here, so a controller that returns something else stops the run with one line on
-    either engine instead of a bare ``TypeError`` from ``float()``: a real number is taken
-    (a float, an int, a NumPy real scalar such as ``K @ x`` gives, or a 0-d real array),
-    converted exactly as ``float()`` converts it, so every such run keeps its numbers. A
-    bool (a truth value is not a force), a string (even "100": ``float()`` used to read
-    it), None, a sequence or an array of another shape (ambiguous: one force, or one per
-    motor?) and a complex number are refused.
+    Every loop (Python and the compiled kernels' call-backs) takes a command through here.
+    A real number (float, int, NumPy real scalar, 0-d real array) is converted as
+    ``float()`` does; a bool, a string, None, a sequence, an array of another shape and
+    a complex number are refused.
 
     Raises
     ------
     InputError
-        The controller broke the protocol (a user's object, issue 33: the API speaks
-        InputError for a bad controller output, as for a bad config or controller). It
-        is raised at the tick the value appears, naming the controller, the tick and the
-        value; every output is staged, so nothing is written (the command line's exit 2).
-        A finite-or-not float is the caller's to test: a NaN command is a run that failed
-        numerically (SimulationError, exit 3), not a broken protocol.
+        The controller broke the protocol: at the tick the value appears, naming the
+        controller, the tick and the value (nothing is written; exit 2). A non-finite
+        float is the caller's to test (a SimulationError, exit 3).
     """
     if type(u) is float or type(u) is np.float64:  # what nearly every tick returns: no further test
         return float(u)
@@ -190,9 +168,8 @@ class NoiseStream:
 class TickReadings:
     """The noisy readings of a run's ticks one at a time, as :func:`run_ticks` makes them.
 
-    For code that advances a plant one tick per call (:class:`halfcar_mj.sim.Stepper`,
-    :class:`halfcar_mj.batch.BatchStepper`): the noise of a block is drawn when its
-    first tick is read, then added and quantised, so the readings are the loop's.
+    For plants advanced one tick per call (:class:`halfcar_mj.sim.Stepper`,
+    :class:`halfcar_mj.batch.BatchStepper`): the same readings as the loop's.
 
     Parameters
     ----------
