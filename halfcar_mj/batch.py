@@ -1,20 +1,12 @@
 """Many closed-loop MuJoCo runs advanced together: ``mujoco.rollout`` chunked at the tick.
 
-The batch shares one compiled car (the tires are fed through their controls, so each
-run may have its own road) and advances all runs one controller period per
-``mujoco.rollout`` call, in threads. The tick is :func:`halfcar_mj.loop.run_ticks`, as
-for a single run, with a leading batch axis: the controller is vectorised over the
-batch (the :class:`~halfcar_mj.protocol.Controller` protocol with noisy measurements
-(B, 3) and true states (B, 8) in, B total force commands out), e.g.
-:class:`linear_design.batch_control.BatchStateFeedback` with its Kalman filters.
-
-Same numbers as the single-run path (:func:`halfcar_mj.sim.run`), bitwise — a test
-checks it. The single run samples the sensors at t_k with the previous command still
-applied, then applies the new one from t_k on. A chunk here is one period plus one
-step, all with the new command: its first step's sensors are the values logged at
-t_k (new force), its eleventh step's forward pass gives the sensors at t_{k+1} with
-that command still applied (the next tick's measurement), and the eleventh step's
-integration is discarded: 10 % more physics for no Python per run and step.
+One compiled car (tires fed through their controls, so each run has its own road), all
+runs advanced one controller period per ``mujoco.rollout`` call, in threads, by
+:func:`halfcar_mj.loop.run_ticks` with a leading batch axis and a vectorised controller
+(e.g. :class:`linear_design.batch_control.BatchStateFeedback`). Bitwise the numbers of
+:func:`halfcar_mj.sim.run`: a chunk is one period plus one step under the new command,
+whose extra step's forward pass gives the next tick's sensors and whose integration is
+discarded.
 """
 
 from __future__ import annotations
@@ -294,11 +286,8 @@ def run_batch(
 class BatchStepper(Stepped):
     """B MuJoCo runs advanced one tick per call: the batch of :func:`run_batch` turned inside out.
 
-    The caller chooses each tick's B commands (a vectorised reinforcement-learning
-    environment). The arrays, the rollout chunks and the noise streams are those of
-    :func:`run_batch`, so driven by a vectorised controller's commands it reproduces
-    :func:`run_batch`, and through it :func:`halfcar_mj.sim.run`, bit for bit over ticks
-    0 … n_ticks − 1.
+    The caller chooses each tick's B commands (a vectorised RL environment); driven by a
+    vectorised controller's commands it reproduces :func:`run_batch` bit for bit.
 
     Parameters
     ----------
