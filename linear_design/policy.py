@@ -1,23 +1,10 @@
 """A learned policy as a runtime controller: a small multilayer perceptron run with numpy.
 
-A reinforcement-learning policy (trained by :mod:`halfcar_gym.train`) is exported to a
-design JSON of kind ``"mlp-policy"``; inference here needs numpy alone, no torch. The
-policy sees what the Gymnasium environment :mod:`halfcar_gym` showed it in training,
-built by the same :class:`Observer`:
-
-* ``"sensors"``: the noisy readings y = [z̈_r, θ̇, z̈_s] (Table 3.1's three; six with the
-  ride-height preset), divided by :data:`SENSOR_SCALE`;
-* ``"kalman"``: the Kalman estimate x̂ of the eight thesis states (the filter of the
-  other estimating controllers, fed the force really applied), divided by
-  :data:`STATE_SCALE`;
-* ``"true"``: the true states (an oracle), divided by :data:`STATE_SCALE`.
-
-The action is the total rear force command as a fraction of the two motors' limit:
-u = clip(a, −1, 1) · 2 · ``motor_force_max``.
-
-The file holds ``observation`` (one of the three), ``layers`` (a list of
-``{"W": [[...]], "b": [...]}``, input to output), ``activation`` (``"tanh"`` or
-``"relu"``, between the layers; the last layer is linear) and the usual provenance.
+A policy trained by :mod:`halfcar_gym.train` is exported to a design JSON of kind
+``"mlp-policy"`` (docs/formats.md, Section 3) and run here without torch. It sees what
+:mod:`halfcar_gym` showed it in training, built by the same :class:`Observer`
+(:data:`OBSERVATIONS`: the scaled readings, Kalman estimate or true states), and
+commands u = clip(a, −1, 1) · 2 · ``motor_force_max`` (docs/rl.md).
 """
 
 from __future__ import annotations
@@ -39,7 +26,8 @@ from linear_design.plant import plant
 __all__ = ["OBSERVATIONS", "SENSOR_SCALE", "STATE_SCALE", "ACTIVATIONS", "Observer", "MLP", "PolicyController",
            "check_policy_design"]
 
-#: What a policy can be shown (see the module docstring).
+#: What a policy can be shown: the readings over :data:`SENSOR_SCALE`, the Kalman
+#: estimate or the true states over :data:`STATE_SCALE`.
 OBSERVATIONS: tuple[str, ...] = ("sensors", "kalman", "true")
 #: Scale of the readings [m/s², rad/s, m/s²] (and, with the ride-height preset, the
 #: front hub [m/s²] and the two deflections [m]): roughly their peak on an ISO class C
