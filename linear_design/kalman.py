@@ -182,14 +182,10 @@ class KalmanDesign:
 
     Attributes
     ----------
-    Ad : ndarray, shape (8, 8)
-        ZOH state transition over ``dt``.
-    Bd : ndarray, shape (8, 1)
-        ZOH input matrix [state unit / N].
-    C : ndarray, shape (3, 8)
-        Output map of y = [z̈_r, θ̇, z̈_s] (Eq 2.6).
-    D : ndarray, shape (3, 1)
-        Feedthrough of the force u [(m/s², rad/s, m/s²) / N].
+    Ad, Bd : ndarray, shapes (8, 8), (8, 1)
+        ZOH state transition and input [state unit / N] over ``dt``.
+    C, D : ndarray, shapes (3, 8), (3, 1)
+        Output map of y = [z̈_r, θ̇, z̈_s] (Eq 2.6) and force feedthrough [y unit / N].
     G : ndarray, shape (8, 2)
         Continuous road-velocity input [ż0f, ż0r] (into x1, x2).
     Qd : ndarray, shape (8, 8)
@@ -199,17 +195,14 @@ class KalmanDesign:
     dt : float
         Sensor / filter period [s].
     q : float
-        Intensity of each road-velocity white noise [m²/s] (see module doc).
-    P0 : ndarray, shape (8, 8)
-        Cᵀ R C (Eq 3.7), rank 3: the prior of the first reading.
-    x0 : ndarray, shape (8,)
-        Zeros (Section 3.2.1).
+        Intensity of each road-velocity white noise [m²/s] (docs/estimation.md).
+    P0, x0 : ndarray, shapes (8, 8), (8,)
+        Cᵀ R C (Eq 3.7, rank 3: the prior of the first reading) and zeros (Section 3.2.1).
     L : ndarray, shape (8, 3)
         Steady-state *filtered* gain (measurement update), from the DARE.
-    P : ndarray, shape (8, 8)
-        Steady-state posterior covariance P(k|k).
-    P_prior : ndarray, shape (8, 8)
-        Steady-state prior covariance P(k|k−1) (what ``control.dlqe`` returns as P).
+    P, P_prior : ndarray, shape (8, 8)
+        Steady-state posterior P(k|k) and prior P(k|k−1) covariances (the latter is
+        ``control.dlqe``'s P).
     plant : Plant
         The continuous plant the filter was designed on.
     """
@@ -329,13 +322,10 @@ def design(
         Filter period = sensor sampling period, > 0 [s]; by default ``noise.period_s``
         (Table 3.1: 10 ms).
     q : float, keyword-only
-        Intensity of each of the two road-velocity white noises, ≥ 0 [m²/s]
-        (Table 5.3: 0.076; see the module doc for the units).
+        Intensity of each road-velocity white noise, ≥ 0 [m²/s] (Table 5.3: 0.076).
     noise : SensorNoise, keyword-only
-        Measurement variances; R = ``noise.R`` = diag(0.4, 1e-4, 1e-3) for Table 3.1.
-        Its ``period_s`` is not used: ``dt`` is the period. With the ride-height preset
-        (:data:`halfcar_mj.sensors.RIDE_HEIGHT`) the filter measures its six channels
-        (``noise.channels``: C, D from the plant's named outputs).
+        Measurement variances, R = ``noise.R`` (Table 3.1: diag(0.4, 1e-4, 1e-3)), and
+        the measured channels (``noise.channels``: three, or the ride-height preset's six).
 
     Returns
     -------
@@ -344,9 +334,7 @@ def design(
     Raises
     ------
     InputError
-        dt ≤ 0, q < 0 or not finite, a non-plant, a non-SensorNoise, or an R that is
-        not positive definite; or if the steady-state Riccati equation has no
-        stabilising solution.
+        A bad dt, q, plant, noise or R, or no stabilising Riccati solution.
     """
     if not isinstance(plant, Plant):
         raise InputError("plant", type(plant).__name__, "a linear_design.plant.Plant")
@@ -530,9 +518,8 @@ class KalmanEstimator:
         Parameters
         ----------
         y : array_like, shape (m,)
-            Reading [z̈_r m/s², θ̇ rad/s, z̈_s m/s²] taken at this tick (m = 3), and with
-            the ride-height preset [z̈_f m/s², x3 m, x4 m] after it (m = 6): the
-            design's measured channels.
+            This tick's reading of the design's channels: [z̈_r m/s², θ̇ rad/s, z̈_s m/s²]
+            (m = 3), then [z̈_f m/s², x3 m, x4 m] with the ride-height preset (m = 6).
         u_prev : float
             Total rear force [N] applied since the previous tick and still applied when
             ``y`` was taken (u_{k−1}); it drives the prediction and the D·u feedthrough.
@@ -629,8 +616,8 @@ def iterate_gain_filterpy(
     ----------
     design : KalmanDesign
     tol : float, keyword-only
-        Stop when ‖K_k − K_{k−1}‖_F ≤ tol·‖K_k‖_F. The remaining error is about
-        tol/(1 − ρ) with ρ the per-step contraction (≈ 0.9993 here, so ≈ 1400·tol).
+        Stop when ‖K_k − K_{k−1}‖_F ≤ tol·‖K_k‖_F (remaining error ≈ tol/(1 − ρ),
+        ρ ≈ 0.9993 the per-step contraction).
     max_steps : int, keyword-only
 
     Returns
