@@ -210,9 +210,8 @@ def sliding_surface(plant: Plant, *, deltas: tuple[float, float, float, float] =
 def reaching_gain(surface: SlidingSurface, *, road_velocity_max: float, margin: float = 1.1) -> float:
     """Switching gain η [m/s²] from the disturbance bound of Eq 5.42.
 
-    η = margin · (|K_a G₁| + |K_a G₂|) · ż0_max, with K_a G = [K_a(1), K_a(2)] for this
-    G; ``margin`` > 1 makes the inequality of Eq 5.42 strict. The bound ignores the
-    estimation error x − x̂ (as the thesis does after Eq 5.41).
+    η = margin · (|K_a G₁| + |K_a G₂|) · ż0_max (``margin`` > 1: Eq 5.42 strict),
+    ignoring the estimation error x − x̂ as the thesis does after Eq 5.41.
 
     Parameters
     ----------
@@ -276,11 +275,9 @@ def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer:
 class SlidingMode(EstimatingController):
     """Runtime optimal SMC: u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(K_a x̂)).
 
-    Satisfies :class:`halfcar_mj.protocol.Controller`. x̂ comes from a Kalman estimator
-    (``estimator.step(y, u_applied_prev)``) or, with ``estimator=None``, is the true
-    state (oracle). Like :class:`linear_design.controllers.StateFeedback` it remembers
-    the force the two motors really delivered (command split in two, each clipped to
-    ``force_limit_per_motor``) and feeds that to the estimator.
+    Satisfies :class:`halfcar_mj.protocol.Controller`. x̂ from a Kalman estimator, or the
+    true state (``estimator=None``), the filter fed the force really delivered, as in
+    :class:`linear_design.controllers.StateFeedback`.
 
     Parameters
     ----------
@@ -460,17 +457,8 @@ def printed_reaching_coefficients(params: VehicleParams, Ka: np.ndarray, *, spee
                                   active: bool = True) -> PrintedReaching:
     """Eq 5.39 (and the bracket of Eq 5.40) transcribed literally.
 
-    Coefficients, as printed:
-
-    * x1: −K_a(5) k_t/m;  x2: −K_a(6) k_t/m
-    * x3: −(−K_a(5) k_sf/m + K_a(6) k_sf/m − 2K_a(7) k_sf (a+b)/I_yy)
-    * x4: −(−K_a(1) + K_a(3) − K_a(5) c_f/m + K_a(6) c_f/m − 2K_a(7) c_f (a+b)/I_yy)
-      (Eq 5.40 and 5.41 put this same bracket on x̂5 / x5)
-    * x5: none;  x6: −(−K_a(2) + K_a(4))
-    * x7: −(a K_a(3) − b K_a(4) − a K_a(5) c_f/m + a K_a(6) c_f/m + K_a(6) M_s V_x/(2m)
-      − 2a K_a(7) c_f (a+b)/I_yy − K_a(7) b M_s V_x/I_yy)
-    * x8: −(−K_a(3) − K_a(4) + K_a(5) c_f/m − K_a(6) c_f/m + 2K_a(7) c_f (a+b)/I_yy)
-    * u: 1/M_s + b/I_yy − 1/(2m)
+    The coefficients are the print's, term by term (x5 none; the x4 bracket is the one
+    Eq 5.40 and 5.41 put on x̂5 / x5; u: 1/M_s + b/I_yy − 1/(2m)).
 
     Parameters
     ----------
