@@ -114,8 +114,7 @@ def simulate_open_loop(
     u : ndarray, shape (n,), optional
         Total rear force held over each step [N]; zero when omitted.
     K : ndarray, shape (8,), optional
-        Continuous state feedback u = −K x folded into the dynamics (no sampling; the
-        sampled controller path is the closed-loop runner's job).
+        Continuous state feedback u = −K x folded into the dynamics (no sampling).
     x0 : ndarray, shape (8,), optional
         Initial deviation state; equilibrium when omitted.
     """
@@ -225,7 +224,6 @@ def run_sampled(
     rng : numpy.random.Generator
         Sensor noise.
     noise : halfcar_mj.sensors.SensorNoise
-        Its ``period_s`` is the controller period.
     force_limit_per_motor : float
         [N]
     tire_static : (float, float)
@@ -236,8 +234,8 @@ def run_sampled(
         Run the loop compiled (:mod:`halfcar_mj.compiled`) where available (default);
         False: the Python loop. The numbers are the same.
     divergence_bound_m : float, keyword-only
-        [m] A run whose x1 … x4 passes it at a tick has diverged
-        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
+        [m] A run whose x1 … x4 passes it has diverged (default
+        :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
 
     Returns
     -------
@@ -247,8 +245,7 @@ def run_sampled(
     Raises
     ------
     SimulationError
-        A non-finite reading or command, a command that is not a real number, or a state
-        beyond the divergence bound (the tick and time named).
+        A non-finite reading or command, or a state beyond the divergence bound.
     """
     t = np.asarray(t, dtype=float)
     z0f, z0r = np.asarray(z0f, dtype=float), np.asarray(z0r, dtype=float)
@@ -262,8 +259,7 @@ def run_sampled(
 
 
 def _bound(divergence_bound_m: float) -> float:
-    """The divergence bound [m], checked: > 0 and finite (a NaN or infinite bound, which
-    nothing exceeds, would switch the test off unnoticed)."""
+    """The divergence bound [m], checked: > 0 and finite (NaN would switch the test off)."""
     return check_range("divergence_bound_m", divergence_bound_m, 0.0, math.inf, low_inclusive=False,
                        high_inclusive=False, unit="m")
 
@@ -297,9 +293,8 @@ def run_sampled_blocks(
         Physics step [s].
     sink : halfcar_mj.runio.RunSink
         Receives each block (series, readings, controller).
-    divergence_bound_m : float, keyword-only
-        [m] A run whose x1 … x4 passes it at a tick has diverged
-        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
+
+    The other parameters are :func:`run_sampled`'s.
     """
     control_dt = noise.period_s if control_dt is None else control_dt
     bound = _bound(divergence_bound_m)
@@ -408,8 +403,7 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
     sample_every : int
         Physics steps per logged sample (the controller period of the other engines).
     divergence_bound_m : float, keyword-only
-        [m] A run whose x1 … x4 passes it at a physics step has diverged
-        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default).
+        [m], as :func:`run_sampled`'s, checked at every physics step.
 
     Raises
     ------
