@@ -47,12 +47,8 @@ class StftConfig:
     ----------
     fs_hz : float
         Sample rate [Hz] (the controller rate).
-    window_len : int
-        Window length N [samples].
-    hop : int
-        Samples between consecutive windows.
-    nfft : int
-        FFT length ≥ N (zero padding).
+    window_len, hop, nfft : int
+        Window length N, samples between windows, FFT length ≥ N (zero padding).
     f_min_hz : float
         Lower cut of the peak search [Hz].
     f_max_hz : float or None
@@ -168,8 +164,7 @@ def dominant_frequency(segment: np.ndarray, config: StftConfig | None = None) ->
 def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Dominant frequency of every full window of a recorded signal, as the stream sees it.
 
-    Windows end at samples N − 1, N − 1 + hop, ... (what :class:`StreamingSpectrum`
-    reports after each hop).
+    Windows end at samples N − 1, N − 1 + hop, ...
 
     Returns
     -------
@@ -268,12 +263,8 @@ class GainSwitching(EstimatingController):
     K1, K2 : ndarray, shape (8,)
         Gains for u = −K x [N per SI state unit].
     estimator : kalman.KalmanEstimator or None
-    force_limit_per_motor : float, keyword-only
-        [N]
-    threshold_hz : float, keyword-only
-    dwell_s : float, keyword-only
-        Minimum time between switches [s].
-    hysteresis_hz : float, keyword-only
+    force_limit_per_motor, threshold_hz, dwell_s, hysteresis_hz : float, keyword-only
+        [N], [Hz], minimum time between switches [s], [Hz].
     stft : StftConfig, keyword-only
         Its ``fs_hz`` must be the tick rate.
     gain_names : (str, str), keyword-only
@@ -462,11 +453,9 @@ def crossover_frequency(
 ) -> tuple[Crossover, ...]:
     """Frequencies where the SMA PSDs of u = −K1 x and u = −K2 x cross (Figure 5.5).
 
-    d(f) = ln PSD₂(f) − ln PSD₁(f) is sampled on a log grid of ``n_grid`` points over
-    ``f_range`` and every sign change is refined with Brent's method to 1e-10 Hz (the
-    PSDs are analytic in f). The road spectrum multiplies both PSDs, so it cancels in d:
-    the crossings depend on it only through where it is zero. The delayed rear input
-    (e^{−jωτ}) puts notches into both PSDs, so several crossings are normal.
+    Sign changes of d(f) = ln PSD₂(f) − ln PSD₁(f) on a log grid, refined by Brent's
+    method to 1e-10 Hz. The road spectrum cancels in d; the delayed rear input puts
+    notches into both PSDs, so several crossings are normal.
 
     Parameters
     ----------
