@@ -105,13 +105,9 @@ RIDE_HEIGHT_CHANNELS: tuple[str, ...] = ("unsprung_acc_front", "susp_defl_front"
 #: Table 3.1 (and Table 5.3): z̈_u 0.4 m²/s⁴, θ̇ 0.0001 rad²/s², z̈_s 0.001 m²/s⁴, 10 ms.
 TABLE_3_1 = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01)
 
-#: Table 3.1 plus a front hub accelerometer and two ride-height (suspension deflection)
-#: sensors. The hub accelerometer has Table 3.1's own unsprung variance (0.4 m²/s⁴, the
-#: rear one's). Ride height: a Hall-effect angle sensor on the control arm (e.g. a
-#: 12-bit Melexis MLX90316-class sensor, ±0.3° typical noise over ±50°, a 2.5:1 arm:
-#: about 0.4 mm over ±75 mm of travel); taken as σ = 0.5 mm (var 2.5e-7 m²), the
-#: usual ±0.5 % of a 100 mm ride-height sensor's span. Any estimator uses every
-#: channel the run measures (``RunConfig(sensors=RIDE_HEIGHT)``, CLI ``--sensors ride_height``).
+#: Table 3.1 plus a front hub accelerometer (Table 3.1's unsprung variance, 0.4 m²/s⁴)
+#: and two ride-height sensors, σ = 0.5 mm (var 2.5e-7 m²: ±0.5 % of a 100 mm span, what
+#: a Hall-effect angle sensor on the control arm gives). CLI ``--sensors ride_height``.
 RIDE_HEIGHT = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01,
                           var_unsprung_acc_front=0.4, var_susp_defl=2.5e-7)
 
@@ -120,10 +116,8 @@ SENSOR_SETS: dict[str, SensorNoise] = {"table_3_1": TABLE_3_1, "ride_height": RI
 
 
 def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: float) -> np.ndarray | float:
-    """Vertical acceleration from an accelerometer's z-axis specific force.
-
-    z̈ = f_z − g: exact for a sensor whose z axis is vertical; for a body-fixed sensor
-    on a pitching body it neglects terms of order θ² (see module doc).
+    """Vertical acceleration z̈ = f_z − g from an accelerometer's z-axis specific force
+    (exact for a vertical axis; O(θ²) off on a pitching body).
 
     Parameters
     ----------
@@ -153,17 +147,13 @@ class SensorImperfections:
     Attributes
     ----------
     acc_bias, gyro_bias : float
-        Standard deviation of the turn-on bias, drawn once per run and channel
-        [m/s², rad/s].
+        Standard deviation of the turn-on bias, once per run and channel [m/s², rad/s].
     acc_bias_walk, gyro_bias_walk : float
-        Bias random-walk intensity [m/s²/√s, rad/s/√s]: the bias takes a Gaussian step
-        of standard deviation intensity·√period every sample.
+        Bias random-walk intensity [m/s²/√s, rad/s/√s] (a step of intensity·√period a sample).
     acc_lsb, gyro_lsb : float
         Quantisation step [m/s², rad/s]; 0: none.
     filter_cutoff_hz : float
-        Anti-aliasing low-pass cut-off [Hz] (second-order Butterworth run at the
-        physics rate, as a MEMS device's digital filter runs at its internal output
-        rate); 0: none.
+        Anti-aliasing cut-off [Hz] (second-order Butterworth at the physics rate); 0: none.
     latency_s : float
         Delay from sensing to the controller's reading [s], whole physics steps.
     """
@@ -219,14 +209,10 @@ class ChainDesign:
     ----------
     delay : int
         Latency in physics steps.
-    sigma0 : ndarray, shape (3,)
-        Turn-on bias standard deviations per channel [m/s², rad/s, m/s²].
-    walk : ndarray, shape (3,)
-        Bias random-walk step per sample (intensity·√period).
-    sos : ndarray, shape (sections, 6), or None
-        The anti-aliasing filter (second-order Butterworth at the physics rate); None: none.
-    zi_unit : ndarray, shape (sections, 2), or None
-        Its steady state for a unit input (``scipy.signal.sosfilt_zi``).
+    sigma0, walk : ndarray, shape (3,)
+        Turn-on bias standard deviations [m/s², rad/s, m/s²] and walk step per sample.
+    sos, zi_unit : ndarray, shapes (sections, 6), (sections, 2), or None
+        The anti-aliasing filter and its unit-input steady state; None: no filter.
     """
 
     delay: int
