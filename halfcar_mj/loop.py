@@ -142,12 +142,10 @@ class NoiseStream:
     Parameters
     ----------
     rngs : numpy.random.Generator or list of them
-        One generator: a single run, noise of shape (n, 3); a list of B: a batch,
-        noise of shape (B, n, 3), each run drawing from its own generator.
+        One: a single run, noise (n, 3); a list of B: a batch, noise (B, n, 3).
     noise : SensorNoise
     lsb : ndarray, shape (3,), keyword-only
-        Quantisation step per channel of the readings (noise included), or None
-        (:func:`halfcar_mj.sensors.quantise`).
+        Quantisation step per channel (:func:`halfcar_mj.sensors.quantise`), or None.
     """
 
     def __init__(self, rngs: np.random.Generator | list[np.random.Generator], noise: SensorNoise, *,
@@ -259,25 +257,20 @@ def run_ticks(plant: Plant, controller, noise: NoiseStream, *, n: int, period_s:
     controller : halfcar_mj.protocol.Controller
         Already reset. Ticked only if ``controller.active``.
     noise : NoiseStream
-    n : int
-        Ticks, >= 1.
-    period_s : float
-        Sensor and controller period [s].
-    force_limit_per_motor : float
-        [N]
+    n, block_ticks : int
+        Ticks (>= 1), ticks per block.
+    period_s, force_limit_per_motor : float
+        Sensor and controller period [s], each motor's limit [N].
     on_block : callable(Block)
-        Called after the last tick of every block, in order (the plant's own log of
-        the block is complete then).
-    block_ticks : int
-        Ticks per block.
+        Called after the last tick of every block, in order.
 
     Raises
     ------
     SimulationError
-        A non-finite reading or command, a command that is not a real number
-        (:func:`command_value`), or the plant's own failure (its ``sample`` or
-        ``advance``: a MuJoCo warning, a state beyond the divergence bound), naming the
-        tick or step and the time.
+        A non-finite reading or command, or the plant's own failure (a MuJoCo warning,
+        a state beyond the divergence bound), naming the tick or step and the time.
+    InputError
+        A command that is not a real number (:func:`command_value`).
     """
     batched = noise.batched
     active = bool(controller.active)
