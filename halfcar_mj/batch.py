@@ -40,13 +40,9 @@ class BatchResult:
 
 
 def surface_from_profile(x: np.ndarray, h: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """The heightfield surface a car built on (x, h) would have, without compiling it.
-
-    Reproduces how :func:`halfcar_mj.model.build` fills the heightfield (normalised
-    float32 samples, elevation scale = range, base at the minimum) and
-    :func:`halfcar_mj.model.road_surface_height` (linear interpolation of the samples);
-    a test checks the two agree bitwise.
-    """
+    """The heightfield surface a car built on (x, h) would have, without compiling it:
+    :func:`halfcar_mj.model.build`'s float32 samples and
+    :func:`halfcar_mj.model.road_surface_height`'s interpolation, bitwise."""
     h_min, h_max = float(np.min(h)), float(np.max(h))
     span = max(h_max - h_min, 1e-6)
     data = ((h - h_min) / span).astype(np.float32).astype(np.float64)
@@ -230,14 +226,13 @@ def run_batch(
     roads : list of (x, h)
         One road profile per run.
     controller : halfcar_mj.protocol.Controller
-        Vectorised over the batch: ``tick(t, y (B, 3), x_true (B, 8))`` returns B
-        commands; its ``active`` must match the car's.
+        Vectorised: ``tick(t, y (B, 3), x_true (B, 8))`` returns B commands; its
+        ``active`` must match the car's.
     duration_s : float
     seeds : list of int
-        Seed per run: its ``sensor_noise`` and ``sensor_chain`` streams
-        (:func:`halfcar_mj.seeding.stream`), as a single run of :mod:`validation.experiment`.
+        Seed per run (its ``sensor_noise`` and ``sensor_chain`` streams, as a single run).
     control_dt : float, optional
-        Controller period [s]; by default the sensor specification's ``noise.period_s``.
+        Controller period [s]; ``noise.period_s`` by default.
     nthread : int
         rollout threads.
     """
@@ -295,13 +290,8 @@ class BatchStepper(Stepped):
         The compiled car, active rear damper (its own road is not used).
     roads : list of (x, h)
         One road profile per run.
-    n_ticks : int, keyword-only
-        Commands each run takes.
-    seeds : list of int, keyword-only
-        Seed per run (its noise and sensor-chain streams, as :func:`run_batch`).
-    noise : SensorNoise, keyword-only
-    nthread : int, keyword-only
-        rollout threads.
+    n_ticks, seeds, noise, nthread : keyword-only
+        Commands each run takes, and :func:`run_batch`'s.
 
     Attributes
     ----------
