@@ -267,26 +267,19 @@ class KalmanDesign:
 def van_loan(A: np.ndarray, G: np.ndarray, q: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretisation of ẋ = A x + G w, w white with intensity q·I (Van Loan, 1978).
 
+    With M = [[−A, G q Gᵀ], [0, Aᵀ]]·dt and e^M = [[·, M12], [0, M22]], Ad = M22ᵀ and
+    Qd = Ad · M12.
+
     Parameters
     ----------
-    A : ndarray, shape (n, n)
-    G : ndarray, shape (n, m)
-    q : float
-        Intensity of each component of w, ≥ 0 [w unit² · s].
-    dt : float
-        Step, > 0 [s].
+    A, G : ndarray, shapes (n, n), (n, m)
+    q, dt : float
+        Intensity of each component of w, ≥ 0 [w unit² · s]; step, > 0 [s].
 
     Returns
     -------
-    Ad : ndarray, shape (n, n)
-        e^{A dt}.
-    Qd : ndarray, shape (n, n)
-        ∫₀^dt e^{Aτ} G q Gᵀ e^{Aᵀτ} dτ, symmetrised.
-
-    Notes
-    -----
-    With M = [[−A, G q Gᵀ], [0, Aᵀ]]·dt and e^M = [[·, M12], [0, M22]], Ad = M22ᵀ and
-    Qd = Ad · M12.
+    Ad, Qd : ndarray, shape (n, n)
+        e^{A dt} and ∫₀^dt e^{Aτ} G q Gᵀ e^{Aᵀτ} dτ, symmetrised.
     """
     dt = noise.period_s if dt is None else dt
     dt = check_range("dt", dt, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="s")
@@ -571,16 +564,12 @@ class DlqeGain:
 
     Attributes
     ----------
-    L_predictor : ndarray, shape (8, 3)
-        The gain ``dlqe`` returns: predictor form, x̂[k+1|k] = Ad x̂[k|k−1] + Bd u +
-        L_p (y − C x̂[k|k−1] − D u); L_p = Ad · K_filtered.
-    P_prior : ndarray, shape (8, 8)
-        The P ``dlqe`` returns: steady prior covariance P(k|k−1).
+    L_predictor, P_prior : ndarray, shapes (8, 3), (8, 8)
+        ``dlqe``'s gain (predictor form, L_p = Ad · K_filtered) and P (prior P(k|k−1)).
     poles : ndarray, shape (8,)
         eig(Ad − L_p C).
     K_filtered : ndarray, shape (8, 3)
-        Filtered (measurement-update) gain P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹, comparable to
-        :attr:`KalmanDesign.L` and to filterpy's ``K``.
+        Filtered gain P⁻ Cᵀ (C P⁻ Cᵀ + R)⁻¹, comparable to :attr:`KalmanDesign.L`.
     """
 
     L_predictor: np.ndarray
@@ -659,19 +648,14 @@ class RmseRow:
 
     Attributes
     ----------
-    state : str
-        Name from :data:`linear_design.plant.STATE_NAMES`.
-    unit : str
-    rmse : float
-        RMSE (Eq 3.9) [SI unit of the state].
-    rmse_e3 : float
-        RMSE × 10³ (Table 7.1's "RMSE (×10⁻³)" column).
+    state, unit : str
+        Name from :data:`linear_design.plant.STATE_NAMES`, SI unit.
+    rmse, rmse_e3 : float
+        RMSE (Eq 3.9) [SI], and × 10³ (Table 7.1's "RMSE (×10⁻³)" column).
     thesis_percent : float
         RMSE × 100 in SI units: what Table 7.1 prints as "Error Percentage (%)".
-    rms_true : float
-        RMS of the true state [SI].
-    percent_of_rms : float
-        RMSE / RMS(x_true) × 100 (dimensionless; NaN when the state is identically 0).
+    rms_true, percent_of_rms : float
+        RMS of the true state [SI]; RMSE / RMS(x_true) × 100 (NaN for a state always 0).
     """
 
     state: str
