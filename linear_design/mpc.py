@@ -44,15 +44,11 @@ class PreviewMPC(EstimatingController):
     plant : Plant
         Design plant (Eq 2.9), active.
     estimator : kalman.KalmanEstimator or None
-    force_limit_per_motor : float [N]
+    force_limit_per_motor, rho, dt, travel_limit : float
+        [N], force weight [1/N²], tick [s], [m].
     weights : (float, float, float)
         Output weights of pitch, rear travel, rear tire load (heave 1).
-    rho : float
-        Force weight [1/N²].
-    dt : float
-        Tick [s].
     horizon : int
-    travel_limit : float [m]
     preview : bool
         Use the rear road from the front's estimate; False: the rear road is 0 too.
     """

@@ -84,12 +84,9 @@ class SlidingSurface:
     Attributes
     ----------
     Ka : ndarray, shape (8,)
-        Surface coefficients, K_a[7] = 1 (see module doc) [1/s ×4, 1 ×2, m/rad, 1];
-        S = Ka @ x [m/s].
-    P : ndarray, shape (7, 7)
-        Stabilising solution of Eq 5.33 (symmetric).
-    Q : ndarray, shape (8, 8)
-        Eq 5.31 weight.
+        Surface coefficients, K_a[7] = 1 [1/s ×4, 1 ×2, m/rad, 1]; S = Ka @ x [m/s].
+    P, Q : ndarray, shapes (7, 7), (8, 8)
+        Stabilising solution of Eq 5.33 (symmetric); Eq 5.31 weight.
     deltas : tuple of 4 float
         Table 5.3 weights used.
     plant : Plant
@@ -182,8 +179,7 @@ def sliding_surface(plant: Plant, *, deltas: tuple[float, float, float, float] =
     Raises
     ------
     InputError
-        If the Riccati equation has no stabilising solution for these weights, or
-        K_a B = 0 (u could not move S).
+        No stabilising solution of Eq 5.33 for these weights, or K_a B = 0.
     """
     Q = weight_matrix(deltas)
     A = plant.A
@@ -293,10 +289,8 @@ class SlidingMode(EstimatingController):
 
     Attributes
     ----------
-    x_hat_log : list of ndarray, shape (8,)
-        The state used at each tick.
-    s_log : list of float
-        S = K_a x̂ at each tick [m/s].
+    x_hat_log, s_log : list of ndarray (8,), list of float
+        The state used and S = K_a x̂ [m/s] at each tick.
     """
 
     surface: SlidingSurface
@@ -504,8 +498,7 @@ class EntryComparison:
     ----------
     name : str
         "Eq5.38 A[6,x3]", "Eq5.39 x1", "Eq5.39 u", ...
-    printed : float
-    matrix : float
+    printed, matrix : float
     agrees : bool
         |printed − matrix| ≤ 1e-9·max(1, |matrix|, |printed|) (rounding only).
     """
