@@ -42,12 +42,8 @@ class SensorNoise:
 
     Attributes
     ----------
-    var_unsprung_acc_rear : float
-        [m²/s⁴]
-    var_pitch_rate : float
-        [rad²/s²]
-    var_sma : float
-        [m²/s⁴]
+    var_unsprung_acc_rear, var_pitch_rate, var_sma : float
+        [m²/s⁴], [rad²/s²], [m²/s⁴]
     period_s : float
         Sampling period [s].
     """

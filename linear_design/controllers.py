@@ -100,14 +100,13 @@ class ControllerSpec:
 
     Attributes
     ----------
-    name : str
+    name, source : str
+        The name, and where it came from ("Table 5.1", a design file path, ...).
     K : ndarray or None
         None for passive.
     coupling : str
         The coupling of the plant the gain was designed on (the Kalman model uses it).
     oracle : bool
-    source : str
-        "Table 5.1", a design file path, ...
     design : dict or None
         The design file's content.
     """

@@ -36,9 +36,7 @@ class Discrete:
 
     Attributes
     ----------
-    Ad : ndarray, shape (8, 8)
-    Bd : ndarray, shape (8, 1)
-    Gd : ndarray, shape (8, 2)
+    Ad, Bd, Gd : ndarray, shapes (8, 8), (8, 1), (8, 2)
     dt : float
         Step [s].
     """
@@ -79,12 +77,8 @@ class LinearSeries:
 
     Attributes
     ----------
-    t : ndarray, shape (n,)
-        [s]
-    x : ndarray, shape (n, 8)
-        States x1..x8 (SI).
-    u : ndarray, shape (n,)
-        Applied total rear force [N].
+    t, x, u : ndarray, shapes (n,), (n, 8), (n,)
+        Time [s], states x1..x8 (SI), applied total rear force [N].
     """
 
     t: np.ndarray

@@ -48,13 +48,10 @@ class Observer:
     params : VehicleParams
         The car the Kalman filter is designed for (``"kalman"``) and whose motor limit
         the applied force is clipped to.
-    speed_mps : float
-    dt : float
-        Sensor period [s].
+    speed_mps, dt, q : float
+        [m/s], sensor period [s], the filter's road process noise [m²/s] (Table 5.3's 0.076).
     noise : SensorNoise
         The run's sensors (the filter is designed for their channels and variances).
-    q : float
-        The filter's road process noise [m²/s] (Table 5.3's 0.076 by default).
     """
 
     def __init__(self, observation: str, params: VehicleParams, *, speed_mps: float, dt: float = TABLE_3_1.period_s,
