@@ -27,11 +27,11 @@ class BatchStateFeedback:
     K : ndarray, shape (8,) or (B, 8)
         Gain for u = −K x: one for all runs, or one per run (a population).
     design : KalmanDesign
-        The filter (its model, noise, P0); shared by every run.
+        The filter, shared by every run.
     batch : int
         B.
     force_limit_per_motor : float
-        Each motor's limit [N], to know what the motors delivered (the filters' input).
+        Each motor's limit [N] (what the motors delivered is the filters' input).
     name : str
     """
 

@@ -1,9 +1,8 @@
 """What every runtime controller with a Kalman filter shares.
 
-A controller ticked every 10 ms estimates the state from the noisy measurements (or
-takes the true state, ``estimator=None``: oracle), and must tell its filter the force
-the motors really delivered last period, which is the command after the per-motor
-clip (:func:`halfcar_mj.protocol.applied_force`). Subclasses (dataclasses) declare
+The state from the noisy measurements (or the true state, ``estimator=None``), the
+filter told the force really delivered last period
+(:func:`halfcar_mj.protocol.applied_force`). Subclasses (dataclasses) declare
 ``estimator``, ``force_limit_per_motor``, ``events`` and ``x_hat_log`` and call
 :meth:`_estimate`, :meth:`_remember` and :meth:`_reset_estimation`.
 """

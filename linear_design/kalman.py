@@ -244,10 +244,8 @@ class KalmanDesign:
 
         Returns
         -------
-        K : ndarray, shape (n, 8, 3)
-            K_k, k = 0..n−1 (K_k stays at its last value once the sequence is final).
-        P : ndarray, shape (n, 8, 8), or None without ``covariances``
-            P(k|k).
+        K, P : ndarray, shapes (n, 8, 3), (n, 8, 8) (P None without ``covariances``)
+            K_k and P(k|k), k = 0..n−1 (the last values held once the sequence is final).
         """
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise InputError("n", n, "an integer >= 1")
@@ -520,12 +518,12 @@ class KalmanEstimator:
         Returns
         -------
         ndarray, shape (8,)
-            x̂(k|k) [SI], read-only (the estimator's own array).
+            x̂(k|k) [SI], read-only.
 
         Raises
         ------
         InputError
-            ``y`` not of the design's shape (m,) or not finite, ``u_prev`` not a finite number.
+            ``y`` not of shape (m,) or not finite, ``u_prev`` not a finite number.
         """
         y = np.asarray(y, dtype=float)
         if y.shape != self._y_shape:
@@ -611,10 +609,8 @@ def iterate_gain_filterpy(
 
     Returns
     -------
-    K : ndarray, shape (8, 3)
-        Last filtered gain (filterpy's ``K``).
-    steps : int
-        Number of updates run.
+    K, steps : ndarray (8, 3), int
+        Last filtered gain (filterpy's ``K``) and the number of updates run.
 
     Raises
     ------
