@@ -172,10 +172,8 @@ class TickReadings:
     Parameters
     ----------
     noise : NoiseStream
-    n : int
-        Ticks of the run.
-    period_s : float
-        [s], for the message of a non-finite reading.
+    n, period_s : int, float
+        Ticks of the run; period [s], for the message of a non-finite reading.
     """
 
     def __init__(self, noise: NoiseStream, n: int, period_s: float) -> None:
@@ -233,10 +231,8 @@ class Block:
     ----------
     k0, k1 : int
         First and one-past-last tick of the block.
-    y_meas : ndarray, shape (k1 − k0, 3) or (B, k1 − k0, 3)
-        The noisy readings the controller was given.
-    u_cmd : ndarray, shape (k1 − k0,) or (B, k1 − k0)
-        Its total force commands [N] (zeros for a passive car).
+    y_meas, u_cmd : ndarray, shapes (k1 − k0, 3), (k1 − k0,) (a leading B in a batch)
+        The noisy readings the controller was given, its total commands [N] (0: passive).
     """
 
     k0: int

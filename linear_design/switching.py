@@ -137,9 +137,8 @@ def spectrum_magnitude(segment: np.ndarray, config: StftConfig | None = None) ->
 
     Returns
     -------
-    freqs_hz : ndarray, shape (nfft//2 + 1,)
-    magnitude : ndarray, shape (nfft//2 + 1,)
-        |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
+    freqs_hz, magnitude : ndarray, shape (nfft//2 + 1,)
+        Bin frequencies [Hz]; |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
     """
     config = config or StftConfig()
     x = np.asarray(segment, float)
@@ -274,10 +273,8 @@ class GainSwitching(EstimatingController):
     ----------
     active_gain : str
         Name of the gain in use (telemetry).
-    dominant_log : list of float
-        Latest dominant frequency at each tick [Hz] (NaN before the first window).
-    gain_log : list of str
-        Gain used at each tick.
+    dominant_log, gain_log : list of float, list of str
+        At each tick: latest dominant frequency [Hz] (NaN before the first window), gain.
     """
 
     K1: np.ndarray
