@@ -299,10 +299,8 @@ class SensorChain:
     Parameters
     ----------
     imperfections : SensorImperfections
-    dt : float
-        Physics step [s].
-    period : float
-        Sampling period [s].
+    dt, period : float
+        Physics step, sampling period [s].
     rngs : numpy.random.Generator or list of them
         For the biases and their walks: one per run (a list for a batch), apart from
         the white-noise generators.

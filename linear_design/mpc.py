@@ -252,10 +252,9 @@ class _QP:
 
     Parameters
     ----------
-    H : ndarray, shape (N, N)
-        The condensed Hessian (scaled forces), positive definite.
-    T : ndarray, shape (2N, N)
-        The travel rows (in units of the travel limit).
+    H, T : ndarray, shapes (N, N), (2N, N)
+        The condensed Hessian (scaled forces, positive definite), the travel rows (in
+        units of the travel limit).
     l, u : ndarray, shape (3N,)
         The bounds it is set up with: the N forces' (simple bounds), then the travel rows'.
         ±1e30 (DAQP's infinity) leaves a row free.

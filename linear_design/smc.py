@@ -212,10 +212,8 @@ def reaching_gain(surface: SlidingSurface, *, road_velocity_max: float, margin: 
     Parameters
     ----------
     surface : SlidingSurface
-    road_velocity_max : float, keyword-only
-        Bound on |ż0| under either wheel [m/s], > 0.
-    margin : float, keyword-only
-        Factor > 1.
+    road_velocity_max, margin : float, keyword-only
+        Bound on |ż0| under either wheel [m/s], > 0; factor > 1.
     """
     v = check_range("road_velocity_max", road_velocity_max, 0.0, 1e3, low_inclusive=False, unit="m/s")
     k = check_range("margin", margin, 1.0, 1e6, low_inclusive=False)
@@ -230,10 +228,8 @@ def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary
     surface : SlidingSurface
     x : ndarray, shape (8,)
         State (or estimate) [SI].
-    eta : float, keyword-only
-        Reaching gain η ≥ 0 [m/s²].
-    boundary_layer : float or None, keyword-only
-        φ > 0 [m/s], or None for sign(S).
+    eta, boundary_layer : float, keyword-only
+        Reaching gain η ≥ 0 [m/s²]; φ > 0 [m/s], or None for sign(S).
 
     Returns
     -------
@@ -515,10 +511,9 @@ class ThesisComparison:
 
     Attributes
     ----------
-    rows : tuple of EntryComparison
-        Eq 5.38, every entry of A (8×8), B (8) and G (8×2).
-    reaching : tuple of EntryComparison
-        Eq 5.39: the 8 x coefficients and the u coefficient.
+    rows, reaching : tuple of EntryComparison
+        Eq 5.38: every entry of A (8×8), B (8), G (8×2); Eq 5.39: the 8 x and the u
+        coefficients.
     """
 
     rows: tuple[EntryComparison, ...]
