@@ -386,14 +386,9 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
     ----------
     plant : Plant
         Active plant.
-    t : ndarray, shape (n,)
-        Physics time grid [s].
-    z0f, z0r : ndarray, shape (n,)
-        Road heights under the wheels at ``t`` [m].
+    t, z0f, z0r, tire_static : as :func:`run_sampled`'s
     K : ndarray, shape (8,)
         Gain for u = −K x.
-    tire_static : (float, float)
-        Static axle loads [N].
     sample_every : int
         Physics steps per logged sample (the controller period of the other engines).
     divergence_bound_m : float, keyword-only

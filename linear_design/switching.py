@@ -460,9 +460,8 @@ def crossover_frequency(
     K1, K2 : ndarray, shape (8,)
         u = −K x, true states; both loops must be stable.
     spectrum : RoadSpectrum
-    f_range : (float, float), keyword-only
-        [Hz], 0 < low < high.
-    n_grid : int, keyword-only
+    f_range, n_grid : (float, float), int, keyword-only
+        The search band [Hz], 0 < low < high, and its grid's points.
 
     Returns
     -------
