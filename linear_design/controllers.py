@@ -58,7 +58,7 @@ class StateFeedback(EstimatingController):
     K : ndarray, shape (8,)
         Gain for u = −K x [N per SI state unit].
     estimator : kalman.KalmanEstimator or None
-        None means oracle (true states).
+        None: oracle (true states).
     force_limit_per_motor : float
         Each motor's limit [N], to know what was applied.
     name : str
@@ -296,14 +296,13 @@ class DesignKey:
         ``string``: one of ``choices`` (any if empty); ``boolean``; ``weights``: an object
         with a ``number`` for each of ``fields``; ``layers``: a learned policy's network
         (:func:`linear_design.policy.check_policy_design`).
-    required, nullable : bool
-        The key must be present; JSON null is allowed too.
+    required, nullable, marks : bool
+        The key must be present; JSON null is allowed too; the key belongs to this kind
+        alone (a file that has it must name this kind).
     low, high, low_open : float, float, bool
         Range of every number (``±inf``: unbounded); ``low_open``: ``low`` itself refused.
     alternatives : tuple of str
         Strings allowed instead of a ``number`` (``kalman_q``'s ``"matched"``).
-    marks : bool
-        The key belongs to this kind alone: a file that has it must name this kind.
     meaning : str
         What the value is, for the message.
     """

@@ -97,10 +97,8 @@ class MLP:
 
     Attributes
     ----------
-    weights : tuple of ndarray
-        Layer i maps n_i inputs to n_{i+1} outputs: shape (n_{i+1}, n_i).
-    biases : tuple of ndarray
-        Shape (n_{i+1},) each.
+    weights, biases : tuple of ndarray
+        Layer i maps n_i inputs to n_{i+1} outputs: shapes (n_{i+1}, n_i), (n_{i+1},).
     activation : {"tanh", "relu"}
     """
 
