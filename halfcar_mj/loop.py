@@ -164,10 +164,8 @@ class NoiseStream:
 
 
 class TickReadings:
-    """The noisy readings of a run's ticks one at a time, as :func:`run_ticks` makes them.
-
-    For plants advanced one tick per call (:class:`halfcar_mj.sim.Stepper`,
-    :class:`halfcar_mj.batch.BatchStepper`): the same readings as the loop's.
+    """The noisy readings of a run's ticks one at a time, as :func:`run_ticks` makes them
+    (for :class:`halfcar_mj.sim.Stepper`, :class:`halfcar_mj.batch.BatchStepper`).
 
     Parameters
     ----------

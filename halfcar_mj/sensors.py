@@ -219,8 +219,8 @@ class ChainDesign:
 
 
 def chain_design(imperfections: SensorImperfections, *, dt: float, period: float) -> ChainDesign:
-    """The filter, delay and bias constants of :class:`SensorChain` for a physics step ``dt``
-    and a sampling ``period`` [s] (also what :mod:`halfcar_mj.compiled` runs the chain with).
+    """The filter, delay and bias constants of :class:`SensorChain` (and the compiled
+    chain) for a physics step ``dt`` and a sampling ``period`` [s].
 
     Raises ValueError for a latency that is not whole steps or a cut-off at or above Nyquist.
     """
@@ -305,7 +305,7 @@ class SensorChain:
         For the biases and their walks: one per run (a list for a batch), apart from
         the white-noise generators.
     y0 : ndarray, shape (3,) or (B, 3)
-        The true reading at t = 0; filter and delay line start in its steady state.
+        The true reading at t = 0 (filter and delay line start in its steady state).
     """
 
     def __init__(self, imperfections: SensorImperfections, *, dt: float, period: float,

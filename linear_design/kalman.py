@@ -484,8 +484,8 @@ class KalmanEstimator:
         return np.array(s.K[min(self._k - 1, s.n - 1)])
 
     def gains_through(self, n: int) -> np.ndarray:
-        """The gains K_0 … K_{g−1} of the numpy backend, shape (g, 8, m), read-only: g >= n,
-        or the sequence is final and its last gain holds from g on (what :meth:`step` uses)."""
+        """The numpy backend's gains K_0 … K_{g−1}, shape (g, 8, m), read-only: g >= n, or
+        the last one holds from g on."""
         s = self._sched
         if n > s.n and not s.final:
             s.extend(n)
@@ -497,8 +497,7 @@ class KalmanEstimator:
         return self._Ad, self._Bd1, self._C, self._D1
 
     def set_state(self, x_hat: np.ndarray, k: int) -> None:
-        """Set the estimate and step count, as ``k`` calls of :meth:`step` ending at
-        ``x_hat`` leave them (the compiled loop ran those steps)."""
+        """Set the estimate and step count as ``k`` calls of :meth:`step` ending at ``x_hat`` would."""
         x = np.array(x_hat, dtype=float)
         x.flags.writeable = False
         self._x, self._k = x, int(k)
@@ -512,8 +511,8 @@ class KalmanEstimator:
             This tick's reading of the design's channels: [z̈_r m/s², θ̇ rad/s, z̈_s m/s²]
             (m = 3), then [z̈_f m/s², x3 m, x4 m] with the ride-height preset (m = 6).
         u_prev : float
-            Total rear force [N] applied since the previous tick and still applied when
-            ``y`` was taken (u_{k−1}); it drives the prediction and the D·u feedthrough.
+            Total rear force u_{k−1} [N], applied since the previous tick and while ``y``
+            was taken (the prediction and the D·u feedthrough).
 
         Returns
         -------

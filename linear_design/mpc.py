@@ -164,8 +164,7 @@ class PreviewMPC(EstimatingController):
         """The rear road velocity over the horizon [m/s]: the front's, a wheelbase earlier (interpolated)."""
         if not self.preview:
             return np.zeros(self._N)
-        # Tick j of the horizon (time t_k + j·dt) sees the front road of t_k + j·dt − τ,
-        # i.e. (delay − j) ticks before now; the newest entry is now.
+        # Tick j of the horizon sees the front road of (delay − j) ticks before now (newest last).
         return np.interp(self._preview_at, self._front_ticks, self._front)
 
     def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:
@@ -217,8 +216,7 @@ class PreviewMPC(EstimatingController):
         qp.update(q, l, u)
         solved, x_opt = qp.solve()
         if not solved:
-            # The travel constraints cannot all be met this tick. The front strut is the
-            # one the rear force hardly reaches: drop its rows first, then the rear's.
+            # Travel constraints infeasible: drop the front strut's rows first, then the rear's.
             front_rows = self._N + 2 * np.arange(self._N)
             l[front_rows], u[front_rows] = -1e30, 1e30
             qp.update(None, l, u)

@@ -334,8 +334,7 @@ class GainSwitching(EstimatingController):
         self.gain_log.clear()
 
     def _check_rate(self, t: float) -> None:
-        # The analyser counts samples, so ticks must come at its fs; a mismatch would
-        # silently scale every frequency.
+        # The analyser counts samples: ticks at another rate would scale every frequency.
         if self._t_prev is not None:
             dt = t - self._t_prev
             if abs(dt * self.stft.fs_hz - 1.0) > 1e-3:
