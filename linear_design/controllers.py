@@ -3,12 +3,10 @@
 :class:`StateFeedback` applies u = −K x̂ every tick, x̂ from :mod:`linear_design.kalman`
 or the true states (``oracle``), the filter told the force really applied.
 
-Controller names (``--controller``): ``passive``; the printed gains ``thesis-lqr-ga``,
-``thesis-lqr-gd``, ``thesis-hinf-k1``, ``thesis-hinf-k2`` (Tables 5.1, 5.2, designed on
-the thesis' plant) and ``thesis-hinf-switch`` (Section 7.2.2); the committed designs
-(package data ``linear_design.designs``, the repository's ``designs/``); or a path to any
-design JSON. An ``oracle:`` prefix feeds true states. :func:`controller_names` is the
-one list of the names; the command line's help is built from it.
+Controller names (``--controller``, :func:`controller_names`): ``passive``; the printed
+gains ``thesis-lqr-ga``, ``thesis-lqr-gd``, ``thesis-hinf-k1``, ``thesis-hinf-k2``
+(Tables 5.1, 5.2, on the thesis' plant) and ``thesis-hinf-switch`` (Section 7.2.2); the
+committed designs (``designs/``); or a path to a design JSON. ``oracle:`` feeds true states.
 """
 
 from __future__ import annotations
@@ -203,9 +201,7 @@ def controller_names() -> tuple[str, ...]:
     """Every controller name :func:`resolve` accepts besides a design path, in help order.
 
     ``passive``, the printed gains (:data:`THESIS_NAMES`), then the committed designs
-    (:func:`committed_names`). The command line's help and its error messages are built
-    from this list, and a test holds the README's synopsis to it, so none of them can
-    miss a name (a new design file joins all three by being committed).
+    (:func:`committed_names`); the command line's help and errors and the README use it.
     """
     return ("passive", *THESIS_NAMES, *committed_names())
 
