@@ -41,7 +41,7 @@ THRESHOLD_HZ = 3.0
 
 @dataclass(frozen=True)
 class StftConfig:
-    """Time-dependent Fourier transform settings (see the module doc for the reasons).
+    """Time-dependent Fourier transform settings (the reasons: docs/controllers.md).
 
     Attributes
     ----------
