@@ -1,20 +1,12 @@
 """Many closed-loop MuJoCo runs advanced together: ``mujoco.rollout`` chunked at the tick.
 
-The batch shares one compiled car (the tires are fed through their controls, so each
-run may have its own road) and advances all runs one controller period per
-``mujoco.rollout`` call, in threads. The tick is :func:`halfcar_mj.loop.run_ticks`, as
-for a single run, with a leading batch axis: the controller is vectorised over the
-batch (the :class:`~halfcar_mj.protocol.Controller` protocol with noisy measurements
-(B, 3) and true states (B, 8) in, B total force commands out), e.g.
-:class:`linear_design.batch_control.BatchStateFeedback` with its Kalman filters.
-
-Same numbers as the single-run path (:func:`halfcar_mj.sim.run`), bitwise — a test
-checks it. The single run samples the sensors at t_k with the previous command still
-applied, then applies the new one from t_k on. A chunk here is one period plus one
-step, all with the new command: its first step's sensors are the values logged at
-t_k (new force), its eleventh step's forward pass gives the sensors at t_{k+1} with
-that command still applied (the next tick's measurement), and the eleventh step's
-integration is discarded: 10 % more physics for no Python per run and step.
+One compiled car (tires fed through their controls, so each run has its own road), all
+runs advanced one controller period per ``mujoco.rollout`` call, in threads, by
+:func:`halfcar_mj.loop.run_ticks` with a leading batch axis and a vectorised controller
+(e.g. :class:`linear_design.batch_control.BatchStateFeedback`). Bitwise the numbers of
+:func:`halfcar_mj.sim.run`: a chunk is one period plus one step under the new command,
+whose extra step's forward pass gives the next tick's sensors and whose integration is
+discarded.
 """
 
 from __future__ import annotations
@@ -48,13 +40,9 @@ class BatchResult:
 
 
 def surface_from_profile(x: np.ndarray, h: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """The heightfield surface a car built on (x, h) would have, without compiling it.
-
-    Reproduces how :func:`halfcar_mj.model.build` fills the heightfield (normalised
-    float32 samples, elevation scale = range, base at the minimum) and
-    :func:`halfcar_mj.model.road_surface_height` (linear interpolation of the samples);
-    a test checks the two agree bitwise.
-    """
+    """The heightfield surface a car built on (x, h) would have, without compiling it:
+    :func:`halfcar_mj.model.build`'s float32 samples and
+    :func:`halfcar_mj.model.road_surface_height`'s interpolation, bitwise."""
     h_min, h_max = float(np.min(h)), float(np.max(h))
     span = max(h_max - h_min, 1e-6)
     data = ((h - h_min) / span).astype(np.float32).astype(np.float64)
@@ -238,14 +226,13 @@ def run_batch(
     roads : list of (x, h)
         One road profile per run.
     controller : halfcar_mj.protocol.Controller
-        Vectorised over the batch: ``tick(t, y (B, 3), x_true (B, 8))`` returns B
-        commands; its ``active`` must match the car's.
+        Vectorised: ``tick(t, y (B, 3), x_true (B, 8))`` returns B commands; its
+        ``active`` must match the car's.
     duration_s : float
     seeds : list of int
-        Seed per run: its ``sensor_noise`` and ``sensor_chain`` streams
-        (:func:`halfcar_mj.seeding.stream`), as a single run of :mod:`validation.experiment`.
+        Seed per run (its ``sensor_noise`` and ``sensor_chain`` streams, as a single run).
     control_dt : float, optional
-        Controller period [s]; by default the sensor specification's ``noise.period_s``.
+        Controller period [s]; ``noise.period_s`` by default.
     nthread : int
         rollout threads.
     """
@@ -294,11 +281,8 @@ def run_batch(
 class BatchStepper(Stepped):
     """B MuJoCo runs advanced one tick per call: the batch of :func:`run_batch` turned inside out.
 
-    The caller chooses each tick's B commands (a vectorised reinforcement-learning
-    environment). The arrays, the rollout chunks and the noise streams are those of
-    :func:`run_batch`, so driven by a vectorised controller's commands it reproduces
-    :func:`run_batch`, and through it :func:`halfcar_mj.sim.run`, bit for bit over ticks
-    0 … n_ticks − 1.
+    The caller chooses each tick's B commands (a vectorised RL environment); driven by a
+    vectorised controller's commands it reproduces :func:`run_batch` bit for bit.
 
     Parameters
     ----------
@@ -306,13 +290,8 @@ class BatchStepper(Stepped):
         The compiled car, active rear damper (its own road is not used).
     roads : list of (x, h)
         One road profile per run.
-    n_ticks : int, keyword-only
-        Commands each run takes.
-    seeds : list of int, keyword-only
-        Seed per run (its noise and sensor-chain streams, as :func:`run_batch`).
-    noise : SensorNoise, keyword-only
-    nthread : int, keyword-only
-        rollout threads.
+    n_ticks, seeds, noise, nthread : keyword-only
+        Commands each run takes, and :func:`run_batch`'s.
 
     Attributes
     ----------

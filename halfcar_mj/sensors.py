@@ -1,23 +1,11 @@
 """Sampled, noisy measurements y = [z̈_r, θ̇, z̈_s] (Eq 2.6, Table 3.1).
 
-Accelerometers measure specific force, f = a − g (with g pointing down, a body at rest
-reads +g upwards), along their own axes, as real ones do. MuJoCo's ``accelerometer``
-sensor gives exactly that in the site frame. The conversion to the vertical
-acceleration the controllers expect is explicit (:func:`vertical_accel_from_specific_force`):
-
-* The rear unsprung accelerometer sits on the hub, which slides vertically in the
-  world: its z axis is the world's, so z̈_r = f_z − g exactly.
-* The CG accelerometer is fixed to the body, which pitches by θ. A car's controller
-  does not know θ (it has a gyro, not an inclinometer), so like a level-calibrated
-  ECU we take z̈_s ≈ f_z' − g from the body-z axis. The error is
-  g(1 − cos θ) − (ẍ' sin θ-terms) = O(θ²)·g plus the small body-x component
-  times sin θ; :func:`conversion_error_bound` gives it and a test checks it against the
-  truth in a pitching run.
-
-Noise: zero-mean Gaussian white noise with the variances of Table 3.1 / Table 5.3,
-drawn from a seeded ``numpy.random.Generator`` once per sample (10 ms,
-:class:`halfcar_mj.loop.NoiseStream`), so the same seed gives the same readings. The sampling period
-of the sensor specification is the controller period of every run.
+Accelerometers read specific force f = a − g along their own axes (MuJoCo's
+``accelerometer`` in the site frame); :func:`vertical_accel_from_specific_force` gives
+the vertical acceleration the controllers expect: exact on the hub, O(θ²)·g off on the
+pitching body (:func:`conversion_error_bound`). White Gaussian noise of the Table 3.1
+variances, seeded, once per sample; optional MEMS imperfections (:class:`SensorChain`).
+See docs/conventions.md, Section 7.
 """
 
 from __future__ import annotations
@@ -54,12 +42,8 @@ class SensorNoise:
 
     Attributes
     ----------
-    var_unsprung_acc_rear : float
-        [m²/s⁴]
-    var_pitch_rate : float
-        [rad²/s²]
-    var_sma : float
-        [m²/s⁴]
+    var_unsprung_acc_rear, var_pitch_rate, var_sma : float
+        [m²/s⁴], [rad²/s²], [m²/s⁴]
     period_s : float
         Sampling period [s].
     """
@@ -117,13 +101,9 @@ RIDE_HEIGHT_CHANNELS: tuple[str, ...] = ("unsprung_acc_front", "susp_defl_front"
 #: Table 3.1 (and Table 5.3): z̈_u 0.4 m²/s⁴, θ̇ 0.0001 rad²/s², z̈_s 0.001 m²/s⁴, 10 ms.
 TABLE_3_1 = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01)
 
-#: Table 3.1 plus a front hub accelerometer and two ride-height (suspension deflection)
-#: sensors. The hub accelerometer has Table 3.1's own unsprung variance (0.4 m²/s⁴, the
-#: rear one's). Ride height: a Hall-effect angle sensor on the control arm (e.g. a
-#: 12-bit Melexis MLX90316-class sensor, ±0.3° typical noise over ±50°, a 2.5:1 arm:
-#: about 0.4 mm over ±75 mm of travel); taken as σ = 0.5 mm (var 2.5e-7 m²), the
-#: usual ±0.5 % of a 100 mm ride-height sensor's span. Any estimator uses every
-#: channel the run measures (``RunConfig(sensors=RIDE_HEIGHT)``, CLI ``--sensors ride_height``).
+#: Table 3.1 plus a front hub accelerometer (Table 3.1's unsprung variance, 0.4 m²/s⁴)
+#: and two ride-height sensors, σ = 0.5 mm (var 2.5e-7 m²: ±0.5 % of a 100 mm span, what
+#: a Hall-effect angle sensor on the control arm gives). CLI ``--sensors ride_height``.
 RIDE_HEIGHT = SensorNoise(var_unsprung_acc_rear=0.4, var_pitch_rate=0.0001, var_sma=0.001, period_s=0.01,
                           var_unsprung_acc_front=0.4, var_susp_defl=2.5e-7)
 
@@ -132,10 +112,8 @@ SENSOR_SETS: dict[str, SensorNoise] = {"table_3_1": TABLE_3_1, "ride_height": RI
 
 
 def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: float) -> np.ndarray | float:
-    """Vertical acceleration from an accelerometer's z-axis specific force.
-
-    z̈ = f_z − g: exact for a sensor whose z axis is vertical; for a body-fixed sensor
-    on a pitching body it neglects terms of order θ² (see module doc).
+    """Vertical acceleration z̈ = f_z − g from an accelerometer's z-axis specific force
+    (exact for a vertical axis; O(θ²) off on a pitching body).
 
     Parameters
     ----------
@@ -150,10 +128,9 @@ def vertical_accel_from_specific_force(f_axis_z: np.ndarray | float, gravity: fl
 def conversion_error_bound(theta_max: float, accel_x_max: float, gravity: float) -> float:
     """Bound on |z̈_true − (f_z' − g)| for a body-fixed accelerometer [m/s²].
 
-    With body axes pitched by θ, f_z' = (z̈ + g)·cos θ + ẍ·sin θ (signs per the pitch
-    convention), so the error is at most (|z̈| + g)(1 − cos θ) + |ẍ| |sin θ|; with
-    |z̈| ≪ g this is ≈ g θ²/2 + |ẍ| θ. ``accel_x_max`` bounds the horizontal acceleration
-    of the sensor point (from pitching: a·θ̈·sinθ-like terms and the carrier).
+    f_z' = (z̈ + g)·cos θ + ẍ·sin θ, so the error is at most
+    (|z̈| + g)(1 − cos θ) + |ẍ| |sin θ| ≈ g θ²/2 + |ẍ| θ; ``accel_x_max`` bounds the
+    sensor point's horizontal acceleration.
     """
     th = abs(theta_max)
     return 2.0 * gravity * (1.0 - np.cos(th)) + abs(accel_x_max) * np.sin(th)
@@ -166,17 +143,13 @@ class SensorImperfections:
     Attributes
     ----------
     acc_bias, gyro_bias : float
-        Standard deviation of the turn-on bias, drawn once per run and channel
-        [m/s², rad/s].
+        Standard deviation of the turn-on bias, once per run and channel [m/s², rad/s].
     acc_bias_walk, gyro_bias_walk : float
-        Bias random-walk intensity [m/s²/√s, rad/s/√s]: the bias takes a Gaussian step
-        of standard deviation intensity·√period every sample.
+        Bias random-walk intensity [m/s²/√s, rad/s/√s] (a step of intensity·√period a sample).
     acc_lsb, gyro_lsb : float
         Quantisation step [m/s², rad/s]; 0: none.
     filter_cutoff_hz : float
-        Anti-aliasing low-pass cut-off [Hz] (second-order Butterworth run at the
-        physics rate, as a MEMS device's digital filter runs at its internal output
-        rate); 0: none.
+        Anti-aliasing cut-off [Hz] (second-order Butterworth at the physics rate); 0: none.
     latency_s : float
         Delay from sensing to the controller's reading [s], whole physics steps.
     """
@@ -232,14 +205,10 @@ class ChainDesign:
     ----------
     delay : int
         Latency in physics steps.
-    sigma0 : ndarray, shape (3,)
-        Turn-on bias standard deviations per channel [m/s², rad/s, m/s²].
-    walk : ndarray, shape (3,)
-        Bias random-walk step per sample (intensity·√period).
-    sos : ndarray, shape (sections, 6), or None
-        The anti-aliasing filter (second-order Butterworth at the physics rate); None: none.
-    zi_unit : ndarray, shape (sections, 2), or None
-        Its steady state for a unit input (``scipy.signal.sosfilt_zi``).
+    sigma0, walk : ndarray, shape (3,)
+        Turn-on bias standard deviations [m/s², rad/s, m/s²] and walk step per sample.
+    sos, zi_unit : ndarray, shapes (sections, 6), (sections, 2), or None
+        The anti-aliasing filter and its unit-input steady state; None: no filter.
     """
 
     delay: int
@@ -250,8 +219,8 @@ class ChainDesign:
 
 
 def chain_design(imperfections: SensorImperfections, *, dt: float, period: float) -> ChainDesign:
-    """The filter, delay and bias constants of :class:`SensorChain` for a physics step ``dt``
-    and a sampling ``period`` [s] (also what :mod:`halfcar_mj.compiled` runs the chain with).
+    """The filter, delay and bias constants of :class:`SensorChain` (and the compiled
+    chain) for a physics step ``dt`` and a sampling ``period`` [s].
 
     Raises ValueError for a latency that is not whole steps or a cut-off at or above Nyquist.
     """
@@ -288,12 +257,10 @@ def chain_start(y, zi_unit, zi, line, bias):
 
 
 def chain_step(samples, sos, zi, line, bias, walk, eps, walks, y):
-    """One tick of the sensor chain, in place: the true readings of the physics steps since
-    the last tick (``samples`` (n, 3), oldest first) through the anti-aliasing filter
-    (``sos`` (sections, 6), SciPy's ``sosfilt`` in its direct form II transposed and its
-    operation order, state ``zi`` (3, sections, 2)), the latency (``line`` (delay, 3), the
-    last filtered samples) and the bias, which walks by ``walk`` · ``eps`` (3,) first where
-    ``walks``; the tick's reading into ``y`` (3,)."""
+    """One tick of the sensor chain, in place: ``samples`` (n, 3), oldest first, through
+    the anti-aliasing filter (``sos`` (sections, 6), as SciPy's ``sosfilt``; state ``zi``
+    (3, sections, 2)), the latency (``line`` (delay, 3)) and the bias (walking by
+    ``walk`` · ``eps`` first where ``walks``); the reading into ``y`` (3,)."""
     n_in = samples.shape[0]
     delay = line.shape[0]
     n_sec = sos.shape[0]
@@ -322,29 +289,23 @@ def chain_step(samples, sos, zi, line, bias, walk, eps, walks, y):
 
 class SensorChain:
     """The sensors of one run, or of B runs: filter, latency, bias (white noise and
-    quantisation are added by the tick loop, :class:`halfcar_mj.loop.NoiseStream`).
+    quantisation are added by :class:`halfcar_mj.loop.NoiseStream`).
 
-    Fed the true readings y_true (specific-force accelerations converted as
-    :func:`vertical_accel_from_specific_force`, and the body rate) at every physics
-    step, it returns the reading of each controller tick::
+    From the true readings of every physics step, the reading of each tick
+    (:func:`chain_step`)::
 
         y_k = delay_L(butter2(y_true))(t_k) + b_k,    b_{k+1} = b_k + σ_w·√T·N(0, 1)
-
-    each tick :func:`chain_step`, the compiled loop's own.
 
     Parameters
     ----------
     imperfections : SensorImperfections
-    dt : float
-        Physics step [s].
-    period : float
-        Sampling period [s].
+    dt, period : float
+        Physics step, sampling period [s].
     rngs : numpy.random.Generator or list of them
-        For the biases and their walks: one per run (a list for a batch), separate from
-        the white-noise generators so that a run's noise does not depend on whether its
-        sensors are ideal.
+        For the biases and their walks: one per run (a list for a batch), apart from
+        the white-noise generators.
     y0 : ndarray, shape (3,) or (B, 3)
-        The true reading at t = 0; filter and delay line start in its steady state.
+        The true reading at t = 0 (filter and delay line start in its steady state).
     """
 
     def __init__(self, imperfections: SensorImperfections, *, dt: float, period: float,

@@ -1,36 +1,10 @@
 """H∞ gain switching by the real-time spectrum of the sprung mass acceleration.
 
-Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 gives a
-lower SMA PSD at low frequency, the finite-frequency (4–8 Hz) gain K2 above a
-crossover (printed as 4 Hz in Section 5.3, 4.5 Hz and 3 Hz in Section 7.2.2); a
-time-dependent Fourier transform with a Hamming window (Section 6.3.2) finds the
-dominant SMA frequency, and "if it is smaller than 3 Hz, the gain K1 comes into play,
-but if it is more than 3 Hz, K2 is used" (Section 7.2.2).
-
-Spectrum analyser (our choices; the thesis gives no window length, hop or cut)
----------------------------------------------------------------------------------
-* Input: the measured SMA y[2] (Eq 2.6) at the sensor rate, 100 Hz.
-* Window: Hamming (Section 6.3.2), N = 128 samples = 1.28 s, periodic (DFT-even,
-  ``scipy.signal.get_window("hamming", N)``). Frequency resolution fs/N = 0.78 Hz;
-  the Hamming main lobe is ±2 bins = ±1.56 Hz wide, so 2 Hz and 6 Hz content (either
-  side of the 3 Hz rule) are far apart, while body bounce (≈ 1.3 Hz, Table 7.3's
-  ≈ 8–9 rad/s modes) completes 1.7 periods per window. A longer window would resolve
-  finer but react later to a change of road: 1.28 s is the compromise.
-* Hop: 10 samples = 0.1 s: the dominant frequency is refreshed 10× per second, far
-  faster than the 0.5 s minimum dwell, at the cost of one 512-point rfft per 0.1 s.
-* FFT length 512 (zero padding ×4): interpolates the spectrum on a 0.195 Hz grid so the
-  peak is located to ±0.1 Hz next to the 3 Hz threshold (zero padding does not improve
-  the 0.78 Hz resolution, only the peak's location).
-* Each window's mean is removed before windowing: an accelerometer offset (or the
-  gravity residue of a tilted sensor) would otherwise leak through the main lobe into
-  the bins below ≈ 1.6 Hz and pose as body bounce.
-* Dominant frequency: the bin of largest magnitude at f ≥ 0.5 Hz. The cut excludes DC
-  and the first zero-padded bins (≤ 0.4 Hz), which carry what remains of slow trends
-  after the mean removal and which a 1.28 s window cannot resolve anyway (< 0.64
-  periods); 1 Hz body bounce (Section 7.3: "dominant frequency content at 1 Hz") stays in.
-
-:func:`spectrum_magnitude` equals ``scipy.signal.ShortTimeFFT(..).stft_detrend(x,
-"constant")`` on the same segments (``tests/test_switching.py`` checks it).
+Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 below
+the crossover, the finite-frequency (4–8 Hz) gain K2 above it; a Hamming-windowed
+time-dependent Fourier transform of the measured SMA y[2] (Eq 2.6) picks the dominant
+frequency, K1 below 3 Hz and K2 above (Section 7.2.2). Window, hop, zero padding and
+peak search are our choices (:class:`StftConfig`), explained in docs/controllers.md.
 """
 
 from __future__ import annotations
@@ -67,25 +41,20 @@ THRESHOLD_HZ = 3.0
 
 @dataclass(frozen=True)
 class StftConfig:
-    """Time-dependent Fourier transform settings (see the module doc for the reasons).
+    """Time-dependent Fourier transform settings (the reasons: docs/controllers.md).
 
     Attributes
     ----------
     fs_hz : float
         Sample rate [Hz] (the controller rate).
-    window_len : int
-        Window length N [samples].
-    hop : int
-        Samples between consecutive windows.
-    nfft : int
-        FFT length ≥ N (zero padding).
+    window_len, hop, nfft : int
+        Window length N, samples between windows, FFT length ≥ N (zero padding).
     f_min_hz : float
         Lower cut of the peak search [Hz].
     f_max_hz : float or None
-        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the body
-        and wheel-hop modes lie below 11 Hz, and above 20 Hz the accelerometer's white
-        noise (Table 3.1) dominates a quiet window — with the Nyquist limit the first
-        window of an iso:C run picked 50 Hz and switched to K2 on noise.
+        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the modes
+        lie below 11 Hz, and above 20 Hz the accelerometer noise (Table 3.1) dominates a
+        quiet window.
     window : str
         ``scipy.signal.get_window`` name.
     """
@@ -168,9 +137,8 @@ def spectrum_magnitude(segment: np.ndarray, config: StftConfig | None = None) ->
 
     Returns
     -------
-    freqs_hz : ndarray, shape (nfft//2 + 1,)
-    magnitude : ndarray, shape (nfft//2 + 1,)
-        |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
+    freqs_hz, magnitude : ndarray, shape (nfft//2 + 1,)
+        Bin frequencies [Hz]; |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
     """
     config = config or StftConfig()
     x = np.asarray(segment, float)
@@ -195,8 +163,7 @@ def dominant_frequency(segment: np.ndarray, config: StftConfig | None = None) ->
 def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Dominant frequency of every full window of a recorded signal, as the stream sees it.
 
-    Windows end at samples N − 1, N − 1 + hop, ... (what :class:`StreamingSpectrum`
-    reports after each hop).
+    Windows end at samples N − 1, N − 1 + hop, ...
 
     Returns
     -------
@@ -261,9 +228,7 @@ class StreamingSpectrum:
         """The dominant frequency [Hz] of the window in the ring buffer (set
         :attr:`magnitude` and :attr:`dominant_hz`)."""
         N = self.config.window_len
-        # The ring buffer in time order (np.roll's values, into a kept array: per hop, the
-        # Python around the FFT cost more than the FFT), less its mean (np.mean's sum
-        # and division).
+        # The ring buffer in time order (np.roll's values, into a kept array), less its mean.
         i, buf, seg = self._n % N, self._buf, self._seg
         seg[:N - i] = buf[i:]
         seg[N - i:] = buf[:i]
@@ -284,21 +249,11 @@ class StreamingSpectrum:
 class GainSwitching(EstimatingController):
     """Runtime H∞ gain switching: u = −K x̂ with K ∈ {K1, K2} chosen by the SMA spectrum.
 
-    Satisfies :class:`halfcar_mj.protocol.Controller`. One Kalman estimator (or the true
-    state with ``estimator=None``) serves both gains; it is fed the force the two
-    motors really delivered (command split in two, each clipped to
-    ``force_limit_per_motor``), exactly like
-    :class:`linear_design.controllers.StateFeedback`.
-
-    Rule (Section 7.2.2): the measured SMA y[2] feeds a :class:`StreamingSpectrum`; while
-    its dominant frequency is below ``threshold_hz`` the gain is K1, otherwise K2. With
-    ``hysteresis_hz`` h > 0 the switch to K2 needs f ≥ threshold + h/2 and back to K1
-    f < threshold − h/2. A switch is made only if at least ``dwell_s`` has passed since
-    the previous one (it is retried at every tick, so a blocked switch happens as soon
-    as the dwell has elapsed if the condition still holds). Before the first full
-    window (1.28 s by default) the gain is K1: it is the entire-frequency design, and
-    body bounce (< 3 Hz) is where road-induced SMA usually sits.
-
+    Satisfies :class:`halfcar_mj.protocol.Controller`. One estimator (or the true state,
+    ``estimator=None``) serves both gains and is fed the force really delivered, as in
+    :class:`linear_design.controllers.StateFeedback`. K1 while the dominant frequency of
+    y[2] is below ``threshold_hz`` (± ``hysteresis_hz``/2), else K2; at most one switch
+    per ``dwell_s``; K1 before the first full window (Section 7.2.2; docs/controllers.md).
     Each switch appends ``{"t", "event": "gain_switch", "from", "to", "dominant_hz"}``
     to :attr:`events`.
 
@@ -307,12 +262,8 @@ class GainSwitching(EstimatingController):
     K1, K2 : ndarray, shape (8,)
         Gains for u = −K x [N per SI state unit].
     estimator : kalman.KalmanEstimator or None
-    force_limit_per_motor : float, keyword-only
-        [N]
-    threshold_hz : float, keyword-only
-    dwell_s : float, keyword-only
-        Minimum time between switches [s].
-    hysteresis_hz : float, keyword-only
+    force_limit_per_motor, threshold_hz, dwell_s, hysteresis_hz : float, keyword-only
+        [N], [Hz], minimum time between switches [s], [Hz].
     stft : StftConfig, keyword-only
         Its ``fs_hz`` must be the tick rate.
     gain_names : (str, str), keyword-only
@@ -322,10 +273,8 @@ class GainSwitching(EstimatingController):
     ----------
     active_gain : str
         Name of the gain in use (telemetry).
-    dominant_log : list of float
-        Latest dominant frequency at each tick [Hz] (NaN before the first window).
-    gain_log : list of str
-        Gain used at each tick.
+    dominant_log, gain_log : list of float, list of str
+        At each tick: latest dominant frequency [Hz] (NaN before the first window), gain.
     """
 
     K1: np.ndarray
@@ -385,8 +334,7 @@ class GainSwitching(EstimatingController):
         self.gain_log.clear()
 
     def _check_rate(self, t: float) -> None:
-        # The analyser counts samples, so ticks must come at its fs; a mismatch would
-        # silently scale every frequency.
+        # The analyser counts samples: ticks at another rate would scale every frequency.
         if self._t_prev is not None:
             dt = t - self._t_prev
             if abs(dt * self.stft.fs_hz - 1.0) > 1e-3:
@@ -501,11 +449,9 @@ def crossover_frequency(
 ) -> tuple[Crossover, ...]:
     """Frequencies where the SMA PSDs of u = −K1 x and u = −K2 x cross (Figure 5.5).
 
-    d(f) = ln PSD₂(f) − ln PSD₁(f) is sampled on a log grid of ``n_grid`` points over
-    ``f_range`` and every sign change is refined with Brent's method to 1e-10 Hz (the
-    PSDs are analytic in f). The road spectrum multiplies both PSDs, so it cancels in d:
-    the crossings depend on it only through where it is zero. The delayed rear input
-    (e^{−jωτ}) puts notches into both PSDs, so several crossings are normal.
+    Sign changes of d(f) = ln PSD₂(f) − ln PSD₁(f) on a log grid, refined by Brent's
+    method to 1e-10 Hz. The road spectrum cancels in d; the delayed rear input puts
+    notches into both PSDs, so several crossings are normal.
 
     Parameters
     ----------
@@ -513,9 +459,8 @@ def crossover_frequency(
     K1, K2 : ndarray, shape (8,)
         u = −K x, true states; both loops must be stable.
     spectrum : RoadSpectrum
-    f_range : (float, float), keyword-only
-        [Hz], 0 < low < high.
-    n_grid : int, keyword-only
+    f_range, n_grid : (float, float), int, keyword-only
+        The search band [Hz], 0 < low < high, and its grid's points.
 
     Returns
     -------
