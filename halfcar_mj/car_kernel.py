@@ -1,10 +1,8 @@
 """The compiled closed loop of the MuJoCo car (imported on first use: it loads Numba).
 
-One block of ticks of :func:`halfcar_mj.loop.run_ticks` over the car: MuJoCo's C
-functions (``mj_forward``, ``mj_forwardSkip``, the integrator, ``mj_step``) called on the
-very ``mjModel``/``mjData`` the Python bindings hold, registered with LLVM under their own
-names from the shared library the bindings are linked to, and the tick of
-:mod:`halfcar_mj.tick_kernel`. At module level so that Numba caches the machine code.
+A block of ticks of :func:`halfcar_mj.loop.run_ticks`: MuJoCo's C functions, from the
+shared library the bindings are linked to, on the bindings' own ``mjModel``/``mjData``,
+and the tick of :mod:`halfcar_mj.tick_kernel`.
 """
 
 from __future__ import annotations

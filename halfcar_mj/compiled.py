@@ -149,14 +149,11 @@ _RAISED: dict[int, BaseException] = {}
 
 def kernel_tick(i: int, k: int) -> float:
     """Tick k's value of the function registered as ``i``, as the kernels call it through
-    :data:`KERNEL_TICK`: a controller's tick ``tick(k·T, y, x)`` or a law of the estimate
-    (its reading and state from the law record's slots, as fresh arrays; its command taken
-    as :func:`halfcar_mj.loop.command_value` takes it), gain switching's analysis of the
-    ring, or an MPC's solve ``solve(k·T)``.
-
-    A C callback cannot raise into the kernel, so an exception is kept for
-    :meth:`LawState.failure` and the value is NaN, which stops the kernel at this tick
-    (``BAD_COMMAND``)."""
+    :data:`KERNEL_TICK`: ``tick(k·T, y, x)`` (the reading and state from the law record's
+    slots, as fresh arrays; its command as :func:`halfcar_mj.loop.command_value` takes
+    it), the switching law's analysis, or the MPC's ``solve(k·T)``. A C callback cannot
+    raise into the kernel: an exception is kept for :meth:`LawState.failure` and the value
+    is NaN, which stops the kernel at this tick (``BAD_COMMAND``)."""
     try:
         fn, period, rec, how, name = _TICKS[i]
         t = k * period
@@ -177,17 +174,11 @@ _KERNEL_TICK_ADDRESS = ctypes.cast(KERNEL_TICK, ctypes.c_void_p).value
 
 
 def plan(controller, stream, force_limit_per_motor: float | None = None) -> "tuple[bool, FeedbackLaw | None]":
-    """Whether the compiled loop runs this run, and the controller as it runs it.
-
-    It runs a passive car and every active controller, with Table 3.1's three readings
-    or the ride-height preset's six (``stream``: the run's
-    :class:`halfcar_mj.loop.NoiseStream`): a controller that describes its law
-    (``compiled_law()``) runs it in the kernel; any other has its ``tick`` called from
-    the kernel (:meth:`FeedbackLaw.python`). So does a controller whose filter assumes
-    another per-motor limit than the run's (``force_limit_per_motor``, e.g. a sweep's
-    perturbed motor under the nominal design): the kernel's filter would be fed the run's
-    clipped force, its own tick feeds it the force its own limit gives.
-    """
+    """Whether the compiled loop runs this run (Table 3.1's three readings or the
+    ride-height preset's six, ``stream``), and the controller as it runs it: its own law
+    (``compiled_law()``), or its ``tick`` called from the kernel (:meth:`FeedbackLaw.python`),
+    as for a controller whose filter assumes another per-motor limit than the run's
+    (``force_limit_per_motor``: a sweep's perturbed motor under the nominal design)."""
     if stream.std.size not in (3, 6):
         return False, None
     fb = None
@@ -208,13 +199,9 @@ def _c(a, dtype=np.float64) -> np.ndarray:
 
 class LawState:
     """A :class:`FeedbackLaw` (or None: a passive car) as the kernels take it
-    (:meth:`controller`), its state carried from block to block; ``period_s``: the tick
-    period [s]. A Python function is registered for the kernel until :meth:`release`
-    (call it when the run is over).
-
-    Fresh writable C-ordered copies: Numba compiles one kernel per combination of array
-    types (writability included), so every run hands it the same kinds.
-    """
+    (:meth:`controller`, fresh writable C-ordered copies: every run hands Numba the same
+    array types), its state carried from block to block; ``period_s``: the tick [s]. Its
+    Python functions are registered for the kernel until :meth:`release`."""
 
     def __init__(self, fb: FeedbackLaw | None, *, period_s: float, force_limit_per_motor: float = 0.0) -> None:
         self.fb = fb

@@ -1,11 +1,8 @@
 """One numerical step, compiled by Numba where it can be, else run as the Python it is.
 
-Each step of the closed loop (the Kalman update, the sliding-mode law, the gain-switch
-choice, the MPC's QP vectors, a policy layer, the sensor chain, the state map) is written
-once, as a plain function in NumPy's subset that Numba compiles. The compiled loop and the
-Python objects both call :func:`compiled` of it, so their numbers agree by construction.
-Numba is imported on first use (the command line does not pay for it); without it (or
-broken, or ``NUMBA_DISABLE_JIT`` set) every step runs as Python, with the same source,
+The closed loop and the Python objects both call :func:`compiled` of each step, so their
+numbers agree by construction. Numba is imported on first use (the command line does not
+pay for it); without it, broken, or with ``NUMBA_DISABLE_JIT``, the steps run as Python,
 and one ``RuntimeWarning`` line says so.
 """
 

@@ -1,14 +1,11 @@
 """The controllers' laws as the compiled closed loop runs them, and each law's numerical step.
 
-Both layers import this module: :mod:`linear_design`'s controllers describe their law
-with these dataclasses (:meth:`compiled_law`), the closed loop
-(:mod:`halfcar_mj.compiled`) runs them, and the controllers' own Python ticks call the
-same step functions. Each step is written once, here, in the subset of NumPy that Numba
-compiles, and called through :func:`halfcar_mj.jit.compiled`: the kernel and the Python
-objects run the same machine code, so their numbers agree by construction. The steps live
-here rather than beside their theory (``linear_design.kalman``, ``smc``, ``mpc``, …)
-because the compiled loop may not import ``linear_design``, and Numba cannot cache a
-kernel that is handed its functions as arguments. Nothing here imports MuJoCo or Numba.
+Both layers import this module (it imports neither MuJoCo nor Numba): the controllers of
+:mod:`linear_design` describe their law with these dataclasses (``compiled_law()``), and
+the kernel and the controllers' Python ticks call the same steps through
+:func:`halfcar_mj.jit.compiled`. The steps live here, not beside their theory in
+``linear_design``, because the compiled loop may not import ``linear_design`` and Numba
+cannot cache a kernel handed its functions as arguments.
 """
 
 from __future__ import annotations
@@ -157,42 +154,28 @@ class FeedbackLaw:
     Attributes
     ----------
     K : ndarray, shape (8,)
-        [N per SI state unit] (unused with ``sliding``).
+        [N per SI state unit] (unused with another law).
     filter : tuple of ndarray or None
-        (Ad (8, 8), Bd1 (8,), C (m, 8), D1 (m,)) of the Kalman filter, C-contiguous;
-        None: the controller uses the true state (oracle).
-    gains : callable(n) -> ndarray, shape (g, 8, m)
-        The filter's gains K_0 … K_{g−1}, with g >= n or the sequence final (then its
-        last gain holds from g on). None with ``filter`` None.
+        (Ad (8, 8), Bd1 (8,), C (m, 8), D1 (m,)) of the Kalman filter; None: the true state.
+    gains : callable(n) -> ndarray, shape (g, 8, m), or None
+        The filter's gains K_0 … K_{g−1}, g >= n or the sequence final (its last gain
+        holding from g on).
     state : callable() -> (x_hat (8,), k, u_applied)
         The controller's estimate, filter steps taken and last applied force [N].
     commit : callable(x_hat_rows (nb, 8), s_rows (nb,), k, u_applied) -> None
-        Hands the block's estimates (and, for a sliding law, its surface values) back:
-        they become the controller's logs and state.
-    sliding : SlidingLaw or None
-        The sliding-mode law instead of −K x̂.
+        The block's estimates (and a sliding law's surface values), back to the controller.
+    sliding, switching, preview_qp, policy : the law run in the kernel, or None
+        Gain switching, the MPC and the policy also give ``command``, the same law in
+        Python, for where the kernel does not run theirs (another tick rate than the
+        spectrum's, a network of another shape).
     tick : callable(t, y, x_true) -> float or None
-        The controller's own tick instead of either (:meth:`python`).
+        The controller's own tick instead of any law (:meth:`python`).
     command : callable(t, y, x_hat) -> float or None
-        The controller's own law of the estimate instead of −K x̂ or ``sliding``: the
-        kernel runs the filter (``filter``, or takes the true state) and calls it, in
-        Python, with the tick's reading and estimate (gain switching, MPC, a policy of
-        the estimate or the true state).
+        The controller's own law of the kernel's estimate (or the true state), in Python.
     force_limit_per_motor : float or None
         [N] The limit the controller's filter clips the applied force to.
-    switching : SwitchingLaw or None
-        Gain switching run in the kernel, with ``command`` the same law in Python for
-        runs ticked at another rate than the spectrum's (there the controller's own
-        check raises its error).
-    preview_qp : PreviewQPLaw or None
-        A preview MPC's QP vectors formed in the kernel and its solve called back,
-        instead of ``command``.
-    policy : PolicyLaw or None
-        A learned policy evaluated in the kernel, instead of ``command`` where the kernel
-        evaluates its network (``command`` the same law in Python).
     name : str or None
-        How a bad command's error names the controller (:func:`plan` sets it to the
-        Python loop's :func:`halfcar_mj.loop.controller_name`, so both loops say the same).
+        How a bad command's error names the controller (as the Python loop names it).
     """
 
     K: np.ndarray
@@ -201,13 +184,8 @@ class FeedbackLaw:
     state: Callable[[], tuple[np.ndarray, int, float]]
     commit: Callable[[np.ndarray, np.ndarray, int, float], None]
     sliding: SlidingLaw | None = None
-    #: A law the kernel does not know, called every tick (``K``, ``filter``, ``sliding`` unused).
     tick: Callable[[float, np.ndarray, np.ndarray], float] | None = None
-    #: A law of the kernel's estimate, called every tick after the filter (``K``, ``sliding`` unused).
     command: Callable[[float, np.ndarray, np.ndarray], float] | None = None
-    #: The per-motor limit [N] the controller's filter assumes the force was clipped to
-    #: (None: the run's); :func:`plan` leaves a law with another limit than the run's to
-    #: the controller's own tick, whose filter uses its own.
     force_limit_per_motor: float | None = None
     switching: SwitchingLaw | None = None
     preview_qp: PreviewQPLaw | None = None

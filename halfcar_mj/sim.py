@@ -22,18 +22,13 @@ M_s·V_x·θ̇ of Eq 2.1 is applied to the chassis from the current pitch rate.
 
 MuJoCo warnings and non-finite state stop the run with a
 :class:`~halfcar_mj.errors.SimulationError` naming the step where it began and its time
-(a warning: the step MuJoCo was computing, t = step·dt, MuJoCo's own "Time ="; the
-open-loop rollout path replays a failed block step by step to find it); autoreset is
-disabled in the MJCF, so nothing is silently reset. So does a strut deflection x3, x4
-beyond the divergence bound (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`, the linear
-engine's) or a wheel x1, x2 farther from its static height over the road than the
-wheel-travel bound (:data:`halfcar_mj.limits.WHEEL_TRAVEL_BOUND_M`, 100 m: a wheel off
-the road, even a car in flight, is physics; a wheel 100 m off it an integration that ran
-away), naming the first tick
-beyond it: tested on each block of ticks as it is handed on, so a MuJoCo warning later
-in the same block is reported first. A :class:`Stepper` (an environment's tick per
-call) does not test them: its caller sees every tick's state and ends an episode by its
-own limits.
+(t = step·dt, MuJoCo's own "Time ="; the open-loop rollout path replays a failed block
+step by step to find it); autoreset is disabled in the MJCF, so nothing is silently
+reset. So does a strut beyond the divergence bound or a wheel beyond the wheel-travel
+bound (:mod:`halfcar_mj.limits`: a wheel off the road is physics, one 100 m off it an
+integration that ran away), naming the first tick beyond it, tested on each block as it
+is handed on. A :class:`Stepper` (an environment's tick per call) leaves those limits to
+its caller.
 """
 
 from __future__ import annotations
@@ -78,19 +73,10 @@ COUPLINGS: tuple[str, ...] = ("physical", "thesis")
 
 @dataclass(frozen=True)
 class SimResult:
-    """A finished run.
-
-    Attributes
-    ----------
-    series : RunSeries
-        True values at the controller rate.
-    y_meas : ndarray, shape (n, 3), or (n, 6) with the ride-height preset
-        The noisy measurements the controller saw.
-    events : list of dict
-        Notable moments (lift-off starts and ends, controller events).
-    steps : int
-        Physics steps taken.
-    """
+    """A finished run: its true values at the controller rate (``series``), the noisy
+    readings the controller saw (``y_meas``, (n, 3), or (n, 6) with the ride-height
+    preset), notable moments (``events``: lift-offs, the controller's) and the physics
+    ``steps`` taken."""
 
     series: RunSeries
     y_meas: np.ndarray
@@ -236,17 +222,13 @@ class WarningTrap:
 
 
 class _RoadFeed:
-    """Road heights under the wheels, computed a block of ticks at a time.
+    """Road heights under the wheels, computed a block of ticks at a time (a run's memory
+    does not grow with its length).
 
-    The carrier moves at exactly V (no force acts along x), so the wheels' paths are
-    known: at physics step i the CG is at x_cg0 + V·dt·i. The tire force is held over
-    each step, so it is fed the road height at the step's midpoint (a second-order,
-    midpoint-rule hold: the height at the step's start would lag the road by dt/2, 3 %
-    NRMSE in SMA at 1 ms), clamped to the last point of the run. Heights come from the
-    heightfield itself through the tire's road input (:func:`halfcar_mj.model.road_input`:
-    the surface under the wheel, or its envelope, plus the tire damping's road rate). Computing them
-    per block, not for the whole run, keeps a run's memory independent of its length;
-    the numbers are the same element by element.
+    The carrier moves at exactly V, so at physics step i the CG is at x_cg0 + V·dt·i. The
+    tire is fed the road at the step's midpoint (the height at its start would lag the
+    road by dt/2, 3 % NRMSE in SMA at 1 ms), clamped to the run's last point, from the
+    heightfield through the tire's road input (:func:`halfcar_mj.model.road_input`).
     """
 
     def __init__(self, car: HalfCar, n_steps: int) -> None:
@@ -311,15 +293,9 @@ def _surface_key(car: HalfCar) -> bytes:
 def _feed_cache(max_bytes: int) -> Kept:
     """The road feeds and tick heights of the last blocks computed in this process, by
     what they are a function of (:class:`_RoadFeed`), up to ``max_bytes``, least
-    recently used out.
-
-    A study runs every controller on the same roads with the same car: the feed of a
-    block (for the realistic car's enveloping tire, a maximum over 75 cam offsets every
-    1.25 cm of road) is the same for all of them, so it is computed once. Measured on
-    the full study: 45 s of 1160 s of worker time went to the feeds, 38 s of it the cam
-    (and, once the feeds were kept, 37 s to the tick heights, which had reused the
-    feed's cam curves).
-    """
+    recently used out: a study runs every controller on the same roads with the same car,
+    so a block's feed (for the realistic car's enveloping tire, a maximum over 75 cam
+    offsets every 1.25 cm of road) is computed once."""
     return Kept(max_bytes, size=lambda a: a.nbytes)
 
 
@@ -518,35 +494,27 @@ def run(
         [s], a whole number of controller periods.
     coupling : {"physical", "thesis"}, keyword-only
         ``thesis`` applies the heave force M_s·V_x·θ̇ (Eq 2.1) every physics step.
-    rng : numpy.random.Generator, keyword-only
-        Source of the sensor noise (a run of :mod:`validation.experiment` passes its
-        seed's ``sensor_noise`` stream, :func:`halfcar_mj.seeding.stream`).
-    chain_rng : numpy.random.Generator, keyword-only
-        Source of the imperfect sensors' bias and walk (the seed's ``sensor_chain``
-        stream); None: a child spawned from ``rng``. Unused with ideal sensors.
+    rng, chain_rng : numpy.random.Generator, keyword-only
+        The sensor noise's source and the imperfect sensors' bias and walk's (the seed's
+        ``sensor_noise`` and ``sensor_chain`` streams, :func:`halfcar_mj.seeding.stream`;
+        ``chain_rng`` None: a child spawned from ``rng``).
     control_dt : float, keyword-only
-        Controller and sensor period [s]; by default the sensor specification's
-        ``noise.period_s``. A whole number of physics steps.
+        Controller and sensor period [s], a whole number of physics steps; by default
+        ``noise.period_s``.
     noise : SensorNoise, keyword-only
     open_loop_rollout : bool, keyword-only
         Run open-loop cases (passive, physical coupling) in ``mujoco.rollout`` calls
-        (same numbers, bitwise; a test checks it). False forces the per-step loop.
+        (the same numbers); False forces the per-step loop.
     compiled_loop : bool, keyword-only
-        Run a passive car or a controller that offers ``compiled_law()`` (state
-        feedback, sliding mode; :class:`halfcar_mj.laws.FeedbackLaw`) with Table
-        3.1's three readings, ideal or through the imperfect sensor chain, in the
-        compiled loop of :mod:`halfcar_mj.compiled` (same numbers; 1.5–6× faster).
-        False, or without Numba, the Python loop.
+        Run the closed loop in machine code (:mod:`halfcar_mj.compiled`; the same
+        numbers); False, or without Numba, the Python loop.
     sink : RunSink, keyword-only
         Where the run's blocks go (:class:`halfcar_mj.rundir.RunDirWriter` streams them
         to a run directory); None gathers them in memory for the result.
-    divergence_bound_m : float, keyword-only
-        [m] A run whose strut deflection x3 or x4 passes it has diverged
-        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` by default), > 0.
-    wheel_travel_bound_m : float, keyword-only
-        [m] A run whose wheel x1 or x2 is farther than this from its static height over
-        the road (above or into it) has diverged
-        (:data:`halfcar_mj.limits.WHEEL_TRAVEL_BOUND_M` by default), > 0.
+    divergence_bound_m, wheel_travel_bound_m : float, keyword-only
+        [m] > 0: a run whose strut deflection x3 or x4, or whose wheel x1 or x2 from its
+        static height over the road, passes it has diverged
+        (:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`, ``WHEEL_TRAVEL_BOUND_M`` by default).
 
     Returns
     -------
@@ -833,24 +801,19 @@ def car_kernel():
 class Stepper(Stepped):
     """One MuJoCo run advanced one controller tick per call: the closed loop turned inside out.
 
-    What a reinforcement-learning environment needs: the caller, not a controller
-    object, chooses each command. The plant, road feed, sensors and noise stream are
-    those of :func:`run`, and each call does what :func:`halfcar_mj.loop.run_ticks`
-    does in one tick, so a stepper driven by a controller's commands reproduces
-    :func:`run` bit for bit over ticks 0 … n_ticks − 1 (a test checks it).
+    The caller, not a controller object, chooses each command (what a reinforcement-
+    learning environment needs); each call does one tick of :func:`halfcar_mj.loop.run_ticks`
+    on :func:`run`'s plant, road feed, sensors and noise, so a stepper driven by a
+    controller's commands reproduces :func:`run` bit for bit.
 
     Parameters
     ----------
     car : HalfCar
-        Compiled model with the active rear damper (``car.active``).
+        Compiled model with the active rear damper.
     n_ticks : int, keyword-only
-        Commands the run takes (its ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
-    rng, chain_rng : numpy.random.Generator, keyword-only
-        Sources of the sensor noise and of the imperfect sensors' bias and walk, as
-        :func:`run` uses them.
-    coupling : {"physical", "thesis"}, keyword-only
-    noise : SensorNoise, keyword-only
-        Sensor specification; its period is the tick.
+        Commands the run takes (ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
+    rng, chain_rng, coupling, noise : keyword-only
+        As :func:`run` takes them; ``noise.period_s`` is the tick.
 
     Attributes
     ----------

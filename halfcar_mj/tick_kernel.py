@@ -1,12 +1,9 @@
-"""The compiled tick shared by both engines' closed loops (imported on first use: it loads Numba).
+"""The compiled tick both engines' closed loops share (imported on first use: it loads Numba).
 
-A tick is the reading (its white noise and quantisation), the controller's estimate and
-its law, chosen by the law's kind (:func:`law_command`), each law's step the one of
-:mod:`halfcar_mj.laws` (compiled once, :func:`halfcar_mj.jit.compiled`), or a Python
-function called back through :data:`halfcar_mj.compiled.KERNEL_TICK`. The linear
-engine's block (:func:`linear_block`) and MuJoCo's (:mod:`halfcar_mj.car_kernel`) call
-the same tick. Nothing here imports MuJoCo. At module level so that Numba caches the
-machine code between processes.
+A tick: the reading's noise, the estimate and the law by its kind (:func:`law_command`,
+the steps of :mod:`halfcar_mj.laws`, or a Python function called back through
+:data:`halfcar_mj.compiled.KERNEL_TICK`); the linear engine's :func:`linear_block` and
+MuJoCo's :mod:`halfcar_mj.car_kernel` run it. Nothing here imports MuJoCo.
 """
 
 from __future__ import annotations
