@@ -507,3 +507,20 @@ def test_a_policy_the_kernel_does_not_evaluate_stays_in_python():
     ctl = prepare(config, "rl").runtime
     ctl.mlp = dataclasses.replace(ctl.mlp, activation="relu")
     assert ctl.compiled_law().policy is None
+
+
+def test_a_long_first_compile_is_announced_by_one_line_on_a_terminal_only(monkeypatch, capsys):
+    import time
+
+    from halfcar_mj import jit
+
+    for terminal in (True, False):
+        monkeypatch.setattr(jit, "_is_terminal", lambda stream, t=terminal: t)
+        with jit.announce_compiling("the closed loop", after_s=0.05):
+            time.sleep(0.3)  # what a compile would take
+        with jit.announce_compiling("the closed loop", after_s=0.05):
+            pass  # a cached kernel: no line
+        time.sleep(0.1)
+        err = capsys.readouterr().err.splitlines()
+        assert err == (["halfcar_mj: compiling the closed loop for this machine (once; cached for later runs) ..."]
+                       if terminal else []), err
