@@ -19,14 +19,36 @@ os.environ.update(ONE_THREAD_ENV)
 one_blas_thread()
 
 
+def warm(part: str) -> None:
+    """Compile (or load) one part of what :func:`pytest_configure` warms: ``"car"``, MuJoCo's
+    kernel (one for every law); ``"rest"``, the linear engine's and the steps as the
+    Python loop's objects call them. A broken run is the tests' to report, not the warm-up's."""
+    import numpy as np
+
+    from halfcar_mj import sim
+    from validation.experiment import RunConfig, prepare, simulate
+
+    try:
+        if part == "car":
+            simulate(RunConfig(road="iso:B", duration_s=0.05), "lqr-ga")
+            return
+        simulate(RunConfig(road="iso:B", duration_s=0.05, engine="linear"), "lqr-ga")
+        for params, name in (("thesis_code", "lqr-ga"), ("thesis_code", "smc"), ("thesis_code", "mpc-preview"),
+                             ("thesis_code", "rl"), ("realistic", "lqg")):
+            p = prepare(RunConfig(road="iso:B", duration_s=0.05, params=params), name)
+            sim.run(p.car, p.runtime, duration_s=0.05, rng=np.random.default_rng(0), compiled_loop=False)
+    except Exception:  # noqa: BLE001
+        return
+
+
 def pytest_configure(config):
     """Load or compile the compiled loop's kernels and steps once, before the test processes start.
 
     Numba caches them beside their source (tens of seconds to compile on a fresh
     checkout, about a second to load). Left to the tests, the two xdist workers and the
     commands they start each compiled them side by side; warmed here, in the process that
-    starts the workers, every later process loads them: each engine's kernel (one for
-    every law) and the steps as the Python loop's objects call them.
+    starts the workers (and, for the other half, in a process beside it, on the second
+    core), every later process loads them.
     """
     if hasattr(config, "workerinput"):  # an xdist worker: its controller has done it
         return
@@ -34,20 +56,17 @@ def pytest_configure(config):
 
     if not compiled.available():
         return
-    import numpy as np
+    import subprocess
+    import sys
+    from pathlib import Path
 
-    from halfcar_mj import sim
-    from validation.experiment import RunConfig, prepare, simulate
-
+    here = Path(__file__).parent
+    other = subprocess.Popen([sys.executable, "-c", "import conftest; conftest.warm('rest')"], cwd=here,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        for engine in ("mujoco", "linear"):  # each kernel
-            simulate(RunConfig(road="iso:B", duration_s=0.05, engine=engine), "lqr-ga")
-        for params, name in (("thesis_code", "lqr-ga"), ("thesis_code", "smc"), ("thesis_code", "mpc-preview"),
-                             ("thesis_code", "rl"), ("realistic", "lqg")):  # the Python loop's steps
-            p = prepare(RunConfig(road="iso:B", duration_s=0.05, params=params), name)
-            sim.run(p.car, p.runtime, duration_s=0.05, rng=np.random.default_rng(0), compiled_loop=False)
-    except Exception:  # noqa: BLE001 - a broken run is the tests' to report, not the warm-up's
-        return
+        warm("car")
+    finally:
+        other.wait()
 
 
 @pytest.fixture(scope="session")
