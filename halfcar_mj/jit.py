@@ -15,7 +15,7 @@ from typing import Callable
 
 from halfcar_mj.errors import oneline
 
-__all__ = ["compiled", "available", "announce_compiling"]
+__all__ = ["compiled", "fast", "available", "announce_compiling"]
 
 _NUMBA: list = []  # [numba module or None], on first use
 _COMPILED: dict[Callable, Callable] = {}
@@ -68,6 +68,16 @@ def _is_terminal(stream) -> bool:
         return bool(stream.isatty())
     except (AttributeError, ValueError):  # no isatty, or closed
         return False
+
+
+def fast(fn: Callable) -> Callable:
+    """``fn`` compiled once this process has Numba loaded (it runs the compiled loop), else
+    ``fn`` itself: for the steps whose Python and compiled runs give the same bits (no
+    transcendental function), so that a process that never needs the compiled loop (a
+    passive run, a design) does not pay Numba's import for them."""
+    if _NUMBA or "numba" in sys.modules:
+        return compiled(fn)
+    return fn
 
 
 class announce_compiling:

@@ -324,10 +324,9 @@ class SensorChain:
         self.zi = np.zeros((B, 3, self.sos.shape[0], 2))
         self.line = np.zeros((B, self.delay, 3))
         self._y0 = y0.copy()
-        start = jit.compiled(chain_start)
+        start = jit.fast(chain_start)
         for b in range(B):
             start(self._y0[b], zi_unit, self.zi[b], self.line[b], self.bias[b])
-        self._step = jit.compiled(chain_step)
         self._no_walk = np.zeros(3)
 
     def start(self) -> np.ndarray:
@@ -342,9 +341,10 @@ class SensorChain:
         """
         s = np.ascontiguousarray(np.asarray(samples, dtype=float).reshape(len(self.rngs), -1, 3))
         y = np.empty((len(self.rngs), 3))
+        step = jit.fast(chain_step)
         for b, r in enumerate(self.rngs):
             eps = r.standard_normal(3) if self.walks else self._no_walk
-            self._step(s[b], self.sos, self.zi[b], self.line[b], self.bias[b], self.walk, eps, self.walks, y[b])
+            step(s[b], self.sos, self.zi[b], self.line[b], self.bias[b], self.walk, eps, self.walks, y[b])
         return self._out(y)
 
     def _out(self, y: np.ndarray) -> np.ndarray:

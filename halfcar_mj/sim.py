@@ -104,7 +104,7 @@ def logged_from_rows(car: HalfCar, qpos: np.ndarray, qvel: np.ndarray, sens: np.
     ix, gravity = car.index, car.params.gravity
     n = qpos.shape[0]
     x, y_true = np.empty((n, 8)), np.empty((n, 3))
-    jit.compiled(state_rows)(car.state_map, np.ascontiguousarray(qpos), np.ascontiguousarray(qvel),
+    jit.fast(state_rows)(car.state_map, np.ascontiguousarray(qpos), np.ascontiguousarray(qvel),
                              np.ascontiguousarray(sens), np.ascontiguousarray(z0), x, y_true)
     # Copies (the rows are the plant's buffers, reused block after block).
     body = {
@@ -133,7 +133,7 @@ def true_readings(car: HalfCar, sens: np.ndarray) -> np.ndarray:
     (:func:`halfcar_mj.model.state_rows`' own)."""
     n, m = sens.shape[0], car.model
     y = np.empty((n, 3))
-    jit.compiled(state_rows)(car.state_map, np.zeros((n, m.nq)), np.zeros((n, m.nv)), np.ascontiguousarray(sens),
+    jit.fast(state_rows)(car.state_map, np.zeros((n, m.nq)), np.zeros((n, m.nv)), np.ascontiguousarray(sens),
                              np.zeros((n, 2)), np.empty((n, 8)), y)
     return y
 
@@ -340,7 +340,6 @@ class _Plant:
         self.car = car
         self.sensors = sensors
         self.ride_height = ride_height
-        self._state = jit.compiled(state_rows)
         self.m, self.d, self.ix, self.n_sub, self.trap = m, d, car.index, n_sub, trap
         self.road = road
         self.strut0 = car.strut0
@@ -382,7 +381,7 @@ class _Plant:
             self.trap.check(d, self.steps, finite=False, stepped=False)
         x, y = np.empty((1, 8)), np.empty((1, 6 if self.ride_height else 3))
         j = self.k - self.k0
-        self._state(self.car.state_map, d.qpos[None], d.qvel[None], d.sensordata[None], self.z0[j:j + 1], x, y)
+        jit.fast(state_rows)(self.car.state_map, d.qpos[None], d.qvel[None], d.sensordata[None], self.z0[j:j + 1], x, y)
         x, y = x[0], y[0]
         if self.sensors is not None:
             y = self.sensors.reading(y)
@@ -423,7 +422,7 @@ class _Plant:
         # Real sensors see the signal between ticks too: each step's true reading kept (its
         # sensors are computed in the step's forward pass).
         rows = None if self.sensors is None else self.sensors.steps
-        sm, state, z0 = self.car.state_map, self._state, self.z0[:1]
+        sm, state, z0 = self.car.state_map, jit.fast(state_rows), self.z0[:1]
         xs, ys = np.empty((1, 8)), np.empty((1, 3))
         for zf, zr in zip(self.feed_f[j: j + n1], self.feed_r[j: j + n1]):
             ctrl[i_tf] = zf

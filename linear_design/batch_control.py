@@ -55,7 +55,6 @@ class BatchStateFeedback:
         self._D1 = np.ascontiguousarray(design.D[:, 0])
         self._design = design
         self._gains = np.empty((0, 8, 3))
-        self._update = jit.compiled(kalman_update)
         self.reset()
 
     def reset(self) -> None:
@@ -79,7 +78,7 @@ class BatchStateFeedback:
         y = np.asarray(y, dtype=float)
         u = self._u_applied
         Kk = self._gain(self._k)
-        update, predict = self._update, self._k > 0
+        update, predict = jit.fast(kalman_update), self._k > 0
         x_hat = np.empty_like(self.x_hat)
         for b in range(self.B):
             x_hat[b] = update(self._Ad, self._Bd1, self._C, self._D1, Kk, self.x_hat[b], y[b], float(u[b]), predict)

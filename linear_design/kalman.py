@@ -428,7 +428,6 @@ class KalmanEstimator:
         self._y_meaning = ("[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2]" if m == 3 else
                            "[z̈_r m/s^2, θ̇ rad/s, z̈_s m/s^2, z̈_f m/s^2, x3 m, x4 m]")
         self._sched = design._schedule
-        self._update = jit.compiled(kalman_update)  # the compiled loop's own step
         self._kf = None
         if backend == "filterpy":
             from filterpy.kalman import KalmanFilter
@@ -548,7 +547,7 @@ class KalmanEstimator:
             if k >= s.n and not s.final:
                 s.extend(k + 1)
             K = s._K[k] if k < s.n else s._K[s.n - 1]
-            x = self._update(self._Ad, self._Bd1, self._C, self._D1, K, self._x, y, u, k > 0)
+            x = jit.fast(kalman_update)(self._Ad, self._Bd1, self._C, self._D1, K, self._x, y, u, k > 0)
         x.flags.writeable = False
         self._x = x
         self._k = k + 1

@@ -200,7 +200,7 @@ class PreviewMPC(EstimatingController):
         v_front = 0.0 if self._x1_prev is None else (x0 - self._x1_prev) / self.dt + float(x[4])
         self._x1_prev = x0
         q = self._q
-        jit.compiled(qp_vectors)(np.ascontiguousarray(x, dtype=np.float64), v_front, self._front, *self._at,
+        jit.fast(qp_vectors)(np.ascontiguousarray(x, dtype=np.float64), v_front, self._front, *self._at,
                                  self.preview, self._fx, self._fw, self._tx, self._tw, self._l0, self._u0, q, self._l,
                                  self._u)
         return self._remember(self._solve(t, q))

@@ -241,7 +241,7 @@ def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary
 
 def _sliding(surface: SlidingSurface, x: np.ndarray, eta: float, boundary_layer: float | None) -> tuple[float, float]:
     """(u [N], S [m/s]) by :func:`halfcar_mj.laws.sliding_command`, the compiled loop's own step."""
-    u, S = jit.compiled(sliding_command)(np.ascontiguousarray(surface.Ka, dtype=float),
+    u, S = jit.fast(sliding_command)(np.ascontiguousarray(surface.Ka, dtype=float),
                                          np.ascontiguousarray(surface.KaA, dtype=float), float(surface.KaB),
                                          float(eta), 0.0 if boundary_layer is None else float(boundary_layer),
                                          np.ascontiguousarray(x, dtype=float))

@@ -524,3 +524,26 @@ def test_a_long_first_compile_is_announced_by_one_line_on_a_terminal_only(monkey
         err = capsys.readouterr().err.splitlines()
         assert err == (["halfcar_mj: compiling the closed loop for this machine (once; cached for later runs) ..."]
                        if terminal else []), err
+
+
+def test_a_process_without_numba_loaded_runs_the_same_steps_as_python_with_the_same_bits():
+    """``jit.fast``: where Numba is not loaded, the exact steps (the state map, the sensor
+    chain, the Kalman update) run as the Python they are, with the compiled loop's bits: a
+    Python-loop run of the realistic car (its sensor chain, its filter) in a process that
+    never imports Numba equals the compiled loop's run here."""
+    import subprocess
+    import sys
+
+    code = ("import hashlib, sys, numpy as np\n"
+            "from halfcar_mj import sim\n"
+            "from validation.experiment import RunConfig, prepare\n"
+            "p = prepare(RunConfig(road='iso:B', duration_s=1.0, params='realistic'), 'lqg')\n"
+            "r = sim.run(p.car, p.runtime, duration_s=1.0, rng=np.random.default_rng(3), compiled_loop=False)\n"
+            "print('numba' in sys.modules, hashlib.sha256(r.series.x.tobytes() + r.y_meas.tobytes()).hexdigest())\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    p = prepare(RunConfig(road="iso:B", duration_s=1.0, params="realistic"), "lqg")
+    r = sim.run(p.car, p.runtime, duration_s=1.0, rng=np.random.default_rng(3), compiled_loop=True)
+    import hashlib
+
+    assert out.stdout.split() == ["False", hashlib.sha256(r.series.x.tobytes() + r.y_meas.tobytes()).hexdigest()]
