@@ -100,7 +100,7 @@ def _no_arrays() -> dict[str, np.ndarray]:
 
 
 class Filter(NamedTuple):
-    """The controller's Kalman filter (``on``; :func:`halfcar_mj.laws.kalman_update`) or the true state."""
+    """The controller's Kalman filter (``on``) or the true state."""
 
     on: bool
     Ad: np.ndarray  #: (8, 8)

@@ -50,11 +50,8 @@ def available() -> bool:
 
 
 def compiled(fn: Callable) -> Callable:
-    """``fn`` compiled by Numba (nopython, cached on disk), or ``fn`` itself without Numba.
-
-    One dispatcher per function for the process, so the closed loop and the Python
-    objects call the same machine code.
-    """
+    """``fn`` compiled by Numba (nopython, cached on disk; one dispatcher per function for
+    the process), or ``fn`` itself without Numba."""
     got = _COMPILED.get(fn)
     if got is None:
         nb = _numba()
@@ -71,10 +68,8 @@ def _is_terminal(stream) -> bool:
 
 
 def fast(fn: Callable) -> Callable:
-    """``fn`` compiled once this process has Numba loaded (it runs the compiled loop), else
-    ``fn`` itself: for the steps whose Python and compiled runs give the same bits (no
-    transcendental function), so that a process that never needs the compiled loop (a
-    passive run, a design) does not pay Numba's import for them."""
+    """``fn`` compiled once this process has Numba loaded, else ``fn`` itself: for the steps
+    whose Python and compiled runs give the same bits (no transcendental function)."""
     if _NUMBA or "numba" in sys.modules:
         return compiled(fn)
     return fn

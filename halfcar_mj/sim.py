@@ -609,10 +609,9 @@ def run(
 
 
 def _chain(kernel, sensors: "_Sensors | None", *, n_sub: int):
-    """The sensor chain of a compiled run as the kernel takes it (its state carried from
-    block to block), built from :func:`halfcar_mj.sensors.chain_design` and drawn from the
-    run's sensor generator in :class:`~halfcar_mj.sensors.SensorChain`'s order: the turn-on
-    biases first, then one walk step per tick from tick 1 on (:func:`_walk_noise`)."""
+    """The sensor chain of a compiled run as the kernel takes it, drawn from the run's
+    sensor generator in :class:`~halfcar_mj.sensors.SensorChain`'s order (the turn-on
+    biases, then one walk step per tick from tick 1 on, :func:`_walk_noise`)."""
     design = None if sensors is None else chain_design(sensors.imp, dt=sensors.dt, period=sensors.period)
     sections = 0 if design is None or design.sos is None else design.sos.shape[0]
     delay = 0 if design is None else design.delay
@@ -639,12 +638,8 @@ def _walk_noise(chain, sensors: "_Sensors | None", k0: int, nb: int) -> np.ndarr
 def _run_compiled(plant: _Plant, fb: "laws.FeedbackLaw | None", noise: NoiseStream, *, n: int,
                   period_s: float, force_limit_per_motor: float, on_block) -> None:
     """:func:`halfcar_mj.loop.run_ticks` for a compiled law (or none: a passive car), one
-    compiled block (:func:`halfcar_mj.car_kernel.block`) at a time.
-
-    The same ticks, noise draws (the white noise, the sensor chain's biases and walks),
-    failures and messages as the Python loop; the plant's buffers receive the log and
-    its step count, the controller its estimates.
-    """
+    :func:`halfcar_mj.car_kernel.block` at a time: the same ticks, noise draws, failures and
+    messages as the Python loop; the plant's buffers receive the log, the controller its estimates."""
     m, d, ix = plant.m, plant.d, plant.ix
     kernel = car_kernel()
     car = kernel.Car(mp=m._address, dp=d._address, qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl, qfrc=d.qfrc_applied,

@@ -251,16 +251,10 @@ class LinearLog(NamedTuple):
 
 @numba.njit(cache=True)
 def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
-    """Ticks k0 … k0 + nb − 1 of a linear-engine run (``linear_design.engine``): its
-    sampled plant's ``sample/act/advance`` and the controller's tick of
-    :func:`halfcar_mj.loop.run_ticks`, in their order and with the same operations.
-
-    Between ticks x ← Φ x + Γ u_held + r_j; the readings are y = C_y x + D_y u_held.
-    ``plant.xu`` (9,): the plant's state x and its held force, carried from block to
-    block. ``plant.bound`` [m]: the divergence bound on x1 … x4, tested when a tick's
-    state is sampled. Returns OK; DIVERGED with the tick in ``where[0]`` and that tick's
-    state in ``plant.xu[:8]``; or BAD_READING / BAD_COMMAND (see :func:`tick`).
-    """
+    """Ticks k0 … k0 + nb − 1 of a linear-engine run: ``linear_design.engine``'s sampled
+    plant and the tick of :func:`halfcar_mj.loop.run_ticks`, in their order and with the
+    same operations. Returns OK; DIVERGED (x1 … x4 beyond ``plant.bound``) with the tick in
+    ``where[0]`` and its state in ``plant.xu[:8]``; or BAD_READING / BAD_COMMAND."""
     xu = plant.xu
     x = xu[:8].copy()
     u_held = xu[8]
