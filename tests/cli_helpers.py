@@ -38,3 +38,13 @@ def tree(d: Path) -> dict[str, bytes | str | None]:
         out[str(p.relative_to(d))] = (f"-> {os.readlink(p)}" if stat.S_ISLNK(mode) else None if stat.S_ISDIR(mode)
                                       else "fifo" if stat.S_ISFIFO(mode) else p.read_bytes())
     return out
+
+
+def fresh_python(code: str, *, timeout: float = 300) -> list[str]:
+    """The lines ``code`` prints in a fresh interpreter (nothing imported yet); its failure fails the test."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr
+    return r.stdout.splitlines()

@@ -531,8 +531,9 @@ def test_a_process_without_numba_loaded_runs_the_same_steps_as_python_with_the_s
     chain, the Kalman update) run as the Python they are, with the compiled loop's bits: a
     Python-loop run of the realistic car (its sensor chain, its filter) in a process that
     never imports Numba equals the compiled loop's run here."""
-    import subprocess
-    import sys
+    import hashlib
+
+    from cli_helpers import fresh_python
 
     code = ("import hashlib, sys, numpy as np\n"
             "from halfcar_mj import sim\n"
@@ -540,10 +541,7 @@ def test_a_process_without_numba_loaded_runs_the_same_steps_as_python_with_the_s
             "p = prepare(RunConfig(road='iso:B', duration_s=1.0, params='realistic'), 'lqg')\n"
             "r = sim.run(p.car, p.runtime, duration_s=1.0, rng=np.random.default_rng(3), compiled_loop=False)\n"
             "print('numba' in sys.modules, hashlib.sha256(r.series.x.tobytes() + r.y_meas.tobytes()).hexdigest())\n")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
+    (line,) = fresh_python(code)
     p = prepare(RunConfig(road="iso:B", duration_s=1.0, params="realistic"), "lqg")
     r = sim.run(p.car, p.runtime, duration_s=1.0, rng=np.random.default_rng(3), compiled_loop=True)
-    import hashlib
-
-    assert out.stdout.split() == ["False", hashlib.sha256(r.series.x.tobytes() + r.y_meas.tobytes()).hexdigest()]
+    assert line.split() == ["False", hashlib.sha256(r.series.x.tobytes() + r.y_meas.tobytes()).hexdigest()]

@@ -17,11 +17,11 @@ nonlinear model):
 from __future__ import annotations
 
 import ast
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from cli_helpers import fresh_python
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("halfcar_mj", "linear_design", "validation", "halfcar_gym")
@@ -189,8 +189,6 @@ def test_linear_design_and_the_shared_tick_never_import_mujoco_even_transitively
             "    import halfcar_mj.tick_kernel\n"
             "print(sorted(k for k in sys.modules if k.split('.')[0] in ('mujoco', 'validation', 'halfcar_gym')))\n"
             "print(len([k for k in sys.modules if k.startswith('linear_design.')]))")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stderr
-    found, n = r.stdout.split("\n")[:2]
+    found, n = fresh_python(code)[:2]
     assert found == "[]", found
     assert int(n) >= 20
