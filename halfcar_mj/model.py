@@ -22,11 +22,14 @@ heightfield's own surface gives the exact stiffness and lift-off without that no
 
 from __future__ import annotations
 
+import copy
+import dataclasses
+import math
+import struct
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
-from typing import NamedTuple
-import struct
 from importlib import resources
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
@@ -52,6 +55,7 @@ __all__ = [
     "ROAD_ASSET",
     "StateMap",
     "state_rows",
+    "with_road",
 ]
 
 TIRES: tuple[str, ...] = ("contact", "linear")
@@ -302,6 +306,34 @@ def state_rows(sm, qpos, qvel, sens, z0, x, y):
             y[r, 3] = sens[r, sm.acc_hub_f_z] - g
             y[r, 4] = x[r, 2]
             y[r, 5] = x[r, 3]
+
+
+def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray) -> HalfCar | None:
+    """``car`` on another road of its road's grid, without compiling: a copy of its model
+    with the road written in where MuJoCo's compiler puts it (the heightfield's samples
+    and size, the road geom's position, size, bounding box and bounding radius, as
+    ``mjCGeom::Compile`` computes them), so every array equals what :func:`build` compiles
+    for that road (a test checks them all). None for a road of another grid."""
+    m = car.model
+    hid, gid = m.hfield("road").id, m.geom("road").id
+    x, h = np.asarray(road_x, dtype=float), np.asarray(road_h, dtype=float)
+    if int(m.hfield_nrow[hid]) != 2 or int(m.hfield_ncol[hid]) != h.size or x.size != h.size:
+        return None
+    asset, h_min, span = road_asset(h)
+    size, pos = _hfield(x, h_min, span)
+    if size[0] != m.hfield_size[hid][0] or pos[0] != m.geom_pos[gid][0]:
+        return None
+    m = copy.copy(m)
+    adr = int(m.hfield_adr[hid])
+    m.hfield_data[adr: adr + 2 * h.size] = np.frombuffer(asset, dtype=np.float32, offset=8)
+    s0, s1, s2, s3 = size
+    m.hfield_size[hid] = size
+    m.geom_pos[gid] = pos
+    m.geom_size[gid] = (s0, s1, 0.25 * s2 + 0.5 * s3)
+    m.geom_aabb[gid] = ((s0 + -s0) / 2, (s1 + -s1) / 2, (s2 + -s3) / 2, (s0 - -s0) / 2, (s1 - -s1) / 2,
+                        (s2 - -s3) / 2)
+    m.geom_rbound[gid] = math.sqrt(s0 * s0 + s1 * s1 + max(s2 * s2, s3 * s3))
+    return dataclasses.replace(car, model=m)
 
 
 def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:

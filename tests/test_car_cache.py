@@ -13,6 +13,7 @@ from validation.experiment import RunConfig, prepare, simulate
 @pytest.fixture
 def empty_cache(monkeypatch):
     monkeypatch.setattr(experiment, "_CARS", Kept(experiment.CAR_CACHE_SIZE))
+    monkeypatch.setattr(experiment, "_GRIDS", Kept(experiment.CAR_CACHE_SIZE))
     return experiment._CARS
 
 
@@ -32,12 +33,15 @@ def test_the_same_car_is_compiled_once_and_each_run_owns_a_copy(empty_cache, mon
     assert a.car.model is not b.car.model  # a copy each: a run may change its own
     assert _model_bytes(a.car.model) == _model_bytes(b.car.model)
     assert a.car.xml == b.car.xml
-    # another road, damper or car is another build
-    prepare(RunConfig(road="iso:B", duration_s=2.0, seed=2), "lqr-ga")
+    # another road on the same grid is written into a copy, not compiled
+    other = prepare(RunConfig(road="iso:B", duration_s=2.0, seed=2), "lqr-ga")
+    assert len(builds) == 1 and len(empty_cache) == 2
+    assert _model_bytes(other.car.model)["hfield_data"] != _model_bytes(a.car.model)["hfield_data"]
+    # another damper or car is another build
     prepare(config, "passive")
     prepare(RunConfig(road="iso:B", duration_s=2.0, seed=1, tire="linear"), "lqr-ga")
     prepare(RunConfig(road="iso:B", duration_s=2.0, seed=1, params="thesis_table"), "lqr-ga")
-    assert len(builds) == 5 and len(empty_cache) == 5
+    assert len(builds) == 4 and len(empty_cache) == 5
 
 
 def test_a_reused_car_gives_the_freshly_compiled_cars_numbers(empty_cache):
@@ -92,14 +96,17 @@ def test_the_cache_keeps_the_most_recent_cars(empty_cache, monkeypatch):
     def car(seed: int) -> None:
         prepare(RunConfig(road="iso:B", duration_s=1.0, seed=seed), "lqr-ga")
 
+    written = []
+    real_write = experiment.model.with_road
+    monkeypatch.setattr(experiment.model, "with_road", lambda *a: written.append(1) or real_write(*a))
     for seed in (0, 1, 2):
         car(seed)
-    assert len(builds) == 3 and len(empty_cache) == 2
+    assert len(builds) == 1 and len(written) == 2 and len(empty_cache) == 2  # one grid: compiled once
     car(2)  # kept
     car(1)  # kept
-    assert len(builds) == 3
-    car(0)  # the oldest was dropped
-    assert len(builds) == 4
+    assert len(builds) + len(written) == 3
+    car(0)  # the oldest was dropped: written again
+    assert len(builds) + len(written) == 4
 
 
 def test_a_road_feed_is_computed_once_per_road_and_car_and_is_the_same(monkeypatch):
@@ -151,3 +158,31 @@ def test_the_feed_cache_keeps_the_most_recent_feeds_within_its_bytes():
     assert c.get(("k", 3)) is None and c.get(("k", 2)) is not None
     c.put(("big",), np.zeros((1000, 2)))  # beyond the cache: not kept, nothing evicted
     assert c.get(("big",)) is None and c.used == 2400
+
+
+@pytest.mark.parametrize("params", ["thesis_code", "realistic"])
+def test_a_road_written_into_a_compiled_car_is_the_compiled_car_array_for_array(params):
+    """model.with_road: another road on the same grid, written into a copy of a compiled
+    car, equals that road compiled, in every array of the model and its statistics, so
+    runs on it are the compiled car's bit for bit."""
+    import numpy as np
+
+    from halfcar_mj import model as car_model
+    from validation.experiment import RunConfig, road_profile
+
+    base = RunConfig(road="iso:B", seed=1, duration_s=5.0, params=params)
+    template = car_model.build(base.vehicle, *road_profile(base), speed_mps=base.speed_mps, active=True)
+    for road, seed in (("iso:C", 7), ("iso:H", 3), ("bump:height=0.05,length=0.5", 0), ("sine:amplitude=0.001,wavelength=5", 0)):
+        c = RunConfig(road=road, seed=seed, duration_s=5.0, params=params)
+        x, h = road_profile(c)
+        written = car_model.with_road(template, x, h)
+        built = car_model.build(c.vehicle, x, h, speed_mps=c.speed_mps, active=True)
+        arrays = [n for n in dir(built.model) if not n.startswith("_")
+                  and isinstance(getattr(built.model, n, None), np.ndarray)]
+        assert len(arrays) > 100
+        assert [n for n in arrays if getattr(written.model, n).tobytes() != getattr(built.model, n).tobytes()] == []
+        for f in ("extent", "center", "meaninertia", "meanmass", "meansize"):
+            assert np.array_equal(getattr(written.model.stat, f), getattr(built.model.stat, f)), f
+        assert written.model is not template.model
+    longer = RunConfig(road="iso:C", seed=7, duration_s=6.0, params=params)
+    assert car_model.with_road(template, *road_profile(longer)) is None  # another grid: compiled

@@ -598,6 +598,10 @@ RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAl
 CAR_CACHE_SIZE = 64
 CAR_CACHE_MAX_POINTS = 100_000
 _CARS = Kept(CAR_CACHE_SIZE)
+#: A compiled car of each road grid (parameters, options, speed, damper and the grid's
+#: bytes): a new road on a grid seen before is written into a copy of its model
+#: (:func:`halfcar_mj.model.with_road`, every array what a compile gives) instead of compiled.
+_GRIDS = Kept(CAR_CACHE_SIZE)
 
 
 def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool, share: bool = False
@@ -609,20 +613,26 @@ def _build_car(config: RunConfig, x: np.ndarray, h: np.ndarray, *, active: bool,
     (``mj_copyModel``), so each run owns its model; with ``share`` the run takes the
     cache's own car (for callers that only read the model, also from several threads).
     The key is everything :func:`halfcar_mj.model.build` reads: the parameters, the
-    options, the speed, the damper and the road profile's bytes. Long roads are not kept.
+    options, the speed, the damper and the road profile's bytes; a new road on a known grid
+    is written into a copy of that grid's car (:data:`_GRIDS`). Long roads are not kept.
     """
     opts = model.ModelOptions(tire=config.tire, timestep=config.timing.physics_dt_s)
-    key = car = None
+    key = grid = car = None
     if x.size <= CAR_CACHE_MAX_POINTS:
         digest = hashlib.blake2b(np.ascontiguousarray(x).tobytes(), digest_size=16)
+        grid = (config.vehicle, opts, float(config.speed_mps), bool(active), x.size, digest.copy().digest())
         digest.update(np.ascontiguousarray(h).tobytes())
-        key = (config.vehicle, opts, float(config.speed_mps), bool(active), x.size, digest.digest())
+        key = (*grid[:5], digest.digest())
         car = _CARS.get(key)
     if car is None:
-        car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
+        template = None if grid is None else _GRIDS.get(grid)
+        car = None if template is None else model.with_road(template, x, h)
+        if car is None:
+            car = model.build(config.vehicle, x, h, speed_mps=config.speed_mps, active=active, options=opts)
         if key is None:
             return car
         _CARS.put(key, car)
+        _GRIDS.put(grid, car)
     return car if share else dataclasses.replace(car, model=copy.copy(car.model))
 
 
