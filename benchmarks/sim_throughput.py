@@ -10,25 +10,17 @@
   road and model build excluded, metrics included.
 * passive_vs_bare_step_ratio: that run's physics steps per second over a bare Python
   ``mj_step`` loop on the same compiled model in the same process (best of 3 each).
-* lqr_kf_realtime_factor: the same 20 s run with the committed ``designs/lqr-ga.json``
-  controller and its Kalman filter (active car, contact tires);
-  lqr_kf_vs_bare_step_ratio its physics steps per second over the bare loop's. Such a
-  run takes the compiled loop (:mod:`halfcar_mj.compiled`) where Numba is installed.
-* lqr_kf_python_loop_vs_bare_step_ratio: the same run through the Python tick loop
-  (``sim.run(..., compiled_loop=False)``, metrics excluded), for comparison;
-  python_floor_us and python_loop_bound_ratio: the per-tick cost of the parts no loop
-  driven from Python avoids (the bare loop's 10 steps, the road feed, one Kalman step
-  through NumPy, the gain, the forward pass of the new force) and the ratio they bound
-  such a loop to.
-* hinf-switch_wall_s, mpc-preview_wall_s, rl_wall_s: the same 20 s run with gain
-  switching, the preview MPC and the learned policy (best of 3), and each one's
-  ``*_vs_bare_step_ratio``.
-* python_law_call_us: what a law of the estimate written in Python costs the compiled
-  loop per tick (gain switching, MPC and a learned policy are such laws): the same
-  LQR + Kalman run with its u = −K x̂ handed to the kernel as a Python ``command``
-  (:attr:`halfcar_mj.laws.FeedbackLaw.command`, called back every tick) against
-  the kernel's own −K x̂, over the run's ticks; python_law_vs_bare_step_ratio that
-  run's physics steps per second over the bare loop's.
+* lqr_kf_realtime_factor, lqr_kf_vs_bare_step_ratio: the same with the committed
+  ``lqr-ga`` controller and its Kalman filter (the compiled loop where Numba is).
+* lqr_kf_python_loop_vs_bare_step_ratio: the same run through the Python tick loop;
+  python_floor_us and python_loop_bound_ratio: the per-tick cost of what no loop driven
+  from Python avoids (the bare steps, the road feed, a Kalman step, the gain, the forward
+  pass of the new force) and the ratio they bound such a loop to.
+* hinf-switch_wall_s, mpc-preview_wall_s, rl_wall_s (and ``*_vs_bare_step_ratio``):
+  the same run with gain switching, the preview MPC and the learned policy.
+* python_law_call_us, python_law_vs_bare_step_ratio: what a law of the estimate in
+  Python costs the compiled loop per tick: the LQR run with u = −K x̂ as a Python
+  ``command`` (:attr:`halfcar_mj.laws.FeedbackLaw.command`) against the kernel's own.
 """
 
 from __future__ import annotations

@@ -40,11 +40,9 @@ OK, WARNED, BAD_READING, BAD_COMMAND, DIVERGED = 0, 1, 2, 3, 4
 
 
 # ---------------------------------------------------------------- what the kernels take
-# Typed data: module-level NamedTuples and one structured dtype (Numba caches the kernels
-# compiled for them). Every law is one record of LAW, its kind naming which fields it uses,
-# and the arrays of LawArrays (empty for the laws without them), so one machine code runs
-# every law: a kernel specialised on each law's own type compiled its whole block again for
-# each. Arrays of one element are the state the kernel carries and writes.
+# Typed data: every law is one record of LAW (its kind names the fields it uses) and its
+# LawArrays, so one machine code runs every law (a kernel specialised on each law's type
+# compiled its whole block again for each). Arrays of one element are state the kernel writes.
 
 #: The kinds of a LAW record.
 PASSIVE, GAIN, SLIDING, SWITCHING, PREVIEW_QP, POLICY, PYTHON = range(7)
@@ -71,10 +69,11 @@ LAW = np.dtype([
 
 
 class LawArrays(NamedTuple):
-    """A law's arrays of its own sizes (size-one placeholders where its kind has none)."""
+    """A law's arrays (size-one placeholders where its kind has none): SWITCHING's ring of
+    SMA readings (oldest at index n mod N), PREVIEW_QP's own arrays (laws.qp_vectors'), POLICY's."""
 
-    ring: np.ndarray  #: SWITCHING (N,): the SMA readings, oldest at index n mod N
-    front: np.ndarray  #: PREVIEW_QP: the controller's own arrays, written by laws.qp_vectors
+    ring: np.ndarray
+    front: np.ndarray
     at_j: np.ndarray
     at_frac: np.ndarray
     at_frac_right: np.ndarray
@@ -88,15 +87,14 @@ class LawArrays(NamedTuple):
     q: np.ndarray
     l: np.ndarray  # noqa: E741 - the QP's lower bounds, as DAQP names them
     u: np.ndarray
-    sizes: np.ndarray  #: POLICY (layers, 2) int64: each layer's (n_out, n_in)
-    params: np.ndarray  #: POLICY: layer i's matrix then its bias, one layer after the other
+    sizes: np.ndarray  #: (layers, 2) int64: each layer's (n_out, n_in)
+    params: np.ndarray  #: layer i's matrix then its bias, one layer after the other
 
 
 def _no_arrays() -> dict[str, np.ndarray]:
-    f, i, m = np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, 1))
-    return dict(ring=f, front=f, at_j=i, at_frac=f, at_frac_right=f, at_kind=i, fx=np.zeros((1, 8)), fw=m,
-                tx=np.zeros((1, 8)), tw=m, l0=f, u0=f, q=f, l=f, u=f, sizes=np.zeros((1, 2), dtype=np.int64),
-                params=f)
+    f, i, m, x = np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros((1, 1)), np.zeros((1, 8))
+    return dict(ring=f, front=f, at_j=i, at_frac=f, at_frac_right=f, at_kind=i, fx=x, fw=m, tx=x, tw=m, l0=f, u0=f,
+                q=f, l=f, u=f, sizes=np.zeros((1, 2), dtype=np.int64), params=f)
 
 
 class Filter(NamedTuple):

@@ -77,9 +77,8 @@ def fast(fn: Callable) -> Callable:
 
 class announce_compiling:
     """A context that prints one line to a terminal's stderr if what it wraps takes longer
-    than ``after_s`` (Numba compiling the closed loop on the first run after an install; a
-    cached kernel loads well within it), so a long first wait is never silent. Not to a
-    pipe or a file: there a failing command's error stays its only line."""
+    than ``after_s`` (Numba compiling the loop on the first run after an install), so a
+    long first wait is never silent; not to a pipe, where an error stays the only line."""
 
     def __init__(self, what: str, *, after_s: float = 1.0) -> None:
         self._timer = threading.Timer(after_s, self._say, args=(what,))

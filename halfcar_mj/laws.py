@@ -27,10 +27,8 @@ class SlidingLaw:
     ----------
     Ka, KaA : ndarray, shape (8,)
         The surface S = K_a x and K_a A.
-    KaB : float
-        K_a B.
-    eta : float
-        Reaching gain η [m/s²].
+    KaB, eta : float
+        K_a B and the reaching gain η [m/s²].
     boundary_layer : float or None
         φ [m/s]: ψ = sat(S/φ); None: ψ = sign(S).
     """
@@ -45,22 +43,17 @@ class SlidingLaw:
 @dataclass(frozen=True, eq=False)
 class SwitchingLaw:
     """Gain switching by the dominant frequency of a sliding spectrum (Section 7.2.2,
-    :class:`linear_design.switching.GainSwitching`): u = −K1 x̂ or −K2 x̂.
-
-    The kernel keeps the spectrum's ring buffer of the readings' channel 2 (the SMA),
-    decides the gain every tick and calls :attr:`analyse` back only when a window
-    completes (every ``hop`` ticks): the transform and its peak stay the controller's
-    own NumPy code.
+    :class:`linear_design.switching.GainSwitching`): u = −K1 x̂ or −K2 x̂. The kernel keeps
+    the ring buffer of the SMA readings, chooses the gain every tick and calls
+    :attr:`analyse` back when a window completes (every ``hop`` ticks).
 
     Attributes
     ----------
     K1, K2 : ndarray, shape (8,)
-    threshold_hz : float
-    half_hysteresis_hz : float
-        Half the hysteresis band [Hz], as the controller computes it.
-    dwell_s : float
+    threshold_hz, half_hysteresis_hz, dwell_s : float
+        [Hz], half the hysteresis band [Hz], [s].
     window_len, hop : int
-        The spectrum's window [samples] and the samples between windows.
+        The spectrum's window and the samples between windows.
     fs_hz : float
         The spectrum's rate [Hz]; the kernel runs the law only at ticks of 1/fs.
     analyse : callable(ring (N,), n) -> float
@@ -87,27 +80,19 @@ class SwitchingLaw:
 
 @dataclass(frozen=True, eq=False)
 class PreviewQPLaw:
-    """A preview MPC's tick (:class:`linear_design.mpc.PreviewMPC`) up to its QP solve.
-
-    The kernel estimates the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
-    shifts it into the history and forms the QP's linear term and travel bounds
-    (:func:`qp_vectors`) in the controller's own arrays, then
-    calls :attr:`solve` back in Python: the QP solver's update and solve (DAQP) stay the
-    controller's.
+    """A preview MPC's tick (:class:`linear_design.mpc.PreviewMPC`) up to its QP solve: the
+    kernel forms the QP's vectors (:func:`qp_vectors`) in the controller's own arrays and
+    calls :attr:`solve` (DAQP) back.
 
     Attributes
     ----------
     dt : float
-        The tick [s] the velocity is differenced over.
+        The tick [s] the front road velocity is differenced over.
     arrays : dict of str to ndarray
-        The controller's arrays the kernel reads and writes, C-contiguous, kept alive by
-        the controller: ``front`` (m,), ``fx``, ``fw``, ``tx``, ``tw``, ``l0``, ``u0``,
-        ``q``, ``l``, ``u``, ``at_j``, ``at_frac``, ``at_frac_right``, ``at_kind``
-        (``qp_vectors``'s arguments).
+        The controller's arrays the kernel writes, ``qp_vectors``' arguments by name.
     preview : bool
     solve : callable(t) -> float
-        The command [N] from the QP the kernel has just written (no force remembered:
-        the kernel keeps the applied force).
+        The command [N] from the QP the kernel has just written.
     state : callable() -> float or None
         The estimate's x1 of the last tick (None before the first).
     commit : callable(float or None) -> None
@@ -124,10 +109,8 @@ class PreviewQPLaw:
 
 @dataclass(frozen=True, eq=False)
 class PolicyLaw:
-    """A learned policy of the estimate (:class:`linear_design.policy.PolicyController`)
-    evaluated in the kernel: u = s · clip(π(x̂ / scale), −1, 1), π a multilayer perceptron
-    with tanh between its affine layers, each layer :func:`mlp_layer` (the controller's
-    own Python tick calls the same compiled function).
+    """A learned policy of the estimate (:class:`linear_design.policy.PolicyController`):
+    u = s · clip(π(x̂ / scale), −1, 1), π a tanh network, each layer :func:`mlp_layer`.
 
     Attributes
     ----------
@@ -194,10 +177,8 @@ class FeedbackLaw:
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":
-        """The law of a controller that only has its ``tick`` (skyhook, groundhook, a
-        policy of the readings, a filterpy filter, a user's own): the kernel runs the car
-        and the sensors and calls it, in Python, for each command, with the same
-        arguments as the Python loop (fresh arrays)."""
+        """The law of a controller that only has its ``tick`` (skyhook, a filterpy filter,
+        a user's own): the kernel calls it for each command, as the Python loop does."""
         return cls(K=np.zeros(8), filter=None, gains=None, state=lambda: (np.zeros(8), 0, 0.0),
                    commit=lambda *a: None, tick=tick)
 

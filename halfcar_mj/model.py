@@ -310,10 +310,9 @@ def state_rows(sm, qpos, qvel, sens, z0, x, y):
 
 def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray) -> HalfCar | None:
     """``car`` on another road of its road's grid, without compiling: a copy of its model
-    with the road written in where MuJoCo's compiler puts it (the heightfield's samples
-    and size, the road geom's position, size, bounding box and bounding radius, as
-    ``mjCGeom::Compile`` computes them), so every array equals what :func:`build` compiles
-    for that road (a test checks them all). None for a road of another grid."""
+    with the road written where MuJoCo's compiler puts it (the heightfield, the road geom's
+    position, size, box and radius as ``mjCGeom::Compile`` computes them), every array
+    what :func:`build` compiles (a test checks them all). None for another grid."""
     m = car.model
     hid, gid = m.hfield("road").id, m.geom("road").id
     x, h = np.asarray(road_x, dtype=float), np.asarray(road_h, dtype=float)

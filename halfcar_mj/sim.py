@@ -486,9 +486,8 @@ def run(
 
     Parameters
     ----------
-    car : HalfCar
-        Compiled model (its rear damper must match ``controller.active``).
-    controller : Controller
+    car, controller : HalfCar, Controller
+        The compiled model (its rear damper must match ``controller.active``) and its controller.
     duration_s : float, keyword-only
         [s], a whole number of controller periods.
     coupling : {"physical", "thesis"}, keyword-only
@@ -523,9 +522,8 @@ def run(
     Raises
     ------
     SimulationError
-        A MuJoCo warning or a non-finite state, naming the step where it was raised; a
-        bad command; a strut beyond the divergence bound or a wheel beyond the
-        wheel-travel bound, naming the tick.
+        A MuJoCo warning or a non-finite state (naming the step), a bad command, or a
+        strut or wheel beyond its bound (naming the tick).
     """
     m = car.model
     p = car.params
@@ -793,7 +791,7 @@ def car_kernel():
 
 
 class Stepper(Stepped):
-    """One MuJoCo run advanced one controller tick per call: the closed loop turned inside out.
+    """One MuJoCo run advanced one controller tick per call.
 
     The caller, not a controller object, chooses each command (what a reinforcement-
     learning environment needs); each call does one tick of :func:`halfcar_mj.loop.run_ticks`

@@ -49,8 +49,8 @@ def _call_address(typingctx, address, i, k):
 
 @numba.njit(cache=True, inline="always")
 def put(dst, src):
-    """dst[:] = src for 1-D arrays, element by element: a slice assignment compiles its
-    shape check's error message, which was a quarter of the kernels' compile time."""
+    """dst[:] = src for 1-D arrays, element by element (a slice assignment compiles its
+    shape check's error message: a quarter of the kernels' compile time)."""
     for i in range(src.shape[0]):
         dst[i] = src[i]
 

@@ -598,9 +598,8 @@ RUN_FAILURES = (SimulationError, InputError, FloatingPointError, np.linalg.LinAl
 CAR_CACHE_SIZE = 64
 CAR_CACHE_MAX_POINTS = 100_000
 _CARS = Kept(CAR_CACHE_SIZE)
-#: A compiled car of each road grid (parameters, options, speed, damper and the grid's
-#: bytes): a new road on a grid seen before is written into a copy of its model
-#: (:func:`halfcar_mj.model.with_road`, every array what a compile gives) instead of compiled.
+#: A compiled car of each road grid: a new road on it is written into a copy of its model
+#: (:func:`halfcar_mj.model.with_road`) instead of compiled.
 _GRIDS = Kept(CAR_CACHE_SIZE)
 
 
