@@ -18,7 +18,7 @@ import numpy as np
 from llvmlite import binding
 from numba import types
 
-from halfcar_mj.compiled import BAD_COMMAND, BAD_READING, OK, WARNED  # noqa: F401 - the block's statuses
+from halfcar_mj.compiled import OK, WARNED
 from halfcar_mj.jit import compiled
 from halfcar_mj.model import StateMap, state_rows
 from halfcar_mj.tick_kernel import chain_reading, put, tick

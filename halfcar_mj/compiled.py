@@ -205,7 +205,7 @@ class LawState:
         self.fb = fb
         self.active = fb is not None
         self.period_s = float(period_s)
-        self._ids: list[int] = []
+        self._id: int | None = None  # the law's Python function's registration (one at most)
         x_hat, k_est, u_applied = fb.state() if self.active else (np.zeros(8), 0, 0.0)
         self.carried = Carried(x_hat=_c(x_hat), steps=np.array([k_est], dtype=np.int64), u_applied=_c([u_applied]),
                                bad=np.zeros(1))
@@ -232,10 +232,9 @@ class LawState:
         return KINDS[int(self.rec["kind"])]
 
     def _callback(self, fn: Callable, how: str) -> None:
-        i = next(_TICK_IDS)
+        self._id = i = next(_TICK_IDS)
         self.rec["cb_address"], self.rec["cb_id"] = _KERNEL_TICK_ADDRESS, i
         _TICKS[i] = (fn, self.period_s, self.rec, how, self.fb.name)
-        self._ids.append(i)
 
     def _describe(self, fb: FeedbackLaw) -> None:
         """The kernel's law of ``fb``: its own tick, a policy, gain switching, an MPC, a
@@ -324,18 +323,17 @@ class LawState:
 
     def release(self) -> None:
         """Forgets the registered Python functions (and anything they raised)."""
-        for i in self._ids:
-            _TICKS.pop(i, None)
-            _RAISED.pop(i, None)
-        self._ids.clear()
+        if self._id is not None:
+            _TICKS.pop(self._id, None)
+            _RAISED.pop(self._id, None)
+            self._id = None
 
     def failure(self, status: int, k: int, period_s: float) -> SimulationError:
         """The Python loop's error for a kernel's ``BAD_READING`` or ``BAD_COMMAND`` at tick k:
         what a Python function of the controller raised, if one did (:func:`kernel_tick`)."""
-        for i in self._ids:
-            raised = _RAISED.pop(i, None)
-            if raised is not None:
-                return raised
+        raised = None if self._id is None else _RAISED.pop(self._id, None)
+        if raised is not None:
+            return raised
         if status == BAD_READING:
             return bad_reading(k, k * period_s)
         return bad_command(float(self.carried.bad[0]), k, k * period_s)

@@ -52,8 +52,8 @@ class SwitchingLaw:
     K1, K2 : ndarray, shape (8,)
     threshold_hz, half_hysteresis_hz, dwell_s : float
         [Hz], half the hysteresis band [Hz], [s].
-    window_len, hop : int
-        The spectrum's window and the samples between windows.
+    hop : int
+        The samples between windows (the window is the ring's length).
     fs_hz : float
         The spectrum's rate [Hz]; the kernel runs the law only at ticks of 1/fs.
     analyse : callable(ring (N,), n) -> float
@@ -70,7 +70,6 @@ class SwitchingLaw:
     threshold_hz: float
     half_hysteresis_hz: float
     dwell_s: float
-    window_len: int
     hop: int
     fs_hz: float
     analyse: Callable[[np.ndarray, int], float]

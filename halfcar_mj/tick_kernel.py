@@ -55,6 +55,14 @@ def put(dst, src):
         dst[i] = src[i]
 
 
+@numba.njit(cache=True)
+def kalman_rows(Ad, Bd1, C, D1, K, X, Y, U, predict, out):
+    """:func:`halfcar_mj.laws.kalman_update` of each of B runs sharing one gain: row b of
+    ``out`` from ``X[b]``, ``Y[b]`` and ``U[b]`` (a batch, one compiled call a tick)."""
+    for b in range(X.shape[0]):
+        put(out[b], _kalman_update(Ad, Bd1, C, D1, K, X[b], Y[b], U[b], predict))
+
+
 @numba.njit(cache=True, inline="always")
 def call(law, k):
     """Tick k's value of the Python function the law calls back (NaN: it raised)."""

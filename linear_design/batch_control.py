@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from halfcar_mj import jit
+from halfcar_mj import compiled
 from halfcar_mj.errors import InputError
 from halfcar_mj.laws import kalman_update
 from halfcar_mj.protocol import applied_force
@@ -75,13 +75,18 @@ class BatchStateFeedback:
         ``x_true`` is not used: the filters estimate the states. Each filter is fed the
         force its motors delivered last period (the command after the per-motor clip).
         """
-        y = np.asarray(y, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
         u = self._u_applied
         Kk = self._gain(self._k)
-        update, predict = jit.fast(kalman_update), self._k > 0
+        predict = self._k > 0
         x_hat = np.empty_like(self.x_hat)
-        for b in range(self.B):
-            x_hat[b] = update(self._Ad, self._Bd1, self._C, self._D1, Kk, self.x_hat[b], y[b], float(u[b]), predict)
+        if compiled.available():  # the rows in one compiled call
+            compiled.kernel().kalman_rows(self._Ad, self._Bd1, self._C, self._D1, Kk, self.x_hat, y, u, predict,
+                                          x_hat)
+        else:
+            for b in range(self.B):
+                x_hat[b] = kalman_update(self._Ad, self._Bd1, self._C, self._D1, Kk, self.x_hat[b], y[b], float(u[b]),
+                                         predict)
         self.x_hat = x_hat
         self.x_hat_log.append(self.x_hat)
         self._k += 1

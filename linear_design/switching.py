@@ -393,7 +393,7 @@ class GainSwitching(EstimatingController):
         law = SwitchingLaw(
             K1=self.K1, K2=self.K2, threshold_hz=float(self.threshold_hz),
             half_hysteresis_hz=0.5 * self.hysteresis_hz, dwell_s=float(self.dwell_s),
-            window_len=cfg.window_len, hop=cfg.hop, fs_hz=float(cfg.fs_hz), analyse=spec._analyse_ring,
+            hop=cfg.hop, fs_hz=float(cfg.fs_hz), analyse=spec._analyse_ring,
             state=lambda: (spec._buf.copy(), spec._n, math.nan if spec.dominant_hz is None else spec.dominant_hz,
                            self._which, self._t_switch),
             commit=self._commit_switching)
