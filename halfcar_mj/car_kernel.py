@@ -123,7 +123,7 @@ class Log(NamedTuple):
 @numba.njit(cache=True, inline="always")
 def road_and_coupling(car, feed, i):
     """Before a physics step: the tires' road feed of step i and, with the thesis coupling,
-    the heave force M_s·V_x·θ̇ from the current pitch rate (``sim._Plant``)."""
+    the heave force M_s·V_x·θ̇ (``sim._Plant``)."""
     car.ctrl[car.tire_f] = feed[i, 0]
     car.ctrl[car.tire_r] = feed[i, 1]
     if car.thesis:

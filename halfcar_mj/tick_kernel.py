@@ -72,9 +72,7 @@ def call(law, k):
 @numba.njit(cache=True, inline="always")
 def chain_reading(y, k, chain, j, n_sub):
     """The sensor chain's reading of tick k from its true reading ``y`` (3,), in place:
-    :func:`halfcar_mj.sensors.chain_start` at k = 0, :func:`halfcar_mj.sensors.chain_step`
-    after, over this tick's sample or (``chain.needs_steps``) the samples of the period,
-    whose last row (this tick's) is written here."""
+    ``sensors.chain_start`` at k = 0, then ``chain_step`` over the period's samples."""
     if k == 0:
         _chain_start(y, chain.zi_unit, chain.zi, chain.line, chain.bias)
         return
@@ -86,10 +84,8 @@ def chain_reading(y, k, chain, j, n_sub):
 
 @numba.njit(cache=True, inline="always")
 def noisy(y, rd, j):
-    """Tick j's reading ``y`` (3,) or, with the ride-height preset, (6,) with its white
-    noise, quantised (Table 3.1's three channels; a step of 0: not) and logged, in place,
-    as ``loop.run_ticks`` takes it; False if it is not finite (the loop's test: the sum of
-    the first three, then each further channel)."""
+    """Tick j's reading ``y`` (3,) or (6,) with its white noise, quantised and logged, in
+    place, as ``loop.run_ticks`` takes it; False if it is not finite (the loop's test)."""
     m = y.shape[0]
     for i in range(m):
         y[i] = y[i] + rd.eps[j, i]
@@ -104,9 +100,8 @@ def noisy(y, rd, j):
 
 @numba.njit(cache=True, inline="always")
 def estimate(f, cr, y, x, j, x_log):
-    """The controller's estimate x̂ of tick j (logged): the Kalman update of the reading
-    ``y`` fed the last applied force (``f``, ``cr``: the controller's filter and carried
-    state), or the true state ``x``."""
+    """The estimate x̂ of tick j (logged): the Kalman update of the reading ``y`` fed the last
+    applied force (``f``, ``cr``: the filter and carried state), or the true state ``x``."""
     if f.on:
         s = cr.steps[0]
         g = f.gains.shape[0]
@@ -122,10 +117,9 @@ def estimate(f, cr, y, x, j, x_log):
 
 @numba.njit(cache=True, inline="always")
 def switching(law, ring, y, x_hat, j, k, law_log):
-    """Gain switching's tick: the SMA reading into the ring (StreamingSpectrum.push: oldest
-    at index n mod N), a complete window's dominant frequency called back, the gain chosen
-    (:func:`halfcar_mj.laws.switch_choice`), u = −K x̂ with the gain in use; row j of the
-    log: the dominant frequency (NaN before the first window), the gain, t."""
+    """Gain switching's tick: the SMA reading into the ring (oldest at index n mod N), a
+    complete window's dominant frequency called back, the gain chosen
+    (:func:`halfcar_mj.laws.switch_choice`), u = −K x̂; row j of the log: f, gain, t."""
     N = ring.shape[0]
     n = law.n
     ring[n % N] = y[2]
@@ -152,8 +146,7 @@ def switching(law, ring, y, x_hat, j, k, law_log):
 @numba.njit(cache=True, inline="always")
 def preview_qp(law, a, x_hat, k):
     """A preview MPC's tick: the front road velocity from the estimate (ż0f ≈ Δx̂1/Δt + x̂5),
-    as PreviewMPC._command forms it; the QP's vectors in the controller's own arrays
-    ``a``; its solve called back."""
+    the QP's vectors in the controller's own arrays ``a``, its solve called back."""
     v_front = 0.0
     if law.has_x1_prev:
         v_front = (x_hat[0] - law.x1_prev) / law.dt + x_hat[4]
@@ -215,10 +208,9 @@ def law_command(ctl, y, x, j, k, x_log, law_log):
 
 @numba.njit(cache=True, inline="always")
 def tick(ctl, y, x, rd, j, k, log, where):
-    """Tick k (row j of its block): the reading (:func:`noisy`), then, with a controller,
-    its command (:func:`law_command`), logged, split between the motors and each clipped
-    to ±``force_limit``. Returns OK, or BAD_READING / BAD_COMMAND with the tick in
-    ``where[0]`` (and the command in ``ctl.carried.bad``)."""
+    """Tick k (row j of its block): the reading, then the controller's command, logged, split
+    between the motors and each clipped to ±``force_limit``. Returns OK, or BAD_READING /
+    BAD_COMMAND with the tick in ``where[0]`` (and the command in ``ctl.carried.bad``)."""
     if not noisy(y, rd, j):
         where[0] = k
         return BAD_READING
