@@ -23,24 +23,27 @@ stand beside LQR, H∞ and MPC.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, Sequence
 
 import gymnasium as gym
 import numpy as np
 
-from halfcar_mj import seeding
+from halfcar_mj import jit, model, seeding
 from halfcar_mj.errors import InputError, SimulationError, show
 from halfcar_mj.limits import THESIS_LIMITS, DesignLimits
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.sim import Stepper
-from halfcar_gym.reward import ComfortReward
+from halfcar_gym.reward import TERMS, ComfortReward, comfort_terms
 from linear_design.policy import OBSERVATIONS, Observer
-from validation.experiment import RunConfig, mujoco_car
+from validation.experiment import RunConfig, mujoco_car, road_profile
 
 __all__ = ["HalfCarSuspensionEnv", "episode_configs", "action_array", "check_options"]
+
+_COST_KEYS = tuple(f"cost_{k}" for k in TERMS)  # the info's terms
 
 #: The training roads of the committed policy: ISO 8608 classes B and C.
 DEFAULT_ROADS: tuple[str, ...] = ("iso:B", "iso:C")
@@ -53,6 +56,9 @@ def action_array(action: Any, count: int, parameter: str, allowed: str) -> np.nd
     string "0.5" as 0.5 and to answer "abc", a ragged list or a wrong size with NumPy's
     ValueError. A bool (a truth value is not a force fraction) is refused too.
     """
+    if type(action) is np.ndarray and action.shape == (count,) and action.dtype.kind == "f" \
+            and (math.isfinite(action[0]) if count == 1 else np.isfinite(action).all()):
+        return action.astype(float)  # a policy's own array: the common case, checked cheaply
     try:
         a = np.asarray(action)
     except (ValueError, TypeError):  # a ragged list
@@ -138,7 +144,10 @@ class HalfCarSuspensionEnv(gym.Env):
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.stepper: Stepper | None = None
         self.config: RunConfig | None = None
+        self._car = None
         self._obs = np.zeros(self.observer.size, dtype=np.float32)
+        self._weights, self._comfort = self.reward_spec.weights(), jit.compiled(comfort_terms)
+        self._signals, self._terms = np.zeros((1, 6)), np.zeros((1, 5))
 
     # ------------------------------------------------------------------ episode
     def _pick(self, options: dict | None) -> RunConfig:
@@ -153,40 +162,63 @@ class HalfCarSuspensionEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         self.config = c = self._pick(options)
+        # The episode's road written into the environment's own car where its grid allows
+        # (the compiled model's heightfield), else a car of its own.
+        car = None if self._car is None else model.with_road(self._car, *road_profile(c), in_place=True)
+        self._car = car = mujoco_car(c) if car is None else car
         # The seed's noise and sensor-chain streams, as simulate draws them (halfcar_mj.seeding).
-        self.stepper = Stepper(mujoco_car(c), n_ticks=c.n_ticks, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
+        self.stepper = Stepper(car, n_ticks=c.n_ticks, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
                                chain_rng=seeding.stream(c.seed, seeding.SENSOR_CHAIN),
-                               coupling=c.coupling, noise=c.sensors)
+                               coupling=c.coupling, noise=c.sensors, estimator=self.observer.estimator)
         self.observer.reset()
+        if self.stepper.compiled:
+            # the compiled loop's arrays, written in place at each tick: the observed one (the
+            # readings, or the estimate: the observer's filter or the true state) and the
+            # sensor data the reward reads (halfcar_mj.sim.logged_from_rows' columns)
+            self._src = self.stepper.y_meas if self.observer.observation == "sensors" else self.stepper.x_hat
+            ix = car.index
+            self._columns = (ix.true_acc_cg_z, ix.pitch_acc, ix.f_tire_f, ix.f_tire_r, car.params.gravity)
         self._obs = self._observe()
         return self._obs.copy(), {"road": c.road, "seed": c.seed, "t": 0.0}
 
     def _observe(self) -> np.ndarray:
         st = self.stepper
-        return self.observer(st.y_meas, st.x).astype(np.float32)
+        if not st.compiled:
+            return self.observer(st.y_meas, st.x).astype(np.float32)
+        return (self._src / self.observer.scale).astype(np.float32)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        if self.stepper is None:
+        st = self.stepper
+        if st is None:
             raise InputError("step", "before reset", "reset() first")
         a = action_array(action, 1, "action", "one finite number in [-1, 1] (the fraction of the motors' force)")
         u = self.u_max * min(max(float(a[0]), -1.0), 1.0)
-        st = self.stepper
+        x3, x4 = float(st.x[2]), float(st.x[3])
         try:
-            row = st.step(u)
+            if st.compiled:
+                st.advance(u)
+                sens, (i_sma, i_pitch, i_tf, i_tr, g) = st.sens, self._columns
+                tires = (sens[i_tf], sens[i_tr])
+                self._signals[0] = (x3, x4, sens[i_sma] - g, sens[i_pitch], tires[0], tires[1])
+                self._comfort(self._weights, self._signals, self.static_load[0], self.static_load[1], self._terms)
+                costs = self._terms[0].tolist()
+            else:
+                row = st.step(u)
+                self.observer.remember(applied_force(u, self.vehicle.motor_force_max))
+                costs = [float(v[0]) for v in self.reward_spec.terms(row, self.static_load).values()]
+                tires = (row.tire[0, 0], row.tire[0, 1])
         except SimulationError as exc:
             self.stepper = None
             return self._obs.copy(), 0.0, True, False, {"failure": str(exc), "t": st.t}
-        self.observer.remember(applied_force(u, self.vehicle.motor_force_max))
-        self._obs = self._observe()
-        terms = self.reward_spec.terms(row, self.static_load)
-        cost = float(sum(v[0] for v in terms.values()))
-        info: dict[str, Any] = {"t": st.t, "u": u, **{f"cost_{k}": float(v[0]) for k, v in terms.items()}}
+        self._obs = obs = self._observe()
+        info: dict[str, Any] = {"t": st.t, "u": u}
+        info.update(zip(_COST_KEYS, costs))
         terminated = False
         if self.terminate_on_limits:
-            travel = max(abs(float(row.x[0, 2])), abs(float(row.x[0, 3])))
-            off = bool(row.tire[0, 0] <= 0.0 or row.tire[0, 1] <= 0.0)
+            travel = max(abs(x3), abs(x4))
+            off = bool(tires[0] <= 0.0 or tires[1] <= 0.0)
             if travel > self.limits.travel_m or off:
                 terminated = True
                 info["limit"] = "travel" if travel > self.limits.travel_m else "liftoff"
         truncated = st.k >= st.n_ticks and not terminated
-        return self._obs.copy(), -cost, terminated, truncated, info
+        return obs.copy(), -sum(costs), terminated, truncated, info

@@ -29,11 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from halfcar_mj import jit
 from halfcar_mj.errors import check_range
 from halfcar_mj.limits import THESIS_LIMITS
 from halfcar_mj.sim import Logged
 
-__all__ = ["ComfortReward"]
+__all__ = ["ComfortReward", "comfort_terms", "TERMS"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,20 +68,42 @@ class ComfortReward:
         for name, unit in (("heave_ref_m_s2", "m/s^2"), ("pitch_ref_rad_s2", "rad/s^2"), ("travel_limit_m", "m")):
             check_range(name, getattr(self, name), 0.0, 1e3, low_inclusive=False, unit=unit)
 
+    def weights(self) -> np.ndarray:
+        """(heave, pitch, travel, tire, beyond_limit, a_ref, θ̈_ref, d_lim): :func:`comfort_terms`' ``w``."""
+        return np.array([self.heave, self.pitch, self.travel, self.tire, self.beyond_limit, self.heave_ref_m_s2,
+                         self.pitch_ref_rad_s2, self.travel_limit_m])
+
     def terms(self, row: Logged, static_load: tuple[float, float]) -> dict[str, np.ndarray]:
         """The weighted terms of the tick(s) in ``row`` (rows (n, ...)): arrays of shape (n,)."""
-        x3, x4 = row.x[:, 2], row.x[:, 3]
-        lim = self.travel_limit_m
-        f0f, f0r = static_load
-        over = np.maximum(np.abs(x3) / lim - 1.0, 0.0) ** 2 + np.maximum(np.abs(x4) / lim - 1.0, 0.0) ** 2
-        return {
-            "heave": self.heave * (row.sma / self.heave_ref_m_s2) ** 2,
-            "pitch": self.pitch * (row.body["pitch_acc"] / self.pitch_ref_rad_s2) ** 2,
-            "travel": self.travel * 0.5 * (x3 ** 2 + x4 ** 2) / lim ** 2,
-            "tire": self.tire * 0.5 * (((row.tire[:, 0] - f0f) / f0f) ** 2 + ((row.tire[:, 1] - f0r) / f0r) ** 2),
-            "beyond_limit": self.beyond_limit * over,
-        }
+        signals = np.column_stack([row.x[:, 2], row.x[:, 3], row.sma, row.body["pitch_acc"], row.tire[:, 0],
+                                   row.tire[:, 1]])
+        out = np.empty((signals.shape[0], 5))
+        jit.compiled(comfort_terms)(self.weights(), signals, float(static_load[0]), float(static_load[1]), out)
+        return dict(zip(TERMS, out.T))
 
     def cost(self, row: Logged, static_load: tuple[float, float]) -> np.ndarray:
         """The cost of the tick(s) in ``row``: shape (n,)."""
         return sum(self.terms(row, static_load).values())
+
+
+#: The terms' names, in :func:`comfort_terms`' order.
+TERMS = ("heave", "pitch", "travel", "tire", "beyond_limit")
+
+
+def comfort_terms(w, signals, f0f, f0r, out):
+    """The weighted terms of the module docstring, row by row, into ``out`` (n, 5).
+
+    ``w``: :meth:`ComfortReward.weights`; ``signals`` (n, 6): x3, x4 [m], the SMA
+    [m/s²], θ̈ [rad/s²], the front and rear tire forces [N]; ``f0f``, ``f0r`` [N]: the
+    static axle loads.
+    """
+    lim = w[7]
+    for r in range(signals.shape[0]):
+        x3, x4, sma, pitch, tf, tr = signals[r, 0], signals[r, 1], signals[r, 2], signals[r, 3], signals[r, 4], \
+            signals[r, 5]
+        over = max(abs(x3) / lim - 1.0, 0.0) ** 2 + max(abs(x4) / lim - 1.0, 0.0) ** 2
+        out[r, 0] = w[0] * (sma / w[5]) ** 2
+        out[r, 1] = w[1] * (pitch / w[6]) ** 2
+        out[r, 2] = w[2] * 0.5 * (x3 ** 2 + x4 ** 2) / lim ** 2
+        out[r, 3] = w[3] * 0.5 * (((tf - f0f) / f0f) ** 2 + ((tr - f0r) / f0r) ** 2)
+        out[r, 4] = w[4] * over

@@ -17,11 +17,12 @@ import numba
 import numpy as np
 from llvmlite import binding
 from numba import types
+from numba.experimental import structref
 
 from halfcar_mj.compiled import OK, WARNED
 from halfcar_mj.jit import compiled
 from halfcar_mj.model import StateMap, state_rows
-from halfcar_mj.tick_kernel import chain_reading, put, tick
+from halfcar_mj.tick_kernel import chain_reading, command, put, reading
 
 _state_rows = compiled(state_rows)
 
@@ -130,10 +131,77 @@ def road_and_coupling(car, feed, i):
         car.qfrc[car.state_map.heave] = car.heave_force * car.qvel[car.state_map.pitch]
 
 
+@numba.njit(cache=True, inline="always")
+def sample(car, chain, ctl, rd, log, feed, z0, k0, j, xs, ys, where):
+    """Tick k0 + j up to its command (``sim._Plant.sample``, the sensors, the reading and
+    its estimate): the tick's true state into ``xs`` (1, 8), its reading into ``ys``
+    (1, m). Returns OK, WARNED (``where[0]``: the step, from t = where[0]·dt) or BAD_READING."""
+    k, warn = k0 + j, car.warn
+    w0 = warn.sum()
+    road_and_coupling(car, feed, car.steps[0] - k0 * car.n_sub)
+    forward(car.mp, car.dp)
+    if warn.sum() != w0:
+        where[0] = car.steps[0]
+        return WARNED
+    _state_rows(car.state_map, car.qpos.reshape((1, car.qpos.shape[0])), car.qvel.reshape((1, car.qvel.shape[0])),
+                car.sens.reshape((1, car.sens.shape[0])), z0[j:j + 1], xs, ys)
+    if chain.on:
+        chain_reading(ys[0], k, chain, j, car.n_sub)
+    return reading(ctl, ys[0], xs[0], rd, j, k, log, where)
+
+
+@numba.njit(cache=True, inline="always")
+def act(car, chain, ctl, log, feed, z0, k0, j, xs, ys, where):
+    """Tick k0 + j from its command on (``sim._Plant.act/advance``): the motors, the tick's
+    log and the period's physics steps. Returns OK, WARNED or BAD_COMMAND."""
+    k, warn, mp, dp, n_sub = k0 + j, car.warn, car.mp, car.dp, car.n_sub
+    w0 = warn.sum()
+    status = command(ctl, ys[0], xs[0], j, k, log, where)
+    if status:
+        return status
+    if ctl.active:
+        # the motors hold the new force from t_k on; the tick's log with it
+        f_half = 0.5 * ctl.carried.u_applied[0]
+        ctrl = car.ctrl
+        if f_half != ctrl[car.act_l] or f_half != ctrl[car.act_r]:
+            ctrl[car.act_l] = f_half
+            ctrl[car.act_r] = f_half
+            for e in car.envelope_cmd:
+                ctrl[e] = 2.0 * f_half
+            forward_skip(mp, dp, SKIP_VEL, 0)
+    put(log.qpos[j], car.qpos)
+    put(log.qvel[j], car.qvel)
+    put(log.sens[j], car.sens)
+    if k < car.n - 1:
+        # integrate the step sampled, then the period's other steps
+        steps = car.steps[0]
+        integrate(car.integrator, mp, dp)
+        steps += 1
+        car.steps[0] = steps
+        if warn.sum() != w0:
+            where[0] = steps - 1  # the step the warning arose in (it began there)
+            return WARNED
+        q1, v1 = car.qpos.reshape((1, car.qpos.shape[0])), car.qvel.reshape((1, car.qvel.shape[0]))
+        s1 = car.sens.reshape((1, car.sens.shape[0]))
+        for r in range(n_sub - 1):
+            road_and_coupling(car, feed, steps - k0 * n_sub)
+            step(mp, dp)
+            steps += 1
+            car.steps[0] = steps
+            if warn.sum() != w0:
+                where[0] = steps - 1
+                return WARNED
+            if chain.on:  # the sensors see the steps between ticks (their true readings)
+                _state_rows(car.state_map, q1, v1, s1, z0[j:j + 1], xs, ys)
+                for i in range(3):
+                    chain.rows[r, i] = ys[0, i]
+    return OK
+
+
 @numba.njit(cache=True)
 def block(car, chain, ctl, rd, log, feed, z0, k0, nb, where):
     """Ticks k0 … k0 + nb − 1 of a run: ``sim._Plant.sample/act/advance``, the sensors
-    and the controller's tick (:func:`halfcar_mj.tick_kernel.tick`) of
+    and the controller's tick (:func:`sample`, :func:`act`) of
     :func:`halfcar_mj.loop.run_ticks`, in their order.
 
     Returns OK (``car.steps``: the step count after the block), WARNED (``where[0]``: the
@@ -142,58 +210,54 @@ def block(car, chain, ctl, rd, log, feed, z0, k0, nb, where):
     ``ctl.carried``, ``car.steps`` and the chain's arrays carry the run's state from
     block to block; ``log`` and ``rd.log`` receive the block's rows.
     """
-    mp, dp, warn, n_sub = car.mp, car.dp, car.warn, car.n_sub
-    w0 = warn.sum()
-    steps = car.steps[0]
-    sm = car.state_map
-    q1, v1 = car.qpos.reshape((1, car.qpos.shape[0])), car.qvel.reshape((1, car.qvel.shape[0]))
-    s1 = car.sens.reshape((1, car.sens.shape[0]))
     xs, ys = np.empty((1, 8)), np.empty((1, rd.eps.shape[1]))  # a tick's state and its true readings
     for j in range(nb):
-        k = k0 + j
-        # sample: the state at t_k with the command held since t_{k-1}
-        road_and_coupling(car, feed, steps - k0 * n_sub)
-        forward(mp, dp)
-        if warn.sum() != w0:
-            where[0] = steps
-            return WARNED
-        _state_rows(sm, q1, v1, s1, z0[j:j + 1], xs, ys)
-        x, y = xs[0], ys[0]
-        if chain.on:
-            chain_reading(y, k, chain, j, n_sub)
-        status = tick(ctl, y, x, rd, j, k, log, where)
+        status = sample(car, chain, ctl, rd, log, feed, z0, k0, j, xs, ys, where)
+        if status == OK:
+            status = act(car, chain, ctl, log, feed, z0, k0, j, xs, ys, where)
         if status:
             return status
-        if ctl.active:
-            # act: the motors hold the new force from t_k on; the tick's log with it
-            f_half = 0.5 * ctl.carried.u_applied[0]
-            ctrl = car.ctrl
-            if f_half != ctrl[car.act_l] or f_half != ctrl[car.act_r]:
-                ctrl[car.act_l] = f_half
-                ctrl[car.act_r] = f_half
-                for e in car.envelope_cmd:
-                    ctrl[e] = 2.0 * f_half
-                forward_skip(mp, dp, SKIP_VEL, 0)
-        put(log.qpos[j], car.qpos)
-        put(log.qvel[j], car.qvel)
-        put(log.sens[j], car.sens)
-        if k < car.n - 1:
-            # advance: integrate the step sampled above, then the period's other steps
-            integrate(car.integrator, mp, dp)
-            steps += 1
-            if warn.sum() != w0:
-                where[0] = steps - 1  # the step the warning arose in (it began there)
-                return WARNED
-            for r in range(n_sub - 1):
-                road_and_coupling(car, feed, steps - k0 * n_sub)
-                step(mp, dp)
-                steps += 1
-                if warn.sum() != w0:
-                    where[0] = steps - 1
-                    return WARNED
-                if chain.on:  # the sensors see the steps between ticks (their true readings)
-                    _state_rows(sm, q1, v1, s1, z0[j:j + 1], xs, ys)
-                    for i in range(3):
-                        chain.rows[r, i] = ys[0, i]
-        car.steps[0] = steps
     return OK
+
+
+# ---------------------------------------------------------------- a tick at a time
+# A Stepper's arrays as one struct: a call then unboxes one reference, not the ~60
+# arrays of the block's arguments (their unboxing cost three times the tick's own work).
+
+@structref.register
+class _TicksType(types.StructRef):
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class Ticks(structref.StructRefProxy):
+    """The arguments of :func:`block` for one block, held for :func:`sample_at` and
+    :func:`act_at` (made by :func:`ticks`)."""
+
+
+structref.define_proxy(Ticks, _TicksType, ["car", "chain", "ctl", "rd", "log", "feed", "z0", "k0", "xs", "ys",
+                                           "where"])
+
+
+@numba.njit(cache=True)
+def ticks(car, chain, ctl, rd, log, feed, z0, k0, xs, ys, where):
+    """The :class:`Ticks` of a block from tick k0 (``xs``, ``ys``: (1, 8), (1, m), the
+    current tick's true state and reading)."""
+    return Ticks(car, chain, ctl, rd, log, feed, z0, k0, xs, ys, where)
+
+
+@numba.njit(cache=True)
+def sample_at(t, j):
+    """:func:`sample` of row j of the block."""
+    return sample(t.car, t.chain, t.ctl, t.rd, t.log, t.feed, t.z0, t.k0, j, t.xs, t.ys, t.where)
+
+
+@numba.njit(cache=True)
+def act_at(t, j, u, then_sample):
+    """:func:`act` of row j of the block with the command ``u`` [N] (an ACTION law's),
+    then, with ``then_sample``, :func:`sample` of row j + 1."""
+    t.ctl.law[0].action = u
+    status = act(t.car, t.chain, t.ctl, t.log, t.feed, t.z0, t.k0, j, t.xs, t.ys, t.where)
+    if status == OK and then_sample:
+        status = sample_at(t, j + 1)
+    return status

@@ -30,7 +30,7 @@ from halfcar_mj.loop import bad_command, bad_reading, command_value, controller_
 
 __all__ = ["LawState", "plan", "available", "kernel", "KERNEL_TICK", "OK", "WARNED", "BAD_READING", "BAD_COMMAND",
            "DIVERGED", "LAW", "KINDS", "LawArrays", "Filter", "Carried", "Controller", "Readings", "PASSIVE", "GAIN",
-           "SLIDING", "SWITCHING", "PREVIEW_QP", "POLICY", "PYTHON"]
+           "SLIDING", "SWITCHING", "PREVIEW_QP", "POLICY", "PYTHON", "ACTION"]
 
 #: Status codes of a kernel's block (``DIVERGED``: the linear kernel's state beyond the
 #: divergence bound, :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
@@ -45,8 +45,8 @@ OK, WARNED, BAD_READING, BAD_COMMAND, DIVERGED = 0, 1, 2, 3, 4
 # compiled its whole block again for each). Arrays of one element are state the kernel writes.
 
 #: The kinds of a LAW record.
-PASSIVE, GAIN, SLIDING, SWITCHING, PREVIEW_QP, POLICY, PYTHON = range(7)
-KINDS = ("passive", "gain", "sliding", "switching", "preview_qp", "policy", "python")
+PASSIVE, GAIN, SLIDING, SWITCHING, PREVIEW_QP, POLICY, PYTHON, ACTION = range(8)
+KINDS = ("passive", "gain", "sliding", "switching", "preview_qp", "policy", "python", "action")
 
 _f8, _i8 = np.float64, np.int64
 #: A law as the kernel runs it (one record; :meth:`LawState.law`).
@@ -61,6 +61,7 @@ LAW = np.dtype([
     ("dt", _f8), ("preview", _i8), ("has_x1_prev", _i8), ("x1_prev", _f8),  # PREVIEW_QP
     ("scale", _f8, 8), ("action_scale", _f8),  # POLICY
     ("of_estimate", _i8),  # PYTHON: a law of the estimate (1) or the controller's own tick (0)
+    ("action", _f8),  # [N] ACTION: the command the caller sets before each tick (an environment's)
     # the Python function the law calls back (SWITCHING's analysis, PREVIEW_QP's solve,
     # PYTHON's law): KERNEL_TICK's address (data, not a constant of the cached machine
     # code), the registration's id, and the slots of the reading (m of 6) and the state
@@ -237,9 +238,12 @@ class LawState:
         _TICKS[i] = (fn, self.period_s, self.rec, how, self.fb.name)
 
     def _describe(self, fb: FeedbackLaw) -> None:
-        """The kernel's law of ``fb``: its own tick, a policy, gain switching, an MPC, a
+        """The kernel's law of ``fb``: the caller's action, its own tick, a policy, gain switching, an MPC, a
         law of the estimate in Python, the sliding-mode law or the gain, in that order."""
         r = self.rec
+        if fb.action:
+            r["kind"] = ACTION
+            return None
         if fb.tick is not None:
             r["kind"], r["of_estimate"] = PYTHON, 0
             return self._callback(fb.tick, "tick")

@@ -158,6 +158,9 @@ class FeedbackLaw:
         [N] The limit the controller's filter clips the applied force to.
     name : str or None
         How a bad command's error names the controller (as the Python loop names it).
+    action : bool
+        The command is the caller's, set before each tick (an environment's action); the
+        kernel only estimates, with ``filter``, what the caller observes.
     """
 
     K: np.ndarray
@@ -173,6 +176,7 @@ class FeedbackLaw:
     preview_qp: PreviewQPLaw | None = None
     policy: PolicyLaw | None = None
     name: str | None = None
+    action: bool = False
 
     @classmethod
     def python(cls, tick: Callable[[float, np.ndarray, np.ndarray], float]) -> "FeedbackLaw":

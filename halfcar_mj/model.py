@@ -308,11 +308,12 @@ def state_rows(sm, qpos, qvel, sens, z0, x, y):
             y[r, 5] = x[r, 3]
 
 
-def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray) -> HalfCar | None:
-    """``car`` on another road of its road's grid, without compiling: a copy of its model
-    with the road written where MuJoCo's compiler puts it (the heightfield, the road geom's
-    position, size, box and radius as ``mjCGeom::Compile`` computes them), every array
-    what :func:`build` compiles (a test checks them all). None for another grid."""
+def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray, *, in_place: bool = False) -> HalfCar | None:
+    """``car`` on another road of its road's grid, without compiling: its model (a copy, or
+    with ``in_place`` the model itself) with the road written where MuJoCo's compiler puts
+    it (the heightfield, the road geom's position, size, box and radius as
+    ``mjCGeom::Compile`` computes them), every array what :func:`build` compiles (a test
+    checks them all). None for another grid."""
     m = car.model
     hid, gid = m.hfield("road").id, m.geom("road").id
     x, h = np.asarray(road_x, dtype=float), np.asarray(road_h, dtype=float)
@@ -322,7 +323,8 @@ def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray) -> HalfCar |
     size, pos = _hfield(x, h_min, span)
     if size[0] != m.hfield_size[hid][0] or pos[0] != m.geom_pos[gid][0]:
         return None
-    m = copy.copy(m)
+    if not in_place:
+        m = copy.copy(m)
     adr = int(m.hfield_adr[hid])
     m.hfield_data[adr: adr + 2 * h.size] = np.frombuffer(asset, dtype=np.float32, offset=8)
     s0, s1, s2, s3 = size
@@ -332,7 +334,7 @@ def with_road(car: HalfCar, road_x: np.ndarray, road_h: np.ndarray) -> HalfCar |
     m.geom_aabb[gid] = ((s0 + -s0) / 2, (s1 + -s1) / 2, (s2 + -s3) / 2, (s0 - -s0) / 2, (s1 - -s1) / 2,
                         (s2 - -s3) / 2)
     m.geom_rbound[gid] = math.sqrt(s0 * s0 + s1 * s1 + max(s2 * s2, s3 * s3))
-    return dataclasses.replace(car, model=m)
+    return dataclasses.replace(car, model=m)  # a new HalfCar: its cached MJCF is made anew
 
 
 def road_asset(h: np.ndarray) -> tuple[bytes, float, float]:

@@ -633,48 +633,77 @@ def _walk_noise(chain, sensors: "_Sensors | None", k0: int, nb: int) -> np.ndarr
     return out
 
 
+class _CompiledRun:
+    """A compiled run's kernel arrays, one block at a time: for :func:`_run_compiled`'s whole
+    blocks and a :class:`Stepper`'s single ticks alike (the same draws, in the same order)."""
+
+    def __init__(self, plant: _Plant, fb: "laws.FeedbackLaw | None", noise: NoiseStream, *, n: int,
+                 period_s: float, force_limit_per_motor: float) -> None:
+        m, d, ix = plant.m, plant.d, plant.ix
+        self.kernel = kernel = car_kernel()
+        self.plant, self.noise, self.n, self.period_s = plant, noise, n, period_s
+        self.car = kernel.Car(mp=m._address, dp=d._address, qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl,
+                              qfrc=d.qfrc_applied, sens=d.sensordata, warn=d.warning.number,
+                              state_map=plant.car.state_map, tire_f=ix.tire_f, tire_r=ix.tire_r, act_l=ix.act_l,
+                              act_r=ix.act_r, envelope_cmd=np.array(ix.envelope_cmd, dtype=np.int64),
+                              thesis=bool(plant.thesis), heave_force=float(plant.heave_force),
+                              integrator=integrator_code(m), n_sub=plant.n_sub, n=n,
+                              steps=np.array([plant.steps], dtype=np.int64))
+        self.chain = _chain(kernel, plant.sensors, n_sub=plant.n_sub)
+        self.lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
+        self.where = np.zeros(1, dtype=np.int64)
+        self.law = compiled.LawState(fb, period_s=period_s, force_limit_per_motor=force_limit_per_motor)
+        self.k0 = self.nb = 0
+
+    def begin(self, k0: int) -> tuple:
+        """The kernel's arguments for the block from tick k0: its road feed, noise, logs and gains."""
+        plant, kernel = self.plant, self.kernel
+        self.k0 = k0
+        self.nb = nb = min(BLOCK_TICKS, self.n - k0)
+        if k0:
+            plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
+        eps = self.noise.draw(nb)
+        self.rd = compiled.Readings(eps=eps, quantised=self.noise.lsb is not None, lsb=self.lsb,
+                                    log=np.empty(eps.shape))
+        self.log = kernel.Log(u_cmd=np.zeros(nb), x_hat=np.empty((nb, 8)), law=np.empty((nb, 3)), qpos=plant.qpos,
+                              qvel=plant.qvel, sens=plant.sens)
+        ch = self.chain._replace(walk_eps=_walk_noise(self.chain, plant.sensors, k0, nb))
+        return self.car, ch, self.law.controller(nb), self.rd, self.log, plant.feed, plant.z0
+
+    def check(self, status: int) -> None:
+        """The Python loop's error of a kernel's status other than OK."""
+        if status == compiled.WARNED:
+            # where[0]: the step the warning arose in, as the Python loop names it.
+            self.plant.steps = int(self.where[0])
+            raise self.plant.trap.warned(self.plant.d, self.plant.steps)
+        if status != compiled.OK:
+            raise self.law.failure(status, int(self.where[0]), self.period_s)
+
+    def end(self) -> Block:
+        """The block handed on after its last tick: the plant's step count and tick, the
+        controller's estimates."""
+        plant, k0, nb = self.plant, self.k0, self.nb
+        plant.steps = int(self.car.steps[0])
+        self.law.commit(self.log.x_hat, self.log.law)
+        plant.k = min(k0 + nb, self.n - 1)
+        return Block(k0=k0, k1=k0 + nb, y_meas=self.rd.log, u_cmd=self.log.u_cmd)
+
+
 def _run_compiled(plant: _Plant, fb: "laws.FeedbackLaw | None", noise: NoiseStream, *, n: int,
                   period_s: float, force_limit_per_motor: float, on_block) -> None:
     """:func:`halfcar_mj.loop.run_ticks` for a compiled law (or none: a passive car), one
     :func:`halfcar_mj.car_kernel.block` at a time: the same ticks, noise draws, failures and
     messages as the Python loop; the plant's buffers receive the log, the controller its estimates."""
-    m, d, ix = plant.m, plant.d, plant.ix
-    kernel = car_kernel()
-    car = kernel.Car(mp=m._address, dp=d._address, qpos=d.qpos, qvel=d.qvel, ctrl=d.ctrl, qfrc=d.qfrc_applied,
-                     sens=d.sensordata, warn=d.warning.number, state_map=plant.car.state_map, tire_f=ix.tire_f,
-                     tire_r=ix.tire_r, act_l=ix.act_l, act_r=ix.act_r,
-                     envelope_cmd=np.array(ix.envelope_cmd, dtype=np.int64), thesis=bool(plant.thesis),
-                     heave_force=float(plant.heave_force), integrator=integrator_code(m), n_sub=plant.n_sub, n=n,
-                     steps=np.array([plant.steps], dtype=np.int64))
-    chain = _chain(kernel, plant.sensors, n_sub=plant.n_sub)
-    lsb = np.zeros(3) if noise.lsb is None else np.array(noise.lsb, dtype=float)
-    where = np.zeros(1, dtype=np.int64)
-    law = compiled.LawState(fb, period_s=period_s, force_limit_per_motor=force_limit_per_motor)
+    run = _CompiledRun(plant, fb, noise, n=n, period_s=period_s, force_limit_per_motor=force_limit_per_motor)
     try:  # the law is released below, whatever happens
         for k0 in range(0, n, BLOCK_TICKS):
-            nb = min(BLOCK_TICKS, n - k0)
-            if k0:
-                plant._block(k0)  # the block's road feed and tick heights (block 0's: the plant's own)
-            eps = noise.draw(nb)
-            rd = compiled.Readings(eps=eps, quantised=noise.lsb is not None, lsb=lsb, log=np.empty(eps.shape))
-            log = kernel.Log(u_cmd=np.zeros(nb), x_hat=np.empty((nb, 8)), law=np.empty((nb, 3)), qpos=plant.qpos,
-                             qvel=plant.qvel, sens=plant.sens)
-            ch = chain._replace(walk_eps=_walk_noise(chain, plant.sensors, k0, nb))
+            args = run.begin(k0)
             with jit.announce_compiling("the closed loop") if k0 == 0 else contextlib.nullcontext():
-                status = kernel.block(car, ch, law.controller(nb), rd, log, plant.feed, plant.z0, k0, nb, where)
-            if status == compiled.OK:
-                plant.steps = int(car.steps[0])
-                law.commit(log.x_hat, log.law)
-                plant.k = min(k0 + nb, n - 1)
-                on_block(Block(k0=k0, k1=k0 + nb, y_meas=rd.log, u_cmd=log.u_cmd))
-                continue
-            if status == compiled.WARNED:
-                # where[0]: the step the warning arose in, as the Python loop names it.
-                plant.steps = int(where[0])
-                raise plant.trap.warned(d, plant.steps)
-            raise law.failure(status, int(where[0]), period_s)
+                status = run.kernel.block(*args, k0, run.nb, run.where)
+            run.check(status)
+            on_block(run.end())
     finally:
-        law.release()
+        run.law.release()
 
 
 def _rollout_open_loop(car: HalfCar, d: mujoco.MjData, n: int, n_sub: int, road: _RoadFeed, trap: WarningTrap,
@@ -796,7 +825,9 @@ class Stepper(Stepped):
     The caller, not a controller object, chooses each command (what a reinforcement-
     learning environment needs); each call does one tick of :func:`halfcar_mj.loop.run_ticks`
     on :func:`run`'s plant, road feed, sensors and noise, so a stepper driven by a
-    controller's commands reproduces :func:`run` bit for bit.
+    controller's commands reproduces :func:`run` bit for bit. With Numba a tick is two calls
+    of the compiled loop (:func:`halfcar_mj.car_kernel.sample_at` and ``act_at``: the
+    pieces of its blocks), else the Python loop.
 
     Parameters
     ----------
@@ -806,18 +837,29 @@ class Stepper(Stepped):
         Commands the run takes (ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
     rng, chain_rng, coupling, noise : keyword-only
         As :func:`run` takes them; ``noise.period_s`` is the tick.
+    estimator : keyword-only
+        A Kalman filter (``matrices`` and ``gains_through``, as
+        :class:`linear_design.kalman.KalmanEstimator` has them) the compiled loop runs on
+        the readings, fed the applied force, for :attr:`x_hat`; None: none.
 
     Attributes
     ----------
     k : int
         The current tick.
     x, y_meas : ndarray, shapes (8,), (3,) (or (6,): the ride-height preset)
-        True state and noisy readings at the current tick (before its command).
+        True state and noisy readings at the current tick (before its command); in the
+        compiled loop the kernel's arrays, written in place at each tick.
+    x_hat : ndarray, shape (8,), or None
+        The estimate of the current tick (the compiled loop with ``estimator``: the filter's;
+        without: the true state), in place likewise; None in the Python loop.
+    sens : ndarray, shape (nsensordata,), or None
+        After :meth:`advance` in the compiled loop: the sensor data of the tick the command
+        was applied at (the run log's row).
     """
 
     def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator,
                  chain_rng: np.random.Generator | None = None, coupling: str = "physical",
-                 noise: SensorNoise = TABLE_3_1) -> None:
+                 noise: SensorNoise = TABLE_3_1, estimator: Any = None) -> None:
         if coupling not in COUPLINGS:
             raise InputError("coupling", coupling, f"one of {list(COUPLINGS)}")
         self._check(car, n_ticks)
@@ -832,12 +874,38 @@ class Stepper(Stepped):
         self.readings = TickReadings(stream, self.n, self.period)
         self.trap = WarningTrap()
         self.car, self.d = car, d
+        self.x_hat = self.sens = None
         with self.trap:
             self.plant = _Plant(car, d, n=self.n, n_sub=n_sub, road=_RoadFeed(car, self.n_ticks * n_sub),
                                 thesis_coupling=coupling == "thesis", trap=self.trap, sensors=sensors,
                                 ride_height=noise.extended)
             self.k = 0
-            self._sample()
+            self._run = None
+            if compiled.available():
+                fb = laws.FeedbackLaw(K=np.zeros(8), filter=None if estimator is None else estimator.matrices,
+                                      gains=None if estimator is None else estimator.gains_through,
+                                      state=lambda: (np.zeros(8), 0, 0.0), commit=lambda *a: None, action=True)
+                self._run = _CompiledRun(self.plant, fb, stream, n=self.n, period_s=self.period,
+                                         force_limit_per_motor=self.force_limit)
+                self._xs, self._ys = np.empty((1, 8)), np.empty((1, 6 if noise.extended else 3))
+                # the kernel's own arrays, written in place at each tick
+                self.x, self.y_meas, self.x_hat = self._xs[0], self._ys[0], self._run.law.carried.x_hat
+                self._begin(0)
+            else:
+                self._sample()
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the compiled loop steps this run."""
+        return self._run is not None
+
+    def _begin(self, k0: int) -> None:
+        """The compiled loop's block from tick k0, and that tick sampled."""
+        run = self._run
+        args = run.begin(k0)
+        self._ticks = run.kernel.ticks(*args, k0, self._xs, self._ys, run.where)
+        with jit.announce_compiling("the stepped loop"):
+            run.check(run.kernel.sample_at(self._ticks, 0))
 
     def step(self, u_cmd: float) -> Logged:
         """Apply a total force command [N] from the current tick on and advance one tick.
@@ -854,13 +922,13 @@ class Stepper(Stepped):
         InputError
             A step after the last tick.
         """
-        k = self.k
-        if k >= self.n_ticks:
-            raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
-        u = float(u_cmd)
-        if not math.isfinite(u):
-            raise bad_command(u, k, k * self.period)
         plant = self.plant
+        if self._run is not None:
+            j = self.k - self._run.k0
+            z0 = plant.z0[j:j + 1]
+            self.advance(u_cmd)
+            return logged_from_rows(plant.car, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1], z0)
+        k, u = self._next(u_cmd)
         with self.trap:
             plant.act(applied_force(u, self.force_limit))
             j = plant.k - plant.k0
@@ -871,3 +939,31 @@ class Stepper(Stepped):
             self.k = k + 1
             self._sample()
         return row
+
+    def _next(self, u_cmd: float) -> tuple[int, float]:
+        """The current tick and the command ``u_cmd`` as a float, checked."""
+        k = self.k
+        if k >= self.n_ticks:
+            raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
+        u = float(u_cmd)
+        if not math.isfinite(u):
+            raise bad_command(u, k, k * self.period)
+        return k, u
+
+    def advance(self, u_cmd: float) -> None:
+        """:meth:`step` without its logged row, in the compiled loop: the tick's sensor data
+        is :attr:`sens` (the Python loop: :meth:`step`)."""
+        run = self._run
+        if run is None:
+            self.step(u_cmd)
+            return
+        k, u = self._next(u_cmd)
+        j = k - run.k0
+        within = k + 1 < run.k0 + run.nb  # the next tick is the block's
+        with self.trap:
+            run.check(run.kernel.act_at(self._ticks, j, u, within))
+            self.sens = run.log.sens[j]
+            self.k = k + 1
+            if not within:
+                run.end()
+                self._begin(k + 1)

@@ -100,19 +100,18 @@ def noisy(y, rd, j):
 
 @numba.njit(cache=True, inline="always")
 def estimate(f, cr, y, x, j, x_log):
-    """The estimate x̂ of tick j (logged): the Kalman update of the reading ``y`` fed the last
-    applied force (``f``, ``cr``: the filter and carried state), or the true state ``x``."""
+    """The estimate x̂ of tick j, into ``cr.x_hat`` and the log: the Kalman update of the
+    reading ``y`` fed the last applied force (``f``, ``cr``: the filter and carried state),
+    or the true state ``x``."""
     if f.on:
         s = cr.steps[0]
         g = f.gains.shape[0]
-        x_hat = _kalman_update(f.Ad, f.Bd1, f.C, f.D1, f.gains[s] if s < g else f.gains[g - 1], cr.x_hat, y,
-                               cr.u_applied[0], s > 0)
+        put(cr.x_hat, _kalman_update(f.Ad, f.Bd1, f.C, f.D1, f.gains[s] if s < g else f.gains[g - 1], cr.x_hat, y,
+                                     cr.u_applied[0], s > 0))
         cr.steps[0] = s + 1
     else:
-        x_hat = x.copy()
-    put(cr.x_hat, x_hat)
-    put(x_log[j], x_hat)
-    return x_hat
+        put(cr.x_hat, x)
+    put(x_log[j], cr.x_hat)
 
 
 @numba.njit(cache=True, inline="always")
@@ -175,14 +174,14 @@ def policy(law, a, x_hat):
 
 
 @numba.njit(cache=True, inline="always")
-def law_command(ctl, y, x, j, k, x_log, law_log):
-    """Tick k's command [N] of the controller's law (row j of the block's logs), by its kind."""
+def law_command(ctl, y, x, j, k, law_log):
+    """Tick k's command [N] of the controller's law (row j of the block's logs), by its kind:
+    of the reading ``y`` and the true state ``x``, or of the estimate :func:`reading` made."""
     law, a = ctl.law[0], ctl.arrays
     kind = law.kind
-    if kind == c.PYTHON and law.of_estimate == 0:
-        xs = x  # the controller's own tick: the reading and the true state
-    else:
-        xs = estimate(ctl.filter, ctl.carried, y, x, j, x_log)
+    xs = x if kind == c.PYTHON and law.of_estimate == 0 else ctl.carried.x_hat
+    if kind == c.ACTION:
+        return law.action
     if kind == c.GAIN:
         return -np.dot(law.K, xs)
     if kind == c.SLIDING:
@@ -207,16 +206,27 @@ def law_command(ctl, y, x, j, k, x_log, law_log):
 
 
 @numba.njit(cache=True, inline="always")
-def tick(ctl, y, x, rd, j, k, log, where):
-    """Tick k (row j of its block): the reading, then the controller's command, logged, split
-    between the motors and each clipped to ±``force_limit``. Returns OK, or BAD_READING /
-    BAD_COMMAND with the tick in ``where[0]`` (and the command in ``ctl.carried.bad``)."""
+def reading(ctl, y, x, rd, j, k, log, where):
+    """Tick k's reading (row j of its block), and the estimate of it where the law takes
+    one. Returns OK, or BAD_READING with the tick in ``where[0]``."""
     if not noisy(y, rd, j):
         where[0] = k
         return BAD_READING
+    if ctl.active:
+        law = ctl.law[0]
+        if law.kind != c.PYTHON or law.of_estimate != 0:
+            estimate(ctl.filter, ctl.carried, y, x, j, log.x_hat)
+    return OK
+
+
+@numba.njit(cache=True, inline="always")
+def command(ctl, y, x, j, k, log, where):
+    """Tick k's command after its :func:`reading`: logged, split between the motors and each
+    clipped to ±``force_limit``. Returns OK, or BAD_COMMAND with the tick in ``where[0]``
+    (and the command in ``ctl.carried.bad``)."""
     if not ctl.active:
         return OK
-    u = law_command(ctl, y, x, j, k, log.x_hat, log.law)
+    u = law_command(ctl, y, x, j, k, log.law)
     log.u_cmd[j] = u
     if not np.isfinite(u):
         where[0] = k
@@ -266,7 +276,9 @@ def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
             where[0] = k
             return DIVERGED
         y = plant.Cy.dot(x) + plant.Dy * u_held
-        status = tick(ctl, y, x, rd, j, k, log, where)
+        status = reading(ctl, y, x, rd, j, k, log, where)
+        if status == OK:
+            status = command(ctl, y, x, j, k, log, where)
         if status:
             return status
         if ctl.active:

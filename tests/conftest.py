@@ -21,8 +21,8 @@ one_blas_thread()
 
 def warm(part: str) -> None:
     """Compile (or load) one part of what :func:`pytest_configure` warms: ``"car"``, MuJoCo's
-    kernel (one for every law); ``"rest"``, the linear engine's and the steps as the
-    Python loop's objects call them. A broken run is the tests' to report, not the warm-up's."""
+    kernel (one for every law); ``"rest"``, the linear engine's, the environment's tick and the steps
+    as the Python loop's objects call them. A broken run is the tests' to report, not the warm-up's."""
     import numpy as np
 
     from halfcar_mj import sim
@@ -33,6 +33,11 @@ def warm(part: str) -> None:
             simulate(RunConfig(road="iso:B", duration_s=0.05), "lqr-ga")
             return
         simulate(RunConfig(road="iso:B", duration_s=0.05, engine="linear"), "lqr-ga")
+        from halfcar_gym import HalfCarSuspensionEnv  # the environment's tick (car_kernel.sample_at, act_at)
+
+        env = HalfCarSuspensionEnv(observation="kalman", duration_s=0.05)
+        env.reset(seed=0)
+        env.step(np.zeros(1, dtype=np.float32))
         for params, name in (("thesis_code", "lqr-ga"), ("thesis_code", "smc"), ("thesis_code", "mpc-preview"),
                              ("thesis_code", "rl"), ("realistic", "lqg")):
             p = prepare(RunConfig(road="iso:B", duration_s=0.05, params=params), name)

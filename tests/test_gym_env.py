@@ -91,8 +91,9 @@ class _AsActions:
 
 
 def test_driven_by_a_controller_it_is_simulate_bit_for_bit():
-    config = RunConfig(road="iso:C", duration_s=3.0, seed=11)
-    env = HalfCarSuspensionEnv(observation="true", duration_s=3.0)
+    # 10.5 s: the episode crosses a block of the compiled loop (1000 ticks)
+    config = RunConfig(road="iso:C", duration_s=10.5, seed=11)
+    env = HalfCarSuspensionEnv(observation="true", duration_s=10.5)
     ref = simulate(config, _AsActions(prepare(config, "lqr-ga").runtime, env.u_max))
     env.reset(seed=0, options={"road": "iso:C", "seed": 11})
     ctl = _AsActions(prepare(config, "lqr-ga").runtime, env.u_max)
@@ -239,3 +240,41 @@ def test_kalman_command_measures_the_filter_a_controller_has(tmp_path, capsys):
         assert where in capsys.readouterr().out
     path = _random_policy(tmp_path / "true.json", observation="true", n_in=8)
     assert main(["kalman", "--controller", str(path), "--duration", "1"]) == 2
+
+
+@pytest.mark.parametrize("observation", ["sensors", "kalman"])
+def test_the_compiled_step_is_the_python_step(monkeypatch, observation):
+    """The environment's tick in the compiled loop and in the Python loop (no Numba): the
+    same observations, rewards and infos, bit for bit."""
+    from halfcar_mj import compiled
+
+    actions = np.random.default_rng(3).uniform(-0.4, 0.4, (120, 1)).astype(np.float32)
+    env = HalfCarSuspensionEnv(observation=observation, duration_s=1.0)
+    ref = _episode(env, 4, actions)
+    assert env.stepper is None or env.stepper.compiled
+    monkeypatch.setattr(compiled, "_KERNEL", [None])
+    env = HalfCarSuspensionEnv(observation=observation, duration_s=1.0)
+    assert _episode(env, 4, actions) == ref
+    assert not env.stepper.compiled
+
+
+def test_a_physics_failure_ends_the_episode_with_the_python_loops_message(monkeypatch):
+    """Motors geared up until MuJoCo's accelerations blow up: the compiled tick stops the
+    episode at the step and time, with the message, the Python loop gives."""
+    from halfcar_mj import compiled
+
+    failures = []
+    for python in (False, True):
+        if python:
+            monkeypatch.setattr(compiled, "_KERNEL", [None])
+        env = HalfCarSuspensionEnv(observation="sensors", duration_s=2.0)
+        env.reset(seed=1)
+        m, ix = env.stepper.car.model, env.stepper.car.index
+        m.actuator_gear[ix.act_l, 0] = m.actuator_gear[ix.act_r, 0] = 1e13
+        for _ in range(200):
+            _, r, term, trunc, info = env.step(np.array([1.0], dtype=np.float32))
+            if term:
+                break
+        assert term and r == 0.0 and env.stepper is None
+        failures.append(info["failure"])
+    assert failures[0] == failures[1] and "at step" in failures[0], failures
