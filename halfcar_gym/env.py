@@ -56,9 +56,9 @@ def action_array(action: Any, count: int, parameter: str, allowed: str) -> np.nd
     string "0.5" as 0.5 and to answer "abc", a ragged list or a wrong size with NumPy's
     ValueError. A bool (a truth value is not a force fraction) is refused too.
     """
-    if type(action) is np.ndarray and action.shape == (count,) and action.dtype.kind == "f" \
-            and (math.isfinite(action[0]) if count == 1 else np.isfinite(action).all()):
-        return action.astype(float)  # a policy's own array: the common case, checked cheaply
+    if type(action) is np.ndarray and action.shape in ((count,), (count, 1)) and action.dtype.kind == "f" \
+            and (math.isfinite(action.flat[0]) if count == 1 else np.isfinite(action).all()):
+        return action.reshape(count).astype(float)  # a policy's own array: the common case, checked cheaply
     try:
         a = np.asarray(action)
     except (ValueError, TypeError):  # a ragged list
@@ -167,7 +167,8 @@ class HalfCarSuspensionEnv(gym.Env):
         car = None if self._car is None else model.with_road(self._car, *road_profile(c), in_place=True)
         self._car = car = mujoco_car(c) if car is None else car
         # The seed's noise and sensor-chain streams, as simulate draws them (halfcar_mj.seeding).
-        self.stepper = Stepper(car, n_ticks=c.n_ticks, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
+        last = self.stepper if self.stepper is not None and self.stepper.car.model is car.model else None
+        self.stepper = Stepper(car, n_ticks=c.n_ticks, data=None if last is None else last.d, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
                                chain_rng=seeding.stream(c.seed, seeding.SENSOR_CHAIN),
                                coupling=c.coupling, noise=c.sensors, estimator=self.observer.estimator)
         self.observer.reset()

@@ -1,7 +1,8 @@
-"""``HalfCarSuspension-v0`` vectorised: B cars in one ``mujoco.rollout`` per tick.
+"""``HalfCarSuspension-v0`` vectorised: B cars' ticks in one compiled call, in threads.
 
-The B cars share one compiled model and each has its own road and noise
-(:class:`halfcar_mj.batch.BatchStepper`, bitwise the single car's numbers). Every
+Each car is a single environment's car (its own compiled model with its road, its noise
+and its observation's filter: :class:`halfcar_mj.batch.BatchStepper`, B
+:class:`halfcar_mj.sim.Stepper` s, so bitwise the single environment's numbers). Every
 episode of a batch has the same length, so the B episodes end together; the vector
 environment then resets all of them at the next step (Gymnasium's ``NEXT_STEP``
 autoreset: that step's actions are ignored, its rewards are 0). A physics failure
@@ -18,13 +19,15 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from halfcar_mj import jit, model
 from halfcar_mj.batch import BatchStepper
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_gym.env import DEFAULT_ROADS, action_array, check_options, episode_configs
-from halfcar_gym.reward import ComfortReward
+from halfcar_gym.reward import ComfortReward, comfort_terms
+from linear_design.batch_control import BatchKalman
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import mujoco_car, road_profile
 
@@ -65,11 +68,17 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
         self.vehicle = c.vehicle
         self.u_max = WHEELS_PER_AXLE * c.vehicle.motor_force_max
         self.static_load = c.vehicle.static_axle_load()
-        # One compiled car for the batch (its own road is not used: each car is fed its own).
-        self.car = mujoco_car(c)
-        self.observers = [Observer(observation, c.vehicle, speed_mps=c.speed_mps, dt=c.control_dt_s, noise=sensors)
-                          for _ in range(self.num_envs)]
-        size = self.observers[0].size
+        # The B cars, each on its episode's road (written into its own compiled model).
+        self.cars: list = [None] * self.num_envs
+        # One observer's scale and filter design for all B cars: their filters in the
+        # compiled loop, or in one batch (linear_design.batch_control.BatchKalman) without it.
+        self.observer = Observer(observation, c.vehicle, speed_mps=c.speed_mps, dt=c.control_dt_s, noise=sensors)
+        est = self.observer.estimator
+        self.filters = None if est is None else BatchKalman(est.design, self.num_envs)
+        self._u_applied = np.zeros(self.num_envs)
+        self._weights, self._comfort = self.reward_spec.weights(), jit.compiled(comfort_terms)
+        self._signals, self._terms = np.empty((self.num_envs, 6)), np.empty((self.num_envs, 5))
+        size = self.observer.size
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -80,27 +89,41 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
         self.episode_seeds: list[int] = []
 
     def _observe(self) -> np.ndarray:
-        st = self.stepper
-        return np.stack([ob(st.y_meas[b], st.x[b]) for b, ob in enumerate(self.observers)]).astype(np.float32)
+        """The B observations, as B single environments' observers make them."""
+        st, kind = self.stepper, self.observer.observation
+        if kind == "kalman":
+            raw = st.x_hat if st.compiled else self.filters.update(st.y_meas, self._u_applied)
+        else:
+            raw = st.y_meas if kind == "sensors" else st.x
+        return (raw / self.observer.scale).astype(np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         check_options(options, ())
+        # each car's mjData of the last episode, reset and reused where its model is the same
+        old = {} if self.stepper is None else {id(st.car.model): st.d for st in self.stepper.steppers}
         self.close_stepper()
         c0 = self.configs[0]
-        roads, self.episode_roads, self.episode_seeds = [], [], []
-        for _ in range(self.num_envs):
+        self.episode_roads, self.episode_seeds = [], []
+        for b in range(self.num_envs):
             c = self.configs[int(self.np_random.integers(len(self.configs)))]
-            s = int(self.np_random.integers(2**31))
-            roads.append(road_profile(c.replace(seed=s)))
+            c = c.replace(seed=int(self.np_random.integers(2**31)))
+            car = self.cars[b]
+            car = None if car is None else model.with_road(car, *road_profile(c), in_place=True)
+            self.cars[b] = mujoco_car(c) if car is None else car
             self.episode_roads.append(c.road)
-            self.episode_seeds.append(s)
-        self.stepper = BatchStepper(self.car, roads, n_ticks=c0.n_ticks, seeds=self.episode_seeds,
-                                    noise=c0.sensors, nthread=self.nthread)
-        for ob in self.observers:
-            ob.reset()
+            self.episode_seeds.append(c.seed)
+        datas = [old.get(id(car.model)) for car in self.cars]
+        self.stepper = BatchStepper(self.cars, n_ticks=c0.n_ticks, seeds=self.episode_seeds, noise=c0.sensors,
+                                    nthread=self.nthread, estimator=self.observer.estimator, datas=datas)
+        ix = self.cars[0].index
+        self._columns = (ix.true_acc_cg_z, ix.pitch_acc, ix.f_tire_f, ix.f_tire_r)
+        if self.filters is not None:
+            self.filters.reset()
+        self._u_applied = np.zeros(self.num_envs)
         self._autoreset = False
-        return self._observe(), {"road": np.array(self.episode_roads), "seed": np.array(self.episode_seeds)}
+        self._obs = self._observe()
+        return self._obs.copy(), {"road": np.array(self.episode_roads), "seed": np.array(self.episode_seeds)}
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         B = self.num_envs
@@ -111,19 +134,25 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
             raise InputError("step", "before reset", "reset() first")
         a = action_array(actions, B, "actions", f"{B} finite numbers in [-1, 1], one per car (shape ({B},) or "
                          f"({B}, 1))")
-        u = self.u_max * np.clip(a, -1.0, 1.0)
+        u = self.u_max * np.minimum(np.maximum(a, -1.0), 1.0)  # (np.clip's wrapper costs more than the two)
         st = self.stepper
+        x3, x4 = st.x[:, 2].copy(), st.x[:, 3].copy()  # (the stepper's rows are written in place)
         try:
-            row = st.step(u)
+            st.advance(u)
         except SimulationError as exc:
             self._autoreset = True
-            return (self._observe(), np.zeros(B), np.ones(B, bool), np.zeros(B, bool),
+            return (self._obs.copy(), np.zeros(B), np.ones(B, bool), np.zeros(B, bool),
                     {"failure": np.array([str(exc)] * B)})
-        applied = applied_force(u, self.vehicle.motor_force_max)
-        for b, ob in enumerate(self.observers):
-            ob.remember(applied[b])
-        obs = self._observe()
-        reward = -self.reward_spec.cost(row, self.static_load)
+        if not st.compiled:  # (the compiled loop's filters have it)
+            self._u_applied = applied_force(u, self.vehicle.motor_force_max)
+        self._obs = obs = self._observe()
+        # the reward of the tick the actions were applied at, as the single env reckons it
+        sens, (i_sma, i_pitch, i_tf, i_tr) = st.sens, self._columns
+        sig, terms = self._signals, self._terms
+        sig[:, 0], sig[:, 1], sig[:, 2] = x3, x4, sens[:, i_sma] - self.vehicle.gravity
+        sig[:, 3], sig[:, 4], sig[:, 5] = sens[:, i_pitch], sens[:, i_tf], sens[:, i_tr]
+        self._comfort(self._weights, sig, self.static_load[0], self.static_load[1], terms)
+        reward = -sum(terms.T)
         done = st.k >= st.n_ticks
         self._autoreset = done
         return obs, reward, np.zeros(B, bool), np.full(B, done), {"t": np.full(B, st.t)}

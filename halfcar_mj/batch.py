@@ -7,24 +7,27 @@ runs advanced one controller period per ``mujoco.rollout`` call, in threads, by
 :func:`halfcar_mj.sim.run`: a chunk is one period plus one step under the new command,
 whose extra step's forward pass gives the next tick's sensors and whose integration is
 discarded.
+
+:class:`BatchStepper` (an RL environment's B runs) is instead B single-run steppers whose
+ticks run in one compiled call, in threads.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from halfcar_mj import seeding
+from halfcar_mj import jit, seeding
 from halfcar_mj.errors import InputError, SimulationError
-from halfcar_mj.loop import Block, NoiseStream, Stepped, TickReadings, bad_command, run_ticks
-from halfcar_mj.model import HalfCar
-from halfcar_mj.protocol import applied_force
+from halfcar_mj.loop import Block, NoiseStream, bad_command, run_ticks
+from halfcar_mj.model import HalfCar, state_rows
 from halfcar_mj.runio import RunSeries
 from halfcar_mj.sensors import TABLE_3_1, SensorChain, SensorImperfections, SensorNoise
-from halfcar_mj.sim import Logged, initial_state, logged_from_rows, true_readings
+from halfcar_mj.sim import Stepper, initial_state, logged_from_rows, true_readings
 from halfcar_mj.tire import RoadInput
 
 __all__ = ["BatchResult", "surface_from_profile", "run_batch", "BatchStepper"]
@@ -82,20 +85,23 @@ class _BatchPlant:
     def sample(self) -> tuple[np.ndarray, np.ndarray]:
         qpos, qvel = self._rows()
         z0 = self.z_road[:, self.k * self.n_sub]
-        lg = logged_from_rows(self.car, qpos, qvel, self.sens_now, z0)
+        B = qpos.shape[0]
+        x, y_true = np.empty((B, 8)), np.empty((B, 3))  # logged_from_rows' first columns
+        jit.fast(state_rows)(self.car.state_map, np.ascontiguousarray(qpos), np.ascontiguousarray(qvel),
+                             np.ascontiguousarray(self.sens_now), np.ascontiguousarray(z0), x, y_true)
         if self.sensors is None:
-            return lg.x, lg.y_true
+            return x, y_true
         if self.chain is None:
             self.chain = SensorChain(self.sensors, dt=self.m.opt.timestep, period=self.period, rngs=self.sensor_rngs,
-                                     y0=lg.y_true)
-            return lg.x, self.chain.start()
+                                     y0=y_true)
+            return x, self.chain.start()
         if not self.sensors.needs_steps:
-            return lg.x, self.chain.tick(lg.y_true[:, None, :])
+            return x, self.chain.tick(y_true[:, None, :])
         # The steps since the last tick: the previous chunk's steps 1 … n_sub (the last
         # is the sensors now), as sim.run collects them.
-        B, n1 = self.se_out.shape[0], self.n_sub
+        n1 = self.n_sub
         rows = true_readings(self.car, self.se_out[:, 1: n1 + 1].reshape(B * n1, -1)).reshape(B, n1, 3)
-        return lg.x, self.chain.tick(rows)
+        return x, self.chain.tick(rows)
 
     def act(self, u_applied: np.ndarray | None) -> None:
         ix, k, i0, n_sub = self.ix, self.k, self.k * self.n_sub, self.n_sub
@@ -278,49 +284,82 @@ def run_batch(
     return BatchResult(series=series, y_meas=y_meas, steps=n_steps)
 
 
-class BatchStepper(Stepped):
-    """B MuJoCo runs advanced one tick per call: the batch of :func:`run_batch` turned inside out.
+class BatchStepper:
+    """B MuJoCo runs advanced one tick per call, each a :class:`halfcar_mj.sim.Stepper` (so
+    each is the single run's numbers by construction; a vectorised RL environment).
 
-    The caller chooses each tick's B commands (a vectorised RL environment); driven by a
-    vectorised controller's commands it reproduces :func:`run_batch` bit for bit.
+    With Numba a tick of all B runs is one compiled call, the runs in ``nthread`` threads
+    (:func:`halfcar_mj.car_kernel.act_all`: each run its own ``mjData``); else the Steppers
+    step in turn.
 
     Parameters
     ----------
-    car : HalfCar
-        The compiled car, active rear damper (its own road is not used).
-    roads : list of (x, h)
-        One road profile per run.
-    n_ticks, seeds, noise, nthread : keyword-only
-        Commands each run takes, and :func:`run_batch`'s.
+    cars : list of HalfCar
+        One compiled car per run (on its own road), active rear damper.
+    n_ticks, seeds, noise, nthread, estimator, coupling, datas : keyword-only
+        Commands each run takes; one seed per run (its noise and sensor-chain streams, as a
+        single run draws them); the sensors; threads; :class:`~halfcar_mj.sim.Stepper`'s
+        (``datas``: one ``data`` per run, or None).
 
     Attributes
     ----------
-    x, y_meas : ndarray, shapes (B, 8), (B, 3)
+    x, y_meas : ndarray, shapes (B, 8), (B, m)
         True states and noisy readings at the current tick.
+    x_hat : ndarray, shape (B, 8), or None
+        The compiled loop's estimates (:attr:`halfcar_mj.sim.Stepper.x_hat`); None without Numba.
+    sens : ndarray, shape (B, nsensordata)
+        After :meth:`advance`: the sensor data of the tick the commands were applied at.
     """
 
-    def __init__(self, car: HalfCar, roads: list[tuple[np.ndarray, np.ndarray]], *, n_ticks: int, seeds: list[int],
-                 noise: SensorNoise = TABLE_3_1, nthread: int = 2) -> None:
-        self._check(car, n_ticks)
-        pr = _prepare(car, roads, duration_s=n_ticks * noise.period_s, seeds=seeds, control_dt=None, noise=noise)
-        self.car, self.pr = car, pr
-        self.B, self.n_ticks, self.n = pr.B, pr.n_ticks, pr.n_ticks + 1
-        self.period = pr.control_dt
-        self.force_limit = car.params.motor_force_max
-        self.datas = [mujoco.MjData(car.model) for _ in range(max(1, nthread))]
-        self.pool = rollout.Rollout(nthread=nthread)
-        self.plant = _BatchPlant(car, state=pr.state, sens_now=pr.sens_now, z_road=pr.z_road, z_feed=pr.z_feed,
-                                 n=self.n, n_sub=pr.n_sub, pool=self.pool, datas=self.datas, period=pr.control_dt,
-                                 sensors=pr.real, sensor_rngs=pr.sensor_rngs)
-        self.readings = TickReadings(pr.stream, self.n, self.period)
-        self.k = 0
-        self._sample()
+    def __init__(self, cars: list[HalfCar], *, n_ticks: int, seeds: list[int], noise: SensorNoise = TABLE_3_1,
+                 nthread: int = 2, estimator: Any = None, coupling: str = "physical",
+                 datas: list[mujoco.MjData | None] | None = None) -> None:
+        datas = datas or [None] * len(cars)
+        self.steppers = [Stepper(car, n_ticks=n_ticks, rng=seeding.stream(s, seeding.SENSOR_NOISE),
+                                 chain_rng=seeding.stream(s, seeding.SENSOR_CHAIN), coupling=coupling, noise=noise,
+                                 estimator=estimator, data=d) for car, s, d in zip(cars, seeds, datas)]
+        first = self.steppers[0]
+        self.B, self.n_ticks, self.period, self.k = len(cars), first.n_ticks, first.period, 0
+        self.nthread = int(nthread)
+        self.compiled = first.compiled
+        B = self.B
+        self.x, self.y_meas = np.empty((B, 8)), np.empty((B, first.y_meas.shape[0]))
+        self.x_hat = np.empty((B, 8)) if self.compiled else None
+        self.sens = np.empty((B, cars[0].model.nsensordata))
+        self._status = np.zeros(B, dtype=np.int64)
+        if self.compiled:
+            # one warning trap for the batch (MuJoCo's warning callback is process-global)
+            self.trap = first.trap
+            for st in self.steppers:
+                st.trap = st.plant.trap = self.trap
+            self._gather(0)
+        else:
+            self._now()
 
-    def step(self, u_cmd: np.ndarray) -> Logged:
-        """Apply B total force commands [N] from the current tick on and advance one tick.
+    def _gather(self, j: int) -> None:
+        """The compiled runs' current rows, and their log's sensor data of row j."""
+        from numba import typed
 
-        Returns the logged quantities of the tick the commands were applied at (rows of
-        shape (B, ...)); afterwards :attr:`x` and :attr:`y_meas` are the next tick's.
+        st0 = self.steppers[0]
+        if getattr(self, "_k0", None) != st0._run.k0:  # a new block: the runs' new Ticks
+            self._ticks, self._k0 = typed.List([st._ticks for st in self.steppers]), st0._run.k0
+        st0._run.kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)
+
+    def _now(self) -> None:
+        for b, st in enumerate(self.steppers):
+            self.x[b], self.y_meas[b] = st.x, st.y_meas
+
+    def advance(self, u_cmd: np.ndarray) -> None:
+        """Apply B total force commands [N] from the current tick on and advance one tick;
+        afterwards :attr:`x` and :attr:`y_meas` are the next tick's.
+
+        Raises
+        ------
+        SimulationError
+            A non-finite command, a MuJoCo warning or a non-finite state in any run (the
+            first such run's message).
+        InputError
+            A step after the last tick.
         """
         k = self.k
         if k >= self.n_ticks:
@@ -328,22 +367,41 @@ class BatchStepper(Stepped):
         u = np.asarray(u_cmd, dtype=float)
         if u.shape != (self.B,) or not np.all(np.isfinite(u)):
             raise bad_command(None, k, k * self.period)
-        plant = self.plant
-        plant.act(applied_force(u, self.force_limit))
-        row = logged_from_rows(plant.car, plant.qpos[:, k], plant.qvel[:, k], plant.sens[:, k],
-                               self.pr.z_road[:, k * self.pr.n_sub])
-        plant.advance()
-        for dd in self.datas:
-            for i, w in enumerate(dd.warning):
-                if w.number > 0:
-                    raise SimulationError(f"MuJoCo warning {mujoco.mjtWarning(i).name} in the batch at tick {k}, "
-                                          f"t = {k * self.period:.4f} s")
-        if not np.isfinite(plant.state).all():
-            raise SimulationError(f"non-finite state in the batch at tick {k}, t = {k * self.period:.4f} s")
-        self.k = k + 1
-        self._sample()
-        return row
+        if not self.compiled:
+            for b, st in enumerate(self.steppers):
+                j = k - st.plant.k0
+                st.step(u[b])
+                self.sens[b] = st.plant.sens[j]
+            self.k = k + 1
+            self._now()
+            return
+        st0 = self.steppers[0]
+        run = st0._run
+        j = k - run.k0
+        within = k + 1 < run.k0 + run.nb
+        run.kernel.set_threads(self.nthread)
+        with self.trap:
+            run.kernel.act_all(self._ticks, j, u, within, self._status)
+            if self._status.any():
+                for b in np.flatnonzero(self._status):
+                    self.steppers[b]._run.check(int(self._status[b]))
+            self.k = k + 1
+            if within:
+                self._gather(j)
+                return
+            run.kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)  # the old block's sensors
+            for st in self.steppers:
+                st.k = k + 1
+                st._run.end()
+                st._begin(k + 1)
+            sens = self.sens.copy()
+            self._gather(0)
+            self.sens = sens
+
+    @property
+    def t(self) -> float:
+        """Time of the current tick [s]."""
+        return self.k * self.period
 
     def close(self) -> None:
-        """Stop the rollout threads."""
-        self.pool.close()
+        """Nothing to release (kept for callers of the rollout-based stepper)."""

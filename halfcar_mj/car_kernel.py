@@ -261,3 +261,31 @@ def act_at(t, j, u, then_sample):
     if status == OK and then_sample:
         status = sample_at(t, j + 1)
     return status
+
+
+@numba.njit(cache=True, parallel=True, nogil=True)
+def act_all(ts, j, u, then_sample, status):
+    """:func:`act_at` of row j of each run of ``ts`` (a typed list of :class:`Ticks`) with its
+    command ``u[b]``, the runs in parallel (each its own ``mjData``); ``status[b]`` its status."""
+    for b in numba.prange(len(ts)):
+        i = np.int64(b)  # (prange counts in uint64; the list takes int64)
+        status[i] = act_at(ts[i], j, u[i], then_sample)
+
+
+@numba.njit(cache=True)
+def rows(ts, j, x, y, x_hat, sens):
+    """Each run's current true state, reading and estimate into row b of ``x``, ``y`` and
+    ``x_hat``, and its log's sensor data of row j into ``sens``."""
+    for b in range(len(ts)):
+        t = ts[b]
+        put(x[b], t.xs[0])
+        put(y[b], t.ys[0])
+        put(x_hat[b], t.ctl.carried.x_hat)
+        put(sens[b], t.log.sens[j])
+
+
+def set_threads(n: int) -> None:
+    """Run :func:`act_all` in ``n`` threads (at most Numba's, at least one)."""
+    n = max(1, min(int(n), numba.config.NUMBA_NUM_THREADS))
+    if numba.get_num_threads() != n:
+        numba.set_num_threads(n)

@@ -81,8 +81,7 @@ class announce_compiling:
     long first wait is never silent; not to a pipe, where an error stays the only line."""
 
     def __init__(self, what: str, *, after_s: float = 1.0) -> None:
-        self._timer = threading.Timer(after_s, self._say, args=(what,))
-        self._timer.daemon = True
+        self.what, self.after_s, self._timer = what, after_s, None
 
     @staticmethod
     def _say(what: str) -> None:
@@ -90,9 +89,12 @@ class announce_compiling:
               file=sys.stderr, flush=True)
 
     def __enter__(self) -> "announce_compiling":
-        if _is_terminal(sys.stderr):
+        if _is_terminal(sys.stderr):  # (a thread only where it may speak: an environment resets often)
+            self._timer = threading.Timer(self.after_s, self._say, args=(self.what,))
+            self._timer.daemon = True
             self._timer.start()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self._timer.cancel()
+        if self._timer is not None:
+            self._timer.cancel()

@@ -360,12 +360,23 @@ class _Plant:
         """Road feed and tick heights of the block starting at tick k0."""
         nb = min(BLOCK_TICKS, self.n - k0)
         i0 = k0 * self.n_sub
-        # Plain floats: the per-step Python work is two item assignments and the step.
-        feed = self.road.feed(i0, i0 + nb * self.n_sub)
-        self.feed = feed  # the compiled loop reads the array
-        self.feed_f, self.feed_r = feed[:, 0].tolist(), feed[:, 1].tolist()
+        self.feed = self.road.feed(i0, i0 + nb * self.n_sub)  # the compiled loop reads the array
+        self._floats = None
         self.z0 = self.road.at(np.arange(k0, k0 + nb) * self.n_sub)
         self.k0, self.i0 = k0, i0
+
+    @property
+    def feed_f(self) -> list[float]:
+        """The block's front feed as plain floats: the Python loop's per-step work is two item
+        assignments and the step (made when that loop first reads them)."""
+        if self._floats is None:
+            self._floats = self.feed[:, 0].tolist(), self.feed[:, 1].tolist()
+        return self._floats[0]
+
+    @property
+    def feed_r(self) -> list[float]:
+        """The rear feed likewise."""
+        return self.feed_f and self._floats[1]
 
     def sample(self) -> tuple[np.ndarray, np.ndarray]:
         m, d, ix = self.m, self.d, self.ix
@@ -837,6 +848,9 @@ class Stepper(Stepped):
         Commands the run takes (ticks 0 … n_ticks − 1; tick n_ticks is sampled last).
     rng, chain_rng, coupling, noise : keyword-only
         As :func:`run` takes them; ``noise.period_s`` is the tick.
+    data : mujoco.MjData, keyword-only
+        An ``mjData`` of ``car.model`` to reset and reuse (an environment's next episode)
+        instead of a new one.
     estimator : keyword-only
         A Kalman filter (``matrices`` and ``gains_through``, as
         :class:`linear_design.kalman.KalmanEstimator` has them) the compiled loop runs on
@@ -859,7 +873,7 @@ class Stepper(Stepped):
 
     def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator,
                  chain_rng: np.random.Generator | None = None, coupling: str = "physical",
-                 noise: SensorNoise = TABLE_3_1, estimator: Any = None) -> None:
+                 noise: SensorNoise = TABLE_3_1, estimator: Any = None, data: mujoco.MjData | None = None) -> None:
         if coupling not in COUPLINGS:
             raise InputError("coupling", coupling, f"one of {list(COUPLINGS)}")
         self._check(car, n_ticks)
@@ -868,7 +882,11 @@ class Stepper(Stepped):
         self.n_ticks = int(n_ticks)
         self.n = self.n_ticks + 1
         self.force_limit = car.params.motor_force_max
-        d = mujoco.MjData(car.model)
+        if data is None:
+            d = mujoco.MjData(car.model)
+        else:  # an earlier run's, reset: what a new one holds
+            d = data
+            mujoco.mj_resetData(car.model, d)
         initial_state(car, d)
         sensors, stream = _sensing(car, noise, period=self.period, rng=rng, chain_rng=chain_rng)
         self.readings = TickReadings(stream, self.n, self.period)

@@ -35,9 +35,14 @@ def warm(part: str) -> None:
         simulate(RunConfig(road="iso:B", duration_s=0.05, engine="linear"), "lqr-ga")
         from halfcar_gym import HalfCarSuspensionEnv  # the environment's tick (car_kernel.sample_at, act_at)
 
+        from halfcar_gym import HalfCarSuspensionVectorEnv  # and the batch's (car_kernel.act_all, rows)
+
         env = HalfCarSuspensionEnv(observation="kalman", duration_s=0.05)
         env.reset(seed=0)
         env.step(np.zeros(1, dtype=np.float32))
+        venv = HalfCarSuspensionVectorEnv(2, observation="kalman", duration_s=0.05)
+        venv.reset(seed=0)
+        venv.step(np.zeros((2, 1), dtype=np.float32))
         for params, name in (("thesis_code", "lqr-ga"), ("thesis_code", "smc"), ("thesis_code", "mpc-preview"),
                              ("thesis_code", "rl"), ("realistic", "lqg")):
             p = prepare(RunConfig(road="iso:B", duration_s=0.05, params=params), name)

@@ -123,10 +123,11 @@ def test_driven_by_a_controller_it_is_simulate_bit_for_bit():
     assert np.mean([c["cost_tire"] for c in costs]) == pytest.approx(0.25 * np.mean(tire), rel=1e-12)
 
 
-def test_vector_env_is_the_single_env_batched():
+@pytest.mark.parametrize("observation", ["kalman", "sensors"])
+def test_vector_env_is_the_single_env_batched(observation):
     B, steps = 3, 120
     actions = np.random.default_rng(2).uniform(-0.5, 0.5, (steps, B, 1))
-    venv = HalfCarSuspensionVectorEnv(B, observation="kalman", duration_s=1.0)
+    venv = HalfCarSuspensionVectorEnv(B, observation=observation, duration_s=1.0)
     obs_v, info_v = venv.reset(seed=5)
     rows_v = [obs_v]
     rew_v = []
@@ -141,7 +142,7 @@ def test_vector_env_is_the_single_env_batched():
             assert trunc.all()
     venv.close()
     for b in range(B):
-        env = HalfCarSuspensionEnv(observation="kalman", duration_s=1.0,
+        env = HalfCarSuspensionEnv(observation=observation, duration_s=1.0,
                                    roads=(str(info_v["road"][b]),))
         obs, _ = env.reset(options={"road": str(info_v["road"][b]), "seed": int(info_v["seed"][b])})
         assert np.array_equal(obs, rows_v[0][b])
@@ -278,3 +279,59 @@ def test_a_physics_failure_ends_the_episode_with_the_python_loops_message(monkey
         assert term and r == 0.0 and env.stepper is None
         failures.append(info["failure"])
     assert failures[0] == failures[1] and "at step" in failures[0], failures
+
+
+def _vector_rows(venv, actions):
+    obs, info = venv.reset(seed=6)
+    rows = [obs]
+    for a in actions:
+        obs, rew, term, trunc, _ = venv.step(a)
+        rows.append(np.concatenate([obs, rew[:, None].astype(np.float32)], axis=1).tobytes() + rew.tobytes())
+        if trunc.all():
+            break
+    return info, rows
+
+
+def test_vector_env_across_a_block_is_the_single_envs():
+    """10.2 s: past the compiled loop's first block (1000 ticks), each car still its single env."""
+    B, n = 2, 1020
+    actions = np.random.default_rng(5).uniform(-0.5, 0.5, (n, B, 1))
+    venv = HalfCarSuspensionVectorEnv(B, observation="kalman", duration_s=10.2)
+    _, info = venv.reset(seed=6)
+    obs_v, rew_v = [], []
+    for k in range(n):
+        obs, rew, *_ = venv.step(actions[k])
+        obs_v.append(obs)
+        rew_v.append(rew)
+    for b in range(B):
+        env = HalfCarSuspensionEnv(observation="kalman", duration_s=10.2)
+        env.reset(options={"road": str(info["road"][b]), "seed": int(info["seed"][b])})
+        for k in range(n):
+            obs, r, *_ = env.step(actions[k, b])
+            assert np.array_equal(obs, obs_v[k][b]) and r == rew_v[k][b], k
+
+
+def test_vector_env_without_numba_is_the_compiled_one(monkeypatch):
+    from halfcar_mj import compiled
+
+    actions = np.random.default_rng(7).uniform(-0.5, 0.5, (100, 3, 1))
+    ref = _vector_rows(HalfCarSuspensionVectorEnv(3, observation="kalman", duration_s=1.0), actions)
+    monkeypatch.setattr(compiled, "_KERNEL", [None])
+    venv = HalfCarSuspensionVectorEnv(3, observation="kalman", duration_s=1.0)
+    got = _vector_rows(venv, actions)
+    assert not venv.stepper.compiled
+    assert np.array_equal(got[0]["seed"], ref[0]["seed"]) and got[1][0].tobytes() == ref[1][0].tobytes()
+    assert got[1][1:] == ref[1][1:]
+
+
+def test_a_physics_failure_in_one_car_ends_the_vector_episode_with_its_message():
+    venv = HalfCarSuspensionVectorEnv(3, observation="sensors", duration_s=2.0)
+    venv.reset(seed=2)
+    m, ix = venv.cars[1].model, venv.cars[1].index
+    m.actuator_gear[ix.act_l, 0] = m.actuator_gear[ix.act_r, 0] = 1e13
+    for _ in range(200):
+        obs, rew, term, trunc, info = venv.step(np.ones((3, 1)))
+        if term.any():
+            break
+    assert term.all() and np.all(rew == 0.0)
+    assert "at step" in str(info["failure"][0]), info["failure"][0]

@@ -10,6 +10,7 @@ retry for its whole timeout), then the client itself.
 from __future__ import annotations
 
 import contextlib
+import os
 import socket
 from typing import Iterator
 
@@ -104,8 +105,15 @@ def local(workers: int) -> Iterator:
     import dask
     import distributed
 
-    with dask.config.set(QUIET_WORKERS), \
-            distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                     dashboard_address=None) as cl, distributed.Client(cl) as c:
-        c.register_plugin(_one_blas_thread_plugin())
-        yield c
+    # Dask's nanny writes its spawn environment into this process's os.environ, so an
+    # earlier cluster of Dask's defaults would hand its trim threshold on to these workers.
+    trim = os.environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    try:
+        with dask.config.set(QUIET_WORKERS), \
+                distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                         dashboard_address=None) as cl, distributed.Client(cl) as c:
+            c.register_plugin(_one_blas_thread_plugin())
+            yield c
+    finally:
+        if trim is not None:
+            os.environ["MALLOC_TRIM_THRESHOLD_"] = trim
