@@ -338,10 +338,10 @@ class BatchStepper:
 
     def _gather(self, j: int) -> None:
         """The compiled runs' current rows, and their log's sensor data of row j."""
-        from numba import typed
-
         st0 = self.steppers[0]
         if getattr(self, "_k0", None) != st0._run.k0:  # a new block: the runs' new Ticks
+            from numba import typed
+
             self._ticks, self._k0 = typed.List([st._ticks for st in self.steppers]), st0._run.k0
         st0._run.kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)
 
@@ -364,7 +364,7 @@ class BatchStepper:
         k = self.k
         if k >= self.n_ticks:
             raise InputError("step", k, f"at most {self.n_ticks} steps (the run's ticks); reset for another run")
-        u = np.asarray(u_cmd, dtype=float)
+        u = np.ascontiguousarray(u_cmd, dtype=float)
         if u.shape != (self.B,) or not np.all(np.isfinite(u)):
             raise bad_command(None, k, k * self.period)
         if not self.compiled:
