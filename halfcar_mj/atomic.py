@@ -1,18 +1,16 @@
 """Outputs that appear whole or not at all: the one atomic writer of the project.
 
-Every file and directory the project writes is first written under a temporary name in
-the same directory and renamed into place, so a reader sees the old output or the new
-one, never a mix. A staging entry, ``.NAME.partial-PID-XXXXXXXX``, holds a marker file
-(:data:`MARKER`) and the new output; :func:`remove_leftovers`, which every writer calls,
-deletes only marked entries (or empty directories) of writers no longer running, so a
-user's file that happens to be named like one is never touched.
+Every file and directory the project writes is written under a temporary name in the same
+directory and renamed into place, so a reader sees the old output or the new, never a mix.
+A staging entry, ``.NAME.partial-PID-XXXXXXXX``, holds a marker file (:data:`MARKER`) and
+the new output; :func:`remove_leftovers`, which every writer calls, deletes only marked
+entries (or empty directories) of dead writers, never a user's file named like one.
 
-Every writer checks its target first with the command line's rules
-(:func:`check_output_dir`, :func:`check_output_file`), so nothing of the user's is ever
-replaced, and writes a directory under an exclusive lock on the target (:func:`locked`).
-A directory is replaced whole (:func:`staged_dir`), exchanged with the old one in one
-step (Linux ``renameat2(RENAME_EXCHANGE)``); without it, by two renames, between which
-the name is briefly absent but never half-written.
+Every writer checks its target with the command line's rules (:func:`check_output_dir`,
+:func:`check_output_file`), so nothing of the user's is replaced, and writes a directory
+under an exclusive lock (:func:`locked`). A directory is replaced whole (:func:`staged_dir`),
+exchanged in one step (Linux ``renameat2(RENAME_EXCHANGE)``), else by two renames, between
+which the name is briefly absent but never half-written.
 """
 
 from __future__ import annotations
@@ -120,10 +118,8 @@ def _discard(entry: Path) -> None:
 def remove_leftovers(path: str | Path) -> list[Path]:
     """Delete the staging entries of ``path`` left by writers that were killed.
 
-    Only entries named as this module names staging entries for ``path``, made by this
-    program (holding :data:`MARKER`, or empty), whose process no longer exists are
-    removed; a sibling of the same name made by anyone else stays. Returns what was
-    removed.
+    Only this module's staging names for ``path``, holding :data:`MARKER` (or empty), whose
+    process is gone; anyone else's sibling of the same name stays. Returns what was removed.
     """
     p = Path(path)
     parent = _parent(p)
@@ -140,8 +136,8 @@ def remove_leftovers(path: str | Path) -> list[Path]:
 
 
 # --------------------------------------------------------------------------- rules
-# One function per rule; check_output_dir and check_output_file combine them, and every
-# writer below calls those, so the command line and the API share every rule.
+# One function per rule, combined by check_output_dir and check_output_file, which every
+# writer calls: the command line and the API share every rule.
 def _rule_a_name(text: str, p: Path, parameter: str, allowed: str) -> None:
     """A path with a name: not empty, not ``.`` or ``..``."""
     if not text.strip() or p.name in ("", ".", ".."):
@@ -227,9 +223,8 @@ def _rule_writable_parent(text: str, p: Path, parameter: str, allowed: str) -> N
         raise InputError(parameter, show_path(text), f"{allowed} under a directory ({probe} is {what})")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise InputError(parameter, show_path(text), f"{allowed} under a writable directory ({probe} is not)")
-    # /proc, /sys and friends pass os.access for root but refuse writes: try one. The
-    # probe is named and made like a staging entry (an empty directory), so one a kill
-    # leaves behind is removed by the next writer.
+    # /proc, /sys and friends pass os.access for root but refuse writes: try one, named
+    # like a staging entry so a leftover probe is removed by the next writer.
     try:
         name = tempfile.mkdtemp(prefix=_staging_prefix(p), dir=probe)
     except OSError as exc:
@@ -276,9 +271,8 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
     InputError naming ``parameter``).
 
     Allowed: a new path under a writable directory, an empty directory, or one holding only
-    names in ``expected`` (names, or tests of a name: a previous output of the same
-    command) and this program's staging entries. Anything else (``/``, a home directory, a
-    file, a link) is refused, so nothing of the user's is ever replaced.
+    names in ``expected`` (names, or tests of a name: a previous output of the same command)
+    and staging entries. Anything else (``/``, a home directory, a file, a link) is refused.
     """
     text = os.fspath(path)
     p = Path(text)
@@ -298,10 +292,8 @@ def check_output_dir(path: str | Path, *, expected: Iterable[str] | Callable[[st
 
 
 # --------------------------------------------------------------------------- lock
-#: Locks this process holds: lock file → (holding thread, depth). The thread that holds
-#: a lock may take it again (the command line locks a study's directory before its
-#: cluster starts, the study then locks it as every writer does); any other thread, like
-#: any other process, is refused.
+#: Locks this process holds: lock file → (holding thread, depth). The holding thread may
+#: take it again (the CLI locks a study's directory before the study does); others are refused.
 _HELD: dict[str, tuple[int, int]] = {}
 _HELD_LOCK = threading.Lock()
 
@@ -310,11 +302,10 @@ _HELD_LOCK = threading.Lock()
 def locked(path: str | Path, *, parameter: str = "out") -> Iterator[None]:
     """Hold an exclusive lock on the output ``path`` for the block, or refuse at once.
 
-    ``fcntl.flock`` on a lock file beside the target, ``.NAME.lock``: the kernel releases it
-    when its holder dies, so there is no stale lock to break. The holder deletes the lock
-    file before it lets go, and a process that then finds another file (or none) under the
-    name tries again, so two processes never both hold one target's lock. Another holder:
-    InputError naming ``parameter`` and its pid.
+    ``fcntl.flock`` on ``.NAME.lock`` beside the target: the kernel releases it when its
+    holder dies (no stale lock). The holder deletes the file before letting go, and a
+    process that then finds another file (or none) tries again, so two never both hold it.
+    Another holder: InputError naming ``parameter`` and its pid.
     """
     text = os.fspath(path)
     p = Path(text)
@@ -380,9 +371,8 @@ def staged_file(path: str | Path, *, mode: int = 0o644, parameter: str = "out",
     """A temporary path beside ``path`` that replaces ``path`` when the block succeeds.
 
     For writers that need a file name (ffmpeg, matplotlib). ``path`` is checked first
-    (:func:`check_output_file`, naming ``parameter``); the temporary file keeps its
-    suffix. On an exception the temporary file is removed and ``path`` is left as it
-    was.
+    (:func:`check_output_file`, naming ``parameter``); the temporary keeps its suffix and is
+    removed on an exception, ``path`` left as it was.
     """
     p = check_output_file(path, parameter=parameter, suffix=suffix)
     _parent(p).mkdir(parents=True, exist_ok=True)
@@ -432,12 +422,10 @@ def staged_dir(path: str | Path, *, expected: Iterable[str] | Callable[[str], bo
                parameter: str = "out") -> Iterator[Path]:
     """A temporary directory beside ``path`` that replaces ``path`` whole on success.
 
-    ``path`` is checked (:func:`check_output_dir` with ``expected``, naming
-    ``parameter``), locked against other processes (:func:`locked`) and checked again
-    under the lock, then the temporary directory to fill is yielded. On success it
-    replaces ``path`` (an existing one is exchanged for it and deleted); on an
-    exception it is deleted and ``path`` is left as it was. The lock is held until the
-    output is in place.
+    ``path`` is checked (:func:`check_output_dir` with ``expected``, naming ``parameter``),
+    locked (:func:`locked`) and checked again under the lock; the temporary directory is
+    yielded. On success it replaces ``path`` (an old one is exchanged and deleted); on an
+    exception it is deleted and ``path`` left as it was. The lock is held until then.
     """
     p = check_output_dir(path, expected=expected, parameter=parameter)
     with locked(p, parameter=parameter):  # makes the parent, where the lock file lives

@@ -1,17 +1,15 @@
 """ISO 2631-1 ride comfort: the W_k weighting, weighted RMS, VDV, comfort boundaries, PSDs.
 
 The thesis (chapter 4) rates ride comfort by the W_k-weighted vertical sprung-mass
-acceleration (SMA, Eq 4.1-4.5, Table 4.1), its RMS (Eq 4.6) against the ISO 2631-1
-Annex C scale (Figure 4.2), and its PSD against the ISO 2631-1:1985 comfort boundaries
-(Tables 4.2, 4.3). SI units throughout (m/s², Hz, (m/s²)²/Hz); sampled signals carry
-time along their **last** axis.
+acceleration (SMA, Eq 4.1-4.5, Table 4.1), its RMS (Eq 4.6) against the ISO 2631-1 Annex
+C scale (Figure 4.2), and its PSD against the ISO 2631-1:1985 comfort boundaries (Tables
+4.2, 4.3). SI units (m/s², Hz, (m/s²)²/Hz); sampled signals carry time on the **last** axis.
 
 W_k is ``H(s) = H_h(s) H_l(s) H_t(s) H_s(s)`` with ``ω_i = 2π f_i``: high pass f1 = 0.4 Hz
 (Eq 4.2), low pass f2 = 100 Hz (Eq 4.3), the a–v transition (Eq 4.4) and the upward step
 ``H_s = (s² + ω5 s/Q5 + ω5²) / (s² + ω6 s/Q6 + ω6²)`` (Eq 4.5 as printed, gain (f5/f6)² at
-low frequency, 1 at high). That form reproduces ISO 2631-1 Table 3
-(:data:`ISO2631_WK_TABLE`); the variant with unit low-frequency gain is twice every
-tabulated factor, so it is not the standard's weighting.
+low frequency, 1 at high): that reproduces ISO 2631-1 Table 3 (:data:`ISO2631_WK_TABLE`);
+the unit-low-frequency-gain variant is twice every tabulated factor.
 """
 
 from __future__ import annotations
@@ -65,9 +63,7 @@ Method = Literal["bilinear", "fft"]
 _METHODS = ("bilinear", "fft")
 
 
-# ---------------------------------------------------------------------------------------
-# W_k parameters and the continuous weighting
-# ---------------------------------------------------------------------------------------
+# ------------------------------------------- W_k parameters and the continuous weighting
 
 
 @dataclass(frozen=True)
@@ -92,21 +88,18 @@ class WeightingParams:
 
 #: W_k (vertical, seated) row of thesis Table 4.1 = ISO 2631-1:1997 Table A.1.
 WK_PARAMS = WeightingParams(f1=0.4, f2=100.0, f3=12.5, f4=12.5, q4=0.63, f5=2.37, q5=0.91, f6=3.35, q6=0.91)
-#: W_e (rotational, seated: roll, pitch, yaw) row of ISO 2631-1:1997 Table A.2 (the same
-#: as BS 6841:1987's W_e): band limits 0.4-100 Hz, a-v transition f3 = f4 = 1 Hz,
-#: Q4 = 0.63, no upward step.
+#: W_e (rotational, seated: roll, pitch, yaw) row of ISO 2631-1:1997 Table A.2 (= BS 6841's
+#: W_e): band limits 0.4-100 Hz, a-v transition f3 = f4 = 1 Hz, Q4 = 0.63, no upward step.
 WE_PARAMS = WeightingParams(f1=0.4, f2=100.0, f3=1.0, f4=1.0, q4=0.63, f5=None, q5=None, f6=None, q6=None)
-#: ISO 2631-1:1997 §8.2.3 multiplying factors for comfort, seated, seat surface:
-#: vertical z 1.0 (W_k), pitch r_y 0.40 m/rad (W_e).
+#: ISO 2631-1:1997 §8.2.3 comfort factors, seated, seat surface: z 1.0 (W_k), pitch r_y 0.40 m/rad (W_e).
 SEAT_FACTOR_Z = 1.0
 SEAT_FACTOR_PITCH = 0.40
 
 _TWO_PI = 2.0 * math.pi
 
-# ISO 2631-1:1997 Table 3, W_k column, as the standard prints it (factor x 1000), keyed
-# by the *nominal* one-third-octave band centre frequency in Hz (checked against public
-# transcriptions of the table and against Eq 4.1-4.5). The factors are |W_k| at the
-# nominal frequencies, not at the exact centres 10^(n/10) Hz, so compare there.
+# ISO 2631-1:1997 Table 3, W_k column as printed (factor x 1000), keyed by the *nominal*
+# one-third-octave centre [Hz] (checked against transcriptions and Eq 4.1-4.5): |W_k| at
+# the nominal frequencies, not the exact centres 10^(n/10) Hz.
 _WK_TABLE_X1000 = (
     (0.1, 31.2), (0.125, 48.6), (0.16, 79.0), (0.2, 121.0), (0.25, 182.0), (0.315, 263.0),
     (0.4, 352.0), (0.5, 418.0), (0.63, 459.0), (0.8, 477.0), (1.0, 482.0), (1.25, 484.0),
@@ -130,8 +123,7 @@ def _analog_sections(
 ) -> list[tuple[list[float], list[float]]]:
     """Return the weighting as (num, den) polynomials in s, one per factor of Eq 4.1.
 
-    ``omegas`` are (ω1, ω2, ω3, ω4, ω5, ω6) in rad/s; the digital design passes
-    prewarped values here, the continuous functions the true ones.
+    ``omegas``: (ω1, ..., ω6) [rad/s], prewarped for the digital design, true otherwise.
     """
     w1, w2, w3, w4, w5, w6 = omegas
     sections = [([1.0, 0.0, 0.0], [1.0, math.sqrt(2.0) * w1, w1 * w1])]  # H_h, Eq 4.2
@@ -161,10 +153,8 @@ def _true_omegas(p: WeightingParams) -> tuple[float, float, float, float, float,
 
 def wk_coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Numerator (degree 5) and monic denominator (degree 8) of the continuous W_k
-    weighting H(s), Eq 4.1, in s [rad/s], highest power first.
-
-    The expanded polynomials span many decades; for magnitudes use :func:`wk_magnitude`,
-    which evaluates the factors separately.
+    weighting H(s), Eq 4.1, in s [rad/s], highest power first. They span many decades:
+    for magnitudes use :func:`wk_magnitude`, which evaluates the factors separately.
     """
     num = np.array([1.0])
     den = np.array([1.0])
@@ -207,8 +197,7 @@ def _magnitude(freq_hz: ArrayLike, params: WeightingParams) -> NDArray[np.float6
     out = np.empty(f.shape)
     flat, res = f.reshape(-1), out.reshape(-1)
     sections = _analog_sections(_true_omegas(params), params, include_low_pass=True)
-    # A chunk of frequencies at a time: the complex temporaries of a long record's
-    # spectrum stay small (element by element the same numbers).
+    # A chunk of frequencies at a time keeps the temporaries small (same numbers).
     for i in range(0, flat.size, 65536):
         s = 1j * _TWO_PI * flat[i: i + 65536]
         h = np.ones_like(s)
@@ -219,17 +208,12 @@ def _magnitude(freq_hz: ArrayLike, params: WeightingParams) -> NDArray[np.float6
     return out
 
 
-# ---------------------------------------------------------------------------------------
-# The digital weighting filter and the weighted measures
-# ---------------------------------------------------------------------------------------
+# -------------------------------- The digital weighting filter and the weighted measures
 
 
 def _drops_low_pass(fs_hz: float) -> bool:
-    # A digital filter only represents 0..fs/2. The 100 Hz band limit H_l can only be
-    # mapped when it lies well below Nyquist: with per-section prewarping its corner is
-    # undefined at fs/2 <= f2, and for f2 < fs/2 <= 2 f2 the bilinear frequency
-    # compression makes the mapped low pass cut far too early: dropping it is the smaller
-    # error for fs/2 <= 2 f2 (fs <= 400 Hz).
+    # A digital filter holds only 0..fs/2: H_l's prewarped corner is undefined at fs/2 <= f2
+    # and cuts far too early for fs/2 <= 2 f2, so for fs <= 400 Hz dropping it errs less.
     return fs_hz / 2.0 <= 2.0 * WK_PARAMS.f2
 
 
@@ -239,9 +223,8 @@ def _wk_sos_cached(fs_hz: float) -> NDArray[np.float64]:
 
     p = WK_PARAMS
     include_low_pass = not _drops_low_pass(fs_hz)
-    # Prewarp every corner frequency to itself (ω -> 2 fs tan(ω / 2 fs)) rather than the
-    # whole filter at one frequency: each factor then keeps its corner where Table 4.1
-    # puts it (smaller errors than one prewarp for the whole filter, or none).
+    # Prewarp each corner to itself (ω -> 2 fs tan(ω / 2 fs)), so each factor keeps its
+    # Table 4.1 corner (smaller errors than one prewarp for the whole filter, or none).
     omegas = tuple(
         2.0 * fs_hz * math.tan(w / (2.0 * fs_hz)) if w < math.pi * fs_hz else w
         for w in _true_omegas(p)
@@ -278,29 +261,24 @@ def wk_filter(accel: ArrayLike, fs_hz: float, *, method: Method = "bilinear") ->
     fs_hz : float
         Sampling rate in Hz, > 0 (> 25 Hz for ``"bilinear"``).
     method : {"bilinear", "fft"}, keyword-only
-        ``"bilinear"``: causal digital IIR filter, as a measuring instrument would run
-        it; zero initial state. ``"fft"``: zero-phase weighting by |W_k| in the frequency
-        domain (rfft · :func:`wk_magnitude` · irfft), exact in magnitude at every bin.
+        ``"bilinear"``: causal IIR filter, as an instrument runs it, zero initial state.
+        ``"fft"``: zero-phase weighting by |W_k| (rfft · :func:`wk_magnitude` · irfft), exact
+        in magnitude at every bin.
 
     Returns
     -------
     ndarray, same shape as ``accel``
-        Weighted acceleration a_w(t) in m/s².
-
-    Raises
-    ------
-    InputError
-        For a bad ``fs_hz``, empty, scalar or non-finite data, or an unknown ``method``.
+        Weighted acceleration a_w(t) in m/s². InputError for a bad ``fs_hz``, empty, scalar
+        or non-finite data, or an unknown ``method``.
 
     Notes
     -----
-    The bilinear filter maps each factor of Eq 4.1 with its own corner prewarped and runs
-    them as second-order sections (an expanded degree-8 polynomial would lose accuracy).
-    H_l is dropped when fs <= 400 Hz (its 100 Hz corner lies beyond Nyquist; it costs about
-    1 %). The bilinear map squeezes the response above fs/8 towards Nyquist, so at 100 Hz it
-    is accurate to 10 Hz only; use ``"fft"`` when content above that matters and causality
-    does not. The FFT method pads the record to a 2·3·5-smooth length (a large prime factor
-    would send the FFT to Bluestein's algorithm) and treats it as one period.
+    The bilinear filter maps each factor of Eq 4.1 with its own prewarped corner, as
+    second-order sections (a degree-8 polynomial would lose accuracy). H_l is dropped when
+    fs <= 400 Hz (its 100 Hz corner is beyond Nyquist; about 1 %). The bilinear map squeezes
+    the response above fs/8 towards Nyquist (at 100 Hz, accurate to 10 Hz only): use
+    ``"fft"`` when that content matters and causality does not. FFT pads the record to a
+    2·3·5-smooth length (avoiding Bluestein) and treats it as one period.
     """
     x = _as_signal(accel, "accel")
     fs = _check_fs(fs_hz)
@@ -353,13 +331,12 @@ def weighted_rms(
         Sampling rate in Hz, > 0.
     method : {"fft", "bilinear"}, keyword-only
         Weighting method (:func:`wk_filter`). Default ``"fft"``: the RMS ignores phase, and
-        the frequency-domain weighting is exact in magnitude where the 100 Hz bilinear
-        filter is low above 10 Hz.
+        FFT weighting is exact in magnitude where the 100 Hz bilinear filter is low above 10 Hz.
     weighted : bool, keyword-only
         True if ``accel`` is already a_w(t): skip the weighting.
     weighting : {"k", "e"}, keyword-only
-        W_k (vertical, default) or W_e (rotational, :data:`WE_PARAMS`; ``method="fft"``
-        only, for a rotational acceleration in rad/s²).
+        W_k (vertical, default) or W_e (rotational, :data:`WE_PARAMS`, ``method="fft"`` only,
+        rad/s²).
 
     Returns
     -------
@@ -395,8 +372,8 @@ def vdv(
     fs_hz : float
         Sampling rate in Hz, > 0; the integral is the sum times 1/fs.
     method : {"bilinear", "fft"}, keyword-only
-        Default ``"bilinear"``: the VDV is dominated by peaks, which depend on phase, and
-        ISO defines it on the causally weighted time history.
+        Default ``"bilinear"``: the VDV is dominated by phase-dependent peaks, and ISO
+        defines it on the causally weighted history.
     weighted : bool, keyword-only
         True if ``accel`` is already a_w(t).
     """
@@ -409,9 +386,8 @@ def crest_factor(
 ) -> float | NDArray[np.float64]:
     """Crest factor, ISO 2631-1 §6.2.1: max |a_w(t)| / a_w (RMS) of the weighted signal.
 
-    Arguments as :func:`vdv`. Returns the dimensionless factor (√2 for a sine; ISO 2631-1
-    says the basic RMS method suffices up to 9); raises InputError for a weighted signal
-    that is identically zero.
+    Arguments as :func:`vdv`. Dimensionless (√2 for a sine; the basic RMS method suffices
+    up to 9); InputError for a weighted signal that is identically zero.
     """
     aw, _ = _weighted(accel, fs_hz, method, weighted)
     rms = np.sqrt(np.mean(aw * aw, axis=-1))
@@ -420,9 +396,7 @@ def crest_factor(
     return _scalar_or_array(np.max(np.abs(aw), axis=-1) / rms)
 
 
-# ---------------------------------------------------------------------------------------
-# ISO 2631-1:1985 comfort boundaries (thesis Tables 4.2, 4.3)
-# ---------------------------------------------------------------------------------------
+# --------------------------- ISO 2631-1:1985 comfort boundaries (thesis Tables 4.2, 4.3)
 
 
 @dataclass(frozen=True)
@@ -435,10 +409,8 @@ class ComfortBoundaryTable:
         Frequency nodes in Hz, strictly increasing.
     values : Mapping[str, tuple of float]
         Exposure name ("1h", ...) -> boundary value at each node, in ``unit``.
-    unit : str
-        Unit of the values.
-    source : str
-        Where the numbers come from.
+    unit, source : str
+        Unit of the values; where the numbers come from.
     """
 
     freq_hz: tuple[float, ...]
@@ -495,12 +467,10 @@ def _boundary(table: ComfortBoundaryTable, freq_hz: ArrayLike, exposure: str) ->
     out = np.full(f.shape, np.nan)
     inside = (f >= nodes[0]) & (f <= nodes[-1])
     fi = f[inside]
-    # Segment i holds nodes[i] <= f < nodes[i+1]; the last node gets its own index with
-    # slope 0, so every node returns its table value exactly (v_i · 1^k = v_i).
+    # Segment i: nodes[i] <= f < nodes[i+1]; the last node gets slope 0, so every node
+    # returns its table value exactly. Between nodes, power laws v = v_i (f / f_i)^k_i.
     i = np.searchsorted(nodes, fi, side="right") - 1
     slopes = np.append(np.diff(np.log(vals)) / np.diff(np.log(nodes)), 0.0)
-    # The 1985 boundaries are straight lines on log-log axes between the nodes, i.e.
-    # power laws v = v_i (f / f_i)^k_i.
     out[inside] = vals[i] * (fi / nodes[i]) ** slopes[i]
     return out
 
@@ -518,8 +488,8 @@ def comfort_rms_boundary(freq_hz: ArrayLike, exposure: str) -> NDArray[np.float6
     Returns
     -------
     ndarray, same shape as ``freq_hz``
-        Limiting RMS acceleration in m/s²: the table value at the 1, 4, 8, 80 Hz nodes,
-        linear on log-log axes between them, NaN outside 1-80 Hz.
+        Limiting RMS acceleration [m/s²]: table values at 1, 4, 8, 80 Hz, log-log linear
+        between, NaN outside 1-80 Hz.
     """
     return _boundary(ISO2631_1985_RMS_BOUNDARY, freq_hz, exposure)
 
@@ -555,9 +525,8 @@ def psd_meets_boundary(freq_hz: ArrayLike, psd: ArrayLike, exposure: str) -> boo
     Returns
     -------
     bool
-        True if ``psd <= comfort_psd_boundary(f, exposure)`` at every sampled f in
-        [1, 80] Hz (no interpolation between samples). InputError when no sample lies in
-        1-80 Hz (a check over nothing would pass vacuously) or for bad values.
+        ``psd <= comfort_psd_boundary(f, exposure)`` at every sampled f in [1, 80] Hz (no
+        interpolation). InputError for bad values or no sample in 1-80 Hz (not vacuous).
     """
     f, p = _check_psd_pair(freq_hz, psd)
     limit = comfort_psd_boundary(f, exposure)
@@ -579,14 +548,11 @@ def best_boundary_met(freq_hz: ArrayLike, psd: ArrayLike) -> str | None:
     return None
 
 
-# ---------------------------------------------------------------------------------------
-# ISO 2631-1:1997 Annex C comfort scale (thesis Figure 4.2)
-# ---------------------------------------------------------------------------------------
+# ----------------------------- ISO 2631-1:1997 Annex C comfort scale (thesis Figure 4.2)
 
-#: ISO 2631-1:1997 Annex C (C.2.3) reactions to a_w in public transport, as
-#: (label, lower, upper) in m/s², bounds inclusive except the open ends "less than 0.315"
-#: and "greater than 2". The ranges overlap as in the standard. Thesis Figure 4.2 shows
-#: this scale (its text rounds the first limit to 0.25 m/s²; the standard says 0.315).
+#: ISO 2631-1:1997 Annex C (C.2.3) reactions to a_w in public transport, as (label, lower,
+#: upper) in m/s², inclusive but for the open ends "less than 0.315" and "greater than 2";
+#: overlapping as in the standard. Thesis Figure 4.2 (its text rounds 0.315 to 0.25 m/s²).
 COMFORT_SCALE: tuple[tuple[str, float, float], ...] = (
     ("not uncomfortable", 0.0, 0.315),
     ("a little uncomfortable", 0.315, 0.63),
@@ -600,9 +566,8 @@ COMFORT_SCALE: tuple[tuple[str, float, float], ...] = (
 def comfort_scale(a_w_rms: float) -> list[str]:
     """Labels of the ISO 2631-1 Annex C comfort scale that apply to a weighted RMS.
 
-    ``a_w_rms`` [m/s²], finite and >= 0. Every label whose range holds the value, mildest
-    first: one or two, since the ranges overlap (0.6 m/s² is both "a little" and "fairly
-    uncomfortable").
+    ``a_w_rms`` [m/s²], finite, >= 0. Every label whose range holds it, mildest first (the
+    ranges overlap: 0.6 m/s² is both "a little" and "fairly uncomfortable").
     """
     a = check_range("a_w_rms", _plain_number(a_w_rms), 0.0, math.inf, high_inclusive=False, unit="m/s^2")
     labels = []
@@ -618,9 +583,7 @@ def comfort_scale(a_w_rms: float) -> list[str]:
     return labels
 
 
-# ---------------------------------------------------------------------------------------
-# PSD helpers
-# ---------------------------------------------------------------------------------------
+# --------------------------------------------------------------------------- PSD helpers
 
 
 def welch_psd(
@@ -635,15 +598,14 @@ def welch_psd(
     fs_hz : float
         Sampling rate in Hz, > 0.
     nperseg : int, optional, keyword-only
-        Segment length in samples, 2 <= nperseg <= n_samples; default min(256, n_samples)
-        (scipy's default, shortened for short records). Segments overlap by half.
+        Segment length, 2 <= nperseg <= n_samples; default min(256, n_samples). Half overlap.
 
     Returns
     -------
     freq_hz : ndarray, shape (nperseg // 2 + 1,)
         Frequencies in Hz, 0 to fs/2, spacing fs/nperseg.
     psd : ndarray, shape (..., nperseg // 2 + 1)
-        One-sided PSD in U²/Hz ((m/s²)²/Hz for SMA). Each segment's mean is removed, so
+        One-sided PSD in U²/Hz; each segment's mean is removed, so
         ``rms_from_psd(freq_hz, psd)`` is the RMS about the mean.
     """
     import scipy.signal
@@ -668,10 +630,8 @@ def rms_from_psd(freq_hz: ArrayLike, psd: ArrayLike) -> float:
 
     Parameters
     ----------
-    freq_hz : array_like, shape (n,)
-        Frequencies in Hz, strictly increasing, n >= 2.
-    psd : array_like, shape (n,)
-        One-sided PSD in U²/Hz, >= 0.
+    freq_hz, psd : array_like, shape (n,)
+        Frequencies [Hz], strictly increasing, n >= 2; one-sided PSD >= 0 [U²/Hz].
 
     Returns
     -------
@@ -684,9 +644,7 @@ def rms_from_psd(freq_hz: ArrayLike, psd: ArrayLike) -> float:
     return float(np.sqrt(scipy.integrate.trapezoid(p, f)))
 
 
-# ---------------------------------------------------------------------------------------
-# Input checks
-# ---------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------- Input checks
 
 
 def _plain_number(value: Any) -> Any:
@@ -701,8 +659,7 @@ def _check_fs(fs_hz: Any) -> float:
 
 
 def _check_bilinear_fs(fs: float) -> None:
-    # Prewarping needs every mapped corner below Nyquist; the highest one kept at any
-    # rate that drops H_l is the 12.5 Hz a-v transition.
+    # Prewarping needs mapped corners below Nyquist; the highest kept without H_l is the 12.5 Hz one.
     if fs <= 2.0 * WK_PARAMS.f4:
         raise InputError("fs_hz", fs, f"> {2.0 * WK_PARAMS.f4:g} Hz for method 'bilinear' (use 'fft' below)")
 
@@ -733,9 +690,8 @@ def _as_signal(value: ArrayLike, name: str) -> NDArray[np.float64]:
 def vibration_total_value(a_wz: float, a_w_pitch: float) -> float:
     """Vibration total value at a seat, ISO 2631-1 §6.5: sqrt((k_z a_wz)² + (k_ry a_wry)²) [m/s²].
 
-    ``a_wz``: W_k-weighted RMS vertical acceleration [m/s²]; ``a_w_pitch``: W_e-weighted
-    RMS pitch acceleration [rad/s²]; factors :data:`SEAT_FACTOR_Z`,
-    :data:`SEAT_FACTOR_PITCH` (§8.2.3: comfort, seated). The other axes of the standard
-    (x, y, roll, yaw) are not in a half car.
+    ``a_wz``: W_k-weighted RMS vertical acceleration [m/s²]; ``a_w_pitch``: W_e-weighted RMS
+    pitch acceleration [rad/s²]; factors :data:`SEAT_FACTOR_Z`, :data:`SEAT_FACTOR_PITCH`
+    (§8.2.3, comfort, seated). A half car has no x, y, roll or yaw.
     """
     return math.hypot(SEAT_FACTOR_Z * a_wz, SEAT_FACTOR_PITCH * a_w_pitch)

@@ -1,9 +1,8 @@
 """The metrics of a run: one dataclass whose fields are the summary keys.
 
-Both engines produce a :class:`~halfcar_mj.runio.RunSeries`, and :func:`summarize`
-turns it into :class:`Metrics`, so every comparison between engines, the study's
-tables, the sweeps' CSV columns and ``summary.json`` use the same list, computed the
-same way. All values SI, maxima as absolute values.
+:func:`summarize` turns either engine's :class:`~halfcar_mj.runio.RunSeries` into
+:class:`Metrics`, so engine comparisons, the study's tables, the sweeps' CSV columns and
+``summary.json`` share one list, computed one way. All values SI, maxima as absolute values.
 """
 
 from __future__ import annotations
@@ -51,26 +50,23 @@ class Metrics:
     liftoff_fraction_front, liftoff_fraction_rear : float
         Fraction of samples with the axle's wheels off the road (0 for a bilateral tire).
     tension_fraction_front, tension_fraction_rear : float
-        Fraction of samples in which a bilateral tire pulled, where a real wheel would have
-        left the road (0 for the contact tire).
+        Fraction of samples a bilateral tire pulled, where a real wheel would have left the
+        road (0 for the contact tire).
     stop_fraction_front, stop_fraction_rear : float
-        Fraction of samples with the strut beyond a stop's clearance (for an engine without
-        stops, where it would have been).
+        Fraction of samples with the strut beyond a stop's clearance (or where it would be).
     rms_pitch_acc, max_pitch_acc, rms_pitch_acc_we : float
         Pitch acceleration θ̈ [rad/s²].
     rms_acc_front_body, rms_acc_rear_body : float
         Vertical acceleration of the body at the strut tops [m/s²].
     rms_acc_driver_seat, rms_acc_rear_seat (and ``*_wk``) : float
-        Vertical acceleration at the seats (``VehicleParams.driver_seat_x``,
-        ``rear_seat_x``) [m/s²].
+        At the seats (``VehicleParams.driver_seat_x``, ``rear_seat_x``) [m/s²].
     vibration_total_value : float
-        At the driver's seat, ISO 2631-1 §6.5 with the seated factors (z 1.0, pitch
-        0.40 m/rad; :func:`halfcar_mj.comfort.vibration_total_value`) [m/s²].
+        Driver's seat, ISO 2631-1 §6.5 seated factors (z 1.0, pitch 0.40 m/rad;
+        :func:`halfcar_mj.comfort.vibration_total_value`) [m/s²].
     vdv_driver_seat : float
         Vibration dose value of the weighted driver's seat acceleration [m/s^1.75].
     rms_tire_load_ratio_front, rms_tire_load_ratio_rear : float
-        RMS dynamic tire load over the static load (a wheel off the road counts as the whole
-        static load lost).
+        RMS dynamic tire load over the static load (a lifted wheel: the whole load lost).
     travel_used : float
         The largest peak deflection or wheel travel over the thesis' limit (0.05 m).
     mean_actuator_power, max_actuator_power : float
@@ -148,12 +144,10 @@ SPILL_TICKS = 65536
 class _Columns:
     """Named float64 columns of a whole run, filled block by block, read back one at a time.
 
-    The W_k/W_e weightings, the VDV and three plain RMS values need whole columns (an
-    FFT, and numpy's pairwise sums that the summary's numbers are made of). Held in
-    memory they would make a run's memory grow with its length, so
-    a record longer than :data:`SPILL_TICKS` writes them to an unlinked temporary file,
-    column after column at fixed offsets, and :meth:`column` reads one back whole: the
-    same bytes, so the same numbers, with one column in memory at the end instead of six.
+    The W_k/W_e weightings, the VDV and three plain RMS values need whole columns (an FFT,
+    and numpy's pairwise sums). So that memory does not grow with the run, a record longer
+    than :data:`SPILL_TICKS` spills them to an unlinked temporary file at fixed offsets and
+    :meth:`column` reads one back whole: same bytes, same numbers, one column in memory.
     """
 
     def __init__(self, names: tuple[str, ...], n: int) -> None:
@@ -191,23 +185,20 @@ class _Columns:
 class MetricsAccumulator:
     """The metrics of a run handed on block by block; the same numbers as on the whole.
 
-    Maxima and tick fractions are exact whatever the blocks; the RMS values and the
-    weightings need whole columns, so the accumulator keeps those six (in a temporary file
-    beyond :data:`SPILL_TICKS`) and nothing else. ``params``: the car (its motors' limit);
-    ``n``: the run's ticks.
+    Maxima and tick fractions are exact whatever the blocks; RMS values and weightings need
+    whole columns, so it keeps those six (in a temporary file beyond :data:`SPILL_TICKS`).
+    ``params``: the car (its motors' limit); ``n``: the run's ticks.
     """
 
     def __init__(self, params: VehicleParams, n: int, *, bilateral_tire: bool) -> None:
         self.u_limit = WHEELS_PER_AXLE * params.motor_force_max
         self.bil = bool(bilateral_tire)
         self.n = int(n)
-        # The weighted seat and pitch measures are FFTs over the whole record, and the
-        # three RMS values below numpy's sums over it: their columns.
+        # Whole-record columns: the weighted measures' FFTs and three RMS values' numpy sums.
         self.cols = _Columns(("sma", "pitch_rate", "u", "seat_d", "seat_r", "pitch_acc"), self.n)
         self.static = params.static_axle_load()
-        # Plain RMS and means from sums over chunks aligned to the run's blocks, added
-        # exactly (math.fsum), so a run handed on in blocks and the same run whole give
-        # the same numbers without keeping these columns.
+        # Plain RMS and means from block-aligned chunk sums added exactly (math.fsum):
+        # blocks and whole give the same numbers without keeping these columns.
         self.sums: dict[str, list[float]] = {k: [] for k in _SUM_KEYS}
         self.k = 0
         self.peak = dict.fromkeys(("max_pitch_rate", "max_susp_defl_front", "max_susp_defl_rear",
@@ -218,9 +209,8 @@ class MetricsAccumulator:
         # Strut travel beyond the stops' clearances: peak and first time, per axle and side.
         self.clear = {"compression": params.bump_stop_clearance, "extension": params.rebound_stop_clearance}
         self.beyond: dict[tuple[str, str], tuple[float, float]] = {}  # (axle, side) -> (peak, first t)
-        # Outside the model's range (halfcar_mj.limits): a wheel beyond the struts'
-        # divergence bound (a MuJoCo wheel may go there and come back), a body
-        # acceleration beyond the ride model's bound. Key -> (signed peak, first t).
+        # Outside the model's range (halfcar_mj.limits): a wheel beyond the divergence bound, a
+        # body acceleration beyond the ride model's bound. Key -> (signed peak, first t).
         self.outside: dict[str, tuple[float, float]] = {}
 
     def add(self, series: RunSeries) -> None:
@@ -291,9 +281,8 @@ class MetricsAccumulator:
     def validity(self, *, stops_modelled: bool) -> list[str]:
         """Where the run left the model's range of validity, one note each (empty: it did not).
 
-        A strut beyond a stop's clearance: outside a model without stops (the linear
-        model, or a car built without them); a bilateral tire in tension: a real wheel
-        would have left the road.
+        A strut beyond a stop's clearance (outside a model without stops); a bilateral tire
+        in tension (a real wheel would have left the road).
         """
         notes = []
         for (axle, side), (peak, first) in sorted(self.beyond.items()):
@@ -329,10 +318,7 @@ class MetricsAccumulator:
     def metrics(self, fs_hz: float) -> Metrics:
         """The metrics once every tick has been added (``fs_hz``: the tick rate [Hz]).
 
-        Raises
-        ------
-        SimulationError
-            A metric that is not finite (:func:`check_finite`).
+        Raises SimulationError for a metric that is not finite (:func:`check_finite`).
         """
         if self.k != self.n:
             raise ValueError(f"{self.k} of {self.n} ticks added")
@@ -393,10 +379,8 @@ class MetricsAccumulator:
 
 
 def check_finite(metrics: Metrics) -> Metrics:
-    """``metrics`` if every value is finite, else a SimulationError naming the first that
-    is not: an overflowing run has no number to write (``summary.json`` is strict JSON), and
-    it stops as every other failed run does, before anything is written.
-    """
+    """``metrics`` if every value is finite, else a SimulationError naming the first that is
+    not (``summary.json`` is strict JSON), raised before anything is written."""
     for key in METRIC_KEYS:
         v = getattr(metrics, key)
         if not math.isfinite(v):
@@ -408,9 +392,8 @@ def check_finite(metrics: Metrics) -> Metrics:
 def summarize(series: RunSeries, params: VehicleParams) -> Metrics:
     """The metrics of a run (see :class:`Metrics`).
 
-    ``saturated_fraction`` compares the command with the two motors' limit
-    ``WHEELS_PER_AXLE · motor_force_max`` of ``params``. The same computation as a run
-    streamed block by block (:class:`MetricsAccumulator`), so both give the same numbers.
+    ``saturated_fraction`` compares the command with ``WHEELS_PER_AXLE · motor_force_max``
+    of ``params``. Computed as a streamed run (:class:`MetricsAccumulator`): same numbers.
     """
     acc = MetricsAccumulator(params, len(series), bilateral_tire=series.bilateral_tire)
     acc.add(series)

@@ -7,15 +7,13 @@ The thesis publishes two parameter sets that disagree (``docs/thesis.md``):
     M_s = M − 4·m_u = 1316 kg, k_sr = 20074 N/m, c_f = 1000 N·s/m, rear damper
     50 N·s/m when the motors are fitted, passive rear damper c_r = c_f.
 ``thesis_table``
-    Table 2.1: "vehicle mass" 1600 kg, k_sr = 20000 N/m, c = 1100 N·s/m. The table
-    does not say whether 1600 kg is total or sprung; we read it like Appendix F reads
-    its M ("Total mass", minus four unsprung masses), so M_s = 1600 − 4·46 = 1416 kg
-    (Reconstructed). Table 2.1 gives no active rear damping; the text says "close to
-    zero", so the code's 50 N·s/m is used (Reconstructed).
+    Table 2.1: "vehicle mass" 1600 kg, k_sr = 20000 N/m, c = 1100 N·s/m. Read like Appendix
+    F's M (total, minus four unsprung masses): M_s = 1600 − 4·46 = 1416 kg (Reconstructed).
+    No active rear damping is given ("close to zero"): the code's 50 N·s/m (Reconstructed).
 
-Stiffnesses and dampings are per corner (one spring per wheel), the unsprung mass is
-per wheel: the half car's axle carries two of each (``docs/conventions.md``). Every number of
-the vehicle lives here; the MJCF and the linear plant are built from it.
+Stiffnesses and dampings are per corner, the unsprung mass per wheel: the axle carries two
+of each (``docs/conventions.md``). Every vehicle number lives here; the MJCF and the linear
+plant are built from it.
 """
 
 from __future__ import annotations
@@ -38,8 +36,7 @@ __all__ = ["VehicleParams", "NAMED_SETS", "named", "load", "from_toml", "WHEELS_
 
 #: The half car's axle stands for two wheels (two tires, two springs, two rear motors).
 WHEELS_PER_AXLE = 2
-#: Largest parameter file [bytes] (1 MiB), refused before it is read: a complete
-#: parameter file is a few hundred bytes.
+#: Largest parameter file [bytes] (1 MiB), refused before it is read (a full one is ~300 B).
 MAX_PARAMS_FILE_BYTES = 2**20
 
 
@@ -123,9 +120,8 @@ class VehicleParams:
     rebound_stop_damping: float = _f(
         "N*s/m", 0.0, 1e6, "Damping of the rebound stop while it is compressed, per corner (as the bump stop).",
         low_inclusive=True, default=500.0)
-    # ---- Nonlinear dampers (neutral: linear). The shape applies to each axle's own
-    # coefficient (c_f, c_r_passive / c_r_active), which stays the mean of the rebound and
-    # compression low-speed slopes.
+    # ---- Nonlinear dampers (neutral: linear). The shape applies to each axle's coefficient
+    # (c_f, c_r_passive / c_r_active), the mean of the rebound and compression slopes.
     damper_rebound_ratio: float = _f(
         "1", 0.0, 10.0,
         "Rebound / compression ratio of the dampers' low-speed slopes (1: symmetric, today's car).",
@@ -224,20 +220,14 @@ class VehicleParams:
         return WHEELS_PER_AXLE * self.motor_force_max
 
     def static_strut_load(self) -> tuple[float, float]:
-        """Static load of the front and rear axle's struts (both corners) [N].
-
-        The sprung weight M_s·g shared in the ratio b : a.
-        """
+        """Static load of the front and rear axle's struts (both corners) [N]: M_s·g in the ratio b : a."""
         l = self.wheelbase
         g = self.gravity
         return (self.sprung_mass * g * self.b / l, self.sprung_mass * g * self.a / l)
 
     def static_axle_load(self) -> tuple[float, float]:
-        """Static tire load of the front and rear axle (both tires) [N].
-
-        The strut loads (:meth:`static_strut_load`) plus each axle's own two unsprung
-        masses.
-        """
+        """Static tire load of the front and rear axle (both tires) [N]: the strut loads
+        (:meth:`static_strut_load`) plus each axle's own two unsprung masses."""
         wu = WHEELS_PER_AXLE * self.unsprung_mass * self.gravity
         front, rear = self.static_strut_load()
         return (front + wu, rear + wu)
@@ -386,9 +376,8 @@ def named(name: str) -> VehicleParams:
 def _read_params_bytes(path: str | Path) -> bytes:
     """The bytes of a parameter file; InputError ``params`` for what cannot be one.
 
-    The type is checked before opening (opening a FIFO would block) and at most
-    ``MAX_PARAMS_FILE_BYTES + 1`` bytes are read, so a huge file (or one that grows)
-    is refused without being read.
+    The type is checked before opening (a FIFO would block); at most
+    ``MAX_PARAMS_FILE_BYTES + 1`` bytes are read, so a huge or growing file is refused unread.
     """
     allowed = f"a readable TOML file of at most {MAX_PARAMS_FILE_BYTES // 2**20} MiB"
     return read_regular(path, MAX_PARAMS_FILE_BYTES,
@@ -445,9 +434,8 @@ def _toml_key_line(text: str, key: str) -> int | None:
 def _number(parameter: str, value: Any, f: dataclasses.Field) -> float:
     """A field's value from a file: a finite real number in the field's range.
 
-    Delegates to :func:`check_range` (which refuses bools, strings, arrays, tables,
-    dates, nan and inf) but clips the value in the message and refuses ints beyond the
-    float range, for which ``float()`` would raise OverflowError.
+    :func:`check_range` (refusing bools, strings, arrays, tables, dates, nan, inf), with the
+    value clipped in the message and ints beyond the float range refused (OverflowError).
     """
     m = f.metadata
     bounds = dict(low_inclusive=m["low_inclusive"], unit=m["unit"])
@@ -467,11 +455,10 @@ def from_toml(path: str | Path) -> VehicleParams:
     """Load parameters from a TOML file: the VehicleParams fields as top-level keys in SI
     units; with ``base = "thesis_code"`` (or another named set) only the keys that differ.
 
-    At most :data:`MAX_PARAMS_FILE_BYTES` of UTF-8 (a byte-order mark is dropped). Every bad
-    input is an InputError on one line: ``params`` naming the path (missing, unreadable, not
-    a regular file, too large), or ``params file PATH [line N] [key 'KEY']`` (not UTF-8,
-    invalid TOML, an unknown or missing key, an unknown ``base``, a value that is not a
-    finite real number in range).
+    At most :data:`MAX_PARAMS_FILE_BYTES` of UTF-8 (a BOM is dropped). Bad input is a one-line
+    InputError: ``params`` naming the path (missing, unreadable, not a regular file, too
+    large), or ``params file PATH [line N] [key 'KEY']`` (not UTF-8, invalid TOML, unknown or
+    missing key, unknown ``base``, a value not a finite real number in range).
     """
     if not isinstance(path, (str, os.PathLike)):  # os.stat would take an int as a descriptor
         raise InputError("params", show(path), "a path to a .toml file")
@@ -516,8 +503,7 @@ def from_toml(path: str | Path) -> VehicleParams:
     try:
         return VehicleParams(**values)
     except InputError as exc:
-        # A check across fields (a progressive stop's end rate below its start rate, …):
-        # name the file and the key it points at, like every other error of the file.
+        # A cross-field check (e.g. a stop's end rate below its start rate): name file and key.
         raise InputError(where(exc.parameter) if exc.parameter in names else name, exc.value, exc.allowed) from None
 
 

@@ -1,22 +1,19 @@
 """Offscreen video of a run: the half car driving over its road, seen from the side.
 
-Rendering is headless through MuJoCo's OpenGL offscreen buffer: ``MUJOCO_GL``'s backend
-when set, otherwise without a display EGL (which needs no display or GPU), then OSMesa.
+Headless through MuJoCo's OpenGL offscreen buffer: ``MUJOCO_GL``'s backend when set, else
+without a display EGL (no display or GPU needed), then OSMesa.
 
-Replay. A run is rendered from its configurations at the frame times, not simulated
-again: the logged states determine the configuration exactly
-(:func:`qpos_from_series`), so a run read back from its ``timeseries.csv`` or
-``run.mcap`` renders too. :func:`record_qpos` runs ``sim.run`` and interpolates the
-configurations to the frame times (exact enough at the controller's ticks, and valid
-because every joint is a slide or hinge).
+Replay: a run is rendered from its configurations at the frame times, not simulated again;
+the logged states determine them exactly (:func:`qpos_from_series`), so a run read back
+from ``timeseries.csv`` or ``run.mcap`` renders too. :func:`record_qpos` runs ``sim.run``
+and interpolates configurations to the frame times (every joint is a slide or hinge).
 
-Camera. A free camera looks along +y and follows the carrier's x, so the car stays in
-frame and the road's checker texture scrolls past. A second car (``compare_car``,
-recoloured orange) is shown in the bottom half of the frame (``layout="split"``, the
-default) or in the lane behind in one scene (``layout="lane"``).
+Camera: a free camera looks along +y and follows the carrier's x; the road's checker
+texture scrolls past. A second car (``compare_car``, orange) is drawn in the bottom half
+(``layout="split"``, default) or in the lane behind in one scene (``layout="lane"``).
 
-Output. An H.264 (libx264, yuv420p) MP4 through imageio-ffmpeg and/or one PNG per
-frame (Pillow), each written under a temporary name and renamed when complete.
+Output: an H.264 (libx264, yuv420p) MP4 through imageio-ffmpeg and/or one PNG per frame
+(Pillow), each written under a temporary name and renamed when complete.
 """
 
 from __future__ import annotations
@@ -79,10 +76,8 @@ class Recording:
 
     Attributes
     ----------
-    t : ndarray, shape (n_frames,)
-        Frame times [s], k / fps.
-    qpos : ndarray, shape (n_frames, nq)
-        Configurations at ``t``.
+    t, qpos : ndarray, shapes (n_frames,), (n_frames, nq)
+        Frame times k / fps [s], and the configurations at ``t``.
     result : sim.SimResult
         The run (series, measurements, events).
     """
@@ -93,10 +88,7 @@ class Recording:
 
 
 def frame_times(duration_s: float, fps: int) -> np.ndarray:
-    """Frame times k / fps for k = 0 .. round(duration·fps) − 1 [s].
-
-    The clip lasts exactly ``duration_s`` (to the nearest frame).
-    """
+    """Frame times k / fps for k = 0 .. round(duration·fps) − 1 [s]: ``duration_s`` to the frame."""
     T = check_range("duration", duration_s, 0.0, 3600.0, low_inclusive=False, unit="s")
     f = check_fps(fps)
     n = max(1, int(round(T * f)))
@@ -190,8 +182,8 @@ def record_qpos(
 def check_size(car: HalfCar, width: Any, height: Any) -> tuple[int, int]:
     vis = car.model.vis.global_
     for name, v, cap in (("width", width, int(vis.offwidth)), ("height", height, int(vis.offheight))):
-        # Even: yuv420p stores chroma at half resolution. Capped by the model's offscreen
-        # framebuffer (mjcf/scene.xml <visual><global offwidth/offheight>).
+        # Even: yuv420p stores chroma at half resolution. Capped by the offscreen framebuffer
+        # (mjcf/scene.xml <visual><global offwidth/offheight>).
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not (16 <= int(v) <= cap) or int(v) % 2:
             raise InputError(name, v, f"an even number of pixels in [16, {cap}]")
     return int(width), int(height)
@@ -240,10 +232,8 @@ def is_frame_file(name: str) -> bool:
 
 
 def gl_unavailable() -> str | None:
-    """Why no offscreen OpenGL context can be made here, or None when one can.
-
-    Tries the backend :func:`render_run` would use (a 16 × 16 context, freed again).
-    """
+    """Why no offscreen OpenGL context can be made here (trying :func:`render_run`'s backend
+    with a freed 16 × 16 context), or None when one can."""
     try:
         ctx = _gl_context(16, 16)
     except RenderError as exc:
@@ -260,11 +250,10 @@ def _first_line(exc: BaseException) -> str:
 class Scene:
     """One offscreen GL context and MuJoCo scene(s) for a video.
 
-    ``layout="split"``: the car in the top half, the compare car in the bottom half, each
-    in its own scene with the same camera (two cars side by side hide each other's wheels).
-    ``layout="lane"``: one scene, the compare car's geoms added with ``mjv_addGeoms`` in the
-    lane behind. Both draw with the first car's render context: the models come from the
-    same MJCF over the same road, so their assets have the same ids and contents.
+    ``layout="split"``: the car in the top half, the compare car in the bottom, each in its
+    own scene, same camera (side by side they hide each other's wheels). ``layout="lane"``:
+    one scene, the compare car's geoms added by ``mjv_addGeoms`` in the lane behind. Both
+    use the first car's render context: same MJCF and road, so the same asset ids.
     """
 
     def __init__(self, car: HalfCar, width: int, height: int, compare: HalfCar | None, layout: str, fps: int) -> None:
@@ -274,8 +263,7 @@ class Scene:
         self.con = None
         try:
             self.m = self._render_model(car, fps)
-            # Overlay text scaled with the image: at 150 % the labels would cover the car
-            # in a 240 px high frame.
+            # Overlay text scaled with the image (at 150 % it would cover a 240 px car).
             font = mujoco.mjtFontScale.mjFONTSCALE_150 if height >= 400 else mujoco.mjtFontScale.mjFONTSCALE_100
             self.con = mujoco.MjrContext(self.m, font.value)
             mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.con)
@@ -313,11 +301,10 @@ class Scene:
     def _render_model(car: HalfCar, fps: int) -> mujoco.MjModel:
         """A copy of the model whose road checker visibly scrolls at the frame rate.
 
-        The MJCF repeats the texture a fixed number of times over the heightfield, so on a
-        short road the car would move several periods per frame; the copy's repeat makes one
-        period at least 2 m and three frames of travel. MuJoCo bakes the texture coordinates
-        into the render context, so the context is made from the copy; the car's own model is
-        not changed.
+        The MJCF repeats the texture a fixed number of times, so on a short road the car
+        would move several periods per frame; the copy's period is at least 2 m and three
+        frames of travel. MuJoCo bakes texture coordinates into the render context, so the
+        context is made from the copy; the car's own model is not changed.
         """
         m = copy.copy(car.model)  # MjModel's copy is a deep copy
         try:
@@ -332,8 +319,7 @@ class Scene:
     @staticmethod
     def _new_scene(m: mujoco.MjModel, extra: int) -> mujoco.MjvScene:
         scn = mujoco.MjvScene(m, maxgeom=m.ngeom + 4 * m.ntendon + 50 + extra)
-        # The only light shines straight down, so the car's shadow falls under it, out of
-        # view; the shadow pass was two thirds of the frame time on Mesa's llvmpipe.
+        # The only light shines straight down, so the shadow is out of view: skip its pass.
         scn.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = False
         return scn
 
@@ -435,7 +421,7 @@ def render_run(
     Raises
     ------
     InputError
-        Bad options (before anything is rendered or written).
+        Bad options, before anything is rendered or written.
     RenderError
         No OpenGL context, or ffmpeg failed; nothing is left under the output names.
     """
@@ -556,14 +542,10 @@ def render_series(
 ) -> Path | None:
     """Render one run, or a run and a second one beside it, from their series.
 
-    Parameters
-    ----------
-    runs : list of (HalfCar, RunSeries)
-        One or two runs over the same road: the car each was simulated with and its
-        series (``validation.experiment.RunResult.series``). The configurations are
-        rebuilt from the series (:func:`qpos_from_series`), not simulated again.
-    out_path, fps, width, height, labels, layout, frames_dir, progress : keyword-only
-        As for :func:`render_run`.
+    ``runs``: one or two (HalfCar, RunSeries) over the same road, the car each was simulated
+    with and its series (``validation.experiment.RunResult.series``); configurations are
+    rebuilt (:func:`qpos_from_series`), not simulated again. Other keywords as for
+    :func:`render_run`.
     """
     if not 1 <= len(runs) <= 2:
         raise InputError("runs", len(runs), "one run, or two to compare")

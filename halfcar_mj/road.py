@@ -75,9 +75,8 @@ __all__ = [
     "velocity_intensity",
 ]
 
-#: Table 2.2 (from ISO 8608): geometric mean of G_d(n0) per class [m³].
-#: The lower and upper limits of each class are this value /2 and ×2 (the neighbouring
-#: classes' boundaries); class A has no lower limit, class H no upper limit.
+#: Table 2.2 (from ISO 8608): geometric mean of G_d(n0) per class [m³]; class limits are
+#: /2 and ×2 (the neighbours' boundaries), none below A or above H.
 ISO8608_CLASSES: dict[str, float] = {
     "A": 16e-6,
     "B": 64e-6,
@@ -95,27 +94,23 @@ ISO8608_W = 2.0
 #: Default band of the spectral generator [cycles/m] (ISO 8608 classification range).
 DEFAULT_N_MIN = 0.011
 DEFAULT_N_MAX = 2.83
-#: Default breakaway frequency of the shape filter [rad/m]: 2π·DEFAULT_N_MIN, so the
-#: shape filter's corner sits at the spectral generator's lower band edge.
+#: Default breakaway of the shape filter [rad/m]: 2π·DEFAULT_N_MIN, the spectral lower band edge.
 DEFAULT_ALPHA = 2.0 * math.pi * DEFAULT_N_MIN
-#: Default start of bump and sine roads [m]: 10 m of flat road first so the car is
-#: settled (and the front wheel, one wheelbase ahead, still on flat) when it begins.
+#: Default start of bump and sine roads [m]: 10 m of flat road to settle the car first.
 DEFAULT_START_M = 10.0
 #: Table 2.2 columns.
 LEVELS = ("mean", "lower", "upper")
 #: Random road generators.
 GENERATORS = ("spectral", "shape")
 
-#: Most grid points of one profile, and most data rows of a road file [samples]:
-#: 500 km at the default 5 cm grid. Above the longest run a run configuration accepts,
-#: so this only guards the memory of the Python API.
+#: Most grid points of one profile, and most data rows of a road file [samples]: 500 km at
+#: the default 5 cm grid, beyond any run configuration (guards the Python API's memory).
 MAX_PROFILE_SAMPLES = 10_000_000
 #: Longest record the spectral generator pads to [points] (2**23, 64 MiB per float64
 #: array): padding beyond the profile itself is only for the resolution nmin/2.
 MAX_SPECTRAL_FFT = 2**23
-#: Band of the spatial-frequency options nmin, nmax [cycles/m]: wavelengths from
-#: 1000 km (longer than any run, at most 400 km) down to 1 mm (finer than a tire's
-#: contact patch). alpha [rad/m] lies in 2π times this band.
+#: Band of the spatial-frequency options nmin, nmax [cycles/m]: wavelengths 1000 km (longer
+#: than any run) to 1 mm (finer than a contact patch); alpha [rad/m] in 2π times this band.
 MIN_SPATIAL_FREQ = 1e-6
 MAX_SPATIAL_FREQ = 1e3
 #: Largest bump height and sine amplitude [m]: road features beyond ±2 m are not roads.
@@ -124,13 +119,10 @@ MAX_FEATURE_HEIGHT_M = 2.0
 MAX_ROAD_DISTANCE_M = 1.0e6
 #: Largest seed [-]: seeds are recorded as int64.
 MAX_SEED = 2**63 - 1
-#: Largest road file [bytes] (256 MiB), refused before reading: 10 million rows of
-#: ``x,h`` with full float64 precision take about 400 MB, the sample limit is hit first
-#: for anything shorter.
+#: Largest road file [bytes] (256 MiB), refused unread; shorter ones hit the sample limit first.
 MAX_ROAD_FILE_BYTES = 256 * 2**20
-#: Longest line of a road file [bytes] (2 MiB), so one line never needs more memory than
-#: that: a valid row has two fields of at most csv.field_size_limit() = 128 Ki
-#: characters of at most 4 UTF-8 bytes each.
+#: Longest line of a road file [bytes] (2 MiB): two fields of at most
+#: csv.field_size_limit() = 128 Ki characters of at most 4 UTF-8 bytes each.
 _MAX_LINE_BYTES = 2 * 2**20
 #: A carriage return not followed by a newline: a line end in old Mac files, as for
 #: Python's universal newlines (which the csv module relies on).
@@ -159,9 +151,7 @@ def _iso_gd0(road_class: str, level: str) -> float:
     return ISO8608_CLASSES[road_class] * _LEVEL_FACTOR[level]
 
 
-# --------------------------------------------------------------------------------------
-# Spectra
-# --------------------------------------------------------------------------------------
+# ------------------------------------------------------------------------------- Spectra
 
 
 @dataclass(frozen=True)
@@ -177,8 +167,7 @@ class ISO8608Spectrum:
     level : str
         "mean" (geometric mean, default), "lower" or "upper" limit of the class.
     n_min, n_max : float
-        Band [cycles/m]; the default (0, inf) is the unbounded power law, whose
-        variance is infinite. 0 <= n_min < n_max <= inf.
+        Band, 0 <= n_min < n_max <= inf [cycles/m]; the default (0, inf) has infinite variance.
     """
 
     road_class: str
@@ -256,21 +245,17 @@ class ISO8608Spectrum:
 class ShapeFilterSpectrum:
     r"""First-order shape filter road spectrum (Eq 2.12-2.13).
 
-    S(Ω) = (2ασ²/π) / (α² + Ω²), one-sided in Ω [rad/m], so ∫₀^∞ S dΩ = σ²; per cycles/m,
-    G(n) = 2π·S(2πn) [m³]. In time at speed V it is ż0 = −αV z0 + w, an Ornstein-Uhlenbeck
-    process with variance σ² and correlation length 1/α.
+    S(Ω) = (2ασ²/π) / (α² + Ω²), one-sided in Ω [rad/m], ∫₀^∞ S dΩ = σ²; G(n) = 2π·S(2πn)
+    [m³]. At speed V: ż0 = −αV z0 + w, an Ornstein-Uhlenbeck process (correlation length 1/α).
 
-    From an ISO class (:meth:`from_iso`): matching the high-frequency asymptotes,
-    2ασ²/π = 2π·G_d(n0)·n0², gives σ² = π²·G_d(n0)·n0²/α. The default α = 2π·0.011 rad/m
-    puts the breakaway at the spectral generator's lower band edge; below it the shape
-    filter stays finite where Eq 2.10 diverges.
+    :meth:`from_iso` matches the high-frequency asymptotes, σ² = π²·G_d(n0)·n0²/α. The
+    default α = 2π·0.011 rad/m puts the breakaway at the spectral generator's lower band
+    edge; below it the shape filter stays finite where Eq 2.10 diverges.
 
     Parameters
     ----------
-    alpha : float
-        Breakaway spatial frequency α > 0 [rad/m].
-    sigma2 : float
-        Variance σ² > 0 of the road height [m²].
+    alpha, sigma2 : float
+        Breakaway spatial frequency α > 0 [rad/m]; road height variance σ² > 0 [m²].
     """
 
     alpha: float
@@ -329,9 +314,7 @@ class ShapeFilterSpectrum:
         return (2.0 * math.pi * f) ** 2 * self.temporal_psd(f, speed_mps)
 
 
-# --------------------------------------------------------------------------------------
-# Spec parsing
-# --------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------- Spec parsing
 
 _ROAD_ALLOWED = (
     "iso:A..H[:seed=N][:gen=spectral|shape][:level=mean|lower|upper][:nmin=F][:nmax=F][:alpha=F], "
@@ -414,9 +397,7 @@ def _split_options(kind: str, tokens: list[str], keys: tuple[str, ...], spec: st
 
 @dataclass(frozen=True)
 class RoadSpec:
-    """A parsed road spec, with every default resolved.
-
-    Build it with :func:`parse_spec`; ``parse_spec(s.canonical()) == s``.
+    """A parsed road spec, every default resolved; ``parse_spec(s.canonical()) == s``.
 
     Attributes
     ----------
@@ -424,11 +405,9 @@ class RoadSpec:
         "iso", "bump", "sine", "pothole", "cleat", "flat" or "file".
     options : tuple of (str, value)
         Resolved options in canonical order. iso: ``road_class``, ``gen``, ``level``,
-        then ``nmin``, ``nmax`` [cycles/m] (spectral) or ``alpha`` [rad/m] (shape), then
-        ``seed`` only if the spec gave one. bump: ``height``, ``length``, ``start`` [m].
-        sine: ``amplitude``, ``wavelength``, ``start`` [m]. pothole: ``depth``,
-        ``length``, ``start``; cleat: ``height``, ``length``, ``start`` [m]. file:
-        ``path``. flat: none.
+        ``nmin``, ``nmax`` [cycles/m] (spectral) or ``alpha`` [rad/m] (shape), ``seed`` if
+        given. bump, cleat: ``height``, ``length``, ``start``; sine: ``amplitude``,
+        ``wavelength``, ``start``; pothole: ``depth``, ``length``, ``start`` [m]. file: ``path``.
     """
 
     kind: str
@@ -491,22 +470,20 @@ class RoadSpec:
 def velocity_intensity(road_class: str, speed_mps: float, *, level: str = "mean") -> float:
     """Two-sided white-noise intensity of the road velocity under a wheel [m²/s].
 
-    For the unlimited ISO 8608 spectrum G_d(n) = G_d(n0)(n/n0)⁻² the temporal velocity
-    PSD is (2π n0)² G_d(n0) V at every frequency (one-sided); its two-sided intensity,
-    E[ż0(t) ż0(s)] = W δ(t − s), is half of it. The LQ frontier's road and the
-    road-matched Kalman filter's process noise.
+    For unlimited ISO 8608 G_d(n) = G_d(n0)(n/n0)⁻², the one-sided velocity PSD is
+    (2π n0)² G_d(n0) V; W (E[ż0(t) ż0(s)] = W δ(t − s)) is half of it. Used by the LQ
+    frontier's road and the road-matched Kalman filter.
     """
     speed = _check_speed(speed_mps)
     return 0.5 * (2.0 * math.pi * ISO8608_N0) ** 2 * _iso_gd0(road_class, level) * speed
 
 
 def parse_spec(spec: str) -> RoadSpec:
-    """Parse a road spec string, e.g. ``"iso:C:seed=3"``, into a :class:`RoadSpec` with
-    every default resolved.
+    """Parse a road spec string, e.g. ``"iso:C:seed=3"``, into a :class:`RoadSpec`.
 
-    Raises InputError for an unknown kind or class, an unknown, duplicated or missing
-    option, a non-numeric, non-finite or non-positive value, a Table 2.2 limit that does not
-    exist, or an option of the other generator.
+    Raises InputError for an unknown kind, class or option, a duplicated or missing option,
+    a non-numeric, non-finite or non-positive value, a missing Table 2.2 limit, or an option
+    of the other generator.
     """
     if not isinstance(spec, str):
         raise InputError("road", show(spec), _ROAD_ALLOWED)
@@ -573,8 +550,7 @@ def _parse_deterministic(spec: str, kind: str, rest: str) -> RoadSpec:
     keys = _DET_KEYS[kind]
     tokens = _SEP.split(rest) if rest.strip() else []
     raw = _split_options(kind, tokens, keys, spec)
-    # Check the values given before reporting a missing key, so "bump:height=abc"
-    # names the bad height rather than the absent length.
+    # Check given values before a missing key, so "bump:height=abc" names the bad height.
     vals: dict[str, float] = {}
     for k in keys:
         if k in raw:
@@ -591,18 +567,14 @@ def _parse_deterministic(spec: str, kind: str, rest: str) -> RoadSpec:
     return RoadSpec(kind, tuple((k, vals[k]) for k in keys))
 
 
-# --------------------------------------------------------------------------------------
-# Generators
-# --------------------------------------------------------------------------------------
+# ---------------------------------------------------------------------------- Generators
 
 
 def generator_samples(spec: str | RoadSpec, length_m: float, dx_m: float) -> int:
     """Samples of the largest array :func:`profile` allocates for these arguments.
 
-    The profile's grid points, or for a spectral ISO road its (padded) record, which
-    may be longer (:func:`_spectral_fft_length`). For a caller that bounds memory
-    before it builds anything (a run's configuration); raises as :func:`profile`
-    would for arguments it refuses.
+    The grid points, or a spectral road's padded record (:func:`_spectral_fft_length`), so a
+    caller can bound memory first; raises as :func:`profile` would.
     """
     rs = parse_spec(spec.canonical() if isinstance(spec, RoadSpec) else spec)
     n = _grid_size(length_m, dx_m)
@@ -615,9 +587,8 @@ def generator_samples(spec: str | RoadSpec, length_m: float, dx_m: float) -> int
 def feature_dx(spec: str | RoadSpec, default_dx_m: float) -> float:
     """The road grid a run over this road needs [m]: ``default_dx_m``, or finer for an obstacle.
 
-    A pothole or cleat has vertical edges that the grid turns into ramps one step long,
-    so its length is resolved by at least :data:`OBSTACLE_STEPS` steps (1 cm for a
-    0.3 m pothole); other roads keep the default.
+    A pothole's or cleat's vertical edges become one-step ramps, so its length gets at least
+    :data:`OBSTACLE_STEPS` steps (1 cm for a 0.3 m pothole); other roads keep the default.
     """
     rs = parse_spec(spec.canonical() if isinstance(spec, RoadSpec) else spec)
     if rs.kind in ("pothole", "cleat"):
@@ -653,8 +624,7 @@ def _grid_size(length_m: Any, dx_m: Any) -> int:
 def _checked(parameter: str, value: Any, low: float, high: float, **kw: Any) -> float:
     """:func:`check_range`, with the value clipped in the message and huge ints refused.
 
-    ``check_range`` calls ``float(value)``, which raises OverflowError for an int beyond
-    the float range (10**400); such a value is out of every finite range.
+    An int beyond the float range (10**400) makes ``float()`` overflow; it is out of range.
     """
     try:
         return check_range(parameter, value, low, high, **kw)
@@ -672,10 +642,9 @@ def _checked(parameter: str, value: Any, low: float, high: float, **kw: Any) -> 
 def _spectral_fft_length(spectrum: ISO8608Spectrum, n_points: int, dx: float) -> int:
     """Length N_fft of the spectral generator's record, or an InputError naming nmin.
 
-    N_fft = next_fast_len(max(n_points, ceil(2/(n_min·dx)))): at least the profile, fine
-    enough that the line spacing is at most n_min/2, and 2·3·5-smooth (a large prime factor
-    sends the FFT to Bluestein's algorithm, whose memory grows with the road). At most
-    ``max(n_points, MAX_SPECTRAL_FFT)``, which bounds the generator's memory.
+    N_fft = next_fast_len(max(n_points, ceil(2/(n_min·dx)))): line spacing <= n_min/2, and
+    2·3·5-smooth (a large prime sends the FFT to Bluestein, whose memory grows with the
+    road). At most ``max(n_points, MAX_SPECTRAL_FFT)``.
     """
     need = 2.0 / (spectrum.n_min * dx)  # float: inf for a denormal nmin, never ceil'ed then
     limit = max(n_points, MAX_SPECTRAL_FFT)
@@ -694,20 +663,16 @@ _SPECTRAL_CHUNK = 65536
 def _spectral(spectrum: ISO8608Spectrum, n_points: int, dx: float, rng: np.random.Generator) -> np.ndarray:
     """Sum of cosines h(x) = Σ A_k cos(2π n_k x + φ_k) on x_j = j·dx, by inverse FFT.
 
-    n_k = k/(N_fft·dx), the record padded (:func:`_spectral_fft_length`) when the profile
-    alone would resolve coarser than n_min/2; the profile is then a window of the padded
-    sum. A_k = sqrt(2·Ḡ_k·Δn) with Ḡ_k the bin average of G_d over [n_min, n_max], so
-    Σ A_k²/2 = ∫ G_d exactly (a point value G_d(n_k) would misstate the low-frequency power
-    of n^-2 by tens of percent). The Nyquist bin is left empty. Phases φ_k ~ U[0, 2π), one
-    draw per bin in increasing k.
+    n_k = k/(N_fft·dx), on a padded record (:func:`_spectral_fft_length`) whose window is the
+    profile. A_k = sqrt(2·Ḡ_k·Δn), Ḡ_k the bin average of G_d over [n_min, n_max], so
+    Σ A_k²/2 = ∫ G_d exactly (a point value misstates n^-2's low-frequency power by tens of
+    percent). Nyquist bin empty; phases φ_k ~ U[0, 2π), one draw per bin in increasing k.
     """
     n_fft = _spectral_fft_length(spectrum, n_points, dx)  # Δn <= n_min/2, bounded
     dn = 1.0 / (n_fft * dx)
     k_max = (n_fft - 1) // 2  # strictly below Nyquist
     c = np.zeros(n_fft // 2 + 1, dtype=complex)
-    # The bins a chunk at a time, so the temporaries stay small beside the spectrum and
-    # the profile; element by element (and the phases in the same order from the
-    # generator) the same numbers as all bins at once.
+    # A chunk of bins at a time keeps temporaries small; same numbers, same phase order.
     for a in range(1, k_max + 1, _SPECTRAL_CHUNK):
         k = np.arange(a, min(a + _SPECTRAL_CHUNK, k_max + 1))
         power = spectrum.integral((k - 0.5) * dn, (k + 0.5) * dn)
@@ -740,8 +705,8 @@ def _shape(spectrum: ShapeFilterSpectrum, n_points: int, dx: float, rng: np.rand
 def _open_road_file(path_text: str) -> BinaryIO:
     """Open a road file for reading bytes, refusing what is not a regular file <= 256 MiB.
 
-    The type is checked before opening (opening a FIFO would block) and the size from
-    the open file, so nothing is read of a file over :data:`MAX_ROAD_FILE_BYTES`.
+    Type checked before opening (a FIFO would block), size from the open file: nothing is
+    read of a file over :data:`MAX_ROAD_FILE_BYTES`.
     """
     allowed = f"a readable CSV file of at most {MAX_ROAD_FILE_BYTES // 2**20} MiB"
     fh = open_regular(path_text, lambda reason: InputError("road file", show_path(path_text), f"{allowed} ({reason})"))
@@ -755,9 +720,9 @@ def _open_road_file(path_text: str) -> BinaryIO:
 def _utf8_lines(fh: BinaryIO, name: str, where: list[int]) -> Iterator[str]:
     """The file's lines decoded one by one, so a decoding error knows its line.
 
-    ``where[0]`` is the number of the line being read. Lines end as with universal newlines
-    (UTF-8 never has 0x0A or 0x0D inside a character, so splitting the bytes first is exact);
-    a byte-order mark is dropped; a line over :data:`_MAX_LINE_BYTES` is refused unread.
+    ``where[0]`` is the line being read. Universal-newline line ends (exact on bytes: UTF-8
+    never has 0x0A or 0x0D inside a character); a BOM is dropped; a line over
+    :data:`_MAX_LINE_BYTES` is refused unread.
     """
     n = 0
     while raw := fh.readline(_MAX_LINE_BYTES + 1):
@@ -784,22 +749,10 @@ def _row_text(row: list[str]) -> str:
 def _read_csv(path_text: str) -> tuple[np.ndarray, np.ndarray]:
     """Read two columns x,h [m]; an optional non-numeric header row; blank lines skipped.
 
-    Parameters
-    ----------
-    path_text : str
-        The path as written in the ``file:`` spec.
-
-    Returns
-    -------
-    x, h : ndarray, shape (N,)
-        Strictly increasing x [m] and the heights h [m], 2 <= N <= MAX_PROFILE_SAMPLES.
-
-    Raises
-    ------
-    InputError
-        ``road file PATH`` for a file that cannot be read or is too large or too short;
-        ``road file PATH line N`` for a line that is not UTF-8, not CSV, not two finite
-        numbers, whose x does not increase, or beyond the row limit.
+    Returns strictly increasing x [m] and heights h [m], shape (N,), 2 <= N <=
+    MAX_PROFILE_SAMPLES. Raises InputError ``road file PATH`` for a file that cannot be
+    read or is too large or short; ``road file PATH line N`` for a line that is not UTF-8,
+    not CSV, not two finite numbers, whose x does not increase, or beyond the row limit.
     """
     name = f"road file {path_name(path_text)}"
     allowed = "rows of two finite numbers x,h [m], optionally one header row first"
@@ -858,27 +811,24 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
     ----------
     spec : str or RoadSpec
         Road spec as on the command line.
-    length_m : float
-        Length to cover, > 0 [m]; at most (MAX_PROFILE_SAMPLES − 1)·dx_m.
-    dx_m : float
-        Grid step, > 0 [m]. The spectral generator needs dx <= 1/(2·nmax); bump length
-        and sine wavelength must be at least 2·dx.
+    length_m, dx_m : float
+        Length to cover and grid step, > 0 [m]; length at most (MAX_PROFILE_SAMPLES − 1)·dx.
+        The spectral generator needs dx <= 1/(2·nmax); bump length and sine wavelength >= 2·dx.
     seed : int
         Seed in [0, :data:`MAX_SEED`] of random roads (their ``road`` stream,
         :func:`halfcar_mj.seeding.stream`); a ``seed=N`` in the spec overrides it.
 
     Returns
     -------
-    x : ndarray, shape (N,)
-        0, dx, ..., (N−1)·dx, the first grid point at or past length_m [m].
-    h : ndarray, shape (N,)
-        Road height [m]; a feature starting beyond the end is cut off there.
+    x, h : ndarray, shape (N,)
+        Grid 0, dx, ..., the first point at or past length_m, and road height [m]; a feature
+        starting beyond the end is cut off there.
 
     Raises
     ------
     InputError
-        For a malformed spec, a bad length, step or seed, a profile beyond the stated
-        limits, or an unreadable or short road file.
+        Malformed spec, bad length, step or seed, a profile beyond the limits, or an
+        unreadable or short road file.
     """
     # A RoadSpec goes through its canonical text so a hand-built one is validated too.
     rs = parse_spec(spec.canonical() if isinstance(spec, RoadSpec) else spec)
@@ -901,8 +851,7 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
         length, start = rs.option("length"), rs.option("start")
         if length < 2.0 * dx:
             raise InputError("road option 'length'", _fmt(length), f">= 2·dx = {_fmt(2 * dx)} m (grid resolves it)")
-        # Rectangular: vertical edges at start and start + length, which the grid (and
-        # the heightfield's linear interpolation) turns into ramps one road step long.
+        # Rectangular; the grid and heightfield interpolation turn the edges into one-step ramps.
         return x, np.where((x >= start) & (x <= start + length), depth, 0.0)
     if rs.kind == "sine":
         amp, wl, start = rs.option("amplitude"), rs.option("wavelength"), rs.option("start")
@@ -918,9 +867,7 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
                              f"x covering [0, {x[-1]:g}] m (length {_fmt(float(length_m))} m on a {_fmt(dx)} m grid)")
         return x, np.interp(x, xf, hf)
 
-    # iso
-    # The road's own stream of the seed (halfcar_mj.seeding): the run's sensor noise and
-    # bias come from other children, so no reading is a function of the road.
+    # iso: the road's own seed stream (halfcar_mj.seeding), independent of sensor noise.
     rng = seeding.stream(rs.seed if rs.seed is not None else int(seed), seeding.ROAD)
     spectrum = rs.spectrum()
     if isinstance(spectrum, ShapeFilterSpectrum):
@@ -934,9 +881,7 @@ def profile(spec: str | RoadSpec, length_m: float, dx_m: float, seed: int) -> tu
     return x, _spectral(spectrum, n, dx, rng)
 
 
-# --------------------------------------------------------------------------------------
-# Wheel inputs
-# --------------------------------------------------------------------------------------
+# -------------------------------------------------------------------------- Wheel inputs
 
 
 def _check_profile(x: Any, h: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -956,8 +901,7 @@ def _check_position(xa: np.ndarray, pos: np.ndarray, what: str) -> None:
     if not np.all(np.isfinite(pos)):
         raise InputError(what, "non-finite position", "finite positions (finite t, speed, wheelbase)")
     lo, hi = float(np.min(pos)), float(np.max(pos))
-    # Positions are formed with a few roundings (x0 + (wb + V·(t − wb/V)) at t = 0 can
-    # be −4e-16): accept a rounding-sized overshoot; interpolation clamps it to the end.
+    # Positions carry roundings (−4e-16 at t = 0): accept such an overshoot; interpolation clamps it.
     tol = 1e-12 * (1.0 + max(abs(float(xa[0])), abs(float(xa[-1]))))
     if lo < xa[0] - tol or hi > xa[-1] + tol:
         raise InputError(
@@ -979,8 +923,7 @@ def road_height_at(x: Any, h: Any, position: Any) -> np.ndarray:
 def road_slope_at(x: Any, h: Any, position: Any) -> np.ndarray:
     """Slope dh/dx of the piecewise-linear profile at positions [m/m], shape of ``position``.
 
-    At a grid node the slope of the segment to its right is used (the last segment at
-    the end point).
+    At a node, the slope of the segment to its right (the last segment at the end point).
     """
     xa, ha = _check_profile(x, h)
     pos = np.asarray(position, dtype=float)
@@ -997,11 +940,8 @@ def _positions(t: Any, speed_mps: Any, wheelbase_m: Any, x_rear0: Any) -> tuple[
                      high_inclusive=False, unit="m")
     ta = np.asarray(t, dtype=float)
     tau = wb / v
-    # Front = x0 + (wb + V·t). The rear is computed as the front's position at t − τ,
-    # x0 + (wb + V·(t − τ)), not as x0 + V·t: the two differ by one rounding, and a
-    # rounding is enough to land on the other side of a grid node (a different slope)
-    # or to shift the interpolated height by slope·1e-14 m. This way z0r(t) is bitwise
-    # z0f(t − τ) whenever t − τ is formed as t − wheelbase/V.
+    # Rear = front's position at t − τ, not x0 + V·t: one rounding apart can land across a
+    # grid node, so this keeps z0r(t) bitwise z0f(t − τ) when t − τ is t − wheelbase/V.
     return x0 + (wb + v * ta), x0 + (wb + v * (ta - tau)), v
 
 
@@ -1010,10 +950,8 @@ def wheel_inputs(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Road heights under the front and rear wheels at times t.
 
-    The rear wheel is at x_rear0 + V·t, the front one wheelbase ahead, so the rear sees the
-    front's road τ = wheelbase/V later; the rear position is evaluated as the front's
-    formula at t − τ, so z0r(t) = z0f(t − τ) bitwise when the caller forms t − τ as
-    ``t - wheelbase_m / speed_mps``.
+    The rear wheel is at x_rear0 + V·t, the front one wheelbase ahead; the rear is evaluated
+    as the front at t − τ (τ = wheelbase/V), so z0r(t) = z0f(t − τ) bitwise.
 
     Parameters
     ----------
@@ -1051,8 +989,7 @@ def required_length(
 ) -> float:
     """Profile length a run needs: x_rear0 + wheelbase + V·duration + margin [m].
 
-    ``margin_m`` (default 1 m) covers a last controller tick and the grid rounding of the
-    profile end; every argument is >= 0 (V and the wheelbase > 0).
+    ``margin_m`` (default 1 m) covers a last tick and the end's grid rounding; all >= 0.
     """
     d = check_range("duration_s", duration_s, 0.0, math.inf, high_inclusive=False, unit="s")
     v = _check_speed(speed_mps)

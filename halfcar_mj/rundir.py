@@ -3,12 +3,11 @@ run streams its blocks.
 
 :class:`RunDirWriter` is a :class:`~halfcar_mj.runio.RunSink`: each block's rows go to
 ``timeseries.csv`` and its messages to ``run.mcap`` at once, the metrics are accumulated
-(:class:`~halfcar_mj.metrics.MetricsAccumulator`), and ``summary.json`` is written when
-the run ends; nothing of a block is kept after it, so a run's memory does not grow with
-its length. Everything is written into a staged directory that replaces the output
-directory whole when the run completes (:func:`halfcar_mj.atomic.staged_dir`): a failed
-or interrupted run leaves the previous output as it was. A run held in memory is
-written by the same class, so both give the same bytes.
+(:class:`~halfcar_mj.metrics.MetricsAccumulator`), ``summary.json`` is written at the end;
+nothing of a block is kept, so memory does not grow with the run. All goes into a staged
+directory replacing the output whole on completion (:func:`halfcar_mj.atomic.staged_dir`),
+so a failed run leaves the previous output. A run held in memory is written by the same
+class: the same bytes.
 """
 
 from __future__ import annotations
@@ -54,19 +53,17 @@ class RunDirWriter:
         The simulated car (motor limit for the metrics and the log).
     n : int
         Ticks of the run.
-    bilateral_tire : bool
-    estimate : bool
-        Whether the controller logs a state estimate (``/estimate``).
+    bilateral_tire, estimate, stops_modelled : bool
+        Whether the tire can pull, the controller logs an estimate (``/estimate``), and the
+        car has bump and rebound stops.
     inputs : mapping
         The run's inputs for the MCAP metadata.
     summary : callable (Metrics, events, validity) -> dict
-        Builds ``summary.json`` from the metrics, the run's events and the notes on where
-        it left the model's range (:meth:`MetricsAccumulator.validity`) once it ends.
-    stops_modelled : bool
-        Whether the simulated car has bump and rebound stops.
+        Builds ``summary.json`` at the end from the metrics, the events and the notes on
+        where the run left the model's range (:meth:`MetricsAccumulator.validity`).
     drain : bool
-        Take the controller's per-tick logs out of it block by block (streamed runs);
-        False leaves them (a run held in memory, written afterwards).
+        Take the controller's per-tick logs out block by block (streamed runs); False
+        leaves them (a run held in memory, written afterwards).
     """
 
     def __init__(self, out_dir: str | Path, *, params: VehicleParams, n: int, bilateral_tire: bool, estimate: bool,
@@ -133,9 +130,8 @@ class RunDirWriter:
                ) -> tuple[Metrics, dict[str, Any]]:
         """Write the summary and the log's end; the directory replaces the output whole.
 
-        ``attachments`` makes the log's attachments (name → (media type, bytes)) when
-        they are written, after the metrics' temporaries are gone. Returns the metrics
-        and the summary.
+        ``attachments`` makes the log's attachments (name → (media type, bytes)) once the
+        metrics' temporaries are gone. Returns the metrics and the summary.
         """
         try:
             if self.fs_hz is None:

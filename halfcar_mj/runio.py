@@ -1,11 +1,10 @@
 """Run outputs: the controller-rate series, handed on in blocks, and the CSV format.
 
-Both engines produce a run's :class:`RunSeries` block by block (a block is itself a
-``RunSeries`` over consecutive ticks, :data:`halfcar_mj.loop.BLOCK_TICKS` at a time) and
-hand each block to a :class:`RunSink`: :class:`MemorySink` gathers the whole run in
-memory, :class:`halfcar_mj.rundir.RunDirWriter` streams it to a run directory so that a
-run's memory does not grow with its length. ``timeseries.csv`` follows
-``docs/formats.md``; :func:`halfcar_mj.metrics.summarize` gives the summary's metrics.
+Both engines produce a run's :class:`RunSeries` block by block (each a ``RunSeries`` of
+:data:`halfcar_mj.loop.BLOCK_TICKS` consecutive ticks) and hand each to a :class:`RunSink`:
+:class:`MemorySink` gathers the run in memory, :class:`halfcar_mj.rundir.RunDirWriter`
+streams it to a run directory so memory does not grow with length. ``timeseries.csv``
+follows ``docs/formats.md``; :func:`halfcar_mj.metrics.summarize` gives the metrics.
 """
 
 from __future__ import annotations
@@ -34,11 +33,9 @@ TIMESERIES_COLUMNS: tuple[str, ...] = (
 )
 
 #: Columns every engine adds to a run's series (``RunSeries.extra``, appended to
-#: timeseries.csv in this order), all true values, SI: the pitch acceleration θ̈
-#: [rad/s²] (> 0 nose-down), the vertical accelerations [m/s²] of the body at the front
-#: and rear strut tops and at the driver's and rear passenger's seats
-#: (``VehicleParams.driver_seat_x``, ``rear_seat_x``), and the struts' rates of
-#: extension [m/s] (> 0 lengthening).
+#: timeseries.csv in this order), true values, SI: pitch acceleration θ̈ [rad/s²] (> 0
+#: nose-down), body vertical accelerations [m/s²] at the strut tops and seats
+#: (``VehicleParams.driver_seat_x``, ``rear_seat_x``), strut extension rates [m/s] (> 0 longer).
 BODY_COLUMNS: tuple[str, ...] = ("pitch_acc", "acc_front_body", "acc_rear_body", "acc_driver_seat", "acc_rear_seat",
                                  "strut_vel_front", "strut_vel_rear")
 
@@ -61,16 +58,14 @@ class RunSeries:
         States x1..x8 (Eq 2.5), SI.
     sma : ndarray, shape (n,)
         Sprung mass (CG) vertical acceleration [m/s²].
-    u_cmd : ndarray, shape (n,)
-        Total rear force the controller asked for [N].
-    u : ndarray, shape (n,)
-        Total rear force applied after the per-motor limit [N].
+    u_cmd, u : ndarray, shape (n,)
+        Total rear force the controller asked for, and applied after the per-motor limit [N].
     tire_force_front, tire_force_rear : ndarray, shape (n,)
         Total vertical tire force of each axle (both tires), compression > 0 [N].
     bilateral_tire : bool
-        True for a tire that can pull (the linear model's, MuJoCo ``--tire linear``):
-        its wheels never leave the road, and a negative force marks where a real wheel
-        would have. False for the unilateral contact tire: force 0 means off the road.
+        True for a tire that can pull (the linear model's, MuJoCo ``--tire linear``): a
+        negative force marks where a real wheel would leave the road. False for the
+        unilateral contact tire: force 0 means off the road.
     extra : dict[str, ndarray]
         Further columns appended to timeseries.csv after the contract's columns.
     """
@@ -124,9 +119,8 @@ class RunSink(Protocol):
 def take_logs(controller: Any, n: int, *, drain: bool) -> dict[str, list]:
     """The controller's per-tick logs of the last ``n`` ticks (:data:`LOG_ATTRS`).
 
-    With ``drain`` the entries are removed from the controller, so a streamed run keeps
-    none of them beyond its block. A log that is not a list of one entry per tick is
-    left alone.
+    ``drain`` removes them from the controller, so a streamed run keeps none beyond its
+    block. A log that is not a list of one entry per tick is left alone.
     """
     out: dict[str, list] = {}
     for name in LOG_ATTRS:
@@ -216,9 +210,8 @@ def first_non_finite(obj: Any, path: str = "") -> tuple[str, float] | None:
 def finite_json(obj: Any, *, fail: Callable[[str, float], Exception], **dumps: Any) -> str:
     """``json.dumps(obj, **dumps)`` for a file: strict JSON, never ``NaN`` or ``Infinity``.
 
-    A number that is not finite raises ``fail(key_path, value)`` (the writer's one-line
-    error) before anything is written; ``allow_nan=False`` is the backstop for anything the
-    walk does not see.
+    A non-finite number raises ``fail(key_path, value)`` (the writer's one-line error) before
+    anything is written; ``allow_nan=False`` is the backstop for what the walk does not see.
     """
     hit = first_non_finite(obj)
     if hit is not None:

@@ -1,20 +1,16 @@
 """Telemetry logs of a run as MCAP files that Foxglove opens.
 
-One run becomes one ``run.mcap``: JSON messages described by JSON Schemas, one message
-per controller tick per channel, ``log_time = publish_time = t`` in nanoseconds from the
-first tick (never a wall-clock time). Channels (fields: ``docs/formats.md``):
-``/state`` (true states, SMA, road, tire forces, contact and lift-off), ``/sensors``
-(the noisy readings the controller saw), ``/estimate`` (x̂, when given), ``/control``
-(command, applied and per-motor force, saturation, active gain), ``/road`` and
-``/events`` (the run's events in time order, plus ``saturation_start`` /
-``saturation_end`` derived from the command).
+One ``run.mcap`` per run: JSON messages with JSON Schemas, one per controller tick per
+channel, ``log_time = publish_time = t`` [ns] from the first tick (never wall-clock).
+Channels (fields: ``docs/formats.md``): ``/state`` (true states, SMA, road, tire forces,
+contact, lift-off), ``/sensors`` (noisy readings), ``/estimate`` (x̂, when given),
+``/control`` (command, applied and per-motor force, saturation, active gain), ``/road`` and
+``/events`` (the run's events in time order, plus derived ``saturation_start``/``_end``).
 
-The file also holds the metadata record ``run`` (the run's inputs as a string map) and,
-when given, the compiled model as the attachment ``model.xml``, so a run can be rebuilt
-from its log. Chunk and data-section CRCs are written and checked on reading. Same
-inputs give the same bytes: no clock is read, records come in a fixed order, and zstd
-is deterministic for a given level. Files are written under a temporary name and
-renamed when complete.
+Metadata record ``run`` holds the run's inputs as a string map and, when given, attachment
+``model.xml`` the compiled model, so a run can be rebuilt from its log. Chunk and
+data-section CRCs are written and checked. Same inputs give the same bytes (no clock, fixed
+record order, deterministic zstd); files are written under a temporary name and renamed.
 """
 
 from __future__ import annotations
@@ -86,9 +82,8 @@ _FOOTER_LEN = 1 + 8 + 8 + 8 + 4  # opcode, record length, summary start, summary
 class LogFileError(InputError):
     """A telemetry file that cannot be read: missing, truncated or corrupt.
 
-    An :class:`~halfcar_mj.errors.InputError` (the file is the user's input), so the CLI
-    prints it on one line and exits 2. ``problem``: what is wrong (e.g. ``"truncated MCAP
-    file"``); ``detail``: one line of detail.
+    An :class:`~halfcar_mj.errors.InputError` (one line, exit 2). ``problem``: what is wrong
+    (e.g. ``"truncated MCAP file"``); ``detail``: one line of detail.
     """
 
     def __init__(self, path: str | Path, problem: str, detail: str) -> None:
@@ -96,8 +91,7 @@ class LogFileError(InputError):
         self.value = str(path)
         self.allowed = "a complete MCAP file written by halfcar-mj"
         self.problem = problem
-        # A path too long to print in full is clipped at its front (path_name), so the
-        # line still ends with what is wrong.
+        # A long path is clipped at its front (path_name), so the line ends with the fault.
         ValueError.__init__(self, f"{problem} {path_name(str(path))!r}: {' '.join(detail.split())}")
 
 
@@ -155,12 +149,11 @@ def _jsonable(v: Any) -> Any:
 
 
 def _dumps(obj: dict[str, Any]) -> bytes:
-    """Compact JSON of one message; NaN and ±inf (not JSON) become null.
+    """Compact JSON of one message; NaN and ±inf become null.
 
-    Python would write them as bare ``NaN``/``Infinity``, which JSON parsers (Foxglove's
-    among them) reject. Logged values are finite except where a series marks "not yet
-    available" with NaN (e.g. a spectrum before its first window); :func:`read_mcap`
-    reads null in a numeric field back as NaN.
+    Bare ``NaN``/``Infinity`` are rejected by JSON parsers (Foxglove's too). NaN marks "not
+    yet available" (e.g. a spectrum before its first window); :func:`read_mcap` reads null
+    in a numeric field back as NaN.
     """
     try:
         return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
@@ -181,8 +174,7 @@ def _metadata_map(inputs: Mapping[str, Any]) -> dict[str, str]:
 def saturation_edges(u_cmd: np.ndarray, t: np.ndarray, limit: float, previous: bool | None) -> list[dict[str, Any]]:
     """Warnings where the command starts and stops exceeding what the motors deliver.
 
-    For a block of ticks: ``previous`` is whether the tick before the block was
-    saturated (None at the start of the run, where a saturated first tick starts one).
+    ``previous``: whether the tick before the block was saturated (None at the run's start).
     """
     sat = np.abs(np.asarray(u_cmd, float)) > limit
     out: list[dict[str, Any]] = []
@@ -218,9 +210,8 @@ EVENT_LIFTOFF, EVENT_CONTROLLER, EVENT_SATURATION = 0, 1, 2
 class McapStream:
     """A run's MCAP log written tick by tick to a binary stream (see the module doc).
 
-    Records come in the same order whatever blocks the ticks arrive in, and events are
-    emitted after the messages of the first tick at or after their time, so a run streamed
-    block by block and the same run written at once give the same bytes.
+    Record order is independent of block boundaries, and events follow the messages of the
+    first tick at or after their time, so streamed and all-at-once runs give the same bytes.
 
     Parameters
     ----------
@@ -372,15 +363,13 @@ class McapStream:
             self.sat_prev = bool(abs(cols["u_cmd"][-1]) > self.u_limit)
         f_f, f_r = cols["tire_force_front"], cols["tire_force_rear"]
         bil = self.bil
-        # Same rule as metrics.summarize: a contact tire at force 0 is off the road; a
-        # bilateral tire always touches, and a pulling one marks where a real wheel would lift.
+        # As metrics.summarize: a contact tire at 0 N is off the road; a pulling bilateral one would lift.
         contact_f = np.ones(nb, bool) if bil else f_f > 0.0
         contact_r = np.ones(nb, bool) if bil else f_r > 0.0
         lift_f = f_f < 0.0 if bil else ~contact_f
         lift_r = f_r < 0.0 if bil else ~contact_r
         saturated = np.abs(cols["u_cmd"]) > self.u_limit
-        # Python floats once (tolist) rather than numpy scalars per field: json.dumps of a
-        # float is its shortest round-trip repr, so the log holds the exact float64 values.
+        # Python floats (tolist): json.dumps writes the shortest round-trip repr, exact float64.
         tl = t.tolist()
         xl, yl = x.tolist(), y.tolist()
         xhl = xh.tolist() if xh is not None else None
@@ -443,13 +432,9 @@ def encode_mcap(
 ) -> bytes:
     """The MCAP log of a run, as bytes (:class:`McapStream` on a buffer, one block).
 
-    Parameters as for :func:`write_mcap`, and ``chunk_size`` [bytes].
-
-    Raises
-    ------
-    InputError
-        Arrays of the wrong shape, events without ``t``/``event``, a bad compression
-        name; raised before any record is encoded.
+    Parameters as for :func:`write_mcap`, and ``chunk_size`` [bytes]. Raises InputError for
+    arrays of the wrong shape, events without ``t``/``event`` or a bad compression name,
+    before any record is encoded.
     """
     n = int(np.asarray(series.t).size)
     evs = [_check_event(ev) for ev in events]
@@ -486,24 +471,23 @@ def write_mcap(
 
     Parameters
     ----------
-    series : RunSeries, keyword-only
+    series : RunSeries
         True values at the controller rate, n ticks.
-    y_meas : ndarray, shape (n, 3) or (n, 6) (the ride-height preset), keyword-only
+    y_meas : ndarray, shape (n, 3) or (n, 6) (the ride-height preset)
         Noisy [z̈_r, θ̇, z̈_s] the controller saw [m/s², rad/s, m/s²].
-    x_hat : ndarray, shape (n, 8), or a sequence of n arrays (8,), keyword-only
+    x_hat : ndarray, shape (n, 8), or a sequence of n arrays (8,)
         The controller's estimates; None: no ``/estimate``.
-    events : iterable of dict, keyword-only
+    events : iterable of dict
         Each with ``t`` [s] and ``event`` (str); other keys are logged as they are.
-    inputs : mapping, keyword-only
+    inputs : mapping
         The run's inputs, stored as the metadata record ``run``.
-    model_xml, road_asset : str or None, bytes or None, keyword-only
-        The compiled model (attachment ``model.xml``) and the heightfield file it names
-        (``road.bin``): with both the XML compiles to the run's model.
-    motor_force_max : float, keyword-only
+    model_xml, road_asset : str or None, bytes or None
+        The compiled model (attachment ``model.xml``) and its heightfield (``road.bin``).
+    motor_force_max : float
         One motor's limit [N], for ``saturated``.
-    active_gain : sequence of str or of int, length n, keyword-only
-        The gain active at each tick (switching controllers), logged on ``/control``.
-    compression : {"zstd", "lz4", "none"}, keyword-only
+    active_gain : sequence of str or of int, length n
+        The gain active at each tick (switching controllers), on ``/control``.
+    compression : {"zstd", "lz4", "none"}
     """
     data = encode_mcap(series=series, y_meas=y_meas, x_hat=x_hat, events=events, inputs=inputs,
                        model_xml=model_xml, motor_force_max=motor_force_max, active_gain=active_gain,
@@ -521,25 +505,22 @@ class McapLog:
     path : str
     channels : dict[str, dict[str, ndarray]]
         Topic → field → values in message order: float64 for numbers (NaN where null or
-        missing), int64 for integers, bool for flags, str for strings; object arrays
-        (None where missing) for fields not in every message (``/events``).
+        missing), int64, bool, str; object arrays (None where missing) for fields not in
+        every message (``/events``).
     log_time_ns : dict[str, ndarray]
         Topic → message log times [ns], int64.
     counts, statistics_counts : dict[str, int]
         Messages read per topic, and as the file's Statistics record states them.
     message_count, duration_s, start_s : int, float, float
-        Total messages, last minus first message time [s] (Statistics record), first
-        message time [s].
+        Total messages, last minus first message time [s], first message time [s].
     metadata : dict[str, dict[str, str]]
         Metadata records by name (``"run"``: the run's inputs).
     attachments, attachment_media_types : dict[str, bytes], dict[str, str]
     channel_info : dict[str, dict[str, str]]
         Topic → ``message_encoding``, ``schema_name``, ``schema_encoding``.
     library, profile : str
-        From the file's Header record.
-    events : list of dict
-        The ``/events`` messages as dicts.
-    size_bytes : int
+        From the Header record.
+    events, size_bytes : list of dict, int
     """
 
     path: str
@@ -586,8 +567,7 @@ def _column(values: list[Any]) -> np.ndarray:
 
 def _open_checked(p: Path):
     """The file, opened, after the cheap checks: readable, MCAP magic at both ends."""
-    # The shared opener refuses a FIFO (opening one blocks: inspect waited forever), a
-    # directory and a name too long for the file system, each on one line.
+    # The shared opener refuses a FIFO (opening blocks), a directory and a too-long name.
     fh = open_regular(p, lambda reason: LogFileError(p, "cannot read MCAP file", reason))
     try:
         size = os.fstat(fh.fileno()).st_size
@@ -657,8 +637,7 @@ def _scan(p: Path, on_message) -> dict[str, Any]:
         except LogFileError:
             raise
         except Exception as exc:  # noqa: BLE001
-            # McapError, struct.error, and zstandard's/lz4's own error types for damaged
-            # compressed data: every failure here means the bytes are not what was written.
+            # McapError, struct.error, zstandard/lz4 errors: the bytes are not what was written.
             raise LogFileError(p, "corrupt MCAP file", f"cannot decode the record after {last} "
                                f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else '-'})") from None
         footer = out["footer"]
@@ -695,11 +674,9 @@ def _check_layout(p: Path, schemas: Mapping[int, Schema], channels: Mapping[int,
                   message_channels: Iterable[int]) -> None:
     """Refuse a well-formed MCAP file that is not a halfcar-mj log, on one line.
 
-    Another program's MCAP (other topics, CDR or protobuf messages, no schema) passes
-    every CRC; what the reader then does with it is undefined, so the channels are held
-    to what :class:`McapStream` registers: the project's topics, each once, JSON
-    messages with its jsonschema schema, every topic but ``/estimate`` present, and no
-    message on a channel the file does not declare.
+    Another program's MCAP passes every CRC, so the channels are held to what
+    :class:`McapStream` registers: the project's topics once each, JSON with its jsonschema
+    schema, every topic but ``/estimate`` present, no message on an undeclared channel.
     """
     expected = ", ".join(_TOPIC_SCHEMAS)
     seen: set[str] = set()
@@ -735,8 +712,8 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
     ----------
     path : str or Path
     messages : bool, keyword-only
-        False reads the structure only (what ``inspect`` shows): counts, times, each
-        topic's fields and the events; ``channels`` then holds empty arrays.
+        False reads the structure only (what ``inspect`` shows); ``channels`` then holds
+        empty arrays.
 
     Returns
     -------
@@ -745,9 +722,8 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
     Raises
     ------
     LogFileError
-        (an :class:`~halfcar_mj.errors.InputError`) with a one-line message naming the file:
-        missing, not a regular file, not MCAP, truncated, corrupt, or MCAP that is not a
-        halfcar-mj log.
+        (an :class:`~halfcar_mj.errors.InputError`) one line naming the file: missing, not a
+        regular file, not MCAP, truncated, corrupt, or not a halfcar-mj log.
     """
     p = Path(path)
     rows: dict[int, list[Message]] = {}
@@ -767,8 +743,7 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
             rows.setdefault(cid, []).append(m)
             times.setdefault(cid, []).append(t)
             return
-        # Kept raw and decoded after the layout check, so another program's MCAP is
-        # refused as such, not as a corrupt file whose messages are not JSON.
+        # Decoded after the layout check, so another program's MCAP is refused as such.
         if cid not in first:
             first[cid] = m
         if topic == "/events":
@@ -826,8 +801,7 @@ def read_mcap(path: str | Path, *, messages: bool = True) -> McapLog:
 def inspect_text(path: str | Path) -> str:
     """What ``halfcar-mj inspect run.mcap`` prints: channels, counts, duration, inputs.
 
-    The whole file is read and verified first (:func:`read_mcap`), so a corrupt file
-    fails here with its one-line error.
+    The file is read and verified first (:func:`read_mcap`): a corrupt one fails on one line.
     """
     log = read_mcap(path, messages=False)
     lines = [
@@ -857,10 +831,6 @@ def inspect_text(path: str | Path) -> str:
 
 
 def cli_inspect(path: str | Path) -> int:
-    """Print :func:`inspect_text` and return the exit status 0.
-
-    A bad file raises :class:`LogFileError` (an ``InputError``), which the CLI prints
-    on one line with exit status 2.
-    """
+    """Print :func:`inspect_text` and return 0; a bad file raises :class:`LogFileError`."""
     print(inspect_text(path))
     return 0

@@ -117,9 +117,8 @@ class ControllerSpec:
     design: dict | None = None
     kind: str = "state-feedback"  # | "passive" | "smc" | "switching" | "mpc" | "mlp-policy"
     K2: np.ndarray | None = None
-    #: The Kalman filter's road process noise matched to the run's road class and speed
-    #: (``matched:`` prefix, or a design whose ``kalman_q`` is ``"matched"``) instead of
-    #: the thesis' q = 0.076.
+    #: The Kalman filter's road noise matched to the run's road class and speed (``matched:``
+    #: prefix, or ``kalman_q`` ``"matched"``) instead of the thesis' q = 0.076.
     matched: bool = False
 
     @property
@@ -129,10 +128,9 @@ class ControllerSpec:
     def filter_q(self, road: "road_mod.RoadSpec | str | None", speed_mps: float) -> float:
         """The Kalman filter's road-velocity intensity q [m²/s] for a run on ``road`` at ``speed_mps``.
 
-        Matched: the two-sided intensity of the road velocity of the run's ISO class
-        (:func:`halfcar_mj.road.velocity_intensity`; a road that is not ``iso:`` takes
-        the design's road). Otherwise the design file's numeric ``kalman_q``, or the
-        thesis' 0.076 (Table 5.3).
+        Matched: the two-sided road-velocity intensity of the run's ISO class
+        (:func:`halfcar_mj.road.velocity_intensity`; a non-``iso:`` road takes the design's
+        road). Otherwise the design's numeric ``kalman_q``, or the thesis' 0.076 (Table 5.3).
         """
         want = self.matched or (self.design or {}).get("kalman_q") == "matched"
         if not want:
@@ -150,8 +148,8 @@ class ControllerSpec:
               road: "road_mod.RoadSpec | str | None" = None, noise: SensorNoise | None = None) -> Any:
         """Instantiate the runtime controller for a parameter set, speed and (matched filters) road.
 
-        ``noise``: the run's sensors; the Kalman filter is designed for their channels
-        and variances (None: Table 3.1's).
+        ``noise``: the run's sensors, whose channels and variances the filter is designed for
+        (None: Table 3.1's).
         """
         if self.kind == "passive":
             return Passive()
@@ -213,8 +211,8 @@ MAX_DESIGN_FILE_BYTES = 4 * 2**20
 def _read_design_bytes(path: Path | Traversable, shown: str) -> bytes:
     """The bytes of a design file; InputError ``controller`` for what cannot be one.
 
-    For a file-system path the type is checked before opening (opening a FIFO would
-    block); at most ``MAX_DESIGN_FILE_BYTES + 1`` bytes are read of anything.
+    A path's type is checked before opening (a FIFO would block); at most
+    ``MAX_DESIGN_FILE_BYTES + 1`` bytes are read.
     """
     allowed = f"a readable design JSON file of at most {MAX_DESIGN_FILE_BYTES // 2**20} MiB"
 
@@ -239,9 +237,8 @@ _JSON_WS = re.compile(r"[ \t\n\r]*")
 def _json_key_lines(text: str) -> dict[str, int]:
     """Line of each top-level key of a JSON object (the last of duplicates, as json.loads).
 
-    Walks the top level with the json module's own scanners, so it agrees with
-    :func:`json.loads` on what a key is; returns what it found so far on anything
-    unexpected (the message then names the key without a line).
+    Uses the json module's own scanners, so it agrees with :func:`json.loads` on keys; on
+    anything unexpected returns what it found (the message then names the key, no line).
     """
     lines: dict[str, int] = {}
     decoder = json.JSONDecoder()
@@ -297,10 +294,9 @@ class DesignKey:
         alone (a file that has it must name this kind).
     low, high, low_open : float, float, bool
         Range of every number (``±inf``: unbounded); ``low_open``: ``low`` itself refused.
-    alternatives : tuple of str
-        Strings allowed instead of a ``number`` (``kalman_q``'s ``"matched"``).
-    meaning : str
-        What the value is, for the message.
+    alternatives, meaning : tuple of str, str
+        Strings allowed instead of a ``number`` (``kalman_q``'s ``"matched"``); what the value
+        is, for the message.
     """
 
     type: str
@@ -369,9 +365,8 @@ DESIGN_COMMON: dict[str, DesignKey] = {
                       meaning="absent: state feedback, or sliding mode when controller is 'smc'"),
 }
 
-#: What the runtime reads of each kind of design file, key by key: the one statement of
-#: docs/formats.md Section 3's table, which :func:`load_design` checks every file
-#: against (a key a kind does not list is recorded for people and not checked).
+#: What the runtime reads of each kind of design file, key by key: docs/formats.md Section
+#: 3's table, checked by :func:`load_design` (unlisted keys are for people, unchecked).
 DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
     "state-feedback": {
         "K": dataclasses.replace(_GAINS, required=True),
@@ -461,10 +456,9 @@ def _check_key(data: dict, key: str, spec: DesignKey, fail: Any) -> None:
 def check_design_schema(data: dict, fail: Any) -> str:
     """Check a design file's object against :data:`DESIGN_SCHEMA`; return its kind.
 
-    The common keys first, then that the kind the file names is the kind its keys belong
-    to (otherwise an smc file whose ``controller`` says ``"lqg"`` would run as state
-    feedback, silently), then every key of that kind's table, in table order. ``fail(key,
-    value, allowed)`` builds the InputError (naming file, line and key).
+    Common keys first, then that the named kind is its keys' kind (else an smc file saying
+    ``"lqg"`` would silently run as state feedback), then that kind's keys in table order.
+    ``fail(key, value, allowed)`` builds the InputError (naming file, line and key).
     """
     for key, spec in DESIGN_COMMON.items():
         _check_key(data, key, spec, fail)
@@ -508,13 +502,9 @@ def load_design(path: str | Path | Traversable) -> dict:
     Returns
     -------
     dict
-        The file's top-level object, as :func:`json.loads` gives it.
-
-    Raises
-    ------
-    InputError
-        Naming ``controller`` (an unreadable or too large file) or ``design file PATH``
-        with the line and key where known (any failed check).
+        The file's top-level object, as :func:`json.loads` gives it. InputError naming
+        ``controller`` (unreadable or too large file) or ``design file PATH`` with the line
+        and key where known (any failed check).
     """
     if not isinstance(path, (str, os.PathLike, Traversable)):  # os.stat would take an int as a descriptor
         raise InputError("controller", show(path), "a path to a design .json file")

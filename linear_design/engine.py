@@ -1,10 +1,9 @@
 """The linear engine: the Eq 2.9 plant driven through time by the wheels' road inputs.
 
-The road is piecewise linear in time between physics steps, so ż0 is piecewise constant
-and the ZOH discretisation of (A, [B G]) is exact for it (x1 = z0f − zf holds without
-drift). The linear model has no stops and no lift-off: a run whose x1 … x4 passes
-:data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` stops with a one-line
-:class:`~halfcar_mj.errors.SimulationError` naming the tick, time, state and value.
+The road is piecewise linear in time between physics steps, so ż0 is piecewise constant and
+the ZOH discretisation of (A, [B G]) is exact (x1 = z0f − zf holds without drift). No stops
+and no lift-off: a run whose x1 … x4 passes :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`
+stops with a one-line :class:`~halfcar_mj.errors.SimulationError` naming tick, time, state, value.
 """
 
 from __future__ import annotations
@@ -32,13 +31,9 @@ __all__ = ["body_columns", "Discrete", "discretize", "LinearSeries", "simulate_o
 
 @dataclass(frozen=True)
 class Discrete:
-    """Exact ZOH discretisation x[k+1] = Ad x[k] + Bd u[k] + Gd w[k].
+    """Exact ZOH discretisation x[k+1] = Ad x[k] + Bd u[k] + Gd w[k], step ``dt`` [s].
 
-    Attributes
-    ----------
-    Ad, Bd, Gd : ndarray, shapes (8, 8), (8, 1), (8, 2)
-    dt : float
-        Step [s].
+    Attributes ``Ad``, ``Bd``, ``Gd``: shapes (8, 8), (8, 1), (8, 2).
     """
 
     Ad: np.ndarray
@@ -48,15 +43,9 @@ class Discrete:
 
 
 def discretize(plant: Plant, dt: float, *, A: np.ndarray | None = None) -> Discrete:
-    """Zero-order-hold discretisation of the plant (inputs u and w held over dt).
+    """Zero-order-hold discretisation of the plant (inputs u and w held over dt [s]).
 
-    Parameters
-    ----------
-    plant : Plant
-    dt : float
-        Step [s].
-    A : ndarray, shape (8, 8), optional
-        Use this dynamics matrix instead of ``plant.A`` (e.g. a closed loop A − B K).
+    ``A`` (8, 8), optional: used instead of ``plant.A`` (e.g. a closed loop A − B K).
     """
     if not dt > 0:
         raise InputError("dt", dt, "a step > 0 s")
@@ -73,13 +62,8 @@ def discretize(plant: Plant, dt: float, *, A: np.ndarray | None = None) -> Discr
 
 @dataclass(frozen=True)
 class LinearSeries:
-    """States and outputs of a linear run at every physics step.
-
-    Attributes
-    ----------
-    t, x, u : ndarray, shapes (n,), (n, 8), (n,)
-        Time [s], states x1..x8 (SI), applied total rear force [N].
-    """
+    """States and outputs of a linear run at every physics step: ``t`` (n,) [s], ``x``
+    (n, 8) states x1..x8 (SI), ``u`` (n,) applied total rear force [N]."""
 
     t: np.ndarray
     x: np.ndarray
@@ -136,10 +120,9 @@ def simulate_open_loop(
 class _SampledPlant:
     """The Eq 2.9 plant as :func:`halfcar_mj.loop.run_ticks` drives it.
 
-    Between ticks x_{k+1} = Φ x_k + Γ u_k + r_k exactly (Φ = Ad^{n_sub}, Γ the held
-    force's response, r_k the road's, summed per physics step). The road terms and the
-    logged states are held a block of ticks at a time. A tick whose x1 … x4 exceeds
-    ``bound`` [m] stops the run (:func:`halfcar_mj.loop.diverged`).
+    Between ticks x_{k+1} = Φ x_k + Γ u_k + r_k exactly (Φ = Ad^{n_sub}, Γ the held force's
+    response, r_k the road's, summed per physics step), held a block of ticks at a time. A
+    tick whose x1 … x4 exceeds ``bound`` [m] stops the run (:func:`halfcar_mj.loop.diverged`).
     """
 
     def __init__(self, plant: Plant, Phi: np.ndarray, gam: np.ndarray, road_terms, n: int,
@@ -215,9 +198,8 @@ def run_sampled(
     z0f, z0r : ndarray, shape (n,)
         Road heights under the wheels at ``t`` [m].
     controller : halfcar_mj.protocol.Controller
-    rng : numpy.random.Generator
+    rng, noise : numpy.random.Generator, halfcar_mj.sensors.SensorNoise
         Sensor noise.
-    noise : halfcar_mj.sensors.SensorNoise
     force_limit_per_motor : float
         [N]
     tire_static : (float, float)
@@ -225,8 +207,8 @@ def run_sampled(
     control_dt : float, optional
         Controller period [s]; ``noise.period_s`` by default.
     compiled_loop : bool, keyword-only
-        Run the loop compiled (:mod:`halfcar_mj.compiled`) where available (default);
-        False: the Python loop. The numbers are the same.
+        Run the loop compiled (:mod:`halfcar_mj.compiled`) where available (default), else
+        in Python; the same numbers.
     divergence_bound_m : float, keyword-only
         [m] A run whose x1 … x4 passes it has diverged (default
         :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M`).
@@ -279,12 +261,9 @@ def run_sampled_blocks(
     Parameters
     ----------
     wheel_inputs : callable (i0, i1) -> (z0f, z0r)
-        Road heights under the wheels at physics steps i0 … i1 − 1 [m] (step i at
-        t = i·dt), asked for a block at a time.
-    n_steps : int
-        Physics steps of the run (a whole number of control periods).
-    dt : float
-        Physics step [s].
+        Road heights under the wheels at physics steps i0 … i1 − 1 (t = i·dt) [m].
+    n_steps, dt : int, float
+        Physics steps of the run (a whole number of control periods); physics step [s].
     sink : halfcar_mj.runio.RunSink
         Receives each block (series, readings, controller).
 
@@ -392,12 +371,8 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
     sample_every : int
         Physics steps per logged sample (the controller period of the other engines).
     divergence_bound_m : float, keyword-only
-        [m], as :func:`run_sampled`'s, checked at every physics step.
-
-    Raises
-    ------
-    SimulationError
-        A state beyond the divergence bound, naming the first physics step beyond it.
+        [m], as :func:`run_sampled`'s, checked at every physics step: SimulationError
+        naming the first step beyond it.
     """
     bound = _bound(divergence_bound_m)
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging run's overflow is reported below, once
@@ -420,10 +395,9 @@ def run_continuous(plant: Plant, t: np.ndarray, z0f: np.ndarray, z0r: np.ndarray
 def body_columns(plant: Plant, X: np.ndarray, u: np.ndarray) -> dict[str, np.ndarray]:
     """The series' body columns (:data:`halfcar_mj.runio.BODY_COLUMNS`) of the linear plant.
 
-    θ̈ and z̈_s are the plant's outputs; a body point x_p forward of the CG moves by
-    z_s − x_p·θ to first order (θ > 0 nose-down), so its acceleration is z̈_s − x_p·θ̈;
-    the struts' extension rates are −ẋ3, −ẋ4 (x3, x4 are compressions; no input enters
-    those rows). Shapes: X (n, 8), u (n,).
+    θ̈ and z̈_s are the plant's outputs; a body point x_p forward of the CG moves by z_s − x_p·θ
+    to first order (θ > 0 nose-down), so accelerates by z̈_s − x_p·θ̈; strut extension rates
+    are −ẋ3, −ẋ4 (compressions, no input in those rows). Shapes: X (n, 8), u (n,).
     """
     p = plant.params
     c_s, d_s = plant.output("sma")

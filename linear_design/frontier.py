@@ -12,11 +12,10 @@ For a weighting w = (w_pitch, w_travel, w_tire) the LQR minimises
     E[ z̈_s² + w_pitch·θ̈² + w_travel·x4² + w_tire·(ΔF_tr/F_r0)² + ρ·u² ]
 
 (with the cross terms of z̈_s's and θ̈'s feedthrough), ρ bisected so that 3σ_u is the
-limit; a Lyapunov equation gives every RMS exactly. *With preview* the gain also feeds
-back the Padé states (the road between the wheels, known from the front wheel);
-*without*, the 8-state LQR on the same correlated road. The frontier is the set of
-non-dominated (heave, pitch, rear travel, rear tire load) points over a grid of
-weightings; :func:`constrained_best` reads it at constraints.
+limit; a Lyapunov equation gives every RMS exactly. *With preview* the gain also feeds back
+the Padé states (the road between the wheels); *without*, the 8-state LQR on the same
+road. The frontier: non-dominated (heave, pitch, rear travel, rear tire load) points over a
+grid of weightings; :func:`constrained_best` reads it at constraints.
 """
 
 from __future__ import annotations
@@ -41,17 +40,14 @@ __all__ = ["exact_rms", "FrontierProblem", "Point", "problem", "evaluate", "pass
            "cheapest", "OUTPUTS", "PADE_ORDER", "SIGMA_FORCE", "study", "THESIS_HEAVE_RATIOS", "delay_model",
            "road_velocity_intensity"]
 
-#: The outputs whose RMS the frontier trades: heave acceleration [m/s²], pitch
-#: acceleration [rad/s²], rear suspension deflection x4 [m], rear dynamic tire load over
-#: the static load [-].
+#: The outputs whose RMS the frontier trades: heave acceleration [m/s²], pitch acceleration
+#: [rad/s²], rear suspension deflection x4 [m], rear dynamic tire load over static [-].
 OUTPUTS: tuple[str, ...] = ("heave", "pitch", "travel_rear", "tire_rear")
 #: Order of the wheelbase delay's model (:func:`delay_model`: 20 cascaded second-order
-#: Padé sections): a single low-order Padé's phase stops turning above a few Hz, so
-#: front and rear inputs stay coherent where the real delay decorrelates them and the
-#: heave RMS comes out high; 20 sections agree with the exact delay.
+#: Padé sections): one low-order Padé's phase stops turning above a few Hz, keeping front
+#: and rear coherent where the delay decorrelates them (heave RMS too high).
 PADE_ORDER = 40
-#: How many standard deviations of the force the motors' limit is: the force limit is
-#: met by 3σ (99.7 % of a Gaussian force).
+#: Standard deviations of the force at the motors' limit: 3σ (99.7 % of a Gaussian force).
 SIGMA_FORCE = 3.0
 
 
@@ -85,14 +81,11 @@ class FrontierProblem:
     n_plant: int
     force_limit: float
     plant: Plant
-    #: The designs :func:`evaluate` has computed for this problem, by their arguments'
-    #: bits: the frontier's searches ask for the same weighting again (each travel
-    #: bound's bisection starts from the same brackets), and a design is a pure function
-    #: of them.
+    #: The designs :func:`evaluate` has computed, by their arguments' bits: the searches
+    #: ask for the same weighting again, and a design is a pure function of them.
     designs: dict = field(default_factory=dict, init=False, compare=False, repr=False)
-    #: The vehicle block's Riccati solutions (P11, K1) :func:`_gain` has computed, by the
-    #: weighting's and ρ's bits: the gains with and without preview share them, and the
-    #: force bound's search starts every weighting from the same two ρ.
+    #: The vehicle block's Riccati solutions (P11, K1) of :func:`_gain`, by weighting's and
+    #: ρ's bits: shared with and without preview, and by the force search's first two ρ.
     riccati: dict = field(default_factory=dict, init=False, compare=False, repr=False)
 
 
@@ -115,10 +108,9 @@ class Point:
 def delay_model(tau: float, order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """State space (A, B, C, D) of the delay e^{−sτ}: order/2 cascaded (2, 2) Padé sections of τ/(order/2).
 
-    One Padé approximant of high order is numerically unusable (its companion-form
-    realisation spans tens of decades); a cascade of identical second-order sections
-    of the delay's parts is well conditioned and keeps |·| = 1 at every frequency (each
-    section is all-pass), with a phase error that falls as the sections shorten.
+    One high-order Padé is numerically unusable (its companion form spans tens of decades);
+    a cascade of identical all-pass second-order sections is well conditioned, |·| = 1
+    everywhere, with a phase error falling as the sections shorten.
     """
     import control
 
@@ -174,10 +166,9 @@ def problem(params: VehicleParams, *, speed_mps: float, road_class: str = "B", l
             objective: str = "heave") -> FrontierProblem:
     """The augmented plant of the frontier (module doc) for a car, speed and ISO class.
 
-    ``objective="seat_wk"`` makes the first output the W_k-weighted vertical acceleration at
-    the driver's seat (``VehicleParams.driver_seat_x``) instead of the heave: the W_k filter's
-    states join the augmented state (driven by the seat acceleration, which has a
-    feedthrough of u), so the same LQR and Lyapunov machinery minimises and measures it.
+    ``objective="seat_wk"``: the first output is the W_k-weighted vertical acceleration at
+    the driver's seat (``VehicleParams.driver_seat_x``) instead of the heave, the W_k
+    filter's states joining the augmented state, so the same LQR/Lyapunov machinery applies.
     """
     import control
 
@@ -230,13 +221,10 @@ def exact_rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
 def _rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
     """Exact stationary RMS of the outputs and of u for u = −K x_a (K over the full augmented state).
 
-    One real Schur form T = Uᵀ A_cl U serves the stability test and the Lyapunov
-    equation A_cl X + X A_clᵀ = −Q: its diagonal holds the eigenvalues' real parts (LAPACK
-    standardises the 2 × 2 blocks), and the Bartels–Stewart solve is
-    ``scipy.linalg.solve_continuous_lyapunov``'s own steps on it (Schur, Uᵀ(−Q)U, ``trsyl``,
-    scale, U Y Uᵀ), so X has the same bits; that function computes the form itself and
-    takes no precomputed one, and a separate ``eigvals`` for the test cost a third of the
-    time (``tests/test_frontier.py`` checks the bits and the test).
+    One real Schur form T = Uᵀ A_cl U gives the stability test (its diagonal holds the
+    eigenvalues' real parts) and the Lyapunov solve A_cl X + X A_clᵀ = −Q, done as
+    ``scipy.linalg.solve_continuous_lyapunov``'s own Bartels–Stewart steps, so X has the
+    same bits (``tests/test_frontier.py`` checks them) without a second factorisation.
     """
     Acl = prob.A - prob.B @ K[None, :]
     T, U = scipy.linalg.schur(Acl, output="real")
@@ -261,13 +249,10 @@ def _rms(prob: FrontierProblem, K: np.ndarray) -> tuple[np.ndarray, float]:
 def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float, preview: bool) -> np.ndarray:
     """The LQR gain over the augmented state (zeros on the delay's states without preview).
 
-    The delay's states are exogenous (no input reaches them, no output weights them),
-    so the augmented Riccati equation splits: the vehicle's block P11 is the Riccati
-    solution of the vehicle alone, its gain K1 is the gain without preview, and the
-    preview gain is K2 = R⁻¹ B1ᵀ P12 with P12 from the Sylvester equation
-    (A11 − B1 K1)ᵀ P12 + P12 A22 + P11 A12 = 0 (unique: both A22 and A11 − B1 K1 are
-    Hurwitz). Exact, and an 8-state Riccati solve instead of one of 48 states
-    (``tests/test_frontier.py`` checks it against the augmented solve).
+    The delay's states are exogenous, so the augmented Riccati equation splits: P11 is the
+    vehicle's own solution, K1 the gain without preview, and the preview gain is
+    K2 = R⁻¹ B1ᵀ P12 with (A11 − B1 K1)ᵀ P12 + P12 A22 + P11 A12 = 0 (unique: both Hurwitz).
+    Exact, with an 8-state instead of a 48-state Riccati solve (``tests/test_frontier.py``).
     """
     w = np.array([1.0, *weights])
     C, D = prob.C, prob.D
@@ -295,10 +280,8 @@ def _gain(prob: FrontierProblem, weights: tuple[float, float, float], rho: float
 
 def evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, preview: bool,
              rho: float | None = None) -> Point:
-    """The LQ design of one weighting; ρ from the 3σ force bound unless given [1/N²].
-
-    A weighting asked for again (the same bits) gets the Point computed the first time
-    (``prob.designs``)."""
+    """The LQ design of one weighting; ρ from the 3σ force bound unless given [1/N²]. A
+    weighting asked for again (same bits) gets its first Point (``prob.designs``)."""
     key = (tuple(float(x).hex() for x in weights), bool(preview), None if rho is None else float(rho).hex())
     hit = prob.designs.get(key)
     if hit is not None:
@@ -318,11 +301,9 @@ def evaluate(prob: FrontierProblem, weights: tuple[float, float, float], *, prev
 def _rho_for_force(prob: FrontierProblem, weights, preview: bool) -> tuple[float, np.ndarray, tuple]:
     """ρ with SIGMA_FORCE·σ_u = force limit, to 0.1 %, with its gain and :func:`_rms`.
 
-    σ_u falls monotonically as ρ grows: the root of log σ_u(log ρ) − log(bound) by
-    the Illinois variant of regula falsi on [−14, 2] (safe like bisection, superlinear
-    on this smooth curve: a handful of Riccati and Lyapunov solves). Where even
-    ρ = 1e-14 keeps σ_u under the bound the bound is not active and that ρ is returned.
-    The gain and RMS values are those of the last evaluation, which is at the ρ returned.
+    σ_u falls monotonically in ρ: the root of log σ_u(log ρ) − log(bound) by Illinois regula
+    falsi on [−14, 2] (safe, superlinear: a handful of solves). If even ρ = 1e-14 keeps σ_u
+    under the bound, that ρ is returned. Gain and RMS are those at the ρ returned.
     """
     target = math.log(prob.force_limit / SIGMA_FORCE)
     last: list = []
@@ -390,13 +371,11 @@ def constrained_best(prob: FrontierProblem, passive: tuple[float, ...], *, previ
     """The lowest heave with pitch ≤ ``pitch_max``·passive and rear travel ≤ ``travel_max``·passive.
 
     The constrained optimum is an LQR weighted by the constraints' multipliers, so the search
-    is over (log10 w_pitch, log10 w_travel) (w_tire = 0). It follows the curve on which the
-    travel bound is just met (bisection on w_travel for each w_pitch), then bisects w_pitch
-    for the pitch bound; the best of that, of ``grid``'s and ``starts``' feasible points (a
-    tighter bound's optimum keeps a sequence of bounds monotone), polished by Nelder–Mead
-    within ``max_evaluations`` designs (≤ 0: no search), is returned, or None when none is
-    feasible. A design found, so an upper bound of the optimum. ``pool`` collects every
-    design evaluated.
+    is over (log10 w_pitch, log10 w_travel), w_tire = 0: along the curve where the travel
+    bound is just met (bisection on w_travel per w_pitch), then bisecting w_pitch for the
+    pitch bound; the best of that and of ``grid``'s and ``starts``' feasible points, polished
+    by Nelder–Mead within ``max_evaluations`` designs (≤ 0: none), or None if none is
+    feasible. An upper bound of the optimum; ``pool`` collects every design evaluated.
     """
     limits = np.array([pitch_max * passive[1], travel_max * passive[2]])
     pts = [p for p in [*(grid or []), *starts] if p.preview == preview and p.weights[2] == 0.0]
@@ -463,8 +442,7 @@ def _travel_curve_search(prob: FrontierProblem, limits: np.ndarray, *, preview: 
                 a = m
         return best
 
-    # Pitch along the curve falls as w_pitch grows, and heave rises: the optimum is the
-    # smallest w_pitch whose curve point meets the pitch bound (bisection on log10 w_pitch).
+    # Along the curve pitch falls, heave rises with w_pitch: bisect for the least meeting the bound.
     lo_p, hi_p = _LOG_PITCH_BRACKET
     out: list[Point] = []
 
@@ -508,12 +486,11 @@ def study(params: VehicleParams, *, speed_mps: float, road_class: str = "B", fin
     """The frontier as the validation study reports it (JSON-able).
 
     A grid of weightings (``fine``: 0.5-decade steps, with and without preview, plus three
-    tire weights; else coarse, no refinement; ``candidates``: further (w_pitch, w_travel)
-    starts, e.g. a committed design's), the best heave at pitch ≤ passive with rear travel
-    ≤ 1, 2, 3 × passive (:func:`constrained_best`), and what the thesis' heave ratios cost
-    in pitch and travel. Every value is a design found, so an upper bound of the optimum.
-    ``queries``: (pitch, rear travel) ratios over passive at which to report the frontier's
-    heave without preview (``out["queries"]``), from the grid and every design evaluated.
+    tire weights; else coarse, unrefined; ``candidates``: more (w_pitch, w_travel) starts),
+    the best heave at pitch ≤ passive with rear travel ≤ 1, 2, 3 × passive
+    (:func:`constrained_best`), and what the thesis' heave ratios cost in pitch and travel;
+    every value an upper bound of the optimum. ``queries``: (pitch, rear travel) ratios
+    over passive at which to report the heave without preview (``out["queries"]``).
     """
     prob = problem(params, speed_mps=speed_mps, road_class=road_class)
     passive = passive_point(params, speed_mps=speed_mps, road_class=road_class)

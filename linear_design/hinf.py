@@ -13,26 +13,22 @@ x7 / θ̇_max] and the force |u| ≤ F_max (both motors).
 Corrections to the printed equations (each checked against Appendices C, D or the plant):
 
 1. D1 (Eq 5.19, printed [1; M_s/b; I_yy]) is the B rows of z̈_s and θ̈: [1/M_s; b/I_yy].
-2. D2 (Eq 5.21, six entries for five outputs) is 0: none of tire load, deflection or
-   pitch rate responds to u directly.
-3. C2 rows 1–2: the axle's dynamic load is 2 k_t x1 over its static load
-   M_s g b/l + 2 m_u g (:meth:`VehicleParams.static_axle_load`), not k_t / (M_s g b/l + m g).
+2. D2 (Eq 5.21, six entries for five outputs) is 0: no output responds to u directly.
+3. C2 rows 1–2: the axle's dynamic load 2 k_t x1 over its static load M_s g b/l + 2 m_u g
+   (:meth:`VehicleParams.static_axle_load`), not k_t / (M_s g b/l + m g).
 4. Eq C.11's "< 0" must be "< I" (a PSD matrix cannot be negative definite), as the
    printed third LMI of Eq 5.24 encodes.
-5. The constraint LMIs carry √ρ with ρ = γ² w_max (Eq C.6), bilinear in γ: here ρ is fixed
-   per solve and searched (:func:`design_entire`), and the design records the
-   disturbance energy ρ/γ² its constraints are certified for.
+5. The constraint LMIs carry √ρ, ρ = γ² w_max (Eq C.6), bilinear in γ: ρ is fixed per solve
+   and searched (:func:`design_entire`), the certified energy ρ/γ² recorded.
 6. Eq 5.27 lacks the force constraint the text says both designs have: the force LMI
    [[−I, (√ρ/F_max) K̄], [*, −P̄1]] < 0 is added (as D.22–D.24); the certified energy is ρ/η.
 
 Numerics: the LMIs are solved in scaled coordinates (:data:`SCALES`; in SI the entries
-span ~10 decades and Clarabel fails). γ is minimised in two phases
-(:func:`_minimise_gamma`), and only an 'optimal' solve whose LMIs verify with numpy is a
-certificate. Every result is verified independently (:func:`verify`): stability, a
-dense frequency sweep within γ, and the (generalised) KYP lemma applied to the delivered
-gain alone (:func:`certified_norm`). The finite-frequency γ of Eq 5.27 is conservative
-(one slack shared by all its LMIs, which K = K̄F̄⁻¹ needs): the band bound is useful
-through the gain it produces. A request the LMIs cannot meet raises :class:`HinfError`.
+span ~10 decades and Clarabel fails). γ is minimised in two phases (:func:`_minimise_gamma`);
+only an 'optimal' solve whose LMIs verify with numpy is a certificate, and every result is
+verified (:func:`verify`): stability, a dense sweep within γ, and the (generalised) KYP lemma
+on the gain alone (:func:`certified_norm`). Eq 5.27's band γ is conservative (one slack
+shared by all its LMIs, which K = K̄F̄⁻¹ needs). Unmeetable requests raise :class:`HinfError`.
 """
 
 from __future__ import annotations
@@ -92,10 +88,8 @@ class HinfProblem:
         z1 = [z̈_s, θ̈].
     C2, D2 : ndarray, shape (5, 8), (5, 1)
         Normalised constraints (|z2| ≤ 1).
-    force_max : float
-        Total force limit [N].
-    w_max : float
-        Disturbance energy bound ‖w‖₂² [m²/s].
+    force_max, w_max : float
+        Total force limit [N]; disturbance energy bound ‖w‖₂² [m²/s].
     description : dict
         The channels, units and limits, for the design record.
     """
@@ -170,11 +164,9 @@ class HinfResult:
         Certified bound on ‖T_z1w‖∞ (entire) or on its band peak [(m/s²) / (m/s)].
     band_hz : tuple[float, float] or None
         The finite-frequency band, None for the entire-frequency design.
-    rho : float
-        The ρ the constraint LMIs used.
+    rho, solve_s : float
+        The ρ the constraint LMIs used; wall time of the certifying solve [s].
     solver, status : str
-    solve_s : float
-        Wall time of the certifying solve [s].
     verification : dict
         What :func:`verify` found.
     gamma_minimised, phase1_status, gamma_relaxation : float, str, float
@@ -202,9 +194,7 @@ def _scaled(pb: HinfProblem, ts: float | None = None):
     su, sw = SCALES["u"], SCALES["w"]
     ts = SCALES["t"] if ts is None else float(ts)
     sz = np.diag(1.0 / SCALES["z1"])
-    # Time in units of ts: d/dt̃ = ts d/dt scales A, B, G; outputs are algebraic. The
-    # transfer function is only re-parametrised in frequency (same norm); energies of w
-    # scale by 1/ts (∫ w² dt̃ = ∫ w² dt / ts).
+    # Time in units of ts scales A, B, G: same norm, frequency re-parametrised; w energies scale 1/ts.
     A = ts * (Si @ pb.A @ S)
     B = ts * (Si @ pb.B * su)
     G = ts * (Si @ pb.G * sw)
@@ -228,10 +218,9 @@ def _gamma_si(gamma_scaled: float) -> float:
 def _solve(prob, solvers: tuple[str, ...], *, accept_inaccurate: bool = False) -> tuple[str, str]:
     """Solve with the first solver that answers; the status must be 'optimal'.
 
-    ``accept_inaccurate`` also takes Clarabel's 'optimal_inaccurate': only for the
-    first phase of :func:`_minimise_gamma`, whose answer is a starting value and never
-    a certificate. SCS reports "optimal" and "optimal_inaccurate" for solutions that
-    violate the LMIs (seen here), so its inaccurate answers are always refused.
+    ``accept_inaccurate`` also takes Clarabel's 'optimal_inaccurate' (phase 1 of
+    :func:`_minimise_gamma` only, never a certificate). SCS's inaccurate answers are always
+    refused: it reports "optimal" for solutions that violate the LMIs.
     """
     import cvxpy as cp
 
@@ -251,19 +240,18 @@ def _solve(prob, solvers: tuple[str, ...], *, accept_inaccurate: bool = False) -
     raise HinfError("H-infinity LMIs", last or "no solver", "a feasible request (status 'optimal')")
 
 
-#: Relative relaxations of the minimised γ tried, in order, by the certifying phase of
-#: :func:`_minimise_gamma`.
+#: Relative relaxations of the minimised γ tried in turn by :func:`_minimise_gamma`'s phase 2.
 GAMMA_RELAXATION = (1e-3, 1e-2)
 
 
 def _minimise_gamma(build, check, solvers: tuple[str, ...], *, g_floor: float | None = None) -> tuple[dict, dict]:
     """Minimise γ̃² over an LMI set and return a solution solved to status 'optimal'.
 
-    At the optimum the finite-frequency (GKYP) LMIs are degenerate, and interior-point
-    solvers stop one step short ('optimal_inaccurate') whatever their settings. So, as
-    LMI-Lab-style bisection does: (1) minimise γ̃² (a starting value, never a certificate);
-    (2) unless that ended 'optimal' with verified LMIs, solve the *feasibility* problem at
-    γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION` in turn, and take the first solve that does.
+    At the optimum the finite-frequency (GKYP) LMIs are degenerate and interior-point
+    solvers stop at 'optimal_inaccurate'. So, as LMI-Lab-style bisection: (1) minimise γ̃²
+    (a starting value, never a certificate); (2) unless that was 'optimal' with verified
+    LMIs, solve the feasibility problem at γ₁(1 + δ), δ from :data:`GAMMA_RELAXATION` in
+    turn, and take the first that is.
 
     Parameters
     ----------
@@ -277,11 +265,9 @@ def _minimise_gamma(build, check, solvers: tuple[str, ...], *, g_floor: float | 
 
     Returns
     -------
-    values : dict
-        The certified solution's values.
-    info : dict
-        solver, status, solve_s, gamma_minimised_scaled (NaN when phase 1 failed),
-        phase1_status, relaxation (δ).
+    values, info : dict
+        The certified solution's values; solver, status, solve_s, gamma_minimised_scaled
+        (NaN when phase 1 failed), phase1_status, relaxation (δ).
     """
     prob, collect = build(None)
     t0 = time.perf_counter()
@@ -320,9 +306,9 @@ def _minimise_gamma(build, check, solvers: tuple[str, ...], *, g_floor: float | 
 def _peak_lmis(C2, D2, X, Kx, Pm, rho: float, fmax: float, eps: float) -> list:
     """The energy-to-peak constraint LMIs shared by both designs (scaled units).
 
-    One per constrained output, [[−1, √ρ (C2_i X + D2_i Kx)], [*, −Pm]] < 0 (|z2_i| ≤ 1),
-    and the force, [[−1, (√ρ/F_max) Kx], [*, −Pm]] < 0. Entire frequency: X = Pm = Q,
-    Kx = Y; finite frequency: X = F̄, Kx = K̄, Pm = P̄1.
+    One per constrained output, [[−1, √ρ (C2_i X + D2_i Kx)], [*, −Pm]] < 0 (|z2_i| ≤ 1), and
+    the force's, [[−1, (√ρ/F_max) Kx], [*, −Pm]] < 0; X = Pm = Q, Kx = Y (entire frequency) or
+    X = F̄, Kx = K̄, Pm = P̄1 (finite).
     """
     import cvxpy as cp
 
@@ -411,14 +397,11 @@ def design_entire(
 ) -> HinfResult:
     """Entire-frequency H∞ (Eq 5.24, corrected): minimise γ subject to the constraints.
 
-    The constraint LMIs certify |z2| ≤ 1 and |u| ≤ F_max for every disturbance of
-    energy ‖w‖₂² ≤ ρ/γ² (Eq C.6 with V(0) = 0). With ``rho=None`` ρ is searched on a
-    log grid: the smallest ρ whose certified energy ρ/γ(ρ)² covers ``pb.w_max`` if one
-    exists (``rho_consistent`` true). Otherwise — the usual case for a 20 s random
-    road, whose energy no energy-to-peak bound can cover at these limits — the largest
-    ρ whose γ stays within ``gamma_slack`` (10%) of the unconstrained γ: the strongest
-    certified constraints that cost little performance (``rho_consistent`` false; the
-    certified energy is recorded). The thesis gives no ρ.
+    The constraint LMIs certify |z2| ≤ 1 and |u| ≤ F_max for every disturbance of energy
+    ‖w‖₂² ≤ ρ/γ² (Eq C.6, V(0) = 0). ``rho=None`` searches ρ on a log grid (the thesis gives
+    none): the smallest ρ whose ρ/γ(ρ)² covers ``pb.w_max`` (``rho_consistent`` true), else
+    (the usual case for a 20 s random road) the largest ρ whose γ stays within
+    ``gamma_slack`` (10%) of the unconstrained γ, with the certified energy recorded.
     """
     _, _, _, _, _, _, _, _, wmax_s = _scaled(pb)
     if rho is None:
@@ -441,9 +424,8 @@ def _finite_once(pb: HinfProblem, band: tuple[float, float], rho: float, eps: fl
         F = cp.Variable((n, n))
         Kb = cp.Variable((1, n))
         P1 = cp.Variable((n, n), symmetric=True)
-        # Hermitian P, Q as real symmetric + real skew-symmetric parts; the Hermitian LMI
-        # H = Hr + j·Hi < 0 is imposed through its real embedding [[Hr, −Hi], [Hi, Hr]] < 0
-        # (equivalent, and what the conic solvers take).
+        # Hermitian P, Q as real symmetric + skew parts; H = Hr + j·Hi < 0 is imposed as its
+        # real embedding [[Hr, −Hi], [Hi, Hr]] < 0 (equivalent, what conic solvers take).
         Pr = cp.Variable((n, n), symmetric=True)
         Qr = cp.Variable((n, n), symmetric=True)
         Pi = cp.Variable((n, n))
@@ -483,8 +465,7 @@ def _finite_once(pb: HinfProblem, band: tuple[float, float], rho: float, eps: fl
             P1 >> eps * np.eye(n),
             Pi == -Pi.T,
             Qi == -Qi.T,
-            # η only enters LMI1; left free it runs off to infinity and the solver loses
-            # accuracy. The cap keeps the certified energy ρ/η meaningful (scaled units).
+            # η only enters LMI1; uncapped it runs off to infinity and the solver loses accuracy.
             eta <= 1e3,
         ]
         cons += _peak_lmis(C2, D2, F, Kb, P1, rho, fmax, eps)  # the force LMI is correction 6
@@ -514,10 +495,9 @@ def design_finite(
 ) -> HinfResult:
     """Finite-frequency H∞ over ``band_hz`` by the generalised KYP lemma (Eq 5.27, corrected).
 
-    ``rho`` defaults to the entire-frequency design's ρ, so both designs' constraint
-    LMIs use the same ρ; if the finite-frequency LMIs fail there, ρ is relaxed by
-    decades (recorded). The certified energy is ρ/η (D.21), η being whatever the
-    certifying solve returned: the objective is γ alone, as in the thesis.
+    ``rho`` defaults to the entire-frequency design's, so both use the same ρ; if the LMIs
+    fail there, ρ is relaxed by decades (recorded). Certified energy ρ/η (D.21), η from the
+    certifying solve: the objective is γ alone, as in the thesis.
     """
     lo, hi = band_hz
     if not (0 < lo < hi):
@@ -525,8 +505,8 @@ def design_finite(
     if rho is None:
         rho = design_entire(pb, eps=eps, solvers=solvers).rho
     err: HinfError | None = None
-    # If the LMIs fail at ρ, relax ρ by decades with the first solver; the fallback
-    # solvers get one try at the requested ρ after that (SCS is slow here).
+    # If the LMIs fail at ρ, relax ρ by decades with the first solver; the fallback solvers
+    # get one try at the requested ρ (SCS is slow here).
     attempts = [(rho / 10.0**k, solvers[:1]) for k in range(8)] + ([(rho, solvers[1:])] if solvers[1:] else [])
     for rho_k, solv in attempts:
         try:
@@ -548,17 +528,15 @@ class NormCertificate:
     Attributes
     ----------
     gamma : float
-        Certified upper bound on ‖T_z1w‖∞ (``band_hz`` None) or on max σ(T_z1w(j2πf))
-        over the band [(m/s²)/(m/s)].
+        Certified bound on ‖T_z1w‖∞ (``band_hz`` None) or on the band's max σ(T_z1w(j2πf)) [(m/s²)/(m/s)].
     gamma_minimised : float
         The minimising solve's γ (the certified one is at most ``relaxation`` above).
     band_hz : tuple[float, float] or None
     status, solver : str
         Of the certifying solve (status always 'optimal').
-    relaxation : float
-        δ of the certifying solve (0: the minimising solve certified).
-    lmi_max_eigenvalue : float
-        Largest eigenvalue of the analysis LMIs at the certificate, numpy (scaled units).
+    relaxation, lmi_max_eigenvalue : float
+        δ of the certifying solve (0: the minimising solve certified); largest eigenvalue of
+        the analysis LMIs at the certificate, numpy (scaled units).
     """
 
     gamma: float
@@ -585,13 +563,10 @@ def certified_norm(
     [[ĀᵀP + PĀ, PG, C̄ᵀ], [*, −γ²I, 0], [*, *, −I]] < 0 (certifies stability too).
     Otherwise the generalised KYP lemma of Eq 5.25–5.26 with Θ = diag(C̄ᵀC̄, −γ²I): Hermitian
     P, Q > 0, [[Tᴴ Ξ T + diag(0, −γ²I), [C̄ 0]ᵀ], [*, −I]] < 0, T = [[Ā, G], [I, 0]],
-    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]], Ā = A − BK, C̄ = C1 − D1K; it says nothing
-    about stability (:func:`verify` checks that).
-
-    Both lemmas are lossless for a fixed gain: the certificate is an upper bound, the dense
-    sweep's peak (``sweep_peak``, computed if not given) a lower one, and together they
-    bracket the norm. A request that cannot be certified (e.g. a band decades below the
-    wheel-hop modes, too ill-conditioned) raises :class:`HinfError`.
+    Ξ = [[−Q, P + jω_c Q], [P − jω_c Q, −ω₁ω₂ Q]], Ā = A − BK, C̄ = C1 − D1K; no stability
+    claim (:func:`verify` checks that). Both are lossless for a fixed gain: the certificate
+    (upper) and the sweep peak (``sweep_peak``, lower) bracket the norm. Raises
+    :class:`HinfError` where it cannot certify (e.g. a band decades below wheel hop).
     """
     import cvxpy as cp
 
@@ -600,9 +575,8 @@ def certified_norm(
         lo, hi = band_hz
         if not (0 < lo < hi):
             raise InputError("band_hz", band_hz, "0 < f_low < f_high")
-        # Time unit at the band's geometric centre: ω₁ω₂ = 1 and ω_c = O(1) in the LMI,
-        # which a fixed unit cannot give for every band (at 0.01–0.05 Hz with the 5 Hz
-        # unit ω₁ω₂ ≈ 2e-5 and the solves fail).
+        # Time unit at the band's geometric centre: ω₁ω₂ = 1 and ω_c = O(1) in the LMI (with a
+        # fixed 5 Hz unit, a 0.01–0.05 Hz band has ω₁ω₂ ≈ 2e-5 and the solves fail).
         ts = 1.0 / (2 * np.pi * np.sqrt(lo * hi))
         w1, w2 = 2 * np.pi * lo * ts, 2 * np.pi * hi * ts
         wc = 0.5 * (w1 + w2)
@@ -610,8 +584,7 @@ def certified_norm(
     n, m, p1 = 8, G.shape[1], C1.shape[0]
     Kt = -np.asarray(K, float).reshape(1, -1) * SCALES["x"] / SCALES["u"]  # ũ = K̃ x̃
     Acl, Ccl = A + B @ Kt, C1 + D1 @ Kt
-    # The sweep peak is a lower bound on the norm: where the minimising solve is
-    # inaccurate (or fails), the certifying solve starts from it.
+    # The sweep peak is a lower bound: the certifying solve starts from it where phase 1 fails.
     if sweep_peak is None:
         ev = np.linalg.eigvals(pb.A - pb.B @ np.asarray(K, float).reshape(1, -1))
         sweep_peak, _ = hinf_norm(pb, K, _dense_grid(band_hz, ev))
@@ -661,15 +634,7 @@ def certified_norm(
 
 
 def hinf_norm(pb: HinfProblem, K: np.ndarray, freq_hz: np.ndarray) -> tuple[float, float]:
-    """Peak over ``freq_hz`` of σ_max(T_z1w(j2πf)) for u = −K x, and where it occurs.
-
-    Returns
-    -------
-    peak : float
-        [(m/s²)/(m/s)]
-    f_peak : float
-        [Hz]
-    """
+    """Peak over ``freq_hz`` of σ_max(T_z1w(j2πf)) for u = −K x [(m/s²)/(m/s)], and its frequency [Hz]."""
     K = np.asarray(K, float).reshape(1, -1)
     Acl = pb.A - pb.B @ K
     Ccl = pb.C1 - pb.D1 @ K
@@ -782,8 +747,7 @@ def _lmi_eigs(pb: HinfProblem, kind: str, var: dict, rho: float, band) -> dict[s
 def road_velocity_energy(spectrum, speed_mps: float, *, duration_s: float, f_min_hz: float, f_max_hz: float) -> float:
     """Expected energy ‖w‖₂² of both wheels' road velocities over ``duration_s`` [m²/s].
 
-    2 × duration × ∫ S_ż0(f) df over the band: the w_max a design on that road asks
-    the constraint LMIs to cover.
+    2 × duration × ∫ S_ż0(f) df over the band: the w_max the constraint LMIs must cover.
     """
     f = np.linspace(f_min_hz, f_max_hz, 20001)
     return float(2.0 * duration_s * np.trapezoid(spectrum.velocity_psd(f, speed_mps), f))

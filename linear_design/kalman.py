@@ -69,11 +69,10 @@ def _frozen(a: np.ndarray) -> np.ndarray:
 class _GainSchedule:
     """K_k and P(k|k) of the time-varying filter, computed on demand and shared.
 
-    filterpy's formulas in its operation order, so the gains equal filterpy's up to
-    rounding. Extensions hold the lock (growing the array must not lose another
-    thread's gains); reads take none (a gain is written before ``n`` counts it). Only
-    every :data:`_CHUNK`-th covariance and the last are kept; the others are recomputed
-    bitwise from the one before.
+    filterpy's formulas in its operation order (equal up to rounding). Extensions hold the
+    lock (growing must not lose another thread's gains); reads take none (a gain is written
+    before ``n`` counts it). Only every :data:`_CHUNK`-th covariance and the last are kept,
+    the others recomputed bitwise.
     """
 
     def __init__(self, Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray,
@@ -158,8 +157,8 @@ def _schedule_for(Ad: np.ndarray, C: np.ndarray, Qd: np.ndarray, R: np.ndarray, 
                   L: np.ndarray) -> _GainSchedule:
     """The gain schedule of these matrices, shared by every design built from the same bytes.
 
-    The schedule depends on its matrices alone, so a design built again reuses the gains
-    instead of iterating the Riccati recursion again. At most :data:`_SCHEDULES_KEPT` kept.
+    It depends on the matrices alone, so a rebuilt design reuses its gains; at most
+    :data:`_SCHEDULES_KEPT` kept.
     """
     # Values, shapes and memory layouts (BLAS may round a product differently by layout).
     key = b"".join(repr((a.shape, a.strides, a.dtype.str)).encode() + np.ascontiguousarray(a).tobytes()
@@ -192,17 +191,14 @@ class KalmanDesign:
         Discrete process-noise covariance (Van Loan), symmetric PSD [SI²].
     R : ndarray, shape (3, 3)
         Measurement covariance [m²/s⁴, rad²/s², m²/s⁴] (Table 3.1).
-    dt : float
-        Sensor / filter period [s].
-    q : float
-        Intensity of each road-velocity white noise [m²/s] (docs/estimation.md).
+    dt, q : float
+        Sensor / filter period [s]; intensity of each road-velocity white noise [m²/s].
     P0, x0 : ndarray, shapes (8, 8), (8,)
         Cᵀ R C (Eq 3.7, rank 3: the prior of the first reading) and zeros (Section 3.2.1).
     L : ndarray, shape (8, 3)
         Steady-state *filtered* gain (measurement update), from the DARE.
     P, P_prior : ndarray, shape (8, 8)
-        Steady-state posterior P(k|k) and prior P(k|k−1) covariances (the latter is
-        ``control.dlqe``'s P).
+        Steady-state posterior P(k|k) and prior P(k|k−1) (``control.dlqe``'s P).
     plant : Plant
         The continuous plant the filter was designed on.
     """
@@ -235,12 +231,7 @@ class KalmanDesign:
         return np.linalg.eigvals((np.eye(n) - self.L @ self.C) @ self.Ad)
 
     def gain_sequence(self, n: int, *, covariances: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-        """Time-varying gains and posterior covariances of the first ``n`` steps.
-
-        Parameters
-        ----------
-        n : int
-            Number of steps, ≥ 1.
+        """Time-varying gains and posterior covariances of the first ``n`` ≥ 1 steps.
 
         Returns
         -------
@@ -265,8 +256,7 @@ class KalmanDesign:
 def van_loan(A: np.ndarray, G: np.ndarray, q: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact discretisation of ẋ = A x + G w, w white with intensity q·I (Van Loan, 1978).
 
-    With M = [[−A, G q Gᵀ], [0, Aᵀ]]·dt and e^M = [[·, M12], [0, M22]], Ad = M22ᵀ and
-    Qd = Ad · M12.
+    With M = [[−A, G q Gᵀ], [0, Aᵀ]]·dt and e^M = [[·, M12], [0, M22]]: Ad = M22ᵀ, Qd = Ad · M12.
 
     Parameters
     ----------
@@ -307,11 +297,9 @@ def design(
     Parameters
     ----------
     plant : Plant
-        Continuous half car (:func:`linear_design.plant.plant`); the filter uses its
-        A, B, G, C, D.
+        Continuous half car (:func:`linear_design.plant.plant`): A, B, G, C, D.
     dt : float, keyword-only
-        Filter period = sensor sampling period, > 0 [s]; by default ``noise.period_s``
-        (Table 3.1: 10 ms).
+        Filter period = sensor period, > 0 [s]; default ``noise.period_s`` (Table 3.1: 10 ms).
     q : float, keyword-only
         Intensity of each road-velocity white noise, ≥ 0 [m²/s] (Table 5.3: 0.076).
     noise : SensorNoise, keyword-only
@@ -321,11 +309,7 @@ def design(
     Returns
     -------
     KalmanDesign
-
-    Raises
-    ------
-    InputError
-        A bad dt, q, plant, noise or R, or no stabilising Riccati solution.
+        InputError for a bad dt, q, plant, noise or R, or no stabilising Riccati solution.
     """
     if not isinstance(plant, Plant):
         raise InputError("plant", type(plant).__name__, "a linear_design.plant.Plant")
@@ -502,7 +486,7 @@ class KalmanEstimator:
         self._x, self._k = x, int(k)
 
     def step(self, y: np.ndarray, u_prev: float = 0.0) -> np.ndarray:
-        """Process one reading and return the filtered estimate x̂(k|k).
+        """Process one reading and return the filtered estimate x̂(k|k) [SI], shape (8,), read-only.
 
         Parameters
         ----------
@@ -512,11 +496,6 @@ class KalmanEstimator:
         u_prev : float
             Total rear force u_{k−1} [N], applied since the previous tick and while ``y``
             was taken (the prediction and the D·u feedthrough).
-
-        Returns
-        -------
-        ndarray, shape (8,)
-            x̂(k|k) [SI], read-only.
 
         Raises
         ------
@@ -577,8 +556,7 @@ class DlqeGain:
 def dlqe_gain(design: KalmanDesign) -> DlqeGain:
     """``control.dlqe(Ad, I, C, Qd, R)`` for the design's discrete problem.
 
-    dlqe's model is x[k+1] = A x[k] + B u + G w[k], E[w wᵀ] = QN; with the Van Loan Qd
-    already the covariance of the whole per-step noise, G = I and QN = Qd.
+    The Van Loan Qd is already the whole per-step noise covariance, so G = I and QN = Qd.
     """
     import control
 
@@ -608,12 +586,8 @@ def iterate_gain_filterpy(
     Returns
     -------
     K, steps : ndarray (8, 3), int
-        Last filtered gain (filterpy's ``K``) and the number of updates run.
-
-    Raises
-    ------
-    InputError
-        If the gain has not settled after ``max_steps`` updates.
+        Last filtered gain (filterpy's ``K``) and the number of updates run. InputError if
+        the gain has not settled after ``max_steps`` updates.
     """
     from filterpy.kalman import KalmanFilter
 
@@ -664,15 +638,8 @@ class RmseRow:
 def rmse_table(x_true: np.ndarray, x_hat: np.ndarray) -> list[RmseRow]:
     """Per-state RMSE of an estimate (Eq 3.9), with Table 7.1's columns and a real percentage.
 
-    Parameters
-    ----------
-    x_true, x_hat : array_like, shape (n, 8)
-        True and estimated states at the same n ≥ 1 samples [SI].
-
-    Returns
-    -------
-    list of RmseRow
-        Eight rows, in the order x1..x8.
+    ``x_true``, ``x_hat``: true and estimated states, shape (n, 8), n ≥ 1 [SI]. Returns eight
+    :class:`RmseRow`, x1..x8.
     """
     xt = np.asarray(x_true, dtype=float)
     xh = np.asarray(x_hat, dtype=float)
@@ -696,8 +663,8 @@ def rmse_table(x_true: np.ndarray, x_hat: np.ndarray) -> list[RmseRow]:
 def format_table_7_1(rows: list[RmseRow]) -> str:
     """Our RMSE table beside Table 7.1's printed values, as fixed-width text.
 
-    Columns: state, unit, our RMSE ×10⁻³, Table 7.1 RMSE ×10⁻³, our "error %" in the
-    thesis' sense (RMSE × 100), Table 7.1's, and our RMSE / RMS(x_true) × 100.
+    Columns: state, unit, RMSE ×10⁻³ (ours, Table 7.1), "error %" = RMSE × 100 (ours,
+    Table 7.1's), and our RMSE / RMS(x_true) × 100.
     """
     ref = thesis.TABLE_7_1_KALMAN_RMSE
     head = (f"{'state':<20} {'unit':<6} {'RMSE e-3':>10} {'T7.1 e-3':>10} "

@@ -1,11 +1,10 @@
 """PID control of the sprung mass acceleration (thesis Section 5.1), re-examined.
 
-The thesis closes u = −C(s)·SMA from the CG acceleration SMA = z̈_s to the total rear
-motor force u with the PID of Eq 5.1, C(s) = K_p + K_i/s + K_d·s/(τ_d·s + 1) (printed
-with the typo "τ_d + 1"), draws the root loci of G_P, G_P/s and G_D (Figures 5.2–5.4)
-and concludes that PID is "not a sufficient control method". This module rebuilds the
-loci and tests the claim on a (K_p, K_i, K_d) grid of both signs, closing the loop
-exactly in state space. Units: K_p [kg], K_i [N·s/m], K_d [N·s³/m], τ_d [s], poles [1/s].
+The thesis closes u = −C(s)·SMA (SMA = z̈_s, u the total rear motor force) with the PID of
+Eq 5.1, C(s) = K_p + K_i/s + K_d·s/(τ_d·s + 1) (printed "τ_d + 1"), draws the root loci of
+G_P, G_P/s and G_D (Figures 5.2–5.4) and concludes that PID is "not a sufficient control
+method". This module rebuilds the loci and tests the claim on a (K_p, K_i, K_d) grid of
+both signs, exactly in state space. Units: K_p [kg], K_i [N·s/m], K_d [N·s³/m], τ_d [s].
 
 Three facts of G_P(s) = c(sI − A)⁻¹B + d decide the answer; the code computes each:
 
@@ -53,26 +52,21 @@ __all__ = [
     "pid_claim",
 ]
 
-#: Derivative filter time constant [s]. 1 ms puts the filter corner at 1000 rad/s,
-#: 15 times above the fastest plant mode (wheel hop ≈ 66 rad/s), so over the plant's
-#: band the filtered term is the ideal K_d·s of Eq 5.2, while the loop stays proper.
-#: Note that the filter's feedthrough is K_d/τ_d: with 1 ms, K_d = 1 N·s³/m already
-#: adds 1000 N/(m/s²) of instantaneous gain, so the map depends on τ_d.
+#: Derivative filter time constant [s]: corner at 1000 rad/s, 15 times above wheel hop
+#: (≈ 66 rad/s), so in the plant's band it is the ideal K_d·s of Eq 5.2, loop proper. Its
+#: feedthrough K_d/τ_d (1000 N/(m/s²) for K_d = 1 N·s³/m) makes the map depend on τ_d.
 DEFAULT_TAU_D = 1e-3
 
-#: Padé order for the rear-wheel delay τ = (a + b)/V_x ≈ 0.243 s in G_D. Order 6 keeps
-#: the phase of e^{−sτ} to a few degrees up to ωτ ≈ 6 (≈ 4 Hz at 40 km/h); enough for a
-#: root-locus picture. Its zeros are the mirror images of its poles, in the right
-#: half-plane: large-gain branches of the G_D locus that end there belong to the delay
-#: model, not to the car.
+#: Padé order for the rear-wheel delay τ = (a + b)/V_x ≈ 0.243 s in G_D: the phase of
+#: e^{−sτ} to a few degrees up to ωτ ≈ 6 (≈ 4 Hz at 40 km/h). Its zeros mirror its poles
+#: in the right half-plane: G_D locus branches ending there belong to the delay model.
 DEFAULT_PADE_ORDER = 6
 
 Which = Literal["plant", "disturbance", "plant_integral"]
 WHICH: tuple[str, ...] = ("plant", "disturbance", "plant_integral")
 
-# Zeros with |Re z| <= _AXIS_RTOL·(1 + |z|) count as on the imaginary axis: the double
-# zero at the origin comes out of the eigenvalue solver as ±1e-14, and the ±62.55j pair
-# with |Re| ~ 1e-12; 1e-6 is far above that noise and far below any physical damping.
+# |Re z| <= _AXIS_RTOL·(1 + |z|) counts as on the imaginary axis: solver noise is ~1e-14 at
+# the origin and ~1e-12 at ±62.55j, far below 1e-6, itself far below physical damping.
 _AXIS_RTOL = 1e-6
 
 
@@ -191,19 +185,14 @@ def sma_transfer_functions(
     plant : Plant
         Normally the active plant (c_r = ``c_r_active``).
     delay : {"pade", "none"}, keyword-only
-        ``"pade"``: one input, the front road velocity ż0f [m/s], the rear's delay
-        (a + b)/V_x by a Padé approximant of order ``pade_order`` (states after x1..x8,
-        :func:`linear_design.analysis.pade_road_model`). ``"none"``: two independent
-        inputs [ż0f, ż0r] [m/s].
-    pade_order : int, keyword-only
-        >= 1 (only with ``delay="pade"``).
+        ``"pade"``: one input ż0f [m/s], the rear's delay (a + b)/V_x by a Padé approximant
+        of order ``pade_order`` >= 1 (states after x1..x8,
+        :func:`linear_design.analysis.pade_road_model`). ``"none"``: inputs [ż0f, ż0r] [m/s].
 
     Returns
     -------
-    G_P : control.StateSpace
-        u [N] → SMA [m/s²], 8 states, D = 1/M_s.
-    G_D : control.StateSpace
-        Road velocity [m/s] → SMA [m/s²], D = 0.
+    G_P, G_D : control.StateSpace
+        u [N] → SMA [m/s²], 8 states, D = 1/M_s; road velocity [m/s] → SMA [m/s²], D = 0.
     """
     import control
 
@@ -234,8 +223,7 @@ class RootLocus:
         k [N/(m/s²)] for "plant", [N/(m/s)] for "plant_integral", [(m/s)/(m/s²)] for
         "disturbance".
     poles : ndarray, shape (ng, n), complex
-        Closed-loop poles [1/s]; column j follows one branch. NaN rows where the
-        algebraic loop is ill-posed (1 + k·d = 0).
+        Closed-loop poles [1/s], column j one branch; NaN rows where 1 + k·d = 0 (ill-posed).
     open_loop_poles, open_loop_zeros : ndarray, complex
         Of L [1/s]. For "plant_integral" the integrator's pole at 0 is included, and the
         loci keep a pole at 0 for every k (it cancels a zero of G_P at the origin).
@@ -259,8 +247,7 @@ def _loop_system(plant: Plant, which: str, pade_order: int) -> control.StateSpac
         return control.ss(loop.A, loop.b[:, None], loop.c[None, :], [[loop.d]])
     if which == "disturbance":
         return sma_transfer_functions(plant, delay="pade", pade_order=pade_order)[1]
-    # G_P/s with the integrator as a state: ξ̇ = SMA = c x + d u, output ξ. Strictly
-    # proper, so the loop has no algebraic part; the integrator pole is kept.
+    # G_P/s, integrator as a state (ξ̇ = c x + d u): strictly proper, the integrator pole kept.
     n = loop.A.shape[0]
     Ai = np.zeros((n + 1, n + 1))
     Ai[:n, :n] = loop.A
@@ -280,8 +267,8 @@ def root_locus_data(
 ) -> RootLocus:
     """Closed-loop pole loci of the negative-feedback loop u = −k·y (Figures 5.2–5.4).
 
-    The eigenvalues of the exactly closed loop A − B k C/(1 + k D), G_P's feedthrough
-    included (they agree with ``control.root_locus_map`` where its polynomials are accurate).
+    Eigenvalues of the exactly closed loop A − B k C/(1 + k D), feedthrough included (they
+    agree with ``control.root_locus_map`` where its polynomials are accurate).
 
     Parameters
     ----------
@@ -292,10 +279,6 @@ def root_locus_data(
         Gains k, finite. Default: 0 and 500 log-spaced values over [1e-3, 1e7].
     pade_order : int, keyword-only
         Padé order of the rear delay for ``which="disturbance"``.
-
-    Returns
-    -------
-    RootLocus
     """
     import control
 
@@ -391,14 +374,10 @@ class StabilityMap:
     max_real_part : ndarray, shape (nkp, nki, nkd)
         Largest real part of the closed-loop poles but the fixed one at s = 0 [1/s]; +inf
         where the loop is ill-posed (1 + d·D_c = 0).
-    stable, asymptotically_stable : ndarray of bool, shape (nkp, nki, nkd)
+    stable, asymptotically_stable, origin_pole, lag_robust : ndarray of bool, shape (nkp, nki, nkd)
         ``max_real_part < −margin`` (at K = 0: the open loop's stability); and no fixed
-        origin pole.
-    origin_pole : ndarray of bool, shape (nkp, nki, nkd)
-        K_i ≠ 0 while G_P(0) = 0: an exact, gain-independent pole at s = 0.
-    lag_robust : ndarray of bool, shape (nkp, nki, nkd)
-        1 + d·D_c > 0 (D_c = K_p + K_d/τ_d): False means any actuator lag adds a
-        right-half-plane pole, whatever the exact loop does.
+        origin pole; K_i ≠ 0 while G_P(0) = 0 (an exact, gain-independent pole at s = 0);
+        1 + d·D_c > 0 (D_c = K_p + K_d/τ_d), else any actuator lag adds a RHP pole.
     """
 
     kp: np.ndarray
@@ -432,14 +411,8 @@ def _pid_poles(
     The controller has only the states its gains need (ξ̇ = SMA for K_i, ḟ = −f/τ_d + SMA
     for K_d, since K_d s/(τ_d s + 1) = K_d/τ_d − (K_d/τ_d²)/(s + 1/τ_d)); the algebraic loop
     is solved with h = 1 + d·D_c. When G_P(0) = 0 the integrator is replaced by ξ = v·x, which
-    removes the fixed pole at 0 (module doc).
-
-    Returns
-    -------
-    poles : ndarray, shape (N,), object
-        Each entry the poles of one loop (fixed origin pole excluded).
-    h : ndarray, shape (N,)
-    origin : ndarray of bool, shape (N,)
+    removes the fixed pole at 0 (module doc). Returns poles (shape (N,), object: each loop's
+    poles, the origin pole excluded), h and origin (bool), shape (N,).
     """
     N = kp.size
     A, b, c, d, v = loop.A, loop.b, loop.c, loop.d, loop.v
@@ -501,11 +474,10 @@ def stability_map(
     plant : Plant
     kp, ki, kd : ndarray, shape (nkp,), (nki,), (nkd,), optional
         Gain values [N/(m/s²)], [N/(m/s)], [N/(m/s³)]; default :func:`default_gain_grid`.
-    tau_d : float, keyword-only
-        Derivative filter time constant [s], > 0; default :data:`DEFAULT_TAU_D`.
-    margin : float, keyword-only
-        Stability margin [1/s], >= 0: eigenvalues of the 8–10-state loops are accurate
-        to ~1e-10 1/s, so 1e-6 separates "decays" from "numerically on the axis".
+    tau_d, margin : float, keyword-only
+        Derivative filter time constant > 0 [s] (default :data:`DEFAULT_TAU_D`); stability
+        margin >= 0 [1/s]: the loops' eigenvalues are accurate to ~1e-10 1/s, so 1e-6
+        separates "decays" from "numerically on the axis".
 
     Returns
     -------
@@ -544,8 +516,8 @@ def stability_map(
 class PidClaim:
     """The thesis' Section 5.1 claim evaluated for one coupling.
 
-    "Stabilising" means :attr:`StabilityMap.stable` (every pole but an integral loop's
-    fixed origin pole has Re < −margin) *and* ``lag_robust`` (1 + d·D_c > 0).
+    "Stabilising": :attr:`StabilityMap.stable` (every pole but an integral loop's fixed
+    origin pole has Re < −margin) *and* ``lag_robust`` (1 + d·D_c > 0).
 
     Attributes
     ----------
@@ -569,9 +541,8 @@ class PidClaim:
         The stabilising grid point with the least max real part.
     claim_p_holds, claim_pi_holds, claim_pid_holds : bool
         No stabilising P gain; no stabilising PI point (K_i ≠ 0, K_d = 0); none at all.
-    reason : str
-        The explanation, built from the numbers above.
-    stability : StabilityMap
+    reason, stability : str, StabilityMap
+        The explanation, built from the numbers above; the map.
     """
 
     coupling: str
@@ -795,14 +766,12 @@ def pid_claim(
     Parameters
     ----------
     params : VehicleParams
-    speed_mps : float, keyword-only
-        Forward speed [m/s], > 0.
+    speed_mps, tau_d : float, keyword-only
+        Forward speed > 0 [m/s]; derivative filter time constant [s].
     couplings : tuple of str, keyword-only
         Subset of ("physical", "thesis").
     kp, ki, kd : ndarray, optional, keyword-only
         Grids; default :func:`default_gain_grid`.
-    tau_d : float, keyword-only
-        Derivative filter time constant [s].
 
     Returns
     -------

@@ -1,12 +1,11 @@
 """Optimal sliding mode control of the half car (thesis Section 5.4, Eq 5.29–5.43).
 
-The surface S = K_a x (Eq 5.30–5.34) is an LQ design on the reduced system with x8 as
-its input; K_a(8) = 1, so S is in m/s. The law is the matrix form
-u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(S)), ψ = sign or sat(S/φ), η from the bound of Eq 5.42
-with absolute values. The thesis' transformation is I₈, but the plant is not in regular
-form: :attr:`SlidingSurface.reduced_poles` are the design loop's,
-:attr:`SlidingSurface.sliding_poles` the motion on S = 0. The printed Eq 5.38–5.40 are
-transcribed literally and set against the matrix form (:func:`compare_with_thesis`).
+The surface S = K_a x (Eq 5.30–5.34) is an LQ design on the reduced system with x8 as its
+input; K_a(8) = 1, so S is in m/s. The law is the matrix form u = −(K_a B)⁻¹ (K_a A x̂ +
+η ψ(S)), ψ = sign or sat(S/φ), η from Eq 5.42's bound with absolute values. The thesis'
+transformation is I₈, but the plant is not in regular form: :attr:`SlidingSurface.reduced_poles`
+are the design loop's, :attr:`SlidingSurface.sliding_poles` the motion on S = 0. Eq 5.38–5.40
+are transcribed literally against the matrix form (:func:`compare_with_thesis`).
 Derivation and findings: docs/controllers.md.
 """
 
@@ -51,8 +50,7 @@ __all__ = [
     "compare_with_thesis",
 ]
 
-#: Table 5.3 weights (δ1 wheel travel, δ2 suspension deflection, δ3 pitch rate,
-#: δ4 sprung velocity). **Paper**.
+#: Table 5.3 weights (δ1 wheel travel, δ2 suspension deflection, δ3 pitch rate, δ4 sprung velocity). **Paper**.
 TABLE_5_3_DELTAS: tuple[float, float, float, float] = (30.0, 30.0, 100.0, 5.0)
 
 _STATE_LABELS = tuple(f"x{i}" for i in range(1, 9))
@@ -175,11 +173,7 @@ def sliding_surface(plant: Plant, *, deltas: tuple[float, float, float, float] =
     Returns
     -------
     SlidingSurface
-
-    Raises
-    ------
-    InputError
-        No stabilising solution of Eq 5.33 for these weights, or K_a B = 0.
+        InputError if Eq 5.33 has no stabilising solution for these weights, or K_a B = 0.
     """
     Q = weight_matrix(deltas)
     A = plant.A
@@ -221,7 +215,7 @@ def reaching_gain(surface: SlidingSurface, *, road_velocity_max: float, margin: 
 
 
 def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary_layer: float | None = None) -> float:
-    """u = −(K_a B)⁻¹ (K_a A x + η ψ(S)) [N], ψ = sign or sat(S/φ).
+    """u = −(K_a B)⁻¹ (K_a A x + η ψ(S)) [N], ψ = sign or sat(S/φ), before any motor limit.
 
     Parameters
     ----------
@@ -230,11 +224,6 @@ def reaching_law(surface: SlidingSurface, x: np.ndarray, *, eta: float, boundary
         State (or estimate) [SI].
     eta, boundary_layer : float, keyword-only
         Reaching gain η ≥ 0 [m/s²]; φ > 0 [m/s], or None for sign(S).
-
-    Returns
-    -------
-    float
-        Total rear force command [N], before any motor limit.
     """
     return _sliding(surface, x, eta, boundary_layer)[0]
 
@@ -252,10 +241,9 @@ def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer:
                          dt: float = TABLE_3_1.period_s) -> float:
     """Spectral radius of the sampled loop inside the boundary layer (true states).
 
-    Inside |S| < φ the law is linear, u = −K_lin x with K_lin = (K_a A + (η/φ) K_a)/(K_a B);
-    held over ``dt`` (zero-order hold, as both engines do) the loop is x_{k+1} =
-    (Φ − Γ K_lin) x_k. A radius < 1 means the layer's linear loop is stable when
-    sampled; continuous-time, it would be stable for any η/φ > 0.
+    Inside |S| < φ, u = −K_lin x, K_lin = (K_a A + (η/φ) K_a)/(K_a B); held over ``dt``
+    (ZOH, as both engines) the loop is x_{k+1} = (Φ − Γ K_lin) x_k. A radius < 1: stable
+    when sampled (continuous-time it is stable for any η/φ > 0).
     """
     check_range("boundary_layer", boundary_layer, 0.0, 1e6, low_inclusive=False, unit="m/s")
     d = discretize(surface.plant, dt)
@@ -267,18 +255,17 @@ def sampled_layer_radius(surface: SlidingSurface, *, eta: float, boundary_layer:
 class SlidingMode(EstimatingController):
     """Runtime optimal SMC: u = −(K_a B)⁻¹ (K_a A x̂ + η ψ(K_a x̂)).
 
-    Satisfies :class:`halfcar_mj.protocol.Controller`. x̂ from a Kalman estimator, or the
-    true state (``estimator=None``), the filter fed the force really delivered, as in
+    A :class:`halfcar_mj.protocol.Controller`; x̂ from a Kalman estimator or the true state
+    (``estimator=None``), the filter fed the force really delivered, as in
     :class:`linear_design.controllers.StateFeedback`.
 
     Parameters
     ----------
     surface : SlidingSurface
     estimator : kalman.KalmanEstimator or None
-    eta : float, keyword-only
-        Reaching gain η ≥ 0 [m/s²] (:func:`reaching_gain`).
-    boundary_layer : float or None, keyword-only
-        φ > 0 [m/s] (ψ = sat(S/φ)); None for pure sign(S).
+    eta, boundary_layer : float, float or None, keyword-only
+        Reaching gain η ≥ 0 [m/s²] (:func:`reaching_gain`); φ > 0 [m/s] (ψ = sat(S/φ)),
+        None for pure sign(S).
     force_limit_per_motor : float, keyword-only
         Each motor's limit [N].
     name : str, keyword-only
@@ -335,13 +322,7 @@ class SlidingMode(EstimatingController):
 
 
 def total_variation(u: np.ndarray) -> float:
-    """Chattering metric Σ_k |u_{k+1} − u_k| of a force sequence [N].
-
-    Parameters
-    ----------
-    u : array_like, shape (n,)
-        Applied force at each controller tick [N].
-    """
+    """Chattering metric Σ_k |u_{k+1} − u_k| of a force sequence ``u``, shape (n,), per tick [N]."""
     uu = np.asarray(u, float).reshape(-1)
     if uu.size < 1 or not np.all(np.isfinite(uu)):
         raise InputError("u", "empty or non-finite", "a non-empty finite force sequence")
@@ -357,23 +338,15 @@ def total_variation_rate(u: np.ndarray, dt: float) -> float:
     return total_variation(uu) / ((uu.size - 1) * dt)
 
 
-# --------------------------------------------------------------------------------------
-# The printed derivation, transcribed literally (symbols as in the thesis: m = m_u of
-# one wheel, M_s, I_yy, k_sf, k_sr, c_f, c_r, k_t, a, b, V_x).
-# --------------------------------------------------------------------------------------
+# ------------------------------------- The printed derivation, transcribed literally (symbols
+# as in the thesis: m = m_u of one wheel, M_s, I_yy, k_sf, k_sr, c_f, c_r, k_t, a, b, V_x).
 
 
 @dataclass(frozen=True)
 class PrintedRows:
     """The state equations as substituted in Eq 5.38 (the bracket of each K_a(i)).
 
-    ẋ_i = A[i] x + B[i] u + G[i] [ż0f, ż0r], rows as printed.
-
-    Attributes
-    ----------
-    A : ndarray, shape (8, 8)
-    B : ndarray, shape (8,)
-    G : ndarray, shape (8, 2)
+    ẋ_i = A[i] x + B[i] u + G[i] [ż0f, ż0r], rows as printed: A (8, 8), B (8,), G (8, 2).
     """
 
     A: np.ndarray
@@ -447,17 +420,9 @@ def printed_reaching_coefficients(params: VehicleParams, Ka: np.ndarray, *, spee
                                   active: bool = True) -> PrintedReaching:
     """Eq 5.39 (and the bracket of Eq 5.40) transcribed literally.
 
-    The coefficients are the print's, term by term (x5 none; the x4 bracket is the one
-    Eq 5.40 and 5.41 put on x̂5 / x5; u: 1/M_s + b/I_yy − 1/(2m)).
-
-    Parameters
-    ----------
-    params : VehicleParams
-    Ka : ndarray, shape (8,)
-        K_a(1..8) (K_a(8) does not appear in the printed x coefficients).
-    speed_mps : float, keyword-only
-    active : bool, keyword-only
-        Unused by the print (c_r does not appear) but kept for symmetry.
+    Term by term the print's (x5 none; the x4 bracket is the one Eq 5.40 and 5.41 put on
+    x̂5 / x5; u: 1/M_s + b/I_yy − 1/(2m)). ``Ka``: K_a(1..8), shape (8,) (K_a(8) is not in
+    the printed x coefficients); ``active`` is unused by the print (no c_r), kept for symmetry.
     """
     V = check_range("speed", speed_mps, 0.0, 1e3, low_inclusive=False, unit="m/s")
     k = np.asarray(Ka, float).reshape(8)
@@ -509,11 +474,8 @@ class EntryComparison:
 class ThesisComparison:
     """Printed Eq 5.38/5.39 against A, B, G and K_a A, K_a B.
 
-    Attributes
-    ----------
-    rows, reaching : tuple of EntryComparison
-        Eq 5.38: every entry of A (8×8), B (8), G (8×2); Eq 5.39: the 8 x and the u
-        coefficients.
+    ``rows``, ``reaching`` (tuple of EntryComparison): Eq 5.38, every entry of A (8×8),
+    B (8), G (8×2); Eq 5.39, the 8 x and the u coefficients.
     """
 
     rows: tuple[EntryComparison, ...]
@@ -560,9 +522,9 @@ def design_record(params, *, params_name: str, speed_mps: float, coupling: str, 
                   layer_ratio: float = 10.0) -> dict:
     """The ``smc`` design record: sliding surface (Table 5.3 weights) and reaching law.
 
-    ż0_max = ``peak_factor`` × the design road's RMS road velocity (the bound Eq 5.42
-    needs; a Gaussian road exceeds 3σ 0.27% of the time); the boundary layer
-    φ = η / ``layer_ratio`` [m/s] (pure sign(S) chatters: see the validation).
+    ż0_max = ``peak_factor`` × the design road's RMS road velocity (Eq 5.42's bound; a
+    Gaussian road exceeds 3σ 0.27% of the time); boundary layer φ = η / ``layer_ratio``
+    [m/s] (pure sign(S) chatters).
     """
     spec = road.parse_spec(road_spec)
     spectrum = spec.iso_spectrum()
@@ -574,9 +536,8 @@ def design_record(params, *, params_name: str, speed_mps: float, coupling: str, 
     surf = sliding_surface(P, deltas=deltas)
     eta = reaching_gain(surf, road_velocity_max=peak_factor * v_rms)
     phi = eta / layer_ratio
-    # Inside the boundary layer (|S| < φ) the law is linear: u = −K x with
-    # K = (K_a A + (η/φ) K_a) / (K_a B). Recorded as "K" (the design-file contract) for
-    # the poles and for anyone who wants the linear part.
+    # Inside the boundary layer (|S| < φ) the law is linear, u = −K x with
+    # K = (K_a A + (η/φ) K_a) / (K_a B): recorded as "K" (the design-file contract).
     K_layer = (surf.KaA + (eta / phi) * surf.Ka) / surf.KaB
     return {
         "controller": "smc",

@@ -1,10 +1,9 @@
 """H∞ gain switching by the real-time spectrum of the sprung mass acceleration.
 
-Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 below
-the crossover, the finite-frequency (4–8 Hz) gain K2 above it; a Hamming-windowed
-time-dependent Fourier transform of the measured SMA y[2] (Eq 2.6) picks the dominant
-frequency, K1 below 3 Hz and K2 above (Section 7.2.2). Window, hop, zero padding and
-peak search are our choices (:class:`StftConfig`), explained in docs/controllers.md.
+Thesis Sections 5.3 (Figure 5.5), 6.3 and 7.2.2: the entire-frequency gain K1 below the
+crossover, the finite-frequency (4–8 Hz) gain K2 above; a Hamming-windowed time-dependent
+Fourier transform of the measured SMA y[2] (Eq 2.6) picks the dominant frequency, K1 below
+3 Hz, K2 above. Window, hop, padding, peak search: ours (:class:`StftConfig`, docs/controllers.md).
 """
 
 from __future__ import annotations
@@ -49,12 +48,9 @@ class StftConfig:
         Sample rate [Hz] (the controller rate).
     window_len, hop, nfft : int
         Window length N, samples between windows, FFT length ≥ N (zero padding).
-    f_min_hz : float
-        Lower cut of the peak search [Hz].
-    f_max_hz : float or None
-        Upper limit of the peak search [Hz]; None = Nyquist. Default 20 Hz: the modes
-        lie below 11 Hz, and above 20 Hz the accelerometer noise (Table 3.1) dominates a
-        quiet window.
+    f_min_hz, f_max_hz : float, float or None
+        Peak search band [Hz]; f_max None = Nyquist. Default 20 Hz: the modes lie below
+        11 Hz, and above 20 Hz accelerometer noise (Table 3.1) dominates a quiet window.
     window : str
         ``scipy.signal.get_window`` name.
     """
@@ -129,16 +125,9 @@ class StftConfig:
 def spectrum_magnitude(segment: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """|DFT| of one mean-removed, windowed segment.
 
-    Parameters
-    ----------
-    segment : array_like, shape (N,)
-        The last N samples [signal unit], N = ``config.window_len``.
-    config : StftConfig
-
-    Returns
-    -------
-    freqs_hz, magnitude : ndarray, shape (nfft//2 + 1,)
-        Bin frequencies [Hz]; |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit].
+    ``segment``: the last N = ``config.window_len`` samples, shape (N,) [signal unit].
+    Returns ``freqs_hz`` [Hz] and |Σ w[n] (x[n] − mean x) e^{−j2πkn/nfft}| [signal unit],
+    shape (nfft//2 + 1,).
     """
     config = config or StftConfig()
     x = np.asarray(segment, float)
@@ -163,13 +152,8 @@ def dominant_frequency(segment: np.ndarray, config: StftConfig | None = None) ->
 def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Dominant frequency of every full window of a recorded signal, as the stream sees it.
 
-    Windows end at samples N − 1, N − 1 + hop, ...
-
-    Returns
-    -------
-    t_end_s : ndarray, shape (n_windows,)
-        Time of each window's last sample [s] (sample 0 at t = 0).
-    dominant_hz : ndarray, shape (n_windows,)
+    Windows end at samples N − 1, N − 1 + hop, ... Returns ``t_end_s`` (each window's last
+    sample [s], sample 0 at t = 0) and ``dominant_hz``, shape (n_windows,).
     """
     config = config or StftConfig()
     x = np.asarray(signal, float).reshape(-1)
@@ -189,8 +173,8 @@ def dominant_frequency_track(signal: np.ndarray, config: StftConfig | None = Non
 class StreamingSpectrum:
     """Causal sliding-window spectrum: push one sample at a time.
 
-    After the N-th sample and then every ``hop`` samples, :meth:`push` returns the new
-    dominant frequency (and :attr:`dominant_hz` keeps it); otherwise it returns None.
+    After the N-th sample, then every ``hop``, :meth:`push` returns the new dominant frequency
+    (kept in :attr:`dominant_hz`); otherwise None.
     """
 
     def __init__(self, config: StftConfig | None = None) -> None:
@@ -249,13 +233,12 @@ class StreamingSpectrum:
 class GainSwitching(EstimatingController):
     """Runtime H∞ gain switching: u = −K x̂ with K ∈ {K1, K2} chosen by the SMA spectrum.
 
-    Satisfies :class:`halfcar_mj.protocol.Controller`. One estimator (or the true state,
-    ``estimator=None``) serves both gains and is fed the force really delivered, as in
-    :class:`linear_design.controllers.StateFeedback`. K1 while the dominant frequency of
-    y[2] is below ``threshold_hz`` (± ``hysteresis_hz``/2), else K2; at most one switch
-    per ``dwell_s``; K1 before the first full window (Section 7.2.2; docs/controllers.md).
-    Each switch appends ``{"t", "event": "gain_switch", "from", "to", "dominant_hz"}``
-    to :attr:`events`.
+    A :class:`halfcar_mj.protocol.Controller`. One estimator (or the true state,
+    ``estimator=None``) serves both gains, fed the force really delivered, as in
+    :class:`linear_design.controllers.StateFeedback`. K1 while y[2]'s dominant frequency is
+    below ``threshold_hz`` (± ``hysteresis_hz``/2), else K2; at most one switch per
+    ``dwell_s``; K1 before the first full window (Section 7.2.2; docs/controllers.md). Each
+    switch appends ``{"t", "event": "gain_switch", "from", "to", "dominant_hz"}`` to :attr:`events`.
 
     Parameters
     ----------
@@ -425,14 +408,8 @@ class GainSwitching(EstimatingController):
 
 @dataclass(frozen=True)
 class Crossover:
-    """One crossing of the closed-loop SMA PSDs of two gains.
-
-    Attributes
-    ----------
-    freq_hz : float
-    k2_better_above : bool
-        True where K2's PSD drops below K1's with increasing frequency.
-    """
+    """One crossing of the closed-loop SMA PSDs of two gains: ``freq_hz`` [Hz], and
+    ``k2_better_above`` (K2's PSD drops below K1's with increasing frequency)."""
 
     freq_hz: float
     k2_better_above: bool

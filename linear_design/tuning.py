@@ -5,16 +5,15 @@ acceleration over Q, with R = ρ = 1e-7, subject to: closed loop stable, the W_k
 SMA PSD under the 8 h comfort line of Table 4.3 (falling back to 4 h, then 1 h), and the
 force, deflection, travel and pitch-rate limits of Section 7.2.
 
-Fitness here is exact, from the closed-loop frequency response under the design road's
-spectrum, not one noisy random run: RMS = √(Σ |H(f_i)|² S(f_i) w_i) over fixed
-Gauss–Legendre nodes (:class:`SpectralProblem`), vectorised over a population. Peaks are
-bounded as ``peak_factor`` (3) standard deviations ("almost never exceeded"; the study
-checks the peaks in time runs). The thesis' own cost (a 20 s ``lsim`` run on Appendix
-F's road) is ``cost="thesis_time"``.
+Fitness is exact, from the closed-loop frequency response under the design road's spectrum,
+not one noisy run: RMS = √(Σ |H(f_i)|² S(f_i) w_i) over fixed Gauss–Legendre nodes
+(:class:`SpectralProblem`), vectorised over a population. Peaks are bounded as
+``peak_factor`` (3) standard deviations (the study checks peaks in time runs). The thesis'
+own cost (a 20 s ``lsim`` run on Appendix F's road) is ``cost="thesis_time"``.
 
 Optimisers: PyGAD (thesis size: population 200, 500 generations) and SciPy's
-``trust-constr`` (the thesis' "GD", MATLAB fmincon), both over log10(q) in [−3, 9]: the
-weights span many decades; the trust region starts at q = 1.
+``trust-constr`` (the thesis' "GD", MATLAB fmincon), both over log10(q) in [−3, 9], since
+the weights span many decades; the trust region starts at q = 1.
 """
 
 from __future__ import annotations
@@ -62,11 +61,9 @@ _OUTPUTS = ("sma", "force", "susp_defl_front", "susp_defl_rear", "wheel_travel_f
 
 @dataclass(frozen=True, kw_only=True)
 class Limits:
-    """Design limits (Section 7.2, :data:`halfcar_mj.limits.THESIS_LIMITS`). Peaks are
-    ``peak_factor`` × RMS.
-
-    ``force_total`` [N] is both motors' limit; :meth:`SpectralProblem.build` takes it
-    from the design plant's parameters (``VehicleParams.total_force_max``).
+    """Design limits (Section 7.2, :data:`halfcar_mj.limits.THESIS_LIMITS`); peaks are
+    ``peak_factor`` × RMS. ``force_total`` [N], both motors' limit, comes from the design
+    plant (``VehicleParams.total_force_max``, :meth:`SpectralProblem.build`).
     """
 
     force_total: float
@@ -85,12 +82,8 @@ class SpectralProblem:
 
     Attributes
     ----------
-    plant : Plant
-        Design plant (active).
-    spectrum : RoadSpectrum
-        Design road.
-    road : str
-        The road spec, for the record.
+    plant, spectrum, road : Plant, RoadSpectrum, str
+        Design plant (active), design road, and its spec for the record.
     f_hz, weights : ndarray, shape (nf,)
         Quadrature nodes and weights [Hz].
     road_psd : ndarray, shape (nf,)
@@ -101,8 +94,7 @@ class SpectralProblem:
         |W_k|² at the nodes.
     boundary : dict[str, ndarray]
         Comfort PSD boundaries (Table 4.3) at the nodes (nan outside 1–80 Hz).
-    limits : Limits
-    rho : float
+    limits, rho : Limits, float
     """
 
     plant: Plant
@@ -138,9 +130,8 @@ class SpectralProblem:
     ) -> "SpectralProblem":
         """Quadrature over [f_min, f_max] with ``n_segments`` log-spaced segments.
 
-        The default (120 segments × 6 Gauss nodes over 0.12–31 Hz) integrates the RMS of
-        the closed loops the tuners meet to ~1e-11 (a test checks 1e-4 against
-        :func:`linear_design.analysis.exact_rms`, which also re-checks every design).
+        The default (120 segments × 6 Gauss nodes over 0.12–31 Hz) integrates the tuners'
+        closed loops' RMS to ~1e-11 (tested to 1e-4 against :func:`linear_design.analysis.exact_rms`).
         """
         if not (0 < f_min_hz < f_max_hz):
             raise InputError("band", (f_min_hz, f_max_hz), "0 < f_min_hz < f_max_hz")
@@ -153,10 +144,8 @@ class SpectralProblem:
         g = plant.G[:, 0][None, :] + plant.G[:, 1][None, :] * np.exp(-1j * om * plant.delay_s)[:, None]
         g = g * (1j * om)[:, None]
         boundary = {e: comfort.comfort_psd_boundary(f, e) for e in EXPOSURES}
-        # A resonance of damping ratio ζ has a relative half-power width ≈ 2ζ; the
-        # composite rule resolves it when a segment (relative width r) is below ~2ζ.
-        # Closed loops with a less damped pole are re-evaluated on a grid refined
-        # around that pole (:meth:`refined`; rare, and poor designs).
+        # A resonance of damping ζ has relative half-power width ≈ 2ζ; loops with a less damped
+        # pole than the segments resolve are re-evaluated on a refined grid (:meth:`refined`).
         r = (f_max_hz / f_min_hz) ** (1.0 / n_segments) - 1.0
         return cls(
             plant=plant, spectrum=spectrum, road=road, f_hz=f, weights=w,
@@ -201,9 +190,8 @@ class Evaluation:
 
     Attributes
     ----------
-    log_q : ndarray, shape (n, 8)
-    K : ndarray, shape (n, 8)
-        Gains for u = −K x.
+    log_q, K : ndarray, shape (n, 8)
+        log10 q, and gains for u = −K x.
     rms : dict[str, ndarray]
         RMS of each output of the problem, shape (n,) each (SI).
     stable : ndarray of bool, shape (n,)
@@ -296,13 +284,11 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray, *, _K: np.ndarray | No
         inside = np.isfinite(b)
         ratio[e] = np.max(weighted[:, inside] / b[None, inside], axis=1) if inside.any() else np.zeros(lq.shape[0])
     if coarse.any():
-        # Under-resolved resonances put the coarse figures off by a few per cent at most
-        # (measured: < 1.5%); refine only where that could matter: points feasible, or
-        # within 10% of feasible, on the loosest comfort line.
+        # Under-resolved resonances are off by a few per cent at most (< 1.5%): refine only
+        # points feasible, or within 10% of it, on the loosest comfort line.
         g = Evaluation(log_q=lq, K=K, rms=rms, stable=stable, comfort_ratio=ratio).constraints(problem.limits, EXPOSURES[-1])
         coarse &= np.max(g[:, :5], axis=1) < 0.1
-    # Each on its own refined grid: a shared grid (the union of all their windows) was
-    # measured slower, since every individual then pays for every other's windows.
+    # Each on its own refined grid: a shared grid (the union of all windows) is slower.
     for i in np.flatnonzero(coarse):
         sub = evaluate(problem.refined(lam[i]), lq[i : i + 1], _K=K[i : i + 1],
                        _noise_var=None if noise_var is None else noise_var[i : i + 1])
@@ -314,16 +300,11 @@ def evaluate(problem: SpectralProblem, log_q: np.ndarray, *, _K: np.ndarray | No
 
 
 def sensor_noise_var(problem: SpectralProblem, K: np.ndarray, iterations: int = 30) -> np.ndarray:
-    """Variance of each output driven by sensor noise in the sampled LQG loop, batched.
+    """Variance of each output driven by sensor noise in the sampled LQG loop, shape (n, n_out).
 
-    The same model as :func:`linear_design.analysis.sensor_noise_rms` (which a test
-    compares against), solved for the whole population at once by the doubling
-    (Smith) iteration Z ← Z + F Z Fᵀ, F ← F²: 30 doublings sum 2³⁰ terms of the series.
-    Loops unstable when sampled get inf (and so fail the stability constraint).
-
-    Returns
-    -------
-    ndarray, shape (n, n_out)
+    The model of :func:`linear_design.analysis.sensor_noise_rms`, solved for the whole
+    population by the doubling (Smith) iteration Z ← Z + F Z Fᵀ, F ← F² (30 doublings sum
+    2³⁰ terms). Loops unstable when sampled get inf (failing the stability constraint).
     """
     kf = problem.kalman
     P = problem.plant
@@ -527,8 +508,7 @@ def tune(
 ) -> TuningResult:
     """Run an optimiser with the comfort-line fallback 8 h → 4 h → 1 h.
 
-    Returns the first feasible result; if none is feasible, the 1 h attempt (marked
-    infeasible), so the caller can refuse it loudly.
+    The first feasible result, else the 1 h attempt marked infeasible (for the caller to refuse).
     """
     runner = run or {"ga": run_ga, "trust-constr": run_trust_region}.get(method)
     if runner is None:
@@ -551,9 +531,8 @@ THESIS_TRUST_ITERATIONS = 2000
 def _infeasible(method: str, res: TuningResult, road_text: str) -> InputError:
     """Why a design found no weighting that meets the constraints, as the user can act on it.
 
-    A search only shows that *it* found none. A GA smaller than the thesis' 200 × 500, or a
-    trust region stopped at its iteration limit, most likely ran out of budget, so the
-    message names the budget and the options that raise it; otherwise it names the road.
+    A GA smaller than the thesis' 200 × 500, or a trust region stopped at its iteration
+    limit, most likely ran out of budget: name the budget and its options; else the road.
     """
     worst = max(res.constraints, key=res.constraints.get)
     best = f"the best violates '{worst}' by {res.constraints[worst]:+.3g} even with the 1 h comfort line"
@@ -595,12 +574,11 @@ def design_lqr(
 ) -> dict:
     """Tune an LQR on the design road and return the design record (``docs/formats.md``).
 
-    With ``sensor_noise`` (default) every RMS also carries the part Table 3.1's sensor noise
-    drives through the sampled loop's Kalman filter: without it the tuner may pick huge
-    gains that the road response tolerates but that turn the noise into a saturated force.
-    InputError if no comfort line could be met with every other constraint (a design that
-    violates its constraints is not written), naming the search budget when it was smaller
-    than the thesis' or stopped at its limit, else the road.
+    With ``sensor_noise`` (default) every RMS includes what Table 3.1's sensor noise drives
+    through the sampled loop's Kalman filter: else the tuner may pick huge gains that turn
+    the noise into a saturated force. InputError if no comfort line holds with every other
+    constraint (no infeasible design is written), naming the search budget when it was
+    smaller than the thesis' or hit its limit, else the road.
     """
     import control
 

@@ -1,12 +1,10 @@
 """The ``halfcar-mj`` command line (also ``python -m validation``).
 
-The command line is a thin layer over the run API (:mod:`validation.experiment`) and
-the study, sweep and design modules. Every input is checked before any work, the
-output path included. Every user mistake surfaces as one line
-``halfcar-mj: error: <parameter>: got <value>; allowed: <...>`` on stderr and exit
-status 2, and no output is left behind. A run whose physics fails (a MuJoCo warning,
-a non-finite state, reading or command) stops with one line naming the step and time
-and exit status 3, on either engine.
+A thin layer over the run API (:mod:`validation.experiment`) and the study, sweep and design
+modules. Every input, the output path included, is checked before any work. A user mistake
+is one line ``halfcar-mj: error: <parameter>: got <value>; allowed: <...>`` on stderr, exit
+status 2, no output left behind. A run whose physics fails (a MuJoCo warning, a non-finite
+state, reading or command) stops with one line naming step and time, exit status 3.
 """
 
 from __future__ import annotations
@@ -45,16 +43,13 @@ __all__ = ["main", "build_parser"]
 
 DESIGN_METHODS = {"lqr-ga": "ga", "lqr-gd": "trust-constr"}
 HINF_KINDS = ("hinf-k1", "hinf-k2")
-#: Limits on the numbers that scale a design's time: the thesis' GA (200 × 500) fits;
-#: the linear GA evaluates ~3000 weightings a second, the MuJoCo GA ~50.
+#: Limits on the numbers that scale a design's time (the thesis' GA, 200 × 500, fits).
 MAX_GA_EVALUATIONS = {"lqr-ga": 10_000_000, "lqr-ga-mujoco": 100_000}
 MAX_TRUST_ITERATIONS = 100_000
 #: Longest video: frames (about 55 minutes at 30 fps).
 MAX_FRAMES = 100_000
-#: The engines each run command takes, first the default. The run API's RunConfig takes
-#: every one of experiment.ENGINES, but ``continuous`` (u = −K x folded into the linear
-#: dynamics) has no sensors: no run directory to write (``simulate``) and no readings to
-#: filter (``kalman``); a video draws the MuJoCo car (``render``).
+#: The engines each run command takes, default first. ``continuous`` has no sensors: no run
+#: directory (``simulate``), no readings to filter (``kalman``); ``render`` draws the MuJoCo car.
 SIMULATE_ENGINES: tuple[str, ...] = ("mujoco", "linear")
 KALMAN_ENGINES: tuple[str, ...] = ("linear", "mujoco")
 RENDER_ENGINES: tuple[str, ...] = ("mujoco",)
@@ -68,8 +63,8 @@ _ENGINE_WHY = {
 class _HelpFormatter(argparse.HelpFormatter):
     """argparse's help layout, with lines broken at spaces only.
 
-    The default also breaks after a hyphen, which splits ``thesis-hinf-switch`` over
-    two lines, and a reader copying it gets a name that does not exist.
+    The default also breaks after a hyphen, splitting ``thesis-hinf-switch`` into a name that
+    does not exist.
     """
 
     def _split_lines(self, text: str, width: int) -> list[str]:
@@ -96,8 +91,7 @@ def _add_common(p: argparse.ArgumentParser) -> None:
 def controller_help() -> str:
     """The ``--controller`` help: every name :func:`linear_design.controllers.resolve` takes.
 
-    Built from the code's own list (``controller_names``), so a committed design is in
-    the help as soon as it is in the package.
+    Built from ``controller_names``, so a committed design is listed once it is in the package.
     """
     names = controller_names()
     printed = [n for n in names if n in THESIS_NAMES]
@@ -212,8 +206,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
     # Locked before a cluster starts: a second study into --out is refused at once.
     with atomic.locked(args.out):
-        # After every check (a refusal stays one line), before the work: the reader knows
-        # what the numbers will be compared with.
+        # After every check, before the work: the reader knows what is compared with what.
         note = pins.engine_note()
         if note is not None:
             print(f"halfcar-mj: {note}", file=sys.stderr)
@@ -291,13 +284,11 @@ def cmd_kalman(args: argparse.Namespace) -> int:
                                                         "states)")
     result = prep.run()
     if result.x_hat is not None:
-        # Every estimating controller (state feedback, sliding mode, switching, MPC, a
-        # policy on the estimate) logs the estimate its own filter made in the loop.
+        # Every estimating controller logs the estimate its own filter made in the loop.
         x_hat = result.x_hat
         model_note = f"in the loop of {ctrl.name} (filter model: coupling {ctrl.coupling})"
     else:
-        # Passive, or a controller without a filter: run one on the recorded readings,
-        # with the run's plant and, on the active car, the force the motors delivered.
+        # Passive, or no filter: run one on the recorded readings (run plant, delivered force).
         est = kalman.KalmanEstimator(kalman.design(
             plant(config.vehicle, speed_mps=config.speed_mps, coupling=args.coupling, active=prep.active),
             dt=config.control_dt_s, noise=config.sensors))
@@ -435,9 +426,8 @@ def cmd_design(args: argparse.Namespace) -> int:
 def _write_design(args: argparse.Namespace, record: dict[str, Any]) -> None:
     """Write a design file (indent 2, insertion order, final newline) as strict JSON.
 
-    A design whose result is not finite (a car whose numbers make its algebra overflow) is
-    refused whole with one :class:`InputError` naming the car and the key, exit status 2,
-    nothing written: the car is the design's one input that can do that.
+    A design with a non-finite result (a car whose numbers overflow its algebra, the one
+    input that can) is refused whole: one :class:`InputError` naming car and key, nothing written.
     """
     def fail(key: str, value: float) -> InputError:
         return InputError("params", args.params, f"a car on which the {args.kind} design is finite (its '{key}' is "
@@ -530,11 +520,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _return_freed_memory() -> None:
     """Let glibc give large freed blocks back to the operating system at once.
 
-    glibc raises its mmap threshold each time a large block is freed, so later
-    temporaries of a few MB come from the heap and stay counted in the process's memory
-    after they are freed; a long run's peak then grows with its length although its
-    live data does not. Fixing the threshold (and the trim threshold) at 128 KiB keeps
-    such temporaries in their own mappings. Other C libraries are left alone.
+    glibc raises its mmap threshold each time a large block is freed, so later few-MB
+    temporaries come from the heap and stay counted after they are freed: a long run's peak
+    grows with its length. Fixing the mmap and trim thresholds at 128 KiB keeps them in
+    their own mappings. Other C libraries are left alone.
     """
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
@@ -548,15 +537,13 @@ def _return_freed_memory() -> None:
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the program is, as Ctrl-C raises KeyboardInterrupt.
 
-    A subclass of KeyboardInterrupt so that every path that already cleans up after
-    Ctrl-C (staged outputs removed, locks released, a compiled loop's callbacks, a
-    sweep's finished rows kept) does the same for a termination.
+    A KeyboardInterrupt, so every Ctrl-C clean-up (staged outputs removed, locks released, a
+    compiled loop's callbacks, a sweep's finished rows kept) runs for a termination too.
     """
 
 
 def _on_sigterm(signum: int, frame: Any) -> None:
-    # Once: a second SIGTERM during the clean-up would cut it short and leave a staging
-    # entry (removed by the next writer, but not whole now). SIGKILL still kills.
+    # Once: a second SIGTERM would cut the clean-up short (leaving a staging entry).
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     raise Terminated()
 
@@ -565,8 +552,7 @@ def _on_sigterm(signum: int, frame: Any) -> None:
 def _sigterm_as_interrupt() -> Iterator[None]:
     """Turn SIGTERM into :class:`Terminated` for the block; the previous handler after.
 
-    Only the main thread can set handlers (``main`` called from another thread runs
-    without this, as before).
+    Only the main thread can set handlers (from another thread ``main`` runs without it).
     """
     try:
         previous = signal.signal(signal.SIGTERM, _on_sigterm)
@@ -582,9 +568,8 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status.
 
-    0 done, 2 bad input (one line), 3 the run failed (one line), 130 Ctrl-C and 143
-    SIGTERM (one line; staged outputs removed, so every output is the previous one or
-    none, and a sweep keeps its finished rows).
+    0 done, 2 bad input (one line), 3 the run failed (one line), 130 Ctrl-C and 143 SIGTERM
+    (one line; staged outputs removed, a sweep keeps its finished rows).
     """
     with _sigterm_as_interrupt():
         try:
@@ -598,8 +583,7 @@ def _main(argv: Sequence[str] | None) -> int:
     _return_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
-    # Third-party warnings (numpy overflow, solver notes, ...) never reach stderr raw:
-    # they are gathered and, if any, summed up in one line at the end.
+    # Third-party warnings never reach stderr raw: gathered, summed up in one line at the end.
     refused = False  # an error or a failed run: its one line is all stderr gets
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -617,9 +601,8 @@ def _main(argv: Sequence[str] | None) -> int:
             why, status = ("terminated (SIGTERM)", 143) if isinstance(exc, Terminated) else ("interrupted", 130)
             print(f"halfcar-mj: {why}; outputs are as they were (a sweep keeps its finished rows)", file=sys.stderr)
             refused = True
-    # The libraries' warnings qualify the numbers of a command that completed; after a
-    # refusal or a failure (an overflowing design, a diverging run: warnings are its
-    # symptoms) the one line says what happened and nothing follows it.
+    # Library warnings qualify a completed command's numbers; after a refusal or failure
+    # (warnings being its symptoms) the one line says what happened, nothing follows.
     if caught and not refused:
         first = caught[0]
         print(f"halfcar-mj: note: {len(caught)} warning(s) from the libraries, first: "

@@ -2,10 +2,9 @@
 
 Entry point :func:`run_study` (``halfcar-mj validate --out DIR [--quick]``). Writes
 ``DIR/results.json`` (every run's summary and the aggregates), ``DIR/report.md`` and
-``DIR/figures/*.png``. Everything is seeded: the road, the sensor noise and the
-sensor chain of seed ``s`` come from that seed's separate streams
-(:mod:`halfcar_mj.seeding`), so the same mode gives the same numbers. The engines are
-those of :mod:`validation.engines`; the groups of runs, :data:`RUNS`.
+``DIR/figures/*.png``. Road, sensor noise and sensor chain of seed ``s`` come from that
+seed's streams (:mod:`halfcar_mj.seeding`), so a mode always gives the same numbers.
+Engines: :mod:`validation.engines`; groups of runs: :data:`RUNS`.
 """
 
 from __future__ import annotations
@@ -44,9 +43,8 @@ SPEED_MPS = SPEED_KMH / 3.6
 #: What a study directory holds (a rerun replaces it whole).
 STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
 #: A run's RMS sprung-mass acceleration beyond this [m/s²] (100 g) is a diverged run,
-#: recorded as such rather than averaged (:func:`_record`). A deflection beyond
-#: :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` stops the run in the engine itself, with
-#: a SimulationError the study records like any other failed run.
+#: recorded as such, not averaged (:func:`_record`); a deflection beyond
+#: :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` already stops the run with a SimulationError.
 DIVERGED_RMS_SMA = 1e3
 
 OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
@@ -101,11 +99,10 @@ MODES = {
 class Runs:
     """One group of the study's runs (a row of :data:`RUNS`).
 
-    Each controller of the mode's field ``controllers`` with each ``(prefix, engine)``
-    of ``variants`` (or, for a string, ``("", e)`` for each engine of that mode field)
-    that ``when(controller, prefix, engine, mode)`` admits, on every seed of the study's
-    road: controller by controller, and within one, variant by variant (``by_seed``:
-    seed by seed). ``every_road``: on each of the mode's roads, road by road.
+    Each controller of the mode's field ``controllers`` with each ``(prefix, engine)`` of
+    ``variants`` (a string: ``("", e)`` per engine of that mode field) admitted by
+    ``when(controller, prefix, engine, mode)``, on every seed of the study's road, controller
+    by controller, then variant by variant (``by_seed``: seed by seed). ``every_road``: per road.
     """
 
     controllers: str
@@ -144,9 +141,8 @@ def _in_decomposition(c: str, prefix: str, e: str, mode: Mode) -> bool:
 #: and the sensor table, in the order of results.json's ``runs``.
 RUNS = (
     Runs("controllers", "engines", every_road=True),  # the main table
-    # The gap decomposition: the linear tire, no motor limit, true states (also without
-    # the motor limit: an estimator's divergence told from the controller's),
-    # continuous-time control, and the main engines the main table lacks.
+    # The gap decomposition: linear tire, no motor limit, true states (also without the
+    # limit, to tell an estimator's divergence), continuous-time control, missing engines.
     Runs("decomp_controllers", (("", "mujoco-physical-lintire"), ("", "mujoco-physical-nosat"),
                                 ("", "linear-physical-nosat"), ("oracle:", "mujoco-physical"),
                                 ("oracle:", "linear-physical"), ("oracle:", "mujoco-physical-nosat"),
@@ -209,11 +205,8 @@ def _engine_car(engine: str) -> "params_mod.VehicleParams":
 
 def config_of(engine: str, road: str, seed: int, duration: float, prm=None, *,
               speed_kmh: float = SPEED_KMH) -> RunConfig:
-    """The run API configuration of one study run on a named engine (:data:`ENGINES`).
-
-    ``prm`` (default ``thesis_code``) is the thesis car; an engine of the realistic car
-    builds its car from it (:func:`validation.realcar.car_of`).
-    """
+    """The run API configuration of one study run on a named engine (:data:`ENGINES`); ``prm``
+    (default ``thesis_code``) is the thesis car, from which realistic-car engines build theirs."""
     prm = _engine_car(engine) if prm is None else _car_for(engine, prm)
     kind, coupling, tire, fmax = ENGINES[engine]
     return RunConfig(params=prm, road=road, speed_kmh=speed_kmh, duration_s=duration, seed=seed, engine=kind,
@@ -255,19 +248,17 @@ def run_many(jobs: list[tuple], duration: float, *, keep: Callable[[tuple], bool
              client: Any = None) -> list[StudyRun]:
     """The runs of ``jobs`` ((controller, engine, road, seed)), in order, as :func:`run_one` gives them.
 
-    Runs the run API can batch (:func:`validation.experiment.batch_key`) go through
-    :func:`simulate_many` a group at a time (bitwise for passive runs, to 1e-12 with a
-    Kalman filter); a group in which any run fails is run again one run at a time, so the
-    failure is recorded for that run alone. ``keep(job)``: keep that run's series (for
-    figures); ``progress(n)``: called as runs finish; ``client``: a Dask
-    ``distributed.Client`` to run the groups and single runs on (the same records).
+    Batchable runs (:func:`validation.experiment.batch_key`) go through :func:`simulate_many`
+    a group at a time (bitwise passive, to 1e-12 with a Kalman filter); a failing group is
+    rerun one run at a time, so the failure is that run's alone. ``keep(job)``: keep its
+    series (figures); ``progress(n)``: called as runs finish; ``client``: a Dask
+    ``distributed.Client`` for the groups and single runs (same records).
     """
     return PendingRuns(jobs, duration, keep=keep, batch=batch, client=client).results(progress)
 
 
 #: Runs alone per task on a Dask client (:class:`PendingRuns`) and rows per task of the
-#: study's event and sensor tables: a task's scheduling and messages are paid once for
-#: several short runs. The records are the same either way (each run is run alone).
+#: event and sensor tables: a task's overhead is paid once for several short runs.
 RUNS_PER_TASK = 5
 
 
@@ -298,8 +289,7 @@ class PendingRuns:
                       for key, idx in groups.items()]
         self.futures = None
         if client is not None:
-            # Runs alone go RUNS_PER_TASK to a task (in the jobs' order): a task's own cost
-            # on the cluster is paid once for several runs.
+            # Runs alone go RUNS_PER_TASK to a task (in the jobs' order), paying its cost once.
             singles = [p for p in self.parts if p[3]]
             self.parts = [p for p in self.parts if not p[3]]
             for j in range(0, len(singles), RUNS_PER_TASK):
@@ -347,9 +337,8 @@ def run_group(prepared: list[tuple[RunConfig, ControllerSpec, dict]], keeps: lis
 def _record(base: dict, spec: ControllerSpec, result, *, keep_series: bool) -> StudyRun:
     """A run's record from its result: its metrics, or why it counts as diverged.
 
-    A state beyond the divergence bound never gets here (the engines stop such a run);
-    what is left to test is the finished run's acceleration. It raises the engines'
-    error type, so every diverged run is recorded as a ``SimulationError``.
+    The engines stop a run beyond the divergence bound; left to test is the finished run's
+    acceleration, raised as a ``SimulationError`` like every diverged run.
     """
     try:
         series = result.series
@@ -378,8 +367,7 @@ def aggregate(runs: list[dict]) -> dict[str, dict]:
             v = np.array([r[k] for r in ok], float)
             a[k] = {"mean": float(v.mean()) if v.size else None,
                     "sd": float(v.std(ddof=1)) if v.size > 1 else 0.0 if v.size else None,
-                    # The worst run: limits are judged on it (a limit met on average is
-                    # not met).
+                    # The worst run: limits are judged on it, not the average.
                     "max": float(v.max()) if v.size else None}
         lines = [r["comfort_line"] for r in ok]
         order = {"8h": 3, "4h": 2, "1h": 1, None: 0}
@@ -433,10 +421,9 @@ def poles_table(prm=None) -> list[dict]:
 def hinf_table(prm=None, road: str = "iso:B") -> dict:
     """Section 5.3 checks: certified norms, poles and the Figure 5.5 crossover of K1/K2.
 
-    For the printed gains (Table 5.2) and ours, on the thesis and the physical plant: the
-    entire-frequency norm and the 4–8 Hz peak of T_z1w, from a dense sweep (a lower bound)
-    and the KYP lemma on the fixed gain (an upper bound); the slowest pole and the least
-    damping; and where K2's SMA PSD first drops below K1's.
+    For the printed gains (Table 5.2) and ours, on both plants: the entire-frequency norm
+    and 4–8 Hz peak of T_z1w, by dense sweep (lower bound) and KYP lemma (upper bound); the
+    slowest pole, the least damping, and where K2's SMA PSD first drops below K1's.
     """
     prm = prm or params_mod.named("thesis_code")
     spec = road_mod.parse_spec(road).iso_spectrum()
@@ -482,9 +469,8 @@ def hinf_table(prm=None, road: str = "iso:B") -> dict:
 def estimator_slow_mode(prm=None) -> dict:
     """The slowest pole of the Kalman filter the runtime controllers use, and its mode.
 
-    Steady-state estimator dynamics (I − LC)A_d at 10 ms on each coupling's plant: the
-    pole of largest modulus, its time constant and its (right) eigenvector normalised
-    to a largest entry of 1, with the states that carry it (|entry| > 0.5).
+    Of (I − LC)A_d at 10 ms on each coupling's plant: the largest-modulus pole, its time
+    constant and eigenvector (largest entry 1), with the states carrying it (|entry| > 0.5).
     """
     prm = prm or params_mod.named("thesis_code")
     out = {}
@@ -544,10 +530,9 @@ def _design_weights(name: str) -> tuple[tuple[float, float], ...]:
 def place_on_frontier(agg: dict, road: str) -> list[dict]:
     """Every controller's (heave, pitch, rear travel, rear tire load) over the passive car's, per engine.
 
-    From the runs (mean over seeds), each over the passive runs on the same engine and
-    road, for the linear engine and MuJoCo: the same ratios the frontier is drawn in.
-    :func:`run_study` adds ``frontier_heave``: the frontier's heave at no more pitch and
-    rear travel than the controller's (no preview).
+    From the runs (mean over seeds), over the passive runs on the same engine and road, for
+    the linear engine and MuJoCo: the frontier's ratios. :func:`run_study` adds
+    ``frontier_heave``: the frontier's heave at no more pitch and rear travel (no preview).
     """
     out = []
     for engine in ("linear-physical", "mujoco-physical"):
@@ -627,10 +612,8 @@ def sweep_block(controller: str, road_class: str, n_seeds: int, duration: float,
 
 def sweep_block_runs(controller: str, road_class: str, n_seeds: int, duration: float, *, batch: bool = True,
                      records: Collection[tuple] = (), keep: Collection[tuple] = ()) -> tuple[list[dict], dict]:
-    """:func:`sweep_block`'s rows, and the records of the block's runs named in
-    ``records`` ((controller, engine, road, seed) jobs), with their series for those in
-    ``keep``: the study's main table has the same runs on a road of a swept class and
-    takes them from here instead of running them twice."""
+    """:func:`sweep_block`'s rows, and the records (with series for ``keep``) of the block's
+    runs named in ``records``: the main table takes these instead of running them twice."""
     c, k = controller, road_class
     block = [(c, e, f"iso:{k}", s) for s in range(n_seeds) for e in SWEEP_ENGINES]
     done = dict(zip(block, run_many(block, duration, keep=lambda job: True, batch=batch)))
@@ -701,23 +684,20 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
     Parameters
     ----------
     batch : bool
-        Run the tables' runs through the batched engine where it applies
-        (:func:`run_many`). Off by default: the study's groups (one configuration's few
-        seeds) are too small for the batch to pay, and the batched Kalman products'
-        last-bit differences grow in runs that limit-cycle or diverge, so the single
-        path keeps every table reproducible to the bit.
+        Run the tables' runs through the batched engine where it applies (:func:`run_many`).
+        Off by default: the study's groups are too small for the batch to pay, and its
+        Kalman products' last-bit differences grow in limit-cycling or diverging runs.
     client : distributed.Client, optional
-        Spreads the runs, the tables that need no run, the frontier and the figures
-        over a Dask cluster (:mod:`validation.tasks`); the results are the same.
+        Spreads runs, run-free tables, frontier and figures over a Dask cluster
+        (:mod:`validation.tasks`); the results are the same.
     """
     mode = MODES[mode] if isinstance(mode, str) else mode
     t_start = time.time()
     with atomic.staged_dir(out_dir, expected=STUDY_FILES) as tmp:  # checked, then locked until it is in place
         prm0 = params_mod.named("thesis_code")
         work = Work(client)
-        # The work that needs neither the road nor a run goes first: on a client the
-        # workers start on it while this process reconstructs the road and prepares the
-        # runs; without one each piece runs when its result is first asked for.
+        # Work that needs neither road nor run goes first: a client's workers start on it
+        # while this process prepares the runs; without one each runs when first asked for.
         event_jobs = [(c, e, name, v, prm0.wheelbase) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
                       for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
         event_parts = _in_tasks(work, event_rows, event_jobs)
@@ -735,11 +715,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         main_jobs = [job for group in RUNS for job in group.jobs(mode, roads, seeds)]
         main_jobs += [(spec, realcar.REALISTIC, road, s) for spec in designs["specs"].values() for s in seeds]
         runs, keep = [], {}
-        # Runs two tables have, each run once: the sweep's on a class the main table's
-        # roads are (the same controller, engine, road, seed and duration: the same run)
-        # come from the sweep's block, and the sensor table's variant that is the thesis
-        # car's own sensing takes the main table's mujoco-physical run.
-        # (A run of a design given as an object, the realistic car's, is never shared.)
+        # Runs two tables have run once: the sweep's on a main-table road and the sensor table's
+        # thesis-sensing variant are the main table's (a design given as an object never is).
         main_set = {j for j in main_jobs if isinstance(j[0], str)}
         shared = [j for j in sweep_jobs if j in main_set]
         shared_set = set(shared)
@@ -757,9 +734,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             c, e, rd, s = job
             return mode.figures and s == 0 and rd == road and e in ("linear-physical", "mujoco-physical")
 
-        # Everything else that needs no run's result is submitted at once (on a client it
-        # all starts now, and the workers go on with it while the frontier and the
-        # figures wait for the tables' runs).
+        # Everything else that needs no run is submitted now (on a client it runs while the
+        # frontier and figures wait for the tables' runs).
         pending = PendingRuns([j for j in main_jobs if not is_shared(j)], mode.duration_s, keep=want,
                               batch=batch, client=client)
         blocks = [(c, k) for k in mode.sweep_classes for c in mode.sweep_controllers]
@@ -788,8 +764,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                 keep[(job[0], job[1])] = r.series
         del pending, own
         agg = aggregate(runs)
-        # The frontier's grid and refinement per mode (full: 0.5 decades, 60 designs per
-        # refinement; quick: 1 decade, 40; tiny: 1.5, none).
+        # Frontier grid and refinement per mode: full 0.5 decades, 60; quick 1, 40; tiny 1.5, none.
         step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
         placed = place_on_frontier(agg, road)
         front = work.submit(frontier.study, prm0, speed_mps=SPEED_MPS,
@@ -817,9 +792,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             "versions": library_versions(),
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
             "runs": runs, "aggregates": agg, "sweep": sweep, "events": events, "sensor_sensitivity": sensitivity,
-            # The runs of the sweep and the sensor table that are the main table's own,
-            # run once (above): sweep jobs (controller, engine, road, seed), and sensor
-            # rows (controller, variant, seed).
+            # The sweep's and sensor table's runs that are the main table's own, run once.
             "shared_runs": {"sweep": [list(j) for j in shared],
                             "sensor_sensitivity": [[j[0], j[1], j[4]] for j in sensor_shared]},
             "realistic": _realistic_record(mode, designs),

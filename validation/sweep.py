@@ -1,17 +1,16 @@
 """Parameter sweeps: grid and Monte Carlo runs, locally or on a Dask cluster, resumable.
 
 ``halfcar-mj sweep --spec sweep.toml --out DIR [--scheduler ADDRESS]`` runs every
-combination of controller × road × speed × parameter perturbation × seed (``grid``),
-or ``n_samples`` random perturbations per controller × road × speed × seed
-(``monte_carlo``, uniform factors within the given ranges, drawn from the spec's own
-seed); the spec's format is in ``docs/formats.md``. Every finished run is appended as
-one CSV row to ``DIR/results.csv`` and flushed at once, so a killed sweep loses only
-the runs in flight, and started again with the same spec it skips every ``run_id``
-already in the table. ``DIR/robustness.md`` summarises, per controller, the RMS of SMA
-and how often each constraint was violated under the perturbations.
+combination of controller × road × speed × parameter perturbation × seed (``grid``), or
+``n_samples`` random perturbations per controller × road × speed × seed (``monte_carlo``,
+uniform factors within the ranges, from the spec's own seed); format: ``docs/formats.md``.
+Every finished run is appended and flushed as one CSV row of ``DIR/results.csv``, so a
+killed sweep loses only the runs in flight and, restarted with the same spec, skips every
+``run_id`` already there. ``DIR/robustness.md`` summarises per controller the RMS of SMA
+and how often each constraint was violated.
 
-Runs are independent and deterministic (a run's seed drives its road and sensor
-noise), so serial, threaded and Dask executions give the same table, row order aside.
+Runs are independent and deterministic (a run's seed drives its road and sensor noise), so
+serial, threaded and Dask executions give the same table, row order aside.
 """
 
 from __future__ import annotations
@@ -103,10 +102,10 @@ def _is_number(v: Any) -> bool:
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec (TOML), every run included.
 
-    Raises InputError on one line naming the spec's key (``spec key 'sweep.seeds'``): an
+    Raises a one-line InputError naming the spec key (``spec key 'sweep.seeds'``): an
     unreadable file, a wrong type, a value out of range, a duplicate, more than
-    :data:`MAX_SWEEP_RUNS` runs, or a combination no run accepts; design files and road
-    files the spec names are read and checked too.
+    :data:`MAX_SWEEP_RUNS` runs, or a combination no run accepts; the design and road files
+    it names are checked too.
     """
     p = Path(path)
 
@@ -194,8 +193,7 @@ def load_spec(path: str | Path) -> SweepSpec:
     n_samples = sw.get("n_samples", 0)
     if mode == "monte_carlo" and (not isinstance(n_samples, int) or isinstance(n_samples, bool) or n_samples < 1):
         raise InputError(key("n_samples"), n_samples, "an integer >= 1 for monte_carlo")
-    # Each run once: with no range to draw from (no perturbation, or every range a single
-    # factor) every Monte Carlo sample is the same run, n_samples times over.
+    # Each run once: with no range to draw from, every Monte Carlo sample is the same run.
     if mode == "monte_carlo" and n_samples > 1 and all(lo == hi for lo, hi in pert.values()):
         raise InputError("spec table 'perturbation'", {k: list(v) for k, v in pert.items()} or "absent",
                          f"at least one [low, high] range with low < high for monte_carlo with n_samples = "
@@ -217,9 +215,7 @@ def load_spec(path: str | Path) -> SweepSpec:
             need = road_mod.required_length(c.duration_s, c.speed_mps, c.vehicle.wheelbase)
             k = (run.road, c.timing.road_dx_m)
             longest[k] = max(longest.get(k, 0.0), need)
-    # A road file is read now too (a configuration only parses its spec): a missing or
-    # malformed file, or one too short for the longest run on it, would otherwise fail
-    # every run on it, one by one, and the sweep would end with status 3.
+    # Road files are read now: a bad or short one would otherwise fail every run on it (status 3).
     for (r, dx), length in longest.items():
         with _in_key(key("roads")):
             road_mod.profile(r, length, dx, 0)
@@ -230,9 +226,9 @@ def load_spec(path: str | Path) -> SweepSpec:
 def _in_key(spec_key: str) -> Iterator[None]:
     """Name the spec key in an InputError raised inside (its value and what is allowed kept).
 
-    ``controller: got 'x.json'; ...`` becomes ``spec key 'sweep.controllers': got
-    'x.json'; ...``; a message about a file's content keeps its own parameter after the
-    key (``spec key 'sweep.roads', road file r.csv line 3: ...``).
+    ``controller: got 'x.json'; ...`` becomes ``spec key 'sweep.controllers': got 'x.json';
+    ...``; a file-content message keeps its parameter after the key (``spec key
+    'sweep.roads', road file r.csv line 3: ...``).
     """
     try:
         yield
@@ -261,8 +257,7 @@ def expand(spec: SweepSpec) -> list[RunSpec]:
 def _config(run: RunSpec) -> RunConfig:
     """The run's configuration: the nominal car perturbed, the controller built for the nominal one.
 
-    That is what robustness means here: the controller (its gains, its estimator's
-    model) does not know the perturbation.
+    Robustness here: the controller (gains, estimator model) does not know the perturbation.
     """
     base = params_mod.named("thesis_code")
     prm = base.replace(**{k: getattr(base, k) * f for k, f in run.perturbation})
@@ -350,7 +345,7 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
 
     The whole spec, the output directory (new, empty, or one this same spec started) and
     the scheduler are checked before the first run. ``scheduler``: a Dask scheduler's
-    address (``tcp://host:port``), whose workers run the runs while rows are appended here;
+    address (``tcp://host:port``) whose workers run the runs while rows are appended here;
     ``client``: an existing client instead.
 
     Raises
@@ -366,8 +361,7 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     out = atomic.check_output_dir(out_dir, expected=SWEEP_FILES)
     record = _spec_record(spec, runs)
     _check_resume(out, record, {r.run_id for r in runs})
-    # The whole sweep holds the lock on its directory: a second sweep into it is refused
-    # at once (one line) instead of running the same runs and appending them twice.
+    # The sweep holds its directory's lock: a second sweep into it is refused at once.
     with atomic.locked(out):
         # Again under the lock: a sweep that held it until now may have left rows.
         atomic.check_output_dir(out, expected=SWEEP_FILES)

@@ -76,9 +76,8 @@ def table(head: list[str], rows: list[list[str]]) -> str:
 #: Poles "reproduce" Table 7.3 below this deviation [1/s] (its printed 4 decimals; the
 #: study's own flag ``reproduces`` uses the same bound).
 POLE_TOL = 5e-3
-#: MuJoCo's A[8,7] "is" a plant's when it lies within this fraction of the V_x·θ̇ term
-#: (the difference of the two plants' A[8,7]) from it: the finite-difference error is
-#: ~1e-9 of it, a term present or absent moves it by the whole term.
+#: MuJoCo's A[8,7] "is" a plant's within this fraction of the V_x·θ̇ term (the two plants'
+#: A[8,7] difference): finite differences err by ~1e-9 of it, the term moves it by 1.
 VX_MATCH_TOL = 0.01
 #: A Kalman RMSE "reproduces" Table 7.1's when within this fraction of it.
 KALMAN_TOL = 0.10
@@ -107,18 +106,10 @@ def stability(max_re: float) -> str:
 def vx_term(lin: dict) -> str:
     """Whether the MuJoCo car's own heave row holds Eq 2.1's V_x·θ̇ term.
 
-    Parameters
-    ----------
-    lin : dict
-        ``results["linearization"]`` (``validation.study.linearization_check``): per
-        coupling, A[8,7] of the MuJoCo linearisation and of the Eq 2.9 plant. The
-        physical MuJoCo model has nothing injected, so its A[8,7] is the multibody car's.
-
-    Returns
-    -------
-    str
-        ``"absent"`` when MuJoCo's A[8,7] is the physical plant's, ``"present"`` when it
-        is the thesis plant's (physical + V_x), ``"neither"`` otherwise.
+    ``lin``: ``results["linearization"]`` (``validation.study.linearization_check``), per
+    coupling A[8,7] of the MuJoCo linearisation and of Eq 2.9 (the physical MuJoCo model has
+    nothing injected). Returns ``"absent"`` when MuJoCo's A[8,7] is the physical plant's,
+    ``"present"`` when the thesis plant's (physical + V_x), ``"neither"`` otherwise.
     """
     ph, th = lin["physical"], lin["thesis"]
     term = abs(th["A87_plant"] - ph["A87_plant"])
@@ -141,8 +132,7 @@ def vx_verdict(res: dict) -> tuple[dict, dict, str]:
 def controllers_on(res: dict, e: str, road: str | None = None) -> list[tuple[float, str]]:
     """(mean RMS SMA / passive's, controller) of every controller Section 2's full table has on ``e``.
 
-    That table lists every controller but the ``oracle:`` runs (true states, not a
-    controller a car can have); passive is the reference, so it is left out too.
+    All but the ``oracle:`` runs (true states, not a car's controller) and passive (the reference).
     """
     rd = road or res["roads"][0]
     p0 = mean(res, "passive", e, road=rd)
@@ -199,16 +189,9 @@ def on_stop(run: dict) -> bool:
 def gain_groups(res) -> tuple[list[str], list[tuple[str, str, float]], list[dict], int]:
     """The printed gains by what Section 3 found.
 
-    Returns
-    -------
-    rep : list of str
-        Gains whose poles reproduce Table 7.3 as printed.
-    by_variant : list of (str, str, float)
-        Gains that do only under a variant: (gain, variant, deviation [1/s]).
-    never : list of dict
-        Pole rows of the gains that do under none of the variants.
-    n_variants : int
-        How many variants each gain was tried under.
+    Returns ``rep`` (gains whose poles reproduce Table 7.3 as printed), ``by_variant``
+    ((gain, variant, deviation [1/s]) for gains that do only under a variant), ``never``
+    (pole rows of gains that do under none) and ``n_variants`` (variants tried per gain).
     """
     gains = [p for p in res["poles"] if p["name"] != "passive"]
     rep = [p["name"] for p in gains if p["reproduces"]]

@@ -109,9 +109,8 @@ def _finding_roads(res) -> str:
 def printed_ratio_hits(res) -> list[tuple[str, str, str, float, float, bool]]:
     """Every Table 7.2 row, gain and main engine whose ratio to passive is at most the printed one.
 
-    Returns (row, controller, engine, ratio (**Sim**), printed ratio (**Paper**), whether
-    the controller is our design) for the printed gains and our designs of
-    :data:`T72_ROWS`, on every main engine the results have.
+    (row, controller, engine, ratio (**Sim**), printed ratio (**Paper**), our design?) for
+    the printed gains and our designs of :data:`T72_ROWS`, on every main engine present.
     """
     pas_paper = thesis.TABLE_7_2_RMS_SMA["passive"]
     engines = [e for e in MAIN_ENGINES if any(k.split("|")[1] == e for k in res["aggregates"])]
@@ -174,10 +173,9 @@ def _finding_kalman(res) -> str:
 def _finding_sweep(res) -> str:
     """Finding 8: where the linear designs stop holding, and whether tire lift-off is why.
 
-    At each controller's first departing class the linear-tire MuJoCo car tells the
-    causes apart: it cannot lift off, so if it still follows the linear prediction
-    (NRMSE ≤ :data:`NRMSE_LIMIT`), lift-off is the cause; if it departs too, something
-    else (the multibody car, switching, ...) does.
+    At each controller's first departing class the linear-tire MuJoCo car (which cannot
+    lift off) tells: still following the prediction (NRMSE ≤ :data:`NRMSE_LIMIT`) means
+    lift-off is the cause; departing too, something else (multibody car, switching, ...).
     """
     sw = res.get("sweep") or []
     if not sw:
@@ -226,8 +224,8 @@ def _finding_nosat(res) -> str:
     n_lim_bad = sum(not r.get("ok") for r in res["runs"] if r["engine"] == "mujoco-physical")
     sm = res.get("estimator_slow_mode", {}).get("thesis") or {"pole": float("nan"), "tau_s": float("nan"), "states": []}
     parts = []
-    # The loop of gain and filter is to blame only if true states keep every run and the
-    # linear engine, with the filter, also goes beyond the travel limit.
+    # Gain and filter are to blame only if true states keep every run and the filtered
+    # linear engine also passes the travel limit.
     oracle_clean, linear_large = True, True
     for c in nosat_bad:
         kf, orc = runs_of(c, "mujoco-physical-nosat"), runs_of(f"oracle:{c}", "mujoco-physical-nosat")

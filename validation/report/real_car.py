@@ -143,9 +143,8 @@ def real_car_section(res) -> str:
 def _dA_entry(res) -> str:
     """What the largest |ΔA| entry between the realistic car's linearisation and Eq 2.9 is.
 
-    Named by its states; "tire damping" only where the entry is an unsprung velocity's
-    own term and its size is the realistic tire's damping over the unsprung mass (the
-    term Eq 2.9 lacks).
+    Named by its states; "tire damping" only for an unsprung velocity's own term of the size
+    of the realistic tire's damping over the unsprung mass (the term Eq 2.9 lacks).
     """
     real = res.get("realistic") or {}
     d, prm = real.get("designs") or {}, real.get("params") or {}
@@ -164,9 +163,8 @@ def _dA_entry(res) -> str:
 def _right_plant_verdict(res, a: float, b: float) -> str:
     """How much of the realistic car's cost to ``lqr-ga`` designing on its own plant recovers.
 
-    ``a``, ``b``: RMS SMA on the realistic car of the LQR designed on Eq 2.9 and of the one
-    designed on the realistic car's linearisation. The cost is ``a`` less ``lqr-ga`` on the
-    thesis car; the share recovered says whether the loss is in the plant at rest.
+    ``a``, ``b``: RMS SMA on the realistic car of the LQR designed on Eq 2.9 and on its own
+    linearisation; the cost is ``a`` less ``lqr-ga`` on the thesis car.
     """
     t = mean(res, "lqr-ga", "mujoco-physical")
     if t is None or a - t <= 0:

@@ -142,8 +142,7 @@ def _summary_rl(res) -> list[str]:
     real, real_pas = mean(res, "rl", REALISTIC), mean(res, "passive", REALISTIC)
     tr = res["rl"]["trained"]
     trained = ", ".join(tr.get("roads", []))
-    # "unseen" and "rougher" from the trained roads: an ISO class is seen if an
-    # ``iso:<class>`` road was trained on, rougher if its letter is past every trained one.
+    # ISO classes "seen" (an ``iso:<class>`` road trained on) and "rougher" (letter past all).
     seen = {r.split(":", 1)[1] for r in tr.get("roads", []) if r.startswith("iso:")}
     unseen = [w for w in worse if w.split(" ", 1)[0] not in seen]
     rough = bool(seen) and all(w.split(" ", 1)[0] > max(seen) for w in worse)

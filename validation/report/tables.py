@@ -22,8 +22,7 @@ def road_section(res) -> str:
                                                ("wk", "physical"))] for k, v in rows.items()]
     tr, tx, lit, code = r["thesis_road"], r["text_road"], r["literal_code_cost_road"], r["code_road"]
     any72 = r["closest_any_to_table_7_2"]
-    # Appendix F writes the thesis coupling and an unweighted cost: whether the closest
-    # candidate is that combination decides what its near miss says.
+    # Appendix F has the thesis coupling, unweighted cost: is the closest candidate that?
     written = any72["coupling"] == "thesis" and any72["weighting"] == "none"
     support = ("combination the thesis wrote (thesis coupling, unweighted cost)" if written else
                "combination with no support in the thesis (it wrote the thesis coupling and an unweighted cost)")
@@ -162,8 +161,7 @@ def constraints_section(res) -> str:
 def _stops_note(res: dict) -> str:
     """How many of the study's runs reach the stops, counted from every run's summary (**Sim**).
 
-    The MuJoCo cars have progressive stops; the linear engine has none, and its stop
-    fraction is the time it spends beyond the stops' clearances.
+    The linear engine has no stops: its fraction is the time beyond the stops' clearances.
     """
     # A diverged run has no summary to count; it is named as such.
     runs = [x for x in res["runs"] if x.get("ok")]
@@ -263,9 +261,8 @@ def sweep_section(res) -> str:
             lt = [v for v in lt if v is not None]
             lo = [v for v in lo if v is not None]
             if not vals:
-                # The linear reference went beyond 0.5 m of deflection or travel (it has no
-                # stops): no linear prediction holds there. The MuJoCo car, which has stops,
-                # still ran: its own numbers.
+                # The linear reference passed 0.5 m (no stops): no prediction holds; the
+                # MuJoCo car, with stops, still ran: its own numbers.
                 own = [x for x in sw if x["controller"] == c and x["road_class"] == k
                        and x.get("rms_sma_mujoco-physical") is not None]
                 if own:
@@ -284,8 +281,8 @@ def sweep_section(res) -> str:
                 first = k
         r.append(first or "none")
         rows.append(r)
-    # The realistic car over the same classes: every cell a run (its stops hold the
-    # struts), with its distance from the linear prediction where that exists.
+    # The realistic car over the same classes: every cell a run (its stops hold the struts),
+    # with its distance from the linear prediction where that exists.
     real_rows = []
     for c in ctrls:
         r = [f"`{c}`"]
@@ -305,8 +302,7 @@ def sweep_section(res) -> str:
         real_rows.append(r)
     real_table = ""
     failed = [(r[0], k) for r in real_rows for k, cell in zip(classes, r[1:]) if cell.startswith("failed")]
-    # A strut ends at its stop's clearance plus travel; a larger "travel" in a class is
-    # then a wheel's gap above the road. Which classes those are comes from the runs.
+    # A strut ends at clearance plus travel; larger "travel" is a wheel's gap above the road.
     prm = (res.get("realistic") or {}).get("params") or {}
     reach = max((prm.get(f"{s}_stop_clearance", 0.0) + prm.get(f"{s}_stop_travel", 0.0) for s in ("bump", "rebound")),
                 default=0.0)
