@@ -16,7 +16,8 @@ from typing import Callable
 import numpy as np
 
 __all__ = ["FeedbackLaw", "SlidingLaw", "SwitchingLaw", "PreviewQPLaw", "PolicyLaw", "kalman_update",
-           "sliding_command", "switch_choice", "qp_vectors", "mlp_layer", "clipped_action"]
+           "sliding_command", "switch_choice", "qp_vectors", "mlp_layer", "clipped_action", "sampled_reading",
+           "sampled_step"]
 
 
 @dataclass(frozen=True)
@@ -313,3 +314,15 @@ def clipped_action(a, action_scale):
     elif a > 1.0:
         a = 1.0
     return action_scale * a
+
+
+def sampled_reading(Cy, Dy, x, u):
+    """The linear engine's reading y = C_y x + D_y u (Eq 2.6; ``linear_design.engine``):
+    ``Cy`` (m, 8), ``Dy`` (m,), ``x`` (8,), ``u`` [N] the held force."""
+    return Cy.dot(x) + Dy * u
+
+
+def sampled_step(Phi, gam, x, u, r):
+    """The linear engine's state one tick on, x ← Φ x + Γ u + r (Eq 2.9 over the period,
+    ``r`` (8,) the road's share)."""
+    return Phi.dot(x) + gam * u + r

@@ -30,6 +30,8 @@ _mlp_layer = compiled(laws.mlp_layer)
 _clipped_action = compiled(laws.clipped_action)
 _chain_start = compiled(chain_start)
 _chain_step = compiled(chain_step)
+_sampled_reading = compiled(laws.sampled_reading)
+_sampled_step = compiled(laws.sampled_step)
 
 OK, BAD_READING, BAD_COMMAND, DIVERGED = c.OK, c.BAD_READING, c.BAD_COMMAND, c.DIVERGED
 
@@ -275,7 +277,7 @@ def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
             put(xu, x)
             where[0] = k
             return DIVERGED
-        y = plant.Cy.dot(x) + plant.Dy * u_held
+        y = _sampled_reading(plant.Cy, plant.Dy, x, u_held)
         status = reading(ctl, y, x, rd, j, k, log, where)
         if status == OK:
             status = command(ctl, y, x, j, k, log, where)
@@ -286,7 +288,7 @@ def linear_block(plant, ctl, rd, log, r, k0, nb, n, where):
         put(log.X[j], x)
         log.u[j] = u_held
         if k < n - 1:
-            x = plant.Phi.dot(x) + plant.gam * u_held + r[j]
+            x = _sampled_step(plant.Phi, plant.gam, x, u_held, r[j])
     put(xu, x)
     xu[8] = u_held
     return OK

@@ -18,6 +18,7 @@ import scipy.linalg
 
 from halfcar_mj import compiled, jit
 from halfcar_mj.errors import InputError, check_range
+from halfcar_mj.laws import sampled_reading, sampled_step
 from halfcar_mj.limits import DIVERGENCE_BOUND_M
 from halfcar_mj.loop import BLOCK_TICKS, Block, NoiseStream, diverged, first_beyond, run_ticks
 from halfcar_mj.params import WHEELS_PER_AXLE
@@ -127,11 +128,11 @@ class _SampledPlant:
 
     def __init__(self, plant: Plant, Phi: np.ndarray, gam: np.ndarray, road_terms, n: int,
                  channels: tuple[str, ...], *, bound: float, period_s: float) -> None:
-        self.Phi, self.gam, self.road_terms = Phi, gam, road_terms
+        self.Phi, self.gam, self.road_terms = np.ascontiguousarray(Phi), np.ascontiguousarray(gam), road_terms
         self.bound, self.period = bound, period_s
         # The measured outputs: Table 3.1's three (Eq 2.6), or the ride-height preset's six.
         C, D = plant.outputs(channels)
-        self.C, self.D = C, D[:, 0]
+        self.C, self.D = np.ascontiguousarray(C), np.ascontiguousarray(D[:, 0])
         self.x = np.zeros(plant.n_states)
         self.u_held = 0.0
         nb = min(BLOCK_TICKS, n)
@@ -149,7 +150,7 @@ class _SampledPlant:
         x, b = self.x, self.bound
         if abs(x[0]) > b or abs(x[1]) > b or abs(x[2]) > b or abs(x[3]) > b:  # the kernel's test, in its order
             raise self.divergence(self.k, x)
-        return x, self.C @ x + self.D * self.u_held
+        return x, jit.fast(sampled_reading)(self.C, self.D, x, self.u_held)
 
     def divergence(self, k: int, x: np.ndarray) -> Exception:
         """The error of tick k, whose state x is beyond the bound."""
@@ -164,7 +165,7 @@ class _SampledPlant:
         self.u[j] = self.u_held
 
     def advance(self) -> None:
-        self.x = self.Phi @ self.x + self.gam * self.u_held + self.r[self.k - self.k0]
+        self.x = jit.fast(sampled_step)(self.Phi, self.gam, self.x, self.u_held, self.r[self.k - self.k0])
         self.k += 1
 
 
