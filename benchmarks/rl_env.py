@@ -30,7 +30,7 @@ from validation.experiment import RunConfig, mujoco_car
 
 import _cli  # benchmarks/_cli.py: run as a script, its folder is on sys.path
 
-DURATION, THREADS, B, ROUNDS = 10.0, 2, 64, 3  # ROUNDS: episodes of the single env
+DURATION, THREADS, B, ROUNDS = 10.0, 2, 64, 10  # ROUNDS: episodes of the single env
 N_SUB = 10  # physics steps per 10 ms tick (the car's 1 ms step)
 
 
