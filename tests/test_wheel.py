@@ -119,10 +119,12 @@ def test_the_compiled_loop_runs_from_the_wheel(installed):
 def test_the_environment_and_the_learned_policy_from_the_wheel(installed):
     # The Gymnasium environment registers on import; the committed policy runs with numpy.
     code = ("import gymnasium, numpy as np, halfcar_gym; env = gymnasium.make('HalfCarSuspension-v0', duration_s=0.1); "
-            "o, _ = env.reset(seed=0); o, r, *_ = env.step(np.zeros(1, np.float32)); print(o.shape, r < 0)")
+            "o, _ = env.reset(seed=0); o, r, *_ = env.step(np.zeros(1, np.float32)); print(o.shape, r < 0); "
+            "v = halfcar_gym.HalfCarSuspensionVectorEnv(2, duration_s=0.1); v.reset(seed=0); "
+            "o, r, *_ = v.step(np.zeros((2, 1), np.float32)); print(o.shape, env.unwrapped.stepper.compiled)")
     r = _run([installed["py"], "-c", code], installed["work"], installed["env"])
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split() == ["(3,)", "True"]
+    assert r.stdout.split() == ["(3,)", "True", "(2,", "3)", "True"]  # the compiled tick, from the wheel
     out = installed["work"] / "rl-run"
     r = _run([installed["bin"] / "halfcar-mj", "simulate", "--out", out, "--controller", "rl", "--duration", "1"],
              installed["work"], installed["env"])
