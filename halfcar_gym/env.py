@@ -30,14 +30,14 @@ from typing import Any, Sequence
 import gymnasium as gym
 import numpy as np
 
-from halfcar_mj import jit, model, seeding
+from halfcar_mj import model, seeding
 from halfcar_mj.errors import InputError, SimulationError, show
 from halfcar_mj.limits import THESIS_LIMITS, DesignLimits
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.sim import Stepper
-from halfcar_gym.reward import TERMS, ComfortReward, comfort_terms
+from halfcar_gym.reward import TERMS, ComfortReward
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import RunConfig, mujoco_car, road_profile
 
@@ -146,7 +146,6 @@ class HalfCarSuspensionEnv(gym.Env):
         self.config: RunConfig | None = None
         self._car = None
         self._obs = np.zeros(self.observer.size, dtype=np.float32)
-        self._weights, self._comfort = self.reward_spec.weights(), jit.compiled(comfort_terms)
         self._signals, self._terms = np.zeros((1, 6)), np.zeros((1, 5))
 
     # ------------------------------------------------------------------ episode
@@ -173,12 +172,9 @@ class HalfCarSuspensionEnv(gym.Env):
                                coupling=c.coupling, noise=c.sensors, estimator=self.observer.estimator)
         self.observer.reset()
         if self.stepper.compiled:
-            # the compiled loop's arrays, written in place at each tick: the observed one (the
-            # readings, or the estimate: the observer's filter or the true state) and the
-            # sensor data the reward reads (halfcar_mj.sim.logged_from_rows' columns)
+            # the compiled loop's array the policy observes, written in place at each tick (the
+            # readings, or the estimate: the observer's filter or the true state)
             self._src = self.stepper.y_meas if self.observer.observation == "sensors" else self.stepper.x_hat
-            ix = car.index
-            self._columns = (ix.true_acc_cg_z, ix.pitch_acc, ix.f_tire_f, ix.f_tire_r, car.params.gravity)
         self._obs = self._observe()
         return self._obs.copy(), {"road": c.road, "seed": c.seed, "t": 0.0}
 
@@ -196,21 +192,15 @@ class HalfCarSuspensionEnv(gym.Env):
         u = self.u_max * min(max(float(a[0]), -1.0), 1.0)
         x3, x4 = float(st.x[2]), float(st.x[3])
         try:
-            if st.compiled:
-                st.advance(u)
-                sens, (i_sma, i_pitch, i_tf, i_tr, g) = st.sens, self._columns
-                tires = (sens[i_tf], sens[i_tr])
-                self._signals[0] = (x3, x4, sens[i_sma] - g, sens[i_pitch], tires[0], tires[1])
-                self._comfort(self._weights, self._signals, self.static_load[0], self.static_load[1], self._terms)
-                costs = self._terms[0].tolist()
-            else:
-                row = st.step(u)
-                self.observer.remember(applied_force(u, self.vehicle.motor_force_max))
-                costs = [float(v[0]) for v in self.reward_spec.terms(row, self.static_load).values()]
-                tires = (row.tire[0, 0], row.tire[0, 1])
+            st.advance(u)
         except SimulationError as exc:
             self.stepper = None
             return self._obs.copy(), 0.0, True, False, {"failure": str(exc), "t": st.t}
+        if not st.compiled:  # (the compiled loop's filter has it)
+            self.observer.remember(applied_force(u, self.vehicle.motor_force_max))
+        self.reward_spec.tick_terms(st.car, x3, x4, st.sens, self.static_load, self._signals, self._terms)
+        costs = self._terms[0].tolist()
+        tires = self._signals[0, 4:6]
         self._obs = obs = self._observe()
         info: dict[str, Any] = {"t": st.t, "u": u}
         info.update(zip(_COST_KEYS, costs))

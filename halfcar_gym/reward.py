@@ -26,12 +26,14 @@ grip or the bump stops: 1, 0.5, 0.25, 0.25, and 20 beyond the limit.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
 from halfcar_mj import jit
 from halfcar_mj.errors import check_range
 from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.model import HalfCar
 from halfcar_mj.sim import Logged
 
 __all__ = ["ComfortReward", "comfort_terms", "TERMS"]
@@ -68,18 +70,38 @@ class ComfortReward:
         for name, unit in (("heave_ref_m_s2", "m/s^2"), ("pitch_ref_rad_s2", "rad/s^2"), ("travel_limit_m", "m")):
             check_range(name, getattr(self, name), 0.0, 1e3, low_inclusive=False, unit=unit)
 
+    @cached_property
     def weights(self) -> np.ndarray:
         """(heave, pitch, travel, tire, beyond_limit, a_ref, θ̈_ref, d_lim): :func:`comfort_terms`' ``w``."""
-        return np.array([self.heave, self.pitch, self.travel, self.tire, self.beyond_limit, self.heave_ref_m_s2,
-                         self.pitch_ref_rad_s2, self.travel_limit_m])
+        w = np.array([self.heave, self.pitch, self.travel, self.tire, self.beyond_limit, self.heave_ref_m_s2,
+                      self.pitch_ref_rad_s2, self.travel_limit_m])
+        w.flags.writeable = False
+        return w
 
     def terms(self, row: Logged, static_load: tuple[float, float]) -> dict[str, np.ndarray]:
         """The weighted terms of the tick(s) in ``row`` (rows (n, ...)): arrays of shape (n,)."""
         signals = np.column_stack([row.x[:, 2], row.x[:, 3], row.sma, row.body["pitch_acc"], row.tire[:, 0],
                                    row.tire[:, 1]])
         out = np.empty((signals.shape[0], 5))
-        jit.compiled(comfort_terms)(self.weights(), signals, float(static_load[0]), float(static_load[1]), out)
+        jit.compiled(comfort_terms)(self.weights, signals, float(static_load[0]), float(static_load[1]), out)
         return dict(zip(TERMS, out.T))
+
+    def tick_terms(self, car: HalfCar, x3, x4, sens: np.ndarray, static_load: tuple[float, float],
+                   signals: np.ndarray, out: np.ndarray) -> None:
+        """:meth:`terms` of ticks from their x3, x4 [m] and their sensor data, without a
+        ``Logged`` row (an environment's step): one tick (floats, ``sens`` (nsensordata,)) or
+        n (arrays (n,), ``sens`` (n, nsensordata)). The signals (n, 6) of :func:`comfort_terms`
+        (the columns :func:`halfcar_mj.sim.logged_from_rows` logs) into ``signals``, the terms
+        (n, 5) into ``out``."""
+        ix, g = car.index, car.params.gravity
+        if sens.ndim == 1:  # (one row as one tuple: a single environment's step is short)
+            signals[0] = (x3, x4, sens[ix.true_acc_cg_z] - g, sens[ix.pitch_acc], sens[ix.f_tire_f],
+                          sens[ix.f_tire_r])
+        else:
+            signals[:, 0], signals[:, 1], signals[:, 2] = x3, x4, sens[:, ix.true_acc_cg_z] - g
+            signals[:, 3], signals[:, 4] = sens[:, ix.pitch_acc], sens[:, ix.f_tire_f]
+            signals[:, 5] = sens[:, ix.f_tire_r]
+        jit.compiled(comfort_terms)(self.weights, signals, static_load[0], static_load[1], out)
 
     def cost(self, row: Logged, static_load: tuple[float, float]) -> np.ndarray:
         """The cost of the tick(s) in ``row``: shape (n,)."""

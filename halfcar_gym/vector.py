@@ -19,14 +19,14 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from halfcar_mj import jit, model
+from halfcar_mj import model
 from halfcar_mj.batch import BatchStepper
 from halfcar_mj.errors import InputError, SimulationError
 from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_gym.env import DEFAULT_ROADS, action_array, check_options, episode_configs
-from halfcar_gym.reward import ComfortReward, comfort_terms
+from halfcar_gym.reward import ComfortReward
 from linear_design.batch_control import BatchKalman
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import mujoco_car, road_profile
@@ -76,7 +76,6 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
         est = self.observer.estimator
         self.filters = None if est is None else BatchKalman(est.design, self.num_envs)
         self._u_applied = np.zeros(self.num_envs)
-        self._weights, self._comfort = self.reward_spec.weights(), jit.compiled(comfort_terms)
         self._signals, self._terms = np.empty((self.num_envs, 6)), np.empty((self.num_envs, 5))
         size = self.observer.size
         self.single_observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(size,), dtype=np.float32)
@@ -116,8 +115,6 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
         datas = [old.get(id(car.model)) for car in self.cars]
         self.stepper = BatchStepper(self.cars, n_ticks=c0.n_ticks, seeds=self.episode_seeds, noise=c0.sensors,
                                     nthread=self.nthread, estimator=self.observer.estimator, datas=datas)
-        ix = self.cars[0].index
-        self._columns = (ix.true_acc_cg_z, ix.pitch_acc, ix.f_tire_f, ix.f_tire_r)
         if self.filters is not None:
             self.filters.reset()
         self._u_applied = np.zeros(self.num_envs)
@@ -147,12 +144,8 @@ class HalfCarSuspensionVectorEnv(VectorEnv):
             self._u_applied = applied_force(u, self.vehicle.motor_force_max)
         self._obs = obs = self._observe()
         # the reward of the tick the actions were applied at, as the single env reckons it
-        sens, (i_sma, i_pitch, i_tf, i_tr) = st.sens, self._columns
-        sig, terms = self._signals, self._terms
-        sig[:, 0], sig[:, 1], sig[:, 2] = x3, x4, sens[:, i_sma] - self.vehicle.gravity
-        sig[:, 3], sig[:, 4], sig[:, 5] = sens[:, i_pitch], sens[:, i_tf], sens[:, i_tr]
-        self._comfort(self._weights, sig, self.static_load[0], self.static_load[1], terms)
-        reward = -sum(terms.T)
+        self.reward_spec.tick_terms(self.cars[0], x3, x4, st.sens, self.static_load, self._signals, self._terms)
+        reward = -sum(self._terms.T)
         done = st.k >= st.n_ticks
         self._autoreset = done
         return obs, reward, np.zeros(B, bool), np.full(B, done), {"t": np.full(B, st.t)}

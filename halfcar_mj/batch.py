@@ -369,34 +369,25 @@ class BatchStepper:
             raise bad_command(None, k, k * self.period)
         if not self.compiled:
             for b, st in enumerate(self.steppers):
-                j = k - st.plant.k0
-                st.step(u[b])
-                self.sens[b] = st.plant.sens[j]
+                st.advance(u[b])
+                self.sens[b] = st.sens
             self.k = k + 1
             self._now()
             return
         st0 = self.steppers[0]
         run = st0._run
         j = k - run.k0
-        within = k + 1 < run.k0 + run.nb
         run.kernel.set_threads(self.nthread)
         with self.trap:
-            run.kernel.act_all(self._ticks, j, u, within, self._status)
+            run.kernel.act_all(self._ticks, j, u, st0._within(k + 1), self._status)
             if self._status.any():
                 for b in np.flatnonzero(self._status):
                     self.steppers[b]._run.check(int(self._status[b]))
             self.k = k + 1
-            if within:
-                self._gather(j)
-                return
-            run.kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)  # the old block's sensors
             for st in self.steppers:
-                st.k = k + 1
-                st._run.end()
-                st._begin(k + 1)
-            sens = self.sens.copy()
-            self._gather(0)
-            self.sens = sens
+                st._moved(k + 1)
+            # (row j of the log is the plant's buffer's, which a new block keeps until its own row j)
+            self._gather(j)
 
     @property
     def t(self) -> float:

@@ -222,7 +222,7 @@ def block(car, chain, ctl, rd, log, feed, z0, k0, nb, where):
 
 # ---------------------------------------------------------------- a tick at a time
 # A Stepper's arrays as one struct: a call then unboxes one reference, not the ~60
-# arrays of the block's arguments (their unboxing cost three times the tick's own work).
+# arrays of the block's arguments (whose unboxing costs more than the tick's own work).
 
 @structref.register
 class _TicksType(types.StructRef):

@@ -361,22 +361,24 @@ class _Plant:
         nb = min(BLOCK_TICKS, self.n - k0)
         i0 = k0 * self.n_sub
         self.feed = self.road.feed(i0, i0 + nb * self.n_sub)  # the compiled loop reads the array
-        self._floats = None
+        self._floats: tuple[list[float], list[float]] | None = None
         self.z0 = self.road.at(np.arange(k0, k0 + nb) * self.n_sub)
         self.k0, self.i0 = k0, i0
 
-    @property
-    def feed_f(self) -> list[float]:
-        """The block's front feed as plain floats: the Python loop's per-step work is two item
-        assignments and the step (made when that loop first reads them)."""
+    def _feed_floats(self) -> tuple[list[float], list[float]]:
+        """The block's front and rear feed as plain floats, made when the Python loop first
+        reads them (its per-step work is then two item assignments and the step)."""
         if self._floats is None:
             self._floats = self.feed[:, 0].tolist(), self.feed[:, 1].tolist()
-        return self._floats[0]
+        return self._floats
+
+    @property
+    def feed_f(self) -> list[float]:
+        return self._feed_floats()[0]
 
     @property
     def feed_r(self) -> list[float]:
-        """The rear feed likewise."""
-        return self.feed_f and self._floats[1]
+        return self._feed_floats()[1]
 
     def sample(self) -> tuple[np.ndarray, np.ndarray]:
         m, d, ix = self.m, self.d, self.ix
@@ -836,9 +838,9 @@ class Stepper(Stepped):
     The caller, not a controller object, chooses each command (what a reinforcement-
     learning environment needs); each call does one tick of :func:`halfcar_mj.loop.run_ticks`
     on :func:`run`'s plant, road feed, sensors and noise, so a stepper driven by a
-    controller's commands reproduces :func:`run` bit for bit. With Numba a tick is two calls
-    of the compiled loop (:func:`halfcar_mj.car_kernel.sample_at` and ``act_at``: the
-    pieces of its blocks), else the Python loop.
+    controller's commands reproduces :func:`run` bit for bit. With Numba a tick is one call
+    of the compiled loop (:func:`halfcar_mj.car_kernel.act_at`, the pieces of its blocks),
+    else the Python loop.
 
     Parameters
     ----------
@@ -867,8 +869,7 @@ class Stepper(Stepped):
         The estimate of the current tick (the compiled loop with ``estimator``: the filter's;
         without: the true state), in place likewise; None in the Python loop.
     sens : ndarray, shape (nsensordata,), or None
-        After :meth:`advance` in the compiled loop: the sensor data of the tick the command
-        was applied at (the run log's row).
+        After a step: the sensor data of the tick the command was applied at (the run log's row).
     """
 
     def __init__(self, car: HalfCar, *, n_ticks: int, rng: np.random.Generator,
@@ -941,22 +942,10 @@ class Stepper(Stepped):
             A step after the last tick.
         """
         plant = self.plant
-        if self._run is not None:
-            j = self.k - self._run.k0
-            z0 = plant.z0[j:j + 1]
-            self.advance(u_cmd)
-            return logged_from_rows(plant.car, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1], z0)
-        k, u = self._next(u_cmd)
-        with self.trap:
-            plant.act(applied_force(u, self.force_limit))
-            j = plant.k - plant.k0
-            row = logged_from_rows(plant.car, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1],
-                                   plant.z0[j:j + 1])
-            plant.advance()
-            self.trap.check(self.d, plant.steps)
-            self.k = k + 1
-            self._sample()
-        return row
+        j = self.k - (plant.k0 if self._run is None else self._run.k0)
+        z0 = plant.z0[j:j + 1]  # (a new block replaces the plant's array, not its rows of the old one)
+        self.advance(u_cmd)
+        return logged_from_rows(plant.car, plant.qpos[j:j + 1], plant.qvel[j:j + 1], plant.sens[j:j + 1], z0)
 
     def _next(self, u_cmd: float) -> tuple[int, float]:
         """The current tick and the command ``u_cmd`` as a float, checked."""
@@ -969,19 +958,31 @@ class Stepper(Stepped):
         return k, u
 
     def advance(self, u_cmd: float) -> None:
-        """:meth:`step` without its logged row, in the compiled loop: the tick's sensor data
-        is :attr:`sens` (the Python loop: :meth:`step`)."""
-        run = self._run
-        if run is None:
-            self.step(u_cmd)
-            return
+        """:meth:`step` without its logged row: the tick's sensor data is :attr:`sens`."""
         k, u = self._next(u_cmd)
-        j = k - run.k0
-        within = k + 1 < run.k0 + run.nb  # the next tick is the block's
+        run, plant = self._run, self.plant
         with self.trap:
-            run.check(run.kernel.act_at(self._ticks, j, u, within))
+            if run is None:
+                plant.act(applied_force(u, self.force_limit))
+                self.sens = plant.sens[plant.k - plant.k0]
+                plant.advance()
+                self.trap.check(self.d, plant.steps)
+                self.k = k + 1
+                self._sample()
+                return
+            j = k - run.k0
+            run.check(run.kernel.act_at(self._ticks, j, u, self._within(k + 1)))
             self.sens = run.log.sens[j]
-            self.k = k + 1
-            if not within:
-                run.end()
-                self._begin(k + 1)
+            self._moved(k + 1)
+
+    def _within(self, k: int) -> bool:
+        """Whether tick k is in the compiled loop's current block."""
+        return k < self._run.k0 + self._run.nb
+
+    def _moved(self, k: int) -> None:
+        """At tick k after the compiled loop's act of tick k − 1: a new block sampled there
+        where the last one ended (:meth:`halfcar_mj.batch.BatchStepper.advance` too)."""
+        self.k = k
+        if not self._within(k):
+            self._run.end()
+            self._begin(k)

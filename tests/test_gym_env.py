@@ -252,7 +252,7 @@ def test_the_compiled_step_is_the_python_step(monkeypatch, observation):
     actions = np.random.default_rng(3).uniform(-0.4, 0.4, (120, 1)).astype(np.float32)
     env = HalfCarSuspensionEnv(observation=observation, duration_s=1.0)
     ref = _episode(env, 4, actions)
-    assert env.stepper is None or env.stepper.compiled
+    assert env.stepper.compiled
     monkeypatch.setattr(compiled, "_KERNEL", [None])
     env = HalfCarSuspensionEnv(observation=observation, duration_s=1.0)
     assert _episode(env, 4, actions) == ref
@@ -286,7 +286,7 @@ def _vector_rows(venv, actions):
     rows = [obs]
     for a in actions:
         obs, rew, term, trunc, _ = venv.step(a)
-        rows.append(np.concatenate([obs, rew[:, None].astype(np.float32)], axis=1).tobytes() + rew.tobytes())
+        rows.append(obs.tobytes() + rew.tobytes())
         if trunc.all():
             break
     return info, rows
