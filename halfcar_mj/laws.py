@@ -186,6 +186,14 @@ class FeedbackLaw:
         return cls(K=np.zeros(8), filter=None, gains=None, state=lambda: (np.zeros(8), 0, 0.0),
                    commit=lambda *a: None, tick=tick)
 
+    @classmethod
+    def caller(cls, filter: "tuple[np.ndarray, ...] | None" = None,
+               gains: Callable[[int], np.ndarray] | None = None) -> "FeedbackLaw":
+        """The caller's command at each tick (an environment's action), the kernel estimating
+        what the caller observes with ``filter`` and ``gains`` (none: the true state)."""
+        return cls(K=np.zeros(8), filter=filter, gains=gains, state=lambda: (np.zeros(8), 0, 0.0),
+                   commit=lambda *a: None, action=True)
+
 
 
 # ---------------------------------------------------------------- the laws' steps

@@ -901,9 +901,8 @@ class Stepper(Stepped):
             self.k = 0
             self._run = None
             if compiled.available():
-                fb = laws.FeedbackLaw(K=np.zeros(8), filter=None if estimator is None else estimator.matrices,
-                                      gains=None if estimator is None else estimator.gains_through,
-                                      state=lambda: (np.zeros(8), 0, 0.0), commit=lambda *a: None, action=True)
+                fb = laws.FeedbackLaw.caller() if estimator is None else laws.FeedbackLaw.caller(
+                    estimator.matrices, estimator.gains_through)
                 self._run = _CompiledRun(self.plant, fb, stream, n=self.n, period_s=self.period,
                                          force_limit_per_motor=self.force_limit)
                 self._xs, self._ys = np.empty((1, 8)), np.empty((1, 6 if noise.extended else 3))
