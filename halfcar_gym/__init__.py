@@ -16,10 +16,11 @@ from __future__ import annotations
 import gymnasium
 
 from halfcar_gym.env import HalfCarSuspensionEnv
+from halfcar_gym.randomization import DomainRandomization
 from halfcar_gym.reward import ComfortReward
 from halfcar_gym.vector import HalfCarSuspensionVectorEnv
 
-__all__ = ["ENV_ID", "HalfCarSuspensionEnv", "HalfCarSuspensionVectorEnv", "ComfortReward"]
+__all__ = ["ENV_ID", "HalfCarSuspensionEnv", "HalfCarSuspensionVectorEnv", "ComfortReward", "DomainRandomization"]
 
 ENV_ID = "HalfCarSuspension-v0"
 

@@ -37,6 +37,7 @@ from halfcar_mj.params import WHEELS_PER_AXLE
 from halfcar_mj.protocol import applied_force
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.sim import Stepper
+from halfcar_gym.randomization import DomainRandomization
 from halfcar_gym.reward import TERMS, ComfortReward
 from linear_design.policy import OBSERVATIONS, Observer
 from validation.experiment import RunConfig, mujoco_car, road_profile
@@ -111,6 +112,9 @@ class HalfCarSuspensionEnv(gym.Env):
     terminate_on_limits : bool, keyword-only
     limits : DesignLimits, keyword-only
         The travel limit of ``terminate_on_limits``.
+    randomize : DomainRandomization or None, keyword-only
+        Each episode's masses, speed and road drawn from it (:mod:`halfcar_gym.randomization`;
+        ``roads`` and ``speed_kmh`` then only set the nominal car's observation filter).
     """
 
     metadata: dict[str, Any] = {"render_modes": []}
@@ -119,7 +123,7 @@ class HalfCarSuspensionEnv(gym.Env):
                  duration_s: float = 10.0, tire: str = "contact", sensors: SensorNoise = TABLE_3_1,
                  observation: str = "sensors", reward: ComfortReward | None = None,
                  terminate_on_limits: bool = False, limits: DesignLimits = THESIS_LIMITS,
-                 render_mode: str | None = None) -> None:
+                 randomize: DomainRandomization | None = None, render_mode: str | None = None) -> None:
         if render_mode is not None:
             raise InputError("render_mode", render_mode, "None (render a run with `halfcar-mj render`)")
         self.configs = episode_configs(roads, params=params, speed_kmh=speed_kmh, duration_s=duration_s, tire=tire,
@@ -130,6 +134,11 @@ class HalfCarSuspensionEnv(gym.Env):
             raise InputError("reward", reward, "a halfcar_gym.ComfortReward")
         if not isinstance(limits, DesignLimits):
             raise InputError("limits", limits, "a halfcar_mj.limits.DesignLimits")
+        if randomize is not None and not isinstance(randomize, DomainRandomization):
+            raise InputError("randomize", randomize, "None or a halfcar_gym.DomainRandomization")
+        self.randomize = randomize
+        self._cars: dict = {}  # randomised episodes' cars, by (car, speed)
+        self._reward_scale = 1.0
         self.roads = tuple(roads)
         self.reward_spec = reward or ComfortReward()
         self.terminate_on_limits = bool(terminate_on_limits)
@@ -154,6 +163,9 @@ class HalfCarSuspensionEnv(gym.Env):
         i = int(self.np_random.integers(len(self.configs)))
         seed = int(self.np_random.integers(2**31))
         config = self.configs[i]
+        if self.randomize is not None:
+            car, speed, road = self.randomize.draw(self.np_random, self.vehicle)
+            config = config.replace(params=car, speed_kmh=speed, road=road)
         if "road" in options:
             config = config.replace(road=options["road"])
         return config.replace(seed=options.get("seed", seed))
@@ -163,8 +175,15 @@ class HalfCarSuspensionEnv(gym.Env):
         self.config = c = self._pick(options)
         # The episode's road written into the environment's own car where its grid allows
         # (the compiled model's heightfield), else a car of its own.
+        if self.randomize is not None:  # one car per (masses, speed) level, the road written into it
+            key = (c.vehicle, c.speed_kmh, c.road.split(":", 1)[0])  # a pothole's grid is finer
+            self._car = self._cars.get(key)
+            self.static_load = c.vehicle.static_axle_load()
+            self._reward_scale = self.randomize.reward_scale(c.road, c.speed_kmh)
         car = None if self._car is None else model.with_road(self._car, *road_profile(c), in_place=True)
         self._car = car = mujoco_car(c) if car is None else car
+        if self.randomize is not None:
+            self._cars[key] = car
         # The seed's noise and sensor-chain streams, as simulate draws them (halfcar_mj.seeding).
         last = self.stepper if self.stepper is not None and self.stepper.car.model is car.model else None
         self.stepper = Stepper(car, n_ticks=c.n_ticks, data=None if last is None else last.d, rng=seeding.stream(c.seed, seeding.SENSOR_NOISE),
@@ -212,4 +231,4 @@ class HalfCarSuspensionEnv(gym.Env):
                 terminated = True
                 info["limit"] = "travel" if travel > self.limits.travel_m else "liftoff"
         truncated = st.k >= st.n_ticks and not terminated
-        return obs.copy(), -sum(costs), terminated, truncated, info
+        return obs.copy(), -sum(costs) * self._reward_scale, terminated, truncated, info

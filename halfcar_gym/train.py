@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from halfcar_gym.env import DEFAULT_ROADS, HalfCarSuspensionEnv
+from halfcar_gym.randomization import STUDY_RANDOMIZATION
 from halfcar_mj.provenance import library_versions
 from halfcar_mj.errors import InputError
 from linear_design.policy import MLP, OBSERVATIONS
@@ -101,12 +102,14 @@ def evaluate(design: dict[str, Any], *, observation: str, params: str, duration_
 
 def train(out: Path, *, timesteps: int, n_envs: int = 8, seed: int = 0, observation: str = "kalman",
           params: str = "thesis_code", duration_s: float = 10.0, max_minutes: float | None = None,
-          checkpoint_every: int = 200_000, eval_every: int = 100_000, progress_bar: bool = True) -> dict[str, Any]:
+          checkpoint_every: int = 200_000, eval_every: int = 100_000, progress_bar: bool = True,
+          randomize: bool = False) -> dict[str, Any]:
     """Train PPO and write the outputs of the module docstring into ``out``; returns a summary.
 
     PPO's rewards are normalised by their running standard deviation (``VecNormalize``,
     rewards only: the observation has its fixed scale, so the exported network needs no
-    statistics), the learning rate falls linearly to zero, and every ``eval_every`` steps
+    statistics), the learning rate falls linearly to zero (``randomize``: each episode's masses,
+    speed and road from :data:`halfcar_gym.randomization.STUDY_RANDOMIZATION`), and every ``eval_every`` steps
     the exported numpy policy is scored on :data:`EVAL_EPISODES`; the best one is kept
     and written (its step and score are in the file).
     """
@@ -121,7 +124,8 @@ def train(out: Path, *, timesteps: int, n_envs: int = 8, seed: int = 0, observat
     out.mkdir(parents=True, exist_ok=True)
     env = VecNormalize(make_vec_env(HalfCarSuspensionEnv, n_envs=n_envs, seed=seed,
                                     env_kwargs={"observation": observation, "params": params,
-                                                "duration_s": duration_s}),
+                                                "duration_s": duration_s,
+                                                "randomize": STUDY_RANDOMIZATION if randomize else None}),
                        norm_obs=False, norm_reward=True, gamma=0.99)
     best: dict[str, Any] = {"reward": -np.inf}
     evals: dict[str, list] = {"steps": [], "reward": []}
@@ -164,7 +168,13 @@ def train(out: Path, *, timesteps: int, n_envs: int = 8, seed: int = 0, observat
     model.learn(total_timesteps=timesteps, callback=callbacks, progress_bar=progress_bar)
     wall = time.perf_counter() - t0
     meta = {"trained": {"algorithm": "PPO (stable-baselines3)", "env": "HalfCarSuspension-v0",
-                        "roads": list(DEFAULT_ROADS), "params": params, "episode_s": duration_s,
+                        "roads": list(STUDY_RANDOMIZATION.roads if randomize else DEFAULT_ROADS), "params": params,
+                        "episode_s": duration_s,
+                        **({"randomization": {"mass_scales": list(STUDY_RANDOMIZATION.mass_scales),
+                                              "speeds_kmh": list(STUDY_RANDOMIZATION.speeds_kmh),
+                                              "reward": "scaled by iso:B at 40 km/h's road intensity over the "
+                                                        "episode's (halfcar_gym.randomization)"}}
+                           if randomize else {}),
                         "timesteps": int(model.num_timesteps), "n_envs": n_envs, "seed": seed,
                         "wall_s": round(wall, 1), "kept_step": best["step"],
                         "kept_eval_reward": round(best["reward"], 3),
@@ -194,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint-every", type=int, default=200_000, help="steps between checkpoints")
     ap.add_argument("--eval-every", type=int, default=100_000, help="steps between evaluations")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--randomize", action="store_true",
+                    help="draw each episode's masses, speed and road (halfcar_gym.randomization)")
     args = ap.parse_args(argv)
     try:
         import stable_baselines3  # noqa: F401
@@ -209,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
                         observation=args.observation, params=args.params, duration_s=args.duration,
                         max_minutes=args.max_minutes, checkpoint_every=args.checkpoint_every,
                         eval_every=args.eval_every,
-                        progress_bar=not args.no_progress)
+                        progress_bar=not args.no_progress, randomize=args.randomize)
     except InputError as exc:
         print(f"halfcar-mj: error: {exc}", file=sys.stderr)
         return 2

@@ -29,6 +29,7 @@ from numpy.typing import ArrayLike, NDArray
 from halfcar_mj.errors import InputError, check_range
 
 __all__ = [
+    "band_rms",
     "WeightingParams",
     "WK_PARAMS",
     "ISO2631_WK_TABLE",
@@ -316,6 +317,29 @@ def _weighted(accel: ArrayLike, fs_hz: float, method: Method, weighted: bool) ->
 
 def _scalar_or_array(v: NDArray[np.float64]) -> float | NDArray[np.float64]:
     return float(v) if v.ndim == 0 else v
+
+
+def band_rms(accel: ArrayLike, fs_hz: float, *, f_max_hz: float) -> float | NDArray[np.float64]:
+    """RMS of the part of ``accel`` below ``f_max_hz``: the record's own DFT bins under the
+    cut-off (the mean included), by Parseval, so the band's mean square plus the rest's is
+    the record's (no window, no filter transient). Shapes as :func:`weighted_rms`.
+
+    Experimental active suspensions report body acceleration below 4 Hz, where the body's
+    modes are (e.g. explicit MPC on an SUV: more than 40 % below passive).
+    """
+    x = _as_signal(accel, "accel")
+    fs = _check_fs(fs_hz)
+    check_range("f_max_hz", f_max_hz, 0.0, 0.5 * fs, low_inclusive=False, unit="Hz")
+    n = x.shape[-1]
+    X = np.fft.rfft(x, axis=-1)
+    f = np.fft.rfftfreq(n, d=1.0 / fs)
+    # each bin but the mean (and an even record's Nyquist bin) stands for itself and its mirror
+    w = np.where(f < f_max_hz, 2.0, 0.0)
+    w[0] = 1.0 if f_max_hz > 0.0 else 0.0
+    if n % 2 == 0:
+        w[-1] = min(w[-1], 1.0)
+    ms = np.sum(w * (X.real ** 2 + X.imag ** 2), axis=-1) / (n * n)
+    return _scalar_or_array(np.sqrt(ms))
 
 
 def weighted_rms(

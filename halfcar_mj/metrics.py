@@ -72,6 +72,9 @@ class Metrics:
     mean_actuator_power, max_actuator_power : float
         Mean and peak |·| of the motors' power u·(rear strut extension rate) [W]; positive
         mean: the motors put energy into the car.
+    rms_sma_lt4hz : float
+        RMS sprung mass acceleration below 4 Hz (:func:`halfcar_mj.comfort.band_rms`, the
+        band experimental active suspensions report) [m/s²].
     """
 
     rms_sma: float
@@ -110,6 +113,7 @@ class Metrics:
     travel_used: float = 0.0
     mean_actuator_power: float = 0.0
     max_actuator_power: float = 0.0
+    rms_sma_lt4hz: float = 0.0
 
     def to_dict(self) -> dict[str, float]:
         """Metric key → value, in :data:`METRIC_KEYS` order."""
@@ -121,6 +125,9 @@ class Metrics:
         return max(self.max_susp_defl_front, self.max_susp_defl_rear,
                    self.max_wheel_travel_front, self.max_wheel_travel_rear)
 
+
+#: The upper edge of ``rms_sma_lt4hz``'s band [Hz].
+BAND_HZ = 4.0
 
 #: The metric keys, in order: the one list of the summary, the study and the sweeps.
 METRIC_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Metrics))
@@ -340,6 +347,7 @@ class MetricsAccumulator:
         pitch_we = float(comfort.weighted_rms(col("pitch_acc"), fs_hz, weighting="e"))
         sma = col("sma")
         rms_sma, rms_sma_wk = _rms(sma), float(comfort.weighted_rms(sma, fs_hz))
+        rms_sma_lt4hz = float(comfort.band_rms(sma, fs_hz, f_max_hz=BAND_HZ)) if fs_hz > 2 * BAND_HZ else rms_sma
         del sma
         rms_pitch_rate, rms_force = _rms(col("pitch_rate")), _rms(col("u"))
         self.cols.close()
@@ -365,6 +373,7 @@ class MetricsAccumulator:
             mean_actuator_power=mean("power"),
             rms_sma=rms_sma,
             rms_sma_wk=rms_sma_wk,
+            rms_sma_lt4hz=rms_sma_lt4hz,
             rms_pitch_rate=rms_pitch_rate,
             rms_force=rms_force,
             saturated_fraction=c["saturated"] / n,

@@ -32,7 +32,7 @@ from halfcar_mj.params import VehicleParams
 from halfcar_mj.protocol import Passive
 from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.userfile import read_regular
-from linear_design import kalman, policy, smc, thesis
+from linear_design import kalman, loop_lqg, policy, smc, thesis
 from linear_design.estimating import EstimatingController
 from linear_design.mpc import PreviewMPC
 from linear_design.plant import COUPLINGS, plant
@@ -115,7 +115,7 @@ class ControllerSpec:
     oracle: bool
     source: str
     design: dict | None = None
-    kind: str = "state-feedback"  # | "passive" | "smc" | "switching" | "mpc" | "mlp-policy"
+    kind: str = "state-feedback"  # | "passive" | "smc" | "switching" | "mpc" | "mlp-policy" | "loop-lqg"
     K2: np.ndarray | None = None
     #: The Kalman filter's road noise matched to the run's road class and speed (``matched:``
     #: prefix, or ``kalman_q`` ``"matched"``) instead of the thesis' q = 0.076.
@@ -159,6 +159,9 @@ class ControllerSpec:
                                        q=self.filter_q(road, speed_mps))
             return policy.PolicyController(policy.MLP.from_design(d), observer,
                                            force_limit_per_motor=params.motor_force_max, name=self.name)
+        if self.kind == loop_lqg.KIND:
+            return loop_lqg.build(self.design or {}, params, speed_mps=speed_mps, q=self.filter_q(road, speed_mps),
+                                  noise=noise, name=self.name)
         design_plant = plant(params, speed_mps=speed_mps, coupling=self.coupling, active=True)
         est = None if self.oracle else kalman.KalmanEstimator(
             kalman.design(design_plant, dt=dt, q=self.filter_q(road, speed_mps), noise=noise or TABLE_3_1))
@@ -361,7 +364,7 @@ _KALMAN_Q = DesignKey("number", low=0.0, low_open=True, alternatives=("matched",
 DESIGN_COMMON: dict[str, DesignKey] = {
     "controller": DesignKey("string", meaning="the design's name; 'smc' for sliding mode"),
     "coupling": DesignKey("string", choices=COUPLINGS, meaning="the plant the design was made on"),
-    "kind": DesignKey("string", choices=("mpc", "mlp-policy"),
+    "kind": DesignKey("string", choices=("mpc", "mlp-policy", loop_lqg.KIND),
                       meaning="absent: state feedback, or sliding mode when controller is 'smc'"),
 }
 
@@ -396,6 +399,18 @@ DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
         "preview": DesignKey("boolean", meaning="wheelbase preview"),
         "kalman_q": _KALMAN_Q,
     },
+    loop_lqg.KIND: {
+        "weights": DesignKey("weights", required=True, low=0.0, fields=("pitch", "travel_rear", "tire_rear"),
+                             meaning="the loop's LQ cost's output weights"),
+        "R": DesignKey("number", required=True, low=0.0, low_open=True, meaning="the force weight [1/N^2]"),
+        "kalman_q": dataclasses.replace(_KALMAN_Q, required=True),
+        "supervisor": DesignKey("weights", low=0.0, fields=tuple(loop_lqg.Supervisor.__dataclass_fields__),
+                                marks=True, meaning="the supervisor (linear_design.loop_lqg.Supervisor)"),
+        "rough_weights": DesignKey("weights", low=0.0, fields=("pitch", "travel_rear", "tire_rear"), marks=True,
+                                   meaning="the rough road design's output weights"),
+        "rough_R": DesignKey("number", low=0.0, low_open=True, meaning="its force weight [1/N^2]"),
+        "rough_q": DesignKey("number", low=0.0, low_open=True, meaning="its filter's road noise [m^2/s]"),
+    },
     "mlp-policy": {
         "observation": DesignKey("string", required=True, choices=policy.OBSERVATIONS, marks=True,
                                  meaning="what the policy sees"),
@@ -406,7 +421,7 @@ DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
 }
 #: How a message names each kind.
 _KIND_WORDS = {"state-feedback": "a state-feedback design", "smc": "a sliding-mode design",
-               "mpc": "an MPC design", "mlp-policy": "a learned policy"}
+               "mpc": "an MPC design", "mlp-policy": "a learned policy", loop_lqg.KIND: "a loop-aware LQG design"}
 
 
 def design_kind(data: dict) -> str:
@@ -591,8 +606,7 @@ def resolve(spec: str) -> ControllerSpec:
             raise InputError(
                 "controller", show(spec),
                 f"passive, {', '.join(THESIS_NAMES)}, a committed design ({', '.join(committed_names()) or 'none'}) "
-                "or a path to a design .json, optionally prefixed 'oracle:' (true states) or 'matched:' (road-matched "
-                "Kalman filter)",
+                "or a path to a design .json, optionally prefixed 'oracle:' or 'matched:'",
             )
     data = load_design(path)
     if data.get("controller") == "smc":
@@ -605,4 +619,9 @@ def resolve(spec: str) -> ControllerSpec:
     if data.get("kind") == "mpc":
         return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, source, data,
                               kind="mpc")
+    if data.get("kind") == loop_lqg.KIND:
+        if oracle:
+            raise InputError("controller", spec, "a loop-aware LQG design without 'oracle:' (its filter estimates the "
+                                                 "loop's own states: motor, sensor filter, delay, bias)")
+        return ControllerSpec(spec, None, data.get("coupling", "physical"), False, source, data, kind=loop_lqg.KIND)
     return ControllerSpec(spec, np.asarray(data["K"], float), data.get("coupling", "physical"), oracle, source, data)

@@ -269,7 +269,6 @@ def van_loan(A: np.ndarray, G: np.ndarray, q: float, dt: float) -> tuple[np.ndar
     Ad, Qd : ndarray, shape (n, n)
         e^{A dt} and ∫₀^dt e^{Aτ} G q Gᵀ e^{Aᵀτ} dτ, symmetrised.
     """
-    dt = noise.period_s if dt is None else dt
     dt = check_range("dt", dt, 0.0, math.inf, low_inclusive=False, high_inclusive=False, unit="s")
     q = check_range("q", q, 0.0, math.inf, high_inclusive=False, unit="m^2/s")
     A = np.asarray(A, dtype=float)

@@ -446,3 +446,18 @@ def test_bilinear_needs_fs_above_25hz():
 def test_non_finite_frequency_raises():
     with pytest.raises(InputError):
         comfort.wk_magnitude([1.0, math.nan])
+
+
+def test_band_rms_keeps_what_is_below_the_cut_off_and_splits_the_mean_square():
+    fs, n = 100.0, 2000
+    t = np.arange(n) / fs
+    low, high = 0.3 * np.sin(2 * np.pi * 1.5 * t), 0.4 * np.sin(2 * np.pi * 8.0 * t)
+    assert comfort.band_rms(low, fs, f_max_hz=4.0) == pytest.approx(np.sqrt(np.mean(low ** 2)), rel=1e-12)
+    assert comfort.band_rms(high, fs, f_max_hz=4.0) < 1e-12
+    assert comfort.band_rms(low + high + 0.1, fs, f_max_hz=4.0) == pytest.approx(
+        np.sqrt(np.mean(low ** 2) + 0.01), rel=1e-12)  # the mean is in the band
+    x = np.random.default_rng(0).standard_normal(n)
+    assert comfort.band_rms(x, fs, f_max_hz=4.0) == pytest.approx(np.sqrt(np.mean(x ** 2)) * np.sqrt(4.0 / 50.0),
+                                                                   rel=0.2)  # white: its share of the band
+    with pytest.raises(InputError, match="^f_max_hz: got"):
+        comfort.band_rms(x, fs, f_max_hz=60.0)

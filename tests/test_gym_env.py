@@ -335,3 +335,64 @@ def test_a_physics_failure_in_one_car_ends_the_vector_episode_with_its_message()
             break
     assert term.all() and np.all(rew == 0.0)
     assert "at step" in str(info["failure"][0]), info["failure"][0]
+
+
+def test_domain_randomisation_draws_the_car_speed_and_road_and_is_seeded():
+    """Each episode its own masses, speed and road from the levels, the same ones for the
+    same seed; the episode is simulate's run of that configuration (the policy's filter
+    the nominal car's), and a rough road's reward is scaled down by its intensity."""
+    from halfcar_gym.randomization import STUDY_RANDOMIZATION, DomainRandomization
+
+    def episodes(seed):
+        env = HalfCarSuspensionEnv(params="realistic", observation="kalman", duration_s=0.5,
+                                   randomize=STUDY_RANDOMIZATION)
+        out = []
+        env.reset(seed=seed)
+        for _ in range(8):
+            c = env.config
+            out.append((c.vehicle.sprung_mass, c.speed_kmh, c.road, c.seed))
+            env.reset()
+        return out, env
+
+    a, env = episodes(3)
+    assert a == episodes(3)[0]
+    nominal = env.vehicle.sprung_mass
+    assert {round(m / nominal, 9) for m, *_ in a} <= set(STUDY_RANDOMIZATION.mass_scales)
+    assert len({(m, v, r) for m, v, r, _ in a}) > 4 and {r for *_, r, _ in a} <= set(STUDY_RANDOMIZATION.roads)
+    # The episode's car is the drawn one (its compiled body), its speed the drawn one.
+    from halfcar_mj.model import compiled_values
+
+    c = env.config
+    assert compiled_values(env.stepper.car)["sprung_mass"] == pytest.approx(c.vehicle.sprung_mass)
+    assert env.stepper.n_ticks == c.n_ticks
+    # The reward is the unscaled environment's times the road's scale.
+    plain = HalfCarSuspensionEnv(params=c.vehicle, roads=(c.road,), speed_kmh=c.speed_kmh, observation="kalman",
+                                 duration_s=0.5)
+    plain.reset(options={"seed": c.seed})
+    u = np.array([0.3], dtype=np.float32)
+    r_plain = plain.step(u)[1]
+    r = env.step(u)[1]
+    assert r == pytest.approx(r_plain * STUDY_RANDOMIZATION.reward_scale(c.road, c.speed_kmh), rel=1e-9)
+    assert STUDY_RANDOMIZATION.reward_scale("iso:B", 40.0) == pytest.approx(1.0)
+    assert STUDY_RANDOMIZATION.reward_scale("pothole:depth=0.05,length=0.4,start=5", 60.0) == 1.0
+    assert STUDY_RANDOMIZATION.reward_scale("iso:F", 100.0) == pytest.approx(1 / (4 ** 4 * 2.5))
+    with pytest.raises(InputError, match="^randomize.speeds_kmh: got"):
+        DomainRandomization(speeds_kmh=())
+    with pytest.raises(InputError, match="^randomize: got"):
+        HalfCarSuspensionEnv(randomize="yes")
+
+
+def test_the_policy_for_the_real_car_was_randomised_and_keeps_the_limits_where_rl_does_not():
+    """rl-real (trained with domain randomisation on the realistic car) against rl on the
+    realistic car, iso:B, 2 seeds × 10 s: below passive in RMS heave and within the travel
+    limit that rl, trained on the thesis car, passes."""
+    from validation.study import run_one
+
+    d = resolve("rl-real").design
+    assert d["trained"]["params"] == "realistic" and d["trained"]["randomization"]["speeds_kmh"] == [20, 40, 60, 80,
+                                                                                                      100]
+    runs = {c: [run_one(c, "mujoco-realistic", "iso:B", s, 10.0).summary for s in (0, 1)]
+            for c in ("passive", "rl", "rl-real")}
+    heave = {c: sum(r["rms_sma"] for r in rs) / sum(r["rms_sma"] for r in runs["passive"]) for c, rs in runs.items()}
+    travel = {c: max(r["max_susp_defl_rear"] for r in rs) for c, rs in runs.items()}
+    assert heave["rl-real"] < 0.9 and travel["rl-real"] < 0.05 < travel["rl"], (heave, travel)

@@ -391,3 +391,53 @@ def test_tuner_runs_say_whether_the_study_is_out_of_sample(res):
     shared = ", ".join(map(str, sorted(seeds)[:2]))
     assert "partly these" in text and f"Seeds {shared} of {sv['road']} the tuner saw too" in text
     assert "out of sample" not in text
+
+
+def _holds_line(res: dict, start: str) -> str:
+    from validation.report.holds import holds_section
+
+    return next(line for line in holds_section(res).splitlines() if line.startswith(start))
+
+
+def test_what_holds_states_the_deployable_designs_numbers_and_follows_them(res):
+    rd = res["roads"][0]
+
+    def runs(c):
+        return [x for x in res["runs"] if x["controller"] == c and x["engine"] == "mujoco-realistic"
+                and x["road"] == rd and x["ok"]]
+
+    heave = sum(x["rms_sma"] for x in runs("lqg-real")) / sum(x["rms_sma"] for x in runs("passive")) * (
+        len(runs("passive")) / len(runs("lqg-real")))
+    line = _holds_line(res, "- **`lqg-real` on the realistic car**")
+    assert f"RMS heave {heave:.3f} × passive" in line
+    met = all(max(x[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
+                                 "max_wheel_travel_rear")) <= THESIS_LIMITS.travel_m for x in runs("lqg-real"))
+    assert ("every limit in every run met" in line) == met
+    assert ("Target ≤ 0.4 ×: met" in line) == (met and heave <= 0.4)
+    # Halve lqg-real's heave in every run: the target is met, and the sentence says so.
+    for x in runs("lqg-real"):
+        x["rms_sma"] *= 0.5
+    line = _holds_line(res, "- **`lqg-real` on the realistic car**")
+    assert f"RMS heave {heave / 2:.3f} × passive" in line and ("Target ≤ 0.4 ×: met" in line) == met
+    # A run past the travel limit: the limits are missed.
+    runs("lqg-real")[0]["max_susp_defl_rear"] = 0.06
+    assert "every limit in every run **missed**" in _holds_line(res, "- **`lqg-real` on the realistic car**")
+
+
+def test_what_holds_counts_the_classes_and_robustness_from_their_rows(res):
+    e = "mujoco-realistic"
+    cls = {}
+    for c in ("lqg-real", "passive"):
+        for x in res["sweep"]:
+            if x["controller"] == c and x.get(f"rms_sma_{e}"):
+                cls.setdefault((c, x["road_class"]), []).append(x[f"rms_sma_{e}"])
+    worse = sorted(k for (c, k) in cls if c == "lqg-real"
+                   and sum(cls[(c, k)]) / len(cls[(c, k)]) > sum(cls[("passive", k)]) / len(cls[("passive", k)]))
+    line = _holds_line(res, f"- **Every class on {e}**")
+    n = len([k for (c, k) in cls if c == "lqg-real"])
+    assert f"RMS SMA ≤ passive's on {n - len(worse)} of {n} classes" in line
+    rob = [x for x in res["robustness"] if x["controller"] == "lqg-real"]
+    failed = sum(1 for x in rob if not x["ok"])
+    assert f"{failed} of {len(rob)} runs failed" in _holds_line(res, "- **Robustness**")
+    rob[0]["ok"] = False
+    assert f"{failed + 1} of {len(rob)} runs failed" in _holds_line(res, "- **Robustness**")

@@ -11,9 +11,11 @@ import numpy as np
 import pytest
 
 from halfcar_mj.params import named
+from halfcar_mj.sensors import TABLE_3_1
 from linear_design import hinf, thesis
 from linear_design.controllers import resolve
 from validation import study, thesis_road
+from validation.experiment import RunConfig, simulate
 
 
 @pytest.fixture(scope="module")
@@ -140,9 +142,10 @@ NRMSE_LIMIT_STIFF = {"thesis-hinf-k1": 0.15, "thesis-hinf-switch": 0.10}
 
 @pytest.mark.parametrize("controller", study.CONTROLLERS)
 def test_linear_matches_mujoco_at_small_amplitude(controller):
-    # The learned policy has no true-state variant: it runs with its own Kalman filter
-    # (the same noise on both engines; measured NRMSE 1.1 %).
-    c = controller if controller == "passive" or resolve(controller).kind == "mlp-policy" else f"oracle:{controller}"
+    # The learned policy and the loop-aware LQG have no true-state variant: each runs with its
+    # own Kalman filter (the same noise on both engines; measured NRMSE 1.8 % and 1.9 %).
+    c = (controller if controller == "passive" or resolve(controller).kind in ("mlp-policy", "loop-lqg")
+         else f"oracle:{controller}")
     lin = study.run_one(c, "linear-physical", "iso:A", 0, 3.0, keep_series=True)
     mj = study.run_one(c, "mujoco-physical-lintire", "iso:A", 0, 3.0, keep_series=True)
     assert lin.summary["ok"] and mj.summary["ok"]
@@ -374,3 +377,32 @@ def test_a_study_sweeping_its_own_road_runs_those_runs_once(tmp_path, monkeypatc
     monkeypatch.undo()
     for job in shared[:2]:
         assert by_job[job] == study.run_one(*job, mode.duration_s).summary, job
+
+
+def test_tiny_study_has_the_robustness_set(tiny_study):
+    """Every case of the robustness set for each of the mode's controllers, passive on the
+    perturbed car; the perturbation is real: a heavier body changes passive's RMS SMA."""
+    from validation import realcar
+
+    _, res = tiny_study
+    rows = res["robustness"]
+    cases = [c.label for c in realcar.ROBUSTNESS]
+    assert {(x["controller"], x["case"]) for x in rows} == {(c, k) for c in ("passive", "lqr-ga") for k in cases}
+    assert all(x["ok"] for x in rows)
+    pas = {x["case"]: x["rms_sma"] for x in rows if x["controller"] == "passive"}
+    assert pas["sprung mass +20 %"] != pas["nominal"] != pas["100 km/h"]
+    assert {x["speed_kmh"] for x in rows if x["case"] == "100 km/h"} == {100.0}
+
+
+def test_a_perturbed_run_keeps_the_controller_built_for_the_nominal_car():
+    """The controller of a robustness run is the nominal car's: the same design on the
+    perturbed car differs from a design rebuilt for it."""
+    from validation import realcar
+
+    case = next(c for c in realcar.ROBUSTNESS if c.label == "sprung mass +20 %")
+    assert case.car().sprung_mass == pytest.approx(1.2 * named("realistic").sprung_mass)
+    row = realcar.perturbed_run("lqg-real", case, "iso:B", 0, 2.0)
+    rebuilt = simulate(RunConfig(params=case.car(), road="iso:B", duration_s=2.0, seed=0), "lqg-real").metrics
+    assert row["ok"] and row["rms_sma"] != rebuilt.rms_sma
+    noisy = next(c for c in realcar.ROBUSTNESS if c.label == "sensor noise × 2")
+    assert noisy.sensors().var_sma == pytest.approx(4 * TABLE_3_1.var_sma)

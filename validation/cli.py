@@ -31,7 +31,7 @@ from halfcar_mj.params import VehicleParams
 from halfcar_mj.runio import finite_json
 from halfcar_mj.sensors import SENSOR_SETS
 from halfcar_mj.telemetry import cli_inspect
-from linear_design import analysis, baselines, hinf, kalman, smc, thesis
+from linear_design import analysis, baselines, hinf, kalman, loop_lqg, smc, thesis
 from linear_design.baselines import BASELINES
 from linear_design.controllers import THESIS_NAMES, controller_names, resolve
 from linear_design.plant import check_coupling, plant
@@ -348,7 +348,7 @@ def _fitness_seeds(text: str) -> tuple[int, ...]:
 
 
 def cmd_design(args: argparse.Namespace) -> int:
-    kinds = [*DESIGN_METHODS, *HINF_KINDS, "smc", *BASELINES, "lqr-ga-mujoco"]
+    kinds = [*DESIGN_METHODS, *HINF_KINDS, "smc", *BASELINES, "lqg-real", "lqr-ga-mujoco"]
     if args.kind not in kinds:
         raise InputError("design", args.kind, f"one of {kinds}")
     prm = params_mod.load(args.params)
@@ -394,6 +394,14 @@ def cmd_design(args: argparse.Namespace) -> int:
                                    road_spec=args.road, command=shlex.join(argv))
         _write_design(args, record)
         print(f"wrote {args.out}: eta {record['eta']:.4g} m/s^2, boundary layer {record['boundary_layer']:.4g} m/s")
+        return 0
+    if args.kind == "lqg-real":
+        record = loop_lqg.design_record(prm, params_name=args.params, speed_mps=speed, road_spec=args.road,
+                                        command=shlex.join(argv))
+        _write_design(args, record)
+        r = record["ratio_to_passive"]
+        print(f"wrote {args.out}: heave {r['heave']:.3f}, pitch {r['pitch']:.3f}, rear travel {r['travel_rear']:.3f} "
+              f"x passive (exact, the loop's frontier)")
         return 0
     if args.kind in BASELINES:
         record = baselines.design_record(prm, args.kind, params_name=args.params, speed_mps=speed,
@@ -491,7 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     kp.set_defaults(func=cmd_kalman)
 
     dp = sub.add_parser("design", help="synthesise a controller (on the linear model; lqr-ga-mujoco on MuJoCo); writes a design JSON")
-    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | skyhook | groundhook | lqg | mpc-preview | "
+    dp.add_argument("kind", help="lqr-ga | lqr-gd | hinf-k1 | hinf-k2 | smc | skyhook | groundhook | lqg | mpc-preview | lqg-real | "
                     "lqr-ga-mujoco")
     dp.add_argument("--out", required=True, help="design file (.json)")
     _add_common(dp)

@@ -14,17 +14,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import dataclass
 from typing import Callable
 
 from halfcar_mj import params as params_mod
+from halfcar_mj.errors import InputError, SimulationError
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.linearize import linearize
 from halfcar_mj.params import ELEMENTS, VehicleParams
 from halfcar_mj.road import parse_spec
-from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design
+from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
 from linear_design.lqr import lqr_gain
 from linear_design.plant import plant
+from validation.experiment import RunConfig, simulate
 
-__all__ = ["REALISTIC", "CAR_ENGINES", "SENSOR_VARIANTS", "ELEMENT_ENGINES", "EVENT_ROADS", "EVENT_SPEEDS_KMH", "EVENT_ENGINES",
+__all__ = ["REALISTIC", "CAR_ENGINES", "SENSOR_VARIANTS", "Perturbation", "ROBUSTNESS", "perturbed_run", "ELEMENT_ENGINES", "EVENT_ROADS", "EVENT_SPEEDS_KMH", "EVENT_ENGINES",
            "car_of", "event_duration", "realistic_designs"]
 
 #: The realistic car's engine.
@@ -84,6 +88,69 @@ RIDE_HEIGHT_ENGINE = "mujoco-physical-rideheight"
 #: Time after the rear wheel has left the obstacle that an event run goes on [s]: the
 #: body's slowest mode (≈ 1 Hz) has decayed by then.
 EVENT_SETTLE_S = 1.5
+
+
+@dataclass(frozen=True)
+class Perturbation:
+    """One case of the robustness table: the realistic car with some numbers scaled, driven
+    at ``speed_kmh`` with ``latency_s`` of sensor latency and the sensors' white noise
+    ``noise_scale`` times Table 3.1's (standard deviation); the controllers stay built for
+    the nominal car, sensors and latency (at the run's speed, which a car knows)."""
+
+    label: str
+    scale: tuple[tuple[str, float], ...] = ()
+    speed_kmh: float = 40.0
+    latency_s: float | None = None
+    noise_scale: float = 1.0
+
+    def car(self) -> VehicleParams:
+        p = params_mod.named("realistic")
+        p = p.replace(**{k: getattr(p, k) * f for k, f in self.scale})
+        return p if self.latency_s is None else p.replace(sensor_latency=self.latency_s)
+
+    def sensors(self) -> SensorNoise:
+        f = self.noise_scale ** 2
+        t = TABLE_3_1
+        return SensorNoise(var_unsprung_acc_rear=t.var_unsprung_acc_rear * f, var_pitch_rate=t.var_pitch_rate * f,
+                           var_sma=t.var_sma * f, period_s=t.period_s)
+
+
+def _pm(label: str, fields: tuple[str, ...], f: float) -> Perturbation:
+    return Perturbation(f"{label} {'+' if f > 1 else '−'}{abs(f - 1) * 100:.0f} %", tuple((k, f) for k in fields))
+
+
+#: The robustness set: the sprung mass and pitch inertia ±20 %, springs and dampers ±15 %,
+#: tire stiffness ±10 %, 20 and 100 km/h, 5 ms of latency, the sensors' noise × 2.
+ROBUSTNESS: tuple[Perturbation, ...] = (
+    Perturbation("nominal"),
+    *(_pm(lab, f, x) for lab, f, d in (("sprung mass", ("sprung_mass",), 0.2), ("pitch inertia", ("pitch_inertia",), 0.2),
+                                        ("springs", ("k_sf", "k_sr"), 0.15),
+                                        ("dampers", ("c_f", "c_r_passive", "c_r_active"), 0.15),
+                                        ("tire stiffness", ("k_t",), 0.1))
+      for x in (1 - d, 1 + d)),
+    Perturbation("20 km/h", speed_kmh=20.0), Perturbation("100 km/h", speed_kmh=100.0),
+    Perturbation("latency 5 ms", latency_s=0.005), Perturbation("sensor noise × 2", noise_scale=2.0),
+)
+
+
+def perturbed_run(controller: str, case: Perturbation, road: str, seed: int, duration_s: float) -> dict:
+    """One run of the robustness table: ``controller`` built for the nominal realistic car
+    and Table 3.1's sensors, driving ``case``'s car (passive: the perturbed car's own)."""
+    config = RunConfig(params=case.car(), road=road, speed_kmh=case.speed_kmh, duration_s=duration_s, seed=seed,
+                       sensors=case.sensors())
+    row = {"controller": controller, "case": case.label, "seed": seed, "road": road, "speed_kmh": case.speed_kmh}
+    if controller == "passive":
+        ctrl: object = "passive"
+    else:
+        spec = resolve(controller)
+        ctrl = spec.build(params_mod.named("realistic"), speed_mps=case.speed_kmh / 3.6, dt=TABLE_3_1.period_s,
+                          road=road, noise=TABLE_3_1)
+    try:
+        m = simulate(config, ctrl).metrics
+    except (SimulationError, InputError) as exc:
+        return {**row, "ok": False, "error": f"{type(exc).__name__}: {exc}"}
+    return {**row, "ok": True, **{k: getattr(m, k) for k in ("rms_sma", "rms_sma_lt4hz", "rms_pitch_acc", "max_sma")},
+            "max_travel": m.max_travel}
 
 
 def event_duration(road: str, speed_kmh: float, wheelbase_m: float, *, period_s: float = 0.01) -> float:

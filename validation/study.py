@@ -48,7 +48,7 @@ STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
 DIVERGED_RMS_SMA = 1e3
 
 OURS = ("passive", "lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2", "hinf-switch", "smc", "lqr-ga-mujoco",
-        "skyhook", "groundhook", "lqg", "mpc-preview", "rl")
+        "skyhook", "groundhook", "lqg", "mpc-preview", "rl", "lqg-real", "rl-real")
 #: Designs whose own filter is already the road-matched one (their design file says so).
 MATCHED_BY_DESIGN = ("lqg", "mpc-preview")
 PRINTED = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2", "thesis-hinf-switch")
@@ -80,18 +80,23 @@ class Mode:
     element_controllers: tuple[str, ...] = ("passive", "lqr-ga")
     event_controllers: tuple[str, ...] = ("passive", "lqr-ga")
     event_speeds_kmh: tuple[float, ...] = realcar.EVENT_SPEEDS_KMH
+    #: Controllers and seeds of the robustness table (:data:`validation.realcar.ROBUSTNESS`).
+    robust_controllers: tuple[str, ...] = ("passive", "lqg-real")
+    robust_seeds: int = 1
 
 
 MODES = {
     "full": Mode("full", 20.0, 5, CONTROLLERS, MAIN_ENGINES, True, tuple(c for c in CONTROLLERS if c != "passive"),
-                 tuple("ABCDEFGH"), CONTROLLERS, 2, element_controllers=OURS, event_controllers=CONTROLLERS),
+                 tuple("ABCDEFGH"), CONTROLLERS, 2, element_controllers=OURS, event_controllers=CONTROLLERS,
+                 robust_controllers=("passive", "lqg-real", "rl-real", "lqg", "mpc-preview", "rl"), robust_seeds=2),
     "quick": Mode("quick", 10.0, 2, CONTROLLERS, MAIN_ENGINES, False, ("lqr-ga", "hinf-switch", "thesis-lqr-ga"),
                   tuple("ACEG"), ("passive", "lqr-ga", "hinf-switch"), 1,
                   element_controllers=("passive", "lqr-ga", "hinf-switch", "smc"),
                   event_controllers=("passive", "lqr-ga", "lqr-gd", "hinf-switch", "smc")),
     "tiny": Mode("tiny", 3.0, 1, ("passive", "lqr-ga"), ("linear-physical", "mujoco-physical", realcar.REALISTIC),
                  False, ("lqr-ga",), ("A", "E"), ("lqr-ga",), 1, code_road_seeds=3,
-                 element_controllers=("lqr-ga",), event_controllers=("lqr-ga",), event_speeds_kmh=(40.0,)),
+                 element_controllers=("lqr-ga",), event_controllers=("lqr-ga",), event_speeds_kmh=(40.0,),
+                 robust_controllers=("passive", "lqr-ga")),
 }
 
 
@@ -130,8 +135,8 @@ def _outside_main(c: str, prefix: str, e: str, mode: Mode) -> bool:
 
 
 def _in_decomposition(c: str, prefix: str, e: str, mode: Mode) -> bool:
-    if prefix == "oracle:":  # a learned policy has no true-state variant: it sees what it was trained on
-        return not c.startswith("passive") and resolve(c).kind != "mlp-policy"
+    if prefix == "oracle:":  # a learned policy or a loop design has no true-state variant: each sees what it was made for
+        return not c.startswith("passive") and resolve(c).kind not in ("mlp-policy", "loop-lqg")
     if e == "linear-physical-continuous":
         return c in ("lqr-ga", "lqr-gd", "hinf-k1", "hinf-k2") or c in PRINTED[:4]
     return e not in ("linear-thesis", "linear-physical", "mujoco-physical") or _outside_main(c, prefix, e, mode)
@@ -593,6 +598,12 @@ def _is_thesis_sensing(cutoff_hz: float, latency_s: float) -> bool:
     return thesis.replace(sensor_filter_cutoff=cutoff_hz, sensor_latency=latency_s) == thesis
 
 
+def robustness_rows(args: list[tuple]) -> list[dict]:
+    """The robustness table's rows ((controller, case index, seed, road, duration) each;
+    :func:`validation.realcar.perturbed_run`), several in one task."""
+    return [realcar.perturbed_run(c, realcar.ROBUSTNESS[i], rd, s, T) for c, i, s, rd, T in args]
+
+
 def event_rows(args: list[tuple]) -> list[dict]:
     """:func:`event_row` of each argument tuple: several rows in one task (:data:`RUNS_PER_TASK`)."""
     return [event_row(*a) for a in args]
@@ -675,6 +686,10 @@ def _figures(fig_dir: Path, keep: dict, mode: Mode, road: str, front: dict, work
     if curve:
         out["rl_learning_curve"] = work.figure(figures.learning_curve, fig_dir / "rl_learning_curve.png",
                                                curve=curve).result()
+    real = (resolve("rl-real").design.get("trained") or {}).get("curve") if "rl-real" in mode.controllers else None
+    if real:
+        out["rl_real_learning_curve"] = work.figure(figures.learning_curve, fig_dir / "rl_real_learning_curve.png",
+                                                    curve=real).result()
     return out
 
 
@@ -727,8 +742,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         sensor_shared = [j for j in sensor_jobs
                          if _is_thesis_sensing(j[2], j[3]) and (j[0], "mujoco-physical", road, j[4]) in main_set]
         sensor_set = set(sensor_shared)
+        n_robust = len(mode.robust_controllers) * len(realcar.ROBUSTNESS) * mode.robust_seeds
         bar = _progress(len(main_jobs) - len(shared) + len(sweep_jobs) + len(event_jobs)
-                        + len(sensor_jobs) - len(sensor_shared), f"validate ({mode.name})")
+                        + len(sensor_jobs) - len(sensor_shared) + n_robust, f"validate ({mode.name})")
 
         def want(job: tuple) -> bool:
             c, e, rd, s = job
@@ -751,6 +767,9 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         sensor_args = [(c, label, fc, lat, s, road, mode.duration_s) for c, label, fc, lat, s in sensor_jobs
                        if (c, label, fc, lat, s) not in sensor_set]
         sensor_parts = _in_tasks(work, sensitivity_rows, sensor_args)
+        robust_jobs = [(c, i, s, road, mode.duration_s) for c in mode.robust_controllers
+                       for i in range(len(realcar.ROBUSTNESS)) for s in range(mode.robust_seeds)]
+        robust_parts = _in_tasks(work, robustness_rows, robust_jobs)
         tables.update(hinf=work.submit(hinf_table, road=road),
                       kalman=work.submit(kalman_tables, mode, road) if mode.kalman else None)
         own = iter(pending.results(bar.update))
@@ -775,8 +794,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         for part in sweep_parts:  # in order: the table is the serial one
             sweep += part.result()[0]
             bar.update(per_block)
-        events, own_sensitivity = [], []
-        for parts, into in ((event_parts, events), (sensor_parts, own_sensitivity)):
+        events, own_sensitivity, robustness = [], [], []
+        for parts, into in ((event_parts, events), (sensor_parts, own_sensitivity), (robust_parts, robustness)):
             for part in parts:
                 rows = part.result()
                 into.extend(rows)
@@ -792,6 +811,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             "versions": library_versions(),
             "params": "thesis_code", "roads": roads, "thesis_road": recon, "engines": {k: ENGINES[k] for k in ENGINES},
             "runs": runs, "aggregates": agg, "sweep": sweep, "events": events, "sensor_sensitivity": sensitivity,
+            "robustness": robustness,
             # The sweep's and sensor table's runs that are the main table's own, run once.
             "shared_runs": {"sweep": [list(j) for j in shared],
                             "sensor_sensitivity": [[j[0], j[1], j[4]] for j in sensor_shared]},
@@ -812,6 +832,15 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             rl = resolve("rl").design
             results["rl"] = {"observation": rl["observation"],
                              "trained": {k: v for k, v in (rl.get("trained") or {}).items() if k != "curve"}}
+        if "lqg-real" in mode.controllers:
+            # The loop-aware design's frontier and schedule (the report sets the runs beside them).
+            d = resolve("lqg-real").design
+            results["loop"] = {"design": "lqg-real", "frontier_heave": d["ratio_to_passive"]["heave"],
+                               "rl_real": ({k: v for k, v in (resolve("rl-real").design.get("trained") or {}).items()
+                                            if k != "curve"} if "rl-real" in mode.controllers else None),
+                               "frontier_pitch": d["ratio_to_passive"]["pitch"], "rough_class": d["rough_class"],
+                               "roughness": {k: v for k, v in d["roughness"].items() if k != "meaning"},
+                               "loop": d["loop"]}
         if mode.figures:
             results["figures"] = _figures(tmp / "figures", keep, mode, road, results["frontier"], work)
         results["runtime_s"] = time.time() - t_start

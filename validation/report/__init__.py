@@ -4,7 +4,8 @@ Every number carries a provenance tag: **Paper** (printed in the thesis),
 **Reconstructed** (chosen by us to match the thesis, with the reason), **Sim**
 (computed by this project). One module per part of the report: :mod:`.summary`,
 :mod:`.tables` (Sections 1–8, 10), :mod:`.findings`, :mod:`.real_car`, :mod:`.design`
-(the frontier, comfort and the learned policy), on :mod:`.common`'s helpers.
+(the frontier, comfort and the learned policy), :mod:`.holds` (what holds on the real car), on
+:mod:`.common`'s helpers.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from validation.report.findings import findings_section
 from validation.report.summary import summary_section
 from validation.report.real_car import real_car_section
 from validation.report.design import comfort_section, frontier_section, rl_section
+from validation.report.holds import holds_section
 
 __all__ = ["render", "MAIN_ENGINES", "REALISTIC", "T72_ROWS", "STOP_SOFTNESS_M", "fmt", "first_departures",
            "summary_section", "findings_section", "road_section", "constraints_section", "sweep_section",
@@ -25,7 +27,7 @@ __all__ = ["render", "MAIN_ENGINES", "REALISTIC", "T72_ROWS", "STOP_SOFTNESS_M",
 
 def _render_extra(res: dict) -> str:
     return (nonlinear_tuning_section(res) + "\n" + hinf_section(res) + "\n" + real_car_section(res) + "\n"
-            + frontier_section(res) + "\n" + comfort_section(res) + "\n" + rl_section(res))
+            + frontier_section(res) + "\n" + comfort_section(res) + "\n" + rl_section(res) + "\n" + holds_section(res))
 
 
 def _versions_line(res: dict) -> str:
@@ -39,7 +41,7 @@ def _versions_line(res: dict) -> str:
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
     flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
-    for k in ("sma_psd", "crossover", "root_loci", "frontier", "rl_learning_curve"):
+    for k in ("sma_psd", "crossover", "root_loci", "frontier", "rl_learning_curve", "rl_real_learning_curve"):
         if figs.get(k):
             flist.append(f"- `figures/{figs[k]}` ({k})")
     if figs.get("crossover_hz"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from linear_design import thesis
+from validation.report.holds import holds_summary
 from validation.report.common import (COUPLING_TERM, REALISTIC, WEIGHTING, agg, appendix_f_road_class, controllers_on,
                                       first_departures, fmt, gain_groups, limits_met_every_run, mean, paper_best_ratio,
                                       stability, vx_verdict)
@@ -38,6 +39,9 @@ def _summary_tradeoff(res) -> list[str]:
             out.append(f"- **The target on MuJoCo:** with every limit met in every run and pitch no worse than passive, "
                        f"the best design is `{c}` at {r:.3f} × passive RMS heave (target 0.38: "
                        f"{'met' if r <= 0.38 else 'missed'}). Section 13.")
+    holds = holds_summary(res)
+    if holds:
+        out.append(holds)
     return out
 
 

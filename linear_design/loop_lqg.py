@@ -1,0 +1,354 @@
+"""LQG on the loop's design plant, scheduled and supervised: the deployable design of the real car.
+
+:class:`LoopLQG` runs the Kalman filter of :func:`linear_design.loop_plant.loop_plant`
+(the vehicle, the motor's lag, the sensors' filter, latency and bias, estimated from the
+car's own readings) and the loop's sampled LQ gain. With a :class:`Supervisor` it is
+three laws blended by what the readings say::
+
+    u = λ [(1 − s) u_design + s u_stiff] + (1 − λ) u_P,    u_P = −K_P x̂,  B K_P = A_active − A_passive
+
+* ``u_design``: the least-heave design of the loop on the design road (the loop's LQ
+  frontier at the study's constraints); ``u_stiff``: the next class' design, kept to a
+  tighter 3σ travel, with its own filter (the same loop at that road's noise);
+* ``u_P``: the motor emulating the passive car's rear damper (the active car's strut has
+  ``c_r_active``; the motor adds the rest), so λ → 0 is the passive car by design;
+* r, the **roughness**: the running mean (time constant ``window_s``) of the design
+  filter's normalised innovation squared per channel, νᵀ S⁻¹ ν / m. It is 1 on the design
+  road and grows with the road's velocity intensity (covariance matching, Mehra 1972): the
+  road's class estimated from the readings, no oracle. The model predicts r on each ISO
+  class (:func:`predicted_roughness`): s rises from 0 at r = 1 to 1 at the stiff design's
+  class (linear in log r), λ falls from 1 to 0 between that class' r and the next's;
+* **end stops**: s also rises, as a smoothstep, while the estimated rear travel |x̂4| goes
+  from ``travel_from_m`` to ``travel_to_m``: near a stop the stiff design takes the strut.
+
+s rises at once and falls no faster than 1 per ``recover_s`` (λ the same way up), so the
+blend does not chatter. Handing the car to the passive law near a stop or on an event
+(a single tick's large innovation) was tried and measured worse (the switch itself jolts
+the body: a pothole's peak 1.7 × passive's); the blend between two designs of the same
+loop is what holds. The filters are told the force the motors deliver
+(:func:`halfcar_mj.protocol.applied_force`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from halfcar_mj.errors import InputError
+from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.params import VehicleParams
+from halfcar_mj.protocol import applied_force
+from halfcar_mj.provenance import library_versions
+from halfcar_mj.road import parse_spec, velocity_intensity
+from halfcar_mj.sensors import TABLE_3_1, SensorNoise
+from linear_design import kalman
+from linear_design.baselines import LQG_PITCH_MARGIN, LQG_TRAVEL_MARGIN
+from linear_design.frontier import OUTPUTS, SIGMA_FORCE
+from linear_design.loop_plant import LoopPlant, loop_frontier, loop_plant, lq_gain, passive_rms
+from linear_design.plant import plant as make_plant
+
+__all__ = ["Supervisor", "LoopLQG", "loop_filter", "passive_gain", "predicted_roughness", "build", "design_record",
+           "KIND"]
+
+#: The design files' ``kind`` of this controller.
+KIND = "loop-lqg"
+#: The class whose road the rough design is made for, after the design road's class.
+ROUGH_CLASS = dict(zip("ABCDEFG", "BCDEFGH"))
+#: 3σ of the rear travel the rough design keeps on its road [m]: the realistic car's worst
+#: travel over 5 × 20 s on class C is 1.68 × the linear passive car's 3σ there (passive:
+#: 0.047 m against 0.028 m), so 0.05 m / 1.68 ≈ 0.03 m keeps the limit on that road.
+ROUGH_TRAVEL_3SIGMA_M = 0.03
+#: The supervisor of the committed design, but its roughness band (from the model, per design).
+SUPERVISOR = dict(travel_from_m=0.035, travel_to_m=0.05, window_s=2.0, recover_s=1.0)
+
+
+def _fall(v: float, start: float, end: float) -> float:
+    """1 up to ``start``, a smoothstep to 0 at ``end``."""
+    s = (v - start) / (end - start)
+    if s <= 0.0:
+        return 1.0
+    if s >= 1.0:
+        return 0.0
+    return 1.0 - s * s * (3.0 - 2.0 * s)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Supervisor:
+    """The supervisor's numbers (module doc).
+
+    Attributes
+    ----------
+    travel_from_m, travel_to_m : float
+        |x̂4| [m] where the stiff design starts to take over and where it has.
+    rough_from, rough_to : float
+        The roughness r where the passive law starts to take over and where it has.
+    window_s : float
+        The time constant of r's running mean [s].
+    recover_s : float
+        [s] The shortest hand-back of a blend, from 1 to 0.
+    """
+
+    travel_from_m: float = 0.035
+    travel_to_m: float = 0.05
+    rough_from: float = 2.5
+    rough_to: float = 8.0
+    window_s: float = 2.0
+    recover_s: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in self.__dataclass_fields__:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0.0):
+                raise InputError(f"supervisor.{name}", v, "a finite number > 0")
+        if not self.travel_from_m < self.travel_to_m <= 1.0:
+            raise InputError("supervisor", (self.travel_from_m, self.travel_to_m),
+                             "travel_from_m < travel_to_m <= 1 m")
+        if not self.rough_from < self.rough_to:
+            raise InputError("supervisor", (self.rough_from, self.rough_to), "rough_from < rough_to")
+
+    def travel_weight(self, x4: float) -> float:
+        """1 − the stiff design's share for the estimated rear travel ``x4`` [m]."""
+        return _fall(abs(x4), self.travel_from_m, self.travel_to_m)
+
+    def rough_weight(self, r: float) -> float:
+        """λ for the roughness ``r``."""
+        return _fall(r, self.rough_from, self.rough_to)
+
+
+def passive_gain(params: VehicleParams, *, speed_mps: float, coupling: str = "physical") -> np.ndarray:
+    """K_P of u = −K_P x, the motor emulating the passive car's rear damper: B K_P = A_active −
+    A_passive (exact: damper and motor act along the same direction). Shape (8,)."""
+    Pa = make_plant(params, speed_mps=speed_mps, coupling=coupling, active=True)
+    Pp = make_plant(params, speed_mps=speed_mps, coupling=coupling, active=False)
+    B = Pa.B[:, 0]
+    K = B @ (Pa.A - Pp.A) / (B @ B)
+    residual = Pa.A - np.outer(B, K) - Pp.A
+    if not np.allclose(residual, 0.0, atol=1e-9 * np.abs(Pp.A).max()):
+        raise AssertionError("the passive damper does not act along the motor's direction")
+    return K
+
+
+def loop_filter(lp: LoopPlant) -> kalman.KalmanEstimator:
+    """The time-varying Kalman filter of the loop's plant (the shared gain schedule of
+    :mod:`linear_design.kalman`, its prior ``lp.P0``)."""
+    n, m = lp.n, lp.C.shape[0]
+    Pp, L = lp.P_prior, lp.L
+    I_LC = np.eye(n) - L @ lp.C
+    P = I_LC @ Pp @ I_LC.T + L @ lp.R @ L.T
+    G = np.zeros((n, lp.plant.G.shape[1]))
+    G[:8] = lp.plant.G
+    d = kalman.KalmanDesign(Ad=lp.Phi, Bd=lp.Gam[:, None], C=lp.C, D=np.zeros((m, 1)), G=G, Qd=lp.Qd, R=lp.R,
+                            dt=lp.dt, q=lp.q, P0=lp.P0, x0=np.zeros(n), L=L, P=0.5 * (P + P.T), P_prior=Pp,
+                            plant=lp.plant)
+    return kalman.KalmanEstimator(d)
+
+
+def predicted_roughness(design: LoopPlant, road: LoopPlant) -> float:
+    """r, the mean NIS per channel of ``design``'s steady-state filter on ``road``'s process
+    noise (the same loop on another road's intensity): E[ννᵀ] = C (Φ Σ_e Φᵀ + Q) Cᵀ + R with
+    Σ_e the filter error's covariance under that noise (one discrete Lyapunov equation)."""
+    n, C, Phi, L = design.n, design.C, design.Phi, design.L
+    S = C @ design.P_prior @ C.T + design.R
+    I_LC = np.eye(n) - L @ C
+    W = I_LC @ road.Qd @ I_LC.T + L @ design.R @ L.T
+    Se = scipy.linalg.solve_discrete_lyapunov(I_LC @ Phi, 0.5 * (W + W.T))
+    E = C @ (Phi @ Se @ Phi.T + road.Qd) @ C.T + design.R
+    return float(np.trace(np.linalg.solve(S, E)) / C.shape[0])
+
+
+@dataclass
+class LoopLQG:
+    """u = −K X̂ on the loop's plant, blended with the passive car's law (module doc).
+
+    Parameters
+    ----------
+    lp : LoopPlant
+    K : ndarray, shape (n,)
+        The loop's gain (:func:`linear_design.loop_plant.lq_gain`).
+    estimator : KalmanEstimator
+        :func:`loop_filter` of ``lp``.
+    K_passive : ndarray, shape (8,)
+        :func:`passive_gain` of the car.
+    force_limit_per_motor : float
+    supervisor : Supervisor or None
+        None: the comfort law alone.
+    rough : (K, estimator, r) or None
+        The stiff design: its gain, its filter (the same loop at its class' road noise) and
+        the roughness its road gives the design filter (used with ``supervisor``).
+    name : str
+    """
+
+    lp: LoopPlant
+    K: np.ndarray
+    estimator: kalman.KalmanEstimator
+    K_passive: np.ndarray
+    force_limit_per_motor: float
+    supervisor: Supervisor | None = None
+    rough: tuple[np.ndarray, kalman.KalmanEstimator, float] | None = None
+    name: str = "lqg-real"
+    active: bool = True
+    events: list[dict[str, Any]] = field(default_factory=list)
+    x_hat_log: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.lp.n
+        self.K = np.asarray(self.K, dtype=float).reshape(n)
+        self._Kp = np.zeros(n)
+        self._Kp[:8] = self.K_passive
+        d = self.estimator.design
+        self._S_inv = np.linalg.inv(d.C @ d.P_prior @ d.C.T + d.R)  # the steady innovation's covariance
+        self._m = d.C.shape[0]
+        self.reset()
+
+    def reset(self) -> None:
+        self._u_applied = 0.0
+        self._x = np.zeros(self.lp.n)
+        self._r = 1.0  # the design road's roughness until the readings say otherwise
+        self._lam = 1.0
+        self._s = 0.0
+        self.events.clear()
+        self.x_hat_log.clear()
+        self.estimator.reset()
+        if self.rough is not None:
+            self.rough[1].reset()
+
+    def tick(self, t: float, y: np.ndarray, x_true: np.ndarray) -> float:  # noqa: ARG002 - no oracle
+        """Total force command [N] (see :class:`halfcar_mj.protocol.Controller`)."""
+        first = self.estimator.k == 0
+        x = self.estimator.step(y, self._u_applied)
+        u = -float(self.K @ x)
+        sv = self.supervisor
+        if sv is not None:
+            dt = self.lp.dt
+            if not first:
+                prior = self.lp.Phi @ self._x + self.lp.Gam * self._u_applied
+                nu = np.asarray(y, float) - self.lp.C @ prior
+                self._r += (dt / sv.window_s) * (float(nu @ self._S_inv @ nu) / self._m - self._r)
+            self._x = x
+            if self.rough is not None:
+                K_r, est_r, r_rough = self.rough
+                x_r = est_r.step(y, self._u_applied)
+                s = min(max(math.log(max(self._r, 1e-12)) / math.log(r_rough), 0.0), 1.0)
+                s = max(s, 1.0 - sv.travel_weight(float(x[3])))
+                if s < self._s:  # the stiff design takes over at once and hands back slowly
+                    s = max(s, self._s - dt / sv.recover_s)
+                self._s = s
+                u = (1.0 - s) * u - s * float(K_r @ x_r)
+                x = (1.0 - s) * x + s * x_r
+            self._lam = lam = min(sv.rough_weight(self._r), self._lam + dt / sv.recover_s)
+            if lam < 1.0:
+                u = lam * u + (1.0 - lam) * -float(self._Kp @ x)
+        self.x_hat_log.append(np.array(x[:8]))
+        self._u_applied = applied_force(u, self.force_limit_per_motor)
+        return u
+
+
+@functools.lru_cache(maxsize=32)
+def _parts(params: VehicleParams, speed_mps: float, q: float, coupling: str, noise: SensorNoise,
+           weights: tuple[float, float, float], rho: float) -> tuple[LoopPlant, np.ndarray, np.ndarray, kalman.KalmanEstimator]:
+    """The plant, gain and a filter of one design on one car: a study builds the same one
+    for every run of a table."""
+    lp = loop_plant(params, speed_mps=speed_mps, q=q, coupling=coupling, noise=noise)
+    K = lq_gain(lp, weights, rho)
+    Kp = passive_gain(params, speed_mps=speed_mps, coupling=coupling)
+    for a in (K, Kp):
+        a.flags.writeable = False
+    return lp, K, Kp, loop_filter(lp)
+
+
+def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, noise: SensorNoise | None = None,
+          name: str = "lqg-real") -> LoopLQG:
+    """The runtime of a ``loop-lqg`` design file for the car ``params`` (its loop: lag and
+    sensors) at ``speed_mps``, its filter's road noise ``q`` [m²/s]."""
+    w = design["weights"]
+    lp, K, Kp, est = _parts(params, float(speed_mps), float(q), design.get("coupling", "physical"), noise or TABLE_3_1,
+                        (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])), float(design["R"]))
+    sv = design.get("supervisor")
+    supervisor = None if sv is None else Supervisor(**{k: float(v) for k, v in sv.items()})
+    rough = None
+    if supervisor is not None and "rough_weights" in design:
+        w = design["rough_weights"]
+        lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), design.get("coupling", "physical"),
+                                     noise or TABLE_3_1, (float(w["pitch"]), float(w["travel_rear"]),
+                                                          float(w["tire_rear"])), float(design["rough_R"]))
+        rough = (K_r, kalman.KalmanEstimator(est_r.design), _roughness(lp, lp_r))
+    return LoopLQG(lp, K, kalman.KalmanEstimator(est.design), Kp, force_limit_per_motor=params.motor_force_max,
+                   supervisor=supervisor, rough=rough, name=name)
+
+
+@functools.lru_cache(maxsize=32)
+def _roughness(design: LoopPlant, road: LoopPlant) -> float:
+    return predicted_roughness(design, road)
+
+
+def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str,
+                  command: str) -> dict:
+    """The design file of ``lqg-real``: the least-heave design of the loop's LQ frontier
+    (:func:`linear_design.loop_plant.loop_frontier`) at the ``lqg`` design's constraints and
+    margins (RMS pitch ≤ 0.95 × passive, 3σ rear travel ≤ 0.045 m, 3σ command at the motors'
+    limit), its filter's road noise the design road's (a number: no oracle of the run's road)."""
+    rs = parse_spec(road_spec)
+    if rs.kind != "iso":
+        raise InputError("road", road_spec, "an iso:<class> spec (the design road's spectrum)")
+    q = velocity_intensity(rs.option("road_class"), speed_mps, level=rs.option("level"))
+    lp = loop_plant(params, speed_mps=speed_mps, q=q)
+    passive = passive_rms(params, speed_mps=speed_mps, q=q)
+    for name, v in zip(OUTPUTS, passive):
+        if not (math.isfinite(float(v)) and float(v) > 0.0):
+            raise InputError("params", params_name, f"a car whose passive RMS outputs on the design road are finite "
+                                                    f"and > 0 (its {name} is {float(v)!r})")
+    pitch_max = 1.0 - LQG_PITCH_MARGIN
+    travel_max = THESIS_LIMITS.travel_m * (1.0 - LQG_TRAVEL_MARGIN)
+    best, points = loop_frontier(lp, params, pitch_max=pitch_max, travel_max_m=travel_max, passive=passive)
+    # The rough road's design: the next class, at the same constraints on its own road.
+    rough_class = ROUGH_CLASS[rs.option("road_class")]
+    q_r = velocity_intensity(rough_class, speed_mps, level=rs.option("level"))
+    lp_r = loop_plant(params, speed_mps=speed_mps, q=q_r)
+    rough, _ = loop_frontier(lp_r, params, pitch_max=pitch_max, travel_max_m=ROUGH_TRAVEL_3SIGMA_M,
+                             passive=passive_rms(params, speed_mps=speed_mps, q=q_r))
+    r_rough = predicted_roughness(lp, lp_r)
+    beyond = ROUGH_CLASS[rough_class]
+    r_beyond = predicted_roughness(lp, loop_plant(params, speed_mps=speed_mps,
+                                                  q=velocity_intensity(beyond, speed_mps, level=rs.option("level"))))
+    supervisor = dict(SUPERVISOR, rough_from=r_rough, rough_to=r_beyond)
+    return {
+        "controller": "lqg-real", "kind": KIND,
+        "K_convention": "u = -K X, X = the loop plant's state (linear_design.loop_plant: x1..x8, motor force, "
+                        "filter, delay line, bias), u = total rear force [N]; the runtime designs K again on the car "
+                        "it is built for",
+        "params": params_name, "params_values": params.to_dict(), "coupling": "physical",
+        "speed_kmh": speed_mps * 3.6, "road": rs.canonical(), "command": command, "versions": library_versions(),
+        "weights": {"heave": 1.0, "pitch": best.weights[0], "travel_rear": best.weights[1], "tire_rear": 0.0},
+        "R": best.rho, "kalman_q": q,
+        "rough_class": rough_class, "rough_q": q_r,
+        "rough_weights": {"heave": 1.0, "pitch": rough.weights[0], "travel_rear": rough.weights[1], "tire_rear": 0.0},
+        "rough_R": rough.rho,
+        "supervisor": supervisor,
+        "roughness": {"design": 1.0, rough_class: r_rough, beyond: r_beyond,
+                      "meaning": "the design filter's predicted mean NIS per channel on each class' road "
+                                 "(linear_design.loop_lqg.predicted_roughness): the rough design takes over from 1 "
+                                 f"to the {rough_class} value, the passive law from there to the {beyond} value"},
+        "objective": f"least RMS heave of the loop (motor lag, sensor filter, latency, bias; Kalman filter in the "
+                     f"loop) at RMS pitch acceleration <= {pitch_max:g} x passive and 3 sigma of the rear travel "
+                     f"<= {travel_max:g} m, 3 sigma of the command at the motors' limit",
+        "loop": {"states": lp.n, "fed_back": lp.n_control, "delay_steps": lp.delay_steps,
+                 "motor_time_constant_s": params.motor_time_constant,
+                 "sensor_filter_cutoff_hz": params.sensor_filter_cutoff, "bias_states": lp.n_bias},
+        "K_design": [float(k) for k in best.K],
+        "rms_exact": dict(zip(OUTPUTS, (float(x) for x in best.rms))),
+        "ratio_to_passive": dict(zip(OUTPUTS, (float(r / p) for r, p in zip(best.rms, passive)))),
+        "rms_force_exact": best.rms_force,
+        "constraints": {"travel_rear_3sigma_m": float(SIGMA_FORCE * best.rms[2]), "force_3sigma_N":
+                        float(SIGMA_FORCE * best.rms_force), "pitch_max_ratio": pitch_max,
+                        "travel_max_m": travel_max},
+        "solver": {"method": "weight grid (log10 pitch -3..2, travel -2..6), bisection of rho on the force, "
+                             "Nelder-Mead on the constraints (linear_design.loop_plant.loop_frontier)",
+                   "grid_designs": len(points)},
+        "road_model": "each wheel's road velocity white with the design road's intensity (the wheelbase "
+                      "correlation left out), as the Kalman filter assumes",
+    }
