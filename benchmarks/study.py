@@ -67,7 +67,10 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from halfcar_mj import params as params_mod, sim
+# The study is timed computing everything: its disk cache of run-free tables is off.
+os.environ["HALFCAR_MJ_CACHE"] = "off"
+
+from halfcar_mj import params as params_mod, sim  # noqa: E402
 from halfcar_mj.timing import PHYSICS_DT_S
 from validation import cluster, experiment, study
 from validation.experiment import RunConfig, prepare

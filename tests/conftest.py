@@ -17,6 +17,9 @@ from validation.cluster import ONE_THREAD_ENV, one_blas_thread
 # commands the tests start inherit the environment.
 os.environ.update(ONE_THREAD_ENV)
 one_blas_thread()
+# The study's disk cache (validation.cache) is off: a test computes what it checks (the
+# cache's own test gives it a directory), and the commands the tests start inherit this.
+os.environ["HALFCAR_MJ_CACHE"] = "off"
 
 
 def warm(part: str) -> None:

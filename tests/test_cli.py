@@ -294,7 +294,7 @@ def test_every_option_of_every_command_has_help():
             if not a.help or a.help == argparse.SUPPRESS or not str(a.help).strip():
                 missing.append(f"{name} {'/'.join(a.option_strings) or a.dest}")
     assert not missing, missing
-    assert len(parsers) == 9  # halfcar-mj and its eight commands
+    assert len(parsers) == 12  # halfcar-mj and its eleven commands
 
 
 @pytest.mark.parametrize("argv,parameter,path", [
@@ -327,3 +327,23 @@ def test_a_small_ga_budget_that_finds_nothing_is_blamed_not_the_road(tmp_path, c
     assert lines[0].startswith("halfcar-mj: error: population × generations: got '10 × 3'; allowed: "), lines[0]
     assert "raise --population/--generations" in lines[0] and "on iso:B" in lines[0], lines[0]
     assert not out.exists()
+
+
+def test_the_command_line_makes_the_numbers_of_one_blas_thread(tmp_path):
+    # OpenBLAS's last bits depend on its thread count (lqg-real's 21-state filter design);
+    # the command line runs one thread whatever the environment asks, as the tests, the
+    # study's workers and the committed results do, so a serial study makes their bytes.
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from validation.experiment import RunConfig, simulate
+
+    env = {**os.environ, "OPENBLAS_NUM_THREADS": "2", "OMP_NUM_THREADS": "2"}
+    r = subprocess.run([sys.executable, "-m", "validation", "simulate", "--controller", "lqg-real", "--road", "iso:B",
+                        "--duration", "3", "--out", str(tmp_path / "run")], env=env, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    got = json.loads((tmp_path / "run" / "summary.json").read_text())["rms_sma"]
+    assert got == simulate(RunConfig(road="iso:B", duration_s=3.0), "lqg-real").metrics.rms_sma

@@ -240,26 +240,20 @@ def test_a_nan_command_keeps_its_message(engine, loop):
 
 
 def test_the_command_line_says_it_in_one_line_and_exits_2(tmp_path):
-    """A user's controller through the command line's own code (``validation.cli.main``,
-    its controller resolved to the user's object), in a process of its own."""
+    """A user's controller class through the command line (``--controller FILE.py:Class``),
+    in a process of its own."""
     out = tmp_path / "run"
-    code = textwrap.dedent("""
-        import sys
-        from validation import cli
-
+    user = tmp_path / "bad_controller.py"
+    user.write_text(textwrap.dedent("""
         class Bad:
             name = "bad"
 
             def tick(self, t, y, x_true):
                 return None
-
-        resolve = cli.resolve
-        cli.resolve = lambda name: Bad() if name == "bad" else resolve(name)
-        sys.exit(cli.main(sys.argv[1:]))
-    """)
+    """))
     for engine in ENGINES:
-        proc = subprocess.run([sys.executable, "-c", code, "simulate", "--out", str(out), "--engine", engine,
-                               "--controller", "bad", "--road", "iso:B", "--duration", "0.5"],
+        proc = subprocess.run([sys.executable, "-m", "validation", "simulate", "--out", str(out), "--engine", engine,
+                               "--controller", f"{user}:Bad", "--road", "iso:B", "--duration", "0.5"],
                               capture_output=True, text=True, timeout=300)
         assert proc.returncode == 2, proc.stderr
         assert _one_line(proc.stderr).startswith(

@@ -300,7 +300,7 @@ def test_validate_workers_runs_the_study_on_local_processes(tmp_path, monkeypatc
 
 
 def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatch):
-    # figures._save lays a figure out itself and draws it once; savefig would draw it
+    # figures.save_png lays a figure out itself and draws it once; savefig would draw it
     # twice. The files must be the same bytes (the SMA PSD figure of two short series).
     from types import SimpleNamespace
 
@@ -311,10 +311,14 @@ def test_a_figure_laid_out_once_has_the_bytes_savefig_gives(tmp_path, monkeypatc
     figures.sma_psd(series, tmp_path / "once.png", title="test")
 
     def plain(fig, path):
-        fig.savefig(path, dpi=figures.DPI, pil_kwargs=dict(figures.PNG))
+        import io
+
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=figures.DPI, pil_kwargs=dict(figures.PNG))
+        path.write_bytes(figures.light_png(buf.getvalue()))
         return path.name
 
-    monkeypatch.setattr(figures, "_save", plain)
+    monkeypatch.setattr(figures, "save_png", plain)
     figures.sma_psd(series, tmp_path / "savefig.png", title="test")
     once, twice = (tmp_path / "once.png").read_bytes(), (tmp_path / "savefig.png").read_bytes()
     assert len(once) > 5000 and once == twice

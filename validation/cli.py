@@ -19,7 +19,7 @@ import signal
 import sys
 import textwrap
 import warnings
-from typing import Any, Iterator, NoReturn, Sequence
+from typing import Any, Callable, Iterator, NoReturn, Sequence
 
 import numpy as np
 
@@ -36,8 +36,8 @@ from linear_design.baselines import BASELINES
 from linear_design.controllers import THESIS_NAMES, controller_names, resolve
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
-from validation import cluster, experiment, nonlinear_tuning, pins, study, sweep
-from validation.experiment import RunConfig
+from validation import cluster, experiment, nonlinear_tuning, pins, runplot, scorecard, study, sweep
+from validation.experiment import RunConfig, as_controller
 
 __all__ = ["main", "build_parser"]
 
@@ -182,7 +182,7 @@ def cmd_poles(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------- simulate
 def cmd_simulate(args: argparse.Namespace) -> int:
     config = _run_config(args)
-    controller = resolve(args.controller)
+    controller = as_controller(args.controller)  # a name, a design file or a user's module:Class / file.py:Class
     # simulate_to checks --out before any work, with the rules every writer shares.
     metrics, summary = experiment.simulate_to(config, controller, args.out)  # streamed: memory independent of length
     print(f"wrote {args.out}/summary.json, timeseries.csv and run.mcap (rms_sma {metrics.rms_sma:.4f} m/s^2)")
@@ -201,7 +201,8 @@ def _note_validity(notes: list[str]) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
     mode = "quick" if args.quick else "full"
-    workers = _workers(args.workers) if args.workers is not None else 1
+    if args.workers is not None:
+        _workers(args.workers)  # a bad count is refused before the lock is taken
     if args.workers is not None and args.scheduler is not None:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
     # Locked before a cluster starts: a second study into --out is refused at once.
@@ -210,24 +211,49 @@ def cmd_validate(args: argparse.Namespace) -> int:
         note = pins.engine_note()
         if note is not None:
             print(f"halfcar-mj: {note}", file=sys.stderr)
-        res = _study(args, mode, workers)
-    print(f"wrote {args.out}/report.md, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
+        res = _run_with_client(args, lambda client: study.run_study(args.out, mode, client=client))
+    print(f"wrote {args.out}/report.md, report.html, results.json and figures/ ({mode}, {res['runtime_s']:.0f} s)")
     return 0
 
 
-def _study(args: argparse.Namespace, mode: str, workers: int) -> dict:
-    """The study of ``validate``, on local workers, a scheduler's or this process."""
+# ------------------------------------------------------------------ score, leaderboard
+def _run_with_client(args: argparse.Namespace, fn: Callable[[Any], Any]) -> Any:
+    """``fn(client)`` on ``--workers`` local workers, ``--scheduler``'s, or this process (None)."""
+    if args.workers is not None and args.scheduler is not None:
+        raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run it)")
+    workers = _workers(args.workers) if args.workers is not None else 1
     if workers > 1:
         with cluster.local(workers) as client:
-            res = study.run_study(args.out, mode, client=client)
-    else:  # one worker is the serial study (the same tables, no cluster to start)
-        client = cluster.client(args.scheduler) if args.scheduler is not None else None
-        try:
-            res = study.run_study(args.out, mode, client=client)
-        finally:
-            if client is not None:
-                client.close()
-    return res
+            return fn(client)
+    client = cluster.client(args.scheduler) if args.scheduler is not None else None
+    try:
+        return fn(client)
+    finally:
+        if client is not None:
+            client.close()
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    card = scorecard.CARDS["quick" if args.quick else "full"]
+    as_controller(args.controller)  # refused (exit 2) before a cluster starts
+    atomic.check_output_dir(args.out, expected=scorecard.CARD_FILES)
+    c = _run_with_client(args, lambda client: scorecard.score_to(args.out, args.controller, card=card, client=client,
+                                                                  progress=not args.quiet))
+    s, r = c["summary"], c["rank"]
+    where = f"rank {r['rank']} of {r['of']}" if r else "not ranked"
+    print(f"wrote {args.out}/card.html, card.md, card.json: score {s['score']:.3f} (geometric mean heave / passive), "
+          f"worse than passive in {s['misses']} of {s['scenarios']} scenarios, {where}")
+    return 0
+
+
+def cmd_leaderboard(args: argparse.Namespace) -> int:
+    names = [c for c in controller_names()]
+    cards = [scorecard.CARDS[k] for k in (("quick",) if args.quick else ("full", "quick"))]
+    atomic.check_output_dir(args.out, expected=scorecard.LEADERBOARD_FILES)
+    _run_with_client(args, lambda client: scorecard.leaderboard_to(args.out, names, cards=cards, client=client,
+                                                                    progress=not args.quiet))
+    print(f"wrote {args.out}/leaderboard.md and {scorecard.LEADERBOARD} ({len(names)} controllers)")
+    return 0
 
 
 # ------------------------------------------------------------------------ sweep
@@ -238,6 +264,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------- inspect, render
+def cmd_plot(args: argparse.Namespace) -> int:
+    out = runplot.plot_run(args.run_dir, args.out)
+    print(f"wrote {out}/plot.png and plot.html")
+    return 0
+
+
 def cmd_inspect(args: argparse.Namespace) -> int:
     return cli_inspect(args.path)
 
@@ -445,6 +477,14 @@ def _write_design(args: argparse.Namespace, record: dict[str, Any]) -> None:
 
 
 # ----------------------------------------------------------------------- parser
+def _add_card_options(p: argparse.ArgumentParser, quick_help: str) -> None:
+    """``score``'s and ``leaderboard``'s options besides ``--out``."""
+    p.add_argument("--quick", action="store_true", help=quick_help)
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:port); local if omitted")
+    p.add_argument("--workers", default=None, help="run on N local worker processes (the same card)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every command."""
     parser = _Parser(prog="halfcar-mj", description="Active suspension designs on a linear half car, validated on MuJoCo (see README.md).")
@@ -467,6 +507,20 @@ def build_parser() -> argparse.ArgumentParser:
                     "(a Dask cluster on this machine; same tables; default: one process)")
     vp.set_defaults(func=cmd_validate)
 
+    scp = sub.add_parser("score", help="score a controller on the standard card (ISO A-F at 40/80 km/h, the events, "
+                         "the robustness set; both MuJoCo cars) against passive and the built-in controllers")
+    scp.add_argument("controller", help="a controller name, a design .json, or a Python class: module:Class or "
+                     "path/to/file.py:Class (the tick protocol; built with the params, speed_mps, dt it takes)")
+    scp.add_argument("--out", required=True, help="output directory (card.json, card.md, card.html, card.png)")
+    _add_card_options(scp, "the small card (< 1 min on 2 cores)")
+    scp.set_defaults(func=cmd_score)
+
+    lbp = sub.add_parser("leaderboard", help="every built-in controller on the full and quick cards, ranked "
+                         "(leaderboard.md, leaderboard.json)")
+    lbp.add_argument("--out", required=True, help="output directory")
+    _add_card_options(lbp, "the quick card only")
+    lbp.set_defaults(func=cmd_leaderboard)
+
     swp = sub.add_parser("sweep", help="grid / Monte Carlo runs, resumable, locally or on Dask")
     swp.add_argument("--spec", required=True, help="sweep.toml (see docs/formats.md)")
     swp.add_argument("--out", required=True, help="output directory (results.csv, robustness.md)")
@@ -477,6 +531,12 @@ def build_parser() -> argparse.ArgumentParser:
     ip = sub.add_parser("inspect", help="channels, counts, duration and inputs of a run.mcap")
     ip.add_argument("path", help="an MCAP file written by simulate")
     ip.set_defaults(func=cmd_inspect)
+
+    plp = sub.add_parser("plot", help="one figure of a run directory (road, heave and pitch, travel against the "
+                         "limits and stops, force, tire loads, estimate against truth): plot.png and plot.html")
+    plp.add_argument("run_dir", help="a run directory written by simulate")
+    plp.add_argument("--out", required=True, help="output directory (plot.png, plot.html)")
+    plp.set_defaults(func=cmd_plot)
 
     rp = sub.add_parser("render", help="offscreen video of a run (EGL when there is no display); takes every "
                         "simulate option, on the MuJoCo car")
@@ -589,6 +649,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(argv: Sequence[str] | None) -> int:
     _return_freed_memory()
+    # One BLAS thread, as the study's workers and the tests have: OpenBLAS's results depend
+    # on its thread count in the last bits (lqg-real's 21-state filter design moved a run's
+    # RMS by 3e-15 between one and two threads), so every process makes the same bytes.
+    cluster.one_blas_thread()
     parser = build_parser()
     args = parser.parse_args(argv)
     # Third-party warnings never reach stderr raw: gathered, summed up in one line at the end.

@@ -13,7 +13,9 @@ A controller is given as a name (``passive``, ``thesis-lqr-ga``, ``lqr-ga``,
 ``oracle:lqr-ga``, ...), a path to a design JSON file, a
 :class:`linear_design.controllers.ControllerSpec`, or any object with the
 :class:`halfcar_mj.protocol.Controller` protocol (a ``tick(t, y, x_true)`` method
-returning the total rear force [N]; ``active``, ``reset()`` and ``events`` optional).
+returning the total rear force [N]; ``active``, ``reset()`` and ``events`` optional),
+or a user's class by name, ``module:Class`` or ``file.py:Class`` (:mod:`validation.usercode`:
+a fresh instance each run).
 
 Example::
 
@@ -43,7 +45,7 @@ from halfcar_mj.batch import run_batch
 from halfcar_mj.kept import Kept
 from halfcar_mj.errors import InputError, SimulationError, check_range, show
 from halfcar_mj.limits import DIVERGENCE_BOUND_M, WHEEL_TRAVEL_BOUND_M
-from halfcar_mj.loop import BLOCK_TICKS, check_mujoco_divergence, controller_name
+from halfcar_mj.loop import BLOCK_TICKS, check_mujoco_divergence
 from halfcar_mj.metrics import METRIC_KEYS, Metrics, MetricsAccumulator, summarize
 from halfcar_mj.params import NAMED_SETS, VehicleParams, load as load_params
 from halfcar_mj.protocol import Passive
@@ -57,6 +59,7 @@ from linear_design.batch_control import BatchStateFeedback
 from linear_design.controllers import ControllerSpec, resolve
 from linear_design.engine import run_continuous, run_sampled_blocks
 from linear_design.plant import COUPLINGS, plant as make_plant
+from validation.usercode import UserClass, UserObject, is_class_spec
 
 __all__ = [
     "ENGINES",
@@ -298,70 +301,20 @@ class ControllerInfo:
     oracle: bool
 
 
-class _UserController:
-    """A user's object with ``tick``, given the optional parts of the protocol."""
-
-    def __init__(self, obj: Any) -> None:
-        if not callable(getattr(obj, "tick", None)):
-            raise InputError("controller", show(obj) if isinstance(obj, (str, bytes, int, float)) else type(obj).__name__,
-                             "a controller name, a design .json path, a ControllerSpec or an object with tick(t, y, x_true)")
-        events = getattr(obj, "events", None)
-        # Checked before the run, not found after it: the events are read once the run
-        # is over, when a failure would throw the whole run away.
-        if events is not None and (isinstance(events, (str, bytes)) or not isinstance(events, Iterable)):
-            raise InputError(f"controller {controller_name(obj)!r} events", show(events),
-                             "None or an iterable of event dicts ({'t': seconds, 'event': name, ...})")
-        self.obj = obj
-        self.name = str(getattr(obj, "name", type(obj).__name__))
-        self.active = bool(getattr(obj, "active", True))
-        self.source = f"python:{type(obj).__module__}.{type(obj).__qualname__}"
-        self.coupling = None
-        self.oracle = False
-        self.kind = "user"
-
-    def build(self, params: VehicleParams, *, speed_mps: float, dt: float, road: Any = None,  # noqa: ARG002
-              noise: Any = None) -> Any:
-        return _Adapted(self.obj, self.active)
-
-
-class _Adapted:
-    """The engines' view of a user controller (defaults for what it lacks)."""
-
-    def __init__(self, obj: Any, active: bool) -> None:
-        self.obj = obj
-        self.active = active
-        self.tick = obj.tick
-        # An error names the user's object as the compiled loop names it (the object its
-        # tick is a method of), so both loops give the same message.
-        self.name = controller_name(obj)
-
-    @property
-    def events(self) -> list[dict[str, Any]]:
-        events = getattr(self.obj, "events", None)
-        return [] if events is None else list(events)  # not `or []`: an array has no truth value
-
-    @property
-    def x_hat_log(self) -> Any:
-        return getattr(self.obj, "x_hat_log", None)
-
-    def reset(self) -> None:
-        reset = getattr(self.obj, "reset", None)
-        if callable(reset):
-            reset()
-
-
-def as_controller(controller: ControllerLike) -> ControllerSpec | _UserController:
+def as_controller(controller: ControllerLike) -> ControllerSpec | UserObject | UserClass:
     """Resolve what :func:`simulate` accepts as a controller (see the module doc).
 
     Idempotent: a resolved controller is returned as it is (``simulate_many`` resolves
     each controller once and hands the result to ``simulate``, which resolves again; a
     user's object was wrapped twice, and the outer wrapper has no ``tick``).
     """
-    if isinstance(controller, (ControllerSpec, _UserController)):
+    if isinstance(controller, (ControllerSpec, UserObject, UserClass)):
         return controller
+    if isinstance(controller, str) and is_class_spec(controller):
+        return UserClass(controller)
     if isinstance(controller, (str, os.PathLike)):
         return resolve(os.fspath(controller))
-    return _UserController(controller)
+    return UserObject(controller)
 
 
 #: What a run configuration may be, for the messages of :func:`simulate` and its kin.
@@ -377,7 +330,7 @@ def _check_config(config: Any, parameter: str = "config") -> RunConfig:
     return config
 
 
-def _info(spec: ControllerSpec | _UserController) -> ControllerInfo:
+def _info(spec: ControllerSpec | UserObject | UserClass) -> ControllerInfo:
     return ControllerInfo(name=spec.name, source=spec.source, design_coupling=spec.coupling, oracle=spec.oracle)
 
 

@@ -3,6 +3,7 @@ unless the legend says Paper."""
 
 from __future__ import annotations
 
+import io
 import threading
 from pathlib import Path
 from types import MappingProxyType
@@ -16,13 +17,15 @@ from linear_design.controllers import resolve
 from linear_design.pid import plot_root_loci
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
-from validation.tasks import Work
+from validation.cache import cached
+from validation.tasks import Work, drawn
 
-__all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci", "frontier_figure", "learning_curve"]
+__all__ = ["make_all", "overlay", "sma_psd", "crossover_figure", "root_loci", "frontier_figure", "learning_curve",
+           "new_figure", "save_png", "light_png"]
 
 
 
-def _fig(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bool = False):
+def new_figure(nrows=1, ncols=1, size=(10, 6), *, constrained: bool = True, sharex: bool = False):
     """A figure of ``nrows`` × ``ncols`` axes (laid out by matplotlib's constrained
     layout, or, ``constrained=False``, by the caller's ``subplots_adjust``)."""
     import matplotlib
@@ -40,17 +43,33 @@ DPI = 90
 
 #: The PNG encoder's options (Pillow's, through matplotlib's ``pil_kwargs``): zlib level 1.
 #: The pixels are the same at any level; level 1 encodes in about half the default's
-#: time for a few percent more bytes.
+#: time for a few percent more bytes (the file is encoded again by :func:`light_png`).
 #: (Copied for each call: matplotlib may add to the dict it is given.)
 PNG = MappingProxyType({"compress_level": 1})
+#: Colours of a saved figure's palette (:func:`light_png`).
+PALETTE_COLOURS = 64
 
 
-def _save(fig, path: Path) -> str:
-    """Write ``fig`` at ``path`` as PNG at :data:`DPI`; returns the file name.
+def light_png(png: bytes) -> bytes:
+    """``png`` re-encoded with an adaptive palette of :data:`PALETTE_COLOURS` colours
+    (median cut, no dithering, zlib at its best): a line figure in about a third of its RGB
+    bytes with its lines' colours kept (32 colours merged the overlay's green and red)."""
+    from PIL import Image
+
+    with Image.open(io.BytesIO(png)) as im:
+        q = im.convert("RGB").quantize(colors=PALETTE_COLOURS, method=Image.Quantize.MEDIANCUT,
+                                       dither=Image.Dither.NONE)
+    out = io.BytesIO()
+    q.save(out, format="PNG", optimize=True)
+    return out.getvalue()
+
+
+def save_png(fig, path: Path) -> str:
+    """Write ``fig`` at ``path`` as PNG at :data:`DPI` (:func:`light_png`); returns the file name.
 
     A layout engine would draw the figure twice (once to lay it out); here it lays the
     figure out at the saving resolution and is removed, so the figure is drawn once, with
-    the bytes of ``fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))`` (a test compares them).
+    the pixels of ``fig.savefig(path, dpi=DPI)`` (a test compares them).
     """
     import matplotlib
 
@@ -64,7 +83,9 @@ def _save(fig, path: Path) -> str:
         # matplotlibrc may).
         with matplotlib.rc_context({"figure.autolayout": False, "figure.constrained_layout.use": False}):
             fig.set_layout_engine(None)
-    fig.savefig(path, dpi=DPI, pil_kwargs=dict(PNG))
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, pil_kwargs=dict(PNG))
+    path.write_bytes(light_png(buf.getvalue()))
     return str(path.name)
 
 
@@ -105,7 +126,7 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
     canvas = getattr(_OVERLAY, "canvas", None)
     if canvas is not None:
         return canvas, False
-    fig, ax = _fig(3, 2, (12, 9), constrained=False, sharex=True)
+    fig, ax = new_figure(3, 2, (12, 9), constrained=False, sharex=True)
     lines = []
     for i, ((lab, fn), xy) in enumerate(zip(_OVERLAY_PANELS, data)):
         a = ax[i // 2][i % 2]
@@ -150,7 +171,7 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
             for a in ax.flat:
                 a.autoscale_view()
         title.set_text(f"{name}: linear vs MuJoCo, {road}, 40 km/h, seed 0 (Sim)")
-        return _save(fig, path)
+        return save_png(fig, path)
     finally:
         for group in lines:  # the figure does not hold the series past the call
             for line in group:
@@ -158,33 +179,63 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
 
 
 def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
-    """W_k-weighted Welch PSD of SMA with the ISO 2631 (1985) 1 h / 4 h / 8 h comfort lines."""
-    fig, ax = _fig(1, 1, (9, 6))
-    a = ax[0][0]
-    for name, s in series_by_name.items():
-        if name.startswith("oracle:"):
-            continue
+    """W_k-weighted Welch PSD of SMA, one small panel per controller (its ``matched:``
+    variant dashed) over the passive car's (grey), with the ISO 2631 (1985) 1 h / 4 h / 8 h
+    comfort lines; one legend above the panels, axes limited to the data."""
+    def psd(s):
         f, p = comfort.welch_psd(s.sma, s.fs_hz, nperseg=min(256, len(s.sma)))
         m = f > 0
-        a.loglog(f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2, lw=1, label=name,
-                 ls="--" if name.startswith("thesis-") else "-")
-    a.set_ylim(1e-7, 10)
-    fb = np.geomspace(1, 50, 200)
-    for e, ls in (("1h", ":"), ("4h", "-."), ("8h", "--")):
-        a.loglog(fb, comfort.comfort_psd_boundary(fb, e), "k" + ls, lw=1.2, label=f"comfort {e} (ISO 2631)")
-    a.set_xlabel("frequency f [Hz]")
-    a.set_ylabel("W_k-weighted SMA PSD [(m/s²)²/Hz]")
-    a.set_title(title)
-    a.grid(alpha=0.3, which="both")
-    a.legend(fontsize=7)
-    return _save(fig, path)
+        return f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2
+
+    curves = {name: psd(s) for name, s in series_by_name.items() if not name.startswith("oracle:")}
+    names = [n for n in curves if n != "passive" and not n.startswith("matched:")]
+    ncols = 5
+    nrows = max(1, -(-len(names) // ncols))
+    fig, ax = new_figure(nrows, ncols, (13, 2.3 * nrows + 0.9), sharex=True)
+    allp = np.concatenate([p for _, p in curves.values()])
+    hi = allp.max() * 2
+    # Eight decades below the peak at most: the passive car's PSD falls off a cliff above
+    # ~30 Hz (no motor), which would otherwise take half of every panel.
+    lo = max(np.percentile(allp[allp > 0], 2) / 2, hi * 1e-8)
+    fmin, fmax = min(f[0] for f, _ in curves.values()), max(f[-1] for f, _ in curves.values())
+    fb = np.geomspace(max(1.0, fmin), fmax, 100)
+    for i, a in enumerate(ax.flat):
+        if i >= len(names):
+            a.set_axis_off()
+            continue
+        n = names[i]
+        if "passive" in curves:
+            a.loglog(*curves["passive"], color="0.65", lw=1.0, label="passive")
+        a.loglog(*curves[n], color="C0", lw=1.0, label="controller")
+        if f"matched:{n}" in curves:
+            a.loglog(*curves[f"matched:{n}"], color="C1", lw=0.9, ls="--", label="matched: (road-matched filter)")
+        for e, ls in (("1h", ":"), ("4h", "-."), ("8h", "--")):
+            a.loglog(fb, comfort.comfort_psd_boundary(fb, e), color="k", ls=ls, lw=0.7, label=f"comfort {e} (ISO 2631)")
+        a.set_xlim(fmin, fmax)
+        a.set_ylim(lo, hi)
+        a.set_title(n, fontsize=9)
+        a.grid(alpha=0.25, which="major")
+        a.tick_params(labelsize=7, labelbottom=True)  # shared x, but a last row may be short
+        if i % ncols == 0:
+            a.set_ylabel("W_k PSD [(m/s²)²/Hz]", fontsize=8)
+        if i >= len(names) - ncols:
+            a.set_xlabel("f [Hz]", fontsize=8)
+    handles, labels = ax.flat[0].get_legend_handles_labels()
+    if "matched:" not in " ".join(labels):
+        for a in ax.flat:
+            h, lab = a.get_legend_handles_labels()
+            if len(lab) > len(labels):
+                handles, labels = h, lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
+    fig.suptitle(f"W_k-weighted SMA PSD: {title}", fontsize=10)
+    return save_png(fig, path)
 
 
 def crossover_figure(path: Path, road: str, *, speed_mps: float) -> tuple[str, list[float]]:
     """Figure 5.5 analogue: closed-loop SMA PSD with K1 and K2 (printed, thesis plant, and ours)."""
     prm = params_mod.named("thesis_code")
     spec = road_mod.parse_spec(road).iso_spectrum()
-    fig, ax = _fig(1, 2, (13, 5))
+    fig, ax = new_figure(1, 2, (13, 5))
     crossings = {}
     f = np.geomspace(0.3, 30, 1500)
     for a, (lab, k1, k2) in zip(ax[0], (("printed (Table 5.2)", "thesis-hinf-k1", "thesis-hinf-k2"),
@@ -212,12 +263,22 @@ def crossover_figure(path: Path, road: str, *, speed_mps: float) -> tuple[str, l
                     fontsize=9)
         a.grid(alpha=0.3, which="both")
         a.legend(fontsize=7)
-    return _save(fig, path), crossings
+    return save_png(fig, path), crossings
 
 
 def root_loci(path: Path, *, speed_mps: float) -> str:
     P = plant(params_mod.named("thesis_code"), speed_mps=speed_mps, coupling="thesis", active=True)
     return Path(plot_root_loci(P, path)).name
+
+
+def run_free(fn: Callable, *, path: Path, **kwargs):
+    """``fn(path=path, **kwargs)``, a figure that needs no run, its file from the disk cache
+    (:func:`validation.cache.cached`) where the same code drew it before: the same bytes."""
+    value, files = cached(drawn, fn, path.name, **kwargs)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        (path.parent / name).write_bytes(data)
+    return value
 
 
 def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, draw: Callable | None = None) -> dict:
@@ -231,7 +292,10 @@ def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, dr
     draw = draw or Work().figure
     out: dict = {"overlay": {}}
     pending: dict = {}
-    for c in sorted({c for c, _ in keep}):
+    # The controllers' own overlays; their oracle: and matched: variants are in the PSD
+    # figure and the tables (their overlays were two thirds of the committed figures' bytes).
+    wanted = mode.overlays
+    for c in sorted({c for c, _ in keep if ":" not in c and (wanted is None or c in wanted)}):
         lin, mj = keep.get((c, "linear-physical")), keep.get((c, "mujoco-physical"))
         if lin is not None and mj is not None:
             pending[("overlay", c)] = draw(overlay, fig_dir / f"overlay_{c.replace(':', '_')}.png", c, lin, mj,
@@ -240,8 +304,10 @@ def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, dr
     if mj_series:
         pending["sma_psd"] = draw(sma_psd, fig_dir / "sma_psd_mujoco.png", mj_series,
                                   title=f"MuJoCo physical, contact tire, {road}, 40 km/h (Sim)")
-    pending["crossover"] = draw(crossover_figure, fig_dir / "fig5_5_crossover.png", road=road, speed_mps=speed_mps)
-    pending["root_loci"] = draw(root_loci, fig_dir / "root_loci.png", speed_mps=speed_mps)
+    # These two need no run: drawn once per code and inputs, then from the disk cache.
+    pending["crossover"] = draw(run_free, fig_dir / "fig5_5_crossover.png", crossover_figure, road=road,
+                                speed_mps=speed_mps)
+    pending["root_loci"] = draw(run_free, fig_dir / "root_loci.png", root_loci, speed_mps=speed_mps)
     for key, p in pending.items():
         if isinstance(key, tuple):
             out["overlay"][key[1]] = p.result()
@@ -258,16 +324,35 @@ def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, dr
     return out
 
 
+def _repel(ax, xs, ys, texts, *, fontsize: float = 7, gap_px: float = 9.0) -> None:
+    """Label each point (xs[i], ys[i]) with texts[i], each label moved up or down in steps of
+    ``gap_px`` until it is clear of the labels placed before it (greedy, in data order)."""
+    fig = ax.figure
+    fig.canvas.draw()  # the transforms know the axes' final size
+    taken: list[tuple[float, float]] = []
+    to_px = ax.transData.transform
+    offsets = [0.0] + [sign * gap_px * j for j in range(1, 21) for sign in (1, -1)]
+    for x, y, t in zip(xs, ys, texts):
+        px, py = to_px((x, y))
+        dy = next((off for off in offsets
+                   if all(abs(py + off - qy) >= gap_px or abs(px - qx) >= 18 for qx, qy in taken)), 0.0)
+        taken.append((px, py + dy))
+        ax.annotate(t, (x, y), xytext=(4, dy), textcoords="offset pixels", fontsize=fontsize, va="center",
+                    arrowprops=dict(arrowstyle="-", lw=0.4, color="0.5") if abs(dy) > gap_px else None)
+
+
 def frontier_figure(path: Path, front: dict, placed: list[dict]) -> str:
     """The LQ frontier (heave against pitch, one curve per rear-travel bound, with and without
-    preview) and every controller placed on it from its runs on both engines."""
-    import matplotlib
+    preview) and every controller placed on it from its runs on both engines.
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8.0, 6.0))
+    Both axes are logarithmic and limited to the data (every frontier point in view and every
+    controller); each controller is a number beside its MuJoCo point (■), its linear-engine
+    point (●) joined to it, and the numbers are keyed at the side.
+    """
+    fig, axes = new_figure(1, 1, (11.5, 7.0))
+    ax = axes[0][0]
     pts = front["points"]
+    xs_all, ys_all = [], []
     for preview, style in ((False, "-"), (True, "--")):
         for travel, color in ((1.0, "tab:blue"), (2.0, "tab:orange"), (3.0, "tab:green")):
             ok = [p for p in pts if p["preview"] == preview and p["ratio"][2] <= travel]
@@ -281,26 +366,56 @@ def frontier_figure(path: Path, front: dict, placed: list[dict]) -> str:
                     best = p["ratio"][0]
                     xs.append(p["ratio"][1])
                     ys.append(best)
-            ax.step(xs, ys, style, where="post", color=color,
+            ax.step(xs, ys, style, where="post", color=color, lw=1.2,
                     label=f"frontier, travel ≤ {travel:g}× passive{' (preview)' if preview else ''}")
+            xs_all += xs
+            ys_all += ys
+    by: dict[str, dict[str, dict]] = {}
     for c in placed:
-        marker = "o" if c["engine"].startswith("linear") else "s"
-        ax.plot(c["pitch"], c["heave"], marker, color="k" if marker == "o" else "tab:red", ms=5)
-        ax.annotate(c["controller"], (c["pitch"], c["heave"]), fontsize=6, xytext=(3, 2), textcoords="offset points")
+        by.setdefault(c["controller"], {})["linear" if c["engine"].startswith("linear") else "mujoco"] = c
+    order = sorted(by, key=lambda n: (by[n].get("mujoco") or by[n].get("linear"))["heave"])
+    lx, ly, lt = [], [], []
+    for k, name in enumerate(order, 1):
+        d = by[name]
+        if "linear" in d and "mujoco" in d:
+            ax.plot([d["linear"]["pitch"], d["mujoco"]["pitch"]], [d["linear"]["heave"], d["mujoco"]["heave"]],
+                    color="0.75", lw=0.6, zorder=1)
+        for eng, marker, color in (("linear", "o", "k"), ("mujoco", "s", "tab:red")):
+            if eng in d:
+                ax.plot(d[eng]["pitch"], d[eng]["heave"], marker, color=color, ms=4, zorder=3)
+                xs_all.append(d[eng]["pitch"])
+                ys_all.append(d[eng]["heave"])
+        p = d.get("mujoco") or d["linear"]
+        lx.append(p["pitch"])
+        ly.append(p["heave"])
+        lt.append(str(k))
+    ax.plot([], [], "o", color="k", ms=4, label="controller, linear engine")
+    ax.plot([], [], "s", color="tab:red", ms=4, label="controller, MuJoCo (numbered)")
     ax.axvline(1.0, color="0.6", lw=0.8)
     ax.axhline(1.0, color="0.6", lw=0.8)
     ax.set_xscale("log")
-    ax.set_xlim(0.3, 5.0)
-    ax.set_ylim(0.0, 1.6)
+    ax.set_yscale("log")
+    from matplotlib.ticker import FuncFormatter
+
+    plain = FuncFormatter(lambda v, _: f"{v:g}")  # 0.4, not 4×10⁻¹
+    for axis in (ax.xaxis, ax.yaxis):
+        axis.set_major_formatter(plain)
+        axis.set_minor_formatter(plain)
+    ax.tick_params(which="minor", labelsize=7)
+    ax.set_xlim(min(xs_all) / 1.08, max(xs_all) * 1.12)
+    ax.set_ylim(min(ys_all) / 1.08, max(ys_all) * 1.08)
     ax.set_xlabel("RMS pitch acceleration / passive")
     ax.set_ylabel("RMS heave acceleration / passive")
-    ax.set_title(f"LQ frontier (full state, ISO {front['road_class']}, {front['speed_kmh']:g} km/h, 3σ force); "
-                 "controllers: ● linear engine, ■ MuJoCo (Sim)", fontsize=8)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120, pil_kwargs=dict(PNG))
-    plt.close(fig)
-    return Path(path).name
+    ax.set_title(f"LQ frontier (full state, ISO {front['road_class']}, {front['speed_kmh']:g} km/h, 3σ force) and the "
+                 "controllers (Sim)", fontsize=9)
+    ax.grid(alpha=0.25, which="both")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.set_layout_engine(None)
+    fig.subplots_adjust(left=0.085, right=0.78, bottom=0.08, top=0.94)
+    _repel(ax, lx, ly, lt)
+    key = "\n".join(f"{k:>2}  {n}" for k, n in enumerate(order, 1))
+    fig.text(0.795, 0.94, key, fontsize=6.5, va="top", family="monospace")
+    return save_png(fig, Path(path))
 
 
 def learning_curve(path: Path, curve: dict) -> str:
@@ -312,7 +427,7 @@ def learning_curve(path: Path, curve: dict) -> str:
     steps = np.asarray(curve["steps"], dtype=float)
     rew = np.asarray(curve["ep_rew_mean"], dtype=float)
     wall = np.asarray(curve["wall_s"], dtype=float)
-    fig, axes = _fig(size=(6.4, 3.8))
+    fig, axes = new_figure(size=(6.4, 3.8))
     ax = axes[0][0]
     ax.plot(steps / 1e6, rew, lw=1.2, label="training episodes (exploring)")
     if curve.get("eval_steps"):
@@ -327,4 +442,4 @@ def learning_curve(path: Path, curve: dict) -> str:
         top = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps / 1e6, wall / 60.0),
                                                    lambda m: np.interp(m, wall / 60.0, steps / 1e6)))
         top.set_xlabel("wall time [min]")
-    return _save(fig, Path(path))
+    return save_png(fig, Path(path))

@@ -23,10 +23,10 @@ from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.linearize import linearize
 from halfcar_mj.params import ELEMENTS, VehicleParams
 from halfcar_mj.road import parse_spec
-from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
+from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design
 from linear_design.lqr import lqr_gain
 from linear_design.plant import plant
-from validation.experiment import RunConfig, simulate
+from validation.experiment import RunConfig, as_controller, simulate
 
 __all__ = ["REALISTIC", "CAR_ENGINES", "SENSOR_VARIANTS", "Perturbation", "ROBUSTNESS", "perturbed_run", "ELEMENT_ENGINES", "EVENT_ROADS", "EVENT_SPEEDS_KMH", "EVENT_ENGINES",
            "car_of", "event_duration", "realistic_designs"]
@@ -133,24 +133,29 @@ ROBUSTNESS: tuple[Perturbation, ...] = (
 )
 
 
-def perturbed_run(controller: str, case: Perturbation, road: str, seed: int, duration_s: float) -> dict:
+#: The metrics a robustness row keeps (:func:`perturbed_run`), besides ``max_travel``.
+ROBUST_KEYS = ("rms_sma", "rms_sma_lt4hz", "rms_pitch_acc", "max_sma")
+
+
+def perturbed_run(controller: str, case: Perturbation, road: str, seed: int, duration_s: float, *,
+                  keys: tuple[str, ...] = ROBUST_KEYS) -> dict:
     """One run of the robustness table: ``controller`` built for the nominal realistic car
-    and Table 3.1's sensors, driving ``case``'s car (passive: the perturbed car's own)."""
+    and Table 3.1's sensors, driving ``case``'s car (passive: the perturbed car's own);
+    ``keys``: the metrics its row keeps."""
     config = RunConfig(params=case.car(), road=road, speed_kmh=case.speed_kmh, duration_s=duration_s, seed=seed,
                        sensors=case.sensors())
     row = {"controller": controller, "case": case.label, "seed": seed, "road": road, "speed_kmh": case.speed_kmh}
     if controller == "passive":
         ctrl: object = "passive"
     else:
-        spec = resolve(controller)
+        spec = as_controller(controller)
         ctrl = spec.build(params_mod.named("realistic"), speed_mps=case.speed_kmh / 3.6, dt=TABLE_3_1.period_s,
                           road=road, noise=TABLE_3_1)
     try:
         m = simulate(config, ctrl).metrics
     except (SimulationError, InputError) as exc:
         return {**row, "ok": False, "error": f"{type(exc).__name__}: {exc}"}
-    return {**row, "ok": True, **{k: getattr(m, k) for k in ("rms_sma", "rms_sma_lt4hz", "rms_pitch_acc", "max_sma")},
-            "max_travel": m.max_travel}
+    return {**row, "ok": True, **{k: getattr(m, k) for k in keys}, "max_travel": m.max_travel}
 
 
 def event_duration(road: str, speed_kmh: float, wheelbase_m: float, *, period_s: float = 0.01) -> float:

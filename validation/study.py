@@ -32,16 +32,18 @@ from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
 from validation import figures, realcar, report, thesis_road
 from validation.engines import ENGINE_SENSORS, ENGINES, MAIN_ENGINES, RIDE_HEIGHT_ENGINE, SWEEP_ENGINES
+from validation.cache import cached
 from validation.tasks import Work
-from validation.experiment import RUN_FAILURES, RunConfig, batch_key, simulate, simulate_many
+from validation.report.html import page as report_page
+from validation.experiment import RUN_FAILURES, RunConfig, as_controller, batch_key, simulate, simulate_many
 
-__all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES"]
+__all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES", "json_safe"]
 
 #: The study's speed (Section 7.2) [km/h].
 SPEED_KMH = 40.0
 SPEED_MPS = SPEED_KMH / 3.6
 #: What a study directory holds (a rerun replaces it whole).
-STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "figures")
+STUDY_FILES: tuple[str, ...] = ("results.json", "report.md", "report.html", "figures")
 #: A run's RMS sprung-mass acceleration beyond this [m/s²] (100 g) is a diverged run,
 #: recorded as such, not averaged (:func:`_record`); a deflection beyond
 #: :data:`halfcar_mj.limits.DIVERGENCE_BOUND_M` already stops the run with a SimulationError.
@@ -83,16 +85,21 @@ class Mode:
     #: Controllers and seeds of the robustness table (:data:`validation.realcar.ROBUSTNESS`).
     robust_controllers: tuple[str, ...] = ("passive", "lqg-real")
     robust_seeds: int = 1
+    #: Controllers whose linear-vs-MuJoCo overlay is drawn (None: every controller's own).
+    overlays: tuple[str, ...] | None = None
 
 
 MODES = {
     "full": Mode("full", 20.0, 5, CONTROLLERS, MAIN_ENGINES, True, tuple(c for c in CONTROLLERS if c != "passive"),
                  tuple("ABCDEFGH"), CONTROLLERS, 2, element_controllers=OURS, event_controllers=CONTROLLERS,
                  robust_controllers=("passive", "lqg-real", "rl-real", "lqg", "mpc-preview", "rl"), robust_seeds=2),
-    "quick": Mode("quick", 10.0, 2, CONTROLLERS, MAIN_ENGINES, False, ("lqr-ga", "hinf-switch", "thesis-lqr-ga"),
+    # One seed: the README's main job, under a minute on 2 cores (--workers 2).
+    "quick": Mode("quick", 10.0, 1, CONTROLLERS, MAIN_ENGINES, False, ("lqr-ga", "hinf-switch", "thesis-lqr-ga"),
                   tuple("ACEG"), ("passive", "lqr-ga", "hinf-switch"), 1,
                   element_controllers=("passive", "lqr-ga", "hinf-switch", "smc"),
-                  event_controllers=("passive", "lqr-ga", "lqr-gd", "hinf-switch", "smc")),
+                  event_controllers=("passive", "lqr-ga", "lqr-gd", "hinf-switch", "smc"),
+                  # The two the report shows inline (each overlay costs ~1.5 s to draw).
+                  overlays=("lqr-ga", "lqg-real")),
     "tiny": Mode("tiny", 3.0, 1, ("passive", "lqr-ga"), ("linear-physical", "mujoco-physical", realcar.REALISTIC),
                  False, ("lqr-ga",), ("A", "E"), ("lqr-ga",), 1, code_road_seeds=3,
                  element_controllers=("lqr-ga",), event_controllers=("lqr-ga",), event_speeds_kmh=(40.0,),
@@ -174,15 +181,16 @@ class StudyRun:
     x_hat: np.ndarray | None = None
 
 
-def _json_safe(v: Any) -> Any:
+def json_safe(v: Any) -> Any:
+    """``v`` with NumPy scalars as Python numbers and non-finite floats as None (for JSON)."""
     if isinstance(v, float):
         return v if np.isfinite(v) else None
     if isinstance(v, (np.floating, np.integer)):
-        return _json_safe(v.item())
+        return json_safe(v.item())
     if isinstance(v, dict):
-        return {k: _json_safe(x) for k, x in v.items()}
+        return {k: json_safe(x) for k, x in v.items()}
     if isinstance(v, (list, tuple)):
-        return [_json_safe(x) for x in v]
+        return [json_safe(x) for x in v]
     return v
 
 
@@ -226,8 +234,8 @@ def _job(controller: str | ControllerSpec, engine: str, road: str, seed: int, du
     kind, coupling, tire, fmax = ENGINES[engine]
     config = config_of(engine, road, seed, duration, prm, speed_kmh=speed_kmh)
     if spec is None:
-        spec = controller if isinstance(controller, ControllerSpec) else resolve(controller)
-    base = {"controller": spec.name if isinstance(controller, ControllerSpec) else controller, "engine": engine,
+        spec = as_controller(controller)
+    base = {"controller": controller if isinstance(controller, str) else spec.name, "engine": engine,
             "road": road, "seed": seed, "duration_s": duration, "speed_kmh": speed_kmh,
             "coupling": coupling, "tire": tire, "motor_force_max": config.vehicle.motor_force_max}
     return config, spec, base
@@ -281,7 +289,7 @@ class PendingRuns:
             if not isinstance(c, str):
                 return c
             if c not in specs:
-                specs[c] = resolve(c)
+                specs[c] = as_controller(c)
             return specs[c]
 
         prepared = [_job(*job, duration, spec=spec_of(job[0])) for job in jobs]
@@ -558,6 +566,24 @@ def _progress(total: int, desc: str):
     return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5)
 
 
+class _Phases:
+    """The study's phases after its runs, each announced on stderr as it starts (they took a
+    minute with nothing shown) and timed: :attr:`seconds` by phase name."""
+
+    def __init__(self, mode: str, t0: float) -> None:
+        self.mode, self.seconds, self._name, self._t = mode, {}, "runs", t0
+
+    def start(self, name: str) -> None:
+        now = time.time()
+        self.seconds[self._name] = now - self._t
+        print(f"validate ({self.mode}): {name} ...", file=sys.stderr, flush=True)
+        self._name, self._t = name, now
+
+    def done(self) -> dict[str, float]:
+        self.seconds[self._name] = time.time() - self._t
+        return self.seconds
+
+
 def event_row(controller: str, engine: str, name: str, speed_kmh: float, wheelbase: float) -> dict:
     """One row of the events table: a run over one short obstacle at one speed."""
     c, e, v = controller, engine, speed_kmh
@@ -694,7 +720,7 @@ def _figures(fig_dir: Path, keep: dict, mode: Mode, road: str, front: dict, work
 
 
 def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = False, client: Any = None) -> dict:
-    """Run the whole study and write results.json, report.md and figures/ into ``out_dir``.
+    """Run the whole study and write results.json, report.md, report.html and figures/ into ``out_dir``.
 
     Parameters
     ----------
@@ -716,9 +742,11 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         event_jobs = [(c, e, name, v, prm0.wheelbase) for name in realcar.EVENT_ROADS for v in mode.event_speeds_kmh
                       for c in mode.event_controllers for e in realcar.EVENT_ENGINES]
         event_parts = _in_tasks(work, event_rows, event_jobs)
-        tables = {"poles": work.submit(poles_table), "linearization": work.submit(linearization_check),
-                  "estimator_slow_mode": work.submit(estimator_slow_mode)}
-        recon = thesis_road.reconstruct(code_seeds=mode.code_road_seeds)
+        # The run-free pieces come from the disk cache where an earlier study with the same
+        # code computed them (validation.cache: keyed by inputs, code and versions).
+        tables = {"poles": work.submit(cached, poles_table), "linearization": work.submit(cached, linearization_check),
+                  "estimator_slow_mode": work.submit(cached, estimator_slow_mode)}
+        recon = cached(thesis_road.reconstruct, code_seeds=mode.code_road_seeds)
         road = recon["thesis_road"]["spec"]
         roads = _study_roads(recon) if mode.extra_roads else [road]
         seeds = range(mode.seeds)
@@ -770,8 +798,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         robust_jobs = [(c, i, s, road, mode.duration_s) for c in mode.robust_controllers
                        for i in range(len(realcar.ROBUSTNESS)) for s in range(mode.robust_seeds)]
         robust_parts = _in_tasks(work, robustness_rows, robust_jobs)
-        tables.update(hinf=work.submit(hinf_table, road=road),
-                      kalman=work.submit(kalman_tables, mode, road) if mode.kalman else None)
+        tables.update(hinf=work.submit(cached, hinf_table, road=road),
+                      kalman=work.submit(cached, kalman_tables, mode, road) if mode.kalman else None)
         own = iter(pending.results(bar.update))
         from_sweep: dict[tuple, StudyRun] = {}
         for part in sharing:
@@ -786,7 +814,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         # Frontier grid and refinement per mode: full 0.5 decades, 60; quick 1, 40; tiny 1.5, none.
         step, refine = {"full": (0.5, 60), "quick": (1.0, 40)}.get(mode.name, (1.5, 0))
         placed = place_on_frontier(agg, road)
-        front = work.submit(frontier.study, prm0, speed_mps=SPEED_MPS,
+        front = work.submit(cached, frontier.study, prm0, speed_mps=SPEED_MPS,
                             road_class=road_mod.parse_spec(road).option("road_class"), fine=mode.name == "full",
                             step=step, refine=refine, candidates=_design_weights("lqg"),
                             queries=tuple((c["pitch"], c["travel"]) for c in placed), priority=2)
@@ -801,6 +829,8 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                 into.extend(rows)
                 bar.update(len(rows))
         bar.close()
+        phases = _Phases(mode.name, t_start)
+        phases.start("the run-free tables (poles, linearisation, H-infinity LMIs, Kalman)")
         by_job = {j: r for j, r in zip(main_jobs, runs) if isinstance(j[0], str)}
         own_rows = iter(own_sensitivity)
         sensitivity = [_sensitivity_record(*j, by_job[(j[0], "mujoco-physical", road, j[4])]) if j in sensor_set
@@ -820,6 +850,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             **{k: ([] if tables[k] is None else tables[k].result())
                for k in ("poles", "linearization", "hinf", "estimator_slow_mode", "kalman")},
         }
+        phases.start("the LQ frontier")
         results["frontier"] = front.result()
         for c, q in zip(placed, results["frontier"].pop("queries")):
             c["frontier_heave"] = q["heave_ratio"]
@@ -842,8 +873,14 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                "roughness": {k: v for k, v in d["roughness"].items() if k != "meaning"},
                                "loop": d["loop"]}
         if mode.figures:
+            phases.start("the figures")
             results["figures"] = _figures(tmp / "figures", keep, mode, road, results["frontier"], work)
+        phases.start("report.md and report.html")
         results["runtime_s"] = time.time() - t_start
-        (tmp / "results.json").write_text(json.dumps(_json_safe(results), indent=1, sort_keys=True) + "\n")
-        (tmp / "report.md").write_text(report.render(results))
+        # Where the time went, by phase (the last, writing the report, is not in runtime_s).
+        results["runtime_phases_s"] = phases.done()
+        (tmp / "results.json").write_text(json.dumps(json_safe(results), indent=1, sort_keys=True) + "\n")
+        text = report.render(results)
+        (tmp / "report.md").write_text(text)
+        (tmp / "report.html").write_text(report_page(text, title="halfcar-mj validation study"))
     return results

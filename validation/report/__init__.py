@@ -10,7 +10,7 @@ Every number carries a provenance tag: **Paper** (printed in the thesis),
 
 from __future__ import annotations
 
-from validation.report.common import MAIN_ENGINES, REALISTIC, STOP_SOFTNESS_M, T72_ROWS, first_departures, fmt
+from validation.report.common import MAIN_ENGINES, REALISTIC, STOP_SOFTNESS_M, T72_ROWS, figure, first_departures, fmt
 from validation.report.tables import (constraints_section, decomp_section, hinf_section, kalman_section,
                                       nonlinear_tuning_section, poles_section, road_section, sweep_section, t72_section,
                                       tuner_runs)
@@ -26,8 +26,28 @@ __all__ = ["render", "MAIN_ENGINES", "REALISTIC", "T72_ROWS", "STOP_SOFTNESS_M",
 
 
 def _render_extra(res: dict) -> str:
-    return (nonlinear_tuning_section(res) + "\n" + hinf_section(res) + "\n" + real_car_section(res) + "\n"
-            + frontier_section(res) + "\n" + comfort_section(res) + "\n" + rl_section(res) + "\n" + holds_section(res))
+    return (nonlinear_tuning_section(res) + "\n" + hinf_section(res)
+            + figure(res, "crossover", "Figure 5.5 analogue: closed-loop SMA PSD with K1 and K2, printed and ours")
+            + "\n" + real_car_section(res) + "\n"
+            + frontier_section(res) + figure(res, "frontier", "the LQ frontier and every controller placed on it")
+            + "\n" + comfort_section(res)
+            + figure(res, "sma_psd", "W_k-weighted SMA PSD of every controller on the MuJoCo car, over passive's")
+            + "\n" + rl_section(res) + figure(res, "rl_learning_curve", "the thesis-car policy's learning curve")
+            + "\n" + holds_section(res)
+            + figure(res, "rl_real_learning_curve", "rl-real's learning curve (domain randomisation)"))
+
+
+def _figure_index(figs: dict) -> str:
+    """The figures, each a link: the inline ones again and every controller's overlay."""
+    out = [f"- [{k}](figures/{figs[k]})" for k in ("sma_psd", "crossover", "root_loci", "frontier",
+                                                  "rl_learning_curve", "rl_real_learning_curve") if figs.get(k)]
+    overlays = figs.get("overlay") or {}
+    if overlays:
+        out.append("- Linear vs MuJoCo time series: " + ", ".join(f"[{c}](figures/{f})" for c, f in overlays.items()))
+    if figs.get("crossover_hz"):
+        out.append("- K1/K2 SMA-PSD crossover frequencies [Hz] (Sim): " +
+                   "; ".join(f"{k}: {', '.join(f'{x:.2f}' for x in v) or 'none'}" for k, v in figs["crossover_hz"].items()))
+    return "\n".join(out) if out else "(none)"
 
 
 def _versions_line(res: dict) -> str:
@@ -40,13 +60,6 @@ def _versions_line(res: dict) -> str:
 
 def render(res: dict) -> str:
     figs = res.get("figures") or {}
-    flist = [f"- `figures/{v}`" for v in (figs.get("overlay") or {}).values()]
-    for k in ("sma_psd", "crossover", "root_loci", "frontier", "rl_learning_curve", "rl_real_learning_curve"):
-        if figs.get(k):
-            flist.append(f"- `figures/{figs[k]}` ({k})")
-    if figs.get("crossover_hz"):
-        flist.append("- K1/K2 SMA-PSD crossover frequencies [Hz] (Sim): " +
-                     "; ".join(f"{k}: {', '.join(f'{x:.2f}' for x in v) or 'none'}" for k, v in figs["crossover_hz"].items()))
     return "\n".join([
         "# halfcar-mj validation study\n",
         f"Mode **{res['mode']}**: {res['duration_s']:g} s per run, {res['seeds']} seed(s), 40 km/h, `thesis_code` "
@@ -56,7 +69,14 @@ def render(res: dict) -> str:
         "the linear model with / without Eq 2.1's V_x·θ̇ term; mujoco-physical = MuJoCo with the unilateral contact "
         "tire; mujoco-thesis = MuJoCo with a linear tire and the V_x·θ̇ term injected.\n",
         _versions_line(res),
-        summary_section(res), road_section(res), t72_section(res), poles_section(res), kalman_section(res), constraints_section(res),
+        "Read the summary first. The figure to open first is the LQ frontier (Section 12): every controller "
+        "against what the linear model allows; Section 15 says what holds on the realistic car. report.html is "
+        "this report with a table of contents and tables that sort by a click on a column.\n",
+        summary_section(res), road_section(res), t72_section(res),
+        *(figure(res, "", f"{c} on the linear model and on MuJoCo ({res['roads'][0]}, seed 0)", overlay=c)
+          for c in ("lqr-ga", "lqg-real")),
+        poles_section(res), figure(res, "root_loci", "root loci of the PID loops (thesis plant)"),
+        kalman_section(res), constraints_section(res),
         decomp_section(res), sweep_section(res), findings_section(res), _render_extra(res),
-        "## Figures\n\n" + ("\n".join(flist) if flist else "(none)") + "\n",
+        "## Figures\n\n" + _figure_index(figs) + "\n",
     ])

@@ -65,6 +65,14 @@ def mean(res, c, e, key="rms_sma", road=None):
     return a[key]["mean"]
 
 
+def figure(res: dict, key: str, caption: str, *, overlay: str | None = None) -> str:
+    """A study figure shown inline (Markdown image, relative to report.md), or '' where the
+    study drew none: ``key`` of results' ``figures``, or the ``overlay`` of a controller."""
+    figs = res.get("figures") or {}
+    name = (figs.get("overlay") or {}).get(overlay) if overlay is not None else figs.get(key)
+    return f"\n![{caption}](figures/{name})\n\n*Figure: {caption}.*\n" if isinstance(name, str) else ""
+
+
 def table(head: list[str], rows: list[list[str]]) -> str:
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     out += ["| " + " | ".join(r) + " |" for r in rows]
