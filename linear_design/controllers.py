@@ -34,6 +34,7 @@ from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from halfcar_mj.userfile import read_regular
 from linear_design import kalman, loop_lqg, policy, smc, thesis
 from linear_design.estimating import EstimatingController
+from linear_design.loop_plant import ROADS
 from linear_design.mpc import PreviewMPC
 from linear_design.plant import COUPLINGS, plant
 from linear_design.switching import GainSwitching
@@ -410,6 +411,11 @@ DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
                                    meaning="the rough road design's output weights"),
         "rough_R": DesignKey("number", low=0.0, low_open=True, meaning="its force weight [1/N^2]"),
         "rough_q": DesignKey("number", low=0.0, low_open=True, meaning="its filter's road noise [m^2/s]"),
+        "road_model": DesignKey("string", choices=ROADS, marks=True,
+                                meaning="the road the filter and gain assume (absent: independent)"),
+        "road_meaning": DesignKey("string", marks=True, meaning="the road model in words"),
+        "pade_order": DesignKey("integer", low=2.0, high=200.0, marks=True,
+                                meaning="the wheelbase delay's Padé order"),
     },
     "mlp-policy": {
         "observation": DesignKey("string", required=True, choices=policy.OBSERVATIONS, marks=True,

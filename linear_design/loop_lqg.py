@@ -49,10 +49,10 @@ from halfcar_mj.sensors import TABLE_3_1, SensorNoise
 from linear_design import kalman
 from linear_design.baselines import LQG_PITCH_MARGIN, LQG_TRAVEL_MARGIN
 from linear_design.frontier import OUTPUTS, SIGMA_FORCE
-from linear_design.loop_plant import LoopPlant, loop_frontier, loop_plant, lq_gain, passive_rms
+from linear_design.loop_plant import LOOP_PADE_ORDER as PADE_ORDER, LoopPlant, loop_frontier, loop_plant, lq_gain, passive_rms
 from linear_design.plant import plant as make_plant
 
-__all__ = ["Supervisor", "LoopLQG", "loop_filter", "passive_gain", "predicted_roughness", "build", "design_record",
+__all__ = ["road_frontier", "Supervisor", "LoopLQG", "loop_filter", "passive_gain", "predicted_roughness", "build", "design_record",
            "KIND"]
 
 #: The design files' ``kind`` of this controller.
@@ -250,10 +250,11 @@ class LoopLQG:
 
 @functools.lru_cache(maxsize=32)
 def _parts(params: VehicleParams, speed_mps: float, q: float, coupling: str, noise: SensorNoise,
-           weights: tuple[float, float, float], rho: float) -> tuple[LoopPlant, np.ndarray, np.ndarray, kalman.KalmanEstimator]:
+           weights: tuple[float, float, float], rho: float, road: str = "independent",
+           pade_order: int = PADE_ORDER) -> tuple[LoopPlant, np.ndarray, np.ndarray, kalman.KalmanEstimator]:
     """The plant, gain and a filter of one design on one car: a study builds the same one
     for every run of a table."""
-    lp = loop_plant(params, speed_mps=speed_mps, q=q, coupling=coupling, noise=noise)
+    lp = loop_plant(params, speed_mps=speed_mps, q=q, coupling=coupling, noise=noise, road=road, pade_order=pade_order)
     K = lq_gain(lp, weights, rho)
     Kp = passive_gain(params, speed_mps=speed_mps, coupling=coupling)
     for a in (K, Kp):
@@ -266,8 +267,12 @@ def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, no
     """The runtime of a ``loop-lqg`` design file for the car ``params`` (its loop: lag and
     sensors) at ``speed_mps``, its filter's road noise ``q`` [m²/s]."""
     w = design["weights"]
+    # The road the design's filter and gain assume (absent: each wheel's road independent,
+    # the first lqg-real's), its delay for this run's speed.
+    road = (design.get("road_model", "independent"), int(design.get("pade_order", PADE_ORDER)))
     lp, K, Kp, est = _parts(params, float(speed_mps), float(q), design.get("coupling", "physical"), noise or TABLE_3_1,
-                        (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])), float(design["R"]))
+                            (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])), float(design["R"]),
+                            *road)
     sv = design.get("supervisor")
     supervisor = None if sv is None else Supervisor(**{k: float(v) for k, v in sv.items()})
     rough = None
@@ -275,7 +280,7 @@ def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, no
         w = design["rough_weights"]
         lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), design.get("coupling", "physical"),
                                      noise or TABLE_3_1, (float(w["pitch"]), float(w["travel_rear"]),
-                                                          float(w["tire_rear"])), float(design["rough_R"]))
+                                                          float(w["tire_rear"])), float(design["rough_R"]), *road)
         rough = (K_r, kalman.KalmanEstimator(est_r.design), _roughness(lp, lp_r))
     return LoopLQG(lp, K, kalman.KalmanEstimator(est.design), Kp, force_limit_per_motor=params.motor_force_max,
                    supervisor=supervisor, rough=rough, name=name)
@@ -286,35 +291,71 @@ def _roughness(design: LoopPlant, road: LoopPlant) -> float:
     return predicted_roughness(design, road)
 
 
-def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str,
-                  command: str) -> dict:
-    """The design file of ``lqg-real``: the least-heave design of the loop's LQ frontier
-    (:func:`linear_design.loop_plant.loop_frontier`) at the ``lqg`` design's constraints and
-    margins (RMS pitch ≤ 0.95 × passive, 3σ rear travel ≤ 0.045 m, 3σ command at the motors'
-    limit), its filter's road noise the design road's (a number: no oracle of the run's road)."""
+def _frontier(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str, road_model: str,
+              pade_order: int):
+    """The loop's frontier on the design road at ``lqg``'s constraints and margins: the
+    parsed road, its q, the road model's keywords, the loop plant, passive's RMS, the best
+    design and the grid's designs."""
     rs = parse_spec(road_spec)
     if rs.kind != "iso":
         raise InputError("road", road_spec, "an iso:<class> spec (the design road's spectrum)")
     q = velocity_intensity(rs.option("road_class"), speed_mps, level=rs.option("level"))
-    lp = loop_plant(params, speed_mps=speed_mps, q=q)
-    passive = passive_rms(params, speed_mps=speed_mps, q=q)
+    road = dict(road=road_model, pade_order=pade_order)
+    lp = loop_plant(params, speed_mps=speed_mps, q=q, **road)
+    passive = passive_rms(params, speed_mps=speed_mps, q=q, **road)
     for name, v in zip(OUTPUTS, passive):
         if not (math.isfinite(float(v)) and float(v) > 0.0):
             raise InputError("params", params_name, f"a car whose passive RMS outputs on the design road are finite "
                                                     f"and > 0 (its {name} is {float(v)!r})")
+    best, points = loop_frontier(lp, params, pitch_max=1.0 - LQG_PITCH_MARGIN,
+                                 travel_max_m=THESIS_LIMITS.travel_m * (1.0 - LQG_TRAVEL_MARGIN), passive=passive)
+    return rs, q, road, lp, passive, best, points
+
+
+def road_frontier(params: VehicleParams, *, speed_mps: float, road_spec: str, road_model: str,
+                  pade_order: int = PADE_ORDER) -> dict:
+    """The loop's frontier at ``lqg-real``'s constraints on ``road_model``: the least heave
+    over passive's (on that road), the design's pitch ratio and 3σ rear travel [m]."""
+    _, _, _, _, passive, best, _ = _frontier(params, params_name="params", speed_mps=speed_mps, road_spec=road_spec,
+                                             road_model=road_model, pade_order=pade_order)
+    return {"road_model": road_model, "pade_order": pade_order, "heave": float(best.rms[0] / passive[0]),
+            "pitch": float(best.rms[1] / passive[1]), "travel_3sigma_m": float(SIGMA_FORCE * best.rms[2])}
+
+
+#: What each road model of a design file means (its ``road_meaning``).
+ROAD_MEANING = {
+    "independent": "each wheel's road velocity white with the design road's intensity (the wheelbase correlation "
+                   "left out), as the Kalman filter assumes",
+    "wheelbase": "the front wheel's road velocity white with the design road's intensity, the rear wheel's the same "
+                 "a wheelbase later (cascaded Pade sections of pade_order): the filter estimates the road ahead of "
+                 "the rear wheel and the gain feeds it forward",
+}
+
+
+def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str,
+                  command: str, road_model: str = "independent", pade_order: int = PADE_ORDER) -> dict:
+    """The design file of ``lqg-real``: the least-heave design of the loop's LQ frontier
+    (:func:`linear_design.loop_plant.loop_frontier`) at the ``lqg`` design's constraints and
+    margins (RMS pitch ≤ 0.95 × passive, 3σ rear travel ≤ 0.045 m, 3σ command at the motors'
+    limit), its filter's road noise the design road's (a number: no oracle of the run's road),
+    on ``road_model`` (:data:`linear_design.loop_plant.ROADS`; ``wheelbase``: the filter and the
+    gain know the rear wheel's road is the front's a wheelbase later)."""
+    rs, q, road, lp, passive, best, points = _frontier(params, params_name=params_name, speed_mps=speed_mps,
+                                                        road_spec=road_spec, road_model=road_model,
+                                                        pade_order=pade_order)
     pitch_max = 1.0 - LQG_PITCH_MARGIN
     travel_max = THESIS_LIMITS.travel_m * (1.0 - LQG_TRAVEL_MARGIN)
-    best, points = loop_frontier(lp, params, pitch_max=pitch_max, travel_max_m=travel_max, passive=passive)
     # The rough road's design: the next class, at the same constraints on its own road.
     rough_class = ROUGH_CLASS[rs.option("road_class")]
     q_r = velocity_intensity(rough_class, speed_mps, level=rs.option("level"))
-    lp_r = loop_plant(params, speed_mps=speed_mps, q=q_r)
+    lp_r = loop_plant(params, speed_mps=speed_mps, q=q_r, **road)
     rough, _ = loop_frontier(lp_r, params, pitch_max=pitch_max, travel_max_m=ROUGH_TRAVEL_3SIGMA_M,
-                             passive=passive_rms(params, speed_mps=speed_mps, q=q_r))
+                             passive=passive_rms(params, speed_mps=speed_mps, q=q_r, **road))
     r_rough = predicted_roughness(lp, lp_r)
     beyond = ROUGH_CLASS[rough_class]
     r_beyond = predicted_roughness(lp, loop_plant(params, speed_mps=speed_mps,
-                                                  q=velocity_intensity(beyond, speed_mps, level=rs.option("level"))))
+                                                  q=velocity_intensity(beyond, speed_mps, level=rs.option("level")),
+                                                  **road))
     supervisor = dict(SUPERVISOR, rough_from=r_rough, rough_to=r_beyond)
     return {
         "controller": "lqg-real", "kind": KIND,
@@ -324,7 +365,7 @@ def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, 
         "params": params_name, "params_values": params.to_dict(), "coupling": "physical",
         "speed_kmh": speed_mps * 3.6, "road": rs.canonical(), "command": command, "versions": library_versions(),
         "weights": {"heave": 1.0, "pitch": best.weights[0], "travel_rear": best.weights[1], "tire_rear": 0.0},
-        "R": best.rho, "kalman_q": q,
+        "R": best.rho, "kalman_q": q, "road_model": road_model, "pade_order": pade_order,
         "rough_class": rough_class, "rough_q": q_r,
         "rough_weights": {"heave": 1.0, "pitch": rough.weights[0], "travel_rear": rough.weights[1], "tire_rear": 0.0},
         "rough_R": rough.rho,
@@ -349,6 +390,5 @@ def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, 
         "solver": {"method": "weight grid (log10 pitch -3..2, travel -2..6), bisection of rho on the force, "
                              "Nelder-Mead on the constraints (linear_design.loop_plant.loop_frontier)",
                    "grid_designs": len(points)},
-        "road_model": "each wheel's road velocity white with the design road's intensity (the wheelbase "
-                      "correlation left out), as the Kalman filter assumes",
+        "road_meaning": ROAD_MEANING[road_model],
     }

@@ -18,8 +18,13 @@ car has. State at a tick t_k, before the sample of t_k enters the filter::
   its random walk at the tick.
 
 The motors' force–velocity envelope is not in the model: around zero force it does not
-bind, so its linearisation is the unconstrained motor. The road is the Kalman filter's:
-each wheel's road velocity white with intensity ``q`` (the wheelbase correlation left out).
+bind, so its linearisation is the unconstrained motor. The road (``road``) is the Kalman
+filter's, each wheel's road velocity white with intensity ``q`` (``"independent"``: the
+wheelbase correlation left out), or the road the car drives (``"wheelbase"``): the front
+wheel's road velocity white, the rear's the same a wheelbase later, the delay as cascaded
+Padé sections (:func:`linear_design.frontier.delay_model`) whose states join the vehicle's.
+On that road the filter estimates the front road's recent past from the readings and the
+LQ gain feeds it forward: the loop's frontier on the road it drives.
 
 :func:`lq_gain` is the sampled LQ design on the vehicle and motor (the cost integrated
 over the tick, Van Loan 1978); :func:`loop_rms` the closed loop of this plant, its Kalman
@@ -41,11 +46,11 @@ from halfcar_mj.errors import InputError
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.sensors import TABLE_3_1, SensorImperfections, SensorNoise, chain_design
 from halfcar_mj.timing import PHYSICS_DT_S
-from linear_design.frontier import OUTPUTS, SIGMA_FORCE, output_map
+from linear_design.frontier import OUTPUTS, SIGMA_FORCE, delay_model, output_map
 from linear_design.kalman import van_loan
 from linear_design.plant import Plant, plant as make_plant
 
-__all__ = ["LoopPlant", "loop_plant", "lq_gain", "loop_rms", "passive_rms", "LoopPoint", "loop_frontier",
+__all__ = ["LoopPlant", "loop_plant", "ROADS", "LOOP_PADE_ORDER", "lq_gain", "loop_rms", "passive_rms", "LoopPoint", "loop_frontier",
            "CHAINED"]
 
 #: Channels of y that pass the sensor chain (filter, latency, bias): z̈_r, θ̇, z̈_s.
@@ -71,9 +76,12 @@ class LoopPlant:
     P0 : ndarray, shape (n, n)
         The filter's prior: the steady-state prior with the turn-on bias' variance added.
     n_control : int
-        The states the LQ gain feeds back: the vehicle's 8 and, with a lag, the motor's force.
+        The states the cost and the LQ gain see: the vehicle's 8, with a lag the motor's
+        force, and on the ``wheelbase`` road the delay's states (fed forward: preview).
     n_bias : int
         The bias states, last (0 for sensors without bias).
+    n_road : int
+        The wheelbase delay's states, the last of the ``n_control`` (0 on the independent road).
     cost : ndarray, shape (5, n_control + 1, n_control + 1)
         Over a tick, ∫ ξᵀ Q_i ξ dt of each of :data:`~linear_design.frontier.OUTPUTS` and of
         the command, ξ = [vehicle and motor states; u] at the tick's start (no noise).
@@ -100,10 +108,34 @@ class LoopPlant:
     physics_dt: float
     q: float
     delay_steps: int
+    n_road: int = 0
 
     @property
     def n(self) -> int:
         return self.Phi.shape[0]
+
+
+#: The roads of :func:`loop_plant` (module doc).
+ROADS = ("independent", "wheelbase")
+#: Order of the wheelbase delay's Padé cascade (8 sections): at 40 km/h on iso:B the loop's
+#: frontier is 0.3939 × passive at 16 and 0.3902 at 32 (1 % apart, 16 states against 32).
+LOOP_PADE_ORDER = 16
+
+
+def _with_road(A: np.ndarray, B: np.ndarray, G: np.ndarray, *, delay_s: float, road: str,
+               pade_order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """ż = A z + B u + G w on ``road``: as given (``independent``: w the two wheels' road
+    velocities), or with the delay's states appended and one input, the front wheel's road
+    velocity (``wheelbase``). Returns A, B, G and the number of road states."""
+    if road == "independent":
+        return A, B, G, 0
+    if road != "wheelbase":
+        raise InputError("road", road, f"one of {list(ROADS)}")
+    Ap, Bp, Cp, Dp = delay_model(delay_s, pade_order)
+    n, m = A.shape[0], Ap.shape[0]
+    g_f, g_r = G[:, [0]], G[:, [1]]
+    A2 = np.block([[A, g_r @ Cp], [np.zeros((m, n)), Ap]])
+    return A2, np.concatenate([B, np.zeros(m)]), np.vstack([g_f + g_r @ Dp, Bp]), m
 
 
 def _lagged(P: Plant, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -135,7 +167,8 @@ def _sampled_cost(A: np.ndarray, B: np.ndarray, H: np.ndarray, T: float) -> np.n
 
 
 def loop_plant(params: VehicleParams, *, speed_mps: float, q: float, coupling: str = "physical",
-               noise: SensorNoise = TABLE_3_1, physics_dt_s: float = PHYSICS_DT_S) -> LoopPlant:
+               noise: SensorNoise = TABLE_3_1, physics_dt_s: float = PHYSICS_DT_S, road: str = "independent",
+               pade_order: int = LOOP_PADE_ORDER) -> LoopPlant:
     """The design plant of the loop ``params`` closes (module doc).
 
     Parameters
@@ -149,6 +182,10 @@ def loop_plant(params: VehicleParams, *, speed_mps: float, q: float, coupling: s
         The readings' channels, variances and period (the tick).
     physics_dt_s : float
         The step the sensor chain runs at [s].
+    road : {"independent", "wheelbase"}
+        The road model (module doc).
+    pade_order : int
+        ``wheelbase``: the delay's order (even; 16 sections' states join the state).
     """
     if not (isinstance(q, (int, float)) and math.isfinite(q) and q > 0.0):
         raise InputError("q", q, "a road-velocity intensity > 0 m^2/s")
@@ -160,7 +197,10 @@ def loop_plant(params: VehicleParams, *, speed_mps: float, q: float, coupling: s
     imperfect = SensorImperfections.of(params)
     chain = chain_design(imperfect, dt=h, period=T)
     tau = params.motor_time_constant
-    Az, Bz, Gz = _lagged(P, tau)
+    # State: [x (8), f (with a lag), road (m_r), f (without), filter, line, bias]: the
+    # states the cost and the LQ gain see first, contiguous.
+    Az, Bz, Gz, m_r = _with_road(*_lagged(P, tau), delay_s=params.wheelbase / speed_mps, road=road,
+                                 pade_order=pade_order)
     nz = Az.shape[0]
     m = len(noise.channels)
     Cy, Dy = (np.asarray(a, float) for a in P.outputs(noise.channels))
@@ -176,18 +216,18 @@ def loop_plant(params: VehicleParams, *, speed_mps: float, q: float, coupling: s
     d, c3 = chain.delay, CHAINED
     biased = bool(np.any(chain.sigma0 > 0.0) or np.any(chain.walk > 0.0))
     n_fz, n_line, n_b = nf * c3, d * c3, (c3 if biased else 0)
-    n = 9 + n_fz + n_line + n_b  # [x, f] always: with τ = 0 f is the last step's force
-    i_f, i_z, i_l, i_b = 8, 9, 9 + n_fz, 9 + n_fz + n_line
+    n = 9 + m_r + n_fz + n_line + n_b  # [x, f] always: with τ = 0 f is the last step's force
+    i_f = 8 if tau > 0.0 else nz
+    i_z = 9 + m_r
+    i_l, i_b = i_z + n_fz, i_z + n_fz + n_line
     F = np.zeros((n, n))
     G_u = np.zeros(n)
     # The vehicle (and motor) over one physics step, exact (ZOH on the command).
     M = np.zeros((nz + 1, nz + 1))
     M[:nz, :nz], M[:nz, nz] = Az * h, Bz * h
     E = scipy.linalg.expm(M)
-    if tau > 0.0:
-        F[:9, :9], G_u[:9] = E[:nz, :nz], E[:nz, nz]
-    else:
-        F[:8, :8], G_u[:8] = E[:8, :8], E[:8, 8]
+    F[:nz, :nz], G_u[:nz] = E[:nz, :nz], E[:nz, nz]
+    if tau == 0.0:
         G_u[i_f] = 1.0  # f becomes this step's force
     # The sample of this step, s = Cy x + Dy f, for the chained channels.
     S = np.zeros((m, n))
@@ -239,15 +279,15 @@ def loop_plant(params: VehicleParams, *, speed_mps: float, q: float, coupling: s
     if n_b:
         P0[i_b:, i_b:] += np.diag(chain.sigma0 ** 2)
     # The sampled cost of each output and of the command, over [vehicle, motor; u].
-    nc = 9 if tau > 0.0 else 8
+    nc = nz
     C8, D8 = output_map(P)
     H = np.zeros((len(OUTPUTS) + 1, nc + 1))
     H[:len(OUTPUTS), :8] = C8
-    H[:len(OUTPUTS), 8] = D8  # on f with a lag, on u without
+    H[:len(OUTPUTS), 8 if tau > 0.0 else nc] = D8  # on f with a lag, on u without
     H[len(OUTPUTS), nc] = 1.0
     cost = np.array([_sampled_cost(Az, Bz, H[[i]], T) for i in range(H.shape[0])])
     return LoopPlant(Phi=Phi, Gam=Gam, Qd=Qd, C=C, R=R, P_prior=P_prior, L=L, P0=P0, n_control=nc, n_bias=n_b, cost=cost, plant=P, dt=T,
-                     physics_dt=h, q=float(q), delay_steps=d)
+                     physics_dt=h, q=float(q), delay_steps=d, n_road=m_r)
 
 
 def lq_gain(lp: LoopPlant, weights: tuple[float, float, float], rho: float) -> np.ndarray:
@@ -256,13 +296,30 @@ def lq_gain(lp: LoopPlant, weights: tuple[float, float, float], rho: float) -> n
     on the sensor chain's states, which the vehicle does not feel). Shape (n,)."""
     w = np.array([1.0, *weights, rho])
     Q = np.tensordot(w, lp.cost, axes=1)
-    nc = lp.n_control
-    A, B = lp.Phi[:nc, :nc], lp.Gam[:nc, None]
-    Qx, N, Ru = Q[:nc, :nc], Q[:nc, nc:], Q[nc:, nc:]
+    nc, nr = lp.n_control, lp.n_road
+    n1 = nc - nr  # the controlled states; the road's after them are exogenous
+    A, B = lp.Phi[:n1, :n1], lp.Gam[:n1, None]
+    Qx, N, Ru = Q[:n1, :n1], Q[:n1, nc:], Q[nc:, nc:]
     P = scipy.linalg.solve_discrete_are(A, B, Qx, Ru, s=N)
-    K = np.linalg.solve(Ru + B.T @ P @ B, B.T @ P @ A + N.T).reshape(nc)
+    S = Ru + B.T @ P @ B
+    K1 = np.linalg.solve(S, B.T @ P @ A + N.T)
     out = np.zeros(lp.n)
-    out[:nc] = K
+    out[:n1] = K1.reshape(n1)
+    if nr:
+        # The road's states are exogenous (x2' = A22 x2), so the full Riccati equation splits:
+        # P11 the one above, and the cross term P12 of the Stein equation
+        # P12 − (A11 − B K1)ᵀ P12 A22 = Q12 − K1ᵀ N2ᵀ + (A11 − B K1)ᵀ P11 A12 (unique: both
+        # stable); the preview gain K2 = S⁻¹ (Bᵀ (P11 A12 + P12 A22) + N2ᵀ). One 9-state
+        # Riccati solve where the augmented one is ill-conditioned (the road uncontrollable).
+        A12, A22 = lp.Phi[:n1, n1:nc], lp.Phi[n1:nc, n1:nc]
+        Q12, N2 = Q[:n1, n1:nc], Q[n1:nc, nc:]
+        M = A - B @ K1
+        rhs = Q12 - K1.T @ N2.T + M.T @ P @ A12
+        # vec(Mᵀ X A22) = (A22ᵀ ⊗ Mᵀ) vec X, column-major vec.
+        lhs = np.eye(n1 * nr) - np.kron(A22.T, M.T)
+        P12 = np.linalg.solve(lhs, rhs.reshape(-1, order="F")).reshape((n1, nr), order="F")
+        K2 = np.linalg.solve(S, B.T @ (P @ A12 + P12 @ A22) + N2.T)
+        out[n1:nc] = K2.reshape(nr)
     return out
 
 
@@ -307,16 +364,19 @@ def loop_rms(lp: LoopPlant, K: np.ndarray, L: np.ndarray | None = None) -> tuple
 
 
 def passive_rms(params: VehicleParams, *, speed_mps: float, q: float, coupling: str = "physical",
-                noise: SensorNoise = TABLE_3_1) -> np.ndarray:
+                noise: SensorNoise = TABLE_3_1, road: str = "independent", pade_order: int = LOOP_PADE_ORDER) -> np.ndarray:
     """The passive car's RMS of the :data:`~linear_design.frontier.OUTPUTS` on the same
     road and by the same sampled computation as :func:`loop_rms`."""
     P = make_plant(params, speed_mps=speed_mps, coupling=coupling, active=False)
-    Phi, Qd = van_loan(P.A, P.G, q, noise.period_s)
+    A, B, G, _ = _with_road(P.A, P.B[:, 0], P.G, delay_s=params.wheelbase / speed_mps, road=road,
+                            pade_order=pade_order)
+    Phi, Qd = van_loan(A, G, q, noise.period_s)
     X = scipy.linalg.solve_discrete_lyapunov(Phi, Qd)
+    k = A.shape[0]
     C8, _ = output_map(P)
-    H = np.zeros((len(OUTPUTS), 9))
+    H = np.zeros((len(OUTPUTS), k + 1))
     H[:, :8] = C8
-    ms = [np.trace(_sampled_cost(P.A, P.B[:, 0], H[[i]], noise.period_s)[:8, :8] @ X) for i in range(len(OUTPUTS))]
+    ms = [np.trace(_sampled_cost(A, B, H[[i]], noise.period_s)[:k, :k] @ X) for i in range(len(OUTPUTS))]
     return np.sqrt(np.array(ms) / noise.period_s)
 
 

@@ -182,3 +182,64 @@ def test_the_roughness_of_the_design_road_is_one_and_grows_with_the_class(realis
 def test_oracle_is_refused_for_a_loop_design():
     with pytest.raises(InputError, match="^controller: got 'oracle:lqg-real'"):
         resolve("oracle:lqg-real")
+
+
+@pytest.fixture(scope="module")
+def wheelbase_loop(realistic):
+    return lpm.loop_plant(realistic, speed_mps=V, q=Q_B, road="wheelbase", pade_order=16)
+
+
+def test_the_wheelbase_road_is_the_continuous_frontiers_road(realistic):
+    # Two computations of the passive car on the road it drives: the continuous frontier's
+    # (linear_design.frontier, exact RMS) and the loop's (sampled at the tick), the same delay.
+    from linear_design import frontier
+
+    cont = np.array(frontier.passive_point(realistic, speed_mps=V, road_class="B")[:4])
+    tick = lpm.passive_rms(realistic, speed_mps=V, q=Q_B, road="wheelbase", pade_order=frontier.PADE_ORDER)
+    assert np.all(np.abs(tick / cont - 1.0) < 0.01), (tick, cont)
+    # ... and not the independent road's (the correlation moves the heave by ~2 %).
+    indep = lpm.passive_rms(realistic, speed_mps=V, q=Q_B)
+    assert abs(indep[0] / cont[0] - 1.0) > 0.015
+
+
+def test_the_preview_gain_is_the_augmented_riccati_solution(wheelbase_loop):
+    import scipy.linalg
+
+    lp = wheelbase_loop
+    assert lp.n_road == 16 and lp.n == 21 + 16
+    weights, rho = (0.35, 0.89, 0.0), 1e-8
+    K = lpm.lq_gain(lp, weights, rho)
+    w = np.array([1.0, *weights, rho])
+    Q = np.tensordot(w, lp.cost, axes=1)
+    nc = lp.n_control
+    A, B = lp.Phi[:nc, :nc], lp.Gam[:nc, None]
+    P = scipy.linalg.solve_discrete_are(A, B, Q[:nc, :nc], Q[nc:, nc:], s=Q[:nc, nc:])
+    full = np.linalg.solve(Q[nc:, nc:] + B.T @ P @ B, B.T @ P @ A + Q[:nc, nc:].T).reshape(nc)
+    assert np.max(np.abs(K[:nc] - full)) < 1e-7 * np.max(np.abs(full))
+    assert np.abs(K[nc - 16:nc]).max() > 0 and not np.any(K[nc:])  # the road fed forward; the chain not
+
+
+def test_on_the_road_the_car_drives_the_loop_allows_more(realistic):
+    # The filter's road (independent wheels) reproduces the committed design's frontier; on
+    # the wheelbase road the filter estimates the road ahead of the rear wheel and the
+    # frontier's heave falls (the study reports it: report section 15).
+    d = resolve("lqg-real").design
+    indep = loop_lqg.road_frontier(realistic, speed_mps=V, road_spec="iso:B", road_model="independent")
+    assert indep["heave"] == pytest.approx(d["ratio_to_passive"]["heave"], rel=1e-9)
+    wb = loop_lqg.road_frontier(realistic, speed_mps=V, road_spec="iso:B", road_model="wheelbase", pade_order=16)
+    assert wb["heave"] < 0.95 * indep["heave"] and wb["pitch"] <= 0.95 + 1e-9 and wb["travel_3sigma_m"] <= 0.045 + 1e-9
+
+
+def test_a_wheelbase_design_file_runs_and_a_bad_road_model_is_refused(tmp_path):
+    import json
+
+    from validation.experiment import RunConfig, simulate
+
+    d = dict(resolve("lqg-real").design, road_model="wheelbase", pade_order=8)
+    p = tmp_path / "wb.json"
+    p.write_text(json.dumps(d))
+    m = simulate(RunConfig(params="realistic", road="iso:B", duration_s=1.0), str(p)).metrics
+    assert m.rms_force > 0
+    p.write_text(json.dumps(dict(d, road_model="ahead")))
+    with pytest.raises(InputError, match="road_model.*independent"):
+        resolve(str(p))

@@ -34,6 +34,7 @@ from halfcar_mj.telemetry import cli_inspect
 from linear_design import analysis, baselines, hinf, kalman, loop_lqg, smc, thesis
 from linear_design.baselines import BASELINES
 from linear_design.controllers import THESIS_NAMES, controller_names, resolve
+from linear_design.loop_plant import ROADS
 from linear_design.plant import check_coupling, plant
 from linear_design.tuning import design_lqr
 from validation import cluster, experiment, nonlinear_tuning, pins, runplot, scorecard, study, sweep
@@ -428,8 +429,10 @@ def cmd_design(args: argparse.Namespace) -> int:
         print(f"wrote {args.out}: eta {record['eta']:.4g} m/s^2, boundary layer {record['boundary_layer']:.4g} m/s")
         return 0
     if args.kind == "lqg-real":
+        if args.road_model != "independent":
+            argv += ["--road-model", args.road_model]
         record = loop_lqg.design_record(prm, params_name=args.params, speed_mps=speed, road_spec=args.road,
-                                        command=shlex.join(argv))
+                                        command=shlex.join(argv), road_model=args.road_model)
         _write_design(args, record)
         r = record["ratio_to_passive"]
         print(f"wrote {args.out}: heave {r['heave']:.3f}, pitch {r['pitch']:.3f}, rear travel {r['travel_rear']:.3f} "
@@ -574,6 +577,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="lqr-ga-mujoco: length of each fitness run [s] (default 10)")
     dp.add_argument("--travel-margin", type=float, default=0.0,
                     help="lqr-ga-mujoco: the fitness runs' peak travel within (1 - margin) x 0.05 m (default 0)")
+    dp.add_argument("--road-model", default="independent", choices=ROADS,
+                    help="lqg-real: the road its filter and gain assume: independent (each wheel's road velocity "
+                         "white, default) or wheelbase (the rear's the front's a wheelbase later)")
     dp.add_argument("--quiet", action="store_true", help="no progress bar")
     dp.set_defaults(func=cmd_design)
 

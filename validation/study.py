@@ -26,7 +26,7 @@ from halfcar_mj.errors import SimulationError
 from halfcar_mj.linearize import linearize
 from halfcar_mj.metrics import METRIC_KEYS
 from halfcar_mj.sensors import TABLE_3_1
-from linear_design import analysis, frontier, hinf, kalman, thesis
+from linear_design import analysis, frontier, hinf, kalman, loop_lqg, thesis
 from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
 from linear_design.plant import plant
 from linear_design.switching import crossover_frequency
@@ -88,6 +88,10 @@ class Mode:
     #: Controllers whose linear-vs-MuJoCo overlay is drawn (None: every controller's own).
     overlays: tuple[str, ...] | None = None
 
+
+#: Padé orders of the wheelbase delay at which the study reads the loop's frontier on the
+#: road the car drives (the value moves by ~1 % from one to the next: both are reported).
+WHEELBASE_PADE_ORDERS = (32, 48)
 
 MODES = {
     "full": Mode("full", 20.0, 5, CONTROLLERS, MAIN_ENGINES, True, tuple(c for c in CONTROLLERS if c != "passive"),
@@ -818,6 +822,12 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                             road_class=road_mod.parse_spec(road).option("road_class"), fine=mode.name == "full",
                             step=step, refine=refine, candidates=_design_weights("lqg"),
                             queries=tuple((c["pitch"], c["travel"]) for c in placed), priority=2)
+        # The loop's frontier on the road the car drives (the rear wheel's road the front's a
+        # wheelbase later), at two Padé orders of the delay: how far lqg-real is from what
+        # its loop allows there (its design file holds the frontier on its filter's road).
+        road_fronts = ([work.submit(cached, loop_lqg.road_frontier, params_mod.named("realistic"), speed_mps=SPEED_MPS,
+                                    road_spec=road, road_model="wheelbase", pade_order=k, priority=2)
+                        for k in WHEELBASE_PADE_ORDERS] if "lqg-real" in mode.controllers else [])
         sweep = []
         for part in sweep_parts:  # in order: the table is the serial one
             sweep += part.result()[0]
@@ -871,7 +881,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                             if k != "curve"} if "rl-real" in mode.controllers else None),
                                "frontier_pitch": d["ratio_to_passive"]["pitch"], "rough_class": d["rough_class"],
                                "roughness": {k: v for k, v in d["roughness"].items() if k != "meaning"},
-                               "loop": d["loop"]}
+                               "loop": d["loop"], "frontier_wheelbase": [f.result() for f in road_fronts]}
         if mode.figures:
             phases.start("the figures")
             results["figures"] = _figures(tmp / "figures", keep, mode, road, results["frontier"], work)

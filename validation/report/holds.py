@@ -66,6 +66,30 @@ def _class_rows(res, c):
     return table(head, rows), cells, engines
 
 
+def _frontier_line(loop: dict, measured: float, frontier: float) -> str:
+    """The loop's frontier on the filter's road and on the road the car drives, and the
+    design's distance to it."""
+    text = (f"- **The loop's frontier** (the best LQG design of the loop's own plant, the filter in the loop, "
+            f"at pitch ≤ 0.95 × passive and 3σ rear travel ≤ 0.045 m). On the design's filter's road (each "
+            f"wheel's road velocity white, the wheelbase correlation left out): {fmt(frontier, 3)} × passive, "
+            f"which the car beats ({fmt(measured / frontier, 3)} ×), since its road is not that one.")
+    wb = loop.get("frontier_wheelbase") or []
+    if not wb:
+        return text
+    last = wb[-1]
+    orders = words([f"{fmt(x['heave'], 3)} at Padé order {x['pade_order']}" for x in wb])
+    d = measured / last["heave"]
+    return (text + f" On the road the car drives (the rear wheel's road the front's a wheelbase later, the delay "
+            f"as Padé sections whose states the filter estimates from the readings, so the gain feeds the road "
+            f"ahead of the rear wheel forward): {orders} × passive on that road. The car measures {fmt(d, 3)} × "
+            f"the last (target ≤ {FRONTIER_DISTANCE:g} ×: {'met' if d <= FRONTIER_DISTANCE else '**not met**'}). "
+            f"The heave target of {HEAVE_TARGET:g} × lies "
+            + ("above this frontier: no bound puts it out of reach of the linearised loop; `lqg-real`, designed on "
+               "the filter's road, does not reach it." if last["heave"] < HEAVE_TARGET else
+               "below this frontier: out of reach of the best LQG design of the linearised loop.")
+            + " (An achievable value: the optimum over every controller of the linear loop is at most this.)")
+
+
 def _sweep_seeds(res) -> int:
     return len({x["seed"] for x in res.get("sweep") or []})
 
@@ -175,12 +199,7 @@ def holds_section(res) -> str:
              + (f" The best earlier design there, `{best_earlier}`, is at {fmt(by[best_earlier]['rms_sma'], 3)} × with "
                 f"its limits {'met' if by[best_earlier]['met'] else 'missed'}." if best_earlier else "")
              + f" Target ≤ {HEAVE_TARGET:g} ×: {'met' if me['rms_sma'] <= HEAVE_TARGET and me['met'] else '**not met**'}."]
-    concl.append(f"- **The loop's frontier** (LQG on the loop's own plant, the filter in the loop; the Kalman "
-                 f"filter's road: each wheel's velocity white, the wheelbase correlation left out) puts the least "
-                 f"heave at pitch ≤ 0.95 × passive and 3σ rear travel ≤ 0.045 m at {fmt(frontier, 3)} × passive; the "
-                 f"car measures {fmt(me['rms_sma'] / frontier, 3)} × that value (target ≤ {FRONTIER_DISTANCE:g} ×). "
-                 "The frontier's road is not the run's, so this distance is not a bound; a bound for the target "
-                 f"of {HEAVE_TARGET:g} × would need the frontier on the correlated road (not computed).")
+    concl.append(_frontier_line(loop, me["rms_sma"], frontier))
     for e in engines:
         worse = [cls for (cls, ee), (h, tr, tp) in sorted(cells.items()) if ee == e and h > 1.0]
         travel_worse = [cls for (cls, ee), (h, tr, tp) in sorted(cells.items()) if ee == e and tr > tp]
