@@ -55,6 +55,13 @@ class DesignLimits:
         check_range("travel_m", self.travel_m, 0.0, 1.0, low_inclusive=False, unit="m")
         check_range("pitch_rate_rad_s", self.pitch_rate_rad_s, 0.0, 100.0, low_inclusive=False, unit="rad/s")
 
+    def missed(self, *, travel_m: float, pitch_rate_rad_s: float, force_n: float, force_max_n: float) -> list[str]:
+        """The limits a run's peaks miss, of ``travel``, ``pitch rate`` and ``force`` (the
+        motors' total ``force_max_n``, to 1e-6 N: a clipped command is at it exactly)."""
+        return [name for name, bad in (("travel", travel_m > self.travel_m),
+                                       ("pitch rate", pitch_rate_rad_s > self.pitch_rate_rad_s),
+                                       ("force", force_n > force_max_n + 1e-6)) if bad]
+
 
 #: Section 7.2 of the thesis.
 THESIS_LIMITS = DesignLimits()

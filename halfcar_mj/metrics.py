@@ -22,7 +22,7 @@ from halfcar_mj.loop import BLOCK_TICKS
 from halfcar_mj.params import WHEELS_PER_AXLE, VehicleParams
 from halfcar_mj.runio import RunSeries
 
-__all__ = ["Metrics", "METRIC_KEYS", "MetricsAccumulator", "summarize", "check_finite"]
+__all__ = ["Metrics", "METRIC_KEYS", "MetricsAccumulator", "summarize", "check_finite", "TRAVEL_KEYS", "max_travel_of"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -124,6 +124,16 @@ class Metrics:
         """Largest peak deflection or wheel travel of either axle [m]."""
         return max(self.max_susp_defl_front, self.max_susp_defl_rear,
                    self.max_wheel_travel_front, self.max_wheel_travel_rear)
+
+
+#: The peak travels of a run: both struts' deflections and both wheels' travel [m].
+TRAVEL_KEYS: tuple[str, ...] = ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
+                                "max_wheel_travel_rear")
+
+
+def max_travel_of(summary: "dict[str, float]") -> float:
+    """The largest of :data:`TRAVEL_KEYS` in a summary or run record (:attr:`Metrics.max_travel`)."""
+    return max(summary[k] for k in TRAVEL_KEYS)
 
 
 #: The upper edge of ``rms_sma_lt4hz``'s band [Hz].
@@ -351,8 +361,7 @@ class MetricsAccumulator:
         del sma
         rms_pitch_rate, rms_force = _rms(col("pitch_rate")), _rms(col("u"))
         self.cols.close()
-        travel = max(self.peak[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
-                                             "max_wheel_travel_rear"))
+        travel = max_travel_of(self.peak)
         # A non-finite metric fails the run here, before any summary is written.
         return check_finite(Metrics(
             rms_pitch_acc=root("pitch_acc_sq"),

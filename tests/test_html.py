@@ -48,7 +48,6 @@ def browser():
 
 def _open(driver, path: Path) -> list[dict]:
     driver.get(path.as_uri())
-    driver.execute_script("return document.readyState")
     return driver.get_log("browser")  # the console since the page started loading
 
 

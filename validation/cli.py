@@ -202,10 +202,7 @@ def _note_validity(notes: list[str]) -> None:
 def cmd_validate(args: argparse.Namespace) -> int:
     atomic.check_output_dir(args.out, expected=study.STUDY_FILES)
     mode = "quick" if args.quick else "full"
-    if args.workers is not None:
-        _workers(args.workers)  # a bad count is refused before the lock is taken
-    if args.workers is not None and args.scheduler is not None:
-        raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run the study)")
+    _local_workers(args)  # refused before the lock is taken
     # Locked before a cluster starts: a second study into --out is refused at once.
     with atomic.locked(args.out):
         # After every check, before the work: the reader knows what is compared with what.
@@ -218,11 +215,17 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------ score, leaderboard
-def _run_with_client(args: argparse.Namespace, fn: Callable[[Any], Any]) -> Any:
-    """``fn(client)`` on ``--workers`` local workers, ``--scheduler``'s, or this process (None)."""
+def _local_workers(args: argparse.Namespace) -> int:
+    """``--workers`` as a count (1 without it); InputError for a bad count or one given with ``--scheduler``."""
+    workers = _workers(args.workers) if args.workers is not None else 1
     if args.workers is not None and args.scheduler is not None:
         raise InputError("workers", args.workers, "omitted with --scheduler (the scheduler's workers run it)")
-    workers = _workers(args.workers) if args.workers is not None else 1
+    return workers
+
+
+def _run_with_client(args: argparse.Namespace, fn: Callable[[Any], Any]) -> Any:
+    """``fn(client)`` on ``--workers`` local workers, ``--scheduler``'s, or this process (None)."""
+    workers = _local_workers(args)
     if workers > 1:
         with cluster.local(workers) as client:
             return fn(client)
@@ -248,7 +251,7 @@ def cmd_score(args: argparse.Namespace) -> int:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-    names = [c for c in controller_names()]
+    names = list(controller_names())
     cards = [scorecard.CARDS[k] for k in (("quick",) if args.quick else ("full", "quick"))]
     atomic.check_output_dir(args.out, expected=scorecard.LEADERBOARD_FILES)
     _run_with_client(args, lambda client: scorecard.leaderboard_to(args.out, names, cards=cards, client=client,

@@ -181,7 +181,7 @@ def overlay(name: str, lin, mj, path: Path, road: str) -> str:
 def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
     """W_k-weighted Welch PSD of SMA, one small panel per controller (its ``matched:``
     variant dashed) over the passive car's (grey), with the ISO 2631 (1985) 1 h / 4 h / 8 h
-    comfort lines; one legend above the panels, axes limited to the data."""
+    comfort lines; one legend below the panels, axes limited to the data."""
     def psd(s):
         f, p = comfort.welch_psd(s.sma, s.fs_hz, nperseg=min(256, len(s.sma)))
         m = f > 0
@@ -220,12 +220,8 @@ def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
             a.set_ylabel("W_k PSD [(m/s²)²/Hz]", fontsize=8)
         if i >= len(names) - ncols:
             a.set_xlabel("f [Hz]", fontsize=8)
-    handles, labels = ax.flat[0].get_legend_handles_labels()
-    if "matched:" not in " ".join(labels):
-        for a in ax.flat:
-            h, lab = a.get_legend_handles_labels()
-            if len(lab) > len(labels):
-                handles, labels = h, lab
+    # The legend of the panel with the most lines (one with a matched: variant, where any has).
+    handles, labels = max((a.get_legend_handles_labels() for a in ax.flat), key=lambda hl: len(hl[1]))
     fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
     fig.suptitle(f"W_k-weighted SMA PSD: {title}", fontsize=10)
     return save_png(fig, path)

@@ -14,8 +14,6 @@ import html
 import json
 from pathlib import Path
 
-import numpy as np
-
 from halfcar_mj import atomic
 from halfcar_mj.errors import InputError
 from halfcar_mj.limits import THESIS_LIMITS
@@ -55,7 +53,7 @@ def _figure(log, summary: dict, path: Path) -> str:
     ax[1].set_ylabel("heave acc. z̈_s [m/s²]")
     ax[2].plot(t, st["x7"], lw=0.8, color="C4")
     ax[2].set_ylabel("pitch rate θ̇ [rad/s]")
-    for k, (name, col) in enumerate((("x3", "front"), ("x4", "rear"))):
+    for name, col in (("x3", "front"), ("x4", "rear")):
         ax[3].plot(t, st[name], lw=0.8, label=f"{col} strut {name}")
     lim = THESIS_LIMITS.travel_m
     ax[3].axhline(lim, color="k", ls="--", lw=0.8, label=f"±{lim:g} m design limit")
@@ -77,8 +75,7 @@ def _figure(log, summary: dict, path: Path) -> str:
     ax[5].axhline(rear, color="C1", ls=":", lw=0.8, label="static loads")
     ax[5].set_ylabel("tire load [N]")
     has_est = bool(len(est.get("t", ())))
-    for k, (name, label) in enumerate((("x4", "rear deflection x4 [m]"), ("x8", "heave velocity x8 [m/s]"))):
-        a = ax[6 + k]
+    for a, (name, label) in zip(ax[6:], (("x4", "rear deflection x4 [m]"), ("x8", "heave velocity x8 [m/s]"))):
         a.plot(t, st[name], lw=0.9, color="k", label="true")
         if has_est:
             a.plot(est["t"], est[name], lw=0.8, color="C1", ls="--", label="estimate")

@@ -26,15 +26,13 @@ import dataclasses
 import hashlib
 import json
 import math
-import sys
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any, Callable
 
-from tqdm import tqdm
-
 from halfcar_mj import atomic, params as params_mod
 from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.metrics import max_travel_of
 from halfcar_mj.protocol import MOTORS
 from validation import realcar, study
 from validation.experiment import as_controller, versions
@@ -43,8 +41,9 @@ from validation.report.html import page
 from validation.tasks import Work
 from validation.usercode import UserClass, UserObject
 
-__all__ = ["Card", "Scenario", "CARDS", "MEASURES", "run_card", "card_from_rows", "rank", "leaderboard",
-           "load_leaderboard", "PEAK_RATIO", "STOP_MARGIN_S"]
+__all__ = ["Card", "Scenario", "CARDS", "MEASURES", "run_row", "run_rows", "submit_runs", "gather", "card_from_rows",
+           "rank_key", "rank", "leaderboard", "load_leaderboard", "score_to", "leaderboard_to", "PEAK_RATIO",
+           "STOP_MARGIN_S"]
 
 #: The cars of the card: the thesis car and the realistic car, on MuJoCo.
 CARD_ENGINES = ("mujoco-physical", realcar.REALISTIC)
@@ -63,7 +62,6 @@ MEASURES: dict[str, Callable[[dict], float]] = {
     "tire_load": lambda r: max(r["rms_tire_load_ratio_front"], r["rms_tire_load_ratio_rear"]),
     "travel": lambda r: r["max_travel"],
 }
-_TRAVEL = ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear")
 #: Runs per task on a Dask client (a task's overhead paid once for several runs).
 RUNS_PER_TASK = 4
 
@@ -200,15 +198,13 @@ def _run_row(controller: Any, sc: Scenario, seed: int, head: dict) -> dict:
         r = study.run_one(controller, sc.engine, sc.road, seed, sc.duration_s, speed_kmh=sc.speed_kmh).summary
         force_max = MOTORS * r["motor_force_max"]
         if r["ok"]:
-            r["max_travel"] = max(r[k] for k in _TRAVEL)
+            r["max_travel"] = max_travel_of(r)
     if not r["ok"]:
         return {**head, "ok": False, "error": r["error"]}
     row = {**head, "ok": True, **{k: r[k] for k in ROW_KEYS}, "max_travel": r["max_travel"],
            "stop_time_s": sc.duration_s * max(r["stop_fraction_front"], r["stop_fraction_rear"])}
-    row["missed"] = [name for name, bad in (
-        ("travel", row["max_travel"] > THESIS_LIMITS.travel_m),
-        ("pitch rate", row["max_pitch_rate"] > THESIS_LIMITS.pitch_rate_rad_s),
-        ("force", row["max_force"] > force_max + 1e-6)) if bad]
+    row["missed"] = THESIS_LIMITS.missed(travel_m=row["max_travel"], pitch_rate_rad_s=row["max_pitch_rate"],
+                                         force_n=row["max_force"], force_max_n=force_max)
     return row
 
 
@@ -346,7 +342,8 @@ def load_leaderboard() -> dict | None:
 
 def leaderboard(card: Card, controllers: list[str], work: Work, *, versions: dict[str, str],
                 progress: Callable[[int], None] = lambda n: None, sources: dict[str, str]) -> dict:
-    """Every controller of ``controllers`` on ``card`` (passive's runs shared), ranked."""
+    """Every controller of ``controllers`` on ``card`` (passive's runs shared), ranked: the
+    card's fingerprint and an entry (controller, source, summary) per controller."""
     passive = submit_runs(work, "passive", card)
     pending = {c: submit_runs(work, c, card) for c in controllers if c != "passive"}
     base = gather(passive, progress)
@@ -354,8 +351,8 @@ def leaderboard(card: Card, controllers: list[str], work: Work, *, versions: dic
     for c, p in pending.items():
         cards.append(card_from_rows(card, c, sources[c], gather(p, progress), base, versions=versions))
     cards.sort(key=rank_key)
-    entries = [{"controller": c["controller"], "source": c["source"], "summary": c["summary"]} for c in cards]
-    return {"card": card.name, "fingerprint": card.fingerprint(), "entries": entries, "cards": cards}
+    return {"fingerprint": card.fingerprint(),
+            "entries": [{"controller": c["controller"], "source": c["source"], "summary": c["summary"]} for c in cards]}
 
 
 # ------------------------------------------------------------------- commands
@@ -369,10 +366,6 @@ def _json(data: Any) -> str:
     return json.dumps(study.json_safe(data), indent=1, ensure_ascii=False) + "\n"
 
 
-def _bar(total: int, desc: str, on: bool):
-    return tqdm(total=total, desc=desc, file=sys.stderr, mininterval=0.5) if on else None
-
-
 def score_to(out_dir: str, controller: str, *, card: Card, client: Any = None, progress: bool = True) -> dict:
     """``halfcar-mj score``: ``controller`` and the passive car on ``card``, the card
     written into ``out_dir`` (:data:`CARD_FILES`, whole or not at all); returns the card."""
@@ -381,13 +374,10 @@ def score_to(out_dir: str, controller: str, *, card: Card, client: Any = None, p
     work = Work(client)
     n = len(card.runs())
     with atomic.staged_dir(out_dir, expected=CARD_FILES) as tmp:
-        bar = _bar(2 * n, f"score {card.name}", progress)
-        tick = bar.update if bar is not None else (lambda k: None)
-        mine = submit_runs(work, controller, card)
-        base = submit_runs(work, "passive", card)
-        rows, passive = gather(mine, tick), gather(base, tick)
-        if bar is not None:
-            bar.close()
+        with study.progress_bar(2 * n, f"score {card.name}", on=progress) as bar:
+            mine = submit_runs(work, controller, card)
+            base = submit_runs(work, "passive", card)
+            rows, passive = gather(mine, bar.update), gather(base, bar.update)
         c = card_from_rows(card, controller, spec.source, rows, passive, versions=versions())
         r = rank(c, load_leaderboard())
         c["rank"] = r
@@ -409,14 +399,10 @@ def leaderboard_to(out_dir: str, controllers: list[str], *, cards: list[Card], c
     v = versions()
     with atomic.staged_dir(out_dir, expected=LEADERBOARD_FILES) as tmp:
         total = sum(len(k.runs()) for k in cards) * len(set(controllers) | {"passive"})
-        bar = _bar(total, "leaderboard", progress)
-        tick = bar.update if bar is not None else (lambda k: None)
-        boards = {k.name: leaderboard(k, controllers, work, versions=v, progress=tick, sources=sources)
-                  for k in cards}
-        if bar is not None:
-            bar.close()
-        board = {"format": "halfcar-mj leaderboard 1", "versions": v,
-                 "cards": {name: {key: b[key] for key in ("fingerprint", "entries")} for name, b in boards.items()}}
+        with study.progress_bar(total, "leaderboard", on=progress) as bar:
+            board = {"format": "halfcar-mj leaderboard 1", "versions": v,
+                     "cards": {k.name: leaderboard(k, controllers, work, versions=v, progress=bar.update,
+                                                   sources=sources) for k in cards}}
         (tmp / LEADERBOARD).write_text(_json(board))
         (tmp / "leaderboard.md").write_text(leaderboard_markdown(board))
     return board

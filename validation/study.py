@@ -24,7 +24,7 @@ from halfcar_mj.provenance import library_versions
 from halfcar_mj import atomic, comfort, params as params_mod, road as road_mod
 from halfcar_mj.errors import SimulationError
 from halfcar_mj.linearize import linearize
-from halfcar_mj.metrics import METRIC_KEYS
+from halfcar_mj.metrics import METRIC_KEYS, max_travel_of
 from halfcar_mj.sensors import TABLE_3_1
 from linear_design import analysis, frontier, hinf, kalman, loop_lqg, thesis
 from linear_design.controllers import DESIGNS_DIR, ControllerSpec, load_design, resolve
@@ -37,7 +37,7 @@ from validation.tasks import Work
 from validation.report.html import page as report_page
 from validation.experiment import RUN_FAILURES, RunConfig, as_controller, batch_key, simulate, simulate_many
 
-__all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES", "json_safe"]
+__all__ = ["ENGINES", "CONTROLLERS", "Mode", "MODES", "run_one", "run_study", "STUDY_FILES", "json_safe", "progress_bar"]
 
 #: The study's speed (Section 7.2) [km/h].
 SPEED_KMH = 40.0
@@ -58,7 +58,6 @@ CONTROLLERS = OURS + PRINTED
 
 SUMMARY_KEYS = METRIC_KEYS
 #: The peak deflections and travels the thesis' 0.05 m limit applies to.
-TRAVEL_KEYS = ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear")
 
 
 @dataclass(frozen=True)
@@ -566,8 +565,10 @@ def place_on_frontier(agg: dict, road: str) -> list[dict]:
     return out
 
 
-def _progress(total: int, desc: str):
-    return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5)
+def progress_bar(total: int, desc: str, *, on: bool = True):
+    """The progress bar of the study's (and the scorecard's) runs on stderr; ``on=False``: one
+    that shows nothing (tqdm's ``disable``)."""
+    return tqdm(total=total, desc=desc, file=sys.stderr, leave=True, mininterval=0.5, disable=not on)
 
 
 class _Phases:
@@ -597,7 +598,7 @@ def event_row(controller: str, engine: str, name: str, speed_kmh: float, wheelba
     row = {"event": name, "road": spec_road, "speed_kmh": v, "controller": c, "engine": e, "duration_s": T,
            "ok": r["ok"]}
     if r["ok"]:
-        row.update(max_sma=r["max_sma"], max_force=r["max_force"], max_travel=max(r[x] for x in TRAVEL_KEYS),
+        row.update(max_sma=r["max_sma"], max_force=r["max_force"], max_travel=max_travel_of(r),
                    stop_time_s=T * max(r["stop_fraction_front"], r["stop_fraction_rear"]),
                    liftoff_time_s=T * max(r["liftoff_fraction_front"], r["liftoff_fraction_rear"]),
                    tension_time_s=T * max(r["tension_fraction_front"], r["tension_fraction_rear"]))
@@ -670,7 +671,7 @@ def sweep_block_runs(controller: str, road_class: str, n_seeds: int, duration: f
                 row[f"rms_sma_{e}"] = r.summary["rms_sma"]
                 row[f"liftoff_{e}"] = max(r.summary["liftoff_fraction_front"], r.summary["liftoff_fraction_rear"])
                 row[f"stops_{e}"] = max(r.summary["stop_fraction_front"], r.summary["stop_fraction_rear"])
-                row[f"max_travel_{e}"] = max(r.summary[x] for x in TRAVEL_KEYS)
+                row[f"max_travel_{e}"] = max_travel_of(r.summary)
             if ref.series is not None and r.series is not None:
                 row[f"nrmse_{e}"] = nrmse(r.series.sma, ref.series.sma)
                 row[f"rms_ratio_{e}"] = r.summary["rms_sma"] / ref.summary["rms_sma"]
@@ -775,7 +776,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                          if _is_thesis_sensing(j[2], j[3]) and (j[0], "mujoco-physical", road, j[4]) in main_set]
         sensor_set = set(sensor_shared)
         n_robust = len(mode.robust_controllers) * len(realcar.ROBUSTNESS) * mode.robust_seeds
-        bar = _progress(len(main_jobs) - len(shared) + len(sweep_jobs) + len(event_jobs)
+        bar = progress_bar(len(main_jobs) - len(shared) + len(sweep_jobs) + len(event_jobs)
                         + len(sensor_jobs) - len(sensor_shared) + n_robust, f"validate ({mode.name})")
 
         def want(job: tuple) -> bool:

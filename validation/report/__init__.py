@@ -73,7 +73,7 @@ def render(res: dict) -> str:
         "against what the linear model allows; Section 15 says what holds on the realistic car. report.html is "
         "this report with a table of contents and tables that sort by a click on a column.\n",
         summary_section(res), road_section(res), t72_section(res),
-        *(figure(res, "", f"{c} on the linear model and on MuJoCo ({res['roads'][0]}, seed 0)", overlay=c)
+        *(figure(res, f"overlay:{c}", f"{c} on the linear model and on MuJoCo ({res['roads'][0]}, seed 0)")
           for c in ("lqr-ga", "lqg-real")),
         poles_section(res), figure(res, "root_loci", "root loci of the PID loops (thesis plant)"),
         kalman_section(res), constraints_section(res),

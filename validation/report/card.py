@@ -37,6 +37,13 @@ def _limits(s: dict) -> str:
                                   for x in s["missed"])
 
 
+def _ranked(card: dict, rank: dict) -> list[tuple[str, int, float | None]]:
+    """The built-in controllers' (name, misses, score) with the card's own, in rank order."""
+    s = card["summary"]
+    rows = [tuple(r) for r in rank["board"]] + [(card["controller"], s["misses"], s["score"])]
+    return sorted(rows, key=lambda r: (r[1], r[2] if r[2] is not None else float("inf")))
+
+
 def _rank_line(card: dict, rank: dict | None) -> str:
     if rank is None:
         return ("Rank: not ranked (the committed leaderboard has no entries for this card, or they were made for "
@@ -51,8 +58,8 @@ def card_markdown(card: dict, rank: dict | None, *, figure: str | None = "card.p
     lines = [f"# Scorecard: `{card['controller']}`\n",
              f"Card **{card['card']}** (fingerprint `{card['fingerprint']}`), {card['runs']} runs of the controller "
              f"and as many of the passive car on the same roads and seeds. Controller source: {card['source']}. "
-             "Ratios are the controller's over the passive car's (< 1 is better); limits: travel 0.05 m, pitch rate "
-             "0.2 rad/s, the motors' force.\n",
+             f"Ratios are the controller's over the passive car's (< 1 is better); limits: travel {crit['travel_m']:g} m, "
+             f"pitch rate {crit['pitch_rate_rad_s']:g} rad/s, the motors' force.\n",
              "## Summary\n",
              f"- {_rank_line(card, rank)} Rank key: scenarios worse than passive first, then the score.",
              f"- Score (geometric mean of RMS heave / passive over the {sum(x['group'] == 'iso' for x in card['scenarios'])} "
@@ -91,11 +98,9 @@ def card_markdown(card: dict, rank: dict | None, *, figure: str | None = "card.p
     if errors:
         lines += ["## Failed runs\n", *(f"- {e}" for e in errors), ""]
     if rank is not None:
-        rows = [(c, m, sc) for c, m, sc in rank["board"]] + [(card["controller"], s["misses"], s["score"])]
-        rows.sort(key=lambda r: (r[1], r[2] if r[2] is not None else float("inf")))
         lines += ["## Ranking\n", table(["rank", "controller", "scenarios worse than passive", "score"],
                                         [[str(i + 1), f"**`{c}`**" if c == card["controller"] else f"`{c}`", str(m),
-                                          fmt(sc, 3)] for i, (c, m, sc) in enumerate(rows)]) + "\n"]
+                                          fmt(sc, 3)] for i, (c, m, sc) in enumerate(_ranked(card, rank))]) + "\n"]
     v = card.get("versions") or {}
     lines.append("Made with " + ", ".join(f"{k} {v[k]}" for k in v) + ".\n")
     return "\n".join(lines)
@@ -152,9 +157,7 @@ def card_figure(card: dict, rank: dict | None, path: Path) -> str:
         ax.axhline(1.0, color="k", lw=0.8)
     a_rob.axvline(1.0, color="k", lw=0.8)
     if rank is not None:
-        rows = [(c, m, s) for c, m, s in rank["board"]] + [(card["controller"], card["summary"]["misses"],
-                                                            card["summary"]["score"])]
-        rows.sort(key=lambda r: (r[1], r[2] if r[2] is not None else float("inf")))
+        rows = _ranked(card, rank)
         names = [r[0] for r in rows]
         vals = [np.nan if r[2] is None else r[2] for r in rows]
         cols = ["#e6550d" if c == card["controller"] else "#bdbdbd" for c in names]

@@ -7,6 +7,7 @@ import math
 from typing import Any
 
 from halfcar_mj.limits import THESIS_LIMITS
+from halfcar_mj.metrics import TRAVEL_KEYS, max_travel_of
 from halfcar_mj.params import named
 from halfcar_mj.road import ISO8608Spectrum
 from linear_design import thesis
@@ -24,8 +25,7 @@ T72_ROWS = (("passive", "passive", "passive"), ("lqr-ga", "thesis-lqr-ga", "lqr-
 #: Section 7.2 limits on the summary keys; the force limit is the study car's two motors'.
 CAR = named("thesis_code")
 LIMITS = {"max_pitch_rate": THESIS_LIMITS.pitch_rate_rad_s,
-          **{k: THESIS_LIMITS.travel_m for k in ("max_susp_defl_front", "max_susp_defl_rear",
-                                                 "max_wheel_travel_front", "max_wheel_travel_rear")},
+          **dict.fromkeys(TRAVEL_KEYS, THESIS_LIMITS.travel_m),
           "max_force": CAR.total_force_max}
 
 
@@ -65,11 +65,12 @@ def mean(res, c, e, key="rms_sma", road=None):
     return a[key]["mean"]
 
 
-def figure(res: dict, key: str, caption: str, *, overlay: str | None = None) -> str:
+def figure(res: dict, key: str, caption: str) -> str:
     """A study figure shown inline (Markdown image, relative to report.md), or '' where the
-    study drew none: ``key`` of results' ``figures``, or the ``overlay`` of a controller."""
+    study drew none: ``key`` of results' ``figures``, or ``overlay:<controller>``."""
     figs = res.get("figures") or {}
-    name = (figs.get("overlay") or {}).get(overlay) if overlay is not None else figs.get(key)
+    kind, _, c = key.partition(":")
+    name = (figs.get("overlay") or {}).get(c) if kind == "overlay" else figs.get(key)
     return f"\n![{caption}](figures/{name})\n\n*Figure: {caption}.*\n" if isinstance(name, str) else ""
 
 
@@ -214,8 +215,6 @@ def limits_met_every_run(res, c: str, e: str, road: str) -> tuple[bool, float | 
     runs = [x for x in res["runs"] if x["controller"] == c and x["engine"] == e and x["road"] == road]
     if not runs or not all(x.get("ok") for x in runs):
         return False, None
-    worst = max(max(x[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
-                                    "max_wheel_travel_rear")) for x in runs)
-    ok = all(x["max_pitch_rate"] <= THESIS_LIMITS.pitch_rate_rad_s and x["max_force"] <= CAR.total_force_max + 1e-6
-             for x in runs) and worst <= THESIS_LIMITS.travel_m
-    return ok, worst
+    ok = not any(THESIS_LIMITS.missed(travel_m=max_travel_of(x), pitch_rate_rad_s=x["max_pitch_rate"],
+                                      force_n=x["max_force"], force_max_n=CAR.total_force_max) for x in runs)
+    return ok, max(max_travel_of(x) for x in runs)

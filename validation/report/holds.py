@@ -13,7 +13,6 @@ DEPLOYABLE = ("lqg-real", "rl-real")
 EARLIER = ("lqg", "mpc-preview", "rl")
 #: The targets the section is judged against (the issue that asked for it).
 HEAVE_TARGET, FRONTIER_DISTANCE, PEAK_TARGET, STOP_MARGIN_S = 0.40, 1.15, 1.05, 0.01
-_TRAVEL = ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front", "max_wheel_travel_rear")
 
 
 def _runs(res, c, e, rd):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from halfcar_mj.metrics import max_travel_of
 from halfcar_mj.states import STATE_NAMES
 from validation.report.common import REALISTIC, agg, fmt, mean, mean_sd, on_stop, table
 
@@ -68,8 +69,7 @@ def real_car_section(res) -> str:
         runs = [x for x in res["runs"] if x["controller"] == c and x["engine"] == REALISTIC and x["road"] == rd
                 and x.get("ok")]
         if runs:
-            worst = max(max(x[k] for k in ("max_susp_defl_front", "max_susp_defl_rear", "max_wheel_travel_front",
-                                            "max_wheel_travel_rear")) for x in runs)
+            worst = max(max_travel_of(x) for x in runs)
         if mr is not None and mt:
             ratio[c] = mr / mt
         t_rows.append([f"`{c}`", mean_sd(agg(res, c, "mujoco-physical")), mean_sd(a),
