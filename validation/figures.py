@@ -135,6 +135,8 @@ def _overlay_canvas(data) -> tuple[tuple, bool]:
                 ("C0", "-", "front, linear"), ("C1", "--", "front, MuJoCo"),
                 ("C2", "-", "rear, linear"), ("C3", "--", "rear, MuJoCo")))])
             a.legend(fontsize=7, loc="upper right", ncols=2)
+            # A sixth of the panel above the data, for the legend (it covered late peaks).
+            a.set_ymargin(0.25)
         else:
             lines.append([a.plot(*xy[0], lw=0.8, color="C0", label="linear-physical")[0],
                           a.plot(*xy[1], lw=0.8, color="C1", ls="--", label="MuJoCo physical, contact tire")[0]])

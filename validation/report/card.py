@@ -140,7 +140,9 @@ def card_figure(card: dict, rank: dict | None, path: Path) -> str:
         a_ev.bar(xs, [np.nan if y is None else y for y in ys], 0.4, color=colors[e][1], label=_CAR[e])
     peak = card["criteria"]["peak_ratio"]
     a_ev.axhline(peak, color="0.3", ls=":", lw=1, label=f"criterion {peak:g}")
-    a_ev.set_xticks(np.arange(len(labels)), [f"{n}\n{v:g} km/h" for n, v in labels], fontsize=7)
+    # Slanted: nine groups of "pothole 60 km/h" overlap side by side.
+    a_ev.set_xticks(np.arange(len(labels)), [f"{n} {v:g} km/h" for n, v in labels], fontsize=7, rotation=40,
+                    ha="right", rotation_mode="anchor")
     a_ev.set_ylabel("peak SMA / passive")
     a_ev.set_title("events")
     a_ev.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
