@@ -22,7 +22,6 @@ from types import MappingProxyType
 from typing import Any, Literal
 
 import numpy as np
-import scipy.integrate
 from scipy.fft import next_fast_len
 from numpy.typing import ArrayLike, NDArray
 
@@ -665,6 +664,8 @@ def rms_from_psd(freq_hz: ArrayLike, psd: ArrayLike) -> float:
     f, p = _check_psd_pair(freq_hz, psd)
     if f.size < 2 or np.any(np.diff(f) <= 0):
         raise InputError("freq_hz", f"{f.size} values", "at least 2 strictly increasing frequencies")
+    import scipy.integrate  # here: a second of import that a command without runs need not pay
+
     return float(np.sqrt(scipy.integrate.trapezoid(p, f)))
 
 

@@ -189,6 +189,7 @@ def _whole_run(out: Path) -> None:
     assert len(rows) == round(summary["duration_s"] * 100) + 2  # header + one row per 10 ms tick, t = 0 included
 
 
+@pytest.mark.slow  # 3 CLI runs, 10-14 s; the default suite refuses a locked output in the racing test and the study's
 def test_a_run_into_an_output_another_process_is_writing_is_refused_with_one_line(tmp_path):
     # Deterministic: this process holds the lock, as a running writer does.
     from halfcar_mj import atomic
@@ -244,6 +245,7 @@ def _sweep_rows(out: Path) -> list[str]:
         return [r["run_id"] for r in csv.DictReader(fh)]
 
 
+@pytest.mark.slow  # 7 s; the default suite races two simulates for one output
 def test_two_sweeps_into_one_out_write_each_run_once(tmp_path):
     spec = tmp_path / "spec.toml"
     spec.write_text(SWEEP.format(d=20))
@@ -273,8 +275,10 @@ def _wait_for(pred, proc: subprocess.Popen, timeout: float = 300.0) -> None:
         time.sleep(0.01)
 
 
-@pytest.mark.parametrize("signame,status,line", [("SIGTERM", 143, "halfcar-mj: terminated (SIGTERM)"),
-                                                 ("SIGINT", 130, "halfcar-mj: interrupted")])
+@pytest.mark.parametrize("signame,status,line", [
+    ("SIGTERM", 143, "halfcar-mj: terminated (SIGTERM)"),
+    # 7 s each; SIGTERM is raised as Ctrl-C is (validation.cli), the default suite sends SIGTERM
+    pytest.param("SIGINT", 130, "halfcar-mj: interrupted", marks=pytest.mark.slow)])
 def test_a_signal_mid_run_exits_with_one_line_and_the_previous_output_whole(tmp_path, signame, status, line):
     # SIGTERM behaves as Ctrl-C (SIGINT): the staging entry removed, the lock released.
     import signal
@@ -300,6 +304,7 @@ def test_a_signal_mid_run_exits_with_one_line_and_the_previous_output_whole(tmp_
     assert _staging(tmp_path) == []  # the staging entry and the lock are gone
 
 
+@pytest.mark.slow  # 6 s; the default suite resumes a killed sweep (tests/test_sweep.py)
 def test_sigterm_mid_sweep_keeps_the_finished_rows_and_resumes(tmp_path):
     import signal
 

@@ -30,7 +30,8 @@ PACKAGES = ("halfcar_mj", "linear_design", "validation", "halfcar_gym")
 #: command line must answer bad input within a second.
 HEAVY = {
     "control": "1.1 s (python-control)", "cvxpy": "0.8 s, H-infinity LMIs only", "clarabel": "LMI solver",
-    "scs": "LMI solver", "scipy.signal": "0.7 s", "scipy.stats": "0.5 s", "filterpy": "0.9 s",
+    "scs": "LMI solver", "scipy.signal": "0.7 s", "scipy.stats": "0.5 s", "scipy.integrate": "0.6 s",
+    "filterpy": "0.9 s",
     "matplotlib": "0.6 s, figures only", "distributed": "0.5 s, Dask sweeps only", "dask": "Dask only",
     "pygad": "genetic algorithm only", "imageio_ffmpeg": "video only", "PIL": "PNG frames only",
     "OpenGL": "rendering only",

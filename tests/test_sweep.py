@@ -41,6 +41,7 @@ def _rows(table: Path) -> dict[str, dict]:
         return {r["run_id"]: r for r in csv.DictReader(fh)}
 
 
+@pytest.mark.slow  # 10 s; validate --workers runs a local cluster equal to serial in the default suite
 def test_dask_local_cluster_table_equals_serial(tmp_path):
     distributed = pytest.importorskip("distributed")
     spec = _spec(tmp_path)

@@ -3,8 +3,8 @@
 The wheel is built from this checkout, installed (without its dependencies) into a fresh
 virtual environment whose only way to the dependencies is this environment's
 site-packages, and run from an empty temporary directory: a MuJoCo ``simulate`` with a
-committed design, ``poles`` through ``python -m validation`` and bad input; with
-``-m slow`` also the compiled loop's own check, the environment and policy, and a short
+committed design (on the Python loop), ``poles`` through ``python -m validation`` and bad
+input; with ``-m slow`` also the compiled loop compiled and run from the install, the environment and policy, and a short
 ``render``.
 Nothing of the source tree is importable there, so a file the wheel lacks fails here.
 """
@@ -93,19 +93,23 @@ def test_installed_package_is_imported_from_the_venv_not_the_source_tree(install
 
 
 def test_simulate_with_a_committed_design_from_the_wheel(installed):
+    # The Python loop (same numbers): a fresh install would otherwise spend 20-30 s of the
+    # default suite compiling the kernel, which the slow test below does.
     out = installed["work"] / "run"
     r = _run([installed["bin"] / "halfcar-mj", "simulate", "--out", out, "--controller", "lqr-ga", "--road", "iso:B",
-              "--duration", "1"], installed["work"], installed["env"])
+              "--duration", "1"], installed["work"], dict(installed["env"], NUMBA_DISABLE_JIT="1"))
     assert r.returncode == 0, r.stderr
     s = json.loads((out / "summary.json").read_text())
     assert s["engine"] == "mujoco" and s["controller_source"] == "designs/lqr-ga.json" and s["rms_sma"] > 0
     assert (out / "run.mcap").stat().st_size > 0
-    assert "compiled loop is unavailable" not in r.stderr
+    assert r.stderr.splitlines() == ["halfcar-mj: note: 1 warning(s) from the libraries, first: RuntimeWarning: "
+                                     "halfcar_mj: the compiled loop is unavailable (NUMBA_DISABLE_JIT is set); "
+                                     "runs take the Python loop (same numbers, slower)"]
 
 
-@pytest.mark.slow  # 5 s; the default suite runs simulate, poles and bad input from the wheel
+@pytest.mark.slow  # 20-30 s: Numba compiles the kernel into the fresh install's cache
 def test_the_compiled_loop_runs_from_the_wheel(installed):
-    # The kernel loads (or compiles and caches) from the installed package, and an LQR run takes it.
+    # The kernel compiles and caches in the installed package, and an LQR run takes it.
     code = ("from halfcar_mj import compiled, sim; import validation.experiment as e; calls = []; "
             "k = sim.car_kernel(); rb = k.block; k.block = lambda *a: calls.append(1) or rb(*a); "
             "e.simulate(e.RunConfig(road='iso:B', duration_s=0.5), 'lqr-ga'); "

@@ -189,11 +189,18 @@ def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
         m = f > 0
         return f[m], p[m] * comfort.wk_magnitude(f[m]) ** 2
 
+    from matplotlib.ticker import NullLocator
+
     curves = {name: psd(s) for name, s in series_by_name.items() if not name.startswith("oracle:")}
     names = [n for n in curves if n != "passive" and not n.startswith("matched:")]
     ncols = 5
     nrows = max(1, -(-len(names) // ncols))
-    fig, ax = new_figure(nrows, ncols, (13, 2.3 * nrows + 0.9), sharex=True)
+    height = 2.3 * nrows + 0.9
+    # Fixed margins, in inches: a layout engine measured every log tick of ~20 panels and
+    # took ~70 % of the figure's time (the critical path of validate's figures phase).
+    fig, ax = new_figure(nrows, ncols, (13, height), sharex=True, constrained=False)
+    fig.subplots_adjust(left=0.06, right=0.99, top=1 - 0.62 / height, bottom=0.78 / height, hspace=0.42,
+                        wspace=0.24)
     allp = np.concatenate([p for _, p in curves.values()])
     hi = allp.max() * 2
     # Eight decades below the peak at most: the passive car's PSD falls off a cliff above
@@ -215,7 +222,8 @@ def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
             a.loglog(fb, comfort.comfort_psd_boundary(fb, e), color="k", ls=ls, lw=0.7, label=f"comfort {e} (ISO 2631)")
         a.set_xlim(fmin, fmax)
         a.set_ylim(lo, hi)
-        a.set_title(n, fontsize=9)
+        a.set_title(n, fontsize=9, y=1.0)  # at a fixed height: placing it measured every tick
+        a.yaxis.set_minor_locator(NullLocator())  # 8 decades: a major tick on each is enough
         a.grid(alpha=0.25, which="major")
         a.tick_params(labelsize=7, labelbottom=True)  # shared x, but a last row may be short
         if i % ncols == 0:
@@ -224,8 +232,9 @@ def sma_psd(series_by_name: dict, path: Path, title: str) -> str:
             a.set_xlabel("f [Hz]", fontsize=8)
     # The legend of the panel with the most lines (one with a matched: variant, where any has).
     handles, labels = max((a.get_legend_handles_labels() for a in ax.flat), key=lambda hl: len(hl[1]))
-    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=8, frameon=False)
-    fig.suptitle(f"W_k-weighted SMA PSD: {title}", fontsize=10)
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncols=len(labels), fontsize=8,
+               frameon=False)
+    fig.suptitle(f"W_k-weighted SMA PSD: {title}", fontsize=10, y=1 - 0.12 / height)
     return save_png(fig, path)
 
 
@@ -300,7 +309,8 @@ def make_all(fig_dir: Path, keep: dict, mode, road: str, *, speed_mps: float, dr
                                            road=road)
     mj_series = {c: s for (c, e), s in keep.items() if e == "mujoco-physical"}
     if mj_series:
-        pending["sma_psd"] = draw(sma_psd, fig_dir / "sma_psd_mujoco.png", mj_series,
+        # The longest figure: raised, so that a worker starts it first.
+        pending["sma_psd"] = draw(sma_psd, fig_dir / "sma_psd_mujoco.png", mj_series, priority=2,
                                   title=f"MuJoCo physical, contact tire, {road}, 40 km/h (Sim)")
     # These two need no run: drawn once per code and inputs, then from the disk cache.
     pending["crossover"] = draw(run_free, fig_dir / "fig5_5_crossover.png", crossover_figure, road=road,

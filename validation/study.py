@@ -709,18 +709,20 @@ def _realistic_record(mode: Mode, designs: dict) -> dict:
 
 
 def _figures(fig_dir: Path, keep: dict, mode: Mode, road: str, front: dict, work: Work) -> dict:
-    """The study's figures (``results["figures"]``), the frontier's and the learning curve's included."""
-    curve = (resolve("rl").design.get("trained") or {}).get("curve") if "rl" in mode.controllers else None
+    """The study's figures (``results["figures"]``), the frontier's and the learning curve's included.
+
+    The frontier's and the learning curves' are started before :func:`figures.make_all`
+    asks for its first result, so that on workers they are drawn beside the others.
+    """
+    pending = {"frontier": work.figure(figures.frontier_figure, fig_dir / "lq_frontier.png", front=front,
+                                       placed=front["placed"])}
+    for key, name, png in (("rl_learning_curve", "rl", "rl_learning_curve.png"),
+                           ("rl_real_learning_curve", "rl-real", "rl_real_learning_curve.png")):
+        curve = (resolve(name).design.get("trained") or {}).get("curve") if name in mode.controllers else None
+        if curve:
+            pending[key] = work.figure(figures.learning_curve, fig_dir / png, curve=curve)
     out = figures.make_all(fig_dir, keep, mode, road, speed_mps=SPEED_MPS, draw=work.figure)
-    out["frontier"] = work.figure(figures.frontier_figure, fig_dir / "lq_frontier.png", front=front,
-                                  placed=front["placed"]).result()
-    if curve:
-        out["rl_learning_curve"] = work.figure(figures.learning_curve, fig_dir / "rl_learning_curve.png",
-                                               curve=curve).result()
-    real = (resolve("rl-real").design.get("trained") or {}).get("curve") if "rl-real" in mode.controllers else None
-    if real:
-        out["rl_real_learning_curve"] = work.figure(figures.learning_curve, fig_dir / "rl_real_learning_curve.png",
-                                                    curve=real).result()
+    out.update((key, p.result()) for key, p in pending.items())
     return out
 
 
@@ -803,6 +805,13 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
         robust_jobs = [(c, i, s, road, mode.duration_s) for c in mode.robust_controllers
                        for i in range(len(realcar.ROBUSTNESS)) for s in range(mode.robust_seeds)]
         robust_parts = _in_tasks(work, robustness_rows, robust_jobs)
+        # The loop's frontier on the road the car drives (the rear wheel's road the front's a
+        # wheelbase later), at two Padé orders of the delay: how far lqg-real is from what
+        # its loop allows there (its design file holds the frontier on its filter's road).
+        # It needs no run: on workers it is computed beside the runs, not after them.
+        road_fronts = ([work.submit(cached, loop_lqg.road_frontier, params_mod.named("realistic"), speed_mps=SPEED_MPS,
+                                    road_spec=road, road_model="wheelbase", pade_order=k, priority=2)
+                        for k in WHEELBASE_PADE_ORDERS] if "lqg-real" in mode.controllers else [])
         tables.update(hinf=work.submit(cached, hinf_table, road=road),
                       kalman=work.submit(cached, kalman_tables, mode, road) if mode.kalman else None)
         own = iter(pending.results(bar.update))
@@ -823,12 +832,6 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                             road_class=road_mod.parse_spec(road).option("road_class"), fine=mode.name == "full",
                             step=step, refine=refine, candidates=_design_weights("lqg"),
                             queries=tuple((c["pitch"], c["travel"]) for c in placed), priority=2)
-        # The loop's frontier on the road the car drives (the rear wheel's road the front's a
-        # wheelbase later), at two Padé orders of the delay: how far lqg-real is from what
-        # its loop allows there (its design file holds the frontier on its filter's road).
-        road_fronts = ([work.submit(cached, loop_lqg.road_frontier, params_mod.named("realistic"), speed_mps=SPEED_MPS,
-                                    road_spec=road, road_model="wheelbase", pade_order=k, priority=2)
-                        for k in WHEELBASE_PADE_ORDERS] if "lqg-real" in mode.controllers else [])
         sweep = []
         for part in sweep_parts:  # in order: the table is the serial one
             sweep += part.result()[0]
