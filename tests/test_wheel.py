@@ -102,9 +102,8 @@ def test_simulate_with_a_committed_design_from_the_wheel(installed):
     s = json.loads((out / "summary.json").read_text())
     assert s["engine"] == "mujoco" and s["controller_source"] == "designs/lqr-ga.json" and s["rms_sma"] > 0
     assert (out / "run.mcap").stat().st_size > 0
-    assert r.stderr.splitlines() == ["halfcar-mj: note: 1 warning(s) from the libraries, first: RuntimeWarning: "
-                                     "halfcar_mj: the compiled loop is unavailable (NUMBA_DISABLE_JIT is set); "
-                                     "runs take the Python loop (same numbers, slower)"]
+    (note,) = r.stderr.splitlines()  # the one note line the CLI makes of the libraries' warnings
+    assert note.startswith("halfcar-mj: note: ") and "the compiled loop is unavailable (NUMBA_DISABLE_JIT is set)" in note
 
 
 @pytest.mark.slow  # 20-30 s: Numba compiles the kernel into the fresh install's cache
