@@ -121,9 +121,8 @@ class Metrics:
 
     @property
     def max_travel(self) -> float:
-        """Largest peak deflection or wheel travel of either axle [m]."""
-        return max(self.max_susp_defl_front, self.max_susp_defl_rear,
-                   self.max_wheel_travel_front, self.max_wheel_travel_rear)
+        """Largest peak deflection or wheel travel of either axle [m] (:data:`TRAVEL_KEYS`)."""
+        return max(getattr(self, k) for k in TRAVEL_KEYS)
 
 
 #: The peak travels of a run: both struts' deflections and both wheels' travel [m].

@@ -126,7 +126,7 @@ def test_a_quick_card_reproduces_the_committed_leaderboard(tmp_path, capsys):
     keys = [scorecard.rank_key(e) for e in board["cards"]["quick"]["entries"]]
     assert card["rank"]["rank"] == 1 + sum(k < scorecard.rank_key(card) for k, e in
                                            zip(keys, board["cards"]["quick"]["entries"]) if e["controller"] != "lqr-ga")
-    assert f"rank {card['rank']['rank']} of 20" in out
+    assert f"rank {card['rank']['rank']} of {len(board['cards']['quick']['entries'])}" in out
     files = tree(tmp_path / "c")
     assert sorted(files) == sorted(scorecard.CARD_FILES)
     assert files["card.png"][:8] == b"\x89PNG\r\n\x1a\n"

@@ -57,7 +57,6 @@ PRINTED = ("thesis-lqr-ga", "thesis-lqr-gd", "thesis-hinf-k1", "thesis-hinf-k2",
 CONTROLLERS = OURS + PRINTED
 
 SUMMARY_KEYS = METRIC_KEYS
-#: The peak deflections and travels the thesis' 0.05 m limit applies to.
 
 
 @dataclass(frozen=True)
@@ -890,11 +889,12 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
             phases.start("the figures")
             results["figures"] = _figures(tmp / "figures", keep, mode, road, results["frontier"], work)
         phases.start("report.md and report.html")
+        # runtime_s is set before the report that states it; rendering it is the last phase.
         results["runtime_s"] = time.time() - t_start
-        # Where the time went, by phase (the last, writing the report, is not in runtime_s).
-        results["runtime_phases_s"] = phases.done()
-        (tmp / "results.json").write_text(json.dumps(json_safe(results), indent=1, sort_keys=True) + "\n")
         text = report.render(results)
+        page = report_page(text, title="halfcar-mj validation study")
+        results["runtime_phases_s"] = phases.done()  # where the time went, by phase
+        (tmp / "results.json").write_text(json.dumps(json_safe(results), indent=1, sort_keys=True) + "\n")
         (tmp / "report.md").write_text(text)
-        (tmp / "report.html").write_text(report_page(text, title="halfcar-mj validation study"))
+        (tmp / "report.html").write_text(page)
     return results
