@@ -9,7 +9,6 @@ and one ``RuntimeWarning`` line says so.
 from __future__ import annotations
 
 import sys
-import threading
 import warnings
 from typing import Callable
 
@@ -60,13 +59,6 @@ def compiled(fn: Callable) -> Callable:
     return got
 
 
-def _is_terminal(stream) -> bool:
-    try:
-        return bool(stream.isatty())
-    except (AttributeError, ValueError):  # no isatty, or closed
-        return False
-
-
 def fast(fn: Callable) -> Callable:
     """``fn`` compiled once this process has Numba loaded, else ``fn`` itself: for the steps
     whose Python and compiled runs give the same bits (no transcendental function)."""
@@ -76,25 +68,39 @@ def fast(fn: Callable) -> Callable:
 
 
 class announce_compiling:
-    """A context that prints one line to a terminal's stderr if what it wraps takes longer
-    than ``after_s`` (Numba compiling the loop on the first run after an install), so a
-    long first wait is never silent; not to a pipe, where an error stays the only line."""
+    """A context in which Numba compiling, not loading from its cache (the first run after
+    an install or a change of the source), prints one line to stderr as it starts, once a
+    process for each ``what``: a wait of tens of seconds is never silent, and a cached run
+    says nothing. The line is a note; an error's line still comes last."""
 
-    def __init__(self, what: str, *, after_s: float = 1.0) -> None:
-        self.what, self.after_s, self._timer = what, after_s, None
+    _said: set[str] = set()
 
-    @staticmethod
-    def _say(what: str) -> None:
-        print(f"halfcar_mj: compiling {what} for this machine (once; cached for later runs) ...",
-              file=sys.stderr, flush=True)
+    def __init__(self, what: str) -> None:
+        self.what, self._listener = what, None
 
     def __enter__(self) -> "announce_compiling":
-        if _is_terminal(sys.stderr):  # (a thread only where it may speak: an environment resets often)
-            self._timer = threading.Timer(self.after_s, self._say, args=(self.what,))
-            self._timer.daemon = True
-            self._timer.start()
+        if _NUMBA and _NUMBA[0] is not None and self.what not in announce_compiling._said:
+            from numba.core import event  # Numba's documented event API: "numba:compile" fires on a cache miss
+
+            what = self.what
+
+            class _Say(event.Listener):
+                def on_start(self, ev: event.Event) -> None:
+                    if what not in announce_compiling._said:
+                        announce_compiling._said.add(what)
+                        print(f"halfcar_mj: compiling {what} for this machine (once; cached for later runs) ...",
+                              file=sys.stderr, flush=True)
+
+                def on_end(self, ev: event.Event) -> None:
+                    pass
+
+            self._listener = _Say()
+            event.register("numba:compile", self._listener)
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
+        if self._listener is not None:
+            from numba.core import event
+
+            event.unregister("numba:compile", self._listener)
+            self._listener = None

@@ -509,21 +509,33 @@ def test_a_policy_the_kernel_does_not_evaluate_stays_in_python():
     assert ctl.compiled_law().policy is None
 
 
-def test_a_long_first_compile_is_announced_by_one_line_on_a_terminal_only(monkeypatch, capsys):
-    import time
+def test_a_compile_is_announced_by_one_line_and_a_loaded_kernel_by_none(monkeypatch, capsys):
+    """Numba compiling inside the context prints one line to stderr (a pipe too: it is what
+    pytest captures), once a process for each ``what``; a function already compiled, or
+    code that compiles nothing, prints none."""
+    import numba
 
     from halfcar_mj import jit
 
-    for terminal in (True, False):
-        monkeypatch.setattr(jit, "_is_terminal", lambda stream, t=terminal: t)
-        with jit.announce_compiling("the closed loop", after_s=0.05):
-            time.sleep(0.3)  # what a compile would take
-        with jit.announce_compiling("the closed loop", after_s=0.05):
-            pass  # a cached kernel: no line
-        time.sleep(0.1)
-        err = capsys.readouterr().err.splitlines()
-        assert err == (["halfcar_mj: compiling the closed loop for this machine (once; cached for later runs) ..."]
-                       if terminal else []), err
+    monkeypatch.setattr(jit.announce_compiling, "_said", set())
+    assert jit.available()
+
+    @numba.njit(cache=False)
+    def twice(x):
+        return 2.0 * x
+
+    line = "halfcar_mj: compiling the closed loop for this machine (once; cached for later runs) ..."
+    with jit.announce_compiling("the closed loop"):
+        assert twice(1.5) == 3.0  # a compile, with the callees' own compiles: one line
+    assert capsys.readouterr().err.splitlines() == [line]
+    with jit.announce_compiling("the linear engine's closed loop"):
+        twice(2.0)  # compiled already: nothing
+    assert capsys.readouterr().err == ""
+    with jit.announce_compiling("the closed loop"):
+        assert twice(np.int64(2)) == 4.0  # a new signature, a compile, but this what has been said
+    assert capsys.readouterr().err == ""
+    twice(np.float32(1.0))  # outside the context: nothing
+    assert capsys.readouterr().err == ""
 
 
 def test_a_process_without_numba_loaded_runs_the_same_steps_as_python_with_the_same_bits():
