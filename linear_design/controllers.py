@@ -411,6 +411,8 @@ DESIGN_SCHEMA: dict[str, dict[str, DesignKey]] = {
                                    meaning="the rough road design's output weights"),
         "rough_R": DesignKey("number", low=0.0, low_open=True, meaning="its force weight [1/N^2]"),
         "rough_q": DesignKey("number", low=0.0, low_open=True, meaning="its filter's road noise [m^2/s]"),
+        "roughness_estimate": DesignKey("string", choices=tuple(loop_lqg.ROUGHNESS_MEANING), marks=True,
+                                        meaning="how the supervisor reads the roughness (absent: nis)"),
         "road_model": DesignKey("string", choices=ROADS, marks=True,
                                 meaning="the road the filter and gain assume (absent: independent)"),
         "road_meaning": DesignKey("string", marks=True, meaning="the road model in words"),

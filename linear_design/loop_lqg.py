@@ -12,12 +12,21 @@ three laws blended by what the readings say::
   tighter 3σ travel, with its own filter (the same loop at that road's noise);
 * ``u_P``: the motor emulating the passive car's rear damper (the active car's strut has
   ``c_r_active``; the motor adds the rest), so λ → 0 is the passive car by design;
-* r, the **roughness**: the running mean (time constant ``window_s``) of the design
-  filter's normalised innovation squared per channel, νᵀ S⁻¹ ν / m. It is 1 on the design
-  road and grows with the road's velocity intensity (covariance matching, Mehra 1972): the
-  road's class estimated from the readings, no oracle. The model predicts r on each ISO
-  class (:func:`predicted_roughness`): s rises from 0 at r = 1 to 1 at the stiff design's
-  class (linear in log r), λ falls from 1 to 0 between that class' r and the next's;
+* r, the **roughness**, the road's class estimated from the readings (no oracle), one of:
+
+  - ``"nis"``: the running mean (time constant ``window_s``) of the design filter's
+    normalised innovation squared per channel, νᵀ S⁻¹ ν / m: 1 on the design road, growing
+    with the road's velocity intensity. The model predicts r on each ISO class
+    (:func:`predicted_roughness`). Noisier sensors raise it as a rougher road does.
+  - ``"covariance"``: covariance matching (Mehra 1970, :class:`RoughnessMatch`). The
+    running means of ν² and of ν_k ν_{k−1} on the body channels are affine in the road's
+    intensity (a, over the design road's) and in the sensors' white-noise variance (b, over
+    Table 3.1's), through the design filter's Lyapunov equation; r = a by least squares,
+    and b apart. A rougher road correlates successive innovations, noisier sensors
+    anti-correlate them, so the two are told apart.
+
+  s rises from 0 at r = 1 to 1 at the stiff design's road (its r; linear in log r), λ falls
+  from 1 to 0 between that value and the next class';
 * **end stops**: s also rises, as a smoothstep, while the estimated rear travel |x̂4| goes
   from ``travel_from_m`` to ``travel_to_m``: near a stop the stiff design takes the strut.
 
@@ -53,7 +62,7 @@ from linear_design.loop_plant import LOOP_PADE_ORDER as PADE_ORDER, LoopPlant, l
 from linear_design.plant import plant as make_plant
 
 __all__ = ["road_frontier", "Supervisor", "LoopLQG", "loop_filter", "passive_gain", "predicted_roughness", "build", "design_record",
-           "KIND"]
+           "KIND", "innovation_moments", "RoughnessMatch", "roughness_match", "MATCH_CHANNELS"]
 
 #: The design files' ``kind`` of this controller.
 KIND = "loop-lqg"
@@ -148,17 +157,84 @@ def loop_filter(lp: LoopPlant) -> kalman.KalmanEstimator:
     return kalman.KalmanEstimator(d)
 
 
+def innovation_moments(design: LoopPlant, Qd: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """E[ν_k ν_kᵀ] and E[ν_{k+1} ν_kᵀ], each (m, m), of ``design``'s steady-state filter when the
+    true process noise is ``Qd`` (n, n) and the sensors' white noise ``R`` (m, m): with
+    Σ_e the filter error's covariance (one discrete Lyapunov equation) and P = Φ Σ_e Φᵀ + Q
+    the prior's, E[ννᵀ] = C P Cᵀ + R and E[ν_{k+1} νᵀ] = C Φ [(I − L C) P Cᵀ − L R]. Both
+    vanish at lag 1 and equal the design's S at lag 0 when Qd and R are the design's."""
+    n, C, Phi, L = design.n, design.C, design.Phi, design.L
+    I_LC = np.eye(n) - L @ C
+    W = I_LC @ Qd @ I_LC.T + L @ R @ L.T
+    Se = scipy.linalg.solve_discrete_lyapunov(I_LC @ Phi, 0.5 * (W + W.T))
+    P = Phi @ Se @ Phi.T + Qd
+    return C @ P @ C.T + R, C @ Phi @ (I_LC @ P @ C.T - L @ R)
+
+
 def predicted_roughness(design: LoopPlant, road: LoopPlant) -> float:
     """r, the mean NIS per channel of ``design``'s steady-state filter on ``road``'s process
-    noise (the same loop on another road's intensity): E[ννᵀ] = C (Φ Σ_e Φᵀ + Q) Cᵀ + R with
-    Σ_e the filter error's covariance under that noise (one discrete Lyapunov equation)."""
-    n, C, Phi, L = design.n, design.C, design.Phi, design.L
+    noise (the same loop on another road's intensity; :func:`innovation_moments`)."""
+    C = design.C
     S = C @ design.P_prior @ C.T + design.R
-    I_LC = np.eye(n) - L @ C
-    W = I_LC @ road.Qd @ I_LC.T + L @ design.R @ L.T
-    Se = scipy.linalg.solve_discrete_lyapunov(I_LC @ Phi, 0.5 * (W + W.T))
-    E = C @ (Phi @ Se @ Phi.T + road.Qd) @ C.T + design.R
+    E, _ = innovation_moments(design, road.Qd, design.R)
     return float(np.trace(np.linalg.solve(S, E)) / C.shape[0])
+
+
+#: The channels covariance matching reads (of Table 3.1's z̈_r, θ̇, z̈_s): the pitch-rate gyro
+#: and the body accelerometer. The rear unsprung accelerometer is left out: its innovation
+#: is the one the design plant models least well (the tire and the wheel's dynamics beyond
+#: it), and on the realistic car it is correlated at lag 1 on the design road itself.
+MATCH_CHANNELS = (1, 2)
+
+
+@dataclass(frozen=True)
+class RoughnessMatch:
+    """Covariance matching of the design filter's innovations (module doc): the statistics
+    g = (ν_c², ν_c,k ν_c,k−1) of the channels c, each the running mean of its product, are
+    affine in (a, b) under the model, g = α + a β + b γ; (a, b) = M (g − α) / σ, M the
+    least-squares inverse of [β γ] / σ, σ the design's ν_c² (each statistic's scale).
+
+    Attributes
+    ----------
+    channels : tuple of int
+        The readings matched (:data:`MATCH_CHANNELS`).
+    alpha, scale, start : ndarray, shape (2c,)
+        α, σ, and g on the design road (the running means' start).
+    M : ndarray, shape (2, 2c)
+    """
+
+    channels: tuple[int, ...]
+    alpha: np.ndarray
+    scale: np.ndarray
+    start: np.ndarray
+    M: np.ndarray
+
+    def estimate(self, g: np.ndarray) -> tuple[float, float]:
+        """(a, b) of the running statistics ``g`` (2c,)."""
+        a, b = self.M @ ((g - self.alpha) / self.scale)
+        return float(a), float(b)
+
+
+def roughness_match(design: LoopPlant, rough: LoopPlant, *, channels: tuple[int, ...] = MATCH_CHANNELS) -> RoughnessMatch:
+    """:class:`RoughnessMatch` of ``design``'s filter: its road's process noise grows as
+    ``rough``'s does (the same loop at a larger intensity ``rough.q``), its sensors' white
+    noise as b R."""
+    if not rough.q > design.q:
+        raise ValueError(f"rough road intensity {rough.q!r}: larger than the design road's {design.q!r} is needed")
+    ch = list(channels)
+
+    def g(a: float, b: float) -> np.ndarray:
+        Qd = design.Qd + (a - 1.0) / (rough.q / design.q - 1.0) * (rough.Qd - design.Qd)
+        E0, E1 = innovation_moments(design, Qd, b * design.R)
+        return np.concatenate([np.diag(E0)[ch], np.diag(E1)[ch]])
+
+    g11 = g(1.0, 1.0)
+    beta, gamma = g(2.0, 1.0) - g11, g(1.0, 2.0) - g11
+    scale = np.concatenate([g11[:len(ch)], g11[:len(ch)]])
+    M = np.linalg.pinv(np.stack([beta, gamma], axis=1) / scale[:, None])
+    for a in (M, g11, scale):
+        a.flags.writeable = False
+    return RoughnessMatch(channels=tuple(channels), alpha=g11 - beta - gamma, scale=scale, start=g11, M=M)
 
 
 @dataclass
@@ -180,6 +256,9 @@ class LoopLQG:
     rough : (K, estimator, r) or None
         The stiff design: its gain, its filter (the same loop at its class' road noise) and
         the roughness its road gives the design filter (used with ``supervisor``).
+    match : RoughnessMatch or None
+        The roughness by covariance matching (r = a; the design road's 1, the stiff
+        design's road ``rough.q / lp.q``); None: the mean NIS.
     name : str
     """
 
@@ -190,6 +269,7 @@ class LoopLQG:
     force_limit_per_motor: float
     supervisor: Supervisor | None = None
     rough: tuple[np.ndarray, kalman.KalmanEstimator, float] | None = None
+    match: RoughnessMatch | None = None
     name: str = "lqg-real"
     active: bool = True
     events: list[dict[str, Any]] = field(default_factory=list)
@@ -209,6 +289,10 @@ class LoopLQG:
         self._u_applied = 0.0
         self._x = np.zeros(self.lp.n)
         self._r = 1.0  # the design road's roughness until the readings say otherwise
+        self._noise = 1.0  # covariance matching's b
+        self._nu = None  # the last innovation
+        if self.match is not None:
+            self._g = np.array(self.match.start)
         self._lam = 1.0
         self._s = 0.0
         self.events.clear()
@@ -228,7 +312,13 @@ class LoopLQG:
             if not first:
                 prior = self.lp.Phi @ self._x + self.lp.Gam * self._u_applied
                 nu = np.asarray(y, float) - self.lp.C @ prior
-                self._r += (dt / sv.window_s) * (float(nu @ self._S_inv @ nu) / self._m - self._r)
+                if self.match is None:
+                    self._r += (dt / sv.window_s) * (float(nu @ self._S_inv @ nu) / self._m - self._r)
+                elif self._nu is not None:
+                    c = list(self.match.channels)
+                    self._g += (dt / sv.window_s) * (np.concatenate([nu[c] * nu[c], nu[c] * self._nu[c]]) - self._g)
+                    self._r, self._noise = self.match.estimate(self._g)
+                self._nu = nu
             self._x = x
             if self.rough is not None:
                 K_r, est_r, r_rough = self.rough
@@ -275,20 +365,32 @@ def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, no
                             *road)
     sv = design.get("supervisor")
     supervisor = None if sv is None else Supervisor(**{k: float(v) for k, v in sv.items()})
-    rough = None
+    rough = match = None
     if supervisor is not None and "rough_weights" in design:
         w = design["rough_weights"]
         lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), design.get("coupling", "physical"),
                                      noise or TABLE_3_1, (float(w["pitch"]), float(w["travel_rear"]),
                                                           float(w["tire_rear"])), float(design["rough_R"]), *road)
-        rough = (K_r, kalman.KalmanEstimator(est_r.design), _roughness(lp, lp_r))
+        how = design.get("roughness_estimate", "nis")
+        if how == "covariance":
+            match = _match(lp, lp_r)
+            rough = (K_r, kalman.KalmanEstimator(est_r.design), lp_r.q / lp.q)
+        elif how == "nis":
+            rough = (K_r, kalman.KalmanEstimator(est_r.design), _roughness(lp, lp_r))
+        else:
+            raise InputError("roughness_estimate", how, "nis | covariance")
     return LoopLQG(lp, K, kalman.KalmanEstimator(est.design), Kp, force_limit_per_motor=params.motor_force_max,
-                   supervisor=supervisor, rough=rough, name=name)
+                   supervisor=supervisor, rough=rough, match=match, name=name)
 
 
 @functools.lru_cache(maxsize=32)
 def _roughness(design: LoopPlant, road: LoopPlant) -> float:
     return predicted_roughness(design, road)
+
+
+@functools.lru_cache(maxsize=32)
+def _match(design: LoopPlant, road: LoopPlant) -> RoughnessMatch:
+    return roughness_match(design, road)
 
 
 def _frontier(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str, road_model: str,
@@ -332,14 +434,28 @@ ROAD_MEANING = {
 }
 
 
+#: What each roughness estimate of a design file means (its ``roughness.meaning``).
+ROUGHNESS_MEANING = {
+    "nis": "the design filter's predicted mean NIS per channel on each class' road "
+           "(linear_design.loop_lqg.predicted_roughness)",
+    "covariance": "the road's velocity intensity over the design road's, estimated by covariance matching of the "
+                  "design filter's innovations on the gyro and body accelerometer, lags 0 and 1 "
+                  "(linear_design.loop_lqg.RoughnessMatch): the sensors' noise is estimated apart",
+}
+
+
 def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str,
-                  command: str, road_model: str = "independent", pade_order: int = PADE_ORDER) -> dict:
+                  command: str, road_model: str = "independent", pade_order: int = PADE_ORDER,
+                  roughness_estimate: str = "covariance") -> dict:
     """The design file of ``lqg-real``: the least-heave design of the loop's LQ frontier
     (:func:`linear_design.loop_plant.loop_frontier`) at the ``lqg`` design's constraints and
     margins (RMS pitch ≤ 0.95 × passive, 3σ rear travel ≤ 0.045 m, 3σ command at the motors'
     limit), its filter's road noise the design road's (a number: no oracle of the run's road),
     on ``road_model`` (:data:`linear_design.loop_plant.ROADS`; ``wheelbase``: the filter and the
-    gain know the rear wheel's road is the front's a wheelbase later)."""
+    gain know the rear wheel's road is the front's a wheelbase later); the roughness that
+    blends in the next class' design read by ``roughness_estimate`` (module doc)."""
+    if roughness_estimate not in ROUGHNESS_MEANING:
+        raise InputError("roughness_estimate", roughness_estimate, " | ".join(ROUGHNESS_MEANING))
     rs, q, road, lp, passive, best, points = _frontier(params, params_name=params_name, speed_mps=speed_mps,
                                                         road_spec=road_spec, road_model=road_model,
                                                         pade_order=pade_order)
@@ -351,11 +467,13 @@ def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, 
     lp_r = loop_plant(params, speed_mps=speed_mps, q=q_r, **road)
     rough, _ = loop_frontier(lp_r, params, pitch_max=pitch_max, travel_max_m=ROUGH_TRAVEL_3SIGMA_M,
                              passive=passive_rms(params, speed_mps=speed_mps, q=q_r, **road))
-    r_rough = predicted_roughness(lp, lp_r)
     beyond = ROUGH_CLASS[rough_class]
-    r_beyond = predicted_roughness(lp, loop_plant(params, speed_mps=speed_mps,
-                                                  q=velocity_intensity(beyond, speed_mps, level=rs.option("level")),
-                                                  **road))
+    q_beyond = velocity_intensity(beyond, speed_mps, level=rs.option("level"))
+    if roughness_estimate == "nis":
+        r_rough = predicted_roughness(lp, lp_r)
+        r_beyond = predicted_roughness(lp, loop_plant(params, speed_mps=speed_mps, q=q_beyond, **road))
+    else:  # the intensity ratios themselves
+        r_rough, r_beyond = q_r / q, q_beyond / q
     supervisor = dict(SUPERVISOR, rough_from=r_rough, rough_to=r_beyond)
     return {
         "controller": "lqg-real", "kind": KIND,
@@ -370,9 +488,9 @@ def design_record(params: VehicleParams, *, params_name: str, speed_mps: float, 
         "rough_weights": {"heave": 1.0, "pitch": rough.weights[0], "travel_rear": rough.weights[1], "tire_rear": 0.0},
         "rough_R": rough.rho,
         "supervisor": supervisor,
+        "roughness_estimate": roughness_estimate,
         "roughness": {"design": 1.0, rough_class: r_rough, beyond: r_beyond,
-                      "meaning": "the design filter's predicted mean NIS per channel on each class' road "
-                                 "(linear_design.loop_lqg.predicted_roughness): the rough design takes over from 1 "
+                      "meaning": f"{ROUGHNESS_MEANING[roughness_estimate]}: the rough design takes over from 1 "
                                  f"to the {rough_class} value, the passive law from there to the {beyond} value"},
         "objective": f"least RMS heave of the loop (motor lag, sensor filter, latency, bias; Kalman filter in the "
                      f"loop) at RMS pitch acceleration <= {pitch_max:g} x passive and 3 sigma of the rear travel "

@@ -166,9 +166,56 @@ def test_the_blend_follows_the_readings(realistic):
     assert c._s == pytest.approx(1.0 - c.lp.dt / sv.recover_s)
     c.estimator.step = real_step
     c.reset()
-    for k in range(400):  # 4 s of readings 30 σ out
-        c.tick(0.01 * k, np.array([20.0, 0.3, 1.0]) * (-1) ** k, np.zeros(8))
+    for k in range(400):  # 4 s of readings 30 σ out, each sign held for 0.5 s: a rough road's
+        c.tick(0.01 * k, np.array([20.0, 0.3, 1.0]) * (-1) ** (k // 50), np.zeros(8))
     assert c._r > sv.rough_to and c._lam == 0.0
+
+
+def test_covariance_matching_reads_the_models_own_road_and_noise_back(realistic, real_loop):
+    """Under the design model the innovations' moments at lags 0 and 1 are affine in the
+    road's intensity (a) and the sensors' noise (b): the moments of any (a, b) give (a, b)
+    back; at the design's own (1, 1) the lag-1 moment vanishes and lag 0 is the filter's S."""
+    rough = lpm.loop_plant(realistic, speed_mps=V, q=4.0 * Q_B)
+    m = loop_lqg.roughness_match(real_loop, rough)
+    ch = list(m.channels)
+    for a, b in ((1.0, 1.0), (4.0, 1.0), (1.0, 4.0), (9.0, 0.5), (0.3, 2.5)):
+        Qd = real_loop.Qd + (a - 1.0) / 3.0 * (rough.Qd - real_loop.Qd)
+        E0, E1 = loop_lqg.innovation_moments(real_loop, Qd, b * real_loop.R)
+        got = m.estimate(np.concatenate([np.diag(E0)[ch], np.diag(E1)[ch]]))
+        assert got == pytest.approx((a, b), rel=1e-7, abs=1e-9), (a, b)
+    E0, E1 = loop_lqg.innovation_moments(real_loop, real_loop.Qd, real_loop.R)
+    S = real_loop.C @ real_loop.P_prior @ real_loop.C.T + real_loop.R
+    np.testing.assert_allclose(E0, S, rtol=1e-6)
+    assert np.abs(np.diag(E1)).max() < 1e-6 * np.diag(E0).min()
+    with pytest.raises(ValueError, match="rough road intensity"):
+        loop_lqg.roughness_match(rough, real_loop)
+
+
+def test_the_committed_design_tells_noisy_sensors_from_a_rough_road():
+    """On the realistic car (10 s each) the committed lqg-real's covariance matching reads twice
+    the sensor noise (four times its variance) as noise, b ≈ 4 with the road still class B
+    (a below the stiff design's 4), and class D as a road rougher than class C (a > 4)."""
+    from halfcar_mj.sensors import TABLE_3_1
+    from validation import realcar
+    from validation.experiment import RunConfig, as_controller, simulate
+
+    cases = {c.label: c for c in realcar.ROBUSTNESS}
+    got = {}
+    for label, road in (("nominal", "iso:B"), ("sensor noise × 2", "iso:B"), ("nominal", "iso:D")):
+        case = cases[label]
+        ctrl = as_controller("lqg-real").build(named("realistic"), speed_mps=V, dt=TABLE_3_1.period_s, road=road,
+                                               noise=TABLE_3_1)
+        trace = []
+        tick = ctrl.tick
+        ctrl.tick = lambda t, y, x, tick=tick, trace=trace: (tick(t, y, x), trace.append((ctrl._r, ctrl._noise)))[0]
+        simulate(RunConfig(params=case.car(), road=road, duration_s=10.0, seed=1, sensors=case.sensors()), ctrl)
+        got[label, road] = np.mean(np.array(trace)[300:], axis=0)  # after the first 3 s (1.5 windows)
+    a_b, b_b = got["nominal", "iso:B"]
+    a_n, b_n = got["sensor noise × 2", "iso:B"]
+    a_d, _ = got["nominal", "iso:D"]
+    assert 0.5 < a_b < 1.5 and 0.7 < b_b < 1.4, got
+    assert 3.0 < b_n < 5.0 and a_n < 1.5, got
+    assert a_d > 4.0, got
 
 
 def test_the_roughness_of_the_design_road_is_one_and_grows_with_the_class(realistic, real_loop):
@@ -243,3 +290,26 @@ def test_a_wheelbase_design_file_runs_and_a_bad_road_model_is_refused(tmp_path):
     p.write_text(json.dumps(dict(d, road_model="ahead")))
     with pytest.raises(InputError, match="road_model.*independent"):
         resolve(str(p))
+
+
+def test_the_roughness_estimate_of_a_design_file_is_one_of_two(tmp_path):
+    """A file whose supervisor reads the mean NIS (the older estimate; absent: this) runs with
+    it; any other estimate is refused by the file's schema and by the design command's record."""
+    import json
+
+    from halfcar_mj.sensors import TABLE_3_1
+
+    d = dict(resolve("lqg-real").design, roughness_estimate="nis")
+    p = tmp_path / "nis.json"
+    p.write_text(json.dumps(d))
+    c = resolve(str(p)).build(named("realistic"), speed_mps=V, dt=TABLE_3_1.period_s, road="iso:B", noise=TABLE_3_1)
+    assert c.match is None and c.rough[2] == pytest.approx(loop_lqg.predicted_roughness(c.lp, lpm.loop_plant(
+        named("realistic"), speed_mps=V, q=d["rough_q"])), rel=1e-12)
+    assert resolve("lqg-real").build(named("realistic"), speed_mps=V, dt=TABLE_3_1.period_s, road="iso:B",
+                                     noise=TABLE_3_1).match is not None
+    p.write_text(json.dumps(dict(d, roughness_estimate="spectrum")))
+    with pytest.raises(InputError, match="roughness_estimate.*covariance"):
+        resolve(str(p))
+    with pytest.raises(InputError, match="^roughness_estimate: got 'spectrum'"):
+        loop_lqg.design_record(named("realistic"), params_name="realistic", speed_mps=V, road_spec="iso:B", command="",
+                               roughness_estimate="spectrum")

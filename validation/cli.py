@@ -434,8 +434,11 @@ def cmd_design(args: argparse.Namespace) -> int:
     if args.kind == "lqg-real":
         if args.road_model != "independent":
             argv += ["--road-model", args.road_model]
+        if args.roughness != "covariance":
+            argv += ["--roughness", args.roughness]
         record = loop_lqg.design_record(prm, params_name=args.params, speed_mps=speed, road_spec=args.road,
-                                        command=shlex.join(argv), road_model=args.road_model)
+                                        command=shlex.join(argv), road_model=args.road_model,
+                                        roughness_estimate=args.roughness)
         _write_design(args, record)
         r = record["ratio_to_passive"]
         print(f"wrote {args.out}: heave {r['heave']:.3f}, pitch {r['pitch']:.3f}, rear travel {r['travel_rear']:.3f} "
@@ -583,6 +586,9 @@ def build_parser() -> argparse.ArgumentParser:
     dp.add_argument("--road-model", default="independent", choices=ROADS,
                     help="lqg-real: the road its filter and gain assume: independent (each wheel's road velocity "
                          "white, default) or wheelbase (the rear's the front's a wheelbase later)")
+    dp.add_argument("--roughness", default="covariance", choices=tuple(loop_lqg.ROUGHNESS_MEANING),
+                    help="lqg-real: how the supervisor reads the road's roughness: covariance (covariance matching "
+                         "of the filter's innovations, the sensors' noise apart; default) or nis (their mean NIS)")
     dp.add_argument("--quiet", action="store_true", help="no progress bar")
     dp.set_defaults(func=cmd_design)
 

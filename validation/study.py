@@ -884,6 +884,7 @@ def run_study(out_dir: str | Path, mode: Mode | str = "quick", *, batch: bool = 
                                             if k != "curve"} if "rl-real" in mode.controllers else None),
                                "frontier_pitch": d["ratio_to_passive"]["pitch"], "rough_class": d["rough_class"],
                                "roughness": {k: v for k, v in d["roughness"].items() if k != "meaning"},
+                               "roughness_estimate": d.get("roughness_estimate", "nis"),
                                "loop": d["loop"], "frontier_wheelbase": [f.result() for f in road_fronts]}
         if mode.figures:
             phases.start("the figures")

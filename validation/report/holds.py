@@ -112,6 +112,16 @@ def _event_rows(res, c):
 
 
 ROBUST_TARGET = 0.6
+#: How the design reads the road's roughness (its design file's ``roughness_estimate``).
+_ROUGHNESS_WORDS = {
+    "nis": "The roughness is the mean NIS of the filter's innovations, which cannot tell a rough road from noisy "
+           "sensors: twice the sensor noise reads as a rougher road and hands the car to the stiff design.",
+    "covariance": "The roughness is the road's intensity over the design road's, estimated by covariance matching "
+                  "(Mehra 1970) of the innovations of the gyro and the body accelerometer at lags 0 and 1, with the "
+                  "sensors' noise as a second unknown: under the design model a rougher road correlates successive "
+                  "innovations and noisier sensors anti-correlate them, so the two are estimated apart (the "
+                  "robustness row of twice the sensor noise below).",
+}
 
 
 def _robust(res):
@@ -231,9 +241,7 @@ def holds_section(res) -> str:
                  f"next class ({loop['rough_class']}, 3σ rear travel ≤ 0.03 m) takes over as the road's roughness "
                  "(the filter's innovations) approaches that class or as the estimated rear travel nears the stops, "
                  "and the passive car's law (the motor emulating the passive rear damper) on roads rougher than both "
-                 "(`linear_design.loop_lqg`). The roughness cannot tell a rough road from noisy sensors: with twice "
-                 "the sensor noise it reads a rougher road and hands the car to the stiff design, which is the "
-                 "robustness set's worst case below.\n")
+                 f"(`linear_design.loop_lqg`). {_ROUGHNESS_WORDS[loop.get('roughness_estimate', 'nis')]}\n")
     lines.append(f"The realistic car, {rd}:\n\n" + main + "\n")
     lines.append(f"`{c}` over the ISO classes (the amplitude sweep's runs, {_sweep_seeds(res)} seeds each):\n\n"
                  + classes + "\n")
