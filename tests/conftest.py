@@ -24,8 +24,10 @@ os.environ["HALFCAR_MJ_CACHE"] = "off"
 
 def warm(part: str) -> None:
     """Compile (or load) one part of what :func:`pytest_configure` warms: ``"car"``, MuJoCo's
-    kernel (one for every law); ``"rest"``, the linear engine's, the environment's tick and the steps
-    as the Python loop's objects call them. A broken run is the tests' to report, not the warm-up's."""
+    kernel (one for every law) and the linear engine's; ``"rest"``, the environment's ticks and
+    the steps as the Python loop's objects call them: split so that the two, side by side on a
+    fresh checkout, take about as long to compile. A broken run is the tests' to report, not the
+    warm-up's."""
     import numpy as np
 
     from halfcar_mj import sim
@@ -34,8 +36,8 @@ def warm(part: str) -> None:
     try:
         if part == "car":
             simulate(RunConfig(road="iso:B", duration_s=0.05), "lqr-ga")
+            simulate(RunConfig(road="iso:B", duration_s=0.05, engine="linear"), "lqr-ga")
             return
-        simulate(RunConfig(road="iso:B", duration_s=0.05, engine="linear"), "lqr-ga")
         from halfcar_gym import HalfCarSuspensionEnv  # the environment's tick (car_kernel.sample_at, act_at)
 
         from halfcar_gym import HalfCarSuspensionVectorEnv  # and the batch's (car_kernel.act_all, rows)
