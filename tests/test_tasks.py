@@ -94,7 +94,8 @@ def test_the_study_on_a_local_cluster_writes_the_serial_study_byte_for_byte(tmp_
     with cluster.local(2) as client:
         study.run_study(tmp_path / "remote", "tiny", client=client)
     a, b = (json.loads((tmp_path / d / "results.json").read_text()) for d in ("serial", "remote"))
-    a.pop("runtime_s"), b.pop("runtime_s")
+    for r in (a, b):  # the times of the run, and of its phases
+        r.pop("runtime_s"), r.pop("runtime_phases_s")
     assert a == b
     figs = sorted(p.name for p in (tmp_path / "serial" / "figures").iterdir())
     assert figs == sorted(p.name for p in (tmp_path / "remote" / "figures").iterdir()) and figs
