@@ -187,7 +187,7 @@ def predicted_roughness(design: LoopPlant, road: LoopPlant) -> float:
 MATCH_CHANNELS = (1, 2)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)  # (arrays: compared and hashed by identity)
 class RoughnessMatch:
     """Covariance matching of the design filter's innovations (module doc): the statistics
     g = (ν_c², ν_c,k ν_c,k−1) of the channels c, each the running mean of its product, are
