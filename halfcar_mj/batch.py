@@ -343,7 +343,9 @@ class BatchStepper:
             from numba import typed
 
             self._ticks, self._k0 = typed.List([st._ticks for st in self.steppers]), st0._run.k0
-        st0._run.kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)
+        kernel = st0._run.kernel
+        with jit.first_call("the batched loop", kernel.rows):
+            kernel.rows(self._ticks, j, self.x, self.y_meas, self.x_hat, self.sens)
 
     def _now(self) -> None:
         for b, st in enumerate(self.steppers):
@@ -379,7 +381,8 @@ class BatchStepper:
         j = k - run.k0
         run.kernel.set_threads(self.nthread)
         with self.trap:
-            run.kernel.act_all(self._ticks, j, u, st0._within(k + 1), self._status)
+            with jit.first_call("the batched loop", run.kernel.act_all):
+                run.kernel.act_all(self._ticks, j, u, st0._within(k + 1), self._status)
             if self._status.any():
                 for b in np.flatnonzero(self._status):
                     self.steppers[b]._run.check(int(self._status[b]))

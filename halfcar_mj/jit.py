@@ -8,13 +8,14 @@ and one ``RuntimeWarning`` line says so.
 
 from __future__ import annotations
 
+import contextlib
 import sys
 import warnings
 from typing import Callable
 
 from halfcar_mj.errors import oneline
 
-__all__ = ["compiled", "fast", "available", "announce_compiling"]
+__all__ = ["compiled", "fast", "available", "announce_compiling", "first_call"]
 
 _NUMBA: list = []  # [numba module or None], on first use
 _COMPILED: dict[Callable, Callable] = {}
@@ -88,8 +89,11 @@ class announce_compiling:
                 def on_start(self, ev: event.Event) -> None:
                     if what not in announce_compiling._said:
                         announce_compiling._said.add(what)
-                        print(f"halfcar_mj: compiling {what} for this machine (once; cached for later runs) ...",
-                              file=sys.stderr, flush=True)
+                        try:  # (inside Numba's compile: a closed stderr must not fail it)
+                            print(f"halfcar_mj: compiling {what} for this machine (once; cached for later runs) ...",
+                                  file=sys.stderr, flush=True)
+                        except (OSError, ValueError):
+                            pass
 
                 def on_end(self, ev: event.Event) -> None:
                     pass
@@ -104,3 +108,12 @@ class announce_compiling:
 
             event.unregister("numba:compile", self._listener)
             self._listener = None
+
+
+def first_call(what: str, dispatcher: Callable) -> "announce_compiling | contextlib.nullcontext":
+    """:class:`announce_compiling` around a call of ``dispatcher`` this process has not yet
+    made (no signature compiled or loaded), else nothing: the steps a loop takes many times
+    pay for the listener once."""
+    if getattr(dispatcher, "signatures", None) == []:
+        return announce_compiling(what)
+    return contextlib.nullcontext()

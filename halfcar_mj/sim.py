@@ -921,8 +921,9 @@ class Stepper(Stepped):
         """The compiled loop's block from tick k0, and that tick sampled."""
         run = self._run
         args = run.begin(k0)
-        self._ticks = run.kernel.ticks(*args, k0, self._xs, self._ys, run.where)
-        with jit.announce_compiling("the stepped loop"):
+        with jit.first_call("the stepped loop", run.kernel.ticks):
+            self._ticks = run.kernel.ticks(*args, k0, self._xs, self._ys, run.where)
+        with jit.first_call("the stepped loop", run.kernel.sample_at):
             run.check(run.kernel.sample_at(self._ticks, 0))
 
     def step(self, u_cmd: float) -> Logged:
@@ -970,7 +971,8 @@ class Stepper(Stepped):
                 self._sample()
                 return
             j = k - run.k0
-            run.check(run.kernel.act_at(self._ticks, j, u, self._within(k + 1)))
+            with jit.first_call("the stepped loop", run.kernel.act_at):
+                run.check(run.kernel.act_at(self._ticks, j, u, self._within(k + 1)))
             self.sens = run.log.sens[j]
             self._moved(k + 1)
 

@@ -199,8 +199,11 @@ class RoughnessMatch:
     channels : tuple of int
         The readings matched (:data:`MATCH_CHANNELS`).
     alpha, scale, start : ndarray, shape (2c,)
-        α, σ, and g on the design road (the running means' start).
+        α, σ, and g on the filter's own road (the running means' start).
     M : ndarray, shape (2, 2c)
+    unit : float
+        The filter's road intensity over the reference road's: a is reported over the
+        reference (1: the filter's own road; a ``matched:`` filter's road over the design's).
     """
 
     channels: tuple[int, ...]
@@ -208,19 +211,22 @@ class RoughnessMatch:
     scale: np.ndarray
     start: np.ndarray
     M: np.ndarray
+    unit: float = 1.0
 
     def estimate(self, g: np.ndarray) -> tuple[float, float]:
         """(a, b) of the running statistics ``g`` (2c,)."""
         a, b = self.M @ ((g - self.alpha) / self.scale)
-        return float(a), float(b)
+        return float(a) * self.unit, float(b)
 
 
-def roughness_match(design: LoopPlant, rough: LoopPlant, *, channels: tuple[int, ...] = MATCH_CHANNELS) -> RoughnessMatch:
-    """:class:`RoughnessMatch` of ``design``'s filter: its road's process noise grows as
-    ``rough``'s does (the same loop at a larger intensity ``rough.q``), its sensors' white
-    noise as b R."""
-    if not rough.q > design.q:
-        raise ValueError(f"rough road intensity {rough.q!r}: larger than the design road's {design.q!r} is needed")
+def roughness_match(design: LoopPlant, rough: LoopPlant, *, channels: tuple[int, ...] = MATCH_CHANNELS,
+                    reference_q: float | None = None) -> RoughnessMatch:
+    """:class:`RoughnessMatch` of ``design``'s filter: its road's process noise grows with
+    the intensity as from ``design`` to ``rough`` (the same loop at another intensity
+    ``rough.q``: Qd is affine in q, so any other one gives the same line), its sensors'
+    white noise as b R; a reported over ``reference_q`` [m²/s] (None: ``design.q``)."""
+    if not (rough.q > 0.0 and rough.q != design.q):
+        raise ValueError(f"road intensity {rough.q!r}: one > 0 other than the filter's {design.q!r} is needed")
     ch = list(channels)
 
     def g(a: float, b: float) -> np.ndarray:
@@ -234,7 +240,8 @@ def roughness_match(design: LoopPlant, rough: LoopPlant, *, channels: tuple[int,
     M = np.linalg.pinv(np.stack([beta, gamma], axis=1) / scale[:, None])
     for a in (M, g11, scale):
         a.flags.writeable = False
-    return RoughnessMatch(channels=tuple(channels), alpha=g11 - beta - gamma, scale=scale, start=g11, M=M)
+    unit = 1.0 if reference_q is None else design.q / float(reference_q)
+    return RoughnessMatch(channels=tuple(channels), alpha=g11 - beta - gamma, scale=scale, start=g11, M=M, unit=unit)
 
 
 @dataclass
@@ -365,20 +372,31 @@ def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, no
                             *road)
     sv = design.get("supervisor")
     supervisor = None if sv is None else Supervisor(**{k: float(v) for k, v in sv.items()})
+    how = design.get("roughness_estimate", "nis")
+    if how not in ROUGHNESS_MEANING:
+        raise InputError("roughness_estimate", how, " | ".join(ROUGHNESS_MEANING))
     rough = match = None
-    if supervisor is not None and "rough_weights" in design:
-        w = design["rough_weights"]
-        lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), design.get("coupling", "physical"),
-                                     noise or TABLE_3_1, (float(w["pitch"]), float(w["travel_rear"]),
-                                                          float(w["tire_rear"])), float(design["rough_R"]), *road)
-        how = design.get("roughness_estimate", "nis")
+    coupling, sensors = design.get("coupling", "physical"), noise or TABLE_3_1
+    if supervisor is not None:
+        # The roughness is over the design road's intensity (a matched: filter's own road is the run's).
+        kq = design.get("kalman_q")
+        q_design = float(kq) if isinstance(kq, (int, float)) and not isinstance(kq, bool) else lp.q
+        lp_r = None
+        if "rough_weights" in design:
+            w = design["rough_weights"]
+            lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), coupling, sensors,
+                                         (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])),
+                                         float(design["rough_R"]), *road)
+            r_rough = float(design["rough_q"]) / q_design if how == "covariance" else _roughness(lp, lp_r)
+            rough = (K_r, kalman.KalmanEstimator(est_r.design), r_rough)
         if how == "covariance":
-            match = _match(lp, lp_r)
-            rough = (K_r, kalman.KalmanEstimator(est_r.design), lp_r.q / lp.q)
-        elif how == "nis":
-            rough = (K_r, kalman.KalmanEstimator(est_r.design), _roughness(lp, lp_r))
-        else:
-            raise InputError("roughness_estimate", how, "nis | covariance")
+            # the road's direction from the rough design's loop, or (none, or a matched: filter
+            # on that very road) the same loop at twice the intensity
+            if lp_r is None or lp_r.q == lp.q:
+                lp_r = _parts(params, float(speed_mps), 2.0 * lp.q, coupling, sensors,
+                              (float(design["weights"]["pitch"]), float(design["weights"]["travel_rear"]),
+                               float(design["weights"]["tire_rear"])), float(design["R"]), *road)[0]
+            match = _match(lp, lp_r, q_design)
     return LoopLQG(lp, K, kalman.KalmanEstimator(est.design), Kp, force_limit_per_motor=params.motor_force_max,
                    supervisor=supervisor, rough=rough, match=match, name=name)
 
@@ -389,8 +407,8 @@ def _roughness(design: LoopPlant, road: LoopPlant) -> float:
 
 
 @functools.lru_cache(maxsize=32)
-def _match(design: LoopPlant, road: LoopPlant) -> RoughnessMatch:
-    return roughness_match(design, road)
+def _match(design: LoopPlant, road: LoopPlant, reference_q: float) -> RoughnessMatch:
+    return roughness_match(design, road, reference_q=reference_q)
 
 
 def _frontier(params: VehicleParams, *, params_name: str, speed_mps: float, road_spec: str, road_model: str,

@@ -537,6 +537,31 @@ def test_a_compile_is_announced_by_one_line_and_a_loaded_kernel_by_none(monkeypa
     twice(np.float32(1.0))  # outside the context: nothing
     assert capsys.readouterr().err == ""
 
+    # jit.first_call: the context for a dispatcher this process has not run, else none
+    @numba.njit(cache=False)
+    def thrice(x):
+        return 3.0 * x
+
+    assert isinstance(jit.first_call("the stepped loop", thrice), jit.announce_compiling)
+    thrice(1.0)
+    assert not isinstance(jit.first_call("the stepped loop", thrice), jit.announce_compiling)
+
+    # a stderr that cannot be written (a closed pipe) does not fail the compile it announces
+    class Broken:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+
+    @numba.njit(cache=False)
+    def half(x):
+        return 0.5 * x
+
+    monkeypatch.setattr(sys, "stderr", Broken())
+    with jit.announce_compiling("the batched loop"):
+        assert half(3.0) == 1.5
+
 
 def test_a_process_without_numba_loaded_runs_the_same_steps_as_python_with_the_same_bits():
     """``jit.fast``: where Numba is not loaded, the exact steps (the state map, the sensor

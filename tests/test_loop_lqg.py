@@ -187,8 +187,31 @@ def test_covariance_matching_reads_the_models_own_road_and_noise_back(realistic,
     S = real_loop.C @ real_loop.P_prior @ real_loop.C.T + real_loop.R
     np.testing.assert_allclose(E0, S, rtol=1e-6)
     assert np.abs(np.diag(E1)).max() < 1e-6 * np.diag(E0).min()
-    with pytest.raises(ValueError, match="rough road intensity"):
-        loop_lqg.roughness_match(rough, real_loop)
+    with pytest.raises(ValueError, match="road intensity .* other than the filter's"):
+        loop_lqg.roughness_match(real_loop, real_loop)
+    # Qd is affine in q: a smaller intensity gives the same line, and a is reported over a reference road's
+    smooth = lpm.loop_plant(realistic, speed_mps=V, q=0.5 * Q_B)
+    m2 = loop_lqg.roughness_match(real_loop, smooth, reference_q=0.25 * Q_B)
+    E0, E1 = loop_lqg.innovation_moments(real_loop, real_loop.Qd + 2.0 * (rough.Qd - real_loop.Qd) / 3.0, real_loop.R)
+    a, b = m2.estimate(np.concatenate([np.diag(E0)[ch], np.diag(E1)[ch]]))
+    assert a == pytest.approx(4.0 * 3.0, rel=1e-6) and b == pytest.approx(1.0, rel=1e-6)
+
+
+def test_a_matched_filter_reads_the_roughness_over_the_design_road():
+    """``matched:lqg-real``: its filter is the run's road's, so its roughness is scaled to the
+    design road's (class C reads as the stiff design's road from the start), on class C,
+    where its own road is the stiff design's, and beyond."""
+    from halfcar_mj.sensors import TABLE_3_1
+
+    spec = resolve("matched:lqg-real")
+    q_design = spec.design["kalman_q"]
+    for cls in "BCD":
+        road = f"iso:{cls}"
+        c = spec.build(named("realistic"), speed_mps=V, dt=TABLE_3_1.period_s, road=road, noise=TABLE_3_1)
+        q = velocity_intensity(cls, V, level="mean")
+        assert c.lp.q == q and c.match.unit == pytest.approx(q / q_design, rel=1e-12)
+        assert c.rough[2] == pytest.approx(spec.design["rough_q"] / q_design, rel=1e-12)
+        assert c.match.estimate(np.array(c.match.start))[0] == pytest.approx(q / q_design, rel=1e-9)
 
 
 def test_the_committed_design_tells_noisy_sensors_from_a_rough_road():
