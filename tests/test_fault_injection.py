@@ -245,6 +245,27 @@ def _sweep_rows(out: Path) -> list[str]:
         return [r["run_id"] for r in csv.DictReader(fh)]
 
 
+def test_a_sweep_into_one_another_is_appending_to_is_refused_as_busy(tmp_path):
+    """While a sweep holds its directory, a second one is refused as busy, whatever the
+    first has half-written: a row it is appending is not a row of another spec."""
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SWEEP.format(d=1))
+    out = tmp_path / "sw"
+    from halfcar_mj import atomic
+    from validation.sweep import run_sweep
+
+    run_sweep(spec, out, progress=False)
+    before = _run_files(out)
+
+    with atomic.locked(out):  # the first sweep, resumed, appending its next row
+        with (out / "results.csv").open("a") as fh:
+            fh.write("partial_ro")
+        r = subprocess.run(CLI + ["sweep", "--spec", str(spec), "--out", str(out), "--quiet"], capture_output=True,
+                           text=True, timeout=300)
+        _one_line_refusal(r, "is writing it now")
+    assert (out / "results.csv").read_bytes() == before["results.csv"] + b"partial_ro"
+
+
 @pytest.mark.slow  # 7 s; the default suite races two simulates for one output
 def test_two_sweeps_into_one_out_write_each_run_once(tmp_path):
     spec = tmp_path / "spec.toml"

@@ -360,10 +360,9 @@ def run_sweep(spec_path: str | Path, out_dir: str | Path, *, scheduler: str | No
     runs = expand(spec)
     out = atomic.check_output_dir(out_dir, expected=SWEEP_FILES)
     record = _spec_record(spec, runs)
-    _check_resume(out, record, {r.run_id for r in runs})
-    # The sweep holds its directory's lock: a second sweep into it is refused at once.
+    # The sweep holds its directory's lock: a second sweep into it is refused at once. The
+    # table is read only under the lock: another holder may be appending a row to it.
     with atomic.locked(out):
-        # Again under the lock: a sweep that held it until now may have left rows.
         atomic.check_output_dir(out, expected=SWEEP_FILES)
         _check_resume(out, record, {r.run_id for r in runs})
         return _run_locked(out, runs, record, scheduler=scheduler, progress=progress, client=client)
