@@ -33,7 +33,6 @@ its caller.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import math
 from dataclasses import dataclass, field
@@ -711,7 +710,7 @@ def _run_compiled(plant: _Plant, fb: "laws.FeedbackLaw | None", noise: NoiseStre
     try:  # the law is released below, whatever happens
         for k0 in range(0, n, BLOCK_TICKS):
             args = run.begin(k0)
-            with jit.announce_compiling("the closed loop") if k0 == 0 else contextlib.nullcontext():
+            with jit.first_call("the closed loop", run.kernel.block):
                 status = run.kernel.block(*args, k0, run.nb, run.where)
             run.check(status)
             on_block(run.end())

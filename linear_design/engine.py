@@ -8,7 +8,6 @@ stops with a one-line :class:`~halfcar_mj.errors.SimulationError` naming tick, t
 
 from __future__ import annotations
 
-import contextlib
 import math
 from dataclasses import dataclass
 from typing import Callable
@@ -340,7 +339,7 @@ def _run_compiled(lin: _SampledPlant, fb, noise: NoiseStream, *, n: int, period_
             rd = compiled.Readings(eps=eps, quantised=noise.lsb is not None, lsb=lsb, log=np.empty(eps.shape))
             log = kernel.LinearLog(u_cmd=np.zeros(nb), x_hat=np.empty((nb, 8)), law=np.empty((nb, 3)), X=lin.X[:nb],
                                    u=lin.u[:nb])
-            with jit.announce_compiling("the linear engine's closed loop") if k0 == 0 else contextlib.nullcontext():
+            with jit.first_call("the linear engine's closed loop", kernel.linear_block):
                 status = kernel.linear_block(plant, law.controller(nb), rd, log,
                                              np.ascontiguousarray(lin.r, dtype=float), k0, nb, n, where)
             if status == compiled.DIVERGED:

@@ -363,39 +363,37 @@ def build(design: dict, params: VehicleParams, *, speed_mps: float, q: float, no
           name: str = "lqg-real") -> LoopLQG:
     """The runtime of a ``loop-lqg`` design file for the car ``params`` (its loop: lag and
     sensors) at ``speed_mps``, its filter's road noise ``q`` [m²/s]."""
-    w = design["weights"]
     # The road the design's filter and gain assume (absent: each wheel's road independent,
     # the first lqg-real's), its delay for this run's speed.
     road = (design.get("road_model", "independent"), int(design.get("pade_order", PADE_ORDER)))
-    lp, K, Kp, est = _parts(params, float(speed_mps), float(q), design.get("coupling", "physical"), noise or TABLE_3_1,
-                            (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])), float(design["R"]),
-                            *road)
+    coupling, sensors = design.get("coupling", "physical"), noise or TABLE_3_1
+
+    def part(q_road: float, weights: dict, rho: float):
+        return _parts(params, float(speed_mps), float(q_road), coupling, sensors,
+                      (float(weights["pitch"]), float(weights["travel_rear"]), float(weights["tire_rear"])),
+                      float(rho), *road)
+
+    lp, K, Kp, est = part(q, design["weights"], design["R"])
     sv = design.get("supervisor")
     supervisor = None if sv is None else Supervisor(**{k: float(v) for k, v in sv.items()})
     how = design.get("roughness_estimate", "nis")
     if how not in ROUGHNESS_MEANING:
         raise InputError("roughness_estimate", how, " | ".join(ROUGHNESS_MEANING))
     rough = match = None
-    coupling, sensors = design.get("coupling", "physical"), noise or TABLE_3_1
     if supervisor is not None:
         # The roughness is over the design road's intensity (a matched: filter's own road is the run's).
         kq = design.get("kalman_q")
         q_design = float(kq) if isinstance(kq, (int, float)) and not isinstance(kq, bool) else lp.q
         lp_r = None
         if "rough_weights" in design:
-            w = design["rough_weights"]
-            lp_r, K_r, _, est_r = _parts(params, float(speed_mps), float(design["rough_q"]), coupling, sensors,
-                                         (float(w["pitch"]), float(w["travel_rear"]), float(w["tire_rear"])),
-                                         float(design["rough_R"]), *road)
+            lp_r, K_r, _, est_r = part(design["rough_q"], design["rough_weights"], design["rough_R"])
             r_rough = float(design["rough_q"]) / q_design if how == "covariance" else _roughness(lp, lp_r)
             rough = (K_r, kalman.KalmanEstimator(est_r.design), r_rough)
         if how == "covariance":
             # the road's direction from the rough design's loop, or (none, or a matched: filter
             # on that very road) the same loop at twice the intensity
             if lp_r is None or lp_r.q == lp.q:
-                lp_r = _parts(params, float(speed_mps), 2.0 * lp.q, coupling, sensors,
-                              (float(design["weights"]["pitch"]), float(design["weights"]["travel_rear"]),
-                               float(design["weights"]["tire_rear"])), float(design["R"]), *road)[0]
+                lp_r = part(2.0 * lp.q, design["weights"], design["R"])[0]
             match = _match(lp, lp_r, q_design)
     return LoopLQG(lp, K, kalman.KalmanEstimator(est.design), Kp, force_limit_per_motor=params.motor_force_max,
                    supervisor=supervisor, rough=rough, match=match, name=name)
